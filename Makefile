@@ -1,0 +1,20 @@
+# The two commands of the README. Both create .venv and install on first use.
+.PHONY: setup test reproduce demo lint bench
+
+setup:
+	@bash scripts/setup.sh
+
+test: setup
+	.venv/bin/python -m pytest
+
+reproduce: setup
+	.venv/bin/torchrc reproduce $(ARGS)
+
+demo: setup
+	.venv/bin/torchrc demo $(ARGS)
+
+lint: setup
+	.venv/bin/ruff check torchrc baselines scripts tests
+
+bench: setup
+	.venv/bin/python scripts/bench.py

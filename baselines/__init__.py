@@ -1,0 +1,1 @@
+"""Baseline models compared with the reservoir (installed as ``torchrc.baselines``)."""

@@ -1,0 +1,102 @@
+"""3-D stick figures of the robot with its tools, like the paper's Fig. 1, 2 and 6."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+from torchrc.kinematics import ToolKinematics
+
+__all__ = ["draw_postures", "save"]
+
+
+def save(fig, path) -> Path:
+    """Save a figure as PNG (creating the folder) and close it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def draw_postures(robot: ToolKinematics, q, offsets, targets=None, *, paths=None, ax=None,
+                  title: str | None = None, colors=None, view=(15, -60), path=None):
+    """Draw one or several postures overlaid.
+
+    Parameters
+    ----------
+    q : (15,) or (P, 15) joint angles.
+    offsets : (2, 3) or (P, 2, 3) tool-tip offsets; drawn in red from wrist to tool tip.
+    targets : optional (..., 2, 3) or (..., 3) target points, drawn as black crosses.
+    paths : optional {label: (T, 3) array} of trajectories (e.g. the wrist path in green and the
+        tool-tip path in blue, as in Fig. 2b); a label may end in ":color" to pick the colour.
+    ax : an existing 3-D axes to draw into; otherwise a new figure is made.
+    path : if given, the PNG is saved there.
+
+    Returns the matplotlib Figure.
+    """
+    q = torch.as_tensor(q, dtype=robot.dtype)
+    if q.ndim == 1:
+        q = q.unsqueeze(0)
+    if q.ndim != 2:
+        raise ValueError(f"q must have shape (15,) or (P, 15), got {tuple(q.shape)}")
+    P = q.shape[0]
+    d = torch.as_tensor(offsets, dtype=robot.dtype)
+    if d.ndim == 2:
+        d = d.expand(P, 2, 3)
+    if d.shape != (P, 2, 3):
+        raise ValueError(f"offsets must have shape (2, 3) or ({P}, 2, 3), got {tuple(d.shape)}")
+    with torch.no_grad():
+        pts, edges = robot.skeleton(q)
+        wrists = robot.wrists(q)
+        tips = robot.tool_tips(q, d)
+    pts, wrists, tips = pts.cpu().numpy(), wrists.cpu().numpy(), tips.cpu().numpy()
+    names = robot.frame_names
+    head = names.index("head") if "head" in names else None
+
+    if ax is None:
+        fig = plt.figure(figsize=(6, 6))
+        ax = fig.add_subplot(projection="3d")
+    else:
+        fig = ax.figure
+    colors = colors or plt.cm.viridis(np.linspace(0.1, 0.8, P)) if P > 1 else ["0.25"]
+    for p in range(P):
+        c = colors[p]
+        alpha = 1.0 if P == 1 else 0.75
+        for a, b in edges:
+            seg = pts[p, [a, b]]
+            ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], "-", color=c, lw=3, alpha=alpha,
+                    solid_capstyle="round")
+        ax.scatter(*pts[p].T, color=c, s=8, alpha=alpha)
+        if head is not None:
+            hp = pts[p, head]
+            ax.scatter([hp[0]], [hp[1]], [hp[2] + 0.1], color=c, s=300, alpha=0.5)
+        for h in range(2):
+            seg = np.stack([wrists[p, h], tips[p, h]])
+            ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], "-", color="red", lw=2.5)
+            ax.scatter(*tips[p, h], color="red", s=12)
+    if targets is not None:
+        t = np.asarray(torch.as_tensor(targets).detach().cpu(), dtype=float).reshape(-1, 3)
+        ax.scatter(t[:, 0], t[:, 1], t[:, 2], marker="x", color="black", s=40, label="targets")
+    for label, pth in (paths or {}).items():
+        label, _, color = label.partition(":")
+        pth = np.asarray(torch.as_tensor(pth).detach().cpu(), dtype=float).reshape(-1, 3)
+        ax.plot(pth[:, 0], pth[:, 1], pth[:, 2], "-", lw=1.5, color=color or None, label=label)
+    if targets is not None or paths:
+        ax.legend(loc="upper left", fontsize=8)
+    ax.set_xlim(-0.35, 0.65)
+    ax.set_ylim(-0.5, 0.5)
+    ax.set_zlim(0.0, 1.4)
+    ax.set_box_aspect((1.0, 1.0, 1.4))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.view_init(*view)
+    if title:
+        ax.set_title(title)
+    if path is not None:
+        save(fig, path)
+    return fig
