@@ -1,0 +1,1 @@
+"""Training and test data (filled by the data issue)."""
