@@ -77,6 +77,8 @@ def test_jacobian_matches_finite_differences_and_autograd(robot):
     for k in range(3):
         Ja = torch.autograd.functional.jacobian(lambda x: robot.tool_tips(x, d[k]).reshape(6), q[k])
         assert (J[k] - Ja).abs().max().item() <= 1e-6
+    # the pytorch-kinematics serial chains give the same columns
+    assert (J - robot.jacobian_serial(q, d)).abs().max().item() <= 1e-12
     # the head moves no tool tip
     assert J[:, :, robot.joint_names.index("head_pan")].abs().max() == 0
 

@@ -95,6 +95,9 @@ class ToolKinematics:
         ]
         tip_idx = self._chain.get_frame_indices(*self.tip_links)
         self._tip_frames = tip_idx.to(device)
+        self._from_chain = torch.argsort(self._to_chain)
+        # (2, n_chain) 1 where a joint (chain order) is an ancestor of a tip
+        self._tip_mask = self._chain._dof_ancestor_mask[:, tip_idx].T.contiguous()
         low, high = self._chain.get_joint_limits()
         low = torch.as_tensor(low, dtype=dtype)[torch.argsort(self._to_chain.cpu())]
         high = torch.as_tensor(high, dtype=dtype)[torch.argsort(self._to_chain.cpu())]
@@ -128,6 +131,8 @@ class ToolKinematics:
         self.lower = self.lower.to(dtype=self.dtype, device=dev)
         self.upper = self.upper.to(dtype=self.dtype, device=dev)
         self._to_chain = self._to_chain.to(dev)
+        self._from_chain = self._from_chain.to(dev)
+        self._tip_mask = self._tip_mask.to(dtype=self.dtype, device=dev)
         self._cols = [c.to(dev) for c in self._cols]
         self._tip_frames = self._tip_frames.to(dev)
         return self
@@ -224,21 +229,44 @@ class ToolKinematics:
         return e.reshape(*batch, 2, 3).to(q)
 
     def tool_tips_and_jacobian(self, q, offsets):
-        """Tool tips ``(..., 2, 3)`` and positional Jacobian ``(..., 6, n)`` from one pass per arm.
+        """Tool tips ``(..., 2, 3)`` and positional Jacobian ``(..., 6, n)`` from one FK pass.
 
-        Jacobian rows are [left x, y, z, right x, y, z]; columns follow ``joint_names``; a joint
-        that moves neither tip (the head) has a zero column.
+        One pytorch-kinematics forward pass of the whole tree gives every joint frame; the
+        geometric Jacobian column of joint j for tip h is (as in pytorch-kinematics'
+        ``SerialChain.jacobian_tensor``)::
+
+            J[h, :, j] = z_j × (e_h − p_j)   revolute,     z_j   prismatic,
+                         0                   if j is not an ancestor of tip h,
+
+        with z_j the joint axis and p_j the joint frame origin in world coordinates. Rows are
+        [left x, y, z, right x, y, z]; columns follow ``joint_names``; a joint that moves neither
+        tip (the head) has a zero column. ``jacobian_serial`` computes the same from the two
+        pytorch-kinematics serial chains (slower; the tests compare both).
         """
         qb, db, batch, q = self._prepare(q, offsets)
-        B = qb.shape[0]
-        J = qb.new_zeros(B, 6, self.dof)
-        tips = []
-        for h, (chain, cols) in enumerate(zip(self._serial, self._cols)):
-            Jh, T = chain.jacobian(qb[:, cols], locations=db[:, h], ret_eef_pose=True)
-            J[:, 3 * h:3 * h + 3, cols] = Jh[:, :3]
-            tips.append(T[:, :3, 3])
-        e = torch.stack(tips, dim=1)
+        c = self._chain
+        T = c.forward_kinematics_tensor(qb[:, self._to_chain], analytical_grad=False)  # (F,B,4,4)
+        Tt = T[self._tip_frames]                                               # (2, B, 4, 4)
+        e = Tt[..., :3, 3] + (Tt[..., :3, :3] @ db.transpose(0, 1).unsqueeze(-1)).squeeze(-1)
+        Tj = T[c._dof_frame_indices]                                           # (n, B, 4, 4)
+        z = torch.einsum("nbij,nj->nbi", Tj[..., :3, :3], c.axes.to(Tj))       # (n, B, 3)
+        lever = e.unsqueeze(1) - Tj[..., :3, 3].unsqueeze(0)                   # (2, n, B, 3)
+        zz = z.unsqueeze(0).expand_as(lever)
+        col = torch.where(c._dof_is_revolute.view(1, -1, 1, 1), torch.cross(zz, lever, dim=-1), zz)
+        col = col * self._tip_mask.to(col).view(2, -1, 1, 1)                   # (2, n, B, 3)
+        J = col.permute(2, 0, 3, 1).reshape(-1, 6, self.dof)[..., self._from_chain]
+        e = e.transpose(0, 1)
         return e.reshape(*batch, 2, 3).to(q), J.reshape(*batch, 6, self.dof).to(q)
+
+    def jacobian_serial(self, q, offsets) -> torch.Tensor:
+        """The Jacobian ``(..., 6, n)`` from two pytorch-kinematics ``SerialChain.jacobian`` calls
+        (root to each tip, tool offset as the Jacobian's point location), columns mapped into
+        ``joint_names`` order by name. A reference for ``jacobian``."""
+        qb, db, batch, q = self._prepare(q, offsets)
+        J = qb.new_zeros(qb.shape[0], 6, self.dof)
+        for h, (chain, cols) in enumerate(zip(self._serial, self._cols)):
+            J[:, 3 * h:3 * h + 3, cols] = chain.jacobian(qb[:, cols], locations=db[:, h])[:, :3]
+        return J.reshape(*batch, 6, self.dof).to(q)
 
     def jacobian(self, q, offsets) -> torch.Tensor:
         """d e / d q of both tool tips: ``(..., n), (..., 2, 3) -> (..., 6, n)``."""
