@@ -1,0 +1,273 @@
+"""The paper's online training schedule (section IV.A, Table I), without Lightning.
+
+One *cycle* is one presentation of the whole training sequence ``u(t), d(t), t = 1..T``. One
+*epoch*: re-initialise the state randomly, one cycle without learning (washout), then five cycles
+with learning -- after every sample BPDC adapts the connections into the outputs towards ``d(t)``
+and IP adapts the reservoir neurons' gain and bias. Both learning rates decay exponentially from
+their start to their end value over all learning steps of the whole training (Table I):
+``lr(n) = start * (end / start) ** (n / (S - 1))`` for learning step ``n = 0 .. S-1``, implemented
+with ``torch.optim.lr_scheduler.ExponentialLR`` stepped after every learning step.
+
+:func:`train_online` runs the whole thing; :func:`make_learners` + :func:`run_epoch` let a caller
+(e.g. a LightningModule) run one epoch at a time while keeping optimizers and schedulers itself.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import torch
+import torch.optim.optimizer as _optimizer_module
+from torch.optim.lr_scheduler import ExponentialLR
+
+from torchrc.optim import BPDC, IntrinsicPlasticity
+from torchrc.reservoir import Reservoir
+
+__all__ = [
+    "TrainingCurve",
+    "decay_gamma",
+    "make_learners",
+    "run_epoch",
+    "steps_per_epoch",
+    "train_online",
+]
+
+#: Table I learning-rate schedules (start, end).
+BPDC_LR = (0.25, 0.001)
+IP_LR = (0.025, 0.0001)
+
+
+@dataclass
+class TrainingCurve:
+    """Training curve returned by :func:`train_online`.
+
+    Attributes
+    ----------
+    rms : (E,) or, stacked, (E, K)
+        RMS joint error (radians, over samples and the O outputs) of each epoch's learning cycles,
+        measured online: the output of each step before that step's BPDC update.
+    rms_cycles : (E, C) or, stacked, (E, C, K)
+        Per-cycle RMS error, ``C = washout_cycles + learn_cycles`` (washout cycles first).
+    """
+
+    rms: torch.Tensor
+    rms_cycles: torch.Tensor
+
+
+def decay_gamma(start: float, end: float, n_steps: int) -> float:
+    """Per-step factor of an exponential decay from ``start`` (step 0) to ``end`` (last step)."""
+    if start <= 0 or end <= 0:
+        raise ValueError(
+            f"learning rates must be > 0 for an exponential decay, got {start} -> {end}"
+        )
+    return 1.0 if n_steps <= 1 else (end / start) ** (1.0 / (n_steps - 1))
+
+
+def steps_per_epoch(T: int, learn_cycles: int = 5) -> int:
+    """Number of learning steps (BPDC/IP updates, scheduler steps) in one epoch."""
+    return T * learn_cycles
+
+
+def make_learners(
+    reservoir: Reservoir,
+    total_steps: int,
+    *,
+    bpdc_lr: tuple[float, float] | None = BPDC_LR,
+    ip_lr: tuple[float, float] | None = IP_LR,
+    eps: float = 0.002,
+    mu: float = 0.1,
+):
+    """Build the optimizers and their exponential lr schedules for ``total_steps`` learning steps.
+
+    Parameters
+    ----------
+    reservoir : Reservoir
+    total_steps : int
+        Learning steps of the whole training, e.g. ``epochs * steps_per_epoch(T)``.
+    bpdc_lr, ip_lr : (start, end) or None
+        Table I defaults; ``None`` disables that rule (e.g. BPDC alone).
+    eps, mu : float
+        BPDC epsilon and IP mean (Table I).
+
+    Returns
+    -------
+    bpdc : BPDC or None
+    ip : IntrinsicPlasticity or None
+    schedulers : list of ExponentialLR
+        Step them once after every learning step (:func:`run_epoch` does).
+    """
+    bpdc = ip = None
+    schedulers = []
+    if bpdc_lr is not None:
+        bpdc = BPDC(reservoir, lr=bpdc_lr[0], eps=eps)
+        schedulers.append(ExponentialLR(bpdc, decay_gamma(*bpdc_lr, total_steps)))
+    if ip_lr is not None:
+        ip = IntrinsicPlasticity(reservoir, lr=ip_lr[0], mu=mu)
+        schedulers.append(ExponentialLR(ip, decay_gamma(*ip_lr, total_steps)))
+    return bpdc, ip, schedulers
+
+
+def _sequences(reservoir: Reservoir, u, d):
+    u = reservoir._as_signal(u, "u", reservoir.n_inputs, 2)
+    d = reservoir._as_signal(d, "d", reservoir.n_outputs, 2)
+    if u.ndim != 2 or d.ndim != 2:
+        raise ValueError(
+            f"u and d must be (T, R) and (T, O), got {tuple(u.shape)} and {tuple(d.shape)}"
+        )
+    if u.shape[0] != d.shape[0] or u.shape[0] == 0:
+        raise ValueError(
+            f"u and d need the same number T >= 1 of samples, got {u.shape[0]} and {d.shape[0]}"
+        )
+    return u, d
+
+
+@torch.no_grad()
+def run_epoch(
+    reservoir: Reservoir,
+    u,
+    d,
+    bpdc: BPDC | None = None,
+    ip: IntrinsicPlasticity | None = None,
+    schedulers: Sequence = (),
+    *,
+    learn_cycles: int = 5,
+    washout_cycles: int = 1,
+    generator=None,
+) -> torch.Tensor:
+    """One epoch (section IV.A): random reset, cycles without, then with learning.
+
+    Parameters
+    ----------
+    reservoir : Reservoir
+    u : (T, R)
+        Raw training inputs (encoded by the reservoir); shared by all stacked networks.
+    d : (T, O)
+        Target outputs (joint angles); ``d(t)`` is the target of the step that consumes ``u(t)``.
+    bpdc, ip : optimizers or None
+        Applied after every sample of the learning cycles (BPDC first, then IP).
+    schedulers : sequence
+        Learning-rate schedulers, stepped after every learning step (state kept by the caller).
+        The optimizers' first update of the epoch goes through ``opt.step()``; later ones call the
+        update directly when no step hooks are registered, skipping ``Optimizer.step``'s
+        profiling wrapper (about 20 us per call, a large share of a step).
+    generator : optional
+        For the random reset (default: the reservoir's own generators).
+
+    Returns
+    -------
+    rms : (C,) or, stacked, (C, K)
+        RMS output error per cycle, ``C = washout_cycles + learn_cycles``.
+    """
+    u, d = _sequences(reservoir, u, d)
+    u_steps = list(reservoir.encode(u).unsqueeze(1).unbind(0))  # T x (1, R)
+    d_steps = list(d.unsqueeze(1).unbind(0))  # T x (1, O)
+    d_cycle = d.unsqueeze(1).unsqueeze(1)  # (T, 1, 1, O)
+    reservoir.reset_state(1, generator=generator)
+    advance = reservoir._advance
+    opts = [opt for opt in (bpdc, ip) if opt is not None]
+    first = [opt.step for opt in opts]  # the public step once per epoch (lets schedulers see it)
+    fast = [opt.step if _hooked(opt) else opt._update for opt in opts]
+    sched = [s.step for s in schedulers]
+
+    rms = []
+    for c in range(washout_cycles + learn_cycles):
+        learn = c >= washout_cycles
+        outs = []
+        for u_t, d_t in zip(u_steps, d_steps):
+            outs.append(advance(u_t, d_t))
+            if learn:
+                for f in first or fast:
+                    f()
+                first = None
+                for f in sched:
+                    f()
+        err = torch.stack(outs) - d_cycle  # (T, K, 1, O)
+        rms.append(err.square().mean(dim=(0, 2, 3)).sqrt())
+    out = torch.stack(rms)  # (C, K)
+    return out if reservoir.stacked else out[:, 0]
+
+
+def _hooked(opt) -> bool:
+    """Whether an optimizer has step hooks (then the hot loop must go through ``opt.step()``)."""
+    return bool(
+        opt._optimizer_step_pre_hooks
+        or opt._optimizer_step_post_hooks
+        or getattr(_optimizer_module, "_global_optimizer_pre_hooks", None)
+        or getattr(_optimizer_module, "_global_optimizer_post_hooks", None)
+    )
+
+
+def train_online(
+    reservoir: Reservoir,
+    u,
+    d,
+    epochs: int,
+    *,
+    learn_cycles: int = 5,
+    washout_cycles: int = 1,
+    bpdc_lr: tuple[float, float] | None = BPDC_LR,
+    ip_lr: tuple[float, float] | None = IP_LR,
+    eps: float = 0.002,
+    mu: float = 0.1,
+    generator=None,
+    callback: Callable[[int, torch.Tensor], None] | None = None,
+) -> TrainingCurve:
+    """Train a reservoir online with the paper's schedule (section IV.A, Table I).
+
+    ``epochs`` times :func:`run_epoch`; the learning rates decay exponentially over all
+    ``epochs * learn_cycles * T`` learning steps (:func:`make_learners`).
+
+    Parameters
+    ----------
+    reservoir : Reservoir
+        Trained in place (single or stacked).
+    u : (T, R), d : (T, O)
+        Training sequence (the paper: T = 1024, four offsets concatenated in time).
+    epochs : int
+    learn_cycles, washout_cycles : int
+        Cycles per epoch with / without learning (paper: 5 and 1).
+    bpdc_lr, ip_lr : (start, end) or None
+        Learning-rate schedules; ``None`` disables that rule.
+    eps, mu : float
+        BPDC epsilon, IP target mean.
+    generator : optional
+        Random resets (default: the reservoir's own generators).
+    callback : callable(epoch, rms_cycles), optional
+        Called after every epoch, e.g. for logging.
+
+    Returns
+    -------
+    TrainingCurve
+    """
+    if epochs < 1:
+        raise ValueError(f"epochs must be >= 1, got {epochs}")
+    u, d = _sequences(reservoir, u, d)
+    total = epochs * steps_per_epoch(u.shape[0], learn_cycles)
+    bpdc, ip, schedulers = make_learners(
+        reservoir, total, bpdc_lr=bpdc_lr, ip_lr=ip_lr, eps=eps, mu=mu
+    )
+    curves = []
+    for epoch in range(epochs):
+        r = run_epoch(
+            reservoir,
+            u,
+            d,
+            bpdc,
+            ip,
+            schedulers,
+            learn_cycles=learn_cycles,
+            washout_cycles=washout_cycles,
+            generator=generator,
+        )
+        if callback is not None:
+            callback(epoch, r)
+        curves.append(r)
+    rms_cycles = torch.stack(curves)  # (E, C[, K])
+    learn = rms_cycles[:, washout_cycles:]
+    rms = (
+        learn.square().mean(dim=1).sqrt()
+        if learn_cycles > 0
+        else torch.full_like(rms_cycles[:, 0], float("nan"))
+    )
+    return TrainingCurve(rms=rms, rms_cycles=rms_cycles)

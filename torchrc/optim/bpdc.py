@@ -1,0 +1,144 @@
+"""Backpropagation-decorrelation (BPDC), Steil 2004, for the output weights of a reservoir.
+
+J. J. Steil, "Backpropagation-decorrelation: online recurrent learning with O(N) complexity",
+Proc. IJCNN 2004, vol. 2, pp. 843-848. The paper (Rolf, Steil & Gienger 2010, section III, Table I)
+uses it for the connections into the 15 output neurons: eta 0.25 -> 0.001, epsilon = 0.002.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch.optim import Optimizer
+
+__all__ = ["BPDC"]
+
+
+class BPDC(Optimizer):
+    r"""BPDC on the connections into the output neurons of a :class:`~torchrc.reservoir.Reservoir`.
+
+    Discrete time (:math:`\Delta t = 1`). For output neurons :math:`i, s \in O` and every
+    presynaptic unit :math:`j` (inputs and neurons), with the errors recorded by the reservoir,
+
+    .. math::
+
+        e_s(k) &= x_s(k) - d_s(k) \\
+        \gamma_i(k+1) &= \sum_{s \in O} w_{is}\, f'(x_s(k))\, e_s(k) \;-\; e_i(k+1) \\
+        \Delta w_{ij}(k+1) &= \frac{\eta}{\lVert z(k) \rVert^2 + \varepsilon}\,
+            z_j(k)\, \gamma_i(k+1)\, m_{ij}
+
+    applied after step :math:`k \to k+1`, where
+
+    * :math:`z(k) = [u_{enc}(k), y(k)]` is the presynaptic vector that produced :math:`x(k+1)`
+      (eq. 2); the inputs are part of it because input->output weights are adapted too;
+    * :math:`\lVert z(k) \rVert^2 = \sum_{j \in P} z_j(k)^2` runs over the presynaptic units
+      :math:`P` with at least one (present) connection into an output: the inputs, the reservoir
+      neurons wired to an output, and the outputs themselves only when output->output
+      connections exist (none in Table I);
+    * :math:`f'(x_s) = 1` because the output neurons are linear (a Fermi neuron would have
+      :math:`f' = a\,y(1-y)`, but only outputs enter the sum); :math:`w_{is}` are the
+      output->output weights before the update, so with Table I (no output->output connections)
+      :math:`\gamma_i = -e_i(k+1)` and BPDC reduces to a normalised LMS step on the output rows;
+    * :math:`m_{ij}` is the connection mask: absent connections stay exactly zero.
+
+    Sign: Steil 2004 writes :math:`\Delta w_{ij} = \frac{\eta}{\Delta t}\,
+    \frac{f(x_j(k))}{\sum_s f(x_s(k))^2 + \varepsilon}\,\gamma_i(k+1)` with
+    :math:`\gamma_i = \sum_s ((1-\Delta t)\delta_{is} + \Delta t\, w_{is} f'(x_s(k)))
+    e_s(k) - e_i(k+1)`,
+    i.e. a *positive* :math:`\eta` in front of :math:`\gamma` (the :math:`-e_i(k+1)` inside
+    :math:`\gamma` makes it descend): re-evaluating the step with the new weights gives
+    :math:`x_i(k+1) \approx x_i(k+1) + \eta \gamma_i`, so the error :math:`e_i(k+1)` shrinks by
+    the factor :math:`(1 - \eta \lVert z \rVert^2 / (\lVert z \rVert^2 + \varepsilon))`.
+    (A minus sign in front, as written in some summaries, would *increase* the error.)
+
+    How the target arrives: pass it to the network step, ``reservoir.step(u, target=d)`` (or the
+    hot-path ``reservoir._advance(u_enc, d)`` used by :mod:`torchrc.online`); the module records
+    ``e(k+1)`` and keeps ``e(k)`` from the previous step (``None`` -> 0 after a reset or a step
+    without target). :meth:`step` then reads :attr:`Reservoir.last_step`.
+
+    Batches: with a state batch ``B > 1`` (copies sharing the weights) the update is the mean of
+    the per-copy updates. Stacked networks (``K``) are updated independently.
+
+    Parameters
+    ----------
+    reservoir : Reservoir
+        The module whose rows into the outputs, ``weight[:, :O]`` (``w_out``, ``(K, O, R+N)``), are
+        adapted. ``weight`` is the optimizer's only parameter; its other rows are never touched.
+    lr : float
+        :math:`\eta` (Table I: 0.25 at the start, decayed to 0.001, e.g. with ``ExponentialLR``).
+    eps : float
+        :math:`\varepsilon` regulariser of the normalisation (Table I: 0.002).
+    """
+
+    def __init__(self, reservoir, lr: float = 0.25, eps: float = 0.002) -> None:
+        if not lr >= 0.0:
+            raise ValueError(f"BPDC learning rate must be >= 0, got {lr}")
+        if not eps > 0.0:
+            raise ValueError(f"BPDC eps must be > 0, got {eps}")
+        if not hasattr(reservoir, "weight") or not hasattr(reservoir, "last_step"):
+            raise ValueError(f"BPDC needs a torchrc Reservoir, got {type(reservoir).__name__}")
+        super().__init__([reservoir.weight], {"lr": lr, "eps": eps})
+        self.reservoir = reservoir
+        self._applied = None  # the StepTrace last applied (refuses to apply one twice)
+        self._mask_key = None
+        self._pre_mask = self._mask = None
+
+    def _masks(self):
+        """Cached float masks: units wired to an output (K, P, 1) and mask_out (K, O, P)."""
+        res = self.reservoir
+        full = res.mask
+        key = (id(full), full._version, full.device, res.dtype)
+        if key != self._mask_key:
+            mask = full[:, : res.n_outputs]
+            self._pre_mask = mask.any(dim=1).unsqueeze(-1).to(res.dtype)
+            self._mask = mask.to(res.dtype)
+            self._mask_key = key
+        return self._pre_mask, self._mask
+
+    @torch.no_grad()
+    def step(self, closure=None):
+        """Apply one BPDC update from the reservoir's last recorded step.
+
+        Parameters
+        ----------
+        closure : callable, optional
+            Called first (e.g. ``lambda: reservoir.step(u, target=d)``) to run the network step.
+
+        Returns
+        -------
+        loss : 0-d tensor
+            Mean squared output error ``mean(e(k+1)**2)`` of the step, before the update.
+        """
+        if closure is not None:
+            with torch.enable_grad():
+                closure()
+        return self._update(True)
+
+    def _update(self, return_loss: bool = False):
+        """The update itself (what :meth:`step` runs, minus closure and Optimizer hooks)."""
+        res = self.reservoir
+        tr = res._st.trace
+        if tr is None or tr.err is None:
+            raise RuntimeError(
+                "BPDC.step() needs a reservoir step with a target: "
+                "call reservoir.step(u, target=d) first"
+            )
+        group = self.param_groups[0]
+        weight = group["params"][0]
+        state = self.state[weight]
+        if tr is self._applied:  # not in self.state: must not survive a state_dict round trip
+            raise RuntimeError("BPDC.step() called twice for the same reservoir step")
+        self._applied = tr
+        state["step"] = state.get("step", 0) + 1
+
+        pre_mask, mask = self._masks()
+        w = weight[:, : res.n_outputs]  # (K, O, P) view: the rows into the outputs
+        z, e = tr.pre, tr.err  # (K, B, P), (K, B, O)
+        g = e  # g = -gamma = e(k+1) - sum_s w_is f'(x_s(k)) e_s(k),  f' = 1 (linear outputs)
+        if tr.err_prev is not None and res.has_output_feedback:
+            R, O = res.n_inputs, res.n_outputs
+            g = e - torch.bmm(tr.err_prev, w[:, :, R : R + O].transpose(1, 2))
+        norm = torch.bmm(z * z, pre_mask).add_(group["eps"])  # (K, B, 1): ||z(k)||^2 + eps
+        # w += eta / B * sum_b gamma^T z / norm   (mean over the batch), then re-apply the mask
+        w.baddbmm_((g / norm).transpose(1, 2), z, alpha=-group["lr"] / z.shape[1])
+        w.mul_(mask)
+        return e.square().mean() if return_loss else None
