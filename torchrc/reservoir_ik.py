@@ -1,0 +1,165 @@
+"""``ReservoirIK``: the paper's reservoir network trained online (BPDC + IP) under Lightning.
+
+Paper section IV.A: training runs in epochs; each epoch re-initialises the network state randomly,
+presents one cycle of the 1024-sample training sequence without learning, then five cycles with
+learning (BPDC on the connections into the outputs, IP in the reservoir, after every sample). The
+learning rates decay exponentially from their start to their end value (Table I) over the whole
+training, i.e. over ``trainer.max_epochs`` epochs.
+
+One Lightning "training step" is one such epoch on the one batch ``(u (T, 12), d (T, 15))`` that
+``torchrc.data.PaperData(mode="sequence")`` serves (manual optimisation: the optimizers are the
+non-gradient ``BPDC`` and ``IntrinsicPlasticity``; their ``ExponentialLR`` schedules are stepped
+after every learning step inside ``torchrc.online.run_epoch``).
+
+Logged per epoch: ``train/rms_joint`` (rad, online, before each update) and, every ``eval_every``
+epochs and at the end, ``train/tool_tip_error`` (m, eq. 6 through the robot's FK, the test protocol
+of ``predict`` run on each training offset's segment) with one ``train/tool_tip_error/<i>`` per
+segment.
+
+``input_encoding``: "raw" feeds u in metres, as the paper does; "standard" first maps every input
+column to zero mean and unit std over the training set (stored in the reservoir's encoding
+buffers, so checkpoints are self-contained). The inputs stay the same quantities either way.
+"""
+
+from __future__ import annotations
+
+import lightning as L
+import torch
+
+from torchrc.metrics import tool_tip_error
+from torchrc.models import CheckpointedModel
+from torchrc.online import make_learners, run_epoch, steps_per_epoch
+from torchrc.reservoir import Reservoir
+
+__all__ = ["ReservoirIK", "segments"]
+
+_ENCODINGS = ("raw", "standard")
+
+
+def segments(u: torch.Tensor) -> list[slice]:
+    """Time slices of constant offset (the training set's per-offset recordings). u (T, 12)."""
+    o = u[:, :6]
+    change = torch.ones(o.shape[0], dtype=torch.bool)
+    change[1:] = (o[1:] != o[:-1]).any(-1)
+    starts = torch.nonzero(change).flatten().tolist() + [o.shape[0]]
+    return [slice(a, b) for a, b in zip(starts[:-1], starts[1:])]
+
+
+class ReservoirIK(CheckpointedModel, L.LightningModule):
+    """The reservoir inverse-kinematics model of the paper, trainable with ``lightning.Trainer``.
+
+    Parameters
+    ----------
+    robot : robot name for the eq. (6) training error (FK).
+    n_reservoir : reservoir size (500, Table I).
+    seed : network seed (weights and the random epoch resets).
+    bpdc_lr, ip_lr : (start, end) exponential schedules (Table I: (0.25, 0.001), (0.025, 1e-4));
+        ``None`` disables a rule.
+    eps, mu : BPDC regulariser and IP target mean (Table I: 0.002, 0.1).
+    learn_cycles, washout_cycles : cycles per epoch with / without learning (paper: 5, 1).
+    settle_steps : steps on the first sample before ``predict`` records (test protocol).
+    state_range : half-width of the uniform random state at each reset.
+    input_encoding : "raw" (paper) or "standard" (see module docstring).
+    sparseness, init_range : per-block overrides of Table I (see ``Reservoir``).
+    eval_every : epochs between the (cheap) eq. (6) evaluations on the training pattern.
+    """
+
+    def __init__(self, robot: str = "asimo", n_reservoir: int = 500, seed: int = 0,
+                 bpdc_lr: tuple[float, float] | None = (0.25, 0.001),
+                 ip_lr: tuple[float, float] | None = (0.025, 0.0001),
+                 eps: float = 0.002, mu: float = 0.1, learn_cycles: int = 5,
+                 washout_cycles: int = 1, settle_steps: int = 30, state_range: float = 0.1,
+                 input_encoding: str = "raw", sparseness: dict | None = None,
+                 init_range: dict | None = None, eval_every: int = 10):
+        super().__init__()
+        if input_encoding not in _ENCODINGS:
+            raise ValueError(f"input_encoding must be one of {_ENCODINGS}, got {input_encoding!r}")
+        if eval_every < 1:
+            raise ValueError(f"eval_every must be >= 1, got {eval_every}")
+        self.save_hyperparameters()
+        self.automatic_optimization = False
+        self.reservoir = Reservoir(12, 15, n_reservoir, sparseness=sparseness,
+                                   init_range=init_range, seed=seed, state_range=state_range,
+                                   settle_steps=settle_steps)
+        self._robot = None
+        self._encoding_set = input_encoding == "raw"
+
+    # ------------------------------------------------------------------ protocol
+    @property
+    def robot(self):
+        if self._robot is None:
+            from torchrc.robot import load_robot
+            self._robot = load_robot(self.hparams.robot)
+        return self._robot
+
+    @torch.no_grad()
+    def predict(self, targets, offsets) -> torch.Tensor:
+        """(T, 2, 3), (T, 2, 3) or (2, 3) -> q_hat (T, 15); reset, settle, one step per sample."""
+        return self.reservoir.predict(targets, offsets)
+
+    def forward(self, u_seq: torch.Tensor) -> torch.Tensor:
+        return self.reservoir(u_seq)
+
+    # ------------------------------------------------------------------ training
+    def configure_optimizers(self):
+        epochs = self.trainer.max_epochs if self._trainer is not None else 1
+        if epochs is None or epochs < 1:
+            raise ValueError("ReservoirIK needs trainer.max_epochs >= 1 (the lr schedule spans it)")
+        T = self._sequence_length()
+        bpdc, ip, schedulers = make_learners(
+            self.reservoir, epochs * steps_per_epoch(T, self.hparams.learn_cycles),
+            bpdc_lr=self.hparams.bpdc_lr, ip_lr=self.hparams.ip_lr, eps=self.hparams.eps,
+            mu=self.hparams.mu)
+        self._learners = (bpdc, ip)
+        optimizers = [o for o in (bpdc, ip) if o is not None]
+        if not optimizers:
+            raise ValueError("both bpdc_lr and ip_lr are None: nothing to train")
+        return optimizers, schedulers
+
+    def _sequence_length(self) -> int:
+        dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
+        if dm is not None and hasattr(dm, "u"):
+            return int(dm.u.shape[0])
+        return 1024
+
+    def _set_encoding(self, u: torch.Tensor) -> None:
+        std = u.std(0, unbiased=False)
+        std = torch.where(std < 1e-6, torch.ones_like(std), std)
+        self.reservoir.set_input_encoding(centre=u.mean(0), scale=std)
+        self._encoding_set = True
+
+    def training_step(self, batch, batch_idx):
+        u, d = batch
+        if u.ndim != 2 or u.shape[-1] != 12 or d.shape != (u.shape[0], 15):
+            raise ValueError(f"ReservoirIK trains on one sequence (u (T,12), d (T,15)); got "
+                             f"{tuple(u.shape)}, {tuple(d.shape)} (use PaperData(mode='sequence'))")
+        if not self._encoding_set:
+            self._set_encoding(u)
+        bpdc, ip = self._learners
+        scheds = self.lr_schedulers() or []
+        scheds = scheds if isinstance(scheds, list) else [scheds]
+        rms = run_epoch(self.reservoir, u, d, bpdc, ip, scheds,
+                        learn_cycles=self.hparams.learn_cycles,
+                        washout_cycles=self.hparams.washout_cycles)
+        rms_learn = rms[self.hparams.washout_cycles:].mean()
+        if not torch.isfinite(rms_learn):
+            raise FloatingPointError(f"training diverged at epoch {self.current_epoch}: RMS {rms_learn}")
+        self.log("train/rms_joint", rms_learn, on_step=False, on_epoch=True, prog_bar=True)
+        last = self.current_epoch + 1 == self.trainer.max_epochs
+        if (self.current_epoch + 1) % self.hparams.eval_every == 0 or last:
+            errs = self.training_error(u)
+            self.log("train/tool_tip_error", sum(errs) / len(errs), on_step=False, on_epoch=True,
+                     prog_bar=True)
+            for i, e in enumerate(errs):
+                self.log(f"train/tool_tip_error/{i}", e, on_step=False, on_epoch=True)
+        return None
+
+    @torch.no_grad()
+    def training_error(self, u: torch.Tensor) -> list[float]:
+        """Eq. (6) of ``predict`` on each constant-offset segment of the training inputs (m)."""
+        out = []
+        for s in segments(u):
+            targets = u[s, 6:].reshape(-1, 2, 3)
+            offsets = u[s, :6].reshape(-1, 2, 3)
+            out.append(tool_tip_error(self.robot, self.predict(targets, offsets), targets, offsets))
+        return out
