@@ -16,7 +16,7 @@ class _Seq(L.LightningDataModule):
         super().__init__()
         t = torch.linspace(0, 2 * torch.pi, 65)[:-1]
         u = []
-        for k, ox in enumerate((0.05, 0.10)):
+        for ox in (0.05, 0.10):
             o = torch.tensor([0.05, 0, 0, ox, 0, 0]).expand(64, 6)
             e = torch.stack([0.3 + 0 * t, 0.25 + 0.1 * torch.cos(t), 0.75 + 0.1 * torch.sin(t),
                              0.3 + 0 * t, -0.25 + 0.1 * torch.cos(2 * t),

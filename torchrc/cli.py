@@ -12,6 +12,9 @@ import sys
 from pathlib import Path
 
 COMMANDS = {
+    "reproduce": "the main job: data, training of every model, every sweep, figures, report.md",
+    "fit": "train one model from a config (LightningCLI): torchrc fit --config reservoir",
+    "sweep": "run every generalization sweep on a checkpoint: torchrc sweep --ckpt PATH",
     "demo": "load the robot and draw a few postures (a quick look at the kinematics)",
 }
 
@@ -52,6 +55,66 @@ def _demo(argv):
     print(f"wrote {path}")
 
 
+def _reproduce(argv):
+    from torchrc.reproduce import DEFAULT_MODELS, MODELS
+
+    ap = argparse.ArgumentParser(prog="torchrc reproduce", description=COMMANDS["reproduce"])
+    ap.add_argument("--out", default=None, help="output folder (default: runs/paper, or "
+                    "runs/quick with --quick)")
+    ap.add_argument("--seeds", type=int, default=3, help="networks per model (default 3)")
+    ap.add_argument("--models", default=",".join(DEFAULT_MODELS),
+                    help=f"comma-separated, from {sorted(MODELS)} (default: %(default)s)")
+    ap.add_argument("--quick", action="store_true", help="smoke run: tiny trainings, reduced sweeps")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bars")
+    args = ap.parse_args(argv)
+    from torchrc.report import comparison_table
+    from torchrc.reproduce import reproduce
+
+    models = [m.strip() for m in args.models.split(",") if m.strip()]
+    out = args.out or ("runs/quick" if args.quick else "runs/paper")
+    res = reproduce(out, models, seeds=args.seeds, quick=args.quick,
+                    progress=not args.no_progress)
+    print()
+    print(comparison_table(res["rows"], models, res["timings"]))
+    print(f"\nwrote {Path(out) / 'report.md'} in {res['wall_s']:.0f} s")
+
+
+def _sweep(argv):
+    ap = argparse.ArgumentParser(prog="torchrc sweep", description=COMMANDS["sweep"])
+    ap.add_argument("--ckpt", required=True, help="a checkpoint written by fit or reproduce")
+    ap.add_argument("--out", default=None, help="folder for rows.csv and TensorBoard "
+                    "(default: next to the checkpoint)")
+    ap.add_argument("--name", default=None, help="model name in the rows (default: file stem)")
+    args = ap.parse_args(argv)
+    import torchrc
+    from torchrc.report import comparison_table, write_csv
+    from torchrc.reproduce import log_sweeps
+    from torchrc.sweeps import all_cases, evaluate, reference
+
+    ckpt = Path(args.ckpt)
+    model = torchrc.load_model(ckpt)
+    name = args.name or ckpt.stem
+    out = Path(args.out) if args.out else ckpt.parent / f"sweep-{ckpt.stem}"
+    out.mkdir(parents=True, exist_ok=True)
+    robot = torchrc.load_robot(getattr(model.hparams, "robot", "asimo"))
+    cases = all_cases()
+    rows, _ = reference(cases, robot)
+    rows += evaluate(model, robot, cases, name, seed=0)
+    from torch.utils.tensorboard import SummaryWriter
+    w = SummaryWriter(str(out / "tb" / name))
+    log_sweeps(w, [r for r in rows if r["model"] == name])
+    w.close()
+    write_csv(rows, out / "rows.csv")
+    print(comparison_table(rows, [name], {}))
+    print(f"wrote {out / 'rows.csv'} and {out / 'tb'}")
+
+
+def _fit(argv):
+    from torchrc.training import run_cli
+
+    run_cli(["fit", *argv])
+
+
 def _usage() -> str:
     lines = ["usage: torchrc <command> [options]", "", "commands:"]
     lines += [f"  {name:<10} {text}" for name, text in COMMANDS.items()]
@@ -65,7 +128,7 @@ def main(argv=None) -> int:
         print(_usage())
         return 0
     cmd, rest = argv[0], argv[1:]
-    handlers = {"demo": _demo}
+    handlers = {"demo": _demo, "reproduce": _reproduce, "fit": _fit, "sweep": _sweep}
     if cmd not in handlers:
         print(f"torchrc: unknown command '{cmd}'\n\n{_usage()}", file=sys.stderr)
         return 2

@@ -123,7 +123,7 @@ class ToolKinematics:
     def device(self) -> torch.device:
         return torch.device(self._chain.device)
 
-    def to(self, dtype=None, device=None) -> "ToolKinematics":
+    def to(self, dtype=None, device=None) -> ToolKinematics:
         """Move the chains and limits (in place); returns self."""
         self._chain = self._chain.to(dtype=dtype, device=device)
         self._serial = [s.to(dtype=dtype, device=device) for s in self._serial]

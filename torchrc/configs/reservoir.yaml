@@ -1,0 +1,23 @@
+# The default reservoir preset (see the generalization notes in the README): for now the paper's
+# configuration; torchrc fit --config reservoir [--trainer.max_epochs 50 ...]
+model:
+  class_path: torchrc.reservoir_ik.ReservoirIK
+  init_args:
+    robot: asimo
+    n_reservoir: 500
+    seed: 0
+    bpdc_lr: [0.25, 0.001]
+    ip_lr: [0.025, 0.0001]
+    eps: 0.002
+    mu: 0.1
+    learn_cycles: 5
+    washout_cycles: 1
+    settle_steps: 30
+    input_encoding: raw
+data:
+  class_path: torchrc.data.PaperData
+  init_args:
+    mode: sequence
+trainer:
+  max_epochs: 100
+  enable_model_summary: false

@@ -1,0 +1,177 @@
+"""Ground truth through the whole-body controller: the paper's training set and test motions.
+
+Training set (paper section IV): for each training offset o_i (Table II, order default, x-off,
+y-off, z-off) the controller tracks the training pattern e(t) (Fig. 4, 256 samples at 5 Hz) from
+its default posture. One unrecorded cycle settles the controller, so the recorded cycle is
+periodic (sample 256 continues smoothly into sample 1); then
+
+    u_i(t) = (o_left, o_right, e_left(t), e_right(t)) ∈ R^12,   d_i(t) = q_i(t) ∈ R^15,
+
+concatenated in time over the four offsets: u (1024, 12), d (1024, 15). All four offsets run as
+one batch through the controller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+
+from torchrc.control import WholeBodyController
+from torchrc.data.cache import cache_key, cached, robot_fingerprint
+from torchrc.data.offsets import TRAIN_OFFSETS
+from torchrc.data.patterns import training_pattern
+from torchrc.kinematics import ToolKinematics
+from torchrc.models import as_inputs
+
+__all__ = ["TrainingSet", "default_controller", "ground_truth", "training_set"]
+
+_SETTLE = ("solve", "cycle", "none")
+
+
+@dataclass
+class TrainingSet:
+    """The paper's training data (float64, CPU).
+
+    u (T, 12) network inputs [o_left, o_right, e_left, e_right]; d (T, 15) joint angles (targets
+    of the network) in ``robot.joint_names`` order; targets (T, 2, 3); offsets (T, 2, 3);
+    names: the offsets' names, one segment of ``segment_length`` samples each, in order;
+    residual (T, 2): controller tool-tip error per hand (m); key: the cache key;
+    from_cache: whether it was read from disk.
+    """
+
+    u: torch.Tensor
+    d: torch.Tensor
+    targets: torch.Tensor
+    offsets: torch.Tensor
+    names: list
+    residual: torch.Tensor
+    key: str = ""
+    from_cache: bool = field(default=False, compare=False)
+
+    def __len__(self) -> int:
+        return self.u.shape[0]
+
+    @property
+    def segment_length(self) -> int:
+        return len(self) // len(self.names)
+
+    def segment(self, name: str) -> slice:
+        """The time slice of one offset's recording."""
+        if name not in self.names:
+            raise KeyError(f"no offset '{name}' in this training set; it has {self.names}")
+        i = self.names.index(name)
+        L = self.segment_length
+        return slice(i * L, (i + 1) * L)
+
+
+def default_controller(robot=None, controller=None) -> WholeBodyController:
+    """Resolve the (robot, controller) pair: defaults are ASIMO and its default controller."""
+    if controller is not None:
+        if not isinstance(controller, WholeBodyController):
+            raise TypeError(
+                f"controller must be a WholeBodyController, got {type(controller).__name__}")
+        if robot is not None and controller.robot is not robot:
+            raise ValueError("controller controls a different robot than the one given")
+        return controller
+    if robot is None:
+        from torchrc.robot import load_robot
+        robot = load_robot("asimo")
+    if not isinstance(robot, ToolKinematics):
+        raise TypeError(f"robot must be a ToolKinematics, got {type(robot).__name__}")
+    return WholeBodyController(robot)
+
+
+def training_set(robot: ToolKinematics | None = None,
+                 controller: WholeBodyController | None = None, *, pattern=None, offsets=None,
+                 settle_cycles: int = 1, cache: bool = True, cache_dir=None) -> TrainingSet:
+    """Generate (or load from the cache) the paper's training set.
+
+    robot / controller: default ASIMO and ``WholeBodyController(robot)``. pattern (P, 2, 3):
+    default ``training_pattern()``; offsets: dict name -> (2, 3), default ``TRAIN_OFFSETS``.
+    ``settle_cycles`` unrecorded cycles precede the recorded one. -> ``TrainingSet`` with
+    T = len(offsets) · P samples (1024 for the paper).
+    """
+    ctrl = default_controller(robot, controller)
+    robot = ctrl.robot
+    pat = training_pattern() if pattern is None else torch.as_tensor(pattern, dtype=torch.float64)
+    if pat.ndim != 3 or pat.shape[1:] != (2, 3) or pat.shape[0] < 1:
+        raise ValueError(f"pattern must have shape (P, 2, 3), got {tuple(pat.shape)}")
+    if not torch.isfinite(pat).all():
+        raise ValueError("pattern contains NaN or inf")
+    offsets = dict(TRAIN_OFFSETS if offsets is None else offsets)
+    if not offsets:
+        raise ValueError("offsets is empty: need at least one name -> (2, 3) offset")
+    names = list(offsets)
+    O = torch.stack([torch.as_tensor(offsets[k], dtype=torch.float64) for k in names])
+    if O.shape[1:] != (2, 3):
+        raise ValueError(f"every offset must have shape (2, 3), got {tuple(O.shape[1:])}")
+    if not torch.isfinite(O).all():
+        raise ValueError("offsets contain NaN or inf")
+    if isinstance(settle_cycles, bool) or not isinstance(settle_cycles, int) or settle_cycles < 0:
+        raise ValueError(f"settle_cycles must be an int >= 0, got {settle_cycles!r}")
+    key = cache_key(kind="training_set", robot=robot_fingerprint(robot, ctrl.urdf_bytes),
+                    controller=ctrl.settings.as_dict(), pattern=pat, names=names, offsets=O,
+                    settle_cycles=settle_cycles)
+
+    def build() -> dict:
+        P, K = pat.shape[0], len(names)
+        seq = pat.repeat(settle_cycles + 1, 1, 1)                      # (C·P, 2, 3)
+        q, res = ctrl.track(seq.expand(K, *seq.shape), O, return_residual=True)
+        q, res = q[:, -P:], res[:, -P:]                                # the recorded cycle
+        targets = pat.expand(K, P, 2, 3).reshape(K * P, 2, 3)
+        offs = O[:, None].expand(K, P, 2, 3).reshape(K * P, 2, 3)
+        return {"d": q.reshape(K * P, -1).to(torch.float64).cpu(),
+                "residual": res.reshape(K * P, 2).to(torch.float64).cpu(),
+                "targets": targets.clone(), "offsets": offs.clone(), "names": names}
+
+    data, hit = cached("training_set", key, build, directory=cache_dir, enabled=cache)
+    u = as_inputs(data["targets"], data["offsets"], dtype=torch.float64)
+    return TrainingSet(u=u, d=data["d"], targets=data["targets"], offsets=data["offsets"],
+                       names=list(data["names"]), residual=data["residual"], key=key,
+                       from_cache=hit)
+
+
+@torch.no_grad()
+def ground_truth(targets, offsets, robot: ToolKinematics | None = None,
+                 controller: WholeBodyController | None = None, *, settle: str = "solve",
+                 return_residual: bool = False, cache: bool = False, cache_dir=None):
+    """Ground-truth joint angles of any target motion, through the controller.
+
+    targets (T, 2, 3) or (B, T, 2, 3); offsets as ``WholeBodyController.track`` accepts them
+    ((2, 3), (T, 2, 3); batched also (B, 2, 3), (B, T, 2, 3)). ``settle``:
+
+    * ``"solve"`` (default): start from the converged posture on the first target, so there is
+      no initial approach (every sample is within tolerance on reachable targets);
+    * ``"cycle"``: run the motion once unrecorded first (for closed motions such as circles:
+      the recorded cycle is then periodic, like the training set);
+    * ``"none"``: start from the default posture (the first samples include the approach).
+
+    -> q (T, 15) / (B, T, 15) float64; with ``return_residual`` also the residual (..., T, 2) (m).
+    ``cache=True`` stores the result on disk keyed by robot, controller, targets and offsets.
+    """
+    ctrl = default_controller(robot, controller)
+    if settle not in _SETTLE:
+        raise ValueError(f"settle must be one of {_SETTLE}, got {settle!r}")
+    x, d, batched = ctrl._prepare_sequence(targets, offsets)       # (B, T, 2, 3) each
+
+    def build() -> dict:
+        if settle == "solve":
+            q0 = ctrl.solve(x[:, 0], d[:, 0])
+            q, res = ctrl.track(x, d, q0, return_residual=True)
+        elif settle == "cycle":
+            T = x.shape[1]
+            q, res = ctrl.track(torch.cat([x, x], 1), torch.cat([d, d], 1), return_residual=True)
+            q, res = q[:, T:], res[:, T:]
+        else:
+            q, res = ctrl.track(x, d, return_residual=True)
+        return {"q": q.cpu(), "residual": res.cpu()}
+
+    key = cache_key(kind="ground_truth", robot=robot_fingerprint(ctrl.robot, ctrl.urdf_bytes),
+                    controller=ctrl.settings.as_dict(), targets=x, offsets=d, settle=settle)
+    data, _ = cached("ground_truth", key, build, directory=cache_dir, enabled=cache)
+    q, res = data["q"], data["residual"]
+    if not batched:
+        q, res = q[0], res[0]
+    ctrl.last_residual = res
+    return (q, res) if return_residual else q

@@ -1,0 +1,146 @@
+"""``PaperData``: the paper's training set as a Lightning ``LightningDataModule``.
+
+Two ways to serve it:
+
+* ``mode="sequence"`` (reservoir networks, online learning): one batch per epoch, the whole
+  training sequence as a tuple ``(u (T, 12), d (T, 15))`` in time order (T = 1024: the four
+  offsets' recordings concatenated). No batch dimension.
+* ``mode="samples"`` (feed-forward baselines such as the MLP): shuffled single samples in batches
+  ``(u (b, 12), d (b, 15))``.
+
+Values are served raw (metres, radians), float32. Normalisation is left to the models; the module
+exposes the training set's per-column statistics ``input_mean``/``input_std`` (12,) and
+``output_mean``/``output_std`` (15,) (population std over all T samples). A column that is
+constant in the training data (the left offset, which never changes) gets std 1, so
+``(u - mean) / std`` maps it to 0 instead of dividing by 0.
+"""
+
+from __future__ import annotations
+
+import lightning as L
+import torch
+from torch.utils.data import DataLoader, Dataset, TensorDataset
+
+from torchrc.data.groundtruth import TrainingSet, training_set
+
+__all__ = ["PaperData"]
+
+_MODES = ("sequence", "samples")
+
+
+class _Sequence(Dataset):
+    """A dataset of exactly one item: the whole sequence ``(u, d)``."""
+
+    def __init__(self, u: torch.Tensor, d: torch.Tensor):
+        self.u, self.d = u, d
+
+    def __len__(self) -> int:
+        return 1
+
+    def __getitem__(self, i):
+        if i != 0:
+            raise IndexError(i)
+        return self.u, self.d
+
+
+def _as_tuple(item):
+    """Collate for the one-item sequence loader: keep ``(u, d)`` a tuple, add no batch dim."""
+    return tuple(item)
+
+
+def _std(x: torch.Tensor) -> torch.Tensor:
+    s = x.std(0, unbiased=False)
+    return torch.where(s < 1e-6, torch.ones_like(s), s)
+
+
+class PaperData(L.LightningDataModule):
+    """The paper's training set (4 offsets x 256 samples) for Lightning trainers.
+
+    Parameters
+    ----------
+    mode : "sequence" (one batch ``(u (T,12), d (T,15))`` per epoch) or "samples" (shuffled
+        batches ``(u (b,12), d (b,15))``).
+    batch_size : samples per batch in "samples" mode.
+    robot : a shipped robot name or a URDF path (with the ASIMO tip links) for the ground truth.
+    cache_dir : cache folder (default ``$TORCHRC_CACHE`` or ``~/.cache/torchrc``).
+    seed : seed of the shuffling in "samples" mode.
+    num_workers : DataLoader workers ("samples" mode).
+    """
+
+    def __init__(self, mode: str = "sequence", batch_size: int = 64, robot: str = "asimo",
+                 cache_dir: str | None = None, seed: int = 0, num_workers: int = 0):
+        super().__init__()
+        if mode not in _MODES:
+            raise ValueError(f"mode must be one of {_MODES}, got {mode!r}")
+        if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+            raise ValueError(f"batch_size must be a positive int, got {batch_size!r}")
+        self.mode = mode
+        self.batch_size = batch_size
+        self.robot_name = robot
+        self.cache_dir = cache_dir
+        self.seed = seed
+        self.num_workers = num_workers
+        self.data: TrainingSet | None = None
+        self.save_hyperparameters()
+
+    # -------------------------------------------------------------- Lightning hooks
+    def prepare_data(self) -> None:
+        """Generate the training set into the cache (once, on one process)."""
+        self._load()
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.data is None:
+            self.data = self._load()
+
+    def _load(self) -> TrainingSet:
+        from torchrc.robot import load_robot
+        from torchrc.robots import KNOWN
+
+        if self.robot_name in KNOWN:
+            robot = load_robot(self.robot_name)
+        else:
+            lt, rt = KNOWN["asimo"]
+            robot = load_robot(self.robot_name, left_tip=lt, right_tip=rt)
+        return training_set(robot, cache_dir=self.cache_dir)
+
+    def train_dataloader(self) -> DataLoader:
+        self.setup()
+        u, d = self.u, self.d
+        if self.mode == "sequence":
+            return DataLoader(_Sequence(u, d), batch_size=None, shuffle=False,
+                              collate_fn=_as_tuple)
+        g = torch.Generator().manual_seed(self.seed)
+        return DataLoader(TensorDataset(u, d), batch_size=self.batch_size, shuffle=True,
+                          generator=g, num_workers=self.num_workers)
+
+    # -------------------------------------------------------------- data and statistics
+    def _need(self) -> TrainingSet:
+        if self.data is None:
+            self.setup()
+        return self.data
+
+    @property
+    def u(self) -> torch.Tensor:
+        """Inputs (T, 12) float32."""
+        return self._need().u.to(torch.float32)
+
+    @property
+    def d(self) -> torch.Tensor:
+        """Target joint angles (T, 15) float32."""
+        return self._need().d.to(torch.float32)
+
+    @property
+    def input_mean(self) -> torch.Tensor:
+        return self.u.mean(0)
+
+    @property
+    def input_std(self) -> torch.Tensor:
+        return _std(self.u)
+
+    @property
+    def output_mean(self) -> torch.Tensor:
+        return self.d.mean(0)
+
+    @property
+    def output_std(self) -> torch.Tensor:
+        return _std(self.d)

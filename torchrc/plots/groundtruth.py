@@ -1,0 +1,126 @@
+"""Figures of the ground truth: Fig. 2a (one target, several tools), Fig. 2b (a straight-line
+tool-tip motion and the wrist's path), Fig. 4 (the training pattern).
+
+Each function returns a matplotlib Figure and saves a PNG when ``path`` is given. The postures
+come from the whole-body controller (``torchrc.control``).
+"""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+from torchrc.data import (
+    LEFT_CENTER,
+    RIGHT_CENTER,
+    TEST_OFFSETS,
+    default_controller,
+    ground_truth,
+    line,
+    training_pattern,
+)
+from torchrc.plots.postures import draw_postures, save
+
+__all__ = ["figure_2a", "figure_2b", "figure_4"]
+
+#: Fig. 2b's default motion of the right tool tip: right to left, 40 cm, at the circle height.
+LINE_START = (RIGHT_CENTER[0], RIGHT_CENTER[1] - 0.20, RIGHT_CENTER[2])
+LINE_END = (RIGHT_CENTER[0], RIGHT_CENTER[1] + 0.20, RIGHT_CENTER[2])
+
+
+def figure_2a(robot=None, controller=None, *, target=None, offsets=None, path=None,
+              view=(18, -105)):
+    """Fig. 2a: the same target reached with different tool-tip offsets (default: Table II's
+    test offsets x-test, y-test, z-test on the right hand; the left hand holds its target).
+
+    target (2, 3) [left, right], default the two circle centres; offsets: dict name -> (2, 3).
+    """
+    ctrl = default_controller(robot, controller)
+    robot = ctrl.robot
+    offsets = dict(TEST_OFFSETS if offsets is None else offsets)
+    tgt = torch.tensor([LEFT_CENTER, RIGHT_CENTER], dtype=torch.float64) if target is None \
+        else torch.as_tensor(target, dtype=torch.float64)
+    if tgt.shape != (2, 3):
+        raise ValueError(f"target must have shape (2, 3) [left, right], got {tuple(tgt.shape)}")
+    O = torch.stack([torch.as_tensor(o, dtype=torch.float64) for o in offsets.values()])
+    q, res = ctrl.solve(tgt.expand(len(O), 2, 3), O, return_residual=True)
+    colors = plt.cm.tab10(np.arange(len(O)))
+    fig = draw_postures(robot, q, O, targets=tgt, colors=list(colors), view=view,
+                        title="Fig. 2a: one target, offsets " + ", ".join(offsets))
+    ax = fig.axes[0]
+    for c, name, r in zip(colors, offsets, res.amax(-1).tolist()):
+        ax.plot([], [], "-", color=c, lw=3, label=f"{name} (residual {r * 1e3:.2g} mm)")
+    ax.legend(loc="upper left", fontsize=8)
+    if path is not None:
+        save(fig, path)
+    return fig
+
+
+def figure_2b(robot=None, controller=None, *, start=LINE_START, end=LINE_END, offset=None,
+              n: int = 25, postures: int = 5, path=None, view=(22, -40)):
+    """Fig. 2b: the right tool tip moves along a straight line (blue) with a constant offset
+    (default z-test, as in Fig. 6b); the wrist point's path (green) is strongly curved.
+
+    ``postures`` evenly spaced postures of the ``n``-sample motion are drawn.
+    """
+    ctrl = default_controller(robot, controller)
+    robot = ctrl.robot
+    off = TEST_OFFSETS["z-test"] if offset is None else torch.as_tensor(offset, dtype=torch.float64)
+    L = line(start, end, n)
+    q = ground_truth(L, off, controller=ctrl)
+    with torch.no_grad():
+        tips = robot.tool_tips(q, off)[:, 1]
+        wrists = robot.wrists(q)[:, 1]
+    idx = torch.linspace(0, n - 1, max(postures, 1)).round().long()
+    fig = draw_postures(robot, q[idx], off, targets=L[[0, -1], 1],
+                        paths={"tool-tip path:blue": tips, "wrist path:green": wrists},
+                        view=view, title="Fig. 2b: straight tool-tip line, constant offset")
+    if path is not None:
+        save(fig, path)
+    return fig
+
+
+def figure_4(pattern=None, *, path=None):
+    """Fig. 4: the training pattern, both tool tips in the target plane (y-z, seen from the
+    robot's front) with their directions and revolutions, and their coordinates over time."""
+    P = training_pattern() if pattern is None else torch.as_tensor(pattern, dtype=torch.float64)
+    if P.ndim != 3 or P.shape[1:] != (2, 3):
+        raise ValueError(f"pattern must have shape (T, 2, 3), got {tuple(P.shape)}")
+    P = P.cpu().numpy()
+    T = P.shape[0]
+    t = np.arange(T)
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 3.8), gridspec_kw={"width_ratios": [1.5, 1]})
+    for h, (name, color) in enumerate((("left", "C0"), ("right", "C1"))):
+        y, z = P[:, h, 1], P[:, h, 2]
+        ax.plot(np.append(y, y[0]), np.append(z, z[0]), "-", color=color, lw=1.5)
+        ax.plot(y, z, ".", color=color, ms=2.5)
+        # direction arrows every 1/8 of the pattern and the number of revolutions
+        for k in range(0, T, max(T // 8, 1)):
+            k2 = (k + 1) % T
+            ax.annotate("", xy=(y[k2], z[k2]), xytext=(y[k], z[k]),
+                        arrowprops={"arrowstyle": "-|>", "color": color, "lw": 1.2,
+                                    "mutation_scale": 12})
+        ang = np.unwrap(np.arctan2(z - z.mean(), y - y.mean()))
+        revs = (ang[-1] - ang[0] + (ang[1] - ang[0])) / (2 * np.pi)
+        sense = "counter-clockwise" if revs > 0 else "clockwise"
+        ax.text(y.mean(), z.mean(), f"{name} hand\n{abs(revs):.0f} rev.\n{sense}", ha="center",
+                va="center", fontsize=8, color=color)
+        ax.plot(y[0], z[0], "o", color="red", ms=5)
+        ax.text(y[0], z[0] - 0.012, "start", color="red", ha="center", va="top", fontsize=8)
+    # y grows to the right: the view of someone facing the robot (its left hand on the right)
+    ax.set_aspect("equal")
+    ax.set_xlabel("y [m]")
+    ax.set_ylabel("z [m]")
+    ax.set_title(f"training pattern, {T} samples, plane x = {P[0, 0, 0]:.2f} m (front view)")
+    for h, (name, ls) in enumerate((("left", "-"), ("right", "--"))):
+        ax2.plot(t, P[:, h, 1], ls, color="C0", label=f"{name} y")
+        ax2.plot(t, P[:, h, 2], ls, color="C3", label=f"{name} z")
+    ax2.set_xlabel("sample (5 Hz)")
+    ax2.set_ylabel("position [m]")
+    ax2.set_title("coordinates over time")
+    ax2.legend(fontsize=8, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.18))
+    fig.tight_layout()
+    if path is not None:
+        save(fig, path)
+    return fig

@@ -1,0 +1,142 @@
+"""The paper's figures from a reproduction: Fig. 2a, 2b, 4, 5 (top, bottom), 6a, 6b, 7 (top,
+bottom) and a model comparison. ``write_figures`` saves them as PNGs and returns their paths."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+from torchrc.plots.postures import draw_postures, save
+from torchrc.plots.sweeps import plot_error_curves, plot_model_comparison, plot_trajectories
+
+__all__ = ["write_figures", "fig4_pattern", "fig_static_postures", "fig_line"]
+
+
+def fig4_pattern(targets):
+    """Fig. 4: the training pattern (both tool tips) in the target plane, coloured by time."""
+    t = torch.as_tensor(targets).numpy()
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    k = np.arange(t.shape[0])
+    for h, name in enumerate(("left", "right")):
+        sc = ax.scatter(t[:, h, 1], t[:, h, 2], c=k, cmap="viridis", s=10)
+        ax.plot(t[:, h, 1], t[:, h, 2], "-", color="0.7", lw=0.5, zorder=0)
+        ax.annotate(f"{name} tool tip", (t[0, h, 1], t[0, h, 2]), xytext=(0, 12),
+                    textcoords="offset points", ha="center")
+    fig.colorbar(sc, ax=ax, label="sample")
+    ax.set_aspect("equal")
+    ax.invert_xaxis()
+    ax.set_xlabel("y [m] (left +)")
+    ax.set_ylabel("z [m]")
+    ax.set_title(f"Fig. 4: training pattern, {t.shape[0]} samples (x = {t[0, 0, 0]:.2f} m plane)")
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def fig_static_postures(robot, q_by_offset: dict, offsets: dict, target, title: str, ax=None):
+    """Fig. 2a / 6a: the same target reached with several offsets, postures overlaid."""
+    names = list(q_by_offset)
+    q = torch.stack([torch.as_tensor(q_by_offset[n])[-1] for n in names])
+    o = torch.stack([torch.as_tensor(offsets[n]) for n in names])
+    return draw_postures(robot, q, o, targets=torch.as_tensor(target), ax=ax,
+                         title=f"{title}\n({', '.join(names)})", view=(10, -35))
+
+
+def fig_line(robot, q, targets, offsets, title: str, ax=None):
+    """Fig. 2b / 6b: a straight-line motion: postures, tool-tip path (blue), wrist path (green)."""
+    q = torch.as_tensor(q, dtype=robot.dtype)
+    q = robot.clamp(q)
+    idx = [0, q.shape[0] // 2, q.shape[0] - 1]
+    with torch.no_grad():
+        tips = robot.tool_tips(q, torch.as_tensor(offsets, dtype=robot.dtype))[:, 1]
+        wrist = robot.wrists(q)[:, 1]
+    return draw_postures(robot, q[idx], offsets, ax=ax, title=title, view=(10, -35), paths={
+        "target line:k": torch.as_tensor(targets)[:, 1], "tool tip:blue": tips,
+        "wrist:green": wrist})
+
+
+def _pair(draw_left, draw_right, title):
+    fig = plt.figure(figsize=(11, 5.5))
+    a = fig.add_subplot(1, 2, 1, projection="3d")
+    b = fig.add_subplot(1, 2, 2, projection="3d")
+    draw_left(a)
+    draw_right(b)
+    fig.suptitle(title)
+    return fig
+
+
+def write_figures(folder, robot, rows, models: dict, ref_q: dict, training, order) -> dict:
+    """Write every figure into ``folder``; returns {figure name: path}.
+
+    models: {name: trained model (first seed)}; ref_q: controller postures by case key (from
+    ``torchrc.sweeps.reference``); training: the ``TrainingSet``; order: model names, the first
+    is the one shown in Fig. 5–7 (top) and 6.
+    """
+    from torchrc.data import TEST_OFFSETS, TRAIN_OFFSETS, training_pattern
+    from torchrc.sweeps import STATIC_TARGET, Case, spatial_cases, test_cases
+
+    folder = Path(folder)
+    paths = {}
+    main = order[0]
+    model = models[main]
+    tcases = {c.key: c for c in test_cases()}
+
+    paths["fig4"] = save(fig4_pattern(training_pattern()), folder / "fig4_training_pattern.png")
+
+    static_keys = [("test-static", 0.0, n) for n in TEST_OFFSETS]
+    target = torch.tensor(STATIC_TARGET)
+    gt_static = {k[2]: ref_q[k] for k in static_keys if k in ref_q}
+    paths["fig2a"] = save(fig_static_postures(robot, gt_static, TEST_OFFSETS, target,
+                                              "Fig. 2a: controller, one target, three offsets"),
+                          folder / "fig2a_controller_offsets.png")
+    line_key = ("test-line", 0.0, "z-test")
+    lc: Case = tcases[line_key]
+    paths["fig2b"] = save(fig_line(robot, ref_q[line_key], lc.targets, lc.offsets,
+                                   "Fig. 2b: controller, straight line, offset z-test"),
+                          folder / "fig2b_controller_line.png")
+
+    with torch.no_grad():
+        net_static = {k[2]: model.predict(tcases[k].targets, tcases[k].offsets) for k in static_keys}
+        net_line = model.predict(lc.targets, lc.offsets)
+    paths["fig6a"] = save(_pair(
+        lambda ax: fig_static_postures(robot, net_static, TEST_OFFSETS, target, f"{main}", ax=ax),
+        lambda ax: fig_static_postures(robot, gt_static, TEST_OFFSETS, target, "controller", ax=ax),
+        "Fig. 6a: one target with the three test offsets (network left, ground truth right)"),
+        folder / "fig6a_network_offsets.png")
+    paths["fig6b"] = save(_pair(
+        lambda ax: fig_line(robot, net_line, lc.targets, lc.offsets, f"{main}", ax=ax),
+        lambda ax: fig_line(robot, ref_q[line_key], lc.targets, lc.offsets, "controller", ax=ax),
+        "Fig. 6b: straight line with offset z-test (network left, ground truth right)"),
+        folder / "fig6b_network_line.png")
+
+    radii = sorted({r["parameter"] for r in rows if r["sweep"] == "spatial"})
+    runs = []
+    with torch.no_grad():
+        for c in spatial_cases(radii, {"x-off": TRAIN_OFFSETS["x-off"]}):
+            runs.append((f"r = {c.parameter * 100:.0f} cm", model.predict(c.targets, c.offsets),
+                         c.targets, c.offsets))
+    paths["fig5_top"] = save(plot_trajectories(robot, runs, title=f"Fig. 5 top: {main}, offset "
+                                               "x-off, right circles, left fixed (dashed: targets)"),
+                             folder / "fig5_top_trajectories.png")
+    yk = ("test-circle", 0.0, "y-test")
+    with torch.no_grad():
+        qy = model.predict(tcases[yk].targets, tcases[yk].offsets)
+    paths["fig7_top"] = save(plot_trajectories(robot, [("y-test", qy, tcases[yk].targets,
+                                                        tcases[yk].offsets)],
+                                               title=f"Fig. 7 top: {main}, untrained offset y-test"),
+                             folder / "fig7_top_circle_ytest.png")
+    for name in order:
+        sfx = "" if name == main else f"_{name}"
+        paths[f"fig5_bottom{sfx}"] = save(plot_error_curves(
+            rows, "spatial", name, paper_marks=[(20, 4, "paper: < 4 cm at 20 cm")],
+            title=f"Fig. 5 bottom: {name}, error vs circle radius"),
+            folder / f"fig5_bottom{sfx}.png")
+        paths[f"fig7_bottom{sfx}"] = save(plot_error_curves(
+            rows, "tool", name, title=f"Fig. 7 bottom: {name}, error vs offset length"),
+            folder / f"fig7_bottom{sfx}.png")
+    if len(order) > 1:
+        paths["comparison"] = save(plot_model_comparison(rows, order),
+                                   folder / "comparison.png")
+    return paths

@@ -1,0 +1,120 @@
+"""Figures of the generalization sweeps: error curves (Fig. 5/7 bottom) and trajectories (top)."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+__all__ = ["aggregate", "plot_error_curves", "plot_model_comparison", "plot_trajectories"]
+
+_XLABEL = {"spatial": "circle radius [cm]", "tool": "offset length [cm]"}
+
+
+def aggregate(rows, sweep: str, model: str, by: str = "offset"):
+    """Rows -> {group: (parameters (P,), mean (P,), std (P,))}, mean/std over seeds.
+
+    ``by="offset"``: one curve per offset/direction; ``by=None``: one curve, averaged over the
+    offsets first (per seed), then mean/std over seeds.
+    """
+    per = defaultdict(list)  # (group, parameter, seed) -> errors
+    for r in rows:
+        if r["sweep"] != sweep or r["model"] != model:
+            continue
+        group = r["offset"] if by == "offset" else "all"
+        per[(group, r["parameter"], r["seed"])].append(r["error"])
+    curves = defaultdict(lambda: defaultdict(list))
+    for (group, p, _seed), errs in per.items():
+        curves[group][p].append(float(np.mean(errs)))
+    out = {}
+    for group, pts in curves.items():
+        ps = np.array(sorted(pts))
+        out[group] = (ps, np.array([np.mean(pts[p]) for p in ps]),
+                      np.array([np.std(pts[p]) for p in ps]))
+    return out
+
+
+def _band(ax, x, m, s, label, **kw):
+    line, = ax.plot(x, m, marker="o", ms=3, label=label, **kw)
+    if np.any(s > 0):
+        ax.fill_between(x, m - s, m + s, color=line.get_color(), alpha=0.2)
+    return line
+
+
+def plot_error_curves(rows, sweep: str, model: str, *, reference: str | None = "controller",
+                      title: str | None = None, paper_marks=None, ax=None):
+    """Fig. 5 / 7 bottom: error [cm] vs radius / length, one line (± std band) per offset."""
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6, 4))
+    else:
+        fig = ax.figure
+    for group, (p, m, s) in sorted(aggregate(rows, sweep, model).items()):
+        _band(ax, p * 100, m * 100, s * 100, group)
+    if reference:
+        ref = aggregate(rows, sweep, reference, by=None).get("all")
+        if ref is not None:
+            ax.plot(ref[0] * 100, ref[1] * 100, "k:", lw=1, label=f"{reference} (floor)")
+    for x, y, text in paper_marks or ():
+        ax.plot([x], [y], "r*", ms=10)
+        ax.annotate(text, (x, y), textcoords="offset points", xytext=(5, 5), color="r", fontsize=8)
+    ax.set_xlabel(_XLABEL.get(sweep, "parameter"))
+    ax.set_ylabel("tool-tip error, eq. (6) [cm]")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or f"{model}: {sweep} sweep (mean ± std over seeds)")
+    return fig
+
+
+def plot_model_comparison(rows, models, *, reference: str | None = "controller"):
+    """Spatial and tool sweeps side by side, one line per model (averaged over offsets/directions,
+    ± std over seeds)."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, sweep in zip(axes, ("spatial", "tool")):
+        for model in list(models) + ([reference] if reference else []):
+            cur = aggregate(rows, sweep, model, by=None).get("all")
+            if cur is None:
+                continue
+            p, m, s = cur
+            kw = {"color": "k", "ls": ":"} if model == reference else {}
+            _band(ax, p * 100, m * 100, s * 100, model, **kw)
+        ax.set_xlabel(_XLABEL[sweep])
+        ax.set_ylabel("tool-tip error [cm]")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+        ax.set_title(f"{sweep} sweep, mean over {'offsets' if sweep == 'spatial' else 'directions'}")
+    fig.tight_layout()
+    return fig
+
+
+def plot_trajectories(robot, runs, *, title: str, ax=None):
+    """Fig. 5 / 7 top: target and reached tool-tip paths in the target plane (y–z).
+
+    runs: list of (label, q (T, n), targets (T, 2, 3), offsets (2, 3)).
+    """
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6, 4.5))
+    else:
+        fig = ax.figure
+    colors = plt.cm.viridis(np.linspace(0.05, 0.9, max(len(runs), 1)))
+    for (label, q, targets, offsets), c in zip(runs, colors):
+        with torch.no_grad():
+            tips = robot.tool_tips(robot.clamp(torch.as_tensor(q, dtype=robot.dtype)),
+                                   torch.as_tensor(offsets, dtype=robot.dtype)).numpy()
+        t = torch.as_tensor(targets).numpy()
+        for h in range(2):
+            closed_t = np.concatenate([t[:, h], t[:1, h]])
+            ax.plot(closed_t[:, 1], closed_t[:, 2], "--", color="0.6", lw=0.8)
+            ax.plot(tips[:, h, 1], tips[:, h, 2], "-", color=c, lw=1.2,
+                    label=label if h == 1 else None)
+    ax.set_xlabel("y [m] (left +)")
+    ax.set_ylabel("z [m]")
+    ax.set_aspect("equal")
+    ax.invert_xaxis()  # seen from behind the robot: its left hand on the left
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper right")
+    ax.set_title(title)
+    return fig

@@ -1,0 +1,203 @@
+"""``torchrc reproduce``: data, training, every sweep, figures, report — one command.
+
+Steps (each with a progress bar): generate or load the training set and the controller's ground
+truth on every sweep case (cached on disk); for every model and seed, build it from its packaged
+config (``torchrc.training.build``, the same path as ``torchrc fit``), train it under
+``lightning.Trainer`` with a TensorBoard logger (``<out>/tb/<model>/seed<k>``), save
+``<out>/checkpoints/<model>-seed<k>.ckpt``, run every sweep and log the errors as scalars; then
+write ``rows.csv``, the figures (``<out>/figures/*.png``) and, last, ``report.md``. A run that fails
+leaves no ``report.md``, so an incomplete folder never looks complete.
+
+TensorBoard scalar tags (identical for every model, so ``tensorboard --logdir <out>/tb`` overlays
+them): ``sweep/spatial/<offset>`` (step = radius in mm), ``sweep/tool/<direction>`` (step = length in
+mm), ``sweep/<test-circle|test-line|test-static>/<offset>`` (step 0), ``summary/<name>`` (step 0), plus
+each model's own ``train/*`` curves.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import platform
+import shutil
+import time
+from pathlib import Path
+
+import torch
+
+__all__ = ["MODELS", "DEFAULT_MODELS", "reproduce", "log_sweeps"]
+
+#: model name -> packaged config name
+MODELS = {"reservoir": "reservoir", "reservoir-paper": "reservoir-paper", "esn": "esn",
+          "mlp": "mlp", "rnn": "rnn"}
+DEFAULT_MODELS = ("reservoir", "esn", "mlp", "rnn")
+#: --quick: tiny trainings and a reduced sweep, a smoke run of the whole pipeline
+QUICK_OVERRIDES = {
+    "reservoir": ["--trainer.max_epochs", "2", "--model.init_args.learn_cycles", "1",
+                  "--model.init_args.n_reservoir", "100"],
+    "reservoir-paper": ["--trainer.max_epochs", "2", "--model.init_args.learn_cycles", "1",
+                        "--model.init_args.n_reservoir", "100"],
+    "esn": ["--model.init_args.n_reservoir", "100"],
+    "mlp": ["--trainer.max_epochs", "3"],
+    "rnn": ["--trainer.max_epochs", "2"],
+}
+QUICK_RADII = (0.10, 0.20)
+QUICK_LENGTHS = (0.05, 0.15)
+
+
+def _check_out(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("ok")
+        probe.unlink()
+    except OSError as exc:
+        raise OSError(f"output folder {out} is not writable: {exc.strerror or exc}") from exc
+
+
+def _seed_overrides(config: str, seed: int) -> list[str]:
+    """``--seed_everything`` always, plus ``--model.init_args.seed`` / ``--data.init_args.seed``
+    where the configured class takes a ``seed`` (Lightning refuses differing duplicate hparams)."""
+    import importlib
+
+    import yaml
+
+    from torchrc.training import config_path
+
+    cfg = yaml.safe_load(config_path(config).read_text())
+    args = ["--seed_everything", str(seed)]
+    for part in ("model", "data"):
+        mod, _, cls = cfg[part]["class_path"].rpartition(".")
+        klass = getattr(importlib.import_module(mod), cls)
+        if "seed" in inspect.signature(klass.__init__).parameters:
+            args += [f"--{part}.init_args.seed", str(seed)]
+    return args
+
+
+def log_sweeps(writer, rows, step_scale: float = 1000.0) -> None:
+    """Sweep rows -> TensorBoard scalars (tags in the module docstring)."""
+    for r in rows:
+        step = int(round(r["parameter"] * step_scale)) if r["sweep"] in ("spatial", "tool") else 0
+        writer.add_scalar(f"sweep/{r['sweep']}/{r['offset']}", r["error"], step)
+    writer.flush()
+
+
+def _summary_metrics(rows, model) -> dict:
+    from torchrc.report import seed_stat, select
+
+    def m(sweep, params=None):
+        return seed_stat(select(rows, model, sweep, params))[0]
+
+    return {
+        "summary/spatial_r_le_15cm": m("spatial", lambda p: p <= 0.15 + 1e-9),
+        "summary/spatial_r_20cm": m("spatial", [0.20]),
+        "summary/tool_le_10cm": m("tool", lambda p: p <= 0.10 + 1e-9),
+        "summary/tool_15cm": m("tool", [0.15]),
+        "summary/tests": float(sum(m(s) for s in ("test-circle", "test-line", "test-static")) / 3),
+    }
+
+
+def _flat_hparams(hp) -> dict:
+    out = {}
+    for k, v in dict(hp).items():
+        out[k] = v if isinstance(v, (int, float, str, bool)) else json.dumps(v, default=str)
+    return out
+
+
+def _figures_to_tensorboard(tb_dir: Path, figures: dict, models) -> None:
+    """Add each model's figures (and the shared ones) as images to its seed-0 run."""
+    import matplotlib.image as mpimg
+    from torch.utils.tensorboard import SummaryWriter
+
+    for i, name in enumerate(models):
+        w = SummaryWriter(str(tb_dir / name / "seed0"))
+        for key, path in figures.items():
+            own = key.endswith(f"_{name}") or (i == 0 and not any(key.endswith(f"_{m}") for m in models))
+            if own or key in ("comparison", "fig4"):
+                img = mpimg.imread(str(path))[..., :3]
+                w.add_image(f"figures/{key}", img, 0, dataformats="HWC")
+        w.close()
+
+
+def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bool = False,
+              progress: bool = True, echo=print) -> dict:
+    """Run the whole reproduction; returns {"rows", "timings", "out", "wall_s"}."""
+    t_start = time.perf_counter()
+    out = Path(out)
+    models = list(models)
+    unknown = [m for m in models if m not in MODELS]
+    if unknown:
+        raise KeyError(f"unknown model(s) {unknown}; known models are {sorted(MODELS)}")
+    if not models:
+        raise ValueError("no models given")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise ValueError(f"--seeds must be a positive integer, got {seeds!r}")
+    _check_out(out)
+    for stale in ("report.md", "rows.csv"):
+        (out / stale).unlink(missing_ok=True)
+    for sub in ("figures", "checkpoints", "tb"):
+        shutil.rmtree(out / sub, ignore_errors=True)
+    (out / "checkpoints").mkdir()
+    (out / "figures").mkdir()
+
+    from jsonargparse import lazy_instance
+    from lightning.pytorch.loggers import TensorBoardLogger
+    from tqdm.auto import tqdm
+
+    from torchrc.data import training_set
+    from torchrc.robot import load_robot
+    from torchrc.sweeps import all_cases, evaluate, reference
+    from torchrc.training import EpochBar, build
+
+    robot = load_robot("asimo")
+    echo("[1/4] training set (4 offsets x 256 samples, cached) ...")
+    t0 = time.perf_counter()
+    ts = training_set(robot)
+    echo(f"      {len(ts)} samples, controller residual max {ts.residual.max() * 1000:.3f} mm "
+         f"({'cache' if ts.from_cache else f'generated in {time.perf_counter() - t0:.1f} s'})")
+    cases = all_cases(QUICK_RADII, QUICK_LENGTHS) if quick else all_cases()
+    echo(f"[2/4] controller ground truth on {len(cases)} sweep cases (cached) ...")
+    rows, ref_q = reference(cases, robot)
+
+    echo(f"[3/4] training {len(models)} model(s) x {seeds} seed(s) and running the sweeps ...")
+    timings: dict[str, list[float]] = {}
+    first: dict[str, object] = {}
+    for name in models:
+        for seed in range(seeds):
+            logger = lazy_instance(TensorBoardLogger, save_dir=str(out / "tb"), name=name,
+                                   version=f"seed{seed}", default_hp_metric=False)
+            overrides = _seed_overrides(MODELS[name], seed) + (QUICK_OVERRIDES.get(name, [])
+                                                                if quick else [])
+            cli = build(MODELS[name], overrides, trainer_defaults={
+                "logger": logger, "enable_checkpointing": False, "enable_progress_bar": False,
+                "enable_model_summary": False, "callbacks": [EpochBar(f"{name} seed {seed}")]
+                if progress else []})
+            t0 = time.perf_counter()
+            logger = cli.trainer.logger
+            cli.trainer.fit(cli.model, cli.datamodule)
+            timings.setdefault(name, []).append(time.perf_counter() - t0)
+            ckpt = out / "checkpoints" / f"{name}-seed{seed}.ckpt"
+            cli.trainer.save_checkpoint(ckpt)
+            model = cli.model.eval()
+            bar = tqdm(total=len(cases), desc=f"{name} seed {seed} sweeps", leave=False,
+                       disable=not progress)
+            r = evaluate(model, robot, cases, name, seed, progress=bar)
+            bar.close()
+            rows += r
+            log_sweeps(logger.experiment, r)
+            logger.log_hyperparams(_flat_hparams(model.hparams), _summary_metrics(r, name))
+            logger.experiment.add_scalar("summary/train_time_s", timings[name][-1], 0)
+            logger.finalize("success")
+            first.setdefault(name, model)
+
+    echo("[4/4] figures and report ...")
+    from torchrc.plots.paper import write_figures
+    from torchrc.report import write_csv, write_report
+
+    write_csv(rows, out / "rows.csv")
+    figures = write_figures(out / "figures", robot, rows, first, ref_q, ts, models)
+    _figures_to_tensorboard(out / "tb", figures, models)
+    wall = time.perf_counter() - t_start
+    write_report(out / "report.md", rows, models, timings, figures, seeds=seeds, quick=quick,
+                 wall_s=wall, machine=f"{platform.machine()}, {torch.get_num_threads()} threads")
+    return {"rows": rows, "timings": timings, "out": out, "wall_s": wall}

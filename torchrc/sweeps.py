@@ -1,0 +1,192 @@
+"""Generalization sweeps of the paper (section IV.B–C, Fig. 5, 6, 7, Table II) for any model.
+
+A sweep is a list of ``Case``s (a target trajectory with one offset); ``evaluate`` runs any model
+that implements ``predict(targets, offsets)`` on them and returns tidy rows; ``reference`` runs the
+analytic controller on the same cases, so every curve has its floor.
+
+Sweeps (names are the ``sweep`` column of the rows):
+
+* ``spatial`` (Fig. 5): the right tool tip on circles of radius 2, 4, …, 20 cm around the training
+  centre, the left tool tip fixed at its circle centre; for each of the four training offsets.
+* ``tool`` (Fig. 7): the 10 cm training circle; right offset ``default + length·Δ/|Δ|`` for
+  Δ ∈ {x, y, z, xyz}, length 0…15 cm in 1 cm steps (``offset`` column = direction name).
+* ``train``: the training pattern with each training offset (the training error, measured with
+  the same protocol as every test).
+* ``test-circle``, ``test-line``, ``test-static`` (Table II, Fig. 6): the three test offsets on the
+  training circle, on a straight right-to-left line (Fig. 6b) and on one static target (Fig. 6a).
+
+Each row: ``model, sweep, parameter, offset, seed, error, error_unclamped, max_error`` — errors in
+metres by eq. (6) (joint angles clamped to the limits before FK; ``error_unclamped`` without).
+Test trajectories keep the training pattern's sample spacing: ``SAMPLES_PER_REV`` samples per
+revolution, close to the training circles' 85 (right hand) and 128 (left hand).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import torch
+
+from torchrc.data import (
+    LEFT_CENTER,
+    PLANE_X,
+    RIGHT_CENTER,
+    TEST_OFFSETS,
+    TRAIN_OFFSETS,
+    TRAIN_RADIUS,
+    circle,
+    line,
+    static,
+    sweep_offset,
+    training_pattern,
+)
+from torchrc.kinematics import ToolKinematics
+from torchrc.metrics import tool_tip_distances, tool_tip_error
+from torchrc.models import IKModel
+
+__all__ = ["Case", "SPATIAL_RADII", "TOOL_LENGTHS", "TOOL_DIRECTIONS", "SAMPLES_PER_REV",
+           "LINE_START", "LINE_END", "STATIC_TARGET", "spatial_cases", "tool_cases",
+           "test_cases", "train_cases", "all_cases", "evaluate", "reference", "SWEEPS"]
+
+SPATIAL_RADII = tuple(round(0.02 * k, 2) for k in range(1, 11))   # 2 … 20 cm
+TOOL_LENGTHS = tuple(round(0.01 * k, 2) for k in range(0, 16))    # 0 … 15 cm
+TOOL_DIRECTIONS = ("x", "y", "z", "xyz")
+SAMPLES_PER_REV = 100
+#: Fig. 2b / 6b: the right tool tip moves on a straight line from right to left.
+LINE_START = (PLANE_X, -0.40, 0.80)
+LINE_END = (PLANE_X, -0.05, 0.70)
+LINE_SAMPLES = 50
+#: Fig. 2a / 6a: one static target for the right tool tip (left at its circle centre).
+STATIC_TARGET = ((PLANE_X, 0.25, 0.75), (PLANE_X, -0.20, 0.85))
+STATIC_SAMPLES = 10
+SWEEPS = ("train", "spatial", "tool", "test-circle", "test-line", "test-static")
+
+
+@dataclass(frozen=True)
+class Case:
+    """One test trajectory: targets (T, 2, 3) with offsets (2, 3), metres."""
+
+    sweep: str
+    parameter: float
+    offset: str
+    targets: torch.Tensor
+    offsets: torch.Tensor
+
+    @property
+    def key(self) -> tuple:
+        return (self.sweep, self.parameter, self.offset)
+
+
+def _check_values(name, values, low=0.0):
+    vals = tuple(float(v) for v in values)
+    if not vals:
+        raise ValueError(f"{name} must not be empty")
+    for v in vals:
+        if not math.isfinite(v) or v < low:
+            raise ValueError(f"{name} must be finite and >= {low}, got {v}")
+    return vals
+
+
+def spatial_cases(radii: Iterable[float] = SPATIAL_RADII, offsets=None,
+                  samples_per_rev: int = SAMPLES_PER_REV) -> list[Case]:
+    """Fig. 5: right circle of each radius around ``RIGHT_CENTER``, left fixed at ``LEFT_CENTER``."""
+    radii = _check_values("radii", radii)
+    if any(r == 0 for r in radii):
+        raise ValueError("radii must be > 0")
+    offsets = TRAIN_OFFSETS if offsets is None else offsets
+    return [Case("spatial", r, name, circle(r, RIGHT_CENTER, samples_per_rev, left=LEFT_CENTER), o)
+            for name, o in offsets.items() for r in radii]
+
+
+def tool_cases(lengths: Iterable[float] = TOOL_LENGTHS, directions=TOOL_DIRECTIONS,
+               radius: float = TRAIN_RADIUS, samples_per_rev: int = SAMPLES_PER_REV) -> list[Case]:
+    """Fig. 7: the training-radius circle with right offset ``default + length·Δ/|Δ|``."""
+    lengths = _check_values("lengths", lengths)
+    targets = circle(radius, RIGHT_CENTER, samples_per_rev, left=LEFT_CENTER)
+    return [Case("tool", L, d, targets, sweep_offset(d, L)) for d in directions for L in lengths]
+
+
+def test_cases(offsets=None, samples_per_rev: int = SAMPLES_PER_REV) -> list[Case]:
+    """Table II test offsets on the training circle, the Fig. 6b line and the Fig. 6a target."""
+    offsets = TEST_OFFSETS if offsets is None else offsets
+    circ = circle(TRAIN_RADIUS, RIGHT_CENTER, samples_per_rev, left=LEFT_CENTER)
+    lin = line(LINE_START, LINE_END, LINE_SAMPLES, left=LEFT_CENTER)
+    stat = static(torch.tensor(STATIC_TARGET, dtype=torch.float64), STATIC_SAMPLES)
+    cases = []
+    for name, o in offsets.items():
+        cases += [Case("test-circle", 0.0, name, circ, o), Case("test-line", 0.0, name, lin, o),
+                  Case("test-static", 0.0, name, stat, o)]
+    return cases
+
+
+def train_cases(offsets=None) -> list[Case]:
+    """The training pattern (Fig. 4) with each training offset: the training error, measured with
+    the test protocol (reset, settle, free run)."""
+    offsets = TRAIN_OFFSETS if offsets is None else offsets
+    pattern = training_pattern()
+    return [Case("train", 0.0, name, pattern, o) for name, o in offsets.items()]
+
+
+def all_cases(radii=SPATIAL_RADII, lengths=TOOL_LENGTHS) -> list[Case]:
+    """Every sweep of the paper, and the training pattern."""
+    return train_cases() + spatial_cases(radii) + tool_cases(lengths) + test_cases()
+
+
+def _row(model: str, seed, case: Case, robot: ToolKinematics, q: torch.Tensor) -> dict:
+    dist = tool_tip_distances(robot, q, case.targets, case.offsets, clamp=True)
+    return {
+        "model": model, "sweep": case.sweep, "parameter": case.parameter, "offset": case.offset,
+        "seed": seed, "error": float(dist.mean()),
+        "error_unclamped": tool_tip_error(robot, q, case.targets, case.offsets, clamp=False),
+        "max_error": float(dist.max()),
+    }
+
+
+def evaluate(model: IKModel, robot: ToolKinematics, cases: list[Case], name: str,
+             seed=None, progress=None) -> list[dict]:
+    """Run ``model.predict`` on every case -> rows (see module docstring)."""
+    rows = []
+    with torch.no_grad():
+        for case in cases:
+            q = torch.as_tensor(model.predict(case.targets, case.offsets)).to(robot.dtype)
+            if q.shape != (case.targets.shape[0], robot.dof):
+                raise ValueError(f"{name}.predict returned shape {tuple(q.shape)}, expected "
+                                 f"({case.targets.shape[0]}, {robot.dof})")
+            if not torch.isfinite(q).all():
+                raise ValueError(f"{name}.predict returned NaN/inf on {case.key}")
+            rows.append(_row(name, seed, case, robot, q))
+            if progress is not None:
+                progress.update(1)
+    return rows
+
+
+def reference(cases: list[Case], robot: ToolKinematics | None = None, controller=None,
+              cache: bool = True) -> tuple:
+    """The analytic controller on the same cases (the floor of every curve).
+
+    Cases of equal length are batched into one ``torchrc.data.ground_truth`` call, which starts
+    from the posture that ``solve`` finds for the first sample (so the initial approach is not
+    counted); results are cached on disk. Returns (rows, {case.key: q (T, n)}).
+    """
+    from torchrc.data import ground_truth
+
+    if robot is None:
+        robot = controller.robot if controller is not None else None
+    if robot is None:
+        from torchrc.robot import load_robot
+        robot = load_robot("asimo")
+    rows, postures = [], {}
+    groups: dict[int, list[Case]] = {}
+    for c in cases:
+        groups.setdefault(c.targets.shape[0], []).append(c)
+    with torch.no_grad():
+        for group in groups.values():
+            tg = torch.stack([c.targets for c in group]).to(robot.dtype)
+            of = torch.stack([c.offsets for c in group]).to(robot.dtype)
+            q = ground_truth(tg, of, robot, controller, settle="solve", cache=cache)
+            for c, qc in zip(group, q):
+                rows.append(_row("controller", None, c, robot, qc))
+                postures[c.key] = qc
+    return rows, postures

@@ -1,0 +1,107 @@
+"""Configured training: packaged YAML configs -> model, data and trainer through LightningCLI.
+
+``torchrc fit --config NAME`` and ``torchrc reproduce`` both go through ``build``, so a model is
+configured in one place: its YAML in ``torchrc/configs/`` (``known_configs()``), overridable from
+the command line with jsonargparse syntax (``--model.init_args.seed 3``, ``--trainer.max_epochs``).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import lightning as L
+from lightning.pytorch.cli import LightningCLI
+
+__all__ = ["CONFIG_DIR", "known_configs", "config_path", "build", "EpochBar", "TorchrcCLI"]
+
+CONFIG_DIR = Path(__file__).parent / "configs"
+
+
+def known_configs() -> list[str]:
+    """Names of the packaged configs (``torchrc/configs/*.yaml``)."""
+    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+
+
+def config_path(config) -> Path:
+    """A packaged config name (``"reservoir"``) or a YAML path -> an existing file.
+
+    ``KeyError`` naming the known configs for an unknown name, ``FileNotFoundError`` for a
+    missing file.
+    """
+    s = str(config)
+    if s in known_configs():
+        return CONFIG_DIR / f"{s}.yaml"
+    p = Path(s)
+    if p.suffix in (".yaml", ".yml", ".json"):
+        if not p.is_file():
+            raise FileNotFoundError(f"config file not found: {p}")
+        return p
+    raise KeyError(f"unknown config '{s}'; packaged configs are {known_configs()} "
+                   "(or pass a path to a .yaml file)")
+
+
+class TorchrcCLI(LightningCLI):
+    """LightningCLI over any LightningModule / LightningDataModule (``class_path`` in YAML)."""
+
+
+def _expand_config_args(args: list[str]) -> list[str]:
+    """Resolve ``--config NAME`` (packaged names) to paths."""
+    out = list(args)
+    for i, a in enumerate(out):
+        if a == "--config" and i + 1 < len(out):
+            out[i + 1] = str(config_path(out[i + 1]))
+        elif a.startswith("--config="):
+            out[i] = "--config=" + str(config_path(a.split("=", 1)[1]))
+    return out
+
+
+def run_cli(args: list[str]) -> None:
+    """``torchrc fit ...``: LightningCLI with its subcommands (fit, validate, ...)."""
+    TorchrcCLI(L.LightningModule, L.LightningDataModule, subclass_mode_model=True,
+               subclass_mode_data=True, args=_expand_config_args(args),
+               save_config_kwargs={"overwrite": True},
+               parser_kwargs={"prog": "torchrc", "default_env": False})
+
+
+def build(config, overrides=(), trainer_defaults: dict | None = None) -> LightningCLI:
+    """Instantiate model, datamodule and trainer from a config without running anything.
+
+    Returns the ``LightningCLI`` (``.model``, ``.datamodule``, ``.trainer``). ``overrides`` are
+    extra command-line style arguments, e.g. ``["--model.init_args.seed", "3"]``.
+    """
+    args = ["--config", str(config_path(config)), *map(str, overrides)]
+    old = sys.argv
+    try:
+        sys.argv = ["torchrc"]  # LightningCLI reads the program name from here
+        return TorchrcCLI(L.LightningModule, L.LightningDataModule, subclass_mode_model=True,
+                          subclass_mode_data=True, args=args, run=False,
+                          save_config_callback=None, trainer_defaults=trainer_defaults or {},
+                          seed_everything_default=0)
+    finally:
+        sys.argv = old
+
+
+class EpochBar(L.Callback):
+    """A tqdm bar over epochs (Lightning's own bar counts batches: one per epoch here)."""
+
+    def __init__(self, desc: str = "train", metrics=("train/rms_joint", "train/tool_tip_error",
+                                                    "train/loss")):
+        self.desc, self.metrics, self.bar = desc, metrics, None
+
+    def on_train_start(self, trainer, pl_module):
+        from tqdm.auto import tqdm
+        self.bar = tqdm(total=trainer.max_epochs, desc=self.desc, unit="epoch", leave=False,
+                        dynamic_ncols=True)
+
+    def on_train_epoch_end(self, trainer, pl_module):
+        if self.bar is None:
+            return
+        m = trainer.callback_metrics
+        self.bar.set_postfix({k.split("/")[-1]: f"{float(m[k]):.4g}" for k in self.metrics if k in m})
+        self.bar.update(1)
+
+    def on_train_end(self, trainer, pl_module):
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
