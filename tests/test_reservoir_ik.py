@@ -6,7 +6,8 @@ import torch
 from torch.utils.data import DataLoader
 
 import torchrc
-from torchrc.reservoir_ik import ReservoirIK, segments
+from torchrc.models import offset_segments
+from torchrc.reservoir_ik import ReservoirIK
 
 
 class _Seq(L.LightningDataModule):
@@ -41,7 +42,7 @@ def _fit(model, epochs, tmp_path=None):
 def test_segments():
     u = torch.zeros(10, 12)
     u[4:, 3] = 1.0
-    assert segments(u) == [slice(0, 4), slice(4, 10)]
+    assert offset_segments(u) == [slice(0, 4), slice(4, 10)]
 
 
 def test_training_lowers_error_and_checkpoint_round_trip(tmp_path):
@@ -49,6 +50,7 @@ def test_training_lowers_error_and_checkpoint_round_trip(tmp_path):
     dm = _Seq()
     before = float(torch.sqrt(((model.reservoir(dm.u[:, None])[:, 0] - dm.d) ** 2).mean()))
     trainer = _fit(model, 6, tmp_path)
+    assert trainer.global_step == 6  # one counted step per epoch: checkpoint callbacks work
     rms = float(trainer.callback_metrics["train/rms_joint"])
     assert rms < before / 3
     assert torch.isfinite(trainer.callback_metrics["train/tool_tip_error"])

@@ -75,7 +75,7 @@ def _reproduce(argv):
     res = reproduce(out, models, seeds=args.seeds, quick=args.quick,
                     progress=not args.no_progress)
     print()
-    print(comparison_table(res["rows"], models, res["timings"]))
+    print(comparison_table(res["rows"], res["models"], res["timings"]))
     print(f"\nwrote {Path(out) / 'report.md'} in {res['wall_s']:.0f} s")
 
 

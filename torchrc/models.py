@@ -25,7 +25,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import torch
 
-__all__ = ["IKModel", "as_inputs", "run_recurrent", "load_model", "CheckpointedModel", "CLASS_KEY"]
+__all__ = ["IKModel", "as_inputs", "split_inputs", "offset_segments", "run_recurrent",
+           "load_model", "CheckpointedModel", "count_optimizer_step", "CLASS_KEY"]
 
 CLASS_KEY = "torchrc_class"
 
@@ -75,6 +76,21 @@ def as_inputs(targets, offsets, *, dtype=torch.float32, device=None) -> torch.Te
     return torch.cat([o.reshape(-1, 6), e.reshape(-1, 6)], dim=-1)
 
 
+def split_inputs(u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Inverse of :func:`as_inputs`: u (T, 12) -> targets (T, 2, 3), offsets (T, 2, 3)."""
+    if u.ndim != 2 or u.shape[-1] != 12:
+        raise ValueError(f"u must have shape (T, 12), got {tuple(u.shape)}")
+    return u[:, 6:].reshape(-1, 2, 3), u[:, :6].reshape(-1, 2, 3)
+
+
+def offset_segments(u: torch.Tensor) -> list[slice]:
+    """Runs of constant tool-tip offsets in u (T, 12): the training offsets of a served sequence."""
+    o = u[:, :6]
+    change = (o[1:] != o[:-1]).any(dim=1).nonzero().flatten().tolist()
+    bounds = [0] + [c + 1 for c in change] + [u.shape[0]]
+    return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
 def run_recurrent(
     reset: Callable[[int], None],
     step: Callable[[torch.Tensor], torch.Tensor],
@@ -104,6 +120,18 @@ class CheckpointedModel:
     def on_save_checkpoint(self, checkpoint: dict) -> None:  # Lightning hook
         cls = type(self)
         checkpoint[CLASS_KEY] = f"{cls.__module__}:{cls.__qualname__}"
+
+
+def count_optimizer_step(module) -> None:
+    """Count one optimisation step for a manual-optimisation LightningModule whose (non-gradient)
+    optimizers are stepped directly, not through Lightning's wrapper: ``trainer.global_step``
+    then advances, so step-based machinery (``ModelCheckpoint``, loggers) works as usual."""
+    trainer = getattr(module, "_trainer", None)
+    if trainer is None:
+        return
+    progress = trainer.fit_loop.epoch_loop.manual_optimization.optim_step_progress
+    progress.increment_ready()
+    progress.increment_completed()
 
 
 def load_model(path, map_location="cpu"):

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["select", "seed_stat", "worst", "fmt_cm", "write_csv", "main_table", "comparison_table",
-           "targets_table",
+           "targets_table", "heldout_table", "train_table", "write_report",
            "paper_checks", "TARGETS"]
 
 #: issue targets (m) for the reservoir: (label, sweep, parameter filter, target)
@@ -116,7 +116,9 @@ def comparison_table(rows, models, timings: dict) -> str:
             ("spatial r = 20", "spatial", [0.20]),
             ("tool ≤ 10", "tool", lambda p: p <= 0.10 + 1e-9),
             ("tool 15", "tool", [0.15]),
-            ("Table II tests", None, None)]
+            ("Table II tests", None, None),
+            ("held-out shapes", "heldout-shape", None),
+            ("held-out offsets", "heldout-offset", None)]
     head = "| model | " + " | ".join(c[0] + " [cm]" for c in cols) + " | train time / seed [s] |"
     lines = [head, "|---|" + "---:|" * (len(cols) + 1)]
     for model in list(models) + ["controller"]:
@@ -144,6 +146,21 @@ def targets_table(rows, model: str) -> str:
         w = worst(sel)
         met = "–" if math.isnan(w) else ("yes" if w <= target else "no")
         lines.append(f"| {label} | {target * 100:.1f} | {fmt_cm(m, s)} | {fmt_cm(w)} | {met} |")
+    return "\n".join(lines)
+
+
+def heldout_table(rows, models) -> str:
+    """Validation never trained or tuned on: each held-out shape / offset direction, per model."""
+    keys = sorted({(r["sweep"], r["offset"].split("/")[0]) for r in rows
+                   if r["sweep"].startswith("heldout")})
+    lines = ["| model | " + " | ".join(f"{k[1]}" for k in keys) + " |",
+             "|---|" + "---:|" * len(keys)]
+    for model in list(models) + ["controller"]:
+        cells = []
+        for sweep, what in keys:
+            sel = [r for r in select(rows, model, sweep) if r["offset"].split("/")[0] == what]
+            cells.append(fmt_cm(*seed_stat(sel)[:2]))
+        lines.append(f"| {model} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -217,6 +234,11 @@ def write_report(path, rows, models, timings, figures: dict, *, seeds: int, quic
     for model in models:
         if model.startswith("reservoir"):
             L += ["", f"### Generalization targets: `{model}`", "", targets_table(rows, model)]
+    L += ["", "## Held-out validation (never trained or tuned on)", "",
+          "Shapes (ellipse 16×8 cm tilted 30°, figure-eight 15×8 cm, 20 cm square) with the four "
+          "training offsets; the training circle with offsets 5 and 10 cm from the default along "
+          "directions outside the paper's sweeps (x−y, y+z, −y, −z). Error [cm], mean ± std over "
+          "seeds.", "", heldout_table(rows, models)]
     L += ["", f"## Main table: `{main}`", "", main_table(rows, main), ""]
     L += ["## Figures", "",
           "Ground truth (controller): " + fig("fig2a", "Fig. 2a") + fig("fig2b", "Fig. 2b"), "",

@@ -145,6 +145,7 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
     from tqdm.auto import tqdm
 
     from torchrc.data import training_set
+    from torchrc.ensemble import Ensemble
     from torchrc.robot import load_robot
     from torchrc.sweeps import all_cases, evaluate, reference
     from torchrc.training import EpochBar, build
@@ -162,12 +163,15 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
     echo(f"[3/4] training {len(models)} model(s) x {seeds} seed(s) and running the sweeps ...")
     timings: dict[str, list[float]] = {}
     first: dict[str, object] = {}
+    members: dict[str, list] = {}
+    ensembles: list[str] = []
     for name in models:
         for seed in range(seeds):
             logger = lazy_instance(TensorBoardLogger, save_dir=str(out / "tb"), name=name,
                                    version=f"seed{seed}", default_hp_metric=False)
-            overrides = _seed_overrides(MODELS[name], seed) + (QUICK_OVERRIDES.get(name, [])
-                                                                if quick else [])
+            # the config's ModelCheckpoint is dropped: reproduce saves <model>-seed<k>.ckpt itself
+            overrides = (_seed_overrides(MODELS[name], seed) + ["--trainer.callbacks=[]"]
+                         + (QUICK_OVERRIDES.get(name, []) if quick else []))
             cli = build(MODELS[name], overrides, trainer_defaults={
                 "logger": logger, "enable_checkpointing": False, "enable_progress_bar": False,
                 "enable_model_summary": False, "callbacks": [EpochBar(f"{name} seed {seed}")]
@@ -189,6 +193,11 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
             logger.experiment.add_scalar("summary/train_time_s", timings[name][-1], 0)
             logger.finalize("success")
             first.setdefault(name, model)
+            members.setdefault(name, []).append(model)
+        if seeds > 1:  # the seeds' networks answering together (no extra training)
+            ens = f"{name}-ensemble"
+            rows += evaluate(Ensemble(members[name]), robot, cases, ens, 0)
+            ensembles.append(ens)
 
     echo("[4/4] figures and report ...")
     from torchrc.plots.paper import write_figures
@@ -198,6 +207,8 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
     figures = write_figures(out / "figures", robot, rows, first, ref_q, ts, models)
     _figures_to_tensorboard(out / "tb", figures, models)
     wall = time.perf_counter() - t_start
-    write_report(out / "report.md", rows, models, timings, figures, seeds=seeds, quick=quick,
+    write_report(out / "report.md", rows, models + ensembles, timings, figures, seeds=seeds,
+                 quick=quick,
                  wall_s=wall, machine=f"{platform.machine()}, {torch.get_num_threads()} threads")
-    return {"rows": rows, "timings": timings, "out": out, "wall_s": wall}
+    return {"rows": rows, "timings": timings, "out": out, "wall_s": wall,
+            "models": models + ensembles}

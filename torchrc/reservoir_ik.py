@@ -17,8 +17,10 @@ of ``predict`` run on each training offset's segment) with one ``train/tool_tip_
 segment.
 
 ``input_encoding``: "raw" feeds u in metres, as the paper does; "standard" first maps every input
-column to zero mean and unit std over the training set (stored in the reservoir's encoding
-buffers, so checkpoints are self-contained). The inputs stay the same quantities either way.
+column to zero mean and a std of ``input_gain`` over the training set, u_enc = input_gain·(u − mean)/std
+(stored in the reservoir's encoding buffers, so checkpoints are self-contained; a column constant in
+the training data, the left offset, is only centred). The inputs stay the same quantities either
+way; the encoding only sets how strongly, and around which point, they drive the reservoir.
 """
 
 from __future__ import annotations
@@ -27,22 +29,13 @@ import lightning as L
 import torch
 
 from torchrc.metrics import tool_tip_error
-from torchrc.models import CheckpointedModel
+from torchrc.models import CheckpointedModel, count_optimizer_step, offset_segments, split_inputs
 from torchrc.online import make_learners, run_epoch, steps_per_epoch
 from torchrc.reservoir import Reservoir
 
-__all__ = ["ReservoirIK", "segments"]
+__all__ = ["ReservoirIK"]
 
 _ENCODINGS = ("raw", "standard")
-
-
-def segments(u: torch.Tensor) -> list[slice]:
-    """Time slices of constant offset (the training set's per-offset recordings). u (T, 12)."""
-    o = u[:, :6]
-    change = torch.ones(o.shape[0], dtype=torch.bool)
-    change[1:] = (o[1:] != o[:-1]).any(-1)
-    starts = torch.nonzero(change).flatten().tolist() + [o.shape[0]]
-    return [slice(a, b) for a, b in zip(starts[:-1], starts[1:])]
 
 
 class ReservoirIK(CheckpointedModel, L.LightningModule):
@@ -60,6 +53,7 @@ class ReservoirIK(CheckpointedModel, L.LightningModule):
     settle_steps : steps on the first sample before ``predict`` records (test protocol).
     state_range : half-width of the uniform random state at each reset.
     input_encoding : "raw" (paper) or "standard" (see module docstring).
+    input_gain : std of each encoded input column with "standard" encoding.
     sparseness, init_range : per-block overrides of Table I (see ``Reservoir``).
     eval_every : epochs between the (cheap) eq. (6) evaluations on the training pattern.
     """
@@ -69,11 +63,14 @@ class ReservoirIK(CheckpointedModel, L.LightningModule):
                  ip_lr: tuple[float, float] | None = (0.025, 0.0001),
                  eps: float = 0.002, mu: float = 0.1, learn_cycles: int = 5,
                  washout_cycles: int = 1, settle_steps: int = 30, state_range: float = 0.1,
-                 input_encoding: str = "raw", sparseness: dict | None = None,
+                 input_encoding: str = "raw", input_gain: float = 1.0,
+                 sparseness: dict | None = None,
                  init_range: dict | None = None, eval_every: int = 10):
         super().__init__()
         if input_encoding not in _ENCODINGS:
             raise ValueError(f"input_encoding must be one of {_ENCODINGS}, got {input_encoding!r}")
+        if not (input_gain > 0 and input_gain < float("inf")):
+            raise ValueError(f"input_gain must be finite and > 0, got {input_gain}")
         if eval_every < 1:
             raise ValueError(f"eval_every must be >= 1, got {eval_every}")
         self.save_hyperparameters()
@@ -125,7 +122,7 @@ class ReservoirIK(CheckpointedModel, L.LightningModule):
     def _set_encoding(self, u: torch.Tensor) -> None:
         std = u.std(0, unbiased=False)
         std = torch.where(std < 1e-6, torch.ones_like(std), std)
-        self.reservoir.set_input_encoding(centre=u.mean(0), scale=std)
+        self.reservoir.set_input_encoding(centre=u.mean(0), scale=std / self.hparams.input_gain)
         self._encoding_set = True
 
     def training_step(self, batch, batch_idx):
@@ -141,6 +138,7 @@ class ReservoirIK(CheckpointedModel, L.LightningModule):
         rms = run_epoch(self.reservoir, u, d, bpdc, ip, scheds,
                         learn_cycles=self.hparams.learn_cycles,
                         washout_cycles=self.hparams.washout_cycles)
+        count_optimizer_step(self)  # one epoch = one (non-gradient) optimisation step
         rms_learn = rms[self.hparams.washout_cycles:].mean()
         if not torch.isfinite(rms_learn):
             raise FloatingPointError(f"training diverged at epoch {self.current_epoch}: RMS {rms_learn}")
@@ -158,8 +156,7 @@ class ReservoirIK(CheckpointedModel, L.LightningModule):
     def training_error(self, u: torch.Tensor) -> list[float]:
         """Eq. (6) of ``predict`` on each constant-offset segment of the training inputs (m)."""
         out = []
-        for s in segments(u):
-            targets = u[s, 6:].reshape(-1, 2, 3)
-            offsets = u[s, :6].reshape(-1, 2, 3)
+        for s in offset_segments(u):
+            targets, offsets = split_inputs(u[s])
             out.append(tool_tip_error(self.robot, self.predict(targets, offsets), targets, offsets))
         return out

@@ -12,6 +12,9 @@ Sweeps (names are the ``sweep`` column of the rows):
   Δ ∈ {x, y, z, xyz}, length 0…15 cm in 1 cm steps (``offset`` column = direction name).
 * ``train``: the training pattern with each training offset (the training error, measured with
   the same protocol as every test).
+* ``heldout-shape``, ``heldout-offset``: validation never trained or tuned on (ellipse,
+  figure-eight and square motions with the training offsets; the training circle with offsets
+  along new directions), see ``heldout_cases``.
 * ``test-circle``, ``test-line``, ``test-static`` (Table II, Fig. 6): the three test offsets on the
   training circle, on a straight right-to-left line (Fig. 6b) and on one static target (Fig. 6a).
 
@@ -48,7 +51,7 @@ from torchrc.models import IKModel
 
 __all__ = ["Case", "SPATIAL_RADII", "TOOL_LENGTHS", "TOOL_DIRECTIONS", "SAMPLES_PER_REV",
            "LINE_START", "LINE_END", "STATIC_TARGET", "spatial_cases", "tool_cases",
-           "test_cases", "train_cases", "all_cases", "evaluate", "reference", "SWEEPS"]
+           "test_cases", "train_cases", "heldout_cases", "all_cases", "HELDOUT_DIRECTIONS", "evaluate", "reference", "SWEEPS"]
 
 SPATIAL_RADII = tuple(round(0.02 * k, 2) for k in range(1, 11))   # 2 … 20 cm
 TOOL_LENGTHS = tuple(round(0.01 * k, 2) for k in range(0, 16))    # 0 … 15 cm
@@ -61,7 +64,8 @@ LINE_SAMPLES = 50
 #: Fig. 2a / 6a: one static target for the right tool tip (left at its circle centre).
 STATIC_TARGET = ((PLANE_X, 0.25, 0.75), (PLANE_X, -0.20, 0.85))
 STATIC_SAMPLES = 10
-SWEEPS = ("train", "spatial", "tool", "test-circle", "test-line", "test-static")
+SWEEPS = ("train", "spatial", "tool", "test-circle", "test-line", "test-static", "heldout-shape",
+          "heldout-offset")
 
 
 @dataclass(frozen=True)
@@ -129,9 +133,55 @@ def train_cases(offsets=None) -> list[Case]:
     return [Case("train", 0.0, name, pattern, o) for name, o in offsets.items()]
 
 
+#: Held-out offset directions (never trained, tuned on, or part of the paper's sweeps).
+HELDOUT_DIRECTIONS = {"x-y": (1.0, -1.0, 0.0), "y+z": (0.0, 1.0, 1.0), "-y": (0.0, -1.0, 0.0),
+                      "-z": (0.0, 0.0, -1.0)}
+
+
+def _shape(kind: str, n: int) -> torch.Tensor:
+    """Held-out right-hand motions around RIGHT_CENTER (left fixed at LEFT_CENTER) -> (n, 2, 3)."""
+    th = torch.arange(n, dtype=torch.float64) / n * 2 * math.pi
+    c = torch.tensor(RIGHT_CENTER, dtype=torch.float64)
+    if kind == "ellipse":      # 16 x 8 cm, tilted 30 degrees
+        a, b, phi = 0.16, 0.08, math.pi / 6
+        y, z = a * torch.cos(th), b * torch.sin(th)
+        y, z = y * math.cos(phi) - z * math.sin(phi), y * math.sin(phi) + z * math.cos(phi)
+    elif kind == "eight":      # figure-eight (Lissajous 1:2), 15 x 8 cm
+        y, z = 0.15 * torch.sin(th), 0.08 * torch.sin(2 * th)
+    elif kind == "square":     # a 20 cm square, corners included (non-smooth)
+        s = (th / (2 * math.pi) * 4)
+        k, f = s.floor(), s - s.floor()
+        corners = torch.tensor([[0.1, 0.1], [-0.1, 0.1], [-0.1, -0.1], [0.1, -0.1], [0.1, 0.1]],
+                               dtype=torch.float64)
+        p = corners[k.long()] + f[:, None] * (corners[k.long() + 1] - corners[k.long()])
+        y, z = p[:, 0], p[:, 1]
+    else:
+        raise KeyError(f"unknown held-out shape '{kind}'")
+    right = torch.stack([c[0].expand(n), c[1] + y, c[2] + z], dim=-1)
+    left = torch.tensor(LEFT_CENTER, dtype=torch.float64).expand(n, 3)
+    return torch.stack([left, right], dim=1)
+
+
+def heldout_cases(samples_per_rev: int = SAMPLES_PER_REV) -> list[Case]:
+    """Validation never used for training or tuning (issue: generalization): new shapes (ellipse,
+    figure-eight, square) with the training offsets, and the training circle with offsets along
+    new directions (5 and 10 cm from the default). ``offset`` = "<what>/<offset>"."""
+    cases = []
+    for kind in ("ellipse", "eight", "square"):
+        t = _shape(kind, samples_per_rev)
+        for name, o in TRAIN_OFFSETS.items():
+            cases.append(Case("heldout-shape", 0.0, f"{kind}/{name}", t, o))
+    circ = circle(TRAIN_RADIUS, RIGHT_CENTER, samples_per_rev, left=LEFT_CENTER)
+    for dname, delta in HELDOUT_DIRECTIONS.items():
+        for L in (0.05, 0.10):
+            cases.append(Case("heldout-offset", L, dname, circ, sweep_offset(delta, L)))
+    return cases
+
+
 def all_cases(radii=SPATIAL_RADII, lengths=TOOL_LENGTHS) -> list[Case]:
     """Every sweep of the paper, and the training pattern."""
-    return train_cases() + spatial_cases(radii) + tool_cases(lengths) + test_cases()
+    return (train_cases() + spatial_cases(radii) + tool_cases(lengths) + test_cases()
+            + heldout_cases())
 
 
 def _row(model: str, seed, case: Case, robot: ToolKinematics, q: torch.Tensor) -> dict:

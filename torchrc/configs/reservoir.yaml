@@ -19,5 +19,9 @@ data:
   init_args:
     mode: sequence
 trainer:
+  callbacks:
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+      init_args:
+        filename: "reservoir-{epoch}"
   max_epochs: 100
   enable_model_summary: false

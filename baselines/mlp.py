@@ -1,0 +1,111 @@
+"""Feed-forward baseline: a multilayer perceptron maps u (12) straight to q (15), no state.
+
+    q_hat = q_mean + q_std * MLP((u - u_mean) / u_std)
+
+``u_mean, u_std`` (12,) and ``q_mean, q_std`` (15,) are the training data's statistics, computed
+when training starts and stored as buffers, so a checkpoint is self-contained. A constant column
+(the left hand's fixed offset) keeps std 1 (:data:`baselines._common.STD_FLOOR`).
+
+Trained with Adam on shuffled minibatches of the training samples (``PaperData(mode="samples")``),
+loss = mean squared error of the *normalised* joint angles, learning rate decaying exponentially
+from ``lr`` to ``lr_end`` over ``max_epochs`` epochs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+from torchrc.baselines._common import BaselineIK, _check_batch, data_statistics, exp_decay
+
+__all__ = ["MLPIK"]
+
+_ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "gelu": nn.GELU, "silu": nn.SiLU}
+
+
+class MLPIK(BaselineIK):
+    """MLP inverse kinematics, 12 -> hidden -> 15.
+
+    Parameters
+    ----------
+    hidden : sequence of int
+        Widths of the hidden layers.
+    activation : str
+        One of ``tanh``, ``relu``, ``gelu``, ``silu``.
+    lr, lr_end : float
+        Adam learning rate at the first and the last epoch (exponential decay in between; ``lr_end``
+        None: constant).
+    weight_decay : float
+        Adam L2 penalty.
+    robot : str
+        Robot for the eq. (6) training tool-tip error.
+    seed : int
+        Seed of the weight initialisation.
+
+    Shapes: ``forward(u (..., 12)) -> q_hat (..., 15)``.
+
+    Defaults are the choice of the training-data hyper-parameter search (``torchrc/configs/mlp.yaml``,
+    ``scripts/search_baselines.py mlp``), with ``max_epochs: 100``.
+    """
+
+    def __init__(
+        self,
+        hidden: Sequence[int] = (256, 256),
+        activation: str = "silu",
+        lr: float = 3e-3,
+        lr_end: float | None = 1e-4,
+        weight_decay: float = 0.0,
+        robot: str = "asimo",
+        seed: int = 0,
+    ) -> None:
+        super().__init__(robot)
+        if activation not in _ACTIVATIONS:
+            raise ValueError(f"activation must be one of {sorted(_ACTIVATIONS)}, got {activation!r}")
+        hidden = [int(h) for h in hidden]
+        if not hidden or min(hidden) < 1:
+            raise ValueError(f"hidden must be a non-empty list of positive widths, got {hidden}")
+        self.save_hyperparameters()
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            widths = [12, *hidden]
+            layers: list[nn.Module] = []
+            for a, b in zip(widths[:-1], widths[1:]):
+                layers += [nn.Linear(a, b), _ACTIVATIONS[activation]()]
+            layers.append(nn.Linear(widths[-1], 15))
+            self.net = nn.Sequential(*layers)
+        self.register_buffer("u_mean", torch.zeros(12))
+        self.register_buffer("u_std", torch.ones(12))
+        self.register_buffer("q_mean", torch.zeros(15))
+        self.register_buffer("q_std", torch.ones(15))
+
+    def forward(self, u: torch.Tensor) -> torch.Tensor:
+        """u (..., 12) raw -> q_hat (..., 15) radians (hip_z in metres)."""
+        return self.q_mean + self.q_std * self.net((u - self.u_mean) / self.u_std)
+
+    batched_predict = True
+
+    def predict_u(self, u: torch.Tensor) -> torch.Tensor:
+        """u (..., 12) -> q_hat (..., 15)."""
+        return self(u)
+
+    # ------------------------------------------------------------------ training
+    def on_train_start(self) -> None:
+        super().on_train_start()
+        u, d = self.train_data
+        for buf, val in zip((self.u_mean, self.u_std, self.q_mean, self.q_std),
+                            (*data_statistics(u), *data_statistics(d))):
+            buf.copy_(val)
+
+    def training_step(self, batch, batch_idx):
+        u, d = _check_batch(batch)
+        loss = ((self.net((u - self.u_mean) / self.u_std) - (d - self.q_mean) / self.q_std) ** 2).mean()
+        self.log("train/loss", loss, on_step=False, on_epoch=True, prog_bar=True, batch_size=u.shape[0])
+        return loss
+
+    def configure_optimizers(self):
+        hp = self.hparams
+        opt = torch.optim.Adam(self.parameters(), lr=hp.lr, weight_decay=hp.weight_decay)
+        n = self.trainer.max_epochs if self.trainer.max_epochs and self.trainer.max_epochs > 0 else 1
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, exp_decay(hp.lr, hp.lr_end, n))
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}

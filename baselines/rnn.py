@@ -1,0 +1,174 @@
+"""Recurrent baseline: a gated recurrent unit (GRU) network trained by truncated BPTT.
+
+    h(k+1) = GRU(h(k), (u(k) - u_mean) / u_std)          hidden state h (H,)
+    q_hat(k+1) = q_mean + q_std * (W h(k+1) + c)          linear readout, 15 outputs
+
+Why a GRU: the target is a *static* map u -> q that the recurrent net may smooth over time, like the
+reservoir does with its attractor dynamics. An Elman net trained by BPTT suffers vanishing/exploding
+gradients and needs careful scaling; an LSTM works too but carries a second (cell) state and ~33 %
+more weights for no benefit on this small problem. The GRU's gates make it easy to learn "mostly
+follow the current input" and train stably with Adam.
+
+Training = truncated BPTT on the training sequence (``PaperData(mode="sequence")``: each batch is
+the whole ``(u (T, 12), d (T, 15))``). Every epoch the sequence is chopped into windows of ``window``
+samples, starting at a random phase (so window borders move from epoch to epoch; the incomplete
+head is dropped), shuffled, and grouped into minibatches of ``batch_windows`` windows; one Adam step
+per minibatch (manual optimisation, gradients clipped to norm ``clip``).
+
+Initial state: each window starts from the **same protocol as test time**: zero hidden state
+(``reset``), ``settle_steps`` steps on the window's first input (no loss), then one step per sample
+with the mean squared error of the normalised joint angles as loss. So the net is trained for the
+exact reset/settle protocol of :func:`torchrc.models.run_recurrent` that ``predict`` uses; windows
+may cross the border between two training offsets, which teaches it to follow an offset change.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torchrc.baselines._common import BaselineIK, _check_batch, data_statistics, exp_decay
+
+from torchrc.models import run_recurrent
+
+__all__ = ["RNNIK"]
+
+
+class RNNIK(BaselineIK):
+    """GRU inverse kinematics, 12 -> GRU(hidden_size, num_layers) -> 15.
+
+    Parameters
+    ----------
+    hidden_size, num_layers : int
+        GRU width and depth.
+    window : int
+        Truncated-BPTT window length (samples with loss per window).
+    batch_windows : int
+        Windows per Adam step.
+    lr, lr_end : float
+        Adam learning rate at the first and last epoch (exponential decay; ``lr_end`` None: constant).
+    clip : float
+        Gradient-norm clipping.
+    settle_steps : int
+        Steps on the first sample after the zero reset, in training windows and in ``predict``.
+    robot : str
+        Robot for the eq. (6) training tool-tip error.
+    seed : int
+        Seed of the weight initialisation and of the window phases/shuffling.
+
+    Shapes: ``forward(u (B, L, 12), h0 (num_layers, B, H) or None) -> q_hat (B, L, 15), h (num_layers, B, H)``.
+
+    Defaults are the choice of the training-data hyper-parameter search (``torchrc/configs/rnn.yaml``,
+    ``scripts/search_baselines.py rnn``), with ``max_epochs: 150``.
+    """
+
+    def __init__(
+        self,
+        hidden_size: int = 256,
+        num_layers: int = 1,
+        window: int = 16,
+        batch_windows: int = 8,
+        lr: float = 1e-2,
+        lr_end: float | None = 1e-4,
+        clip: float = 1.0,
+        settle_steps: int = 30,
+        robot: str = "asimo",
+        seed: int = 0,
+    ) -> None:
+        super().__init__(robot)
+        for name, val in (("hidden_size", hidden_size), ("num_layers", num_layers), ("window", window),
+                          ("batch_windows", batch_windows)):
+            if int(val) < 1:
+                raise ValueError(f"{name} must be >= 1, got {val}")
+        if settle_steps < 0:
+            raise ValueError(f"settle_steps must be >= 0, got {settle_steps}")
+        self.save_hyperparameters()
+        self.automatic_optimization = False
+        self.settle_steps = int(settle_steps)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            self.gru = nn.GRU(12, hidden_size, num_layers=num_layers, batch_first=True)
+            self.readout = nn.Linear(hidden_size, 15)
+        self._gen = torch.Generator().manual_seed(seed)
+        self.register_buffer("u_mean", torch.zeros(12))
+        self.register_buffer("u_std", torch.ones(12))
+        self.register_buffer("q_mean", torch.zeros(15))
+        self.register_buffer("q_std", torch.ones(15))
+        self._h: torch.Tensor | None = None
+
+    # ------------------------------------------------------------------ dynamics
+    def forward(self, u: torch.Tensor, h0: torch.Tensor | None = None):
+        """u (B, L, 12) raw, h0 (num_layers, B, H) or None (zeros) -> q_hat (B, L, 15), h (num_layers, B, H)."""
+        y, h = self.gru((u - self.u_mean) / self.u_std, h0)
+        return self.q_mean + self.q_std * self.readout(y), h
+
+    def reset(self, batch: int) -> None:
+        """Zero hidden state for ``batch`` sequences (the test-time reset)."""
+        hp = self.hparams
+        self._h = torch.zeros(hp.num_layers, batch, hp.hidden_size, dtype=self.dtype, device=self.device)
+
+    def step(self, u_t: torch.Tensor) -> torch.Tensor:
+        """One step: u_t (B, 12) -> q_hat (B, 15); advances the stored hidden state."""
+        q, self._h = self(u_t.unsqueeze(1), self._h)
+        return q[:, 0]
+
+    batched_predict = True
+
+    def predict_u(self, u: torch.Tensor) -> torch.Tensor:
+        """u (T, 12) or (T, B, 12) -> q_hat (T, 15) or (T, B, 15) by :func:`torchrc.models.run_recurrent`
+        (zero reset, ``settle_steps`` on the first sample, one step per sample)."""
+        return run_recurrent(self.reset, self.step, u, self.settle_steps)
+
+    # ------------------------------------------------------------------ training
+    def on_train_start(self) -> None:
+        super().on_train_start()
+        u, d = self.train_data
+        for buf, val in zip((self.u_mean, self.u_std, self.q_mean, self.q_std),
+                            (*data_statistics(u), *data_statistics(d))):
+            buf.copy_(val)
+
+    def windows(self, u: torch.Tensor, d: torch.Tensor):
+        """Chop u (T, 12), d (T, 15) at a random phase into (n, L, 12), (n, L, 15), shuffled."""
+        L, T = self.hparams.window, u.shape[0]
+        if T < L:
+            return u.unsqueeze(0), d.unsqueeze(0)
+        phase = int(torch.randint(0, min(L, T - L + 1), (1,), generator=self._gen))
+        n = (T - phase) // L
+        sl = slice(phase, phase + n * L)
+        order = torch.randperm(n, generator=self._gen)
+        return u[sl].reshape(n, L, -1)[order], d[sl].reshape(n, L, -1)[order]
+
+    def window_loss(self, u: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
+        """u (B, L, 12), d (B, L, 15): zero state, settle on u[:, 0], MSE of normalised q over the window."""
+        S = self.settle_steps
+        x = torch.cat([u[:, :1].expand(-1, S, -1), u], dim=1) if S else u
+        q, _ = self(x)
+        return (((q[:, S:] - d) / self.q_std) ** 2).mean()
+
+    def training_step(self, batch, batch_idx):
+        u, d = _check_batch(batch)
+        opt = self.optimizers()
+        uw, dw = self.windows(u, d)
+        B = self.hparams.batch_windows
+        total, n = 0.0, 0
+        for i in range(0, uw.shape[0], B):
+            loss = self.window_loss(uw[i : i + B], dw[i : i + B])
+            opt.zero_grad()
+            self.manual_backward(loss)
+            self.clip_gradients(opt, gradient_clip_val=self.hparams.clip, gradient_clip_algorithm="norm")
+            opt.step()
+            k = uw[i : i + B].shape[0]
+            total, n = total + float(loss.detach()) * k, n + k
+        self.log("train/loss", total / n, on_step=False, on_epoch=True, prog_bar=True, batch_size=n)
+
+    def on_train_epoch_end(self) -> None:
+        sched = self.lr_schedulers()
+        if sched is not None:
+            sched.step()
+        super().on_train_epoch_end()
+
+    def configure_optimizers(self):
+        hp = self.hparams
+        opt = torch.optim.Adam(self.parameters(), lr=hp.lr)
+        n = self.trainer.max_epochs if self.trainer.max_epochs and self.trainer.max_epochs > 0 else 1
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, exp_decay(hp.lr, hp.lr_end, n))
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}

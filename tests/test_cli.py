@@ -1,0 +1,88 @@
+"""The command line: fit through LightningCLI for every shipped config, sweep, reproduce --quick,
+and clear one-line errors for bad input."""
+
+import pytest
+import torch
+
+import torchrc
+from torchrc.cli import main
+from torchrc.training import known_configs
+
+TINY = {
+    "reservoir": ["--model.init_args.n_reservoir", "30", "--model.init_args.learn_cycles", "1",
+                  "--trainer.max_epochs", "1"],
+    "reservoir-paper": ["--model.init_args.n_reservoir", "30", "--model.init_args.learn_cycles",
+                        "1", "--trainer.max_epochs", "1"],
+    "esn": ["--model.init_args.n_reservoir", "30"],
+    "mlp": ["--trainer.max_epochs", "1", "--model.init_args.hidden", "[16]"],
+    "rnn": ["--trainer.max_epochs", "1", "--model.init_args.hidden_size", "8"],
+}
+
+
+def test_every_packaged_config_is_covered():
+    assert set(known_configs()) == set(TINY)
+
+
+@pytest.mark.parametrize("name", sorted(TINY))
+def test_fit_each_config(name, tmp_path):
+    main(["fit", "--config", name, "--trainer.default_root_dir", str(tmp_path),
+          "--trainer.enable_progress_bar", "false", *TINY[name]])
+    ckpts = list(tmp_path.rglob(f"{name}-*.ckpt"))
+    assert len(ckpts) == 1, list(tmp_path.rglob("*"))
+    model = torchrc.load_model(ckpts[0])
+    targets = torchrc.data.circle(0.1, n=8)
+    q = model.predict(targets, torchrc.data.TRAIN_OFFSETS["x-off"])
+    assert q.shape == (8, 15) and torch.isfinite(q).all()
+    torch.testing.assert_close(model.predict(targets, torchrc.data.TRAIN_OFFSETS["x-off"]), q)
+
+
+def test_fit_rejects_bad_key(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["fit", "--config", "mlp", "--model.init_args.hiddn", "3"])
+    assert "hiddn" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["reproduce", "--models", "reservoir,nope"], "unknown model(s) ['nope']"),
+    (["reproduce", "--seeds", "0"], "--seeds must be a positive integer"),
+    (["sweep", "--ckpt", "/nonexistent/x.ckpt"], "checkpoint not found"),
+    (["fit", "--config", "nonexistent"], "unknown config 'nonexistent'"),
+    (["demo", "--robot", "nao"], "unknown robot 'nao'"),
+    (["frobnicate"], "unknown command 'frobnicate'"),
+])
+def test_clear_errors(argv, message, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_unwritable_output(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["reproduce", "--quick", "--out", str(blocker / "sub"), "--models", "mlp"]) == 2
+    assert "not writable" in capsys.readouterr().err
+
+
+def test_reproduce_quick_end_to_end(tmp_path):
+    out = tmp_path / "run"
+    assert main(["reproduce", "--quick", "--seeds", "2", "--out", str(out), "--no-progress",
+                 "--models", "reservoir,mlp"]) == 0
+    report = (out / "report.md").read_text()
+    for part in ("Comparison of models", "Fig. 5", "Held-out validation", "reservoir-ensemble"):
+        assert part in report
+    for fig in ("fig2a_controller_offsets", "fig2b_controller_line", "fig4_training_pattern",
+                "fig5_top_trajectories", "fig5_bottom", "fig6a_network_offsets",
+                "fig6b_network_line", "fig7_top_circle_ytest", "fig7_bottom", "comparison"):
+        assert (out / "figures" / f"{fig}.png").stat().st_size > 10_000, fig
+        assert f"figures/{fig}.png" in report
+    for name in ("reservoir-seed0", "reservoir-seed1", "mlp-seed0", "mlp-seed1"):
+        assert (out / "checkpoints" / f"{name}.ckpt").is_file()
+    rows = (out / "rows.csv").read_text().splitlines()
+    assert rows[0].startswith("model,sweep,parameter,offset,seed,error")
+    assert not any(",nan" in r for r in rows[1:])
+    assert list((out / "tb" / "reservoir" / "seed0").glob("events.out.tfevents.*"))
+    # the saved checkpoint sweeps like the in-memory model did
+    assert main(["sweep", "--ckpt", str(out / "checkpoints" / "mlp-seed0.ckpt"),
+                 "--out", str(tmp_path / "sw")]) == 0
+    assert (tmp_path / "sw" / "rows.csv").is_file()
