@@ -8,7 +8,7 @@ test: setup
 	.venv/bin/python -m pytest
 
 reproduce: setup
-	.venv/bin/torchrc demo $(ARGS)
+	.venv/bin/torchrc reproduce $(ARGS)
 
 demo: setup
 	.venv/bin/torchrc demo $(ARGS)

@@ -36,8 +36,8 @@ from __future__ import annotations
 
 import torch
 from torchrc.baselines._common import BaselineIK, _check_batch, data_statistics, split_inputs
-from torchrc.models import count_optimizer_step
 
+from torchrc.models import count_optimizer_step
 from torchrc.reservoir import Reservoir
 
 __all__ = ["ESNIK"]

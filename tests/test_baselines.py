@@ -225,7 +225,8 @@ def test_packaged_configs_build(name, cls, mode):
     """The YAML defaults instantiate through the same path as ``torchrc fit --config NAME``."""
     from torchrc.training import build
 
-    cli = build(name, trainer_defaults={"logger": False, "enable_checkpointing": False})
+    cli = build(name, ["--trainer.callbacks=[]"],
+                trainer_defaults={"logger": False, "enable_checkpointing": False})
     assert type(cli.model) is cls and cli.datamodule.mode == mode
     if name == "esn":
         assert cli.trainer.max_epochs == 1

@@ -34,8 +34,10 @@ import torch
 
 from torchrc.data import (
     LEFT_CENTER,
-    PLANE_X,
+    LINE_END,
+    LINE_START,
     RIGHT_CENTER,
+    STATIC_TARGET,
     TEST_OFFSETS,
     TRAIN_OFFSETS,
     TRAIN_RADIUS,
@@ -57,13 +59,8 @@ SPATIAL_RADII = tuple(round(0.02 * k, 2) for k in range(1, 11))   # 2 … 20 cm
 TOOL_LENGTHS = tuple(round(0.01 * k, 2) for k in range(0, 16))    # 0 … 15 cm
 TOOL_DIRECTIONS = ("x", "y", "z", "xyz")
 SAMPLES_PER_REV = 100
-#: Fig. 2b / 6b: the right tool tip moves on a straight line from right to left.
-LINE_START = (PLANE_X, -0.40, 0.80)
-LINE_END = (PLANE_X, -0.05, 0.70)
-LINE_SAMPLES = 50
-#: Fig. 2a / 6a: one static target for the right tool tip (left at its circle centre).
-STATIC_TARGET = ((PLANE_X, 0.25, 0.75), (PLANE_X, -0.20, 0.85))
-STATIC_SAMPLES = 10
+LINE_SAMPLES = 50   # Fig. 2b / 6b line (torchrc.data.LINE_START -> LINE_END)
+STATIC_SAMPLES = 10  # Fig. 2a / 6a target (torchrc.data.STATIC_TARGET), held
 SWEEPS = ("train", "spatial", "tool", "test-circle", "test-line", "test-static", "heldout-shape",
           "heldout-offset")
 

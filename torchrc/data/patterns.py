@@ -48,6 +48,13 @@ TRAIN_LENGTH = 256
 TRAIN_REVOLUTIONS = (2, -3)
 
 
+#: Fig. 2b / 6b: the right tool tip moves right to left, 40 cm, at the circle height.
+LINE_START = (PLANE_X, -CENTER_Y - 0.20, CENTER_Z)
+LINE_END = (PLANE_X, -CENTER_Y + 0.20, CENTER_Z)
+#: Fig. 2a / 6a: one static target [left, right]: the two circle centres.
+STATIC_TARGET = (LEFT_CENTER, RIGHT_CENTER)
+
+
 def _check_n(n) -> int:
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"n must be a positive int (number of samples), got {n!r}")

@@ -13,6 +13,8 @@ import torch
 
 from torchrc.data import (
     LEFT_CENTER,
+    LINE_END,
+    LINE_START,
     RIGHT_CENTER,
     TEST_OFFSETS,
     default_controller,
@@ -24,9 +26,6 @@ from torchrc.plots.postures import draw_postures, save
 
 __all__ = ["figure_2a", "figure_2b", "figure_4"]
 
-#: Fig. 2b's default motion of the right tool tip: right to left, 40 cm, at the circle height.
-LINE_START = (RIGHT_CENTER[0], RIGHT_CENTER[1] - 0.20, RIGHT_CENTER[2])
-LINE_END = (RIGHT_CENTER[0], RIGHT_CENTER[1] + 0.20, RIGHT_CENTER[2])
 
 
 def figure_2a(robot=None, controller=None, *, target=None, offsets=None, path=None,

@@ -6,33 +6,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib.pyplot as plt
-import numpy as np
 import torch
 
 from torchrc.plots.postures import draw_postures, save
 from torchrc.plots.sweeps import plot_error_curves, plot_model_comparison, plot_trajectories
 
-__all__ = ["write_figures", "fig4_pattern", "fig_static_postures", "fig_line"]
-
-
-def fig4_pattern(targets):
-    """Fig. 4: the training pattern (both tool tips) in the target plane, coloured by time."""
-    t = torch.as_tensor(targets).numpy()
-    fig, ax = plt.subplots(figsize=(7, 3.6))
-    k = np.arange(t.shape[0])
-    for h, name in enumerate(("left", "right")):
-        sc = ax.scatter(t[:, h, 1], t[:, h, 2], c=k, cmap="viridis", s=10)
-        ax.plot(t[:, h, 1], t[:, h, 2], "-", color="0.7", lw=0.5, zorder=0)
-        ax.annotate(f"{name} tool tip", (t[0, h, 1], t[0, h, 2]), xytext=(0, 12),
-                    textcoords="offset points", ha="center")
-    fig.colorbar(sc, ax=ax, label="sample")
-    ax.set_aspect("equal")
-    ax.invert_xaxis()
-    ax.set_xlabel("y [m] (left +)")
-    ax.set_ylabel("z [m]")
-    ax.set_title(f"Fig. 4: training pattern, {t.shape[0]} samples (x = {t[0, 0, 0]:.2f} m plane)")
-    ax.grid(alpha=0.3)
-    return fig
+__all__ = ["fig_line", "fig_static_postures", "write_figures"]
 
 
 def fig_static_postures(robot, q_by_offset: dict, offsets: dict, target, title: str, ax=None):
@@ -74,8 +53,9 @@ def write_figures(folder, robot, rows, models: dict, ref_q: dict, training, orde
     ``torchrc.sweeps.reference``); training: the ``TrainingSet``; order: model names, the first
     is the one shown in Fig. 5–7 (top) and 6.
     """
-    from torchrc.data import TEST_OFFSETS, TRAIN_OFFSETS, training_pattern
-    from torchrc.sweeps import STATIC_TARGET, Case, spatial_cases, test_cases
+    from torchrc.data import STATIC_TARGET, TEST_OFFSETS, TRAIN_OFFSETS
+    from torchrc.plots.groundtruth import figure_2a, figure_2b, figure_4
+    from torchrc.sweeps import Case, spatial_cases, test_cases
 
     folder = Path(folder)
     paths = {}
@@ -83,19 +63,15 @@ def write_figures(folder, robot, rows, models: dict, ref_q: dict, training, orde
     model = models[main]
     tcases = {c.key: c for c in test_cases()}
 
-    paths["fig4"] = save(fig4_pattern(training_pattern()), folder / "fig4_training_pattern.png")
+    paths["fig4"] = save(figure_4(), folder / "fig4_training_pattern.png")
+    paths["fig2a"] = save(figure_2a(robot), folder / "fig2a_controller_offsets.png")
+    paths["fig2b"] = save(figure_2b(robot), folder / "fig2b_controller_line.png")
 
     static_keys = [("test-static", 0.0, n) for n in TEST_OFFSETS]
     target = torch.tensor(STATIC_TARGET)
     gt_static = {k[2]: ref_q[k] for k in static_keys if k in ref_q}
-    paths["fig2a"] = save(fig_static_postures(robot, gt_static, TEST_OFFSETS, target,
-                                              "Fig. 2a: controller, one target, three offsets"),
-                          folder / "fig2a_controller_offsets.png")
     line_key = ("test-line", 0.0, "z-test")
     lc: Case = tcases[line_key]
-    paths["fig2b"] = save(fig_line(robot, ref_q[line_key], lc.targets, lc.offsets,
-                                   "Fig. 2b: controller, straight line, offset z-test"),
-                          folder / "fig2b_controller_line.png")
 
     with torch.no_grad():
         net_static = {k[2]: model.predict(tcases[k].targets, tcases[k].offsets) for k in static_keys}
