@@ -51,6 +51,40 @@ products) trains and predicts like it; :meth:`Reservoir.select` extracts it as a
 A *stacked* module (built with ``seeds=``) returns signals with the ``K`` dimension; a single one
 (built with ``seed=``) returns them without it.
 
+Fast path
+---------
+On CPU in float32/float64 the steps run in a small compiled kernel (:mod:`torchrc.native`) instead
+of PyTorch ops: the fixed rows into the reservoir (98 % zeros) as CSR (:mod:`torchrc.sparse`), the
+adapted rows into the outputs dense, straight from ``weight``. It computes the same equations;
+results equal the PyTorch path to float rounding (``tests/test_batched.py``, float64). The PyTorch
+path (one dense ``bmm`` over ``[W_in | W_net]``, the implementation before the kernel) is the
+reference; it is used off CPU, with ``native=False``, with ``TORCHRC_NATIVE=0`` or without a C
+compiler. :func:`torchrc.online.run_epoch` additionally fuses whole training cycles (steps +
+BPDC + IP) into one kernel call, and ``forward``/``predict`` run a batch-1 sequence in one call.
+Measured with ``python scripts/bench_reservoir.py --compile`` (2-core shared CPU, 1 thread, best
+of 5; noisy, compare within a column)::
+
+    one forward step, batch 1, us            f32 K=1   f32 K=16   f64 K=1   f64 K=16
+    dense bmm (reference)                       46        819       101       1520
+    ELL (padded gather) + dense out rows       105       1240        94       1286
+    ELL, torch.compile (compile 2-7 s warm)     74        686       130       1050
+    torch sparse CSR mv + dense out rows        35        209        26        264
+    kernel (dense out rows + CSR), per call     17        282        17        207
+    kernel, sequence (forward), per step       8.7        110       6.3        107
+
+    training step (step + BPDC + IP), us per step per network
+    PyTorch per-step loop                      147         62       219        114
+    fused kernel (run_epoch)                   9.0        9.0       9.7        9.5
+
+CSR won: it stores only the ~7.7k nonzeros of the fixed rows (ELL pads rows of 6-25 entries to
+25 and its torch gathers are slow; dense reads 34x more weights), and inside the kernel the
+per-step dispatch cost disappears. ``torch.compile`` fuses the ELL step but a compiled call still
+costs ~40-100 us on this CPU (the first, cold compile ~45 s), more than the whole kernel step. float64 costs about the same as
+float32 in the kernel and ~2x in PyTorch; after 100 paper epochs float32 and float64 training
+differ by 2e-5 (relative, output weights) and 0.006 mm in eq. (6) error, so float32 stays the
+default. The kernel's sparse layout is built lazily and rebuilt when ``weight`` or ``mask`` is
+written in place by anything but BPDC (version counters) or a tensor is replaced.
+
 Input encoding
 --------------
 A fixed affine encoding ``u_enc = (u - input_centre) / input_scale`` (buffers ``(R,)``, identity by
@@ -60,13 +94,14 @@ default, see :meth:`Reservoir.set_input_encoding`) is applied to every input bef
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import nn
 
-from torchrc.models import as_inputs, run_recurrent
+from torchrc import native
+from torchrc.models import as_inputs
+from torchrc.sparse import fixed_rows
 
 __all__ = [
     "CONNECTIONS",
@@ -110,16 +145,73 @@ SeedLike = int | torch.Generator
 
 
 class _State:
-    """Mutable dynamic state of a Reservoir (not a buffer: it is not saved in the state_dict)."""
+    """Mutable dynamic state of a Reservoir (not a buffer: it is not saved in the state_dict).
 
-    __slots__ = ("err", "index", "trace", "x_out", "x_res", "y_res")
+    ``x_out`` (K, B, O) and ``err`` are tensors. ``x_res``/``y_res`` (K, B, M) are tensors, or,
+    after a step of the compiled kernel, views of its result buffer made on first access
+    (``result``, a :class:`torchrc.native.Result`; the next kernel step reads ``y_res`` straight
+    from it, so a step makes no views it does not need).
+    """
+
+    __slots__ = ("_x_res", "_y_res", "err", "index", "result", "trace", "x_out")
 
     def __init__(self) -> None:
-        self.x_out = self.x_res = self.y_res = self.err = self.trace = None
+        self.x_out = self._x_res = self._y_res = self.err = self.trace = self.result = None
         self.index = 0
 
+    def _materialise(self) -> None:
+        if self.result is not None:
+            self._x_res, self._y_res, self.result = self.result.x_res, self.result.y_res, None
 
-@dataclass
+    @property
+    def x_res(self):
+        return self._x_res if self.result is None else self.result.x_res
+
+    @x_res.setter
+    def x_res(self, value) -> None:
+        self._materialise()
+        self._x_res = value
+
+    @property
+    def y_res(self):
+        return self._y_res if self.result is None else self.result.y_res
+
+    @y_res.setter
+    def y_res(self, value) -> None:
+        self._materialise()
+        self._y_res = value
+
+
+class _Fast:
+    """Cache of the compiled kernel's :class:`torchrc.native.Plan` (never saved or copied).
+
+    ``weight`` and ``mask`` are the tensors the plan was built from; ``key`` is
+    ``(weight._version, mask._version, weight.requires_grad, native)`` at that time. BPDC's own
+    in-place updates touch only rows ``:O`` of ``weight`` and move ``key`` along
+    (:meth:`Reservoir._outputs_updated`); any other in-place write to ``weight`` or ``mask``
+    changes a version, so the plan (with its CSR of the fixed rows) is rebuilt. Replacing a tensor
+    (``.to()``, ``load_state_dict``, attribute assignment) drops the cache.
+    """
+
+    __slots__ = ("key", "mask", "plan", "weight")
+
+    def __init__(self) -> None:
+        self.plan = self.key = self.weight = self.mask = None
+
+    def __deepcopy__(self, memo):  # the plan holds raw pointers: a copy rebuilds its own
+        return _Fast()
+
+    def __getstate__(self):
+        return None
+
+    def __setstate__(self, state) -> None:
+        self.__init__()
+
+
+#: Tensors the compiled kernel points into (assigning one of them drops the plan).
+_PLAN_TENSORS = frozenset({"weight", "gain", "bias", "mask", "input_centre", "input_scale"})
+
+
 class StepTrace:
     """What one step of :class:`Reservoir` recorded for the non-gradient optimizers.
 
@@ -138,18 +230,43 @@ class StepTrace:
     err : (K, B, O) or None
         ``e(k+1) = x_O(k+1) - d(k+1)``; None when the step had no target.
     err_prev : (K, B, O) or None
-        ``e(k)`` recorded by the previous step; None after a reset or a step without target.
+        ``e(k)`` recorded by the previous step; None after a reset or a step without target
+        (and for the last step of a cycle run by the fused kernel, whose update is already
+        applied).
     index : int
         running step counter of the module (for diagnostics).
+
+    ``pre``, ``x_res`` and ``y_res`` of a compiled-kernel step are views of its result buffer,
+    made on first access.
     """
 
-    pre: torch.Tensor
-    out: torch.Tensor
-    x_res: torch.Tensor
-    y_res: torch.Tensor
-    err: torch.Tensor | None
-    err_prev: torch.Tensor | None
-    index: int
+    __slots__ = ("_pre", "_result", "_x_res", "_y_res", "err", "err_prev", "index", "out")
+
+    def __init__(self, pre, out, x_res, y_res, err, err_prev, index: int, result=None) -> None:
+        self._pre, self.out, self._x_res, self._y_res = pre, out, x_res, y_res
+        self.err, self.err_prev, self.index, self._result = err, err_prev, index, result
+
+    @property
+    def pre(self) -> torch.Tensor:
+        return self._pre if self._result is None else self._result.z
+
+    @property
+    def x_res(self) -> torch.Tensor:
+        return self._x_res if self._result is None else self._result.x_res
+
+    @property
+    def y_res(self) -> torch.Tensor:
+        return self._y_res if self._result is None else self._result.y_res
+
+    def __repr__(self) -> str:
+        return f"StepTrace(index={self.index}, K, B = {tuple(self.out.shape[:2])})"
+
+
+def _rows(t: torch.Tensor) -> torch.Tensor:
+    """``t`` (K, B, W) if its rows are evenly strided with unit last stride, else a copy."""
+    if t.stride(2) == 1 and t.stride(0) == t.shape[1] * t.stride(1):
+        return t
+    return t.contiguous()
 
 
 def _generator(seed: SeedLike) -> torch.Generator:
@@ -202,6 +319,10 @@ class Reservoir(nn.Module):
         deterministic.
     dtype, device
         Of parameters and buffers (default: torch's default dtype, CPU). ``.to()`` works as usual.
+    native : bool
+        Use the compiled kernel of :mod:`torchrc.native` for steps on CPU in float32/float64
+        (default True; falls back to PyTorch ops when it is unavailable). Same results to float
+        rounding; see "Fast path" in the module docstring.
 
     Attributes
     ----------
@@ -231,6 +352,7 @@ class Reservoir(nn.Module):
         predict_seed: int = 0,
         dtype: torch.dtype | None = None,
         device=None,
+        native: bool = True,
     ) -> None:
         super().__init__()
         for name, val in (
@@ -259,6 +381,8 @@ class Reservoir(nn.Module):
         self.state_range = float(state_range)
         self.settle_steps = int(settle_steps)
         self.predict_seed = int(predict_seed)
+        self.native = bool(native)
+        self._fast = _Fast()
 
         dtype = dtype or torch.get_default_dtype()
         self._generators = [_generator(s) for s in self.seeds]
@@ -333,6 +457,7 @@ class Reservoir(nn.Module):
             predict_seed=self.predict_seed,
             dtype=self.dtype,
             device=self.device,
+            native=self.native,
         )
         sd = {
             n: (t[k : k + 1] if t.ndim and n not in ("input_centre", "input_scale") else t)
@@ -452,12 +577,69 @@ class Reservoir(nn.Module):
 
     def _apply(self, fn, recurse=True):  # keeps the state on the module's device/dtype
         super()._apply(fn, recurse)
+        self._fast = _Fast()
         st = self._st
         for name in ("x_out", "x_res", "y_res", "err"):
             if getattr(st, name) is not None:
                 setattr(st, name, fn(getattr(st, name)))
         st.trace = None
         return self
+
+    def _load_from_state_dict(self, *args, **kwargs):  # new weights: rebuild the sparse layout
+        super()._load_from_state_dict(*args, **kwargs)
+        self._fast = _Fast()
+
+    # ------------------------------------------------------------------ fast path
+    def __setattr__(self, name, value):
+        super().__setattr__(name, value)
+        if name in _PLAN_TENSORS:
+            self._fast = _Fast()
+
+    def _plan(self):
+        """The compiled kernel's :class:`~torchrc.native.Plan` for the current tensors, or None.
+
+        None (use PyTorch ops) when ``native=False``, off CPU, for dtypes other than float32/64,
+        when ``weight`` requires grad, or without a compiler. See :class:`_Fast` for when it is
+        rebuilt.
+        """
+        fast = self._fast
+        w = fast.weight
+        if w is not None and fast.key == (w._version, fast.mask._version, w.requires_grad,
+                                          self.native):  # fmt: skip
+            return fast.plan
+        return self._build_plan()
+
+    def _build_plan(self):
+        w, mask, fast = self.weight, self.mask, self._fast
+        fast.plan = None
+        lib = None
+        if self.native and w.device.type == "cpu" and not w.requires_grad:
+            lib = native.load(w.dtype)
+        parts = (w, self.gain, self.bias, self.input_centre, self.input_scale)
+        if lib is not None and all(t.is_contiguous() for t in parts):
+            O = self.n_outputs
+            fast.plan = native.Plan(
+                lib,
+                w,
+                mask[:, :O].to(w.dtype).contiguous(),
+                mask[:, :O].any(dim=1).to(w.dtype).contiguous(),
+                fixed_rows(w[:, O:]),
+                self.gain,
+                self.bias,
+                self.input_centre,
+                self.input_scale,
+                self.n_inputs,
+            )
+        fast.weight, fast.mask = w, mask
+        fast.key = (w._version, mask._version, w.requires_grad, self.native)
+        return fast.plan
+
+    def _outputs_updated(self, version_before: int) -> None:
+        """BPDC's note after writing only rows ``:O`` of ``weight`` in place (from version
+        ``version_before``): the CSR of the fixed rows is still valid."""
+        fast = self._fast
+        if fast.key is not None and fast.key[0] == version_before:
+            fast.key = (self.weight._version, *fast.key[1:])
 
     def reset_state(self, batch: int = 1, generator=None) -> torch.Tensor:
         """Re-initialise the state randomly (as the paper does at the start of every epoch).
@@ -503,31 +685,58 @@ class Reservoir(nn.Module):
         return x
 
     # ------------------------------------------------------------------ dynamics
-    def _advance(self, u_enc: torch.Tensor, target: torch.Tensor | None = None) -> torch.Tensor:
+    def _advance(
+        self,
+        u_enc: torch.Tensor,
+        target: torch.Tensor | None = None,
+        *,
+        encode: bool = False,
+        check: bool = False,
+    ) -> torch.Tensor:
         """One step of eqs. (2)-(4) without validation (the hot path).
 
-        u_enc (B, R) or (K, B, R), already encoded; target (B, O) or (K, B, O) or None.
-        Returns x_O(k+1) (K, B, O) and records a :class:`StepTrace`.
+        u_enc (B, R) or (K, B, R), already encoded (raw with ``encode=True``); target (B, O) or
+        (K, B, O) or None. ``check``: raise ValueError (and leave the state alone) if the input
+        has NaN/inf. Returns x_O(k+1) (K, B, O) and records a :class:`StepTrace`.
+        Runs in the compiled kernel when :meth:`_plan` has one, else in PyTorch ops (the
+        reference: one dense ``bmm`` over ``[W_in | W_net]``).
         """
         st = self._st
         x_out = st.x_out
+        plan = None if u_enc.requires_grad or u_enc.dtype != x_out.dtype else self._plan()
+        if plan is not None:
+            out, result = plan.step(
+                u_enc.contiguous(), encode, check, _rows(x_out), st.result or _rows(st.y_res),
+                torch.get_num_threads(),
+            )  # fmt: skip
+            if result is None:
+                raise ValueError("u contains NaN or inf")
+            err = None if target is None else out - target
+            st.index += 1
+            st.trace = StepTrace(None, out, None, None, err, st.err, st.index, result)
+            st.x_out, st.err, st.result = out, err, result
+            return out
+        if check and not torch.isfinite(u_enc).all():
+            raise ValueError("u contains NaN or inf")
+        if encode:
+            u_enc = self.encode(u_enc)
         if u_enc.ndim == 2:
             u_enc = u_enc.expand(x_out.shape[0], x_out.shape[1], u_enc.shape[1])
         z = torch.cat((u_enc, x_out, st.y_res), dim=-1)  # z(k) = [u(k), y(k)]
         x = torch.bmm(z, self.weight.transpose(1, 2))  # eq. (2): x(k+1) = [W_in | W_net] z(k)
         O = x_out.shape[2]
-        out, x_res = (
-            x[..., :O],
-            x[..., O:],
-        )  # x_O(k+1) = q_hat (linear outputs), reservoir net input
-        y_res = torch.addcmul(self.bias.unsqueeze(1), self.gain.unsqueeze(1), x_res).sigmoid_()
+        out, x_res = x[..., :O], x[..., O:]  # x_O(k+1) = q_hat (linear), reservoir input
+        y_res = torch.addcmul(self.bias.unsqueeze(1), self.gain.unsqueeze(1), x_res)
+        y_res = y_res.sigmoid_()
         err = None if target is None else out - target
         st.index += 1
         st.trace = StepTrace(z, out, x_res, y_res, err, st.err, st.index)
-        st.x_out, st.x_res, st.y_res, st.err = out, x_res, y_res, err
+        st.x_out, st.err, st.result, st._x_res, st._y_res = out, err, None, x_res, y_res
         return out
 
-    def _as_signal(self, v, name: str, width: int, max_ndim: int) -> torch.Tensor:
+    def _as_signal(
+        self, v, name: str, width: int, max_ndim: int, finite: bool = True
+    ) -> torch.Tensor:
         if not isinstance(v, torch.Tensor):
             try:
                 v = torch.as_tensor(np.asarray(v, dtype=np.float64))
@@ -540,8 +749,16 @@ class Reservoir(nn.Module):
                 f"{name} must have shape (..., {width}) with at most {max_ndim} dims "
                 f"(last dim = {width}), got {tuple(v.shape)}"
             )
-        v = v.to(dtype=self.dtype, device=self.device)
-        if not torch.isfinite(v).all():
+        w = self._parameters["weight"]
+        if v.dtype != w.dtype or v.device != w.device:
+            v = v.to(dtype=w.dtype, device=w.device)
+        if not finite:  # the caller checks (e.g. the compiled kernel, while encoding)
+            return v
+        if v.device.type == "cpu" and v.dtype in (torch.float32, torch.float64):
+            ok = np.isfinite(v.detach().numpy()).all()  # cheaper than two torch ops
+        else:
+            ok = torch.isfinite(v).all()
+        if not ok:
             raise ValueError(f"{name} contains NaN or inf")
         return v
 
@@ -572,8 +789,9 @@ class Reservoir(nn.Module):
     def _shape_out(self, out: torch.Tensor, unbatched: bool) -> torch.Tensor:
         """(..., K, B, O) -> public shape: drop K for a single network, B for unbatched input."""
         if unbatched:
-            out = out.select(-2, 0)
-            return out if self.stacked else out.select(-2, 0)
+            if self.stacked:
+                return out.select(-2, 0)
+            return out.view(out.shape[-1]) if out.ndim == 3 else out[..., 0, 0, :]
         return out if self.stacked else out.select(-3, 0)
 
     def step(self, u, target=None) -> torch.Tensor:
@@ -594,7 +812,7 @@ class Reservoir(nn.Module):
             Output activations ``x_1..O(k+1)``. Starts from a random state (:meth:`reset_state`)
             if none exists.
         """
-        u = self._as_signal(u, "u", self.n_inputs, 3)
+        u = self._as_signal(u, "u", self.n_inputs, 3, finite=False)  # _advance checks
         batch = self._batch_of(u, "u", u.ndim)
         if target is not None:
             target = self._as_signal(target, "target", self.n_outputs, 3)
@@ -604,8 +822,7 @@ class Reservoir(nn.Module):
             if target.ndim == 1:
                 target = target.unsqueeze(0)
         self._ensure_state(batch)
-        u_enc = self.encode(u if u.ndim > 1 else u.unsqueeze(0))
-        out = self._advance(u_enc, target)
+        out = self._advance(u if u.ndim > 1 else u.unsqueeze(0), target, encode=True, check=True)
         return self._shape_out(out, u.ndim == 1)
 
     def forward(self, u_seq) -> torch.Tensor:
@@ -633,9 +850,42 @@ class Reservoir(nn.Module):
             u_seq = u_seq.unsqueeze(1)
         batch = self._batch_of(u_seq, "u_seq", u_seq.ndim - 1)
         self._ensure_state(batch)
-        u_enc = self.encode(u_seq)
-        out = torch.stack([self._advance(u_t) for u_t in u_enc])  # (T, K, B, O)
+        out = self._run(self.encode(u_seq))  # (T, K, B, O)
         return self._shape_out(out, unbatched)
+
+    def _run(self, u_enc: torch.Tensor) -> torch.Tensor:
+        """Steps over encoded inputs (T, B, R) or (T, K, B, R) -> outputs (T, K, B, O).
+
+        A shared batch-1 sequence runs in one kernel call (:meth:`_run_sequence`); otherwise one
+        :meth:`_advance` per sample. Both leave the same state and last-step trace.
+        """
+        plan = None
+        if u_enc.ndim == 3 and u_enc.shape[1] == 1 and not u_enc.requires_grad:
+            plan = self._plan() if u_enc.dtype == self._st.x_out.dtype else None
+        if plan is not None:
+            return self._run_sequence(plan, u_enc[:, 0].contiguous())
+        return torch.stack([self._advance(u_t) for u_t in u_enc])
+
+    def _run_sequence(self, plan, u: torch.Tensor) -> torch.Tensor:
+        """u (T, R) encoded, batch-1 state -> (T, K, 1, O), T steps in one kernel call."""
+        st = self._st
+        K, O, M = self.n_networks, self.n_outputs, self.n_reservoir
+        T = u.shape[0]
+        x_out = st.x_out.reshape(K, O).clone()
+        x_res, y_res = st.x_res.reshape(K, M).clone(), st.y_res.reshape(K, M).clone()
+        outs = x_out.new_empty(T, K, 1, O)
+        unused = torch.zeros(K, 6, dtype=torch.float64)  # no learning: no hyper-parameters
+        _, z_last = plan.cycle(
+            u, None, x_out, x_res, y_res, x_out, unused, None, None, unused, (1.0, 1.0, 1.0),
+            False, torch.get_num_threads(), outs,
+        )  # fmt: skip
+        st.x_out, st.x_res, st.y_res = x_out.view(K, 1, O), x_res.view(K, 1, M), y_res.view(K, 1, M)
+        st.index += T
+        err_prev = st.err if T == 1 else None
+        st.err = None
+        st.trace = StepTrace(z_last.view(K, 1, -1), st.x_out, st.x_res, st.y_res, None, err_prev,
+                             st.index)  # fmt: skip
+        return outs
 
     # ------------------------------------------------------------------ protocol
     def _save_state(self):
@@ -652,7 +902,7 @@ class Reservoir(nn.Module):
         """The model protocol of :mod:`torchrc.models`: joint angles for a target sequence.
 
         Builds ``u = [o_left, o_right, e_left, e_right]`` with :func:`torchrc.models.as_inputs`,
-        then :func:`torchrc.models.run_recurrent`: reset to the fixed random state of
+        then the protocol of :func:`torchrc.models.run_recurrent`: reset to the fixed random state of
         ``predict_seed``, settle ``settle_steps`` steps on the first sample, one step per sample.
         The training state is saved and restored, so predicting never disturbs training.
 
@@ -677,12 +927,12 @@ class Reservoir(nn.Module):
                 torch.Generator().manual_seed(self.predict_seed) for _ in range(self.n_networks)
             ]
             u_enc = self.encode(u).unsqueeze(1)  # (T, 1, R)
-            out = run_recurrent(
-                lambda b: self.reset_state(b, generator=gens),
-                lambda u_t: self._advance(u_t),
-                u_enc,
-                self.settle_steps,
-            )  # (T, K, 1, O)
+            # run_recurrent's protocol (reset, settle on u[0], one step per sample), with the
+            # settling and the sequence each in one call of _run (one kernel call on CPU)
+            self.reset_state(1, generator=gens)
+            if self.settle_steps:
+                self._run(u_enc[:1].expand(self.settle_steps, 1, u_enc.shape[-1]))
+            out = self._run(u_enc)  # (T, K, 1, O)
         finally:
             self._restore_state(saved)
         out = out[:, :, 0]

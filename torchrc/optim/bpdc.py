@@ -7,8 +7,12 @@ uses it for the connections into the 15 output neurons: eta 0.25 -> 0.001, epsil
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch.optim import Optimizer
+
+from torchrc.optim._hyper import column, per_network, values
 
 __all__ = ["BPDC"]
 
@@ -58,6 +62,16 @@ class BPDC(Optimizer):
     Batches: with a state batch ``B > 1`` (copies sharing the weights) the update is the mean of
     the per-copy updates. Stacked networks (``K``) are updated independently.
 
+    Per-network hyper-parameters (a grid in one stacked run): ``eps`` may be one value per
+    network, and ``lr_scale`` multiplies the (scheduled) ``lr`` per network, so network ``k``
+    learns with :math:`\eta_k = \texttt{lr} \cdot \texttt{lr\_scale}_k` and
+    :math:`\varepsilon_k`. An ``ExponentialLR`` on ``lr`` thus scales every network's schedule
+    alike. Stored in ``param_groups[0]`` as floats or tuples of ``K`` floats.
+
+    The rule lives here (:meth:`step` applies it with PyTorch ops); :func:`torchrc.online.run_epoch`
+    may instead run whole cycles in the fused kernel of :mod:`torchrc.native`, which reads this
+    optimizer's ``lr``/``eps``/``lr_scale`` (:meth:`per_network`) and implements the same equations.
+
     Parameters
     ----------
     reservoir : Reservoir
@@ -65,22 +79,32 @@ class BPDC(Optimizer):
         adapted. ``weight`` is the optimizer's only parameter; its other rows are never touched.
     lr : float
         :math:`\eta` (Table I: 0.25 at the start, decayed to 0.001, e.g. with ``ExponentialLR``).
-    eps : float
-        :math:`\varepsilon` regulariser of the normalisation (Table I: 0.002).
+    eps : float or sequence of K floats
+        :math:`\varepsilon` regulariser of the normalisation (Table I: 0.002), > 0.
+    lr_scale : sequence of K floats, optional
+        Per-network multipliers of ``lr`` (>= 0); default 1 for all.
     """
 
-    def __init__(self, reservoir, lr: float = 0.25, eps: float = 0.002) -> None:
+    def __init__(self, reservoir, lr: float = 0.25, eps=0.002, *, lr_scale=None) -> None:
         if not lr >= 0.0:
             raise ValueError(f"BPDC learning rate must be >= 0, got {lr}")
-        if not eps > 0.0:
-            raise ValueError(f"BPDC eps must be > 0, got {eps}")
         if not hasattr(reservoir, "weight") or not hasattr(reservoir, "last_step"):
             raise ValueError(f"BPDC needs a torchrc Reservoir, got {type(reservoir).__name__}")
-        super().__init__([reservoir.weight], {"lr": lr, "eps": eps})
+        K = reservoir.weight.shape[0]
+        eps = per_network("BPDC eps", eps, K, 0.0, math.inf, open_lo=True)
+        if lr_scale is not None:
+            lr_scale = per_network("BPDC lr_scale", list(lr_scale), K, 0.0, math.inf)
+        super().__init__([reservoir.weight], {"lr": lr, "eps": eps, "lr_scale": lr_scale})
         self.reservoir = reservoir
         self._applied = None  # the StepTrace last applied (refuses to apply one twice)
         self._mask_key = None
         self._pre_mask = self._mask = None
+        self._columns: dict = {}
+
+    def per_network(self) -> tuple[list[float], list[float]]:
+        """Per-network ``(lr_scale_k, eps_k)`` as two lists of K floats (for the fused kernel)."""
+        group, K = self.param_groups[0], self.reservoir.weight.shape[0]
+        return values(group.get("lr_scale") or 1.0, K), values(group["eps"], K)
 
     def _masks(self):
         """Cached float masks: units wired to an output (K, P, 1) and mask_out (K, O, P)."""
@@ -137,8 +161,16 @@ class BPDC(Optimizer):
         if tr.err_prev is not None and res.has_output_feedback:
             R, O = res.n_inputs, res.n_outputs
             g = e - torch.bmm(tr.err_prev, w[:, :, R : R + O].transpose(1, 2))
-        norm = torch.bmm(z * z, pre_mask).add_(group["eps"])  # (K, B, 1): ||z(k)||^2 + eps
+        eps, scale = group["eps"], group.get("lr_scale")
+        if isinstance(eps, tuple):
+            eps = column(eps, z, self._columns, "eps")
+        norm = torch.bmm(z * z, pre_mask).add_(eps)  # (K, B, 1): ||z(k)||^2 + eps
+        coef = g / norm
+        if scale is not None:  # per-network eta_k = lr * lr_scale_k
+            coef.mul_(column(scale, z, self._columns, "lr_scale"))
         # w += eta / B * sum_b gamma^T z / norm   (mean over the batch), then re-apply the mask
-        w.baddbmm_((g / norm).transpose(1, 2), z, alpha=-group["lr"] / z.shape[1])
+        version = weight._version
+        w.baddbmm_(coef.transpose(1, 2), z, alpha=-group["lr"] / z.shape[1])
         w.mul_(mask)
+        res._outputs_updated(version)  # only rows :O changed: the fixed rows' layout stays valid
         return e.square().mean() if return_loss else None

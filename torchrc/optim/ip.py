@@ -13,6 +13,8 @@ import math
 import torch
 from torch.optim import Optimizer
 
+from torchrc.optim._hyper import per_network, values
+
 __all__ = ["IntrinsicPlasticity"]
 
 
@@ -37,31 +39,49 @@ class IntrinsicPlasticity(Optimizer):
     the :math:`\eta/a` term pushes small gains up, the clamp catches a large negative
     :math:`x \Delta b`) and ``b`` to ``[-b_max, b_max]``.
 
+    Per-network hyper-parameters (a grid in one stacked run): ``mu`` may be one value per network
+    and ``lr_scale`` multiplies the (scheduled) ``lr`` per network (network ``k`` uses
+    :math:`\eta_k = \texttt{lr} \cdot \texttt{lr\_scale}_k`, :math:`\mu_k`); stored in
+    ``param_groups[0]`` as floats or tuples of ``K`` floats. The fused kernel of
+    :mod:`torchrc.native` (used by :func:`torchrc.online.run_epoch`) reads them through
+    :meth:`per_network` and implements the same update.
+
     Parameters
     ----------
     reservoir : Reservoir
         Its ``gain`` and ``bias`` ``(K, M)`` are the parameters of this optimizer.
     lr : float
         :math:`\eta` (Table I: 0.025 at the start, decayed to 0.0001).
-    mu : float
+    mu : float or sequence of K floats
         Mean of the target exponential distribution (Table I: 0.1), in (0, 1).
     a_min, a_max, b_max : float
         Clamp bounds (defaults 1e-3, 1e3, 1e3).
+    lr_scale : sequence of K floats, optional
+        Per-network multipliers of ``lr`` (>= 0); default 1 for all.
     """
 
     def __init__(
         self,
         reservoir,
         lr: float = 0.025,
-        mu: float = 0.1,
+        mu=0.1,
         a_min: float = 1e-3,
         a_max: float = 1e3,
         b_max: float = 1e3,
+        *,
+        lr_scale=None,
     ) -> None:
         if not lr >= 0.0:
             raise ValueError(f"IP learning rate must be >= 0, got {lr}")
-        if not 0.0 < mu < 1.0:
+        K = reservoir.gain.shape[0] if hasattr(reservoir, "gain") else 1
+        try:
+            mu = per_network("IP mean mu", mu, K, 0.0, 1.0, open_lo=True)
+        except ValueError as exc:
+            raise ValueError(f"{exc} (mu must lie in (0, 1) for Fermi neurons)") from None
+        if 1.0 in values(mu, K):
             raise ValueError(f"IP mean mu must lie in (0, 1) for Fermi neurons, got {mu}")
+        if lr_scale is not None:
+            lr_scale = per_network("IP lr_scale", list(lr_scale), K, 0.0, math.inf)
         if not (0.0 < a_min < a_max < math.inf) or not (0.0 < b_max < math.inf):
             raise ValueError(
                 "IP bounds need 0 < a_min < a_max < inf and 0 < b_max < inf, "
@@ -71,17 +91,35 @@ class IntrinsicPlasticity(Optimizer):
             raise ValueError(
                 f"IntrinsicPlasticity needs a torchrc Reservoir, got {type(reservoir).__name__}"
             )
-        defaults = {"lr": lr, "mu": mu, "a_min": a_min, "a_max": a_max, "b_max": b_max}
+        defaults = {"lr": lr, "mu": mu, "a_min": a_min, "a_max": a_max, "b_max": b_max,
+                    "lr_scale": lr_scale}  # fmt: skip
         super().__init__([reservoir.gain, reservoir.bias], defaults)
         self.reservoir = reservoir
         self._applied = None  # the StepTrace last applied (refuses to apply one twice)
         self._const_key = self._const = None
 
-    def _constants(self, mu: float, like: torch.Tensor):
+    def per_network(self) -> tuple[list[float], list[float]]:
+        """Per-network ``(lr_scale_k, mu_k)`` as two lists of K floats (for the fused kernel)."""
+        group, K = self.param_groups[0], self.reservoir.gain.shape[0]
+        return values(group.get("lr_scale") or 1.0, K), values(group["mu"], K)
+
+    @staticmethod
+    def constants(mu: float) -> tuple[float, float, float]:
+        """``(h, c, 1/mu)`` of the update ``Delta b / eta = (y - h)^2 / mu + c`` (see below)."""
+        h = mu + 0.5
+        return h, 1.0 - h * h / mu, 1.0 / mu
+
+    def _constants(self, mu, like: torch.Tensor):
+        """h, c, 1/mu as Python floats (one mu) or (K, 1, 1) tensors (one mu per network)."""
         key = (mu, like.dtype, like.device)
         if key != self._const_key:
-            h = mu + 0.5
-            self._const = (h, torch.tensor(1.0 - h * h / mu, dtype=like.dtype, device=like.device))
+            if isinstance(mu, tuple):
+                cols = torch.tensor([self.constants(m) for m in mu], dtype=like.dtype,
+                                    device=like.device).T.reshape(3, -1, 1, 1)  # fmt: skip
+                self._const = tuple(cols)
+            else:
+                h, c, inv = self.constants(mu)
+                self._const = (h, torch.tensor(c, dtype=like.dtype, device=like.device), inv)
             self._const_key = key
         return self._const
 
@@ -125,9 +163,12 @@ class IntrinsicPlasticity(Optimizer):
         x, y = tr.x_res, tr.y_res  # (K, B, M)
         # Delta b / eta = 1 - (2 + 1/mu) y + y^2/mu = (y - h)^2 / mu + c,
         # with h = mu + 1/2 and c = 1 - h^2/mu (two tensor ops instead of four)
-        h, c = self._constants(mu, y)
+        h, c, inv_mu = self._constants(mu, y)
         t = torch.sub(y, h)
-        q = torch.addcmul(c, t, t, value=1.0 / mu)
+        if isinstance(inv_mu, float):
+            q = torch.addcmul(c, t, t, value=inv_mu)
+        else:  # one mu per network: (K, 1, 1) constants
+            q = torch.addcmul(c, t * inv_mu, t)
         qa = torch.addcmul(
             a.reciprocal().unsqueeze(1), x, q
         )  # Delta a / eta = 1/a + x Delta b / eta
@@ -135,5 +176,9 @@ class IntrinsicPlasticity(Optimizer):
             q, qa = q.squeeze(1), qa.squeeze(1)
         else:
             q, qa = q.mean(1), qa.mean(1)
+        scale = group.get("lr_scale")
+        if scale is not None:  # per-network eta_k = lr * lr_scale_k
+            s = torch.tensor(scale, dtype=a.dtype, device=a.device).unsqueeze(1)
+            q, qa = q * s, qa * s
         a.add_(qa, alpha=eta).clamp_(group["a_min"], group["a_max"])
         b.add_(q, alpha=eta).clamp_(-group["b_max"], group["b_max"])
