@@ -66,6 +66,8 @@ def _reproduce(argv):
                     help=f"comma-separated, from {sorted(MODELS)} (default: %(default)s)")
     ap.add_argument("--quick", action="store_true", help="smoke run: tiny trainings, reduced sweeps")
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
+    ap.add_argument("--ablation", action="store_true", help="also run the reservoir ablation "
+                    "(torchrc.ablation, --seeds seeds per variant) and put it in the report")
     args = ap.parse_args(argv)
     from torchrc.report import comparison_table
     from torchrc.reproduce import reproduce
@@ -73,7 +75,7 @@ def _reproduce(argv):
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     out = args.out or ("runs/quick" if args.quick else "runs/paper")
     res = reproduce(out, models, seeds=args.seeds, quick=args.quick,
-                    progress=not args.no_progress)
+                    progress=not args.no_progress, ablation=args.ablation)
     print()
     print(comparison_table(res["rows"], res["models"], res["timings"]))
     print(f"\nwrote {Path(out) / 'report.md'} in {res['wall_s']:.0f} s")

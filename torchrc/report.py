@@ -49,14 +49,16 @@ def select(rows, model, sweep, params=None, offsets=None):
 
 
 def seed_stat(rows, key="error"):
-    """Mean over rows per seed, then (mean, std, n_seeds) over seeds; (nan, nan, 0) if empty."""
+    """Mean over rows per seed, then (mean, std, n_seeds) over seeds; (nan, nan, 0) if empty;
+    std is nan for a single seed (an ensemble, the controller)."""
     per = defaultdict(list)
     for r in rows:
         per[r["seed"]].append(r[key])
     if not per:
         return math.nan, math.nan, 0
     vals = np.array([np.mean(v) for v in per.values()])
-    return float(vals.mean()), float(vals.std()), len(vals)
+    std = float(vals.std()) if len(vals) > 1 else math.nan  # one seed: no spread to report
+    return float(vals.mean()), std, len(vals)
 
 
 def worst(rows, key="error"):
@@ -207,7 +209,7 @@ def train_table(rows, models, timings: dict) -> str:
 
 
 def write_report(path, rows, models, timings, figures: dict, *, seeds: int, quick: bool,
-                 wall_s: float, machine: str) -> Path:
+                 wall_s: float, machine: str, ablation: str | None = None) -> Path:
     """The markdown report of a reproduction (written last: its presence marks a complete run)."""
     import datetime
 
@@ -240,6 +242,12 @@ def write_report(path, rows, models, timings, figures: dict, *, seeds: int, quic
           "directions outside the paper's sweeps (x−y, y+z, −y, −z). Error [cm], mean ± std over "
           "seeds.", "", heldout_table(rows, models)]
     L += ["", f"## Main table: `{main}`", "", main_table(rows, main), ""]
+    if ablation:
+        L += ["## " + ablation.lstrip("# "), ""]
+    else:
+        L += ["## Ablation", "", "Not run here (`torchrc reproduce --ablation`, or "
+              "`python scripts/ablation.py`; the measured table is in the repository's "
+              "`docs/ablation.md`).", ""]
     L += ["## Figures", "",
           "Ground truth (controller): " + fig("fig2a", "Fig. 2a") + fig("fig2b", "Fig. 2b"), "",
           fig("fig4", "Fig. 4"), "",

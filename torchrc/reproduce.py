@@ -30,7 +30,7 @@ __all__ = ["MODELS", "DEFAULT_MODELS", "reproduce", "log_sweeps"]
 #: model name -> packaged config name
 MODELS = {"reservoir": "reservoir", "reservoir-paper": "reservoir-paper", "esn": "esn",
           "mlp": "mlp", "rnn": "rnn"}
-DEFAULT_MODELS = ("reservoir", "esn", "mlp", "rnn")
+DEFAULT_MODELS = ("reservoir", "reservoir-paper", "esn", "mlp", "rnn")
 #: --quick: tiny trainings and a reduced sweep, a smoke run of the whole pipeline
 QUICK_OVERRIDES = {
     "reservoir": ["--trainer.max_epochs", "2", "--model.init_args.learn_cycles", "1",
@@ -120,7 +120,7 @@ def _figures_to_tensorboard(tb_dir: Path, figures: dict, models) -> None:
 
 
 def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bool = False,
-              progress: bool = True, echo=print) -> dict:
+              progress: bool = True, echo=print, ablation: bool = False) -> dict:
     """Run the whole reproduction; returns {"rows", "timings", "out", "wall_s"}."""
     t_start = time.perf_counter()
     out = Path(out)
@@ -206,9 +206,17 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
     write_csv(rows, out / "rows.csv")
     figures = write_figures(out / "figures", robot, rows, first, ref_q, ts, models)
     _figures_to_tensorboard(out / "tb", figures, models)
+    ablation_md = None
+    if ablation:
+        from torchrc.ablation import VARIANTS
+        from torchrc.ablation import run as run_ablation
+
+        echo(f"      ablation: {len(VARIANTS)} variants x {seeds} seeds ...")
+        ablation_md = run_ablation(out / "ablation", seeds, echo=lambda *a: None)
     wall = time.perf_counter() - t_start
     write_report(out / "report.md", rows, models + ensembles, timings, figures, seeds=seeds,
                  quick=quick,
-                 wall_s=wall, machine=f"{platform.machine()}, {torch.get_num_threads()} threads")
+                 wall_s=wall, machine=f"{platform.machine()}, {torch.get_num_threads()} threads",
+                 ablation=ablation_md)
     return {"rows": rows, "timings": timings, "out": out, "wall_s": wall,
             "models": models + ensembles}
