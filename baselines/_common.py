@@ -143,6 +143,14 @@ class BaselineIK(CheckpointedModel, L.LightningModule):
         """Read the training set once (``train_data``); subclasses extend this to normalise."""
         self.train_data = self.training_data()
 
+    def copy_statistics(self) -> None:
+        """Training data statistics into the ``u_mean, u_std, q_mean, q_std`` buffers (the
+        normalisation of the MLP and the GRU, stored in their checkpoints)."""
+        u, d = self.train_data
+        for buf, val in zip((self.u_mean, self.u_std, self.q_mean, self.q_std),
+                            (*data_statistics(u), *data_statistics(d))):
+            buf.copy_(val)
+
     def on_train_epoch_end(self) -> None:
         if self.train_data is None:
             return

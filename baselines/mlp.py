@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 import torch
 from torch import nn
-from torchrc.baselines._common import BaselineIK, _check_batch, data_statistics, exp_decay
+from torchrc.baselines._common import BaselineIK, _check_batch, exp_decay
 
 __all__ = ["MLPIK"]
 
@@ -92,10 +92,7 @@ class MLPIK(BaselineIK):
     # ------------------------------------------------------------------ training
     def on_train_start(self) -> None:
         super().on_train_start()
-        u, d = self.train_data
-        for buf, val in zip((self.u_mean, self.u_std, self.q_mean, self.q_std),
-                            (*data_statistics(u), *data_statistics(d))):
-            buf.copy_(val)
+        self.copy_statistics()
 
     def training_step(self, batch, batch_idx):
         u, d = _check_batch(batch)

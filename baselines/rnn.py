@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import torch
 from torch import nn
-from torchrc.baselines._common import BaselineIK, _check_batch, data_statistics, exp_decay
+from torchrc.baselines._common import BaselineIK, _check_batch, exp_decay
 
 from torchrc.models import run_recurrent
 
@@ -121,10 +121,7 @@ class RNNIK(BaselineIK):
     # ------------------------------------------------------------------ training
     def on_train_start(self) -> None:
         super().on_train_start()
-        u, d = self.train_data
-        for buf, val in zip((self.u_mean, self.u_std, self.q_mean, self.q_std),
-                            (*data_statistics(u), *data_statistics(d))):
-            buf.copy_(val)
+        self.copy_statistics()
 
     def windows(self, u: torch.Tensor, d: torch.Tensor):
         """Chop u (T, 12), d (T, 15) at a random phase into (n, L, 12), (n, L, 15), shuffled."""
