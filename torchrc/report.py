@@ -90,11 +90,12 @@ def write_csv(rows, path) -> Path:
 
 
 def main_table(rows, model: str) -> str:
-    """The issue's main table for one model: spatial r = 10/15/20 cm (mean over the training
-    offsets), tool length 5/10/15 cm per direction, Table II tests; cm, mean ± std over seeds."""
+    """The issue's main table for one model: spatial r = 10/14/16/20 cm (mean over the training
+    offsets; 15 cm is not on the paper's 2 cm grid), tool length 5/10/15 cm per direction,
+    Table II tests; cm, mean ± std over seeds."""
     lines = ["| sweep | point | error [cm] (mean ± std over seeds) | controller floor [cm] |",
              "|---|---|---:|---:|"]
-    for r in (0.10, 0.15, 0.20):
+    for r in (0.10, 0.14, 0.16, 0.20):
         m, s, _ = seed_stat(select(rows, model, "spatial", [r]))
         f, _, _ = seed_stat(select(rows, "controller", "spatial", [r]))
         lines.append(f"| spatial (mean of 4 training offsets) | r = {r * 100:.0f} cm | "

@@ -58,10 +58,15 @@ def _expand_config_args(args: list[str]) -> list[str]:
 
 def run_cli(args: list[str]) -> None:
     """``torchrc fit ...``: LightningCLI with its subcommands (fit, validate, ...)."""
-    TorchrcCLI(L.LightningModule, L.LightningDataModule, subclass_mode_model=True,
-               subclass_mode_data=True, args=_expand_config_args(args),
-               save_config_kwargs={"overwrite": True},
-               parser_kwargs={"prog": "torchrc", "default_env": False})
+    args = _expand_config_args(args)
+    old = sys.argv
+    try:
+        sys.argv = ["torchrc"]  # the arguments come through ``args``, not the process's argv
+        TorchrcCLI(L.LightningModule, L.LightningDataModule, subclass_mode_model=True,
+                   subclass_mode_data=True, args=args, save_config_kwargs={"overwrite": True},
+                   parser_kwargs={"prog": "torchrc", "default_env": False})
+    finally:
+        sys.argv = old
 
 
 def build(config, overrides=(), trainer_defaults: dict | None = None) -> LightningCLI:
