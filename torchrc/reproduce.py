@@ -157,7 +157,7 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
     echo(f"      {len(ts)} samples, controller residual max {ts.residual.max() * 1000:.3f} mm "
          f"({'cache' if ts.from_cache else f'generated in {time.perf_counter() - t0:.1f} s'})")
     cases = all_cases(QUICK_RADII, QUICK_LENGTHS) if quick else all_cases()
-    echo(f"[2/4] controller ground truth on {len(cases)} sweep cases (cached) ...")
+    echo(f"[2/4] controller ground truth on {len(cases)} sweep cases (cached on disk) ...")
     rows, ref_q = reference(cases, robot)
 
     echo(f"[3/4] training {len(models)} model(s) x {seeds} seed(s) and running the sweeps ...")
