@@ -86,3 +86,17 @@ def test_reproduce_quick_end_to_end(tmp_path):
     assert main(["sweep", "--ckpt", str(out / "checkpoints" / "mlp-seed0.ckpt"),
                  "--out", str(tmp_path / "sw")]) == 0
     assert (tmp_path / "sw" / "rows.csv").is_file()
+
+
+def test_ablation_table(tmp_path, monkeypatch):
+    from torchrc import ablation
+
+    # one cheap variant: the default preset trained 2 epochs
+    monkeypatch.setitem(ablation.VARIANTS, "tiny", ("reservoir", ["--trainer.max_epochs", "2"],
+                                                    "default, 2 epochs"))
+    text = ablation.run(tmp_path, seeds=1, names=["tiny"], echo=lambda *a: None)
+    assert "| tiny | default, 2 epochs |" in text
+    assert (tmp_path / "ablation.md").read_text() == text
+    assert "nan" not in text.split("| tiny |")[1]
+    with pytest.raises(KeyError, match="unknown ablation variant"):
+        ablation.run(tmp_path, seeds=1, names=["nope"])

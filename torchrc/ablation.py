@@ -80,7 +80,7 @@ def run(out, seeds: int = 5, names=tuple(VARIANTS), echo=print) -> str:
             rho = loop_spectral_radius(model.reservoir, probe, TRAIN_OFFSETS["x-off"])
             diag.setdefault(name, []).append((float(rho[:16].max()), float(rho[16:].max())))
             echo(f"{name} seed {seed}: {times[name][-1]:.1f} s, ρ max (pattern, 20 cm) "
-                  f"{diag[name][-1][0]:.3f}, {diag[name][-1][1]:.3f}", flush=True)
+                  f"{diag[name][-1][0]:.3f}, {diag[name][-1][1]:.3f}")
     write_csv(rows, out / "rows.csv")
     head = "| variant | change | " + " | ".join(c[0] + " [cm]" for c in COLS) + \
         " | ρ(A) max: pattern / 20 cm | train s |"
@@ -111,7 +111,8 @@ def main():
     ap.add_argument("--variants", default=",".join(VARIANTS))
     args = ap.parse_args()
     torch.set_num_threads(1)
-    print(run(args.out, args.seeds, [v for v in args.variants.split(",") if v]))
+    print(run(args.out, args.seeds, [v for v in args.variants.split(",") if v],
+              echo=lambda msg: print(msg, flush=True)))
 
 
 if __name__ == "__main__":
