@@ -18,7 +18,8 @@ and gets from here:
   (rad) of the same predictions. The training set is read from the train dataloader's dataset in
   index (= time) order when training starts (``training_data``), so no particular DataModule API
   is assumed and a shuffled "samples" loader gives the same sequence;
-* the training-data statistics for normalisation (``data_statistics``).
+* the training-data statistics for normalisation (``copy_statistics``, with
+  :func:`torchrc.models.column_stats`).
 
 ``train/loss`` (the objective each model minimises) is logged by the subclasses themselves.
 """
@@ -30,22 +31,12 @@ import torch
 
 import torchrc
 from torchrc.metrics import tool_tip_distances
-from torchrc.models import CheckpointedModel, as_inputs, offset_segments, split_inputs  # noqa: F401
+from torchrc.models import CheckpointedModel, as_inputs, column_stats, offset_segments, split_inputs
 
-__all__ = ["BaselineIK", "split_inputs", "offset_segments", "data_statistics", "STD_FLOOR"]
+__all__ = ["BaselineIK"]
 
-#: Input/output dimensions that vary less than this (e.g. the fixed left tool-tip offset) are not
-#: scaled: their std is replaced by 1, so a constant training column stays a plain shift.
-STD_FLOOR = 1e-6
 #: Per-segment ``train/tool_tip_error/<i>`` tags are logged for at most this many segments.
 MAX_SEGMENT_LOGS = 16
-
-
-def data_statistics(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """x (T, W) -> mean (W,), std (W,) (population std; ``< STD_FLOOR`` replaced by 1)."""
-    mean = x.mean(dim=0)
-    std = x.std(dim=0, unbiased=False)
-    return mean, torch.where(std < STD_FLOOR, torch.ones_like(std), std)
 
 
 class BaselineIK(CheckpointedModel, L.LightningModule):
@@ -148,7 +139,7 @@ class BaselineIK(CheckpointedModel, L.LightningModule):
         normalisation of the MLP and the GRU, stored in their checkpoints)."""
         u, d = self.train_data
         for buf, val in zip((self.u_mean, self.u_std, self.q_mean, self.q_std),
-                            (*data_statistics(u), *data_statistics(d))):
+                            (*column_stats(u), *column_stats(d))):
             buf.copy_(val)
 
     def on_train_epoch_end(self) -> None:

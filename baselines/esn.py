@@ -35,9 +35,9 @@ the closed loop (outputs fed back) with :meth:`Reservoir.predict`.
 from __future__ import annotations
 
 import torch
-from torchrc.baselines._common import BaselineIK, _check_batch, data_statistics, split_inputs
+from torchrc.baselines._common import BaselineIK, _check_batch
 
-from torchrc.models import count_optimizer_step
+from torchrc.models import column_stats, count_optimizer_step, split_inputs
 from torchrc.reservoir import Reservoir
 
 __all__ = ["ESNIK"]
@@ -176,7 +176,7 @@ class ESNIK(BaselineIK):
         super().on_train_start()
         if self.hparams.input_encoding == "standard":
             u, _ = self.train_data
-            self.reservoir.set_input_encoding(*data_statistics(u))
+            self.reservoir.set_input_encoding(*column_stats(u))
 
     def training_step(self, batch, batch_idx):
         u, d = _check_batch(batch)

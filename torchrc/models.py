@@ -26,7 +26,8 @@ import numpy as np
 import torch
 
 __all__ = ["IKModel", "as_inputs", "split_inputs", "offset_segments", "run_recurrent",
-           "load_model", "CheckpointedModel", "count_optimizer_step", "CLASS_KEY"]
+           "load_model", "CheckpointedModel", "count_optimizer_step", "CLASS_KEY", "column_stats",
+           "STD_FLOOR"]
 
 CLASS_KEY = "torchrc_class"
 
@@ -89,6 +90,21 @@ def offset_segments(u: torch.Tensor) -> list[slice]:
     change = (o[1:] != o[:-1]).any(dim=1).nonzero().flatten().tolist()
     bounds = [0] + [c + 1 for c in change] + [u.shape[0]]
     return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+#: Columns that vary less than this (e.g. the fixed left tool-tip offset) get std 1, so
+#: ``(x - mean) / std`` maps a constant training column to 0 instead of dividing by 0.
+STD_FLOOR = 1e-6
+
+
+def column_stats(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """x (T, W) -> per-column mean (W,), population std (W,) with ``< STD_FLOOR`` replaced by 1.
+
+    The one normalisation rule of the project (data module, reservoir encoding, baselines).
+    """
+    mean = x.mean(dim=0)
+    std = x.std(dim=0, unbiased=False)
+    return mean, torch.where(std < STD_FLOOR, torch.ones_like(std), std)
 
 
 def run_recurrent(

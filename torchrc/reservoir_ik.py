@@ -29,7 +29,13 @@ import lightning as L
 import torch
 
 from torchrc.metrics import tool_tip_error
-from torchrc.models import CheckpointedModel, count_optimizer_step, offset_segments, split_inputs
+from torchrc.models import (
+    CheckpointedModel,
+    column_stats,
+    count_optimizer_step,
+    offset_segments,
+    split_inputs,
+)
 from torchrc.online import make_learners, run_epoch, steps_per_epoch
 from torchrc.reservoir import Reservoir
 
@@ -120,9 +126,8 @@ class ReservoirIK(CheckpointedModel, L.LightningModule):
         return 1024
 
     def _set_encoding(self, u: torch.Tensor) -> None:
-        std = u.std(0, unbiased=False)
-        std = torch.where(std < 1e-6, torch.ones_like(std), std)
-        self.reservoir.set_input_encoding(centre=u.mean(0), scale=std / self.hparams.input_gain)
+        mean, std = column_stats(u)
+        self.reservoir.set_input_encoding(centre=mean, scale=std / self.hparams.input_gain)
         self._encoding_set = True
 
     def training_step(self, batch, batch_idx):

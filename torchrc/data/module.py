@@ -22,6 +22,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset, TensorDataset
 
 from torchrc.data.groundtruth import TrainingSet, training_set
+from torchrc.models import column_stats
 
 __all__ = ["PaperData"]
 
@@ -48,9 +49,6 @@ def _as_tuple(item):
     return tuple(item)
 
 
-def _std(x: torch.Tensor) -> torch.Tensor:
-    s = x.std(0, unbiased=False)
-    return torch.where(s < 1e-6, torch.ones_like(s), s)
 
 
 class PaperData(L.LightningDataModule):
@@ -135,7 +133,7 @@ class PaperData(L.LightningDataModule):
 
     @property
     def input_std(self) -> torch.Tensor:
-        return _std(self.u)
+        return column_stats(self.u)[1]
 
     @property
     def output_mean(self) -> torch.Tensor:
@@ -143,4 +141,4 @@ class PaperData(L.LightningDataModule):
 
     @property
     def output_std(self) -> torch.Tensor:
-        return _std(self.d)
+        return column_stats(self.d)[1]
