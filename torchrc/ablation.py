@@ -23,7 +23,7 @@ from torchrc.diagnostics import loop_spectral_radius
 from torchrc.report import fmt_cm, seed_stat, select, worst, write_csv
 from torchrc.robot import load_robot
 from torchrc.sweeps import all_cases, evaluate, reference
-from torchrc.training import build
+from torchrc.training import build, seed_overrides
 
 E = "--trainer.max_epochs"
 STD = ["--model.init_args.input_encoding", "standard", "--model.init_args.input_gain", "0.1"]
@@ -67,9 +67,8 @@ def run(out, seeds: int = 5, names=tuple(VARIANTS), echo=print) -> str:
     for name in names:
         config, overrides, _ = VARIANTS[name]
         for seed in range(seeds):
-            cli = build(config, [*overrides, "--seed_everything", str(seed),
-                                 "--model.init_args.seed", str(seed), "--data.init_args.seed",
-                                 str(seed), "--trainer.callbacks=[]"],
+            cli = build(config, [*overrides, *seed_overrides(config, seed),
+                                 "--trainer.callbacks=[]"],
                         trainer_defaults={"logger": False, "enable_checkpointing": False,
                                           "enable_progress_bar": False})
             t0 = time.perf_counter()

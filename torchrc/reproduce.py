@@ -16,7 +16,6 @@ each model's own ``train/*`` curves.
 
 from __future__ import annotations
 
-import inspect
 import json
 import platform
 import shutil
@@ -53,25 +52,6 @@ def _check_out(out: Path) -> None:
         probe.unlink()
     except OSError as exc:
         raise OSError(f"output folder {out} is not writable: {exc.strerror or exc}") from exc
-
-
-def _seed_overrides(config: str, seed: int) -> list[str]:
-    """``--seed_everything`` always, plus ``--model.init_args.seed`` / ``--data.init_args.seed``
-    where the configured class takes a ``seed`` (Lightning refuses differing duplicate hparams)."""
-    import importlib
-
-    import yaml
-
-    from torchrc.training import config_path
-
-    cfg = yaml.safe_load(config_path(config).read_text())
-    args = ["--seed_everything", str(seed)]
-    for part in ("model", "data"):
-        mod, _, cls = cfg[part]["class_path"].rpartition(".")
-        klass = getattr(importlib.import_module(mod), cls)
-        if "seed" in inspect.signature(klass.__init__).parameters:
-            args += [f"--{part}.init_args.seed", str(seed)]
-    return args
 
 
 def log_sweeps(writer, rows, step_scale: float = 1000.0) -> None:
@@ -148,7 +128,7 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
     from torchrc.ensemble import Ensemble
     from torchrc.robot import load_robot
     from torchrc.sweeps import all_cases, evaluate, reference
-    from torchrc.training import EpochBar, build
+    from torchrc.training import EpochBar, build, seed_overrides
 
     robot = load_robot("asimo")
     echo("[1/4] training set (4 offsets x 256 samples, cached) ...")
@@ -170,7 +150,7 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
             logger = lazy_instance(TensorBoardLogger, save_dir=str(out / "tb"), name=name,
                                    version=f"seed{seed}", default_hp_metric=False)
             # the config's ModelCheckpoint is dropped: reproduce saves <model>-seed<k>.ckpt itself
-            overrides = (_seed_overrides(MODELS[name], seed) + ["--trainer.callbacks=[]"]
+            overrides = (seed_overrides(MODELS[name], seed) + ["--trainer.callbacks=[]"]
                          + (QUICK_OVERRIDES.get(name, []) if quick else []))
             cli = build(MODELS[name], overrides, trainer_defaults={
                 "logger": logger, "enable_checkpointing": False, "enable_progress_bar": False,

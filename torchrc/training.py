@@ -13,7 +13,7 @@ from pathlib import Path
 import lightning as L
 from lightning.pytorch.cli import LightningCLI
 
-__all__ = ["CONFIG_DIR", "known_configs", "config_path", "build", "EpochBar", "TorchrcCLI"]
+__all__ = ["CONFIG_DIR", "known_configs", "config_path", "build", "seed_overrides", "EpochBar", "TorchrcCLI"]
 
 CONFIG_DIR = Path(__file__).parent / "configs"
 
@@ -39,6 +39,24 @@ def config_path(config) -> Path:
         return p
     raise KeyError(f"unknown config '{s}'; packaged configs are {known_configs()} "
                    "(or pass a path to a .yaml file)")
+
+
+def seed_overrides(config, seed: int) -> list[str]:
+    """``--seed_everything`` always, plus ``--model.init_args.seed`` / ``--data.init_args.seed``
+    where the configured class takes a ``seed`` (Lightning refuses differing duplicate hparams)."""
+    import importlib
+    import inspect
+
+    import yaml
+
+    cfg = yaml.safe_load(config_path(config).read_text())
+    args = ["--seed_everything", str(seed)]
+    for part in ("model", "data"):
+        mod, _, cls = cfg[part]["class_path"].rpartition(".")
+        klass = getattr(importlib.import_module(mod), cls)
+        if "seed" in inspect.signature(klass.__init__).parameters:
+            args += [f"--{part}.init_args.seed", str(seed)]
+    return args
 
 
 class TorchrcCLI(LightningCLI):
