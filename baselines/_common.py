@@ -8,8 +8,8 @@ mixin (``torchrc.load_model`` restores any subclass). A subclass implements one 
 and gets from here:
 
 * ``predict(targets, offsets)`` -- the model protocol of :mod:`torchrc.models`: validation through
-  :func:`torchrc.models.as_inputs` (ValueError for bad shapes/NaN), eval mode, no grad, float out;
-* per-epoch logging (tags shared with ``torchrc.reservoir_ik.ReservoirIK``) of
+  :func:`torchrc.data.inputs.as_inputs` (ValueError for bad shapes/NaN), eval mode, no grad, float out;
+* per-epoch logging (tags shared with ``torchrc.models.reservoir_ik.ReservoirIK``) of
   ``train/tool_tip_error``: eq. (6) in metres, through the forward kinematics of
   ``torchrc.load_robot(robot)``, of ``predict_u`` on the training set after every epoch, run *segment by
   segment* (a segment = a run of samples with the same tool-tip offsets, i.e. one training offset of
@@ -19,7 +19,7 @@ and gets from here:
   index (= time) order when training starts (``training_data``), so no particular DataModule API
   is assumed and a shuffled "samples" loader gives the same sequence;
 * the training-data statistics for normalisation (``copy_statistics``, with
-  :func:`torchrc.models.column_stats`).
+  :func:`torchrc.data.inputs.column_stats`).
 
 ``train/loss`` (the objective each model minimises) is logged by the subclasses themselves.
 """
@@ -30,8 +30,9 @@ import lightning as L
 import torch
 
 import torchrc
-from torchrc.metrics import tool_tip_distances
-from torchrc.models import CheckpointedModel, as_inputs, column_stats, offset_segments, split_inputs
+from torchrc.data.inputs import as_inputs, column_stats, offset_segments, split_inputs
+from torchrc.models.checkpoint import CheckpointedModel
+from torchrc.robot.metrics import tool_tip_distances
 
 __all__ = ["BaselineIK"]
 

@@ -37,8 +37,9 @@ from __future__ import annotations
 import torch
 from torchrc.baselines._common import BaselineIK, _check_batch
 
-from torchrc.models import column_stats, count_optimizer_step, split_inputs
-from torchrc.reservoir import Reservoir
+from torchrc.data.inputs import column_stats, split_inputs
+from torchrc.models.checkpoint import count_optimizer_step
+from torchrc.reservoir.network import Reservoir
 
 __all__ = ["ESNIK"]
 

@@ -4,7 +4,7 @@
 
 ``u_mean, u_std`` (12,) and ``q_mean, q_std`` (15,) are the training data's statistics, computed
 when training starts and stored as buffers, so a checkpoint is self-contained. A constant column
-(the left hand's fixed offset) keeps std 1 (:data:`torchrc.models.STD_FLOOR`).
+(the left hand's fixed offset) keeps std 1 (:data:`torchrc.data.inputs.STD_FLOOR`).
 
 Trained with Adam on shuffled minibatches of the training samples (``PaperData(mode="samples")``),
 loss = mean squared error of the *normalised* joint angles, learning rate decaying exponentially

@@ -28,7 +28,7 @@ import torch
 from torch import nn
 from torchrc.baselines._common import BaselineIK, _check_batch, exp_decay
 
-from torchrc.models import run_recurrent
+from torchrc.models.protocol import run_recurrent
 
 __all__ = ["RNNIK"]
 

@@ -1,9 +1,9 @@
-"""Ablation of the reservoir's generalization (see ``torchrc.ablation``).
+"""Ablation of the reservoir's generalization (see ``torchrc.paper.ablation``).
 
     python scripts/ablation.py [--seeds 5] [--out runs/ablation] [--variants a,b,...]
 """
 
-from torchrc.ablation import main
+from torchrc.paper.ablation import main
 
 if __name__ == "__main__":
     main()

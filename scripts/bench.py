@@ -45,11 +45,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_reservoir import measure, per_call, sequence  # noqa: E402
 
 import torchrc  # noqa: E402
-from torchrc import native  # noqa: E402
-from torchrc.metrics import tool_tip_error  # noqa: E402
-from torchrc.models import as_inputs  # noqa: E402
-from torchrc.online import train_online  # noqa: E402
-from torchrc.reservoir import Reservoir  # noqa: E402
+from torchrc.data.inputs import as_inputs  # noqa: E402
+from torchrc.reservoir import native  # noqa: E402
+from torchrc.reservoir.network import Reservoir  # noqa: E402
+from torchrc.reservoir.online import train_online  # noqa: E402
+from torchrc.robot.metrics import tool_tip_error  # noqa: E402
 
 ROWS: list[tuple] = []
 
@@ -117,7 +117,7 @@ def control_queries(res, robot, u, d, targets, offsets, n_iter: int, repeats: in
     """Time of one step() query of the trained network and of the iterative alternatives."""
     import pytorch_kinematics as pk
 
-    from torchrc.control import WholeBodyController
+    from torchrc.robot.control import WholeBodyController
 
     # ours: the network tracks the pattern one step per query (state settled as in predict)
     u_q = as_inputs(targets, offsets)

@@ -42,7 +42,7 @@ def main(argv=None) -> None:
 
     import torchrc
     import torchrc.data as D
-    from torchrc.control import WholeBodyController
+    from torchrc.robot.control import WholeBodyController
 
     rows = []
     robot = torchrc.load_robot("asimo")

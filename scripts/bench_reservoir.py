@@ -4,14 +4,14 @@ Tables (all measured in one run, best of ``--repeats``; 1 thread unless ``--thre
 
 1. ``steps``: microseconds per time step for K stacked networks -- ``forward``
    (``Reservoir.forward``, no learning) and ``train`` (one learning cycle of
-   ``torchrc.online.run_epoch``: step + BPDC + IP + the lr schedules), for the compiled kernel
+   ``torchrc.reservoir.online.run_epoch``: step + BPDC + IP + the lr schedules), for the compiled kernel
    (``native``) and the PyTorch path (``torch``, ``Reservoir(native=False)``: the implementation
    before issue 7, one dense ``bmm`` over ``[W_in | W_net]`` and the optimizers' ``step()``).
 2. ``layouts``: one forward step (eq. 2-4, batch 1) of K networks in each layout of the fixed
    rows -- dense ``bmm`` (the reference), ELL (padded gather: per row a fixed number of
    (index, weight) pairs; torch ``index_select`` + ``vecdot``), torch sparse CSR ``mv`` of the
-   block-diagonal matrix (:func:`torchrc.sparse.block_diagonal`), each with the dense output rows
-   by ``bmm``; and the compiled kernel (dense output rows + CSR, :mod:`torchrc.native`).
+   block-diagonal matrix (:func:`torchrc.reservoir.sparse.block_diagonal`), each with the dense output rows
+   by ``bmm``; and the compiled kernel (dense output rows + CSR, :mod:`torchrc.reservoir.native`).
    ``--compile`` adds ``torch.compile`` of the ELL step (and reports its compile time).
 
     python scripts/bench_reservoir.py                      # K = 1 and 16, float32 and float64
@@ -29,10 +29,10 @@ import time
 
 import torch
 
-from torchrc import native
-from torchrc.online import make_learners, run_epoch
-from torchrc.reservoir import Reservoir
-from torchrc.sparse import block_diagonal, fixed_rows
+from torchrc.reservoir import native
+from torchrc.reservoir.network import Reservoir
+from torchrc.reservoir.online import make_learners, run_epoch
+from torchrc.reservoir.sparse import block_diagonal, fixed_rows
 
 
 def sequence(T: int, R: int = 12, O: int = 15):

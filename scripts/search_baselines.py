@@ -32,7 +32,7 @@ from torch.utils.data import DataLoader, TensorDataset
 from torchrc.baselines._common import split_inputs
 
 import torchrc.data
-from torchrc.metrics import tool_tip_distances
+from torchrc.robot.metrics import tool_tip_distances
 
 HOLD = 32
 

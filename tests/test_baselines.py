@@ -21,7 +21,7 @@ from torchrc.baselines.mlp import MLPIK
 from torchrc.baselines.rnn import RNNIK
 
 import torchrc
-from torchrc.models import as_inputs
+from torchrc.data.inputs import as_inputs
 
 OFFSETS = [
     [[0.05, 0.0, 0.0], [0.05, 0.0, 0.0]],

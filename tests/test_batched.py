@@ -1,5 +1,5 @@
 """Issue 7, speed without changed results: batched networks = each trained alone, the compiled
-kernel (torchrc.native) = the PyTorch path, and both = the implementation before the speed-up.
+kernel (torchrc.reservoir.native) = the PyTorch path, and both = the implementation before the speed-up.
 
 Every exactness test runs in float64: the kernel and PyTorch differ only in float rounding
 (summation order, FMA contraction, libm vs SLEEF ``exp``), so after a few hundred learning steps
@@ -15,9 +15,9 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from torchrc import native
-from torchrc.online import make_learners, run_epoch, train_online
-from torchrc.reservoir import Reservoir
+from torchrc.reservoir import native
+from torchrc.reservoir.network import Reservoir
+from torchrc.reservoir.online import make_learners, run_epoch, train_online
 
 F64 = torch.float64
 TOL = {"rtol": 1e-10, "atol": 1e-12}
@@ -303,7 +303,7 @@ def test_per_network_hyperparameters_are_validated_and_saved():
 )
 def test_kernel_equals_pytorch_for_any_config(R, O, M, K, B, p, seed):
     """Edge cases of the layout (empty rows, no feedback, tiles of 8 states and a remainder)."""
-    from torchrc.reservoir import CONNECTIONS
+    from torchrc.reservoir.network import CONNECTIONS
 
     kw = {"sparseness": dict(zip(CONNECTIONS, p)), "init_range": {c: 0.7 for c in CONNECTIONS},
           "seeds": [seed + k for k in range(K)], "dtype": F64}  # fmt: skip

@@ -89,7 +89,7 @@ def test_reproduce_quick_end_to_end(tmp_path):
 
 
 def test_ablation_table(tmp_path, monkeypatch):
-    from torchrc import ablation
+    from torchrc.paper import ablation
 
     # one cheap variant: the default preset trained 2 epochs
     monkeypatch.setitem(ablation.VARIANTS, "tiny", ("reservoir", ["--trainer.max_epochs", "2"],

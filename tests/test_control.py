@@ -8,7 +8,6 @@ import torch
 from hypothesis import Phase, given, settings
 from hypothesis import strategies as st
 
-from torchrc.control import WholeBodyController, _TreeKinematics
 from torchrc.data import (
     LEFT_CENTER,
     PLANE_X,
@@ -19,6 +18,7 @@ from torchrc.data import (
     sweep_offset,
     training_pattern,
 )
+from torchrc.robot.control import WholeBodyController, _TreeKinematics
 
 MM = 1e-3
 

@@ -8,7 +8,7 @@ import torch
 
 import torchrc
 import torchrc.data as D
-from torchrc.control import WholeBodyController
+from torchrc.robot.control import WholeBodyController
 
 MM = 1e-3
 
@@ -146,7 +146,7 @@ def test_training_set(robot, ts):
         assert torch.equal(ts.targets[seg], P)
         assert torch.equal(ts.offsets[seg], D.TRAIN_OFFSETS[name].expand(256, 2, 3))
     # u layout [o_left, o_right, e_left, e_right] as the models build it
-    assert torch.equal(ts.u, torchrc.models.as_inputs(ts.targets, ts.offsets, dtype=torch.float64))
+    assert torch.equal(ts.u, torchrc.data.inputs.as_inputs(ts.targets, ts.offsets, dtype=torch.float64))
     assert torch.equal(ts.u[:, 3:6], ts.offsets[:, 1]) and torch.equal(ts.u[:, 9:], ts.targets[:, 1])
     # ground truth reaches the targets (independent FK) and respects the limits
     dist = torch.linalg.vector_norm(robot.tool_tips(ts.d, ts.offsets) - ts.targets, dim=-1)
@@ -286,7 +286,7 @@ def test_paperdata_samples(ts, shared_cache):
 
 # --------------------------------------------------------------------- figures
 def test_groundtruth_figures(tmp_path):
-    from torchrc.plots.groundtruth import figure_2a, figure_2b, figure_4
+    from torchrc.paper.figures.groundtruth import figure_2a, figure_2b, figure_4
 
     ctrl = D.default_controller()
     for name, make in (("fig2a", lambda p: figure_2a(controller=ctrl, path=p)),

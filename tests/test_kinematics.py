@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import torchrc
-from torchrc.kinematics import KinematicsError, ToolKinematics
+from torchrc.robot.kinematics import KinematicsError, ToolKinematics
 
 pin = pytest.importorskip("pinocchio")
 

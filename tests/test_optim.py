@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from torchrc.online import make_learners, run_epoch, train_online
 from torchrc.optim import BPDC, IntrinsicPlasticity
-from torchrc.reservoir import Reservoir
+from torchrc.reservoir.network import Reservoir
+from torchrc.reservoir.online import make_learners, run_epoch, train_online
 
 R, O, M = 2, 2, 4  # tiny network of the hand-computed tests: N = 6
 

@@ -9,8 +9,8 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from torchrc.online import train_online
-from torchrc.reservoir import CONNECTIONS, TABLE_I_INIT_RANGE, TABLE_I_SPARSENESS, Reservoir
+from torchrc.reservoir.network import CONNECTIONS, TABLE_I_INIT_RANGE, TABLE_I_SPARSENESS, Reservoir
+from torchrc.reservoir.online import train_online
 
 DEFAULT_OFFSETS = torch.tensor([[0.05, 0.0, 0.0], [0.05, 0.0, 0.0]])
 

@@ -6,8 +6,8 @@ import torch
 from torch.utils.data import DataLoader
 
 import torchrc
-from torchrc.models import offset_segments
-from torchrc.reservoir_ik import ReservoirIK
+from torchrc.data.inputs import offset_segments
+from torchrc.models.reservoir_ik import ReservoirIK
 
 
 class _Seq(L.LightningDataModule):

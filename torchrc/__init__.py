@@ -1,6 +1,11 @@
 """torchrc: reservoir computing and learned whole-body inverse kinematics for humanoid tool use.
 
 Reproduces Rolf, Steil & Gienger, "Learning Flexible Full Body Kinematics for Humanoid Tool Use".
+The subpackages follow the data flow::
+
+    robot (URDF, kinematics, controller) -> data (offsets, patterns, ground truth)
+        -> reservoir + optim (network, BPDC, IP) -> models (IK protocol, LightningModules)
+        -> eval (eq. 6, sweeps, summaries) -> paper (reproduce, report, figures)
 
     robot = torchrc.load_robot("asimo")
     q = torchrc.WholeBodyController(robot).track(targets, offsets)     # ground truth
@@ -9,14 +14,11 @@ Reproduces Rolf, Steil & Gienger, "Learning Flexible Full Body Kinematics for Hu
 """
 
 from torchrc import data
-from torchrc.control import WholeBodyController
-from torchrc.kinematics import ToolKinematics
-from torchrc.metrics import tool_tip_error
-from torchrc.models import load_model
+from torchrc.models import ReservoirIK, load_model
+from torchrc.optim import BPDC, IntrinsicPlasticity
 from torchrc.reservoir import Reservoir
-from torchrc.reservoir_ik import ReservoirIK
-from torchrc.robot import load_robot
+from torchrc.robot import ToolKinematics, WholeBodyController, load_robot, tool_tip_error
 
 __version__ = "0.1.0"
-__all__ = ["ToolKinematics", "load_robot", "load_model", "WholeBodyController", "Reservoir",
-           "ReservoirIK", "tool_tip_error", "data"]
+__all__ = ["BPDC", "IntrinsicPlasticity", "Reservoir", "ReservoirIK", "ToolKinematics",
+           "WholeBodyController", "data", "load_model", "load_robot", "tool_tip_error"]

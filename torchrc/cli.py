@@ -27,7 +27,7 @@ def _demo(argv):
     import torch
 
     import torchrc
-    from torchrc.plots import draw_postures
+    from torchrc.paper.figures import draw_postures
 
     robot = torchrc.load_robot(args.robot)
     q = torch.zeros(3, robot.dof, dtype=robot.dtype)
@@ -56,7 +56,7 @@ def _demo(argv):
 
 
 def _reproduce(argv):
-    from torchrc.reproduce import DEFAULT_MODELS, MODELS
+    from torchrc.paper.reproduce import DEFAULT_MODELS, MODELS
 
     ap = argparse.ArgumentParser(prog="torchrc reproduce", description=COMMANDS["reproduce"])
     ap.add_argument("--out", default=None, help="output folder (default: runs/paper, or "
@@ -67,10 +67,10 @@ def _reproduce(argv):
     ap.add_argument("--quick", action="store_true", help="smoke run: tiny trainings, reduced sweeps")
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
     ap.add_argument("--ablation", action="store_true", help="also run the reservoir ablation "
-                    "(torchrc.ablation, --seeds seeds per variant) and put it in the report")
+                    "(torchrc.paper.ablation, --seeds seeds per variant) and put it in the report")
     args = ap.parse_args(argv)
-    from torchrc.report import comparison_table
-    from torchrc.reproduce import reproduce
+    from torchrc.paper.report import comparison_table
+    from torchrc.paper.reproduce import reproduce
 
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     out = args.out or ("runs/quick" if args.quick else "runs/paper")
@@ -89,9 +89,9 @@ def _sweep(argv):
     ap.add_argument("--name", default=None, help="model name in the rows (default: file stem)")
     args = ap.parse_args(argv)
     import torchrc
-    from torchrc.report import comparison_table, write_csv
-    from torchrc.reproduce import log_sweeps
-    from torchrc.sweeps import all_cases, evaluate, reference
+    from torchrc.eval.sweeps import all_cases, evaluate, reference
+    from torchrc.paper.report import comparison_table, write_csv
+    from torchrc.paper.reproduce import log_sweeps
 
     ckpt = Path(args.ckpt)
     model = torchrc.load_model(ckpt)

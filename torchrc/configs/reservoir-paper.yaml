@@ -3,7 +3,7 @@
 # 1 cm (0.90 cm at 80, 0.76 cm at 100 epochs, seed 0).
 # torchrc fit --config reservoir-paper   [--trainer.max_epochs 50 --model.init_args.seed 1 ...]
 model:
-  class_path: torchrc.reservoir_ik.ReservoirIK
+  class_path: torchrc.models.reservoir_ik.ReservoirIK
   init_args:
     robot: asimo
     n_reservoir: 500

@@ -6,7 +6,7 @@
 #   extrapolates worse), and BPDC's rate decaying to 0.03 instead of 0.001.
 # torchrc fit --config reservoir [--trainer.max_epochs 30 --model.init_args.seed 1 ...]
 model:
-  class_path: torchrc.reservoir_ik.ReservoirIK
+  class_path: torchrc.models.reservoir_ik.ReservoirIK
   init_args:
     robot: asimo
     n_reservoir: 500

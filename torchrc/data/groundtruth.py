@@ -17,12 +17,12 @@ from dataclasses import dataclass, field
 
 import torch
 
-from torchrc.control import WholeBodyController
 from torchrc.data.cache import cache_key, cached, robot_fingerprint
+from torchrc.data.inputs import as_inputs
 from torchrc.data.offsets import TRAIN_OFFSETS
 from torchrc.data.patterns import training_pattern
-from torchrc.kinematics import ToolKinematics
-from torchrc.models import as_inputs
+from torchrc.robot.control import WholeBodyController
+from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["TrainingSet", "default_controller", "ground_truth", "training_set"]
 
@@ -75,7 +75,7 @@ def default_controller(robot=None, controller=None) -> WholeBodyController:
             raise ValueError("controller controls a different robot than the one given")
         return controller
     if robot is None:
-        from torchrc.robot import load_robot
+        from torchrc.robot.load import load_robot
         robot = load_robot("asimo")
     if not isinstance(robot, ToolKinematics):
         raise TypeError(f"robot must be a ToolKinematics, got {type(robot).__name__}")

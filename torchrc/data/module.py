@@ -22,7 +22,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset, TensorDataset
 
 from torchrc.data.groundtruth import TrainingSet, training_set
-from torchrc.models import column_stats
+from torchrc.data.inputs import column_stats
 
 __all__ = ["PaperData"]
 
@@ -91,7 +91,7 @@ class PaperData(L.LightningDataModule):
             self.data = self._load()
 
     def _load(self) -> TrainingSet:
-        from torchrc.robot import load_robot
+        from torchrc.robot.load import load_robot
         from torchrc.robots import KNOWN
 
         if self.robot_name in KNOWN:

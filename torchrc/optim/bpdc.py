@@ -55,7 +55,7 @@ class BPDC(Optimizer):
     (A minus sign in front, as written in some summaries, would *increase* the error.)
 
     How the target arrives: pass it to the network step, ``reservoir.step(u, target=d)`` (or the
-    hot-path ``reservoir._advance(u_enc, d)`` used by :mod:`torchrc.online`); the module records
+    hot-path ``reservoir._advance(u_enc, d)`` used by :mod:`torchrc.reservoir.online`); the module records
     ``e(k+1)`` and keeps ``e(k)`` from the previous step (``None`` -> 0 after a reset or a step
     without target). :meth:`step` then reads :attr:`Reservoir.last_step`.
 
@@ -68,8 +68,8 @@ class BPDC(Optimizer):
     :math:`\varepsilon_k`. An ``ExponentialLR`` on ``lr`` thus scales every network's schedule
     alike. Stored in ``param_groups[0]`` as floats or tuples of ``K`` floats.
 
-    The rule lives here (:meth:`step` applies it with PyTorch ops); :func:`torchrc.online.run_epoch`
-    may instead run whole cycles in the fused kernel of :mod:`torchrc.native`, which reads this
+    The rule lives here (:meth:`step` applies it with PyTorch ops); :func:`torchrc.reservoir.online.run_epoch`
+    may instead run whole cycles in the fused kernel of :mod:`torchrc.reservoir.native`, which reads this
     optimizer's ``lr``/``eps``/``lr_scale`` (:meth:`per_network`) and implements the same equations.
 
     Parameters

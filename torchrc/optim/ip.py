@@ -43,7 +43,7 @@ class IntrinsicPlasticity(Optimizer):
     and ``lr_scale`` multiplies the (scheduled) ``lr`` per network (network ``k`` uses
     :math:`\eta_k = \texttt{lr} \cdot \texttt{lr\_scale}_k`, :math:`\mu_k`); stored in
     ``param_groups[0]`` as floats or tuples of ``K`` floats. The fused kernel of
-    :mod:`torchrc.native` (used by :func:`torchrc.online.run_epoch`) reads them through
+    :mod:`torchrc.reservoir.native` (used by :func:`torchrc.reservoir.online.run_epoch`) reads them through
     :meth:`per_network` and implements the same update.
 
     Parameters

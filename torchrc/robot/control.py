@@ -66,7 +66,7 @@ from typing import NamedTuple
 import pytorch_kinematics as pk
 import torch
 
-from torchrc.kinematics import ToolKinematics
+from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = [
     "DEFAULT_POSTURE",

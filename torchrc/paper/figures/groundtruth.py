@@ -2,7 +2,7 @@
 tool-tip motion and the wrist's path), Fig. 4 (the training pattern).
 
 Each function returns a matplotlib Figure and saves a PNG when ``path`` is given. The postures
-come from the whole-body controller (``torchrc.control``).
+come from the whole-body controller (``torchrc.robot.control``).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from torchrc.data import (
     line,
     training_pattern,
 )
-from torchrc.plots.postures import draw_postures, save
+from torchrc.paper.figures.postures import draw_postures, save
 
 __all__ = ["figure_2a", "figure_2b", "figure_4"]
 

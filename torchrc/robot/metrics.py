@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from torchrc.kinematics import ToolKinematics
+from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["tool_tip_distances", "tool_tip_error"]
 

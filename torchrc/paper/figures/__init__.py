@@ -4,6 +4,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from torchrc.plots.postures import draw_postures  # noqa: E402
+from torchrc.paper.figures.postures import draw_postures  # noqa: E402
 
 __all__ = ["draw_postures"]

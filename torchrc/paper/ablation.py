@@ -5,9 +5,9 @@
 
 Each variant is the packaged ``reservoir-paper`` or ``reservoir`` config with command-line style
 overrides (the same path as ``torchrc fit``), trained for every seed and run on every sweep
-(``torchrc.sweeps.all_cases``: training pattern, Fig. 5, Fig. 7, Table II tests, held-out shapes and
+(``torchrc.eval.sweeps.all_cases``: training pattern, Fig. 5, Fig. 7, Table II tests, held-out shapes and
 offset directions). Writes ``ablation.md`` (the table, mean ± std over seeds, and the closed-loop
-diagnostics of ``torchrc.diagnostics``) and ``rows.csv`` into ``--out``.
+diagnostics of ``torchrc.eval.diagnostics``) and ``rows.csv`` into ``--out``.
 """
 
 from __future__ import annotations
@@ -19,10 +19,10 @@ from pathlib import Path
 import torch
 
 from torchrc.data import TRAIN_OFFSETS, circle, training_pattern
-from torchrc.diagnostics import loop_spectral_radius
-from torchrc.report import fmt_cm, seed_stat, select, worst, write_csv
-from torchrc.robot import load_robot
-from torchrc.sweeps import all_cases, evaluate, reference
+from torchrc.eval.diagnostics import loop_spectral_radius
+from torchrc.eval.sweeps import all_cases, evaluate, reference
+from torchrc.paper.report import fmt_cm, seed_stat, select, worst, write_csv
+from torchrc.robot.load import load_robot
 from torchrc.training import build, seed_overrides
 
 E = "--trainer.max_epochs"
@@ -96,7 +96,7 @@ def run(out, seeds: int = 5, names=tuple(VARIANTS), echo=print) -> str:
                      f"{sum(times[name]) / len(times[name]):.0f} |")
     text = (f"# Ablation ({seeds} seeds each)\n\nError eq. (6) in cm, mean ± std over seeds "
             "(in brackets: the worst sweep point's seed-mean). ρ(A): spectral radius of the "
-            "closed loop linearised at the settled state (`torchrc.diagnostics`), seed mean of the "
+            "closed loop linearised at the settled state (`torchrc.eval.diagnostics`), seed mean of the "
             "max over probe inputs (16 training-pattern samples; 16 points of a 20 cm circle).\n\n"
             + "\n".join(lines) + "\n")
     (out / "ablation.md").write_text(text)

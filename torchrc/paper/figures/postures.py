@@ -8,7 +8,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
-from torchrc.kinematics import ToolKinematics
+from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["draw_postures", "save"]
 

@@ -63,7 +63,7 @@ def log_sweeps(writer, rows, step_scale: float = 1000.0) -> None:
 
 
 def _summary_metrics(rows, model) -> dict:
-    from torchrc.report import seed_stat, select
+    from torchrc.paper.report import seed_stat, select
 
     def m(sweep, params=None):
         return seed_stat(select(rows, model, sweep, params))[0]
@@ -125,9 +125,9 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
     from tqdm.auto import tqdm
 
     from torchrc.data import training_set
-    from torchrc.ensemble import Ensemble
-    from torchrc.robot import load_robot
-    from torchrc.sweeps import all_cases, evaluate, reference
+    from torchrc.eval.sweeps import all_cases, evaluate, reference
+    from torchrc.models.ensemble import Ensemble
+    from torchrc.robot.load import load_robot
     from torchrc.training import EpochBar, build, seed_overrides
 
     robot = load_robot("asimo")
@@ -180,16 +180,16 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
             ensembles.append(ens)
 
     echo("[4/4] figures and report ...")
-    from torchrc.plots.paper import write_figures
-    from torchrc.report import write_csv, write_report
+    from torchrc.paper.figures.paper import write_figures
+    from torchrc.paper.report import write_csv, write_report
 
     write_csv(rows, out / "rows.csv")
     figures = write_figures(out / "figures", robot, rows, first, ref_q, ts, models)
     _figures_to_tensorboard(out / "tb", figures, models)
     ablation_md = None
     if ablation:
-        from torchrc.ablation import VARIANTS
-        from torchrc.ablation import run as run_ablation
+        from torchrc.paper.ablation import VARIANTS
+        from torchrc.paper.ablation import run as run_ablation
 
         echo(f"      ablation: {len(VARIANTS)} variants x {seeds} seeds ...")
         ablation_md = run_ablation(out / "ablation", seeds, echo=lambda *a: None)

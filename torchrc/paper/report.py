@@ -1,6 +1,6 @@
 """Summaries of sweep rows and the markdown report of ``torchrc reproduce``.
 
-Rows come from ``torchrc.sweeps`` (one per model, sweep, parameter, offset, seed). Statistics
+Rows come from ``torchrc.eval.sweeps`` (one per model, sweep, parameter, offset, seed). Statistics
 follow one rule throughout: for each seed, average the selected rows' eq. (6) errors; then report
 mean ± std over seeds. "worst" is the maximum over the selected (parameter, offset) points of the
 seed-mean error.

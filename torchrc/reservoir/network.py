@@ -53,13 +53,13 @@ A *stacked* module (built with ``seeds=``) returns signals with the ``K`` dimens
 
 Fast path
 ---------
-On CPU in float32/float64 the steps run in a small compiled kernel (:mod:`torchrc.native`) instead
-of PyTorch ops: the fixed rows into the reservoir (98 % zeros) as CSR (:mod:`torchrc.sparse`), the
+On CPU in float32/float64 the steps run in a small compiled kernel (:mod:`torchrc.reservoir.native`) instead
+of PyTorch ops: the fixed rows into the reservoir (98 % zeros) as CSR (:mod:`torchrc.reservoir.sparse`), the
 adapted rows into the outputs dense, straight from ``weight``. It computes the same equations;
 results equal the PyTorch path to float rounding (``tests/test_batched.py``, float64). The PyTorch
 path (one dense ``bmm`` over ``[W_in | W_net]``, the implementation before the kernel) is the
 reference; it is used off CPU, with ``native=False``, with ``TORCHRC_NATIVE=0`` or without a C
-compiler. :func:`torchrc.online.run_epoch` additionally fuses whole training cycles (steps +
+compiler. :func:`torchrc.reservoir.online.run_epoch` additionally fuses whole training cycles (steps +
 BPDC + IP) into one kernel call, and ``forward``/``predict`` run a batch-1 sequence in one call.
 Measured with ``python scripts/bench_reservoir.py --compile`` (2-core shared CPU, 1 thread, best
 of 5; noisy, compare within a column)::
@@ -99,9 +99,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from torchrc import native
-from torchrc.models import as_inputs
-from torchrc.sparse import fixed_rows
+from torchrc.data.inputs import as_inputs
+from torchrc.reservoir import native
+from torchrc.reservoir.sparse import fixed_rows
 
 __all__ = [
     "CONNECTIONS",
@@ -149,7 +149,7 @@ class _State:
 
     ``x_out`` (K, B, O) and ``err`` are tensors. ``x_res``/``y_res`` (K, B, M) are tensors, or,
     after a step of the compiled kernel, views of its result buffer made on first access
-    (``result``, a :class:`torchrc.native.Result`; the next kernel step reads ``y_res`` straight
+    (``result``, a :class:`torchrc.reservoir.native.Result`; the next kernel step reads ``y_res`` straight
     from it, so a step makes no views it does not need).
     """
 
@@ -183,7 +183,7 @@ class _State:
 
 
 class _Fast:
-    """Cache of the compiled kernel's :class:`torchrc.native.Plan` (never saved or copied).
+    """Cache of the compiled kernel's :class:`torchrc.reservoir.native.Plan` (never saved or copied).
 
     ``weight`` and ``mask`` are the tensors the plan was built from; ``key`` is
     ``(weight._version, mask._version, weight.requires_grad, native)`` at that time. BPDC's own
@@ -320,7 +320,7 @@ class Reservoir(nn.Module):
     dtype, device
         Of parameters and buffers (default: torch's default dtype, CPU). ``.to()`` works as usual.
     native : bool
-        Use the compiled kernel of :mod:`torchrc.native` for steps on CPU in float32/float64
+        Use the compiled kernel of :mod:`torchrc.reservoir.native` for steps on CPU in float32/float64
         (default True; falls back to PyTorch ops when it is unavailable). Same results to float
         rounding; see "Fast path" in the module docstring.
 
@@ -596,7 +596,7 @@ class Reservoir(nn.Module):
             self._fast = _Fast()
 
     def _plan(self):
-        """The compiled kernel's :class:`~torchrc.native.Plan` for the current tensors, or None.
+        """The compiled kernel's :class:`~torchrc.reservoir.native.Plan` for the current tensors, or None.
 
         None (use PyTorch ops) when ``native=False``, off CPU, for dtypes other than float32/64,
         when ``weight`` requires grad, or without a compiler. See :class:`_Fast` for when it is
@@ -901,7 +901,7 @@ class Reservoir(nn.Module):
     def predict(self, targets, offsets) -> torch.Tensor:
         """The model protocol of :mod:`torchrc.models`: joint angles for a target sequence.
 
-        Builds ``u = [o_left, o_right, e_left, e_right]`` with :func:`torchrc.models.as_inputs`,
+        Builds ``u = [o_left, o_right, e_left, e_right]`` with :func:`torchrc.data.inputs.as_inputs`,
         then the protocol of :func:`torchrc.models.run_recurrent`: reset to the fixed random state of
         ``predict_seed``, settle ``settle_steps`` steps on the first sample, one step per sample.
         The training state is saved and restored, so predicting never disturbs training.

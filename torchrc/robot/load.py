@@ -6,7 +6,7 @@ from pathlib import Path
 
 import torch
 
-from torchrc.kinematics import ToolKinematics
+from torchrc.robot.kinematics import ToolKinematics
 from torchrc.robots import KNOWN, urdf_path
 
 __all__ = ["load_robot"]

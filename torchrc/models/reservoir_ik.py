@@ -9,7 +9,7 @@ training, i.e. over ``trainer.max_epochs`` epochs.
 One Lightning "training step" is one such epoch on the one batch ``(u (T, 12), d (T, 15))`` that
 ``torchrc.data.PaperData(mode="sequence")`` serves (manual optimisation: the optimizers are the
 non-gradient ``BPDC`` and ``IntrinsicPlasticity``; their ``ExponentialLR`` schedules are stepped
-after every learning step inside ``torchrc.online.run_epoch``).
+after every learning step inside ``torchrc.reservoir.online.run_epoch``).
 
 Logged per epoch: ``train/rms_joint`` (rad, online, before each update) and, every ``eval_every``
 epochs and at the end, ``train/tool_tip_error`` (m, eq. 6 through the robot's FK, the test protocol
@@ -28,16 +28,11 @@ from __future__ import annotations
 import lightning as L
 import torch
 
-from torchrc.metrics import tool_tip_error
-from torchrc.models import (
-    CheckpointedModel,
-    column_stats,
-    count_optimizer_step,
-    offset_segments,
-    split_inputs,
-)
-from torchrc.online import make_learners, run_epoch, steps_per_epoch
-from torchrc.reservoir import Reservoir
+from torchrc.data.inputs import column_stats, offset_segments, split_inputs
+from torchrc.models.checkpoint import CheckpointedModel, count_optimizer_step
+from torchrc.reservoir.network import Reservoir
+from torchrc.reservoir.online import make_learners, run_epoch, steps_per_epoch
+from torchrc.robot.metrics import tool_tip_error
 
 __all__ = ["ReservoirIK"]
 
@@ -91,7 +86,7 @@ class ReservoirIK(CheckpointedModel, L.LightningModule):
     @property
     def robot(self):
         if self._robot is None:
-            from torchrc.robot import load_robot
+            from torchrc.robot.load import load_robot
             self._robot = load_robot(self.hparams.robot)
         return self._robot
 

@@ -12,7 +12,7 @@ never change during training, so they are stored once as CSR (compressed sparse 
 
 with ``z = [u_enc, y]`` the presynaptic vector ``(P,)``. ``col`` indexes *within* one network's
 ``z`` (``0 <= col < P``), so the K networks of a stacked module are one CSR of ``K * M`` rows whose
-row ``r`` reads network ``r // M``. This is what :mod:`torchrc.native` consumes;
+row ``r`` reads network ``r // M``. This is what :mod:`torchrc.reservoir.native` consumes;
 :func:`block_diagonal` builds the equivalent torch sparse CSR matrix ``(K*M, K*P)`` for a torch
 ``mv``/``mm`` (measured slower than the native kernel, see ``scripts/bench.py``).
 

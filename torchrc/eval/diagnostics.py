@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import torch
 
-from torchrc.models import as_inputs
+from torchrc.data.inputs import as_inputs
 
 __all__ = ["loop_jacobian", "loop_spectral_radius", "settling"]
 

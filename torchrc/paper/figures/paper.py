@@ -8,8 +8,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import torch
 
-from torchrc.plots.postures import draw_postures, save
-from torchrc.plots.sweeps import plot_error_curves, plot_model_comparison, plot_trajectories
+from torchrc.paper.figures.postures import draw_postures, save
+from torchrc.paper.figures.sweeps import plot_error_curves, plot_model_comparison, plot_trajectories
 
 __all__ = ["fig_line", "fig_static_postures", "write_figures"]
 
@@ -50,12 +50,12 @@ def write_figures(folder, robot, rows, models: dict, ref_q: dict, training, orde
     """Write every figure into ``folder``; returns {figure name: path}.
 
     models: {name: trained model (first seed)}; ref_q: controller postures by case key (from
-    ``torchrc.sweeps.reference``); training: the ``TrainingSet``; order: model names, the first
+    ``torchrc.eval.sweeps.reference``); training: the ``TrainingSet``; order: model names, the first
     is the one shown in Fig. 5–7 (top) and 6.
     """
     from torchrc.data import STATIC_TARGET, TEST_OFFSETS, TRAIN_OFFSETS
-    from torchrc.plots.groundtruth import figure_2a, figure_2b, figure_4
-    from torchrc.sweeps import Case, spatial_cases, test_cases
+    from torchrc.eval.sweeps import Case, spatial_cases, test_cases
+    from torchrc.paper.figures.groundtruth import figure_2a, figure_2b, figure_4
 
     folder = Path(folder)
     paths = {}

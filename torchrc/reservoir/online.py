@@ -13,7 +13,7 @@ with ``torch.optim.lr_scheduler.ExponentialLR`` stepped after every learning ste
 
 Fused epochs
 ------------
-When the reservoir has a compiled kernel (:mod:`torchrc.native`, CPU, float32/64), the learners are
+When the reservoir has a compiled kernel (:mod:`torchrc.reservoir.native`, CPU, float32/64), the learners are
 plain :class:`~torchrc.optim.BPDC` / :class:`~torchrc.optim.IntrinsicPlasticity` of this reservoir
 without step hooks and the schedulers are ``ExponentialLR`` on them, :func:`run_epoch` runs every
 cycle as one kernel call (``T`` steps, each followed by BPDC then IP) instead of ``T`` x ~20
@@ -39,7 +39,7 @@ import torch.optim.optimizer as _optimizer_module
 from torch.optim.lr_scheduler import ExponentialLR
 
 from torchrc.optim import BPDC, IntrinsicPlasticity
-from torchrc.reservoir import Reservoir, StepTrace
+from torchrc.reservoir.network import Reservoir, StepTrace
 
 __all__ = [
     "TrainingCurve",

@@ -11,14 +11,14 @@ caches the shared library, and calls it through ``ctypes`` (which releases the G
 * ``rc_step``: one step of eqs. (2)-(4) for ``K`` networks x ``B`` states (inference,
   :meth:`Reservoir.step`, ``forward``, ``predict``);
 * ``rc_cycle``: ``T`` consecutive training steps of ``K`` networks (batch 1), each followed by
-  BPDC on the output rows and IP on gain/bias -- what :func:`torchrc.online.run_epoch` runs per
+  BPDC on the output rows and IP on gain/bias -- what :func:`torchrc.reservoir.online.run_epoch` runs per
   cycle; learning rates come in as one value per step (the ``ExponentialLR`` sequence). Without
   targets and learning rates it runs a batch-1 sequence (``Reservoir.forward``, ``predict``).
 
-Layout per network ``k`` (``P = R + O + M``; see :mod:`torchrc.sparse`):
+Layout per network ``k`` (``P = R + O + M``; see :mod:`torchrc.reservoir.sparse`):
 
 * rows into the outputs: dense, read and updated in place in ``Reservoir.weight[k, :O]``;
-* rows into the reservoir: CSR (:class:`torchrc.sparse.FixedRows`), fixed;
+* rows into the reservoir: CSR (:class:`torchrc.reservoir.sparse.FixedRows`), fixed;
 * ``z = [u_enc, x_out, y_res]`` in a local buffer.
 
 Equations (the same as :mod:`torchrc.reservoir` and :mod:`torchrc.optim`; float or double, as the
@@ -395,7 +395,7 @@ def load(dtype: torch.dtype):
         except (OSError, RuntimeError) as exc:
             if not _warned:
                 warnings.warn(
-                    f"torchrc.native: compiled kernel unavailable ({exc}); using PyTorch ops",
+                    f"torchrc.reservoir.native: compiled kernel unavailable ({exc}); using PyTorch ops",
                     RuntimeWarning,
                     stacklevel=3,
                 )
@@ -432,7 +432,7 @@ def _run(fn, args, K: int, threads: int) -> None:
             _pool_size = len(chunks)
         rc = max(f.result() for f in [_pool.submit(fn, *args, *c) for c in chunks])
     if rc == 1:
-        raise MemoryError("torchrc.native: kernel could not allocate its buffers")
+        raise MemoryError("torchrc.reservoir.native: kernel could not allocate its buffers")
     return rc
 
 
@@ -487,7 +487,7 @@ class Plan:
     lib : the library from :func:`load`
     weight : (K, N, P); rows ``:O`` are read and, by :meth:`cycle`, updated in place
     m_out : (K, O, P) 0/1 float mask;  pm : (K, P) 0/1 float (units wired to an output)
-    rows : :class:`torchrc.sparse.FixedRows` of ``weight[:, O:]``
+    rows : :class:`torchrc.reservoir.sparse.FixedRows` of ``weight[:, O:]``
     gain, bias : (K, M), updated in place by :meth:`cycle`
     centre, scale : (R,) input encoding
     """

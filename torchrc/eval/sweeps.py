@@ -47,9 +47,9 @@ from torchrc.data import (
     sweep_offset,
     training_pattern,
 )
-from torchrc.kinematics import ToolKinematics
-from torchrc.metrics import tool_tip_distances, tool_tip_error
-from torchrc.models import IKModel
+from torchrc.models.protocol import IKModel
+from torchrc.robot.kinematics import ToolKinematics
+from torchrc.robot.metrics import tool_tip_distances, tool_tip_error
 
 __all__ = ["Case", "SPATIAL_RADII", "TOOL_LENGTHS", "TOOL_DIRECTIONS", "SAMPLES_PER_REV",
            "LINE_START", "LINE_END", "STATIC_TARGET", "spatial_cases", "tool_cases",
@@ -222,7 +222,7 @@ def reference(cases: list[Case], robot: ToolKinematics | None = None, controller
     if robot is None:
         robot = controller.robot if controller is not None else None
     if robot is None:
-        from torchrc.robot import load_robot
+        from torchrc.robot.load import load_robot
         robot = load_robot("asimo")
     rows, postures = [], {}
     groups: dict[int, list[Case]] = {}

@@ -1,0 +1,51 @@
+"""The model protocol: what every trained inverse-kinematics model (reservoir, ESN, MLP, RNN) offers.
+
+Every model implements ``predict(targets, offsets) -> q_hat``::
+
+    targets  (T, 2, 3)            tool-tip targets [left, right], metres, world frame
+    offsets  (T, 2, 3) or (2, 3)  tool-tip offsets in the wrist frames W
+    q_hat    (T, 15)              joint angles in ``robot.joint_names`` order
+
+The input layout is :func:`torchrc.data.inputs.as_inputs`. Recurrent models follow one protocol
+(:func:`run_recurrent`): reset the state, settle ``settle_steps`` steps on the first sample, then
+take one step per sample.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol, runtime_checkable
+
+import torch
+
+__all__ = ["IKModel", "run_recurrent"]
+
+
+@runtime_checkable
+class IKModel(Protocol):
+    """Anything with ``predict(targets, offsets) -> (T, 15)``."""
+
+    def predict(self, targets, offsets) -> torch.Tensor: ...
+
+
+def run_recurrent(
+    reset: Callable[[int], None],
+    step: Callable[[torch.Tensor], torch.Tensor],
+    u: torch.Tensor,
+    settle_steps: int,
+) -> torch.Tensor:
+    """The recurrent test protocol shared by every recurrent model.
+
+    u (T, B, R) or (T, R) -> outputs (T, B, O) or (T, O). ``reset(B)`` re-initialises the state,
+    then ``step`` runs ``settle_steps`` times on ``u[0]`` (outputs discarded) and once per sample.
+    """
+    squeeze = u.ndim == 2
+    if squeeze:
+        u = u.unsqueeze(1)
+    if settle_steps < 0:
+        raise ValueError(f"settle_steps must be >= 0, got {settle_steps}")
+    reset(u.shape[1])
+    for _ in range(settle_steps):
+        step(u[0])
+    out = torch.stack([step(u_t) for u_t in u])
+    return out.squeeze(1) if squeeze else out

@@ -1,0 +1,1 @@
+"""The paper's reproduction: ``reproduce`` (training, sweeps, report, figures) and the ablation."""
