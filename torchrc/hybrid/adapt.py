@@ -1,0 +1,170 @@
+"""Feedback-error learning: the network keeps learning from its own refined answers.
+
+Kawato's feedback-error learning, as the paper's outlook (section V.A) proposes: while the hybrid
+loop runs, the refined posture ``q*(t)`` (feed-forward guess + feedback refinement,
+:class:`~torchrc.hybrid.HybridIK`) is the teacher of the feed-forward network, so its guess
+improves with use — no analytic-controller data, no offline retraining::
+
+    q_ff(t) = network step on u(t) = [o(t), x*(t)]     (the network runs continuously)
+    q*(t)   = refine(q_ff(t), x*(t), o(t))               up to ``steps`` controller steps
+    update  the network towards q*(t)                    BPDC + IP (reservoir) or one optimizer
+                                                         step on |q_ff - q*|² (GRU, MLP)
+
+* :class:`ReservoirAdapter` — the reservoir's own online rules: the output error
+  ``e(t) = q_ff(t) - q*(t)`` is recorded on the network's last step
+  (:meth:`torchrc.Reservoir.record_target`), then ``BPDC.step()`` and
+  ``IntrinsicPlasticity.step()`` with constant rates.
+* :class:`GradientAdapter` — the fair peer for gradient-trained models (the GRU, the MLP): one
+  Adam (or SGD) step per sample on the normalised squared error, truncated to the current step.
+
+Both return the refined trajectory and keep ``history`` (the feed-forward error per sample before
+refinement, eq. 6 in metres) for curves.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from torchrc.data.inputs import as_inputs, split_inputs
+from torchrc.optim import BPDC, IntrinsicPlasticity
+from torchrc.robot.metrics import tool_tip_distances
+
+__all__ = ["GradientAdapter", "ReservoirAdapter", "adapter_for"]
+
+
+class _Adapter:
+    """Shared loop: feed-forward step, refinement, update; records the feed-forward error."""
+
+    def __init__(self) -> None:
+        self.history: list[float] = []     # eq. (6) error of q_ff per sample (m)
+        self.started = False
+
+    def begin(self, u0: torch.Tensor) -> None:
+        """Reset and settle the model on the first input (the predict protocol's start)."""
+        raise NotImplementedError
+
+    def forward_step(self, u_t: torch.Tensor) -> torch.Tensor:
+        """u_t (12,) -> q_ff (n,)."""
+        raise NotImplementedError
+
+    def update(self, q_star: torch.Tensor) -> None:
+        """Learn from the teacher q* (n,) for the last forward step."""
+        raise NotImplementedError
+
+    def track(self, hybrid, targets, offsets, *, steps: int | None = None) -> torch.Tensor:
+        """Adaptive tracking: targets (T, 2, 3), offsets (T, 2, 3) or (2, 3) -> q* (T, n)."""
+        rb = hybrid.robot
+        u = as_inputs(targets, offsets, dtype=rb.dtype, device=rb.device)
+        x, d = split_inputs(u)
+        T = u.shape[0]
+        out = torch.empty(T, rb.dof, dtype=rb.dtype, device=rb.device)
+        res = x.new_empty(T, 2)
+        taken = torch.zeros(T, dtype=torch.long)
+        if not self.started:
+            self.begin(u[0])
+            self.started = True
+        for t in range(T):
+            q_ff = rb.clamp(self.forward_step(u[t]).to(rb.dtype))
+            e = tool_tip_distances(rb, q_ff[None], x[t : t + 1], d[t : t + 1]).mean()
+            self.history.append(float(e))
+            r = hybrid.refine(q_ff[None], x[t : t + 1], d[t : t + 1], steps=steps)
+            out[t], res[t], taken[t] = r.q[0], r.residual[0], r.steps[0]
+            self.update(r.q[0])
+        hybrid.last_residual, hybrid.last_steps = res, taken
+        return out
+
+
+class ReservoirAdapter(_Adapter):
+    """BPDC + IP on a model holding a :class:`torchrc.Reservoir` as ``model.reservoir``.
+
+    ``bpdc_lr``/``ip_lr``: constant rates during use (``None`` disables a rule); ``eps``, ``mu`` as
+    Table I. The network runs continuously (no reset between samples); ``model.predict``
+    afterwards uses the adapted weights.
+    """
+
+    def __init__(self, model, *, bpdc_lr: float | None = 0.03, ip_lr: float | None = 1e-4,
+                 eps: float = 0.002, mu: float = 0.1) -> None:
+        super().__init__()
+        net = getattr(model, "reservoir", None)
+        if net is None:
+            raise TypeError(f"{type(model).__name__} has no .reservoir to adapt")
+        self.model, self.net = model, net
+        self.bpdc = BPDC(net, lr=bpdc_lr, eps=eps) if bpdc_lr else None
+        self.ip = IntrinsicPlasticity(net, lr=ip_lr, mu=mu) if ip_lr else None
+
+    def begin(self, u0):
+        net = self.net
+        net.reset_state(1)
+        with torch.no_grad():
+            for _ in range(net.settle_steps):
+                net.step(u0.to(net.dtype))
+
+    def forward_step(self, u_t):
+        return self.net.step(u_t.to(self.net.dtype))
+
+    def update(self, q_star):
+        self.net.record_target(q_star.to(self.net.dtype))
+        if self.bpdc is not None:
+            self.bpdc.step()
+        if self.ip is not None:
+            self.ip.step()
+
+
+class GradientAdapter(_Adapter):
+    """One optimizer step per sample on ``|(q_ff - q*) / q_std|²`` (GRU via ``reset``/``step``,
+    feed-forward models via ``predict_u``); the recurrent state is detached after each step."""
+
+    def __init__(self, model, *, lr: float = 1e-4, optimizer: str = "adam") -> None:
+        super().__init__()
+        if not isinstance(model, torch.nn.Module):
+            raise TypeError(f"{type(model).__name__} is not a torch.nn.Module")
+        self.model = model
+        params = [p for p in model.parameters() if p.requires_grad]
+        if not params:
+            raise TypeError(f"{type(model).__name__} has no trainable parameters")
+        opt = {"adam": torch.optim.Adam, "sgd": torch.optim.SGD}.get(optimizer)
+        if opt is None:
+            raise ValueError(f"optimizer must be 'adam' or 'sgd', got {optimizer!r}")
+        self.opt = opt(params, lr=lr)
+        self.recurrent = hasattr(model, "step") and hasattr(model, "reset")
+        self._q = None
+
+    def begin(self, u0):
+        m = self.model
+        m.eval()
+        if self.recurrent:
+            m.reset(1)
+            with torch.no_grad():
+                for _ in range(getattr(m, "settle_steps", 0)):
+                    m.step(u0.to(m.dtype)[None])
+
+    def forward_step(self, u_t):
+        m = self.model
+        with torch.enable_grad():
+            u = u_t.to(m.dtype)[None]
+            self._q = m.step(u)[0] if self.recurrent else m.predict_u(u)[0]
+        return self._q.detach()
+
+    def update(self, q_star):
+        m = self.model
+        scale = getattr(m, "q_std", None)
+        err = self._q - q_star.to(self._q.dtype)
+        if scale is not None:
+            err = err / scale
+        loss = err.square().mean()
+        self.opt.zero_grad()
+        loss.backward()
+        self.opt.step()
+        if self.recurrent:
+            m.detach_state()
+
+
+def adapter_for(model, **kw):
+    """The natural adapter of a model: BPDC + IP for a reservoir, Adam for the others."""
+    if model is None:
+        raise ValueError("adapt=True needs a model (HybridIK(None, ...) has nothing to adapt)")
+    from torchrc.models import ReservoirIK
+
+    if isinstance(model, ReservoirIK):
+        return ReservoirAdapter(model, **kw)
+    return GradientAdapter(model, **kw)

@@ -1,0 +1,190 @@
+"""``HybridIK``: the learned feed-forward guess refined by the controller's feedback step.
+
+The paper's outlook (section V.A): "the integration of an additional feedback control loop ... to
+implement a fine-tuning of the kinematic solution and improve the accuracy". For targets
+``x*`` (2, 3) and offsets ``d`` (2, 3)::
+
+    q_0     = clamp(model.predict(x*, d))            feed-forward guess (or the default posture /
+                                                      the previous solution without a model)
+    q_{k+1} = step(q_k, x*, d)                        k < steps, until max_hand |F(q_k, d) - x*| <= tol
+
+``step`` is ONE substep of :class:`torchrc.robot.WholeBodyController` — the same code, not a copy:
+a damped (Levenberg-Marquardt), weighted pseudo-inverse step on both tool tips (eq. 1), the
+null-space pull to the controller's default posture with joint-limit avoidance, hard joint
+limits, the head gaze, and (optionally) the joint-speed limit as a trust region. Because the
+controller's redundancy resolution is history-free, the refined posture is the one the
+controller itself converges to, and the learned guess only has to be close to it.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from torchrc.data.inputs import as_inputs, split_inputs
+from torchrc.robot import WholeBodyController
+
+__all__ = ["HybridIK", "RefineResult"]
+
+
+class RefineResult(tuple):
+    """``(q (B, n), residual (B, 2) m, steps (B,) int)`` of :meth:`HybridIK.refine`."""
+
+    __slots__ = ()
+
+    def __new__(cls, q, residual, steps):
+        return super().__new__(cls, (q, residual, steps))
+
+    q = property(lambda self: self[0])
+    residual = property(lambda self: self[1])
+    steps = property(lambda self: self[2])
+
+
+class HybridIK:
+    """Learned inverse kinematics plus up to ``steps`` feedback refinement steps.
+
+    Parameters
+    ----------
+    model : any model of the protocol (``predict(targets (T, 2, 3), offsets) -> (T, n)``:
+        reservoir, ESN, MLP, GRU) or ``None`` ("no model": start from the default posture for
+        :meth:`solve`, from the previous solution in :meth:`track`).
+    robot : the ``ToolKinematics`` the model was trained for.
+    steps : maximum refinement steps per query (0: the bare feed-forward answer).
+    tol : stop refining a query once both tool tips are within ``tol`` metres.
+    controller : the :class:`WholeBodyController` whose step refines (default: a new one with
+        default settings, i.e. the ground-truth controller).
+    speed_limit : apply the controller's joint-speed limit per step (a trust region of ``dt`` of
+        motion per step). Off by default: a refinement step is a solver iteration, not a motion.
+    alpha : null-space step per refinement step (default ``1/(1+κ)``, as ``controller.solve``).
+    """
+
+    def __init__(self, model, robot, steps: int = 3, tol: float = 1e-4, *, controller=None,
+                 speed_limit: bool = False, alpha: float | None = None) -> None:
+        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
+            raise ValueError(f"steps must be an int >= 0, got {steps!r}")
+        if not (tol > 0 and tol < float("inf")):
+            raise ValueError(f"tol must be finite and > 0, got {tol}")
+        if model is not None and not callable(getattr(model, "predict", None)):
+            raise TypeError(f"model must have predict(targets, offsets) or be None, got "
+                            f"{type(model).__name__}")
+        self.model, self.robot = model, robot
+        self.steps, self.tol, self.speed_limit = int(steps), float(tol), bool(speed_limit)
+        self.controller = controller if controller is not None else WholeBodyController(robot)
+        if self.controller.robot is not robot and self.controller.robot.joint_names != robot.joint_names:
+            raise ValueError("controller was built for another robot")
+        s = self.controller.settings
+        self.alpha = 1.0 / (1.0 + s.limit_gain) if alpha is None else float(alpha)
+        self.controller.check_alpha(self.alpha)
+        self._check_model_robot()
+
+    def _check_model_robot(self) -> None:
+        mine = getattr(self.robot, "name", None)
+        hp = getattr(getattr(self.model, "hparams", None), "get", None)
+        theirs = hp("robot") if hp is not None else None
+        if theirs is not None and mine is not None and str(theirs) != str(mine):
+            raise ValueError(f"the model was trained for robot {theirs!r}, not {mine!r}")
+
+    def __repr__(self) -> str:
+        m = "None" if self.model is None else type(self.model).__name__
+        return f"HybridIK(model={m}, robot={self.robot.name!r}, steps={self.steps}, tol={self.tol})"
+
+    # ------------------------------------------------------------------ inputs
+    def inputs(self, targets, offsets):
+        """Validated (T, 2, 3) targets and offsets in the robot's dtype (ValueError for NaN/inf)."""
+        rb = self.robot
+        u = as_inputs(targets, offsets, dtype=rb.dtype, device=rb.device)
+        x, d = split_inputs(u)
+        return x.contiguous(), d.contiguous()
+
+    def feed_forward(self, targets, offsets) -> torch.Tensor:
+        """The model's answer (T, n), clamped to the joint limits (no refinement)."""
+        x, d = self.inputs(targets, offsets)
+        if self.model is None:
+            return self.controller.default_posture.expand(x.shape[0], -1).clone()
+        q = torch.as_tensor(self.model.predict(x, d))
+        return self.robot.clamp(q.to(dtype=self.robot.dtype, device=self.robot.device))
+
+    # ------------------------------------------------------------------ refinement
+    @torch.no_grad()
+    def refine(self, q, targets, offsets, steps: int | None = None) -> RefineResult:
+        """Up to ``steps`` controller steps from q (B, n) towards targets (B, 2, 3) / offsets.
+
+        Queries within ``tol`` stop early (they take no further step). Returns the refined q,
+        the per-hand residual (B, 2) in metres and the number of steps each query took.
+        """
+        steps = self.steps if steps is None else int(steps)
+        ctrl = self.controller
+        q = self.robot.clamp(q).clone()
+        B = q.shape[0]
+        taken = torch.zeros(B, dtype=torch.long, device=q.device)
+        res = ctrl.residual(q, targets, offsets)
+        active = (res.amax(-1) > self.tol).nonzero().flatten()
+        for _ in range(steps):
+            if active.numel() == 0:
+                break
+            qa, _, _ = ctrl.step(q[active], targets[active], offsets[active], self.alpha,
+                                 limit_speed=self.speed_limit)
+            q[active] = qa
+            taken[active] += 1
+            ra = ctrl.residual(qa, targets[active], offsets[active])
+            res[active] = ra
+            active = active[ra.amax(-1) > self.tol]
+        return RefineResult(q, res, taken)
+
+    # ------------------------------------------------------------------ public API
+    def solve(self, targets, offsets, *, steps: int | None = None) -> torch.Tensor:
+        """One query: targets (2, 3), offsets (2, 3) -> q (n,).
+
+        A recurrent model settles on the query as its ``predict`` protocol does; then up to
+        ``steps`` refinement steps. ``last_residual`` (2,) holds the per-hand residual (m).
+        """
+        x = self._point(targets, "targets")
+        d = self._point(offsets, "offsets")
+        q0 = self.feed_forward(x[None], d[None])
+        out = self.refine(q0, *self.inputs(x[None], d[None]), steps=steps)
+        self.last_residual, self.last_steps = out.residual[0], out.steps[0]
+        return out.q[0]
+
+    def _point(self, v, name) -> torch.Tensor:
+        t = torch.as_tensor(v)
+        if t.shape != (2, 3):
+            raise ValueError(f"{name} must have shape (2, 3) for solve, got {tuple(t.shape)} "
+                             "(use track for sequences)")
+        return t
+
+    def track(self, targets, offsets, adapt: bool = False, *, steps: int | None = None,
+              learner=None) -> torch.Tensor:
+        """A trajectory: targets (T, 2, 3), offsets (T, 2, 3) or (2, 3) -> q (T, n).
+
+        With a model: its feed-forward answer for every sample (recurrent models run their
+        dynamics along the sequence), each refined. Without one: sample t starts from the refined
+        solution of sample t-1 (warm start; the first from the default posture).
+        ``adapt=True`` additionally trains the model online on its own refined answers
+        (feedback-error learning, :class:`torchrc.hybrid.adapt.OnlineAdapter`); afterwards
+        ``model.predict`` is the adapted feed-forward answer.
+        ``last_residual`` (T, 2) and ``last_steps`` (T,) describe the result.
+        """
+        if adapt:
+            from torchrc.hybrid.adapt import adapter_for
+
+            learner = learner if learner is not None else adapter_for(self.model)
+            return learner.track(self, targets, offsets, steps=steps)
+        x, d = self.inputs(targets, offsets)
+        if self.model is not None:
+            out = self.refine(self.feed_forward(x, d), x, d, steps=steps)
+            q, res, taken = out
+        else:
+            T = x.shape[0]
+            q = torch.empty(T, self.robot.dof, dtype=x.dtype, device=x.device)
+            res = x.new_empty(T, 2)
+            taken = torch.zeros(T, dtype=torch.long)
+            prev = self.controller.default_posture[None]
+            for t in range(T):
+                o = self.refine(prev, x[t : t + 1], d[t : t + 1], steps=steps)
+                q[t], res[t], taken[t] = o.q[0], o.residual[0], o.steps[0]
+                prev = o.q
+        self.last_residual, self.last_steps = res, taken
+        return q
+
+    def predict(self, targets, offsets) -> torch.Tensor:
+        """The model protocol (= ``track`` without adaptation), so every sweep runs on it."""
+        return self.track(targets, offsets, adapt=False)
