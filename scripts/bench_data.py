@@ -70,12 +70,12 @@ def main(argv=None) -> None:
     d4 = torch.stack(list(D.TRAIN_OFFSETS.values()))
     x4 = robot.tool_tips(q4, d4) + 0.01
     n = 300
-    rows.append(("  FK + Jacobian, controller's tree (B=4)",
-                 [per_call(lambda: ctrl._kin.tips_and_jacobian(q4, d4), n)], "per call"))
+    rows.append(("  FK + Jacobian, robot.tree (B=4)",
+                 [per_call(lambda: robot.tree.tips_and_jacobian(q4, d4), n)], "per call"))
     rows.append(("  FK + Jacobian, ToolKinematics (B=4)",
                  [per_call(lambda: robot.tool_tips_and_jacobian(q4, d4), n)], "per call"))
     rows.append(("  one control substep (B=4)",
-                 [per_call(lambda: ctrl._step(q4, x4, d4, ctrl.nullspace_step), n)], "per call"))
+                 [per_call(lambda: ctrl.step(q4, x4, d4), n)], "per call"))
 
     targets = P.expand(4, 256, 2, 3)
     res, t = timed(lambda: ctrl.solve(targets, d4[:, None], full=True), args.repeat)

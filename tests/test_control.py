@@ -18,7 +18,7 @@ from torchrc.data import (
     sweep_offset,
     training_pattern,
 )
-from torchrc.robot.control import WholeBodyController, _TreeKinematics
+from torchrc.robot.control import Step, WholeBodyController
 
 MM = 1e-3
 
@@ -46,16 +46,22 @@ def _fk_dist(robot, q, targets, offsets):
     return torch.linalg.vector_norm(robot.tool_tips(q, offsets) - targets, dim=-1)
 
 
-def test_tree_kinematics_matches_robot(robot):
-    kin = _TreeKinematics(robot)
-    g = torch.Generator().manual_seed(0)
-    q = robot.lower + (robot.upper - robot.lower) * torch.rand(9, 15, generator=g,
-                                                               dtype=torch.float64)
-    d = 0.2 * torch.randn(9, 2, 3, generator=g, dtype=torch.float64)
-    e_ref, J_ref = robot.tool_tips_and_jacobian(q, d)
-    e, J, _ = kin.tips_and_jacobian(q, d)
-    assert torch.allclose(e, e_ref, atol=1e-12)
-    assert torch.allclose(J, J_ref, atol=1e-12)
+def test_step_is_what_solve_iterates(robot, ctrl):
+    """The public step: one iteration of solve from the default posture, shapes and limits."""
+    P = training_pattern(n=8)
+    d = TRAIN_OFFSETS["x-off"].expand(8, 2, 3)
+    q0 = ctrl.default_posture.expand(8, 15).clone()
+    alpha = 1.0 / (1.0 + ctrl.settings.limit_gain)
+    s = ctrl.step(q0, P, d, alpha)
+    assert isinstance(s, Step) and s.q.shape == (8, 15) and s.error.shape == (8,)
+    assert torch.equal(s.dq, s.q - q0) and robot.within_limits(s.q).all()
+    assert torch.allclose(s.error, (robot.tool_tips(q0, d) - P).reshape(8, 6).norm(dim=-1))
+    one = ctrl.solve(P, d, max_iter=1)
+    assert torch.equal(one, s.q)
+    # the velocity limit holds per step; without it the step is larger
+    assert ((s.dq.abs() <= ctrl.max_speed * ctrl.dt + 1e-15).all())
+    with pytest.raises(ValueError, match="step needs"):
+        ctrl.step(q0[0], P[0], d[0])
 
 
 def test_training_pattern_hits_targets(robot, train_run):

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+import pytorch_kinematics as pk
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -11,7 +12,12 @@ from hypothesis import strategies as st
 import torchrc
 from torchrc.robot.kinematics import KinematicsError, ToolKinematics
 
-pin = pytest.importorskip("pinocchio")
+try:
+    import pinocchio as pin
+except ImportError:  # only the comparisons against pinocchio need it
+    pin = None
+needs_pinocchio = pytest.mark.skipif(
+    pin is None, reason="pinocchio is not installed: FK is not compared against it")
 
 
 def random_q(robot, n, gen):
@@ -21,6 +27,18 @@ def random_q(robot, n, gen):
 
 def random_offsets(n, gen, scale=0.2):
     return (torch.rand(n, 2, 3, generator=gen, dtype=torch.float64) - 0.5) * 2 * scale
+
+
+def serial_jacobian(robot, q, d):
+    """The Jacobian (B, 6, n) from two pytorch-kinematics SerialChain.jacobian calls (root to
+    each tip, the tool offset as the point location), columns mapped by joint name: an
+    independent reference for robot.jacobian."""
+    J = q.new_zeros(q.shape[0], 6, robot.dof)
+    for h, tip in enumerate(robot.tip_links):
+        chain = pk.build_serial_chain_from_urdf(robot.urdf_bytes, tip).to(dtype=q.dtype)
+        cols = [robot.joint_names.index(n) for n in chain.get_joint_parameter_names()]
+        J[:, 3 * h:3 * h + 3, cols] = chain.jacobian(q[:, cols], locations=d[:, h])[:, :3]
+    return J
 
 
 def pin_tool_tips(robot, q, offsets):
@@ -46,6 +64,7 @@ def test_joint_layout(robot):
     assert bool((robot.lower < robot.upper).all())
 
 
+@needs_pinocchio
 def test_tool_tips_match_pinocchio(robot):
     gen = torch.Generator().manual_seed(0)
     q = random_q(robot, 256, gen)
@@ -78,9 +97,22 @@ def test_jacobian_matches_finite_differences_and_autograd(robot):
         Ja = torch.autograd.functional.jacobian(lambda x: robot.tool_tips(x, d[k]).reshape(6), q[k])
         assert (J[k] - Ja).abs().max().item() <= 1e-6
     # the pytorch-kinematics serial chains give the same columns
-    assert (J - robot.jacobian_serial(q, d)).abs().max().item() <= 1e-12
+    assert (J - serial_jacobian(robot, q, d)).abs().max().item() <= 1e-12
     # the head moves no tool tip
     assert J[:, :, robot.joint_names.index("head_pan")].abs().max() == 0
+
+
+def test_tree_matches_pytorch_kinematics(robot):
+    """The fast tree evaluation against pytorch-kinematics' own FK of the same parsed chain."""
+    g = torch.Generator().manual_seed(0)
+    q = random_q(robot, 9, g)
+    d = 0.2 * torch.randn(9, 2, 3, generator=g, dtype=torch.float64)
+    e, J, frames = robot.tree.tips_and_jacobian(q, d)
+    assert torch.allclose(e, robot.reference_tool_tips(q, d), rtol=0, atol=1e-12)
+    assert torch.allclose(robot.tool_tips(q, d), e, rtol=0, atol=0)
+    assert torch.allclose(frames, robot.reference_frames(q), rtol=0, atol=1e-12)
+    assert robot.tree.tip_mask.shape == (2, 15)
+    assert torch.allclose(robot.wrist_frames(q), frames[robot.tree.tip_index].transpose(0, 1))
 
 
 def test_autograd_through_tool_tips(robot):

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import torch
 
+from torchrc.robot.errors import UnknownNameError
 from torchrc.robot.kinematics import ToolKinematics
 from torchrc.robots import KNOWN, urdf_path
 
@@ -30,7 +31,7 @@ def load_robot(name_or_path: str | Path = "asimo", left_tip: str | None = None,
     else:
         path = Path(s)
         if path.suffix.lower() != ".urdf" and not path.exists():
-            raise KeyError(f"unknown robot '{s}'; shipped robots are {sorted(KNOWN)} "
+            raise UnknownNameError(f"unknown robot '{s}'; shipped robots are {sorted(KNOWN)} "
                            "(or pass a path to a .urdf file)")
         if left_tip is None or right_tip is None:
             raise ValueError(f"loading {path} needs left_tip= and right_tip= (wrist link names)")

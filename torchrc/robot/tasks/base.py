@@ -1,0 +1,30 @@
+"""The base of the controller's tasks: what a task contributes to one damped least-squares step.
+
+One step of ``WholeBodyController`` (q (B, n), joint weights W = diag(w))::
+
+    dq = W⁻¹Jᵀ (J W⁻¹Jᵀ + λ² I)⁻¹ err  +  N z          task step + null-space motion
+    N z = z - W⁻¹Jᵀ (J W⁻¹Jᵀ + ε I)⁻¹ J z              W-orthogonal null-space projection
+
+A *task* supplies a term of it: the tool-tip task the error ``err`` and its damping λ², the
+posture task and the joint-limit avoidance the null-space motion ``z``; a *limit* acts on the
+step afterwards (position limits lock and clamp joints, velocity limits scale the step). Tasks
+hold their constants in the robot's dtype/device, are built once per controller and are pure:
+a method maps tensors to tensors and changes no state.
+"""
+
+from __future__ import annotations
+
+__all__ = ["Task"]
+
+
+class Task:
+    """A term of the controller's step (see the module docstring for the step's math).
+
+    Subclasses document their own equation in their docstring and expose it as small methods
+    on batched tensors (B leading). ``name`` identifies the task in reports and errors.
+    """
+
+    name: str = "task"
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
