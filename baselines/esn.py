@@ -40,6 +40,7 @@ from torchrc.baselines._common import BaselineIK, _check_batch
 from torchrc.data.inputs import column_stats, split_inputs
 from torchrc.models.checkpoint import count_optimizer_step
 from torchrc.reservoir.network import Reservoir
+from torchrc.reservoir.step import fermi, net_input, presynaptic
 
 __all__ = ["ESNIK"]
 
@@ -130,9 +131,8 @@ class ESNIK(BaselineIK):
         sigma = self.hparams.feedback_noise
         O = res.n_outputs
         x0 = res.reset_state(1, generator=[generator])[0, 0]  # (N,)
-        fb = x0[:O]
-        y = torch.sigmoid(res.gain[0] * x0[O:] + res.bias[0])
         W, a, b = res.w_res[0], res.gain[0], res.bias[0]
+        fb, y = x0[:O], fermi(x0[O:], a, b)
         u_enc = res.encode(u)
 
         def noisy(q):
@@ -140,14 +140,14 @@ class ESNIK(BaselineIK):
                 return q
             return q + sigma * torch.randn(q.shape, generator=noise_gen, dtype=torch.float64).to(q)
 
+        # the reservoir rows of the network's step (eqs. 2-4), outputs clamped to the targets
         for _ in range(res.settle_steps):
-            z = torch.cat((u_enc[0], fb, y))
-            y = torch.sigmoid(a * (W @ z) + b)
+            y = fermi(net_input(presynaptic(u_enc[0], fb, y), W), a, b)
             fb = noisy(d[0])
         Z = torch.empty(u.shape[0], res.n_inputs + res.n_neurons, dtype=res.dtype, device=res.device)
         for t in range(u.shape[0]):
-            Z[t] = torch.cat((u_enc[t], fb, y))
-            y = torch.sigmoid(a * (W @ Z[t]) + b)
+            Z[t] = presynaptic(u_enc[t], fb, y)
+            y = fermi(net_input(Z[t], W), a, b)
             fb = noisy(d[t])
         return Z
 

@@ -94,7 +94,7 @@ def kernel_build_seconds() -> float:
         os.environ["TORCHRC_CACHE"] = tmp
         try:
             t0 = time.perf_counter()
-            native._compile("float", "expf")
+            native.build(torch.float32)
             return time.perf_counter() - t0
         finally:
             if old is None:

@@ -137,10 +137,10 @@ def layouts(K: int, dtype, repeats: int, compile_ell: bool = False) -> dict[str,
         fn(z, flat, val)
         out["ELL, torch.compile"] = per_call(lambda: fn(z, flat, val), 300, repeats)
         out["(torch.compile time, s)"] = (time.perf_counter() - t0) / 1e6
-    plan = res._plan()
+    plan = res.fused_plan()
     if plan is not None:
         res.reset_state(1)
-        st = res._st
+        st = res.state
         u = torch.rand(1, R, dtype=dtype)
         out["native kernel (dense out + CSR)"] = per_call(
             lambda: plan.step(u, False, False, st.x_out, st.y_res), 300, repeats

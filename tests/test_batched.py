@@ -142,7 +142,7 @@ def test_kernel_step_equals_pytorch_step(K, B):
         res.gain.uniform_(0.5, 2.0, generator=torch.Generator().manual_seed(1))
         res.set_input_encoding(centre=0.1, scale=torch.tensor([1.0, 2.0, 0.5, 1.5]))
         res.reset_state(B, generator=torch.Generator().manual_seed(3))
-    assert fast._plan() is not None and slow._plan() is None
+    assert fast.fused_plan() is not None and slow.fused_plan() is None
     u = torch.rand(6, B, 4, dtype=F64, generator=torch.Generator().manual_seed(4))
     torch.testing.assert_close(fast(u), slow(u), **TOL)
     uk = torch.rand(K, B, 4, dtype=F64)  # per-network inputs

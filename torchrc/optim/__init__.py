@@ -5,10 +5,14 @@
 
 Both read what :class:`torchrc.reservoir.Reservoir` recorded in its last step
 (:attr:`~torchrc.reservoir.Reservoir.last_step`), never ``.grad``; their learning rates live in
-``param_groups`` so any ``torch.optim.lr_scheduler`` (e.g. ``ExponentialLR``) drives them.
+``param_groups`` so any ``torch.optim.lr_scheduler`` (e.g. ``ExponentialLR`` with
+:func:`decay_gamma`) drives them. The update math is in the pure functions :func:`bpdc_update_`
+and :func:`ip_update_`.
 """
 
-from torchrc.optim.bpdc import BPDC
-from torchrc.optim.ip import IntrinsicPlasticity
+from torchrc.optim.bpdc import BPDC, bpdc_update_
+from torchrc.optim.ip import IntrinsicPlasticity, ip_update_
+from torchrc.optim.schedule import decay_factor, decay_gamma
 
-__all__ = ["BPDC", "IntrinsicPlasticity"]
+__all__ = ["BPDC", "IntrinsicPlasticity", "bpdc_update_", "decay_factor", "decay_gamma",
+           "ip_update_"]

@@ -13,8 +13,50 @@ import torch
 from torch.optim import Optimizer
 
 from torchrc.optim._hyper import column, per_network, values
+from torchrc.optim.torch_internals import tensor_version
 
-__all__ = ["BPDC"]
+__all__ = ["BPDC", "bpdc_update_"]
+
+
+def bpdc_update_(w, z, e, e_prev, pre_mask, mask, lr: float, eps, lr_scale=None,
+                 feedback: slice | None = None) -> None:  # fmt: skip
+    r"""One BPDC update of the output rows ``w`` in place (the rule of :class:`BPDC`).
+
+    Parameters
+    ----------
+    w : (K, O, P)
+        Weights into the outputs (a view of the reservoir's ``weight``), updated in place.
+    z : (K, B, P)
+        Presynaptic vectors ``z(k)`` of the step.
+    e, e_prev : (K, B, O), (K, B, O) or None
+        ``e(k+1)`` and ``e(k)``.
+    pre_mask : (K, P, 1) float
+        1 for presynaptic units wired to some output (the units of the norm).
+    mask : (K, O, P) float
+        Present connections into the outputs.
+    lr : float
+        :math:`\eta`.
+    eps : float or (K, 1, 1) tensor
+        :math:`\varepsilon`.
+    lr_scale : (K, 1, 1) tensor, optional
+        Per-network multipliers of ``lr``.
+    feedback : slice, optional
+        Columns of the output->output weights in ``w``; with ``e_prev`` they add the
+        backpropagated term ``sum_s w_is e_s(k)``.
+
+    ``w <- (w - lr / B * sum_b (g z^T) / (||z||^2 + eps)) * mask`` with ``g = e(k+1) - W_oo e(k)``
+    (mean over the batch ``B``).
+    """
+    g = e  # g = -gamma = e(k+1) - sum_s w_is f'(x_s(k)) e_s(k),  f' = 1 (linear outputs)
+    if e_prev is not None and feedback is not None:
+        g = e - torch.bmm(e_prev, w[:, :, feedback].transpose(1, 2))
+    norm = torch.bmm(z * z, pre_mask).add_(eps)  # (K, B, 1): ||z(k)||^2 + eps
+    coef = g / norm
+    if lr_scale is not None:  # per-network eta_k = lr * lr_scale_k
+        coef.mul_(lr_scale)
+    # w += eta / B * sum_b gamma^T z / norm   (mean over the batch), then re-apply the mask
+    w.baddbmm_(coef.transpose(1, 2), z, alpha=-lr / z.shape[1])
+    w.mul_(mask)
 
 
 class BPDC(Optimizer):
@@ -55,7 +97,7 @@ class BPDC(Optimizer):
     (A minus sign in front, as written in some summaries, would *increase* the error.)
 
     How the target arrives: pass it to the network step, ``reservoir.step(u, target=d)`` (or the
-    hot-path ``reservoir._advance(u_enc, d)`` used by :mod:`torchrc.reservoir.online`); the module records
+    hot-path ``reservoir.advance(u_enc, d)`` used by :mod:`torchrc.reservoir.online`); the module records
     ``e(k+1)`` and keeps ``e(k)`` from the previous step (``None`` -> 0 after a reset or a step
     without target). :meth:`step` then reads :attr:`Reservoir.last_step`.
 
@@ -68,9 +110,10 @@ class BPDC(Optimizer):
     :math:`\varepsilon_k`. An ``ExponentialLR`` on ``lr`` thus scales every network's schedule
     alike. Stored in ``param_groups[0]`` as floats or tuples of ``K`` floats.
 
-    The rule lives here (:meth:`step` applies it with PyTorch ops); :func:`torchrc.reservoir.online.run_epoch`
-    may instead run whole cycles in the fused kernel of :mod:`torchrc.reservoir.native`, which reads this
-    optimizer's ``lr``/``eps``/``lr_scale`` (:meth:`per_network`) and implements the same equations.
+    The rule is :func:`bpdc_update_` (:meth:`step` applies it with PyTorch ops);
+    :func:`torchrc.reservoir.online.run_epoch` may instead run whole cycles in the fused kernel
+    (:mod:`torchrc.reservoir.fused`), which reads this optimizer's ``lr``/``eps``/``lr_scale``
+    (:meth:`per_network`), implements the same equations and reports with :meth:`count_applied`.
 
     Parameters
     ----------
@@ -110,7 +153,7 @@ class BPDC(Optimizer):
         """Cached float masks: units wired to an output (K, P, 1) and mask_out (K, O, P)."""
         res = self.reservoir
         full = res.mask
-        key = (id(full), full._version, full.device, res.dtype)
+        key = (id(full), tensor_version(full), full.device, res.dtype)
         if key != self._mask_key:
             mask = full[:, : res.n_outputs]
             self._pre_mask = mask.any(dim=1).unsqueeze(-1).to(res.dtype)
@@ -135,12 +178,19 @@ class BPDC(Optimizer):
         if closure is not None:
             with torch.enable_grad():
                 closure()
-        return self._update(True)
+        return self.update(True)
 
-    def _update(self, return_loss: bool = False):
-        """The update itself (what :meth:`step` runs, minus closure and Optimizer hooks)."""
+    def count_applied(self, trace, n_steps: int) -> None:
+        """Record ``n_steps`` updates applied elsewhere (the fused kernel), the last one for
+        ``trace``: the step count advances, and ``step()`` on ``trace`` is refused."""
+        state = self.state[self.param_groups[0]["params"][0]]
+        state["step"] = state.get("step", 0) + n_steps
+        self._applied = trace
+
+    def update(self, return_loss: bool = False):
+        """The update itself: what :meth:`step` runs, minus the closure and Optimizer hooks."""
         res = self.reservoir
-        tr = res._st.trace
+        tr = res.last_step
         if tr is None or tr.err is None:
             raise RuntimeError(
                 "BPDC.step() needs a reservoir step with a target: "
@@ -155,22 +205,18 @@ class BPDC(Optimizer):
         state["step"] = state.get("step", 0) + 1
 
         pre_mask, mask = self._masks()
-        w = weight[:, : res.n_outputs]  # (K, O, P) view: the rows into the outputs
         z, e = tr.pre, tr.err  # (K, B, P), (K, B, O)
-        g = e  # g = -gamma = e(k+1) - sum_s w_is f'(x_s(k)) e_s(k),  f' = 1 (linear outputs)
-        if tr.err_prev is not None and res.has_output_feedback:
+        feedback = None
+        if res.has_output_feedback:
             R, O = res.n_inputs, res.n_outputs
-            g = e - torch.bmm(tr.err_prev, w[:, :, R : R + O].transpose(1, 2))
+            feedback = slice(R, R + O)
         eps, scale = group["eps"], group.get("lr_scale")
         if isinstance(eps, tuple):
             eps = column(eps, z, self._columns, "eps")
-        norm = torch.bmm(z * z, pre_mask).add_(eps)  # (K, B, 1): ||z(k)||^2 + eps
-        coef = g / norm
-        if scale is not None:  # per-network eta_k = lr * lr_scale_k
-            coef.mul_(column(scale, z, self._columns, "lr_scale"))
-        # w += eta / B * sum_b gamma^T z / norm   (mean over the batch), then re-apply the mask
-        version = weight._version
-        w.baddbmm_(coef.transpose(1, 2), z, alpha=-group["lr"] / z.shape[1])
-        w.mul_(mask)
-        res._outputs_updated(version)  # only rows :O changed: the fixed rows' layout stays valid
+        if scale is not None:
+            scale = column(scale, z, self._columns, "lr_scale")
+        version = tensor_version(weight)
+        w = weight[:, : res.n_outputs]  # (K, O, P) view: the rows into the outputs
+        bpdc_update_(w, z, e, tr.err_prev, pre_mask, mask, group["lr"], eps, scale, feedback)
+        res.outputs_updated(version)  # only rows :O changed: the fixed rows' layout stays valid
         return e.square().mean() if return_loss else None

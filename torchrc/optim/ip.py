@@ -15,7 +15,36 @@ from torch.optim import Optimizer
 
 from torchrc.optim._hyper import per_network, values
 
-__all__ = ["IntrinsicPlasticity"]
+__all__ = ["IntrinsicPlasticity", "ip_update_"]
+
+
+def ip_update_(a, b, x, y, lr: float, h, c, inv_mu, lr_scale, a_min: float, a_max: float,
+               b_max: float) -> None:  # fmt: skip
+    """One IP update of gain ``a`` and bias ``b`` (K, M) in place (the rule of
+    :class:`IntrinsicPlasticity`), from the step's net inputs ``x`` and activities ``y``
+    (K, B, M); the mean over the batch ``B`` is applied.
+
+    ``h, c, inv_mu`` are :meth:`IntrinsicPlasticity.constants` of ``mu``: Python floats (one mu;
+    ``c`` as a 0-d tensor) or (K, 1, 1) tensors (one mu per network). ``lr_scale``: None or
+    (K, 1) per-network multipliers of ``lr``. Then ``a`` is clamped to ``[a_min, a_max]`` and
+    ``b`` to ``[-b_max, b_max]``.
+    """
+    # Delta b / eta = 1 - (2 + 1/mu) y + y^2/mu = (y - h)^2 / mu + c,
+    # with h = mu + 1/2 and c = 1 - h^2/mu (two tensor ops instead of four)
+    t = torch.sub(y, h)
+    if isinstance(inv_mu, float):
+        q = torch.addcmul(c, t, t, value=inv_mu)
+    else:  # one mu per network: (K, 1, 1) constants
+        q = torch.addcmul(c, t * inv_mu, t)
+    qa = torch.addcmul(a.reciprocal().unsqueeze(1), x, q)  # Delta a / eta = 1/a + x Delta b / eta
+    if q.shape[1] == 1:
+        q, qa = q.squeeze(1), qa.squeeze(1)
+    else:
+        q, qa = q.mean(1), qa.mean(1)
+    if lr_scale is not None:  # per-network eta_k = lr * lr_scale_k
+        q, qa = q * lr_scale, qa * lr_scale
+    a.add_(qa, alpha=lr).clamp_(a_min, a_max)
+    b.add_(q, alpha=lr).clamp_(-b_max, b_max)
 
 
 class IntrinsicPlasticity(Optimizer):
@@ -42,9 +71,10 @@ class IntrinsicPlasticity(Optimizer):
     Per-network hyper-parameters (a grid in one stacked run): ``mu`` may be one value per network
     and ``lr_scale`` multiplies the (scheduled) ``lr`` per network (network ``k`` uses
     :math:`\eta_k = \texttt{lr} \cdot \texttt{lr\_scale}_k`, :math:`\mu_k`); stored in
-    ``param_groups[0]`` as floats or tuples of ``K`` floats. The fused kernel of
-    :mod:`torchrc.reservoir.native` (used by :func:`torchrc.reservoir.online.run_epoch`) reads them through
-    :meth:`per_network` and implements the same update.
+    ``param_groups[0]`` as floats or tuples of ``K`` floats. The rule is :func:`ip_update_`; the
+    fused kernel (:mod:`torchrc.reservoir.fused`, used by
+    :func:`torchrc.reservoir.online.run_epoch`) reads the hyper-parameters through
+    :meth:`per_network`, implements the same update and reports with :meth:`count_applied`.
 
     Parameters
     ----------
@@ -141,12 +171,19 @@ class IntrinsicPlasticity(Optimizer):
         if closure is not None:
             with torch.enable_grad():
                 loss = closure()
-        self._update()
+        self.update()
         return loss
 
-    def _update(self, return_loss: bool = False) -> None:
-        """The update itself (what :meth:`step` runs, minus closure and Optimizer hooks)."""
-        tr = self.reservoir._st.trace
+    def count_applied(self, trace, n_steps: int) -> None:
+        """Record ``n_steps`` updates applied elsewhere (the fused kernel), the last one for
+        ``trace``: the step count advances, and ``step()`` on ``trace`` is refused."""
+        state = self.state[self.param_groups[0]["params"][0]]
+        state["step"] = state.get("step", 0) + n_steps
+        self._applied = trace
+
+    def update(self, return_loss: bool = False) -> None:
+        """The update itself: what :meth:`step` runs, minus the closure and Optimizer hooks."""
+        tr = self.reservoir.last_step
         if tr is None:
             raise RuntimeError("IntrinsicPlasticity.step() needs a reservoir step first")
         group = self.param_groups[0]
@@ -158,27 +195,10 @@ class IntrinsicPlasticity(Optimizer):
             )
         self._applied = tr
         state["step"] = state.get("step", 0) + 1
-
-        eta, mu = group["lr"], group["mu"]
         x, y = tr.x_res, tr.y_res  # (K, B, M)
-        # Delta b / eta = 1 - (2 + 1/mu) y + y^2/mu = (y - h)^2 / mu + c,
-        # with h = mu + 1/2 and c = 1 - h^2/mu (two tensor ops instead of four)
-        h, c, inv_mu = self._constants(mu, y)
-        t = torch.sub(y, h)
-        if isinstance(inv_mu, float):
-            q = torch.addcmul(c, t, t, value=inv_mu)
-        else:  # one mu per network: (K, 1, 1) constants
-            q = torch.addcmul(c, t * inv_mu, t)
-        qa = torch.addcmul(
-            a.reciprocal().unsqueeze(1), x, q
-        )  # Delta a / eta = 1/a + x Delta b / eta
-        if q.shape[1] == 1:
-            q, qa = q.squeeze(1), qa.squeeze(1)
-        else:
-            q, qa = q.mean(1), qa.mean(1)
+        h, c, inv_mu = self._constants(group["mu"], y)
         scale = group.get("lr_scale")
-        if scale is not None:  # per-network eta_k = lr * lr_scale_k
-            s = torch.tensor(scale, dtype=a.dtype, device=a.device).unsqueeze(1)
-            q, qa = q * s, qa * s
-        a.add_(qa, alpha=eta).clamp_(group["a_min"], group["a_max"])
-        b.add_(q, alpha=eta).clamp_(-group["b_max"], group["b_max"])
+        if scale is not None:
+            scale = torch.tensor(scale, dtype=a.dtype, device=a.device).unsqueeze(1)
+        ip_update_(a, b, x, y, group["lr"], h, c, inv_mu, scale, group["a_min"], group["a_max"],
+                   group["b_max"])  # fmt: skip

@@ -11,17 +11,9 @@ with ``torch.optim.lr_scheduler.ExponentialLR`` stepped after every learning ste
 :func:`train_online` runs the whole thing; :func:`make_learners` + :func:`run_epoch` let a caller
 (e.g. a LightningModule) run one epoch at a time while keeping optimizers and schedulers itself.
 
-Fused epochs
-------------
-When the reservoir has a compiled kernel (:mod:`torchrc.reservoir.native`, CPU, float32/64), the learners are
-plain :class:`~torchrc.optim.BPDC` / :class:`~torchrc.optim.IntrinsicPlasticity` of this reservoir
-without step hooks and the schedulers are ``ExponentialLR`` on them, :func:`run_epoch` runs every
-cycle as one kernel call (``T`` steps, each followed by BPDC then IP) instead of ``T`` x ~20
-PyTorch ops. The learning rate of each step is the one the schedulers would have produced
-(``lr_{n+1} = lr_n * gamma``, the same float products), and afterwards the optimizers' step
-counts, ``param_groups`` lrs and the schedulers' ``last_epoch`` are where the per-step loop
-leaves them. The results equal the per-step loop to float rounding (``tests/test_batched.py``).
-Anything else (other schedulers, hooks, GPU) takes the per-step loop.
+Fused epochs: with the compiled kernel, plain BPDC/IP learners and ``ExponentialLR`` schedules,
+:func:`run_epoch` runs each cycle in one kernel call (:mod:`torchrc.reservoir.fused`); results equal
+the per-step loop to float rounding. Anything else takes the per-step loop.
 
 Several networks (``Reservoir(seeds=[...])``) train in the same calls, independently: per-network
 ``lr_scale``, ``eps`` and ``mu`` (see :func:`make_learners`) make it a hyper-parameter grid.
@@ -31,15 +23,16 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from numbers import Real
 
-import numpy as np
 import torch
-import torch.optim.optimizer as _optimizer_module
 from torch.optim.lr_scheduler import ExponentialLR
 
 from torchrc.optim import BPDC, IntrinsicPlasticity
-from torchrc.reservoir.network import Reservoir, StepTrace
+from torchrc.optim.schedule import decay_gamma
+from torchrc.optim.torch_internals import has_step_hooks
+from torchrc.reservoir.fused import fused_epoch, fused_setup
+from torchrc.reservoir.network import Reservoir
+from torchrc.reservoir.signals import as_signal
 
 __all__ = [
     "TrainingCurve",
@@ -70,15 +63,6 @@ class TrainingCurve:
 
     rms: torch.Tensor
     rms_cycles: torch.Tensor
-
-
-def decay_gamma(start: float, end: float, n_steps: int) -> float:
-    """Per-step factor of an exponential decay from ``start`` (step 0) to ``end`` (last step)."""
-    if start <= 0 or end <= 0:
-        raise ValueError(
-            f"learning rates must be > 0 for an exponential decay, got {start} -> {end}"
-        )
-    return 1.0 if n_steps <= 1 else (end / start) ** (1.0 / (n_steps - 1))
 
 
 def steps_per_epoch(T: int, learn_cycles: int = 5) -> int:
@@ -131,8 +115,8 @@ def make_learners(
 
 
 def _sequences(reservoir: Reservoir, u, d):
-    u = reservoir._as_signal(u, "u", reservoir.n_inputs, 2)
-    d = reservoir._as_signal(d, "d", reservoir.n_outputs, 2)
+    u = as_signal(u, "u", reservoir.n_inputs, 2, reservoir.weight)
+    d = as_signal(d, "d", reservoir.n_outputs, 2, reservoir.weight)
     if u.ndim != 2 or d.ndim != 2:
         raise ValueError(
             f"u and d must be (T, R) and (T, O), got {tuple(u.shape)} and {tuple(d.shape)}"
@@ -170,9 +154,9 @@ def run_epoch(
         Applied after every sample of the learning cycles (BPDC first, then IP).
     schedulers : sequence
         Learning-rate schedulers, stepped after every learning step (state kept by the caller).
-        The optimizers' first update of the epoch goes through ``opt.step()``; later ones call the
-        update directly when no step hooks are registered, skipping ``Optimizer.step``'s
-        profiling wrapper (about 20 us per call, a large share of a step).
+        The optimizers' first update of the epoch goes through ``opt.step()``; later ones call
+        their public ``update()`` directly when no step hooks are registered, skipping
+        ``Optimizer.step``'s profiling wrapper (a large share of a step's cost).
     generator : optional
         For the random reset (default: the reservoir's own generators).
 
@@ -182,18 +166,18 @@ def run_epoch(
         RMS output error per cycle, ``C = washout_cycles + learn_cycles``.
     """
     u, d = _sequences(reservoir, u, d)
-    fused = _fused_setup(reservoir, bpdc, ip, schedulers, learn_cycles)
+    fused = fused_setup(reservoir, bpdc, ip, schedulers, learn_cycles)
     if fused is not None:
-        out = _fused_epoch(reservoir, u, d, bpdc, ip, fused, learn_cycles, washout_cycles, generator)
+        out = fused_epoch(reservoir, u, d, bpdc, ip, fused, learn_cycles, washout_cycles, generator)
         return out if reservoir.stacked else out[:, 0]
     u_steps = list(reservoir.encode(u).unsqueeze(1).unbind(0))  # T x (1, R)
     d_steps = list(d.unsqueeze(1).unbind(0))  # T x (1, O)
     d_cycle = d.unsqueeze(1).unsqueeze(1)  # (T, 1, 1, O)
     reservoir.reset_state(1, generator=generator)
-    advance = reservoir._advance
+    advance = reservoir.advance
     opts = [opt for opt in (bpdc, ip) if opt is not None]
     first = [opt.step for opt in opts]  # the public step once per epoch (lets schedulers see it)
-    fast = [opt.step if _hooked(opt) else opt._update for opt in opts]
+    fast = [opt.step if has_step_hooks(opt) else opt.update for opt in opts]
     sched = [s.step for s in schedulers]
 
     rms = []
@@ -212,125 +196,6 @@ def run_epoch(
         rms.append(err.square().mean(dim=(0, 2, 3)).sqrt())
     out = torch.stack(rms)  # (C, K)
     return out if reservoir.stacked else out[:, 0]
-
-
-def _fused_setup(reservoir, bpdc, ip, schedulers, learn_cycles):
-    """``(plan, {id(optimizer): scheduler})`` when the epoch can run in the fused kernel (see the
-    module docstring), else None."""
-    if learn_cycles < 1 or (bpdc is None and ip is None):
-        return None
-    plan = reservoir._plan()
-    if plan is None:
-        return None
-    for opt, cls, params in (
-        (bpdc, BPDC, [reservoir.weight]),
-        (ip, IntrinsicPlasticity, [reservoir.gain, reservoir.bias]),
-    ):
-        if opt is None:
-            continue
-        if type(opt) is not cls or _hooked(opt) or len(opt.param_groups) != 1:
-            return None
-        group = opt.param_groups[0]
-        mine = len(group["params"]) == len(params)
-        if not mine or any(a is not b for a, b in zip(group["params"], params)):
-            return None
-        if not isinstance(group["lr"], Real):
-            return None
-    scheds = {}
-    for s in schedulers:
-        opt = getattr(s, "optimizer", None)
-        if type(s) is not ExponentialLR or (opt is not bpdc and opt is not ip) or id(opt) in scheds:
-            return None
-        scheds[id(opt)] = s
-    return plan, scheds
-
-
-def _lr_sequence(opt, scheds: dict, T: int):
-    """The lr of each of the next T learning steps (float64 (T,)) and a function that moves the
-    optimizer's lr and its scheduler to where T ``scheduler.step()`` calls would leave them."""
-    group = opt.param_groups[0]
-    s = scheds.get(id(opt))
-    if s is None:
-        return torch.full((T,), float(group["lr"]), dtype=torch.float64), lambda: None
-    # ExponentialLR: lr <- lr * gamma after every step; cumprod is the same sequential products
-    seq = np.cumprod(np.concatenate(([group["lr"]], np.full(T, s.gamma))))
-
-    def advance():
-        group["lr"] = float(seq[T])
-        s.last_epoch += T
-        s._step_count += T
-        s._last_lr = [g["lr"] for g in opt.param_groups]
-
-    return torch.from_numpy(seq[:T].copy()), advance
-
-
-def _fused_epoch(reservoir, u, d, bpdc, ip, fused, learn_cycles, washout_cycles, generator):
-    """:func:`run_epoch` with every cycle in one kernel call; returns rms (C, K)."""
-    plan, scheds = fused
-    K, O, M = reservoir.n_networks, reservoir.n_outputs, reservoir.n_reservoir
-    T = u.shape[0]
-    u_enc, d = reservoir.encode(u).contiguous(), d.contiguous()
-    reservoir.reset_state(1, generator=generator)
-    st = reservoir._st
-    x_out = st.x_out.reshape(K, O).clone()
-    x_res, y_res = st.x_res.reshape(K, M).clone(), st.y_res.reshape(K, M).clone()
-    e_prev = torch.zeros(K, O, dtype=x_out.dtype)
-    has_prev = torch.zeros(K, dtype=torch.int32)
-    hyper = torch.zeros(K, 6, dtype=torch.float64)  # [s_bpdc, s_ip, eps, h, c, 1/mu]
-    hyper[:, :2] = 1.0
-    bounds = (1.0, 1.0, 1.0)
-    f64 = torch.float64  # Python floats as they are: the per-step loop uses them in double
-    if bpdc is not None:
-        scale, eps = bpdc.per_network()
-        hyper[:, 0], hyper[:, 2] = torch.tensor(scale, dtype=f64), torch.tensor(eps, dtype=f64)
-    if ip is not None:
-        scale, mu = ip.per_network()
-        hyper[:, 1] = torch.tensor(scale, dtype=f64)
-        hyper[:, 3:6] = torch.tensor([IntrinsicPlasticity.constants(m) for m in mu], dtype=f64)
-        g = ip.param_groups[0]
-        bounds = (g["a_min"], g["a_max"], g["b_max"])
-    threads = torch.get_num_threads()
-    rms = []
-    for c in range(washout_cycles + learn_cycles):
-        lr_b = lr_i = None
-        moves = []
-        if c >= washout_cycles:
-            if bpdc is not None:
-                lr_b, move = _lr_sequence(bpdc, scheds, T)
-                moves.append(move)
-            if ip is not None:
-                lr_i, move = _lr_sequence(ip, scheds, T)
-                moves.append(move)
-        sq, z_last = plan.cycle(
-            u_enc, d, x_out, x_res, y_res, e_prev, has_prev, lr_b, lr_i, hyper, bounds,
-            reservoir.has_output_feedback, threads,
-        )  # fmt: skip
-        for move in moves:
-            move()
-        rms.append((sq / (T * O)).sqrt())
-    n_learn = learn_cycles * T
-    # leave the module, optimizers and schedulers as the per-step loop would
-    st.x_out, st.x_res, st.y_res = x_out.view(K, 1, O), x_res.view(K, 1, M), y_res.view(K, 1, M)
-    st.err = e_prev.view(K, 1, O)
-    st.index += (washout_cycles + learn_cycles) * T
-    st.trace = StepTrace(z_last.view(K, 1, -1), st.x_out, st.x_res, st.y_res, st.err, None,
-                         st.index)  # fmt: skip
-    for opt, param in ((bpdc, reservoir.weight), (ip, reservoir.gain)):
-        if opt is not None:
-            state = opt.state[param]
-            state["step"] = state.get("step", 0) + n_learn
-            opt._applied = st.trace  # already applied: step() on it again is an error
-    return torch.stack(rms).to(reservoir.dtype)
-
-
-def _hooked(opt) -> bool:
-    """Whether an optimizer has step hooks (then the hot loop must go through ``opt.step()``)."""
-    return bool(
-        opt._optimizer_step_pre_hooks
-        or opt._optimizer_step_post_hooks
-        or getattr(_optimizer_module, "_global_optimizer_pre_hooks", None)
-        or getattr(_optimizer_module, "_global_optimizer_post_hooks", None)
-    )
 
 
 def train_online(

@@ -14,15 +14,7 @@ with ``z = [u_enc, y]`` the presynaptic vector ``(P,)``. ``col`` indexes *within
 ``z`` (``0 <= col < P``), so the K networks of a stacked module are one CSR of ``K * M`` rows whose
 row ``r`` reads network ``r // M``. This is what :mod:`torchrc.reservoir.native` consumes;
 :func:`block_diagonal` builds the equivalent torch sparse CSR matrix ``(K*M, K*P)`` for a torch
-``mv``/``mm`` (measured slower than the native kernel, see ``scripts/bench.py``).
-
-Why CSR and not ELL (per row a fixed number of padded (index, weight) pairs): row lengths vary
-from ~6 to ~25, so ELL padded to the longest row stores ~40 % more entries (all zeros); in the
-kernel both cost one load-load-FMA per entry, so CSR does less, and a column-major sliced ELL
-that vectorises with AVX-512 gathers measured 2-3x *slower* than scalar CSR on this CPU. Why not
-dense: the fixed rows are 98 % zeros; a dense ``(K, 500, 527)`` product reads 34x more weights
-(for K = 16, 17 MB per step: memory-bandwidth bound). Measurements: ``scripts/bench_reservoir.py``
-and the table in :mod:`torchrc.reservoir`.
+``mv``/``mm``. Why CSR (and not ELL or dense), with measurements: ``docs/reservoir-performance.md``.
 """
 
 from __future__ import annotations

@@ -1,0 +1,141 @@
+"""The compiled fast path of a reservoir: its plan cache, the kernel step, the kernel sequence.
+
+On CPU in float32/float64 (``Reservoir(native=True)``, the default; the flag plays the role of
+torch.optim's ``foreach``/``fused``) the steps run in the compiled kernel of
+:mod:`torchrc.reservoir.native` instead of the PyTorch reference (:mod:`torchrc.reservoir.step`):
+the fixed rows into the reservoir (98 % zeros) as CSR (:mod:`torchrc.reservoir.sparse`), the
+adapted rows into the outputs dense, straight from ``weight``. Same equations; results equal the
+PyTorch path to float rounding (``tests/test_batched.py``, float64). The PyTorch path is used off
+CPU, with ``native=False``, with ``TORCHRC_NATIVE=0`` or without a C compiler.
+:func:`torchrc.reservoir.fused.fused_epoch` additionally runs whole training cycles (steps + BPDC
++ IP) in one kernel call. Measurements: ``docs/reservoir-performance.md``.
+
+The kernel's :class:`~torchrc.reservoir.native.Plan` is built lazily (:class:`PlanCache`) and
+rebuilt when ``weight`` or ``mask`` is written in place by anything but BPDC (version counters)
+or a tensor is replaced.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from torchrc.optim.torch_internals import tensor_version
+from torchrc.reservoir import native
+from torchrc.reservoir.sparse import fixed_rows
+from torchrc.reservoir.state import ReservoirState, StepTrace, row_major
+
+__all__ = ["PLAN_TENSORS", "PlanCache", "kernel_step", "run_sequence"]
+
+#: Tensors the compiled kernel points into (assigning one of them drops the plan).
+PLAN_TENSORS = frozenset({"weight", "gain", "bias", "mask", "input_centre", "input_scale"})
+
+
+class PlanCache:
+    """Cache of one reservoir's compiled-kernel :class:`~torchrc.reservoir.native.Plan` (never
+    saved or copied).
+
+    ``weight`` and ``mask`` are the tensors the plan was built from; ``key`` is
+    ``(weight version, mask version, weight.requires_grad, native)`` at that time. BPDC's own
+    in-place updates touch only rows ``:O`` of ``weight`` and move ``key`` along
+    (:meth:`outputs_updated`); any other in-place write to ``weight`` or ``mask`` changes a
+    version, so the plan (with its CSR of the fixed rows) is rebuilt. Replacing a tensor
+    (``.to()``, ``load_state_dict``, attribute assignment) drops the cache (the module makes a new
+    one).
+    """
+
+    __slots__ = ("key", "mask", "plan", "weight")
+
+    def __init__(self) -> None:
+        self.plan = self.key = self.weight = self.mask = None
+
+    def __deepcopy__(self, memo):  # the plan holds raw pointers: a copy rebuilds its own
+        return PlanCache()
+
+    def __getstate__(self):
+        return None
+
+    def __setstate__(self, state) -> None:
+        self.__init__()
+
+    def get(self, res):
+        """The plan for ``res``'s current tensors, or None (use PyTorch ops): ``native=False``,
+        off CPU, dtypes other than float32/64, ``weight`` requiring grad, or no compiler."""
+        w = self.weight
+        if w is not None and self.key == (tensor_version(w), tensor_version(self.mask),
+                                          w.requires_grad, res.native):  # fmt: skip
+            return self.plan
+        return self._build(res)
+
+    def _build(self, res):
+        w, mask = res.weight, res.mask
+        self.plan = None
+        lib = None
+        if res.native and w.device.type == "cpu" and not w.requires_grad:
+            lib = native.load(w.dtype)
+        parts = (w, res.gain, res.bias, res.input_centre, res.input_scale)
+        if lib is not None and all(t.is_contiguous() for t in parts):
+            O = res.n_outputs
+            self.plan = native.Plan(
+                lib,
+                w,
+                mask[:, :O].to(w.dtype).contiguous(),
+                mask[:, :O].any(dim=1).to(w.dtype).contiguous(),
+                fixed_rows(w[:, O:]),
+                res.gain,
+                res.bias,
+                res.input_centre,
+                res.input_scale,
+                res.n_inputs,
+            )
+        self.weight, self.mask = w, mask
+        self.key = (tensor_version(w), tensor_version(mask), w.requires_grad, res.native)
+        return self.plan
+
+    def outputs_updated(self, weight: torch.Tensor, version_before: int) -> None:
+        """After an in-place write of only rows ``:O`` of ``weight`` (from ``version_before``):
+        the CSR of the fixed rows is still valid."""
+        if self.key is not None and self.key[0] == version_before:
+            self.key = (tensor_version(weight), *self.key[1:])
+
+
+def kernel_step(st: ReservoirState, plan, u_enc, target, encode: bool, check: bool):
+    """One kernel step of the state ``st`` (updated, trace recorded); returns x_O(k+1) (K, B, O).
+
+    Raises ValueError (state untouched) if ``check`` and the input has NaN/inf.
+    """
+    out, result = plan.step(
+        u_enc.contiguous(), encode, check, row_major(st.x_out), st.result or row_major(st.y_res),
+        torch.get_num_threads(),
+    )  # fmt: skip
+    if result is None:
+        raise ValueError("u contains NaN or inf")
+    err = None if target is None else out - target
+    st.index += 1
+    st.trace = StepTrace(None, out, None, None, err, st.err, st.index, result)
+    st.x_out, st.err, st.result = out, err, result
+    return out
+
+
+def run_sequence(st: ReservoirState, plan, u: torch.Tensor) -> torch.Tensor:
+    """u (T, R) encoded, batch-1 state ``st`` -> (T, K, 1, O), T steps in one kernel call.
+
+    Leaves the same state and last-step trace as T single steps.
+    """
+    K, O = st.x_out.shape[0], st.x_out.shape[2]
+    M = st.y_res.shape[2]
+    T = u.shape[0]
+    x_out = st.x_out.reshape(K, O).clone()
+    x_res, y_res = st.x_res.reshape(K, M).clone(), st.y_res.reshape(K, M).clone()
+    outs = x_out.new_empty(T, K, 1, O)
+    unused = torch.zeros(K, 6, dtype=torch.float64)  # no learning: no hyper-parameters
+    _, z_last = plan.cycle(
+        u, None, x_out, x_res, y_res, x_out, unused, None, None, unused, (1.0, 1.0, 1.0),
+        False, torch.get_num_threads(), outs,
+    )  # fmt: skip
+    st.x_out, st.x_res, st.y_res = x_out.view(K, 1, O), x_res.view(K, 1, M), y_res.view(K, 1, M)
+    st.index += T
+    err_prev = st.err if T == 1 else None
+    st.err = None
+    st.trace = StepTrace(z_last.view(K, 1, -1), st.x_out, st.x_res, st.y_res, None, err_prev,
+                         st.index)  # fmt: skip
+    return outs

@@ -1,0 +1,135 @@
+"""The validated public runs of a reservoir: ``step``, ``forward``, ``predict_sequence``, ``predict``.
+
+:class:`ReservoirRuns` is a mixin of :class:`torchrc.reservoir.Reservoir` written only against its
+public engine surface (``advance``, ``run``, ``reset_state``, ``save_state``/``restore_state``,
+``batch_size``, ``encode``): it checks and reshapes the user's signals
+(:mod:`torchrc.reservoir.signals`) and runs the fixed-start protocol of the IK models.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from torchrc.data.inputs import as_inputs
+from torchrc.reservoir import signals
+
+__all__ = ["ReservoirRuns"]
+
+
+class ReservoirRuns:
+    """Public, validated runs of a :class:`~torchrc.reservoir.Reservoir` (see module docstring)."""
+
+    def _signal(self, v, name: str, width: int, max_ndim: int, finite: bool = True):
+        return signals.as_signal(v, name, width, max_ndim, self.weight, finite)
+
+    def _ensure_state(self, batch: int) -> None:
+        current = self.batch_size
+        if current is None:
+            self.reset_state(batch)
+        elif current != batch:
+            raise ValueError(
+                f"input batch {batch} does not match the state batch {current}; "
+                f"call reset_state(batch={batch})"
+            )
+
+    def step(self, u, target=None) -> torch.Tensor:
+        """One time step ``k -> k+1`` of eqs. (2)-(4); optionally records the output error.
+
+        Parameters
+        ----------
+        u : (R,), (B, R) or, stacked, (K, B, R)
+            Raw input ``u(k)`` (encoded internally); ``(R,)`` and ``(B, R)`` go to all networks.
+        target : like the output, optional
+            Desired output ``d(k+1)``. When given, the module records ``e(k+1) = q_hat(k+1) - d``
+            in :attr:`last_step`, which :class:`torchrc.optim.BPDC` reads. This is how the target
+            reaches the optimizer.
+
+        Returns
+        -------
+        q_hat : (O,), (B, O) or, stacked, (K, O) / (K, B, O)
+            Output activations ``x_1..O(k+1)``. Starts from a random state (:meth:`reset_state`)
+            if none exists.
+        """
+        u = self._signal(u, "u", self.n_inputs, 3, finite=False)  # advance checks
+        K, stacked = self.n_networks, self.stacked
+        batch = signals.batch_of(u, "u", u.ndim, stacked, K)
+        if target is not None:
+            target = self._signal(target, "target", self.n_outputs, 3)
+            if target.ndim >= 2 and target.shape[-2] != batch:
+                raise ValueError(f"target batch {target.shape[-2]} != input batch {batch}")
+            signals.batch_of(target, "target", target.ndim, stacked, K)
+            if target.ndim == 1:
+                target = target.unsqueeze(0)
+        self._ensure_state(batch)
+        out = self.advance(u if u.ndim > 1 else u.unsqueeze(0), target, encode=True, check=True)
+        return signals.public_shape(out, u.ndim == 1, stacked)
+
+    def forward(self, u_seq) -> torch.Tensor:
+        """Run a whole input sequence from the current state (eqs. 2-4, one step per sample).
+
+        Parameters
+        ----------
+        u_seq : (T, R), (T, B, R) or, stacked, (T, K, B, R)
+            Raw inputs; ``(T, R)``/``(T, B, R)`` are shared by all networks of a stacked module.
+
+        Returns
+        -------
+        q_hat : (T, O), (T, B, O) or, stacked, (T, K, O) / (T, K, B, O)
+            Output activations after each step. The state continues from where it was (a random
+            reset if there is none); call :meth:`reset_state` to start afresh.
+        """
+        u_seq = self._signal(u_seq, "u_seq", self.n_inputs, 4)
+        if u_seq.ndim < 2:
+            raise ValueError(
+                f"u_seq must have a time dimension (T, ..., {self.n_inputs}), "
+                f"got {tuple(u_seq.shape)}"
+            )
+        unbatched = u_seq.ndim == 2
+        if unbatched:
+            u_seq = u_seq.unsqueeze(1)
+        batch = signals.batch_of(u_seq, "u_seq", u_seq.ndim - 1, self.stacked, self.n_networks)
+        self._ensure_state(batch)
+        out = self.run(self.encode(u_seq))  # (T, K, B, O)
+        return signals.public_shape(out, unbatched, self.stacked)
+
+    # ------------------------------------------------------------------ fixed-start runs
+    @torch.no_grad()
+    def predict_sequence(self, u) -> torch.Tensor:
+        """Deterministic closed-loop run of a raw input sequence ``u`` (T, R) -> (T, O).
+
+        The protocol of :func:`torchrc.models.run_recurrent`: reset to the fixed random state of
+        ``predict_seed``, settle ``settle_steps`` steps on ``u[0]``, then one step per sample (the
+        settling and the sequence each in one kernel call on CPU). The running state is saved and
+        restored, so this never disturbs training. Stacked: (K, T, O), row k is network k.
+        """
+        u = self._signal(u, "u", self.n_inputs, 2)
+        if u.ndim != 2:
+            raise ValueError(f"u must be (T, {self.n_inputs}), got {tuple(u.shape)}")
+        saved = self.save_state()
+        try:
+            gens = [torch.Generator().manual_seed(self.predict_seed)
+                    for _ in range(self.n_networks)]  # fmt: skip
+            u_enc = self.encode(u).unsqueeze(1)  # (T, 1, R)
+            self.reset_state(1, generator=gens)
+            if self.settle_steps:
+                self.run(u_enc[:1].expand(self.settle_steps, 1, u_enc.shape[-1]))
+            out = self.run(u_enc)  # (T, K, 1, O)
+        finally:
+            self.restore_state(saved)
+        out = out[:, :, 0]
+        return out.transpose(0, 1).contiguous() if self.stacked else out[:, 0].contiguous()
+
+    @torch.no_grad()
+    def predict(self, targets, offsets) -> torch.Tensor:
+        """The IK model protocol of :mod:`torchrc.models`: joint angles for a target sequence.
+
+        targets (T, 2, 3), offsets (T, 2, 3) or (2, 3) -> q_hat (T, O) (stacked: (K, T, O)), in the
+        module's dtype. The input ``u = [o_left, o_right, e_left, e_right]`` is built by
+        :func:`torchrc.data.inputs.as_inputs`; the run is :meth:`predict_sequence`.
+        """
+        u = as_inputs(targets, offsets, dtype=self.dtype, device=self.device)
+        if u.shape[-1] != self.n_inputs:
+            raise ValueError(
+                f"predict builds {u.shape[-1]} inputs but the network has n_inputs={self.n_inputs}"
+            )
+        return self.predict_sequence(u)
