@@ -37,22 +37,17 @@ the module's dtype)::
 Results equal the PyTorch path to float rounding (summation order, FMA, ``exp``): the tests
 compare both in float64 (``tests/test_batched.py``).
 
-Control: ``TORCHRC_NATIVE=0`` disables the kernel (PyTorch path everywhere);
-``TORCHRC_CC`` picks the compiler (default ``cc``); the library is cached under
-``$TORCHRC_CACHE/native`` (default ``~/.cache/torchrc/native``), keyed by a hash of the source,
-the flags and the CPU. Without a working compiler :func:`load` returns None and everything runs
-in PyTorch (a warning says so once).
+Control: ``TORCHRC_NATIVE=0`` disables the kernel (PyTorch path everywhere); ``TORCHRC_CC`` picks
+the compiler (default ``cc``) and ``TORCHRC_CC_TIMEOUT`` its timeout. The library is built and
+cached by :mod:`torchrc.reservoir.build` (a private cache folder, verified before loading).
+Without a working compiler or a trusted cache :func:`load` returns None and everything runs in
+PyTorch (a warning says why, once).
 """
 
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
-import platform
-import shutil
-import subprocess
-import tempfile
 import threading
 import warnings
 from concurrent.futures import ThreadPoolExecutor
@@ -60,14 +55,16 @@ from pathlib import Path
 
 import torch
 
-__all__ = ["Plan", "Result", "available", "build", "load"]
+from torchrc.reservoir.build import SOURCE_PATH, compile_library
+
+__all__ = ["Plan", "Result", "available", "build", "load", "reset"]
 
 #: The kernel source, shipped as package data next to this file.
-SOURCE = (Path(__file__).with_name("kernel.c")).read_text()
+SOURCE = SOURCE_PATH.read_text()
 
-_FLAGS = ["-O3", "-march=native", "-fPIC", "-shared", "-fopenmp-simd", "-fno-math-errno"]
 _VARIANTS = {torch.float32: ("float", "expf"), torch.float64: ("double", "exp")}
 _libs: dict = {}
+_fds: list[int] = []  # descriptors of the loaded libraries (see _dlopen)
 _lock = threading.Lock()
 _warned = False
 
@@ -92,53 +89,35 @@ class _Net(ctypes.Structure):
     ]
 
 
-def _cache_dir() -> Path:
-    env = os.environ.get("TORCHRC_CACHE")
-    return (Path(env) if env else Path.home() / ".cache" / "torchrc") / "native"
-
-
-def _cpu_id() -> str:
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-        lines = [ln for ln in text.splitlines() if ln.startswith(("model name", "flags"))]
-        return "\n".join(sorted(set(lines)))
-    except OSError:
-        return platform.processor()
-
-
-def _compile(real: str, exp: str) -> Path:
-    """Build (or find in the cache) the library for one REAL type; with libmvec if it links."""
-    cc = os.environ.get("TORCHRC_CC", "cc")
-    if shutil.which(cc) is None:
-        raise RuntimeError(f"C compiler {cc!r} not found")
-    errors = []
-    for defines, libs in ((["-DRC_MVEC"], ["-lmvec", "-lm"]), ([], ["-lm"])):
-        flags = [*_FLAGS, f"-DREAL={real}", f"-DEXP={exp}", *defines]
-        blob = "\0".join([SOURCE, cc, *flags, *libs, _cpu_id()])
-        key = hashlib.sha256(blob.encode()).hexdigest()[:16]
-        folder = _cache_dir()
-        path = folder / f"rc_{real}_{key}.so"
-        if path.is_file():
-            return path
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=folder) as tmp:
-            src, out = Path(tmp) / "rc.c", Path(tmp) / "rc.so"
-            src.write_text(SOURCE)
-            cmd = [cc, *flags, str(src), "-o", str(out), *libs]
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            if proc.returncode == 0:
-                os.replace(out, path)  # atomic: concurrent builders never load half a file
-                return path
-            errors.append(proc.stderr.strip()[:1000])
-    raise RuntimeError(f"{cc} failed: {errors[-1]}")
-
-
 def build(dtype: torch.dtype) -> Path:
-    """Path of the compiled library for ``dtype`` (float32/float64), building it if needed.
+    """Path of the verified compiled library for ``dtype`` (float32/float64), building it if
+    needed (:func:`torchrc.reservoir.build.compile_library`).
 
-    Raises RuntimeError when no compiler works; KeyError for other dtypes.
+    Raises :class:`~torchrc.reservoir.build.CacheError` for an untrusted cache folder,
+    RuntimeError when no compiler works or it times out, KeyError for other dtypes.
     """
-    return _compile(*_VARIANTS[dtype])
+    path, fd = compile_library(*_VARIANTS[dtype])
+    os.close(fd)
+    return path
+
+
+def _dlopen(path: Path, fd: int):
+    """Load the library from the descriptor whose bytes were verified (Linux: ``/proc/self/fd``),
+    else from ``path``. The descriptor stays open for the life of the process: dlopen knows
+    libraries by name, so a ``/proc/self/fd/N`` name must never be reused for another file."""
+    proc = f"/proc/self/fd/{fd}"
+    if os.path.exists(proc):
+        return ctypes.CDLL(proc)
+    return ctypes.CDLL(str(path))
+
+
+def reset() -> None:
+    """Forget the loaded libraries and the fallback warning: the next :func:`load` checks the
+    cache again (after changing ``TORCHRC_CACHE``, and for tests)."""
+    global _warned
+    with _lock:
+        _libs.clear()
+        _warned = False
 
 
 def load(dtype: torch.dtype):
@@ -154,13 +133,15 @@ def load(dtype: torch.dtype):
             return _libs[dtype]
         lib = None
         try:
-            lib = ctypes.CDLL(str(_compile(*_VARIANTS[dtype])))
+            path, fd = compile_library(*_VARIANTS[dtype])
+            _fds.append(fd)
+            lib = _dlopen(path, fd)
             vp, i64, f64, i32 = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double, ctypes.c_int
             lib.rc_step.argtypes = [vp, i64, vp, i64, i32, i32, vp, i64, vp, i64, vp, vp, i64, i64]
             lib.rc_cycle.argtypes = [vp, i64, vp, vp, vp, vp, vp, vp, vp, vp, vp, vp]
             lib.rc_cycle.argtypes += [f64, f64, f64, i32, vp, vp, vp, i64, i64]
             lib.rc_step.restype = lib.rc_cycle.restype = ctypes.c_int
-        except (OSError, RuntimeError) as exc:
+        except (OSError, RuntimeError) as exc:  # CacheError is a RuntimeError
             if not _warned:
                 warnings.warn(
                     f"torchrc.reservoir.native: compiled kernel unavailable ({exc}); using PyTorch ops",

@@ -1,0 +1,184 @@
+"""Building and caching the compiled kernel library safely (the cache behind :mod:`native`).
+
+The library built from ``kernel.c`` is cached under ``$TORCHRC_CACHE/native`` (default
+``~/.cache/torchrc/native``), named by a hash of the source, the compiler, the flags and the CPU.
+Loading a shared library runs code, so the cache is treated as a trust boundary:
+
+* The folder is private to the user: created with mode 0700; an existing one that is group- or
+  world-writable or owned by another user is refused (:class:`CacheError`, a clear message; the
+  reservoir then uses PyTorch ops).
+* Every library is verified before it is loaded: its SHA-256 is recorded at build time in a side
+  file ``<name>.so.sha256`` (written atomically) and checked at load. A missing, planted,
+  truncated or junk ``.so`` (or one without a matching record) is rebuilt, never loaded. The
+  library is loaded from the file descriptor whose bytes were hashed (``/proc/self/fd`` on Linux),
+  so a file swapped between the check and the load is not the one loaded.
+* The compiler runs with a timeout (``TORCHRC_CC_TIMEOUT`` seconds, default 120); a compiler that
+  hangs gives a clear error (and the PyTorch fallback), not a hung library.
+* Builds go into a private temporary folder inside the cache and are moved in place with an atomic
+  rename, so concurrent builders never see half a file.
+
+Control: ``TORCHRC_CC`` picks the compiler (default ``cc``), ``TORCHRC_CC_TIMEOUT`` its timeout.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import shutil
+import stat
+import subprocess
+import tempfile
+from pathlib import Path
+
+__all__ = ["CacheError", "cache_dir", "compile_library", "open_verified", "sha256_of"]
+
+FLAGS = ["-O3", "-march=native", "-fPIC", "-shared", "-fopenmp-simd", "-fno-math-errno"]
+SOURCE_PATH = Path(__file__).with_name("kernel.c")
+
+
+class CacheError(RuntimeError):
+    """The kernel cache folder cannot be trusted or used (the message says why and what to do)."""
+
+
+def cache_dir(create: bool = True) -> Path:
+    """The private kernel cache folder, checked (and created with mode 0700 if ``create``).
+
+    Raises :class:`CacheError` if it is not a folder, is owned by another user, or is group- or
+    world-writable.
+    """
+    env = os.environ.get("TORCHRC_CACHE")
+    folder = (Path(env) if env else Path.home() / ".cache" / "torchrc") / "native"
+    if create:
+        try:
+            folder.parent.mkdir(parents=True, exist_ok=True)
+            folder.mkdir(mode=0o700, exist_ok=True)
+        except OSError as exc:
+            raise CacheError(f"cannot create the kernel cache folder {folder}: {exc}") from exc
+    try:
+        st = os.lstat(folder)
+    except OSError as exc:
+        raise CacheError(f"kernel cache folder {folder} is not usable: {exc}") from exc
+    if not stat.S_ISDIR(st.st_mode):
+        raise CacheError(f"kernel cache {folder} is not a folder (a link or file is refused)")
+    if hasattr(os, "getuid") and st.st_uid != os.getuid():
+        raise CacheError(
+            f"kernel cache folder {folder} is owned by uid {st.st_uid}, not by you "
+            f"(uid {os.getuid()}); refusing to load code from it. Point TORCHRC_CACHE at a "
+            "folder of your own."
+        )
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        raise CacheError(
+            f"kernel cache folder {folder} is writable by group or others "
+            f"(mode {stat.S_IMODE(st.st_mode):o}); refusing to load code from it. "
+            f"Fix with: chmod 700 {folder}"
+        )
+    return folder
+
+
+def sha256_of(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _cpu_id() -> str:
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+        lines = [ln for ln in text.splitlines() if ln.startswith(("model name", "flags"))]
+        return "\n".join(sorted(set(lines)))
+    except OSError:
+        return platform.processor()
+
+
+def _timeout() -> float:
+    raw = os.environ.get("TORCHRC_CC_TIMEOUT", "120")
+    try:
+        value = float(raw)
+    except ValueError:
+        raise CacheError(f"TORCHRC_CC_TIMEOUT must be a number of seconds, got {raw!r}") from None
+    if not value > 0:
+        raise CacheError(f"TORCHRC_CC_TIMEOUT must be > 0, got {raw!r}")
+    return value
+
+
+def _write_atomic(path: Path, data: bytes, folder: Path) -> None:
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=path.suffix)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def open_verified(path: Path) -> int | None:
+    """An open read-only descriptor of ``path`` if its bytes match the recorded SHA-256, else None
+    (missing file or record, mismatch: the caller rebuilds). The caller closes the descriptor."""
+    record = path.with_name(path.name + ".sha256")
+    try:
+        expected = record.read_text().strip()
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    except OSError:
+        return None
+    try:
+        with os.fdopen(os.dup(fd), "rb") as f:
+            digest = sha256_of(f.read())
+    except OSError:
+        os.close(fd)
+        return None
+    if digest != expected:
+        os.close(fd)
+        return None
+    return fd
+
+
+def compile_library(real: str, exp: str) -> tuple[Path, int]:
+    """Build (or find verified in the cache) the library for one REAL type, with libmvec if it
+    links. Returns its path and an open descriptor of the verified bytes (the caller closes it).
+
+    Raises :class:`CacheError` (untrusted cache folder) or RuntimeError (no compiler, the
+    compiler failed or timed out).
+    """
+    cc = os.environ.get("TORCHRC_CC", "cc")
+    if shutil.which(cc) is None:
+        raise RuntimeError(f"C compiler {cc!r} not found")
+    source = SOURCE_PATH.read_text()
+    timeout = _timeout()
+    folder = cache_dir()
+    errors = []
+    for defines, libs in ((["-DRC_MVEC"], ["-lmvec", "-lm"]), ([], ["-lm"])):
+        flags = [*FLAGS, f"-DREAL={real}", f"-DEXP={exp}", *defines]
+        blob = "\0".join([source, cc, *flags, *libs, _cpu_id()])
+        key = hashlib.sha256(blob.encode()).hexdigest()[:16]
+        path = folder / f"rc_{real}_{key}.so"
+        fd = open_verified(path)
+        if fd is not None:
+            return path, fd
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:  # mode 0700
+            (Path(tmp) / "rc.c").write_text(source)
+            out = Path(tmp) / "rc.so"
+            cmd = [cc, *flags, "rc.c", "-o", "rc.so", *libs]  # relative: reproducible bytes
+            try:
+                proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
+                                      cwd=tmp)  # fmt: skip
+            except subprocess.TimeoutExpired:
+                raise RuntimeError(
+                    f"C compiler {cc!r} did not finish within {timeout:g} s "
+                    "(set TORCHRC_CC_TIMEOUT to wait longer)"
+                ) from None
+            if proc.returncode != 0:
+                errors.append(proc.stderr.strip()[:1000])
+                continue
+            # keep a descriptor of the file we built: whatever happens to the cache entry later,
+            # this is what gets loaded
+            fd = os.open(out, os.O_RDONLY)
+            with os.fdopen(os.dup(fd), "rb") as f:
+                digest = sha256_of(f.read())
+            # record first, then the library: a reader never finds a library without its record
+            # (a record newer than the library only makes that reader rebuild)
+            _write_atomic(path.with_name(path.name + ".sha256"), digest.encode(), folder)
+            os.replace(out, path)  # atomic: concurrent builders never load half a file
+            return path, fd
+    raise RuntimeError(f"{cc} failed: {errors[-1]}")
