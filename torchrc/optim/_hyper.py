@@ -12,9 +12,17 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 
-__all__ = ["column", "per_network", "values"]
+__all__ = ["all_finite", "column", "per_network", "values"]
+
+
+def all_finite(t: torch.Tensor) -> bool:
+    """Whether every element of ``t`` is finite (numpy on CPU: cheaper than two torch ops)."""
+    if t.device.type == "cpu" and t.dtype in (torch.float32, torch.float64):
+        return bool(np.isfinite(t.detach().numpy()).all())
+    return bool(torch.isfinite(t).all())
 
 
 def per_network(name: str, value, K: int, lo: float, hi: float, *, open_lo: bool = False):

@@ -12,7 +12,7 @@ import math
 import torch
 from torch.optim import Optimizer
 
-from torchrc.optim._hyper import column, per_network, values
+from torchrc.optim._hyper import all_finite, column, per_network, values
 from torchrc.optim.torch_internals import tensor_version
 
 __all__ = ["BPDC", "bpdc_update_"]
@@ -129,8 +129,8 @@ class BPDC(Optimizer):
     """
 
     def __init__(self, reservoir, lr: float = 0.25, eps=0.002, *, lr_scale=None) -> None:
-        if not lr >= 0.0:
-            raise ValueError(f"BPDC learning rate must be >= 0, got {lr}")
+        if not (lr >= 0.0 and math.isfinite(lr)):
+            raise ValueError(f"BPDC learning rate must be finite and >= 0, got {lr}")
         if not hasattr(reservoir, "weight") or not hasattr(reservoir, "last_step"):
             raise ValueError(f"BPDC needs a torchrc Reservoir, got {type(reservoir).__name__}")
         K = reservoir.weight.shape[0]
@@ -180,6 +180,16 @@ class BPDC(Optimizer):
                 closure()
         return self.update(True)
 
+    def check_finite(self, where: str) -> None:
+        """Raise FloatingPointError if the output weights are non-finite (``where``: which step)."""
+        res = self.reservoir
+        if not all_finite(res.weight[:, : res.n_outputs]):
+            raise FloatingPointError(
+                f"BPDC {where} made the output weights non-finite (lr="
+                f"{self.param_groups[0]['lr']:g}): the learning rate is too large or the network "
+                "diverged"
+            )
+
     def count_applied(self, trace, n_steps: int) -> None:
         """Record ``n_steps`` updates applied elsewhere (the fused kernel), the last one for
         ``trace``: the step count advances, and ``step()`` on ``trace`` is refused."""
@@ -219,4 +229,5 @@ class BPDC(Optimizer):
         w = weight[:, : res.n_outputs]  # (K, O, P) view: the rows into the outputs
         bpdc_update_(w, z, e, tr.err_prev, pre_mask, mask, group["lr"], eps, scale, feedback)
         res.outputs_updated(version)  # only rows :O changed: the fixed rows' layout stays valid
+        self.check_finite(f"update {state['step']} (reservoir step {tr.index})")
         return e.square().mean() if return_loss else None

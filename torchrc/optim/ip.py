@@ -13,7 +13,7 @@ import math
 import torch
 from torch.optim import Optimizer
 
-from torchrc.optim._hyper import per_network, values
+from torchrc.optim._hyper import all_finite, per_network, values
 
 __all__ = ["IntrinsicPlasticity", "ip_update_"]
 
@@ -101,8 +101,8 @@ class IntrinsicPlasticity(Optimizer):
         *,
         lr_scale=None,
     ) -> None:
-        if not lr >= 0.0:
-            raise ValueError(f"IP learning rate must be >= 0, got {lr}")
+        if not (lr >= 0.0 and math.isfinite(lr)):
+            raise ValueError(f"IP learning rate must be finite and >= 0, got {lr}")
         K = reservoir.gain.shape[0] if hasattr(reservoir, "gain") else 1
         try:
             mu = per_network("IP mean mu", mu, K, 0.0, 1.0, open_lo=True)
@@ -174,6 +174,15 @@ class IntrinsicPlasticity(Optimizer):
         self.update()
         return loss
 
+    def check_finite(self, where: str) -> None:
+        """Raise FloatingPointError if gain or bias is non-finite (``where``: which step)."""
+        a, b = self.param_groups[0]["params"]
+        if not (all_finite(a) and all_finite(b)):
+            raise FloatingPointError(
+                f"IntrinsicPlasticity {where} made the gains or biases non-finite (lr="
+                f"{self.param_groups[0]['lr']:g}; non-finite reservoir activity?)"
+            )
+
     def count_applied(self, trace, n_steps: int) -> None:
         """Record ``n_steps`` updates applied elsewhere (the fused kernel), the last one for
         ``trace``: the step count advances, and ``step()`` on ``trace`` is refused."""
@@ -202,3 +211,4 @@ class IntrinsicPlasticity(Optimizer):
             scale = torch.tensor(scale, dtype=a.dtype, device=a.device).unsqueeze(1)
         ip_update_(a, b, x, y, group["lr"], h, c, inv_mu, scale, group["a_min"], group["a_max"],
                    group["b_max"])  # fmt: skip
+        self.check_finite(f"update {state['step']} (reservoir step {tr.index})")

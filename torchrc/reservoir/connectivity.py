@@ -18,6 +18,7 @@ Weight layout of one network (``P = R + N`` presynaptic units: inputs, the ``O``
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import numpy as np
@@ -76,14 +77,15 @@ def as_generator(seed: SeedLike) -> torch.Generator:
 
 
 def merge_table(name: str, given: Mapping | None, defaults: Mapping, lo: float, hi: float) -> dict:
-    """``defaults`` updated with the per-block overrides ``given`` (each in ``[lo, hi]``)."""
+    """``defaults`` updated with the per-block overrides ``given`` (each finite, in ``[lo, hi]``;
+    else ValueError: an infinite or NaN init range would make the network NaN)."""
     out = dict(defaults)
     for key, val in dict(given or {}).items():
         if key not in defaults:
             raise ValueError(f"unknown {name} key {key!r}; expected one of {sorted(defaults)}")
         val = float(val)
-        if not (lo <= val <= hi):
-            raise ValueError(f"{name}[{key!r}] must lie in [{lo}, {hi}], got {val}")
+        if not (lo <= val <= hi) or math.isinf(val):
+            raise ValueError(f"{name}[{key!r}] must be finite and lie in [{lo}, {hi}], got {val}")
         out[key] = val
     return out
 

@@ -78,7 +78,9 @@ def _lr_sequence(opt, scheds: dict, T: int):
 def fused_epoch(reservoir, u, d, bpdc, ip, fused, learn_cycles, washout_cycles, generator):
     """:func:`torchrc.reservoir.online.run_epoch` with every cycle in one kernel call.
 
-    u (T, R) raw, d (T, O); ``fused`` from :func:`fused_setup`. Returns rms (C, K).
+    u (T, R) raw, d (T, O); ``fused`` from :func:`fused_setup`. Returns rms (C, K). Raises
+    FloatingPointError (naming the cycle and its steps) when a cycle leaves the adapted weights
+    or the output error non-finite; the network then holds the non-finite values.
     """
     plan, scheds = fused
     K, O, M = reservoir.n_networks, reservoir.n_outputs, reservoir.n_reservoir
@@ -121,6 +123,12 @@ def fused_epoch(reservoir, u, d, bpdc, ip, fused, learn_cycles, washout_cycles, 
         )  # fmt: skip
         for move in moves:
             move()
+        where = f"in cycle {c} of the fused epoch (steps {st.index + c * T + 1}..{st.index + (c + 1) * T})"
+        for opt in (bpdc, ip):
+            if opt is not None:
+                opt.check_finite(where)
+        if not torch.isfinite(sq).all():
+            raise FloatingPointError(f"the output error became non-finite {where}")
         rms.append((sq / (T * O)).sqrt())
     n_learn = learn_cycles * T
     # leave the module, optimizers and schedulers as the per-step loop would

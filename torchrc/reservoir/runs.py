@@ -101,6 +101,7 @@ class ReservoirRuns:
         ``predict_seed``, settle ``settle_steps`` steps on ``u[0]``, then one step per sample (the
         settling and the sequence each in one kernel call on CPU). The running state is saved and
         restored, so this never disturbs training. Stacked: (K, T, O), row k is network k.
+        Raises FloatingPointError if the output is non-finite (never returns NaN silently).
         """
         u = self._signal(u, "u", self.n_inputs, 2)
         if u.ndim != 2:
@@ -116,6 +117,11 @@ class ReservoirRuns:
             out = self.run(u_enc)  # (T, K, 1, O)
         finally:
             self.restore_state(saved)
+        if not torch.isfinite(out).all():
+            raise FloatingPointError(
+                "predict_sequence: the network output is non-finite (non-finite or diverging "
+                "weights?)"
+            )
         out = out[:, :, 0]
         return out.transpose(0, 1).contiguous() if self.stacked else out[:, 0].contiguous()
 
