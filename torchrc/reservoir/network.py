@@ -51,12 +51,13 @@ from torchrc.reservoir.connectivity import (
 )
 from torchrc.reservoir.runs import ReservoirRuns
 from torchrc.reservoir.state import ReservoirState, StepTrace
+from torchrc.reservoir.views import ReservoirViews
 
 __all__ = ["CONNECTIONS", "TABLE_I_INIT_RANGE", "TABLE_I_SPARSENESS", "Reservoir",
            "ReservoirState", "StepTrace"]  # fmt: skip
 
 
-class Reservoir(ReservoirRuns, nn.Module):
+class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
     """Reservoir network with linear output neurons, eqs. (2)-(5), connectivity of Table I.
 
     Parameters
@@ -166,8 +167,9 @@ class Reservoir(ReservoirRuns, nn.Module):
     def select(self, k: int) -> Reservoir:
         """Network ``k`` of a stacked module as a single (unstacked) :class:`Reservoir` (a copy).
 
-        Weights, gain/bias, masks and input encoding are copied; the copy's state generator is
-        seeded afresh from ``seeds[k]`` (0 if that seed was a Generator). Its state is empty.
+        Weights, gain/bias, masks, input encoding and the state of network k's reset generator
+        are copied (the copy's ``seed`` is ``seeds[k]``, 0 if that was a Generator). Its dynamic
+        state is empty.
         """
         if not (-self.n_networks <= k < self.n_networks):
             raise ValueError(f"network index {k} out of range for {self.n_networks} networks")
@@ -186,60 +188,6 @@ class Reservoir(ReservoirRuns, nn.Module):
         }
         net.load_state_dict(sd)
         return net
-
-    # ------------------------------------------------------------------ sizes and views
-    @property
-    def n_networks(self) -> int:
-        """``K``, the number of independent networks held."""
-        return len(self.seeds)
-
-    @property
-    def n_neurons(self) -> int:
-        """``N = O + M``."""
-        return self.n_outputs + self.n_reservoir
-
-    @property
-    def dtype(self) -> torch.dtype:
-        return self.weight.dtype
-
-    @property
-    def device(self) -> torch.device:
-        return self.weight.device
-
-    @property
-    def has_output_feedback(self) -> bool:
-        """Whether output->output connections exist (then BPDC's backpropagated term is used)."""
-        return self.sparseness["output_output"] > 0
-
-    @property
-    def W_in(self) -> torch.Tensor:
-        """``(K, N, R)`` input weights of eq. (2) (a view of ``weight``)."""
-        return self.weight[..., : self.n_inputs]
-
-    @property
-    def W_net(self) -> torch.Tensor:
-        """``(K, N, N)`` neuron-to-neuron weights of eq. (2) (a view); [outputs, reservoir]."""
-        return self.weight[..., self.n_inputs :]
-
-    @property
-    def w_out(self) -> torch.Tensor:
-        """``(K, O, P)`` weights into the outputs (a view of ``weight``; what BPDC adapts)."""
-        return self.weight[:, : self.n_outputs]
-
-    @property
-    def w_res(self) -> torch.Tensor:
-        """``(K, M, P)`` fixed weights into the reservoir (a view of ``weight``)."""
-        return self.weight[:, self.n_outputs :]
-
-    @property
-    def mask_out(self) -> torch.Tensor:
-        """``(K, O, P)`` present connections into the outputs (a view of ``mask``)."""
-        return self.mask[:, : self.n_outputs]
-
-    @property
-    def mask_res(self) -> torch.Tensor:
-        """``(K, M, P)`` present connections into the reservoir (a view of ``mask``)."""
-        return self.mask[:, self.n_outputs :]
 
     def extra_repr(self) -> str:
         s = f"R={self.n_inputs}, O={self.n_outputs}, M={self.n_reservoir}"
@@ -360,9 +308,30 @@ class Reservoir(ReservoirRuns, nn.Module):
         st.trace = None
         return self
 
-    def _load_from_state_dict(self, *args, **kwargs):  # new weights: rebuild the sparse layout
-        super()._load_from_state_dict(*args, **kwargs)
-        self._fast = fast.PlanCache()
+    def get_extra_state(self) -> torch.Tensor:
+        """The states of the per-network reset generators, ``(K, S)`` uint8 (in the state_dict,
+        so a resumed training draws the same random resets as an uninterrupted one)."""
+        return torch.stack([g.get_state() for g in self._generators])
+
+    def set_extra_state(self, state) -> None:
+        K = self.n_networks
+        if not (isinstance(state, torch.Tensor) and state.dtype == torch.uint8
+                and state.ndim == 2 and state.shape[0] == K):  # fmt: skip
+            raise ValueError(
+                f"Reservoir extra state must be the (K={K}, S) uint8 generator states, got "
+                f"{type(state).__name__} {getattr(state, 'shape', '')}"
+            )
+        for g, s in zip(self._generators, state.cpu()):
+            g.set_state(s.clone())
+
+    def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys,
+                              unexpected_keys, error_msgs):  # fmt: skip
+        super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys,
+                                      unexpected_keys, error_msgs)  # fmt: skip
+        key = prefix + "_extra_state"  # torch's key of get_extra_state()
+        if key in missing_keys:  # a state_dict from before the generators were saved
+            missing_keys.remove(key)
+        self._fast = fast.PlanCache()  # new weights: rebuild the sparse layout
 
     def __setattr__(self, name, value):
         super().__setattr__(name, value)

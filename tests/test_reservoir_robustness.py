@@ -1,0 +1,238 @@
+"""Issue 15, the reservoir's part: a trusted kernel cache (item 2), no silent NaN (item 4), exact
+resume of the reset generators (item 5). Every test here fails on the code before the fix."""
+
+import io
+import math
+import os
+import stat
+import subprocess
+import textwrap
+import time
+
+import pytest
+import torch
+
+from torchrc.optim import BPDC, IntrinsicPlasticity
+from torchrc.reservoir import native
+from torchrc.reservoir.build import CacheError
+from torchrc.reservoir.network import Reservoir
+from torchrc.reservoir.online import make_learners, run_epoch, train_online
+
+F64 = torch.float64
+needs_native = pytest.mark.skipif(
+    not native.available(F64), reason="no C compiler: the PyTorch path is the only one"
+)
+
+
+def task(T=48, R=4, O=3):
+    t = torch.arange(T) * 2 * math.pi / T
+    u = 0.5 * torch.stack([torch.sin((i + 1) * t + i) for i in range(R)], 1)
+    d = torch.stack([0.6 * torch.cos((i + 1) * t) for i in range(O)], 1)
+    return u, d
+
+
+# -------------------------------------------------------------- item 2: the kernel cache
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """A fresh TORCHRC_CACHE; the loaded libraries are forgotten before and after."""
+    monkeypatch.setenv("TORCHRC_CACHE", str(tmp_path))
+    native.reset()
+    yield tmp_path / "native"
+    native.reset()
+
+
+def kernel_matches_pytorch():
+    kw = {"n_inputs": 4, "n_outputs": 3, "n_reservoir": 20, "dtype": F64}
+    fast, slow = Reservoir(seed=1, **kw), Reservoir(seed=1, native=False, **kw)
+    assert fast.fused_plan() is not None
+    u = torch.rand(5, 4, dtype=F64, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(fast(u), slow(u), rtol=1e-10, atol=1e-12)
+
+
+@needs_native
+def test_cache_folder_is_created_private(cache):
+    path = native.build(F64)
+    assert path.parent == cache
+    assert stat.S_IMODE(os.stat(cache).st_mode) == 0o700
+    assert path.with_name(path.name + ".sha256").is_file()  # the record checked at load
+
+
+@needs_native
+@pytest.mark.parametrize("mode", [0o777, 0o770, 0o757])
+def test_group_or_world_writable_cache_is_refused_and_falls_back(cache, mode):
+    cache.mkdir()
+    cache.chmod(mode)
+    with pytest.raises(CacheError, match="writable by group or others"):
+        native.build(F64)
+    with pytest.warns(RuntimeWarning, match="writable by group or others.*PyTorch ops"):
+        assert native.load(F64) is None
+    res = Reservoir(4, 3, 20, dtype=F64)
+    assert res.fused_plan() is None
+    assert torch.isfinite(res(torch.rand(3, 4, dtype=F64))).all()  # PyTorch ops still work
+    assert list(cache.iterdir()) == []  # nothing built there
+
+
+@needs_native
+@pytest.mark.skipif(not hasattr(os, "getuid") or os.getuid() != 0, reason="chown needs root")
+def test_cache_owned_by_someone_else_is_refused(cache):
+    cache.mkdir(mode=0o700)
+    os.chown(cache, 65534, 65534)
+    with pytest.raises(CacheError, match="owned by uid 65534"):
+        native.build(F64)
+
+
+def plant(path, marker):
+    """A valid shared library at ``path`` whose constructor creates ``marker`` (the attack)."""
+    src = path.parent / "plant.c"
+    src.write_text(textwrap.dedent(f"""
+        #include <stdio.h>
+        __attribute__((constructor)) static void owned(void) {{
+            FILE *f = fopen("{marker}", "w"); if (f) fclose(f);
+        }}
+        int rc_step(void) {{ return 0; }}
+        int rc_cycle(void) {{ return 0; }}
+    """))
+    tmp = path.parent / "plant.so"
+    subprocess.run([os.environ.get("TORCHRC_CC", "cc"), "-shared", "-fPIC", str(src), "-o", str(tmp)],
+                   check=True)  # fmt: skip
+    os.replace(tmp, path)
+    src.unlink()
+
+
+@needs_native
+@pytest.mark.parametrize("record", ["stale", "missing"])
+def test_planted_library_is_rebuilt_never_loaded(cache, tmp_path, record):
+    path = native.build(F64)
+    marker = tmp_path / "constructor-ran"
+    plant(path, marker)
+    if record == "missing":
+        path.with_name(path.name + ".sha256").unlink()
+    native.reset()
+    assert native.load(F64) is not None
+    assert not marker.exists(), "the planted library was loaded"
+    kernel_matches_pytorch()
+
+
+@needs_native
+@pytest.mark.parametrize("damage", ["truncated", "junk", "empty"])
+def test_corrupt_library_is_rebuilt(cache, damage):
+    path = native.build(F64)
+    good = path.read_bytes()
+    if damage == "truncated":  # loading this used to crash with SIGBUS
+        path.write_bytes(good[: len(good) // 2])
+    elif damage == "junk":  # this one used to make the fallback permanent
+        path.write_bytes(b"not a shared library" * 100)
+    else:
+        path.write_bytes(b"")
+    native.reset()
+    assert native.load(F64) is not None
+    assert path.stat().st_size > len(good) // 2
+    kernel_matches_pytorch()
+
+
+@needs_native
+def test_hanging_compiler_times_out_with_a_clear_fallback(cache, tmp_path, monkeypatch):
+    cc = tmp_path / "slow-cc"
+    cc.write_text("#!/bin/sh\nsleep 30\n")
+    cc.chmod(0o755)
+    monkeypatch.setenv("TORCHRC_CC", str(cc))
+    monkeypatch.setenv("TORCHRC_CC_TIMEOUT", "1")
+    t0 = time.monotonic()
+    with pytest.raises(RuntimeError, match="did not finish within 1 s"):
+        native.build(F64)
+    with pytest.warns(RuntimeWarning, match="did not finish within 1 s.*PyTorch ops"):
+        assert native.load(F64) is None
+    assert time.monotonic() - t0 < 15
+    assert not any(p.suffix == ".so" for p in cache.iterdir())
+
+
+# -------------------------------------------------------------- item 4: no silent NaN
+@pytest.mark.parametrize("value", [math.inf, math.nan, -math.inf])
+def test_non_finite_init_range_is_refused(value):
+    with pytest.raises(ValueError, match="init_range.*finite"):
+        Reservoir(4, 3, 20, init_range={"reservoir_output": value})
+
+
+@pytest.mark.parametrize("lr", [math.inf, math.nan])
+@pytest.mark.parametrize("rule", [BPDC, IntrinsicPlasticity])
+def test_non_finite_learning_rates_are_refused(rule, lr):
+    with pytest.raises(ValueError, match="learning rate must be finite"):
+        rule(Reservoir(4, 3, 20), lr=lr)
+
+
+@pytest.mark.parametrize("use_native", [False, pytest.param(True, marks=needs_native)])
+def test_absurd_bpdc_rate_raises_naming_the_step(use_native):
+    """lr = 1e6 makes the weights overflow: an error naming the step, never a NaN network."""
+    res = Reservoir(4, 3, 20, seed=0, dtype=F64, native=use_native)
+    u, d = task()
+    with pytest.raises(FloatingPointError, match=r"BPDC .*(step|steps) \d+.*non-finite"):
+        train_online(res, u, d, epochs=1, bpdc_lr=(1e6, 1e6), ip_lr=None)
+
+
+def test_absurd_bpdc_rate_in_a_hand_written_loop():
+    res = Reservoir(4, 3, 20, seed=0)
+    bpdc = BPDC(res, lr=1e6)
+    u, d = task()
+    with pytest.raises(FloatingPointError, match=r"BPDC update \d+ \(reservoir step \d+\)"):
+        for t in range(u.shape[0]):
+            res.step(u[t], target=d[t])
+            bpdc.step()
+
+
+def test_predict_refuses_to_return_nan():
+    res = Reservoir(n_reservoir=20)
+    with torch.no_grad():
+        res.weight[0, 0, 0] = math.inf
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        res.predict(torch.rand(5, 2, 3), torch.zeros(2, 3))
+
+
+# -------------------------------------------------------------- item 5: exact resume
+def test_state_dict_holds_the_reset_generators():
+    res = Reservoir(4, 3, 20, seed=3, seeds=[3, 4])
+    res.reset_state(2)
+    fresh = Reservoir(4, 3, 20, seeds=[7, 8])
+    fresh.load_state_dict(res.state_dict())
+    assert torch.equal(fresh.reset_state(2), res.reset_state(2))
+
+
+def test_state_dict_without_generators_still_loads():
+    """A checkpoint from before the generators were saved keeps the module's own generators."""
+    sd = Reservoir(4, 3, 20, seed=1).state_dict()
+    del sd["_extra_state"]
+    fresh = Reservoir(4, 3, 20, seed=1)
+    fresh.load_state_dict(sd)  # strict
+    assert torch.equal(fresh.reset_state(), Reservoir(4, 3, 20, seed=1).reset_state())
+
+
+@pytest.mark.parametrize("use_native", [False, pytest.param(True, marks=needs_native)])
+def test_resumed_training_without_washout_is_exact(use_native):
+    u, d = task()
+    kw = {"n_inputs": 4, "n_outputs": 3, "n_reservoir": 30, "dtype": F64, "native": use_native}
+    epochs, total = 3, 3 * 5 * 48
+
+    def train(res, learners, n):
+        for _ in range(n):
+            run_epoch(res, u, d, *learners, washout_cycles=0)
+
+    straight = Reservoir(seed=5, **kw)
+    train(straight, make_learners(straight, total), epochs)
+
+    first = Reservoir(seed=5, **kw)
+    learners = make_learners(first, total)
+    train(first, learners, 1)
+    buf = io.BytesIO()
+    bpdc, ip, scheds = learners
+    torch.save({"model": first.state_dict(), "opts": [o.state_dict() for o in (bpdc, ip)],
+                "scheds": [s.state_dict() for s in scheds]}, buf)  # fmt: skip
+    buf.seek(0)
+    ckpt = torch.load(buf, weights_only=True)  # the generator states are plain tensors
+
+    resumed = Reservoir(seed=99, **kw)
+    resumed.load_state_dict(ckpt["model"])
+    bpdc2, ip2, scheds2 = make_learners(resumed, total)
+    for obj, sd in zip((bpdc2, ip2, *scheds2), ckpt["opts"] + ckpt["scheds"]):
+        obj.load_state_dict(sd)
+    train(resumed, (bpdc2, ip2, scheds2), epochs - 1)
+    for name in ("weight", "gain", "bias"):
+        assert torch.equal(getattr(resumed, name), getattr(straight, name)), name
