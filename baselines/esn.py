@@ -35,9 +35,9 @@ the closed loop (outputs fed back) with :meth:`Reservoir.predict`.
 from __future__ import annotations
 
 import torch
-from torchrc.baselines._common import BaselineIK, _check_batch
 
 from torchrc.data.inputs import column_stats, split_inputs
+from torchrc.models.base import IKModule, check_batch
 from torchrc.models.checkpoint import count_optimizer_step
 from torchrc.reservoir.network import Reservoir
 
@@ -46,7 +46,7 @@ __all__ = ["ESNIK"]
 _ENCODINGS = ("standard", "identity")
 
 
-class ESNIK(BaselineIK):
+class ESNIK(IKModule):
     """Reservoir (Table I) + ridge-regression readout.
 
     Parameters
@@ -105,6 +105,8 @@ class ESNIK(BaselineIK):
         if dense_readout:
             cols = slice(12 + 15, None)
             self.reservoir.mask_out[..., cols] = True
+
+    log_every_epoch = True
 
     # ------------------------------------------------------------------ protocol
     def predict_u(self, u: torch.Tensor) -> torch.Tensor:
@@ -180,7 +182,7 @@ class ESNIK(BaselineIK):
             self.reservoir.set_input_encoding(*column_stats(u))
 
     def training_step(self, batch, batch_idx):
-        u, d = _check_batch(batch)
+        u, d = check_batch(batch)
         Z = self.collect_states(u, d)
         w = self.fit_readout(Z, d)
         count_optimizer_step(self)  # the solve is this epoch's one (non-gradient) step

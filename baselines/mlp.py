@@ -17,14 +17,15 @@ from collections.abc import Sequence
 
 import torch
 from torch import nn
-from torchrc.baselines._common import BaselineIK, _check_batch, exp_decay
+
+from torchrc.models.base import IKModule, check_batch
 
 __all__ = ["MLPIK"]
 
 _ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "gelu": nn.GELU, "silu": nn.SiLU}
 
 
-class MLPIK(BaselineIK):
+class MLPIK(IKModule):
     """MLP inverse kinematics, 12 -> hidden -> 15.
 
     Parameters
@@ -74,16 +75,14 @@ class MLPIK(BaselineIK):
                 layers += [nn.Linear(a, b), _ACTIVATIONS[activation]()]
             layers.append(nn.Linear(widths[-1], 15))
             self.net = nn.Sequential(*layers)
-        self.register_buffer("u_mean", torch.zeros(12))
-        self.register_buffer("u_std", torch.ones(12))
-        self.register_buffer("q_mean", torch.zeros(15))
-        self.register_buffer("q_std", torch.ones(15))
+        self.register_normalisation()
 
     def forward(self, u: torch.Tensor) -> torch.Tensor:
         """u (..., 12) raw -> q_hat (..., 15) radians (hip_z in metres)."""
         return self.q_mean + self.q_std * self.net((u - self.u_mean) / self.u_std)
 
     batched_predict = True
+    log_every_epoch = True
 
     def predict_u(self, u: torch.Tensor) -> torch.Tensor:
         """u (..., 12) -> q_hat (..., 15)."""
@@ -95,14 +94,7 @@ class MLPIK(BaselineIK):
         self.copy_statistics()
 
     def training_step(self, batch, batch_idx):
-        u, d = _check_batch(batch)
+        u, d = check_batch(batch)
         loss = ((self.net((u - self.u_mean) / self.u_std) - (d - self.q_mean) / self.q_std) ** 2).mean()
         self.log("train/loss", loss, on_step=False, on_epoch=True, prog_bar=True, batch_size=u.shape[0])
         return loss
-
-    def configure_optimizers(self):
-        hp = self.hparams
-        opt = torch.optim.Adam(self.parameters(), lr=hp.lr, weight_decay=hp.weight_decay)
-        n = self.trainer.max_epochs if self.trainer.max_epochs and self.trainer.max_epochs > 0 else 1
-        sched = torch.optim.lr_scheduler.LambdaLR(opt, exp_decay(hp.lr, hp.lr_end, n))
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}

@@ -26,14 +26,14 @@ from __future__ import annotations
 
 import torch
 from torch import nn
-from torchrc.baselines._common import BaselineIK, _check_batch, exp_decay
 
+from torchrc.models.base import IKModule, check_batch
 from torchrc.models.protocol import run_recurrent
 
 __all__ = ["RNNIK"]
 
 
-class RNNIK(BaselineIK):
+class RNNIK(IKModule):
     """GRU inverse kinematics, 12 -> GRU(hidden_size, num_layers) -> 15.
 
     Parameters
@@ -89,10 +89,7 @@ class RNNIK(BaselineIK):
             self.gru = nn.GRU(12, hidden_size, num_layers=num_layers, batch_first=True)
             self.readout = nn.Linear(hidden_size, 15)
         self._gen = torch.Generator().manual_seed(seed)
-        self.register_buffer("u_mean", torch.zeros(12))
-        self.register_buffer("u_std", torch.ones(12))
-        self.register_buffer("q_mean", torch.zeros(15))
-        self.register_buffer("q_std", torch.ones(15))
+        self.register_normalisation()
         self._h: torch.Tensor | None = None
 
     # ------------------------------------------------------------------ dynamics
@@ -112,6 +109,7 @@ class RNNIK(BaselineIK):
         return q[:, 0]
 
     batched_predict = True
+    log_every_epoch = True
 
     def predict_u(self, u: torch.Tensor) -> torch.Tensor:
         """u (T, 12) or (T, B, 12) -> q_hat (T, 15) or (T, B, 15) by :func:`torchrc.models.run_recurrent`
@@ -142,7 +140,7 @@ class RNNIK(BaselineIK):
         return (((q[:, S:] - d) / self.q_std) ** 2).mean()
 
     def training_step(self, batch, batch_idx):
-        u, d = _check_batch(batch)
+        u, d = check_batch(batch)
         opt = self.optimizers()
         uw, dw = self.windows(u, d)
         B = self.hparams.batch_windows
@@ -162,10 +160,3 @@ class RNNIK(BaselineIK):
         if sched is not None:
             sched.step()
         super().on_train_epoch_end()
-
-    def configure_optimizers(self):
-        hp = self.hparams
-        opt = torch.optim.Adam(self.parameters(), lr=hp.lr)
-        n = self.trainer.max_epochs if self.trainer.max_epochs and self.trainer.max_epochs > 0 else 1
-        sched = torch.optim.lr_scheduler.LambdaLR(opt, exp_decay(hp.lr, hp.lr_end, n))
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}

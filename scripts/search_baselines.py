@@ -29,9 +29,9 @@ import warnings
 import lightning as L
 import torch
 from torch.utils.data import DataLoader, TensorDataset
-from torchrc.baselines._common import split_inputs
 
 import torchrc.data
+from torchrc.data.inputs import split_inputs
 from torchrc.robot.metrics import tool_tip_distances
 
 HOLD = 32

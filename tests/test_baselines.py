@@ -15,13 +15,12 @@ import numpy as np
 import pytest
 import torch
 from torch.utils.data import DataLoader, TensorDataset
-from torchrc.baselines._common import offset_segments, split_inputs
 from torchrc.baselines.esn import ESNIK
 from torchrc.baselines.mlp import MLPIK
 from torchrc.baselines.rnn import RNNIK
 
 import torchrc
-from torchrc.data.inputs import as_inputs
+from torchrc.data.inputs import as_inputs, offset_segments, split_inputs
 
 OFFSETS = [
     [[0.05, 0.0, 0.0], [0.05, 0.0, 0.0]],

@@ -100,3 +100,24 @@ def test_ablation_table(tmp_path, monkeypatch):
     assert "nan" not in text.split("| tiny |")[1]
     with pytest.raises(KeyError, match="unknown ablation variant"):
         ablation.run(tmp_path, seeds=1, names=["nope"])
+
+
+def test_summaries_select_the_grid_points_of_both_old_tolerances():
+    """The summaries are defined once (torchrc.eval.summaries); the two tolerances used before
+    (``p <= 0.15 + 1e-9`` in the report, ``p <= 0.151`` in the ablation) pick the same grid points."""
+    from torchrc.eval import summaries as sm
+    from torchrc.eval.sweeps import SPATIAL_RADII, TOOL_LENGTHS
+
+    assert [r for r in SPATIAL_RADII if sm.SPATIAL_LE_15.params(r)] == \
+        [r for r in SPATIAL_RADII if r <= 0.151] == [0.02, 0.04, 0.06, 0.08, 0.10, 0.12, 0.14]
+    assert [x for x in TOOL_LENGTHS if sm.TOOL_LE_10.params(x)] == \
+        [x for x in TOOL_LENGTHS if x <= 0.101] == [round(0.01 * k, 2) for k in range(11)]
+    assert [r for r in SPATIAL_RADII if sm.SPATIAL_20.params(r)] == [0.20]
+    assert [x for x in TOOL_LENGTHS if sm.TOOL_15.params(x)] == [0.15]
+    rows = [{"model": "m", "sweep": s, "parameter": 0.0, "offset": o, "seed": k, "error": e}
+            for k in (0, 1) for s, e in (("test-circle", 1.0), ("test-line", 2.0),
+                                         ("test-static", 3.0)) for o in ("a", "b")]
+    assert sm.TESTS.stat(rows, "m")[:1] == (2.0,)
+    # worst() groups by (parameter, offset), so the pooled test sweeps' "worst point" is the worst
+    # offset's mean over circle, line and static (unchanged behaviour of the report and ablation)
+    assert sm.TESTS.worst(rows, "m") == 2.0 and sm.TEST_STATIC.worst(rows, "m") == 3.0

@@ -297,3 +297,22 @@ def test_groundtruth_figures(tmp_path):
         assert fig is not None and path.stat().st_size > 10_000
     with pytest.raises(ValueError, match="target"):
         figure_2a(controller=ctrl, target=torch.zeros(3))
+
+
+def test_groundtruth_figures_from_given_postures(tmp_path):
+    """reproduce draws Fig. 2a / 2b from the sweep reference postures it holds (no new solve)."""
+    from torchrc.paper.figures.groundtruth import figure_2a, figure_2b
+
+    ctrl = D.default_controller()
+    robot = ctrl.robot
+    tgt = torch.tensor(D.STATIC_TARGET, dtype=torch.float64)
+    q = {n: ctrl.solve(tgt, o) for n, o in D.TEST_OFFSETS.items()}
+    assert figure_2a(robot, postures=q, path=tmp_path / "a.png") is not None
+    line = D.line(D.LINE_START, D.LINE_END, 9)
+    qline = ctrl.track(line, D.TEST_OFFSETS["z-test"])
+    assert figure_2b(robot, n=9, postures=3, q=qline, path=tmp_path / "b.png") is not None
+    assert (tmp_path / "b.png").stat().st_size > 10_000
+    with pytest.raises(ValueError, match="q must have shape"):
+        figure_2b(robot, n=9, q=qline[:5])
+    with pytest.raises(KeyError, match="no entry"):
+        figure_2a(robot, postures={"x-test": q["x-test"]})

@@ -79,3 +79,41 @@ def test_load_model_errors(tmp_path):
     torch.save({"state_dict": {}}, bad)
     with pytest.raises(ValueError, match="not a torchrc model checkpoint"):
         torchrc.load_model(bad)
+
+
+def test_checkpoint_records_kind_and_old_class_paths_load(tmp_path):
+    """The kind is recorded; checkpoints written before the renovation (class path only, at the old
+    module) still load through the registry's aliases; other class paths are refused."""
+    from torchrc.models import CLASS_KEY, KIND_KEY, kind_of, model_class
+
+    model = ReservoirIK(n_reservoir=20, seed=1)
+    trainer = _fit(model, 1, tmp_path)
+    path = tmp_path / "new.ckpt"
+    trainer.save_checkpoint(path)
+    ckpt = torch.load(path, weights_only=False)
+    assert ckpt[KIND_KEY] == "reservoir" == kind_of(model)
+    assert ckpt[CLASS_KEY] == "torchrc.models.reservoir_ik:ReservoirIK"
+    assert model_class("reservoir") is ReservoirIK
+    targets = _Seq().u[:16, 6:].reshape(-1, 2, 3)
+    offsets = _Seq().u[0, :6].reshape(2, 3)
+    for old in ("torchrc.reservoir_ik:ReservoirIK", "torchrc.models.reservoir_ik:ReservoirIK"):
+        del ckpt[KIND_KEY]
+        ckpt[CLASS_KEY] = old
+        # what LightningCLI (torchrc fit / reproduce) records; the old module no longer exists
+        ckpt["hyper_parameters"].update(_class_path=old.replace(":", "."),
+                                        _instantiator="lightning.pytorch.cli.instantiate_module")
+        torch.save(ckpt, tmp_path / "old.ckpt")
+        loaded = torchrc.load_model(tmp_path / "old.ckpt")
+        assert type(loaded) is ReservoirIK
+        torch.testing.assert_close(loaded.predict(targets, offsets), model.predict(targets, offsets),
+                                   rtol=0, atol=0)
+        ckpt[KIND_KEY] = "reservoir"
+    del ckpt[KIND_KEY]
+    ckpt[CLASS_KEY] = "os:system"
+    torch.save(ckpt, tmp_path / "evil.ckpt")
+    with pytest.raises(ValueError, match="not a torchrc model kind"):
+        torchrc.load_model(tmp_path / "evil.ckpt")
+    ckpt[KIND_KEY] = "nope"
+    torch.save(ckpt, tmp_path / "nokind.ckpt")
+    with pytest.raises(ValueError, match="unknown model kind 'nope'"):
+        torchrc.load_model(tmp_path / "nokind.ckpt")

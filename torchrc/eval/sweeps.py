@@ -53,7 +53,7 @@ from torchrc.robot.metrics import tool_tip_distances, tool_tip_error
 
 __all__ = ["Case", "SPATIAL_RADII", "TOOL_LENGTHS", "TOOL_DIRECTIONS", "SAMPLES_PER_REV",
            "LINE_START", "LINE_END", "STATIC_TARGET", "spatial_cases", "tool_cases",
-           "test_cases", "train_cases", "heldout_cases", "all_cases", "HELDOUT_DIRECTIONS", "evaluate", "reference", "SWEEPS"]
+           "test_cases", "train_cases", "heldout_cases", "all_cases", "HELDOUT_DIRECTIONS", "evaluate", "reference"]
 
 SPATIAL_RADII = tuple(round(0.02 * k, 2) for k in range(1, 11))   # 2 … 20 cm
 TOOL_LENGTHS = tuple(round(0.01 * k, 2) for k in range(0, 16))    # 0 … 15 cm
@@ -61,8 +61,6 @@ TOOL_DIRECTIONS = ("x", "y", "z", "xyz")
 SAMPLES_PER_REV = 100
 LINE_SAMPLES = 50   # Fig. 2b / 6b line (torchrc.data.LINE_START -> LINE_END)
 STATIC_SAMPLES = 10  # Fig. 2a / 6a target (torchrc.data.STATIC_TARGET), held
-SWEEPS = ("train", "spatial", "tool", "test-circle", "test-line", "test-static", "heldout-shape",
-          "heldout-offset")
 
 
 @dataclass(frozen=True)

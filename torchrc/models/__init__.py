@@ -1,12 +1,21 @@
-"""Trained inverse-kinematics models: the protocol, checkpoints, and the reservoir IK module.
+"""Trained inverse-kinematics models: the protocol, the one base class, checkpoints and kinds.
 
     model = torchrc.load_model("runs/paper/checkpoints/reservoir-seed0.ckpt")   # any kind
     q_hat = model.predict(targets (T, 2, 3), offsets (T, 2, 3) or (2, 3))      # (T, 15)
 """
 
-from torchrc.models.checkpoint import CLASS_KEY, CheckpointedModel, count_optimizer_step, load_model
+from torchrc.models.base import IKModule, check_batch, decay_factor
+from torchrc.models.checkpoint import (
+    CLASS_KEY,
+    KIND_KEY,
+    CheckpointedModel,
+    count_optimizer_step,
+    load_model,
+)
 from torchrc.models.protocol import IKModel, run_recurrent
+from torchrc.models.registry import kind_of, model_class, register_kind
 from torchrc.models.reservoir_ik import ReservoirIK
 
-__all__ = ["CLASS_KEY", "CheckpointedModel", "IKModel", "ReservoirIK", "count_optimizer_step",
-           "load_model", "run_recurrent"]
+__all__ = ["CLASS_KEY", "KIND_KEY", "CheckpointedModel", "IKModel", "IKModule", "ReservoirIK",
+           "check_batch", "count_optimizer_step", "decay_factor", "kind_of", "load_model",
+           "model_class", "register_kind", "run_recurrent"]

@@ -25,21 +25,20 @@ way; the encoding only sets how strongly, and around which point, they drive the
 
 from __future__ import annotations
 
-import lightning as L
 import torch
 
-from torchrc.data.inputs import column_stats, offset_segments, split_inputs
-from torchrc.models.checkpoint import CheckpointedModel, count_optimizer_step
+from torchrc.data.inputs import column_stats, split_inputs
+from torchrc.models.base import IKModule
+from torchrc.models.checkpoint import count_optimizer_step
 from torchrc.reservoir.network import Reservoir
 from torchrc.reservoir.online import make_learners, run_epoch, steps_per_epoch
-from torchrc.robot.metrics import tool_tip_error
 
 __all__ = ["ReservoirIK"]
 
 _ENCODINGS = ("raw", "standard")
 
 
-class ReservoirIK(CheckpointedModel, L.LightningModule):
+class ReservoirIK(IKModule):
     """The reservoir inverse-kinematics model of the paper, trainable with ``lightning.Trainer``.
 
     Parameters
@@ -67,7 +66,7 @@ class ReservoirIK(CheckpointedModel, L.LightningModule):
                  input_encoding: str = "raw", input_gain: float = 1.0,
                  sparseness: dict | None = None,
                  init_range: dict | None = None, eval_every: int = 10):
-        super().__init__()
+        super().__init__(robot)
         if input_encoding not in _ENCODINGS:
             raise ValueError(f"input_encoding must be one of {_ENCODINGS}, got {input_encoding!r}")
         if not (input_gain > 0 and input_gain < float("inf")):
@@ -79,21 +78,12 @@ class ReservoirIK(CheckpointedModel, L.LightningModule):
         self.reservoir = Reservoir(12, 15, n_reservoir, sparseness=sparseness,
                                    init_range=init_range, seed=seed, state_range=state_range,
                                    settle_steps=settle_steps)
-        self._robot = None
         self._encoding_set = input_encoding == "raw"
 
     # ------------------------------------------------------------------ protocol
-    @property
-    def robot(self):
-        if self._robot is None:
-            from torchrc.robot.load import load_robot
-            self._robot = load_robot(self.hparams.robot)
-        return self._robot
-
-    @torch.no_grad()
-    def predict(self, targets, offsets) -> torch.Tensor:
-        """(T, 2, 3), (T, 2, 3) or (2, 3) -> q_hat (T, 15); reset, settle, one step per sample."""
-        return self.reservoir.predict(targets, offsets)
+    def predict_u(self, u: torch.Tensor) -> torch.Tensor:
+        """u (T, 12) -> q_hat (T, 15): the reservoir's ``predict`` (reset, settle, one step per sample)."""
+        return self.reservoir.predict(*split_inputs(u))
 
     def forward(self, u_seq: torch.Tensor) -> torch.Tensor:
         return self.reservoir(u_seq)
@@ -145,18 +135,6 @@ class ReservoirIK(CheckpointedModel, L.LightningModule):
         self.log("train/rms_joint", rms_learn, on_step=False, on_epoch=True, prog_bar=True)
         last = self.current_epoch + 1 == self.trainer.max_epochs
         if (self.current_epoch + 1) % self.hparams.eval_every == 0 or last:
-            errs = self.training_error(u)
-            self.log("train/tool_tip_error", sum(errs) / len(errs), on_step=False, on_epoch=True,
-                     prog_bar=True)
-            for i, e in enumerate(errs):
-                self.log(f"train/tool_tip_error/{i}", e, on_step=False, on_epoch=True)
+            errors = self.segment_errors(u)  # eq. (6) per training offset, the test protocol
+            self.log_segment_errors(errors)
         return None
-
-    @torch.no_grad()
-    def training_error(self, u: torch.Tensor) -> list[float]:
-        """Eq. (6) of ``predict`` on each constant-offset segment of the training inputs (m)."""
-        out = []
-        for s in offset_segments(u):
-            targets, offsets = split_inputs(u[s])
-            out.append(tool_tip_error(self.robot, self.predict(targets, offsets), targets, offsets))
-        return out

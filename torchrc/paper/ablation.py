@@ -19,9 +19,11 @@ from pathlib import Path
 import torch
 
 from torchrc.data import TRAIN_OFFSETS, circle, training_pattern
+from torchrc.eval import summaries as sm
 from torchrc.eval.diagnostics import loop_spectral_radius
+from torchrc.eval.summaries import seed_stat, worst
 from torchrc.eval.sweeps import all_cases, evaluate, reference
-from torchrc.paper.report import fmt_cm, seed_stat, select, worst, write_csv
+from torchrc.paper.report import fmt_cm, write_csv
 from torchrc.robot.load import load_robot
 from torchrc.training import build, seed_overrides
 
@@ -40,15 +42,10 @@ VARIANTS = {
     "default-noIP": ("reservoir", ["--model.init_args.ip_lr", "null"], "default without IP"),
     "default-mu0.2": ("reservoir", ["--model.init_args.mu", "0.2"], "default, IP μ = 0.2"),
 }
-COLS = [("train", "train", None), ("spatial ≤15", "spatial", lambda p: p <= 0.151),
-        ("spatial 20", "spatial", [0.2]), ("tool ≤10", "tool", lambda p: p <= 0.101),
-        ("tool 15", "tool", [0.15]), ("tests", ("test-circle", "test-line", "test-static"), None),
-        ("held-out shapes", "heldout-shape", None), ("held-out offsets", "heldout-offset", None)]
-
-
-def _sel(rows, model, sweep, params):
-    sweeps = sweep if isinstance(sweep, tuple) else (sweep,)
-    return [r for s in sweeps for r in select(rows, model, s, params)]
+#: table columns: (header, summary of torchrc.eval.summaries)
+COLS = [("train", sm.TRAIN), ("spatial ≤15", sm.SPATIAL_LE_15), ("spatial 20", sm.SPATIAL_20),
+        ("tool ≤10", sm.TOOL_LE_10), ("tool 15", sm.TOOL_15), ("tests", sm.TESTS),
+        ("held-out shapes", sm.HELDOUT_SHAPES), ("held-out offsets", sm.HELDOUT_OFFSETS)]
 
 
 def run(out, seeds: int = 5, names=tuple(VARIANTS), echo=print) -> str:
@@ -86,8 +83,8 @@ def run(out, seeds: int = 5, names=tuple(VARIANTS), echo=print) -> str:
     lines = [head, "|---|---|" + "---:|" * (len(COLS) + 2)]
     for name in names:
         cells = []
-        for _, sweep, params in COLS:
-            sel = _sel(rows, name, sweep, params)
+        for _, summary in COLS:
+            sel = summary.rows(rows, name)
             m, s, _ = seed_stat(sel)
             cells.append(f"{fmt_cm(m, s)} ({fmt_cm(worst(sel))})")
         d = torch.tensor(diag[name])

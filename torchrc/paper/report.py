@@ -1,72 +1,50 @@
 """Summaries of sweep rows and the markdown report of ``torchrc reproduce``.
 
-Rows come from ``torchrc.eval.sweeps`` (one per model, sweep, parameter, offset, seed). Statistics
-follow one rule throughout: for each seed, average the selected rows' eq. (6) errors; then report
-mean ± std over seeds. "worst" is the maximum over the selected (parameter, offset) points of the
-seed-mean error.
+Rows come from ``torchrc.eval.sweeps`` (one per model, sweep, parameter, offset, seed); the named
+summaries and their statistics (``select``, ``seed_stat``, ``worst``) are those of
+:mod:`torchrc.eval.summaries`.
 """
 
 from __future__ import annotations
 
 import csv
 import math
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
+from torchrc.eval.summaries import (
+    HELDOUT_OFFSETS,
+    HELDOUT_SHAPES,
+    SPATIAL_20,
+    SPATIAL_LE_15,
+    TEST_CIRCLE,
+    TEST_LINE,
+    TEST_STATIC,
+    TESTS,
+    TOOL_15,
+    TOOL_LE_10,
+    seed_stat,
+    select,
+    worst,
+)
+
 __all__ = ["select", "seed_stat", "worst", "fmt_cm", "write_csv", "main_table", "comparison_table",
            "targets_table", "heldout_table", "train_table", "write_report",
-           "paper_checks", "TARGETS"]
+           "paper_checks", "TARGETS", "COMPARISON"]
 
-#: issue targets (m) for the reservoir: (label, sweep, parameter filter, target)
+#: issue targets (m) for the reservoir: (label, summary, target)
 TARGETS = [
-    ("spatial, every training offset, r ≤ 15 cm", "spatial", lambda p: p <= 0.15 + 1e-9, 0.015),
-    ("spatial, r = 20 cm", "spatial", lambda p: abs(p - 0.20) < 1e-9, 0.02),
-    ("tool, every direction, length ≤ 10 cm", "tool", lambda p: p <= 0.10 + 1e-9, 0.015),
-    ("tool, every direction, length 15 cm", "tool", lambda p: abs(p - 0.15) < 1e-9, 0.02),
-    ("Table II test offsets, circle", "test-circle", None, 0.015),
-    ("Table II test offsets, line", "test-line", None, 0.015),
-    ("Table II test offsets, static", "test-static", None, 0.015),
+    ("spatial, every training offset, r ≤ 15 cm", SPATIAL_LE_15, 0.015),
+    ("spatial, r = 20 cm", SPATIAL_20, 0.02),
+    ("tool, every direction, length ≤ 10 cm", TOOL_LE_10, 0.015),
+    ("tool, every direction, length 15 cm", TOOL_15, 0.02),
+    ("Table II test offsets, circle", TEST_CIRCLE, 0.015),
+    ("Table II test offsets, line", TEST_LINE, 0.015),
+    ("Table II test offsets, static", TEST_STATIC, 0.015),
 ]
-
-
-def select(rows, model, sweep, params=None, offsets=None):
-    """Rows of one model and sweep; ``params`` a predicate or a collection; ``offsets`` names."""
-    out = []
-    for r in rows:
-        if r["model"] != model or r["sweep"] != sweep:
-            continue
-        p = r["parameter"]
-        if params is not None:
-            ok = params(p) if callable(params) else any(abs(p - v) < 1e-9 for v in params)
-            if not ok:
-                continue
-        if offsets is not None and r["offset"] not in offsets:
-            continue
-        out.append(r)
-    return out
-
-
-def seed_stat(rows, key="error"):
-    """Mean over rows per seed, then (mean, std, n_seeds) over seeds; (nan, nan, 0) if empty;
-    std is nan for a single seed (an ensemble, the controller)."""
-    per = defaultdict(list)
-    for r in rows:
-        per[r["seed"]].append(r[key])
-    if not per:
-        return math.nan, math.nan, 0
-    vals = np.array([np.mean(v) for v in per.values()])
-    std = float(vals.std()) if len(vals) > 1 else math.nan  # one seed: no spread to report
-    return float(vals.mean()), std, len(vals)
-
-
-def worst(rows, key="error"):
-    """Max over (parameter, offset) points of the seed-mean error; nan if empty."""
-    pts = defaultdict(list)
-    for r in rows:
-        pts[(r["parameter"], r["offset"])].append(r[key])
-    return max((float(np.mean(v)) for v in pts.values()), default=math.nan)
+#: columns of the model comparison
+COMPARISON = (SPATIAL_LE_15, SPATIAL_20, TOOL_LE_10, TOOL_15, TESTS, HELDOUT_SHAPES, HELDOUT_OFFSETS)
 
 
 def fmt_cm(mean, std=None) -> str:
@@ -115,24 +93,10 @@ def main_table(rows, model: str) -> str:
 
 def comparison_table(rows, models, timings: dict) -> str:
     """One line per model: the key sweep figures and training wall time."""
-    cols = [("spatial r ≤ 15", "spatial", lambda p: p <= 0.15 + 1e-9),
-            ("spatial r = 20", "spatial", [0.20]),
-            ("tool ≤ 10", "tool", lambda p: p <= 0.10 + 1e-9),
-            ("tool 15", "tool", [0.15]),
-            ("Table II tests", None, None),
-            ("held-out shapes", "heldout-shape", None),
-            ("held-out offsets", "heldout-offset", None)]
-    head = "| model | " + " | ".join(c[0] + " [cm]" for c in cols) + " | train time / seed [s] |"
-    lines = [head, "|---|" + "---:|" * (len(cols) + 1)]
+    head = "| model | " + " | ".join(c.name + " [cm]" for c in COMPARISON) + " | train time / seed [s] |"
+    lines = [head, "|---|" + "---:|" * (len(COMPARISON) + 1)]
     for model in list(models) + ["controller"]:
-        cells = []
-        for _, sweep, params in cols:
-            if sweep is None:
-                sel = [r for s in ("test-circle", "test-line", "test-static")
-                       for r in select(rows, model, s)]
-            else:
-                sel = select(rows, model, sweep, params)
-            cells.append(fmt_cm(*seed_stat(sel)[:2]))
+        cells = [fmt_cm(*summary.stat(rows, model)[:2]) for summary in COMPARISON]
         t = timings.get(model)
         tcell = f"{np.mean(t):.1f}" if t else "–"
         lines.append(f"| {model} | " + " | ".join(cells) + f" | {tcell} |")
@@ -143,8 +107,8 @@ def targets_table(rows, model: str) -> str:
     """The generalization targets: mean and worst point (seed-mean), against the target."""
     lines = ["| sweep | target [cm] | mean ± std [cm] | worst point [cm] | met |",
              "|---|---:|---:|---:|:---:|"]
-    for label, sweep, params, target in TARGETS:
-        sel = select(rows, model, sweep, params)
+    for label, summary, target in TARGETS:
+        sel = summary.rows(rows, model)
         m, s, _ = seed_stat(sel)
         w = worst(sel)
         met = "–" if math.isnan(w) else ("yes" if w <= target else "no")
@@ -170,23 +134,21 @@ def heldout_table(rows, models) -> str:
 def paper_checks(rows, model: str) -> list[str]:
     """Plain sentences comparing ``model`` with what the paper states."""
     out = []
-    lo = select(rows, model, "spatial", lambda p: p <= 0.15 + 1e-9)
-    at20 = select(rows, model, "spatial", [0.20])
+    lo, at20 = SPATIAL_LE_15.rows(rows, model), SPATIAL_20.rows(rows, model)
     if lo and at20:
         w15, w20 = worst(lo), worst(at20)
         verdict = "matches" if w20 < 0.04 else "falls short of"
         out.append(f"Fig. 5 (paper: error 'rather constant and very low up to 15 cm', 'clearly below "
                    f"4 cm' at r = 20 cm, every training offset): worst training offset at r ≤ 15 cm "
                    f"{w15 * 100:.2f} cm, at r = 20 cm {w20 * 100:.2f} cm — {verdict} the 4 cm claim.")
-    t10 = select(rows, model, "tool", lambda p: p <= 0.10 + 1e-9)
-    t15 = select(rows, model, "tool", [0.15])
+    t10, t15 = TOOL_LE_10.rows(rows, model), TOOL_15.rows(rows, model)
     if t10:
         w10 = worst(t10)
         verdict = "matches" if w10 <= 0.015 else "falls short of"
         out.append(f"Fig. 7 (paper: 'very good up to a scaling length of 10 cm'; we read 'very good' "
                    f"as ≤ 1.5 cm): worst direction at length ≤ 10 cm {w10 * 100:.2f} cm — {verdict} "
                    f"it" + (f"; at 15 cm {worst(t15) * 100:.2f} cm." if t15 else "."))
-    tests = [r for s in ("test-circle", "test-line", "test-static") for r in select(rows, model, s)]
+    tests = TESTS.rows(rows, model)
     if tests:
         wt = worst(tests)
         verdict = "matches" if wt <= 0.015 else "falls short of"

@@ -63,18 +63,11 @@ def log_sweeps(writer, rows, step_scale: float = 1000.0) -> None:
 
 
 def _summary_metrics(rows, model) -> dict:
-    from torchrc.paper.report import seed_stat, select
+    """The TensorBoard ``summary/<key>`` hparams metrics (:mod:`torchrc.eval.summaries`)."""
+    from torchrc.eval.summaries import SPATIAL_20, SPATIAL_LE_15, TESTS, TOOL_15, TOOL_LE_10
 
-    def m(sweep, params=None):
-        return seed_stat(select(rows, model, sweep, params))[0]
-
-    return {
-        "summary/spatial_r_le_15cm": m("spatial", lambda p: p <= 0.15 + 1e-9),
-        "summary/spatial_r_20cm": m("spatial", [0.20]),
-        "summary/tool_le_10cm": m("tool", lambda p: p <= 0.10 + 1e-9),
-        "summary/tool_15cm": m("tool", [0.15]),
-        "summary/tests": float(sum(m(s) for s in ("test-circle", "test-line", "test-static")) / 3),
-    }
+    return {f"summary/{s.key}": s.stat(rows, model)[0]
+            for s in (SPATIAL_LE_15, SPATIAL_20, TOOL_LE_10, TOOL_15, TESTS)}
 
 
 def _flat_hparams(hp) -> dict:

@@ -2,7 +2,8 @@
 tool-tip motion and the wrist's path), Fig. 4 (the training pattern).
 
 Each function returns a matplotlib Figure and saves a PNG when ``path`` is given. The postures
-come from the whole-body controller (``torchrc.robot.control``).
+come from the whole-body controller (``torchrc.robot.control``): passed in (``reproduce`` gives the
+sweep reference postures it already holds) or solved here.
 """
 
 from __future__ import annotations
@@ -26,24 +27,39 @@ from torchrc.paper.figures.postures import draw_postures, save
 
 __all__ = ["figure_2a", "figure_2b", "figure_4"]
 
+#: samples of the Fig. 2b line: those of the ``test-line`` sweep (Fig. 6b)
+LINE_SAMPLES = 50
 
 
-def figure_2a(robot=None, controller=None, *, target=None, offsets=None, path=None,
+def figure_2a(robot=None, controller=None, *, target=None, offsets=None, postures=None, path=None,
               view=(18, -105)):
     """Fig. 2a: the same target reached with different tool-tip offsets (default: Table II's
     test offsets x-test, y-test, z-test on the right hand; the left hand holds its target).
 
     target (2, 3) [left, right], default the two circle centres; offsets: dict name -> (2, 3).
+    postures: dict name -> joint angles (15,) or (T, 15) (the last sample is drawn) already solved
+    for ``target`` (e.g. the ``test-static`` sweep's reference postures); default: the controller
+    solves them here. The legend shows each posture's tool-tip residual (max over the hands).
     """
-    ctrl = default_controller(robot, controller)
-    robot = ctrl.robot
+    ctrl = default_controller(robot, controller) if postures is None or robot is None else None
+    robot = ctrl.robot if ctrl is not None else robot
     offsets = dict(TEST_OFFSETS if offsets is None else offsets)
     tgt = torch.tensor([LEFT_CENTER, RIGHT_CENTER], dtype=torch.float64) if target is None \
         else torch.as_tensor(target, dtype=torch.float64)
     if tgt.shape != (2, 3):
         raise ValueError(f"target must have shape (2, 3) [left, right], got {tuple(tgt.shape)}")
     O = torch.stack([torch.as_tensor(o, dtype=torch.float64) for o in offsets.values()])
-    q, res = ctrl.solve(tgt.expand(len(O), 2, 3), O, return_residual=True)
+    if postures is None:
+        q, res = ctrl.solve(tgt.expand(len(O), 2, 3), O, return_residual=True)
+    else:
+        missing = [n for n in offsets if n not in postures]
+        if missing:
+            raise KeyError(f"postures has no entry for offset(s) {missing}")
+        q = torch.stack([torch.as_tensor(postures[n], dtype=robot.dtype).reshape(-1, robot.dof)[-1]
+                         for n in offsets])
+        with torch.no_grad():
+            res = torch.linalg.vector_norm(robot.tool_tips(q, O.to(robot.dtype)) - tgt.to(robot.dtype),
+                                           dim=-1)
     colors = plt.cm.tab10(np.arange(len(O)))
     fig = draw_postures(robot, q, O, targets=tgt, colors=list(colors), view=view,
                         title="Fig. 2a: one target, offsets " + ", ".join(offsets))
@@ -57,17 +73,25 @@ def figure_2a(robot=None, controller=None, *, target=None, offsets=None, path=No
 
 
 def figure_2b(robot=None, controller=None, *, start=LINE_START, end=LINE_END, offset=None,
-              n: int = 25, postures: int = 5, path=None, view=(22, -40)):
+              n: int = LINE_SAMPLES, postures: int = 5, q=None, path=None, view=(22, -40)):
     """Fig. 2b: the right tool tip moves along a straight line (blue) with a constant offset
     (default z-test, as in Fig. 6b); the wrist point's path (green) is strongly curved.
 
-    ``postures`` evenly spaced postures of the ``n``-sample motion are drawn.
+    ``postures`` evenly spaced postures of the ``n``-sample motion are drawn. ``q`` (n, 15): the
+    motion's joint angles already tracked (e.g. the ``test-line`` sweep's reference postures);
+    default: the controller tracks the line here.
     """
-    ctrl = default_controller(robot, controller)
-    robot = ctrl.robot
+    ctrl = default_controller(robot, controller) if q is None or robot is None else None
+    robot = ctrl.robot if ctrl is not None else robot
     off = TEST_OFFSETS["z-test"] if offset is None else torch.as_tensor(offset, dtype=torch.float64)
     L = line(start, end, n)
-    q = ground_truth(L, off, controller=ctrl)
+    if q is None:
+        q = ground_truth(L, off, controller=ctrl)
+    else:
+        q = torch.as_tensor(q, dtype=robot.dtype)
+        if q.shape != (n, robot.dof):
+            raise ValueError(f"q must have shape ({n}, {robot.dof}) for the {n}-sample line, "
+                             f"got {tuple(q.shape)}")
     with torch.no_grad():
         tips = robot.tool_tips(q, off)[:, 1]
         wrists = robot.wrists(q)[:, 1]

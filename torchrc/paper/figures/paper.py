@@ -53,7 +53,7 @@ def write_figures(folder, robot, rows, models: dict, ref_q: dict, training, orde
     ``torchrc.eval.sweeps.reference``); training: the ``TrainingSet``; order: model names, the first
     is the one shown in Fig. 5–7 (top) and 6.
     """
-    from torchrc.data import STATIC_TARGET, TEST_OFFSETS, TRAIN_OFFSETS
+    from torchrc.data import LINE_END, LINE_START, STATIC_TARGET, TEST_OFFSETS, TRAIN_OFFSETS
     from torchrc.eval.sweeps import Case, spatial_cases, test_cases
     from torchrc.paper.figures.groundtruth import figure_2a, figure_2b, figure_4
 
@@ -64,14 +64,18 @@ def write_figures(folder, robot, rows, models: dict, ref_q: dict, training, orde
     tcases = {c.key: c for c in test_cases()}
 
     paths["fig4"] = save(figure_4(), folder / "fig4_training_pattern.png")
-    paths["fig2a"] = save(figure_2a(robot), folder / "fig2a_controller_offsets.png")
-    paths["fig2b"] = save(figure_2b(robot), folder / "fig2b_controller_line.png")
-
     static_keys = [("test-static", 0.0, n) for n in TEST_OFFSETS]
     target = torch.tensor(STATIC_TARGET)
     gt_static = {k[2]: ref_q[k] for k in static_keys if k in ref_q}
     line_key = ("test-line", 0.0, "z-test")
     lc: Case = tcases[line_key]
+    # Fig. 2a / 2b draw the reference postures the sweeps already hold (same target, offsets, line)
+    paths["fig2a"] = save(figure_2a(robot, target=target, postures=gt_static
+                                    if len(gt_static) == len(TEST_OFFSETS) else None),
+                          folder / "fig2a_controller_offsets.png")
+    paths["fig2b"] = save(figure_2b(robot, start=LINE_START, end=LINE_END, n=lc.targets.shape[0],
+                                    q=ref_q.get(line_key)),
+                          folder / "fig2b_controller_line.png")
 
     with torch.no_grad():
         net_static = {k[2]: model.predict(tcases[k].targets, tcases[k].offsets) for k in static_keys}

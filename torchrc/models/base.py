@@ -1,0 +1,231 @@
+"""``IKModule``: the one base class of every inverse-kinematics LightningModule (reservoir, ESN,
+MLP, GRU).
+
+A subclass implements one method,
+
+    ``predict_u(u (T, 12)) -> q_hat (T, 15)``   raw input sequence in, joint angles out,
+
+and its training; it gets from here:
+
+* ``predict(targets, offsets)`` -- the model protocol of :mod:`torchrc.models.protocol`: validation
+  through :func:`torchrc.data.inputs.as_inputs` (ValueError for bad shapes/NaN), eval mode, no grad;
+* ``robot``: the :class:`torchrc.ToolKinematics` of ``hparams.robot`` (loaded on first use);
+* ``segment_errors(u, d)`` -- THE eq. (6) evaluator on training data: ``predict_u`` run *segment by
+  segment* (a segment = a run of samples with the same tool-tip offsets, one training offset of the
+  served sequence), each with the recurrent models' reset/settle protocol -- exactly what the
+  sweeps measure on test data -- and ``log_segment_errors`` logging its result under the tags
+  ``train/tool_tip_error`` (m), ``train/tool_tip_error/<i>`` per segment (at most
+  :data:`MAX_SEGMENT_LOGS` segments) and, with ``d``, ``train/rms_joint`` (rad; hip_z in m);
+* with ``log_every_epoch`` (the baselines): the training set read once when training starts
+  (``training_data``) and ``segment_errors`` logged after every epoch;
+* the normalisation buffers ``u_mean, u_std`` (12,), ``q_mean, q_std`` (15,)
+  (``register_normalisation``, filled by ``copy_statistics`` with
+  :func:`torchrc.data.inputs.column_stats`, saved in checkpoints);
+* ``configure_optimizers``: Adam with ``hparams.lr``, ``hparams.weight_decay`` (default 0) and a
+  per-epoch exponential decay to ``hparams.lr_end`` (:func:`decay_factor`).
+"""
+
+from __future__ import annotations
+
+import lightning as L
+import torch
+
+from torchrc.data.inputs import as_inputs, column_stats, offset_segments, split_inputs
+from torchrc.models.checkpoint import CheckpointedModel
+from torchrc.reservoir.online import decay_gamma
+from torchrc.robot.metrics import tool_tip_distances
+
+__all__ = ["IKModule", "MAX_SEGMENT_LOGS", "check_batch", "decay_factor"]
+
+#: Per-segment ``train/tool_tip_error/<i>`` tags are logged for at most this many segments.
+MAX_SEGMENT_LOGS = 16
+
+
+def decay_factor(lr: float, lr_end: float | None, n: int):
+    """LambdaLR factor: exponential decay from ``lr`` (epoch 0) to ``lr_end`` (epoch n - 1), with
+    the per-epoch factor of :func:`torchrc.reservoir.online.decay_gamma`; constant for
+    ``lr_end=None`` or ``n <= 1``."""
+    if lr_end is None or n <= 1:
+        return lambda e: 1.0
+    g = decay_gamma(lr, lr_end, n)
+    return lambda e: g ** min(e, n - 1)
+
+
+def check_batch(batch, name: str = "batch") -> tuple[torch.Tensor, torch.Tensor]:
+    """A training batch (u (T, 12), d (T, 15)) with finite values, else ``ValueError``."""
+    if not isinstance(batch, (tuple, list)) or len(batch) < 2:
+        raise ValueError(f"{name} must be (u, d), got {type(batch).__name__}")
+    u, d = batch[0], batch[1]
+    if u.ndim != 2 or u.shape[-1] != 12 or d.shape != (u.shape[0], 15):
+        raise ValueError(f"{name} must be u (T, 12), d (T, 15), got {tuple(u.shape)}, {tuple(d.shape)}")
+    if not (torch.isfinite(u).all() and torch.isfinite(d).all()):
+        raise ValueError(f"{name} contains NaN or inf")
+    return u, d
+
+
+class IKModule(CheckpointedModel, L.LightningModule):
+    """Base of every IK LightningModule; subclasses implement ``predict_u`` and their training.
+
+    Parameters
+    ----------
+    robot : str
+        Robot name or URDF path for the eq. (6) training tool-tip error (``torchrc.load_robot``).
+    """
+
+    #: Whether ``predict_u`` also takes a batch of sequences, u (T, B, 12) -> (T, B, 15).
+    batched_predict = False
+    #: Read the training set when training starts and log ``segment_errors`` after every epoch.
+    log_every_epoch = False
+
+    def __init__(self, robot: str = "asimo") -> None:
+        super().__init__()
+        self.robot_name = robot
+        self._robot = None
+        #: (u (T, 12), d (T, 15)): the training set, read when training starts (log_every_epoch).
+        self.train_data: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    # ------------------------------------------------------------------ protocol
+    @property
+    def robot(self):
+        """The :class:`torchrc.ToolKinematics` used for the tool-tip error (loaded on first use)."""
+        if self._robot is None:
+            from torchrc.robot.load import load_robot
+            self._robot = load_robot(self.robot_name)
+        return self._robot
+
+    def predict_u(self, u: torch.Tensor) -> torch.Tensor:
+        """u (T, 12) raw inputs -> q_hat (T, 15); no grad needed, the caller sets the mode."""
+        raise NotImplementedError
+
+    @torch.no_grad()
+    def predict(self, targets, offsets) -> torch.Tensor:
+        """The model protocol: targets (T, 2, 3), offsets (T, 2, 3) or (2, 3) -> q_hat (T, 15).
+
+        Any float dtype, tensor or array; the result is a float tensor of the module's dtype, on its
+        device, without grad, computed in eval mode (the previous mode is restored).
+        """
+        u = as_inputs(targets, offsets, dtype=self.dtype, device=self.device)
+        was_training = self.training
+        self.eval()
+        try:
+            return self.predict_u(u).detach()
+        finally:
+            self.train(was_training)
+
+    # ------------------------------------------------------------------ eq. (6) on training data
+    def predict_segments(self, u: torch.Tensor) -> torch.Tensor:
+        """q_hat (T, 15) of ``predict_u`` run separately on every constant-offset segment of u (T, 12).
+
+        With ``batched_predict``, segments of equal length run as one batch (same result, faster).
+        """
+        segs = offset_segments(u)
+        q = None
+        by_len: dict[int, list[slice]] = {}
+        for s in segs:
+            by_len.setdefault(s.stop - s.start, []).append(s)
+        for group in by_len.values():
+            if self.batched_predict and len(group) > 1:
+                out = self.predict_u(torch.stack([u[s] for s in group], dim=1))  # (L, B, 15)
+                parts = [(s, out[:, j]) for j, s in enumerate(group)]
+            else:
+                parts = [(s, self.predict_u(u[s])) for s in group]
+            for s, qs in parts:
+                if q is None:
+                    q = torch.empty(u.shape[0], qs.shape[-1], dtype=qs.dtype, device=qs.device)
+                q[s] = qs
+        return q
+
+    @torch.no_grad()
+    def segment_errors(self, u: torch.Tensor, d: torch.Tensor | None = None) -> dict[str, float]:
+        """Eq. (6) of ``predict`` on training data u (T, 12), run per constant-offset segment with
+        the test protocol (eval mode; the previous mode is restored).
+
+        Returns ``tool_tip_error`` (eq. 6 over all samples, m), ``tool_tip_error/<i>`` per segment
+        ``i`` (if there are at most :data:`MAX_SEGMENT_LOGS`) and, given d (T, 15), ``rms_joint``
+        (RMS joint error over samples and joints, rad; hip_z in m).
+        """
+        was_training = self.training
+        self.eval()
+        try:
+            q = self.predict_segments(u)
+        finally:
+            self.train(was_training)
+        targets, offsets = split_inputs(u)
+        dist = tool_tip_distances(self.robot, q.cpu(), targets.cpu(), offsets.cpu()).mean(-1)  # (T,)
+        out = {"tool_tip_error": float(dist.mean())}
+        if d is not None:
+            out["rms_joint"] = float((q - d.to(q)).square().mean().sqrt())
+        segs = offset_segments(u)
+        if len(segs) <= MAX_SEGMENT_LOGS:
+            for i, s in enumerate(segs):
+                out[f"tool_tip_error/{i}"] = float(dist[s].mean())
+        return out
+
+    def log_segment_errors(self, errors: dict[str, float]) -> None:
+        """Log a ``segment_errors`` result as ``train/<name>`` (epoch values)."""
+        for name, val in errors.items():
+            self.log(f"train/{name}", val, on_step=False, on_epoch=True,
+                     prog_bar=name == "tool_tip_error")
+
+    def on_train_start(self) -> None:
+        """With ``log_every_epoch``: read the training set once (``train_data``)."""
+        if self.log_every_epoch:
+            self.train_data = self.training_data()
+
+    def on_train_epoch_end(self) -> None:
+        if self.log_every_epoch and self.train_data is not None:
+            self.log_segment_errors(self.segment_errors(*self.train_data))
+
+    # ------------------------------------------------------------------ normalisation
+    def register_normalisation(self) -> None:
+        """Buffers ``u_mean, u_std`` (12,) and ``q_mean, q_std`` (15,): identity until
+        ``copy_statistics``; saved in checkpoints, so a checkpoint is self-contained."""
+        self.register_buffer("u_mean", torch.zeros(12))
+        self.register_buffer("u_std", torch.ones(12))
+        self.register_buffer("q_mean", torch.zeros(15))
+        self.register_buffer("q_std", torch.ones(15))
+
+    def copy_statistics(self) -> None:
+        """Training data statistics (:func:`torchrc.data.inputs.column_stats` of ``train_data``)
+        into the normalisation buffers."""
+        u, d = self.train_data
+        for buf, val in zip((self.u_mean, self.u_std, self.q_mean, self.q_std),
+                            (*column_stats(u), *column_stats(d))):
+            buf.copy_(val)
+
+    # ------------------------------------------------------------------ optimisation
+    def configure_optimizers(self):
+        """Adam (``hparams.lr``, ``hparams.weight_decay``), lr decaying per epoch to ``hparams.lr_end``
+        over ``trainer.max_epochs`` epochs (:func:`decay_factor`)."""
+        hp = self.hparams
+        opt = torch.optim.Adam(self.parameters(), lr=hp.lr, weight_decay=hp.get("weight_decay", 0.0))
+        n = self.trainer.max_epochs if self.trainer.max_epochs and self.trainer.max_epochs > 0 else 1
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, decay_factor(hp.lr, hp.get("lr_end"), n))
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}
+
+    # ------------------------------------------------------------------ data
+    def training_data(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The whole training set u (T, 12), d (T, 15) of the trainer's train dataloader, in time order.
+
+        Time order = the dataset's index order (a shuffling loader is bypassed, so a "samples"
+        loader gives the same sequence as a "sequence" one); an iterable dataset is read as served.
+        Items may be single samples (u (12,), d (15,)) or sequences (u (T, 12), d (T, 15)).
+        """
+        loader = self.trainer.train_dataloader
+        if loader is None:
+            raise ValueError("no train dataloader: fit this model with a DataModule or dataloader")
+        ds = getattr(loader, "dataset", None)
+        if ds is not None and hasattr(ds, "__getitem__") and hasattr(ds, "__len__"):
+            items = [ds[i] for i in range(len(ds))]
+        else:
+            items = list(loader)
+        us = [torch.as_tensor(b[0]) for b in items]
+        ds_ = [torch.as_tensor(b[1]) for b in items]
+        if us and us[0].ndim == 1:
+            u, d = torch.stack(us), torch.stack(ds_)
+        else:
+            u, d = torch.cat(us), torch.cat(ds_)
+        if u.ndim != 2 or u.shape[-1] != 12 or d.ndim != 2 or d.shape[-1] != 15:
+            raise ValueError(f"training batches must be (u (.., 12), d (.., 15)), got {tuple(u.shape)}, "
+                             f"{tuple(d.shape)}")
+        return u.to(self.device, self.dtype), d.to(self.device, self.dtype)
