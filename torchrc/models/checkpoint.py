@@ -1,32 +1,78 @@
 """Checkpoints: ``load_model`` restores any trained torchrc model saved by ``lightning.Trainer``.
 
-The checkpoint records the model's kind (``torchrc_kind``, :mod:`torchrc.models.registry`) and, for
-older readers, its class path (``torchrc_class``). ``load_model`` resolves the class only through
-the registry (old class paths are aliases of their kinds), so this layer never imports the higher
-ones (baselines) statically and a checkpoint cannot name an arbitrary class.
+What a checkpoint must hold, and what ``load_model`` checks before it builds anything:
+
+* it is read with ``torch.load(weights_only=True)``: plain containers, numbers, strings and tensors
+  only (Lightning's checkpoints need no other type; :data:`SAFE_GLOBALS` lists the few allowed
+  classes), so a crafted file cannot run code;
+* the model class comes only from the registry of model kinds (:mod:`torchrc.models.registry`):
+  the checkpoint records its kind (``torchrc_kind``) and, for older readers, its class path
+  (``torchrc_class``); old class paths are aliases of their kinds; anything else is refused;
+* the Lightning entries ``state_dict`` and ``hyper_parameters`` are present;
+* the SHA-256 digest of the weights (``torchrc_digest``, written at save time by
+  :class:`CheckpointedModel`) matches the loaded weights: a flipped byte is an error, not a
+  different network (checkpoints written before digests existed load with a warning);
+* every floating-point tensor of the weights is finite.
+
+Errors are ``ValueError`` naming the file (and the tensor). The model is built from its
+hyper-parameters and the weights loaded strictly, so nothing in the file chooses what is imported.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import inspect
+import io
+import warnings
 from pathlib import Path
 
 import torch
 
 from torchrc.models import registry
 
-__all__ = ["CLASS_KEY", "KIND_KEY", "CheckpointedModel", "checkpoint_kind", "count_optimizer_step",
-           "load_model"]
+__all__ = ["CLASS_KEY", "DIGEST_KEY", "KIND_KEY", "SAFE_GLOBALS", "CheckpointedModel",
+           "checkpoint_kind", "check_device", "count_optimizer_step", "load_model",
+           "weights_digest"]
 
 CLASS_KEY = "torchrc_class"
 KIND_KEY = "torchrc_kind"
-#: Hyper-parameter entries LightningCLI adds that are not constructor arguments (their class path
-#: is the one at save time; the class comes from the registry instead).
+DIGEST_KEY = "torchrc_digest"
+def _safe_globals() -> list:
+    """Classes a checkpoint may contain besides what ``weights_only`` always allows (dict,
+    OrderedDict, list, tuple, numbers, str, None, tensors): Lightning's ``AttributeDict`` (a plain
+    dict subclass some Lightning versions store as ``hyper_parameters``). Lightning 2.6 writes
+    ``hyper_parameters`` as a dict of plain values (LightningCLI adds the strings ``_class_path``
+    and ``_instantiator``); loops, callback states (ModelCheckpoint: paths, scores as tensors),
+    optimizer and LambdaLR/ExponentialLR states are plain containers of numbers and tensors."""
+    from lightning.fabric.utilities.data import AttributeDict
+
+    return [AttributeDict]
+
+
+#: See :func:`_safe_globals`.
+SAFE_GLOBALS = _safe_globals()
+#: Hyper-parameter entries LightningCLI adds that are not constructor arguments.
 _CLI_KEYS = ("_instantiator", "_class_path")
 
 
+def weights_digest(state_dict) -> str:
+    """SHA-256 over a state dict: every entry's name, dtype, shape and bytes, in sorted order."""
+    h = hashlib.sha256()
+    for name in sorted(state_dict):
+        v = state_dict[name]
+        h.update(name.encode())
+        if isinstance(v, torch.Tensor):
+            t = v.detach().cpu().contiguous()
+            h.update(f"{t.dtype}{tuple(t.shape)}".encode())
+            h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+        else:
+            h.update(repr(v).encode())
+    return h.hexdigest()
+
+
 class CheckpointedModel:
-    """Mixin for LightningModules: records kind and class path so ``load_model`` can restore it."""
+    """Mixin for LightningModules: records kind, class path and weights digest at save time."""
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:  # Lightning hook
         cls = type(self)
@@ -34,6 +80,8 @@ class CheckpointedModel:
         kind = registry.kind_of(cls)
         if kind is not None:
             checkpoint[KIND_KEY] = kind
+        if "state_dict" in checkpoint:
+            checkpoint[DIGEST_KEY] = weights_digest(checkpoint["state_dict"])
 
 
 def count_optimizer_step(module) -> None:
@@ -46,6 +94,21 @@ def count_optimizer_step(module) -> None:
     progress = trainer.fit_loop.epoch_loop.manual_optimization.optim_step_progress
     progress.increment_ready()
     progress.increment_completed()
+
+
+def check_device(device) -> None:
+    """``ValueError`` when ``device`` names an accelerator this machine does not have."""
+    if device is None or callable(device) or isinstance(device, dict):
+        return
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError) as exc:
+        raise ValueError(f"unknown device {device!r}: {exc}") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {str(device)!r} requested but CUDA is not available on this "
+                         "machine (torch.cuda.is_available() is False); use 'cpu'")
+    if dev.type == "mps" and not torch.backends.mps.is_available():
+        raise ValueError(f"device {str(device)!r} requested but MPS is not available; use 'cpu'")
 
 
 def checkpoint_kind(ckpt: dict, path="checkpoint") -> str:
@@ -64,34 +127,70 @@ def checkpoint_kind(ckpt: dict, path="checkpoint") -> str:
         raise ValueError(f"{path}: {exc}") from None
 
 
+def _read(path: Path, map_location) -> dict:
+    data = path.read_bytes()  # read once: what is verified is what is built
+    allow = getattr(torch.serialization, "safe_globals", None)  # torch >= 2.5
+    try:
+        with allow(SAFE_GLOBALS) if allow is not None else contextlib.nullcontext():
+            return torch.load(io.BytesIO(data), map_location=map_location, weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - any unpickling problem means "not a checkpoint"
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        if "Weights only load failed" in str(exc) or "Unsupported global" in str(exc):
+            msg = ("it contains objects other than tensors and plain values, which torchrc does "
+                   "not load (weights_only=True): " + next(
+                       (ln.strip() for ln in str(exc).splitlines() if "GLOBAL" in ln), msg))
+        raise ValueError(f"{path} is not a readable torch checkpoint: {msg}") from None
+
+
+def _verify(ckpt: dict, path: Path) -> None:
+    missing = [k for k in ("state_dict", "hyper_parameters") if k not in ckpt]
+    if missing:
+        raise ValueError(f"{path} is not a Lightning checkpoint: no {', '.join(map(repr, missing))} "
+                         "entry (save models with lightning's trainer.save_checkpoint)")
+    sd = ckpt["state_dict"]
+    if not isinstance(sd, dict) or not isinstance(ckpt["hyper_parameters"], dict):
+        raise ValueError(f"{path}: 'state_dict' and 'hyper_parameters' must be dicts")
+    digest = ckpt.get(DIGEST_KEY)
+    if digest is None:
+        warnings.warn(f"{path} has no weights digest (written before torchrc recorded one); its "
+                      "integrity cannot be checked", UserWarning, stacklevel=3)
+    elif digest != weights_digest(sd):
+        raise ValueError(f"{path}: the weights do not match the digest stored when the checkpoint "
+                         "was saved (the file is corrupted or was modified)")
+    for name, t in sd.items():
+        if isinstance(t, torch.Tensor) and (t.is_floating_point() or t.is_complex()) \
+                and not torch.isfinite(t).all():
+            raise ValueError(f"{path}: tensor '{name}' contains NaN or inf")
+
+
+def _build(cls, ckpt: dict, path: Path):
+    hp = {k: v for k, v in ckpt["hyper_parameters"].items() if k not in _CLI_KEYS}
+    params = inspect.signature(cls.__init__).parameters
+    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        hp = {k: v for k, v in hp.items() if k in params}
+    try:
+        model = cls(**hp)
+        model.on_load_checkpoint(ckpt)
+        model.load_state_dict(ckpt["state_dict"], strict=True)
+    except (TypeError, RuntimeError, KeyError) as exc:
+        raise ValueError(f"{path}: the checkpoint does not fit {cls.__name__}: {exc}") from None
+    return model
+
+
 def load_model(path, map_location="cpu"):
     """Restore any trained torchrc model from a Lightning checkpoint; ready to ``predict``.
 
     Raises ``FileNotFoundError`` for a missing file and ``ValueError`` for a file that is not a
-    torchrc checkpoint or names no known model kind.
+    torchrc checkpoint, names no known model kind, fails its digest or holds NaN/inf weights
+    (module docstring).
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint not found: {path}")
-    try:
-        ckpt = torch.load(path, map_location=map_location, weights_only=False)
-    except Exception as exc:  # noqa: BLE001 - any unpickling problem means "not a checkpoint"
-        raise ValueError(f"{path} is not a readable torch checkpoint: {exc}") from exc
+    check_device(map_location)
+    ckpt = _read(path, map_location)
     cls = registry.model_class(checkpoint_kind(ckpt, path))
+    _verify(ckpt, path)
     model = _build(cls, ckpt, path)
     model.eval()
-    return model
-
-
-def _build(cls, ckpt: dict, path: Path):
-    """The model from its saved hyper-parameters, then its weights (strict), like Lightning's
-    ``load_from_checkpoint`` but with the class from the registry: a LightningCLI checkpoint's
-    ``_class_path`` (which moved with the renovation) is not used."""
-    hp = {k: v for k, v in (ckpt.get("hyper_parameters") or {}).items() if k not in _CLI_KEYS}
-    params = inspect.signature(cls.__init__).parameters
-    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
-        hp = {k: v for k, v in hp.items() if k in params}
-    model = cls(**hp)
-    model.on_load_checkpoint(ckpt)
-    model.load_state_dict(ckpt["state_dict"], strict=True)
     return model

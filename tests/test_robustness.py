@@ -1,0 +1,150 @@
+"""Issue 15 (reliability and security) in the models, eval, paper and CLI layers: each case that
+once lost files, ran code from a file, gave a silent wrong answer or an unclear message."""
+
+from __future__ import annotations
+
+import math
+import pickle
+import zipfile
+from pathlib import Path
+
+import lightning as L
+import pytest
+import torch
+from torch.utils.data import DataLoader, TensorDataset
+
+import torchrc
+from torchrc.data.inputs import as_inputs
+from torchrc.models.checkpoint import DIGEST_KEY, weights_digest
+
+OFFSETS = ([[0.05, 0.0, 0.0], [0.05, 0.0, 0.0]], [[0.05, 0.0, 0.0], [0.10, 0.0, 0.0]])
+
+
+def _synthetic(robot, n: int = 48):
+    """u (T, 12), d (T, 15) float32: smooth joint loops inside the limits and their tool tips."""
+    g = torch.Generator().manual_seed(0)
+    mid, half = (robot.lower + robot.upper) / 2, (robot.upper - robot.lower) / 2
+    t = torch.arange(n, dtype=torch.float64) / n * 2 * math.pi
+    us, ds = [], []
+    for k, o in enumerate(OFFSETS):
+        amp = 0.25 * half * torch.rand(15, generator=g, dtype=torch.float64)
+        q = mid + 0.1 * k * half + amp * torch.sin(t[:, None] + k)
+        o = torch.tensor(o, dtype=torch.float64)
+        us.append(as_inputs(robot.tool_tips(q, o), o, dtype=torch.float64))
+        ds.append(q)
+    return torch.cat(us).float(), torch.cat(ds).float()
+
+
+class _Data(L.LightningDataModule):
+    """Like ``PaperData``: "sequence" = one batch; "samples" = shuffled with a seeded generator
+    created in ``train_dataloader`` (so a resumed run re-creates it from the seed)."""
+
+    def __init__(self, u, d, mode="sequence"):
+        super().__init__()
+        self.u, self.d, self.mode = u, d, mode
+
+    def train_dataloader(self):
+        if self.mode == "sequence":
+            return DataLoader([(self.u, self.d)], batch_size=None)
+        return DataLoader(TensorDataset(self.u, self.d), batch_size=16, shuffle=True,
+                          generator=torch.Generator().manual_seed(0))
+
+
+def _trainer(epochs, **kw):
+    kw.setdefault("enable_checkpointing", False)
+    return L.Trainer(max_epochs=epochs, logger=False, enable_progress_bar=False,
+                     enable_model_summary=False, accelerator="cpu", devices=1, **kw)
+
+
+@pytest.fixture(scope="module")
+def data(robot):
+    return _synthetic(robot)
+
+
+@pytest.fixture(scope="module")
+def mlp_ckpt(data, tmp_path_factory):
+    from torchrc.baselines.mlp import MLPIK
+
+    model = MLPIK(hidden=(8,), lr=1e-2)
+    trainer = _trainer(1)
+    trainer.fit(model, _Data(*data, "samples"))
+    path = tmp_path_factory.mktemp("ckpt") / "mlp.ckpt"
+    trainer.save_checkpoint(path)
+    return path
+
+
+# ---------------------------------------------------------------------- 3. checkpoints
+def test_checkpoint_with_code_is_refused(mlp_ckpt, tmp_path):
+    """A crafted checkpoint whose unpickling calls a function: refused (weights_only), not run."""
+    marker = tmp_path / "pwned"
+
+    class Evil:
+        def __reduce__(self):
+            return (Path.touch, (marker,))
+
+    ckpt = torch.load(mlp_ckpt, weights_only=False)
+    ckpt["hyper_parameters"]["robot"] = Evil()
+    bad = tmp_path / "evil.ckpt"
+    torch.save(ckpt, bad, pickle_protocol=pickle.DEFAULT_PROTOCOL)
+    with pytest.raises(ValueError, match="evil.ckpt"):
+        torchrc.load_model(bad)
+    assert not marker.exists()
+
+
+def test_class_entry_naming_a_callable_is_refused(mlp_ckpt, tmp_path):
+    ckpt = torch.load(mlp_ckpt, weights_only=True)
+    del ckpt["torchrc_kind"]
+    ckpt["torchrc_class"] = "os:system"
+    torch.save(ckpt, tmp_path / "x.ckpt")
+    with pytest.raises(ValueError, match="'os:system' is not a torchrc model kind"):
+        torchrc.load_model(tmp_path / "x.ckpt")
+
+
+def test_flipped_byte_is_an_error(mlp_ckpt, tmp_path):
+    """A flipped byte inside the stored weights: an error naming the file, not another network."""
+    raw = bytearray(mlp_ckpt.read_bytes())
+    with zipfile.ZipFile(mlp_ckpt) as zf:
+        entries = [i for i in zf.infolist() if "/data/" in i.filename]
+        info = max(entries, key=lambda i: i.file_size)  # the biggest weight tensor
+    # local file header: 30 bytes + name + extra, then the (stored, uncompressed) data
+    name_len = int.from_bytes(raw[info.header_offset + 26: info.header_offset + 28], "little")
+    extra_len = int.from_bytes(raw[info.header_offset + 28: info.header_offset + 30], "little")
+    start = info.header_offset + 30 + name_len + extra_len
+    raw[start + info.file_size // 2] ^= 0x10
+    bad = tmp_path / "flipped.ckpt"
+    bad.write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match="flipped.ckpt"):
+        torchrc.load_model(bad)
+
+
+def test_modified_weights_fail_the_digest(mlp_ckpt, tmp_path):
+    ckpt = torch.load(mlp_ckpt, weights_only=True)
+    assert ckpt[DIGEST_KEY] == weights_digest(ckpt["state_dict"])
+    ckpt["state_dict"]["net.0.weight"][0, 0] += 1e-3
+    torch.save(ckpt, tmp_path / "edited.ckpt")
+    with pytest.raises(ValueError, match="edited.ckpt: the weights do not match the digest"):
+        torchrc.load_model(tmp_path / "edited.ckpt")
+
+
+def test_nan_weights_are_named(mlp_ckpt, tmp_path):
+    ckpt = torch.load(mlp_ckpt, weights_only=True)
+    ckpt["state_dict"]["net.2.bias"][3] = float("nan")
+    ckpt[DIGEST_KEY] = weights_digest(ckpt["state_dict"])  # a consistent file, NaN inside
+    torch.save(ckpt, tmp_path / "nan.ckpt")
+    with pytest.raises(ValueError, match=r"nan.ckpt: tensor 'net.2.bias' contains NaN"):
+        torchrc.load_model(tmp_path / "nan.ckpt")
+
+
+def test_checkpoint_without_lightning_keys(tmp_path):
+    torch.save({"torchrc_class": "torchrc.baselines.mlp:MLPIK"}, tmp_path / "bare.ckpt")
+    with pytest.raises(ValueError, match="bare.ckpt is not a Lightning checkpoint: no 'state_dict'"):
+        torchrc.load_model(tmp_path / "bare.ckpt")
+
+
+def test_checkpoint_without_digest_still_loads_with_a_warning(mlp_ckpt, tmp_path):
+    ckpt = torch.load(mlp_ckpt, weights_only=True)
+    del ckpt[DIGEST_KEY]
+    torch.save(ckpt, tmp_path / "old.ckpt")
+    with pytest.warns(UserWarning, match="no weights digest"):
+        model = torchrc.load_model(tmp_path / "old.ckpt")
+    assert type(model).__name__ == "MLPIK"
