@@ -117,6 +117,10 @@ class RNNIK(IKModule):
         return run_recurrent(self.reset, self.step, u, self.settle_steps)
 
     # ------------------------------------------------------------------ training
+    def generators(self) -> dict[str, torch.Generator]:
+        """The window phase/shuffle generator (saved with checkpoints: exact resume)."""
+        return {"windows": self._gen}
+
     def on_train_start(self) -> None:
         super().on_train_start()
         self.copy_statistics()

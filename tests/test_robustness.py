@@ -148,3 +148,56 @@ def test_checkpoint_without_digest_still_loads_with_a_warning(mlp_ckpt, tmp_path
     with pytest.warns(UserWarning, match="no weights digest"):
         model = torchrc.load_model(tmp_path / "old.ckpt")
     assert type(model).__name__ == "MLPIK"
+
+
+# ---------------------------------------------------------------------- 5. exact resume
+def _resume_matches(make, data, mode, epochs, tmp_path, stop_after: int):
+    """Weights of an uninterrupted run == a run resumed (fit(ckpt_path=...)) from the checkpoint
+    written after ``stop_after`` epochs of the same run."""
+    from lightning.pytorch.callbacks import ModelCheckpoint
+
+    L.seed_everything(0, verbose=False)
+    full = make()
+    ck = ModelCheckpoint(dirpath=tmp_path, filename="{epoch}", save_top_k=-1, every_n_epochs=1)
+    _trainer(epochs, enable_checkpointing=True, callbacks=[ck]).fit(full, _Data(*data, mode))
+    L.seed_everything(0, verbose=False)
+    resumed = make()
+    _trainer(epochs).fit(resumed, _Data(*data, mode),
+                         ckpt_path=tmp_path / f"epoch={stop_after - 1}.ckpt")
+    a, b = full.state_dict(), resumed.state_dict()
+    assert a.keys() == b.keys()
+    diff = {k: float((a[k].double() - b[k].double()).abs().max()) for k in a
+            if a[k].is_floating_point()}
+    assert max(diff.values()) == 0, {k: v for k, v in diff.items() if v}
+
+
+def test_resume_is_exact_mlp(data, tmp_path):
+    from torchrc.baselines.mlp import MLPIK
+
+    _resume_matches(lambda: MLPIK(hidden=(8,), lr=1e-2), data, "samples", 4, tmp_path, 2)
+
+
+def test_resume_is_exact_rnn(data, tmp_path):
+    from torchrc.baselines.rnn import RNNIK
+
+    _resume_matches(lambda: RNNIK(hidden_size=8, window=8, batch_windows=2, settle_steps=2),
+                    data, "sequence", 4, tmp_path, 2)
+
+
+def test_resume_is_exact_esn(data, tmp_path):
+    from torchrc.baselines.esn import ESNIK
+
+    _resume_matches(lambda: ESNIK(n_reservoir=20, settle_steps=2), data, "sequence", 2, tmp_path, 1)
+
+
+@pytest.mark.xfail(raises=AssertionError, strict=False, reason=(
+    "the Reservoir's random reset generators are not in its state_dict yet (the reservoir "
+    "engineer's change); with them restored this resume is exact (checked by hand)"))
+def test_resume_is_exact_reservoir(data, tmp_path):
+    """washout_cycles=0: the epoch's random reset is the first thing that differs when the
+    reservoir's reset generator is not restored."""
+    from torchrc.models.reservoir_ik import ReservoirIK
+
+    make = lambda: ReservoirIK(n_reservoir=30, seed=2, learn_cycles=1, washout_cycles=0,  # noqa: E731
+                               eval_every=1)
+    _resume_matches(make, data, "sequence", 4, tmp_path, 2)

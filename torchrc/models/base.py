@@ -22,10 +22,16 @@ and its training; it gets from here:
   (``register_normalisation``, filled by ``copy_statistics`` with
   :func:`torchrc.data.inputs.column_stats`, saved in checkpoints);
 * ``configure_optimizers``: Adam with ``hparams.lr``, ``hparams.weight_decay`` (default 0) and a
-  per-epoch exponential decay to ``hparams.lr_end`` (:func:`decay_factor`).
+  per-epoch exponential decay to ``hparams.lr_end`` (:func:`decay_factor`);
+* exact resume (``Trainer.fit(ckpt_path=...)`` equals the uninterrupted run): checkpoints also hold
+  the states of the module's own random generators (``generators()``, e.g. the GRU's window
+  phases) and of the train dataloader's shuffling generator, restored when training resumes
+  (Lightning restores weights, optimizer and lr-schedule states, not generators).
 """
 
 from __future__ import annotations
+
+import warnings
 
 import lightning as L
 import torch
@@ -35,10 +41,23 @@ from torchrc.models.checkpoint import CheckpointedModel
 from torchrc.reservoir.online import decay_gamma
 from torchrc.robot.metrics import tool_tip_distances
 
-__all__ = ["IKModule", "MAX_SEGMENT_LOGS", "check_batch", "decay_factor"]
+__all__ = ["IKModule", "MAX_SEGMENT_LOGS", "RNG_KEY", "check_batch", "decay_factor"]
 
 #: Per-segment ``train/tool_tip_error/<i>`` tags are logged for at most this many segments.
 MAX_SEGMENT_LOGS = 16
+#: Checkpoint entry with the generator states (exact resume).
+RNG_KEY = "torchrc_rng"
+
+
+def _loader_generators(loader) -> list[torch.Generator]:
+    """The distinct generators a DataLoader draws from (its own, its sampler's, its batch sampler's)."""
+    found: list[torch.Generator] = []
+    for obj in (loader, getattr(loader, "sampler", None), getattr(loader, "batch_sampler", None),
+                getattr(getattr(loader, "batch_sampler", None), "sampler", None)):
+        g = getattr(obj, "generator", None)
+        if isinstance(g, torch.Generator) and all(g is not f for f in found):
+            found.append(g)
+    return found
 
 
 def decay_factor(lr: float, lr_end: float | None, n: int):
@@ -168,9 +187,64 @@ class IKModule(CheckpointedModel, L.LightningModule):
                      prog_bar=name == "tool_tip_error")
 
     def on_train_start(self) -> None:
-        """With ``log_every_epoch``: read the training set once (``train_data``)."""
+        """Restore the dataloader's generators when resuming; with ``log_every_epoch``: read the
+        training set once (``train_data``)."""
+        self._restore_loader_generators()
         if self.log_every_epoch:
             self.train_data = self.training_data()
+
+    # ------------------------------------------------------------------ exact resume
+    def generators(self) -> dict[str, torch.Generator]:
+        """The module's own random generators used in training (saved with checkpoints)."""
+        return {}
+
+    def _train_loaders(self) -> list:
+        trainer = getattr(self, "_trainer", None)
+        loader = trainer.train_dataloader if trainer is not None else None
+        if loader is None:
+            return []
+        if isinstance(loader, dict):
+            return list(loader.values())
+        return list(loader) if isinstance(loader, (list, tuple)) else [loader]
+
+    def _train_loader_generators(self) -> list[torch.Generator]:
+        return [g for loader in self._train_loaders() for g in _loader_generators(loader)]
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        super().on_save_checkpoint(checkpoint)  # kind, class path, weights digest
+        checkpoint[RNG_KEY] = {
+            "module": {k: g.get_state() for k, g in self.generators().items()},
+            "loader": [g.get_state() for g in self._train_loader_generators()],
+        }
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        rng = checkpoint.get(RNG_KEY) or {}
+        for name, g in self.generators().items():
+            state = rng.get("module", {}).get(name)
+            if state is not None:
+                g.set_state(state)
+        self._pending_loader_rng = rng.get("loader")
+
+    def _restore_loader_generators(self) -> None:
+        states = getattr(self, "_pending_loader_rng", None)
+        self._pending_loader_rng = None
+        if not states:
+            return
+        gens = self._train_loader_generators()
+        if len(gens) != len(states):
+            warnings.warn(f"resuming: the train dataloader has {len(gens)} generator(s), the "
+                          f"checkpoint {len(states)}; its shuffling starts afresh", stacklevel=2)
+            return
+        for g, state in zip(gens, states):
+            g.set_state(state)
+        # Lightning created this epoch's DataLoader iterator before any hook (FitLoop.setup_data),
+        # drawing the iterator's base seed from loader.generator out of the fresh state; the
+        # uninterrupted run draws it from the restored state, so draw it once more (the
+        # shuffling permutation itself is drawn when the first batch is fetched).
+        for loader in self._train_loaders():
+            own = getattr(loader, "generator", None)
+            if isinstance(own, torch.Generator):
+                torch.empty((), dtype=torch.int64).random_(generator=own)
 
     def on_train_epoch_end(self) -> None:
         if self.log_every_epoch and self.train_data is not None:
