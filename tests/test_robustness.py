@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 import pickle
-import zipfile
 from pathlib import Path
 
 import lightning as L
@@ -103,14 +102,10 @@ def test_class_entry_naming_a_callable_is_refused(mlp_ckpt, tmp_path):
 def test_flipped_byte_is_an_error(mlp_ckpt, tmp_path):
     """A flipped byte inside the stored weights: an error naming the file, not another network."""
     raw = bytearray(mlp_ckpt.read_bytes())
-    with zipfile.ZipFile(mlp_ckpt) as zf:
-        entries = [i for i in zf.infolist() if "/data/" in i.filename]
-        info = max(entries, key=lambda i: i.file_size)  # the biggest weight tensor
-    # local file header: 30 bytes + name + extra, then the (stored, uncompressed) data
-    name_len = int.from_bytes(raw[info.header_offset + 26: info.header_offset + 28], "little")
-    extra_len = int.from_bytes(raw[info.header_offset + 28: info.header_offset + 30], "little")
-    start = info.header_offset + 30 + name_len + extra_len
-    raw[start + info.file_size // 2] ^= 0x10
+    w = torch.load(mlp_ckpt, weights_only=True)["state_dict"]["net.0.weight"]
+    start = raw.find(w.numpy().tobytes())  # stored uncompressed: the tensor's bytes are in the file
+    assert start > 0
+    raw[start + 100] ^= 0x10
     bad = tmp_path / "flipped.ckpt"
     bad.write_bytes(bytes(raw))
     with pytest.raises(ValueError, match="flipped.ckpt"):
