@@ -1,0 +1,198 @@
+"""Issue 15 (reliability and security) in the models, eval, paper and CLI layers: each case that
+once lost files, ran code from a file, gave a silent wrong answer or an unclear message."""
+
+from __future__ import annotations
+
+import math
+import pickle
+from pathlib import Path
+
+import lightning as L
+import pytest
+import torch
+from torch.utils.data import DataLoader, TensorDataset
+
+import torchrc
+from torchrc.data.inputs import as_inputs
+from torchrc.models.checkpoint import DIGEST_KEY, weights_digest
+
+OFFSETS = ([[0.05, 0.0, 0.0], [0.05, 0.0, 0.0]], [[0.05, 0.0, 0.0], [0.10, 0.0, 0.0]])
+
+
+def _synthetic(robot, n: int = 48):
+    """u (T, 12), d (T, 15) float32: smooth joint loops inside the limits and their tool tips."""
+    g = torch.Generator().manual_seed(0)
+    mid, half = (robot.lower + robot.upper) / 2, (robot.upper - robot.lower) / 2
+    t = torch.arange(n, dtype=torch.float64) / n * 2 * math.pi
+    us, ds = [], []
+    for k, o in enumerate(OFFSETS):
+        amp = 0.25 * half * torch.rand(15, generator=g, dtype=torch.float64)
+        q = mid + 0.1 * k * half + amp * torch.sin(t[:, None] + k)
+        o = torch.tensor(o, dtype=torch.float64)
+        us.append(as_inputs(robot.tool_tips(q, o), o, dtype=torch.float64))
+        ds.append(q)
+    return torch.cat(us).float(), torch.cat(ds).float()
+
+
+class _Data(L.LightningDataModule):
+    """Like ``PaperData``: "sequence" = one batch; "samples" = shuffled with a seeded generator
+    created in ``train_dataloader`` (so a resumed run re-creates it from the seed)."""
+
+    def __init__(self, u, d, mode="sequence"):
+        super().__init__()
+        self.u, self.d, self.mode = u, d, mode
+
+    def train_dataloader(self):
+        if self.mode == "sequence":
+            return DataLoader([(self.u, self.d)], batch_size=None)
+        return DataLoader(TensorDataset(self.u, self.d), batch_size=16, shuffle=True,
+                          generator=torch.Generator().manual_seed(0))
+
+
+def _trainer(epochs, **kw):
+    kw.setdefault("enable_checkpointing", False)
+    return L.Trainer(max_epochs=epochs, logger=False, enable_progress_bar=False,
+                     enable_model_summary=False, accelerator="cpu", devices=1, **kw)
+
+
+@pytest.fixture(scope="module")
+def data(robot):
+    return _synthetic(robot)
+
+
+@pytest.fixture(scope="module")
+def mlp_ckpt(data, tmp_path_factory):
+    from torchrc.baselines.mlp import MLPIK
+
+    model = MLPIK(hidden=(8,), lr=1e-2)
+    trainer = _trainer(1)
+    trainer.fit(model, _Data(*data, "samples"))
+    path = tmp_path_factory.mktemp("ckpt") / "mlp.ckpt"
+    trainer.save_checkpoint(path)
+    return path
+
+
+# ---------------------------------------------------------------------- 3. checkpoints
+def test_checkpoint_with_code_is_refused(mlp_ckpt, tmp_path):
+    """A crafted checkpoint whose unpickling calls a function: refused (weights_only), not run."""
+    marker = tmp_path / "pwned"
+
+    class Evil:
+        def __reduce__(self):
+            return (Path.touch, (marker,))
+
+    ckpt = torch.load(mlp_ckpt, weights_only=False)
+    ckpt["hyper_parameters"]["robot"] = Evil()
+    bad = tmp_path / "evil.ckpt"
+    torch.save(ckpt, bad, pickle_protocol=pickle.DEFAULT_PROTOCOL)
+    with pytest.raises(ValueError, match="evil.ckpt"):
+        torchrc.load_model(bad)
+    assert not marker.exists()
+
+
+def test_class_entry_naming_a_callable_is_refused(mlp_ckpt, tmp_path):
+    ckpt = torch.load(mlp_ckpt, weights_only=True)
+    del ckpt["torchrc_kind"]
+    ckpt["torchrc_class"] = "os:system"
+    torch.save(ckpt, tmp_path / "x.ckpt")
+    with pytest.raises(ValueError, match="'os:system' is not a torchrc model kind"):
+        torchrc.load_model(tmp_path / "x.ckpt")
+
+
+def test_flipped_byte_is_an_error(mlp_ckpt, tmp_path):
+    """A flipped byte inside the stored weights: an error naming the file, not another network."""
+    raw = bytearray(mlp_ckpt.read_bytes())
+    w = torch.load(mlp_ckpt, weights_only=True)["state_dict"]["net.0.weight"]
+    start = raw.find(w.numpy().tobytes())  # stored uncompressed: the tensor's bytes are in the file
+    assert start > 0
+    raw[start + 100] ^= 0x10
+    bad = tmp_path / "flipped.ckpt"
+    bad.write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match="flipped.ckpt"):
+        torchrc.load_model(bad)
+
+
+def test_modified_weights_fail_the_digest(mlp_ckpt, tmp_path):
+    ckpt = torch.load(mlp_ckpt, weights_only=True)
+    assert ckpt[DIGEST_KEY] == weights_digest(ckpt["state_dict"])
+    ckpt["state_dict"]["net.0.weight"][0, 0] += 1e-3
+    torch.save(ckpt, tmp_path / "edited.ckpt")
+    with pytest.raises(ValueError, match="edited.ckpt: the weights do not match the digest"):
+        torchrc.load_model(tmp_path / "edited.ckpt")
+
+
+def test_nan_weights_are_named(mlp_ckpt, tmp_path):
+    ckpt = torch.load(mlp_ckpt, weights_only=True)
+    ckpt["state_dict"]["net.2.bias"][3] = float("nan")
+    ckpt[DIGEST_KEY] = weights_digest(ckpt["state_dict"])  # a consistent file, NaN inside
+    torch.save(ckpt, tmp_path / "nan.ckpt")
+    with pytest.raises(ValueError, match=r"nan.ckpt: tensor 'net.2.bias' contains NaN"):
+        torchrc.load_model(tmp_path / "nan.ckpt")
+
+
+def test_checkpoint_without_lightning_keys(tmp_path):
+    torch.save({"torchrc_class": "torchrc.baselines.mlp:MLPIK"}, tmp_path / "bare.ckpt")
+    with pytest.raises(ValueError, match="bare.ckpt is not a Lightning checkpoint: no 'state_dict'"):
+        torchrc.load_model(tmp_path / "bare.ckpt")
+
+
+def test_checkpoint_without_digest_still_loads_with_a_warning(mlp_ckpt, tmp_path):
+    ckpt = torch.load(mlp_ckpt, weights_only=True)
+    del ckpt[DIGEST_KEY]
+    torch.save(ckpt, tmp_path / "old.ckpt")
+    with pytest.warns(UserWarning, match="no weights digest"):
+        model = torchrc.load_model(tmp_path / "old.ckpt")
+    assert type(model).__name__ == "MLPIK"
+
+
+# ---------------------------------------------------------------------- 5. exact resume
+def _resume_matches(make, data, mode, epochs, tmp_path, stop_after: int):
+    """Weights of an uninterrupted run == a run resumed (fit(ckpt_path=...)) from the checkpoint
+    written after ``stop_after`` epochs of the same run."""
+    from lightning.pytorch.callbacks import ModelCheckpoint
+
+    L.seed_everything(0, verbose=False)
+    full = make()
+    ck = ModelCheckpoint(dirpath=tmp_path, filename="{epoch}", save_top_k=-1, every_n_epochs=1)
+    _trainer(epochs, enable_checkpointing=True, callbacks=[ck]).fit(full, _Data(*data, mode))
+    L.seed_everything(0, verbose=False)
+    resumed = make()
+    _trainer(epochs).fit(resumed, _Data(*data, mode),
+                         ckpt_path=tmp_path / f"epoch={stop_after - 1}.ckpt")
+    a, b = full.state_dict(), resumed.state_dict()
+    assert a.keys() == b.keys()
+    diff = {k: float((a[k].double() - b[k].double()).abs().max()) for k in a
+            if a[k].is_floating_point()}
+    assert max(diff.values()) == 0, {k: v for k, v in diff.items() if v}
+
+
+def test_resume_is_exact_mlp(data, tmp_path):
+    from torchrc.baselines.mlp import MLPIK
+
+    _resume_matches(lambda: MLPIK(hidden=(8,), lr=1e-2), data, "samples", 4, tmp_path, 2)
+
+
+def test_resume_is_exact_rnn(data, tmp_path):
+    from torchrc.baselines.rnn import RNNIK
+
+    _resume_matches(lambda: RNNIK(hidden_size=8, window=8, batch_windows=2, settle_steps=2),
+                    data, "sequence", 4, tmp_path, 2)
+
+
+def test_resume_is_exact_esn(data, tmp_path):
+    from torchrc.baselines.esn import ESNIK
+
+    _resume_matches(lambda: ESNIK(n_reservoir=20, settle_steps=2), data, "sequence", 2, tmp_path, 1)
+
+
+@pytest.mark.xfail(raises=AssertionError, strict=False, reason=(
+    "the Reservoir's random reset generators are not in its state_dict yet (the reservoir "
+    "engineer's change); with them restored this resume is exact (checked by hand)"))
+def test_resume_is_exact_reservoir(data, tmp_path):
+    """washout_cycles=0: the epoch's random reset is the first thing that differs when the
+    reservoir's reset generator is not restored."""
+    from torchrc.models.reservoir_ik import ReservoirIK
+
+    make = lambda: ReservoirIK(n_reservoir=30, seed=2, learn_cycles=1, washout_cycles=0,  # noqa: E731
+                               eval_every=1)
+    _resume_matches(make, data, "sequence", 4, tmp_path, 2)
