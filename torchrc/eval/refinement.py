@@ -39,7 +39,7 @@ def refinement_rows(model, robot, cases, name: str, seed=None, *, steps=STEP_COU
         else:
             q = hybrid.feed_forward(x, d)
             done, per_k = 0, {}
-            res = hybrid.controller.residual(q, x, d)
+            res = hybrid.residual(q, x, d)
             for k in steps:
                 if k > done:
                     q, res, _ = hybrid.refine(q, x, d, steps=k - done)

@@ -22,6 +22,7 @@ import torch
 
 from torchrc.data.inputs import as_inputs, split_inputs
 from torchrc.robot import WholeBodyController
+from torchrc.robot.tasks import PostureTask
 
 __all__ = ["HybridIK", "RefineResult"]
 
@@ -73,7 +74,7 @@ class HybridIK:
             raise ValueError("controller was built for another robot")
         s = self.controller.settings
         self.alpha = 1.0 / (1.0 + s.limit_gain) if alpha is None else float(alpha)
-        self.controller.check_alpha(self.alpha)
+        PostureTask.check_alpha(self.alpha, s.limit_gain)
         self._check_model_robot()
 
     def _check_model_robot(self) -> None:
@@ -104,6 +105,10 @@ class HybridIK:
         return self.robot.clamp(q.to(dtype=self.robot.dtype, device=self.robot.device))
 
     # ------------------------------------------------------------------ refinement
+    def residual(self, q, targets, offsets) -> torch.Tensor:
+        """Per-hand tool-tip distance (B, 2) in metres, through the robot's forward kinematics."""
+        return torch.linalg.vector_norm(self.robot.tool_tips(q, offsets) - targets, dim=-1)
+
     @torch.no_grad()
     def refine(self, q, targets, offsets, steps: int | None = None) -> RefineResult:
         """Up to ``steps`` controller steps from q (B, n) towards targets (B, 2, 3) / offsets.
@@ -116,7 +121,7 @@ class HybridIK:
         q = self.robot.clamp(q).clone()
         B = q.shape[0]
         taken = torch.zeros(B, dtype=torch.long, device=q.device)
-        res = ctrl.residual(q, targets, offsets)
+        res = self.residual(q, targets, offsets)
         active = (res.amax(-1) > self.tol).nonzero().flatten()
         for _ in range(steps):
             if active.numel() == 0:
@@ -125,7 +130,7 @@ class HybridIK:
                                  limit_speed=self.speed_limit)
             q[active] = qa
             taken[active] += 1
-            ra = ctrl.residual(qa, targets[active], offsets[active])
+            ra = self.residual(qa, targets[active], offsets[active])
             res[active] = ra
             active = active[ra.amax(-1) > self.tol]
         return RefineResult(q, res, taken)

@@ -64,6 +64,33 @@ class ReservoirRuns:
         out = self.advance(u if u.ndim > 1 else u.unsqueeze(0), target, encode=True, check=True)
         return signals.public_shape(out, u.ndim == 1, stacked)
 
+    def record_target(self, target) -> None:
+        """Give the last step its desired output after the fact: ``e(k+1) = q_hat(k+1) - d``.
+
+        For feedback-error learning the teacher ``d(k+1)`` is known only after the network has
+        answered (e.g. the refined posture of :class:`torchrc.HybridIK`): ``step(u)``, compute
+        ``d``, ``record_target(d)``, then ``BPDC.step()`` — the same update as
+        ``step(u, target=d)``. ``target`` is shaped like that step's output. ``RuntimeError``
+        without a step, ``ValueError`` if the last step already has a target or for a bad shape.
+        """
+        trace = self.last_step
+        if trace is None:
+            raise RuntimeError("record_target needs a step first (call step(u))")
+        if trace.err is not None:
+            raise ValueError("the last step already has a target")
+        d = self._signal(target, "target", self.n_outputs, 3)
+        out = trace.out                                   # (K, B, O)
+        if d.ndim == 1:
+            d = d.expand_as(out)
+        elif d.ndim == 2:
+            d = d.unsqueeze(0).expand_as(out) if d.shape[0] == out.shape[1] else d
+        if d.shape != out.shape:
+            raise ValueError(f"target shape {tuple(target.shape)} does not match the last "
+                             f"output {tuple(out.shape)}")
+        err = out - d
+        trace.err = err
+        self.state.err = err
+
     def forward(self, u_seq) -> torch.Tensor:
         """Run a whole input sequence from the current state (eqs. 2-4, one step per sample).
 
