@@ -1,10 +1,14 @@
-"""Benchmark: tool tips + Jacobian per query, torchrc (pytorch-kinematics) vs pinocchio.
+"""Benchmark: tool tips + Jacobian per query, torchrc (pk's tree, fast evaluation) vs pinocchio.
 
     python scripts/bench_kinematics.py [--repeats 5]
 
 Both compute, for each query, both tool-tip positions (eq. 1) and the 6x15 positional Jacobian of
 the same URDF. pinocchio is the anchor (C++, one query at a time; a batch is a Python loop over
-queries). Prints per-query microseconds and the ratio torchrc / pinocchio.
+queries). Prints per-query microseconds, the ratio torchrc / pinocchio (measured in the same run),
+the torch route of the tree at the same batch (``robot.tree.tips_and_jacobian``; small batches
+take the numpy route in ``robot.tool_tips_and_jacobian``), and the largest difference from
+pinocchio with pytorch-kinematics' float32-parsed origins (the default) and with
+``exact_origins=True`` (float64 from the URDF text).
 """
 
 from __future__ import annotations
@@ -20,13 +24,18 @@ import torch
 import torchrc
 
 
-def best_time(fn, repeats):
+def best_time(fn, repeats, min_time=0.02):
+    """Best over ``repeats`` rounds of the mean time of one call (each round >= min_time s)."""
     fn()
+    t0 = time.perf_counter()
+    fn()
+    n = max(1, int(min_time / max(time.perf_counter() - t0, 1e-9)))
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
+        for _ in range(n):
+            fn()
+        times.append((time.perf_counter() - t0) / n)
     return min(times)
 
 
@@ -52,6 +61,7 @@ def main():
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     robot = torchrc.load_robot("asimo")
+    exact = torchrc.load_robot("asimo", exact_origins=True)
     model = pin.buildModelFromUrdf(str(robot.path))
     data = model.createData()
     idx = np.array([robot.joint_names.index(model.names[j]) for j in range(1, model.njoints)])
@@ -62,21 +72,31 @@ def main():
         q = robot.lower + torch.rand(batch, 15, generator=gen, dtype=torch.float64) * (robot.upper - robot.lower)
         d = (torch.rand(batch, 2, 3, generator=gen, dtype=torch.float64) - 0.5) * 0.3
         qn, dn = q.numpy(), d.numpy()
-        # agreement check on the first query
-        e_t, J_t = robot.tool_tips_and_jacobian(q[:1], d[:1])
-        e_p, J_p = pinocchio_query(model, data, fids, idx, qn[0], dn[0])
-        err = max(np.abs(e_t[0].numpy() - e_p).max(), np.abs(J_t[0].numpy() - J_p).max())
+        # agreement with pinocchio on (up to) 64 queries, both routes of both robots
+        errs = []
+        for r in (robot, exact):
+            e_t, J_t = r.tool_tips_and_jacobian(q[:64], d[:64])
+            e_b, J_b, _ = r.tree.tips_and_jacobian(q[:64], d[:64])
+            err = 0.0
+            for k in range(min(batch, 64)):
+                e_p, J_p = pinocchio_query(model, data, fids, idx, qn[k], dn[k])
+                for e_x, J_x in ((e_t, J_t), (e_b, J_b)):
+                    err = max(err, np.abs(e_x[k].numpy() - e_p).max(), np.abs(J_x[k].numpy() - J_p).max())
+            errs.append(err)
         with torch.no_grad():
             t_ours = best_time(lambda: robot.tool_tips_and_jacobian(q, d), args.repeats)
+            t_torch = best_time(lambda: robot.tree.tips_and_jacobian(q, d), args.repeats)
         t_pin = best_time(lambda: [pinocchio_query(model, data, fids, idx, qn[k], dn[k])
                                    for k in range(batch)], args.repeats)
-        rows.append((batch, t_ours / batch * 1e6, t_pin / batch * 1e6, err))
+        rows.append((batch, t_ours / batch * 1e6, t_pin / batch * 1e6, t_torch / batch * 1e6, *errs))
     print(f"tool tips + Jacobian per query ({platform.processor() or platform.machine()}, "
           f"{args.threads} thread, float64, best of {args.repeats})")
-    print("| batch | torchrc µs/query | pinocchio µs/query | ratio torchrc/pinocchio | max abs diff |")
-    print("|---:|---:|---:|---:|---:|")
-    for b, ours, ref, err in rows:
-        print(f"| {b} | {ours:.1f} | {ref:.1f} | {ours / ref:.2f} | {err:.1e} |")
+    print("| batch | torchrc µs/query | pinocchio µs/query | ratio torchrc/pinocchio "
+          "| torch route µs/query | max abs diff (pk origins) | max abs diff (exact origins) |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    for b, ours, ref, tor, err, err_x in rows:
+        print(f"| {b} | {ours:.1f} | {ref:.1f} | {ours / ref:.2f} | {tor:.1f} | {err:.1e} "
+              f"| {err_x:.1e} |")
 
 
 if __name__ == "__main__":

@@ -115,6 +115,53 @@ def test_tree_matches_pytorch_kinematics(robot):
     assert torch.allclose(robot.wrist_frames(q), frames[robot.tree.tip_index].transpose(0, 1))
 
 
+@pytest.mark.parametrize("B", [1, 3, 8])
+def test_small_batch_route_matches_torch_route_and_pk(robot, B):
+    """Small CPU batches take the numpy route; it agrees with the torch route and with
+    pytorch-kinematics (same parsed chain) to 1e-12, broadcasting offsets included."""
+    g = torch.Generator().manual_seed(B)
+    q = random_q(robot, B, g)
+    d = random_offsets(B, g)
+    e, J = robot.tool_tips_and_jacobian(q, d)
+    e_t, J_t, _ = robot.tree.tips_and_jacobian(q, d)
+    assert (e - e_t).abs().max() <= 1e-12 and (J - J_t).abs().max() <= 1e-12
+    assert (e - robot.reference_tool_tips(q, d)).abs().max() <= 1e-12
+    assert (J - serial_jacobian(robot, q, d)).abs().max() <= 1e-12
+    assert (robot.tool_tips(q, d) - e).abs().max() <= 1e-12
+    e1, J1 = robot.tool_tips_and_jacobian(q[0], d[0])             # unbatched
+    assert e1.shape == (2, 3) and J1.shape == (6, 15) and torch.allclose(e1, e[0], atol=1e-15)
+    eb = robot.tool_tips(q, d[0])                                  # offsets broadcast
+    assert torch.allclose(eb, robot.tree.tips(q, d[0].expand(B, 2, 3)), atol=1e-12)
+
+
+def test_small_batch_route_float32_and_bad_values(robot):
+    r32 = torchrc.load_robot("asimo", dtype=torch.float32)
+    q = torch.zeros(1, 15)
+    e, J = r32.tool_tips_and_jacobian(q, torch.zeros(1, 2, 3))
+    assert e.dtype == J.dtype == torch.float32
+    assert (e.double() - robot.tool_tips(q.double(), torch.zeros(1, 2, 3))).abs().max() < 1e-6
+    bad = torch.zeros(1, 15, dtype=torch.float64)
+    bad[0, 3] = math.nan
+    with pytest.raises(ValueError, match="q contains NaN"):
+        robot.tool_tips_and_jacobian(bad, torch.zeros(1, 2, 3, dtype=torch.float64))
+    with pytest.raises(ValueError, match="offsets contains NaN or inf"):
+        robot.tool_tips(bad.nan_to_num(), torch.full((1, 2, 3), math.inf, dtype=torch.float64))
+
+
+@needs_pinocchio
+@pytest.mark.parametrize("B", [1, 64])
+def test_exact_origins_match_pinocchio_to_1e9(B):
+    """With the URDF's origins in float64 both routes of the tree agree with pinocchio to 1e-9
+    (pytorch-kinematics' own float32 parse of the origins is off by ~4e-8 m, hence 1e-6 above)."""
+    r = torchrc.load_robot("asimo", exact_origins=True)
+    gen = torch.Generator().manual_seed(5)
+    q = random_q(r, B, gen)
+    d = random_offsets(B, gen)
+    ref = pin_tool_tips(r, q, d)
+    for e in (r.tool_tips(q, d), r.tree.tips_and_jacobian(q, d)[0]):
+        assert (e - ref).abs().max() <= 1e-9
+
+
 def test_autograd_through_tool_tips(robot):
     q = torch.zeros(15, dtype=torch.float64, requires_grad=True)
     d = torch.tensor([[0.05, 0, 0], [0.1, 0, 0]], dtype=torch.float64)

@@ -24,6 +24,7 @@ ground-truth reference); inputs of other float dtypes are cast in and results ca
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from torchrc.robot.errors import KinematicsError, UnknownNameError
@@ -34,6 +35,8 @@ __all__ = ["ToolKinematics", "KinematicsError"]
 
 #: joint speed (rad/s or m/s) for a joint whose URDF gives no (or a zero) velocity limit
 DEFAULT_VELOCITY = 2.0
+#: largest batch evaluated on numpy (CPU, no grad): below it torch's per-op overhead dominates
+FAST_BATCH = 8
 
 
 def _check_finite(name: str, t: torch.Tensor) -> None:
@@ -54,11 +57,14 @@ class ToolKinematics:
     dtype, device : of the kinematics (float64, cpu by default).
     name : a short name for reports (default: the URDF's robot name).
     default_velocity : velocity limit of joints whose URDF gives none.
+    exact_origins : take the joint origins from the URDF text in float64 instead of
+        pytorch-kinematics' float32 parse (which differs by up to ~1e-7 m; the shipped data and
+        results use pytorch-kinematics' numbers, the default).
     """
 
     def __init__(self, urdf, left_tip: str, right_tip: str, joint_names=None,
                  dtype=torch.float64, device="cpu", name: str | None = None,
-                 default_velocity: float = DEFAULT_VELOCITY):
+                 default_velocity: float = DEFAULT_VELOCITY, exact_origins: bool = False):
         model = read_urdf(urdf)
         path, chain = model.path, model.chain
         links = set(chain.get_link_names())
@@ -106,6 +112,7 @@ class ToolKinematics:
         vhi = torch.where(vhi == 0, torch.full_like(vhi, default_velocity), vhi)
         self._velocity64 = torch.minimum(vlo.abs(), vhi.abs())
         self._chain = chain
+        self._origins = model.origins if exact_origins else None
         self.to(dtype=dtype, device=device)
 
     # ------------------------------------------------------------------ basics
@@ -126,12 +133,14 @@ class ToolKinematics:
         self._chain = self._chain.to(dtype=dtype, device=device)
         dt, dev = self.dtype, self.device
         #: the fast evaluation of the kinematic tree (see ``torchrc.robot.tree``)
-        self.tree = KinematicTree(self._chain, self.joint_names, self.tip_links, self.mimic)
+        self.tree = KinematicTree(self._chain, self.joint_names, self.tip_links, self.mimic,
+                                  self._origins)
         self.lower = self._limits64[0].to(dtype=dt).to(dev)
         self.upper = self._limits64[1].to(dtype=dt).to(dev)
         #: (n,) largest joint speed |q̇| per joint (rad/s or m/s)
         self.velocity_limit = self._velocity64.to(dtype=dt).to(dev)
         self._chain_src = self._chain_src.to(dev)
+        self._dtype, self._dof, self._cpu = dt, self.dof, dev.type == "cpu"
         self._ref_order = self._chain.get_frame_indices(*self.tree.frame_names).to(dev)
         self._ref_tips = self._chain.get_frame_indices(*self.tip_links).to(dev)
         if self._chain_affine is not None:
@@ -187,6 +196,30 @@ class ToolKinematics:
         qb = q.expand(*batch, self.dof).reshape(-1, self.dof).to(self.dtype)
         db = d.expand(*batch, 2, 3).reshape(-1, 2, 3).to(self.dtype)
         return qb.to(self.device), db.to(self.device), batch, q
+
+    def _fast(self, q, offsets, jacobian: bool):
+        """The numpy route for small CPU batches without gradients: -> (tips, J or None) as
+        tensors, or None when the torch route applies (it also validates and reports)."""
+        if not (type(q) is torch.Tensor and type(offsets) is torch.Tensor):
+            return None
+        dt, n = self._dtype, self._dof
+        if (q.dtype is not dt or offsets.dtype is not dt or not q.is_cpu or not offsets.is_cpu
+                or not self._cpu or q.requires_grad or offsets.requires_grad
+                or q.ndim == 0 or q.shape[-1] != n or offsets.ndim < 2
+                or offsets.shape[-2:] != (2, 3) or q.numel() > n * FAST_BATCH):
+            return None
+        batch, ds = q.shape[:-1], offsets.shape[:-2]
+        qn = q.numpy().reshape(-1, n)
+        dn = offsets.numpy().reshape(-1, 2, 3)
+        if ds != batch:
+            if ds:
+                return None
+            dn = np.broadcast_to(dn, (qn.shape[0], 2, 3))
+        if not (np.isfinite(qn).all() and np.isfinite(dn).all()):
+            return None         # the torch route says which input
+        e, J = self.tree.numpy_tips_and_jacobian(qn, dn, jacobian)
+        e = torch.from_numpy(e.reshape(*batch, 2, 3))
+        return e, (torch.from_numpy(J.reshape(*batch, 6, n)) if jacobian else None)
 
     @staticmethod
     def _needs_grad(*ts) -> bool:
@@ -255,6 +288,9 @@ class ToolKinematics:
 
     def tool_tips(self, q, offsets) -> torch.Tensor:
         """Eq. (1): e = F^w(q) + T^0_W(q)·d.  ``(..., n), (..., 2, 3) -> (..., 2, 3)``."""
+        fast = self._fast(q, offsets, jacobian=False)
+        if fast is not None:
+            return fast[0]
         qb, db, batch, q = self._prepare(q, offsets)
         if self._needs_grad(qb, db):
             return self.reference_tool_tips(q, offsets)
@@ -272,6 +308,9 @@ class ToolKinematics:
         [left x, y, z, right x, y, z]; columns follow ``joint_names``; a joint that moves neither
         tip (the head) has a zero column. Not differentiable (use ``tool_tips`` with autograd).
         """
+        fast = self._fast(q, offsets, jacobian=True)
+        if fast is not None:
+            return fast
         qb, db, batch, q = self._prepare(q, offsets)
         with torch.no_grad():
             e, J, _ = self.tree.tips_and_jacobian(qb, db)

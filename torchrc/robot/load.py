@@ -15,13 +15,13 @@ __all__ = ["load_robot"]
 
 def load_robot(name_or_path: str | Path = "asimo", left_tip: str | None = None,
                right_tip: str | None = None, *, joint_names=None, dtype=torch.float64,
-               device="cpu") -> ToolKinematics:
+               device="cpu", exact_origins: bool = False) -> ToolKinematics:
     """Load a robot's tool-tip kinematics.
 
     ``load_robot("asimo")`` loads the shipped ASIMO-like 15-DOF humanoid;
     ``load_robot("path/to.urdf", left_tip=..., right_tip=...)`` any URDF with two wrist links.
     Raises ``KeyError`` for an unknown robot name or tip link, ``FileNotFoundError`` for a missing
-    file, ``ValueError`` for a malformed URDF.
+    file, ``ValueError`` for a malformed URDF. ``exact_origins``: see ``ToolKinematics``.
     """
     s = str(name_or_path)
     if s in KNOWN:
@@ -36,4 +36,4 @@ def load_robot(name_or_path: str | Path = "asimo", left_tip: str | None = None,
         if left_tip is None or right_tip is None:
             raise ValueError(f"loading {path} needs left_tip= and right_tip= (wrist link names)")
     return ToolKinematics(path, left_tip, right_tip, joint_names=joint_names, dtype=dtype,
-                          device=device)
+                          device=device, exact_origins=exact_origins)

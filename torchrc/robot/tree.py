@@ -25,6 +25,7 @@ its own frame with q_m and adds k times its column to its master j's column.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 __all__ = ["KinematicTree"]
@@ -47,12 +48,14 @@ class KinematicTree:
     joint_names : the actuated joints, in the robot's order (n).
     tip_links : the two tool-tip reference links [left, right].
     mimic : joint -> (master, multiplier, offset) for mimic joints (not in ``joint_names``).
+    origins : optional joint -> 4x4 joint origins replacing pytorch-kinematics' (float32-parsed)
+        ones, e.g. ``URDFModel.origins`` (float64 from the URDF text).
 
     Attributes: ``frame_names`` (F, level order), ``parent`` (F, -1 for the root), ``tip_index``,
     ``tip_mask`` (2, n) 1 where a joint moves a tip, ``revolute`` (n,) bool.
     """
 
-    def __init__(self, chain, joint_names, tip_links, mimic=None):
+    def __init__(self, chain, joint_names, tip_links, mimic=None, origins=None):
         mimic = dict(mimic or {})
         dt, dev = chain.dtype, torch.device(chain.device)
         names = list(joint_names)
@@ -64,7 +67,9 @@ class KinematicTree:
             m = torch.eye(4, dtype=dt, device=dev)
             if frame.link.offset is not None:
                 m = m @ frame.link.offset.get_matrix()[0].to(dt)
-            if frame.joint.offset is not None:
+            if origins is not None and frame.joint.name in origins:
+                m = m @ origins[frame.joint.name].to(dtype=dt, device=dev)
+            elif frame.joint.offset is not None:
                 m = m @ frame.joint.offset.get_matrix()[0].to(dt)
             t = _MOVING.get(frame.joint.joint_type, 0)
             i = len(frames)
@@ -100,6 +105,11 @@ class KinematicTree:
                                           dtype=torch.long, device=dev)
         self._mimic_mult = torch.tensor([float(mimic[j][1]) for j in mim], dtype=dt, device=dev)
         self.n_mimic = len(mim)
+        # per motion frame: the joint (column) it follows, q_frame = k·q_joint + c
+        self._motion_src = list(range(n)) + [names.index(mimic[j][0]) for j in mim]
+        self._motion_kc = [(1.0, 0.0)] * n + [(float(mimic[j][1]), float(mimic[j][2]))
+                                              for j in mim]
+        self._motion_is_rev = [jtype[f] == 1 for f in motion]
 
         def above(f, tip):  # frame f is the tip or one of its ancestors
             i = tip
@@ -165,6 +175,7 @@ class KinematicTree:
         self._sel = sel.view(n, 3 * F)
         self._th0 = th0.view(3 * F) if mim else None
         self._buf = None
+        self._numpy = None
         T0 = torch.zeros(F, 4, 4, dtype=dt, device=dev)
         T0[:, :3, :3] = S_R
         T0[:, :3, 3] = S_p
@@ -251,6 +262,15 @@ class KinematicTree:
         J = col.permute(2, 0, 3, 1).reshape(B, 6, self.dof)
         return e.transpose(0, 1), J, Tw
 
+    # ------------------------------------------------------------------ evaluation (numpy)
+    def numpy_tips_and_jacobian(self, q, d, jacobian: bool = True):
+        """The same on numpy arrays (CPU, the tree's dtype), for small batches where torch's
+        per-op overhead dominates: q (B, n), d (B, 2, 3) -> tips (B, 2, 3), J (B, 6, n) or None.
+        Equal to ``tips_and_jacobian`` to float rounding (another order of the products)."""
+        if self._numpy is None:
+            self._numpy = _NumpyTree(self)
+        return self._numpy.tips_and_jacobian(q, d, jacobian)
+
     def tips(self, q: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
         """q (B, n), d (B, 2, 3) -> tool tips (B, 2, 3) (eq. 1)."""
         B = q.shape[0]
@@ -258,3 +278,120 @@ class KinematicTree:
         dh = torch.cat([d.transpose(0, 1), d.new_ones(2, B, 1)], -1)
         e = torch.bmm(Tt.view(-1, 4, 4), dh.reshape(-1, 4, 1)).view(2, B, 4)[..., :3]
         return e.transpose(0, 1)
+
+
+class _NumpyTree:
+    """The same tree evaluated with numpy on the CPU, for small batches (no torch-op overhead).
+
+    Only the moving frames above the tips are nodes; fixed frames are folded into constant
+    transforms C (from the nearest moving ancestor): W_node = W_anchor · C · M(θ), and the tool
+    tip e_h = W_tip(h) · [d_h; 1] with W_tip = W_anchor · C_tip. The products down the tree are
+    formed by pointer jumping (ceil(log2 depth) batched products over all nodes, not one per
+    depth). Arrays are node-major (N, B, ...).
+    """
+
+    def __init__(self, tree: KinematicTree):
+        S = tree._S.detach().cpu().numpy()
+        dt = S.dtype
+        parent, n = tree.parent, tree.dof
+        motion = tree._motion_frames.tolist()
+        up = {i for t in tree.tip_index for i in _path(parent, t)}        # frames above a tip
+        frames = [f for f in range(len(parent)) if f in up and f in motion]
+
+        def anchor(f):  # nearest moving ancestor of frame f, and the fixed transform to f
+            C, i = S[f], parent[f]
+            while i >= 0 and i not in frames:
+                C, i = S[i] @ C, parent[i]
+            return i, C
+
+        anc = {f: anchor(f) for f in frames}
+        nodes = frames
+        pos = {f: k for k, f in enumerate(nodes)}
+        N = len(nodes)
+        C = np.stack([anc[f][1] for f in nodes])
+        mi = [motion.index(f) for f in nodes]          # motion index: < n actuated, else mimic
+        axes = tree._motion_axes.detach().cpu().numpy()[mi]
+        rev = np.array([tree._motion_is_rev[m] for m in mi])
+        K = np.zeros((N, 3, 3), dt)
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
+        K = (K - K.transpose(0, 2, 1)) * rev[:, None, None]
+        # the tips are fixed nodes N, N + 1 below their anchors; node N + 2 is the identity
+        tips = [anchor(t) if t not in pos else (t, np.eye(4, dtype=dt)) for t in tree.tip_index]
+        M = N + 3
+        # local transform (flattened) = [sin θ, 1 - cos θ, s, 1] @ basis (M, 4, 16)
+        basis = np.zeros((M, 4, 4, 4), dt)
+        basis[:N, 0, :3, :3] = C[:, :3, :3] @ K
+        basis[:N, 1, :3, :3] = C[:, :3, :3] @ K @ K
+        basis[:N, 2, :3, 3] = (C[:, :3, :3] @ axes[:, :, None])[..., 0] * ~rev[:, None]
+        basis[:N, 3] = C
+        basis[N:N + 2, 3] = np.stack([c for _, c in tips])
+        basis[N + 2, 3] = np.eye(4)
+        self.basis = basis.reshape(M, 1, 4, 16)
+        self.axes = axes[:, None, :, None]                                  # (N, 1, 3, 1)
+        # q -> node angles (mimic: k·q_master + c); node columns -> joint columns
+        self.src = np.array([tree._motion_src[m] for m in mi] + [0, 0, 0])
+        kc = np.array([tree._motion_kc[m] for m in mi] + [(0.0, 0.0)] * 3, dt).reshape(M, 2)
+        self.affine = (kc[:, :1].copy(), kc[:, 1:].copy()) if tree.n_mimic else None
+        cm = np.zeros((N, n), dt)
+        for i, m in enumerate(mi):
+            cm[i, tree._motion_src[m]] += tree._motion_kc[m][0]
+        self.colmap = cm
+        # world transforms by pointer jumping: W <- W[jump_r] · W, r = 0 .. ceil(log2 depth)
+        # (jump_r: the ancestor 2^r levels up, or the identity), all nodes at once per round
+        par = [pos[anc[f][0]] if anc[f][0] >= 0 else M - 1 for f in nodes]
+        par += [pos.get(a, M - 1) for a, _ in tips] + [M - 1]
+        jump, self.jumps = par, []
+        while any(j != M - 1 for j in jump):
+            self.jumps.append(np.array(jump))
+            jump = [jump[j] for j in jump]
+        above = np.array([[float(f in _path(parent, t)) for f in nodes] for t in tree.tip_index],
+                         dt)[:, :, None, None]                               # (2, N, 1, 1)
+        self.rev_mask = above * rev[None, :, None, None]
+        self.pris_mask = above * ~rev[None, :, None, None] if (~rev).any() else None
+        G = np.zeros((3, 9), dt)                  # a (.., 3) @ G (3, 9) = vec([a]x)
+        G[2, 1], G[1, 2], G[2, 3], G[0, 5], G[1, 6], G[0, 7] = -1, 1, 1, -1, -1, 1
+        self.G = G
+        self.N, self.n, self.dtype = N, n, dt
+        self._coef = {}
+
+    def tips_and_jacobian(self, q, d, jacobian: bool = True):
+        """q (B, n), d (B, 2, 3) numpy -> tips (B, 2, 3), J (B, 6, n) (or None)."""
+        B, N = q.shape[0], self.N
+        coef = self._coef.get(B)
+        if coef is None:
+            coef = self._coef[B] = np.ones((N + 3, B, 1, 4), self.dtype)
+        th = q.T[self.src]                                                  # (M, B)
+        if self.affine is not None:
+            th = th * self.affine[0] + self.affine[1]
+        c = coef[:, :, 0]
+        np.sin(th, out=c[..., 0])
+        np.cos(th, out=c[..., 1])
+        np.subtract(1.0, c[..., 1], out=c[..., 1])
+        c[..., 2] = th
+        W = (coef @ self.basis).reshape(N + 3, B, 4, 4)                     # local transforms
+        for j in self.jumps:
+            W = W[j] @ W
+        Wt = W[N:N + 2]                                                     # (2, B, 4, 4)
+        e = (Wt[..., :3, :3] @ d.transpose(1, 0, 2)[..., None])[..., 0] + Wt[..., :3, 3]
+        et = e.transpose(1, 0, 2)
+        if not jacobian:
+            return et, None
+        W = W[:N]
+        a = W[..., :3, :3] @ self.axes                                      # (N, B, 3, 1)
+        Ax = (a[..., 0] @ self.G).reshape(N, B, 3, 3)
+        lever = e[:, None, :, :, None] - W[None, :, :, :3, 3:]              # (2, N, B, 3, 1)
+        col = (Ax @ lever) * self.rev_mask[..., None]                       # a × (e - p)
+        if self.pris_mask is not None:
+            col += a * self.pris_mask[..., None]
+        J = col[..., 0].transpose(2, 0, 3, 1).reshape(B, 6, N) @ self.colmap
+        return et, J
+
+
+def _path(parent, f) -> list[int]:
+    """Frame f and its ancestors."""
+    out = []
+    while f >= 0:
+        out.append(f)
+        f = parent[f]
+    return out
+
