@@ -263,7 +263,8 @@ def test_bad_robot_files(robot, tmp_path):
     cont = tmp_path / "cont.urdf"
     cont.write_text(
         "<robot name='c'><link name='a'/><link name='b'/><link name='c'/>"
-        "<joint name='j' type='continuous'><parent link='a'/><child link='b'/><axis xyz='0 0 1'/></joint>"
+        "<joint name='j' type='revolute'><parent link='a'/><child link='b'/><axis xyz='0 0 1'/>"
+        "<limit lower='1' upper='1' effort='1' velocity='1'/></joint>"
         "<joint name='k' type='revolute'><parent link='b'/><child link='c'/><axis xyz='0 0 1'/>"
         "<limit lower='-1' upper='1' effort='1' velocity='1'/></joint></robot>")
     with pytest.raises(KinematicsError, match="joint 'j' has limits"):

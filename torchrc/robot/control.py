@@ -39,7 +39,7 @@ from typing import NamedTuple
 import torch
 
 from torchrc.robot.errors import UnknownNameError
-from torchrc.robot.kinematics import ToolKinematics
+from torchrc.robot.kinematics import ToolKinematics, real_tensor
 from torchrc.robot.settings import DEFAULT_POSTURE, DEFAULT_WEIGHTS, ControllerSettings
 from torchrc.robot.tasks import GazeTask, JointLimits, PostureTask, ToolTipTask, VelocityLimit
 
@@ -172,10 +172,7 @@ class WholeBodyController:
 
     def _as(self, x, name) -> torch.Tensor:
         if not isinstance(x, torch.Tensor):
-            try:
-                x = torch.as_tensor(x, dtype=self.robot.dtype)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"{name} must be a float tensor or array: {exc}") from exc
+            x = real_tensor(x, name, self.robot.dtype)
         if not (x.is_floating_point() or x.dtype in (torch.int32, torch.int64)):
             raise ValueError(f"{name} must be a float tensor, got dtype {x.dtype}")
         x = x.to(dtype=self.robot.dtype, device=self.robot.device)

@@ -31,7 +31,7 @@ from torchrc.robot.errors import KinematicsError, UnknownNameError
 from torchrc.robot.tree import KinematicTree
 from torchrc.robot.urdf import read_urdf
 
-__all__ = ["ToolKinematics", "KinematicsError"]
+__all__ = ["KinematicsError", "ToolKinematics", "real_tensor"]
 
 #: joint speed (rad/s or m/s) for a joint whose URDF gives no (or a zero) velocity limit
 DEFAULT_VELOCITY = 2.0
@@ -42,6 +42,30 @@ FAST_BATCH = 8
 def _check_finite(name: str, t: torch.Tensor) -> None:
     if not torch.isfinite(t).all():
         raise ValueError(f"{name} contains NaN or inf")
+
+
+def real_tensor(x, name: str, dtype: torch.dtype | None = None) -> torch.Tensor:
+    """``x`` as a tensor of real numbers; ``ValueError`` naming ``name`` for bool or complex
+    values (which torch would silently turn into 0/1 or drop the imaginary part of). A tensor is
+    returned as it is; other input is converted (to ``dtype`` when given)."""
+    if isinstance(x, torch.Tensor):
+        if x.dtype == torch.bool or x.is_complex():
+            raise ValueError(f"{name} must be real numbers, got dtype {x.dtype}")
+        return x
+    try:
+        arr = np.asarray(x)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be real numbers: {exc}") from exc
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be real numbers, got {arr.dtype} values")
+    return torch.as_tensor(arr, dtype=dtype)
+
+
+def _check_dtype(dtype) -> torch.dtype:
+    if not isinstance(dtype, torch.dtype) or not dtype.is_floating_point:
+        raise KinematicsError(f"dtype must be floating (torch.float64 or torch.float32), got "
+                              f"{dtype}")
+    return dtype
 
 
 class ToolKinematics:
@@ -65,6 +89,7 @@ class ToolKinematics:
     def __init__(self, urdf, left_tip: str, right_tip: str, joint_names=None,
                  dtype=torch.float64, device="cpu", name: str | None = None,
                  default_velocity: float = DEFAULT_VELOCITY, exact_origins: bool = False):
+        _check_dtype(dtype)
         model = read_urdf(urdf)
         path, chain = model.path, model.chain
         links = set(chain.get_link_names())
@@ -81,6 +106,10 @@ class ToolKinematics:
         chain_names = chain.get_joint_parameter_names()
         actuated = [n for n in chain_names if n not in self.mimic]
         names = list(joint_names) if joint_names is not None else list(actuated)
+        for n in names:
+            if n in self.mimic:
+                raise UnknownNameError(f"joint '{n}' mimics '{self.mimic[n][0]}' in {path.name}: "
+                                       f"it follows it and is not actuated; joints are {actuated}")
         if sorted(names) != sorted(actuated) or len(set(names)) != len(names):
             raise UnknownNameError(
                 f"joint_names must name each actuated joint of {path.name} once: "
@@ -113,7 +142,13 @@ class ToolKinematics:
         self._velocity64 = torch.minimum(vlo.abs(), vhi.abs())
         self._chain = chain
         self._origins = model.origins if exact_origins else None
+        #: what loading adapted in the URDF (continuous joints given limits, a floating base fixed)
+        self.notes = list(model.notes)
         self.to(dtype=dtype, device=device)
+        for side, tip, mask in zip(("left_tip", "right_tip"), self.tip_links, self.tree.tip_mask):
+            if not bool(mask.any()):
+                raise KinematicsError(f"{side} link '{tip}' is not below any actuated joint of "
+                                      f"{path.name}")
 
     # ------------------------------------------------------------------ basics
     @property
@@ -130,6 +165,8 @@ class ToolKinematics:
 
     def to(self, dtype=None, device=None) -> ToolKinematics:
         """Move the kinematics and limits (in place); returns self."""
+        if dtype is not None:
+            _check_dtype(dtype)
         self._chain = self._chain.to(dtype=dtype, device=device)
         dt, dev = self.dtype, self.device
         #: the fast evaluation of the kinematic tree (see ``torchrc.robot.tree``)
@@ -165,8 +202,7 @@ class ToolKinematics:
 
     # ------------------------------------------------------------------ checks
     def _check_q(self, q) -> torch.Tensor:
-        if not isinstance(q, torch.Tensor):
-            q = torch.as_tensor(q, dtype=self.dtype)
+        q = real_tensor(q, "q", self.dtype)
         if not q.is_floating_point():
             q = q.to(self.dtype)
         if q.ndim == 0 or q.shape[-1] != self.dof:
@@ -175,8 +211,7 @@ class ToolKinematics:
         return q
 
     def _check_offsets(self, offsets, like: torch.Tensor) -> torch.Tensor:
-        if not isinstance(offsets, torch.Tensor):
-            offsets = torch.as_tensor(offsets, dtype=like.dtype)
+        offsets = real_tensor(offsets, "offsets", like.dtype)
         if offsets.ndim < 2 or offsets.shape[-2:] != (2, 3):
             raise ValueError(f"offsets must have shape (..., 2, 3), got {tuple(offsets.shape)}")
         _check_finite("offsets", offsets)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from torchrc.robot.kinematics import ToolKinematics
+from torchrc.robot.kinematics import ToolKinematics, real_tensor
 
 __all__ = ["tool_tip_distances", "tool_tip_error"]
 
@@ -15,8 +15,8 @@ def tool_tip_distances(robot: ToolKinematics, q, targets, offsets, clamp: bool =
     q (..., n), targets (..., 2, 3), offsets (..., 2, 3) or (2, 3). With ``clamp`` the joint angles
     are first clamped into the robot's limits (a real robot cannot go beyond them).
     """
-    q = torch.as_tensor(q)
-    targets = torch.as_tensor(targets)
+    q = real_tensor(q, "q")
+    targets = real_tensor(targets, "targets")
     if targets.ndim < 2 or targets.shape[-2:] != (2, 3):
         raise ValueError(f"targets must have shape (..., 2, 3), got {tuple(targets.shape)}")
     if not torch.isfinite(targets).all():
@@ -24,7 +24,7 @@ def tool_tip_distances(robot: ToolKinematics, q, targets, offsets, clamp: bool =
     q = q.to(robot.dtype)
     if clamp:
         q = robot.clamp(q)
-    e = robot.tool_tips(q, torch.as_tensor(offsets, dtype=robot.dtype))
+    e = robot.tool_tips(q, real_tensor(offsets, "offsets").to(robot.dtype))
     return torch.linalg.vector_norm(e - targets.to(e), dim=-1)
 
 

@@ -1,12 +1,28 @@
-"""Reading a URDF once: the file's bytes, its XML, and pytorch-kinematics' parsed tree.
+"""Reading a URDF once: the file's bytes, its kinematic XML, and pytorch-kinematics' parsed tree.
 
 ``read_urdf(path) -> URDFModel`` is the only place that reads or parses a robot file; the
 kinematics, the controller and the data cache all use what it returns (the raw bytes identify the
 robot in cache keys; the pytorch-kinematics ``Chain`` is the source of the kinematic tree).
+
+Kinematics only: before pytorch-kinematics parses the file, everything but links and joints is
+dropped (visuals, collisions, inertials, materials and textures, transmissions, gazebo and other
+extension tags), and of a joint only its name, type, origin, parent, child, axis, limit and mimic
+are kept. Then, with a clear ``URDFError`` (a ``ValueError``) naming the joint or link:
+
+- duplicate link or joint names, joints naming missing links, unsupported joint types (planar),
+  and NaN/inf or malformed numbers in an origin, axis, limit or mimic are refused;
+- a ``floating`` joint at the root (a floating base) is fixed at its origin, with a
+  ``KinematicsWarning``; a floating joint elsewhere is refused;
+- a ``continuous`` joint becomes revolute with explicit limits [-π, π] (every orientation once),
+  with a ``KinematicsWarning``;
+- ``<mimic joint=... multiplier=k offset=c>`` joints are followed: q = k·q_master + c (chains of
+  mimics are composed); they are not actuated joints of the robot.
 """
 
 from __future__ import annotations
 
+import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree
@@ -14,9 +30,12 @@ from xml.etree import ElementTree
 import pytorch_kinematics as pk
 import torch
 
-from torchrc.robot.errors import URDFError
+from torchrc.robot.errors import KinematicsWarning, URDFError
 
 __all__ = ["URDFModel", "origin_matrix", "read_urdf"]
+
+_JOINT_CHILDREN = {"origin", "parent", "child", "axis", "limit", "mimic"}
+_TYPES = {"revolute", "continuous", "prismatic", "fixed", "floating"}
 
 
 @dataclass
@@ -28,7 +47,7 @@ class URDFModel:
     mimic : joint -> (master joint, multiplier, offset) for ``<mimic>`` joints
     (q_joint = multiplier · q_master + offset);
     origins : joint -> its ``<origin>`` as a float64 4x4 (pytorch-kinematics 0.10 parses origins
-    in float32; ``origin_matrix``).
+    in float32; ``origin_matrix``); notes : what was adapted (also warned).
     """
 
     path: Path
@@ -37,6 +56,7 @@ class URDFModel:
     chain: pk.Chain
     mimic: dict = field(default_factory=dict)
     origins: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
 
 
 def origin_matrix(xyz, rpy) -> torch.Tensor:
@@ -52,9 +72,134 @@ def origin_matrix(xyz, rpy) -> torch.Tensor:
     return T
 
 
+class _Reader:
+    def __init__(self, path: Path):
+        self.path = path
+        self.notes: list[str] = []
+
+    def fail(self, msg: str):
+        raise URDFError(f"{self.path}: {msg}")
+
+    def note(self, msg: str):
+        self.notes.append(msg)
+        warnings.warn(f"{self.path.name}: {msg}", KinematicsWarning, stacklevel=4)
+
+    def numbers(self, text, what: str, count: int | None = 3, default=None) -> list[float]:
+        if text is None:
+            if default is None:
+                self.fail(f"{what} is missing")
+            return list(default)
+        try:
+            vals = [float(v) for v in text.split()]
+        except ValueError:
+            self.fail(f"{what} is not a number: {text!r}")
+        if count is not None and len(vals) != count:
+            self.fail(f"{what} must have {count} numbers, got {text!r}")
+        if not all(math.isfinite(v) for v in vals):
+            self.fail(f"{what} is not finite: {text!r}")
+        return vals
+
+
+def _kinematic_xml(root: ElementTree.Element, rd: _Reader):
+    """Strip everything but the kinematics, check it, adapt floating/continuous joints.
+    -> (mimic dict, origins dict)."""
+    for el in list(root):
+        if el.tag not in ("link", "joint"):
+            root.remove(el)
+    links = {}
+    for link in root.findall("link"):
+        name = link.get("name")
+        if not name:
+            rd.fail("a <link> has no name")
+        if name in links:
+            rd.fail(f"duplicate link name '{name}'")
+        links[name] = link
+        for el in list(link):
+            link.remove(el)
+    joints, children = {}, set()
+    for j in root.findall("joint"):
+        name = j.get("name")
+        if not name:
+            rd.fail("a <joint> has no name")
+        if name in joints:
+            rd.fail(f"duplicate joint name '{name}'")
+        joints[name] = j
+        for el in list(j):
+            if el.tag not in _JOINT_CHILDREN:
+                j.remove(el)
+        for tag in ("parent", "child"):
+            el = j.find(tag)
+            ln = el.get("link") if el is not None else None
+            if ln not in links:
+                rd.fail(f"joint '{name}': <{tag} link={ln!r}> is not a link of the file")
+        child = j.find("child").get("link")
+        if child in children:
+            rd.fail(f"link '{child}' is the child of two joints")
+        children.add(child)
+    roots = [ln for ln in links if ln not in children]
+    origins, mimic = {}, {}
+    for name, j in joints.items():
+        jt = j.get("type")
+        if jt not in _TYPES:
+            rd.fail(f"joint '{name}' has type {jt!r}; supported are revolute, continuous, "
+                    "prismatic, fixed (and floating at the root)")
+        o = j.find("origin")
+        xyz = rd.numbers(o.get("xyz") if o is not None else None, f"joint '{name}' <origin xyz>",
+                         default=(0, 0, 0))
+        rpy = rd.numbers(o.get("rpy") if o is not None else None, f"joint '{name}' <origin rpy>",
+                         default=(0, 0, 0))
+        origins[name] = origin_matrix(xyz, rpy)
+        ax = j.find("axis")
+        if ax is not None:
+            a = rd.numbers(ax.get("xyz"), f"joint '{name}' <axis xyz>", default=(1, 0, 0))
+            if jt in ("revolute", "continuous", "prismatic") and not any(a):
+                rd.fail(f"joint '{name}' has a zero <axis xyz>")
+        lim = j.find("limit")
+        if lim is not None:
+            for key in ("lower", "upper", "velocity", "effort"):
+                if lim.get(key) is not None:
+                    rd.numbers(lim.get(key), f"joint '{name}' <limit {key}>", count=1)
+        if jt == "floating":
+            if j.find("parent").get("link") not in roots:
+                rd.fail(f"joint '{name}' is floating below the root; only a floating base "
+                        "(a floating joint at the root) is supported")
+            j.set("type", "fixed")
+            rd.note(f"floating joint '{name}' fixed at its origin (the base is fixed to the world)")
+        elif jt == "continuous":
+            j.set("type", "revolute")
+            if lim is None:
+                lim = ElementTree.SubElement(j, "limit", effort="0", velocity="0")
+            lim.set("lower", repr(-math.pi))
+            lim.set("upper", repr(math.pi))
+            rd.note(f"continuous joint '{name}' given the limits [-pi, pi]")
+        m = j.find("mimic")
+        if m is not None:
+            if jt == "fixed":
+                rd.fail(f"fixed joint '{name}' cannot mimic another joint")
+            k = rd.numbers(m.get("multiplier"), f"joint '{name}' <mimic multiplier>", 1, (1.0,))
+            c = rd.numbers(m.get("offset"), f"joint '{name}' <mimic offset>", 1, (0.0,))
+            mimic[name] = (m.get("joint"), k[0], c[0])
+            j.remove(m)
+    for name, (master, _, _) in mimic.items():
+        if master not in joints or joints[master].get("type") == "fixed":
+            rd.fail(f"joint '{name}' mimics {master!r}, which is not a moving joint of the file")
+    resolved = {}
+    for name in mimic:                      # compose chains of mimics: q = k·q_master + c
+        master, k, c = mimic[name]
+        seen = {name}
+        while master in mimic:
+            if master in seen:
+                rd.fail(f"joint '{name}': mimic joints form a cycle through '{master}'")
+            seen.add(master)
+            m2, k2, c2 = mimic[master]
+            master, k, c = m2, k * k2, k * c2 + c
+        resolved[name] = (master, k, c)
+    return resolved, origins
+
+
 def read_urdf(urdf) -> URDFModel:
     """Read and parse a URDF file (once). ``FileNotFoundError`` for a missing file,
-    ``URDFError`` (a ``ValueError``) for anything that is not a usable URDF."""
+    ``URDFError`` (a ``ValueError``) for anything that is not a usable URDF (module docstring)."""
     path = Path(urdf)
     if not path.is_file():
         raise FileNotFoundError(f"URDF file not found: {path}")
@@ -65,17 +210,13 @@ def read_urdf(urdf) -> URDFModel:
         raise URDFError(f"{path} is not valid XML: {exc}") from exc
     if root.tag != "robot":
         raise URDFError(f"{path} is not a URDF: root element is <{root.tag}>, expected <robot>")
+    rd = _Reader(path)
+    mimic, origins = _kinematic_xml(root, rd)
+    if not root.findall("joint"):
+        rd.fail("has no joints")
     try:
-        chain = pk.build_chain_from_urdf(data)
+        chain = pk.build_chain_from_urdf(ElementTree.tostring(root))
     except Exception as exc:  # noqa: BLE001 - the parser raises many kinds
         raise URDFError(f"{path} could not be parsed as a URDF: {exc}") from exc
-    origins = {}
-    for j in root.iter("joint"):
-        o = j.find("origin")
-        xyz = (o.get("xyz") if o is not None else None) or "0 0 0"
-        rpy = (o.get("rpy") if o is not None else None) or "0 0 0"
-        try:
-            origins[j.get("name")] = origin_matrix(xyz.split(), rpy.split())
-        except ValueError as exc:
-            raise URDFError(f"{path}: joint '{j.get('name')}' has a malformed <origin>") from exc
-    return URDFModel(path, data, root.get("name", path.stem), chain, origins=origins)
+    return URDFModel(path, data, root.get("name", path.stem), chain, mimic=mimic,
+                     origins=origins, notes=rd.notes)
