@@ -90,7 +90,7 @@ class WholeBodyController:
     sample), ``solve(targets, offsets)`` (iterate to convergence on static targets), ``step``
     (one damped least-squares step; what both iterate). ``last_residual`` holds the per-hand
     tool-tip residual (m) of the last call. The tasks: ``tool_tips``, ``posture``, ``limits``,
-    ``velocity``, ``gaze`` (None without a gaze joint).
+    ``velocity``, ``gaze_task`` (None without a gaze joint).
     """
 
     def __init__(self, robot: ToolKinematics, *, weights=None, default_posture=None, **settings):
@@ -209,7 +209,10 @@ class WholeBodyController:
         ``alpha`` is the null-space step (default ``nullspace_step``; ``solve`` uses 1/(1+κ));
         ``limit_speed=False`` skips the velocity limit (the position limits always hold).
         -> ``Step(q (B, n) after the step, error (B,) |x_d - x| before it, dq (B, n))``.
-        Iterating it on fixed targets is ``solve``; on interpolated targets, ``track``.
+        Iterating it on fixed targets is ``solve``; on interpolated targets, ``track``. A
+        refinement loop (e.g. after a learned first guess) calls it on the fixed targets with
+        ``alpha = 1/(1+κ)`` as ``solve`` does and stops when ``error`` (the residual before the
+        step; ``robot.tool_tips`` gives the one after) is below its tolerance.
         """
         n = self.robot.dof
         if q.ndim != 2 or q.shape[1] != n or targets.shape != (q.shape[0], 2, 3) \

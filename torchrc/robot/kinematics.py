@@ -2,9 +2,10 @@
 
 A ``ToolKinematics`` wraps one URDF, read and parsed once (``torchrc.robot.urdf``). The
 kinematic tree is pytorch-kinematics' parsed ``Chain``; it is evaluated by ``KinematicTree``
-(``torchrc.robot.tree``: every frame in one level-order pass, tool tips and Jacobians). Inputs
-that require gradients go through pytorch-kinematics' own differentiable forward kinematics of
-the same chain instead (the reference; equal to the tree to float rounding).
+(``torchrc.robot.tree``: every frame in one level-order pass, tool tips and Jacobians), in torch
+for batches, on numpy for small CPU batches (<= ``FAST_BATCH``, where torch's per-op overhead
+dominates). Inputs that require gradients go through pytorch-kinematics' own differentiable
+forward kinematics of the same chain instead (the reference; equal to the tree to float rounding).
 
 Eq. (1) of the paper, for each hand h in [left, right]::
 
@@ -83,7 +84,8 @@ class ToolKinematics:
     default_velocity : velocity limit of joints whose URDF gives none.
     exact_origins : take the joint origins from the URDF text in float64 instead of
         pytorch-kinematics' float32 parse (which differs by up to ~1e-7 m; the shipped data and
-        results use pytorch-kinematics' numbers, the default).
+        results use pytorch-kinematics' numbers, the default). The autograd reference keeps
+        pytorch-kinematics' origins.
     """
 
     def __init__(self, urdf, left_tip: str, right_tip: str, joint_names=None,
