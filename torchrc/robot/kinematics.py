@@ -2,9 +2,10 @@
 
 A ``ToolKinematics`` wraps one URDF, read and parsed once (``torchrc.robot.urdf``). The
 kinematic tree is pytorch-kinematics' parsed ``Chain``; it is evaluated by ``KinematicTree``
-(``torchrc.robot.tree``: every frame in one level-order pass, tool tips and Jacobians). Inputs
-that require gradients go through pytorch-kinematics' own differentiable forward kinematics of
-the same chain instead (the reference; equal to the tree to float rounding).
+(``torchrc.robot.tree``: every frame in one level-order pass, tool tips and Jacobians), in torch
+for batches, on numpy for small CPU batches (<= ``FAST_BATCH``, where torch's per-op overhead
+dominates). Inputs that require gradients go through pytorch-kinematics' own differentiable
+forward kinematics of the same chain instead (the reference; equal to the tree to float rounding).
 
 Eq. (1) of the paper, for each hand h in [left, right]::
 
@@ -24,21 +25,48 @@ ground-truth reference); inputs of other float dtypes are cast in and results ca
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from torchrc.robot.errors import KinematicsError, UnknownNameError
 from torchrc.robot.tree import KinematicTree
 from torchrc.robot.urdf import read_urdf
 
-__all__ = ["ToolKinematics", "KinematicsError"]
+__all__ = ["KinematicsError", "ToolKinematics", "real_tensor"]
 
 #: joint speed (rad/s or m/s) for a joint whose URDF gives no (or a zero) velocity limit
 DEFAULT_VELOCITY = 2.0
+#: largest batch evaluated on numpy (CPU, no grad): below it torch's per-op overhead dominates
+FAST_BATCH = 8
 
 
 def _check_finite(name: str, t: torch.Tensor) -> None:
     if not torch.isfinite(t).all():
         raise ValueError(f"{name} contains NaN or inf")
+
+
+def real_tensor(x, name: str, dtype: torch.dtype | None = None) -> torch.Tensor:
+    """``x`` as a tensor of real numbers; ``ValueError`` naming ``name`` for bool or complex
+    values (which torch would silently turn into 0/1 or drop the imaginary part of). A tensor is
+    returned as it is; other input is converted (to ``dtype`` when given)."""
+    if isinstance(x, torch.Tensor):
+        if x.dtype == torch.bool or x.is_complex():
+            raise ValueError(f"{name} must be real numbers, got dtype {x.dtype}")
+        return x
+    try:
+        arr = np.asarray(x)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be real numbers: {exc}") from exc
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be real numbers, got {arr.dtype} values")
+    return torch.as_tensor(arr, dtype=dtype)
+
+
+def _check_dtype(dtype) -> torch.dtype:
+    if not isinstance(dtype, torch.dtype) or not dtype.is_floating_point:
+        raise KinematicsError(f"dtype must be floating (torch.float64 or torch.float32), got "
+                              f"{dtype}")
+    return dtype
 
 
 class ToolKinematics:
@@ -54,11 +82,16 @@ class ToolKinematics:
     dtype, device : of the kinematics (float64, cpu by default).
     name : a short name for reports (default: the URDF's robot name).
     default_velocity : velocity limit of joints whose URDF gives none.
+    exact_origins : take the joint origins from the URDF text in float64 instead of
+        pytorch-kinematics' float32 parse (which differs by up to ~1e-7 m; the shipped data and
+        results use pytorch-kinematics' numbers, the default). The autograd reference keeps
+        pytorch-kinematics' origins.
     """
 
     def __init__(self, urdf, left_tip: str, right_tip: str, joint_names=None,
                  dtype=torch.float64, device="cpu", name: str | None = None,
-                 default_velocity: float = DEFAULT_VELOCITY):
+                 default_velocity: float = DEFAULT_VELOCITY, exact_origins: bool = False):
+        _check_dtype(dtype)
         model = read_urdf(urdf)
         path, chain = model.path, model.chain
         links = set(chain.get_link_names())
@@ -75,6 +108,10 @@ class ToolKinematics:
         chain_names = chain.get_joint_parameter_names()
         actuated = [n for n in chain_names if n not in self.mimic]
         names = list(joint_names) if joint_names is not None else list(actuated)
+        for n in names:
+            if n in self.mimic:
+                raise UnknownNameError(f"joint '{n}' mimics '{self.mimic[n][0]}' in {path.name}: "
+                                       f"it follows it and is not actuated; joints are {actuated}")
         if sorted(names) != sorted(actuated) or len(set(names)) != len(names):
             raise UnknownNameError(
                 f"joint_names must name each actuated joint of {path.name} once: "
@@ -106,7 +143,14 @@ class ToolKinematics:
         vhi = torch.where(vhi == 0, torch.full_like(vhi, default_velocity), vhi)
         self._velocity64 = torch.minimum(vlo.abs(), vhi.abs())
         self._chain = chain
+        self._origins = model.origins if exact_origins else None
+        #: what loading adapted in the URDF (continuous joints given limits, a floating base fixed)
+        self.notes = list(model.notes)
         self.to(dtype=dtype, device=device)
+        for side, tip, mask in zip(("left_tip", "right_tip"), self.tip_links, self.tree.tip_mask):
+            if not bool(mask.any()):
+                raise KinematicsError(f"{side} link '{tip}' is not below any actuated joint of "
+                                      f"{path.name}")
 
     # ------------------------------------------------------------------ basics
     @property
@@ -123,15 +167,19 @@ class ToolKinematics:
 
     def to(self, dtype=None, device=None) -> ToolKinematics:
         """Move the kinematics and limits (in place); returns self."""
+        if dtype is not None:
+            _check_dtype(dtype)
         self._chain = self._chain.to(dtype=dtype, device=device)
         dt, dev = self.dtype, self.device
         #: the fast evaluation of the kinematic tree (see ``torchrc.robot.tree``)
-        self.tree = KinematicTree(self._chain, self.joint_names, self.tip_links, self.mimic)
+        self.tree = KinematicTree(self._chain, self.joint_names, self.tip_links, self.mimic,
+                                  self._origins)
         self.lower = self._limits64[0].to(dtype=dt).to(dev)
         self.upper = self._limits64[1].to(dtype=dt).to(dev)
         #: (n,) largest joint speed |q̇| per joint (rad/s or m/s)
         self.velocity_limit = self._velocity64.to(dtype=dt).to(dev)
         self._chain_src = self._chain_src.to(dev)
+        self._dtype, self._dof, self._cpu = dt, self.dof, dev.type == "cpu"
         self._ref_order = self._chain.get_frame_indices(*self.tree.frame_names).to(dev)
         self._ref_tips = self._chain.get_frame_indices(*self.tip_links).to(dev)
         if self._chain_affine is not None:
@@ -156,8 +204,7 @@ class ToolKinematics:
 
     # ------------------------------------------------------------------ checks
     def _check_q(self, q) -> torch.Tensor:
-        if not isinstance(q, torch.Tensor):
-            q = torch.as_tensor(q, dtype=self.dtype)
+        q = real_tensor(q, "q", self.dtype)
         if not q.is_floating_point():
             q = q.to(self.dtype)
         if q.ndim == 0 or q.shape[-1] != self.dof:
@@ -166,8 +213,7 @@ class ToolKinematics:
         return q
 
     def _check_offsets(self, offsets, like: torch.Tensor) -> torch.Tensor:
-        if not isinstance(offsets, torch.Tensor):
-            offsets = torch.as_tensor(offsets, dtype=like.dtype)
+        offsets = real_tensor(offsets, "offsets", like.dtype)
         if offsets.ndim < 2 or offsets.shape[-2:] != (2, 3):
             raise ValueError(f"offsets must have shape (..., 2, 3), got {tuple(offsets.shape)}")
         _check_finite("offsets", offsets)
@@ -187,6 +233,30 @@ class ToolKinematics:
         qb = q.expand(*batch, self.dof).reshape(-1, self.dof).to(self.dtype)
         db = d.expand(*batch, 2, 3).reshape(-1, 2, 3).to(self.dtype)
         return qb.to(self.device), db.to(self.device), batch, q
+
+    def _fast(self, q, offsets, jacobian: bool):
+        """The numpy route for small CPU batches without gradients: -> (tips, J or None) as
+        tensors, or None when the torch route applies (it also validates and reports)."""
+        if not (type(q) is torch.Tensor and type(offsets) is torch.Tensor):
+            return None
+        dt, n = self._dtype, self._dof
+        if (q.dtype is not dt or offsets.dtype is not dt or not q.is_cpu or not offsets.is_cpu
+                or not self._cpu or q.requires_grad or offsets.requires_grad
+                or q.ndim == 0 or q.shape[-1] != n or offsets.ndim < 2
+                or offsets.shape[-2:] != (2, 3) or q.numel() > n * FAST_BATCH):
+            return None
+        batch, ds = q.shape[:-1], offsets.shape[:-2]
+        qn = q.numpy().reshape(-1, n)
+        dn = offsets.numpy().reshape(-1, 2, 3)
+        if ds != batch:
+            if ds:
+                return None
+            dn = np.broadcast_to(dn, (qn.shape[0], 2, 3))
+        if not (np.isfinite(qn).all() and np.isfinite(dn).all()):
+            return None         # the torch route says which input
+        e, J = self.tree.numpy_tips_and_jacobian(qn, dn, jacobian)
+        e = torch.from_numpy(e.reshape(*batch, 2, 3))
+        return e, (torch.from_numpy(J.reshape(*batch, 6, n)) if jacobian else None)
 
     @staticmethod
     def _needs_grad(*ts) -> bool:
@@ -255,6 +325,9 @@ class ToolKinematics:
 
     def tool_tips(self, q, offsets) -> torch.Tensor:
         """Eq. (1): e = F^w(q) + T^0_W(q)·d.  ``(..., n), (..., 2, 3) -> (..., 2, 3)``."""
+        fast = self._fast(q, offsets, jacobian=False)
+        if fast is not None:
+            return fast[0]
         qb, db, batch, q = self._prepare(q, offsets)
         if self._needs_grad(qb, db):
             return self.reference_tool_tips(q, offsets)
@@ -272,6 +345,9 @@ class ToolKinematics:
         [left x, y, z, right x, y, z]; columns follow ``joint_names``; a joint that moves neither
         tip (the head) has a zero column. Not differentiable (use ``tool_tips`` with autograd).
         """
+        fast = self._fast(q, offsets, jacobian=True)
+        if fast is not None:
+            return fast
         qb, db, batch, q = self._prepare(q, offsets)
         with torch.no_grad():
             e, J, _ = self.tree.tips_and_jacobian(qb, db)
