@@ -236,3 +236,42 @@ def test_resumed_training_without_washout_is_exact(use_native):
     train(resumed, (bpdc2, ip2, scheds2), epochs - 1)
     for name in ("weight", "gain", "bias"):
         assert torch.equal(getattr(resumed, name), getattr(straight, name)), name
+
+
+class _StopAfterFirstEpoch(__import__("lightning").Callback):
+    def on_train_epoch_end(self, trainer, pl_module):
+        trainer.should_stop = True
+
+
+def test_lightning_resume_of_reservoir_ik_without_washout_is_exact(tmp_path):
+    """Issue 15 item 5 as reported: ``fit(ckpt_path=...)`` with ``washout_cycles=0``."""
+    import lightning as L
+    from torch.utils.data import DataLoader
+
+    from torchrc.models.reservoir_ik import ReservoirIK
+
+    t = torch.linspace(0, 2 * math.pi, 65)[:-1]
+    o = torch.tensor([0.05, 0, 0, 0.05, 0, 0]).expand(64, 6)
+    e = torch.stack([0.3 + 0 * t, 0.25 + 0.1 * torch.cos(t), 0.75 + 0.1 * torch.sin(t),
+                     0.3 + 0 * t, -0.25 + 0.1 * torch.cos(2 * t), 0.75 + 0.1 * torch.sin(2 * t)],
+                    -1)  # fmt: skip
+    u = torch.cat([o, e], -1)
+    d = torch.tanh(u @ (torch.randn(12, 15, generator=torch.Generator().manual_seed(0)) * 0.5))
+
+    def fit(callbacks=(), ckpt_path=None):
+        model = ReservoirIK(n_reservoir=30, seed=4, washout_cycles=0, eval_every=100)
+        trainer = L.Trainer(max_epochs=3, logger=False, enable_checkpointing=False,
+                            enable_progress_bar=False, enable_model_summary=False,
+                            default_root_dir=tmp_path, callbacks=list(callbacks))  # fmt: skip
+        trainer.fit(model, DataLoader([(u, d)], batch_size=None), ckpt_path=ckpt_path)
+        return trainer, model
+
+    _, straight = fit()
+    first, _ = fit([_StopAfterFirstEpoch()])
+    assert first.current_epoch == 1
+    path = tmp_path / "epoch1.ckpt"
+    first.save_checkpoint(path)
+    _, resumed = fit(ckpt_path=path)
+    for name in ("weight", "gain", "bias"):
+        a, b = getattr(resumed.reservoir, name), getattr(straight.reservoir, name)
+        assert torch.equal(a, b), (name, (a - b).abs().max().item())
