@@ -55,12 +55,9 @@ from pathlib import Path
 
 import torch
 
-from torchrc.reservoir.build import SOURCE_PATH, compile_library
+from torchrc.reservoir.build import compile_library
 
 __all__ = ["Plan", "Result", "available", "build", "load", "reset"]
-
-#: The kernel source, shipped as package data next to this file.
-SOURCE = SOURCE_PATH.read_text()
 
 _VARIANTS = {torch.float32: ("float", "expf"), torch.float64: ("double", "exp")}
 _libs: dict = {}
