@@ -37,7 +37,7 @@ from __future__ import annotations
 import torch
 
 from torchrc.data.inputs import column_stats, split_inputs
-from torchrc.models.base import IKModule, check_batch
+from torchrc.models.base import IKModule, check_batch, check_seed
 from torchrc.models.checkpoint import count_optimizer_step
 from torchrc.reservoir.network import Reservoir
 
@@ -98,6 +98,8 @@ class ESNIK(IKModule):
             raise ValueError(f"ridge must be >= 0, got {ridge}")
         if not feedback_noise >= 0:
             raise ValueError(f"feedback_noise must be >= 0, got {feedback_noise}")
+        seed = check_seed(seed, "seed")
+        predict_seed = check_seed(predict_seed, "predict_seed")
         self.save_hyperparameters()
         self.automatic_optimization = False
         self.reservoir = Reservoir(12, 15, n_reservoir, seed=seed, settle_steps=settle_steps,

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from torchrc.models.base import IKModule, check_batch
+from torchrc.models.base import IKModule, check_batch, check_seed
 
 __all__ = ["MLPIK"]
 
@@ -66,6 +66,7 @@ class MLPIK(IKModule):
         hidden = [int(h) for h in hidden]
         if not hidden or min(hidden) < 1:
             raise ValueError(f"hidden must be a non-empty list of positive widths, got {hidden}")
+        seed = check_seed(seed, "seed")
         self.save_hyperparameters()
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)

@@ -27,7 +27,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from torchrc.models.base import IKModule, check_batch
+from torchrc.models.base import IKModule, check_batch, check_seed
 from torchrc.models.protocol import run_recurrent
 
 __all__ = ["RNNIK"]
@@ -81,6 +81,7 @@ class RNNIK(IKModule):
                 raise ValueError(f"{name} must be >= 1, got {val}")
         if settle_steps < 0:
             raise ValueError(f"settle_steps must be >= 0, got {settle_steps}")
+        seed = check_seed(seed, "seed")
         self.save_hyperparameters()
         self.automatic_optimization = False
         self.settle_steps = int(settle_steps)

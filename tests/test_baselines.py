@@ -207,7 +207,7 @@ def test_rnn_predict_is_run_recurrent():
     """predict = zero reset, settle on the first sample, one step per sample (and batched GRU agrees)."""
     model = RNNIK(hidden_size=6, settle_steps=4).eval()
     u = torch.randn(9, 12)
-    q = model.predict(*split_inputs(u))
+    q = model.predict(*split_inputs(u), clamp=False)  # the raw dynamics (random inputs)
     x = torch.cat([u[:1].expand(4, -1), u])[None]
     q_ref, _ = model(x)
     torch.testing.assert_close(q, q_ref[0, 4:])

@@ -196,3 +196,42 @@ def test_resume_is_exact_reservoir(data, tmp_path):
     make = lambda: ReservoirIK(n_reservoir=30, seed=2, learn_cycles=1, washout_cycles=0,  # noqa: E731
                                eval_every=1)
     _resume_matches(make, data, "sequence", 4, tmp_path, 2)
+
+
+# ---------------------------------------------------------------------- 4. silent wrong answers
+def test_far_targets_are_clamped_with_one_warning(mlp_ckpt):
+    from torchrc.models.base import ClampWarning
+
+    model = torchrc.load_model(mlp_ckpt)
+    robot = model.robot
+    far = torchrc.data.circle(0.1, n=6) + torch.tensor([3.0, 0.0, 2.0], dtype=torch.float64)
+    o = torchrc.data.TRAIN_OFFSETS["x-off"]
+    raw = model.predict(far, o, clamp=False)
+    assert ((raw < robot.lower.float()) | (raw > robot.upper.float())).any()  # the net leaves them
+    with pytest.warns(ClampWarning, match="clamped, by up to"):
+        q = model.predict(far, o)
+    assert ((q >= robot.lower.float()) & (q <= robot.upper.float())).all()
+    torch.testing.assert_close(q, torch.maximum(torch.minimum(raw, robot.upper.float()),
+                                                robot.lower.float()))
+    torch.testing.assert_close(model.predict_raw(far, o), raw)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ClampWarning)
+        model.predict(far, o)  # once per model: no second warning
+
+
+@pytest.mark.parametrize("kind", ["reservoir", "esn", "mlp", "rnn"])
+def test_every_kind_clamps_and_takes_only_integer_seeds(kind, monkeypatch):
+    from torchrc.models import model_class
+
+    cls = model_class(kind)
+    small = {"reservoir": {"n_reservoir": 20}, "esn": {"n_reservoir": 20}, "mlp": {"hidden": (4,)},
+             "rnn": {"hidden_size": 4}}[kind]
+    with pytest.raises(ValueError, match="seed must be an integer, got 1.9"):
+        cls(seed=1.9, **small)
+    with pytest.raises(ValueError, match="seed must be an integer"):
+        cls(seed=True, **small)
+    model = cls(seed=3, **small)
+    monkeypatch.setattr(model, "predict_u", lambda u: torch.full((u.shape[0], 15), 50.0))
+    q = model.predict(torchrc.data.circle(0.1, n=4), torchrc.data.TRAIN_OFFSETS["default"])
+    assert torch.equal(q, model.robot.upper.float().expand(4, 15))

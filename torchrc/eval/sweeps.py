@@ -47,7 +47,7 @@ from torchrc.data import (
     sweep_offset,
     training_pattern,
 )
-from torchrc.models.protocol import IKModel
+from torchrc.models.protocol import IKModel, raw_predict
 from torchrc.robot.kinematics import ToolKinematics
 from torchrc.robot.metrics import tool_tip_distances, tool_tip_error
 
@@ -191,11 +191,12 @@ def _row(model: str, seed, case: Case, robot: ToolKinematics, q: torch.Tensor) -
 
 def evaluate(model: IKModel, robot: ToolKinematics, cases: list[Case], name: str,
              seed=None, progress=None) -> list[dict]:
-    """Run ``model.predict`` on every case -> rows (see module docstring)."""
+    """Run ``model.predict`` (raw: ``clamp=False`` where offered) on every case -> rows (see module
+    docstring; ``error`` clamps, ``error_unclamped`` does not)."""
     rows = []
     with torch.no_grad():
         for case in cases:
-            q = torch.as_tensor(model.predict(case.targets, case.offsets)).to(robot.dtype)
+            q = torch.as_tensor(raw_predict(model, case.targets, case.offsets)).to(robot.dtype)
             if q.shape != (case.targets.shape[0], robot.dof):
                 raise ValueError(f"{name}.predict returned shape {tuple(q.shape)}, expected "
                                  f"({case.targets.shape[0]}, {robot.dof})")

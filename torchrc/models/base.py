@@ -8,7 +8,10 @@ A subclass implements one method,
 and its training; it gets from here:
 
 * ``predict(targets, offsets)`` -- the model protocol of :mod:`torchrc.models.protocol`: validation
-  through :func:`torchrc.data.inputs.as_inputs` (ValueError for bad shapes/NaN), eval mode, no grad;
+  through :func:`torchrc.data.inputs.as_inputs` (ValueError for bad shapes/NaN), eval mode, no grad,
+  the joint angles clamped to the robot's limits (``clamp=False`` or ``predict_raw``: the raw
+  network output; a :class:`ClampWarning`, once per model, when clamping moved an angle by more
+  than :data:`CLAMP_WARN_MARGIN`);
 * ``robot``: the :class:`torchrc.ToolKinematics` of ``hparams.robot`` (loaded on first use);
 * ``segment_errors(u, d)`` -- THE eq. (6) evaluator on training data: ``predict_u`` run *segment by
   segment* (a segment = a run of samples with the same tool-tip offsets, one training offset of the
@@ -31,6 +34,7 @@ and its training; it gets from here:
 
 from __future__ import annotations
 
+import numbers
 import warnings
 
 import lightning as L
@@ -41,7 +45,22 @@ from torchrc.models.checkpoint import CheckpointedModel
 from torchrc.reservoir.online import decay_gamma
 from torchrc.robot.metrics import tool_tip_distances
 
-__all__ = ["IKModule", "MAX_SEGMENT_LOGS", "RNG_KEY", "check_batch", "decay_factor"]
+__all__ = ["CLAMP_WARN_MARGIN", "ClampWarning", "IKModule", "MAX_SEGMENT_LOGS", "RNG_KEY",
+           "check_batch", "check_seed", "decay_factor"]
+
+#: Clamping a prediction by more than this (rad; m for hip_z) into the joint limits warns (once).
+CLAMP_WARN_MARGIN = 0.05
+
+
+class ClampWarning(UserWarning):
+    """A prediction left the robot's joint limits by more than :data:`CLAMP_WARN_MARGIN`."""
+
+
+def check_seed(value, name: str = "seed") -> int:
+    """An integer seed (``ValueError`` for 1.9, True, "3", ...: never silently truncated)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    return int(value)
 
 #: Per-segment ``train/tool_tip_error/<i>`` tags are logged for at most this many segments.
 MAX_SEGMENT_LOGS = 16
@@ -117,19 +136,45 @@ class IKModule(CheckpointedModel, L.LightningModule):
         raise NotImplementedError
 
     @torch.no_grad()
-    def predict(self, targets, offsets) -> torch.Tensor:
+    def predict(self, targets, offsets, clamp: bool = True) -> torch.Tensor:
         """The model protocol: targets (T, 2, 3), offsets (T, 2, 3) or (2, 3) -> q_hat (T, 15).
 
         Any float dtype, tensor or array; the result is a float tensor of the module's dtype, on its
-        device, without grad, computed in eval mode (the previous mode is restored).
+        device, without grad, computed in eval mode (the previous mode is restored). With ``clamp``
+        (default) the joint angles are clamped to ``robot.lower, robot.upper`` (a real robot
+        cannot go beyond them); ``clamp=False`` returns the raw network output.
         """
         u = as_inputs(targets, offsets, dtype=self.dtype, device=self.device)
         was_training = self.training
         self.eval()
         try:
-            return self.predict_u(u).detach()
+            q = self.predict_u(u).detach()
         finally:
             self.train(was_training)
+        return self.clamp_to_limits(q) if clamp else q
+
+    def predict_raw(self, targets, offsets) -> torch.Tensor:
+        """``predict`` without clamping to the joint limits: the network's own output."""
+        return self.predict(targets, offsets, clamp=False)
+
+    def clamp_to_limits(self, q: torch.Tensor) -> torch.Tensor:
+        """q (..., 15) clamped to the robot's joint limits; warns once (per model) when an angle
+        moved by more than :data:`CLAMP_WARN_MARGIN`."""
+        lo = self.robot.lower.to(q)
+        hi = self.robot.upper.to(q)
+        out = torch.maximum(torch.minimum(q, hi), lo)
+        if q.numel() and not getattr(self, "_clamp_warned", False):
+            excess = (q - out).abs().amax(dim=tuple(range(q.ndim - 1)))  # (15,)
+            worst = int(excess.argmax())
+            if float(excess[worst]) > CLAMP_WARN_MARGIN:
+                self._clamp_warned = True
+                name = self.robot.joint_names[worst]
+                warnings.warn(
+                    f"{type(self).__name__}.predict: joint angles outside the robot's limits were "
+                    f"clamped, by up to {float(excess[worst]):.3g} at '{name}' (targets far from "
+                    "the training data?); predict(..., clamp=False) gives the raw output. "
+                    "(Shown once per model.)", ClampWarning, stacklevel=3)
+        return out
 
     # ------------------------------------------------------------------ eq. (6) on training data
     def predict_segments(self, u: torch.Tensor) -> torch.Tensor:

@@ -6,19 +6,22 @@ Every model implements ``predict(targets, offsets) -> q_hat``::
     offsets  (T, 2, 3) or (2, 3)  tool-tip offsets in the wrist frames W
     q_hat    (T, 15)              joint angles in ``robot.joint_names`` order
 
-The input layout is :func:`torchrc.data.inputs.as_inputs`. Recurrent models follow one protocol
+``predict`` clamps the joint angles to the robot's limits; ``predict(..., clamp=False)`` returns the
+raw output (:func:`raw_predict` asks any model for it, falling back to ``predict`` for a model
+without the option). The input layout is :func:`torchrc.data.inputs.as_inputs`. Recurrent models follow one protocol
 (:func:`run_recurrent`): reset the state, settle ``settle_steps`` steps on the first sample, then
 take one step per sample.
 """
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
 import torch
 
-__all__ = ["IKModel", "run_recurrent"]
+__all__ = ["IKModel", "raw_predict", "run_recurrent"]
 
 
 @runtime_checkable
@@ -26,6 +29,17 @@ class IKModel(Protocol):
     """Anything with ``predict(targets, offsets) -> (T, 15)``."""
 
     def predict(self, targets, offsets) -> torch.Tensor: ...
+
+
+def raw_predict(model, targets, offsets) -> torch.Tensor:
+    """The model's unclamped output: ``predict(..., clamp=False)`` where the model offers it."""
+    try:
+        params = inspect.signature(model.predict).parameters
+    except (TypeError, ValueError):
+        params = {}
+    if "clamp" in params:
+        return model.predict(targets, offsets, clamp=False)
+    return model.predict(targets, offsets)
 
 
 def run_recurrent(

@@ -28,7 +28,7 @@ from __future__ import annotations
 import torch
 
 from torchrc.data.inputs import column_stats, split_inputs
-from torchrc.models.base import IKModule
+from torchrc.models.base import IKModule, check_seed
 from torchrc.models.checkpoint import count_optimizer_step
 from torchrc.reservoir.network import Reservoir
 from torchrc.reservoir.online import make_learners, run_epoch, steps_per_epoch
@@ -73,6 +73,7 @@ class ReservoirIK(IKModule):
             raise ValueError(f"input_gain must be finite and > 0, got {input_gain}")
         if eval_every < 1:
             raise ValueError(f"eval_every must be >= 1, got {eval_every}")
+        seed = check_seed(seed, "seed")
         self.save_hyperparameters()
         self.automatic_optimization = False
         self.reservoir = Reservoir(12, 15, n_reservoir, sparseness=sparseness,
