@@ -22,6 +22,8 @@ COMMANDS = {
 def _demo(argv):
     ap = argparse.ArgumentParser(prog="torchrc demo", description=COMMANDS["demo"])
     ap.add_argument("--robot", default="asimo", help="shipped robot name or URDF path")
+    ap.add_argument("--left-tip", default=None, help="left wrist link of a URDF (--robot file.urdf)")
+    ap.add_argument("--right-tip", default=None, help="right wrist link of a URDF")
     ap.add_argument("--out", default="runs/demo", help="output folder (default: runs/demo)")
     args = ap.parse_args(argv)
     import torch
@@ -29,13 +31,18 @@ def _demo(argv):
     import torchrc
     from torchrc.paper.figures import draw_postures
 
-    robot = torchrc.load_robot(args.robot)
+    if args.robot.endswith(".urdf") and (args.left_tip is None or args.right_tip is None):
+        raise ValueError(f"--robot {args.robot} is a URDF: name its wrist links with --left-tip LINK "
+                         "--right-tip LINK")
+    tips = {k: v for k, v in (("left_tip", args.left_tip), ("right_tip", args.right_tip)) if v}
+    robot = torchrc.load_robot(args.robot, **tips)
     q = torch.zeros(3, robot.dof, dtype=robot.dtype)
     names = robot.joint_names
 
-    def setq(i, **kw):
+    def setq(i, **kw):  # joints of the shipped humanoid; another robot keeps what it lacks at 0
         for k, v in kw.items():
-            q[i, names.index(k)] = v
+            if k in names:
+                q[i, names.index(k)] = v
 
     arm = dict(l_shoulder_pitch=-0.5, l_shoulder_roll=0.2, l_elbow=-1.4,
                r_shoulder_pitch=-0.5, r_shoulder_roll=-0.2, r_elbow=-1.4)
@@ -68,6 +75,8 @@ def _reproduce(argv):
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
     ap.add_argument("--ablation", action="store_true", help="also run the reservoir ablation "
                     "(torchrc.paper.ablation, --seeds seeds per variant) and put it in the report")
+    ap.add_argument("--overwrite", action="store_true", help="write into a folder that is not a "
+                    "previous torchrc output, replacing same-named files (others are kept)")
     args = ap.parse_args(argv)
     from torchrc.paper.report import comparison_table
     from torchrc.paper.reproduce import reproduce
@@ -75,7 +84,8 @@ def _reproduce(argv):
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     out = args.out or ("runs/quick" if args.quick else "runs/paper")
     res = reproduce(out, models, seeds=args.seeds, quick=args.quick,
-                    progress=not args.no_progress, ablation=args.ablation)
+                    progress=not args.no_progress, ablation=args.ablation,
+                    overwrite=args.overwrite)
     print()
     print(comparison_table(res["rows"], res["models"], res["timings"]))
     print(f"\nwrote {Path(out) / 'report.md'} in {res['wall_s']:.0f} s")
@@ -87,9 +97,12 @@ def _sweep(argv):
     ap.add_argument("--out", default=None, help="folder for rows.csv and TensorBoard "
                     "(default: next to the checkpoint)")
     ap.add_argument("--name", default=None, help="model name in the rows (default: file stem)")
+    ap.add_argument("--overwrite", action="store_true", help="write into a folder that is not a "
+                    "previous torchrc output, replacing same-named files (others are kept)")
     args = ap.parse_args(argv)
     import torchrc
     from torchrc.eval.sweeps import all_cases, evaluate, reference
+    from torchrc.paper.outputs import OutputFolder
     from torchrc.paper.report import comparison_table, write_csv
     from torchrc.paper.reproduce import log_sweeps
 
@@ -97,16 +110,16 @@ def _sweep(argv):
     model = torchrc.load_model(ckpt)
     name = args.name or ckpt.stem
     out = Path(args.out) if args.out else ckpt.parent / f"sweep-{ckpt.stem}"
-    out.mkdir(parents=True, exist_ok=True)
-    robot = torchrc.load_robot(getattr(model.hparams, "robot", "asimo"))
-    cases = all_cases()
-    rows, _ = reference(cases, robot)
-    rows += evaluate(model, robot, cases, name, seed=0)
-    from torch.utils.tensorboard import SummaryWriter
-    w = SummaryWriter(str(out / "tb" / name))
-    log_sweeps(w, [r for r in rows if r["model"] == name])
-    w.close()
-    write_csv(rows, out / "rows.csv")
+    with OutputFolder(out, "torchrc sweep", overwrite=args.overwrite, planned=["rows.csv"]):
+        robot = torchrc.load_robot(getattr(model.hparams, "robot", "asimo"))
+        cases = all_cases()
+        rows, _ = reference(cases, robot)
+        rows += evaluate(model, robot, cases, name, seed=0)
+        from torch.utils.tensorboard import SummaryWriter
+        w = SummaryWriter(str(out / "tb" / name))
+        log_sweeps(w, [r for r in rows if r["model"] == name])
+        w.close()
+        write_csv(rows, out / "rows.csv")
     print(comparison_table(rows, [name], {}))
     print(f"wrote {out / 'rows.csv'} and {out / 'tb'}")
 

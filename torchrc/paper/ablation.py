@@ -23,6 +23,7 @@ from torchrc.eval import summaries as sm
 from torchrc.eval.diagnostics import loop_spectral_radius
 from torchrc.eval.summaries import seed_stat, worst
 from torchrc.eval.sweeps import all_cases, evaluate, reference
+from torchrc.paper.outputs import atomic_write_text
 from torchrc.paper.report import fmt_cm, write_csv
 from torchrc.robot.load import load_robot
 from torchrc.training import build, seed_overrides
@@ -96,7 +97,7 @@ def run(out, seeds: int = 5, names=tuple(VARIANTS), echo=print) -> str:
             "closed loop linearised at the settled state (`torchrc.eval.diagnostics`), seed mean of the "
             "max over probe inputs (16 training-pattern samples; 16 points of a 20 cm circle).\n\n"
             + "\n".join(lines) + "\n")
-    (out / "ablation.md").write_text(text)
+    atomic_write_text(out / "ablation.md", text)
     return text
 
 

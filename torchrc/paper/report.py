@@ -28,6 +28,7 @@ from torchrc.eval.summaries import (
     select,
     worst,
 )
+from torchrc.paper.outputs import atomic_path, atomic_write_text
 
 __all__ = ["select", "seed_stat", "worst", "fmt_cm", "write_csv", "main_table", "comparison_table",
            "targets_table", "heldout_table", "train_table", "write_report",
@@ -59,7 +60,7 @@ def fmt_cm(mean, std=None) -> str:
 def write_csv(rows, path) -> Path:
     path = Path(path)
     keys = ["model", "sweep", "parameter", "offset", "seed", "error", "error_unclamped", "max_error"]
-    with path.open("w", newline="") as f:
+    with atomic_path(path) as tmp, tmp.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         for r in rows:
@@ -225,7 +226,4 @@ def write_report(path, rows, models, timings, figures: dict, *, seeds: int, quic
                  + fig(f"fig7_bottom_{model}", f"Fig. 7 {model}"))
     L += ["", "All rows: `rows.csv`; checkpoints: `checkpoints/`; TensorBoard: "
           "`tensorboard --logdir tb`.", ""]
-    tmp = path.with_suffix(".md.tmp")
-    tmp.write_text("\n".join(L))
-    tmp.replace(path)
-    return path
+    return atomic_write_text(path, "\n".join(L))

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import platform
-import shutil
 import time
 from pathlib import Path
 
@@ -42,16 +41,6 @@ QUICK_OVERRIDES = {
 }
 QUICK_RADII = (0.10, 0.20)
 QUICK_LENGTHS = (0.05, 0.15)
-
-
-def _check_out(out: Path) -> None:
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("ok")
-        probe.unlink()
-    except OSError as exc:
-        raise OSError(f"output folder {out} is not writable: {exc.strerror or exc}") from exc
 
 
 def log_sweeps(writer, rows, step_scale: float = 1000.0) -> None:
@@ -93,8 +82,12 @@ def _figures_to_tensorboard(tb_dir: Path, figures: dict, models) -> None:
 
 
 def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bool = False,
-              progress: bool = True, echo=print, ablation: bool = False) -> dict:
-    """Run the whole reproduction; returns {"rows", "timings", "out", "wall_s"}."""
+              progress: bool = True, echo=print, ablation: bool = False,
+              overwrite: bool = False) -> dict:
+    """Run the whole reproduction; returns {"rows", "timings", "out", "wall_s"}.
+
+    ``overwrite``: accept an output folder that is not a previous torchrc output (module docstring).
+    """
     t_start = time.perf_counter()
     out = Path(out)
     models = list(models)
@@ -105,14 +98,22 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
         raise ValueError("no models given")
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ValueError(f"--seeds must be a positive integer, got {seeds!r}")
-    _check_out(out)
-    for stale in ("report.md", "rows.csv"):
-        (out / stale).unlink(missing_ok=True)
-    for sub in ("figures", "checkpoints", "tb"):
-        shutil.rmtree(out / sub, ignore_errors=True)
-    (out / "checkpoints").mkdir()
-    (out / "figures").mkdir()
+    from torchrc.paper.figures.paper import figure_files
+    from torchrc.paper.outputs import OutputFolder
 
+    planned = (["rows.csv", "report.md"]
+               + [f"checkpoints/{n}-seed{k}.ckpt" for n in models for k in range(seeds)]
+               + [f"figures/{f}" for f in figure_files(models)]
+               + [f"tb/{n}/seed{k}/hparams.yaml" for n in models for k in range(seeds)]
+               + (["ablation/rows.csv", "ablation/ablation.md"] if ablation else []))
+    with OutputFolder(out, "torchrc reproduce", overwrite=overwrite, planned=planned):
+        (out / "checkpoints").mkdir(exist_ok=True)
+        (out / "figures").mkdir(exist_ok=True)
+        return _run(out, models, seeds, quick, progress, echo, ablation, t_start)
+
+
+def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo, ablation: bool,
+         t_start: float) -> dict:
     from jsonargparse import lazy_instance
     from lightning.pytorch.loggers import TensorBoardLogger
     from tqdm.auto import tqdm
@@ -120,6 +121,7 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
     from torchrc.data import training_set
     from torchrc.eval.sweeps import all_cases, evaluate, reference
     from torchrc.models.ensemble import Ensemble
+    from torchrc.paper.outputs import atomic_path
     from torchrc.robot.load import load_robot
     from torchrc.training import EpochBar, build, seed_overrides
 
@@ -154,7 +156,8 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
             cli.trainer.fit(cli.model, cli.datamodule)
             timings.setdefault(name, []).append(time.perf_counter() - t0)
             ckpt = out / "checkpoints" / f"{name}-seed{seed}.ckpt"
-            cli.trainer.save_checkpoint(ckpt)
+            with atomic_path(ckpt) as tmp:
+                cli.trainer.save_checkpoint(tmp)
             model = cli.model.eval()
             bar = tqdm(total=len(cases), desc=f"{name} seed {seed} sweeps", leave=False,
                        disable=not progress)

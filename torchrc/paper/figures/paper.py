@@ -11,7 +11,7 @@ import torch
 from torchrc.paper.figures.postures import draw_postures, save
 from torchrc.paper.figures.sweeps import plot_error_curves, plot_model_comparison, plot_trajectories
 
-__all__ = ["fig_line", "fig_static_postures", "write_figures"]
+__all__ = ["fig_line", "fig_static_postures", "figure_files", "write_figures"]
 
 
 def fig_static_postures(robot, q_by_offset: dict, offsets: dict, target, title: str, ax=None):
@@ -44,6 +44,17 @@ def _pair(draw_left, draw_right, title):
     draw_right(b)
     fig.suptitle(title)
     return fig
+
+
+def figure_files(order) -> list[str]:
+    """The file names ``write_figures`` writes for the model names ``order``."""
+    names = ["fig4_training_pattern.png", "fig2a_controller_offsets.png",
+             "fig2b_controller_line.png", "fig6a_network_offsets.png", "fig6b_network_line.png",
+             "fig5_top_trajectories.png", "fig7_top_circle_ytest.png"]
+    for name in order:
+        sfx = "" if name == order[0] else f"_{name}"
+        names += [f"fig5_bottom{sfx}.png", f"fig7_bottom{sfx}.png"]
+    return names + (["comparison.png"] if len(order) > 1 else [])
 
 
 def write_figures(folder, robot, rows, models: dict, ref_q: dict, training, order) -> dict:

@@ -15,10 +15,14 @@ __all__ = ["draw_postures", "save"]
 
 def save(fig, path) -> Path:
     """Save a figure as PNG (creating the folder) and close it."""
+    from torchrc.paper.outputs import atomic_path
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:  # never half a PNG under the output name
+            fig.savefig(tmp, dpi=110, bbox_inches="tight", format=path.suffix.lstrip(".") or "png")
+    finally:
+        plt.close(fig)
     return path
 
 
