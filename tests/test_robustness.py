@@ -235,3 +235,101 @@ def test_every_kind_clamps_and_takes_only_integer_seeds(kind, monkeypatch):
     monkeypatch.setattr(model, "predict_u", lambda u: torch.full((u.shape[0], 15), 50.0))
     q = model.predict(torchrc.data.circle(0.1, n=4), torchrc.data.TRAIN_OFFSETS["default"])
     assert torch.equal(q, model.robot.upper.float().expand(4, 15))
+
+
+# ---------------------------------------------------------------------- 1. output folders
+def test_reproduce_refuses_a_foreign_folder(tmp_path, capsys):
+    from torchrc.cli import main
+
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("my notes")
+    (out / "figures").mkdir()
+    (out / "figures" / "photo.png").write_bytes(b"png")
+    assert main(["reproduce", "--quick", "--out", str(out), "--models", "mlp", "--seeds", "1",
+                 "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "is not a torchrc output" in err and "--overwrite" in err and "Traceback" not in err
+    assert (out / "notes.txt").read_text() == "my notes"
+    assert (out / "figures" / "photo.png").read_bytes() == b"png"
+
+
+def test_sweep_refuses_to_replace_a_foreign_rows_csv(mlp_ckpt, tmp_path, capsys):
+    from torchrc.cli import main
+
+    out = tmp_path / "sw"
+    out.mkdir()
+    (out / "rows.csv").write_text("my table")
+    assert main(["sweep", "--ckpt", str(mlp_ckpt), "--out", str(out)]) == 2
+    assert "not a torchrc output" in capsys.readouterr().err
+    assert (out / "rows.csv").read_text() == "my table"
+
+
+def test_output_folder_keeps_user_files_and_removes_only_its_own(tmp_path):
+    from torchrc.paper.outputs import MANIFEST, OutputFolder
+
+    out = tmp_path / "run"
+    with OutputFolder(out, "test", planned=["rows.csv", "figures/a.png"]):
+        (out / "rows.csv").write_text("v1")
+        (out / "figures").mkdir()
+        (out / "figures" / "a.png").write_text("a1")
+        (out / "figures" / "old.png").write_text("stale")
+    assert (out / MANIFEST).is_file()
+    (out / "figures" / "mine.txt").write_text("user")          # the user adds a file
+    with OutputFolder(out, "test", planned=["rows.csv", "figures/a.png"]):
+        assert not (out / "figures" / "old.png").exists()     # the previous run's outputs go
+        assert (out / "figures" / "mine.txt").read_text() == "user"
+        (out / "rows.csv").write_text("v2")
+    import json
+    listed = json.loads((out / MANIFEST).read_text())["files"]
+    assert listed == ["rows.csv"] and (out / "figures" / "mine.txt").exists()
+    # a user's file under an output name that the manifest does not list: refused
+    (out / "figures" / "a.png").write_text("user's a")
+    with pytest.raises(FileExistsError, match="figures/a.png"):
+        OutputFolder(out, "test", planned=["figures/a.png"]).check()
+    with OutputFolder(out, "test", overwrite=True, planned=["figures/a.png"]):
+        pass
+    assert (out / "figures" / "mine.txt").exists()
+
+
+def test_outputs_are_written_atomically(tmp_path):
+    from torchrc.paper.report import write_csv
+
+    path = tmp_path / "rows.csv"
+    path.write_text("previous complete table\n")
+    with pytest.raises(AttributeError):
+        write_csv([object()], path)                             # fails half-way
+    assert path.read_text() == "previous complete table\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["rows.csv"]  # no temporary left
+
+
+# ---------------------------------------------------------------------- 6. messages
+@pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without CUDA")
+def test_cuda_without_cuda_is_a_clear_error(mlp_ckpt):
+    with pytest.raises(ValueError, match="CUDA is not available"):
+        torchrc.load_model(mlp_ckpt, map_location="cuda")
+
+
+def test_unwritable_cache_fails_before_generating(tmp_path, monkeypatch):
+    from torchrc.data.cache import cached
+
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    monkeypatch.setenv("TORCHRC_CACHE", str(blocker / "cache"))
+    built = []
+    with pytest.raises(OSError, match="TORCHRC_CACHE"):
+        cached("thing", "0" * 64, lambda: built.append(1) or {"x": torch.zeros(1)})
+    assert not built
+
+
+def test_demo_with_a_urdf_asks_for_the_tip_options(tmp_path, capsys):
+    from torchrc.cli import main
+
+    robot = torchrc.load_robot("asimo")
+    assert main(["demo", "--robot", str(robot.path), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--left-tip" in err and "--right-tip" in err and len(err.strip().splitlines()) == 1
+    left, right = robot.tip_links
+    assert main(["demo", "--robot", str(robot.path), "--left-tip", left, "--right-tip", right,
+                 "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "robot.png").is_file()

@@ -68,12 +68,31 @@ def robot_fingerprint(robot, urdf: bytes | None = None) -> dict:
             "dtype": str(robot.dtype)}
 
 
+def _check_writable(folder: Path, directory) -> None:
+    """``OSError`` naming the folder and where it came from when the cache cannot be written."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".write-test-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        if directory is not None:
+            source = "the cache_dir argument"
+        elif os.environ.get("TORCHRC_CACHE"):
+            source = "TORCHRC_CACHE"
+        else:
+            source = "the default ~/.cache/torchrc; set TORCHRC_CACHE to choose another"
+        raise OSError(f"cache folder {folder} ({source}) is not writable: {exc.strerror or exc}; "
+                      "point TORCHRC_CACHE to a writable folder") from exc
+
+
 def cached(name: str, key: str, build: Callable[[], dict], *, directory=None,
            enabled: bool = True) -> tuple[dict, bool]:
     """Load entry ``name``/``key`` or build it (a dict of tensors and plain values) and store it.
 
     Returns ``(data, from_cache)``. With ``enabled=False`` the cache is neither read nor written.
-    Writing is atomic (temporary file + rename) so concurrent runs never read half a file.
+    Writing is atomic (temporary file + rename) so concurrent runs never read half a file. An
+    unwritable cache folder raises ``OSError`` naming it (and ``TORCHRC_CACHE``) before ``build``.
     """
     if not enabled:
         return build(), False
@@ -87,8 +106,8 @@ def cached(name: str, key: str, build: Callable[[], dict], *, directory=None,
                 return data, True
         except Exception:  # noqa: BLE001, S110 - unreadable entry: regenerate it
             pass
+    _check_writable(folder, directory)  # before the (long) generation, not after it
     data = build()
-    folder.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}-", suffix=".tmp")
     os.close(fd)
     try:
