@@ -1,12 +1,8 @@
 # Echo-state baseline (torchrc.baselines.esn.ESNIK): the Table I reservoir, readout by ridge regression.
 #   torchrc fit --config esn      (or: torchrc fit --config torchrc/configs/esn.yaml)
 # One epoch = collect teacher-forced states over the training sequence, solve. Defaults chosen on
-# the training data only (hold-out: last 32 of each offset's 256 samples, each chunk predicted from
-# a reset like a test motion), mean over reservoir seeds 0, 1, 2:
-#   python scripts/search_baselines.py esn --seeds 0 1 2
-#   ridge {1e-5 .. 1} x feedback_noise {0, 0.003, 0.01, 0.03} x input_encoding {standard, identity}
-#   best: ridge 1e-5, noise 0.03, standard -> 14.15 mm. Flat: 14.7-15.1 mm for ridge >= 1e-3 or
-#   noise >= 0.01; small ridge without noise makes the closed loop unstable (up to 110 mm).
+# the training data only by `python scripts/search_baselines.py esn --seeds 0 1 2`
+# (the measured search: docs/hyperparameters.md).
 model:
   class_path: torchrc.baselines.esn.ESNIK
   init_args:

@@ -1,6 +1,5 @@
 # The paper's exact configuration (Table I, section IV.A): raw inputs in metres. The paper gives no
-# epoch count: 100 epochs is where the free-running training error (test protocol) falls below
-# 1 cm (0.90 cm at 80, 0.76 cm at 100 epochs, seed 0).
+# epoch count; 100 epochs: see docs/hyperparameters.md.
 # torchrc fit --config reservoir-paper   [--trainer.max_epochs 50 --model.init_args.seed 1 ...]
 model:
   class_path: torchrc.models.reservoir_ik.ReservoirIK

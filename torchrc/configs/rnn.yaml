@@ -1,11 +1,7 @@
 # GRU baseline (torchrc.baselines.rnn.RNNIK): truncated BPTT on the 1024-sample training sequence.
 #   torchrc fit --config rnn      (or: torchrc fit --config torchrc/configs/rnn.yaml)
-# Defaults chosen on the training data only (hold-out: last 32 of each offset's 256 samples, each
-# chunk predicted from a reset like a test motion), 150 epochs, seed 0, batch_windows = 128 / window:
-#   python scripts/search_baselines.py rnn      hidden {32, 64, 128} x window {16, 32, 64}, lr 3e-3
-#     -> best 128 / 16: 10.1 mm (32: 18.7-22.6 mm, 64: 16.7-21.1 mm)
-#   python scripts/search_baselines.py rnn --grid hidden_size=128,256 --grid window=16 --grid lr=0.003,0.01
-#     -> best 256 / 16 / lr 1e-2: 6.00 mm (128 / 1e-2: 6.65 mm, 256 / 3e-3: 8.75 mm)
+# Defaults chosen on the training data only by `python scripts/search_baselines.py rnn`
+# (the measured search: docs/hyperparameters.md).
 model:
   class_path: torchrc.baselines.rnn.RNNIK
   init_args:
