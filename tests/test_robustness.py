@@ -308,6 +308,11 @@ def test_outputs_are_written_atomically(tmp_path):
 def test_cuda_without_cuda_is_a_clear_error(mlp_ckpt):
     with pytest.raises(ValueError, match="CUDA is not available"):
         torchrc.load_model(mlp_ckpt, map_location="cuda")
+    model = torchrc.load_model(mlp_ckpt)
+    for move in (lambda: model.to("cuda"), lambda: model.to(device="cuda:0"), model.cuda):
+        with pytest.raises(ValueError, match="CUDA is not available"):
+            move()
+    assert model.to(torch.float64).dtype == torch.float64  # dtype-only moves still work
 
 
 def test_unwritable_cache_fails_before_generating(tmp_path, monkeypatch):

@@ -41,7 +41,7 @@ import lightning as L
 import torch
 
 from torchrc.data.inputs import as_inputs, column_stats, offset_segments, split_inputs
-from torchrc.models.checkpoint import CheckpointedModel
+from torchrc.models.checkpoint import CheckpointedModel, check_device
 from torchrc.reservoir.online import decay_gamma
 from torchrc.robot.metrics import tool_tip_distances
 
@@ -121,6 +121,21 @@ class IKModule(CheckpointedModel, L.LightningModule):
         self._robot = None
         #: (u (T, 12), d (T, 15)): the training set, read when training starts (log_every_epoch).
         self.train_data: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    # ------------------------------------------------------------------ devices
+    def to(self, *args, **kwargs):
+        """``nn.Module.to``; a device this machine lacks (``"cuda"`` without CUDA) -> ValueError."""
+        device = kwargs.get("device")
+        if device is None and args and not isinstance(args[0], (torch.dtype, torch.Tensor)):
+            device = args[0]
+        if device is not None:
+            check_device(device)
+        return super().to(*args, **kwargs)
+
+    def cuda(self, device=None):
+        """``nn.Module.cuda``; without CUDA -> ValueError (not torch's bare AssertionError)."""
+        check_device("cuda" if device is None or isinstance(device, int) else device)
+        return super().cuda(device)
 
     # ------------------------------------------------------------------ protocol
     @property
