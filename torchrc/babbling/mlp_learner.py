@@ -102,6 +102,6 @@ class MLPLearner(nn.Module):
             self._opt.zero_grad(set_to_none=True)
             loss.backward()
             self._opt.step()
-            total += float(loss)
+            total += float(loss.detach())
         group["lr"] *= self._gamma ** T
         return total / self.steps
