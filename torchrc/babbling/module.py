@@ -149,6 +149,7 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
         self._prev = None  # (goal, x, q) of the last executed sample
         self._anchor = None  # posture a return home started from
         self.curve: list[tuple[int, float]] = []
+        self.history: list[dict] = []  # per chunk: postures, goal_error, weight, at_limit
 
     def _stream_kwargs(self, unreachable: float) -> dict:
         hp = self.hparams
@@ -227,10 +228,13 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
         reach = ~(going_home | c.unreachable)
         dist = (x - c.goals).norm(dim=-1).mean(-1)
         at_limit = ((q <= robot.lower + 1e-9) | (q >= robot.upper - 1e-9)).any(-1)
-        return dict(goals=c.goals, offsets=c.offsets, q=q, x=x, w=w, w_dir=w_dir, w_eff=w_eff,
-                    home=c.home, unreachable=c.unreachable, loss=loss,
-                    goal_error=float(dist[reach].mean()) if reach.any() else float("nan"),
-                    at_limit=float(at_limit.double().mean()))
+        out = dict(goals=c.goals, offsets=c.offsets, q=q, x=x, w=w, w_dir=w_dir, w_eff=w_eff,
+                   home=c.home, unreachable=c.unreachable, loss=loss,
+                   goal_error=float(dist[reach].mean()) if reach.any() else float("nan"),
+                   at_limit=float(at_limit.double().mean()))
+        self.history.append(dict(postures=int(self.postures), goal_error=out["goal_error"],
+                                 weight=float(w.mean()), at_limit=out["at_limit"], loss=loss))
+        return out
 
     @torch.no_grad()
     def training_error(self) -> dict[str, float]:
