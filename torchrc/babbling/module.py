@@ -100,7 +100,7 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
     """
 
     def __init__(self, learner: str = "reservoir", robot: str = "asimo", seed: int = 0,
-                 chunk: int = 500, total_postures: int | None = None, noise: float = 0.03,
+                 chunk: int = 500, total_postures: int | None = None, noise: float = 0.02,
                  noise_corr: float = 0.98, step: float = 0.01, radius: float = 0.12,
                  centre_jitter: float = 0.02, circle_prob: float = 0.5, home_prob: float = 0.1,
                  home_steps: int = 10, offset_noise: float = 0.01, unreachable: float = 0.0,

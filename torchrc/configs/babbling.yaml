@@ -11,7 +11,7 @@ model:
     robot: asimo
     seed: 0
     chunk: 500
-    noise: 0.03
+    noise: 0.02
     noise_corr: 0.98
     step: 0.01
     radius: 0.12
