@@ -49,7 +49,7 @@ def run_babbling(name, kw, out: Path, postures: int, eval_every: int, seed: int)
     epochs = max(1, postures // (chunk * per_epoch))
     m = GoalBabbling(seed=seed, chunk=chunk, eval_every=max(1, eval_every // chunk), **kw)
     trainer = L.Trainer(max_epochs=epochs, default_root_dir=out, enable_progress_bar=False,
-                        enable_model_summary=False, enable_checkpointing=False,
+                        enable_model_summary=False, enable_checkpointing=False, log_every_n_steps=1,
                         logger=TensorBoardLogger(str(out / "tb"), name=name))
     before = m.training_error()
     t0 = time.perf_counter()

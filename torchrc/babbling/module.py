@@ -93,6 +93,9 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
     unreachable : of the :class:`~torchrc.babbling.goals.GoalStream`.
     eff_scale : ``s`` of the efficiency weight (m/rad).
     home_weight : weight of the home posture observation at the end of a return.
+    reject_distance : if set (m), observations whose tool tip ended farther than this from its goal
+        (either hand) get weight 0: attempts at goals the learner cannot approach (out of reach)
+        are not learned from. None: every observation is weighted by efficiency alone.
     home_posture : joint name -> value, overrides of ``HOME_POSTURE``.
     eval_every : chunks between the eq. (6) evaluations.
     n_reservoir, settle_steps, state_range, bpdc_lr, ip_lr, eps, mu, input_gain : reservoir learner.
@@ -105,6 +108,7 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
                  centre_jitter: float = 0.02, circle_prob: float = 0.5, home_prob: float = 0.1,
                  home_steps: int = 10, offset_noise: float = 0.01, unreachable: float = 0.0,
                  eff_scale: float = 0.2, home_weight: float = 1.0,
+                 reject_distance: float | None = None,
                  home_posture: dict[str, float] | None = None, eval_every: int = 10,
                  n_reservoir: int = 500, settle_steps: int = 30, state_range: float = 0.1,
                  bpdc_lr: tuple[float, float] = (0.25, 0.03),
@@ -125,6 +129,8 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
             raise ValueError(f"noise must be finite and >= 0, got {noise}")
         if not (home_weight >= 0 and home_weight <= 1):
             raise ValueError(f"home_weight must lie in [0, 1], got {home_weight}")
+        if reject_distance is not None and not (0 < reject_distance < float("inf")):
+            raise ValueError(f"reject_distance must be finite and > 0 or None, got {reject_distance}")
         if not (eff_scale > 0 and eff_scale < float("inf")):
             raise ValueError(f"eff_scale must be finite and > 0, got {eff_scale}")
         self.save_hyperparameters()
@@ -219,6 +225,9 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
         w, w_dir, w_eff = efficiency_weights(g_prev, c.goals, x_prev, x, q_prev, q,
                                              self.hparams.eff_scale)
         w = torch.where(c.start | going_home, torch.zeros_like(w), w)
+        if self.hparams.reject_distance is not None:
+            miss = (x - c.goals).norm(dim=-1).amax(-1) > self.hparams.reject_distance
+            w = torch.where(miss, torch.zeros_like(w), w)
         w = torch.where(c.home >= 1.0, torch.full_like(w, self.hparams.home_weight), w)
         if not (torch.isfinite(q).all() and torch.isfinite(x).all() and torch.isfinite(w).all()):
             raise FloatingPointError("goal babbling produced NaN/inf postures or observations")
