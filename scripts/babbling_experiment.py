@@ -36,6 +36,9 @@ RUNS = {
     "reservoir": dict(learner="reservoir"),
     "mlp": dict(learner="mlp"),
     "reservoir-unreachable": dict(learner="reservoir", unreachable=0.2),
+    "reservoir-unreachable-noreject": dict(learner="reservoir", unreachable=0.2,
+                                           reject_distance=None),
+    "mlp-unreachable": dict(learner="mlp", unreachable=0.2),
 }
 
 
@@ -178,29 +181,33 @@ def main(argv=None):
     torch.set_num_threads(1)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    summary = {"args": vars(args), "runs": {}}
-    results = []
+    path = out / "summary.json"  # runs of earlier calls are kept (re-running one replaces it)
+    summary = json.loads(path.read_text()) if path.is_file() else {"runs": {}}
+    summary["args"] = vars(args)
+    new = []
     for name in [s.strip() for s in args.runs.split(",") if s.strip()]:
+        if name not in RUNS:
+            raise SystemExit(f"unknown run {name!r}; known: {sorted(RUNS)}")
         r = run_babbling(name, RUNS[name], out, args.postures, args.eval_every, args.seed)
         r["consistency"] = consistency(r["ckpt"])
         print(f"{name}: {r['final_mean'] * 100:.2f} cm after {r['postures']} postures, "
               f"< 2 cm first at {r['first_below_2cm']}, wall {r['wall_s']:.1f} s", flush=True)
-        results.append(r)
         summary["runs"][name] = r
-        (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    ref = None
+        new.append(r)
+        path.write_text(json.dumps(summary, indent=1))
     if args.supervised:
         s = supervised(out)
         s["consistency"] = consistency(s["ckpt"])
         summary["supervised"] = s
-        ref = s["final_mean"]
     if not args.no_sweeps:
-        for r in results:
+        for r in new:
             r["sweeps"] = sweep(r["ckpt"], out, r["name"])
         if args.supervised:
             summary["supervised"]["sweeps"] = sweep(summary["supervised"]["ckpt"], out, "supervised")
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    figure(results, ref, out / "babbling_curve.png")
+    path.write_text(json.dumps(summary, indent=1))
+    ref = summary.get("supervised", {}).get("final_mean")
+    figure([summary["runs"][k] for k in RUNS if k in summary["runs"]], ref,
+           out / "babbling_curve.png")
     print(json.dumps({k: {kk: v[kk] for kk in ("final_mean", "first_below_2cm", "wall_s")}
                       for k, v in summary["runs"].items()}, indent=1))
 

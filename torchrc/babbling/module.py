@@ -95,7 +95,9 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
     home_weight : weight of the home posture observation at the end of a return.
     reject_distance : if set (m), observations whose tool tip ended farther than this from its goal
         (either hand) get weight 0: attempts at goals the learner cannot approach (out of reach)
-        are not learned from. None: every observation is weighted by efficiency alone.
+        are not learned from (default 0.2 m: on reachable goals it never triggers -- the
+        babbling curve of the default run is bit-identical with and without it). None: every
+        observation is weighted by efficiency alone.
     home_posture : joint name -> value, overrides of ``HOME_POSTURE``.
     eval_every : chunks between the eq. (6) evaluations.
     n_reservoir, settle_steps, state_range, bpdc_lr, ip_lr, eps, mu, input_gain : reservoir learner.
@@ -108,7 +110,7 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
                  centre_jitter: float = 0.02, circle_prob: float = 0.5, home_prob: float = 0.1,
                  home_steps: int = 10, offset_noise: float = 0.01, unreachable: float = 0.0,
                  eff_scale: float = 0.2, home_weight: float = 1.0,
-                 reject_distance: float | None = None,
+                 reject_distance: float | None = 0.2,
                  home_posture: dict[str, float] | None = None, eval_every: int = 10,
                  n_reservoir: int = 500, settle_steps: int = 30, state_range: float = 0.1,
                  bpdc_lr: tuple[float, float] = (0.25, 0.03),

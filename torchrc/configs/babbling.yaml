@@ -22,6 +22,7 @@ model:
     unreachable: 0.0
     eff_scale: 0.2
     home_weight: 1.0
+    reject_distance: 0.2
     eval_every: 10
     n_reservoir: 500
     bpdc_lr: [0.25, 0.03]
