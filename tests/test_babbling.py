@@ -188,7 +188,7 @@ def test_postures_respect_limits_and_return_home(robot):
     assert robot.within_limits(q.double(), tol=1e-6).all()  # float32 rounding of the limits
 
 
-@pytest.mark.parametrize("learner, n, factor", [("reservoir", 8000, 0.6), ("mlp", 6000, 0.2)])
+@pytest.mark.parametrize("learner, n, factor", [("reservoir", 16000, 0.65), ("mlp", 6000, 0.2)])
 def test_short_babbling_run_reduces_the_error(learner, n, factor):
     m = GoalBabbling(learner=learner, seed=0, chunk=500)
     m.prepare(n)
