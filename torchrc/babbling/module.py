@@ -95,9 +95,9 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
     home_weight : weight of the home posture observation at the end of a return.
     reject_distance : if set (m), observations whose tool tip ended farther than this from its goal
         (either hand) get weight 0: attempts at goals the learner cannot approach (out of reach)
-        are not learned from (default 0.2 m: on reachable goals it never triggers -- the
-        babbling curve of the default run is bit-identical with and without it). None: every
-        observation is weighted by efficiency alone.
+        are not learned from (default 0.2 m: on reachable goals it hardly triggers -- 128 of
+        1e5 observations of the default run, all while bootstrapping; docs/babbling.md). None:
+        every observation is weighted by efficiency alone.
     home_posture : joint name -> value, overrides of ``HOME_POSTURE``.
     eval_every : chunks between the eq. (6) evaluations.
     n_reservoir, settle_steps, state_range, bpdc_lr, ip_lr, eps, mu, input_gain : reservoir learner.
