@@ -251,3 +251,23 @@ def test_lightning_fit_checkpoint_loads_and_predicts(tmp_path):
     p = torchrc.data.training_pattern()[:50]
     assert torch.equal(loaded.predict(p, TRAIN_OFFSETS["y-off"]), m.predict(p, TRAIN_OFFSETS["y-off"]))
     assert int(loaded.postures) == 400
+
+
+#: What tests/test_cli.py's TINY needs for the packaged babbling config (see docs/babbling.md).
+TINY_CLI = ["--trainer.max_epochs", "1", "--data.init_args.chunks_per_epoch", "2",
+            "--model.init_args.chunk", "50", "--model.init_args.n_reservoir", "30"]
+
+
+def test_cli_fit_babbling_config(tmp_path):
+    from torchrc.cli import main
+
+    main(["fit", "--config", "babbling", "--trainer.default_root_dir", str(tmp_path),
+          "--trainer.enable_progress_bar", "false", *TINY_CLI])
+    ckpts = list(tmp_path.rglob("babbling-*.ckpt"))
+    assert len(ckpts) == 1, list(tmp_path.rglob("*"))
+    model = torchrc.load_model(ckpts[0])
+    assert int(model.postures) == 100
+    targets = torchrc.data.circle(0.1, n=8)
+    q = model.predict(targets, TRAIN_OFFSETS["x-off"])
+    assert q.shape == (8, 15) and torch.isfinite(q).all()
+    torch.testing.assert_close(model.predict(targets, TRAIN_OFFSETS["x-off"]), q)
