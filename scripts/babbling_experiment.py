@@ -7,7 +7,10 @@ Runs (each under ``lightning.Trainer`` with TensorBoard, like ``torchrc fit --co
 
 * ``reservoir``: the babbling reservoir (BPDC + IP), the config's defaults;
 * ``mlp``: the babbling MLP peer on the same (seeded) goal/noise stream;
-* ``reservoir-unreachable``: the reservoir with 20 % of the goal paths out of reach.
+* ``reservoir-unreachable``: the reservoir with 20 % of the goal paths out of reach
+  (``-noreject``: without ``reject_distance``; ``mlp-unreachable``: the MLP);
+* ``reservoir-peer``: the reservoir again, with a passive MLP peer trained on exactly its weighted
+  observations (``peer_curve``).
 
 For each: eq. (6) on the training pattern with the four training offsets every ``--eval-every``
 postures (``curve.json``), wall time, fraction of executed postures with a joint on a limit,
@@ -39,6 +42,8 @@ RUNS = {
     "reservoir-unreachable-noreject": dict(learner="reservoir", unreachable=0.2,
                                            reject_distance=None),
     "mlp-unreachable": dict(learner="mlp", unreachable=0.2),
+    # the reservoir babbles; a passive MLP learns from exactly its weighted observations
+    "reservoir-peer": dict(learner="reservoir", peer=True),
 }
 
 
@@ -64,7 +69,12 @@ def run_babbling(name, kw, out: Path, postures: int, eval_every: int, seed: int)
     curve = [(0, sum(before.values()) / 4)] + list(m.curve)
     below = next((n for n, e in curve if e <= 0.02), None)
     hist = m.history
-    return dict(name=name, kwargs=kw, postures=int(m.postures), wall_s=wall, ckpt=str(ckpt),
+    extra = {}
+    if m.peer is not None:
+        perr = m.peer_training_error()
+        extra = dict(peer_curve=[(0, sum(before.values()) / 4)] + list(m.peer_curve), peer_final=perr,
+                     peer_final_mean=sum(perr.values()) / 4)
+    return dict(**extra, name=name, kwargs=kw, postures=int(m.postures), wall_s=wall, ckpt=str(ckpt),
                 curve=curve, final=errs, final_mean=sum(errs.values()) / 4,
                 first_below_2cm=below, best=min(e for _, e in curve),
                 at_limit=sum(h["at_limit"] for h in hist) / len(hist),
@@ -152,6 +162,11 @@ def figure(results: list[dict], ref: float | None, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(7, 4.2))
     for r in results:
         n, e = zip(*r["curve"])
+        if "peer_curve" in r:  # its own curve is the learner's run without peer, bit for bit
+            n, e = zip(*r["peer_curve"])
+            ax.plot(n, [100 * v for v in e], ls="--",
+                    label=f"passive MLP on the {r['name'].split('-')[0]}'s observations")
+            continue
         ax.plot(n, [100 * v for v in e], label=f"babbling {r['name']}")
     if ref is not None:
         ax.axhline(100 * ref, color="k", ls="--", lw=1,

@@ -271,3 +271,17 @@ def test_cli_fit_babbling_config(tmp_path):
     q = model.predict(targets, TRAIN_OFFSETS["x-off"])
     assert q.shape == (8, 15) and torch.isfinite(q).all()
     torch.testing.assert_close(model.predict(targets, TRAIN_OFFSETS["x-off"]), q)
+
+
+def test_passive_peer_learns_without_changing_the_learner():
+    plain, with_peer = _small(chunk=500), _small(chunk=500, peer=True)
+    for m in (plain, with_peer):
+        m.prepare(4000)
+    before = sum(with_peer.peer_training_error().values()) / 4
+    for _ in range(8):
+        a, b = plain.babble(), with_peer.babble()
+        assert torch.equal(a["q"], b["q"]) and torch.equal(a["w"], b["w"])
+    after = sum(with_peer.peer_training_error().values()) / 4
+    assert after < 0.8 * before, (before, after)
+    with pytest.raises(ValueError, match="no peer"):
+        plain.peer_training_error()

@@ -102,6 +102,10 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
     eval_every : chunks between the eq. (6) evaluations.
     n_reservoir, settle_steps, state_range, bpdc_lr, ip_lr, eps, mu, input_gain : reservoir learner.
     mlp_hidden, mlp_lr, mlp_lr_end, mlp_batch, mlp_steps, mlp_buffer : MLP learner.
+    peer : also train a *passive* MLP peer (``self.peer``, an :class:`MLPLearner` with the ``mlp_*``
+        settings) on exactly this learner's weighted observations; it never executes anything.
+        Its eq. (6) error is logged as ``peer/tool_tip_error`` (``peer_training_error``, ``peer_curve``);
+        ``predict`` stays the learner's.
     """
 
     def __init__(self, learner: str = "reservoir", robot: str = "asimo", seed: int = 0,
@@ -118,7 +122,7 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
                  mu: float = 0.1, input_gain: float = 0.1,
                  mlp_hidden: tuple[int, ...] = (256, 256), mlp_lr: float = 3e-3,
                  mlp_lr_end: float = 3e-4, mlp_batch: int = 64, mlp_steps: int = 8,
-                 mlp_buffer: int = 20000):
+                 mlp_buffer: int = 20000, peer: bool = False):
         super().__init__()
         if learner not in LEARNERS:
             raise ValueError(f"learner must be one of {LEARNERS}, got {learner!r}")
@@ -151,6 +155,11 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
         else:
             self.learner = MLPLearner(0.5 * span, mlp_hidden, seed, mlp_lr, mlp_lr_end,
                                       mlp_batch, mlp_steps, mlp_buffer)
+        self.peer = None
+        if peer:
+            self.peer = MLPLearner(0.5 * span, mlp_hidden, seed, mlp_lr, mlp_lr_end, mlp_batch,
+                                   mlp_steps, mlp_buffer)
+        self.peer_curve: list[tuple[int, float]] = []
         home_goal = self._robot.tool_tips(home, TRAIN_OFFSETS["default"].to(home))
         self.stream = GoalStream(noise * span.double(), home_goal, seed,
                                  **self._stream_kwargs(unreachable))
@@ -185,11 +194,15 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
             stats = GoalStream(torch.zeros(15, dtype=torch.float64), self.stream.home_goal,
                                hp.seed + 1, exploration=False, **self._stream_kwargs(0.0))
             c = stats.take(20000)
-            self.learner.set_encoding(*encoding_stats(as_inputs(c.goals, c.offsets,
-                                                                 dtype=torch.float32)))
+            stats = encoding_stats(as_inputs(c.goals, c.offsets, dtype=torch.float32))
+            self.learner.set_encoding(*stats)
+            if self.peer is not None:
+                self.peer.set_encoding(*stats)
             self.encoded.fill_(True)
         total = total or self.hparams.total_postures or 100_000
         self.learner.plan(int(total))
+        if self.peer is not None:
+            self.peer.plan(int(total))
 
     @torch.no_grad()
     def babble(self, n: int | None = None) -> dict:
@@ -234,6 +247,8 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
         if not (torch.isfinite(q).all() and torch.isfinite(x).all() and torch.isfinite(w).all()):
             raise FloatingPointError("goal babbling produced NaN/inf postures or observations")
         loss = self.learner.learn(x, c.offsets, q - home, w)
+        if self.peer is not None:
+            self.peer.learn(x, c.offsets, q - home, w)
         self._prev = (c.goals[-1].clone(), x[-1].clone(), q[-1].clone())
         self.postures += len(c)
         reach = ~(going_home | c.unreachable)
@@ -254,6 +269,19 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
         out = {}
         for name, o in TRAIN_OFFSETS.items():
             out[name] = tool_tip_error(self._robot, self.predict(pattern, o), pattern, o)
+        return out
+
+    @torch.no_grad()
+    def peer_training_error(self) -> dict[str, float]:
+        """Eq. (6) of the passive MLP peer on the training pattern, per training offset (m)."""
+        if self.peer is None:
+            raise ValueError("this GoalBabbling has no peer (construct it with peer=True)")
+        pattern = training_pattern()
+        out = {}
+        for name, o in TRAIN_OFFSETS.items():
+            q = torch.clamp(self.home + self.peer.estimate(pattern, o).to(self.home), self.lower,
+                            self.upper)
+            out[name] = tool_tip_error(self._robot, q, pattern, o)
         return out
 
     # ------------------------------------------------------------------ Lightning
@@ -287,4 +315,11 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
             if exp is not None and hasattr(exp, "add_scalar"):
                 exp.add_scalar("postures/tool_tip_error", err, n)
                 exp.add_scalar("postures/goal_error", out["goal_error"], n)
+            if self.peer is not None:
+                perr = self.peer_training_error()
+                pe = sum(perr.values()) / len(perr)
+                self.peer_curve.append((n, pe))
+                self.log("peer/tool_tip_error", pe, on_step=True)
+                if exp is not None and hasattr(exp, "add_scalar"):
+                    exp.add_scalar("postures/peer_tool_tip_error", pe, n)
         return None
