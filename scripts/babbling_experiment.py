@@ -192,7 +192,18 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-sweeps", action="store_true")
     ap.add_argument("--supervised", action="store_true")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a GoalBabbling argument for every run (YAML value), e.g. "
+                         "--set noise=0.03 --set bpdc_lr=[0.25,0.01] --set reject_distance=null")
     args = ap.parse_args(argv)
+    import yaml
+
+    overrides = {}
+    for item in args.set:
+        key, sep, val = item.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"--set expects KEY=VALUE, got {item!r}")
+        overrides[key] = yaml.safe_load(val)
     torch.set_num_threads(1)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -203,7 +214,8 @@ def main(argv=None):
     for name in [s.strip() for s in args.runs.split(",") if s.strip()]:
         if name not in RUNS:
             raise SystemExit(f"unknown run {name!r}; known: {sorted(RUNS)}")
-        r = run_babbling(name, RUNS[name], out, args.postures, args.eval_every, args.seed)
+        r = run_babbling(name, {**RUNS[name], **overrides}, out, args.postures, args.eval_every,
+                         args.seed)
         r["consistency"] = consistency(r["ckpt"])
         print(f"{name}: {r['final_mean'] * 100:.2f} cm after {r['postures']} postures, "
               f"< 2 cm first at {r['first_below_2cm']}, wall {r['wall_s']:.1f} s", flush=True)

@@ -203,11 +203,13 @@ def test_short_babbling_run_reduces_the_error(learner, n, factor):
 def test_unreachable_goals_do_not_diverge(robot):
     m = _small(unreachable=0.5, chunk=500)
     m.prepare(3000)
+    saw = False
     for _ in range(6):
         o = m.babble()
         assert torch.isfinite(o["q"]).all() and torch.isfinite(o["w"]).all()
         assert robot.within_limits(o["q"]).all()
-    assert o["unreachable"].any() or True
+        saw |= bool(o["unreachable"].any())
+    assert saw
     errs = m.training_error()
     assert all(math.isfinite(v) and v < 0.5 for v in errs.values())
 
