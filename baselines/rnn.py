@@ -109,6 +109,11 @@ class RNNIK(IKModule):
         q, self._h = self(u_t.unsqueeze(1), self._h)
         return q[:, 0]
 
+    def detach_state(self) -> None:
+        """Cut the autograd history of the stored hidden state (truncated BPTT for online use)."""
+        if self._h is not None:
+            self._h = self._h.detach()
+
     batched_predict = True
     log_every_epoch = True
 

@@ -16,6 +16,8 @@ TINY = {
     "esn": ["--model.init_args.n_reservoir", "30"],
     "mlp": ["--trainer.max_epochs", "1", "--model.init_args.hidden", "[16]"],
     "rnn": ["--trainer.max_epochs", "1", "--model.init_args.hidden_size", "8"],
+    "babbling": ["--trainer.max_epochs", "1", "--data.init_args.chunks_per_epoch", "2",
+                 "--model.init_args.chunk", "50", "--model.init_args.n_reservoir", "30"],
 }
 
 

@@ -33,45 +33,69 @@ __all__ = ["GradientAdapter", "ReservoirAdapter", "adapter_for"]
 
 
 class _Adapter:
-    """Shared loop: feed-forward step, refinement, update; records the feed-forward error."""
+    """Shared loop: feed-forward step, refinement, update; records the feed-forward error.
 
-    def __init__(self) -> None:
-        self.history: list[float] = []     # eq. (6) error of q_ff per sample (m)
+    ``rehearsal``: optional ``(targets (R, 2, 3), offsets (R, 2, 3) or (2, 3))`` of earlier
+    skills (e.g. the training pattern with the training offsets — inputs only, no joint data).
+    When given, the model runs a second state copy on it in lock-step (batch 2), the feedback
+    loop refines that copy's answer too, and the update is the mean over both: the teacher of
+    the old skill is again the model's own refined answer (pseudo-rehearsal), which keeps the
+    adaptation from overwriting it.
+    """
+
+    def __init__(self, rehearsal=None) -> None:
+        self.history: list[float] = []     # eq. (6) error of q_ff per sample (m), stream only
         self.started = False
+        self._rehearsal = rehearsal
+        self._r_index = 0
+
+    @property
+    def batch(self) -> int:
+        return 1 if self._rehearsal is None else 2
 
     def begin(self, u0: torch.Tensor) -> None:
-        """Reset and settle the model on the first input (the predict protocol's start)."""
+        """Reset and settle the model on the first inputs u0 (B, 12) (the predict protocol)."""
         raise NotImplementedError
 
     def forward_step(self, u_t: torch.Tensor) -> torch.Tensor:
-        """u_t (12,) -> q_ff (n,)."""
+        """u_t (B, 12) -> q_ff (B, n)."""
         raise NotImplementedError
 
     def update(self, q_star: torch.Tensor) -> None:
-        """Learn from the teacher q* (n,) for the last forward step."""
+        """Learn from the teachers q* (B, n) for the last forward step."""
         raise NotImplementedError
 
     def track(self, hybrid, targets, offsets, *, steps: int | None = None) -> torch.Tensor:
         """Adaptive tracking: targets (T, 2, 3), offsets (T, 2, 3) or (2, 3) -> q* (T, n)."""
         rb = hybrid.robot
         u = as_inputs(targets, offsets, dtype=rb.dtype, device=rb.device)
-        x, d = split_inputs(u)
+        if self._rehearsal is not None and not isinstance(self._rehearsal, torch.Tensor):
+            self._rehearsal = as_inputs(*self._rehearsal, dtype=rb.dtype, device=rb.device)
         T = u.shape[0]
         out = torch.empty(T, rb.dof, dtype=rb.dtype, device=rb.device)
-        res = x.new_empty(T, 2)
+        res = u.new_empty(T, 2)
         taken = torch.zeros(T, dtype=torch.long)
         if not self.started:
-            self.begin(u[0])
+            self.begin(self._batch_inputs(u[0]))
             self.started = True
         for t in range(T):
-            q_ff = rb.clamp(self.forward_step(u[t]).to(rb.dtype))
-            e = tool_tip_distances(rb, q_ff[None], x[t : t + 1], d[t : t + 1]).mean()
+            ub = self._batch_inputs(u[t])
+            x, d = split_inputs(ub)
+            q_ff = rb.clamp(self.forward_step(ub).to(rb.dtype))
+            e = tool_tip_distances(rb, q_ff[:1], x[:1], d[:1]).mean()
             self.history.append(float(e))
-            r = hybrid.refine(q_ff[None], x[t : t + 1], d[t : t + 1], steps=steps)
+            r = hybrid.refine(q_ff, x, d, steps=steps)
             out[t], res[t], taken[t] = r.q[0], r.residual[0], r.steps[0]
-            self.update(r.q[0])
+            self.update(r.q)
+            self._r_index += 1
         hybrid.last_residual, hybrid.last_steps = res, taken
         return out
+
+    def _batch_inputs(self, u_t: torch.Tensor) -> torch.Tensor:
+        if self._rehearsal is None:
+            return u_t[None]
+        r = self._rehearsal[self._r_index % self._rehearsal.shape[0]]
+        return torch.stack([u_t, r])
 
 
 class ReservoirAdapter(_Adapter):
@@ -82,9 +106,9 @@ class ReservoirAdapter(_Adapter):
     afterwards uses the adapted weights.
     """
 
-    def __init__(self, model, *, bpdc_lr: float | None = 0.03, ip_lr: float | None = 1e-4,
-                 eps: float = 0.002, mu: float = 0.1) -> None:
-        super().__init__()
+    def __init__(self, model, *, bpdc_lr: float | None = 0.01, ip_lr: float | None = None,
+                 eps: float = 0.002, mu: float = 0.1, rehearsal=None) -> None:
+        super().__init__(rehearsal)
         net = getattr(model, "reservoir", None)
         if net is None:
             raise TypeError(f"{type(model).__name__} has no .reservoir to adapt")
@@ -94,7 +118,7 @@ class ReservoirAdapter(_Adapter):
 
     def begin(self, u0):
         net = self.net
-        net.reset_state(1)
+        net.reset_state(u0.shape[0])
         with torch.no_grad():
             for _ in range(net.settle_steps):
                 net.step(u0.to(net.dtype))
@@ -114,8 +138,9 @@ class GradientAdapter(_Adapter):
     """One optimizer step per sample on ``|(q_ff - q*) / q_std|²`` (GRU via ``reset``/``step``,
     feed-forward models via ``predict_u``); the recurrent state is detached after each step."""
 
-    def __init__(self, model, *, lr: float = 1e-4, optimizer: str = "adam") -> None:
-        super().__init__()
+    def __init__(self, model, *, lr: float = 1e-4, optimizer: str = "adam",
+                 rehearsal=None) -> None:
+        super().__init__(rehearsal)
         if not isinstance(model, torch.nn.Module):
             raise TypeError(f"{type(model).__name__} is not a torch.nn.Module")
         self.model = model
@@ -133,16 +158,16 @@ class GradientAdapter(_Adapter):
         m = self.model
         m.eval()
         if self.recurrent:
-            m.reset(1)
+            m.reset(u0.shape[0])
             with torch.no_grad():
                 for _ in range(getattr(m, "settle_steps", 0)):
-                    m.step(u0.to(m.dtype)[None])
+                    m.step(u0.to(m.dtype))
 
     def forward_step(self, u_t):
         m = self.model
         with torch.enable_grad():
-            u = u_t.to(m.dtype)[None]
-            self._q = m.step(u)[0] if self.recurrent else m.predict_u(u)[0]
+            u = u_t.to(m.dtype)
+            self._q = m.step(u) if self.recurrent else m.predict_u(u)
         return self._q.detach()
 
     def update(self, q_star):

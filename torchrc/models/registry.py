@@ -24,6 +24,7 @@ KINDS: dict[str, str] = {
     "esn": "torchrc.baselines.esn:ESNIK",
     "mlp": "torchrc.baselines.mlp:MLPIK",
     "rnn": "torchrc.baselines.rnn:RNNIK",
+    "babbling": "torchrc.babbling.module:GoalBabbling",
 }
 
 #: class paths recorded by earlier versions -> kind (checkpoints written before the renovation)
