@@ -22,8 +22,7 @@ from torch import nn
 
 from torchrc import Reservoir
 from torchrc.data.inputs import as_inputs
-from torchrc.optim import decay_gamma
-from torchrc.optim import BPDC, IntrinsicPlasticity
+from torchrc.optim import BPDC, IntrinsicPlasticity, decay_gamma
 
 __all__ = ["ReservoirLearner"]
 
