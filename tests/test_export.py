@@ -70,3 +70,44 @@ def test_onnx_round_trip(model, tmp_path):
 def test_export_refuses_bad_format(model, tmp_path):
     with pytest.raises(ValueError, match="format"):
         export_step(model, tmp_path / "x", "tflite")
+
+
+def test_cli_export(model, tmp_path, capsys):
+    from torchrc.cli import main
+
+    ckpt = tmp_path / "m.ckpt"
+    import lightning as L
+
+    trainer = L.Trainer(logger=False, enable_checkpointing=False, max_epochs=0)
+    trainer.strategy.connect(model)
+    trainer.save_checkpoint(ckpt)
+    out = tmp_path / "step.pt"
+    assert main(["export", "--ckpt", str(ckpt), "--format", "torchscript", "--out", str(out)]) == 0
+    assert out.is_file() and (tmp_path / "step.pt.json").is_file()
+    assert main(["export", "--ckpt", str(ckpt), "--out", str(out)]) == 2   # never overwrites
+    assert "exists" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["rnn", "mlp"])
+def test_baseline_step_round_trip(kind, tmp_path):
+    from torchrc.baselines.mlp import MLPIK
+    from torchrc.baselines.rnn import RNNIK
+
+    m = (RNNIK(hidden_size=8, settle_steps=3) if kind == "rnn" else MLPIK(hidden=[16])).eval()
+    f = export_step(m, tmp_path / "s.pt", "torchscript")
+    meta = json.loads((tmp_path / "s.pt.json").read_text())
+    step = torch.jit.load(str(f))
+    u = _inputs(200)
+    s = torch.tensor(meta["initial_state"])
+    got = []
+    for u_t in u:
+        q, s = step(u_t, s)
+        got.append(q)
+    with torch.no_grad():
+        if kind == "rnn":
+            m.reset(1)
+            ref = torch.stack([m.step(u_t[None])[0] for u_t in u])
+        else:
+            ref = m(u)
+    ref = m.robot.clamp(ref.double()).float()
+    assert (torch.stack(got) - ref).abs().max() < 1e-5

@@ -15,6 +15,8 @@ COMMANDS = {
     "reproduce": "the main job: data, training of every model, every sweep, figures, report.md",
     "fit": "train one model from a config (LightningCLI): torchrc fit --config reservoir",
     "sweep": "run every generalization sweep on a checkpoint: torchrc sweep --ckpt PATH",
+    "export": "write a model's single step for a control loop: torchrc export --ckpt PATH "
+              "--format torchscript|onnx --out FILE",
     "demo": "load the robot and draw a few postures (a quick look at the kinematics)",
 }
 
@@ -77,6 +79,8 @@ def _reproduce(argv):
                     "(torchrc.paper.ablation, --seeds seeds per variant) and put it in the report")
     ap.add_argument("--overwrite", action="store_true", help="write into a folder that is not a "
                     "previous torchrc output, replacing same-named files (others are kept)")
+    ap.add_argument("--no-hybrid", action="store_true", help="skip the closed-loop (HybridIK "
+                    "refinement) section of the report")
     args = ap.parse_args(argv)
     from torchrc.paper.report import comparison_table
     from torchrc.paper.reproduce import reproduce
@@ -85,7 +89,7 @@ def _reproduce(argv):
     out = args.out or ("runs/quick" if args.quick else "runs/paper")
     res = reproduce(out, models, seeds=args.seeds, quick=args.quick,
                     progress=not args.no_progress, ablation=args.ablation,
-                    overwrite=args.overwrite)
+                    overwrite=args.overwrite, hybrid=not args.no_hybrid)
     print()
     print(comparison_table(res["rows"], res["models"], res["timings"]))
     print(f"\nwrote {Path(out) / 'report.md'} in {res['wall_s']:.0f} s")
@@ -124,6 +128,26 @@ def _sweep(argv):
     print(f"wrote {out / 'rows.csv'} and {out / 'tb'}")
 
 
+def _export(argv):
+    from torchrc.models.export import FORMATS
+
+    ap = argparse.ArgumentParser(prog="torchrc export", description=COMMANDS["export"])
+    ap.add_argument("--ckpt", required=True, help="a checkpoint written by fit or reproduce")
+    ap.add_argument("--format", default="torchscript", choices=FORMATS)
+    ap.add_argument("--out", required=True, help="file to write (its metadata goes to FILE.json)")
+    args = ap.parse_args(argv)
+    import torchrc
+    from torchrc.models.export import export_step
+
+    out = Path(args.out)
+    if out.exists() or out.with_name(out.name + ".json").exists():
+        raise FileExistsError(f"{out} (or its .json) exists; choose another --out")
+    model = torchrc.load_model(args.ckpt)
+    path = export_step(model, out, args.format)
+    print(f"wrote {path} and {path.name}.json ({args.format}: step(u (12,), state) -> "
+          "(q, state_next))")
+
+
 def _fit(argv):
     from torchrc.training import run_cli
 
@@ -143,7 +167,8 @@ def main(argv=None) -> int:
         print(_usage())
         return 0
     cmd, rest = argv[0], argv[1:]
-    handlers = {"demo": _demo, "reproduce": _reproduce, "fit": _fit, "sweep": _sweep}
+    handlers = {"demo": _demo, "reproduce": _reproduce, "fit": _fit, "sweep": _sweep,
+                "export": _export}
     if cmd not in handlers:
         print(f"torchrc: unknown command '{cmd}'\n\n{_usage()}", file=sys.stderr)
         return 2

@@ -63,11 +63,12 @@ class GRUStep(nn.Module):
 
     def __init__(self, model, lower, upper) -> None:
         super().__init__()
-        m = copy.deepcopy(model).float().cpu()
-        self.gru, self.readout = m.gru, m.readout
-        self.layers, self.hidden = int(m.hparams.num_layers), int(m.hparams.hidden_size)
+        self.gru = copy.deepcopy(model.gru).float().cpu()
+        self.readout = copy.deepcopy(model.readout).float().cpu()
+        self.layers = int(model.hparams.num_layers)
+        self.hidden = int(model.hparams.hidden_size)
         for name in ("u_mean", "u_std", "q_mean", "q_std"):
-            self.register_buffer(name, getattr(m, name).detach().clone())
+            self.register_buffer(name, getattr(model, name).detach().float().cpu().clone())
         self.register_buffer("lower", lower.float().clone())
         self.register_buffer("upper", upper.float().clone())
 
@@ -84,13 +85,15 @@ class FeedForwardStep(nn.Module):
 
     def __init__(self, model, lower, upper) -> None:
         super().__init__()
-        self.model = copy.deepcopy(model).float().cpu().eval()
+        self.net = copy.deepcopy(model.net).float().cpu().eval()
+        for name in ("u_mean", "u_std", "q_mean", "q_std"):
+            self.register_buffer(name, getattr(model, name).detach().float().cpu().clone())
         self.register_buffer("lower", lower.float().clone())
         self.register_buffer("upper", upper.float().clone())
 
     def forward(self, u: torch.Tensor, s: torch.Tensor):
-        q = self.model(u.reshape(1, -1)).reshape(-1)
-        return torch.minimum(torch.maximum(q, self.lower), self.upper), s
+        q = self.q_mean + self.q_std * self.net(((u - self.u_mean) / self.u_std).reshape(1, -1))
+        return torch.minimum(torch.maximum(q.reshape(-1), self.lower), self.upper), s
 
 
 def step_module(model):

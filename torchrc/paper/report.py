@@ -173,7 +173,8 @@ def train_table(rows, models, timings: dict) -> str:
 
 
 def write_report(path, rows, models, timings, figures: dict, *, seeds: int, quick: bool,
-                 wall_s: float, machine: str, ablation: str | None = None) -> Path:
+                 wall_s: float, machine: str, ablation: str | None = None,
+                 hybrid: str | None = None) -> Path:
     """The markdown report of a reproduction (written last: its presence marks a complete run)."""
     import datetime
 
@@ -206,6 +207,8 @@ def write_report(path, rows, models, timings, figures: dict, *, seeds: int, quic
           "directions outside the paper's sweeps (x−y, y+z, −y, −z). Error [cm], mean ± std over "
           "seeds.", "", heldout_table(rows, models)]
     L += ["", f"## Main table: `{main}`", "", main_table(rows, main), ""]
+    if hybrid:
+        L += [hybrid, ""]
     if ablation:
         L += ["## " + ablation.lstrip("# "), ""]
     else:

@@ -83,10 +83,11 @@ def _figures_to_tensorboard(tb_dir: Path, figures: dict, models) -> None:
 
 def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bool = False,
               progress: bool = True, echo=print, ablation: bool = False,
-              overwrite: bool = False) -> dict:
+              overwrite: bool = False, hybrid: bool = True) -> dict:
     """Run the whole reproduction; returns {"rows", "timings", "out", "wall_s"}.
 
     ``overwrite``: accept an output folder that is not a previous torchrc output (module docstring).
+    ``hybrid``: add the closed-loop section (:mod:`torchrc.paper.hybrid`: ``refinement.csv``).
     """
     t_start = time.perf_counter()
     out = Path(out)
@@ -105,15 +106,16 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
                + [f"checkpoints/{n}-seed{k}.ckpt" for n in models for k in range(seeds)]
                + [f"figures/{f}" for f in figure_files(models)]
                + [f"tb/{n}/seed{k}/hparams.yaml" for n in models for k in range(seeds)]
-               + (["ablation/rows.csv", "ablation/ablation.md"] if ablation else []))
+               + (["ablation/rows.csv", "ablation/ablation.md"] if ablation else [])
+               + (["refinement.csv", "figures/refinement.png"] if hybrid else []))
     with OutputFolder(out, "torchrc reproduce", overwrite=overwrite, planned=planned):
         (out / "checkpoints").mkdir(exist_ok=True)
         (out / "figures").mkdir(exist_ok=True)
-        return _run(out, models, seeds, quick, progress, echo, ablation, t_start)
+        return _run(out, models, seeds, quick, progress, echo, ablation, t_start, hybrid)
 
 
 def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo, ablation: bool,
-         t_start: float) -> dict:
+         t_start: float, hybrid: bool = True) -> dict:
     from jsonargparse import lazy_instance
     from lightning.pytorch.loggers import TensorBoardLogger
     from tqdm.auto import tqdm
@@ -189,10 +191,15 @@ def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo,
 
         echo(f"      ablation: {len(VARIANTS)} variants x {seeds} seeds ...")
         ablation_md = run_ablation(out / "ablation", seeds, echo=lambda *a: None)
+    hybrid_md = None
+    if hybrid:
+        from torchrc.paper.hybrid import hybrid_section
+
+        hybrid_md, _, _ = hybrid_section(out, robot, first, cases, progress=progress, echo=echo)
     wall = time.perf_counter() - t_start
     write_report(out / "report.md", rows, models + ensembles, timings, figures, seeds=seeds,
                  quick=quick,
                  wall_s=wall, machine=f"{platform.machine()}, {torch.get_num_threads()} threads",
-                 ablation=ablation_md)
+                 ablation=ablation_md, hybrid=hybrid_md)
     return {"rows": rows, "timings": timings, "out": out, "wall_s": wall,
             "models": models + ensembles}
