@@ -153,7 +153,7 @@ def ground_truth(targets, offsets, robot: ToolKinematics | None = None,
     ctrl = default_controller(robot, controller)
     if settle not in _SETTLE:
         raise ValueError(f"settle must be one of {_SETTLE}, got {settle!r}")
-    x, d, batched = ctrl._prepare_sequence(targets, offsets)       # (B, T, 2, 3) each
+    x, d, batched = ctrl.prepare_sequence(targets, offsets)       # (B, T, 2, 3) each
 
     def build() -> dict:
         if settle == "solve":

@@ -45,6 +45,7 @@ class _Adapter:
 
     def __init__(self, rehearsal=None) -> None:
         self.history: list[float] = []     # eq. (6) error of q_ff per sample (m), stream only
+        self.record = True                  # keep ``history`` (one extra FK per sample)
         self.started = False
         self._rehearsal = rehearsal
         self._r_index = 0
@@ -82,8 +83,9 @@ class _Adapter:
             ub = self._batch_inputs(u[t])
             x, d = split_inputs(ub)
             q_ff = rb.clamp(self.forward_step(ub).to(rb.dtype))
-            e = tool_tip_distances(rb, q_ff[:1], x[:1], d[:1]).mean()
-            self.history.append(float(e))
+            if self.record:
+                e = tool_tip_distances(rb, q_ff[:1], x[:1], d[:1]).mean()
+                self.history.append(float(e))
             r = hybrid.refine(q_ff, x, d, steps=steps)
             out[t], res[t], taken[t] = r.q[0], r.residual[0], r.steps[0]
             self.update(r.q)
@@ -127,6 +129,8 @@ class ReservoirAdapter(_Adapter):
         return self.net.step(u_t.to(self.net.dtype))
 
     def update(self, q_star):
+        if self.bpdc is None and self.ip is None:
+            return                          # learning off: the plain control loop
         self.net.record_target(q_star.to(self.net.dtype))
         if self.bpdc is not None:
             self.bpdc.step()

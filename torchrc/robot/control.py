@@ -271,7 +271,9 @@ class WholeBodyController:
         return torch.linalg.vector_norm(e - targets, dim=-1)
 
     # -------------------------------------------------------------------- public API
-    def _prepare_sequence(self, targets, offsets):
+    def prepare_sequence(self, targets, offsets):
+        """Validated ``(B, T, 2, 3)`` targets and contiguous offsets, and whether the input was
+        batched: targets (T, 2, 3) or (B, T, 2, 3); offsets as :meth:`track` accepts them."""
         x = self._as(targets, "targets")
         if x.ndim not in (3, 4) or x.shape[-2:] != (2, 3):
             raise ValueError(f"targets must have shape (T, 2, 3) or (B, T, 2, 3), got {tuple(x.shape)}")
@@ -311,7 +313,7 @@ class WholeBodyController:
         include the approach from q0 (speed-limited); everything after that is within tolerance
         on reachable targets.
         """
-        x, d, batched = self._prepare_sequence(targets, offsets)
+        x, d, batched = self.prepare_sequence(targets, offsets)
         B, T = x.shape[:2]
         q = self._q0(q0, B)
         N = self.settings.substeps

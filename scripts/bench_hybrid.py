@@ -1,0 +1,120 @@
+"""Issue 12 speed: the hybrid solver (learned guess + controller steps) against the controller.
+
+Rows (each with its anchor measured in the same run; float64 robot, 1 thread):
+
+* tracking at batch 1, per sample: one network step + refinement to <= 1 mm
+  (``ReservoirAdapter`` with learning off: the control-loop path), against
+  ``WholeBodyController.track`` (10 substeps per sample) on the same trajectory, and
+  ``HybridIK(None)`` warm-started from the previous sample;
+* a single cold ``solve`` (the network's reset + 30 settling steps + refinement to <= 1 mm), against
+  ``WholeBodyController.solve(tol=1 mm)`` from the default posture, with the accuracy of both;
+* batched: a 1024-sample trajectory in one ``track`` (feed-forward over the sequence, refinement
+  batched over the samples), against ``WholeBodyController.solve`` on the 1024 targets as a batch.
+
+    python scripts/bench_hybrid.py            (also run by scripts/bench.py)
+"""
+
+from __future__ import annotations
+
+import time
+
+import torch
+
+import torchrc
+from torchrc.data import LEFT_CENTER, RIGHT_CENTER, TRAIN_OFFSETS, circle, training_pattern
+from torchrc.hybrid import HybridIK, ReservoirAdapter
+
+TOL = 1e-3
+
+
+def trained_reservoir(epochs: int = 15):
+    """The default preset, trained here (``torchrc fit --config reservoir`` without logging)."""
+    from torchrc.training import build
+
+    cli = build("reservoir", ["--trainer.max_epochs", str(epochs), "--trainer.callbacks=[]"],
+                trainer_defaults={
+        "logger": False, "enable_checkpointing": False, "enable_progress_bar": False,
+        "callbacks": []})
+    cli.trainer.fit(cli.model, cli.datamodule)
+    return cli.model.eval()
+
+
+def _best(fn, repeats=3):
+    best = float("inf")
+    out = None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def measure(model=None, robot=None, row=None) -> list[tuple]:
+    torch.set_num_threads(1)
+    robot = robot or torchrc.load_robot("asimo")
+    model = model or trained_reservoir()
+    ctrl = torchrc.WholeBodyController(robot)
+    rows = []
+    add = row or (lambda *a, **k: rows.append(a))
+    x = circle(0.12, RIGHT_CENTER, 100, left=LEFT_CENTER).double()
+    o = TRAIN_OFFSETS["x-off"].double()
+    T = x.shape[0]
+
+    # --- tracking, batch 1 per sample
+    hy = HybridIK(model, robot, steps=5, tol=TOL, controller=ctrl)
+
+    def stream():
+        learner = ReservoirAdapter(model, bpdc_lr=None, ip_lr=None)
+        learner.record = False
+        q = hy.track(x, o, adapt=True, learner=learner)
+        return q, hy.last_residual.max().item(), hy.last_steps.float().mean().item()
+
+    t_h, (_, res_h, steps_h) = _best(stream)
+    t_c, _ = _best(lambda: ctrl.track(x, o), repeats=2)
+    blind = HybridIK(None, robot, steps=5, tol=TOL, controller=ctrl)
+    t_n, _ = _best(lambda: blind.track(x, o))
+    add(f"hybrid tracking, batch 1 (us per sample; max residual {res_h * 1e3:.2f} mm, "
+        f"{steps_h:.2f} steps/sample)", 1e6 * t_h / T, "WholeBodyController.track (10 substeps)",
+        1e6 * t_c / T, "<= 250 us")
+    add("hybrid tracking, batch 1 (us per sample)", 1e6 * t_h / T,
+        "HybridIK(None) warm start, same tol", 1e6 * t_n / T, "")
+
+    # --- cold single solve
+    P = training_pattern()[::16].double()
+    qs_h, qs_c, res_hs, res_cs = [], [], [], []
+    t0 = time.perf_counter()
+    for t in range(P.shape[0]):
+        qs_h.append(hy.solve(P[t], o))
+        res_hs.append(hy.last_residual.max().item())
+    t_hs = (time.perf_counter() - t0) / P.shape[0]
+    t0 = time.perf_counter()
+    for t in range(P.shape[0]):
+        q, r = ctrl.solve(P[t], o, tol=TOL, return_residual=True)
+        res_cs.append(r.max().item())
+    t_cs = (time.perf_counter() - t0) / P.shape[0]
+    add(f"cold solve (us; max residual hybrid {max(res_hs) * 1e3:.2f} mm, controller "
+        f"{max(res_cs) * 1e3:.2f} mm)", 1e6 * t_hs, "WholeBodyController.solve to 1 mm, cold",
+        1e6 * t_cs, ">= 20x")
+
+    # --- batched
+    X = torch.cat([training_pattern()] * 4).double()
+    t_hb, _ = _best(lambda: hy.track(X, o), repeats=2)
+    res_hb = hy.last_residual.max().item()
+    t_cb, (_, r_cb) = _best(lambda: ctrl.solve(X, o, tol=TOL, return_residual=True), repeats=1)
+    add(f"batched, B = 1024 (us per query; max residual hybrid {res_hb * 1e3:.2f} mm, "
+        f"controller {r_cb.max().item() * 1e3:.2f} mm)", 1e6 * t_hb / 1024,
+        "WholeBodyController.solve, batch 1024", 1e6 * t_cb / 1024, "")
+    return rows
+
+
+
+def main() -> None:
+    rows = measure()
+    print("| measure | ours | anchor (same run) | anchor | speed-up of ours | target |")
+    print("|---|---:|---|---:|---:|---|")
+    for m, ours, an, a, target in rows:
+        print(f"| {m} | {ours:.1f} | {an} | {a:.1f} | {a / ours:.1f}x | {target} |")
+
+
+if __name__ == "__main__":
+    main()
