@@ -71,7 +71,8 @@ def test_reproduce_quick_end_to_end(tmp_path):
     assert main(["reproduce", "--quick", "--seeds", "2", "--out", str(out), "--no-progress",
                  "--models", "reservoir,mlp"]) == 0
     report = (out / "report.md").read_text()
-    for part in ("Comparison of models", "Fig. 5", "Held-out validation", "reservoir-ensemble"):
+    for part in ("Comparison of models", "Fig. 5", "Held-out validation", "reservoir-ensemble",
+                 "Closed loop", "`no model`"):
         assert part in report
     for fig in ("fig2a_controller_offsets", "fig2b_controller_line", "fig4_training_pattern",
                 "fig5_top_trajectories", "fig5_bottom", "fig6a_network_offsets",

@@ -84,7 +84,7 @@ def _figure(rows, models, path: Path) -> Path:
     ax[1].legend(fontsize=8)
     fig.suptitle("HybridIK: learned guess + controller steps (dotted: 1 mm)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, format="png")
     plt.close(fig)
     return path
 

@@ -1,0 +1,149 @@
+"""Issue 12 §4: feedback-error learning — the network keeps learning while the hybrid loop works.
+
+Two cases the network was never trained on (checked reachable with the controller first):
+``tool20x`` — the training pattern with the right tool 20 cm along x (offset (0.20, 0, 0)), and
+``circle20`` — right-hand circles of r = 20 cm (default offset). For each, the hybrid loop
+(``HybridIK(model, robot, steps=3)``) runs ``--revs`` revolutions (256 samples each) with
+``adapt=True``: the reservoir learns by BPDC from its own refined answers
+(:class:`torchrc.hybrid.ReservoirAdapter`), the GRU peer by one Adam step per sample on the same
+teacher (:class:`torchrc.hybrid.GradientAdapter`). Optionally (``--rehearsal``) a second state copy
+rehearses the training pattern with the four training offsets — inputs only, the teacher is again
+the refined answer (no controller data).
+
+Reported per run: the feed-forward error (eq. 6, before refinement) per revolution, ``predict``
+on the case before/after, and the four training offsets on the training pattern before/after
+(forgetting). Writes ``<out>/adaptation.csv``, ``<out>/adaptation.md``, ``<out>/adaptation.png``
+and TensorBoard runs ``<out>/tb/<model>-<case>`` (tag ``adapt/feed_forward_error``, step = sample).
+
+    python scripts/hybrid_adaptation.py --reservoir-ckpt R.ckpt --rnn-ckpt G.ckpt --out runs/adapt
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import time
+from pathlib import Path
+
+import torch
+
+import torchrc
+from torchrc.data import LEFT_CENTER, RIGHT_CENTER, TRAIN_OFFSETS, circle, training_pattern
+from torchrc.hybrid import GradientAdapter, HybridIK, ReservoirAdapter
+
+
+def cases():
+    P = training_pattern()
+    return {"tool20x": (P, torch.tensor([[0.05, 0.0, 0.0], [0.20, 0.0, 0.0]])),
+            "circle20": (circle(0.2, RIGHT_CENTER, 256, left=LEFT_CENTER),
+                         TRAIN_OFFSETS["default"])}
+
+
+def err(robot, model, x, o) -> float:
+    return torchrc.tool_tip_error(robot, model.predict(x, o), x, o)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--reservoir-ckpt", required=True)
+    ap.add_argument("--rnn-ckpt", default=None)
+    ap.add_argument("--revs", type=int, default=20)
+    ap.add_argument("--bpdc-lr", type=float, default=0.03)
+    ap.add_argument("--adam-lr", type=float, default=1e-4)
+    ap.add_argument("--rehearsal", action="store_true")
+    ap.add_argument("--out", default="runs/adaptation")
+    a = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    robot = torchrc.load_robot("asimo")
+    ctrl = torchrc.WholeBodyController(robot)
+    P = training_pattern()
+    rehearsal = (torch.cat([P] * 4),
+                 torch.cat([TRAIN_OFFSETS[k].expand(256, 2, 3) for k in TRAIN_OFFSETS]))
+    models = {"reservoir": a.reservoir_ckpt}
+    if a.rnn_ckpt:
+        models["rnn"] = a.rnn_ckpt
+    from torch.utils.tensorboard import SummaryWriter
+
+    rows, curves, lines = [], {}, []
+    for case, (x, o) in cases().items():
+        q_c, res_c = ctrl.track(x, o, return_residual=True)
+        lines.append(f"- `{case}`: controller residual max {res_c[5:].max() * 1e3:.4f} mm "
+                     "after the approach (reachable)")
+        for name, path in models.items():
+            base = torchrc.load_model(path)
+            m = copy.deepcopy(base)
+            hy = HybridIK(m, robot, steps=3, controller=ctrl)
+            reh = rehearsal if a.rehearsal else None
+            learner = (ReservoirAdapter(m, bpdc_lr=a.bpdc_lr, rehearsal=reh) if name == "reservoir"
+                       else GradientAdapter(m, lr=a.adam_lr, rehearsal=reh))
+            before = err(robot, m, x, o)
+            train_before = [err(robot, base, P, TRAIN_OFFSETS[k]) for k in TRAIN_OFFSETS]
+            w = SummaryWriter(str(out / "tb" / f"{name}-{case}"))
+            t0 = time.perf_counter()
+            per_rev, res_max = [], 0.0
+            for _ in range(a.revs):
+                n0 = len(learner.history)
+                hy.track(x, o, adapt=True, learner=learner)
+                res_max = max(res_max, float(hy.last_residual.max()))
+                h = learner.history[n0:]
+                for i, e in enumerate(h):
+                    w.add_scalar("adapt/feed_forward_error", e, n0 + i)
+                per_rev.append(sum(h) / len(h))
+                w.add_scalar("adapt/feed_forward_error_per_rev", per_rev[-1], len(per_rev))
+            wall = time.perf_counter() - t0
+            w.close()
+            after = err(robot, m, x, o)
+            train_after = [err(robot, m, P, TRAIN_OFFSETS[k]) for k in TRAIN_OFFSETS]
+            curves[(name, case)] = per_rev
+            first_below = next((i + 1 for i, e in enumerate(per_rev) if e < 0.01), None)
+            rows.append({"model": name, "case": case, "rehearsal": a.rehearsal,
+                         "ff_rev1_cm": 100 * per_rev[0], "ff_last_cm": 100 * per_rev[-1],
+                         "first_rev_below_1cm": first_below,
+                         "predict_before_cm": 100 * before, "predict_after_cm": 100 * after,
+                         "refined_max_mm": 1e3 * res_max,
+                         "train_before_cm": " ".join(f"{100 * v:.2f}" for v in train_before),
+                         "train_after_cm": " ".join(f"{100 * v:.2f}" for v in train_after),
+                         "worst_train_change_pct": max(100 * (b2 / b1 - 1) for b1, b2 in
+                                                       zip(train_before, train_after)),
+                         "wall_s": wall})
+            print(rows[-1], flush=True)
+    with open(out / "adaptation.csv", "w", newline="") as f:
+        wr = csv.DictWriter(f, fieldnames=list(rows[0]))
+        wr.writeheader()
+        wr.writerows(rows)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
+    for i, case in enumerate(cases()):
+        for name in models:
+            c = curves[(name, case)]
+            ax[i].plot(range(1, len(c) + 1), [100 * v for v in c], "-o", ms=3, label=name)
+        ax[i].axhline(1.0, color="gray", lw=0.8, ls=":")
+        ax[i].set_title(case + (" (with rehearsal)" if a.rehearsal else ""))
+        ax[i].set_xlabel("revolution (256 samples)")
+        ax[i].grid(alpha=0.3)
+    ax[0].set_ylabel("feed-forward error, eq. (6) [cm]")
+    ax[1].legend()
+    fig.tight_layout()
+    fig.savefig(out / "adaptation.png", dpi=110)
+    md = ["| model | case | ff rev 1 [cm] | ff rev %d [cm] | first rev < 1 cm | predict before → after [cm] "
+          "| refined max [mm] | training offsets before → after [cm] | worst change | wall [s] |" % a.revs,
+          "|---|---|---:|---:|---:|---|---:|---|---:|---:|"]
+    for r in rows:
+        md.append(f"| {r['model']} | {r['case']} | {r['ff_rev1_cm']:.2f} | {r['ff_last_cm']:.2f} | "
+                  f"{r['first_rev_below_1cm'] or '–'} | {r['predict_before_cm']:.2f} → "
+                  f"{r['predict_after_cm']:.2f} | {r['refined_max_mm']:.2f} | {r['train_before_cm']} → "
+                  f"{r['train_after_cm']} | {r['worst_train_change_pct']:+.0f} % | {r['wall_s']:.0f} |")
+    (out / "adaptation.md").write_text("\n".join(lines + [""] + md) + "\n")
+    print("\n".join(lines + [""] + md))
+
+
+if __name__ == "__main__":
+    main()
