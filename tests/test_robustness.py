@@ -185,9 +185,6 @@ def test_resume_is_exact_esn(data, tmp_path):
     _resume_matches(lambda: ESNIK(n_reservoir=20, settle_steps=2), data, "sequence", 2, tmp_path, 1)
 
 
-@pytest.mark.xfail(raises=AssertionError, strict=False, reason=(
-    "the Reservoir's random reset generators are not in its state_dict yet (the reservoir "
-    "engineer's change); with them restored this resume is exact (checked by hand)"))
 def test_resume_is_exact_reservoir(data, tmp_path):
     """washout_cycles=0: the epoch's random reset is the first thing that differs when the
     reservoir's reset generator is not restored."""
@@ -338,3 +335,13 @@ def test_demo_with_a_urdf_asks_for_the_tip_options(tmp_path, capsys):
     assert main(["demo", "--robot", str(robot.path), "--left-tip", left, "--right-tip", right,
                  "--out", str(tmp_path)]) == 0
     assert (tmp_path / "robot.png").is_file()
+
+
+@pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="this machine has CUDA")
+def test_cuda_without_cuda_is_a_clear_error_in_every_layer():
+    import torchrc
+
+    with pytest.raises(ValueError, match="CUDA is not available"):
+        torchrc.load_robot("asimo", device="cuda")
+    with pytest.raises(ValueError, match="CUDA is not available"):
+        torchrc.Reservoir(3, 2, 10, device="cuda")

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import torch
 
+from torchrc.devices import check_device
 from torchrc.models import registry
 
 __all__ = ["CLASS_KEY", "DIGEST_KEY", "KIND_KEY", "SAFE_GLOBALS", "CheckpointedModel",
@@ -94,21 +95,6 @@ def count_optimizer_step(module) -> None:
     progress = trainer.fit_loop.epoch_loop.manual_optimization.optim_step_progress
     progress.increment_ready()
     progress.increment_completed()
-
-
-def check_device(device) -> None:
-    """``ValueError`` when ``device`` names an accelerator this machine does not have."""
-    if device is None or callable(device) or isinstance(device, dict):
-        return
-    try:
-        dev = torch.device(device)
-    except (RuntimeError, TypeError) as exc:
-        raise ValueError(f"unknown device {device!r}: {exc}") from None
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"device {str(device)!r} requested but CUDA is not available on this "
-                         "machine (torch.cuda.is_available() is False); use 'cpu'")
-    if dev.type == "mps" and not torch.backends.mps.is_available():
-        raise ValueError(f"device {str(device)!r} requested but MPS is not available; use 'cpu'")
 
 
 def checkpoint_kind(ckpt: dict, path="checkpoint") -> str:

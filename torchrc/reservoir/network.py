@@ -38,6 +38,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from torchrc.devices import check_device
 from torchrc.reservoir import fast
 from torchrc.reservoir import step as eqs
 from torchrc.reservoir.connectivity import (
@@ -151,6 +152,7 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         w_out, w_res, m_out, m_res = zip(*(
             draw_network(g, self.n_inputs, self.n_outputs, self.n_reservoir, self.sparseness,
                          self.init_range) for g in self._generators))  # fmt: skip
+        check_device(device)
         kw = {"dtype": dtype, "device": device}
         K, M, R = len(self.seeds), self.n_reservoir, self.n_inputs
         weight = torch.cat((torch.stack(w_out), torch.stack(w_res)), dim=1)

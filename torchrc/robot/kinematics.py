@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from torchrc.devices import check_device
 from torchrc.robot.errors import KinematicsError, UnknownNameError
 from torchrc.robot.tree import KinematicTree
 from torchrc.robot.urdf import read_urdf
@@ -166,6 +167,7 @@ class ToolKinematics:
         return torch.device(self._chain.device)
 
     def to(self, dtype=None, device=None) -> ToolKinematics:
+        check_device(device)
         """Move the kinematics and limits (in place); returns self."""
         if dtype is not None:
             _check_dtype(dtype)
