@@ -180,6 +180,7 @@ def main() -> None:
     p.add_argument("--seeds", type=int, default=10)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--queries", type=int, default=10, help="queries per iterative solver")
+    p.add_argument("--no-hybrid", action="store_true", help="skip the HybridIK rows")
     args = p.parse_args()
     torch.set_num_threads(1)
     E, PAPER = args.epochs, 100
@@ -241,6 +242,11 @@ def main() -> None:
 
     row("kernel build, one time, cached (s)", kernel_build_seconds(), "", None, "",
         ours_fmt="{:.2f}")  # fmt: skip
+
+    if not args.no_hybrid:  # issue 12: the hybrid solver against the controller (bench_hybrid.py)
+        from bench_hybrid import measure as measure_hybrid
+
+        measure_hybrid(row=row)
 
     print("| measure | ours | anchor (same run) | anchor | speed-up of ours | target |")
     print("|---|---:|---|---:|---:|---|")

@@ -81,10 +81,10 @@ def measure(model=None, robot=None, row=None) -> list[tuple]:
 
     # --- cold single solve
     P = training_pattern()[::16].double()
-    qs_h, qs_c, res_hs, res_cs = [], [], [], []
+    res_hs, res_cs = [], []
     t0 = time.perf_counter()
     for t in range(P.shape[0]):
-        qs_h.append(hy.solve(P[t], o))
+        hy.solve(P[t], o)
         res_hs.append(hy.last_residual.max().item())
     t_hs = (time.perf_counter() - t0) / P.shape[0]
     t0 = time.perf_counter()

@@ -133,8 +133,9 @@ def main(argv=None) -> None:
     ax[1].legend()
     fig.tight_layout()
     fig.savefig(out / "adaptation.png", dpi=110)
-    md = ["| model | case | ff rev 1 [cm] | ff rev %d [cm] | first rev < 1 cm | predict before → after [cm] "
-          "| refined max [mm] | training offsets before → after [cm] | worst change | wall [s] |" % a.revs,
+    md = [f"| model | case | ff rev 1 [cm] | ff rev {a.revs} [cm] | first rev < 1 cm | "
+          "predict before → after [cm] | refined max [mm] | training offsets before → after [cm] "
+          "| worst change | wall [s] |",
           "|---|---|---:|---:|---:|---|---:|---|---:|---:|"]
     for r in rows:
         md.append(f"| {r['model']} | {r['case']} | {r['ff_rev1_cm']:.2f} | {r['ff_last_cm']:.2f} | "
