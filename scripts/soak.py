@@ -17,6 +17,7 @@ import os
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 import torchrc
@@ -47,12 +48,13 @@ def main(argv=None) -> None:
     offsets = TRAIN_OFFSETS["x-off"]
     u_test = as_inputs(targets, offsets)
     assert u_test.shape[0] == 256
-    rows = []
+    # preallocated record (a growing list of dicts would itself show as a rising RSS curve)
+    rec = np.zeros((400_000, 5))
+    k = 0
     t_end = time.monotonic() + 60 * a.minutes
     t0 = time.monotonic()
-    k = 0
     net.reset_state(1)
-    while time.monotonic() < t_end:
+    while time.monotonic() < t_end and k < rec.shape[0]:
         t = time.perf_counter()
         net.predict(targets, offsets)
         t_pred = time.perf_counter() - t
@@ -65,9 +67,10 @@ def main(argv=None) -> None:
         t_learn = (time.perf_counter() - t) / 256
         if not torch.isfinite(net.weight).all():
             raise FloatingPointError(f"weights became non-finite in round {k}")
-        rows.append({"round": k, "elapsed_s": time.monotonic() - t0, "rss_mb": rss_mb(),
-                     "predict_ms": 1e3 * t_pred, "learn_step_us": 1e6 * t_learn})
+        rec[k] = (k, time.monotonic() - t0, rss_mb(), 1e3 * t_pred, 1e6 * t_learn)
         k += 1
+    keys = ("round", "elapsed_s", "rss_mb", "predict_ms", "learn_step_us")
+    rows = [dict(zip(keys, r)) for r in rec[:k].tolist()]
     with open(out / "soak.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
