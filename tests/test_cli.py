@@ -74,6 +74,8 @@ def test_reproduce_quick_end_to_end(tmp_path):
     for part in ("Comparison of models", "Fig. 5", "Held-out validation", "reservoir-ensemble",
                  "Closed loop", "`no model`"):
         assert part in report
+    header = (out / "refinement.csv").read_text().splitlines()[0].split(",")
+    assert {"steps", "error", "max_error"} <= set(header)
     for fig in ("fig2a_controller_offsets", "fig2b_controller_line", "fig4_training_pattern",
                 "fig5_top_trajectories", "fig5_bottom", "fig6a_network_offsets",
                 "fig6b_network_line", "fig7_top_circle_ytest", "fig7_bottom", "comparison"):

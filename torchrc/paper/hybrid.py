@@ -103,7 +103,8 @@ def hybrid_section(out: Path, robot, models: dict, cases, *, progress: bool = Tr
         bar = tqdm(total=len(cases), desc=f"hybrid {name}", leave=False, disable=not progress)
         rows += refinement_rows(model, robot, cases, name, progress=bar)
         bar.close()
-    write_csv(rows, out / "refinement.csv")
+    write_csv(rows, out / "refinement.csv", keys=("model", "seed", "sweep", "parameter", "offset",
+                                                  "steps", "error", "max_error"))
     fig_path = out / "figures" / "refinement.png"
     with atomic_path(fig_path) as tmp:
         _figure(rows, [n for n, _ in entries], Path(tmp))

@@ -57,9 +57,13 @@ def fmt_cm(mean, std=None) -> str:
     return s
 
 
-def write_csv(rows, path) -> Path:
+ROW_KEYS = ("model", "sweep", "parameter", "offset", "seed", "error", "error_unclamped", "max_error")
+
+
+def write_csv(rows, path, keys=ROW_KEYS) -> Path:
+    """Rows -> CSV with the columns ``keys`` (the sweep rows' by default), written atomically."""
     path = Path(path)
-    keys = ["model", "sweep", "parameter", "offset", "seed", "error", "error_unclamped", "max_error"]
+    keys = list(keys)
     with atomic_path(path) as tmp, tmp.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
