@@ -1,7 +1,8 @@
 """Robot descriptions shipped with torchrc (installed as ``torchrc.robots``).
 
-Each robot lives in ``<name>/<name>.urdf``; ``KNOWN`` gives its wrist (tool-tip reference) links.
-See ``README.md`` in this folder for the dimensions and conventions.
+Each robot lives in ``<name>/robot.yaml`` (its description: ``torchrc.robot.description``), with
+its URDF beside it or in an installed package (Talos, iCub, G1: ``pip install 'torchrc[robots]'``).
+``KNOWN`` gives the ASIMO-like robot's wrist links (kept for old callers). See ``README.md``.
 """
 
 from importlib import resources

@@ -81,9 +81,10 @@ class WholeBodyController:
     Parameters
     ----------
     robot : the ``ToolKinematics`` to control.
-    weights : joint weights, dict name -> w or a (n,) sequence; default ``DEFAULT_WEIGHTS``.
-    default_posture : dict name -> value or (n,); default ``DEFAULT_POSTURE`` (clamped into the
-        limits; unknown joints 0).
+    weights : joint weights, dict name -> w or a (n,) sequence; default the robot description's
+        (``robot.controller_defaults``), else ``DEFAULT_WEIGHTS``.
+    default_posture : dict name -> value or (n,); default the robot description's, else
+        ``DEFAULT_POSTURE`` (clamped into the limits; unknown joints 0).
     **settings : any field of ``ControllerSettings`` (rate_hz, substeps, damping, ...).
 
     Main methods: ``track(targets, offsets)`` (follow a 5 Hz target sequence, record q per
@@ -97,10 +98,12 @@ class WholeBodyController:
         self.robot = robot
         names = robot.joint_names
         dt, dev = robot.dtype, robot.device
-        w = self._per_joint(weights, DEFAULT_WEIGHTS, 1.0, "weights")
+        own = getattr(robot, "controller_defaults", None) or {}   # a robot description's
+        w = self._per_joint(weights, own.get("weights", DEFAULT_WEIGHTS), 1.0, "weights")
         if (w <= 0).any() or not torch.isfinite(w).all():
             raise ValueError(f"weights must be finite and > 0, got {w.tolist()}")
-        q_def = self._per_joint(default_posture, DEFAULT_POSTURE, 0.0, "default_posture")
+        q_def = self._per_joint(default_posture, own.get("default_posture", DEFAULT_POSTURE), 0.0,
+                                "default_posture")
         q_def = torch.clamp(q_def, robot.lower.cpu(), robot.upper.cpu())
         bad = set(settings) - set(ControllerSettings.__dataclass_fields__) - {"default_posture",
                                                                              "weights"}

@@ -86,13 +86,24 @@ class ToolKinematics:
         pytorch-kinematics' float32 parse (which differs by up to ~1e-7 m; the shipped data and
         results use pytorch-kinematics' numbers, the default). The autograd reference keeps
         pytorch-kinematics' origins.
+    locked : optional {joint: position}: joints fixed at that position (they are not among
+        ``joint_names``; ``torchrc.robot.urdf``); mimics of a locked joint are locked with it.
+    tools : optional (left 4x4, right 4x4) transforms from each tip link to its tool frame W;
+        the tool-tip reference frames are then ``<tip>__W`` (``tip_links``), the URDF's links
+        stay in ``wrist_links``.
+    velocity_limits : optional {joint: |q̇| max} replacing the URDF's.
     """
 
     def __init__(self, urdf, left_tip: str, right_tip: str, joint_names=None,
                  dtype=torch.float64, device="cpu", name: str | None = None,
-                 default_velocity: float = DEFAULT_VELOCITY, exact_origins: bool = False):
+                 default_velocity: float = DEFAULT_VELOCITY, exact_origins: bool = False,
+                 locked: dict | None = None, tools=None, velocity_limits: dict | None = None):
         _check_dtype(dtype)
-        model = read_urdf(urdf)
+        tool_map = {}
+        if tools is not None:
+            tool_map = {left_tip: (f"{left_tip}__W", tools[0]),
+                        right_tip: (f"{right_tip}__W", tools[1])}
+        model = read_urdf(urdf, locked=locked, tools=tool_map)
         path, chain = model.path, model.chain
         links = set(chain.get_link_names())
         for side, tip in (("left_tip", left_tip), ("right_tip", right_tip)):
@@ -103,7 +114,26 @@ class ToolKinematics:
         #: the URDF file's bytes as read (identifies the robot in cache keys)
         self.urdf_bytes = model.data
         self.name = name or model.name
-        self.tip_links = (left_tip, right_tip)
+        #: the URDF's wrist links; ``tip_links`` are the tool frames W (the same without ``tools``)
+        self.wrist_links = (left_tip, right_tip)
+        self.tip_links = tuple(tool_map[t][0] for t in self.wrist_links) if tool_map else \
+            (left_tip, right_tip)
+        #: what a description changed beyond the URDF (locked joints, tool frames, velocities);
+        #: empty for a plain URDF (part of the data cache keys when not empty)
+        self.adaptations = {}
+        if locked:
+            self.adaptations["locked"] = {k: float(v) for k, v in sorted(locked.items())}
+        if tools is not None:
+            self.adaptations["tools"] = [torch.as_tensor(t, dtype=torch.float64) for t in tools]
+        if velocity_limits:
+            self.adaptations["velocity"] = {k: float(v) for k, v in sorted(velocity_limits.items())}
+        if exact_origins and self.adaptations:
+            self.adaptations["exact_origins"] = True
+        #: controller defaults of a robot description ({} for a plain URDF): default_posture,
+        #: weights (dicts by joint name)
+        self.controller_defaults: dict = {}
+        #: the workspace of a robot description (``torchrc.robot.description.Workspace``) or None
+        self.workspace = None
         self.mimic = dict(model.mimic)
         chain_names = chain.get_joint_parameter_names()
         actuated = [n for n in chain_names if n not in self.mimic]
@@ -142,12 +172,20 @@ class ToolKinematics:
         vlo = torch.where(vlo == 0, torch.full_like(vlo, default_velocity), vlo)
         vhi = torch.where(vhi == 0, torch.full_like(vhi, default_velocity), vhi)
         self._velocity64 = torch.minimum(vlo.abs(), vhi.abs())
+        for n, v in (velocity_limits or {}).items():
+            if n not in names:
+                raise UnknownNameError(f"velocity limit for '{n}', which is not an active joint; "
+                                       f"joints are {names}")
+            if not (float(v) > 0 and np.isfinite(float(v))):
+                raise KinematicsError(f"velocity limit of '{n}' must be finite and > 0, got {v}")
+            self._velocity64[names.index(n)] = float(v)
         self._chain = chain
         self._origins = model.origins if exact_origins else None
         #: what loading adapted in the URDF (continuous joints given limits, a floating base fixed)
         self.notes = list(model.notes)
         self.to(dtype=dtype, device=device)
-        for side, tip, mask in zip(("left_tip", "right_tip"), self.tip_links, self.tree.tip_mask):
+        for side, tip, mask in zip(("left_tip", "right_tip"), self.wrist_links,
+                                   self.tree.tip_mask):
             if not bool(mask.any()):
                 raise KinematicsError(f"{side} link '{tip}' is not below any actuated joint of "
                                       f"{path.name}")

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import torch
 
+from torchrc.robot.description import load_description, shipped_robots
 from torchrc.robot.errors import UnknownNameError
 from torchrc.robot.kinematics import ToolKinematics
-from torchrc.robots import KNOWN, urdf_path
 
 __all__ = ["load_robot"]
 
@@ -18,22 +18,27 @@ def load_robot(name_or_path: str | Path = "asimo", left_tip: str | None = None,
                device="cpu", exact_origins: bool = False) -> ToolKinematics:
     """Load a robot's tool-tip kinematics.
 
-    ``load_robot("asimo")`` loads the shipped ASIMO-like 15-DOF humanoid;
+    ``load_robot("asimo")`` / ``"talos"`` / ``"icub"`` / ``"g1"`` load a shipped robot from its
+    ``robots/<name>/robot.yaml`` (``torchrc.robot.description``), ``load_robot("my/robot.yaml")``
+    any description (the real robots need ``pip install 'torchrc[robots]'``);
     ``load_robot("path/to.urdf", left_tip=..., right_tip=...)`` any URDF with two wrist links.
     Raises ``KeyError`` for an unknown robot name or tip link, ``FileNotFoundError`` for a missing
     file, ``ValueError`` for a malformed URDF. ``exact_origins``: see ``ToolKinematics``.
     """
     s = str(name_or_path)
-    if s in KNOWN:
-        path = urdf_path(s)
-        lt, rt = KNOWN[s]
-        left_tip, right_tip = left_tip or lt, right_tip or rt
-    else:
-        path = Path(s)
-        if path.suffix.lower() != ".urdf" and not path.exists():
-            raise UnknownNameError(f"unknown robot '{s}'; shipped robots are {sorted(KNOWN)} "
-                           "(or pass a path to a .urdf file)")
-        if left_tip is None or right_tip is None:
-            raise ValueError(f"loading {path} needs left_tip= and right_tip= (wrist link names)")
+    if s in shipped_robots() or s.lower().endswith((".yaml", ".yml")):
+        desc = load_description(s)
+        if left_tip or right_tip:
+            desc.tips = (left_tip or desc.tips[0], right_tip or desc.tips[1])
+        if joint_names is not None:
+            desc.active = list(joint_names)
+        desc.exact_origins = desc.exact_origins or exact_origins
+        return desc.load(dtype=dtype, device=device)
+    path = Path(s)
+    if path.suffix.lower() != ".urdf" and not path.exists():
+        raise UnknownNameError(f"unknown robot '{s}'; shipped robots are {shipped_robots()} "
+                               "(or pass a robot.yaml, or a .urdf with left_tip/right_tip)")
+    if left_tip is None or right_tip is None:
+        raise ValueError(f"loading {path} needs left_tip= and right_tip= (wrist link names)")
     return ToolKinematics(path, left_tip, right_tip, joint_names=joint_names, dtype=dtype,
                           device=device, exact_origins=exact_origins)

@@ -17,6 +17,15 @@ are kept. Then, with a clear ``URDFError`` (a ``ValueError``) naming the joint o
   with a ``KinematicsWarning``;
 - ``<mimic joint=... multiplier=k offset=c>`` joints are followed: q = k·q_master + c (chains of
   mimics are composed); they are not actuated joints of the robot.
+
+Optionally (``read_urdf(path, locked=..., tools=...)``, what a robot description asks for):
+
+- ``locked`` {joint: value}: each named moving joint becomes a fixed joint at that position
+  (origin · M(value), M the joint's rotation or translation); a mimic joint of a locked master is
+  locked with it. A locked value outside the joint's limits, a joint not in the file, or a mimic
+  joint (lock its master instead) is refused;
+- ``tools`` {tip link: (name, 4x4)}: a fixed child link ``name`` of the tip link at that
+  transform (the tool frame W).
 """
 
 from __future__ import annotations
@@ -32,7 +41,7 @@ import torch
 
 from torchrc.robot.errors import KinematicsWarning, URDFError
 
-__all__ = ["URDFModel", "origin_matrix", "read_urdf"]
+__all__ = ["URDFModel", "matrix_rpy", "origin_matrix", "read_urdf"]
 
 _JOINT_CHILDREN = {"origin", "parent", "child", "axis", "limit", "mimic"}
 _TYPES = {"revolute", "continuous", "prismatic", "fixed", "floating"}
@@ -150,7 +159,9 @@ def _kinematic_xml(root: ElementTree.Element, rd: _Reader):
                          default=(0, 0, 0))
         origins[name] = origin_matrix(xyz, rpy)
         ax = j.find("axis")
-        if ax is not None:
+        if ax is not None and jt == "fixed":     # meaningless; a zero axis would give NaN
+            j.remove(ax)
+        elif ax is not None:
             a = rd.numbers(ax.get("xyz"), f"joint '{name}' <axis xyz>", default=(1, 0, 0))
             if jt in ("revolute", "continuous", "prismatic") and not any(a):
                 rd.fail(f"joint '{name}' has a zero <axis xyz>")
@@ -174,8 +185,10 @@ def _kinematic_xml(root: ElementTree.Element, rd: _Reader):
             rd.note(f"continuous joint '{name}' given the limits [-pi, pi]")
         m = j.find("mimic")
         if m is not None:
-            if jt == "fixed":
-                rd.fail(f"fixed joint '{name}' cannot mimic another joint")
+            if jt == "fixed":               # nothing to follow: a fixed joint does not move
+                j.remove(m)
+                rd.note(f"fixed joint '{name}': its <mimic> ignored (a fixed joint does not move)")
+                continue
             k = rd.numbers(m.get("multiplier"), f"joint '{name}' <mimic multiplier>", 1, (1.0,))
             c = rd.numbers(m.get("offset"), f"joint '{name}' <mimic offset>", 1, (0.0,))
             mimic[name] = (m.get("joint"), k[0], c[0])
@@ -197,9 +210,101 @@ def _kinematic_xml(root: ElementTree.Element, rd: _Reader):
     return resolved, origins
 
 
-def read_urdf(urdf) -> URDFModel:
+def _axis_motion(jt: str, axis, value: float) -> torch.Tensor:
+    """M(value) of a revolute (Rodrigues) or prismatic joint about/along ``axis`` (float64 4x4)."""
+    a = torch.tensor([float(v) for v in axis], dtype=torch.float64)
+    a = a / torch.linalg.vector_norm(a)
+    M = torch.eye(4, dtype=torch.float64)
+    if jt == "prismatic":
+        M[:3, 3] = value * a
+        return M
+    K = torch.tensor([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]],
+                     dtype=torch.float64)
+    M[:3, :3] += math.sin(value) * K + (1 - math.cos(value)) * (K @ K)
+    return M
+
+
+def matrix_rpy(T: torch.Tensor) -> tuple[list[float], list[float]]:
+    """4x4 -> (xyz, rpy) of a URDF origin (the inverse of ``origin_matrix``)."""
+    R = T[:3, :3]
+    p = math.atan2(-float(R[2, 0]), math.hypot(float(R[0, 0]), float(R[1, 0])))
+    if abs(math.cos(p)) > 1e-9:
+        r = math.atan2(float(R[2, 1]), float(R[2, 2]))
+        y = math.atan2(float(R[1, 0]), float(R[0, 0]))
+    else:                                    # gimbal lock: put everything in yaw
+        r, y = 0.0, math.atan2(-float(R[0, 1]), float(R[1, 1]))
+    return [float(v) for v in T[:3, 3]], [r, p, y]
+
+
+def _set_origin(el, T: torch.Tensor) -> None:
+    o = el.find("origin")
+    if o is None:
+        o = ElementTree.SubElement(el, "origin")
+    xyz, rpy = matrix_rpy(T)
+    o.set("xyz", " ".join(repr(v) for v in xyz))
+    o.set("rpy", " ".join(repr(v) for v in rpy))
+
+
+def _lock(root, rd: _Reader, locked: dict, mimic: dict, origins: dict) -> dict:
+    """Fix the ``locked`` joints at their values (and mimics of locked masters) -> mimic left."""
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    values = {}
+    for name, v in locked.items():
+        if name not in joints:
+            rd.fail(f"locked joint '{name}' is not a joint of the file; joints are "
+                    f"{sorted(joints)}")
+        if name in mimic:
+            rd.fail(f"locked joint '{name}' mimics '{mimic[name][0]}': lock its master instead")
+        values[name] = float(v)
+    for name, (master, k, c) in mimic.items():
+        if master in values:
+            values[name] = k * values[master] + c
+    for name, v in values.items():
+        j = joints[name]
+        jt = j.get("type")
+        if jt not in ("revolute", "prismatic"):
+            rd.fail(f"locked joint '{name}' is {jt}, not a moving joint")
+        if not math.isfinite(v):
+            rd.fail(f"locked joint '{name}': position {v} is not finite")
+        lim = j.find("limit")
+        if lim is not None and name not in mimic:
+            lo, hi = float(lim.get("lower", "0")), float(lim.get("upper", "0"))
+            if lo < hi and not lo - 1e-12 <= v <= hi + 1e-12:
+                rd.fail(f"locked joint '{name}': position {v} is outside its limits "
+                        f"[{lo}, {hi}]")
+        ax = j.find("axis")
+        axis = rd.numbers(ax.get("xyz") if ax is not None else None, "axis", default=(1, 0, 0))
+        T = origins[name] @ _axis_motion(jt, axis, v)
+        origins[name] = T
+        _set_origin(j, T)
+        j.set("type", "fixed")
+        for tag in ("axis", "limit"):
+            if j.find(tag) is not None:
+                j.remove(j.find(tag))
+    return {n: m for n, m in mimic.items() if n not in values}
+
+
+def _add_tools(root, rd: _Reader, tools: dict, origins: dict) -> None:
+    links = {ln.get("name") for ln in root.findall("link")}
+    for tip, (name, T) in tools.items():
+        if tip not in links:
+            rd.fail(f"tip link '{tip}' is not a link of the file")
+        if name in links:
+            rd.fail(f"tool frame '{name}' is already a link of the file")
+        ElementTree.SubElement(root, "link", name=name)
+        j = ElementTree.SubElement(root, "joint", name=f"{name}_joint", type="fixed")
+        ElementTree.SubElement(j, "parent", link=tip)
+        ElementTree.SubElement(j, "child", link=name)
+        T = torch.as_tensor(T, dtype=torch.float64)
+        _set_origin(j, T)
+        origins[f"{name}_joint"] = T.clone()
+        links.add(name)
+
+
+def read_urdf(urdf, locked: dict | None = None, tools: dict | None = None) -> URDFModel:
     """Read and parse a URDF file (once). ``FileNotFoundError`` for a missing file,
-    ``URDFError`` (a ``ValueError``) for anything that is not a usable URDF (module docstring)."""
+    ``URDFError`` (a ``ValueError``) for anything that is not a usable URDF (module docstring).
+    ``locked`` / ``tools``: joints fixed at a position and tool frames added (module docstring)."""
     path = Path(urdf)
     if not path.is_file():
         raise FileNotFoundError(f"URDF file not found: {path}")
@@ -212,6 +317,10 @@ def read_urdf(urdf) -> URDFModel:
         raise URDFError(f"{path} is not a URDF: root element is <{root.tag}>, expected <robot>")
     rd = _Reader(path)
     mimic, origins = _kinematic_xml(root, rd)
+    if locked:
+        mimic = _lock(root, rd, dict(locked), mimic, origins)
+    if tools:
+        _add_tools(root, rd, dict(tools), origins)
     if not root.findall("joint"):
         rd.fail("has no joints")
     try:

@@ -1,0 +1,250 @@
+"""Robot descriptions: one ``robot.yaml`` per robot -> a ready ``ToolKinematics``.
+
+``load_description("talos")`` reads ``robots/talos/robot.yaml`` (a shipped robot), or any
+``path/to/robot.yaml``; ``description.load()`` builds the kinematics. The file (see
+``robots/README.md`` for a worked example)::
+
+    name: talos
+    urdf: {package: example-robot-data, path: talos_data/robots/talos_reduced.urdf}
+                               # or a path relative to the yaml file: urdf: asimo.urdf
+    tips: {left: arm_left_7_link, right: arm_right_7_link}
+    tool_frame:                # tip link -> W (x out of the hand), per hand; optional
+      left:  {rpy: [r, p, y], xyz: [x, y, z]}
+      right: {rpy: [r, p, y]}
+    active: [torso_1_joint, ...]   # the network's outputs, in order
+    locked: {leg_left_4_joint: 0.3}   # every other joint is locked: here or at 0 (clamped)
+    default_posture: {...}     # the controller's null-space posture (active joints)
+    weights: {...}             # the controller's joint weights (default 1)
+    velocity_limits: {...}     # |q̇| max, replacing the URDF's (optional)
+    exact_origins: true        # joint origins in float64 (default false)
+    workspace:
+      left_center: [x, y, z]   # centre of the left hand's pattern (world frame, m)
+      right_center: [x, y, z]  # the target plane is x = centre x
+      arm_length: 0.55         # the paper's radii/offsets scale by arm_length / 0.43
+                               # (or scale: 1.0)
+
+Every problem is one ``KinematicsError`` naming the file and what is wrong.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from importlib import metadata, resources
+from pathlib import Path
+
+import torch
+
+from torchrc.robot.errors import KinematicsError, UnknownNameError
+from torchrc.robot.urdf import origin_matrix, read_urdf
+
+__all__ = ["PAPER_ARM_LENGTH", "Description", "MissingPackageError", "Workspace",
+           "load_description", "shipped_robots"]
+
+#: The arm length (shoulder to wrist point, m) the paper's 10 cm circles and 5 cm offsets are for
+PAPER_ARM_LENGTH = 0.43
+_KEYS = {"name", "urdf", "tips", "tool_frame", "active", "locked", "default_posture", "weights",
+         "velocity_limits", "exact_origins", "workspace", "notes"}
+
+
+class MissingPackageError(KinematicsError):
+    """The robot's URDF comes from a package that is not installed."""
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """Where the paper's pattern lies for one robot: circle centres per hand (world frame, m)
+    and the scale of the paper's radii and offsets (1 for the ASIMO-like robot)."""
+
+    left_center: tuple = (0.30, 0.25, 0.75)
+    right_center: tuple = (0.30, -0.25, 0.75)
+    scale: float = 1.0
+
+
+@dataclass
+class Description:
+    """A parsed ``robot.yaml`` (see the module docstring); ``load()`` -> ``ToolKinematics``."""
+
+    name: str
+    source: Path
+    urdf: Path
+    tips: tuple
+    active: list
+    locked: dict = field(default_factory=dict)
+    tools: tuple | None = None
+    default_posture: dict = field(default_factory=dict)
+    weights: dict = field(default_factory=dict)
+    velocity_limits: dict = field(default_factory=dict)
+    exact_origins: bool = False
+    workspace: Workspace = field(default_factory=Workspace)
+
+    def load(self, dtype=torch.float64, device="cpu"):
+        from torchrc.robot.kinematics import ToolKinematics
+
+        robot = ToolKinematics(self.urdf, *self.tips, joint_names=self.active, dtype=dtype,
+                               device=device, name=self.name, exact_origins=self.exact_origins,
+                               locked=self.locked or None, tools=self.tools,
+                               velocity_limits=self.velocity_limits or None)
+        for what, d in (("default_posture", self.default_posture), ("weights", self.weights)):
+            bad = sorted(set(d) - set(robot.joint_names))
+            if bad:
+                raise UnknownNameError(f"{self.source}: {what} names {bad}, which are not active "
+                                       f"joints; active joints are {robot.joint_names}")
+        robot.controller_defaults = {"default_posture": dict(self.default_posture),
+                                     "weights": dict(self.weights)}
+        robot.workspace = self.workspace
+        robot.description = self
+        return robot
+
+
+def shipped_robots() -> list[str]:
+    """Names of the robots shipped in ``torchrc.robots`` (folders with a ``robot.yaml``)."""
+    root = resources.files("torchrc.robots")
+    return sorted(p.name for p in root.iterdir() if p.joinpath("robot.yaml").is_file())
+
+
+def _package_file(src: Path, package: str, rel: str) -> Path:
+    try:
+        dist = metadata.distribution(package)
+    except metadata.PackageNotFoundError:
+        raise MissingPackageError(
+            f"{src}: the URDF comes from the package '{package}', which is not installed "
+            f"(pip install '{package}', or pip install 'torchrc[robots]')") from None
+    rel = rel.strip("/")
+    for f in dist.files or ():
+        if str(f).replace("\\", "/").endswith("/" + rel):
+            return Path(str(dist.locate_file(f)))
+    raise KinematicsError(f"{src}: package '{package}' has no file '{rel}'")
+
+
+def _vec(src, what, v, n=3) -> list[float]:
+    try:
+        vals = [float(x) for x in v]
+    except (TypeError, ValueError):
+        raise KinematicsError(f"{src}: {what} must be {n} numbers, got {v!r}") from None
+    if len(vals) != n or not all(math.isfinite(x) for x in vals):
+        raise KinematicsError(f"{src}: {what} must be {n} finite numbers, got {v!r}")
+    return vals
+
+
+def _numbers(src, what, d) -> dict:
+    if d is None:
+        return {}
+    if not isinstance(d, dict):
+        raise KinematicsError(f"{src}: {what} must be a mapping joint -> number, got {d!r}")
+    out = {}
+    for k, v in d.items():
+        try:
+            out[str(k)] = float(v)
+        except (TypeError, ValueError):
+            raise KinematicsError(f"{src}: {what}: '{k}' must be a number, got {v!r}") from None
+        if not math.isfinite(out[str(k)]):
+            raise KinematicsError(f"{src}: {what}: '{k}' is not finite")
+    return out
+
+
+def _resolve(name_or_path) -> Path:
+    s = str(name_or_path)
+    if s in shipped_robots():
+        return Path(str(resources.files("torchrc.robots").joinpath(s, "robot.yaml")))
+    p = Path(s)
+    if p.is_dir():
+        p = p / "robot.yaml"
+    if p.suffix.lower() not in (".yaml", ".yml") or not p.is_file():
+        raise UnknownNameError(f"unknown robot '{s}'; shipped robots are {shipped_robots()} "
+                               "(or pass a robot.yaml, or a .urdf with left_tip/right_tip)")
+    return p
+
+
+def load_description(name_or_path) -> Description:
+    """Read a shipped robot's (by name) or any ``robot.yaml`` (module docstring)."""
+    import yaml
+
+    src = _resolve(name_or_path)
+    try:
+        raw = yaml.safe_load(src.read_text())
+    except yaml.YAMLError as exc:
+        raise KinematicsError(f"{src}: not valid YAML: {exc}") from None
+    if not isinstance(raw, dict):
+        raise KinematicsError(f"{src}: expected a mapping at the top level")
+    unknown = sorted(set(raw) - _KEYS)
+    if unknown:
+        raise KinematicsError(f"{src}: unknown keys {unknown}; known are {sorted(_KEYS)}")
+    for key in ("urdf", "tips", "active", "workspace"):
+        if key not in raw:
+            raise KinematicsError(f"{src}: '{key}' is missing")
+    u = raw["urdf"]
+    if isinstance(u, dict):
+        if set(u) != {"package", "path"}:
+            raise KinematicsError(f"{src}: urdf must be a path or {{package: ..., path: ...}}")
+        urdf = _package_file(src, str(u["package"]), str(u["path"]))
+    else:
+        urdf = (src.parent / str(u)).resolve()
+    tips = raw["tips"]
+    if not isinstance(tips, dict) or set(tips) != {"left", "right"}:
+        raise KinematicsError(f"{src}: tips must be {{left: <link>, right: <link>}}")
+    tips = (str(tips["left"]), str(tips["right"]))
+    tools = None
+    if raw.get("tool_frame") is not None:
+        tf = raw["tool_frame"]
+        if not isinstance(tf, dict) or set(tf) != {"left", "right"}:
+            raise KinematicsError(f"{src}: tool_frame must have a left and a right entry")
+        mats = []
+        for side in ("left", "right"):
+            e = tf[side] or {}
+            mats.append(origin_matrix(_vec(src, f"tool_frame.{side}.xyz", e.get("xyz", (0, 0, 0))),
+                                      _vec(src, f"tool_frame.{side}.rpy", e.get("rpy", (0, 0, 0)))))
+        tools = tuple(mats)
+    active = raw["active"]
+    if not isinstance(active, list) or not active or len(set(active)) != len(active):
+        raise KinematicsError(f"{src}: active must be a non-empty list of distinct joint names")
+    active = [str(a) for a in active]
+    ws = raw["workspace"] or {}
+    if "scale" in ws and "arm_length" in ws:
+        raise KinematicsError(f"{src}: workspace: give scale or arm_length, not both")
+    scale = float(ws["scale"]) if "scale" in ws else (
+        float(ws["arm_length"]) / PAPER_ARM_LENGTH if "arm_length" in ws else 1.0)
+    if not (math.isfinite(scale) and scale > 0):
+        raise KinematicsError(f"{src}: workspace scale must be finite and > 0, got {scale}")
+    for k in ("left_center", "right_center"):
+        if k not in ws:
+            raise KinematicsError(f"{src}: workspace.{k} is missing")
+    lc, rc = (tuple(_vec(src, f"workspace.{k}", ws[k])) for k in ("left_center", "right_center"))
+    if lc[0] != rc[0]:
+        raise KinematicsError(f"{src}: workspace centres must lie in one plane x = const, got "
+                              f"x = {lc[0]} and {rc[0]}")
+    locked = _numbers(src, "locked", raw.get("locked"))
+    bad = sorted(set(locked) & set(active))
+    if bad:
+        raise KinematicsError(f"{src}: joints {bad} are both active and locked")
+    d = Description(name=str(raw.get("name", src.parent.name)), source=src, urdf=urdf, tips=tips,
+                    active=active, tools=tools,
+                    default_posture=_numbers(src, "default_posture", raw.get("default_posture")),
+                    weights=_numbers(src, "weights", raw.get("weights")),
+                    velocity_limits=_numbers(src, "velocity_limits", raw.get("velocity_limits")),
+                    exact_origins=bool(raw.get("exact_origins", False)),
+                    workspace=Workspace(lc, rc, scale))
+    d.locked = _lock_rest(d, locked)
+    return d
+
+
+def _lock_rest(d: Description, locked: dict) -> dict:
+    """The locked posture: every moving joint that is neither active nor a mimic: its value in
+    ``locked``, else 0 clamped into its limits. Unknown active joints are named here."""
+    model = read_urdf(d.urdf)
+    names = model.chain.get_joint_parameter_names()
+    lo, hi = model.chain.get_joint_limits()
+    missing = [a for a in d.active if a not in names]
+    if missing:
+        raise UnknownNameError(f"{d.source}: active joints {missing} are not moving joints of "
+                               f"{d.urdf.name}; its joints are {names}")
+    out = {}
+    for n, a, b in zip(names, lo, hi):
+        if n in d.active or n in model.mimic:
+            continue
+        out[n] = locked[n] if n in locked else min(max(0.0, float(a)), float(b))
+    extra = sorted(set(locked) - set(out))
+    if extra:
+        raise UnknownNameError(f"{d.source}: locked joints {extra} are not lockable joints of "
+                               f"{d.urdf.name}")
+    return out
