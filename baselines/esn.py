@@ -101,10 +101,10 @@ class ESNIK(IKModule):
             raise ValueError(f"feedback_noise must be >= 0, got {feedback_noise}")
         self.save_hyperparameters()
         self.automatic_optimization = False
-        self.reservoir = Reservoir(12, 15, n_reservoir, seed=seed, settle_steps=settle_steps,
+        self.reservoir = Reservoir(12, self.n_joints, n_reservoir, seed=seed, settle_steps=settle_steps,
                                    predict_seed=predict_seed)
         if dense_readout:
-            cols = slice(12 + 15, None)
+            cols = slice(12 + self.n_joints, None)
             self.reservoir.mask_out[..., cols] = True
 
     log_every_epoch = True
@@ -182,7 +182,7 @@ class ESNIK(IKModule):
             self.reservoir.set_input_encoding(*column_stats(u))
 
     def training_step(self, batch, batch_idx):
-        u, d = check_batch(batch)
+        u, d = check_batch(batch, n_joints=self.n_joints)
         Z = self.collect_states(u, d)
         w = self.fit_readout(Z, d)
         count_optimizer_step(self)  # the solve is this epoch's one (non-gradient) step

@@ -73,7 +73,7 @@ class MLPIK(IKModule):
             layers: list[nn.Module] = []
             for a, b in zip(widths[:-1], widths[1:]):
                 layers += [nn.Linear(a, b), _ACTIVATIONS[activation]()]
-            layers.append(nn.Linear(widths[-1], 15))
+            layers.append(nn.Linear(widths[-1], self.n_joints))
             self.net = nn.Sequential(*layers)
         self.register_normalisation()
 
@@ -94,7 +94,7 @@ class MLPIK(IKModule):
         self.copy_statistics()
 
     def training_step(self, batch, batch_idx):
-        u, d = check_batch(batch)
+        u, d = check_batch(batch, n_joints=self.n_joints)
         loss = ((self.net((u - self.u_mean) / self.u_std) - (d - self.q_mean) / self.q_std) ** 2).mean()
         self.log("train/loss", loss, on_step=False, on_epoch=True, prog_bar=True, batch_size=u.shape[0])
         return loss

@@ -87,7 +87,7 @@ class RNNIK(IKModule):
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             self.gru = nn.GRU(12, hidden_size, num_layers=num_layers, batch_first=True)
-            self.readout = nn.Linear(hidden_size, 15)
+            self.readout = nn.Linear(hidden_size, self.n_joints)
         self._gen = torch.Generator().manual_seed(seed)
         self.register_normalisation()
         self._h: torch.Tensor | None = None
@@ -144,7 +144,7 @@ class RNNIK(IKModule):
         return (((q[:, S:] - d) / self.q_std) ** 2).mean()
 
     def training_step(self, batch, batch_idx):
-        u, d = check_batch(batch)
+        u, d = check_batch(batch, n_joints=self.n_joints)
         opt = self.optimizers()
         uw, dw = self.windows(u, d)
         B = self.hparams.batch_windows

@@ -66,6 +66,8 @@ def _reproduce(argv):
                     help=f"comma-separated, from {sorted(MODELS)} (default: %(default)s)")
     ap.add_argument("--quick", action="store_true", help="smoke run: tiny trainings, reduced sweeps")
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
+    ap.add_argument("--robot", default="asimo", help="shipped robot (asimo, talos, icub, g1) or "
+                    "a robot.yaml (default: asimo)")
     ap.add_argument("--ablation", action="store_true", help="also run the reservoir ablation "
                     "(torchrc.paper.ablation, --seeds seeds per variant) and put it in the report")
     args = ap.parse_args(argv)
@@ -75,7 +77,7 @@ def _reproduce(argv):
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     out = args.out or ("runs/quick" if args.quick else "runs/paper")
     res = reproduce(out, models, seeds=args.seeds, quick=args.quick,
-                    progress=not args.no_progress, ablation=args.ablation)
+                    progress=not args.no_progress, ablation=args.ablation, robot=args.robot)
     print()
     print(comparison_table(res["rows"], res["models"], res["timings"]))
     print(f"\nwrote {Path(out) / 'report.md'} in {res['wall_s']:.0f} s")
@@ -99,7 +101,7 @@ def _sweep(argv):
     out = Path(args.out) if args.out else ckpt.parent / f"sweep-{ckpt.stem}"
     out.mkdir(parents=True, exist_ok=True)
     robot = torchrc.load_robot(getattr(model.hparams, "robot", "asimo"))
-    cases = all_cases()
+    cases = all_cases(ws=torchrc.data.placement(robot))
     rows, _ = reference(cases, robot)
     rows += evaluate(model, robot, cases, name, seed=0)
     from torch.utils.tensorboard import SummaryWriter

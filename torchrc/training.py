@@ -60,7 +60,26 @@ def seed_overrides(config, seed: int) -> list[str]:
 
 
 class TorchrcCLI(LightningCLI):
-    """LightningCLI over any LightningModule / LightningDataModule (``class_path`` in YAML)."""
+    """LightningCLI over any LightningModule / LightningDataModule (``class_path`` in YAML).
+
+    The robot: ``--model.init_args.robot X`` also sets the data module's robot (unless that is
+    given too; two different robots are an error)."""
+
+    def before_instantiate_classes(self) -> None:
+        cfg = self.config.get(self.subcommand) if self.subcommand else self.config
+        try:
+            m, d = cfg["model"]["init_args"], cfg["data"]["init_args"]
+        except (KeyError, TypeError):
+            return
+        mr, dr = m.get("robot"), d.get("robot")
+        if mr is None or dr is None or mr == dr:
+            return
+        if dr == "asimo":            # the data module's default: follow the model
+            d["robot"] = mr
+        elif mr == "asimo":
+            m["robot"] = dr
+        else:
+            raise ValueError(f"model robot {mr!r} and data robot {dr!r} differ")
 
 
 def _expand_config_args(args: list[str]) -> list[str]:

@@ -43,8 +43,11 @@ from torchrc.data.patterns import (
     static,
     training_pattern,
 )
+from torchrc.data.workspace import Placement, placement
 
 __all__ = [
+    "Placement",
+    "placement",
     "CENTER_Y",
     "CENTER_Z",
     "DATA_VERSION",

@@ -62,10 +62,14 @@ def cache_key(**parts) -> str:
 
 def robot_fingerprint(robot, urdf: bytes | None = None) -> dict:
     """What identifies a robot's kinematics: its URDF bytes (``urdf``, else read from
-    ``robot.path``), joint order, tip links, dtype."""
-    return {"urdf": Path(robot.path).read_bytes() if urdf is None else urdf,
-            "joints": list(robot.joint_names), "tips": list(robot.tip_links),
-            "dtype": str(robot.dtype)}
+    ``robot.path``), joint order, tip links, dtype, and a description's adaptations (locked
+    joints, tool frames; absent for a plain URDF, so its keys are unchanged)."""
+    fp = {"urdf": Path(robot.path).read_bytes() if urdf is None else urdf,
+          "joints": list(robot.joint_names), "tips": list(robot.tip_links),
+          "dtype": str(robot.dtype)}
+    if getattr(robot, "adaptations", None):    # locked joints, tool frames of a description
+        fp["adaptations"] = robot.adaptations
+    return fp
 
 
 def cached(name: str, key: str, build: Callable[[], dict], *, directory=None,

@@ -19,14 +19,17 @@ import torch
 
 from torchrc.data.cache import cache_key, cached, robot_fingerprint
 from torchrc.data.inputs import as_inputs
-from torchrc.data.offsets import TRAIN_OFFSETS
-from torchrc.data.patterns import training_pattern
+from torchrc.data.workspace import placement
 from torchrc.robot.control import WholeBodyController
+from torchrc.robot.errors import KinematicsError
 from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["TrainingSet", "default_controller", "ground_truth", "training_set"]
 
 _SETTLE = ("solve", "cycle", "none")
+#: controller residual (m) on a robot's placed training pattern above which its workspace is
+#: refused as unreachable
+UNREACHABLE = 1e-3
 
 
 @dataclass
@@ -88,18 +91,22 @@ def training_set(robot: ToolKinematics | None = None,
     """Generate (or load from the cache) the paper's training set.
 
     robot / controller: default ASIMO and ``WholeBodyController(robot)``. pattern (P, 2, 3):
-    default ``training_pattern()``; offsets: dict name -> (2, 3), default ``TRAIN_OFFSETS``.
+    default the robot's placed ``training_pattern()``; offsets: dict name -> (2, 3), default its
+    placed ``TRAIN_OFFSETS`` (``torchrc.data.placement``; the paper's for the ASIMO-like robot).
     ``settle_cycles`` unrecorded cycles precede the recorded one. -> ``TrainingSet`` with
     T = len(offsets) · P samples (1024 for the paper).
     """
     ctrl = default_controller(robot, controller)
     robot = ctrl.robot
-    pat = training_pattern() if pattern is None else torch.as_tensor(pattern, dtype=torch.float64)
+    ws = placement(robot)       # the robot's workspace (the paper's for the ASIMO-like robot)
+    pat = ws.training_pattern() if pattern is None else torch.as_tensor(pattern,
+                                                                        dtype=torch.float64)
     if pat.ndim != 3 or pat.shape[1:] != (2, 3) or pat.shape[0] < 1:
         raise ValueError(f"pattern must have shape (P, 2, 3), got {tuple(pat.shape)}")
     if not torch.isfinite(pat).all():
         raise ValueError("pattern contains NaN or inf")
-    offsets = dict(TRAIN_OFFSETS if offsets is None else offsets)
+    offsets_given = offsets
+    offsets = dict(ws.train_offsets if offsets is None else offsets)
     if not offsets:
         raise ValueError("offsets is empty: need at least one name -> (2, 3) offset")
     names = list(offsets)
@@ -126,6 +133,12 @@ def training_set(robot: ToolKinematics | None = None,
                 "targets": targets.clone(), "offsets": offs.clone(), "names": names}
 
     data, hit = cached("training_set", key, build, directory=cache_dir, enabled=cache)
+    worst = float(data["residual"].max())
+    if pattern is None and offsets_given is None and worst > UNREACHABLE:
+        raise KinematicsError(
+            f"robot '{robot.name}': its workspace is not reachable: the controller misses the "
+            f"placed training pattern by {worst * 1000:.2f} mm (centres {ws.left_center}, "
+            f"{ws.right_center}, scale {ws.scale}); move the workspace centres or lower its scale")
     u = as_inputs(data["targets"], data["offsets"], dtype=torch.float64)
     return TrainingSet(u=u, d=data["d"], targets=data["targets"], offsets=data["offsets"],
                        names=list(data["names"]), residual=data["residual"], key=key,

@@ -59,7 +59,9 @@ class PaperData(L.LightningDataModule):
     mode : "sequence" (one batch ``(u (T,12), d (T,15))`` per epoch) or "samples" (shuffled
         batches ``(u (b,12), d (b,15))``).
     batch_size : samples per batch in "samples" mode.
-    robot : a shipped robot name or a URDF path (with the ASIMO tip links) for the ground truth.
+    robot : a shipped robot name (asimo, talos, icub, g1), a robot.yaml, or a URDF path (with the
+        ASIMO tip links) for the ground truth; the training set is placed in its workspace and
+        d has ``robot.dof`` columns.
     cache_dir : cache folder (default ``$TORCHRC_CACHE`` or ``~/.cache/torchrc``).
     seed : seed of the shuffling in "samples" mode.
     num_workers : DataLoader workers ("samples" mode).
@@ -91,11 +93,13 @@ class PaperData(L.LightningDataModule):
             self.data = self._load()
 
     def _load(self) -> TrainingSet:
+        from torchrc.robot.description import shipped_robots
         from torchrc.robot.load import load_robot
         from torchrc.robots import KNOWN
 
-        if self.robot_name in KNOWN:
-            robot = load_robot(self.robot_name)
+        name = str(self.robot_name)
+        if name in shipped_robots() or name.lower().endswith((".yaml", ".yml")):
+            robot = load_robot(name)
         else:
             lt, rt = KNOWN["asimo"]
             robot = load_robot(self.robot_name, left_tip=lt, right_tip=rt)

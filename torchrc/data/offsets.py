@@ -66,11 +66,13 @@ TRAIN_OFFSETS: dict[str, torch.Tensor] = {k: offset(v) for k, v in _TRAIN_RIGHT.
 TEST_OFFSETS: dict[str, torch.Tensor] = {k: offset(v) for k, v in _TEST_RIGHT.items()}
 
 
-def sweep_offset(direction, length: float, dtype=torch.float64) -> torch.Tensor:
+def sweep_offset(direction, length: float, dtype=torch.float64, *, default=DEFAULT_OFFSET,
+                 left=LEFT_OFFSET) -> torch.Tensor:
     """Fig. 7: right offset ``default + length · Δ/|Δ|`` -> (2, 3) [left, right].
 
     ``direction`` is a name of ``OFFSET_DIRECTIONS`` ("x", "y", "z", "xyz") or a 3-vector Δ.
     (The paper prints the default as (0.5; 0; 0): a typo for Table II's (0.05, 0, 0).)
+    ``default`` / ``left``: the right default and the left offset (a robot's scaled ones).
     """
     if isinstance(direction, str):
         if direction not in OFFSET_DIRECTIONS:
@@ -85,7 +87,7 @@ def sweep_offset(direction, length: float, dtype=torch.float64) -> torch.Tensor:
         raise ValueError("direction must be non-zero")
     if not math.isfinite(length) or length < 0:
         raise ValueError(f"length must be finite and >= 0, got {length}")
-    return offset(torch.as_tensor(DEFAULT_OFFSET, dtype=dtype) + length * delta / norm,
+    return offset(torch.as_tensor(default, dtype=dtype) + length * delta / norm, left=left,
                   dtype=dtype)
 
 

@@ -88,13 +88,16 @@ def circle_points(center, radius, angles: torch.Tensor) -> torch.Tensor:
 
 
 def training_pattern(n: int = TRAIN_LENGTH, radius: float = TRAIN_RADIUS,
-                     revolutions=TRAIN_REVOLUTIONS, plane_x: float = PLANE_X) -> torch.Tensor:
+                     revolutions=TRAIN_REVOLUTIONS, plane_x: float = PLANE_X,
+                     centers=None) -> torch.Tensor:
     """Fig. 4: concurrent circles of both tool tips -> (n, 2, 3) [left, right].
 
     Sample k (k = 0..n-1) puts hand h at angle θ_h = 2π·revolutions_h·k/n on a circle of
     ``radius`` around its centre (0.75 m high, y = ±0.25, in the plane x = ``plane_x``); the
     default (2, -3): left two revolutions counter-clockwise (seen from the robot), right three
     clockwise. The pattern is closed: sample n would be sample 0 again, so it repeats smoothly.
+    ``centers`` (left (3,), right (3,)): other circle centres (a robot's workspace; ``plane_x``
+    is then ignored).
     """
     n = _check_n(n)
     if len(revolutions) != 2 or any(int(v) != v or v == 0 for v in revolutions):
@@ -102,8 +105,10 @@ def training_pattern(n: int = TRAIN_LENGTH, radius: float = TRAIN_RADIUS,
                          f"{revolutions!r}")
     k = torch.arange(n, dtype=torch.float64) / n
     hands = []
-    for (cy, revs) in ((CENTER_Y, revolutions[0]), (-CENTER_Y, revolutions[1])):
-        hands.append(circle_points((plane_x, cy, CENTER_Z), radius, 2 * math.pi * revs * k))
+    cs = ((plane_x, CENTER_Y, CENTER_Z), (plane_x, -CENTER_Y, CENTER_Z)) if centers is None \
+        else centers
+    for (c, revs) in zip(cs, revolutions):
+        hands.append(circle_points(c, radius, 2 * math.pi * revs * k))
     return torch.stack(hands, dim=1)
 
 

@@ -38,14 +38,13 @@ from torchrc.data import (
     LINE_START,
     RIGHT_CENTER,
     STATIC_TARGET,
-    TEST_OFFSETS,
     TRAIN_OFFSETS,
     TRAIN_RADIUS,
+    Placement,
     circle,
     line,
     static,
     sweep_offset,
-    training_pattern,
 )
 from torchrc.models.protocol import IKModel
 from torchrc.robot.kinematics import ToolKinematics
@@ -89,30 +88,44 @@ def _check_values(name, values, low=0.0):
 
 
 def spatial_cases(radii: Iterable[float] = SPATIAL_RADII, offsets=None,
-                  samples_per_rev: int = SAMPLES_PER_REV) -> list[Case]:
-    """Fig. 5: right circle of each radius around ``RIGHT_CENTER``, left fixed at ``LEFT_CENTER``."""
+                  samples_per_rev: int = SAMPLES_PER_REV, ws: Placement | None = None) -> list[Case]:
+    """Fig. 5: right circle of each radius around ``RIGHT_CENTER``, left fixed at ``LEFT_CENTER``.
+    ``ws``: a robot's placement (``torchrc.data.placement``; radii stay in paper units, the
+    ``parameter`` column, and are scaled to the robot)."""
     radii = _check_values("radii", radii)
     if any(r == 0 for r in radii):
         raise ValueError("radii must be > 0")
+    if ws is not None and not ws.is_paper:
+        offsets = ws.train_offsets if offsets is None else offsets
+        return [Case("spatial", r, name, circle(ws.length(r), ws.right_center, samples_per_rev,
+                                                left=ws.left_center), o)
+                for name, o in offsets.items() for r in radii]
     offsets = TRAIN_OFFSETS if offsets is None else offsets
     return [Case("spatial", r, name, circle(r, RIGHT_CENTER, samples_per_rev, left=LEFT_CENTER), o)
             for name, o in offsets.items() for r in radii]
 
 
 def tool_cases(lengths: Iterable[float] = TOOL_LENGTHS, directions=TOOL_DIRECTIONS,
-               radius: float = TRAIN_RADIUS, samples_per_rev: int = SAMPLES_PER_REV) -> list[Case]:
+               radius: float = TRAIN_RADIUS, samples_per_rev: int = SAMPLES_PER_REV,
+               ws: Placement | None = None) -> list[Case]:
     """Fig. 7: the training-radius circle with right offset ``default + length·Δ/|Δ|``."""
     lengths = _check_values("lengths", lengths)
+    if ws is not None and not ws.is_paper:
+        targets = circle(ws.length(radius), ws.right_center, samples_per_rev, left=ws.left_center)
+        return [Case("tool", L, d, targets, ws.sweep_offset(d, L))
+                for d in directions for L in lengths]
     targets = circle(radius, RIGHT_CENTER, samples_per_rev, left=LEFT_CENTER)
     return [Case("tool", L, d, targets, sweep_offset(d, L)) for d in directions for L in lengths]
 
 
-def test_cases(offsets=None, samples_per_rev: int = SAMPLES_PER_REV) -> list[Case]:
+def test_cases(offsets=None, samples_per_rev: int = SAMPLES_PER_REV,
+               ws: Placement | None = None) -> list[Case]:
     """Table II test offsets on the training circle, the Fig. 6b line and the Fig. 6a target."""
-    offsets = TEST_OFFSETS if offsets is None else offsets
-    circ = circle(TRAIN_RADIUS, RIGHT_CENTER, samples_per_rev, left=LEFT_CENTER)
-    lin = line(LINE_START, LINE_END, LINE_SAMPLES, left=LEFT_CENTER)
-    stat = static(torch.tensor(STATIC_TARGET, dtype=torch.float64), STATIC_SAMPLES)
+    ws = ws or Placement()
+    offsets = ws.test_offsets if offsets is None else offsets
+    circ = circle(ws.train_radius, ws.right_center, samples_per_rev, left=ws.left_center)
+    lin = line(ws.line_start, ws.line_end, LINE_SAMPLES, left=ws.left_center)
+    stat = static(torch.tensor(ws.static_target, dtype=torch.float64), STATIC_SAMPLES)
     cases = []
     for name, o in offsets.items():
         cases += [Case("test-circle", 0.0, name, circ, o), Case("test-line", 0.0, name, lin, o),
@@ -120,11 +133,12 @@ def test_cases(offsets=None, samples_per_rev: int = SAMPLES_PER_REV) -> list[Cas
     return cases
 
 
-def train_cases(offsets=None) -> list[Case]:
+def train_cases(offsets=None, ws: Placement | None = None) -> list[Case]:
     """The training pattern (Fig. 4) with each training offset: the training error, measured with
     the test protocol (reset, settle, free run)."""
-    offsets = TRAIN_OFFSETS if offsets is None else offsets
-    pattern = training_pattern()
+    ws = ws or Placement()
+    offsets = ws.train_offsets if offsets is None else offsets
+    pattern = ws.training_pattern()
     return [Case("train", 0.0, name, pattern, o) for name, o in offsets.items()]
 
 
@@ -133,10 +147,11 @@ HELDOUT_DIRECTIONS = {"x-y": (1.0, -1.0, 0.0), "y+z": (0.0, 1.0, 1.0), "-y": (0.
                       "-z": (0.0, 0.0, -1.0)}
 
 
-def _shape(kind: str, n: int) -> torch.Tensor:
+def _shape(kind: str, n: int, ws: Placement | None = None) -> torch.Tensor:
     """Held-out right-hand motions around RIGHT_CENTER (left fixed at LEFT_CENTER) -> (n, 2, 3)."""
+    ws = ws or Placement()
     th = torch.arange(n, dtype=torch.float64) / n * 2 * math.pi
-    c = torch.tensor(RIGHT_CENTER, dtype=torch.float64)
+    c = torch.tensor(ws.right_center, dtype=torch.float64)
     if kind == "ellipse":      # 16 x 8 cm, tilted 30 degrees
         a, b, phi = 0.16, 0.08, math.pi / 6
         y, z = a * torch.cos(th), b * torch.sin(th)
@@ -152,31 +167,35 @@ def _shape(kind: str, n: int) -> torch.Tensor:
         y, z = p[:, 0], p[:, 1]
     else:
         raise KeyError(f"unknown held-out shape '{kind}'")
+    if not ws.is_paper:
+        y, z = y * ws.scale, z * ws.scale
     right = torch.stack([c[0].expand(n), c[1] + y, c[2] + z], dim=-1)
-    left = torch.tensor(LEFT_CENTER, dtype=torch.float64).expand(n, 3)
+    left = torch.tensor(ws.left_center, dtype=torch.float64).expand(n, 3)
     return torch.stack([left, right], dim=1)
 
 
-def heldout_cases(samples_per_rev: int = SAMPLES_PER_REV) -> list[Case]:
+def heldout_cases(samples_per_rev: int = SAMPLES_PER_REV, ws: Placement | None = None) -> list[Case]:
     """Validation never used for training or tuning (issue: generalization): new shapes (ellipse,
     figure-eight, square) with the training offsets, and the training circle with offsets along
     new directions (5 and 10 cm from the default). ``offset`` = "<what>/<offset>"."""
+    ws = ws or Placement()
     cases = []
     for kind in ("ellipse", "eight", "square"):
-        t = _shape(kind, samples_per_rev)
-        for name, o in TRAIN_OFFSETS.items():
+        t = _shape(kind, samples_per_rev, ws)
+        for name, o in ws.train_offsets.items():
             cases.append(Case("heldout-shape", 0.0, f"{kind}/{name}", t, o))
-    circ = circle(TRAIN_RADIUS, RIGHT_CENTER, samples_per_rev, left=LEFT_CENTER)
+    circ = circle(ws.train_radius, ws.right_center, samples_per_rev, left=ws.left_center)
     for dname, delta in HELDOUT_DIRECTIONS.items():
         for L in (0.05, 0.10):
-            cases.append(Case("heldout-offset", L, dname, circ, sweep_offset(delta, L)))
+            cases.append(Case("heldout-offset", L, dname, circ, ws.sweep_offset(delta, L)))
     return cases
 
 
-def all_cases(radii=SPATIAL_RADII, lengths=TOOL_LENGTHS) -> list[Case]:
-    """Every sweep of the paper, and the training pattern."""
-    return (train_cases() + spatial_cases(radii) + tool_cases(lengths) + test_cases()
-            + heldout_cases())
+def all_cases(radii=SPATIAL_RADII, lengths=TOOL_LENGTHS, ws: Placement | None = None) -> list[Case]:
+    """Every sweep of the paper, and the training pattern; ``ws``: a robot's placement
+    (``torchrc.data.placement(robot)``; default the paper's)."""
+    return (train_cases(ws=ws) + spatial_cases(radii, ws=ws) + tool_cases(lengths, ws=ws)
+            + test_cases(ws=ws) + heldout_cases(ws=ws))
 
 
 def _row(model: str, seed, case: Case, robot: ToolKinematics, q: torch.Tensor) -> dict:

@@ -70,13 +70,14 @@ def decay_factor(lr: float, lr_end: float | None, n: int):
     return lambda e: g ** min(e, n - 1)
 
 
-def check_batch(batch, name: str = "batch") -> tuple[torch.Tensor, torch.Tensor]:
-    """A training batch (u (T, 12), d (T, 15)) with finite values, else ``ValueError``."""
+def check_batch(batch, name: str = "batch", n_joints: int = 15) -> tuple[torch.Tensor, torch.Tensor]:
+    """A training batch (u (T, 12), d (T, n_joints)) with finite values, else ``ValueError``."""
     if not isinstance(batch, (tuple, list)) or len(batch) < 2:
         raise ValueError(f"{name} must be (u, d), got {type(batch).__name__}")
     u, d = batch[0], batch[1]
-    if u.ndim != 2 or u.shape[-1] != 12 or d.shape != (u.shape[0], 15):
-        raise ValueError(f"{name} must be u (T, 12), d (T, 15), got {tuple(u.shape)}, {tuple(d.shape)}")
+    if u.ndim != 2 or u.shape[-1] != 12 or d.shape != (u.shape[0], n_joints):
+        raise ValueError(f"{name} must be u (T, 12), d (T, {n_joints}), got {tuple(u.shape)}, "
+                         f"{tuple(d.shape)} (d's columns: the robot's active joints)")
     if not (torch.isfinite(u).all() and torch.isfinite(d).all()):
         raise ValueError(f"{name} contains NaN or inf")
     return u, d
@@ -111,6 +112,11 @@ class IKModule(CheckpointedModel, L.LightningModule):
             from torchrc.robot.load import load_robot
             self._robot = load_robot(self.robot_name)
         return self._robot
+
+    @property
+    def n_joints(self) -> int:
+        """The network's output width: the robot's active joints (15 for the ASIMO-like robot)."""
+        return self.robot.dof
 
     def predict_u(self, u: torch.Tensor) -> torch.Tensor:
         """u (T, 12) raw inputs -> q_hat (T, 15); no grad needed, the caller sets the mode."""
@@ -256,8 +262,8 @@ class IKModule(CheckpointedModel, L.LightningModule):
         ``copy_statistics``; saved in checkpoints, so a checkpoint is self-contained."""
         self.register_buffer("u_mean", torch.zeros(12))
         self.register_buffer("u_std", torch.ones(12))
-        self.register_buffer("q_mean", torch.zeros(15))
-        self.register_buffer("q_std", torch.ones(15))
+        self.register_buffer("q_mean", torch.zeros(self.n_joints))
+        self.register_buffer("q_std", torch.ones(self.n_joints))
 
     def copy_statistics(self) -> None:
         """Training data statistics (:func:`torchrc.data.inputs.column_stats` of ``train_data``)
@@ -299,7 +305,8 @@ class IKModule(CheckpointedModel, L.LightningModule):
             u, d = torch.stack(us), torch.stack(ds_)
         else:
             u, d = torch.cat(us), torch.cat(ds_)
-        if u.ndim != 2 or u.shape[-1] != 12 or d.ndim != 2 or d.shape[-1] != 15:
-            raise ValueError(f"training batches must be (u (.., 12), d (.., 15)), got {tuple(u.shape)}, "
-                             f"{tuple(d.shape)}")
+        if u.ndim != 2 or u.shape[-1] != 12 or d.ndim != 2 or d.shape[-1] != self.n_joints:
+            raise ValueError(f"training batches must be (u (.., 12), d (.., {self.n_joints})), got "
+                             f"{tuple(u.shape)}, {tuple(d.shape)}: is the data module's robot the "
+                             f"model's ({self.robot_name!r})?")
         return u.to(self.device, self.dtype), d.to(self.device, self.dtype)

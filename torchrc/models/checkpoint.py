@@ -177,12 +177,13 @@ def _build(cls, ckpt: dict, path: Path):
     return model
 
 
-def load_model(path, map_location="cpu"):
+def load_model(path, map_location="cpu", robot: str | None = None):
     """Restore any trained torchrc model from a Lightning checkpoint; ready to ``predict``.
 
     Raises ``FileNotFoundError`` for a missing file and ``ValueError`` for a file that is not a
     torchrc checkpoint, names no known model kind, fails its digest or holds NaN/inf weights
-    (module docstring).
+    (module docstring). ``robot``: the robot the caller means (a name or robot.yaml); a checkpoint
+    trained for another robot (its ``robot`` hyperparameter) is a ``ValueError`` naming both.
     """
     path = Path(path)
     if not path.is_file():
@@ -191,6 +192,10 @@ def load_model(path, map_location="cpu"):
     ckpt = _read(path, map_location)
     cls = registry.model_class(checkpoint_kind(ckpt, path))
     _verify(ckpt, path)
+    own = (ckpt.get("hyper_parameters") or {}).get("robot", "asimo")
+    if robot is not None and str(robot) != str(own):
+        raise ValueError(f"{path}: the checkpoint was trained for robot {own!r}, not {robot!r} "
+                         "(its outputs are that robot's joints)")
     model = _build(cls, ckpt, path)
     model.eval()
     return model

@@ -75,7 +75,7 @@ class ReservoirIK(IKModule):
             raise ValueError(f"eval_every must be >= 1, got {eval_every}")
         self.save_hyperparameters()
         self.automatic_optimization = False
-        self.reservoir = Reservoir(12, 15, n_reservoir, sparseness=sparseness,
+        self.reservoir = Reservoir(12, self.n_joints, n_reservoir, sparseness=sparseness,
                                    init_range=init_range, seed=seed, state_range=state_range,
                                    settle_steps=settle_steps)
         self._encoding_set = input_encoding == "raw"
@@ -117,8 +117,8 @@ class ReservoirIK(IKModule):
 
     def training_step(self, batch, batch_idx):
         u, d = batch
-        if u.ndim != 2 or u.shape[-1] != 12 or d.shape != (u.shape[0], 15):
-            raise ValueError(f"ReservoirIK trains on one sequence (u (T,12), d (T,15)); got "
+        if u.ndim != 2 or u.shape[-1] != 12 or d.shape != (u.shape[0], self.n_joints):
+            raise ValueError(f"ReservoirIK trains on one sequence (u (T,12), d (T,{self.n_joints})); got "
                              f"{tuple(u.shape)}, {tuple(d.shape)} (use PaperData(mode='sequence'))")
         if not self._encoding_set:
             self._set_encoding(u)

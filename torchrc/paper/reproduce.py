@@ -93,8 +93,10 @@ def _figures_to_tensorboard(tb_dir: Path, figures: dict, models) -> None:
 
 
 def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bool = False,
-              progress: bool = True, echo=print, ablation: bool = False) -> dict:
-    """Run the whole reproduction; returns {"rows", "timings", "out", "wall_s"}."""
+              progress: bool = True, echo=print, ablation: bool = False,
+              robot: str = "asimo") -> dict:
+    """Run the whole reproduction; returns {"rows", "timings", "out", "wall_s"}.
+    ``robot``: a shipped robot name or robot.yaml; data and sweeps in its workspace."""
     t_start = time.perf_counter()
     out = Path(out)
     models = list(models)
@@ -117,19 +119,23 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
     from lightning.pytorch.loggers import TensorBoardLogger
     from tqdm.auto import tqdm
 
-    from torchrc.data import training_set
+    from torchrc.data import placement, training_set
     from torchrc.eval.sweeps import all_cases, evaluate, reference
     from torchrc.models.ensemble import Ensemble
     from torchrc.robot.load import load_robot
     from torchrc.training import EpochBar, build, seed_overrides
 
-    robot = load_robot("asimo")
+    robot_name = str(robot)
+    robot = load_robot(robot_name)
+    ws = placement(robot)
+    robot_args = ([] if robot_name == "asimo" else
+                  [f"--model.init_args.robot={robot_name}", f"--data.init_args.robot={robot_name}"])
     echo("[1/4] training set (4 offsets x 256 samples, cached) ...")
     t0 = time.perf_counter()
     ts = training_set(robot)
     echo(f"      {len(ts)} samples, controller residual max {ts.residual.max() * 1000:.3f} mm "
          f"({'cache' if ts.from_cache else f'generated in {time.perf_counter() - t0:.1f} s'})")
-    cases = all_cases(QUICK_RADII, QUICK_LENGTHS) if quick else all_cases()
+    cases = all_cases(QUICK_RADII, QUICK_LENGTHS, ws=ws) if quick else all_cases(ws=ws)
     echo(f"[2/4] controller ground truth on {len(cases)} sweep cases (cached on disk) ...")
     rows, ref_q = reference(cases, robot)
 
@@ -143,7 +149,7 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
             logger = lazy_instance(TensorBoardLogger, save_dir=str(out / "tb"), name=name,
                                    version=f"seed{seed}", default_hp_metric=False)
             # the config's ModelCheckpoint is dropped: reproduce saves <model>-seed<k>.ckpt itself
-            overrides = (seed_overrides(MODELS[name], seed) + ["--trainer.callbacks=[]"]
+            overrides = (seed_overrides(MODELS[name], seed) + ["--trainer.callbacks=[]"] + robot_args
                          + (QUICK_OVERRIDES.get(name, []) if quick else []))
             cli = build(MODELS[name], overrides, trainer_defaults={
                 "logger": logger, "enable_checkpointing": False, "enable_progress_bar": False,
