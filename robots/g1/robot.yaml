@@ -14,6 +14,7 @@ active: [waist_yaw_joint, waist_roll_joint, waist_pitch_joint,
 locked: {}
 default_posture: {waist_yaw_joint: 0.0, waist_roll_joint: 0.000, waist_pitch_joint: 0.083, left_shoulder_pitch_joint: -0.085, left_shoulder_roll_joint: 0.057, left_shoulder_yaw_joint: 0.060, left_elbow_joint: 0.088, left_wrist_roll_joint: 0.000, right_shoulder_pitch_joint: -0.085, right_shoulder_roll_joint: -0.057, right_shoulder_yaw_joint: -0.060, right_elbow_joint: 0.088, right_wrist_roll_joint: 0.0}   # solved at the circle centres
 weights: {waist_yaw_joint: 4.0, waist_roll_joint: 4.0, waist_pitch_joint: 4.0}
+controller: {substeps: 20}   # 10 substeps leave up to 3 µm at 5 Hz; 20: ≤ 1.4 µm (asimo: 1.6 µm)
 workspace:
   left_center: [0.263, 0.170, 0.073]
   right_center: [0.263, -0.170, 0.073]

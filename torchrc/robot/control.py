@@ -99,6 +99,7 @@ class WholeBodyController:
         names = robot.joint_names
         dt, dev = robot.dtype, robot.device
         own = getattr(robot, "controller_defaults", None) or {}   # a robot description's
+        settings = {**own.get("settings", {}), **settings}
         w = self._per_joint(weights, own.get("weights", DEFAULT_WEIGHTS), 1.0, "weights")
         if (w <= 0).any() or not torch.isfinite(w).all():
             raise ValueError(f"weights must be finite and > 0, got {w.tolist()}")

@@ -17,6 +17,7 @@
     weights: {...}             # the controller's joint weights (default 1)
     velocity_limits: {...}     # |q̇| max, replacing the URDF's (optional)
     exact_origins: true        # joint origins in float64 (default false)
+    controller: {substeps: 20} # ControllerSettings fields for this robot (optional)
     workspace:
       left_center: [x, y, z]   # centre of the left hand's pattern (world frame, m)
       right_center: [x, y, z]  # the target plane is x = centre x
@@ -44,7 +45,7 @@ __all__ = ["PAPER_ARM_LENGTH", "Description", "MissingPackageError", "Workspace"
 #: The arm length (shoulder to wrist point, m) the paper's 10 cm circles and 5 cm offsets are for
 PAPER_ARM_LENGTH = 0.43
 _KEYS = {"name", "urdf", "tips", "tool_frame", "active", "locked", "default_posture", "weights",
-         "velocity_limits", "exact_origins", "workspace", "notes"}
+         "velocity_limits", "exact_origins", "workspace", "controller", "notes"}
 
 
 class MissingPackageError(KinematicsError):
@@ -77,6 +78,7 @@ class Description:
     velocity_limits: dict = field(default_factory=dict)
     exact_origins: bool = False
     workspace: Workspace = field(default_factory=Workspace)
+    controller: dict = field(default_factory=dict)
 
     def load(self, dtype=torch.float64, device="cpu"):
         from torchrc.robot.kinematics import ToolKinematics
@@ -91,7 +93,8 @@ class Description:
                 raise UnknownNameError(f"{self.source}: {what} names {bad}, which are not active "
                                        f"joints; active joints are {robot.joint_names}")
         robot.controller_defaults = {"default_posture": dict(self.default_posture),
-                                     "weights": dict(self.weights)}
+                                     "weights": dict(self.weights),
+                                     "settings": dict(self.controller)}
         robot.workspace = self.workspace
         robot.description = self
         return robot
@@ -223,7 +226,8 @@ def load_description(name_or_path) -> Description:
                     weights=_numbers(src, "weights", raw.get("weights")),
                     velocity_limits=_numbers(src, "velocity_limits", raw.get("velocity_limits")),
                     exact_origins=bool(raw.get("exact_origins", False)),
-                    workspace=Workspace(lc, rc, scale))
+                    workspace=Workspace(lc, rc, scale),
+                    controller=dict(raw.get("controller") or {}))
     d.locked = _lock_rest(d, locked)
     return d
 
