@@ -53,7 +53,7 @@ def write_figures(folder, robot, rows, models: dict, ref_q: dict, training, orde
     ``torchrc.eval.sweeps.reference``); training: the ``TrainingSet``; order: model names, the first
     is the one shown in Fig. 5–7 (top) and 6.
     """
-    from torchrc.data import LINE_END, LINE_START, STATIC_TARGET, TEST_OFFSETS, TRAIN_OFFSETS
+    from torchrc.data import placement
     from torchrc.eval.sweeps import Case, spatial_cases, test_cases
     from torchrc.paper.figures.groundtruth import figure_2a, figure_2b, figure_4
 
@@ -61,9 +61,13 @@ def write_figures(folder, robot, rows, models: dict, ref_q: dict, training, orde
     paths = {}
     main = order[0]
     model = models[main]
-    tcases = {c.key: c for c in test_cases()}
+    ws = placement(robot)          # the robot's workspace (the paper's for the ASIMO-like robot)
+    TEST_OFFSETS, TRAIN_OFFSETS = ws.test_offsets, ws.train_offsets
+    STATIC_TARGET, LINE_START, LINE_END = ws.static_target, ws.line_start, ws.line_end
+    tcases = {c.key: c for c in test_cases(ws=ws)}
 
-    paths["fig4"] = save(figure_4(), folder / "fig4_training_pattern.png")
+    paths["fig4"] = save(figure_4(None if ws.is_paper else training.targets[:training.segment_length]),
+                         folder / "fig4_training_pattern.png")
     static_keys = [("test-static", 0.0, n) for n in TEST_OFFSETS]
     target = torch.tensor(STATIC_TARGET)
     gt_static = {k[2]: ref_q[k] for k in static_keys if k in ref_q}
@@ -94,7 +98,7 @@ def write_figures(folder, robot, rows, models: dict, ref_q: dict, training, orde
     radii = sorted({r["parameter"] for r in rows if r["sweep"] == "spatial"})
     runs = []
     with torch.no_grad():
-        for c in spatial_cases(radii, {"x-off": TRAIN_OFFSETS["x-off"]}):
+        for c in spatial_cases(radii, {"x-off": TRAIN_OFFSETS["x-off"]}, ws=ws):
             runs.append((f"r = {c.parameter * 100:.0f} cm", model.predict(c.targets, c.offsets),
                          c.targets, c.offsets))
     paths["fig5_top"] = save(plot_trajectories(robot, runs, title=f"Fig. 5 top: {main}, offset "
