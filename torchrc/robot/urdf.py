@@ -16,7 +16,9 @@ are kept. Then, with a clear ``URDFError`` (a ``ValueError``) naming the joint o
 - a ``continuous`` joint becomes revolute with explicit limits [-π, π] (every orientation once),
   with a ``KinematicsWarning``;
 - ``<mimic joint=... multiplier=k offset=c>`` joints are followed: q = k·q_master + c (chains of
-  mimics are composed); they are not actuated joints of the robot.
+  mimics are composed); they are not actuated joints of the robot. A ``<mimic>`` on a fixed joint
+  is ignored (with a ``KinematicsWarning``) and a fixed joint's ``<axis>`` dropped (a zero axis
+  would give NaN frames).
 
 Optionally (``read_urdf(path, locked=..., tools=...)``, what a robot description asks for):
 
