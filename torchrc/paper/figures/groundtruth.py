@@ -73,7 +73,8 @@ def figure_2a(robot=None, controller=None, *, target=None, offsets=None, posture
 
 
 def figure_2b(robot=None, controller=None, *, start=LINE_START, end=LINE_END, offset=None,
-              n: int = LINE_SAMPLES, postures: int = 5, q=None, path=None, view=(22, -40)):
+              n: int = LINE_SAMPLES, postures: int = 5, q=None, path=None, view=(22, -40),
+              left=LEFT_CENTER):
     """Fig. 2b: the right tool tip moves along a straight line (blue) with a constant offset
     (default z-test, as in Fig. 6b); the wrist point's path (green) is strongly curved.
 
@@ -84,7 +85,7 @@ def figure_2b(robot=None, controller=None, *, start=LINE_START, end=LINE_END, of
     ctrl = default_controller(robot, controller) if q is None or robot is None else None
     robot = ctrl.robot if ctrl is not None else robot
     off = TEST_OFFSETS["z-test"] if offset is None else torch.as_tensor(offset, dtype=torch.float64)
-    L = line(start, end, n)
+    L = line(start, end, n, left=left)
     if q is None:
         q = ground_truth(L, off, controller=ctrl)
     else:

@@ -74,10 +74,12 @@ def write_figures(folder, robot, rows, models: dict, ref_q: dict, training, orde
     line_key = ("test-line", 0.0, "z-test")
     lc: Case = tcases[line_key]
     # Fig. 2a / 2b draw the reference postures the sweeps already hold (same target, offsets, line)
-    paths["fig2a"] = save(figure_2a(robot, target=target, postures=gt_static
+    paths["fig2a"] = save(figure_2a(robot, target=target, offsets=TEST_OFFSETS, postures=gt_static
                                     if len(gt_static) == len(TEST_OFFSETS) else None),
                           folder / "fig2a_controller_offsets.png")
-    paths["fig2b"] = save(figure_2b(robot, start=LINE_START, end=LINE_END, n=lc.targets.shape[0],
+    paths["fig2b"] = save(figure_2b(robot, start=LINE_START, end=LINE_END, offset=lc.offsets,
+                                    left=ws.left_center,
+                                    n=lc.targets.shape[0],
                                     q=ref_q.get(line_key)),
                           folder / "fig2b_controller_line.png")
 
