@@ -163,3 +163,12 @@ def test_checkpoint_of_another_robot_fails_clearly(tmp_path):
 def test_description_rejects_unknown_keys(tmp_path):
     with pytest.raises(KinematicsError, match="unknown keys"):
         load_description(_write(tmp_path, BASE + "wrkspace: {}\n"))
+
+
+def test_missing_package_names_the_extra(tmp_path):
+    from torchrc.robot.description import MissingPackageError
+
+    p = _write(tmp_path, BASE.replace("urdf: asimo.urdf",
+                                      "urdf: {package: no-such-robot-pkg, path: r/robot.urdf}"))
+    with pytest.raises(MissingPackageError, match="no-such-robot-pkg.*torchrc\\[robots\\]"):
+        load_description(p)
