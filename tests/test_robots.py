@@ -172,3 +172,13 @@ def test_missing_package_names_the_extra(tmp_path):
                                       "urdf: {package: no-such-robot-pkg, path: r/robot.urdf}"))
     with pytest.raises(MissingPackageError, match="no-such-robot-pkg.*torchrc\\[robots\\]"):
         load_description(p)
+
+
+@needs_erd
+def test_model_robot_sets_the_data_robot_and_output_width():
+    from torchrc.training import build
+
+    cli = build("mlp", ["--model.init_args.robot=g1", "--trainer.logger=false",
+                        "--trainer.enable_checkpointing=false", "--trainer.callbacks=[]"])
+    assert cli.datamodule.robot_name == "g1"
+    assert cli.model.n_joints == 13 and cli.model.q_mean.shape == (13,)
