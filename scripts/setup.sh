@@ -17,5 +17,5 @@ python -m pip install -q --upgrade pip
 if ! python -c "import torch" 2>/dev/null; then
   python -m pip install -q "torch==2.13.0"
 fi
-python -m pip install -q -e ".[dev]"
+python -m pip install -q -e ".[dev,robots]"   # robots: example-robot-data (Talos, iCub, G1)
 touch "$stamp"
