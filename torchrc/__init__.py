@@ -14,11 +14,12 @@ The subpackages follow the data flow::
 """
 
 from torchrc import data
+from torchrc.hybrid import HybridIK
 from torchrc.models import ReservoirIK, load_model
 from torchrc.optim import BPDC, IntrinsicPlasticity
 from torchrc.reservoir import Reservoir
 from torchrc.robot import ToolKinematics, WholeBodyController, load_robot, tool_tip_error
 
 __version__ = "0.1.0"
-__all__ = ["BPDC", "IntrinsicPlasticity", "Reservoir", "ReservoirIK", "ToolKinematics",
+__all__ = ["BPDC", "HybridIK", "IntrinsicPlasticity", "Reservoir", "ReservoirIK", "ToolKinematics",
            "WholeBodyController", "data", "load_model", "load_robot", "tool_tip_error"]
