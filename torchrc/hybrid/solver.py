@@ -18,6 +18,8 @@ controller itself converges to, and the learned guess only has to be close to it
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 
 from torchrc.data.inputs import as_inputs, split_inputs
@@ -27,17 +29,12 @@ from torchrc.robot.tasks import PostureTask
 __all__ = ["HybridIK", "RefineResult"]
 
 
-class RefineResult(tuple):
-    """``(q (B, n), residual (B, 2) m, steps (B,) int)`` of :meth:`HybridIK.refine`."""
+class RefineResult(NamedTuple):
+    """What :meth:`HybridIK.refine` returns."""
 
-    __slots__ = ()
-
-    def __new__(cls, q, residual, steps):
-        return super().__new__(cls, (q, residual, steps))
-
-    q = property(lambda self: self[0])
-    residual = property(lambda self: self[1])
-    steps = property(lambda self: self[2])
+    q: torch.Tensor          # (B, n) refined joint angles
+    residual: torch.Tensor   # (B, 2) per-hand tool-tip distance, m
+    steps: torch.Tensor      # (B,) refinement steps each query took
 
 
 class HybridIK:
@@ -98,7 +95,10 @@ class HybridIK:
 
     def feed_forward(self, targets, offsets) -> torch.Tensor:
         """The model's answer (T, n), clamped to the joint limits (no refinement)."""
-        x, d = self.inputs(targets, offsets)
+        return self._guess(*self.inputs(targets, offsets))
+
+    def _guess(self, x, d) -> torch.Tensor:
+        """feed_forward on validated (T, 2, 3) targets and offsets of :meth:`inputs`."""
         if self.model is None:
             return self.controller.default_posture.expand(x.shape[0], -1).clone()
         q = torch.as_tensor(self.model.predict(x, d))
@@ -144,8 +144,8 @@ class HybridIK:
         """
         x = self._point(targets, "targets")
         d = self._point(offsets, "offsets")
-        q0 = self.feed_forward(x[None], d[None])
-        out = self.refine(q0, *self.inputs(x[None], d[None]), steps=steps)
+        x, d = self.inputs(x[None], d[None])
+        out = self.refine(self._guess(x, d), x, d, steps=steps)
         self.last_residual, self.last_steps = out.residual[0], out.steps[0]
         return out.q[0]
 
@@ -175,7 +175,7 @@ class HybridIK:
             return learner.track(self, targets, offsets, steps=steps)
         x, d = self.inputs(targets, offsets)
         if self.model is not None:
-            out = self.refine(self.feed_forward(x, d), x, d, steps=steps)
+            out = self.refine(self._guess(x, d), x, d, steps=steps)
             q, res, taken = out
         else:
             T = x.shape[0]

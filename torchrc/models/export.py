@@ -27,6 +27,8 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from torchrc.models.registry import kind_of
+
 __all__ = ["FORMATS", "export_step", "step_module"]
 
 FORMATS = ("torchscript", "onnx")
@@ -101,8 +103,8 @@ def step_module(model):
     robot = model.robot
     lo, hi = robot.lower.detach().cpu(), robot.upper.detach().cpu()
     net = getattr(model, "reservoir", None)
-    kind = type(model).__name__
-    if net is not None and kind != "ESNIK":
+    kind = kind_of(model) or type(model).__name__
+    if net is not None and kind != "esn":      # the ESN's readout is not the network's w_out
         net = copy.deepcopy(net).cpu()
         gen = torch.Generator().manual_seed(net.predict_seed)
         x0 = net.reset_state(1, generator=[gen])[0, 0]
@@ -110,7 +112,7 @@ def step_module(model):
     if hasattr(model, "gru"):
         n = int(model.hparams.num_layers) * int(model.hparams.hidden_size)
         return GRUStep(model, lo, hi).eval(), torch.zeros(n), int(model.settle_steps)
-    if kind == "MLPIK":
+    if kind == "mlp":
         return FeedForwardStep(model, lo, hi), torch.zeros(1), 0
     raise ValueError(f"export supports the reservoir, GRU and MLP models, not {kind}")
 
