@@ -14,7 +14,7 @@ import torch
 
 from torchrc.optim import BPDC, IntrinsicPlasticity
 from torchrc.reservoir import native
-from torchrc.reservoir.build import CacheError
+from torchrc.build import CacheError
 from torchrc.reservoir.network import Reservoir
 from torchrc.reservoir.online import make_learners, run_epoch, train_online
 

@@ -73,25 +73,27 @@ class _Adapter:
         if self._rehearsal is not None and not isinstance(self._rehearsal, torch.Tensor):
             self._rehearsal = as_inputs(*self._rehearsal, dtype=rb.dtype, device=rb.device)
         T = u.shape[0]
-        out = torch.empty(T, rb.dof, dtype=rb.dtype, device=rb.device)
-        res = u.new_empty(T, 2)
-        taken = torch.zeros(T, dtype=torch.long)
+        xs, ds = split_inputs(u)
+        qs, res, taken = [], [], []
         if not self.started:
             self.begin(self._batch_inputs(u[0]))
             self.started = True
         for t in range(T):
             ub = self._batch_inputs(u[t])
-            x, d = split_inputs(ub)
-            q_ff = rb.clamp(self.forward_step(ub).to(rb.dtype))
+            x, d = split_inputs(ub) if self._rehearsal is not None else (xs[t:t + 1], ds[t:t + 1])
+            q_ff = self.forward_step(ub).to(rb.dtype)     # refine clamps it to the limits
             if self.record:
+                q_ff = rb.clamp(q_ff)
                 e = tool_tip_distances(rb, q_ff[:1], x[:1], d[:1]).mean()
                 self.history.append(float(e))
             r = hybrid.refine(q_ff, x, d, steps=steps)
-            out[t], res[t], taken[t] = r.q[0], r.residual[0], r.steps[0]
+            qs.append(r.q[:1])
+            res.append(r.residual[:1])
+            taken.append(r.steps[:1])
             self.update(r.q)
             self._r_index += 1
-        hybrid.last_residual, hybrid.last_steps = res, taken
-        return out
+        hybrid.last_residual, hybrid.last_steps = torch.cat(res), torch.cat(taken)
+        return torch.cat(qs)
 
     def _batch_inputs(self, u_t: torch.Tensor) -> torch.Tensor:
         if self._rehearsal is None:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
 import torch
 
 from torchrc.data.inputs import as_inputs, split_inputs
@@ -49,7 +50,8 @@ class HybridIK:
     steps : maximum refinement steps per query (0: the bare feed-forward answer).
     tol : stop refining a query once both tool tips are within ``tol`` metres.
     controller : the :class:`WholeBodyController` whose step refines (default: a new one with
-        default settings, i.e. the ground-truth controller).
+        default settings, i.e. the ground-truth controller, with ``backend="auto"``: its numpy
+        route for small CPU batches, the torch route otherwise).
     speed_limit : apply the controller's joint-speed limit per step (a trust region of ``dt`` of
         motion per step). Off by default: a refinement step is a solver iteration, not a motion.
     alpha : null-space step per refinement step (default ``1/(1+κ)``, as ``controller.solve``).
@@ -66,7 +68,8 @@ class HybridIK:
                             f"{type(model).__name__}")
         self.model, self.robot = model, robot
         self.steps, self.tol, self.speed_limit = int(steps), float(tol), bool(speed_limit)
-        self.controller = controller if controller is not None else WholeBodyController(robot)
+        self.controller = controller if controller is not None else \
+            WholeBodyController(robot, backend="auto")
         if self.controller.robot is not robot and self.controller.robot.joint_names != robot.joint_names:
             raise ValueError("controller was built for another robot")
         s = self.controller.settings
@@ -115,24 +118,39 @@ class HybridIK:
 
         Queries within ``tol`` stop early (they take no further step). Returns the refined q,
         the per-hand residual (B, 2) in metres and the number of steps each query took.
+        Where the controller's step takes its numpy route (``backend="auto"``, small CPU
+        batches) the whole loop runs on numpy arrays (the same step, no tensor round trips).
         """
         steps = self.steps if steps is None else int(steps)
         ctrl = self.controller
-        q = self.robot.clamp(q).clone()
-        B = q.shape[0]
-        taken = torch.zeros(B, dtype=torch.long, device=q.device)
-        res = self.residual(q, targets, offsets)
-        active = (res.amax(-1) > self.tol).nonzero().flatten()
-        for _ in range(steps):
-            if active.numel() == 0:
-                break
-            qa, _, _ = ctrl.step(q[active], targets[active], offsets[active], self.alpha,
-                                 limit_speed=self.speed_limit)
-            q[active] = qa
-            taken[active] += 1
-            ra = self.residual(qa, targets[active], offsets[active])
-            res[active] = ra
-            active = active[ra.amax(-1) > self.tol]
+        n = self.robot.dof
+        if q.ndim != 2 or q.shape[1] != n or targets.shape != (q.shape[0], 2, 3) \
+                or offsets.shape != targets.shape:
+            raise ValueError(f"refine needs q (B, {n}), targets and offsets (B, 2, 3); got "
+                             f"{tuple(q.shape)}, {tuple(targets.shape)}, {tuple(offsets.shape)}")
+        if ctrl.uses_numpy(q, targets, offsets):
+            fast, lo, hi = ctrl.fast_step, ctrl.fast_step.lo, ctrl.fast_step.hi
+            kin = None   # the kinematics of the last residual: the next step starts there
+
+            def residual(q, x, d):
+                nonlocal kin
+                kin = fast.kinematics(q, d)
+                r = kin[0] - x
+                return np.sqrt((r * r).sum(-1))
+
+            def step(q, x, d, keep):
+                return fast(q, x, d, self.alpha, self.speed_limit, fast.select(kin, keep))[0]
+
+            q, res, taken = _refine_loop(
+                np.minimum(np.maximum(q.numpy(), lo), hi), targets.numpy(), offsets.numpy(),
+                steps, self.tol, residual, step, np.flatnonzero, lambda B: np.zeros(B, np.int64))
+            return RefineResult(torch.from_numpy(q), torch.from_numpy(res),
+                                torch.from_numpy(taken))
+        q, res, taken = _refine_loop(
+            self.robot.clamp(q).clone(), targets, offsets, steps, self.tol, self.residual,
+            lambda q, x, d, keep: ctrl.step(q, x, d, self.alpha, limit_speed=self.speed_limit).q,
+            lambda m: m.nonzero().flatten(),
+            lambda B: torch.zeros(B, dtype=torch.long, device=targets.device))
         return RefineResult(q, res, taken)
 
     # ------------------------------------------------------------------ public API
@@ -193,3 +211,34 @@ class HybridIK:
     def predict(self, targets, offsets) -> torch.Tensor:
         """The model protocol (= ``track`` without adaptation), so every sweep runs on it."""
         return self.track(targets, offsets, adapt=False)
+
+
+def _refine_loop(q, x, d, steps: int, tol: float, residual, step, nonzero, zeros):
+    """The refinement loop on torch tensors or numpy arrays (the ops passed in): q (B, n) is
+    refined in place; -> (q, residual (B, 2), steps taken (B,)). ``step(q, x, d, keep)`` gets the
+    rows of the last ``residual`` call it continues (bool ``keep``) with the active rows. While
+    every query is still active (a single query, typically) the rows are not gathered."""
+    B = q.shape[0]
+    taken = zeros(B)
+    res = residual(q, x, d)
+    keep = (res > tol).any(-1)
+    active = None if keep.all() else nonzero(keep)     # None: all B rows
+    for _ in range(steps):
+        if active is None:
+            q = step(q, x, d, keep)
+            taken += 1
+            res = residual(q, x, d)
+            keep = (res > tol).any(-1)
+            if not keep.all():
+                active = nonzero(keep)
+            continue
+        if active.shape[0] == 0:
+            break
+        qa = step(q[active], x[active], d[active], keep)
+        q[active] = qa
+        taken[active] += 1
+        ra = residual(qa, x[active], d[active])
+        res[active] = ra
+        keep = (ra > tol).any(-1)
+        active = active[keep]
+    return q, res, taken

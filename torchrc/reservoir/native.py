@@ -39,7 +39,7 @@ compare both in float64 (``tests/test_batched.py``).
 
 Control: ``TORCHRC_NATIVE=0`` disables the kernel (PyTorch path everywhere); ``TORCHRC_CC`` picks
 the compiler (default ``cc``) and ``TORCHRC_CC_TIMEOUT`` its timeout. The library is built and
-cached by :mod:`torchrc.reservoir.build` (a private cache folder, verified before loading).
+cached by :mod:`torchrc.build` (a private cache folder, verified before loading).
 Without a working compiler or a trusted cache :func:`load` returns None and everything runs in
 PyTorch (a warning says why, once).
 """
@@ -55,13 +55,19 @@ from pathlib import Path
 
 import torch
 
-from torchrc.reservoir.build import compile_library
+from torchrc.build import compile_library, dlopen
 
 __all__ = ["Plan", "Result", "available", "build", "load", "reset"]
 
 _VARIANTS = {torch.float32: ("float", "expf"), torch.float64: ("double", "exp")}
+_SOURCE = Path(__file__).with_name("kernel.c")
+
+
+def _compile(dtype: torch.dtype):
+    real, exp = _VARIANTS[dtype]
+    return compile_library(_SOURCE, f"rc_{real}", [f"-DREAL={real}", f"-DEXP={exp}"])
 _libs: dict = {}
-_fds: list[int] = []  # descriptors of the loaded libraries (see _dlopen)
+_fds: list[int] = []  # descriptors of the loaded libraries (see torchrc.build.dlopen)
 _lock = threading.Lock()
 _warned = False
 
@@ -88,24 +94,14 @@ class _Net(ctypes.Structure):
 
 def build(dtype: torch.dtype) -> Path:
     """Path of the verified compiled library for ``dtype`` (float32/float64), building it if
-    needed (:func:`torchrc.reservoir.build.compile_library`).
+    needed (:func:`torchrc.build.compile_library`).
 
-    Raises :class:`~torchrc.reservoir.build.CacheError` for an untrusted cache folder,
+    Raises :class:`~torchrc.build.CacheError` for an untrusted cache folder,
     RuntimeError when no compiler works or it times out, KeyError for other dtypes.
     """
-    path, fd = compile_library(*_VARIANTS[dtype])
+    path, fd = _compile(dtype)
     os.close(fd)
     return path
-
-
-def _dlopen(path: Path, fd: int):
-    """Load the library from the descriptor whose bytes were verified (Linux: ``/proc/self/fd``),
-    else from ``path``. The descriptor stays open for the life of the process: dlopen knows
-    libraries by name, so a ``/proc/self/fd/N`` name must never be reused for another file."""
-    proc = f"/proc/self/fd/{fd}"
-    if os.path.exists(proc):
-        return ctypes.CDLL(proc)
-    return ctypes.CDLL(str(path))
 
 
 def reset() -> None:
@@ -130,9 +126,9 @@ def load(dtype: torch.dtype):
             return _libs[dtype]
         lib = None
         try:
-            path, fd = compile_library(*_VARIANTS[dtype])
+            path, fd = _compile(dtype)
             _fds.append(fd)
-            lib = _dlopen(path, fd)
+            lib = dlopen(path, fd)
             vp, i64, f64, i32 = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double, ctypes.c_int
             lib.rc_step.argtypes = [vp, i64, vp, i64, i32, i32, vp, i64, vp, i64, vp, vp, i64, i64]
             lib.rc_cycle.argtypes = [vp, i64, vp, vp, vp, vp, vp, vp, vp, vp, vp, vp]

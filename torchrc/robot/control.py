@@ -39,7 +39,8 @@ from typing import NamedTuple
 import torch
 
 from torchrc.robot.errors import UnknownNameError
-from torchrc.robot.kinematics import ToolKinematics, real_tensor
+from torchrc.robot.fast_step import NumpyStep
+from torchrc.robot.kinematics import FAST_BATCH, ToolKinematics, real_tensor
 from torchrc.robot.settings import DEFAULT_POSTURE, DEFAULT_WEIGHTS, ControllerSettings
 from torchrc.robot.tasks import GazeTask, JointLimits, PostureTask, ToolTipTask, VelocityLimit
 
@@ -85,6 +86,10 @@ class WholeBodyController:
         (``robot.controller_defaults``), else ``DEFAULT_WEIGHTS``.
     default_posture : dict name -> value or (n,); default the robot description's, else
         ``DEFAULT_POSTURE`` (clamped into the limits; unknown joints 0).
+    backend : ``"torch"`` (default, the reference: the ground truth of the paper runs),
+        ``"numpy"`` (the same step on numpy arrays, :mod:`torchrc.robot.fast_step`, for CPU
+        tensors without gradients; several times faster at small batches) or ``"auto"`` (numpy
+        for CPU batches of at most ``FAST_BATCH`` = 8, torch otherwise).
     **settings : any field of ``ControllerSettings`` (rate_hz, substeps, damping, ...).
 
     Main methods: ``track(targets, offsets)`` (follow a 5 Hz target sequence, record q per
@@ -94,8 +99,12 @@ class WholeBodyController:
     ``velocity``, ``gaze_task`` (None without a gaze joint).
     """
 
-    def __init__(self, robot: ToolKinematics, *, weights=None, default_posture=None, **settings):
+    def __init__(self, robot: ToolKinematics, *, weights=None, default_posture=None,
+                 backend: str = "torch", **settings):
+        if backend not in ("torch", "numpy", "auto"):
+            raise ValueError(f"backend must be 'torch', 'numpy' or 'auto', got {backend!r}")
         self.robot = robot
+        self.backend = backend
         names = robot.joint_names
         dt, dev = robot.dtype, robot.device
         own = getattr(robot, "controller_defaults", None) or {}   # a robot description's
@@ -136,6 +145,9 @@ class WholeBodyController:
             self._task_mask[self.gaze_index] = 0.0
         self._eye6 = torch.eye(6, dtype=dt, device=dev)
         self._winv = self._task_mask / self.weights
+        #: the numpy route of ``step`` (``NumpyStep``; None for backend "torch" or off the CPU)
+        self.fast_step = NumpyStep(self, self._task_mask, self._winv) \
+            if backend != "torch" and robot.device.type == "cpu" else None
         self.last_residual: torch.Tensor | None = None
 
     # -------------------------------------------------------------------- helpers
@@ -171,8 +183,10 @@ class WholeBodyController:
 
     def __repr__(self) -> str:
         s = self.settings
+        b = "" if self.backend == "torch" else f", backend={self.backend!r}"
         return (f"WholeBodyController(robot={self.robot.name!r}, rate_hz={s.rate_hz}, "
-                f"substeps={s.substeps}, damping={s.damping}, nullspace_gain={s.nullspace_gain})")
+                f"substeps={s.substeps}, damping={s.damping}, nullspace_gain={s.nullspace_gain}"
+                f"{b})")
 
     def _as(self, x, name) -> torch.Tensor:
         if not isinstance(x, torch.Tensor):
@@ -225,6 +239,10 @@ class WholeBodyController:
                              f"{tuple(q.shape)}, {tuple(targets.shape)}, {tuple(offsets.shape)}")
         if alpha is None:
             alpha = self.nullspace_step
+        fast = self.fast_step
+        if fast is not None and self.uses_numpy(q, targets, offsets):
+            qn, e, dq = fast(q.numpy(), targets.numpy(), offsets.numpy(), alpha, limit_speed)
+            return Step(torch.from_numpy(qn), torch.from_numpy(e), torch.from_numpy(dq))
         s, lim = self.settings, self.limits
         B = q.shape[0]
         e, J, Tw = self.robot.tree.tips_and_jacobian(q, offsets)
@@ -268,6 +286,18 @@ class WholeBodyController:
             qn[:, g.index] = torch.clamp(q[:, g.index] + dpan, lim.lower[g.index],
                                          lim.upper[g.index])
         return Step(qn, err2.sqrt(), qn - q)
+
+    def uses_numpy(self, q, targets, offsets) -> bool:
+        """Whether ``step`` takes the numpy route (``fast_step``) for these tensors: backend
+        "numpy" or "auto" (batch <= FAST_BATCH), CPU tensors in the robot's dtype, no grad."""
+        if self.fast_step is None:
+            return False
+        dt = self.robot.dtype
+        return (q.dtype is dt and targets.dtype is dt and offsets.dtype is dt
+                and q.is_cpu and targets.is_cpu and offsets.is_cpu
+                and not (torch.is_grad_enabled() and (q.requires_grad or targets.requires_grad
+                                                      or offsets.requires_grad))
+                and (self.backend == "numpy" or q.shape[0] <= FAST_BATCH))
 
     def _residual(self, q, targets, d):
         """Per-hand tool-tip distance (..., 2)."""

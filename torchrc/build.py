@@ -1,7 +1,10 @@
-"""Building and caching the compiled kernel library safely (the cache behind :mod:`native`).
+"""Building, caching and loading torchrc's optional C kernels safely.
 
-The library built from ``kernel.c`` is cached under ``$TORCHRC_CACHE/native`` (default
-``~/.cache/torchrc/native``), named by a hash of the source, the compiler, the flags and the CPU.
+Two small C sources are compiled on first use: the reservoir's step (``reservoir/kernel.c``,
+:mod:`torchrc.reservoir.native`) and the kinematic tree's forward kinematics
+(``robot/tree_kernel.c``, :mod:`torchrc.robot.tree_native`). Each library is cached under
+``$TORCHRC_CACHE/native`` (default ``~/.cache/torchrc/native``), named by a hash of the source,
+the compiler, the flags and the CPU.
 Loading a shared library runs code, so the cache is treated as a trust boundary:
 
 * The folder is private to the user: created with mode 0700; an existing one that is group- or
@@ -31,10 +34,11 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-__all__ = ["CacheError", "cache_dir", "compile_library", "open_verified", "sha256_of"]
+__all__ = ["CacheError", "cache_dir", "compile_library", "dlopen", "open_verified", "sha256_of"]
 
 FLAGS = ["-O3", "-march=native", "-fPIC", "-shared", "-fopenmp-simd", "-fno-math-errno"]
-SOURCE_PATH = Path(__file__).with_name("kernel.c")
+#: link variants tried in order: with the vector math library (``-DRC_MVEC``), then without
+MVEC_VARIANTS = ((["-DRC_MVEC"], ["-lmvec", "-lm"]), ([], ["-lm"]))
 
 
 class CacheError(RuntimeError):
@@ -134,9 +138,12 @@ def open_verified(path: Path) -> int | None:
     return fd
 
 
-def compile_library(real: str, exp: str) -> tuple[Path, int]:
-    """Build (or find verified in the cache) the library for one REAL type, with libmvec if it
-    links. Returns its path and an open descriptor of the verified bytes (the caller closes it).
+def compile_library(source_path: Path, prefix: str, defines=(), variants=MVEC_VARIANTS
+                    ) -> tuple[Path, int]:
+    """Build (or find verified in the cache) the library of the C file ``source_path`` with the
+    ``-D`` ``defines``, trying the link ``variants`` ((extra flags, libraries), ...) in order.
+    Returns its path (``<prefix>_<hash>.so``) and an open descriptor of the verified bytes (the
+    caller closes it, or keeps it open for :func:`dlopen`).
 
     Raises :class:`CacheError` (untrusted cache folder) or RuntimeError (no compiler, the
     compiler failed or timed out).
@@ -144,15 +151,15 @@ def compile_library(real: str, exp: str) -> tuple[Path, int]:
     cc = os.environ.get("TORCHRC_CC", "cc")
     if shutil.which(cc) is None:
         raise RuntimeError(f"C compiler {cc!r} not found")
-    source = SOURCE_PATH.read_text()
+    source = Path(source_path).read_text()
     timeout = _timeout()
     folder = cache_dir()
     errors = []
-    for defines, libs in ((["-DRC_MVEC"], ["-lmvec", "-lm"]), ([], ["-lm"])):
-        flags = [*FLAGS, f"-DREAL={real}", f"-DEXP={exp}", *defines]
+    for extra, libs in variants:
+        flags = [*FLAGS, *defines, *extra]
         blob = "\0".join([source, cc, *flags, *libs, _cpu_id()])
         key = hashlib.sha256(blob.encode()).hexdigest()[:16]
-        path = folder / f"rc_{real}_{key}.so"
+        path = folder / f"{prefix}_{key}.so"
         fd = open_verified(path)
         if fd is not None:
             return path, fd
@@ -182,3 +189,15 @@ def compile_library(real: str, exp: str) -> tuple[Path, int]:
             os.replace(out, path)  # atomic: concurrent builders never load half a file
             return path, fd
     raise RuntimeError(f"{cc} failed: {errors[-1]}")
+
+
+def dlopen(path: Path, fd: int):
+    """Load the library from the descriptor whose bytes were verified (Linux: ``/proc/self/fd``),
+    else from ``path``. The descriptor must stay open for the life of the process: dlopen knows
+    libraries by name, so a ``/proc/self/fd/N`` name must never be reused for another file."""
+    import ctypes
+
+    proc = f"/proc/self/fd/{fd}"
+    if os.path.exists(proc):
+        return ctypes.CDLL(proc)
+    return ctypes.CDLL(str(path))
