@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from torchrc.data.inputs import as_inputs, split_inputs
+from torchrc.models.base import IKModule
 from torchrc.robot import WholeBodyController
 from torchrc.robot.tasks import PostureTask
 
@@ -91,21 +92,33 @@ class HybridIK:
     # ------------------------------------------------------------------ inputs
     def inputs(self, targets, offsets):
         """Validated (T, 2, 3) targets and offsets in the robot's dtype (ValueError for NaN/inf)."""
+        return self._validated(targets, offsets)[1:]
+
+    def _validated(self, targets, offsets):
+        """-> the network input u (T, 12) and the targets, offsets (T, 2, 3) it holds."""
         rb = self.robot
         u = as_inputs(targets, offsets, dtype=rb.dtype, device=rb.device)
         x, d = split_inputs(u)
-        return x.contiguous(), d.contiguous()
+        return u, x.contiguous(), d.contiguous()
 
     def feed_forward(self, targets, offsets) -> torch.Tensor:
         """The model's answer (T, n), clamped to the joint limits (no refinement)."""
-        return self._guess(*self.inputs(targets, offsets))
+        return self.robot.clamp(self._guess(*self._validated(targets, offsets)))
 
-    def _guess(self, x, d) -> torch.Tensor:
-        """feed_forward on validated (T, 2, 3) targets and offsets of :meth:`inputs`."""
-        if self.model is None:
+    def _guess(self, u, x, d) -> torch.Tensor:
+        """The model's raw answer (T, n) in the robot's dtype (``refine`` clamps it), for the
+        validated inputs of :meth:`_validated`. A torchrc model in eval mode is asked through its
+        raw protocol ``predict_u`` on u (the inputs are validated already; the same answer as
+        ``predict`` before clamping)."""
+        m = self.model
+        if m is None:
             return self.controller.default_posture.expand(x.shape[0], -1).clone()
-        q = torch.as_tensor(self.model.predict(x, d))
-        return self.robot.clamp(q.to(dtype=self.robot.dtype, device=self.robot.device))
+        if isinstance(m, IKModule) and not m.training:
+            with torch.no_grad():
+                q = m.predict_u(u.to(dtype=m.dtype, device=m.device))
+        else:
+            q = torch.as_tensor(m.predict(x, d))
+        return q.to(dtype=self.robot.dtype, device=self.robot.device)
 
     # ------------------------------------------------------------------ refinement
     def residual(self, q, targets, offsets) -> torch.Tensor:
@@ -162,8 +175,8 @@ class HybridIK:
         """
         x = self._point(targets, "targets")
         d = self._point(offsets, "offsets")
-        x, d = self.inputs(x[None], d[None])
-        out = self.refine(self._guess(x, d), x, d, steps=steps)
+        u, x, d = self._validated(x[None], d[None])
+        out = self.refine(self._guess(u, x, d), x, d, steps=steps)
         self.last_residual, self.last_steps = out.residual[0], out.steps[0]
         return out.q[0]
 
@@ -191,9 +204,9 @@ class HybridIK:
 
             learner = learner if learner is not None else adapter_for(self.model)
             return learner.track(self, targets, offsets, steps=steps)
-        x, d = self.inputs(targets, offsets)
+        u, x, d = self._validated(targets, offsets)
         if self.model is not None:
-            out = self.refine(self._guess(x, d), x, d, steps=steps)
+            out = self.refine(self._guess(u, x, d), x, d, steps=steps)
             q, res, taken = out
         else:
             T = x.shape[0]

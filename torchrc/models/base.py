@@ -166,12 +166,14 @@ class IKModule(CheckpointedModel, L.LightningModule):
         cannot go beyond them); ``clamp=False`` returns the raw network output.
         """
         u = as_inputs(targets, offsets, dtype=self.dtype, device=self.device)
-        was_training = self.training
-        self.eval()
-        try:
+        if not self.training:
             q = self.predict_u(u).detach()
-        finally:
-            self.train(was_training)
+        else:
+            self.eval()
+            try:
+                q = self.predict_u(u).detach()
+            finally:
+                self.train(True)
         return self.clamp_to_limits(q) if clamp else q
 
     def predict_raw(self, targets, offsets) -> torch.Tensor:
@@ -184,7 +186,8 @@ class IKModule(CheckpointedModel, L.LightningModule):
         lo = self.robot.lower.to(q)
         hi = self.robot.upper.to(q)
         out = torch.maximum(torch.minimum(q, hi), lo)
-        if q.numel() and not getattr(self, "_clamp_warned", False):
+        if q.numel() and not getattr(self, "_clamp_warned", False) \
+                and float((q - out).abs().max()) > CLAMP_WARN_MARGIN:
             excess = (q - out).abs().amax(dim=tuple(range(q.ndim - 1)))  # (15,)
             worst = int(excess.argmax())
             if float(excess[worst]) > CLAMP_WARN_MARGIN:

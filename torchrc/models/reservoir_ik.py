@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import torch
 
-from torchrc.data.inputs import column_stats, split_inputs
+from torchrc.data.inputs import column_stats
 from torchrc.models.base import IKModule, check_seed
 from torchrc.models.checkpoint import count_optimizer_step
 from torchrc.reservoir.network import Reservoir
@@ -83,8 +83,9 @@ class ReservoirIK(IKModule):
 
     # ------------------------------------------------------------------ protocol
     def predict_u(self, u: torch.Tensor) -> torch.Tensor:
-        """u (T, 12) -> q_hat (T, 15): the reservoir's ``predict`` (reset, settle, one step per sample)."""
-        return self.reservoir.predict(*split_inputs(u))
+        """u (T, 12) -> q_hat (T, 15): the reservoir's ``predict`` (reset, settle, one step per
+        sample; ``Reservoir.predict_sequence`` on u as built by ``predict``)."""
+        return self.reservoir.predict_sequence(u)
 
     def forward(self, u_seq: torch.Tensor) -> torch.Tensor:
         return self.reservoir(u_seq)

@@ -245,7 +245,8 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         x_out = self._st.x_out
         return None if x_out is None else x_out.shape[1]
 
-    def reset_state(self, batch: int = 1, generator=None) -> torch.Tensor:
+    def reset_state(self, batch: int = 1, generator=None, x0: torch.Tensor | None = None
+                    ) -> torch.Tensor:
         """Re-initialise the state randomly (as the paper does at the start of every epoch).
 
         Every activation ``x_i(0)`` (outputs and reservoir) is drawn i.i.d. uniform in
@@ -259,6 +260,9 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
             ``B``, independent copies of the state per network (they share the weights).
         generator : torch.Generator or sequence of K generators, optional
             Default: the module's own per-network generators (seeded by ``seed``/``seeds``).
+        x0 : (K, B, N) tensor, optional
+            Use these activations instead of drawing (e.g. the draw of an earlier reset with a
+            fixed seed, which is what ``predict_sequence`` replays); ``generator`` is ignored.
 
         Returns
         -------
@@ -275,11 +279,16 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
             gens = list(generator)
             if len(gens) != K:
                 raise ValueError(f"need one generator per network ({K}), got {len(gens)}")
-        r = self.state_range
-        x = torch.stack(
-            [(torch.rand(batch, N, generator=g, dtype=torch.float64) * 2 - 1) * r for g in gens]
-        )
-        x = x.to(dtype=self.dtype, device=self.device)
+        if x0 is not None:
+            if tuple(x0.shape) != (K, batch, N):
+                raise ValueError(f"x0 must have shape ({K}, {batch}, {N}), got {tuple(x0.shape)}")
+            x = x0.to(dtype=self.dtype, device=self.device, copy=True)   # the state is written
+        else:
+            r = self.state_range
+            x = torch.stack(
+                [(torch.rand(batch, N, generator=g, dtype=torch.float64) * 2 - 1) * r
+                 for g in gens]
+            ).to(dtype=self.dtype, device=self.device)
         st = self._st
         st.x_out = x[..., :O].contiguous()
         st.x_res = x[..., O:].contiguous()

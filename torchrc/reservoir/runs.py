@@ -120,6 +120,21 @@ class ReservoirRuns:
         return signals.public_shape(out, unbatched, self.stacked)
 
     # ------------------------------------------------------------------ fixed-start runs
+    def _predict_start(self) -> torch.Tensor:
+        """The fixed random start (K, 1, N) of :meth:`predict_sequence`: the draw of fresh
+        generators seeded with ``predict_seed`` (made once, then replayed: the same numbers)."""
+        key = (self.predict_seed, self.state_range, self.n_networks, self.n_neurons, self.dtype,
+               self.device)
+        start = getattr(self, "_start_cache", None)
+        if start is None or start[0] != key:
+            gens = [torch.Generator().manual_seed(self.predict_seed)
+                    for _ in range(self.n_networks)]  # fmt: skip
+            x = torch.stack([(torch.rand(1, self.n_neurons, generator=g, dtype=torch.float64)
+                              * 2 - 1) * self.state_range for g in gens])
+            start = (key, x.to(dtype=self.dtype, device=self.device))
+            object.__setattr__(self, "_start_cache", start)
+        return start[1]
+
     @torch.no_grad()
     def predict_sequence(self, u) -> torch.Tensor:
         """Deterministic closed-loop run of a raw input sequence ``u`` (T, R) -> (T, O).
@@ -135,13 +150,12 @@ class ReservoirRuns:
             raise ValueError(f"u must be (T, {self.n_inputs}), got {tuple(u.shape)}")
         saved = self.save_state()
         try:
-            gens = [torch.Generator().manual_seed(self.predict_seed)
-                    for _ in range(self.n_networks)]  # fmt: skip
             u_enc = self.encode(u).unsqueeze(1)  # (T, 1, R)
-            self.reset_state(1, generator=gens)
-            if self.settle_steps:
-                self.run(u_enc[:1].expand(self.settle_steps, 1, u_enc.shape[-1]))
-            out = self.run(u_enc)  # (T, K, 1, O)
+            self.reset_state(1, x0=self._predict_start())
+            S = self.settle_steps
+            if S:   # settling and sequence in one run (one kernel call; the same steps)
+                u_enc = torch.cat([u_enc[:1].expand(S, 1, u_enc.shape[-1]), u_enc])
+            out = self.run(u_enc)[S:]  # (T, K, 1, O)
         finally:
             self.restore_state(saved)
         if not torch.isfinite(out).all():
