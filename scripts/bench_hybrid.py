@@ -1,6 +1,11 @@
 """Issue 12 speed: the hybrid solver (learned guess + controller steps) against the controller.
 
-Rows (each with its anchor measured in the same run; float64 robot, 1 thread):
+Rows (each with its anchor measured in the same run; float64 robot, 1 thread). ``HybridIK``
+uses its default controller (``backend="auto"``: the numpy route of the step, with the compiled
+tree kinematics, for small batches). The controller anchors are given twice: with its default
+backend (``"torch"``, the reference that produced the paper's ground truth) and with
+``backend="numpy"`` (the same fast route HybridIK uses), so the ratio of the learned guess alone
+is visible too.
 
 * tracking at batch 1, per sample: one network step + refinement to <= 1 mm
   (``ReservoirAdapter`` with learning off: the control-loop path), against
@@ -11,7 +16,9 @@ Rows (each with its anchor measured in the same run; float64 robot, 1 thread):
 * batched: a 1024-sample trajectory in one ``track`` (feed-forward over the sequence, refinement
   batched over the samples), against ``WholeBodyController.solve`` on the 1024 targets as a batch.
 
-    python scripts/bench_hybrid.py            (also run by scripts/bench.py)
+    python scripts/bench_hybrid.py [--ckpt R.ckpt]     (also run by scripts/bench.py)
+
+Without ``--ckpt`` the default reservoir preset is trained first (15 epochs, about a minute).
 """
 
 from __future__ import annotations
@@ -39,7 +46,7 @@ def trained_reservoir(epochs: int = 15):
     return cli.model.eval()
 
 
-def _best(fn, repeats=3):
+def _best(fn, repeats=5):
     best = float("inf")
     out = None
     for _ in range(repeats):
@@ -53,7 +60,8 @@ def measure(model=None, robot=None, row=None) -> list[tuple]:
     torch.set_num_threads(1)
     robot = robot or torchrc.load_robot("asimo")
     model = model or trained_reservoir()
-    ctrl = torchrc.WholeBodyController(robot)
+    ctrl = torchrc.WholeBodyController(robot)                  # reference (torch) route
+    fast = torchrc.WholeBodyController(robot, backend="numpy")
     rows = []
     add = row or (lambda *a, **k: rows.append(a))
     x = circle(0.12, RIGHT_CENTER, 100, left=LEFT_CENTER).double()
@@ -61,7 +69,7 @@ def measure(model=None, robot=None, row=None) -> list[tuple]:
     T = x.shape[0]
 
     # --- tracking, batch 1 per sample
-    hy = HybridIK(model, robot, steps=5, tol=TOL, controller=ctrl)
+    hy = HybridIK(model, robot, steps=5, tol=TOL)
 
     def stream():
         learner = ReservoirAdapter(model, bpdc_lr=None, ip_lr=None)
@@ -69,32 +77,46 @@ def measure(model=None, robot=None, row=None) -> list[tuple]:
         q = hy.track(x, o, adapt=True, learner=learner)
         return q, hy.last_residual.max().item(), hy.last_steps.float().mean().item()
 
-    t_h, (_, res_h, steps_h) = _best(stream)
+    t_h, (_, res_h, steps_h) = _best(stream, repeats=9)
     t_c, _ = _best(lambda: ctrl.track(x, o), repeats=2)
-    blind = HybridIK(None, robot, steps=5, tol=TOL, controller=ctrl)
+    t_f, _ = _best(lambda: fast.track(x, o), repeats=3)
+    blind = HybridIK(None, robot, steps=5, tol=TOL)
     t_n, _ = _best(lambda: blind.track(x, o))
-    add(f"hybrid tracking, batch 1 (us per sample; max residual {res_h * 1e3:.2f} mm, "
-        f"{steps_h:.2f} steps/sample)", 1e6 * t_h / T, "WholeBodyController.track (10 substeps)",
+    label = (f"hybrid tracking, batch 1 (us per sample; max residual {res_h * 1e3:.2f} mm, "
+             f"{steps_h:.2f} steps/sample)")
+    add(label, 1e6 * t_h / T, "WholeBodyController.track (10 substeps), torch route",
         1e6 * t_c / T, "<= 250 us")
-    add("hybrid tracking, batch 1 (us per sample)", 1e6 * t_h / T,
-        "HybridIK(None) warm start, same tol", 1e6 * t_n / T, "")
+    add(label, 1e6 * t_h / T, "WholeBodyController.track (10 substeps), numpy route",
+        1e6 * t_f / T, "")
+    add(label, 1e6 * t_h / T, "HybridIK(None) warm start, same tol", 1e6 * t_n / T, "")
 
     # --- cold single solve
     P = training_pattern()[::16].double()
-    res_hs, res_cs = [], []
-    t0 = time.perf_counter()
-    for t in range(P.shape[0]):
-        hy.solve(P[t], o)
-        res_hs.append(hy.last_residual.max().item())
-    t_hs = (time.perf_counter() - t0) / P.shape[0]
-    t0 = time.perf_counter()
-    for t in range(P.shape[0]):
-        q, r = ctrl.solve(P[t], o, tol=TOL, return_residual=True)
-        res_cs.append(r.max().item())
-    t_cs = (time.perf_counter() - t0) / P.shape[0]
-    add(f"cold solve (us; max residual hybrid {max(res_hs) * 1e3:.2f} mm, controller "
-        f"{max(res_cs) * 1e3:.2f} mm)", 1e6 * t_hs, "WholeBodyController.solve to 1 mm, cold",
-        1e6 * t_cs, ">= 20x")
+
+    def solves(fn):
+        def run():
+            res = []
+            for t in range(P.shape[0]):
+                res.append(fn(P[t]))
+            return max(res)
+        best, worst = _best(run, repeats=5)
+        return best / P.shape[0], worst
+
+    def hybrid_one(p):
+        hy.solve(p, o)
+        return hy.last_residual.max().item()
+
+    def ctrl_one(c):
+        return lambda p: c.solve(p, o, tol=TOL, return_residual=True)[1].max().item()
+
+    t_hs, r_hs = solves(hybrid_one)
+    t_cs, r_cs = solves(ctrl_one(ctrl))
+    t_fs, r_fs = solves(ctrl_one(fast))
+    label = f"cold solve (us; max residual hybrid {r_hs * 1e3:.2f} mm)"
+    add(label, 1e6 * t_hs, f"WholeBodyController.solve to 1 mm, cold, torch route "
+        f"({r_cs * 1e3:.2f} mm)", 1e6 * t_cs, ">= 20x")
+    add(label, 1e6 * t_hs, f"WholeBodyController.solve to 1 mm, cold, numpy route "
+        f"({r_fs * 1e3:.2f} mm)", 1e6 * t_fs, "")
 
     # --- batched
     X = torch.cat([training_pattern()] * 4).double()
@@ -107,13 +129,19 @@ def measure(model=None, robot=None, row=None) -> list[tuple]:
     return rows
 
 
+def main(argv=None) -> None:
+    import argparse
 
-def main() -> None:
-    rows = measure()
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--ckpt", default=None, help="a reservoir checkpoint (default: train one)")
+    a = ap.parse_args(argv)
+    model = torchrc.load_model(a.ckpt) if a.ckpt else None
+    rows = measure(model)
     print("| measure | ours | anchor (same run) | anchor | speed-up of ours | target |")
     print("|---|---:|---|---:|---:|---|")
-    for m, ours, an, a, target in rows:
-        print(f"| {m} | {ours:.1f} | {an} | {a:.1f} | {a / ours:.1f}x | {target} |")
+    for m, ours, an, a_, target in rows:
+        print(f"| {m} | {ours:.1f} | {an} | {a_:.1f} | {a_ / ours:.1f}x | {target} |")
 
 
 if __name__ == "__main__":

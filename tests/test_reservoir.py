@@ -315,3 +315,26 @@ def test_bad_input_raises_clear_value_errors():
         Reservoir(n_reservoir=0)
     with pytest.raises(ValueError, match="stacked"):
         res.step(torch.zeros(1, 2, 12))
+
+
+def test_reset_state_x0_and_replayed_predict_start():
+    # predict_sequence replays the draw of a fresh predict_seed generator: the same answer as a
+    # reset drawn anew, every time, and it does not write into the replayed start
+    from torchrc.reservoir import Reservoir
+
+    net = Reservoir(4, 2, 30, seed=3, settle_steps=5, dtype=torch.float64)
+    u = torch.randn(12, 4, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    a = net.predict_sequence(u)
+    b = net.predict_sequence(u)
+    assert torch.equal(a, b)
+    gen = torch.Generator().manual_seed(net.predict_seed)
+    net.reset_state(1, generator=[gen])
+    x0 = net.x.clone()
+    with torch.no_grad():
+        net.run(net.encode(u[:1]).unsqueeze(1).expand(5, 1, 4))
+        c = net.run(net.encode(u).unsqueeze(1))[:, 0, 0]
+    assert torch.equal(a, c)
+    net.reset_state(1, x0=x0)
+    assert torch.equal(net.x, x0) and net.x.data_ptr() != x0.data_ptr()
+    with pytest.raises(ValueError, match="x0 must have shape"):
+        net.reset_state(2, x0=x0)

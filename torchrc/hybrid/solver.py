@@ -242,6 +242,8 @@ def _refine_loop(q, x, d, steps: int, tol: float, residual, step, nonzero, zeros
             taken += 1
             res = residual(q, x, d)
             keep = (res > tol).any(-1)
+            if not keep.any():
+                break
             if not keep.all():
                 active = nonzero(keep)
             continue
