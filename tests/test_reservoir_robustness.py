@@ -12,9 +12,9 @@ import time
 import pytest
 import torch
 
+from torchrc.build import CacheError
 from torchrc.optim import BPDC, IntrinsicPlasticity
 from torchrc.reservoir import native
-from torchrc.build import CacheError
 from torchrc.reservoir.network import Reservoir
 from torchrc.reservoir.online import make_learners, run_epoch, train_online
 
