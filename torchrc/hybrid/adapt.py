@@ -13,7 +13,11 @@ improves with use — no analytic-controller data, no offline retraining::
 * :class:`ReservoirAdapter` — the reservoir's own online rules: the output error
   ``e(t) = q_ff(t) - q*(t)`` is recorded on the network's last step
   (:meth:`torchrc.Reservoir.record_target`), then ``BPDC.step()`` and
-  ``IntrinsicPlasticity.step()`` with constant rates.
+  ``IntrinsicPlasticity.step()`` with constant rates. Without forgetting: ``readout="rls",
+  protect=old_skills`` — recursive least squares on the output rows whose prior is the old
+  skills' presynaptic second moment (:class:`torchrc.optim.ReadoutRLS`,
+  :func:`torchrc.hybrid.skill_moment`): the stream is fitted jointly with "keep the old
+  answers"; ``protect=`` with BPDC projects each update (OWM, :class:`torchrc.optim.OutputProjection`).
 * :class:`GradientAdapter` — the fair peer for gradient-trained models (the GRU, the MLP): one
   Adam (or SGD) step per sample on the normalised squared error, truncated to the current step.
 
@@ -26,7 +30,8 @@ from __future__ import annotations
 import torch
 
 from torchrc.data.inputs import as_inputs, split_inputs
-from torchrc.optim import BPDC, IntrinsicPlasticity
+from torchrc.hybrid.protect import SkillMoment, skill_moment
+from torchrc.optim import BPDC, IntrinsicPlasticity, OutputProjection, ReadoutRLS
 from torchrc.robot.metrics import tool_tip_distances
 
 __all__ = ["GradientAdapter", "ReservoirAdapter", "adapter_for"]
@@ -101,21 +106,50 @@ class _Adapter:
 
 
 class ReservoirAdapter(_Adapter):
-    """BPDC + IP on a model holding a :class:`torchrc.Reservoir` as ``model.reservoir``.
+    """Online learning of a model holding a :class:`torchrc.Reservoir` as ``model.reservoir``.
 
-    ``bpdc_lr``/``ip_lr``: constant rates during use (``None`` disables a rule); ``eps``, ``mu`` as
-    Table I. The network runs continuously (no reset between samples); ``model.predict``
-    afterwards uses the adapted weights.
+    ``readout``: the rule for the connections into the outputs,
+
+    * ``"bpdc"`` (default): BPDC with the constant rate ``bpdc_lr``. With ``protect``, every
+      BPDC update is projected onto the directions the protected skills do not excite (OWM,
+      :class:`torchrc.optim.OutputProjection`, plasticity ``owm_alpha``).
+    * ``"rls"``: recursive least squares (:class:`torchrc.optim.ReadoutRLS`, ridge
+      ``rls_delta``); with ``protect`` its prior is the protected skills' presynaptic second
+      moment, weighted ``prior_weight`` per old sample, i.e. the rows minimise the squared
+      error on the stream plus ``prior_weight`` times the squared change of the old answers.
+      ``bpdc_lr`` is not used.
+
+    ``protect``: skills to keep, ``(targets, offsets)`` or a sequence of such pairs (e.g. the
+    training pattern with each training offset; inputs only, no joint data), run once through
+    the network at construction (:func:`torchrc.hybrid.skill_moment`); or a precomputed
+    :class:`~torchrc.hybrid.SkillMoment`. ``ip_lr``: IP with a constant rate (``None``: off);
+    ``eps``, ``mu`` as Table I. The network runs continuously (no reset between samples);
+    ``model.predict`` afterwards uses the adapted weights.
     """
 
+    READOUTS = ("bpdc", "rls")
+
     def __init__(self, model, *, bpdc_lr: float | None = 0.01, ip_lr: float | None = None,
-                 eps: float = 0.002, mu: float = 0.1, rehearsal=None) -> None:
+                 eps: float = 0.002, mu: float = 0.1, rehearsal=None, readout: str = "bpdc",
+                 protect=None, owm_alpha: float = 1e-3, rls_delta: float = 0.01,
+                 prior_weight: float = 1.0) -> None:  # fmt: skip
         super().__init__(rehearsal)
         net = getattr(model, "reservoir", None)
         if net is None:
             raise TypeError(f"{type(model).__name__} has no .reservoir to adapt")
-        self.model, self.net = model, net
-        self.bpdc = BPDC(net, lr=bpdc_lr, eps=eps) if bpdc_lr else None
+        if readout not in self.READOUTS:
+            raise ValueError(f"readout must be one of {self.READOUTS}, got {readout!r}")
+        self.model, self.net, self.readout = model, net, readout
+        moment = None
+        if protect is not None:
+            moment = protect if isinstance(protect, SkillMoment) else skill_moment(net, protect)
+        self.bpdc = self.rls = self.projection = None
+        if readout == "rls":
+            self.rls = ReadoutRLS(net, delta=rls_delta, prior=moment, prior_weight=prior_weight)
+        elif bpdc_lr:
+            self.bpdc = BPDC(net, lr=bpdc_lr, eps=eps)
+            if moment is not None:
+                self.projection = OutputProjection(net, moment, alpha=owm_alpha)
         self.ip = IntrinsicPlasticity(net, lr=ip_lr, mu=mu) if ip_lr else None
 
     def begin(self, u0):
@@ -129,11 +163,16 @@ class ReservoirAdapter(_Adapter):
         return self.net.step(u_t.to(self.net.dtype))
 
     def update(self, q_star):
-        if self.bpdc is None and self.ip is None:
+        if self.bpdc is None and self.rls is None and self.ip is None:
             return                          # learning off: the plain control loop
         self.net.record_target(q_star.to(self.net.dtype))
+        if self.rls is not None:
+            self.rls.step()
         if self.bpdc is not None:
+            before = self.projection.snapshot() if self.projection is not None else None
             self.bpdc.step()
+            if before is not None:
+                self.projection.apply_(before)
         if self.ip is not None:
             self.ip.step()
 

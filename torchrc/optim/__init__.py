@@ -2,6 +2,9 @@
 
 * :class:`BPDC` -- backpropagation-decorrelation (Steil 2004) for the connections into the outputs.
 * :class:`IntrinsicPlasticity` -- IP (Triesch 2005, Steil 2007) for the reservoir gain/bias.
+* :class:`ReadoutRLS` -- recursive least squares on the output rows, optionally with an
+  old-skill prior (online adaptation without forgetting; not an ``Optimizer``, no lr).
+* :class:`OutputProjection` -- projects output-row updates away from old inputs (OWM).
 
 Both read what :class:`torchrc.reservoir.Reservoir` recorded in its last step
 (:attr:`~torchrc.reservoir.Reservoir.last_step`), never ``.grad``; their learning rates live in
@@ -12,7 +15,11 @@ and :func:`ip_update_`.
 
 from torchrc.optim.bpdc import BPDC, bpdc_update_
 from torchrc.optim.ip import IntrinsicPlasticity, ip_update_
+from torchrc.optim.owm import OutputProjection, owm_projectors
+from torchrc.optim.rls import ReadoutRLS, rls_update_
+from torchrc.optim.rows import OutputRows
 from torchrc.optim.schedule import decay_factor, decay_gamma
 
-__all__ = ["BPDC", "IntrinsicPlasticity", "bpdc_update_", "decay_factor", "decay_gamma",
-           "ip_update_"]
+__all__ = ["BPDC", "IntrinsicPlasticity", "OutputProjection", "OutputRows", "ReadoutRLS",
+           "bpdc_update_", "decay_factor", "decay_gamma", "ip_update_", "owm_projectors",
+           "rls_update_"]
