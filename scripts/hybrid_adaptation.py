@@ -8,7 +8,11 @@ Two cases the network was never trained on (checked reachable with the controlle
 (:class:`torchrc.hybrid.ReservoirAdapter`), the GRU peer by one Adam step per sample on the same
 teacher (:class:`torchrc.hybrid.GradientAdapter`). Optionally (``--rehearsal``) a second state copy
 rehearses the training pattern with the four training offsets — inputs only, the teacher is again
-the refined answer (no controller data).
+the refined answer (no controller data). ``--protect`` makes the reservoir keep the training
+pattern with the four training offsets by their presynaptic second moment (inputs only, run once
+through the network, :func:`torchrc.hybrid.skill_moment`): with ``--readout rls`` the output rows
+learn by recursive least squares with that moment as prior (:class:`torchrc.optim.ReadoutRLS`),
+with ``--readout bpdc`` every BPDC update is projected away from it (OWM, ``--owm-alpha``).
 
 Reported per run: the feed-forward error (eq. 6, before refinement) per revolution, ``predict``
 on the case before/after, and the four training offsets on the training pattern before/after
@@ -16,6 +20,8 @@ on the case before/after, and the four training offsets on the training pattern 
 and TensorBoard runs ``<out>/tb/<model>-<case>`` (tag ``adapt/feed_forward_error``, step = sample).
 
     python scripts/hybrid_adaptation.py --reservoir-ckpt R.ckpt --rnn-ckpt G.ckpt --out runs/adapt
+    python scripts/hybrid_adaptation.py --reservoir-ckpt R.ckpt --rnn-ckpt G.ckpt \
+        --readout rls --protect --adam-lr 3e-5 --out runs/adapt_rls
 """
 
 from __future__ import annotations
@@ -52,7 +58,18 @@ def main(argv=None) -> None:
     ap.add_argument("--revs", type=int, default=20)
     ap.add_argument("--bpdc-lr", type=float, default=0.03)
     ap.add_argument("--adam-lr", type=float, default=1e-4)
-    ap.add_argument("--rehearsal", action="store_true")
+    ap.add_argument("--rehearsal", action="store_true",
+                    help="pseudo-rehearsal of the training pattern (both models)")
+    ap.add_argument("--readout", choices=ReservoirAdapter.READOUTS, default="bpdc",
+                    help="the reservoir's rule for the output rows")
+    ap.add_argument("--protect", action="store_true",
+                    help="reservoir: keep the training pattern with the training offsets (RLS "
+                         "prior / OWM projection)")
+    ap.add_argument("--owm-alpha", type=float, default=1e-3)
+    ap.add_argument("--rls-delta", type=float, default=0.01)
+    ap.add_argument("--prior-weight", type=float, default=1.0)
+    ap.add_argument("--models", default="reservoir,rnn",
+                    help="comma-separated subset of reservoir,rnn to run")
     ap.add_argument("--out", default="runs/adaptation")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
@@ -63,9 +80,17 @@ def main(argv=None) -> None:
     P = training_pattern()
     rehearsal = (torch.cat([P] * 4),
                  torch.cat([TRAIN_OFFSETS[k].expand(256, 2, 3) for k in TRAIN_OFFSETS]))
-    models = {"reservoir": a.reservoir_ckpt}
-    if a.rnn_ckpt:
+    wanted = set(a.models.split(","))
+    if not wanted <= {"reservoir", "rnn"}:
+        ap.error(f"--models must name reservoir and/or rnn, got {a.models!r}")
+    models = {"reservoir": a.reservoir_ckpt} if "reservoir" in wanted else {}
+    if a.rnn_ckpt and "rnn" in wanted:
         models["rnn"] = a.rnn_ckpt
+    if not models:
+        ap.error("no model to run (--rnn-ckpt missing?)")
+    protect = [(P, TRAIN_OFFSETS[k]) for k in TRAIN_OFFSETS] if a.protect else None
+    label = a.readout + (" + protect" if a.protect else "") + (" + rehearsal" if a.rehearsal
+                                                               else "")
     from torch.utils.tensorboard import SummaryWriter
 
     rows, curves, lines = [], {}, []
@@ -78,8 +103,12 @@ def main(argv=None) -> None:
             m = copy.deepcopy(base)
             hy = HybridIK(m, robot, steps=3, controller=ctrl)
             reh = rehearsal if a.rehearsal else None
-            learner = (ReservoirAdapter(m, bpdc_lr=a.bpdc_lr, rehearsal=reh) if name == "reservoir"
-                       else GradientAdapter(m, lr=a.adam_lr, rehearsal=reh))
+            t0 = time.perf_counter()
+            learner = (ReservoirAdapter(m, bpdc_lr=a.bpdc_lr, rehearsal=reh, readout=a.readout,
+                                        protect=protect, owm_alpha=a.owm_alpha,
+                                        rls_delta=a.rls_delta, prior_weight=a.prior_weight)
+                       if name == "reservoir" else GradientAdapter(m, lr=a.adam_lr, rehearsal=reh))
+            setup = time.perf_counter() - t0
             before = err(robot, m, x, o)
             train_before = [err(robot, base, P, TRAIN_OFFSETS[k]) for k in TRAIN_OFFSETS]
             w = SummaryWriter(str(out / "tb" / f"{name}-{case}"))
@@ -100,7 +129,9 @@ def main(argv=None) -> None:
             train_after = [err(robot, m, P, TRAIN_OFFSETS[k]) for k in TRAIN_OFFSETS]
             curves[(name, case)] = per_rev
             first_below = next((i + 1 for i, e in enumerate(per_rev) if e < 0.01), None)
-            rows.append({"model": name, "case": case, "rehearsal": a.rehearsal,
+            rule = label if name == "reservoir" else "adam" + (" + rehearsal" if a.rehearsal
+                                                                else "")
+            rows.append({"model": name, "rule": rule, "case": case, "rehearsal": a.rehearsal,
                          "ff_rev1_cm": 100 * per_rev[0], "ff_last_cm": 100 * per_rev[-1],
                          "first_rev_below_1cm": first_below,
                          "predict_before_cm": 100 * before, "predict_after_cm": 100 * after,
@@ -109,7 +140,7 @@ def main(argv=None) -> None:
                          "train_after_cm": " ".join(f"{100 * v:.2f}" for v in train_after),
                          "worst_train_change_pct": max(100 * (b2 / b1 - 1) for b1, b2 in
                                                        zip(train_before, train_after)),
-                         "wall_s": wall})
+                         "wall_s": wall, "setup_s": setup})
             print(rows[-1], flush=True)
     with open(out / "adaptation.csv", "w", newline="") as f:
         wr = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -124,21 +155,21 @@ def main(argv=None) -> None:
     for i, case in enumerate(cases()):
         for name in models:
             c = curves[(name, case)]
-            ax[i].plot(range(1, len(c) + 1), [100 * v for v in c], "-o", ms=3, label=name)
+            ax[i].semilogy(range(1, len(c) + 1), [100 * v for v in c], "-o", ms=3, label=name)
         ax[i].axhline(1.0, color="gray", lw=0.8, ls=":")
-        ax[i].set_title(case + (" (with rehearsal)" if a.rehearsal else ""))
+        ax[i].set_title(f"{case} (reservoir: {label})")
         ax[i].set_xlabel("revolution (256 samples)")
         ax[i].grid(alpha=0.3)
     ax[0].set_ylabel("feed-forward error, eq. (6) [cm]")
     ax[1].legend()
     fig.tight_layout()
     fig.savefig(out / "adaptation.png", dpi=110)
-    md = [f"| model | case | ff rev 1 [cm] | ff rev {a.revs} [cm] | first rev < 1 cm | "
+    md = [f"| model | rule | case | ff rev 1 [cm] | ff rev {a.revs} [cm] | first rev < 1 cm | "
           "predict before → after [cm] | refined max [mm] | training offsets before → after [cm] "
           "| worst change | wall [s] |",
-          "|---|---|---:|---:|---:|---|---:|---|---:|---:|"]
+          "|---|---|---|---:|---:|---:|---|---:|---|---:|---:|"]
     for r in rows:
-        md.append(f"| {r['model']} | {r['case']} | {r['ff_rev1_cm']:.2f} | {r['ff_last_cm']:.2f} | "
+        md.append(f"| {r['model']} | {r['rule']} | {r['case']} | {r['ff_rev1_cm']:.2f} | {r['ff_last_cm']:.2f} | "
                   f"{r['first_rev_below_1cm'] or '–'} | {r['predict_before_cm']:.2f} → "
                   f"{r['predict_after_cm']:.2f} | {r['refined_max_mm']:.2f} | {r['train_before_cm']} → "
                   f"{r['train_after_cm']} | {r['worst_train_change_pct']:+.0f} % | {r['wall_s']:.0f} |")
