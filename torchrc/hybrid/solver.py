@@ -164,7 +164,8 @@ class HybridIK:
         dynamics along the sequence), each refined. Without one: sample t starts from the refined
         solution of sample t-1 (warm start; the first from the default posture).
         ``adapt=True`` additionally trains the model online on its own refined answers
-        (feedback-error learning, :class:`torchrc.hybrid.adapt.OnlineAdapter`); afterwards
+        (feedback-error learning, :func:`torchrc.hybrid.adapter_for`; ``learner=`` another rule,
+        e.g. ``ReservoirAdapter(model, readout="rls", protect=old_skills)``); afterwards
         ``model.predict`` is the adapted feed-forward answer.
         ``last_residual`` (T, 2) and ``last_steps`` (T,) describe the result.
         """
