@@ -48,7 +48,7 @@ def test_rls_update_is_the_regularised_least_squares_solution():
     cov = (z_old.T @ z_old / n0)[None]
     a = beta * n0 * rows.gather_moment(cov) + delta * torch.eye(rows.index.shape[-1])
     p = torch.linalg.inv(a)
-    z, d = _rand(n, K, 1, P, seed=4), _rand(n, K, 1, O, seed=5)
+    z, d = _rand(n, K, 2, P, seed=4), _rand(n, K, 2, O, seed=5)   # a batch of 2 per step
     w = w0.clone()
     for t in range(n):
         e = torch.einsum("kop,kbp->kbo", w, z[t]) - d[t]
@@ -57,8 +57,8 @@ def test_rls_update_is_the_regularised_least_squares_solution():
     for i in range(O):
         j = mask[0, i].nonzero().flatten()
         A = beta * n0 * cov[0][j][:, j] + delta * torch.eye(len(j), dtype=torch.float64)
-        Z = z[:, 0, 0][:, j]
-        r = d[:, 0, 0, i] - Z @ w0[0, i, j]
+        Z = z[:, 0].reshape(2 * n, P)[:, j]                    # all 2n samples
+        r = d[:, 0, :, i].reshape(2 * n) - Z @ w0[0, i, j]
         dw = torch.linalg.solve(A + Z.T @ Z, Z.T @ r)
         assert torch.allclose(w[0, i, j], w0[0, i, j] + dw, atol=1e-9)
 
