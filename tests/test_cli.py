@@ -38,6 +38,21 @@ def test_fit_each_config(name, tmp_path):
     torch.testing.assert_close(model.predict(targets, torchrc.data.TRAIN_OFFSETS["x-off"]), q)
 
 
+def test_fit_with_a_model_seed_seeds_the_data_too(tmp_path):
+    # `torchrc fit --config reservoir --model.init_args.seed 1` (the config's own example) used to
+    # fail in Lightning's hparams merge: the data module kept seed 0
+    main(["fit", "--config", "reservoir", "--trainer.default_root_dir", str(tmp_path),
+          "--trainer.enable_progress_bar", "false", "--model.init_args.seed", "1",
+          *TINY["reservoir"]])
+    ckpt = next(tmp_path.rglob("reservoir-*.ckpt"))
+    hp = torch.load(ckpt, weights_only=True)
+    assert hp["hyper_parameters"]["seed"] == 1 and hp["datamodule_hyper_parameters"]["seed"] == 1
+    from torchrc.training import build
+
+    with pytest.raises(ValueError, match="model seed 1 and data seed 2 differ"):
+        build("reservoir", ["--model.init_args.seed", "1", "--data.init_args.seed", "2"])
+
+
 def test_fit_rejects_bad_key(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["fit", "--config", "mlp", "--model.init_args.hiddn", "3"])

@@ -63,7 +63,8 @@ class TorchrcCLI(LightningCLI):
     """LightningCLI over any LightningModule / LightningDataModule (``class_path`` in YAML).
 
     The robot: ``--model.init_args.robot X`` also sets the data module's robot (unless that is
-    given too; two different robots are an error)."""
+    given too; two different robots are an error). The seed likewise: ``--model.init_args.seed
+    3`` also seeds the data module (Lightning refuses differing duplicate hyper-parameters)."""
 
     def before_instantiate_classes(self) -> None:
         cfg = self.config.get(self.subcommand) if self.subcommand else self.config
@@ -71,15 +72,17 @@ class TorchrcCLI(LightningCLI):
             m, d = cfg["model"]["init_args"], cfg["data"]["init_args"]
         except (KeyError, TypeError):
             return
-        mr, dr = m.get("robot"), d.get("robot")
-        if mr is None or dr is None or mr == dr:
-            return
-        if dr == "asimo":            # the data module's default: follow the model
-            d["robot"] = mr
-        elif mr == "asimo":
-            m["robot"] = dr
-        else:
-            raise ValueError(f"model robot {mr!r} and data robot {dr!r} differ")
+        for key, default in (("robot", "asimo"), ("seed", 0)):
+            a, b = m.get(key), d.get(key)
+            if a is None or b is None or a == b:
+                continue
+            if b == default:            # the data module's default: follow the model
+                d[key] = a
+            elif a == default:
+                m[key] = b
+            else:
+                raise ValueError(f"model {key} {a!r} and data {key} {b!r} differ (give one, "
+                                 f"or the same to both)")
 
 
 def _expand_config_args(args: list[str]) -> list[str]:
