@@ -7,7 +7,7 @@ the same URDF. pinocchio is the anchor (C++, one query at a time; a batch is a P
 queries). Prints per-query microseconds, the ratio torchrc / pinocchio (measured in the same run),
 the torch route of the tree at the same batch (``robot.tree.tips_and_jacobian``; small batches
 take the numpy route in ``robot.tool_tips_and_jacobian``, evaluated in one C call by
-``torchrc.robot.tree_native`` when the kernel is available), the numpy route without the C kernel
+``torchrc.robot.native`` when the kernel is available), the numpy route without the C kernel
 (batch <= 8), and the largest difference from
 pinocchio with pytorch-kinematics' float32-parsed origins (the default) and with
 ``exact_origins=True`` (float64 from the URDF text).

@@ -68,6 +68,9 @@ def main(argv=None) -> None:
     ap.add_argument("--owm-alpha", type=float, default=1e-3)
     ap.add_argument("--rls-delta", type=float, default=0.01)
     ap.add_argument("--prior-weight", type=float, default=1.0)
+    ap.add_argument("--reset-every", type=int, default=None,
+                    help="reset + settle the model (the predict protocol) every N samples while "
+                         "adapting (e.g. 256: every revolution); default: one continuous run")
     ap.add_argument("--models", default="reservoir,rnn",
                     help="comma-separated subset of reservoir,rnn to run")
     ap.add_argument("--out", default="runs/adaptation")
@@ -91,6 +94,8 @@ def main(argv=None) -> None:
     protect = [(P, TRAIN_OFFSETS[k]) for k in TRAIN_OFFSETS] if a.protect else None
     label = a.readout + (" + protect" if a.protect else "") + (" + rehearsal" if a.rehearsal
                                                                else "")
+    reset = f" + reset/{a.reset_every}" if a.reset_every else ""
+    label += reset
     from torch.utils.tensorboard import SummaryWriter
 
     rows, curves, lines = [], {}, []
@@ -106,8 +111,10 @@ def main(argv=None) -> None:
             t0 = time.perf_counter()
             learner = (ReservoirAdapter(m, bpdc_lr=a.bpdc_lr, rehearsal=reh, readout=a.readout,
                                         protect=protect, owm_alpha=a.owm_alpha,
-                                        rls_delta=a.rls_delta, prior_weight=a.prior_weight)
-                       if name == "reservoir" else GradientAdapter(m, lr=a.adam_lr, rehearsal=reh))
+                                        rls_delta=a.rls_delta, prior_weight=a.prior_weight,
+                                        reset_every=a.reset_every)
+                       if name == "reservoir" else GradientAdapter(m, lr=a.adam_lr, rehearsal=reh,
+                                                                   reset_every=a.reset_every))
             setup = time.perf_counter() - t0
             before = err(robot, m, x, o)
             train_before = [err(robot, base, P, TRAIN_OFFSETS[k]) for k in TRAIN_OFFSETS]
@@ -130,7 +137,7 @@ def main(argv=None) -> None:
             curves[(name, case)] = per_rev
             first_below = next((i + 1 for i, e in enumerate(per_rev) if e < 0.01), None)
             rule = label if name == "reservoir" else "adam" + (" + rehearsal" if a.rehearsal
-                                                                else "")
+                                                                else "") + reset
             rows.append({"model": name, "rule": rule, "case": case, "rehearsal": a.rehearsal,
                          "ff_rev1_cm": 100 * per_rev[0], "ff_last_cm": 100 * per_rev[-1],
                          "first_rev_below_1cm": first_below,

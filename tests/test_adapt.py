@@ -173,3 +173,30 @@ def test_protected_rls_adapts_without_forgetting(trained):
     assert max(a / b for a, b in zip(old_p, before_old)) < 1.2    # ... and keeps the old one
     assert max(a / b for a, b in zip(old_u, before_old)) > max(a / b for a, b in zip(old_p,
                                                                                       before_old))
+
+
+def test_reset_every_resets_on_schedule(trained):
+    # reset + settle (the predict protocol) at samples 0, 10, 20 of a 25-sample stream, and the
+    # network continues across track calls otherwise
+    robot = torchrc.load_robot("asimo")
+    model = copy.deepcopy(trained)
+    hy = HybridIK(model, robot, steps=1)
+    learner = ReservoirAdapter(model, bpdc_lr=None, reset_every=10)
+    calls = []
+    begin = learner.begin
+    learner.begin = lambda u0: calls.append(len(learner.history)) or begin(u0)
+    x = circle(0.1, RIGHT_CENTER, 25)
+    o = TRAIN_OFFSETS["default"]
+    hy.track(x, o, adapt=True, learner=learner)
+    assert calls == [0, 10, 20]
+    hy.track(x[:6], o, adapt=True, learner=learner)        # 5 since the last reset, then 10
+    assert calls == [0, 10, 20, 30]
+    # after a reset the answer is predict's (the same protocol: reset, settle, one step)
+    fresh = ReservoirAdapter(model, bpdc_lr=None, reset_every=1)
+    q_ff = torch.stack([fresh.begin(u) or fresh.forward_step(u)[0] for u in
+                        torchrc.data.inputs.as_inputs(x[:3], o, dtype=torch.float32)[:, None]])
+    for t in range(3):
+        torch.testing.assert_close(q_ff[t], model.predict(x[t:t + 1], o, clamp=False)[0])
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="reset_every"):
+            ReservoirAdapter(model, reset_every=bad)

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 import torchrc
 from torchrc.data import RIGHT_CENTER, TRAIN_OFFSETS, circle, training_pattern
 from torchrc.hybrid import HybridIK
-from torchrc.robot import tree_native
+from torchrc.robot import native
 
 
 @pytest.fixture(scope="module")
@@ -42,11 +42,17 @@ def test_numpy_step_equals_torch_step(robot, ctrls, B, seed, spread, limit_speed
     q, x, d = random_case(robot, ref, B, seed, spread)
     a = ref.step(q, x, d, alpha, limit_speed=limit_speed)
     assert fast.uses_numpy(q, x, d) and not ref.uses_numpy(q, x, d)
-    b = fast.step(q, x, d, alpha, limit_speed=limit_speed)
-    for name, u, v in zip(("q", "error", "dq"), a, b):
-        assert u.shape == v.shape and u.dtype == v.dtype, name
-        assert torch.allclose(u, v, rtol=0, atol=1e-12), (name, (u - v).abs().max())
-    assert robot.within_limits(b.q).all()
+    # the numpy route: in one C call (when the kernel is available) and as numpy operations
+    for compiled in (True, False):
+        fast.fast_step.compiled = compiled
+        try:
+            b = fast.step(q, x, d, alpha, limit_speed=limit_speed)
+        finally:
+            fast.fast_step.compiled = True
+        for name, u, v in zip(("q", "error", "dq"), a, b):
+            assert u.shape == v.shape and u.dtype == v.dtype, name
+            assert torch.allclose(u, v, rtol=0, atol=1e-12), (compiled, name, (u - v).abs().max())
+        assert robot.within_limits(b.q).all()
 
 
 def test_locking_pass_is_exercised(robot, ctrls, monkeypatch):
@@ -60,8 +66,11 @@ def test_locking_pass_is_exercised(robot, ctrls, monkeypatch):
     for seed in range(20):
         q, x, d = random_case(robot, ref, 4, seed, 0.3)
         a = ref.step(q, x, d, 0.25, limit_speed=False)
-        b = fast.step(q, x, d, 0.25, limit_speed=False)
-        assert torch.allclose(a.q, b.q, rtol=0, atol=1e-12)
+        for compiled in (True, False):
+            fast.fast_step.compiled = compiled
+            b = fast.step(q, x, d, 0.25, limit_speed=False)
+            fast.fast_step.compiled = True
+            assert torch.allclose(a.q, b.q, rtol=0, atol=1e-12)
     assert len(calls) >= 5
 
 
@@ -143,7 +152,7 @@ def test_refine_shape_errors(robot):
 # ------------------------------------------------------------------ the tree's fast kinematics
 @pytest.mark.parametrize("compiled", [False, True])
 def test_numpy_and_compiled_tree_match_reference(robot, compiled):
-    if compiled and tree_native.load() is None:
+    if compiled and native.load() is None:
         pytest.skip("compiled tree kernel unavailable (no C compiler or untrusted cache)")
     tree = robot.tree
     ctrl = torchrc.WholeBodyController(robot)
@@ -167,6 +176,13 @@ def test_numpy_and_compiled_tree_match_reference(robot, compiled):
         assert np.abs(ref.numpy() - e3).max() < 1e-9
 
 
-def test_compiled_tree_can_be_disabled(robot, monkeypatch):
+def test_compiled_step_is_used_when_available(robot):
+    if native.load() is None:
+        pytest.skip("compiled robot kernel unavailable (no C compiler or untrusted cache)")
+    fast = torchrc.WholeBodyController(robot, backend="numpy").fast_step
+    assert fast.native is not None and fast.compiled
+
+
+def test_compiled_kernels_can_be_disabled(robot, monkeypatch):
     monkeypatch.setenv("TORCHRC_NATIVE", "0")
-    assert tree_native.load() is None
+    assert native.load() is None

@@ -2,7 +2,7 @@
 
 Two small C sources are compiled on first use: the reservoir's step (``reservoir/kernel.c``,
 :mod:`torchrc.reservoir.native`) and the kinematic tree's forward kinematics
-(``robot/tree_kernel.c``, :mod:`torchrc.robot.tree_native`). Each library is cached under
+(``robot/kernel.c``, :mod:`torchrc.robot.native`). Each library is cached under
 ``$TORCHRC_CACHE/native`` (default ``~/.cache/torchrc/native``), named by a hash of the source,
 the compiler, the flags and the CPU.
 Loading a shared library runs code, so the cache is treated as a trust boundary:

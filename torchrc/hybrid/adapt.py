@@ -46,14 +46,27 @@ class _Adapter:
     loop refines that copy's answer too, and the update is the mean over both: the teacher of
     the old skill is again the model's own refined answer (pseudo-rehearsal), which keeps the
     adaptation from overwriting it.
+
+    ``reset_every``: reset and settle the model (the ``predict`` protocol, :meth:`begin`) every
+    that many samples, so that it also learns from the transient after a reset. Without it the
+    model runs continuously: it learns the stream's own state trajectory, and a recurrent
+    network can come out bistable — right while it keeps running, but ``model.predict`` (which
+    starts from a reset) can settle on another attractor (measured: reservoir seed 1 on the
+    20 cm x-tool, 0.08 cm in the stream, 29 cm from a reset; ``docs/hybrid.md``). None: never
+    (the default: one continuous run, as a control loop).
     """
 
-    def __init__(self, rehearsal=None) -> None:
+    def __init__(self, rehearsal=None, reset_every: int | None = None) -> None:
+        if reset_every is not None and (isinstance(reset_every, bool)
+                                        or not isinstance(reset_every, int) or reset_every < 1):
+            raise ValueError(f"reset_every must be None or an int >= 1, got {reset_every!r}")
         self.history: list[float] = []     # eq. (6) error of q_ff per sample (m), stream only
         self.record = True                  # keep ``history`` (one extra FK per sample)
         self.started = False
+        self.reset_every = reset_every
         self._rehearsal = rehearsal
         self._r_index = 0
+        self._since_reset = 0
 
     @property
     def batch(self) -> int:
@@ -80,11 +93,13 @@ class _Adapter:
         T = u.shape[0]
         xs, ds = split_inputs(u)
         qs, res, taken = [], [], []
-        if not self.started:
-            self.begin(self._batch_inputs(u[0]))
-            self.started = True
         for t in range(T):
             ub = self._batch_inputs(u[t])
+            if not self.started or (self.reset_every is not None
+                                    and self._since_reset >= self.reset_every):
+                self.begin(ub)
+                self.started, self._since_reset = True, 0
+            self._since_reset += 1
             x, d = split_inputs(ub) if self._rehearsal is not None else (xs[t:t + 1], ds[t:t + 1])
             q_ff = self.forward_step(ub).to(rb.dtype)     # refine clamps it to the limits
             if self.record:
@@ -125,8 +140,10 @@ class ReservoirAdapter(_Adapter):
     training pattern with each training offset; inputs only, no joint data), run once through
     the network at construction (:func:`torchrc.hybrid.skill_moment`); or a precomputed
     :class:`~torchrc.hybrid.SkillMoment`. ``ip_lr``: IP with a constant rate (``None``: off);
-    ``eps``, ``mu`` as Table I. The network runs continuously (no reset between samples);
-    ``model.predict`` afterwards uses the adapted weights.
+    ``eps``, ``mu`` as Table I. The network runs continuously (``reset_every`` None) or is reset
+    and settled every ``reset_every`` samples (see :class:`_Adapter`; recommended with
+    ``readout="rls"`` when ``model.predict`` is used afterwards); ``model.predict`` afterwards
+    uses the adapted weights.
     """
 
     READOUTS = ("bpdc", "rls")
@@ -134,8 +151,8 @@ class ReservoirAdapter(_Adapter):
     def __init__(self, model, *, bpdc_lr: float | None = 0.01, ip_lr: float | None = None,
                  eps: float = 0.002, mu: float = 0.1, rehearsal=None, readout: str = "bpdc",
                  protect=None, owm_alpha: float = 1e-3, rls_delta: float = 0.01,
-                 prior_weight: float = 1.0) -> None:  # fmt: skip
-        super().__init__(rehearsal)
+                 prior_weight: float = 1.0, reset_every: int | None = None) -> None:  # fmt: skip
+        super().__init__(rehearsal, reset_every)
         net = getattr(model, "reservoir", None)
         if net is None:
             raise TypeError(f"{type(model).__name__} has no .reservoir to adapt")
@@ -184,8 +201,8 @@ class GradientAdapter(_Adapter):
     feed-forward models via ``predict_u``); the recurrent state is detached after each step."""
 
     def __init__(self, model, *, lr: float = 1e-4, optimizer: str = "adam",
-                 rehearsal=None) -> None:
-        super().__init__(rehearsal)
+                 rehearsal=None, reset_every: int | None = None) -> None:
+        super().__init__(rehearsal, reset_every)
         if not isinstance(model, torch.nn.Module):
             raise TypeError(f"{type(model).__name__} is not a torch.nn.Module")
         self.model = model

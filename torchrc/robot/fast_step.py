@@ -68,6 +68,23 @@ class NumpyStep:
             self.gaze = (g.index, _np(g.offset), g.step_limit)
             self.frames = (g.parent,)
         self.eye6 = np.eye(6, dtype=self.mask.dtype)
+        #: run the step in one C call (:class:`torchrc.robot.native.NativeStep`) when available;
+        #: False: the numpy operations below
+        self.compiled = True
+        self.native = None
+        route = self.tree.numpy_route(self.frames)
+        if route.native is not None:
+            from torchrc.robot.native import NativeStep
+
+            gz = self.gaze
+            self.native = NativeStep(
+                route.native, arrays=dict(
+                    mask=self.mask, winv=self.winv, q_def=self.q_def, lo=self.lo, hi=self.hi,
+                    lo_m=self.lo_m, hi_m=self.hi_m, step_limit=self.step_limit,
+                    gaze_offset=None if gz is None else gz[1]),
+                scalars=dict(lam0_sq=self.lam0_sq, c_e=self.c_e, eps=self.eps, gain=self.gain,
+                             gaze_step=0.0 if gz is None else gz[2]),
+                gaze=-1 if gz is None else gz[0], gaze_node=route.N + 2 if gz else 0)
 
     def kinematics(self, q: np.ndarray, offsets: np.ndarray) -> tuple:
         """What the step needs of the forward kinematics at q (B, n): (tips (B, 2, 3),
@@ -84,7 +101,12 @@ class NumpyStep:
     def __call__(self, q: np.ndarray, targets: np.ndarray, offsets: np.ndarray, alpha: float,
                  limit_speed: bool = True, kin: tuple | None = None):
         """q (B, n), targets, offsets (B, 2, 3) -> (q_new (B, n), |err| before (B,), dq (B, n)).
-        ``kin``: ``kinematics(q, offsets)`` if the caller has it already (same result)."""
+        ``kin``: ``kinematics(q, offsets)`` if the caller has it already (same result; the
+        compiled step computes its own)."""
+        if self.compiled and self.native is not None:
+            out = self.native(q, targets, offsets, alpha, limit_speed)
+            if out is not None:
+                return out
         B = q.shape[0]
         e, J, *W = kin if kin is not None else self.kinematics(q, offsets)
         err = (targets - e).reshape(B, 6)

@@ -270,14 +270,21 @@ class KinematicTree:
         Equal to ``tips_and_jacobian`` to float rounding (another order of the products).
         ``frames``: positions (level order) of further frames whose world transforms
         (len(frames), B, 4, 4) are returned as a third value (e.g. the gaze joint's parent).
-        ``compiled``: evaluate the same tree in one C call (:mod:`torchrc.robot.tree_native`,
+        ``compiled``: evaluate the same tree in one C call (:mod:`torchrc.robot.native`,
         float64) when the kernel is available; ``False`` forces the numpy operations."""
+        return self.numpy_route(frames).tips_and_jacobian(q, d, jacobian, compiled)
+
+    def numpy_route(self, frames: tuple = ()):
+        """The numpy evaluation of this tree with the extra output ``frames`` (built once and
+        cached): its nodes ``N``, ``tips_and_jacobian`` and ``native`` (the compiled
+        :class:`~torchrc.robot.native.NativeTree`, or None); the extra frames are nodes
+        ``N + 2, N + 3, ...`` of its world transforms."""
         frames = tuple(int(f) for f in frames)
         route = self._numpy.get(frames) if self._numpy is not None else None
         if route is None:
             self._numpy = self._numpy or {}
             route = self._numpy[frames] = _NumpyTree(self, frames)
-        return route.tips_and_jacobian(q, d, jacobian, compiled)
+        return route
 
     def tips(self, q: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
         """q (B, n), d (B, 2, 3) -> tool tips (B, 2, 3) (eq. 1)."""
@@ -368,11 +375,11 @@ class _NumpyTree:
         self._coef = {}
         self.native = None
         if dt == np.float64:
-            from torchrc.robot import tree_native
+            from torchrc.robot import native
 
-            lib = tree_native.load()
+            lib = native.load()
             if lib is not None:
-                self.native = tree_native.NativeTree(
+                self.native = native.NativeTree(
                     lib, src=self.src, affine=self.affine, basis=self.basis,
                     parent=self.parent_node, axes=axes, rev_mask=self.rev_mask,
                     pris_mask=self.pris_mask, colmap=cm, N=N, E=E)

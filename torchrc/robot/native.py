@@ -1,13 +1,15 @@
-"""Optional compiled route of the kinematic tree's numpy forward kinematics (batch 1 speed).
+"""The robot's optional compiled kernels: the tree's forward kinematics and the controller step.
 
 At batch 1 the numpy route (:class:`torchrc.robot.tree._NumpyTree`) is ~30 small array
 operations, each a microsecond of interpreter overhead for a few dozen multiply-adds. This module
-evaluates the same tree (the same nodes, constants and equations, ``tree_kernel.c``, package data
+evaluates the same tree (the same nodes, constants and equations, ``kernel.c``, package data
 next to this file) in one C call: the forward kinematics of every node, both tool tips and the
-(6, n) tool-tip Jacobian. The library is built on first use by the system C compiler, cached and
+(6, n) tool-tip Jacobian (:class:`NativeTree`). On top of it, :class:`NativeStep` is one step of
+the whole-body controller in one C call — the numpy route of :mod:`torchrc.robot.fast_step`
+(the same equations, in the same order) without its ~60 array operations. The library is built on first use by the system C compiler, cached and
 verified by :mod:`torchrc.build` (a private cache folder, SHA-256 checked before loading), and
-called through ``ctypes``. Float64 only; results equal the numpy route to float rounding (FMA,
-summation order), tested in ``tests/test_fast_step.py``.
+called through ``ctypes``. Float64 only; results equal the numpy and torch routes to float
+rounding (FMA, summation order, Cholesky instead of LU), tested in ``tests/test_fast_step.py``.
 
 Control: ``TORCHRC_NATIVE=0`` disables it (numpy route), like the reservoir's kernel; without a
 working compiler or a trusted cache :func:`load` returns None (a warning says why, once) and the
@@ -26,9 +28,9 @@ import numpy as np
 
 from torchrc.build import compile_library, dlopen
 
-__all__ = ["NativeTree", "load"]
+__all__ = ["NativeStep", "NativeTree", "load"]
 
-_SOURCE = Path(__file__).with_name("tree_kernel.c")
+_SOURCE = Path(__file__).with_name("kernel.c")
 _lib = None
 _tried = False
 _fds: list[int] = []      # descriptors of the loaded library (see torchrc.build.dlopen)
@@ -51,9 +53,12 @@ def load():
             vp, i64 = ctypes.c_void_p, ctypes.c_int64
             lib.tree_fk.argtypes = [vp, i64, vp, vp, vp, i64]
             lib.tree_fk.restype = ctypes.c_int
+            lib.ctrl_step.argtypes = [vp, vp, i64, vp, vp, vp, ctypes.c_double, i64, vp, vp, vp,
+                                      vp]
+            lib.ctrl_step.restype = ctypes.c_int
             _lib = lib
         except (OSError, RuntimeError) as exc:  # CacheError is a RuntimeError
-            warnings.warn(f"torchrc.robot.tree_native: compiled kernel unavailable ({exc}); "
+            warnings.warn(f"torchrc.robot.native: compiled kernel unavailable ({exc}); "
                           "using numpy", RuntimeWarning, stacklevel=3)
         return _lib
 
@@ -86,7 +91,7 @@ class NativeTree:
 
     def __init__(self, lib, *, src, affine, basis, parent, axes, rev_mask, pris_mask, colmap,
                  N: int, E: int) -> None:
-        self.fn = lib.tree_fk
+        self.fn, self.fn_step = lib.tree_fk, lib.ctrl_step
         f64 = np.float64
         self.M, self.N, self.E, self.n = M, _, _, n = N + E + 1, N, E, colmap.shape[1]
         # keep the constants alive: the C call reads them through their addresses
@@ -104,6 +109,11 @@ class NativeTree:
             "src", "kc", "basis", "par", "axes", "rev", "pris", "colmap")))
         self._ref = ctypes.byref(self._tree)
 
+    @property
+    def ref(self):
+        """The C description of the tree (``ctypes.byref`` of its struct), for the step kernel."""
+        return self._ref
+
     def __call__(self, q: np.ndarray, d: np.ndarray, jacobian: bool = True):
         """q (B, n), d (B, 2, 3) -> tips (B, 2, 3), J (B, 6, n) or None, W (M, B, 4, 4)."""
         B, M, n = q.shape[0], self.M, self.n
@@ -114,3 +124,43 @@ class NativeTree:
         self.fn(self._ref, B, _addr(q), _addr(d), _addr(out), int(jacobian))
         J = out[nw + nt:].reshape(B, 6, n) if jacobian else None
         return out[nw:nw + nt].reshape(B, 2, 3), J, out[:nw].reshape(M, B, 4, 4)
+
+
+class _Ctrl(ctypes.Structure):
+    _fields_ = [("n", ctypes.c_int64), ("gaze", ctypes.c_int64), ("gaze_node", ctypes.c_int64)] + [
+        (k, ctypes.c_double) for k in ("lam0_sq", "c_e", "eps", "gain", "gaze_step")] + [
+        (k, ctypes.c_void_p) for k in ("mask", "winv", "q_def", "lo", "hi", "lo_m", "hi_m",
+                                       "step_limit", "gaze_offset")]
+
+
+class NativeStep:
+    """One controller step in C on a :class:`NativeTree` (whose node ``gaze_node`` is the gaze
+    joint's parent frame). ``arrays``: the step's constants as float64 arrays (n,) — ``mask``,
+    ``winv``, ``q_def``, ``lo``, ``hi``, ``lo_m``, ``hi_m``, ``step_limit`` — and
+    ``gaze_offset`` (3,) or None; ``scalars``: ``lam0_sq``, ``c_e``, ``eps``, ``gain``,
+    ``gaze_step``; ``gaze``: the gaze joint's index or -1."""
+
+    def __init__(self, tree: NativeTree, *, arrays: dict, scalars: dict, gaze: int,
+                 gaze_node: int) -> None:
+        self.tree, self.fn = tree, tree.fn_step
+        self._c = c = {k: np.ascontiguousarray(v, np.float64) for k, v in arrays.items()
+                       if v is not None}
+        self._ctrl = _Ctrl(tree.n, gaze, gaze_node, *(float(scalars[k]) for k in (
+            "lam0_sq", "c_e", "eps", "gain", "gaze_step")), *(
+            _addr(c[k]) if k in c else None for k in ("mask", "winv", "q_def", "lo", "hi", "lo_m",
+                                                      "hi_m", "step_limit", "gaze_offset")))
+        self._ref = ctypes.byref(self._ctrl)
+
+    def __call__(self, q, targets, offsets, alpha: float, limit_speed: bool):
+        """q (B, n), targets, offsets (B, 2, 3) -> (q_new, |err| before, dq), or None when a
+        system was not positive definite (the caller uses another route)."""
+        B, n, M = q.shape[0], self.tree.n, self.tree.M
+        q = np.ascontiguousarray(q, np.float64)
+        x = np.ascontiguousarray(targets, np.float64)
+        d = np.ascontiguousarray(offsets, np.float64)
+        work = np.empty(M * B * 16 + B * 6 + B * 6 * n)
+        out = np.empty(B * (2 * n + 1))
+        qn, dq, err = out[:B * n].reshape(B, n), out[B * n:2 * B * n].reshape(B, n), out[2 * B * n:]
+        rc = self.fn(self.tree.ref, self._ref, B, _addr(q), _addr(x), _addr(d), float(alpha),
+                     int(limit_speed), _addr(work), _addr(qn), _addr(err), _addr(dq))
+        return None if rc else (qn, err, dq)
