@@ -1,4 +1,4 @@
-"""The numpy route of ``WholeBodyController.step`` for small CPU batches (the fast path).
+"""The fast route of ``WholeBodyController.step`` for small CPU batches (numpy, or one C call).
 
 At batch 1 one controller step is ~30 small tensor operations, and torch's per-operation
 overhead (µs each) dominates the arithmetic (a 6×6 solve, 15-joint products). This route runs the
@@ -9,7 +9,10 @@ and single-tensor implementations, it sits next to the reference and is chosen b
 (``WholeBodyController(..., backend="auto"|"numpy"|"torch")``); the tests hold it equal to the
 torch route to float rounding (another order of the products), including locked joints, the
 velocity limit and the gaze. The torch route stays the default of the controller, so the ground
-truth of the paper runs is bit-identical. Timings: ``scripts/bench_hybrid.py``.
+truth of the paper runs is bit-identical. When the robot's C kernel is available (float64) the
+whole step runs in one call of it (:class:`torchrc.robot.native.NativeStep`, ``ctrl_step`` in
+``kernel.c``: the same equations again, tested equal to both); ``compiled = False`` forces the
+numpy operations. Timings: ``scripts/bench_hybrid.py``.
 
 One step on q (B, n), targets x_d (B, 2, 3), offsets d (B, 2, 3)::
 
