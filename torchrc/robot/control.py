@@ -38,9 +38,9 @@ from typing import NamedTuple
 
 import torch
 
-from torchrc.robot.errors import UnknownNameError
 from torchrc.robot.fast_step import NumpyStep
-from torchrc.robot.kinematics import FAST_BATCH, ToolKinematics, real_tensor
+from torchrc.robot.inputs import per_joint, prepare_sequence, robot_tensor
+from torchrc.robot.kinematics import FAST_BATCH, ToolKinematics
 from torchrc.robot.settings import DEFAULT_POSTURE, DEFAULT_WEIGHTS, ControllerSettings
 from torchrc.robot.tasks import GazeTask, JointLimits, PostureTask, ToolTipTask, VelocityLimit
 
@@ -69,11 +69,6 @@ class Step(NamedTuple):
     q: torch.Tensor            # (B, n) joint angles after the step
     error: torch.Tensor        # (B,) |err| of both tool tips BEFORE the step (m)
     dq: torch.Tensor           # (B, n) the step taken (after limits)
-
-
-def _check_finite(name, t):
-    if not torch.isfinite(t).all():
-        raise ValueError(f"{name} contains NaN or inf")
 
 
 class WholeBodyController:
@@ -109,11 +104,11 @@ class WholeBodyController:
         dt, dev = robot.dtype, robot.device
         own = getattr(robot, "controller_defaults", None) or {}   # a robot description's
         settings = {**own.get("settings", {}), **settings}
-        w = self._per_joint(weights, own.get("weights", DEFAULT_WEIGHTS), 1.0, "weights")
+        w = per_joint(names, weights, own.get("weights", DEFAULT_WEIGHTS), 1.0, "weights")
         if (w <= 0).any() or not torch.isfinite(w).all():
             raise ValueError(f"weights must be finite and > 0, got {w.tolist()}")
-        q_def = self._per_joint(default_posture, own.get("default_posture", DEFAULT_POSTURE), 0.0,
-                                "default_posture")
+        q_def = per_joint(names, default_posture, own.get("default_posture", DEFAULT_POSTURE),
+                          0.0, "default_posture")
         q_def = torch.clamp(q_def, robot.lower.cpu(), robot.upper.cpu())
         bad = set(settings) - set(ControllerSettings.__dataclass_fields__) - {"default_posture",
                                                                              "weights"}
@@ -156,21 +151,6 @@ class WholeBodyController:
         """The robot's URDF as read (its kinematics; part of the data cache keys)."""
         return self.robot.urdf_bytes
 
-    def _per_joint(self, value, defaults, fill, what) -> torch.Tensor:
-        names = self.robot.joint_names
-        if value is None:
-            return torch.tensor([float(defaults.get(n, fill)) for n in names], dtype=torch.float64)
-        if isinstance(value, dict):
-            unknown = set(value) - set(names)
-            if unknown:
-                raise UnknownNameError(f"{what}: unknown joints {sorted(unknown)}; joints are {names}")
-            return torch.tensor([float(value.get(n, defaults.get(n, fill))) for n in names],
-                                dtype=torch.float64)
-        t = torch.as_tensor(value, dtype=torch.float64).cpu()
-        if t.shape != (len(names),):
-            raise ValueError(f"{what} must have shape ({len(names)},), got {tuple(t.shape)}")
-        return t.clone()
-
     @property
     def nullspace_step(self) -> float:
         """α per substep of ``track``: nullspace_gain·dt, capped at 1/(1+κ) (see PostureTask)."""
@@ -189,13 +169,7 @@ class WholeBodyController:
                 f"{b})")
 
     def _as(self, x, name) -> torch.Tensor:
-        if not isinstance(x, torch.Tensor):
-            x = real_tensor(x, name, self.robot.dtype)
-        if not (x.is_floating_point() or x.dtype in (torch.int32, torch.int64)):
-            raise ValueError(f"{name} must be a float tensor, got dtype {x.dtype}")
-        x = x.to(dtype=self.robot.dtype, device=self.robot.device)
-        _check_finite(name, x)
-        return x
+        return robot_tensor(self.robot, x, name)
 
     def _q0(self, q0, B) -> torch.Tensor:
         n = self.robot.dof
@@ -307,30 +281,9 @@ class WholeBodyController:
     # -------------------------------------------------------------------- public API
     def prepare_sequence(self, targets, offsets):
         """Validated ``(B, T, 2, 3)`` targets and contiguous offsets, and whether the input was
-        batched: targets (T, 2, 3) or (B, T, 2, 3); offsets as :meth:`track` accepts them."""
-        x = self._as(targets, "targets")
-        if x.ndim not in (3, 4) or x.shape[-2:] != (2, 3):
-            raise ValueError(f"targets must have shape (T, 2, 3) or (B, T, 2, 3), got {tuple(x.shape)}")
-        batched = x.ndim == 4
-        if not batched:
-            x = x.unsqueeze(0)
-        B, T = x.shape[:2]
-        if T == 0:
-            raise ValueError("targets is empty: need at least one sample (T >= 1)")
-        d = self._as(offsets, "offsets")
-        if d.shape == (2, 3):
-            d = d.expand(B, T, 2, 3)
-        elif batched and d.shape == (B, 2, 3):
-            d = d.unsqueeze(1).expand(B, T, 2, 3)
-        elif not batched and d.shape == (T, 2, 3):
-            d = d.unsqueeze(0)
-        elif batched and d.shape == (B, T, 2, 3):
-            pass
-        else:
-            want = "(2, 3), (B, 2, 3) or (B, T, 2, 3)" if batched else "(2, 3) or (T, 2, 3)"
-            raise ValueError(f"offsets must have shape {want} for targets {tuple(x.shape)}, "
-                             f"got {tuple(d.shape)}")
-        return x, d.contiguous(), batched
+        batched: targets (T, 2, 3) or (B, T, 2, 3); offsets as :meth:`track` accepts them
+        (:func:`torchrc.robot.inputs.prepare_sequence`)."""
+        return prepare_sequence(self.robot, targets, offsets)
 
     @torch.no_grad()
     def track(self, targets, offsets, q0=None, *, return_residual: bool = False):

@@ -1,6 +1,6 @@
 """The robot's optional compiled kernels: the tree's forward kinematics and the controller step.
 
-At batch 1 the numpy route (:class:`torchrc.robot.tree._NumpyTree`) is ~30 small array
+At batch 1 the numpy route (:class:`torchrc.robot.tree_numpy.NumpyTree`) is ~30 small array
 operations, each a microsecond of interpreter overhead for a few dozen multiply-adds. This module
 evaluates the same tree (the same nodes, constants and equations, ``kernel.c``, package data
 next to this file) in one C call: the forward kinematics of every node, both tool tips and the
@@ -82,7 +82,7 @@ class _Tree(ctypes.Structure):
 
 
 class NativeTree:
-    """The compiled evaluation of a ``_NumpyTree``'s constants (float64).
+    """The compiled evaluation of a ``NumpyTree``'s constants (float64).
 
     Parameters: the numpy route's arrays — ``src`` (M,), ``affine`` ((M, 1), (M, 1)) or None,
     ``basis`` (M, 4, 16), ``parent`` (M,) (the first jump), ``axes`` (N, 3), ``rev_mask``,
