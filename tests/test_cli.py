@@ -53,6 +53,29 @@ def test_fit_with_a_model_seed_seeds_the_data_too(tmp_path):
         build("reservoir", ["--model.init_args.seed", "1", "--data.init_args.seed", "2"])
 
 
+def test_fit_resume_checks_the_checkpoint(tmp_path, capsys):
+    # `torchrc fit --ckpt_path` used to hand the file to Lightning unchecked: an edited checkpoint
+    # (weights not matching their digest) resumed silently as another network
+    args = ["fit", "--config", "mlp", "--trainer.enable_progress_bar", "false", *TINY["mlp"]]
+    main([*args, "--trainer.default_root_dir", str(tmp_path / "a")])
+    ckpt_path = next((tmp_path / "a").rglob("mlp-*.ckpt"))
+    ckpt = torch.load(ckpt_path, weights_only=True)
+    name = next(k for k, v in ckpt["state_dict"].items() if v.is_floating_point())
+    ckpt["state_dict"][name].view(-1)[0] += 1e-3
+    bad = tmp_path / "edited.ckpt"
+    torch.save(ckpt, bad)
+    capsys.readouterr()
+    rc = main([*args, "--trainer.default_root_dir", str(tmp_path / "b"), "--trainer.max_epochs",
+               "2", "--ckpt_path", str(bad)])
+    assert rc == 2
+    assert "edited.ckpt: the weights do not match the digest" in capsys.readouterr().err
+    assert not list((tmp_path / "b").rglob("*.ckpt"))          # nothing was trained from it
+    # the intact file resumes
+    assert main([*args, "--trainer.default_root_dir", str(tmp_path / "c"), "--trainer.max_epochs",
+                 "2", "--ckpt_path", str(ckpt_path)]) == 0
+    assert list((tmp_path / "c").rglob("mlp-*.ckpt"))
+
+
 def test_fit_rejects_bad_key(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["fit", "--config", "mlp", "--model.init_args.hiddn", "3"])

@@ -66,6 +66,16 @@ class TorchrcCLI(LightningCLI):
     given too; two different robots are an error). The seed likewise: ``--model.init_args.seed
     3`` also seeds the data module (Lightning refuses differing duplicate hyper-parameters)."""
 
+    def before_fit(self) -> None:
+        """Resuming (``--ckpt_path``): the file passes torchrc's checks first (weights only,
+        a known model kind, the weights digest, finite tensors), so a corrupted or edited
+        checkpoint is an error naming it, not a silently different network."""
+        path = self.config["fit"].get("ckpt_path") if self.subcommand == "fit" else None
+        if path and path not in ("last", "best", "hpc", "registry"):
+            from torchrc.models.checkpoint import verify_checkpoint
+
+            verify_checkpoint(path)
+
     def before_instantiate_classes(self) -> None:
         cfg = self.config.get(self.subcommand) if self.subcommand else self.config
         try:

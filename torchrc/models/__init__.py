@@ -13,6 +13,7 @@ from torchrc.models.checkpoint import (
     check_device,
     count_optimizer_step,
     load_model,
+    verify_checkpoint,
     weights_digest,
 )
 from torchrc.models.protocol import IKModel, run_recurrent
@@ -21,4 +22,4 @@ from torchrc.models.reservoir_ik import ReservoirIK
 
 __all__ = ["CLASS_KEY", "DIGEST_KEY", "KIND_KEY", "check_device", "weights_digest", "CheckpointedModel", "IKModel", "IKModule", "ReservoirIK",
            "check_batch", "count_optimizer_step", "decay_factor", "kind_of", "load_model",
-           "model_class", "register_kind", "run_recurrent"]
+           "model_class", "register_kind", "run_recurrent", "verify_checkpoint"]

@@ -34,7 +34,7 @@ from torchrc.models import registry
 
 __all__ = ["CLASS_KEY", "DIGEST_KEY", "KIND_KEY", "SAFE_GLOBALS", "CheckpointedModel",
            "checkpoint_kind", "check_device", "count_optimizer_step", "load_model",
-           "weights_digest"]
+           "verify_checkpoint", "weights_digest"]
 
 CLASS_KEY = "torchrc_class"
 KIND_KEY = "torchrc_kind"
@@ -161,6 +161,20 @@ def _build(cls, ckpt: dict, path: Path):
     except (TypeError, RuntimeError, KeyError) as exc:
         raise ValueError(f"{path}: the checkpoint does not fit {cls.__name__}: {exc}") from None
     return model
+
+
+def verify_checkpoint(path) -> str:
+    """Check a checkpoint file without building a model: readable with ``weights_only=True``, a
+    known model kind, its weights digest and finite tensors (the checks of :func:`load_model`).
+    Returns the model kind; ``FileNotFoundError`` / ``ValueError`` naming the file otherwise.
+    ``torchrc fit --ckpt_path`` runs it before Lightning resumes from the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint not found: {path}")
+    ckpt = _read(path, "cpu")
+    kind = checkpoint_kind(ckpt, path)
+    _verify(ckpt, path)
+    return kind
 
 
 def load_model(path, map_location="cpu", robot: str | None = None):
