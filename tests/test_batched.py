@@ -8,29 +8,18 @@ else (a wrong learning rate, constant or ordering shows up as >1e-8).
 """
 
 import copy
-import math
 
 import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from reservoir_task import needs_native, task  # tests/reservoir_task.py
 
-from torchrc.reservoir import native
 from torchrc.reservoir.network import Reservoir
 from torchrc.reservoir.online import make_learners, run_epoch, train_online
 
 F64 = torch.float64
 TOL = {"rtol": 1e-10, "atol": 1e-12}
-needs_native = pytest.mark.skipif(
-    not native.available(F64), reason="no C compiler: the PyTorch path is the only one"
-)
-
-
-def task(T=48, R=4, O=3):
-    t = torch.arange(T) * 2 * math.pi / T
-    u = 0.5 * torch.stack([torch.sin((i + 1) * t + i) for i in range(R)], 1)
-    d = torch.stack([0.6 * torch.cos((i + 1) * t) for i in range(O)], 1)
-    return u, d
 
 
 def learned(res):

@@ -11,6 +11,7 @@ import time
 
 import pytest
 import torch
+from reservoir_task import needs_native, task  # tests/reservoir_task.py
 
 from torchrc.build import CacheError
 from torchrc.optim import BPDC, IntrinsicPlasticity
@@ -19,16 +20,6 @@ from torchrc.reservoir.network import Reservoir
 from torchrc.reservoir.online import make_learners, run_epoch, train_online
 
 F64 = torch.float64
-needs_native = pytest.mark.skipif(
-    not native.available(F64), reason="no C compiler: the PyTorch path is the only one"
-)
-
-
-def task(T=48, R=4, O=3):
-    t = torch.arange(T) * 2 * math.pi / T
-    u = 0.5 * torch.stack([torch.sin((i + 1) * t + i) for i in range(R)], 1)
-    d = torch.stack([0.6 * torch.cos((i + 1) * t) for i in range(O)], 1)
-    return u, d
 
 
 # -------------------------------------------------------------- item 2: the kernel cache

@@ -111,30 +111,31 @@ class _Reader:
         return vals
 
 
+def _by_name(rd, root, tag: str) -> dict:
+    """The ``<tag>`` elements of the robot by name (in order); a missing or duplicate name fails."""
+    out = {}
+    for el in root.findall(tag):
+        name = el.get("name")
+        if not name:
+            rd.fail(f"a <{tag}> has no name")
+        if name in out:
+            rd.fail(f"duplicate {tag} name '{name}'")
+        out[name] = el
+    return out
+
+
 def _kinematic_xml(root: ElementTree.Element, rd: _Reader):
     """Strip everything but the kinematics, check it, adapt floating/continuous joints.
     -> (mimic dict, origins dict)."""
     for el in list(root):
         if el.tag not in ("link", "joint"):
             root.remove(el)
-    links = {}
-    for link in root.findall("link"):
-        name = link.get("name")
-        if not name:
-            rd.fail("a <link> has no name")
-        if name in links:
-            rd.fail(f"duplicate link name '{name}'")
-        links[name] = link
+    links = _by_name(rd, root, "link")
+    for link in links.values():
         for el in list(link):
             link.remove(el)
-    joints, children = {}, set()
-    for j in root.findall("joint"):
-        name = j.get("name")
-        if not name:
-            rd.fail("a <joint> has no name")
-        if name in joints:
-            rd.fail(f"duplicate joint name '{name}'")
-        joints[name] = j
+    joints, children = _by_name(rd, root, "joint"), set()
+    for name, j in joints.items():
         for el in list(j):
             if el.tag not in _JOINT_CHILDREN:
                 j.remove(el)

@@ -1,0 +1,21 @@
+"""Shared by the reservoir tests: a small smooth teaching task and the native-kernel skip mark."""
+
+import math
+
+import pytest
+import torch
+
+from torchrc.reservoir import native
+
+F64 = torch.float64
+needs_native = pytest.mark.skipif(
+    not native.available(F64), reason="no C compiler: the PyTorch path is the only one"
+)
+
+
+def task(T=48, R=4, O=3):
+    """Inputs u (T, R) and targets d (T, O): phase-shifted sines and cosines over one period."""
+    t = torch.arange(T) * 2 * math.pi / T
+    u = 0.5 * torch.stack([torch.sin((i + 1) * t + i) for i in range(R)], 1)
+    d = torch.stack([0.6 * torch.cos((i + 1) * t) for i in range(O)], 1)
+    return u, d
