@@ -23,15 +23,8 @@ Without ``--ckpt`` the default reservoir preset is trained first (15 epochs, abo
 
 from __future__ import annotations
 
-import time
-
-import torch
-
 import torchrc
-from torchrc.data import LEFT_CENTER, RIGHT_CENTER, TRAIN_OFFSETS, circle, training_pattern
-from torchrc.hybrid import HybridIK, ReservoirAdapter
-
-TOL = 1e-3
+from torchrc.eval.speed import hybrid_speed
 
 
 def trained_reservoir(epochs: int = 15):
@@ -46,87 +39,9 @@ def trained_reservoir(epochs: int = 15):
     return cli.model.eval()
 
 
-def _best(fn, repeats=5):
-    best = float("inf")
-    out = None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
-
-
 def measure(model=None, robot=None, row=None) -> list[tuple]:
-    torch.set_num_threads(1)
-    robot = robot or torchrc.load_robot("asimo")
-    model = model or trained_reservoir()
-    ctrl = torchrc.WholeBodyController(robot)                  # reference (torch) route
-    fast = torchrc.WholeBodyController(robot, backend="numpy")
-    rows = []
-    add = row or (lambda *a, **k: rows.append(a))
-    x = circle(0.12, RIGHT_CENTER, 100, left=LEFT_CENTER).double()
-    o = TRAIN_OFFSETS["x-off"].double()
-    T = x.shape[0]
-
-    # --- tracking, batch 1 per sample
-    hy = HybridIK(model, robot, steps=5, tol=TOL)
-
-    def stream():
-        learner = ReservoirAdapter(model, bpdc_lr=None, ip_lr=None)
-        learner.record = False
-        q = hy.track(x, o, adapt=True, learner=learner)
-        return q, hy.last_residual.max().item(), hy.last_steps.float().mean().item()
-
-    t_h, (_, res_h, steps_h) = _best(stream, repeats=9)
-    t_c, _ = _best(lambda: ctrl.track(x, o), repeats=2)
-    t_f, _ = _best(lambda: fast.track(x, o), repeats=3)
-    blind = HybridIK(None, robot, steps=5, tol=TOL)
-    t_n, _ = _best(lambda: blind.track(x, o))
-    label = (f"hybrid tracking, batch 1 (us per sample; max residual {res_h * 1e3:.2f} mm, "
-             f"{steps_h:.2f} steps/sample)")
-    add(label, 1e6 * t_h / T, "WholeBodyController.track (10 substeps), torch route",
-        1e6 * t_c / T, "<= 250 us")
-    add(label, 1e6 * t_h / T, "WholeBodyController.track (10 substeps), numpy route",
-        1e6 * t_f / T, "")
-    add(label, 1e6 * t_h / T, "HybridIK(None) warm start, same tol", 1e6 * t_n / T, "")
-
-    # --- cold single solve
-    P = training_pattern()[::16].double()
-
-    def solves(fn):
-        def run():
-            res = []
-            for t in range(P.shape[0]):
-                res.append(fn(P[t]))
-            return max(res)
-        best, worst = _best(run, repeats=5)
-        return best / P.shape[0], worst
-
-    def hybrid_one(p):
-        hy.solve(p, o)
-        return hy.last_residual.max().item()
-
-    def ctrl_one(c):
-        return lambda p: c.solve(p, o, tol=TOL, return_residual=True)[1].max().item()
-
-    t_hs, r_hs = solves(hybrid_one)
-    t_cs, r_cs = solves(ctrl_one(ctrl))
-    t_fs, r_fs = solves(ctrl_one(fast))
-    label = f"cold solve (us; max residual hybrid {r_hs * 1e3:.2f} mm)"
-    add(label, 1e6 * t_hs, f"WholeBodyController.solve to 1 mm, cold, torch route "
-        f"({r_cs * 1e3:.2f} mm)", 1e6 * t_cs, ">= 20x")
-    add(label, 1e6 * t_hs, f"WholeBodyController.solve to 1 mm, cold, numpy route "
-        f"({r_fs * 1e3:.2f} mm)", 1e6 * t_fs, "")
-
-    # --- batched
-    X = torch.cat([training_pattern()] * 4).double()
-    t_hb, _ = _best(lambda: hy.track(X, o), repeats=2)
-    res_hb = hy.last_residual.max().item()
-    t_cb, (_, r_cb) = _best(lambda: ctrl.solve(X, o, tol=TOL, return_residual=True), repeats=1)
-    add(f"batched, B = 1024 (us per query; max residual hybrid {res_hb * 1e3:.2f} mm, "
-        f"controller {r_cb.max().item() * 1e3:.2f} mm)", 1e6 * t_hb / 1024,
-        "WholeBodyController.solve, batch 1024", 1e6 * t_cb / 1024, "")
-    return rows
+    """:func:`torchrc.eval.speed.hybrid_speed` (training the default preset if no model)."""
+    return hybrid_speed(model or trained_reservoir(), robot or torchrc.load_robot("asimo"), row)
 
 
 def main(argv=None) -> None:

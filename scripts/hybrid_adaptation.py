@@ -29,25 +29,13 @@ from __future__ import annotations
 import argparse
 import copy
 import csv
-import time
 from pathlib import Path
 
 import torch
 
 import torchrc
-from torchrc.data import LEFT_CENTER, RIGHT_CENTER, TRAIN_OFFSETS, circle, training_pattern
-from torchrc.hybrid import GradientAdapter, HybridIK, ReservoirAdapter
-
-
-def cases():
-    P = training_pattern()
-    return {"tool20x": (P, torch.tensor([[0.05, 0.0, 0.0], [0.20, 0.0, 0.0]])),
-            "circle20": (circle(0.2, RIGHT_CENTER, 256, left=LEFT_CENTER),
-                         TRAIN_OFFSETS["default"])}
-
-
-def err(robot, model, x, o) -> float:
-    return torchrc.tool_tip_error(robot, model.predict(x, o), x, o)
+from torchrc.eval.adaptation import adaptation_run, cases, old_skills, plot_adaptation
+from torchrc.hybrid import GradientAdapter, ReservoirAdapter
 
 
 def main(argv=None) -> None:
@@ -80,9 +68,9 @@ def main(argv=None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     robot = torchrc.load_robot("asimo")
     ctrl = torchrc.WholeBodyController(robot)
-    P = training_pattern()
-    rehearsal = (torch.cat([P] * 4),
-                 torch.cat([TRAIN_OFFSETS[k].expand(256, 2, 3) for k in TRAIN_OFFSETS]))
+    skills = old_skills()
+    rehearsal = (torch.cat([x for x, _ in skills]),
+                 torch.cat([o.expand(x.shape[0], 2, 3) for x, o in skills]))
     wanted = set(a.models.split(","))
     if not wanted <= {"reservoir", "rnn"}:
         ap.error(f"--models must name reservoir and/or rnn, got {a.models!r}")
@@ -91,11 +79,10 @@ def main(argv=None) -> None:
         models["rnn"] = a.rnn_ckpt
     if not models:
         ap.error("no model to run (--rnn-ckpt missing?)")
-    protect = [(P, TRAIN_OFFSETS[k]) for k in TRAIN_OFFSETS] if a.protect else None
-    label = a.readout + (" + protect" if a.protect else "") + (" + rehearsal" if a.rehearsal
-                                                               else "")
+    protect = skills if a.protect else None
     reset = f" + reset/{a.reset_every}" if a.reset_every else ""
-    label += reset
+    label = a.readout + (" + protect" if a.protect else "") + (" + rehearsal" if a.rehearsal
+                                                               else "") + reset
     from torch.utils.tensorboard import SummaryWriter
 
     rows, curves, lines = [], {}, []
@@ -104,73 +91,36 @@ def main(argv=None) -> None:
         lines.append(f"- `{case}`: controller residual max {res_c[5:].max() * 1e3:.4f} mm "
                      "after the approach (reachable)")
         for name, path in models.items():
-            base = torchrc.load_model(path)
-            m = copy.deepcopy(base)
-            hy = HybridIK(m, robot, steps=3, controller=ctrl)
+            m = copy.deepcopy(torchrc.load_model(path))
             reh = rehearsal if a.rehearsal else None
-            t0 = time.perf_counter()
             learner = (ReservoirAdapter(m, bpdc_lr=a.bpdc_lr, rehearsal=reh, readout=a.readout,
                                         protect=protect, owm_alpha=a.owm_alpha,
                                         rls_delta=a.rls_delta, prior_weight=a.prior_weight,
                                         reset_every=a.reset_every)
                        if name == "reservoir" else GradientAdapter(m, lr=a.adam_lr, rehearsal=reh,
                                                                    reset_every=a.reset_every))
-            setup = time.perf_counter() - t0
-            before = err(robot, m, x, o)
-            train_before = [err(robot, base, P, TRAIN_OFFSETS[k]) for k in TRAIN_OFFSETS]
             w = SummaryWriter(str(out / "tb" / f"{name}-{case}"))
-            t0 = time.perf_counter()
-            per_rev, res_max = [], 0.0
-            for _ in range(a.revs):
-                n0 = len(learner.history)
-                hy.track(x, o, adapt=True, learner=learner)
-                res_max = max(res_max, float(hy.last_residual.max()))
-                h = learner.history[n0:]
-                for i, e in enumerate(h):
-                    w.add_scalar("adapt/feed_forward_error", e, n0 + i)
-                per_rev.append(sum(h) / len(h))
-                w.add_scalar("adapt/feed_forward_error_per_rev", per_rev[-1], len(per_rev))
-            wall = time.perf_counter() - t0
+            r = adaptation_run(m, robot, case, learner, revs=a.revs, controller=ctrl, writer=w)
             w.close()
-            after = err(robot, m, x, o)
-            train_after = [err(robot, m, P, TRAIN_OFFSETS[k]) for k in TRAIN_OFFSETS]
-            curves[(name, case)] = per_rev
-            first_below = next((i + 1 for i, e in enumerate(per_rev) if e < 0.01), None)
+            curves[(name, case)] = r["per_rev"]
             rule = label if name == "reservoir" else "adam" + (" + rehearsal" if a.rehearsal
                                                                 else "") + reset
             rows.append({"model": name, "rule": rule, "case": case, "rehearsal": a.rehearsal,
-                         "ff_rev1_cm": 100 * per_rev[0], "ff_last_cm": 100 * per_rev[-1],
-                         "first_rev_below_1cm": first_below,
-                         "predict_before_cm": 100 * before, "predict_after_cm": 100 * after,
-                         "refined_max_mm": 1e3 * res_max,
-                         "train_before_cm": " ".join(f"{100 * v:.2f}" for v in train_before),
-                         "train_after_cm": " ".join(f"{100 * v:.2f}" for v in train_after),
-                         "worst_train_change_pct": max(100 * (b2 / b1 - 1) for b1, b2 in
-                                                       zip(train_before, train_after)),
-                         "wall_s": wall, "setup_s": setup})
+                         "ff_rev1_cm": 100 * r["per_rev"][0], "ff_last_cm": 100 * r["per_rev"][-1],
+                         "first_rev_below_1cm": r["first_rev_below_1cm"],
+                         "predict_before_cm": 100 * r["predict_before"],
+                         "predict_after_cm": 100 * r["predict_after"],
+                         "refined_max_mm": 1e3 * r["refined_max"],
+                         "train_before_cm": " ".join(f"{100 * v:.2f}" for v in r["train_before"]),
+                         "train_after_cm": " ".join(f"{100 * v:.2f}" for v in r["train_after"]),
+                         "worst_train_change_pct": 100 * r["worst_change"],
+                         "wall_s": r["wall_s"]})
             print(rows[-1], flush=True)
     with open(out / "adaptation.csv", "w", newline="") as f:
         wr = csv.DictWriter(f, fieldnames=list(rows[0]))
         wr.writeheader()
         wr.writerows(rows)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
-    for i, case in enumerate(cases()):
-        for name in models:
-            c = curves[(name, case)]
-            ax[i].semilogy(range(1, len(c) + 1), [100 * v for v in c], "-o", ms=3, label=name)
-        ax[i].axhline(1.0, color="gray", lw=0.8, ls=":")
-        ax[i].set_title(f"{case} (reservoir: {label})")
-        ax[i].set_xlabel("revolution (256 samples)")
-        ax[i].grid(alpha=0.3)
-    ax[0].set_ylabel("feed-forward error, eq. (6) [cm]")
-    ax[1].legend()
-    fig.tight_layout()
-    fig.savefig(out / "adaptation.png", dpi=110)
+    plot_adaptation(curves, out / "adaptation.png", title=f"reservoir: {label}")
     md = [f"| model | rule | case | ff rev 1 [cm] | ff rev {a.revs} [cm] | first rev < 1 cm | "
           "predict before → after [cm] | refined max [mm] | training offsets before → after [cm] "
           "| worst change | wall [s] |",

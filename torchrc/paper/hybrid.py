@@ -3,7 +3,10 @@
 For the first seed of every trained model and for "no model" (``HybridIK(None, robot)``: the
 default posture for the first sample, then the previous solution), every sweep case is refined
 by :class:`torchrc.HybridIK` (:func:`torchrc.eval.refinement.refinement_rows`). Writes
-``refinement.csv`` and ``figures/refinement.png`` and returns the markdown section.
+``refinement.csv`` and ``figures/refinement.png`` and returns the markdown section. On the
+ASIMO-like robot the section also carries feedback-error learning on the two demonstration
+cases (:func:`adaptation_section`: ``adaptation.csv``, ``figures/adaptation.png``) and the
+batch-1 speed table (:func:`speed_section`).
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ from pathlib import Path
 
 from torchrc.eval.refinement import STEP_COUNTS, refinement_rows
 
-__all__ = ["GROUPS", "hybrid_section", "TARGET_M"]
+__all__ = ["GROUPS", "TARGET_M", "adaptation_section", "hybrid_section", "speed_section"]
 
 #: report groups: name -> sweeps
 GROUPS = {
@@ -122,3 +125,83 @@ def hybrid_section(out: Path, robot, models: dict, cases, *, progress: bool = Tr
     L += ["![refinement](figures/refinement.png)", ""]
     echo(f"      hybrid: {len(entries)} models x {len(cases)} cases refined")
     return "\n".join(L), rows, fig_path
+
+
+def adaptation_section(out: Path, robot, models: dict, *, revs: int = 20, echo=print
+                       ) -> tuple[str, list[dict]]:
+    """Feedback-error learning on the two demonstration cases (:mod:`torchrc.eval.adaptation`)
+    for the first seed of ``reservoir`` (RLS with the old-skill prior, and the paper's BPDC)
+    and ``rnn`` (Adam, the gradient peer), each on a copy of the model, with a reset every
+    revolution. Writes ``adaptation.csv``, ``figures/adaptation.png`` and TensorBoard scalars
+    (``tb/adapt/<rule>-<case>``); returns the markdown and the rows."""
+    import copy
+
+    from torch.utils.tensorboard import SummaryWriter
+
+    from torchrc.eval.adaptation import CASES, adaptation_run, old_skills, plot_adaptation
+    from torchrc.hybrid import GradientAdapter, ReservoirAdapter
+    from torchrc.paper.outputs import atomic_path
+    from torchrc.paper.report import write_csv
+
+    rules = []
+    if "reservoir" in models:
+        rules += [("reservoir, RLS + prior", models["reservoir"],
+                   lambda m: ReservoirAdapter(m, readout="rls", protect=old_skills(),
+                                              reset_every=256)),
+                  ("reservoir, BPDC", models["reservoir"],
+                   lambda m: ReservoirAdapter(m, bpdc_lr=0.01, reset_every=256))]
+    if "rnn" in models:
+        rules += [("rnn, Adam", models["rnn"],
+                   lambda m: GradientAdapter(m, lr=3e-5, reset_every=256))]
+    if not rules:
+        return "", []
+    rows, curves = [], {}
+    for name, model, make in rules:
+        for case in CASES:
+            m = copy.deepcopy(model)
+            tag = name.replace(", ", "-").replace(" + ", "+").replace(" ", "_")
+            w = SummaryWriter(str(out / "tb" / "adapt" / f"{tag}-{case}"))
+            r = adaptation_run(m, robot, case, make(m), revs=revs, writer=w)
+            w.close()
+            curves[(name, case)] = r["per_rev"]
+            rows.append({"rule": name, "case": case, "ff_rev1": r["per_rev"][0],
+                         "ff_last": r["per_rev"][-1], "first_rev_below_1cm":
+                         r["first_rev_below_1cm"] or "", "predict_before": r["predict_before"],
+                         "predict_after": r["predict_after"], "worst_change": r["worst_change"],
+                         "train_before": " ".join(f"{v:.5f}" for v in r["train_before"]),
+                         "train_after": " ".join(f"{v:.5f}" for v in r["train_after"]),
+                         "refined_max": r["refined_max"]})
+    write_csv(rows, out / "adaptation.csv", keys=tuple(rows[0]))
+    with atomic_path(out / "figures" / "adaptation.png") as tmp:
+        plot_adaptation(curves, Path(tmp))
+    L = ["### Feedback-error learning (`hybrid.track(..., adapt=True)`)", "",
+         f"{revs} revolutions (256 samples) of each case the networks never saw, in the hybrid loop "
+         "(`HybridIK(model, robot, steps=3)`); the teacher is the refined answer, the network is "
+         "reset and settled once per revolution. ff = feed-forward error (eq. 6, before "
+         "refinement) per revolution; predict = the test protocol on the case; training offsets "
+         "= predict on the training pattern with the four training offsets (forgetting; targets: "
+         "ff < 1 cm within 20 revolutions, training offsets at most 20 % worse).", "",
+         "| model, rule | case | ff rev 1 → last [cm] | first rev < 1 cm | predict before → after "
+         "[cm] | training offsets, worst change |",
+         "|---|---|---|---:|---|---:|"]
+    for r in rows:
+        L.append(f"| {r['rule']} | {r['case']} | {100 * r['ff_rev1']:.2f} → "
+                 f"{100 * r['ff_last']:.2f} | {r['first_rev_below_1cm'] or '–'} | "
+                 f"{100 * r['predict_before']:.2f} → {100 * r['predict_after']:.2f} | "
+                 f"{100 * r['worst_change']:+.0f} % |")
+    L += ["", "![adaptation](figures/adaptation.png)", ""]
+    echo(f"      adaptation: {len(rules)} rules x {len(CASES)} cases x {revs} revolutions")
+    return "\n".join(L), rows
+
+
+def speed_section(robot, model) -> str:
+    """The batch-1 speed table (:func:`torchrc.eval.speed.hybrid_speed`) for a reservoir model."""
+    from torchrc.eval.speed import hybrid_speed
+
+    rows = hybrid_speed(model, robot)
+    L = ["### Speed (this machine, this run; `scripts/bench_hybrid.py` measures the same)", "",
+         "| measure | HybridIK µs | anchor | anchor µs | ratio | target |",
+         "|---|---:|---|---:|---:|---|"]
+    for m, ours, an, a, target in rows:
+        L.append(f"| {m} | {ours:.1f} | {an} | {a:.1f} | {a / ours:.1f}× | {target} |")
+    return "\n".join(L + [""])

@@ -108,7 +108,10 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
                + [f"figures/{f}" for f in figure_files(models)]
                + [f"tb/{n}/seed{k}/hparams.yaml" for n in models for k in range(seeds)]
                + (["ablation/rows.csv", "ablation/ablation.md"] if ablation else [])
-               + (["refinement.csv", "figures/refinement.png"] if hybrid else []))
+               + (["refinement.csv", "figures/refinement.png"] if hybrid else [])
+               + (["adaptation.csv", "figures/adaptation.png"]
+                  if hybrid and str(robot) == "asimo" and {"reservoir", "rnn"} & set(models)
+                  else []))
     with OutputFolder(out, "torchrc reproduce", overwrite=overwrite, planned=planned):
         (out / "checkpoints").mkdir(exist_ok=True)
         (out / "figures").mkdir(exist_ok=True)
@@ -201,6 +204,14 @@ def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo,
         from torchrc.paper.hybrid import hybrid_section
 
         hybrid_md, _, _ = hybrid_section(out, robot, first, cases, progress=progress, echo=echo)
+        if str(robot_name) == "asimo":   # the demonstration cases are in this robot's workspace
+            from torchrc.paper.hybrid import adaptation_section, speed_section
+
+            adapt_md, _ = adaptation_section(out, robot, first, revs=2 if quick else 20,
+                                             echo=echo)
+            hybrid_md += "\n" + adapt_md
+            if "reservoir" in first:
+                hybrid_md += "\n" + speed_section(robot, first["reservoir"])
     wall = time.perf_counter() - t_start
     write_report(out / "report.md", rows, models + ensembles, timings, figures, seeds=seeds,
                  quick=quick,
