@@ -200,3 +200,14 @@ def test_reset_every_resets_on_schedule(trained):
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ValueError, match="reset_every"):
             ReservoirAdapter(model, reset_every=bad)
+
+
+def test_adaptation_run_arguments(trained):
+    from torchrc.eval.adaptation import adaptation_run
+
+    robot = torchrc.load_robot("asimo")
+    learner = ReservoirAdapter(copy.deepcopy(trained), bpdc_lr=None)
+    with pytest.raises(ValueError, match="case must be one of"):
+        adaptation_run(trained, robot, "circle99", learner)
+    with pytest.raises(ValueError, match="revs must be"):
+        adaptation_run(trained, robot, "circle20", learner, revs=0)

@@ -114,6 +114,14 @@ def test_reproduce_quick_end_to_end(tmp_path):
         assert part in report
     header = (out / "refinement.csv").read_text().splitlines()[0].split(",")
     assert {"steps", "error", "max_error"} <= set(header)
+    # the closed-loop section also carries feedback-error learning and the speed table
+    for part in ("Feedback-error learning", "reservoir, RLS + prior", "figures/adaptation.png",
+                 "### Speed", "cold solve"):
+        assert part in report, part
+    adapt = (out / "adaptation.csv").read_text().splitlines()
+    assert len(adapt) == 1 + 2 * 2 and adapt[0].startswith("rule,case,ff_rev1")
+    assert (out / "figures" / "adaptation.png").stat().st_size > 10_000
+    assert list((out / "tb" / "adapt").glob("*/events.out.tfevents.*"))
     for fig in ("fig2a_controller_offsets", "fig2b_controller_line", "fig4_training_pattern",
                 "fig5_top_trajectories", "fig5_bottom", "fig6a_network_offsets",
                 "fig6b_network_line", "fig7_top_circle_ytest", "fig7_bottom", "comparison"):
