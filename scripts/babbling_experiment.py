@@ -64,7 +64,7 @@ def run_babbling(name, kw, out: Path, postures: int, eval_every: int, seed: int)
     trainer.fit(m, datamodule=BabblingTicks(per_epoch))
     wall = time.perf_counter() - t0
     ckpt = out / f"{name}.ckpt"
-    trainer.save_checkpoint(ckpt)
+    trainer.save_checkpoint(ckpt, weights_only=False)
     errs = m.training_error()
     curve = [(0, sum(before.values()) / 4)] + list(m.curve)
     below = next((n for n, e in curve if e <= 0.02), None)

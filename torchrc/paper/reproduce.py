@@ -167,7 +167,7 @@ def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo,
             timings.setdefault(name, []).append(time.perf_counter() - t0)
             ckpt = out / "checkpoints" / f"{name}-seed{seed}.ckpt"
             with atomic_path(ckpt) as tmp:
-                cli.trainer.save_checkpoint(tmp)
+                cli.trainer.save_checkpoint(tmp, weights_only=False)   # full: exact resume
             model = cli.model.eval()
             bar = tqdm(total=len(cases), desc=f"{name} seed {seed} sweeps", leave=False,
                        disable=not progress)
