@@ -109,12 +109,15 @@ def test_hybrid_refine_numpy_route_equals_fast_steps(robot):
     d = TRAIN_OFFSETS["x-off"].double()[None]
     q0 = ctrl.default_posture[None].clone()
     hy = HybridIK(None, robot, steps=4, tol=1e-12, controller=ctrl)
-    q_h, res, taken = hy.refine(q0, x, d)
-    q = q0
-    for _ in range(4):
-        q = ctrl.step(q, x, d, hy.alpha, limit_speed=False).q
-    assert taken.tolist() == [4]
-    assert torch.equal(q_h, q)
+    for compiled in (True, False):   # the C step, and numpy operations reusing the kinematics
+        ctrl.fast_step.compiled = compiled
+        q_h, res, taken = hy.refine(q0, x, d)
+        q = q0
+        for _ in range(4):
+            q = ctrl.step(q, x, d, hy.alpha, limit_speed=False).q
+        assert taken.tolist() == [4]
+        assert torch.equal(q_h, q), compiled
+    ctrl.fast_step.compiled = True
     tips = robot.tool_tips(q_h, d)
     assert torch.allclose(res, torch.linalg.vector_norm(tips - x, dim=-1), rtol=0, atol=1e-12)
     # and the torch route of the same refinement agrees to rounding

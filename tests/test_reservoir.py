@@ -338,3 +338,5 @@ def test_reset_state_x0_and_replayed_predict_start():
     assert torch.equal(net.x, x0) and net.x.data_ptr() != x0.data_ptr()
     with pytest.raises(ValueError, match="x0 must have shape"):
         net.reset_state(2, x0=x0)
+    with pytest.raises(ValueError, match="x0 contains NaN"):
+        net.reset_state(1, x0=torch.full_like(x0, float("nan")))

@@ -143,16 +143,22 @@ class HybridIK:
                              f"{tuple(q.shape)}, {tuple(targets.shape)}, {tuple(offsets.shape)}")
         if ctrl.uses_numpy(q, targets, offsets):
             fast, lo, hi = ctrl.fast_step, ctrl.fast_step.lo, ctrl.fast_step.hi
+            reuse = fast.uses_kinematics   # False: the compiled step computes its own
             kin = None   # the kinematics of the last residual: the next step starts there
 
             def residual(q, x, d):
                 nonlocal kin
-                kin = fast.kinematics(q, d)
-                r = kin[0] - x
+                if reuse:
+                    kin = fast.kinematics(q, d)
+                    tips = kin[0]
+                else:
+                    tips = self.robot.tree.numpy_tips_and_jacobian(q, d, False)[0]
+                r = tips - x
                 return np.sqrt((r * r).sum(-1))
 
             def step(q, x, d, keep):
-                return fast(q, x, d, self.alpha, self.speed_limit, fast.select(kin, keep))[0]
+                k = fast.select(kin, keep) if reuse else None
+                return fast(q, x, d, self.alpha, self.speed_limit, k)[0]
 
             q, res, taken = _refine_loop(
                 np.minimum(np.maximum(q.numpy(), lo), hi), targets.numpy(), offsets.numpy(),

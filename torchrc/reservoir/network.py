@@ -282,6 +282,8 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         if x0 is not None:
             if tuple(x0.shape) != (K, batch, N):
                 raise ValueError(f"x0 must have shape ({K}, {batch}, {N}), got {tuple(x0.shape)}")
+            if not torch.isfinite(x0).all():
+                raise ValueError("x0 contains NaN or inf")
             x = x0.to(dtype=self.dtype, device=self.device, copy=True)   # the state is written
         else:
             r = self.state_range

@@ -132,7 +132,7 @@ class ReservoirRuns:
             x = torch.stack([(torch.rand(1, self.n_neurons, generator=g, dtype=torch.float64)
                               * 2 - 1) * self.state_range for g in gens])
             start = (key, x.to(dtype=self.dtype, device=self.device))
-            object.__setattr__(self, "_start_cache", start)
+            self._start_cache = start
         return start[1]
 
     @torch.no_grad()

@@ -29,6 +29,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg.lapack import dposv, sposv
 
+from torchrc.robot.native import NativeStep
+
 __all__ = ["NumpyStep"]
 
 
@@ -77,8 +79,6 @@ class NumpyStep:
         self.native = None
         route = self.tree.numpy_route(self.frames)
         if route.native is not None:
-            from torchrc.robot.native import NativeStep
-
             gz = self.gaze
             self.native = NativeStep(
                 route.native, arrays=dict(
@@ -88,6 +88,12 @@ class NumpyStep:
                 scalars=dict(lam0_sq=self.lam0_sq, c_e=self.c_e, eps=self.eps, gain=self.gain,
                              gaze_step=0.0 if gz is None else gz[2]),
                 gaze=-1 if gz is None else gz[0], gaze_node=route.N + 2 if gz else 0)
+
+    @property
+    def uses_kinematics(self) -> bool:
+        """Whether a ``kin`` passed to the step is used (False on the compiled step, which
+        evaluates its own kinematics in the same C call)."""
+        return not (self.compiled and self.native is not None)
 
     def kinematics(self, q: np.ndarray, offsets: np.ndarray) -> tuple:
         """What the step needs of the forward kinematics at q (B, n): (tips (B, 2, 3),

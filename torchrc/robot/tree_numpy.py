@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from torchrc.robot import native
+
 if TYPE_CHECKING:
     from torchrc.robot.tree import KinematicTree
 
@@ -101,8 +103,6 @@ class NumpyTree:
         self._coef = {}
         self.native = None
         if dt == np.float64:
-            from torchrc.robot import native
-
             lib = native.load()
             if lib is not None:
                 self.native = native.NativeTree(
