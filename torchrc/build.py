@@ -34,15 +34,13 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from torchrc.errors import CacheError
+
 __all__ = ["CacheError", "cache_dir", "compile_library", "dlopen", "open_verified", "sha256_of"]
 
 FLAGS = ["-O3", "-march=native", "-fPIC", "-shared", "-fopenmp-simd", "-fno-math-errno"]
 #: link variants tried in order: with the vector math library (``-DRC_MVEC``), then without
 MVEC_VARIANTS = ((["-DRC_MVEC"], ["-lmvec", "-lm"]), ([], ["-lm"]))
-
-
-class CacheError(RuntimeError):
-    """The kernel cache folder cannot be trusted or used (the message says why and what to do)."""
 
 
 def cache_dir(create: bool = True) -> Path:

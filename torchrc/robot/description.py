@@ -36,7 +36,7 @@ from pathlib import Path
 
 import torch
 
-from torchrc.robot.errors import KinematicsError, UnknownNameError
+from torchrc.errors import KinematicsError, MissingPackageError, UnknownNameError
 from torchrc.robot.urdf import origin_matrix, read_urdf
 
 __all__ = ["PAPER_ARM_LENGTH", "Description", "MissingPackageError", "Workspace",
@@ -46,10 +46,6 @@ __all__ = ["PAPER_ARM_LENGTH", "Description", "MissingPackageError", "Workspace"
 PAPER_ARM_LENGTH = 0.43
 _KEYS = {"name", "urdf", "tips", "tool_frame", "active", "locked", "default_posture", "weights",
          "velocity_limits", "exact_origins", "workspace", "controller", "notes"}
-
-
-class MissingPackageError(KinematicsError):
-    """The robot's URDF comes from a package that is not installed."""
 
 
 @dataclass(frozen=True)
