@@ -265,21 +265,22 @@ def test_sweep_refuses_to_replace_a_foreign_rows_csv(mlp_ckpt, tmp_path, capsys)
 def test_output_folder_keeps_user_files_and_removes_only_its_own(tmp_path):
     from torchrc.paper.outputs import MANIFEST, OutputFolder
 
+    from torchrc.paper.outputs import atomic_write
+
     out = tmp_path / "run"
     with OutputFolder(out, "test", planned=["rows.csv", "figures/a.png"]):
-        (out / "rows.csv").write_text("v1")
-        (out / "figures").mkdir()
-        (out / "figures" / "a.png").write_text("a1")
-        (out / "figures" / "old.png").write_text("stale")
+        atomic_write(out / "rows.csv", "v1")
+        atomic_write(out / "figures" / "a.png", "a1")
+        atomic_write(out / "figures" / "old.png", "stale")
     assert (out / MANIFEST).is_file()
     (out / "figures" / "mine.txt").write_text("user")          # the user adds a file
     with OutputFolder(out, "test", planned=["rows.csv", "figures/a.png"]):
         assert not (out / "figures" / "old.png").exists()     # the previous run's outputs go
         assert (out / "figures" / "mine.txt").read_text() == "user"
-        (out / "rows.csv").write_text("v2")
+        atomic_write(out / "rows.csv", "v2")
     import json
     listed = json.loads((out / MANIFEST).read_text())["files"]
-    assert listed == ["rows.csv"] and (out / "figures" / "mine.txt").exists()
+    assert list(listed) == ["rows.csv"] and (out / "figures" / "mine.txt").exists()
     # a user's file under an output name that the manifest does not list: refused
     (out / "figures" / "a.png").write_text("user's a")
     with pytest.raises(FileExistsError, match="figures/a.png"):

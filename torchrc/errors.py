@@ -9,8 +9,9 @@ This module imports nothing from torchrc: every layer may use it.
 
 from __future__ import annotations
 
-__all__ = ["CacheError", "KinematicsError", "KinematicsWarning", "MissingPackageError",
-           "TorchrcError", "TorchrcWarning", "UnknownNameError", "URDFError"]
+__all__ = ["CacheError", "CheckpointError", "KinematicsError", "KinematicsWarning",
+           "MissingPackageError", "OutputBusyError", "OutputPathError", "TorchrcError",
+           "TorchrcWarning", "UnknownNameError", "URDFError"]
 
 
 class TorchrcError(Exception):
@@ -42,6 +43,18 @@ class MissingPackageError(KinematicsError):
 
 class CacheError(TorchrcError, RuntimeError):
     """A cache folder cannot be trusted or used (the message says why and what to do)."""
+
+
+class OutputPathError(TorchrcError, OSError):
+    """An output path that would leave its output folder or go through a symbolic link."""
+
+
+class OutputBusyError(TorchrcError, OSError):
+    """Another torchrc run holds the output folder's lock."""
+
+
+class CheckpointError(TorchrcError, ValueError):
+    """A checkpoint file that torchrc refuses to load (unreadable, modified, not torchrc's)."""
 
 
 class KinematicsWarning(TorchrcWarning):

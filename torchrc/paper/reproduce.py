@@ -81,6 +81,20 @@ def _figures_to_tensorboard(tb_dir: Path, figures: dict, models) -> None:
         w.close()
 
 
+def _claim_hparams(logger, cli) -> None:
+    """Write the run's ``hparams.yaml`` (what Lightning would write) through torchrc's atomic
+    writer before training: it enters the output manifest the moment it exists, so even a killed
+    run's copy is recognised and replaced by the rerun (Lightning never rewrites an existing one)."""
+    from lightning.pytorch.core.saving import save_hparams_to_yaml
+
+    from torchrc.paper.outputs import atomic_path
+
+    dm = cli.datamodule
+    hp = {**cli.model.hparams_initial, **(dm.hparams_initial if dm is not None else {})}
+    with atomic_path(Path(logger.log_dir) / "hparams.yaml") as tmp:
+        save_hparams_to_yaml(tmp, {k: v for k, v in hp.items() if k != "_class_path"})
+
+
 def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bool = False,
               progress: bool = True, echo=print, ablation: bool = False,
               overwrite: bool = False, hybrid: bool = True, robot: str = "asimo") -> dict:
@@ -163,6 +177,7 @@ def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo,
                 if progress else []})
             t0 = time.perf_counter()
             logger = cli.trainer.logger
+            _claim_hparams(logger, cli)
             cli.trainer.fit(cli.model, cli.datamodule)
             timings.setdefault(name, []).append(time.perf_counter() - t0)
             ckpt = out / "checkpoints" / f"{name}-seed{seed}.ckpt"
