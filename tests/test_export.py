@@ -111,3 +111,85 @@ def test_baseline_step_round_trip(kind, tmp_path):
             ref = m(u)
     ref = m.robot.clamp(ref.double()).float()
     assert (torch.stack(got) - ref).abs().max() < 1e-5
+
+
+def _runner(path, fmt):
+    """A step function (u, s) -> (q, s') numpy-free, through the exported file."""
+    if fmt == "torchscript":
+        step = torch.jit.load(str(path))
+        return lambda u, s: step(u, s)
+    if fmt == "pt2":
+        step = torch.export.load(str(path)).module()
+        return lambda u, s: step(u, s)
+    ort = pytest.importorskip("onnxruntime", reason="onnxruntime not installed (optional)")
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+
+    def run(u, s):
+        q, s2 = sess.run(["q", "state_next"], {"u": u.numpy(), "state": s.numpy()})
+        return torch.from_numpy(q), torch.from_numpy(s2)
+    return run
+
+
+@pytest.mark.parametrize("fmt", ["torchscript", "onnx", "pt2"])
+def test_exported_step_never_commands_nan(model, tmp_path, fmt):
+    """A NaN/inf target holds the last command and keeps the model state (so the run continues
+    as if the bad sample had not come); a NaN state from the caller is reset, never NaN out."""
+    f = export_step(model, tmp_path / f"step.{fmt}", fmt)
+    meta = json.loads((tmp_path / f"step.{fmt}.json").read_text())
+    run = _runner(f, fmt)
+    u = _inputs(40)
+    s = torch.tensor(meta["initial_state"])
+    qs, states = [], []
+    for u_t in u[:20]:
+        q, s = run(u_t, s)
+        qs.append(q)
+        states.append(s)
+    for bad in (float("nan"), float("inf"), -float("inf")):
+        u_bad = u[20].clone()
+        u_bad[7] = bad
+        q, s_next = run(u_bad, s)
+        assert torch.isfinite(q).all()
+        assert torch.equal(q, qs[-1])                   # the last command, held
+        assert torch.equal(s_next, s)                   # the model state is kept
+    n = meta["inputs"]["state"][0] - len(meta["joint_names"])
+    poisoned = s.clone()
+    poisoned[:n] = float("nan")                        # a corrupted state from the caller
+    poisoned[n:] = float("nan")
+    q, s3 = run(u[0], poisoned)
+    assert torch.isfinite(q).all() and torch.isfinite(s3).all()
+    lo, hi = torch.tensor(meta["lower"]), torch.tensor(meta["upper"])
+    assert ((q >= lo) & (q <= hi)).all()
+
+
+def test_export_uses_fresh_temporary_files(model, tmp_path):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    (tmp_path / "m.pt.tmp").symlink_to(victim)
+    (tmp_path / "m.pt.json.tmp").write_text("a user's file")
+    export_step(model, tmp_path / "m.pt", "torchscript")
+    assert victim.read_text() == "precious"
+    assert (tmp_path / "m.pt.json.tmp").read_text() == "a user's file"
+    assert torch.jit.load(str(tmp_path / "m.pt")) is not None
+
+
+def test_cli_export_into_a_missing_folder_is_one_line(model, tmp_path, capsys):
+    import lightning as L
+
+    from torchrc.cli import main
+
+    ckpt = tmp_path / "m.ckpt"
+    trainer = L.Trainer(logger=False, enable_checkpointing=False, max_epochs=0)
+    trainer.strategy.connect(model)
+    trainer.save_checkpoint(ckpt)
+    assert main(["export", "--ckpt", str(ckpt), "--out", str(tmp_path / "nope" / "m.pt")]) == 2
+    err = capsys.readouterr().err
+    assert "does not exist" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "nope").exists()
+
+
+def test_export_limits_are_inside_the_float64_limits(model, tmp_path):
+    export_step(model, tmp_path / "s.pt", "torchscript")
+    meta = json.loads((tmp_path / "s.pt.json").read_text())
+    lo = torch.tensor(meta["lower"], dtype=torch.float32).double()
+    hi = torch.tensor(meta["upper"], dtype=torch.float32).double()
+    assert (lo >= model.robot.lower).all() and (hi <= model.robot.upper).all()

@@ -16,7 +16,7 @@ COMMANDS = {
     "fit": "train one model from a config (LightningCLI): torchrc fit --config reservoir",
     "sweep": "run every generalization sweep on a checkpoint: torchrc sweep --ckpt PATH",
     "export": "write a model's single step for a control loop: torchrc export --ckpt PATH "
-              "--format torchscript|onnx --out FILE",
+              "--format torchscript|onnx|pt2 --out FILE",
     "demo": "load the robot and draw a few postures (a quick look at the kinematics)",
 }
 
@@ -169,6 +169,7 @@ def main(argv=None) -> int:
         print(_usage())
         return 0
     cmd, rest = argv[0], argv[1:]
+    from torchrc.errors import TorchrcError
     handlers = {"demo": _demo, "reproduce": _reproduce, "fit": _fit, "sweep": _sweep,
                 "export": _export}
     if cmd not in handlers:
@@ -176,7 +177,7 @@ def main(argv=None) -> int:
         return 2
     try:
         handlers[cmd](rest)
-    except (ValueError, KeyError, FileNotFoundError, OSError) as exc:
+    except (ValueError, KeyError, FileNotFoundError, OSError, TorchrcError) as exc:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"torchrc {cmd}: error: {msg}", file=sys.stderr)
         return 2

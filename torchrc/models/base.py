@@ -42,6 +42,7 @@ import torch
 
 from torchrc.data.inputs import as_inputs, column_stats, offset_segments, split_inputs
 from torchrc.models.checkpoint import CheckpointedModel, check_device
+from torchrc.models.limits import inward_limits
 from torchrc.reservoir.online import decay_gamma
 from torchrc.robot.metrics import tool_tip_distances
 
@@ -181,10 +182,12 @@ class IKModule(CheckpointedModel, L.LightningModule):
         return self.predict(targets, offsets, clamp=False)
 
     def clamp_to_limits(self, q: torch.Tensor) -> torch.Tensor:
-        """q (..., 15) clamped to the robot's joint limits; warns once (per model) when an angle
-        moved by more than :data:`CLAMP_WARN_MARGIN`."""
-        lo = self.robot.lower.to(q)
-        hi = self.robot.upper.to(q)
+        """q (..., 15) clamped to the robot's joint limits in q's dtype, the limits rounded
+        inwards (:func:`torchrc.models.limits.inward_limits`: a float32 result never lies past
+        the float64 limits); warns once (per model) when an angle moved by more than
+        :data:`CLAMP_WARN_MARGIN`."""
+        lo, hi = inward_limits(self.robot.lower, self.robot.upper, q.dtype)
+        lo, hi = lo.to(q.device), hi.to(q.device)
         out = torch.maximum(torch.minimum(q, hi), lo)
         if q.numel() and not getattr(self, "_clamp_warned", False) \
                 and float((q - out).abs().max()) > CLAMP_WARN_MARGIN:

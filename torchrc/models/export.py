@@ -8,12 +8,32 @@ The exported graph is one time step, state in -> joint angles and state out::
     s  (S,)   float32  the model's state (reservoir: activations x of eqs. 2-5, S = 15 + 500;
                        GRU: hidden state, S = layers * hidden; MLP: a dummy (1,))
     q  (15,)  float32  joint angles in ``robot.joint_names`` order, radians (hip height in metres),
-                       clamped to the joint limits
+                       clamped to the joint limits (rounded inwards to float32, so never past them)
+
+The state is ``s = [m, q_last]``: the model's own state ``m`` (reservoir: activations x of
+eqs. 2-5, ``M = 15 + 500``; GRU: hidden state, ``M = layers * hidden``; MLP: a dummy (1,)) followed
+by the last command ``q_last`` (15,), so ``S = M + 15``.
+
+**Never NaN.** A control loop must never command NaN: when the input ``u`` or the state holds
+NaN/inf, or the network's output or next state would, the step *holds the last command*
+(``q = q_last``; a NaN/inf ``q_last`` is replaced by the start posture, the joint-wise clamp of 0)
+and keeps the model state unchanged (a non-finite model state is reset to ``initial_state``).
+So one bad sample (a dropped sensor frame) costs one held step, not the rest of the run.
 
 Start from ``initial_state`` and, for a recurrent model, step ``settle_steps`` times on the first
 input before using the output — exactly the ``predict`` protocol. Both are written next to the
 model file as ``FILE.json`` (with joint names, limits and units), so a C++ or ROS node needs
 nothing else.
+
+Formats: ``onnx`` (torch's dynamo exporter, ``torch.onnx.export(dynamo=True)``; needs ``onnx`` and
+``onnxscript``: ``pip install 'torchrc[export]'``), ``pt2`` (``torch.export.save`` of the
+``torch.export`` program: load with ``torch.export.load(f).module()``, or compile it for C++ with
+AOTInductor) and ``torchscript`` (``torch.jit.trace``; deprecated in torch 2.13 but kept: it is
+the one format libtorch C++ loads without a compiler -- torch.export's C++ route, AOTInductor,
+compiles a platform-specific shared library at export time and needs a C++ toolchain there).
+
+Files are written with :func:`torchrc.atomic.atomic_path` (fresh temporary file, then rename):
+a planted ``FILE.tmp`` (or a link of that name) is never touched. The folder must exist.
 
 Reservoir step (eqs. 2-4): ``y = [x_O, f(a ∘ x_M + b)]``, ``x' = W [ (u - c) / σ, y ]``, ``q = x'_O``.
 """
@@ -22,22 +42,26 @@ from __future__ import annotations
 
 import copy
 import json
+import warnings
 from pathlib import Path
 
 import torch
 from torch import nn
 
+from torchrc.atomic import atomic_path, atomic_write
+from torchrc.models.limits import inward_limits
 from torchrc.models.registry import kind_of
 
-__all__ = ["FORMATS", "export_step", "step_module"]
+__all__ = ["FORMATS", "SafeStep", "export_step", "step_module"]
 
-FORMATS = ("torchscript", "onnx")
+FORMATS = ("torchscript", "onnx", "pt2")
 
 
 class ReservoirStep(nn.Module):
-    """One step of a single :class:`torchrc.Reservoir`: (u (R,), x (N,)) -> (q (O,), x' (N,))."""
+    """One step of a single :class:`torchrc.Reservoir`: (u (R,), x (N,)) -> (q (O,), x' (N,)),
+    q unclamped (:class:`SafeStep` clamps and guards)."""
 
-    def __init__(self, net, lower, upper) -> None:
+    def __init__(self, net) -> None:
         super().__init__()
         if net.n_networks != 1:
             raise ValueError("export needs a single network (Reservoir.select(k) picks one)")
@@ -48,22 +72,19 @@ class ReservoirStep(nn.Module):
         self.register_buffer("bias", net.bias.detach()[0].to(f32).clone())
         self.register_buffer("centre", net.input_centre.detach().to(f32).clone())
         self.register_buffer("scale", net.input_scale.detach().to(f32).clone())
-        self.register_buffer("lower", lower.to(f32).clone())
-        self.register_buffer("upper", upper.to(f32).clone())
 
     def forward(self, u: torch.Tensor, x: torch.Tensor):
         O = self.n_outputs
         y_res = torch.sigmoid(self.gain * x[O:] + self.bias)
         z = torch.cat([(u - self.centre) / self.scale, x[:O], y_res])
         x_next = self.weight @ z
-        q = torch.minimum(torch.maximum(x_next[:O], self.lower), self.upper)
-        return q, x_next
+        return x_next[:O], x_next
 
 
 class GRUStep(nn.Module):
-    """One step of the GRU baseline: (u (12,), h (L·H,)) -> (q (15,), h')."""
+    """One step of the GRU baseline: (u (12,), h (L·H,)) -> (q (15,), h'), q unclamped."""
 
-    def __init__(self, model, lower, upper) -> None:
+    def __init__(self, model) -> None:
         super().__init__()
         self.gru = copy.deepcopy(model.gru).float().cpu()
         self.readout = copy.deepcopy(model.readout).float().cpu()
@@ -71,35 +92,64 @@ class GRUStep(nn.Module):
         self.hidden = int(model.hparams.hidden_size)
         for name in ("u_mean", "u_std", "q_mean", "q_std"):
             self.register_buffer(name, getattr(model, name).detach().float().cpu().clone())
-        self.register_buffer("lower", lower.float().clone())
-        self.register_buffer("upper", upper.float().clone())
 
     def forward(self, u: torch.Tensor, h: torch.Tensor):
         x = ((u - self.u_mean) / self.u_std).reshape(1, 1, -1)
         y, h_next = self.gru(x, h.reshape(self.layers, 1, self.hidden))
         q = self.q_mean + self.q_std * self.readout(y.reshape(-1))
-        q = torch.minimum(torch.maximum(q, self.lower), self.upper)
         return q, h_next.reshape(-1)
 
 
 class FeedForwardStep(nn.Module):
-    """A state-less model (MLP) as a step: (u (12,), s (1,)) -> (q (15,), s)."""
+    """A state-less model (MLP) as a step: (u (12,), s (1,)) -> (q (15,), s), q unclamped."""
 
-    def __init__(self, model, lower, upper) -> None:
+    def __init__(self, model) -> None:
         super().__init__()
         self.net = copy.deepcopy(model.net).float().cpu().eval()
         for name in ("u_mean", "u_std", "q_mean", "q_std"):
             self.register_buffer(name, getattr(model, name).detach().float().cpu().clone())
-        self.register_buffer("lower", lower.float().clone())
-        self.register_buffer("upper", upper.float().clone())
 
     def forward(self, u: torch.Tensor, s: torch.Tensor):
         q = self.q_mean + self.q_std * self.net(((u - self.u_mean) / self.u_std).reshape(1, -1))
-        return torch.minimum(torch.maximum(q.reshape(-1), self.lower), self.upper), s
+        return q.reshape(-1), s
+
+
+def _finite(t: torch.Tensor) -> torch.Tensor:
+    return torch.isfinite(t).all()
+
+
+class SafeStep(nn.Module):
+    """A model step that never commands NaN (module docstring): (u (12,), s (M + O,)) ->
+    (q (O,), s'), ``s = [model state (M,), last command (O,)]``, q clamped to float32 limits
+    rounded inwards."""
+
+    def __init__(self, inner: nn.Module, x0: torch.Tensor, lower, upper) -> None:
+        super().__init__()
+        self.inner = inner
+        lo, hi = inward_limits(lower, upper, torch.float32)
+        self.n_model = int(x0.numel())
+        self.register_buffer("lower", lo)
+        self.register_buffer("upper", hi)
+        self.register_buffer("x0", x0.float().clone())
+        self.register_buffer("start", torch.minimum(torch.maximum(torch.zeros_like(lo), lo), hi))
+
+    def initial_state(self) -> torch.Tensor:
+        """(M + O,) float32: the model's initial state and the start posture as last command."""
+        return torch.cat([self.x0, self.start])
+
+    def forward(self, u: torch.Tensor, s: torch.Tensor):
+        x, q_last = s[: self.n_model], s[self.n_model:]
+        q_last = torch.where(torch.isfinite(q_last), q_last, self.start)
+        q_raw, x_next = self.inner(u, x)
+        ok = _finite(u) & _finite(x) & _finite(q_raw) & _finite(x_next)
+        q = torch.where(ok, torch.minimum(torch.maximum(q_raw, self.lower), self.upper), q_last)
+        x_keep = torch.where(torch.isfinite(x), x, self.x0)
+        x_out = torch.where(ok, x_next, x_keep)
+        return q, torch.cat([x_out, q])
 
 
 def step_module(model):
-    """model -> (step nn.Module, initial_state (S,) float32, settle_steps int)."""
+    """model -> (:class:`SafeStep` nn.Module, initial_state (M + O,) float32, settle_steps int)."""
     robot = model.robot
     lo, hi = robot.lower.detach().cpu(), robot.upper.detach().cpu()
     net = getattr(model, "reservoir", None)
@@ -108,48 +158,71 @@ def step_module(model):
         net = copy.deepcopy(net).cpu()
         gen = torch.Generator().manual_seed(net.predict_seed)
         x0 = net.reset_state(1, generator=[gen])[0, 0]
-        return ReservoirStep(net, lo, hi).eval(), x0.float(), int(net.settle_steps)
-    if hasattr(model, "gru"):
+        inner, settle = ReservoirStep(net), int(net.settle_steps)
+    elif hasattr(model, "gru"):
         n = int(model.hparams.num_layers) * int(model.hparams.hidden_size)
-        return GRUStep(model, lo, hi).eval(), torch.zeros(n), int(model.settle_steps)
-    if kind == "mlp":
-        return FeedForwardStep(model, lo, hi), torch.zeros(1), 0
-    raise ValueError(f"export supports the reservoir, GRU and MLP models, not {kind}")
+        inner, x0, settle = GRUStep(model), torch.zeros(n), int(model.settle_steps)
+    elif kind == "mlp":
+        inner, x0, settle = FeedForwardStep(model), torch.zeros(1), 0
+    else:
+        raise ValueError(f"export supports the reservoir, GRU and MLP models, not {kind}")
+    step = SafeStep(inner.eval(), x0.float(), lo, hi).eval()
+    return step, step.initial_state(), settle
+
+
+def _write_graph(step: nn.Module, example: tuple, tmp: Path, fmt: str) -> None:
+    with torch.no_grad():
+        if fmt == "torchscript":
+            with warnings.catch_warnings():   # kept on purpose (module docstring)
+                warnings.filterwarnings("ignore", category=DeprecationWarning,
+                                        message=r".*torch\.jit.*")
+                torch.jit.save(torch.jit.trace(step, example), str(tmp))
+        elif fmt == "pt2":
+            torch.export.save(torch.export.export(step, example), str(tmp))
+        else:
+            try:
+                import onnx  # noqa: F401
+                import onnxscript  # noqa: F401
+            except ImportError as exc:
+                raise ValueError(f"ONNX export needs the packages onnx and onnxscript ({exc}); "
+                                 "pip install 'torchrc[export]'") from None
+            prog = torch.onnx.export(step, example, input_names=["u", "state"],
+                                     output_names=["q", "state_next"], dynamo=True,
+                                     external_data=False, verbose=False)
+            prog.save(str(tmp), external_data=False)
 
 
 def export_step(model, out, fmt: str = "torchscript") -> Path:
-    """Write the model's step to ``out`` (TorchScript ``.pt`` or ONNX ``.onnx``) and ``out.json``.
+    """Write the model's step to ``out`` (TorchScript ``.pt``, ONNX ``.onnx`` or torch.export
+    ``.pt2``) and ``out.json``.
 
-    Returns the path written. ``ValueError`` for an unknown format or model kind.
+    Returns the path written. ``ValueError`` for an unknown format or model kind,
+    ``FileNotFoundError`` when ``out``'s folder does not exist.
     """
     if fmt not in FORMATS:
         raise ValueError(f"format must be one of {FORMATS}, got {fmt!r}")
     out = Path(out)
-    step, x0, settle = step_module(model)
-    u0 = torch.zeros(12)
-    tmp = out.with_name(out.name + ".tmp")
-    with torch.no_grad():
-        if fmt == "torchscript":
-            torch.jit.save(torch.jit.trace(step, (u0, x0)), str(tmp))
-        else:
-            torch.onnx.export(step, (u0, x0), str(tmp), input_names=["u", "state"],
-                              output_names=["q", "state_next"], dynamo=False)
+    if not out.parent.is_dir():
+        raise FileNotFoundError(f"cannot write {out}: the folder {out.parent} does not exist")
+    step, s0, settle = step_module(model)
     robot = model.robot
+    O = robot.dof
+    with atomic_path(out) as tmp:
+        _write_graph(step, (torch.zeros(12), s0), tmp, fmt)
     meta = {
         "format": fmt, "model": type(model).__name__, "robot": getattr(robot, "name", None),
         "inputs": {"u": [12, "[o_left, o_right, e_left, e_right] in metres (offsets in the "
                              "wrist frames W, targets in the world frame)"],
-                   "state": [int(x0.numel()), "model state; start from initial_state"]},
-        "outputs": {"q": [robot.dof, "joint angles in joint_names order (rad; prismatic: m), "
-                                     "clamped to the limits"],
-                    "state_next": [int(x0.numel()), "feed back as state"]},
+                   "state": [int(s0.numel()), f"[model state ({step.n_model}), last command "
+                             f"({O})]; start from initial_state"]},
+        "outputs": {"q": [O, "joint angles in joint_names order (rad; prismatic: m), "
+                             "clamped to the limits; never NaN: a NaN/inf input or state holds "
+                             "the last command"],
+                    "state_next": [int(s0.numel()), "feed back as state"]},
         "settle_steps": settle, "joint_names": list(robot.joint_names),
-        "lower": robot.lower.tolist(), "upper": robot.upper.tolist(),
-        "initial_state": x0.tolist(),
+        "lower": step.lower.tolist(), "upper": step.upper.tolist(),
+        "initial_state": s0.tolist(),
+        "on_nan": "hold the last command (state[-n_joints:]); the model state is kept",
     }
-    tmp.replace(out)
-    side = out.with_name(out.name + ".json")
-    side_tmp = side.with_name(side.name + ".tmp")
-    side_tmp.write_text(json.dumps(meta, indent=1))
-    side_tmp.replace(side)
+    atomic_write(out.with_name(out.name + ".json"), json.dumps(meta, indent=1))
     return out
