@@ -22,6 +22,7 @@ def test_inward_limits_stay_inside(a, b):
 
 def test_float32_predictions_stay_inside_the_float64_limits():
     from torchrc.baselines.mlp import MLPIK
+
     from torchrc.data import TRAIN_OFFSETS, training_pattern
 
     m = MLPIK(hidden=[4]).eval()

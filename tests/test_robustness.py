@@ -263,9 +263,7 @@ def test_sweep_refuses_to_replace_a_foreign_rows_csv(mlp_ckpt, tmp_path, capsys)
 
 
 def test_output_folder_keeps_user_files_and_removes_only_its_own(tmp_path):
-    from torchrc.paper.outputs import MANIFEST, OutputFolder
-
-    from torchrc.paper.outputs import atomic_write
+    from torchrc.paper.outputs import MANIFEST, OutputFolder, atomic_write
 
     out = tmp_path / "run"
     with OutputFolder(out, "test", planned=["rows.csv", "figures/a.png"]):
