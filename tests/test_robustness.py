@@ -14,7 +14,7 @@ from torch.utils.data import DataLoader, TensorDataset
 
 import torchrc
 from torchrc.data.inputs import as_inputs
-from torchrc.models.checkpoint import DIGEST_KEY, weights_digest
+from torchrc.models.checkpoint import DIGEST_KEY, content_digest, weights_digest
 
 OFFSETS = ([[0.05, 0.0, 0.0], [0.05, 0.0, 0.0]], [[0.05, 0.0, 0.0], [0.10, 0.0, 0.0]])
 
@@ -125,6 +125,7 @@ def test_nan_weights_are_named(mlp_ckpt, tmp_path):
     ckpt = torch.load(mlp_ckpt, weights_only=True)
     ckpt["state_dict"]["net.2.bias"][3] = float("nan")
     ckpt[DIGEST_KEY] = weights_digest(ckpt["state_dict"])  # a consistent file, NaN inside
+    ckpt["torchrc_file_digest"] = content_digest(ckpt)
     torch.save(ckpt, tmp_path / "nan.ckpt")
     with pytest.raises(ValueError, match=r"nan.ckpt: tensor 'net.2.bias' contains NaN"):
         torchrc.load_model(tmp_path / "nan.ckpt")
@@ -138,7 +139,7 @@ def test_checkpoint_without_lightning_keys(tmp_path):
 
 def test_checkpoint_without_digest_still_loads_with_a_warning(mlp_ckpt, tmp_path):
     ckpt = torch.load(mlp_ckpt, weights_only=True)
-    del ckpt[DIGEST_KEY]
+    del ckpt[DIGEST_KEY], ckpt["torchrc_file_digest"]
     torch.save(ckpt, tmp_path / "old.ckpt")
     with pytest.warns(UserWarning, match="no weights digest"):
         model = torchrc.load_model(tmp_path / "old.ckpt")

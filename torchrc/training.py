@@ -76,6 +76,22 @@ class TorchrcCLI(LightningCLI):
 
             verify_checkpoint(path)
 
+    def fit(self, model, **kwargs) -> None:
+        """``trainer.fit``; ``--ckpt_path last`` with no last checkpoint is an error (Lightning
+        would warn and train from scratch)."""
+        if kwargs.get("ckpt_path") != "last":
+            return self.trainer.fit(model, **kwargs)
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.filterwarnings("error", message=r".*there is no last checkpoint available")
+            try:
+                return self.trainer.fit(model, **kwargs)
+            except UserWarning as exc:
+                raise ValueError("--ckpt_path last: there is no last checkpoint to resume from "
+                                 f"({self.trainer.default_root_dir}); drop --ckpt_path to train "
+                                 "from scratch") from exc
+
     def before_instantiate_classes(self) -> None:
         cfg = self.config.get(self.subcommand) if self.subcommand else self.config
         try:
@@ -106,9 +122,22 @@ def _expand_config_args(args: list[str]) -> list[str]:
     return out
 
 
+def _verify_resume_arg(args: list[str]) -> None:
+    """A ``--ckpt_path FILE`` on the command line passes torchrc's checks before LightningCLI
+    reads the file's hyper-parameters (which it does while parsing, before ``before_fit``)."""
+    for i, a in enumerate(args):
+        path = args[i + 1] if a == "--ckpt_path" and i + 1 < len(args) else (
+            a.split("=", 1)[1] if a.startswith("--ckpt_path=") else None)
+        if path and path not in ("last", "best", "hpc", "registry"):
+            from torchrc.models.checkpoint import verify_checkpoint
+
+            verify_checkpoint(path)
+
+
 def run_cli(args: list[str]) -> None:
     """``torchrc fit ...``: LightningCLI with its subcommands (fit, validate, ...)."""
     args = _expand_config_args(args)
+    _verify_resume_arg(args)
     old = sys.argv
     try:
         sys.argv = ["torchrc"]  # the arguments come through ``args``, not the process's argv

@@ -283,11 +283,11 @@ class IKModule(CheckpointedModel, L.LightningModule):
         return [g for loader in self._train_loaders() for g in _loader_generators(loader)]
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
-        super().on_save_checkpoint(checkpoint)  # kind, class path, weights digest
         checkpoint[RNG_KEY] = {
             "module": {k: g.get_state() for k, g in self.generators().items()},
             "loader": [g.get_state() for g in self._train_loader_generators()],
         }
+        super().on_save_checkpoint(checkpoint)  # kind, class path, digests (last: covers all)
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         rng = checkpoint.get(RNG_KEY) or {}

@@ -9,9 +9,14 @@ What a checkpoint must hold, and what ``load_model`` checks before it builds any
   the checkpoint records its kind (``torchrc_kind``) and, for older readers, its class path
   (``torchrc_class``); old class paths are aliases of their kinds; anything else is refused;
 * the Lightning entries ``state_dict`` and ``hyper_parameters`` are present;
-* the SHA-256 digest of the weights (``torchrc_digest``, written at save time by
-  :class:`CheckpointedModel`) matches the loaded weights: a flipped byte is an error, not a
-  different network (checkpoints written before digests existed load with a warning);
+* the SHA-256 digest of *everything in the file* torchrc or Lightning reads
+  (``torchrc_file_digest``: weights, hyper-parameters, optimizer and scheduler states, loops,
+  callback states, generator states, ... -- every entry but the digests themselves, written at
+  save time by :class:`CheckpointedModel` after every other entry, :func:`content_digest`)
+  matches: a flipped bit in the hyper-parameters or an Adam moment is an error, not a different
+  network; a checkpoint with only the older weights digest (``torchrc_digest``) is checked on its
+  weights and loads with a warning that the rest is not covered; one without digests loads with
+  a warning;
 * every floating-point tensor of the weights is finite.
 
 Errors are ``ValueError`` naming the file (and the tensor). The model is built from its
@@ -32,13 +37,14 @@ import torch
 from torchrc.devices import check_device
 from torchrc.models import registry
 
-__all__ = ["CLASS_KEY", "DIGEST_KEY", "KIND_KEY", "SAFE_GLOBALS", "CheckpointedModel",
-           "checkpoint_kind", "check_device", "count_optimizer_step", "load_model",
-           "verify_checkpoint", "weights_digest"]
+__all__ = ["CLASS_KEY", "DIGEST_KEY", "FILE_DIGEST_KEY", "KIND_KEY", "SAFE_GLOBALS",
+           "CheckpointedModel", "checkpoint_kind", "check_device", "content_digest",
+           "count_optimizer_step", "load_model", "verify_checkpoint", "weights_digest"]
 
 CLASS_KEY = "torchrc_class"
 KIND_KEY = "torchrc_kind"
 DIGEST_KEY = "torchrc_digest"
+FILE_DIGEST_KEY = "torchrc_file_digest"
 def _safe_globals() -> list:
     """Classes a checkpoint may contain besides what ``weights_only`` always allows (dict,
     OrderedDict, list, tuple, numbers, str, None, tensors): Lightning's ``AttributeDict`` (a plain
@@ -72,8 +78,47 @@ def weights_digest(state_dict) -> str:
     return h.hexdigest()
 
 
+def _feed(h, v, depth: int = 0) -> None:
+    """Canonical bytes of a checkpoint value into the hash ``h`` (type-tagged, so 1, 1.0, "1",
+    True, (1,) and [1] all differ; mappings in sorted key order)."""
+    if depth > 200:
+        raise ValueError("checkpoint structure nested too deeply")
+    if isinstance(v, torch.Tensor):
+        t = v.detach().cpu().contiguous()
+        h.update(f"T{t.dtype}{tuple(t.shape)}:".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    elif isinstance(v, dict):
+        items = sorted(v.items(), key=lambda kv: (type(kv[0]).__name__, repr(kv[0])))
+        h.update(f"D{len(items)}:".encode())
+        for k, x in items:
+            _feed(h, k, depth + 1)
+            _feed(h, x, depth + 1)
+    elif isinstance(v, (list, tuple)):
+        h.update(f"{'L' if isinstance(v, list) else 'U'}{len(v)}:".encode())
+        for x in v:
+            _feed(h, x, depth + 1)
+    elif isinstance(v, (set, frozenset)):
+        h.update(f"S{len(v)}:".encode())
+        for r in sorted(repr(x) for x in v):
+            h.update(r.encode() + b";")
+    else:
+        r = f"{type(v).__name__}:{v!r}".encode()
+        h.update(f"V{len(r)}:".encode() + r)
+
+
+def content_digest(checkpoint: dict) -> str:
+    """SHA-256 over every entry of a checkpoint dict except the digests themselves
+    (:func:`_feed`: names, dtypes, shapes, bytes, values)."""
+    h = hashlib.sha256()
+    _feed(h, {k: v for k, v in checkpoint.items() if k not in (DIGEST_KEY, FILE_DIGEST_KEY)})
+    return h.hexdigest()
+
+
 class CheckpointedModel:
-    """Mixin for LightningModules: records kind, class path and weights digest at save time."""
+    """Mixin for LightningModules: records kind, class path, the weights digest and the digest of
+    the whole checkpoint at save time. Subclasses that add entries in ``on_save_checkpoint`` add
+    them *before* calling ``super().on_save_checkpoint`` (Lightning calls the module's hook after
+    every other entry is in place), so the file digest covers them."""
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:  # Lightning hook
         cls = type(self)
@@ -83,6 +128,7 @@ class CheckpointedModel:
             checkpoint[KIND_KEY] = kind
         if "state_dict" in checkpoint:
             checkpoint[DIGEST_KEY] = weights_digest(checkpoint["state_dict"])
+        checkpoint[FILE_DIGEST_KEY] = content_digest(checkpoint)
 
 
 def count_optimizer_step(module) -> None:
@@ -136,13 +182,21 @@ def _verify(ckpt: dict, path: Path) -> None:
     sd = ckpt["state_dict"]
     if not isinstance(sd, dict) or not isinstance(ckpt["hyper_parameters"], dict):
         raise ValueError(f"{path}: 'state_dict' and 'hyper_parameters' must be dicts")
-    digest = ckpt.get(DIGEST_KEY)
-    if digest is None:
+    digest, full = ckpt.get(DIGEST_KEY), ckpt.get(FILE_DIGEST_KEY)
+    if digest is None and full is None:
         warnings.warn(f"{path} has no weights digest (written before torchrc recorded one); its "
                       "integrity cannot be checked", UserWarning, stacklevel=3)
-    elif digest != weights_digest(sd):
+    if digest is not None and digest != weights_digest(sd):
         raise ValueError(f"{path}: the weights do not match the digest stored when the checkpoint "
                          "was saved (the file is corrupted or was modified)")
+    if full is not None and full != content_digest(ckpt):
+        raise ValueError(f"{path}: the checkpoint's contents (hyper-parameters, optimizer or "
+                         "training state) do not match the digest stored when it was saved (the "
+                         "file is corrupted or was modified)")
+    if full is None and digest is not None:
+        warnings.warn(f"{path} was written by an older torchrc: its digest covers the weights "
+                      "only, not the hyper-parameters or the optimizer state", UserWarning,
+                      stacklevel=3)
     for name, t in sd.items():
         if isinstance(t, torch.Tensor) and (t.is_floating_point() or t.is_complex()) \
                 and not torch.isfinite(t).all():
