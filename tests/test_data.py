@@ -198,13 +198,13 @@ def test_cache_reused_and_invalidated(tmp_path):
 
 def test_cache_dir_from_environment(tmp_path, monkeypatch):
     monkeypatch.setenv("TORCHRC_CACHE", str(tmp_path / "env"))
-    assert D.cache_dir() == tmp_path / "env"
+    assert D.cache_dir() == tmp_path / "env" / "data"     # torchrc.cachedir's private "data"
     monkeypatch.delenv("TORCHRC_CACHE")
-    assert D.cache_dir().parts[-2:] == (".cache", "torchrc")
+    assert D.cache_dir().parts[-3:] == (".cache", "torchrc", "data")
     monkeypatch.setenv("TORCHRC_CACHE", str(tmp_path / "env"))
     robot = _copy_robot(tmp_path)
     D.training_set(robot, pattern=D.training_pattern(n=4))
-    assert len(list((tmp_path / "env").glob("training_set-*.pt"))) == 1
+    assert len(list((tmp_path / "env" / "data").glob("training_set-*.pt"))) == 1
 
 
 def test_training_set_bad_inputs(robot):

@@ -1,23 +1,43 @@
 """On-disk cache of generated ground truth (never committed).
 
-Files live in ``cache_dir()``: ``$TORCHRC_CACHE`` if set, else ``~/.cache/torchrc``. Each entry is
-``<name>-<key[:20]>.pt`` where the key is a SHA-256 over everything that determines the data
-(the URDF's bytes, joint order and tip links, the target pattern and offsets, the controller's
-settings, ``DATA_VERSION``). A changed URDF or setting gives a new key, so stale data is never
-read; an entry that cannot be read or whose stored key differs is regenerated.
+Files live in ``cache_dir()`` = ``torchrc.cachedir.private_dir("data")`` (``$TORCHRC_CACHE/data``,
+default ``~/.cache/torchrc/data``), or in an explicit ``directory``; either folder must pass the
+private-cache rules of :mod:`torchrc.cachedir` (a real folder owned by the user, not writable by
+group or others, no parent another user could swap), else :class:`~torchrc.errors.CacheError`.
+Each entry is ``<name>-<key[:20]>.pt`` where the key is a SHA-256 over everything that determines
+the data (the URDF's bytes, joint order and tip links, the target pattern and offsets, the
+controller's settings, ``DATA_VERSION``). A changed URDF or setting gives a new key, so stale data
+is never read.
+
+An entry is one file: the line ``torchrc-cache 1 <sha256>`` and the ``torch.save`` bytes the
+digest covers. It is used only if it is a regular file (not a link) owned by the user and not
+writable by group or others, its digest matches, it loads with ``weights_only=True``, its stored key
+matches, and the caller's ``verify`` accepts it (the ground-truth entries recompute the forward
+kinematics of a sample of the cached joint angles and compare the tool tips with the targets and
+stored residuals: :func:`torchrc.data.groundtruth.check_sample`). Anything else is regenerated,
+with a :class:`~torchrc.errors.TorchrcWarning` saying why. Entries are written with
+:func:`torchrc.atomic.atomic_path` (fresh temporary file, fsync, rename; mode 0600); a failed write
+(a full disk) warns and returns the generated data uncached.
 """
 
 from __future__ import annotations
 
+import errno
 import hashlib
+import io
 import json
 import os
-import tempfile
+import stat
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import torch
+
+from torchrc import cachedir
+from torchrc.atomic import atomic_path
+from torchrc.errors import CacheError, TorchrcWarning
 
 __all__ = ["DATA_VERSION", "cache_dir", "cache_key", "cached", "robot_fingerprint"]
 
@@ -25,12 +45,15 @@ __all__ = ["DATA_VERSION", "cache_dir", "cache_key", "cached", "robot_fingerprin
 DATA_VERSION = 2
 
 
+#: First line of an entry: magic, format version, SHA-256 of the rest.
+_MAGIC = b"torchrc-cache 1 "
+
+
 def cache_dir(path=None) -> Path:
-    """The cache folder: ``path`` if given, else ``$TORCHRC_CACHE``, else ``~/.cache/torchrc``."""
+    """The cache folder: ``path`` if given, else ``cachedir.root() / "data"`` (not created)."""
     if path is not None:
         return Path(path)
-    env = os.environ.get("TORCHRC_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "torchrc"
+    return cachedir.root() / "data"
 
 
 def _canon(x):
@@ -72,52 +95,113 @@ def robot_fingerprint(robot, urdf: bytes | None = None) -> dict:
     return fp
 
 
-def _check_writable(folder: Path, directory) -> None:
-    """``OSError`` naming the folder and where it came from when the cache cannot be written."""
+def _source(directory) -> str:
+    if directory is not None:
+        return "the cache_dir argument"
+    if os.environ.get("TORCHRC_CACHE"):
+        return "TORCHRC_CACHE"
+    return "the default ~/.cache/torchrc; set TORCHRC_CACHE to choose another"
+
+
+def _folder(directory) -> Path:
+    """The checked cache folder (created 0700). ``OSError`` naming the folder and where it came
+    from when it cannot be created; :class:`CacheError` when it cannot be trusted."""
+    folder = cache_dir(directory)
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=folder, prefix=".write-test-")
-        os.close(fd)
-        os.unlink(probe)
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        folder.mkdir(mode=0o700, exist_ok=True)
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise PermissionError(errno.EACCES, "permission denied")
     except OSError as exc:
-        if directory is not None:
-            source = "the cache_dir argument"
-        elif os.environ.get("TORCHRC_CACHE"):
-            source = "TORCHRC_CACHE"
-        else:
-            source = "the default ~/.cache/torchrc; set TORCHRC_CACHE to choose another"
-        raise OSError(f"cache folder {folder} ({source}) is not writable: {exc.strerror or exc}; "
-                      "point TORCHRC_CACHE to a writable folder") from exc
+        raise OSError(f"cache folder {folder} ({_source(directory)}) is not writable: "
+                      f"{exc.strerror or exc}; point TORCHRC_CACHE to a writable folder") from None
+    return cachedir.check_private(folder)
+
+
+def _read_entry(path: Path) -> bytes | str:
+    """The payload of an entry, or a string saying why it cannot be trusted."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except FileNotFoundError:
+        return ""
+    except OSError as exc:
+        return f"it cannot be opened ({exc.strerror}; a link is refused)"
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            return "it is not a regular file"
+        if st.st_uid != os.getuid():
+            return f"it is owned by uid {st.st_uid}, not by you"
+        if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+            return f"it is writable by group or others (mode {stat.S_IMODE(st.st_mode):o})"
+        with os.fdopen(os.dup(fd), "rb") as f:
+            blob = f.read()
+    finally:
+        os.close(fd)
+    head, _, payload = blob.partition(b"\n")
+    if not head.startswith(_MAGIC):
+        return "it is not a torchrc cache entry (no digest line)"
+    if hashlib.sha256(payload).hexdigest().encode() != head[len(_MAGIC):]:
+        return "its contents do not match its digest (corrupted or modified)"
+    return payload
+
+
+def _load(path: Path, key: str, verify) -> tuple[dict | None, str]:
+    payload = _read_entry(path)
+    if isinstance(payload, str):
+        return None, payload
+    try:
+        data = torch.load(io.BytesIO(payload), map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - any unpickling problem: regenerate
+        return None, f"it cannot be loaded ({type(exc).__name__})"
+    if not isinstance(data, dict) or data.get("_key") != key:
+        return None, "its stored key differs"
+    data.pop("_key")
+    if verify is not None:
+        why = verify(data)
+        if why:
+            return None, why
+    return data, ""
+
+
+def _store(path: Path, data: dict, key: str) -> None:
+    buf = io.BytesIO()
+    torch.save({**data, "_key": key}, buf)
+    payload = buf.getvalue()
+    try:
+        with atomic_path(path, private=True) as tmp:
+            with open(tmp, "wb") as f:
+                f.write(_MAGIC + hashlib.sha256(payload).hexdigest().encode() + b"\n")
+                f.write(payload)
+    except OSError as exc:
+        warnings.warn(f"could not store the data cache entry {path.name} in {path.parent} "
+                      f"({exc.strerror or exc}); continuing without caching it", TorchrcWarning,
+                      stacklevel=3)
 
 
 def cached(name: str, key: str, build: Callable[[], dict], *, directory=None,
-           enabled: bool = True) -> tuple[dict, bool]:
+           enabled: bool = True, verify: Callable[[dict], str] | None = None
+           ) -> tuple[dict, bool]:
     """Load entry ``name``/``key`` or build it (a dict of tensors and plain values) and store it.
 
     Returns ``(data, from_cache)``. With ``enabled=False`` the cache is neither read nor written.
-    Writing is atomic (temporary file + rename) so concurrent runs never read half a file. An
-    unwritable cache folder raises ``OSError`` naming it (and ``TORCHRC_CACHE``) before ``build``.
+    ``verify(data) -> str``: an empty string accepts a loaded entry, else the reason it is wrong
+    (the entry is then regenerated, with a warning). The folder is checked before ``build``
+    (module docstring): an unwritable one raises ``OSError`` naming it (and ``TORCHRC_CACHE``), an
+    untrusted one :class:`~torchrc.errors.CacheError`.
     """
     if not enabled:
         return build(), False
-    folder = cache_dir(directory)
+    folder = _folder(directory)
     path = folder / f"{name}-{key[:20]}.pt"
-    if path.is_file():
-        try:
-            data = torch.load(path, map_location="cpu", weights_only=True)
-            if isinstance(data, dict) and data.get("_key") == key:
-                data.pop("_key")
-                return data, True
-        except Exception:  # noqa: BLE001, S110 - unreadable entry: regenerate it
-            pass
-    _check_writable(folder, directory)  # before the (long) generation, not after it
+    data, why = _load(path, key, verify)
+    if data is not None:
+        return data, True
+    if why:
+        warnings.warn(f"data cache entry {path} is not used: {why}; regenerating it",
+                      TorchrcWarning, stacklevel=2)
     data = build()
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}-", suffix=".tmp")
-    os.close(fd)
-    try:
-        torch.save({**data, "_key": key}, tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    _store(path, data, key)
     return data, False
+
+

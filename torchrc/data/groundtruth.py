@@ -24,7 +24,11 @@ from torchrc.robot.control import WholeBodyController
 from torchrc.robot.errors import KinematicsError
 from torchrc.robot.kinematics import ToolKinematics
 
-__all__ = ["TrainingSet", "default_controller", "ground_truth", "training_set"]
+__all__ = ["CHECK_SAMPLES", "TrainingSet", "check_sample", "default_controller", "ground_truth",
+           "training_set"]
+
+#: Samples of a cached entry whose forward kinematics is recomputed on load.
+CHECK_SAMPLES = 16
 
 _SETTLE = ("solve", "cycle", "none")
 #: controller residual (m) on a robot's placed training pattern above which its workspace is
@@ -85,6 +89,33 @@ def default_controller(robot=None, controller=None) -> WholeBodyController:
     return WholeBodyController(robot)
 
 
+def check_sample(robot: ToolKinematics, q, targets, offsets, residual,
+                 n: int = CHECK_SAMPLES) -> str:
+    """Why cached ground truth is wrong, or "" when it is right: the tool tips of ``n`` joint
+    vectors spread over q (..., T, n_joints) are recomputed (eq. 1) and their distances to
+    ``targets`` (..., T, 2, 3) must equal the stored ``residual`` (..., T, 2) to 1e-6 m (float64;
+    1e-4 m for a float32 robot). ``offsets`` (..., T, 2, 3)."""
+    try:
+        q = torch.as_tensor(q).reshape(-1, robot.dof)
+        e = torch.as_tensor(targets).reshape(-1, 2, 3)
+        o = torch.as_tensor(offsets).reshape(-1, 2, 3)
+        r = torch.as_tensor(residual).reshape(-1, 2)
+    except (RuntimeError, TypeError, ValueError) as exc:
+        return f"its arrays do not fit the robot ({exc})"
+    if not (q.shape[0] == e.shape[0] == o.shape[0] == r.shape[0]) or q.shape[0] == 0:
+        return "its arrays have inconsistent lengths"
+    idx = torch.linspace(0, q.shape[0] - 1, min(n, q.shape[0])).round().long()
+    dt = robot.dtype
+    tips = robot.tool_tips(q[idx].to(dt), o[idx].to(dt))
+    dist = torch.linalg.vector_norm(tips - e[idx].to(dt), dim=-1)
+    tol = 1e-6 if dt == torch.float64 else 1e-4
+    gap = (dist - r[idx].to(dt)).abs()
+    if not torch.isfinite(gap).all() or float(gap.max()) > tol:
+        return (f"the forward kinematics of its joint angles misses the stored residual by "
+                f"{float(gap.nan_to_num(float('inf')).max()):.3g} m (tampered or stale)")
+    return ""
+
+
 def training_set(robot: ToolKinematics | None = None,
                  controller: WholeBodyController | None = None, *, pattern=None, offsets=None,
                  settle_cycles: int = 1, cache: bool = True, cache_dir=None) -> TrainingSet:
@@ -132,7 +163,21 @@ def training_set(robot: ToolKinematics | None = None,
                 "residual": res.reshape(K * P, 2).to(torch.float64).cpu(),
                 "targets": targets.clone(), "offsets": offs.clone(), "names": names}
 
-    data, hit = cached("training_set", key, build, directory=cache_dir, enabled=cache)
+    def verify(data: dict) -> str:
+        K, P = len(names), pat.shape[0]
+        try:
+            same = (list(data["names"]) == names
+                    and torch.equal(data["targets"], pat.expand(K, P, 2, 3).reshape(K * P, 2, 3))
+                    and torch.equal(data["offsets"], O[:, None].expand(K, P, 2, 3)
+                                    .reshape(K * P, 2, 3)))
+        except (KeyError, TypeError, RuntimeError):
+            same = False
+        if not same:
+            return "its targets or offsets are not the ones its key stands for"
+        return check_sample(robot, data["d"], data["targets"], data["offsets"], data["residual"])
+
+    data, hit = cached("training_set", key, build, directory=cache_dir, enabled=cache,
+                       verify=verify)
     worst = float(data["residual"].max())
     if pattern is None and offsets_given is None and worst > UNREACHABLE:
         raise KinematicsError(
@@ -182,7 +227,14 @@ def ground_truth(targets, offsets, robot: ToolKinematics | None = None,
 
     key = cache_key(kind="ground_truth", robot=robot_fingerprint(ctrl.robot, ctrl.urdf_bytes),
                     controller=ctrl.settings.as_dict(), targets=x, offsets=d, settle=settle)
-    data, _ = cached("ground_truth", key, build, directory=cache_dir, enabled=cache)
+    def verify(data: dict) -> str:
+        try:
+            return check_sample(ctrl.robot, data["q"], x, d.expand_as(x), data["residual"])
+        except KeyError as exc:
+            return f"it has no {exc}"
+
+    data, _ = cached("ground_truth", key, build, directory=cache_dir, enabled=cache,
+                     verify=verify)
     q, res = data["q"], data["residual"]
     if not batched:
         q, res = q[0], res[0]
