@@ -91,11 +91,11 @@ def test_cache_owned_by_another_uid_is_refused_as_that_uid(shared_tmp):
     root = shared_tmp / "cache"
     (root / "data").mkdir(parents=True, mode=0o700)          # this uid's cache...
     root.chmod(0o755)
-    code = ("import os; os.environ['TORCHRC_CACHE'] = %r\n"
+    code = (f"import os; os.environ['TORCHRC_CACHE'] = {str(root)!r}\n"
             "from torchrc import cachedir\n"
             "from torchrc.errors import CacheError\n"
             "try:\n    cachedir.private_dir('data', create=False)\nexcept CacheError as e:\n"
-            "    print('refused:', e)\nelse:\n    print('trusted')\n") % str(root)
+            "    print('refused:', e)\nelse:\n    print('trusted')\n")
     r = _as_nobody(code, shared_tmp)
     assert "refused:" in r.stdout and "owned by uid 0" in r.stdout, r.stdout + r.stderr
 

@@ -232,7 +232,7 @@ def test_every_kind_clamps_and_takes_only_integer_seeds(kind, monkeypatch):
     model = cls(seed=3, **small)
     monkeypatch.setattr(model, "predict_u", lambda u: torch.full((u.shape[0], 15), 50.0))
     q = model.predict(torchrc.data.circle(0.1, n=4), torchrc.data.TRAIN_OFFSETS["default"])
-    from torchrc.models.limits import inward_limits   # float32 limits rounded inwards
+    from torchrc.models.limits import inward_limits  # float32 limits rounded inwards
 
     hi = inward_limits(model.robot.lower, model.robot.upper, torch.float32)[1]
     assert torch.equal(q, hi.expand(4, 15)) and (q.double() <= model.robot.upper).all()

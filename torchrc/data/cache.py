@@ -37,7 +37,7 @@ import torch
 
 from torchrc import cachedir
 from torchrc.atomic import atomic_path
-from torchrc.errors import CacheError, TorchrcWarning
+from torchrc.errors import TorchrcWarning
 
 __all__ = ["DATA_VERSION", "cache_dir", "cache_key", "cached", "robot_fingerprint"]
 
