@@ -37,9 +37,9 @@ from pathlib import Path
 import torch
 
 from torchrc.errors import KinematicsError, MissingPackageError, UnknownNameError
-from torchrc.robot.urdf import origin_matrix, read_urdf
+from torchrc.robot.urdf import MAX_LENGTH, MAX_VALUE, origin_matrix, read_urdf
 
-__all__ = ["PAPER_ARM_LENGTH", "Description", "MissingPackageError", "Workspace",
+__all__ = ["PAPER_ARM_LENGTH", "Description", "MissingPackageError", "Workspace", "check_values",
            "load_description", "shipped_robots"]
 
 #: The arm length (shoulder to wrist point, m) the paper's 10 cm circles and 5 cm offsets are for
@@ -169,6 +169,7 @@ def load_description(name_or_path) -> Description:
     unknown = sorted(set(raw) - _KEYS)
     if unknown:
         raise KinematicsError(f"{src}: unknown keys {unknown}; known are {sorted(_KEYS)}")
+    check_values(src, raw)
     for key in ("urdf", "tips", "active", "workspace"):
         if key not in raw:
             raise KinematicsError(f"{src}: '{key}' is missing")
@@ -226,6 +227,89 @@ def load_description(name_or_path) -> Description:
                     controller=dict(raw.get("controller") or {}))
     d.locked = _lock_rest(d, locked)
     return d
+
+
+_WORKSPACE_KEYS = {"left_center", "right_center", "scale", "arm_length"}
+
+
+def check_values(src, raw: dict) -> None:
+    """Types and magnitudes of a parsed ``robot.yaml`` (``raw``: its top-level mapping), before
+    anything is built from it: one :class:`~torchrc.errors.KinematicsError` naming the file and the
+    entry. Strings where text is meant, mappings where mappings are, booleans as YAML booleans
+    (``exact_origins: 'false'`` is refused, not read as True), numbers as numbers (not strings or
+    booleans) and no absurd magnitudes (a string that reads as a number counts: YAML 1.1 reads ``1e-3`` as one), (lengths up to ``MAX_LENGTH`` m, angles and joint values up
+    to ``MAX_VALUE``), and only the known keys inside ``workspace``."""
+    def fail(msg):
+        raise KinematicsError(f"{src}: {msg}")
+
+    def number(what, v, bound, positive=False) -> None:
+        if isinstance(v, str):       # YAML 1.1 reads 1e-3 (no dot) as a string
+            try:
+                v = float(v)
+            except ValueError:
+                v = None
+            if v is None:
+                fail(f"{what} must be a number, got a string that is not one")
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            fail(f"{what} must be a number, got {v!r} ({type(v).__name__})")
+        if not math.isfinite(v) or abs(v) > bound or (positive and v <= 0):
+            fail(f"{what} must be a finite number{' > 0' if positive else ''} of magnitude at "
+                 f"most {bound:g}, got {v!r}")
+
+    def vector(what, v, bound) -> None:
+        if not isinstance(v, (list, tuple)) or len(v) != 3:
+            fail(f"{what} must be a list of 3 numbers, got {v!r}")
+        for i, x in enumerate(v):
+            number(f"{what}[{i}]", x, bound)
+
+    def mapping(what, v) -> dict:
+        if v is None:
+            return {}
+        if not isinstance(v, dict):
+            fail(f"{what} must be a mapping, got {v!r} ({type(v).__name__})")
+        return v
+
+    if "name" in raw and not isinstance(raw["name"], str):
+        fail(f"name must be a string, got {raw['name']!r}")
+    u = raw.get("urdf")
+    if isinstance(u, dict):
+        if not all(isinstance(u.get(k), str) for k in ("package", "path")):
+            fail("urdf must be a path or {package: <name>, path: <file in it>} (strings)")
+    elif u is not None and not isinstance(u, str):
+        fail(f"urdf must be a path (a string), got {u!r}")
+    tips = mapping("tips", raw.get("tips"))
+    if not all(isinstance(v, str) for v in tips.values()):
+        fail(f"tips must map left/right to link names (strings), got {tips!r}")
+    active = raw.get("active")
+    if isinstance(active, list) and not all(isinstance(a, str) for a in active):
+        fail(f"active must be a list of joint names (strings), got {active!r}")
+    tf = mapping("tool_frame", raw.get("tool_frame"))
+    for side, e in tf.items():
+        e = mapping(f"tool_frame.{side}", e)
+        bad = sorted(set(e) - {"xyz", "rpy"})
+        if bad:
+            fail(f"tool_frame.{side}: unknown keys {bad}; known are ['rpy', 'xyz']")
+        if "xyz" in e:
+            vector(f"tool_frame.{side}.xyz", e["xyz"], MAX_LENGTH)
+        if "rpy" in e:
+            vector(f"tool_frame.{side}.rpy", e["rpy"], MAX_VALUE)
+    for key in ("locked", "default_posture", "weights", "velocity_limits"):
+        for joint, v in mapping(key, raw.get(key)).items():
+            number(f"{key}.{joint}", v, MAX_VALUE)
+    if "exact_origins" in raw and not isinstance(raw["exact_origins"], bool):
+        fail(f"exact_origins must be true or false (a YAML boolean), got "
+             f"{raw['exact_origins']!r} ({type(raw['exact_origins']).__name__})")
+    mapping("controller", raw.get("controller"))
+    ws = mapping("workspace", raw.get("workspace"))
+    unknown = sorted(set(ws) - _WORKSPACE_KEYS)
+    if unknown:
+        fail(f"workspace: unknown keys {unknown}; known are {sorted(_WORKSPACE_KEYS)}")
+    for k in ("left_center", "right_center"):
+        if k in ws:
+            vector(f"workspace.{k}", ws[k], MAX_LENGTH)
+    for k in ("scale", "arm_length"):
+        if k in ws:
+            number(f"workspace.{k}", ws[k], MAX_LENGTH, positive=True)
 
 
 def _lock_rest(d: Description, locked: dict) -> dict:

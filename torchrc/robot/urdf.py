@@ -10,7 +10,11 @@ extension tags), and of a joint only its name, type, origin, parent, child, axis
 are kept. Then, with a clear ``URDFError`` (a ``ValueError``) naming the joint or link:
 
 - duplicate link or joint names, joints naming missing links, unsupported joint types (planar),
-  and NaN/inf or malformed numbers in an origin, axis, limit or mimic are refused;
+  and NaN/inf or malformed numbers in an origin, axis, limit or mimic are refused; so are absurd
+  finite ones, which would give NaN/inf tool tips: an origin ``xyz`` or a tool frame beyond
+  :data:`MAX_LENGTH` m, an ``rpy`` or joint limit beyond :data:`MAX_VALUE`, a mimic multiplier
+  beyond :data:`MAX_VALUE`, and an ``<axis>`` whose length is not in [1e-6, 1e6] (it cannot be
+  normalised reliably: ``0 1e-300 0``);
 - a ``floating`` joint at the root (a floating base) is fixed at its origin, with a
   ``KinematicsWarning``; a floating joint elsewhere is refused;
 - a ``continuous`` joint becomes revolute with explicit limits [-π, π] (every orientation once),
@@ -43,8 +47,15 @@ import torch
 
 from torchrc.robot.errors import KinematicsWarning, URDFError
 
-__all__ = ["URDFModel", "matrix_rpy", "origin_matrix", "read_urdf"]
+__all__ = ["AXIS_RANGE", "MAX_LENGTH", "MAX_VALUE", "URDFModel", "matrix_rpy", "origin_matrix",
+           "read_urdf"]
 
+#: Largest origin / tool-frame translation accepted (m): no robot link is a kilometre long.
+MAX_LENGTH = 1e3
+#: Largest angle (rad), joint limit (rad or m) or mimic multiplier / offset accepted.
+MAX_VALUE = 1e4
+#: An axis length outside [1/AXIS_RANGE, AXIS_RANGE] is refused (not reliably normalisable).
+AXIS_RANGE = 1e6
 _JOINT_CHILDREN = {"origin", "parent", "child", "axis", "limit", "mimic"}
 _TYPES = {"revolute", "continuous", "prismatic", "fixed", "floating"}
 
@@ -95,7 +106,8 @@ class _Reader:
         self.notes.append(msg)
         warnings.warn(f"{self.path.name}: {msg}", KinematicsWarning, stacklevel=4)
 
-    def numbers(self, text, what: str, count: int | None = 3, default=None) -> list[float]:
+    def numbers(self, text, what: str, count: int | None = 3, default=None,
+                bound: float | None = None) -> list[float]:
         if text is None:
             if default is None:
                 self.fail(f"{what} is missing")
@@ -108,6 +120,8 @@ class _Reader:
             self.fail(f"{what} must have {count} numbers, got {text!r}")
         if not all(math.isfinite(v) for v in vals):
             self.fail(f"{what} is not finite: {text!r}")
+        if bound is not None and any(abs(v) > bound for v in vals):
+            self.fail(f"{what} is absurdly large: {text!r} (each |value| must be <= {bound:g})")
         return vals
 
 
@@ -157,9 +171,9 @@ def _kinematic_xml(root: ElementTree.Element, rd: _Reader):
                     "prismatic, fixed (and floating at the root)")
         o = j.find("origin")
         xyz = rd.numbers(o.get("xyz") if o is not None else None, f"joint '{name}' <origin xyz>",
-                         default=(0, 0, 0))
+                         default=(0, 0, 0), bound=MAX_LENGTH)
         rpy = rd.numbers(o.get("rpy") if o is not None else None, f"joint '{name}' <origin rpy>",
-                         default=(0, 0, 0))
+                         default=(0, 0, 0), bound=MAX_VALUE)
         origins[name] = origin_matrix(xyz, rpy)
         ax = j.find("axis")
         if ax is not None and jt == "fixed":     # meaningless; a zero axis would give NaN
@@ -168,11 +182,18 @@ def _kinematic_xml(root: ElementTree.Element, rd: _Reader):
             a = rd.numbers(ax.get("xyz"), f"joint '{name}' <axis xyz>", default=(1, 0, 0))
             if jt in ("revolute", "continuous", "prismatic") and not any(a):
                 rd.fail(f"joint '{name}' has a zero <axis xyz>")
+            norm = math.hypot(*a)
+            if jt in ("revolute", "continuous", "prismatic") and not (
+                    1 / AXIS_RANGE <= norm <= AXIS_RANGE):
+                rd.fail(f"joint '{name}' <axis xyz={ax.get('xyz')!r}> has length {norm:.3g}, "
+                        f"which cannot be normalised reliably (it must lie in "
+                        f"[{1 / AXIS_RANGE:g}, {AXIS_RANGE:g}])")
         lim = j.find("limit")
         if lim is not None:
             for key in ("lower", "upper", "velocity", "effort"):
                 if lim.get(key) is not None:
-                    rd.numbers(lim.get(key), f"joint '{name}' <limit {key}>", count=1)
+                    rd.numbers(lim.get(key), f"joint '{name}' <limit {key}>", count=1,
+                               bound=MAX_VALUE if key in ("lower", "upper") else None)
         if jt == "floating":
             if j.find("parent").get("link") not in roots:
                 rd.fail(f"joint '{name}' is floating below the root; only a floating base "
@@ -192,8 +213,10 @@ def _kinematic_xml(root: ElementTree.Element, rd: _Reader):
                 j.remove(m)
                 rd.note(f"fixed joint '{name}': its <mimic> ignored (a fixed joint does not move)")
                 continue
-            k = rd.numbers(m.get("multiplier"), f"joint '{name}' <mimic multiplier>", 1, (1.0,))
-            c = rd.numbers(m.get("offset"), f"joint '{name}' <mimic offset>", 1, (0.0,))
+            k = rd.numbers(m.get("multiplier"), f"joint '{name}' <mimic multiplier>", 1, (1.0,),
+                           bound=MAX_VALUE)
+            c = rd.numbers(m.get("offset"), f"joint '{name}' <mimic offset>", 1, (0.0,),
+                           bound=MAX_VALUE)
             mimic[name] = (m.get("joint"), k[0], c[0])
             j.remove(m)
     for name, (master, _, _) in mimic.items():
@@ -267,8 +290,8 @@ def _lock(root, rd: _Reader, locked: dict, mimic: dict, origins: dict) -> dict:
         jt = j.get("type")
         if jt not in ("revolute", "prismatic"):
             rd.fail(f"locked joint '{name}' is {jt}, not a moving joint")
-        if not math.isfinite(v):
-            rd.fail(f"locked joint '{name}': position {v} is not finite")
+        if not math.isfinite(v) or abs(v) > MAX_VALUE:
+            rd.fail(f"locked joint '{name}': position {v} is not finite or absurdly large")
         lim = j.find("limit")
         if lim is not None and name not in mimic:
             lo, hi = float(lim.get("lower", "0")), float(lim.get("upper", "0"))
@@ -299,6 +322,10 @@ def _add_tools(root, rd: _Reader, tools: dict, origins: dict) -> None:
         ElementTree.SubElement(j, "parent", link=tip)
         ElementTree.SubElement(j, "child", link=name)
         T = torch.as_tensor(T, dtype=torch.float64)
+        if T.shape != (4, 4) or not torch.isfinite(T).all() \
+                or float(T[:3, 3].abs().max()) > MAX_LENGTH:
+            rd.fail(f"tool frame of '{tip}': its transform must be a finite 4x4 with a "
+                    f"translation of at most {MAX_LENGTH:g} m")
         _set_origin(j, T)
         origins[f"{name}_joint"] = T.clone()
         links.add(name)
