@@ -287,3 +287,46 @@ def test_passive_peer_learns_without_changing_the_learner():
     assert after < 0.8 * before, (before, after)
     with pytest.raises(ValueError, match="no peer"):
         plain.peer_training_error()
+
+
+# ---------------------------------------------------------------------- bounds, any robot
+def test_chunk_is_bounded():
+    from torchrc.babbling import GoalBabbling
+    from torchrc.babbling.goals import MAX_TAKE
+
+    with pytest.raises(ValueError, match=f"chunk must be at most {MAX_TAKE}"):
+        GoalBabbling(chunk=10**9, n_reservoir=20)
+    gb = GoalBabbling(chunk=50, n_reservoir=20)
+    with pytest.raises(ValueError, match="at most"):
+        gb.babble(10**9)                 # refused at once, nothing allocated
+
+
+NINE_DOF = """urdf: asimo.urdf
+tips: {left: l_wrist_point, right: r_wrist_point}
+active: [hip_yaw, l_shoulder_pitch, l_shoulder_roll, l_shoulder_yaw, l_elbow,
+         r_shoulder_pitch, r_shoulder_roll, r_shoulder_yaw, r_elbow]
+locked: {hip_z: -0.02}
+workspace: {left_center: [0.3, 0.25, 0.75], right_center: [0.3, -0.25, 0.75], scale: 1.0}
+"""
+
+
+@pytest.mark.parametrize("learner", ["reservoir", "mlp"])
+def test_babbling_runs_on_a_robot_with_another_number_of_joints(tmp_path, learner):
+    """9 active joints: the noise, the learners and predict have 9 entries; what is executed is
+    what the robot's own FK says (the observations are its tool tips)."""
+    import torchrc.robots
+
+    from torchrc.babbling import GoalBabbling
+
+    (tmp_path / "asimo.urdf").write_bytes(torchrc.robots.urdf_path("asimo").read_bytes())
+    (tmp_path / "robot.yaml").write_text(NINE_DOF)
+    gb = GoalBabbling(learner=learner, robot=str(tmp_path / "robot.yaml"), chunk=100,
+                      n_reservoir=30, mlp_hidden=(16,), total_postures=300)
+    assert gb.robot.dof == 9
+    for _ in range(3):
+        out = gb.babble()
+    assert out["q"].shape == (100, 9) and torch.isfinite(out["q"]).all()
+    assert torch.allclose(out["x"], gb.robot.tool_tips(out["q"], out["offsets"]))
+    q = gb.predict(torchrc.data.training_pattern()[:5], torchrc.data.TRAIN_OFFSETS["default"])
+    assert q.shape == (5, 9) and torch.isfinite(q).all()
+    assert set(gb.training_error()) == set(torchrc.data.TRAIN_OFFSETS)

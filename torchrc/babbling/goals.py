@@ -20,9 +20,9 @@ not depend on the learner, as a :class:`GoalChunk` of ``n`` consecutive samples:
   (the arm is 0.43 m long) -- the bad-input case.
 * ``offsets (n, 2, 3)``: one per path: a Table II training offset chosen uniformly, the right
   hand's perturbed by ``N(0, offset_noise²)`` per axis; the left offset stays ``LEFT_OFFSET``.
-* ``noise (n, 15)``: exploratory perturbation ``E_t(x*) = σ ⊙ (c_t + A_t g_t)``, with
-  ``g_t = clip((x*_t - centres) / radius, ±2)`` (6,) the normalised goal and ``c_t (15,)``,
-  ``A_t (15, 6)`` (entries scaled by 1/√6) independent Ornstein-Uhlenbeck processes of unit
+* ``noise (n, J)`` (J joints): exploratory perturbation ``E_t(x*) = σ ⊙ (c_t + A_t g_t)``, with
+  ``g_t = clip((x*_t - centres) / radius, ±2)`` (6,) the normalised goal and ``c_t (J,)``,
+  ``A_t (J, 6)`` (entries scaled by 1/√6) independent Ornstein-Uhlenbeck processes of unit
   stationary variance and per-sample correlation ``noise_corr``:
   ``c_{t+1} = ρ c_t + √(1-ρ²) ξ``. This is the ICDL 2011 perturbation (a random linear function
   of the goal that drifts slowly), so neighbouring goals are perturbed alike.
@@ -46,7 +46,10 @@ import torch
 
 from torchrc.data import LEFT_CENTER, PLANE_X, RIGHT_CENTER, TRAIN_OFFSETS
 
-__all__ = ["GoalChunk", "GoalStream"]
+__all__ = ["MAX_TAKE", "GoalChunk", "GoalStream"]
+
+#: Most samples one ``take`` returns (memory grows linearly with it: ~8 J·7 bytes per sample).
+MAX_TAKE = 100_000
 
 
 @dataclass
@@ -55,7 +58,7 @@ class GoalChunk:
 
     goals: torch.Tensor    # (n, 2, 3)
     offsets: torch.Tensor  # (n, 2, 3)
-    noise: torch.Tensor    # (n, 15)
+    noise: torch.Tensor    # (n, J): one value per joint
     home: torch.Tensor     # (n,) float in [0, 1]
     start: torch.Tensor    # (n,) bool
     unreachable: torch.Tensor  # (n,) bool: sample of an unreachable path
@@ -84,8 +87,9 @@ class GoalStream:
 
     Parameters
     ----------
-    noise_scale : (15,) tensor
-        Per-joint σ of the exploratory noise (radians, metres for a prismatic joint).
+    noise_scale : (n,) tensor
+        Per-joint σ of the exploratory noise (radians, metres for a prismatic joint); ``n`` is
+        the robot's number of joints (15 for the ASIMO-like robot).
     home_goal : (2, 3)
         Tool tips of the home posture (default offset); goals start and return there.
     seed : int
@@ -110,20 +114,26 @@ class GoalStream:
     exploration : bool
         False: ``noise`` is all zeros (and the noise processes are not drawn), e.g. to sample the
         goal distribution cheaply.
+    centres : (2, 3), optional
+        The hands' pattern centres (default ``LEFT_CENTER``, ``RIGHT_CENTER``; a robot's own from
+        :func:`torchrc.data.placement`); their x replaced by ``plane_x``.
+    train_offsets : (K, 2, 3), optional
+        The offsets paths choose from (default the Table II ``TRAIN_OFFSETS``).
     """
 
     def __init__(self, noise_scale, home_goal, seed: int = 0, *, step: float = 0.01,
                  radius: float = 0.12, centre_jitter: float = 0.02, circle_prob: float = 0.5,
                  home_prob: float = 0.1, home_steps: int = 10, offset_noise: float = 0.01,
                  noise_corr: float = 0.98, unreachable: float = 0.0, plane_x: float = PLANE_X,
-                 exploration: bool = True):
+                 exploration: bool = True, centres=None, train_offsets=None):
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ValueError(f"seed must be an int, got {seed!r}")
         self.noise_scale = torch.as_tensor(noise_scale, dtype=torch.float64).clone()
-        if self.noise_scale.shape != (15,) or not torch.isfinite(self.noise_scale).all() \
-                or (self.noise_scale < 0).any():
-            raise ValueError(f"noise_scale must be 15 finite values >= 0, got shape "
-                             f"{tuple(self.noise_scale.shape)}")
+        if self.noise_scale.ndim != 1 or self.noise_scale.numel() < 1 \
+                or not torch.isfinite(self.noise_scale).all() or (self.noise_scale < 0).any():
+            raise ValueError(f"noise_scale must be one finite value >= 0 per joint (n,), got "
+                             f"shape {tuple(self.noise_scale.shape)}")
+        self.n_joints = n = int(self.noise_scale.numel())
         self.home_goal = torch.as_tensor(home_goal, dtype=torch.float64).clone()
         if self.home_goal.shape != (2, 3) or not torch.isfinite(self.home_goal).all():
             raise ValueError(f"home_goal must be a finite (2, 3) tensor, got "
@@ -143,13 +153,18 @@ class GoalStream:
             raise ValueError(f"noise_corr must lie in [0, 1), got {noise_corr}")
         self.plane_x = float(plane_x)
         self.exploration = bool(exploration)
-        self.centres = torch.tensor([LEFT_CENTER, RIGHT_CENTER], dtype=torch.float64)
+        self.centres = torch.tensor([LEFT_CENTER, RIGHT_CENTER] if centres is None else centres,
+                                    dtype=torch.float64).clone()
         self.centres[:, 0] = self.plane_x
-        self.train_offsets = torch.stack(list(TRAIN_OFFSETS.values())).to(torch.float64)
+        self.train_offsets = (torch.stack(list(TRAIN_OFFSETS.values())) if train_offsets is None
+                              else torch.as_tensor(train_offsets)).to(torch.float64).clone()
+        if self.centres.shape != (2, 3) or self.train_offsets.ndim != 3 \
+                or self.train_offsets.shape[1:] != (2, 3):
+            raise ValueError("centres must be (2, 3) and train_offsets (K, 2, 3)")
         self.gen = torch.Generator().manual_seed(seed)
         self._goal = self.home_goal.clone()       # current goal (end of the last path)
-        self._c = torch.randn(15, generator=self.gen, dtype=torch.float64)
-        self._A = torch.randn(15, 6, generator=self.gen, dtype=torch.float64) / math.sqrt(6)
+        self._c = torch.randn(n, generator=self.gen, dtype=torch.float64)
+        self._A = torch.randn(n, 6, generator=self.gen, dtype=torch.float64) / math.sqrt(6)
         self._pending: list[GoalChunk] = []
         self._n_pending = 0
 
@@ -221,23 +236,24 @@ class GoalStream:
             H = self.home_steps
             self._goal = self.home_goal.clone()
             back = GoalChunk(self.home_goal.expand(H, 2, 3).clone(), offsets.expand(H, 2, 3).clone(),
-                             torch.zeros(H, 15, dtype=torch.float64),
+                             torch.zeros(H, self.n_joints, dtype=torch.float64),
                              torch.arange(1, H + 1, dtype=torch.float64) / H,
                              torch.zeros(H, dtype=torch.bool), torch.zeros(H, dtype=torch.bool))
             chunk = _cat([chunk, back])
         return chunk
 
     def _noise(self, goals: torch.Tensor) -> torch.Tensor:
-        """(n, 2, 3) goals -> (n, 15) perturbations, advancing the OU processes."""
+        """(n, 2, 3) goals -> (n, J) perturbations, advancing the OU processes."""
         if not self.exploration:
-            return torch.zeros(goals.shape[0], 15, dtype=torch.float64)
+            return torch.zeros(goals.shape[0], self.n_joints, dtype=torch.float64)
         rho = self.noise_corr
         s = math.sqrt(1 - rho * rho)
         g = ((goals - self.centres) / self.radius).reshape(-1, 6).clamp(-2.0, 2.0)
         n = goals.shape[0]
-        xi_c = s * torch.randn(n, 15, generator=self.gen, dtype=torch.float64)
-        xi_a = s / math.sqrt(6) * torch.randn(n, 15, 6, generator=self.gen, dtype=torch.float64)
-        out = torch.empty(n, 15, dtype=torch.float64)
+        J = self.n_joints
+        xi_c = s * torch.randn(n, J, generator=self.gen, dtype=torch.float64)
+        xi_a = s / math.sqrt(6) * torch.randn(n, J, 6, generator=self.gen, dtype=torch.float64)
+        out = torch.empty(n, J, dtype=torch.float64)
         c, A = self._c, self._A
         for t in range(n):
             c = rho * c + xi_c[t]
@@ -248,9 +264,10 @@ class GoalStream:
 
     # ------------------------------------------------------------------ public
     def take(self, n: int) -> GoalChunk:
-        """The next ``n`` samples of the stream."""
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ValueError(f"n must be a positive int (number of samples), got {n!r}")
+        """The next ``n`` samples of the stream (1 <= n <= :data:`MAX_TAKE`)."""
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_TAKE:
+            raise ValueError(f"n must be a positive int (number of samples, at most {MAX_TAKE}), "
+                             f"got {n!r}")
         while self._n_pending < n:
             p = self._path()
             self._pending.append(p)

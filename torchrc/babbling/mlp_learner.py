@@ -1,7 +1,7 @@
 """An MLP as a goal-babbling learner: Adam on the weighted observations (replay of recent ones).
 
 The inverse estimate is ``g(o, e) = q_home + s ⊙ MLP((u - mean) / std)`` with ``u = [o, e]`` (12),
-``s`` (15,) half of each joint's range and the last layer initialised to zero (``g ≡ q_home`` at
+``s`` (J,) half of each joint's range (J joints, the length of ``out_scale``) and the last layer initialised to zero (``g ≡ q_home`` at
 first, like the reservoir learner). After every chunk of executed postures the observations
 ``(u_t = [o_t, x_t], d_t = q_t - q_home, w_t)`` enter a ring buffer of the last ``buffer``
 observations and ``steps`` Adam steps are taken on minibatches of ``batch`` observations drawn
@@ -43,7 +43,8 @@ class MLPLearner(nn.Module):
             layers: list[nn.Module] = []
             for a, b in zip(widths[:-1], widths[1:]):
                 layers += [nn.Linear(a, b), nn.SiLU()]
-            last = nn.Linear(widths[-1], 15)
+            n_out = int(torch.as_tensor(out_scale).numel())
+            last = nn.Linear(widths[-1], n_out)
             nn.init.zeros_(last.weight)
             nn.init.zeros_(last.bias)
             self.net = nn.Sequential(*layers, last)
@@ -54,7 +55,7 @@ class MLPLearner(nn.Module):
         self.gen = torch.Generator().manual_seed(seed + 7919)
         self._opt = None
         self._u = torch.zeros(buffer, 12)
-        self._d = torch.zeros(buffer, 15)
+        self._d = torch.zeros(buffer, n_out)
         self._w = torch.zeros(buffer)
         self._n = 0  # observations seen (ring-buffer position = _n % capacity)
 
@@ -71,7 +72,7 @@ class MLPLearner(nn.Module):
         return self._opt is not None
 
     def forward(self, u: torch.Tensor) -> torch.Tensor:
-        """u (..., 12) raw -> r (..., 15), the estimate minus q_home."""
+        """u (..., 12) raw -> r (..., J), the estimate minus q_home."""
         return self.out_scale * self.net((u - self.u_mean) / self.u_std)
 
     @torch.no_grad()
@@ -80,7 +81,7 @@ class MLPLearner(nn.Module):
 
     @torch.enable_grad()
     def learn(self, targets, offsets, d, w) -> float:
-        """Add observations x (T, 2, 3) / offsets (T, 2, 3) / targets d (T, 15) / weights w (T,)
+        """Add observations x (T, 2, 3) / offsets (T, 2, 3) / targets d (T, J) / weights w (T,)
         to the buffer, then ``steps`` Adam steps; returns their mean loss."""
         if not self.planned:
             raise RuntimeError("call plan(total) before learn()")

@@ -20,7 +20,11 @@ Jacobian, no ground-truth data. One *chunk* (one Lightning training step) of ``c
    (:class:`~torchrc.babbling.reservoir_learner.ReservoirLearner`: BPDC + IP online;
    :class:`~torchrc.babbling.mlp_learner.MLPLearner`: weighted Adam with replay).
 
-``predict(targets, offsets) -> (T, 15)`` (the model protocol) is ``clamp(q_home + g(o, e))``, so a
+Any robot: the learners have one output per joint of ``robot`` (15 for the ASIMO-like robot) and
+the goals lie in its workspace (:func:`torchrc.data.placement`: pattern centres, target plane,
+scaled offsets). ``chunk`` is at most :data:`~torchrc.babbling.goals.MAX_TAKE` postures.
+
+``predict(targets, offsets) -> (T, J)`` (the model protocol) is ``clamp(q_home + g(o, e))``, so a
 checkpoint goes through ``torchrc.load_model`` and ``torchrc sweep`` unchanged.
 
 Logged: ``babbling/postures`` (executed so far), ``babbling/goal_error`` (mean tool-tip distance
@@ -39,14 +43,15 @@ import lightning as L
 import torch
 
 from torchrc import load_robot, tool_tip_error
-from torchrc.babbling.goals import GoalStream
+from torchrc.babbling.goals import MAX_TAKE, GoalStream
 from torchrc.babbling.home import home_vector
 from torchrc.babbling.mlp_learner import MLPLearner
 from torchrc.babbling.reservoir_learner import ReservoirLearner
 from torchrc.babbling.weights import efficiency_weights
-from torchrc.data import TRAIN_OFFSETS, training_pattern
+from torchrc.data import placement
 from torchrc.data.inputs import STD_FLOOR, as_inputs, column_stats
 from torchrc.models.checkpoint import CheckpointedModel, count_optimizer_step
+from torchrc.models.limits import inward_limits
 
 __all__ = ["GoalBabbling", "LEARNERS", "encoding_stats"]
 
@@ -124,6 +129,9 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
         for name, v in (("chunk", chunk), ("eval_every", eval_every)):
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be a positive int, got {v!r}")
+        if chunk > MAX_TAKE:
+            raise ValueError(f"chunk must be at most {MAX_TAKE} postures (memory grows with it; "
+                             f"use more training steps instead), got {chunk}")
         if total_postures is not None and (not isinstance(total_postures, int) or total_postures < 1):
             raise ValueError(f"total_postures must be a positive int or None, got {total_postures!r}")
         if not (noise >= 0 and noise < float("inf")):
@@ -137,16 +145,19 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
         self.save_hyperparameters()
         self.automatic_optimization = False
         self._robot = load_robot(robot)
+        self._ws = placement(self._robot)   # the robot's workspace (the paper's for ASIMO)
+        J = self._robot.dof
         home = home_vector(self._robot, home_posture)
         self.register_buffer("home", home.float())
-        self.register_buffer("lower", self._robot.lower.float().clone())
-        self.register_buffer("upper", self._robot.upper.float().clone())
+        lo, hi = inward_limits(self._robot.lower, self._robot.upper, torch.float32)
+        self.register_buffer("lower", lo)     # float32, rounded inwards: never past the limits
+        self.register_buffer("upper", hi)
         self.register_buffer("postures", torch.zeros((), dtype=torch.long))
         self.register_buffer("encoded", torch.zeros((), dtype=torch.bool))
         span = (self._robot.upper - self._robot.lower).float()
         if learner == "reservoir":
             self.learner = ReservoirLearner(n_reservoir, seed, settle_steps, state_range,
-                                            bpdc_lr, ip_lr, eps, mu, input_gain)
+                                            bpdc_lr, ip_lr, eps, mu, input_gain, n_joints=J)
         else:
             self.learner = MLPLearner(0.5 * span, mlp_hidden, seed, mlp_lr, mlp_lr_end,
                                       mlp_batch, mlp_steps, mlp_buffer)
@@ -155,7 +166,7 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
             self.peer = MLPLearner(0.5 * span, mlp_hidden, seed, mlp_lr, mlp_lr_end, mlp_batch,
                                    mlp_steps, mlp_buffer)
         self.peer_curve: list[tuple[int, float]] = []
-        home_goal = self._robot.tool_tips(home, TRAIN_OFFSETS["default"].to(home))
+        home_goal = self._robot.tool_tips(home, self._ws.train_offsets["default"].to(home))
         self.stream = GoalStream(noise * span.double(), home_goal, seed,
                                  **self._stream_kwargs(unreachable))
         self._prev = None  # (goal, x, q) of the last executed sample
@@ -165,10 +176,13 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
 
     def _stream_kwargs(self, unreachable: float) -> dict:
         hp = self.hparams
+        ws = self._ws
         return dict(step=hp.step, radius=hp.radius, centre_jitter=hp.centre_jitter,
                     circle_prob=hp.circle_prob, home_prob=hp.home_prob, home_steps=hp.home_steps,
                     offset_noise=hp.offset_noise, noise_corr=hp.noise_corr,
-                    unreachable=unreachable)
+                    unreachable=unreachable, plane_x=ws.plane_x,
+                    centres=[ws.left_center, ws.right_center],
+                    train_offsets=torch.stack(list(ws.train_offsets.values())))
 
     @property
     def robot(self):
@@ -186,7 +200,8 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
         """Input encoding from the goal distribution (once) and the learner's schedules."""
         if not bool(self.encoded):
             hp = self.hparams
-            stats = GoalStream(torch.zeros(15, dtype=torch.float64), self.stream.home_goal,
+            stats = GoalStream(torch.zeros(self._robot.dof, dtype=torch.float64),
+                               self.stream.home_goal,
                                hp.seed + 1, exploration=False, **self._stream_kwargs(0.0))
             c = stats.take(20000)
             stats = encoding_stats(as_inputs(c.goals, c.offsets, dtype=torch.float32))
@@ -260,9 +275,9 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
     @torch.no_grad()
     def training_error(self) -> dict[str, float]:
         """Eq. (6) of ``predict`` on the training pattern with each training offset (m)."""
-        pattern = training_pattern()
+        pattern = self._ws.training_pattern()
         out = {}
-        for name, o in TRAIN_OFFSETS.items():
+        for name, o in self._ws.train_offsets.items():
             out[name] = tool_tip_error(self._robot, self.predict(pattern, o), pattern, o)
         return out
 
@@ -271,9 +286,9 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
         """Eq. (6) of the passive MLP peer on the training pattern, per training offset (m)."""
         if self.peer is None:
             raise ValueError("this GoalBabbling has no peer (construct it with peer=True)")
-        pattern = training_pattern()
+        pattern = self._ws.training_pattern()
         out = {}
-        for name, o in TRAIN_OFFSETS.items():
+        for name, o in self._ws.train_offsets.items():
             q = torch.clamp(self.home + self.peer.estimate(pattern, o).to(self.home), self.lower,
                             self.upper)
             out[name] = tool_tip_error(self._robot, q, pattern, o)

@@ -37,11 +37,13 @@ class ReservoirLearner(nn.Module):
         disables IP (BPDC is required).
     eps, mu : BPDC regulariser and IP target mean (Table I).
     input_gain : std of each encoded input column.
+    n_joints : outputs (the robot's joints; 15 for the ASIMO-like robot).
     """
 
     def __init__(self, n_reservoir: int = 500, seed: int = 0, settle_steps: int = 30,
                  state_range: float = 0.1, bpdc_lr=(0.25, 0.03), ip_lr=(0.025, 1e-4),
-                 eps: float = 0.002, mu: float = 0.1, input_gain: float = 0.1):
+                 eps: float = 0.002, mu: float = 0.1, input_gain: float = 0.1,
+                 n_joints: int = 15):
         super().__init__()
         if bpdc_lr is None or len(bpdc_lr) != 2:
             raise ValueError(f"bpdc_lr must be (start, end), got {bpdc_lr!r}")
@@ -49,10 +51,10 @@ class ReservoirLearner(nn.Module):
             raise ValueError(f"ip_lr must be (start, end) or None, got {ip_lr!r}")
         if not (0 < input_gain < float("inf")):
             raise ValueError(f"input_gain must be finite and > 0, got {input_gain}")
-        self.reservoir = Reservoir(12, 15, n_reservoir, seed=seed, state_range=state_range,
+        self.reservoir = Reservoir(12, n_joints, n_reservoir, seed=seed, state_range=state_range,
                                    settle_steps=settle_steps)
         with torch.no_grad():
-            self.reservoir.weight[:, :15] = 0.0  # outputs start at 0: g = q_home
+            self.reservoir.weight[:, :n_joints] = 0.0  # outputs start at 0: g = q_home
         self.bpdc_lr, self.ip_lr = tuple(map(float, bpdc_lr)), ip_lr and tuple(map(float, ip_lr))
         self.eps, self.mu, self.input_gain = float(eps), float(mu), float(input_gain)
         self._bpdc = self._ip = None
@@ -78,13 +80,13 @@ class ReservoirLearner(nn.Module):
 
     @torch.no_grad()
     def estimate(self, targets, offsets) -> torch.Tensor:
-        """(T, 2, 3), (T, 2, 3) or (2, 3) -> r (T, 15), the estimate minus q_home."""
+        """(T, 2, 3), (T, 2, 3) or (2, 3) -> r (T, J), the estimate minus q_home."""
         return self.reservoir.predict(targets, offsets)
 
     @torch.no_grad()
     def learn(self, targets: torch.Tensor, offsets: torch.Tensor, d: torch.Tensor,
               w: torch.Tensor) -> float:
-        """Steps over observations x (T, 2, 3) with offsets (T, 2, 3), targets d (T, 15), weights
+        """Steps over observations x (T, 2, 3) with offsets (T, 2, 3), targets d (T, J), weights
         w (T,); returns the mean squared output error before each update."""
         if not self.planned:
             raise RuntimeError("call plan(total) before learn()")
