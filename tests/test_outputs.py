@@ -211,3 +211,15 @@ def test_atomic_writes_use_fresh_temporary_files(tmp_path):
             tmp.write_bytes(b"half")
             raise RuntimeError("writer failed")
     assert target.read_bytes() == b"model"
+
+
+def test_demo_does_not_overwrite_robot_png_without_asking(tmp_path, capsys):
+    from torchrc.cli import main
+
+    (tmp_path / "robot.png").write_bytes(b"the user's picture")
+    assert main(["demo", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "exists" in err and "--overwrite" in err and len(err.strip().splitlines()) == 1
+    assert (tmp_path / "robot.png").read_bytes() == b"the user's picture"
+    assert main(["demo", "--out", str(tmp_path), "--overwrite"]) == 0
+    assert (tmp_path / "robot.png").read_bytes()[:4] == b"\x89PNG"

@@ -27,7 +27,11 @@ def _demo(argv):
     ap.add_argument("--left-tip", default=None, help="left wrist link of a URDF (--robot file.urdf)")
     ap.add_argument("--right-tip", default=None, help="right wrist link of a URDF")
     ap.add_argument("--out", default="runs/demo", help="output folder (default: runs/demo)")
+    ap.add_argument("--overwrite", action="store_true", help="replace an existing robot.png")
     args = ap.parse_args(argv)
+    path = Path(args.out) / "robot.png"
+    if (path.exists() or path.is_symlink()) and not args.overwrite:
+        raise FileExistsError(f"{path} exists; choose another --out or pass --overwrite")
     import torch
 
     import torchrc
@@ -53,8 +57,6 @@ def _demo(argv):
                "r_wrist": 1.0})
     q = robot.clamp(q)
     offsets = torch.tensor([[0.05, 0.0, 0.0], [0.15, 0.0, 0.05]], dtype=robot.dtype)
-    out = Path(args.out)
-    path = out / "robot.png"
     draw_postures(robot, q, offsets, title=f"{robot.name}: three postures, tool offsets in red",
                   path=path)
     tips = robot.tool_tips(q, offsets)
