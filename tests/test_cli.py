@@ -133,6 +133,17 @@ def test_reproduce_quick_end_to_end(tmp_path):
     assert rows[0].startswith("model,sweep,parameter,offset,seed,error")
     assert not any(",nan" in r for r in rows[1:])
     assert list((out / "tb" / "reservoir" / "seed0").glob("events.out.tfevents.*"))
+    # the manifest records every output with its digest, hparams.yaml (claimed before Lightning
+    # would write it) and the streamed event files included; nothing else
+    import json
+
+    from torchrc.paper.outputs import MANIFEST
+    files = json.loads((out / MANIFEST).read_text())["files"]
+    for rel in ("report.md", "rows.csv", "checkpoints/mlp-seed1.ckpt",
+                "tb/reservoir/seed0/hparams.yaml", "tb/mlp/seed1/hparams.yaml",
+                "figures/fig7_bottom.png", "adaptation.csv"):
+        assert rel in files and len(files[rel]["sha256"]) == 64, rel
+    assert any("/events.out.tfevents." in rel for rel in files)
     # the saved checkpoint sweeps like the in-memory model did
     assert main(["sweep", "--ckpt", str(out / "checkpoints" / "mlp-seed0.ckpt"),
                  "--out", str(tmp_path / "sw")]) == 0
