@@ -2,12 +2,18 @@
 
 Commands are looked up lazily so ``torchrc --help`` is fast. Every command turns the library's
 ``ValueError``/``KeyError``/``FileNotFoundError``/``OSError`` into one clear error line (exit 2), no
-traceback.
+traceback, printed on its own line (open progress bars are closed first). SIGINT and SIGTERM stop a
+command within a few seconds (exit 130 / 143): files are written atomically and ``report.md``
+last, so nothing half-written looks complete, and rerunning the same ``reproduce`` continues
+from the checkpoints already saved. ``reproduce``, ``fit`` and ``sweep`` run with one intra-op
+thread unless ``--threads N`` or ``TORCHRC_THREADS`` says otherwise (:mod:`torchrc.threads`).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
 from pathlib import Path
 
@@ -18,7 +24,31 @@ COMMANDS = {
     "export": "write a model's single step for a control loop: torchrc export --ckpt PATH "
               "--format torchscript|onnx --out FILE",
     "demo": "load the robot and draw a few postures (a quick look at the kinematics)",
+    "robot": "write or check a robot.yaml for any URDF: torchrc robot init URDF --left-tip L "
+             "--right-tip R; torchrc robot check robot.yaml",
 }
+
+THREADS_HELP = ("intra-op threads per process (default: $TORCHRC_THREADS, else 1: the small "
+                "networks run fastest on one; 0 = torch's default)")
+
+
+def _threads_arg(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
+
+
+def _pop_threads(argv: list[str]) -> tuple[list[str], str | None]:
+    """``--threads N`` / ``--threads=N`` taken out of a LightningCLI argument list."""
+    out, threads, it = [], None, iter(argv)
+    for a in it:
+        if a == "--threads":
+            threads = next(it, None)
+            if threads is None:
+                raise ValueError("--threads needs a value")
+        elif a.startswith("--threads="):
+            threads = a.split("=", 1)[1]
+        else:
+            out.append(a)
+    return out, threads
 
 
 def _demo(argv):
@@ -83,6 +113,7 @@ def _reproduce(argv):
                     "previous torchrc output, replacing same-named files (others are kept)")
     ap.add_argument("--no-hybrid", action="store_true", help="skip the closed-loop (HybridIK "
                     "refinement) section of the report")
+    _threads_arg(ap)
     args = ap.parse_args(argv)
     from torchrc.paper.report import comparison_table
     from torchrc.paper.reproduce import reproduce
@@ -91,7 +122,8 @@ def _reproduce(argv):
     out = args.out or ("runs/quick" if args.quick else "runs/paper")
     res = reproduce(out, models, seeds=args.seeds, quick=args.quick,
                     progress=not args.no_progress, ablation=args.ablation,
-                    overwrite=args.overwrite, hybrid=not args.no_hybrid, robot=args.robot)
+                    overwrite=args.overwrite, hybrid=not args.no_hybrid, robot=args.robot,
+                    threads=args.threads)
     print()
     print(comparison_table(res["rows"], res["models"], res["timings"]))
     print(f"\nwrote {Path(out) / 'report.md'} in {res['wall_s']:.0f} s")
@@ -105,7 +137,15 @@ def _sweep(argv):
     ap.add_argument("--name", default=None, help="model name in the rows (default: file stem)")
     ap.add_argument("--overwrite", action="store_true", help="write into a folder that is not a "
                     "previous torchrc output, replacing same-named files (others are kept)")
+    _threads_arg(ap)
     args = ap.parse_args(argv)
+    from torchrc.threads import threads_scope
+
+    with threads_scope(args.threads):
+        _sweep_run(args)
+
+
+def _sweep_run(args):
     import torchrc
     from torchrc.eval.sweeps import all_cases, evaluate, reference
     from torchrc.paper.outputs import OutputFolder
@@ -151,16 +191,67 @@ def _export(argv):
 
 
 def _fit(argv):
+    from torchrc.threads import threads_scope
     from torchrc.training import run_cli
 
-    run_cli(["fit", *argv])
+    argv, threads = _pop_threads(list(argv))
+    with threads_scope(threads):
+        run_cli(["fit", *argv])
+
+
+def _robot(argv):
+    from torchrc.robot.wizard import main as robot_main
+
+    robot_main(argv)
 
 
 def _usage() -> str:
     lines = ["usage: torchrc <command> [options]", "", "commands:"]
     lines += [f"  {name:<10} {text}" for name, text in COMMANDS.items()]
-    lines += ["", "Run 'torchrc <command> --help' for a command's options."]
+    lines += ["", "Run 'torchrc <command> --help' for a command's options. 'fit', 'reproduce' and "
+              "'sweep' take --threads N (default: $TORCHRC_THREADS, else 1)."]
     return "\n".join(lines)
+
+
+def _close_progress_bars() -> None:
+    """Close every open tqdm bar, so that what is printed next starts on a line of its own."""
+    tq = sys.modules.get("tqdm")
+    if tq is None:
+        return
+    bars = list(getattr(tq.tqdm, "_instances", ()))
+    for bar in bars:
+        with contextlib.suppress(Exception):
+            bar.leave = False
+            bar.close()
+    if bars:
+        sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+class _Stop:
+    """SIGINT / SIGTERM -> ``KeyboardInterrupt`` in the main thread, remembering the signal."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signum: int | None = None
+        self._old: dict = {}
+
+    def _handler(self, signum, frame):
+        if self.signum is None:
+            self.signum = signum
+            raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    def __enter__(self):
+        with contextlib.suppress(ValueError):       # not the main thread: leave them alone
+            for s in self.SIGNALS:
+                self._old[s] = signal.signal(s, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        return False
 
 
 def main(argv=None) -> int:
@@ -170,16 +261,29 @@ def main(argv=None) -> int:
         return 0
     cmd, rest = argv[0], argv[1:]
     handlers = {"demo": _demo, "reproduce": _reproduce, "fit": _fit, "sweep": _sweep,
-                "export": _export}
+                "export": _export, "robot": _robot}
     if cmd not in handlers:
         print(f"torchrc: unknown command '{cmd}'\n\n{_usage()}", file=sys.stderr)
         return 2
+    stop = _Stop()
     try:
-        handlers[cmd](rest)
+        with stop:
+            handlers[cmd](rest)
     except (ValueError, KeyError, FileNotFoundError, OSError) as exc:
+        _close_progress_bars()
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"torchrc {cmd}: error: {msg}", file=sys.stderr)
         return 2
+    except (KeyboardInterrupt, SystemExit):
+        # Lightning turns a KeyboardInterrupt during fit into sys.exit(1) after its own cleanup
+        if stop.signum is None:
+            raise
+        _close_progress_bars()
+        name = signal.Signals(stop.signum).name
+        more = " rerun the same command to continue." if cmd == "reproduce" else ""
+        print(f"torchrc {cmd}: stopped by {name}; every file written is complete (report.md "
+              f"comes last).{more}", file=sys.stderr)
+        return 128 + stop.signum
     return 0
 
 

@@ -83,6 +83,10 @@ class HybridIK:
         hp = getattr(getattr(self.model, "hparams", None), "get", None)
         theirs = hp("robot") if hp is not None else None
         if theirs is not None and mine is not None and str(theirs) != str(mine):
+            from torchrc.robot.load import robot_identity  # a robot.yaml path: its name
+
+            theirs = robot_identity(theirs)
+        if theirs is not None and mine is not None and str(theirs) != str(mine):
             raise ValueError(f"the model was trained for robot {theirs!r}, not {mine!r}")
 
     def __repr__(self) -> str:

@@ -194,6 +194,10 @@ def load_model(path, map_location="cpu", robot: str | None = None):
     _verify(ckpt, path)
     own = (ckpt.get("hyper_parameters") or {}).get("robot", "asimo")
     if robot is not None and str(robot) != str(own):
+        from torchrc.robot.load import robot_identity  # the same robot.yaml anywhere: its name
+
+        robot, own = robot_identity(robot), robot_identity(own)
+    if robot is not None and str(robot) != str(own):
         raise ValueError(f"{path}: the checkpoint was trained for robot {own!r}, not {robot!r} "
                          "(its outputs are that robot's joints)")
     model = _build(cls, ckpt, path)

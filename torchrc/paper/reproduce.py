@@ -8,6 +8,16 @@ config (``torchrc.training.build``, the same path as ``torchrc fit``), train it 
 write ``rows.csv``, the figures (``<out>/figures/*.png``) and, last, ``report.md``. A run that fails
 leaves no ``report.md``, so an incomplete folder never looks complete.
 
+Continuing: every saved checkpoint is recorded in ``<out>/resume.json`` with what it was trained
+from (config, overrides, seed, robot). Rerunning into a folder that a stopped run left (a torchrc
+output without ``report.md``) reuses each checkpoint whose record matches instead of training it
+again (its sweeps are rerun; its TensorBoard training curves are not kept). A finished folder is
+rerun from scratch.
+
+Threads: the run uses :func:`torchrc.threads.threads_scope` (1 intra-op thread unless ``threads``
+or ``TORCHRC_THREADS`` says otherwise); the training of each (model, seed) is independent, so
+parallelism belongs across them.
+
 TensorBoard scalar tags (identical for every model, so ``tensorboard --logdir <out>/tb`` overlays
 them): ``sweep/spatial/<offset>`` (step = radius in mm), ``sweep/tool/<direction>`` (step = length in
 mm), ``sweep/<test-circle|test-line|test-static>/<offset>`` (step 0), ``summary/<name>`` (step 0), plus
@@ -83,13 +93,23 @@ def _figures_to_tensorboard(tb_dir: Path, figures: dict, models) -> None:
 
 def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bool = False,
               progress: bool = True, echo=print, ablation: bool = False,
-              overwrite: bool = False, hybrid: bool = True, robot: str = "asimo") -> dict:
+              overwrite: bool = False, hybrid: bool = True, robot: str = "asimo",
+              threads: int | None = None) -> dict:
     """Run the whole reproduction; returns {"rows", "timings", "out", "wall_s"}.
 
     ``overwrite``: accept an output folder that is not a previous torchrc output (module docstring).
     ``hybrid``: add the closed-loop section (:mod:`torchrc.paper.hybrid`: ``refinement.csv``).
-    ``robot``: a shipped robot name or robot.yaml; data and sweeps in its workspace.
+    ``robot``: a shipped robot name or robot.yaml (any folder; the robot is its ``name``); data
+    and sweeps in its workspace. ``threads``: intra-op threads (:mod:`torchrc.threads`).
     """
+    from torchrc.threads import threads_scope
+
+    with threads_scope(threads):
+        return _reproduce(out, models, seeds, quick, progress, echo, ablation, overwrite, hybrid,
+                          robot)
+
+
+def _reproduce(out, models, seeds, quick, progress, echo, ablation, overwrite, hybrid, robot):
     t_start = time.perf_counter()
     out = Path(out)
     models = list(models)
@@ -102,6 +122,10 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
         raise ValueError(f"--seeds must be a positive integer, got {seeds!r}")
     from torchrc.paper.figures.paper import figure_files
     from torchrc.paper.outputs import OutputFolder
+    from torchrc.robot.load import robot_identity, robot_spec
+
+    identity = robot_identity(robot)
+    robot = robot_spec(robot)      # a robot.yaml as an absolute path: checkpoints load anywhere
 
     planned = (["rows.csv", "report.md"]
                + [f"checkpoints/{n}-seed{k}.ckpt" for n in models for k in range(seeds)]
@@ -110,16 +134,67 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
                + (["ablation/rows.csv", "ablation/ablation.md"] if ablation else [])
                + (["refinement.csv", "figures/refinement.png"] if hybrid else [])
                + (["adaptation.csv", "figures/adaptation.png"]
-                  if hybrid and str(robot) == "asimo" and {"reservoir", "rnn"} & set(models)
+                  if hybrid and identity == "asimo" and {"reservoir", "rnn"} & set(models)
                   else []))
+    stash = _resumable(out)
     with OutputFolder(out, "torchrc reproduce", overwrite=overwrite, planned=planned):
         (out / "checkpoints").mkdir(exist_ok=True)
         (out / "figures").mkdir(exist_ok=True)
-        return _run(out, models, seeds, quick, progress, echo, ablation, t_start, hybrid, robot)
+        return _run(out, models, seeds, quick, progress, echo, ablation, t_start, hybrid, robot,
+                    identity, stash)
+
+
+#: the record of saved checkpoints that lets a rerun continue (module docstring)
+RESUME = "resume.json"
+
+
+def _resumable(out: Path) -> dict:
+    """{checkpoint name: (bytes, record)} of a stopped run's folder (a torchrc output without
+    report.md), read before the output folder clears the previous run's files; {} otherwise."""
+    from torchrc.paper.outputs import MANIFEST
+
+    rec = out / RESUME
+    if not (out / MANIFEST).is_file() or (out / "report.md").exists() or not rec.is_file():
+        return {}
+    try:
+        entries = json.loads(rec.read_text())
+    except (OSError, ValueError):
+        return {}
+    stash = {}
+    for name, entry in (entries.items() if isinstance(entries, dict) else ()):
+        f = out / "checkpoints" / name
+        if isinstance(entry, dict) and f.is_file() and not f.is_symlink():
+            stash[name] = (f.read_bytes(), entry)
+    return stash
+
+
+def _resume_key(config: str, overrides: list, seed: int, identity: str) -> dict:
+    return {"config": config, "overrides": [str(o) for o in overrides], "seed": seed,
+            "robot": identity}
+
+
+def _reuse(stash: dict, ckpt: Path, key: dict):
+    """The model of a stashed checkpoint recorded with ``key`` (written back to ``ckpt``) and its
+    recorded training time, or None (no such checkpoint, another key, or a file that fails the
+    checkpoint checks)."""
+    from torchrc.models.checkpoint import load_model
+    from torchrc.paper.outputs import atomic_path
+
+    data, entry = stash.get(ckpt.name, (None, {}))
+    if data is None or entry.get("key") != key:
+        return None
+    with atomic_path(ckpt) as tmp:
+        tmp.write_bytes(data)
+    try:
+        return load_model(ckpt), float(entry.get("train_s", float("nan")))
+    except (ValueError, OSError):
+        ckpt.unlink()
+        return None
 
 
 def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo, ablation: bool,
-         t_start: float, hybrid: bool = True, robot: str = "asimo") -> dict:
+         t_start: float, hybrid: bool = True, robot: str = "asimo", identity: str = "asimo",
+         stash: dict | None = None) -> dict:
     from jsonargparse import lazy_instance
     from lightning.pytorch.loggers import TensorBoardLogger
     from tqdm.auto import tqdm
@@ -127,14 +202,14 @@ def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo,
     from torchrc.data import placement, training_set
     from torchrc.eval.sweeps import all_cases, evaluate, reference
     from torchrc.models.ensemble import Ensemble
-    from torchrc.paper.outputs import atomic_path
+    from torchrc.paper.outputs import atomic_path, atomic_write_text
     from torchrc.robot.load import load_robot
     from torchrc.training import EpochBar, build, seed_overrides
 
     robot_name = str(robot)
     robot = load_robot(robot_name)
     ws = placement(robot)
-    robot_args = ([] if robot_name == "asimo" else
+    robot_args = ([] if identity == "asimo" else
                   [f"--model.init_args.robot={robot_name}", f"--data.init_args.robot={robot_name}"])
     echo("[1/4] training set (4 offsets x 256 samples, cached) ...")
     t0 = time.perf_counter()
@@ -150,25 +225,38 @@ def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo,
     first: dict[str, object] = {}
     members: dict[str, list] = {}
     ensembles: list[str] = []
+    stash = stash or {}
+    record: dict = {}
     for name in models:
         for seed in range(seeds):
-            logger = lazy_instance(TensorBoardLogger, save_dir=str(out / "tb"), name=name,
-                                   version=f"seed{seed}", default_hp_metric=False)
             # the config's ModelCheckpoint is dropped: reproduce saves <model>-seed<k>.ckpt itself
             overrides = (seed_overrides(MODELS[name], seed) + ["--trainer.callbacks=[]"] + robot_args
                          + (QUICK_OVERRIDES.get(name, []) if quick else []))
-            cli = build(MODELS[name], overrides, trainer_defaults={
-                "logger": logger, "enable_checkpointing": False, "enable_progress_bar": False,
-                "enable_model_summary": False, "callbacks": [EpochBar(f"{name} seed {seed}")]
-                if progress else []})
-            t0 = time.perf_counter()
-            logger = cli.trainer.logger
-            cli.trainer.fit(cli.model, cli.datamodule)
-            timings.setdefault(name, []).append(time.perf_counter() - t0)
             ckpt = out / "checkpoints" / f"{name}-seed{seed}.ckpt"
-            with atomic_path(ckpt) as tmp:
-                cli.trainer.save_checkpoint(tmp, weights_only=False)   # full: exact resume
-            model = cli.model.eval()
+            key = _resume_key(MODELS[name], overrides, seed, identity)
+            reused = _reuse(stash, ckpt, key)
+            if reused is not None:
+                model, train_s = reused
+                echo(f"      {name} seed {seed}: reusing {ckpt.name} of the stopped run")
+                logger = TensorBoardLogger(save_dir=str(out / "tb"), name=name,
+                                           version=f"seed{seed}", default_hp_metric=False)
+            else:
+                logger = lazy_instance(TensorBoardLogger, save_dir=str(out / "tb"), name=name,
+                                       version=f"seed{seed}", default_hp_metric=False)
+                cli = build(MODELS[name], overrides, trainer_defaults={
+                    "logger": logger, "enable_checkpointing": False, "enable_progress_bar": False,
+                    "enable_model_summary": False, "callbacks": [EpochBar(f"{name} seed {seed}")]
+                    if progress else []})
+                t0 = time.perf_counter()
+                logger = cli.trainer.logger
+                cli.trainer.fit(cli.model, cli.datamodule)
+                train_s = time.perf_counter() - t0
+                with atomic_path(ckpt) as tmp:
+                    cli.trainer.save_checkpoint(tmp, weights_only=False)   # full: exact resume
+                model = cli.model.eval()
+            timings.setdefault(name, []).append(train_s)
+            record[ckpt.name] = {"key": key, "train_s": train_s}
+            atomic_write_text(out / RESUME, json.dumps(record, indent=1))
             bar = tqdm(total=len(cases), desc=f"{name} seed {seed} sweeps", leave=False,
                        disable=not progress)
             r = evaluate(model, robot, cases, name, seed, progress=bar)
@@ -204,7 +292,7 @@ def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo,
         from torchrc.paper.hybrid import hybrid_section
 
         hybrid_md, _, _ = hybrid_section(out, robot, first, cases, progress=progress, echo=echo)
-        if str(robot_name) == "asimo":   # the demonstration cases are in this robot's workspace
+        if identity == "asimo":   # the demonstration cases are in this robot's workspace
             from torchrc.paper.hybrid import adaptation_section, speed_section
 
             adapt_md, _ = adaptation_section(out, robot, first, revs=2 if quick else 20,

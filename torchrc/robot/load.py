@@ -10,7 +10,43 @@ from torchrc.robot.description import load_description, shipped_robots
 from torchrc.robot.errors import UnknownNameError
 from torchrc.robot.kinematics import ToolKinematics
 
-__all__ = ["load_robot"]
+__all__ = ["load_robot", "robot_identity", "robot_spec"]
+
+
+def _is_description(s: str) -> bool:
+    return s in shipped_robots() or s.lower().endswith((".yaml", ".yml")) or (
+        Path(s).is_dir() and (Path(s) / "robot.yaml").is_file())
+
+
+def robot_identity(name_or_path: str | Path) -> str:
+    """A robot's identity: its name wherever its file lies.
+
+    A shipped name is itself; a ``robot.yaml`` (or a folder holding one) is its description's
+    ``name`` (``load_description``); a URDF is its ``<robot name=...>``; anything else (a name
+    recorded by an older checkpoint) is returned as given. Two specifications denote the same
+    robot exactly when their identities are equal: ``"romeo"``, ``"robots/romeo/robot.yaml"`` and
+    ``"/elsewhere/romeo/robot.yaml"`` (``name: romeo``) are one robot.
+    """
+    s = str(name_or_path)
+    if s in shipped_robots():
+        return s
+    if _is_description(s):
+        return load_description(s).name
+    if s.lower().endswith(".urdf") and Path(s).is_file():
+        from torchrc.robot.urdf import read_urdf
+
+        return read_urdf(Path(s)).name
+    return s
+
+
+def robot_spec(name_or_path: str | Path) -> str:
+    """The form of a robot specification to record (in a checkpoint or config) so that it loads
+    from any working folder: a shipped name as is, a file as its absolute path."""
+    s = str(name_or_path)
+    if s in shipped_robots():
+        return s
+    p = Path(s)
+    return str(p.resolve()) if p.exists() else s
 
 
 def load_robot(name_or_path: str | Path = "asimo", left_tip: str | None = None,
@@ -26,7 +62,7 @@ def load_robot(name_or_path: str | Path = "asimo", left_tip: str | None = None,
     file, ``ValueError`` for a malformed URDF. ``exact_origins``: see ``ToolKinematics``.
     """
     s = str(name_or_path)
-    if s in shipped_robots() or s.lower().endswith((".yaml", ".yml")):
+    if _is_description(s):
         desc = load_description(s)
         if left_tip or right_tip:
             desc.tips = (left_tip or desc.tips[0], right_tip or desc.tips[1])
