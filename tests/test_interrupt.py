@@ -1,0 +1,59 @@
+"""SIGTERM / SIGINT: a command stops promptly, leaves nothing half-written, and reproduce continues."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+from torchrc.paper.outputs import MANIFEST
+
+
+def _reproduce(out):
+    return [sys.executable, "-m", "torchrc.cli", "reproduce", "--quick", "--models", "mlp",
+            "--seeds", "2", "--no-hybrid", "--no-progress", "--out", str(out)]
+
+
+def test_sigterm_stops_reproduce_and_a_rerun_continues(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(_reproduce(out), cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    record = out / "resume.json"
+    deadline = time.monotonic() + 600
+    while time.monotonic() < deadline and proc.poll() is None:
+        if record.is_file() and "mlp-seed0.ckpt" in record.read_text():
+            break
+        time.sleep(0.1)
+    assert proc.poll() is None, proc.communicate()[1][-2000:]
+    proc.send_signal(signal.SIGTERM)           # seed 0 saved; its sweeps or seed 1 are running
+    _, err = proc.communicate(timeout=120)     # a hang guard, not a timing
+    assert proc.returncode == 128 + signal.SIGTERM, err[-2000:]
+    assert "stopped by SIGTERM" in err
+    assert not (out / "report.md").exists()    # nothing that looks complete
+    assert not (out / "checkpoints" / "mlp-seed1.ckpt").exists()
+    assert not [p for p in out.rglob("*.tmp")]  # no half-written file under any name
+    assert "checkpoints/mlp-seed0.ckpt" in json.loads((out / MANIFEST).read_text())["files"]
+    seed0 = (out / "checkpoints" / "mlp-seed0.ckpt").read_bytes()
+
+    again = subprocess.run(_reproduce(out), cwd=tmp_path, capture_output=True,
+                           text=True, timeout=900)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "mlp seed 0: reusing mlp-seed0.ckpt" in again.stdout
+    assert "mlp seed 1: reusing" not in again.stdout
+    assert (out / "checkpoints" / "mlp-seed0.ckpt").read_bytes() == seed0
+    assert (out / "checkpoints" / "mlp-seed1.ckpt").is_file()
+    assert "mlp-ensemble" in (out / "report.md").read_text()
+
+
+def test_a_finished_run_is_not_reused(tmp_path, monkeypatch):
+    """Only a stopped run continues: a folder with report.md is rerun from scratch."""
+    from torchrc.paper.reproduce import RESUME, _resumable
+
+    out = tmp_path / "o"
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "checkpoints" / "mlp-seed0.ckpt").write_bytes(b"x")
+    (out / RESUME).write_text(json.dumps({"mlp-seed0.ckpt": {"key": {}, "train_s": 1.0}}))
+    (out / MANIFEST).write_text(json.dumps({"files": []}))
+    assert set(_resumable(out)) == {"mlp-seed0.ckpt"}
+    (out / "report.md").write_text("done")
+    assert _resumable(out) == {}
