@@ -135,14 +135,39 @@ def training_set(robot: ToolKinematics | None = None,
     data, hit = cached("training_set", key, build, directory=cache_dir, enabled=cache)
     worst = float(data["residual"].max())
     if pattern is None and offsets_given is None and worst > UNREACHABLE:
-        raise KinematicsError(
-            f"robot '{robot.name}': its workspace is not reachable: the controller misses the "
-            f"placed training pattern by {worst * 1000:.2f} mm (centres {ws.left_center}, "
-            f"{ws.right_center}, scale {ws.scale}); move the workspace centres or lower its scale")
+        raise KinematicsError(_unreachable(robot, ws, data, UNREACHABLE))
     u = as_inputs(data["targets"], data["offsets"], dtype=torch.float64)
     return TrainingSet(u=u, d=data["d"], targets=data["targets"], offsets=data["offsets"],
                        names=list(data["names"]), residual=data["residual"], key=key,
                        from_cache=hit)
+
+
+def _unreachable(robot, ws, data: dict, tol: float) -> str:
+    """The error for an unreachable workspace: each (offset, hand) the controller misses by more
+    than ``tol`` with its worst miss, and the joint limits that bind on those samples."""
+    from torchrc.robot.reach import binding_limits, describe_binding
+
+    res, names = data["residual"], list(data["names"])
+    P = res.shape[0] // len(names)
+    misses = []
+    for i, name in enumerate(names):
+        for h, hand in enumerate(("left", "right")):
+            r = res[i * P:(i + 1) * P, h]
+            bad = r > tol
+            if bad.any():
+                q = data["d"][i * P:(i + 1) * P][bad]
+                misses.append((float(r.max()), f"{hand} hand, offset {name} "
+                               f"{[round(v, 4) for v in data['offsets'][i * P, h].tolist()]}: "
+                               f"misses by up to {float(r.max()) * 1000:.1f} mm on "
+                               f"{int(bad.sum())}/{P} samples; "
+                               f"{describe_binding(binding_limits(robot, q, hand=h))}"))
+    misses.sort(key=lambda m: -m[0])
+    more = f"; and {len(misses) - 3} more (offset, hand) pairs" if len(misses) > 3 else ""
+    return (f"robot '{robot.name}': its workspace is not reachable (centres {ws.left_center}, "
+            f"{ws.right_center}, scale {ws.scale}): " + "; ".join(m[1] for m in misses[:3])
+            + more
+            + ". Move the workspace centres (away from the binding limits), lower its scale, or "
+            "run 'torchrc robot check' / 'torchrc robot init' to place it")
 
 
 @torch.no_grad()

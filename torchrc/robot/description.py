@@ -6,6 +6,8 @@
 
     name: talos
     urdf: {package: example-robot-data, path: talos_data/robots/talos_reduced.urdf}
+                               # path: the file inside the installed distribution, given by its
+                               # last folders and name (relative, no '..'), matching one file
                                # or a path relative to the yaml file: urdf: asimo.urdf
     tips: {left: arm_left_7_link, right: arm_right_7_link}
     tool_frame:                # tip link -> W (x out of the hand), per hand; optional
@@ -13,8 +15,10 @@
       right: {rpy: [r, p, y]}
     active: [torso_1_joint, ...]   # the network's outputs, in order
     locked: {leg_left_4_joint: 0.3}   # every other joint is locked: here or at 0 (clamped)
-    default_posture: {...}     # the controller's null-space posture (active joints)
-    weights: {...}             # the controller's joint weights (default 1)
+    default_posture: {...}     # the controller's null-space posture (active joints, inside
+                               # their limits; others 0 clamped)
+    weights: {...}             # the controller's joint weights (default 1; > 0): the cost of
+                               # moving a joint, so a heavier joint moves less
     velocity_limits: {...}     # |q̇| max, replacing the URDF's (optional)
     exact_origins: true        # joint origins in float64 (default false)
     controller: {substeps: 20} # ControllerSettings fields for this robot (optional)
@@ -88,6 +92,10 @@ class Description:
             if bad:
                 raise UnknownNameError(f"{self.source}: {what} names {bad}, which are not active "
                                        f"joints; active joints are {robot.joint_names}")
+        _check_posture(self.source, self.default_posture, robot)
+        bad = sorted(k for k, v in self.weights.items() if not v > 0)
+        if bad:
+            raise KinematicsError(f"{self.source}: weights of {bad} must be > 0")
         robot.controller_defaults = {"default_posture": dict(self.default_posture),
                                      "weights": dict(self.weights),
                                      "settings": dict(self.controller)}
@@ -102,18 +110,49 @@ def shipped_robots() -> list[str]:
     return sorted(p.name for p in root.iterdir() if p.joinpath("robot.yaml").is_file())
 
 
-def _package_file(src: Path, package: str, rel: str) -> Path:
+def _check_posture(src, posture: dict, robot) -> None:
+    """``default_posture`` values inside the joints' limits (they are not clamped silently)."""
+    names = robot.joint_names
+    bad = []
+    for k, v in posture.items():
+        lo, hi = float(robot.lower[names.index(k)]), float(robot.upper[names.index(k)])
+        if not lo - 1e-9 <= v <= hi + 1e-9:
+            bad.append(f"{k} = {v} (limits {lo:.4g} … {hi:.4g})")
+    if bad:
+        raise KinematicsError(f"{src}: default_posture outside the joint limits: {', '.join(bad)}")
+
+
+def _package_file(src: Path, package, rel) -> Path:
+    """``urdf: {package, path}``: the one file of the installed distribution ``package`` whose
+    path ends with the path components of ``path`` (e.g. ``talos_data/robots/talos.urdf``)."""
+    if not isinstance(package, str) or not package.strip():
+        raise KinematicsError(f"{src}: urdf.package must be a distribution name, got {package!r}")
+    if not isinstance(rel, str) or not rel.strip():
+        raise KinematicsError(f"{src}: urdf.path must be a file path, got {rel!r}")
+    parts = rel.replace("\\", "/").split("/")
+    if rel.startswith(("/", "~")) or ":" in parts[0] or any(p in ("", ".", "..") for p in parts):
+        raise KinematicsError(
+            f"{src}: urdf.path {rel!r} must be relative, without '.', '..' or empty parts: the "
+            f"file's last folders and name inside the installed package '{package}' (e.g. "
+            "talos_data/robots/talos_reduced.urdf); for a file of your own give urdf: <path "
+            "relative to the yaml>")
     try:
         dist = metadata.distribution(package)
     except metadata.PackageNotFoundError:
         raise MissingPackageError(
             f"{src}: the URDF comes from the package '{package}', which is not installed "
             f"(pip install '{package}', or pip install 'torchrc[robots]')") from None
-    rel = rel.strip("/")
-    for f in dist.files or ():
-        if str(f).replace("\\", "/").endswith("/" + rel):
-            return Path(str(dist.locate_file(f)))
-    raise KinematicsError(f"{src}: package '{package}' has no file '{rel}'")
+    found = [f for f in dist.files or ()
+             if str(f).replace("\\", "/").split("/")[-len(parts):] == parts]
+    if len(found) > 1:
+        raise KinematicsError(f"{src}: urdf.path {rel!r} matches {len(found)} files of package "
+                              f"'{package}' ({', '.join(str(f) for f in found[:4])}); give more "
+                              "of its folders")
+    if not found:
+        near = [str(f) for f in dist.files or () if str(f).endswith("/" + parts[-1])][:4]
+        raise KinematicsError(f"{src}: package '{package}' has no file '{rel}'"
+                              + (f"; files of that name: {near}" if near else ""))
+    return Path(str(dist.locate_file(found[0])))
 
 
 def _vec(src, what, v, n=3) -> list[float]:
@@ -175,10 +214,17 @@ def load_description(name_or_path) -> Description:
     u = raw["urdf"]
     if isinstance(u, dict):
         if set(u) != {"package", "path"}:
-            raise KinematicsError(f"{src}: urdf must be a path or {{package: ..., path: ...}}")
-        urdf = _package_file(src, str(u["package"]), str(u["path"]))
+            raise KinematicsError(f"{src}: urdf must be a path or {{package: ..., path: ...}}, "
+                                  f"got the keys {sorted(u)}")
+        urdf = _package_file(src, u["package"], u["path"])
+    elif isinstance(u, str) and u.strip():
+        urdf = (src.parent / u).resolve()
+        if not urdf.is_file():
+            raise KinematicsError(f"{src}: urdf {u!r} is not a file (a path relative to the "
+                                  f"yaml's folder: {urdf})")
     else:
-        urdf = (src.parent / str(u)).resolve()
+        raise KinematicsError(f"{src}: urdf must be a path or {{package: ..., path: ...}}, "
+                              f"got {u!r}")
     tips = raw["tips"]
     if not isinstance(tips, dict) or set(tips) != {"left", "right"}:
         raise KinematicsError(f"{src}: tips must be {{left: <link>, right: <link>}}")
@@ -242,9 +288,20 @@ def _lock_rest(d: Description, locked: dict) -> dict:
     for n, a, b in zip(names, lo, hi):
         if n in d.active or n in model.mimic:
             continue
-        out[n] = locked[n] if n in locked else min(max(0.0, float(a)), float(b))
+        a, b = float(a), float(b)
+        if n in locked and not a - 1e-9 <= locked[n] <= b + 1e-9:
+            raise KinematicsError(f"{d.source}: locked: {n} = {locked[n]} is outside its limits "
+                                  f"{a:.4g} … {b:.4g}")
+        out[n] = locked[n] if n in locked else min(max(0.0, a), b)
+    mimics = sorted(set(locked) & set(model.mimic))
+    if mimics:
+        raise KinematicsError(f"{d.source}: locked: {', '.join(mimics)} "
+                              f"{'is a mimic joint' if len(mimics) == 1 else 'are mimic joints'}"
+                              f" (following {', '.join(model.mimic[m][0] for m in mimics)}): it "
+                              "moves with its master; lock the master instead (its mimics are "
+                              "locked with it)")
     extra = sorted(set(locked) - set(out))
     if extra:
-        raise UnknownNameError(f"{d.source}: locked joints {extra} are not lockable joints of "
-                               f"{d.urdf.name}")
+        raise UnknownNameError(f"{d.source}: locked joints {extra} are not moving joints of "
+                               f"{d.urdf.name}; its joints are {names}")
     return out
