@@ -200,7 +200,7 @@ def _fit(argv):
 
 
 def _robot(argv):
-    from torchrc.robot.wizard import main as robot_main
+    from torchrc.wizard import main as robot_main
 
     robot_main(argv)
 

@@ -229,8 +229,10 @@ def write_report(path, rows, models, timings, figures: dict, *, seeds: int, quic
           f"Test offsets ({main} vs controller): " + fig("fig6a", "Fig. 6a") + fig("fig6b", "Fig. 6b"),
           ""]
     for model in models[1:]:
-        L.append(f"`{model}`: " + fig(f"fig5_bottom_{model}", f"Fig. 5 {model}")
-                 + fig(f"fig7_bottom_{model}", f"Fig. 7 {model}"))
+        figs = (fig(f"fig5_bottom_{model}", f"Fig. 5 {model}")
+                + fig(f"fig7_bottom_{model}", f"Fig. 7 {model}"))
+        if figs:            # an ensemble has no figures of its own: no empty line for it
+            L.append(f"`{model}`: " + figs)
     L += ["", "All rows: `rows.csv`; checkpoints: `checkpoints/`; TensorBoard: "
           "`tensorboard --logdir tb`.", ""]
     return atomic_write_text(path, "\n".join(L))

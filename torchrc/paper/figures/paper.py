@@ -19,8 +19,8 @@ def fig_static_postures(robot, q_by_offset: dict, offsets: dict, target, title: 
     names = list(q_by_offset)
     q = torch.stack([torch.as_tensor(q_by_offset[n])[-1] for n in names])
     o = torch.stack([torch.as_tensor(offsets[n]) for n in names])
-    return draw_postures(robot, q, o, targets=torch.as_tensor(target), ax=ax,
-                         title=f"{title}\n({', '.join(names)})", view=(10, -35))
+    return draw_postures(robot, q, o, targets=torch.as_tensor(target), ax=ax, labels=names,
+                         title=title, view=(10, -35))
 
 
 def fig_line(robot, q, targets, offsets, title: str, ax=None):

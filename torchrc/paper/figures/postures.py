@@ -10,7 +10,7 @@ import torch
 
 from torchrc.robot.kinematics import ToolKinematics
 
-__all__ = ["draw_postures", "save"]
+__all__ = ["draw_postures", "ground_height", "save"]
 
 
 def save(fig, path) -> Path:
@@ -26,8 +26,37 @@ def save(fig, path) -> Path:
     return path
 
 
+def ground_height(robot: ToolKinematics, q=None) -> float:
+    """The ground under the robot (m): the lowest point of its skeleton at ``q`` (default: every
+    joint at 0, clamped), e.g. the soles of locked legs; 0 for a robot whose root is on the
+    ground (the ASIMO-like one). Figures stand the robot on it instead of on z = 0."""
+    if q is None:
+        q = robot.clamp(torch.zeros(robot.dof, dtype=robot.dtype))
+    with torch.no_grad():
+        pts, _ = robot.skeleton(torch.as_tensor(q, dtype=robot.dtype))
+    return float(pts[..., 2].min())
+
+
+def _set_limits(ax, robot, pts: np.ndarray, extra: list) -> None:
+    """Axis limits from what is drawn: the robot stands on ``ground_height``, equal scales."""
+    allp = np.concatenate([pts.reshape(-1, 3)] + [e.reshape(-1, 3) for e in extra])
+    ground = min(ground_height(robot), float(allp[:, 2].min()))
+    top = float(allp[:, 2].max()) + 0.15
+    lo, hi = allp[:, :2].min(0), allp[:, :2].max(0)
+    half = max(float((hi - lo).max()) / 2 + 0.1, 0.3)
+    cx, cy = (lo + hi) / 2
+    ax.set_xlim(cx - half, cx + half)
+    ax.set_ylim(cy - half, cy + half)
+    ax.set_zlim(ground, top)
+    ax.set_box_aspect((1.0, 1.0, (top - ground) / (2 * half)))
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):   # few, small ticks: none overlap
+        axis.set_major_locator(plt.MaxNLocator(4))
+    ax.tick_params(labelsize=7, pad=0)
+
+
 def draw_postures(robot: ToolKinematics, q, offsets, targets=None, *, paths=None, ax=None,
-                  title: str | None = None, colors=None, view=(15, -60), path=None):
+                  title: str | None = None, colors=None, view=(15, -60), path=None,
+                  labels=None):
     """Draw one or several postures overlaid.
 
     Parameters
@@ -39,6 +68,9 @@ def draw_postures(robot: ToolKinematics, q, offsets, targets=None, *, paths=None
         tool-tip path in blue, as in Fig. 2b); a label may end in ":color" to pick the colour.
     ax : an existing 3-D axes to draw into; otherwise a new figure is made.
     path : if given, the PNG is saved there.
+    labels : optional one legend entry per posture (its colour), e.g. the offsets' names.
+
+    The axes fit what is drawn, with the ground at ``ground_height(robot)`` (not z = 0).
 
     Returns the matplotlib Figure.
     """
@@ -67,9 +99,13 @@ def draw_postures(robot: ToolKinematics, q, offsets, targets=None, *, paths=None
     else:
         fig = ax.figure
     colors = colors or plt.cm.viridis(np.linspace(0.1, 0.8, P)) if P > 1 else ["0.25"]
+    if labels is not None and len(labels) != P:
+        raise ValueError(f"labels must name each of the {P} postures, got {len(labels)}")
     for p in range(P):
         c = colors[p]
         alpha = 1.0 if P == 1 else 0.75
+        if labels is not None:
+            ax.plot([], [], "-", color=c, lw=3, label=str(labels[p]))
         for a, b in edges:
             seg = pts[p, [a, b]]
             ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], "-", color=c, lw=3, alpha=alpha,
@@ -82,19 +118,19 @@ def draw_postures(robot: ToolKinematics, q, offsets, targets=None, *, paths=None
             seg = np.stack([wrists[p, h], tips[p, h]])
             ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], "-", color="red", lw=2.5)
             ax.scatter(*tips[p, h], color="red", s=12)
+    extra = [tips]
     if targets is not None:
         t = np.asarray(torch.as_tensor(targets).detach().cpu(), dtype=float).reshape(-1, 3)
         ax.scatter(t[:, 0], t[:, 1], t[:, 2], marker="x", color="black", s=40, label="targets")
+        extra.append(t)
     for label, pth in (paths or {}).items():
         label, _, color = label.partition(":")
         pth = np.asarray(torch.as_tensor(pth).detach().cpu(), dtype=float).reshape(-1, 3)
         ax.plot(pth[:, 0], pth[:, 1], pth[:, 2], "-", lw=1.5, color=color or None, label=label)
-    if targets is not None or paths:
+        extra.append(pth)
+    if targets is not None or paths or labels is not None:
         ax.legend(loc="upper left", fontsize=8)
-    ax.set_xlim(-0.35, 0.65)
-    ax.set_ylim(-0.5, 0.5)
-    ax.set_zlim(0.0, 1.4)
-    ax.set_box_aspect((1.0, 1.0, 1.4))
+    _set_limits(ax, robot, pts, extra)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")

@@ -73,16 +73,29 @@ def plot_model_comparison(rows, models, *, reference: str | None = "controller")
     ± std over seeds)."""
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for ax, sweep in zip(axes, ("spatial", "tool")):
-        for model in list(models) + ([reference] if reference else []):
+        low = np.inf                                   # the lowest model value on this axis
+        for model in models:
             cur = aggregate(rows, sweep, model, by=None).get("all")
             if cur is None:
                 continue
             p, m, s = cur
-            kw = {"color": "k", "ls": ":"} if model == reference else {}
-            _band(ax, p * 100, m * 100, s * 100, model, **kw)
+            _band(ax, p * 100, m * 100, s * 100, model)
+            low = min(low, float(np.min(m)) * 100)
+        ref = aggregate(rows, sweep, reference, by=None).get("all") if reference else None
+        bottom = low / 3 if np.isfinite(low) and low > 0 else None
+        if ref is not None:
+            p, m, _ = ref
+            m = m * 100
+            # the controller's floor (~1e-5 cm) would stretch the log axis over four empty
+            # decades: it is drawn at the axis' bottom when below it, its value in the legend
+            below = bottom is not None and float(np.max(m)) < bottom
+            ax.plot(p * 100, np.maximum(m, bottom) if below else m, color="k", ls=":",
+                    label=f"{reference} (floor{f', ≤ {float(np.max(m)):.0e} cm, drawn at the axis bottom' if below else ''})")
         ax.set_xlabel(_XLABEL[sweep])
         ax.set_ylabel("tool-tip error [cm]")
         ax.set_yscale("log")
+        if bottom is not None:
+            ax.set_ylim(bottom=bottom)
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
         ax.set_title(f"{sweep} sweep, mean over {'offsets' if sweep == 'spatial' else 'directions'}")
