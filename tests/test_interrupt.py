@@ -57,3 +57,36 @@ def test_a_finished_run_is_not_reused(tmp_path, monkeypatch):
     assert set(_resumable(out)) == {"mlp-seed0.ckpt"}
     (out / "report.md").write_text("done")
     assert _resumable(out) == {}
+
+
+def test_sigterm_stops_fit_with_one_clear_line(tmp_path):
+    """``torchrc fit`` stops on SIGTERM (exit 143) with one line saying so, no traceback, and its
+    checkpoint folder holds no half-written file."""
+    import threading
+
+    root = tmp_path / "fit"
+    proc = subprocess.Popen([sys.executable, "-m", "torchrc.cli", "fit", "--config", "mlp",
+                             "--trainer.max_epochs", "100000", "--trainer.logger", "false",
+                             "--trainer.enable_progress_bar", "false",
+                             f"--trainer.default_root_dir={root}"], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    out, started = [], threading.Event()
+
+    def read():
+        for line in proc.stdout:
+            out.append(line)
+            if "GPU available" in line:            # Lightning's trainer is set up
+                started.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    assert started.wait(600), "".join(out)[-2000:]
+    time.sleep(3.0)                                # into the training loop
+    assert proc.poll() is None, "".join(out)[-2000:]
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=120)                         # a hang guard, not a timing
+    reader.join(10)
+    text = "".join(out)
+    assert proc.returncode == 128 + signal.SIGTERM, text[-2000:]
+    assert "torchrc fit: stopped by SIGTERM" in text and "Traceback" not in text
+    assert not [p for p in root.rglob("*") if p.name.endswith((".tmp", ".part"))]

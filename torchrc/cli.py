@@ -200,9 +200,12 @@ def _fit(argv):
 
 
 def _robot(argv):
+    from torchrc.threads import threads_scope
     from torchrc.wizard import main as robot_main
 
-    robot_main(argv)
+    argv, threads = _pop_threads(list(argv))
+    with threads_scope(threads):
+        robot_main(argv)
 
 
 def _usage() -> str:

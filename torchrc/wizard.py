@@ -17,7 +17,8 @@ check`` verifies one.
 4. **workspace**: candidates around the rule centre = shoulder + scale · (0.30, ±0.08, −0.25) m
    (where the paper robot's centres lie relative to its shoulders; x forward, y left, z up as in
    REP 103), tried nearest first on a grid of ±3, ±6, ±9 cm · scale forward/back and up/down.
-   A candidate passes when the controller solves 16 points of the placed training pattern for
+   A candidate passes when the controller solves 32 points of the placed training pattern, its
+   radii and offsets enlarged by 15 % (a margin: tracking needs more than static reach), for
    every training offset within 0.5 mm, and is then confirmed by generating the training set
    itself (``torchrc.data.training_set``: residual ≤ 1 mm on every sample);
 5. **default posture**: ``WholeBodyController(robot).solve(centres, default offset)`` from q = 0
@@ -57,6 +58,9 @@ RULE = (0.30, 0.08, -0.25)
 STEPS = (0.0, 0.03, -0.03, 0.06, -0.06, 0.09, -0.09)
 #: a candidate passes the quick check when every sampled pattern point is solved within this (m)
 QUICK_TOL = 5e-4
+#: the quick check asks for this much more than the pattern (circle radii and offsets x 1.15):
+#: tracking the real pattern needs a margin beyond static reach
+MARGIN = 1.15
 TORSO_WEIGHT = 4.0
 
 
@@ -244,8 +248,8 @@ def _load(path: Path):
 
 
 def _quick_residual(robot) -> float:
-    """The controller's worst residual (m) on 16 points of the placed pattern x every training
-    offset, solved from the posture at the centres."""
+    """The controller's worst residual (m) on 32 points of the placed pattern x every training
+    offset, both enlarged by ``MARGIN``, solved from the posture at the centres."""
     from torchrc.data import placement
     from torchrc.robot.control import WholeBodyController
 
@@ -253,8 +257,10 @@ def _quick_residual(robot) -> float:
     ctrl = WholeBodyController(robot)
     centres = torch.tensor([ws.left_center, ws.right_center], dtype=robot.dtype)
     q_c = ctrl.solve(centres, torch.tensor(ws.default_offset, dtype=robot.dtype).expand(2, 3))
-    pat = ws.training_pattern()[::16].to(robot.dtype)                      # (16, 2, 3)
-    offs = torch.stack([torch.as_tensor(v, dtype=robot.dtype) for v in ws.train_offsets.values()])
+    pat = ws.training_pattern()[::8].to(robot.dtype)                       # (32, 2, 3)
+    pat = centres + MARGIN * (pat - centres)
+    offs = MARGIN * torch.stack([torch.as_tensor(v, dtype=robot.dtype)
+                                 for v in ws.train_offsets.values()])
     K, P = offs.shape[0], pat.shape[0]
     _, res = ctrl.solve(pat.expand(K, P, 2, 3), offs[:, None].expand(K, P, 2, 3), q_c,
                         return_residual=True)
