@@ -16,8 +16,9 @@ check`` verifies one.
    both arms);
 4. **workspace**: candidates around the rule centre = shoulder + scale · (0.30, ±0.08, −0.25) m
    (where the paper robot's centres lie relative to its shoulders; x forward, y left, z up as in
-   REP 103), tried nearest first on a grid of ±3, ±6, ±9 cm · scale forward/back and up/down.
-   A candidate passes when the controller solves 32 points of the placed training pattern, its
+   REP 103). From there a pattern search moves the centres in steps of 3 cm · scale
+   forward/back and up/down (both hands alike) to the best of the 8 neighbours, as long as that
+   lowers the quick check's residual, at most 4 steps from the rule. A candidate passes when the controller solves 16 points of the placed training pattern, its
    radii and offsets enlarged by 15 % (a margin: tracking needs more than static reach), for
    every training offset within 0.5 mm, and is then confirmed by generating the training set
    itself (``torchrc.data.training_set``: residual ≤ 1 mm on every sample);
@@ -54,8 +55,9 @@ __all__ = ["check", "fk_vs_pinocchio", "init", "main", "propose"]
 
 #: rule centre relative to the shoulder, for the paper's 0.43 m arm (m; left hand, y mirrored)
 RULE = (0.30, 0.08, -0.25)
-#: the search grid (paper metres, times the scale): forward/back and up/down steps
-STEPS = (0.0, 0.03, -0.03, 0.06, -0.06, 0.09, -0.09)
+#: the search step (paper metres, times the scale) and how far the search may move (steps)
+STEP = 0.03
+MAX_STEPS = 4
 #: a candidate passes the quick check when every sampled pattern point is solved within this (m)
 QUICK_TOL = 5e-4
 #: the quick check asks for this much more than the pattern (circle radii and offsets x 1.15):
@@ -248,7 +250,7 @@ def _load(path: Path):
 
 
 def _quick_residual(robot) -> float:
-    """The controller's worst residual (m) on 32 points of the placed pattern x every training
+    """The controller's worst residual (m) on 16 points of the placed pattern x every training
     offset, both enlarged by ``MARGIN``, solved from the posture at the centres."""
     from torchrc.data import placement
     from torchrc.robot.control import WholeBodyController
@@ -257,13 +259,13 @@ def _quick_residual(robot) -> float:
     ctrl = WholeBodyController(robot)
     centres = torch.tensor([ws.left_center, ws.right_center], dtype=robot.dtype)
     q_c = ctrl.solve(centres, torch.tensor(ws.default_offset, dtype=robot.dtype).expand(2, 3))
-    pat = ws.training_pattern()[::8].to(robot.dtype)                       # (32, 2, 3)
+    pat = ws.training_pattern()[::16].to(robot.dtype)                      # (16, 2, 3)
     pat = centres + MARGIN * (pat - centres)
     offs = MARGIN * torch.stack([torch.as_tensor(v, dtype=robot.dtype)
                                  for v in ws.train_offsets.values()])
     K, P = offs.shape[0], pat.shape[0]
     _, res = ctrl.solve(pat.expand(K, P, 2, 3), offs[:, None].expand(K, P, 2, 3), q_c,
-                        return_residual=True)
+                        max_iter=200, return_residual=True)
     return float(res.max())
 
 
@@ -306,45 +308,70 @@ def init(urdf, left_tip: str, right_tip: str, out=None, *, name: str | None = No
          f"{desc.get('tool_frame', 'identity')}")
     shoulders = [torch.tensor(s, dtype=torch.float64) for s in desc["_shoulders"]]
     scale = desc["workspace"]["arm_length"] / 0.43
-    grid = sorted(((dx, dz) for dx in STEPS for dz in STEPS), key=lambda t: math.hypot(*t))
     fd, tmp = tempfile.mkstemp(dir=out, prefix=".robot.", suffix=".yaml")
     os.close(fd)
     tmp = Path(tmp)
-    best = None
-    try:
-        for dx, dz in grid:
-            lc, rc = _rule_centres(shoulders, scale, dx, dz)
+    tried: dict = {}
+
+    def quick(step):
+        if step not in tried:
+            lc, rc = _rule_centres(shoulders, scale, STEP * step[0], STEP * step[1])
             desc["workspace"].update(left_center=lc, right_center=rc)
             desc.pop("default_posture", None)
             _write(tmp, desc)
-            robot = _load(tmp)
-            res = _quick_residual(robot)
-            echo(f"  workspace centres {lc}, {rc}: quick check {res * 1000:.3f} mm")
-            if best is None or res < best[0]:
-                best = (res, lc, rc)
-            if res > QUICK_TOL:
-                continue
-            desc["default_posture"] = _default_posture(robot)
-            _write(tmp, desc)
-            robot = _load(tmp)
-            try:
-                ts = training_set(robot)
-            except KinematicsError as exc:
-                echo(f"    refused by the training set: {exc}")
-                continue
-            echo(f"  training set reached: residual max {float(ts.residual.max()) * 1e6:.2f} µm")
-            os.replace(tmp, path)
-            echo(f"wrote {path}")
-            return path
-        res, lc, rc = best
+            tried[step] = _quick_residual(_load(tmp))
+            echo(f"  workspace centres {lc}, {rc}: quick check {tried[step] * 1000:.3f} mm")
+        return tried[step]
+
+    try:
+        here, refused = (0, 0), set()
+        for _ in range(4 * MAX_STEPS):                  # bounded: the search ends by itself
+            if quick(here) <= QUICK_TOL and here not in refused:
+                done = _confirm(desc, shoulders, scale, here, tmp, path, echo)
+                if done is not None:
+                    return done
+                refused.add(here)                       # the training set missed: go on
+            nbrs = [(here[0] + a, here[1] + b) for a in (-1, 0, 1) for b in (-1, 0, 1)
+                    if (a, b) != (0, 0) and (here[0] + a, here[1] + b) not in refused
+                    and max(abs(here[0] + a), abs(here[1] + b)) <= MAX_STEPS]
+            if not nbrs:
+                break
+            best = min(nbrs, key=quick)
+            if quick(best) >= quick(here) and here not in refused:
+                break                                   # a local minimum that is not reachable
+            here = best
+        lc, rc = _rule_centres(shoulders, scale, STEP * here[0], STEP * here[1])
         desc["workspace"].update(left_center=lc, right_center=rc)
         desc.pop("default_posture", None)
         _write(tmp, desc)
         training_set(_load(tmp))         # raises, naming hands, offsets and binding limits
-        raise KinematicsError(f"no workspace candidate passed (closest {res * 1000:.2f} mm)")
+        raise KinematicsError(f"no workspace candidate passed (closest "
+                              f"{tried[here] * 1000:.2f} mm)")
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def _confirm(desc, shoulders, scale, step, tmp: Path, path: Path, echo):
+    """Solve the default posture at candidate ``step`` and generate the training set; on success
+    the yaml is moved to ``path`` (returned), else None."""
+    from torchrc.data import training_set
+
+    lc, rc = _rule_centres(shoulders, scale, STEP * step[0], STEP * step[1])
+    desc["workspace"].update(left_center=lc, right_center=rc)
+    desc.pop("default_posture", None)
+    _write(tmp, desc)
+    desc["default_posture"] = _default_posture(_load(tmp))
+    _write(tmp, desc)
+    try:
+        ts = training_set(_load(tmp))
+    except KinematicsError as exc:
+        echo(f"    refused by the training set: {exc}")
+        return None
+    echo(f"  training set reached: residual max {float(ts.residual.max()) * 1e6:.2f} µm")
+    os.replace(tmp, path)
+    echo(f"wrote {path}")
+    return path
 
 
 # ----------------------------------------------------------------------------- checking
