@@ -160,3 +160,7 @@ class EpochBar(L.Callback):
         if self.bar is not None:
             self.bar.close()
             self.bar = None
+
+    def on_exception(self, trainer, pl_module, exception):
+        """An error or an interrupt: the bar is cleared so the message starts on its own line."""
+        self.on_train_end(trainer, pl_module)
