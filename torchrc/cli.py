@@ -11,6 +11,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from torchrc.errors import TorchrcError
+
 COMMANDS = {
     "reproduce": "the main job: data, training of every model, every sweep, figures, report.md",
     "fit": "train one model from a config (LightningCLI): torchrc fit --config reservoir",
@@ -18,6 +20,7 @@ COMMANDS = {
     "export": "write a model's single step for a control loop: torchrc export --ckpt PATH "
               "--format torchscript|onnx --out FILE",
     "demo": "load the robot and draw a few postures (a quick look at the kinematics)",
+    "tune": "hyper-parameter search (Optuna, trials on Ray): torchrc tune --config reservoir",
 }
 
 
@@ -83,18 +86,44 @@ def _reproduce(argv):
                     "previous torchrc output, replacing same-named files (others are kept)")
     ap.add_argument("--no-hybrid", action="store_true", help="skip the closed-loop (HybridIK "
                     "refinement) section of the report")
+    _add_scale_out_args(ap, "the (model, seed) trainings and their sweeps")
     args = ap.parse_args(argv)
     from torchrc.paper.report import comparison_table
     from torchrc.paper.reproduce import reproduce
 
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     out = args.out or ("runs/quick" if args.quick else "runs/paper")
-    res = reproduce(out, models, seeds=args.seeds, quick=args.quick,
-                    progress=not args.no_progress, ablation=args.ablation,
-                    overwrite=args.overwrite, hybrid=not args.no_hybrid, robot=args.robot)
+    executor = None
+    if args.workers is not None or args.address is not None:   # Ray only when asked for
+        from torchrc.distributed import make_executor
+
+        executor = make_executor(workers=args.workers, address=args.address)
+    try:
+        res = reproduce(out, models, seeds=args.seeds, quick=args.quick,
+                        progress=not args.no_progress, ablation=args.ablation,
+                        overwrite=args.overwrite, hybrid=not args.no_hybrid, robot=args.robot,
+                        executor=executor)
+    finally:
+        if executor is not None:
+            executor.close()
     print()
     print(comparison_table(res["rows"], res["models"], res["timings"]))
     print(f"\nwrote {Path(out) / 'report.md'} in {res['wall_s']:.0f} s")
+
+
+def _add_scale_out_args(ap, what: str) -> None:
+    """``--workers K | --address ADDR``: run ``what`` as Ray tasks (extra ``torchrc[distributed]``)."""
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=int, default=None, metavar="K",
+                   help=f"run {what} as Ray tasks on K local cores (needs torchrc[distributed])")
+    g.add_argument("--address", default=None, metavar="ADDR",
+                   help=f"run {what} on the Ray cluster at ADDR (host:port of its head, or auto)")
+
+
+def _tune(argv):
+    from torchrc.distributed.cli import tune_main
+
+    tune_main(argv, COMMANDS["tune"], _add_scale_out_args)
 
 
 def _sweep(argv):
@@ -170,13 +199,13 @@ def main(argv=None) -> int:
         return 0
     cmd, rest = argv[0], argv[1:]
     handlers = {"demo": _demo, "reproduce": _reproduce, "fit": _fit, "sweep": _sweep,
-                "export": _export}
+                "export": _export, "tune": _tune}
     if cmd not in handlers:
         print(f"torchrc: unknown command '{cmd}'\n\n{_usage()}", file=sys.stderr)
         return 2
     try:
         handlers[cmd](rest)
-    except (ValueError, KeyError, FileNotFoundError, OSError) as exc:
+    except (ValueError, KeyError, FileNotFoundError, OSError, TorchrcError) as exc:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"torchrc {cmd}: error: {msg}", file=sys.stderr)
         return 2

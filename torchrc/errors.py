@@ -9,8 +9,9 @@ This module imports nothing from torchrc: every layer may use it.
 
 from __future__ import annotations
 
-__all__ = ["CacheError", "KinematicsError", "KinematicsWarning", "MissingPackageError",
-           "TorchrcError", "TorchrcWarning", "UnknownNameError", "URDFError"]
+__all__ = ["CacheError", "ClusterError", "ExtraNotInstalledError", "KinematicsError",
+           "KinematicsWarning", "MissingPackageError", "SearchSpaceError", "StorageError",
+           "StudyMismatchError", "TaskError", "TorchrcError", "TorchrcWarning", "UnknownNameError", "URDFError"]
 
 
 class TorchrcError(Exception):
@@ -46,3 +47,28 @@ class CacheError(TorchrcError, RuntimeError):
 
 class KinematicsWarning(TorchrcWarning):
     """A URDF was adapted to what torchrc can use (e.g. a continuous joint given limits)."""
+
+
+# ---------------------------------------------------------------- distributed (tune, Ray)
+class ExtraNotInstalledError(TorchrcError, ImportError):
+    """An optional feature was asked for whose extra (``pip install 'torchrc[NAME]'``) is missing."""
+
+
+class SearchSpaceError(TorchrcError, ValueError):
+    """A hyper-parameter search space (YAML) is invalid: an unknown key, a bad range or type."""
+
+
+class StudyMismatchError(TorchrcError, ValueError):
+    """An existing Optuna study tunes another model kind or robot than the one asked for."""
+
+
+class StorageError(TorchrcError, ConnectionError):
+    """A study storage (SQLite file, SQLAlchemy URL) cannot be opened."""
+
+
+class ClusterError(TorchrcError, ConnectionError):
+    """A Ray cluster address does not answer, or the cluster cannot be started."""
+
+
+class TaskError(TorchrcError, RuntimeError):
+    """A job run by an executor raised, or its worker died more often than it may be retried."""

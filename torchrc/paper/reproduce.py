@@ -81,14 +81,62 @@ def _figures_to_tensorboard(tb_dir: Path, figures: dict, models) -> None:
         w.close()
 
 
+def _train_one(job: dict, out: Path) -> dict:
+    """One (model, seed) of the reproduction: build from its config, train, save
+    ``<out>/checkpoints/<model>-seed<k>.ckpt``, run every sweep, log to ``<out>/tb/<model>/seed<k>``.
+
+    Returns {"rows", "seconds", "model"} (``model`` None unless ``job["keep_model"]``). Runs the same
+    here or as a task elsewhere (:mod:`torchrc.distributed.executor`, files written below ``out``).
+    """
+    from jsonargparse import lazy_instance
+    from lightning.pytorch.loggers import TensorBoardLogger
+    from tqdm.auto import tqdm
+
+    from torchrc.eval.sweeps import evaluate
+    from torchrc.paper.outputs import atomic_path
+    from torchrc.training import EpochBar, build, seed_overrides
+
+    name, seed, progress, cases = job["name"], job["seed"], job["progress"], job["cases"]
+    logger = lazy_instance(TensorBoardLogger, save_dir=str(out / "tb"), name=name,
+                           version=f"seed{seed}", default_hp_metric=False)
+    # the config's ModelCheckpoint is dropped: reproduce saves <model>-seed<k>.ckpt itself
+    overrides = (seed_overrides(MODELS[name], seed) + ["--trainer.callbacks=[]"] + job["robot_args"]
+                 + (QUICK_OVERRIDES.get(name, []) if job["quick"] else []))
+    cli = build(MODELS[name], overrides, trainer_defaults={
+        "logger": logger, "enable_checkpointing": False, "enable_progress_bar": False,
+        "enable_model_summary": False, "callbacks": [EpochBar(f"{name} seed {seed}")]
+        if progress else []})
+    t0 = time.perf_counter()
+    logger = cli.trainer.logger
+    cli.trainer.fit(cli.model, cli.datamodule)
+    seconds = time.perf_counter() - t0
+    ckpt = out / "checkpoints" / f"{name}-seed{seed}.ckpt"
+    ckpt.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(ckpt) as tmp:
+        cli.trainer.save_checkpoint(tmp, weights_only=False)   # full: exact resume
+    model = cli.model.eval()
+    bar = tqdm(total=len(cases), desc=f"{name} seed {seed} sweeps", leave=False,
+               disable=not progress)
+    r = evaluate(model, job["robot"], cases, name, seed, progress=bar)
+    bar.close()
+    log_sweeps(logger.experiment, r)
+    logger.log_hyperparams(_flat_hparams(model.hparams), _summary_metrics(r, name))
+    logger.experiment.add_scalar("summary/train_time_s", seconds, 0)
+    logger.finalize("success")
+    return {"rows": r, "seconds": seconds, "model": model if job["keep_model"] else None}
+
+
 def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bool = False,
               progress: bool = True, echo=print, ablation: bool = False,
-              overwrite: bool = False, hybrid: bool = True, robot: str = "asimo") -> dict:
+              overwrite: bool = False, hybrid: bool = True, robot: str = "asimo",
+              executor=None) -> dict:
     """Run the whole reproduction; returns {"rows", "timings", "out", "wall_s"}.
 
     ``overwrite``: accept an output folder that is not a previous torchrc output (module docstring).
     ``hybrid``: add the closed-loop section (:mod:`torchrc.paper.hybrid`: ``refinement.csv``).
     ``robot``: a shipped robot name or robot.yaml; data and sweeps in its workspace.
+    ``executor``: run the (model, seed) trainings and their sweeps as tasks
+    (:func:`torchrc.distributed.make_executor`); None: one after another here. Same rows either way.
     """
     t_start = time.perf_counter()
     out = Path(out)
@@ -115,21 +163,19 @@ def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bo
     with OutputFolder(out, "torchrc reproduce", overwrite=overwrite, planned=planned):
         (out / "checkpoints").mkdir(exist_ok=True)
         (out / "figures").mkdir(exist_ok=True)
-        return _run(out, models, seeds, quick, progress, echo, ablation, t_start, hybrid, robot)
+        return _run(out, models, seeds, quick, progress, echo, ablation, t_start, hybrid, robot,
+                    executor)
 
 
 def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo, ablation: bool,
-         t_start: float, hybrid: bool = True, robot: str = "asimo") -> dict:
-    from jsonargparse import lazy_instance
-    from lightning.pytorch.loggers import TensorBoardLogger
+         t_start: float, hybrid: bool = True, robot: str = "asimo", executor=None) -> dict:
     from tqdm.auto import tqdm
 
     from torchrc.data import placement, training_set
     from torchrc.eval.sweeps import all_cases, evaluate, reference
+    from torchrc.models import load_model
     from torchrc.models.ensemble import Ensemble
-    from torchrc.paper.outputs import atomic_path
     from torchrc.robot.load import load_robot
-    from torchrc.training import EpochBar, build, seed_overrides
 
     robot_name = str(robot)
     robot = load_robot(robot_name)
@@ -150,37 +196,24 @@ def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo,
     first: dict[str, object] = {}
     members: dict[str, list] = {}
     ensembles: list[str] = []
-    for name in models:
-        for seed in range(seeds):
-            logger = lazy_instance(TensorBoardLogger, save_dir=str(out / "tb"), name=name,
-                                   version=f"seed{seed}", default_hp_metric=False)
-            # the config's ModelCheckpoint is dropped: reproduce saves <model>-seed<k>.ckpt itself
-            overrides = (seed_overrides(MODELS[name], seed) + ["--trainer.callbacks=[]"] + robot_args
-                         + (QUICK_OVERRIDES.get(name, []) if quick else []))
-            cli = build(MODELS[name], overrides, trainer_defaults={
-                "logger": logger, "enable_checkpointing": False, "enable_progress_bar": False,
-                "enable_model_summary": False, "callbacks": [EpochBar(f"{name} seed {seed}")]
-                if progress else []})
-            t0 = time.perf_counter()
-            logger = cli.trainer.logger
-            cli.trainer.fit(cli.model, cli.datamodule)
-            timings.setdefault(name, []).append(time.perf_counter() - t0)
-            ckpt = out / "checkpoints" / f"{name}-seed{seed}.ckpt"
-            with atomic_path(ckpt) as tmp:
-                cli.trainer.save_checkpoint(tmp, weights_only=False)   # full: exact resume
-            model = cli.model.eval()
-            bar = tqdm(total=len(cases), desc=f"{name} seed {seed} sweeps", leave=False,
-                       disable=not progress)
-            r = evaluate(model, robot, cases, name, seed, progress=bar)
-            bar.close()
-            rows += r
-            log_sweeps(logger.experiment, r)
-            logger.log_hyperparams(_flat_hparams(model.hparams), _summary_metrics(r, name))
-            logger.experiment.add_scalar("summary/train_time_s", timings[name][-1], 0)
-            logger.finalize("success")
-            first.setdefault(name, model)
-            members.setdefault(name, []).append(model)
-        if seeds > 1:  # the seeds' networks answering together (no extra training)
+    jobs = [{"name": name, "seed": seed, "quick": quick, "robot": robot, "robot_args": robot_args,
+             "cases": cases, "progress": progress and executor is None,
+             "keep_model": executor is None} for name in models for seed in range(seeds)]
+    if executor is None:   # the serial path: one job after another, here
+        results = [_train_one(job, out) for job in jobs]
+    else:                  # independent (model, seed) jobs as tasks; their files come back to out
+        bar = tqdm(total=len(jobs), desc=f"trainings on {executor.workers} workers",
+                   disable=not progress)
+        results = executor.map(_train_one, jobs, out=out, progress=lambda: bar.update(1))
+        bar.close()
+    for job, res in zip(jobs, results):
+        name = job["name"]
+        model = res["model"] or load_model(out / "checkpoints" / f"{name}-seed{job['seed']}.ckpt")
+        rows += res["rows"]
+        timings.setdefault(name, []).append(res["seconds"])
+        first.setdefault(name, model)
+        members.setdefault(name, []).append(model)
+        if seeds > 1 and job["seed"] == seeds - 1:  # the seeds' networks answering together
             ens = f"{name}-ensemble"
             rows += evaluate(Ensemble(members[name]), robot, cases, ens, 0)
             ensembles.append(ens)

@@ -1,0 +1,47 @@
+"""The ``torchrc tune`` command (its arguments and output; the work is :func:`~.study.tune`)."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+
+
+def tune_main(argv: list[str], description: str, add_scale_out_args: Callable) -> None:
+    """Parse ``torchrc tune`` arguments, run the study, print where the best config went."""
+    ap = argparse.ArgumentParser(prog="torchrc tune", description=description)
+    ap.add_argument("--config", default="reservoir", help="packaged config or YAML to tune "
+                    "(default: reservoir)")
+    ap.add_argument("--robot", default="asimo", help="shipped robot (asimo, talos, icub, g1)")
+    ap.add_argument("--trials", type=int, default=20, help="finished trials the study should "
+                    "hold (rerunning continues it; default 20)")
+    ap.add_argument("--timeout", type=float, default=None, metavar="S",
+                    help="start no trial after S seconds")
+    ap.add_argument("--storage", default=None, metavar="URL", help="SQLAlchemy URL of the study "
+                    "(default sqlite:///<out>/optuna.db; postgresql://... to share one study)")
+    ap.add_argument("--study", default=None, metavar="NAME",
+                    help="study name (default <config>-<robot>)")
+    ap.add_argument("--space", default=None, metavar="FILE", help="search space YAML (default: "
+                    "torchrc/configs/search/<config>.yaml)")
+    ap.add_argument("--out", default="runs/tune", help="folder of the default storage and of "
+                    "the best config <study>.yaml (default runs/tune)")
+    ap.add_argument("--seed", type=int, default=None, help="seed of the TPE sampler")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_scale_out_args(ap, "the trials (default: Ray on all local cores)")
+    args = ap.parse_args(argv)
+    from torchrc.distributed.study import tune
+
+    try:
+        res = tune(args.config, robot=args.robot, trials=args.trials, timeout=args.timeout,
+                   storage=args.storage, study=args.study, workers=args.workers,
+                   address=args.address, space=args.space, out=args.out,
+                   progress=not args.no_progress, sampler_seed=args.seed)
+    except KeyboardInterrupt:
+        print("torchrc tune: interrupted; finished trials are kept in the study: rerun the same "
+              "command to continue it")
+        raise SystemExit(130) from None
+    print(f"study '{res.study}' in {res.storage}: {res.complete} complete, {res.pruned} pruned, "
+          f"{res.failed} failed ({res.ran} run now, {res.wall_s:.0f} s)")
+    if res.best_config is not None:
+        print(f"best hold-out tool-tip error {res.best_value * 1000:.3f} mm with {res.best_params}")
+        print(f"wrote {res.best_config}  (torchrc fit --config {res.best_config})")
+    print(f"inspect: optuna-dashboard {res.storage}")

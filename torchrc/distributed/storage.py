@@ -1,0 +1,60 @@
+"""Study storage: a SQLite file by default, any SQLAlchemy URL (PostgreSQL) for a shared study.
+
+Opened with heartbeats: a trial whose process stops (killed driver, lost machine) stops beating
+and is marked failed by the next ``torchrc tune`` on the study after :data:`GRACE_S` seconds
+(``optuna.storages.fail_stale_trials``), so a study never keeps a trial "running" forever.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+from torchrc.distributed.extra import require
+from torchrc.errors import StorageError
+
+__all__ = ["HEARTBEAT_S", "GRACE_S", "default_storage", "open_storage", "safe_url"]
+
+#: seconds between a running trial's heartbeats, and without one before it counts as dead
+HEARTBEAT_S, GRACE_S = 20, 120
+
+
+def default_storage(out: str | Path) -> str:
+    """``sqlite:///<out>/optuna.db`` with an absolute path (workers may run in other folders)."""
+    path = Path(out).expanduser().resolve() / "optuna.db"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return f"sqlite:///{path}"
+
+
+def safe_url(url: str) -> str:
+    """The URL with any password masked (for logs and the written config)."""
+    try:
+        from sqlalchemy.engine import make_url
+
+        return make_url(url).render_as_string(hide_password=True)
+    except Exception:
+        return url.split("@")[-1] if "@" in url else url
+
+
+def open_storage(url: str):
+    """An ``optuna.storages.RDBStorage`` on ``url`` (SQLite waits up to 60 s for a lock).
+
+    Raises
+    ------
+    StorageError
+        The URL is malformed, its driver is missing, or the database does not answer.
+    """
+    optuna = require("optuna", "torchrc tune")
+    if not isinstance(url, str) or "://" not in url:
+        raise StorageError(f"storage must be a SQLAlchemy URL such as sqlite:///study.db or "
+                           f"postgresql://user@host/db, got {url!r}")
+    kw = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {
+        "pool_pre_ping": True, "connect_args": {"connect_timeout": 10}}
+    try:
+        with warnings.catch_warnings():   # heartbeats are "experimental" in Optuna
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            return optuna.storages.RDBStorage(url, engine_kwargs=kw,
+                                              heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S)
+    except Exception as exc:  # sqlalchemy's OperationalError, ArgumentError, a missing driver ...
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise StorageError(f"cannot open the study storage {safe_url(url)}: {first}") from None

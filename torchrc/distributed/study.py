@@ -1,0 +1,252 @@
+"""``torchrc tune`` (:func:`tune`): an Optuna study over a config's search space, its trials as Ray tasks.
+
+The driver asks the study for a trial (TPE sampler with ``constant_liar``, so parallel trials
+spread out; median pruner on the per-epoch hold-out reports), hands it to the executor
+(:mod:`torchrc.distributed.objective` runs it on a worker), tells the study the outcome, and keeps
+``workers`` trials in flight until the study holds ``trials`` finished (complete or pruned) trials
+or ``timeout`` seconds have passed. ``trials`` counts the whole study, so rerunning the command
+continues an interrupted study, and several ``torchrc tune`` processes (on several machines, with
+one PostgreSQL storage) fill one study together.
+
+The study records what it tunes (config, model class, robot, search-space digest); resuming it
+for another model kind or robot is an error. The best configuration is written as a YAML that
+``torchrc fit --config`` accepts, with the study's name and storage in its header.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from torchrc.distributed.executor import RayExecutor
+from torchrc.distributed.extra import require
+from torchrc.distributed.objective import TrialJob, run_trial
+from torchrc.distributed.space import SearchSpace, load_space
+from torchrc.distributed.storage import HEARTBEAT_S, default_storage, open_storage, safe_url
+from torchrc.errors import StorageError, StudyMismatchError, TaskError, TorchrcWarning
+
+__all__ = ["TuneResult", "tune", "write_best_config", "MAX_CONSECUTIVE_ERRORS"]
+
+#: trials in a row whose job raised (not a diverged training) before the search stops
+MAX_CONSECUTIVE_ERRORS = 3
+
+
+@dataclass
+class TuneResult:
+    """What ``tune`` did: the study, its best trial and config file, trial counts, wall time."""
+
+    study: str
+    storage: str
+    best_value: float | None
+    best_params: dict
+    best_config: Path | None
+    complete: int
+    pruned: int
+    failed: int
+    ran: int
+    wall_s: float
+
+
+def _attrs(space: SearchSpace, robot: str) -> dict:
+    cfg = space.base_config()
+    return {"torchrc_config": Path(space.config).stem, "torchrc_robot": str(robot),
+            "torchrc_model": cfg["model"]["class_path"], "torchrc_space": space.digest()}
+
+
+def _check_study(study, space: SearchSpace, robot: str) -> None:
+    """Record what the study tunes, or refuse a study that tunes something else."""
+    want, have = _attrs(space, robot), study.user_attrs
+    if "torchrc_model" not in have:
+        for k, v in want.items():
+            study.set_user_attr(k, v)
+        return
+    for key in ("torchrc_model", "torchrc_config", "torchrc_robot"):
+        if have.get(key) != want[key]:
+            raise StudyMismatchError(
+                f"study '{study.study_name}' tunes {have.get('torchrc_config')} "
+                f"({have.get('torchrc_model')}) on {have.get('torchrc_robot')}, not "
+                f"{want['torchrc_config']} ({want['torchrc_model']}) on {want['torchrc_robot']}; "
+                "choose another --study (its trials are kept)")
+    if have.get("torchrc_space") != want["torchrc_space"]:
+        warnings.warn(f"study '{study.study_name}' was started with another search space "
+                      f"(digest {have.get('torchrc_space')}, now {want['torchrc_space']}); "
+                      "continuing it", TorchrcWarning, stacklevel=3)
+
+
+def write_best_config(path: Path, space: SearchSpace, robot: str, study, storage_url: str) -> Path:
+    """The best trial's config -> ``path`` (YAML for ``torchrc fit --config``), written atomically;
+    the header names the study, its storage and the best hold-out score."""
+    from torchrc.paper.outputs import atomic_write_text
+
+    best = study.best_trial
+    cfg = space.apply(best.params, robot)
+    n = sum(t.state.name in ("COMPLETE", "PRUNED") for t in study.get_trials(deepcopy=False))
+    head = [f"# Tuned by `torchrc tune`: study '{study.study_name}' in {safe_url(storage_url)}",
+            f"# (optuna-dashboard {safe_url(storage_url)}). Best of {n} finished trials: "
+            f"#{best.number}, hold-out tool-tip error {best.value * 1000:.3f} mm "
+            f"(seeds {list(space.seeds)}),",
+            f"# search space {Path(space.source).name} (digest {space.digest()}), robot {robot}.",
+            "# Varied: " + ", ".join(f"{k}={v!r}" for k, v in space.decode(best.params).items())]
+    return atomic_write_text(path, "\n".join(head) + "\n" + yaml.safe_dump(cfg, sort_keys=False))
+
+
+def _counts(study) -> dict[str, int]:
+    out = {"COMPLETE": 0, "PRUNED": 0, "FAIL": 0, "RUNNING": 0, "WAITING": 0}
+    for t in study.get_trials(deepcopy=False):
+        out[t.state.name] = out.get(t.state.name, 0) + 1
+    return out
+
+
+def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
+         timeout: float | None = None, storage: str | None = None, study: str | None = None,
+         workers: int | None = None, address: str | None = None, space: str | Path | None = None,
+         out: str | Path = "runs/tune", progress: bool = True, executor=None,
+         sampler_seed: int | None = None) -> TuneResult:
+    """Run (or continue) the study until it holds ``trials`` finished trials or ``timeout`` s pass.
+
+    Parameters
+    ----------
+    config : packaged config name or YAML path; its search space is ``configs/search/<name>.yaml``
+        unless ``space`` names another file.
+    robot : shipped robot name (set for the model and the data).
+    trials : finished (complete + pruned) trials the study should hold.
+    timeout : seconds after which no new trial starts (running ones finish).
+    storage : SQLAlchemy URL (default ``sqlite:///<out>/optuna.db``).
+    study : study name (default ``<config>-<robot>``).
+    workers, address : local Ray on ``workers`` cores (default all) or the cluster at ``address``.
+    out : folder of the default storage and of the best config ``<out>/<study>.yaml``.
+    executor : run trials here instead (e.g. :class:`~torchrc.distributed.executor.SerialExecutor`).
+    sampler_seed : seed of the TPE sampler (default: the space's ``sampler.seed``).
+    """
+    optuna = require("optuna", "torchrc tune")
+    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
+        raise ValueError(f"--trials must be a positive integer, got {trials!r}")
+    if timeout is not None and not timeout > 0:
+        raise ValueError(f"--timeout must be > 0 seconds, got {timeout!r}")
+    t_start = time.perf_counter()
+    sp = load_space(config, space)
+    from torchrc.robot.description import shipped_robots
+
+    if str(robot) not in shipped_robots() and not str(robot).endswith((".yaml", ".yml")):
+        raise KeyError(f"unknown robot '{robot}'; shipped robots are {sorted(shipped_robots())} "
+                       "(or a robot.yaml)")
+    out = Path(out)
+    url = storage or default_storage(out)
+    st = open_storage(url)
+    name = study or f"{Path(str(config)).stem}-{robot}"
+    opts = {"n_startup_trials": 10, **sp.sampler}
+    if sampler_seed is not None:
+        opts["seed"] = sampler_seed
+    sampler = optuna.samplers.TPESampler(constant_liar=True, **opts)
+    pruner = optuna.pruners.MedianPruner(**sp.pruner)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    # the driver beats for its trials itself (ask/tell, not Study.optimize)
+    warnings.filterwarnings("ignore", message="Heartbeat of storage is supposed to be used")
+    try:
+        s = optuna.create_study(study_name=name, storage=st, sampler=sampler, pruner=pruner,
+                                direction="minimize", load_if_exists=True)
+    except Exception as exc:
+        raise StorageError(f"cannot open study '{name}' in {safe_url(url)}: "
+                           f"{str(exc).splitlines()[0] if str(exc) else exc!r}") from None
+    if s.direction != optuna.study.StudyDirection.MINIMIZE:
+        raise StudyMismatchError(f"study '{name}' maximizes; torchrc tune minimizes the hold-out "
+                                 "error: choose another --study")
+    _check_study(s, sp, robot)
+    optuna.storages.fail_stale_trials(s)
+    study_id = st.get_study_id_from_name(name)
+    own = executor is None
+    ex = executor if executor is not None else RayExecutor(workers=workers, address=address)
+    from tqdm.auto import tqdm
+
+    counts = _counts(s)
+    bar = tqdm(total=trials, initial=min(trials, counts["COMPLETE"] + counts["PRUNED"]),
+               desc=f"study {name}", unit="trial", disable=not progress, dynamic_ncols=True)
+    inflight: dict = {}
+    ran, errors, last_error = 0, 0, ""
+    try:
+        while True:
+            counts = _counts(s)
+            finished = counts["COMPLETE"] + counts["PRUNED"]
+            bar.n = min(trials, finished)
+            bar.refresh()
+            in_time = timeout is None or time.perf_counter() - t_start < timeout
+            while (in_time and len(inflight) < ex.workers
+                   and finished + counts["RUNNING"] < trials):
+                trial = s.ask(sp.distributions())
+                tid = st.get_trial_id_from_study_id_trial_number(study_id, trial.number)
+                job = TrialJob(sp, dict(trial.params), str(robot), name, url, tid)
+                inflight[ex.submit(run_trial, job)] = trial
+                counts["RUNNING"] += 1
+            if not inflight:
+                break
+            done, _ = ex.wait(list(inflight), timeout=HEARTBEAT_S / 2)
+            for h in done:
+                trial = inflight.pop(h)
+                ran += 1
+                try:
+                    res = ex.result(h)
+                except TaskError as exc:
+                    errors, last_error = errors + 1, str(exc)
+                    _finish(s, trial, optuna.trial.TrialState.FAIL, error=str(exc))
+                    if errors >= MAX_CONSECUTIVE_ERRORS:
+                        raise TaskError(f"{errors} trials in a row failed; the last: "
+                                        f"{last_error}") from exc
+                    continue
+                errors = 0
+                trial.set_user_attr("seconds", round(res["seconds"], 3))
+                if res["state"] == "complete":
+                    trial.set_user_attr("scores", res["scores"])
+                    _finish(s, trial, None, value=res["value"])
+                elif res["state"] == "pruned":
+                    _finish(s, trial, optuna.trial.TrialState.PRUNED)
+                else:
+                    _finish(s, trial, optuna.trial.TrialState.FAIL, error=res["message"])
+            for trial in inflight.values():   # the workers beat too; this covers a busy worker
+                st.record_heartbeat(st.get_trial_id_from_study_id_trial_number(study_id,
+                                                                              trial.number))
+            if any(t.state.name == "COMPLETE" for t in s.get_trials(deepcopy=False)):
+                bar.set_postfix(best_mm=f"{s.best_value * 1000:.3f}")
+    except BaseException:
+        for h, trial in inflight.items():   # Ctrl-C or a failure: stop ours, keep the rest
+            ex.cancel(h)
+            _finish(s, trial, optuna.trial.TrialState.FAIL, error="interrupted")
+        raise
+    finally:
+        bar.close()
+        best_path = None
+        counts = _counts(s)
+        if counts["COMPLETE"]:
+            safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+            best_path = write_best_config(out / f"{safe}.yaml", sp, str(robot), s, url)
+        if own:
+            ex.close()
+    if not counts["COMPLETE"] and last_error:
+        raise TaskError(f"no trial completed; the last error: {last_error}")
+    return TuneResult(study=name, storage=safe_url(url),
+                      best_value=s.best_value if counts["COMPLETE"] else None,
+                      best_params=sp.decode(s.best_params) if counts["COMPLETE"] else {},
+                      best_config=best_path, complete=counts["COMPLETE"],
+                      pruned=counts["PRUNED"], failed=counts["FAIL"], ran=ran,
+                      wall_s=time.perf_counter() - t_start)
+
+
+def _finish(study, trial, state, value: float | None = None, error: str = "") -> None:
+    """``study.tell`` that tolerates a trial another process already closed (stale heartbeat)."""
+    if error:
+        try:
+            trial.set_user_attr("error", error[:500])
+        except Exception:
+            pass
+    try:
+        if state is None:
+            study.tell(trial, value)
+        else:
+            study.tell(trial, state=state)
+    except (RuntimeError, ValueError) as exc:
+        warnings.warn(f"trial #{trial.number} was already finished elsewhere: {exc}",
+                      TorchrcWarning, stacklevel=2)
