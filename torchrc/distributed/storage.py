@@ -37,7 +37,8 @@ def safe_url(url: str) -> str:
 
 
 def open_storage(url: str):
-    """An ``optuna.storages.RDBStorage`` on ``url`` (SQLite waits up to 60 s for a lock).
+    """An ``optuna.storages.RDBStorage`` on ``url`` (SQLite waits up to 60 s for a lock; a plain
+    ``postgresql://`` URL uses psycopg 3, the driver the extra installs).
 
     Raises
     ------
@@ -48,6 +49,8 @@ def open_storage(url: str):
     if not isinstance(url, str) or "://" not in url:
         raise StorageError(f"storage must be a SQLAlchemy URL such as sqlite:///study.db or "
                            f"postgresql://user@host/db, got {url!r}")
+    if url.startswith(("postgresql://", "postgres://")):   # the driver of the extra: psycopg 3
+        url = "postgresql+psycopg://" + url.split("://", 1)[1]
     kw = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {
         "pool_pre_ping": True, "connect_args": {"connect_timeout": 10}}
     try:

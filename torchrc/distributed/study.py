@@ -15,7 +15,9 @@ for another model kind or robot is an error. The best configuration is written a
 
 from __future__ import annotations
 
+import os
 import re
+import socket
 import time
 import warnings
 from dataclasses import dataclass
@@ -157,7 +159,9 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
         raise StudyMismatchError(f"study '{name}' maximizes; torchrc tune minimizes the hold-out "
                                  "error: choose another --study")
     _check_study(s, sp, robot)
-    optuna.storages.fail_stale_trials(s)
+    with warnings.catch_warnings():   # trials of a process that stopped beating -> failed
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        optuna.storages.fail_stale_trials(s)
     study_id = st.get_study_id_from_name(name)
     own = executor is None
     ex = executor if executor is not None else RayExecutor(workers=workers, address=address)
@@ -168,6 +172,7 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
                desc=f"study {name}", unit="trial", disable=not progress, dynamic_ncols=True)
     inflight: dict = {}
     ran, errors, last_error = 0, 0, ""
+    driver = f"{socket.gethostname()}:{os.getpid()}"   # which tune process ran a trial
     try:
         while True:
             counts = _counts(s)
@@ -178,6 +183,7 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
             while (in_time and len(inflight) < ex.workers
                    and finished + counts["RUNNING"] < trials):
                 trial = s.ask(sp.distributions())
+                trial.set_user_attr("driver", driver)
                 tid = st.get_trial_id_from_study_id_trial_number(study_id, trial.number)
                 job = TrialJob(sp, dict(trial.params), str(robot), name, url, tid)
                 inflight[ex.submit(run_trial, job)] = trial

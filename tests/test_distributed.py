@@ -1,0 +1,422 @@
+"""Scale-out with the real engines, on this machine only (127.0.0.1): Optuna studies on SQLite and
+on a PostgreSQL server started here, trials and reproduce trainings as Ray tasks on one small
+local cluster shared by the module (Ray starts slowly), a worker killed mid-study, two tune
+processes on one study, an interrupted and resumed study, and reproduce through Ray equal to the
+serial run byte for byte."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+optuna = pytest.importorskip("optuna", reason="optuna (extra torchrc[distributed]) not installed")
+
+from torchrc.cli import main  # noqa: E402
+from torchrc.distributed.executor import SerialExecutor  # noqa: E402
+from torchrc.distributed.holdout import HOLD, HoldoutData, holdout_score, train_index  # noqa: E402
+from torchrc.distributed.space import load_space  # noqa: E402
+from torchrc.distributed.study import tune  # noqa: E402
+from torchrc.errors import (ClusterError, ExtraNotInstalledError, SearchSpaceError,  # noqa: E402
+                            StorageError, StudyMismatchError)
+
+REPO = Path(__file__).resolve().parents[1]
+#: a tiny reservoir study: 2 epochs of a 30-neuron network (seconds per trial)
+TINY = {"seeds": [0],
+        "fixed": {"model.init_args.n_reservoir": 30, "model.init_args.learn_cycles": 1,
+                  "trainer.max_epochs": 2},
+        "params": {"model.init_args.input_gain": {"type": "float", "low": 0.03, "high": 0.3,
+                                                  "log": True},
+                   "model.init_args.bpdc_lr.1": {"type": "float", "low": 0.003, "high": 0.1,
+                                                 "log": True}},
+        "sampler": {"n_startup_trials": 2}, "pruner": {"n_startup_trials": 2}}
+
+
+def _space(tmp_path, **changes) -> Path:
+    spec = {**TINY, **changes}
+    path = tmp_path / "space.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+def _states(storage: str, study: str) -> dict[str, int]:
+    s = optuna.load_study(study_name=study, storage=storage)
+    out: dict[str, int] = {}
+    for t in s.get_trials(deepcopy=False):
+        out[t.state.name] = out.get(t.state.name, 0) + 1
+    return out
+
+
+def _finished(storage: str, study: str) -> int:
+    c = _states(storage, study)
+    return c.get("COMPLETE", 0) + c.get("PRUNED", 0)
+
+
+# ------------------------------------------------------------------------ search spaces
+@pytest.mark.parametrize("config", ["reservoir", "mlp", "rnn", "esn"])
+def test_packaged_spaces_load_against_their_configs(config):
+    sp = load_space(config)
+    assert sp.params and set(sp.distributions()) == set(sp.params)
+    cfg = sp.apply({k: p.distribution().to_external_repr(p.distribution().to_internal_repr(
+        p.choices[0] if p.type == "categorical" else p.low)) for k, p in sp.params.items()})
+    assert cfg["model"]["class_path"] == sp.base_config()["model"]["class_path"]
+
+
+def test_space_sets_list_items_and_decodes_list_choices(tmp_path):
+    sp = load_space("mlp", _space(tmp_path, fixed={}, params={
+        "model.init_args.hidden": {"type": "categorical", "choices": [[16], [32, 32]]}}))
+    assert sp.params["model.init_args.hidden"].distribution().choices == ("[16]", "[32, 32]")
+    assert sp.apply({"model.init_args.hidden": "[32, 32]"})["model"]["init_args"]["hidden"] == [32, 32]
+    sp = load_space("reservoir", _space(tmp_path))
+    cfg = sp.apply({"model.init_args.bpdc_lr.1": 0.05, "model.init_args.input_gain": 0.2},
+                   robot="talos")
+    m = cfg["model"]["init_args"]
+    assert m["bpdc_lr"] == [0.25, 0.05] and m["input_gain"] == 0.2 and m["n_reservoir"] == 30
+    assert m["robot"] == "talos" and cfg["data"]["init_args"]["robot"] == "talos"
+    assert cfg["trainer"]["max_epochs"] == 2
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"params": {"model.init_args.no_such_arg": {"type": "float", "low": 0, "high": 1}}},
+     "unknown key 'model.init_args.no_such_arg'"),
+    ({"params": {"model.init_args.bpdc_lr.5": {"type": "float", "low": 0, "high": 1}}},
+     "item 5"),
+    ({"params": {"model.init_args.eps": {"type": "float", "low": 1, "high": 0}}}, "low < high"),
+    ({"params": {"model.init_args.eps": {"type": "float", "low": 0, "high": 1, "log": True}}},
+     "log range needs low > 0"),
+    ({"params": {"model.init_args.eps": {"type": "gauss"}}}, "type: float|int|categorical"),
+    ({"params": {"model.init_args.eps": {"type": "float", "low": 0, "high": 1, "lo": 3}}},
+     "unknown option"),
+    ({"seeds": []}, "seeds must be"),
+    ({"budget": 3}, "unknown key(s) ['budget']"),
+    ({"pruner": {"patience": 3}}, "unknown pruner option"),
+    ({"fixed": {"model.init_args.input_gain": 0.1}}, "both fixed and varied"),
+])
+def test_bad_search_space_is_one_clear_error(tmp_path, change, message):
+    with pytest.raises(SearchSpaceError, match=None) as err:
+        load_space("reservoir", _space(tmp_path, **change))
+    assert message in str(err.value), str(err.value)
+
+
+def test_a_state_range_not_in_the_yaml_is_a_known_parameter(tmp_path):
+    sp = load_space("reservoir", _space(tmp_path, params={
+        "model.init_args.state_range": {"type": "float", "low": 0.05, "high": 0.2}}))
+    assert "model.init_args.state_range" in sp.params
+
+
+# ------------------------------------------------------------------------ the objective
+def test_holdout_split_and_score_leave_training_untouched():
+    from torchrc.training import build
+
+    assert train_index(1024, 256).tolist()[:3] == [0, 1, 2]
+    assert len(train_index(1024, 256)) == 4 * (256 - HOLD)
+    assert not set(train_index(1024, 256).tolist()) & set(range(256 - HOLD, 256))
+    cli = build("mlp", ["--trainer.max_epochs=1", "--model.init_args.hidden=[8]",
+                        "--trainer.logger=false", "--trainer.callbacks=[]",
+                        "--trainer.enable_checkpointing=false",
+                        "--trainer.enable_progress_bar=false"])
+    data = HoldoutData(cli.datamodule)
+    assert data.u.shape == (4 * (256 - HOLD), 12) and data.u_all.shape == (1024, 12)
+    torch.testing.assert_close(data.u[: 256 - HOLD], data.u_all[: 256 - HOLD])
+    model = cli.model.train()
+    state = torch.get_rng_state()
+    score = holdout_score(model, data.u_all, data.segment_length)
+    assert model.training and torch.equal(state, torch.get_rng_state())
+    # independent check: the eq. (6) error of predict on the last tail, by hand
+    from torchrc.data.inputs import split_inputs
+    from torchrc.robot.metrics import tool_tip_distances
+
+    errs = []
+    for k in range(256 - HOLD, 1024, 256):
+        t, o = split_inputs(data.u_all[k: k + HOLD])
+        errs.append(tool_tip_distances(model.robot, model.predict(t, o), t, o).mean())
+    assert score == pytest.approx(float(torch.stack(errs).mean()), rel=1e-12)
+
+
+# ------------------------------------------------------------------------ studies (no Ray)
+def test_serial_study_writes_a_fit_config_resumes_and_refuses_another_kind(tmp_path, capsys):
+    space = _space(tmp_path)
+    res = tune("reservoir", trials=3, space=space, out=tmp_path / "t", executor=SerialExecutor(),
+               progress=False, sampler_seed=0)
+    url = f"sqlite:///{(tmp_path / 't' / 'optuna.db').resolve()}"
+    assert res.complete + res.pruned == 3 and res.ran == 3 and res.storage == url
+    best = yaml.safe_load(res.best_config.read_text())
+    head = res.best_config.read_text().splitlines()[0]
+    assert "study 'reservoir-asimo'" in head and url in head
+    assert best["model"]["init_args"]["input_gain"] == pytest.approx(
+        res.best_params["model.init_args.input_gain"])
+    study = optuna.load_study(study_name="reservoir-asimo", storage=url)
+    assert study.best_value == pytest.approx(res.best_value)
+    assert all(t.user_attrs["driver"] for t in study.trials)
+    # the written config trains with `torchrc fit --config`
+    assert main(["fit", "--config", str(res.best_config), "--trainer.default_root_dir",
+                 str(tmp_path / "fit"), "--trainer.enable_progress_bar", "false",
+                 "--trainer.max_epochs", "1"]) == 0
+    # rerunning continues the study: 3 finished + 1 more, the first three unchanged
+    before = [(t.number, t.params, t.value) for t in study.trials]
+    res2 = tune("reservoir", trials=4, space=space, out=tmp_path / "t",
+                executor=SerialExecutor(), progress=False)
+    assert res2.ran == 1 and _finished(url, "reservoir-asimo") == 4
+    after = optuna.load_study(study_name="reservoir-asimo", storage=url).trials
+    assert [(t.number, t.params, t.value) for t in after[:3]] == before
+    # another model kind in the same study: one clear line, nothing lost
+    capsys.readouterr()
+    assert main(["tune", "--config", "mlp", "--study", "reservoir-asimo", "--storage", url,
+                 "--trials", "5", "--no-progress", "--out", str(tmp_path / "t")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "tunes reservoir" in err and "not mlp" in err
+    assert _finished(url, "reservoir-asimo") == 4
+    with pytest.raises(StudyMismatchError):
+        tune("reservoir", robot="talos", study="reservoir-asimo", storage=url, trials=5,
+             space=space, executor=SerialExecutor(), progress=False)
+
+
+def test_bad_storage_and_address_are_one_clear_line(tmp_path, capsys):
+    with pytest.raises(StorageError, match="cannot open the study storage"):
+        tune("reservoir", storage="postgresql://nobody@127.0.0.1:1/none", trials=1,
+             space=_space(tmp_path), executor=SerialExecutor(), progress=False)
+    with pytest.raises(StorageError, match="SQLAlchemy URL"):
+        tune("reservoir", storage="study.db", trials=1, space=_space(tmp_path),
+             executor=SerialExecutor(), progress=False)
+    pytest.importorskip("ray")
+    from torchrc.distributed.executor import _check_address
+
+    free = socket.socket()
+    free.bind(("127.0.0.1", 0))
+    port = free.getsockname()[1]
+    free.close()
+    with pytest.raises(ClusterError, match=f"no Ray cluster answers at 127.0.0.1:{port}"):
+        _check_address(f"127.0.0.1:{port}", timeout=2)
+    assert main(["reproduce", "--quick", "--address", f"127.0.0.1:{port}",
+                 "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no Ray cluster answers" in err
+    assert not (tmp_path / "r").exists()
+    assert main(["tune", "--space", str(tmp_path / "missing.yaml"), "--no-progress",
+                 "--out", str(tmp_path / "t2")]) == 2
+    assert "search space not found" in capsys.readouterr().err
+
+
+def test_missing_extra_names_it_and_the_serial_path_imports_no_ray():
+    from torchrc.distributed.extra import require
+
+    with pytest.raises(ExtraNotInstalledError, match=r"pip install 'torchrc\[distributed\]'"):
+        require("torchrc_no_such_module", "torchrc tune")
+    code = ("import sys; from torchrc.cli import main; "
+            "rc = main(['reproduce', '--models', 'nope', '--no-progress']); "
+            "assert rc == 2, rc; bad = {'ray', 'optuna'} & set(sys.modules); "
+            "assert not bad, bad; import torchrc.distributed; "
+            "assert not {'ray', 'optuna'} & set(sys.modules)")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO, timeout=300,
+                   capture_output=True)
+
+
+# ------------------------------------------------------------------------ PostgreSQL
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def postgres():
+    """A real PostgreSQL server in a temporary folder on 127.0.0.1 (Debian's initdb/pg_ctl)."""
+    initdb = shutil.which("initdb") or next(iter(sorted(Path("/usr/lib/postgresql").glob(
+        "*/bin/initdb"))), None)
+    if initdb is None:
+        pytest.skip("PostgreSQL (initdb, pg_ctl) not installed: apt-get install postgresql")
+    bindir = Path(os.path.realpath(initdb)).parent
+    run_as: list[str] = []
+    data = Path(tempfile.mkdtemp(prefix="torchrc-pg-"))
+    if os.geteuid() == 0:   # PostgreSQL refuses to run as root: run it as the postgres user
+        if shutil.which("runuser") is None:
+            pytest.skip("running as root without runuser: cannot start PostgreSQL")
+        try:
+            import pwd
+            pw = pwd.getpwnam("postgres")
+        except KeyError:
+            pytest.skip("running as root and there is no 'postgres' user to run PostgreSQL")
+        os.chown(data, pw.pw_uid, pw.pw_gid)
+        run_as = ["runuser", "-u", "postgres", "--"]
+    port = _free_port()
+    env = {**os.environ, "LC_ALL": "C"}
+    subprocess.run([*run_as, str(bindir / "initdb"), "-D", str(data / "db"), "-U", "postgres",
+                    "--auth=trust", "-E", "UTF8"], check=True, capture_output=True, env=env,
+                   timeout=120)
+    subprocess.run([*run_as, str(bindir / "pg_ctl"), "-D", str(data / "db"), "-l",
+                    str(data / "log"), "-w", "-t", "60", "-o",
+                    f"-h 127.0.0.1 -p {port} -k {data}", "start"],
+                   check=True, capture_output=True, env=env, timeout=120)
+    try:
+        yield f"postgresql://postgres@127.0.0.1:{port}/postgres"
+    finally:
+        subprocess.run([*run_as, str(bindir / "pg_ctl"), "-D", str(data / "db"), "-m", "fast",
+                        "-w", "stop"], capture_output=True, env=env, timeout=120)
+        shutil.rmtree(data, ignore_errors=True)
+
+
+def test_study_on_a_postgresql_server(postgres, tmp_path):
+    pytest.importorskip("psycopg", reason="psycopg (extra torchrc[distributed]) not installed")
+    space = _space(tmp_path)
+    res = tune("reservoir", trials=2, storage=postgres, study="pg", space=space,
+               out=tmp_path, executor=SerialExecutor(), progress=False)
+    assert res.complete + res.pruned == 2 and "postgresql://postgres@127.0.0.1" in res.storage
+    res = tune("reservoir", trials=3, storage=postgres, study="pg", space=space,
+               out=tmp_path, executor=SerialExecutor(), progress=False)
+    assert res.ran == 1 and _finished(postgres, "pg") == 3
+    assert "pg" in res.best_config.read_text().splitlines()[0]
+
+
+# ------------------------------------------------------------------------ Ray
+@pytest.fixture(scope="module")
+def ray_cluster():
+    """One local Ray cluster (2 CPUs, 127.0.0.1) for the module; yields its address."""
+    ray = pytest.importorskip("ray", reason="ray (extra torchrc[distributed]) not installed")
+    ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1",
+             log_to_driver=False, configure_logging=False)
+    try:
+        yield ray.get_runtime_context().gcs_address
+    finally:
+        ray.shutdown()
+
+
+def _tune_cmd(address: str, space: Path, out: Path, trials: int, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "torchrc.cli", "tune", "--address", address, "--space",
+            str(space), "--out", str(out), "--trials", str(trials), "--no-progress", *extra]
+
+
+def _env():
+    return {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore"}
+
+
+def _trial_workers() -> list[int]:
+    """PIDs of Ray worker processes running a trial right now (their title is ray::run_trial)."""
+    pids = []
+    for p in Path("/proc").iterdir():
+        if p.name.isdigit():
+            try:
+                if (p / "cmdline").read_bytes().startswith(b"ray::run_trial"):
+                    pids.append(int(p.name))
+            except OSError:
+                pass
+    return pids
+
+
+def test_a_killed_worker_does_not_lose_the_study(ray_cluster, tmp_path):
+    from torchrc.distributed.executor import RayExecutor
+
+    killed: list[int] = []
+
+    def killer():   # kill the first trial worker seen, mid-training
+        deadline = time.monotonic() + 240
+        while not killed and time.monotonic() < deadline:
+            pids = _trial_workers()
+            if pids:
+                time.sleep(1.0)
+                if pids[0] in _trial_workers():
+                    os.kill(pids[0], signal.SIGKILL)
+                    killed.append(pids[0])
+            time.sleep(0.2)
+
+    thread = threading.Thread(target=killer, daemon=True)
+    thread.start()
+    db = tmp_path / "optuna.db"
+    res = tune("reservoir", trials=4, space=_space(tmp_path, fixed={
+        **TINY["fixed"], "trainer.max_epochs": 6}), out=tmp_path,
+        executor=RayExecutor(address=ray_cluster), progress=False)
+    thread.join(timeout=5)
+    assert killed, "no trial worker was seen to kill"
+    url = f"sqlite:///{db.resolve()}"
+    states = _states(url, "reservoir-asimo")
+    # the study completed: the killed trial was re-run by Ray (or recorded as failed)
+    assert _finished(url, "reservoir-asimo") == 4 and "RUNNING" not in states
+    assert res.complete + res.pruned == 4
+    with sqlite3.connect(db) as con:
+        assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+
+
+def test_interrupted_study_resumes_and_two_processes_share_one(ray_cluster, tmp_path):
+    space = _space(tmp_path)
+    out = tmp_path / "t"
+    url = f"sqlite:///{(out / 'optuna.db').resolve()}"
+    # 1. a 4-trial study interrupted (Ctrl-C) after its first finished trial
+    proc = subprocess.Popen(_tune_cmd(ray_cluster, space, out, 4, "--workers", "1"), cwd=REPO,
+                            env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:
+        if (out / "optuna.db").exists():
+            try:
+                if _finished(url, "reservoir-asimo") >= 1:
+                    break
+            except Exception:   # the study is being created
+                pass
+        time.sleep(0.5)
+    assert proc.poll() is None, proc.stdout.read().decode()[-2000:]
+    proc.send_signal(signal.SIGINT)
+    text = proc.communicate(timeout=120)[0].decode()
+    assert proc.returncode == 130, text[-2000:]
+    assert "rerun the same command to continue" in text
+    states = _states(url, "reservoir-asimo")
+    done = _finished(url, "reservoir-asimo")
+    assert 1 <= done < 4 and "RUNNING" not in states, states
+    kept = [(t.number, t.params, t.value) for t in
+            optuna.load_study(study_name="reservoir-asimo", storage=url).trials
+            if t.state.name == "COMPLETE"]
+    # 2. resumed by rerunning the command: the study reaches 4, the finished trials unchanged
+    rerun = subprocess.run(_tune_cmd(ray_cluster, space, out, 4), cwd=REPO, env=_env(),
+                           capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stdout[-2000:] + rerun.stderr[-2000:]
+    assert _finished(url, "reservoir-asimo") == 4
+    study = optuna.load_study(study_name="reservoir-asimo", storage=url)
+    assert [(t.number, t.params, t.value) for t in study.trials
+            if t.number in {k[0] for k in kept}] == kept
+    assert "wrote" in rerun.stdout and (out / "reservoir-asimo.yaml").is_file()
+    # 3. two tune processes on one study, one trial at a time each: both contribute
+    cmds = [_tune_cmd(ray_cluster, space, out, 6, "--study", "shared", "--workers", "1")
+            for _ in range(2)]
+    procs = [subprocess.Popen(c, cwd=REPO, env=_env(), stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT) for c in cmds]
+    outs = [p.communicate(timeout=400)[0].decode() for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outs
+    shared = optuna.load_study(study_name="shared", storage=url)
+    finished = [t for t in shared.trials if t.state.name in ("COMPLETE", "PRUNED")]
+    assert len(finished) >= 6
+    assert len({t.user_attrs["driver"] for t in finished}) == 2, \
+        [t.user_attrs["driver"] for t in finished]
+
+
+def test_reproduce_quick_through_ray_equals_the_serial_run(ray_cluster, tmp_path):
+    from torchrc.distributed.executor import RayExecutor
+    from torchrc.paper.reproduce import reproduce
+
+    kw = dict(models=["reservoir", "mlp"], seeds=2, quick=True, progress=False,
+              echo=lambda *a: None, hybrid=False)
+    serial = reproduce(tmp_path / "serial", **kw)
+    with RayExecutor(address=ray_cluster) as ex:
+        par = reproduce(tmp_path / "ray", executor=ex, **kw)
+    a, b = tmp_path / "serial", tmp_path / "ray"
+    assert (a / "rows.csv").read_bytes() == (b / "rows.csv").read_bytes()
+    assert serial["rows"] == par["rows"]
+    for name in ("reservoir-seed0", "reservoir-seed1", "mlp-seed0", "mlp-seed1"):
+        wa = torch.load(a / "checkpoints" / f"{name}.ckpt", weights_only=False)["state_dict"]
+        wb = torch.load(b / "checkpoints" / f"{name}.ckpt", weights_only=False)["state_dict"]
+        assert wa.keys() == wb.keys() and all(torch.equal(wa[k], wb[k]) for k in wa)
+    assert list((b / "tb" / "mlp" / "seed1").glob("events.out.tfevents.*"))
+
+    def report(p):   # the report, less the lines that carry measured wall times
+        return [ln for ln in (p / "report.md").read_text().splitlines()
+                if " s" not in ln and "time" not in ln.lower()]
+
+    assert report(a) == report(b)
