@@ -18,4 +18,12 @@ if ! python -c "import torch" 2>/dev/null; then
   python -m pip install -q "torch==2.13.0"
 fi
 python -m pip install -q -e ".[dev,robots]"   # robots: example-robot-data (Talos, iCub, G1)
+# PostgreSQL server binaries for the shared-study tests (initdb, pg_ctl); allowed to fail: the
+# tests skip with the reason where they are missing.
+if ! command -v initdb >/dev/null 2>&1 && ! ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1; then
+  if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
+    (apt-get update -qq && apt-get install -y -qq postgresql >/dev/null) \
+      || echo "setup: postgresql not installed (its tests will be skipped)"
+  fi
+fi
 touch "$stamp"

@@ -18,19 +18,23 @@ import threading
 import time
 from pathlib import Path
 
+import optuna  # the extra torchrc[distributed] is part of dev: CI runs these tests
 import pytest
 import torch
 import yaml
 
-optuna = pytest.importorskip("optuna", reason="optuna (extra torchrc[distributed]) not installed")
-
-from torchrc.cli import main  # noqa: E402
-from torchrc.distributed.executor import SerialExecutor  # noqa: E402
-from torchrc.distributed.holdout import HOLD, HoldoutData, holdout_score, train_index  # noqa: E402
-from torchrc.distributed.space import load_space  # noqa: E402
-from torchrc.distributed.study import tune  # noqa: E402
-from torchrc.errors import (ClusterError, ExtraNotInstalledError, SearchSpaceError,  # noqa: E402
-                            StorageError, StudyMismatchError)
+from torchrc.cli import main
+from torchrc.distributed.executor import SerialExecutor
+from torchrc.distributed.holdout import HOLD, HoldoutData, holdout_score, train_index
+from torchrc.distributed.space import load_space
+from torchrc.distributed.study import tune
+from torchrc.errors import (
+    ClusterError,
+    ExtraNotInstalledError,
+    SearchSpaceError,
+    StorageError,
+    StudyMismatchError,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 #: a tiny reservoir study: 2 epochs of a 30-neuron network (seconds per trial)
@@ -190,7 +194,6 @@ def test_bad_storage_and_address_are_one_clear_line(tmp_path, capsys):
     with pytest.raises(StorageError, match="SQLAlchemy URL"):
         tune("reservoir", storage="study.db", trials=1, space=_space(tmp_path),
              executor=SerialExecutor(), progress=False)
-    pytest.importorskip("ray")
     from torchrc.distributed.executor import _check_address
 
     free = socket.socket()
@@ -268,7 +271,6 @@ def postgres():
 
 
 def test_study_on_a_postgresql_server(postgres, tmp_path):
-    pytest.importorskip("psycopg", reason="psycopg (extra torchrc[distributed]) not installed")
     space = _space(tmp_path)
     res = tune("reservoir", trials=2, storage=postgres, study="pg", space=space,
                out=tmp_path, executor=SerialExecutor(), progress=False)
@@ -283,7 +285,7 @@ def test_study_on_a_postgresql_server(postgres, tmp_path):
 @pytest.fixture(scope="module")
 def ray_cluster():
     """One local Ray cluster (2 CPUs, 127.0.0.1) for the module; yields its address."""
-    ray = pytest.importorskip("ray", reason="ray (extra torchrc[distributed]) not installed")
+    import ray
     ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1",
              log_to_driver=False, configure_logging=False)
     try:
@@ -334,7 +336,7 @@ def test_a_killed_worker_does_not_lose_the_study(ray_cluster, tmp_path):
     thread.start()
     db = tmp_path / "optuna.db"
     res = tune("reservoir", trials=4, space=_space(tmp_path, fixed={
-        **TINY["fixed"], "trainer.max_epochs": 6}), out=tmp_path,
+        **TINY["fixed"], "trainer.max_epochs": 4}), out=tmp_path,
         executor=RayExecutor(address=ray_cluster), progress=False)
     thread.join(timeout=5)
     assert killed, "no trial worker was seen to kill"
@@ -352,7 +354,7 @@ def test_interrupted_study_resumes_and_two_processes_share_one(ray_cluster, tmp_
     out = tmp_path / "t"
     url = f"sqlite:///{(out / 'optuna.db').resolve()}"
     # 1. a 4-trial study interrupted (Ctrl-C) after its first finished trial
-    proc = subprocess.Popen(_tune_cmd(ray_cluster, space, out, 4, "--workers", "1"), cwd=REPO,
+    proc = subprocess.Popen(_tune_cmd(ray_cluster, space, out, 4), cwd=REPO,
                             env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and proc.poll() is None:
@@ -383,9 +385,8 @@ def test_interrupted_study_resumes_and_two_processes_share_one(ray_cluster, tmp_
     assert [(t.number, t.params, t.value) for t in study.trials
             if t.number in {k[0] for k in kept}] == kept
     assert "wrote" in rerun.stdout and (out / "reservoir-asimo.yaml").is_file()
-    # 3. two tune processes on one study, one trial at a time each: both contribute
-    cmds = [_tune_cmd(ray_cluster, space, out, 6, "--study", "shared", "--workers", "1")
-            for _ in range(2)]
+    # 3. two tune processes on one study, started together: both contribute
+    cmds = [_tune_cmd(ray_cluster, space, out, 6, "--study", "shared") for _ in range(2)]
     procs = [subprocess.Popen(c, cwd=REPO, env=_env(), stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT) for c in cmds]
     outs = [p.communicate(timeout=400)[0].decode() for p in procs]
