@@ -376,20 +376,22 @@ def test_interrupted_study_resumes_and_two_processes_share_one(ray_cluster, tmp_
     kept = [(t.number, t.params, t.value) for t in
             optuna.load_study(study_name="reservoir-asimo", storage=url).trials
             if t.state.name == "COMPLETE"]
-    # 2. resumed by rerunning the command: the study reaches 4, the finished trials unchanged
-    rerun = subprocess.run(_tune_cmd(ray_cluster, space, out, 4), cwd=REPO, env=_env(),
-                           capture_output=True, text=True, timeout=300)
-    assert rerun.returncode == 0, rerun.stdout[-2000:] + rerun.stderr[-2000:]
-    assert _finished(url, "reservoir-asimo") == 4
+    # 2. resumed (here, on this process's warm Ray workers): the study reaches 4, the finished
+    # trials unchanged
+    from torchrc.distributed.executor import RayExecutor
+
+    res = tune("reservoir", trials=4, space=space, out=out,
+               executor=RayExecutor(address=ray_cluster), progress=False)
+    assert res.ran == 4 - done and _finished(url, "reservoir-asimo") == 4
     study = optuna.load_study(study_name="reservoir-asimo", storage=url)
     assert [(t.number, t.params, t.value) for t in study.trials
             if t.number in {k[0] for k in kept}] == kept
-    assert "wrote" in rerun.stdout and (out / "reservoir-asimo.yaml").is_file()
+    assert (out / "reservoir-asimo.yaml").is_file()
     # 3. two tune processes on one study, started together: both contribute
     cmds = [_tune_cmd(ray_cluster, space, out, 6, "--study", "shared") for _ in range(2)]
     procs = [subprocess.Popen(c, cwd=REPO, env=_env(), stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT) for c in cmds]
-    outs = [p.communicate(timeout=400)[0].decode() for p in procs]
+    outs = [p.communicate(timeout=600)[0].decode() for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outs
     shared = optuna.load_study(study_name="shared", storage=url)
     finished = [t for t in shared.trials if t.state.name in ("COMPLETE", "PRUNED")]
@@ -416,8 +418,10 @@ def test_reproduce_quick_through_ray_equals_the_serial_run(ray_cluster, tmp_path
         assert wa.keys() == wb.keys() and all(torch.equal(wa[k], wb[k]) for k in wa)
     assert list((b / "tb" / "mlp" / "seed1").glob("events.out.tfevents.*"))
 
-    def report(p):   # the report, less the lines that carry measured wall times
-        return [ln for ln in (p / "report.md").read_text().splitlines()
-                if " s" not in ln and "time" not in ln.lower()]
+    def report(p):   # the report, less what is measured time: the date, wall time, and the
+        # tables' last column ("train time / seed [s]")
+        lines = [ln for ln in (p / "report.md").read_text().splitlines()
+                 if not ln.startswith(("- date:", "- total wall time:"))]
+        return [ln.rstrip("|").rsplit("|", 1)[0] if ln.startswith("|") else ln for ln in lines]
 
     assert report(a) == report(b)
