@@ -286,8 +286,15 @@ def test_study_on_a_postgresql_server(postgres, tmp_path):
 def ray_cluster():
     """One local Ray cluster (2 CPUs, 127.0.0.1) for the module; yields its address."""
     import ray
-    ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1",
-             log_to_driver=False, configure_logging=False)
+    for attempt in range(3):   # Ray gives its raylet 30 s to register: a loaded machine retries
+        try:
+            ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1",
+                     log_to_driver=False, configure_logging=False)
+            break
+        except Exception:
+            ray.shutdown()
+            if attempt == 2:
+                raise
     try:
         yield ray.get_runtime_context().gcs_address
     finally:

@@ -155,12 +155,17 @@ class RayExecutor:
                 kw["address"] = address
             else:
                 kw.update(num_cpus=workers or os.cpu_count() or 1, _node_ip_address="127.0.0.1")
-            try:
-                ray.init(**kw)
-            except (ConnectionError, RuntimeError, TimeoutError) as exc:
-                where = f"at {address}" if address else "on this machine"
-                raise ClusterError(f"cannot start or join Ray {where}: "
-                                   f"{str(exc).splitlines()[0] if str(exc) else exc!r}") from None
+            for attempt in range(1 if address else 2):   # a local start on a loaded machine
+                try:                                          # can miss Ray's 30-s raylet wait
+                    ray.init(**kw)
+                    break
+                except Exception as exc:
+                    ray.shutdown()
+                    if attempt == (0 if address else 1):
+                        where = f"at {address}" if address else "on this machine"
+                        raise ClusterError(f"cannot start or join Ray {where}: "
+                                           f"{str(exc).splitlines()[0] if str(exc) else exc!r}"
+                                           ) from None
             self._owns = True
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.workers = min(workers, cpus) if (workers and address) else (workers or cpus)
