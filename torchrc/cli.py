@@ -17,6 +17,8 @@ import signal
 import sys
 from pathlib import Path
 
+from torchrc.errors import TorchrcError
+
 COMMANDS = {
     "reproduce": "the main job: data, training of every model, every sweep, figures, report.md",
     "fit": "train one model from a config (LightningCLI): torchrc fit --config reservoir",
@@ -26,6 +28,7 @@ COMMANDS = {
     "demo": "load the robot and draw a few postures (a quick look at the kinematics)",
     "robot": "write or check a robot.yaml for any URDF: torchrc robot init URDF --left-tip L "
              "--right-tip R; torchrc robot check robot.yaml",
+    "tune": "hyper-parameter search (Optuna, trials on Ray): torchrc tune --config reservoir",
 }
 
 THREADS_HELP = ("intra-op threads per process (default: $TORCHRC_THREADS, else 1: the small "
@@ -116,19 +119,44 @@ def _reproduce(argv):
     ap.add_argument("--no-hybrid", action="store_true", help="skip the closed-loop (HybridIK "
                     "refinement) section of the report")
     _threads_arg(ap)
+    _add_scale_out_args(ap, "the (model, seed) trainings and their sweeps")
     args = ap.parse_args(argv)
     from torchrc.paper.report import comparison_table
     from torchrc.paper.reproduce import reproduce
 
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     out = args.out or ("runs/quick" if args.quick else "runs/paper")
-    res = reproduce(out, models, seeds=args.seeds, quick=args.quick,
-                    progress=not args.no_progress, ablation=args.ablation,
-                    overwrite=args.overwrite, hybrid=not args.no_hybrid, robot=args.robot,
-                    threads=args.threads)
+    executor = None
+    if args.workers is not None or args.address is not None:   # Ray only when asked for
+        from torchrc.distributed import make_executor
+
+        executor = make_executor(workers=args.workers, address=args.address)
+    try:
+        res = reproduce(out, models, seeds=args.seeds, quick=args.quick,
+                        progress=not args.no_progress, ablation=args.ablation,
+                        overwrite=args.overwrite, hybrid=not args.no_hybrid, robot=args.robot,
+                        threads=args.threads, executor=executor)
+    finally:
+        if executor is not None:
+            executor.close()
     print()
     print(comparison_table(res["rows"], res["models"], res["timings"]))
     print(f"\nwrote {Path(out) / 'report.md'} in {res['wall_s']:.0f} s")
+
+
+def _add_scale_out_args(ap, what: str) -> None:
+    """``--workers K | --address ADDR``: run ``what`` as Ray tasks (extra ``torchrc[distributed]``)."""
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=int, default=None, metavar="K",
+                   help=f"run {what} as Ray tasks on K local cores (needs torchrc[distributed])")
+    g.add_argument("--address", default=None, metavar="ADDR",
+                   help=f"run {what} on the Ray cluster at ADDR (host:port of its head, or auto)")
+
+
+def _tune(argv):
+    from torchrc.distributed.cli import tune_main
+
+    tune_main(argv, COMMANDS["tune"], _add_scale_out_args)
 
 
 def _sweep(argv):
@@ -267,7 +295,7 @@ def main(argv=None) -> int:
     cmd, rest = argv[0], argv[1:]
     from torchrc.errors import TorchrcError
     handlers = {"demo": _demo, "reproduce": _reproduce, "fit": _fit, "sweep": _sweep,
-                "export": _export, "robot": _robot}
+                "export": _export, "robot": _robot, "tune": _tune}
     if cmd not in handlers:
         print(f"torchrc: unknown command '{cmd}'\n\n{_usage()}", file=sys.stderr)
         return 2

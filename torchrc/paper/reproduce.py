@@ -105,25 +105,82 @@ def _claim_hparams(logger, cli) -> None:
         save_hparams_to_yaml(tmp, {k: v for k, v in hp.items() if k != "_class_path"})
 
 
+def _train_one(job: dict, out: Path) -> dict:
+    """One (model, seed) of the reproduction: build from its config, train, save
+    ``<out>/checkpoints/<model>-seed<k>.ckpt``, then run every sweep (:func:`_sweep_one`).
+
+    Returns {"rows", "seconds", "model"} (``model`` None unless ``job["keep_model"]``). Runs the same
+    here or as a task elsewhere (:mod:`torchrc.distributed.executor`, files written below ``out``).
+    """
+    from jsonargparse import lazy_instance
+    from lightning.pytorch.loggers import TensorBoardLogger
+
+    from torchrc.paper.outputs import atomic_path
+    from torchrc.training import EpochBar, build
+
+    name, seed, progress = job["name"], job["seed"], job["progress"]
+    logger = lazy_instance(TensorBoardLogger, save_dir=str(out / "tb"), name=name,
+                           version=f"seed{seed}", default_hp_metric=False)
+    cli = build(MODELS[name], job["overrides"], trainer_defaults={
+        "logger": logger, "enable_checkpointing": False, "enable_progress_bar": False,
+        "enable_model_summary": False, "callbacks": [EpochBar(f"{name} seed {seed}")]
+        if progress else []})
+    t0 = time.perf_counter()
+    logger = cli.trainer.logger
+    _claim_hparams(logger, cli)
+    cli.trainer.fit(cli.model, cli.datamodule)
+    seconds = time.perf_counter() - t0
+    ckpt = out / "checkpoints" / f"{name}-seed{seed}.ckpt"
+    ckpt.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(ckpt) as tmp:
+        cli.trainer.save_checkpoint(tmp, weights_only=False)   # full: exact resume
+    return _sweep_one(job, out, cli.model.eval(), seconds, logger)
+
+
+def _sweep_one(job: dict, out: Path, model, seconds: float, logger=None) -> dict:
+    """Every sweep of one trained (model, seed), logged to ``<out>/tb/<model>/seed<k>``."""
+    from lightning.pytorch.loggers import TensorBoardLogger
+    from tqdm.auto import tqdm
+
+    from torchrc.eval.sweeps import evaluate
+
+    name, seed, cases = job["name"], job["seed"], job["cases"]
+    if logger is None:
+        logger = TensorBoardLogger(save_dir=str(out / "tb"), name=name, version=f"seed{seed}",
+                                   default_hp_metric=False)
+    bar = tqdm(total=len(cases), desc=f"{name} seed {seed} sweeps", leave=False,
+               disable=not job["progress"])
+    r = evaluate(model, job["robot"], cases, name, seed, progress=bar)
+    bar.close()
+    log_sweeps(logger.experiment, r)
+    logger.log_hyperparams(_flat_hparams(model.hparams), _summary_metrics(r, name))
+    logger.experiment.add_scalar("summary/train_time_s", seconds, 0)
+    logger.finalize("success")
+    return {"rows": r, "seconds": seconds, "model": model if job["keep_model"] else None}
+
+
 def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bool = False,
               progress: bool = True, echo=print, ablation: bool = False,
               overwrite: bool = False, hybrid: bool = True, robot: str = "asimo",
-              threads: int | None = None) -> dict:
+              threads: int | None = None, executor=None) -> dict:
     """Run the whole reproduction; returns {"rows", "timings", "out", "wall_s"}.
 
     ``overwrite``: accept an output folder that is not a previous torchrc output (module docstring).
     ``hybrid``: add the closed-loop section (:mod:`torchrc.paper.hybrid`: ``refinement.csv``).
     ``robot``: a shipped robot name or robot.yaml (any folder; the robot is its ``name``); data
     and sweeps in its workspace. ``threads``: intra-op threads (:mod:`torchrc.threads`).
+    ``executor``: run the (model, seed) trainings and their sweeps as tasks
+    (:func:`torchrc.distributed.make_executor`); None: one after another here. Same rows either way.
     """
     from torchrc.threads import threads_scope
 
     with threads_scope(threads):
         return _reproduce(out, models, seeds, quick, progress, echo, ablation, overwrite, hybrid,
-                          robot)
+                          robot, executor)
 
 
-def _reproduce(out, models, seeds, quick, progress, echo, ablation, overwrite, hybrid, robot):
+def _reproduce(out, models, seeds, quick, progress, echo, ablation, overwrite, hybrid, robot,
+               executor=None):
     t_start = time.perf_counter()
     out = Path(out)
     models = list(models)
@@ -155,7 +212,7 @@ def _reproduce(out, models, seeds, quick, progress, echo, ablation, overwrite, h
         (out / "checkpoints").mkdir(exist_ok=True)
         (out / "figures").mkdir(exist_ok=True)
         return _run(out, models, seeds, quick, progress, echo, ablation, t_start, hybrid, robot,
-                    identity, stash)
+                    identity, stash, executor)
 
 
 #: the record of saved checkpoints that lets a rerun continue (module docstring)
@@ -208,17 +265,16 @@ def _reuse(stash: dict, ckpt: Path, key: dict):
 
 def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo, ablation: bool,
          t_start: float, hybrid: bool = True, robot: str = "asimo", identity: str = "asimo",
-         stash: dict | None = None) -> dict:
-    from jsonargparse import lazy_instance
-    from lightning.pytorch.loggers import TensorBoardLogger
+         stash: dict | None = None, executor=None) -> dict:
     from tqdm.auto import tqdm
 
     from torchrc.data import placement, training_set
     from torchrc.eval.sweeps import all_cases, evaluate, reference
+    from torchrc.models import load_model
     from torchrc.models.ensemble import Ensemble
-    from torchrc.paper.outputs import atomic_path, atomic_write_text
+    from torchrc.paper.outputs import atomic_write_text
     from torchrc.robot.load import load_robot
-    from torchrc.training import EpochBar, build, seed_overrides
+    from torchrc.training import seed_overrides
 
     robot_name = str(robot)
     robot = load_robot(robot_name)
@@ -241,49 +297,54 @@ def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo,
     ensembles: list[str] = []
     stash = stash or {}
     record: dict = {}
+    jobs = []
     for name in models:
         for seed in range(seeds):
             # the config's ModelCheckpoint is dropped: reproduce saves <model>-seed<k>.ckpt itself
             overrides = (seed_overrides(MODELS[name], seed) + ["--trainer.callbacks=[]"] + robot_args
                          + (QUICK_OVERRIDES.get(name, []) if quick else []))
-            ckpt = out / "checkpoints" / f"{name}-seed{seed}.ckpt"
-            key = _resume_key(MODELS[name], overrides, seed, identity)
-            reused = _reuse(stash, ckpt, key)
-            if reused is not None:
-                model, train_s = reused
-                echo(f"      {name} seed {seed}: reusing {ckpt.name} of the stopped run")
-                logger = TensorBoardLogger(save_dir=str(out / "tb"), name=name,
-                                           version=f"seed{seed}", default_hp_metric=False)
-            else:
-                logger = lazy_instance(TensorBoardLogger, save_dir=str(out / "tb"), name=name,
-                                       version=f"seed{seed}", default_hp_metric=False)
-                cli = build(MODELS[name], overrides, trainer_defaults={
-                    "logger": logger, "enable_checkpointing": False, "enable_progress_bar": False,
-                    "enable_model_summary": False, "callbacks": [EpochBar(f"{name} seed {seed}")]
-                    if progress else []})
-                t0 = time.perf_counter()
-                logger = cli.trainer.logger
-                _claim_hparams(logger, cli)
-                cli.trainer.fit(cli.model, cli.datamodule)
-                train_s = time.perf_counter() - t0
-                with atomic_path(ckpt) as tmp:
-                    cli.trainer.save_checkpoint(tmp, weights_only=False)   # full: exact resume
-                model = cli.model.eval()
-            timings.setdefault(name, []).append(train_s)
-            record[ckpt.name] = {"key": key, "train_s": train_s}
-            atomic_write_text(out / RESUME, json.dumps(record, indent=1))
-            bar = tqdm(total=len(cases), desc=f"{name} seed {seed} sweeps", leave=False,
-                       disable=not progress)
-            r = evaluate(model, robot, cases, name, seed, progress=bar)
-            bar.close()
-            rows += r
-            log_sweeps(logger.experiment, r)
-            logger.log_hyperparams(_flat_hparams(model.hparams), _summary_metrics(r, name))
-            logger.experiment.add_scalar("summary/train_time_s", timings[name][-1], 0)
-            logger.finalize("success")
-            first.setdefault(name, model)
-            members.setdefault(name, []).append(model)
-        if seeds > 1:  # the seeds' networks answering together (no extra training)
+            jobs.append({"name": name, "seed": seed, "quick": quick, "robot": robot,
+                         "overrides": overrides, "cases": cases,
+                         "key": _resume_key(MODELS[name], overrides, seed, identity),
+                         "progress": progress and executor is None,
+                         "keep_model": executor is None})
+
+    def remember(job: dict, seconds: float) -> None:   # what lets a stopped run continue
+        record[f"{job['name']}-seed{job['seed']}.ckpt"] = {"key": job["key"], "train_s": seconds}
+        atomic_write_text(out / RESUME, json.dumps(record, indent=1))
+
+    results: dict[int, dict] = {}
+    todo = []
+    for i, job in enumerate(jobs):
+        ckpt = out / "checkpoints" / f"{job['name']}-seed{job['seed']}.ckpt"
+        reused = _reuse(stash, ckpt, job["key"])
+        if reused is None:
+            todo.append(i)
+            continue
+        echo(f"      {job['name']} seed {job['seed']}: reusing {ckpt.name} of the stopped run")
+        results[i] = _sweep_one({**job, "keep_model": True}, out, *reused)
+        remember(job, reused[1])
+    if executor is None:   # the serial path: one job after another, here
+        for i in todo:
+            results[i] = _train_one(jobs[i], out)
+            remember(jobs[i], results[i]["seconds"])
+    elif todo:             # independent (model, seed) jobs as tasks; their files come back to out
+        bar = tqdm(total=len(todo), desc=f"trainings on {executor.workers} workers",
+                   disable=not progress)
+        done = executor.map(_train_one, [jobs[i] for i in todo], out=out,
+                            progress=lambda: bar.update(1))
+        bar.close()
+        for i, res in zip(todo, done):
+            results[i] = res
+            remember(jobs[i], res["seconds"])
+    for i, job in enumerate(jobs):
+        name, res = job["name"], results[i]
+        model = res["model"] or load_model(out / "checkpoints" / f"{name}-seed{job['seed']}.ckpt")
+        rows += res["rows"]
+        timings.setdefault(name, []).append(res["seconds"])
+        first.setdefault(name, model)
+        members.setdefault(name, []).append(model)
+        if seeds > 1 and job["seed"] == seeds - 1:  # the seeds' networks answering together
             ens = f"{name}-ensemble"
             rows += evaluate(Ensemble(members[name]), robot, cases, ens, 0)
             ensembles.append(ens)
