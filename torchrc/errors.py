@@ -9,8 +9,9 @@ This module imports nothing from torchrc: every layer may use it.
 
 from __future__ import annotations
 
-__all__ = ["CacheError", "KinematicsError", "KinematicsWarning", "MissingPackageError",
-           "TorchrcError", "TorchrcWarning", "UnknownNameError", "URDFError"]
+__all__ = ["CacheError", "KinematicsError", "KinematicsWarning", "MissingExtraError",
+           "MissingPackageError", "RobotMismatchError", "TorchrcError", "TorchrcWarning",
+           "UnknownNameError", "URDFError"]
 
 
 class TorchrcError(Exception):
@@ -46,3 +47,11 @@ class CacheError(TorchrcError, RuntimeError):
 
 class KinematicsWarning(TorchrcWarning):
     """A URDF was adapted to what torchrc can use (e.g. a continuous joint given limits)."""
+
+
+class MissingExtraError(TorchrcError, ImportError):
+    """An optional feature's packages are not installed (the message names the extra)."""
+
+
+class RobotMismatchError(TorchrcError, ValueError):
+    """A model (checkpoint) is used with a robot it was not trained for."""
