@@ -18,4 +18,11 @@ if ! python -c "import torch" 2>/dev/null; then
   python -m pip install -q "torch==2.13.0"
 fi
 python -m pip install -q -e ".[dev,robots]"   # robots: example-robot-data (Talos, iCub, G1)
+# headless Chromium for the viewer's browser tests (Debian's package); allowed to fail: the
+# tests then skip with the reason
+if ! command -v chromium >/dev/null 2>&1; then
+  SUDO=""; [ "$(id -u)" = 0 ] || SUDO="sudo -n"
+  { $SUDO apt-get update -qq && $SUDO apt-get install -y -qq chromium; } >/dev/null 2>&1 \
+    || echo "setup: could not install chromium (apt-get); the browser tests will be skipped"
+fi
 touch "$stamp"

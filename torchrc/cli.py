@@ -19,6 +19,9 @@ COMMANDS = {
               "--format torchscript|onnx --out FILE",
     "demo": "load the robot and draw a few postures (a quick look at the kinematics)",
 }
+# the viewer's commands (torchrc.viz.commands, needs the viz extra)
+COMMANDS["view"] = "the robot in a 3-D browser viewer, the learned IK under the mouse"
+COMMANDS["animate"] = "a GIF/MP4 of the robot tracking a motion, learned vs controller"
 
 
 def _demo(argv):
@@ -156,6 +159,18 @@ def _fit(argv):
     run_cli(["fit", *argv])
 
 
+def _view(argv):
+    from torchrc.viz.commands import view_command
+
+    view_command(argv)
+
+
+def _animate(argv):
+    from torchrc.viz.commands import animate_command
+
+    animate_command(argv)
+
+
 def _usage() -> str:
     lines = ["usage: torchrc <command> [options]", "", "commands:"]
     lines += [f"  {name:<10} {text}" for name, text in COMMANDS.items()]
@@ -171,12 +186,13 @@ def main(argv=None) -> int:
     cmd, rest = argv[0], argv[1:]
     handlers = {"demo": _demo, "reproduce": _reproduce, "fit": _fit, "sweep": _sweep,
                 "export": _export}
+    handlers.update(view=_view, animate=_animate)
     if cmd not in handlers:
         print(f"torchrc: unknown command '{cmd}'\n\n{_usage()}", file=sys.stderr)
         return 2
     try:
         handlers[cmd](rest)
-    except (ValueError, KeyError, FileNotFoundError, OSError) as exc:
+    except (ValueError, KeyError, FileNotFoundError, OSError, ImportError) as exc:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"torchrc {cmd}: error: {msg}", file=sys.stderr)
         return 2

@@ -10,8 +10,8 @@ This module imports nothing from torchrc: every layer may use it.
 from __future__ import annotations
 
 __all__ = ["CacheError", "KinematicsError", "KinematicsWarning", "MissingExtraError",
-           "MissingPackageError", "RobotMismatchError", "TorchrcError", "TorchrcWarning",
-           "UnknownNameError", "URDFError"]
+           "MissingPackageError", "TorchrcError", "TorchrcWarning", "UnknownNameError",
+           "URDFError"]
 
 
 class TorchrcError(Exception):
@@ -51,7 +51,3 @@ class KinematicsWarning(TorchrcWarning):
 
 class MissingExtraError(TorchrcError, ImportError):
     """An optional feature's packages are not installed (the message names the extra)."""
-
-
-class RobotMismatchError(TorchrcError, ValueError):
-    """A model (checkpoint) is used with a robot it was not trained for."""

@@ -1,5 +1,5 @@
 """The viewer's three solvers behind one call: the learned model (+ refinement), no model, the
-controller; and the model/robot check used by ``torchrc view`` and ``torchrc animate``.
+controller.
 
 For one query, targets x* (2, 3) and offsets d (2, 3)::
 
@@ -19,21 +19,16 @@ from dataclasses import dataclass
 
 import torch
 
-from torchrc.errors import RobotMismatchError
-
-__all__ = ["SOLVERS", "Answer", "Solvers", "check_model_robot"]
+__all__ = ["SOLVERS", "Answer", "Solvers", "trained_robot"]
 
 SOLVERS = ("model", "no model", "controller")
 
 
-def check_model_robot(model, robot_name: str | None) -> str:
-    """The robot a model was trained for; ``RobotMismatchError`` if ``robot_name`` differs."""
+def trained_robot(model) -> str:
+    """The robot a model was trained for (its ``robot`` hyperparameter; the paper's robot
+    "asimo" when it records none)."""
     hp = getattr(model, "hparams", None)
-    trained = str(hp.get("robot", "asimo")) if hasattr(hp, "get") else "asimo"
-    if robot_name is not None and str(robot_name) != trained:
-        raise RobotMismatchError(f"the checkpoint was trained for robot '{trained}', not "
-                                 f"'{robot_name}' (leave out --robot, or pass --robot {trained})")
-    return trained
+    return str(hp.get("robot", "asimo")) if hasattr(hp, "get") else "asimo"
 
 
 @dataclass
