@@ -121,17 +121,20 @@ def check_out(out) -> Path:
 
 
 def animate(model, robot, motion_name: str, out, *, frames: int = 48, fps: float = 12.0,
-            n: int | None = None) -> Path:
+            n: int | None = None, dpi: int = 100) -> Path:
     """Write the animation of ``motion_name`` (``ANIMATIONS``) to ``out`` (.gif or .mp4).
 
     model : a trained model of the protocol for ``robot``; n : samples of the motion (default:
-    the paper's length, :func:`torchrc.viz.motions.motion`). Returns the path written.
+    the paper's length, :func:`torchrc.viz.motions.motion`); dpi : of the 9.6 x 4.8 in frames.
+    Returns the path written.
     """
     out = check_out(out)
     if motion_name not in ANIMATIONS:
         raise KeyError(f"unknown motion '{motion_name}'; animate offers {list(ANIMATIONS)}")
     if not (fps > 0 and np.isfinite(fps)):
         raise ValueError(f"fps must be finite and > 0, got {fps}")
+    if isinstance(dpi, bool) or not isinstance(dpi, int) or not 10 <= dpi <= 400:
+        raise ValueError(f"dpi must be an int in [10, 400], got {dpi!r}")
     try:
         import imageio.v3 as iio
     except ImportError:
@@ -139,7 +142,7 @@ def animate(model, robot, motion_name: str, out, *, frames: int = 48, fps: float
     targets, offsets = motion(motion_name, robot, n=n)
     runs = _trajectories(robot, model, targets, offsets)
     imgs = render_frames(robot, runs, targets, offsets, frames,
-                         title=f"{robot.name}, {motion_name}")
+                         title=f"{robot.name}, {motion_name}", dpi=dpi)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.part{out.suffix}")
     try:

@@ -9,6 +9,7 @@ Both take ``--robot`` (a shipped robot or a robot.yaml) and ``--ckpt`` (a checkp
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from torchrc.viz.motions import ANIMATIONS
 
@@ -23,13 +24,15 @@ ANIMATE_HELP = ("the robot tracking a motion, learned vs controller: torchrc ani
 def robot_and_model(robot: str | None, ckpt: str | None):
     """-> (ToolKinematics, model or None) for the command-line options (module docstring)."""
     import torchrc
+    from torchrc.robot.description import shipped_robots
     from torchrc.viz.solvers import trained_robot
 
-    rb = None if robot is None else torchrc.load_robot(robot)   # an unknown robot: said first
+    if robot is not None and robot not in shipped_robots() and not Path(robot).exists():
+        torchrc.load_robot(robot)          # an unknown robot: its error, before the checkpoint's
     model = None if ckpt is None else torchrc.load_model(ckpt, robot=robot)
-    if rb is None:
-        rb = torchrc.load_robot(trained_robot(model) if model is not None else "asimo")
-    return rb, model
+    if robot is None:
+        robot = trained_robot(model) if model is not None else "asimo"
+    return torchrc.load_robot(robot), model
 
 
 def view_command(argv) -> None:
@@ -68,10 +71,13 @@ def animate_command(argv) -> None:
     ap.add_argument("--out", required=True, help="the file to write: .gif or .mp4")
     ap.add_argument("--frames", type=int, default=48, help="frames drawn (default 48)")
     ap.add_argument("--fps", type=float, default=12.0, help="frames per second (default 12)")
+    ap.add_argument("--dpi", type=int, default=100, help="pixels per inch of the 9.6 x 4.8 in "
+                    "frames (default 100: 960 x 480 pixels)")
     args = ap.parse_args(argv)
     from torchrc.viz.animate import animate, check_out
 
     check_out(args.out)
     robot, model = robot_and_model(args.robot, args.ckpt)
-    path = animate(model, robot, args.motion, args.out, frames=args.frames, fps=args.fps)
+    path = animate(model, robot, args.motion, args.out, frames=args.frames, fps=args.fps,
+                   dpi=args.dpi)
     print(f"wrote {path} ({args.frames} frames, {robot.name}, {args.motion})")
