@@ -4,7 +4,9 @@ through viser's server API changes the joint angles and the displayed error, the
 what the forward kinematics says, ``animate`` writes the frames it was asked for, and bad input
 is one error line."""
 
+import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -68,7 +70,9 @@ def browser(viewer, tmp_path_factory):
                           "--no-first-run", "--disable-background-timer-throttling",
                           "--disable-renderer-backgrounding",
                           "--disable-backgrounding-occluded-windows", viewer.url],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True)   # Debian's chromium is a wrapper script: the
+    # browser is its child, so the whole process group is stopped at the end
     try:
         end = time.monotonic() + 90
         while not viewer.server.get_clients() and time.monotonic() < end and p.poll() is None:
@@ -78,11 +82,11 @@ def browser(viewer, tmp_path_factory):
             pytest.fail("headless chromium did not connect to the viewer within 90 s")
         yield clients[0]
     finally:
-        p.terminate()
+        os.killpg(p.pid, signal.SIGTERM)
         try:
             p.wait(10)
         except subprocess.TimeoutExpired:
-            p.kill()
+            os.killpg(p.pid, signal.SIGKILL)
 
 
 def _render(viewer, client, hw=(240, 320)):
