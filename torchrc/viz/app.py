@@ -79,9 +79,11 @@ class Viewer:
     # ------------------------------------------------------------------ construction
     def _build_scene(self, pl_targets, q0) -> None:
         sc = self.server.scene
+        self.drawing.show(q0, self.offsets)
         with torch.no_grad():
             pts, _ = self.robot.skeleton(q0)
-        pts = pts.cpu().numpy()
+        # the posed meshes' bounds (yourdfpy's scene at q0): the floor under the feet
+        pts = np.concatenate([pts.cpu().numpy(), np.asarray(self.drawing.urdf.scene.bounds)])
         self.camera = view_of(np.concatenate([pts, pl_targets.reshape(-1, 3).numpy()]))
         self.server.initial_camera.position = self.camera.position
         self.server.initial_camera.look_at = self.camera.target
