@@ -30,6 +30,9 @@ COMMANDS = {
              "--right-tip R; torchrc robot check robot.yaml",
     "tune": "hyper-parameter search (Optuna, trials on Ray): torchrc tune --config reservoir",
 }
+# the viewer's commands (torchrc.viz.commands, needs the viz extra)
+COMMANDS["view"] = "the robot in a 3-D browser viewer, the learned IK under the mouse"
+COMMANDS["animate"] = "a GIF/MP4 of the robot tracking a motion, learned vs controller"
 
 THREADS_HELP = ("intra-op threads per process (default: $TORCHRC_THREADS, else 1: the small "
                 "networks run fastest on one; 0 = torch's default)")
@@ -238,6 +241,18 @@ def _robot(argv):
         robot_main(argv)
 
 
+def _view(argv):
+    from torchrc.viz.commands import view_command
+
+    view_command(argv)
+
+
+def _animate(argv):
+    from torchrc.viz.commands import animate_command
+
+    animate_command(argv)
+
+
 def _usage() -> str:
     lines = ["usage: torchrc <command> [options]", "", "commands:"]
     lines += [f"  {name:<10} {text}" for name, text in COMMANDS.items()]
@@ -296,6 +311,7 @@ def main(argv=None) -> int:
     from torchrc.errors import TorchrcError
     handlers = {"demo": _demo, "reproduce": _reproduce, "fit": _fit, "sweep": _sweep,
                 "export": _export, "robot": _robot, "tune": _tune}
+    handlers.update(view=_view, animate=_animate)
     if cmd not in handlers:
         print(f"torchrc: unknown command '{cmd}'\n\n{_usage()}", file=sys.stderr)
         return 2
@@ -303,7 +319,7 @@ def main(argv=None) -> int:
     try:
         with stop:
             handlers[cmd](rest)
-    except (ValueError, KeyError, FileNotFoundError, OSError, TorchrcError) as exc:
+    except (ValueError, KeyError, FileNotFoundError, OSError, ImportError, TorchrcError) as exc:
         _close_progress_bars()
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"torchrc {cmd}: error: {msg}", file=sys.stderr)

@@ -85,3 +85,4 @@ class ClusterError(TorchrcError, ConnectionError):
 
 class TaskError(TorchrcError, RuntimeError):
     """A job run by an executor raised, or its worker died more often than it may be retried."""
+
