@@ -18,7 +18,8 @@ check`` verifies one.
    (where the paper robot's centres lie relative to its shoulders; x forward, y left, z up as in
    REP 103). From there a pattern search moves the centres in steps of 3 cm · scale
    forward/back and up/down (both hands alike) to the best of the 8 neighbours, as long as that
-   lowers the quick check's residual, at most 4 steps from the rule. A candidate passes when the controller solves 16 points of the placed training pattern, its
+   lowers the quick check's residual, at most 4 steps from the rule (a local minimum above the
+   quick check's tolerance is still tried by the training set). A candidate passes when the controller solves 16 points of the placed training pattern, its
    radii and offsets enlarged by 15 % (a margin: tracking needs more than static reach), for
    every training offset within 0.5 mm, and is then confirmed by generating the training set
    itself (``torchrc.data.training_set``: residual ≤ 1 mm on every sample);
@@ -338,7 +339,11 @@ def init(urdf, left_tip: str, right_tip: str, out=None, *, name: str | None = No
                 break
             best = min(nbrs, key=quick)
             if quick(best) >= quick(here) and here not in refused:
-                break                                   # a local minimum that is not reachable
+                # a local minimum above the quick check's margin: the training set decides
+                done = _confirm(desc, shoulders, scale, here, tmp, path, echo)
+                if done is not None:
+                    return done
+                break
             here = best
         lc, rc = _rule_centres(shoulders, scale, STEP * here[0], STEP * here[1])
         desc["workspace"].update(left_center=lc, right_center=rc)
