@@ -60,3 +60,20 @@ def test_init_names_a_wrong_tip(tmp_path, capsys):
     assert main(["robot", "init", str(_romeo()), "--left-tip", "l_wristt", "--right-tip",
                  "r_wrist", "--out", str(tmp_path / "r")]) == 2
     assert "left tip link 'l_wristt' is not a link" in capsys.readouterr().err
+
+
+def test_the_proposal_for_the_paper_robot_is_its_hand_written_description():
+    """On the ASIMO-like robot the wizard's rules give what the paper's numbers say: arm 0.43 m
+    (scale 1), circle centres (0.30, ±0.25, 0.75), W already the wrist frame, torso + arms."""
+    import torchrc.robots
+
+    from torchrc.wizard import propose
+
+    d = propose(torchrc.robots.urdf_path("asimo"), "l_wrist_point", "r_wrist_point")
+    assert d["workspace"]["arm_length"] == pytest.approx(0.43, abs=1e-4)
+    assert d["workspace"]["left_center"] == pytest.approx([0.30, 0.25, 0.75], abs=1e-4)
+    assert d["workspace"]["right_center"] == pytest.approx([0.30, -0.25, 0.75], abs=1e-4)
+    assert "tool_frame" not in d
+    shipped = torchrc.load_robot("asimo").joint_names
+    assert d["active"] == [j for j in shipped if j != "head_pan"]   # the head moves no hand
+    assert set(d["weights"]) == {"hip_z", "hip_yaw", "hip_pitch", "hip_roll"}

@@ -18,8 +18,9 @@ check`` verifies one.
    (where the paper robot's centres lie relative to its shoulders; x forward, y left, z up as in
    REP 103). From there a pattern search moves the centres in steps of 3 cm · scale
    forward/back and up/down (both hands alike) to the best of the 8 neighbours, as long as that
-   lowers the quick check's residual, at most 4 steps from the rule (a local minimum above the
-   quick check's tolerance is still tried by the training set). A candidate passes when the controller solves 16 points of the placed training pattern, its
+   lowers the quick check's residual, at most 4 steps from the rule; at a local minimum the step
+   is halved, twice (1.5 and 0.75 cm · scale), and the last minimum is still tried by the training
+   set even above the quick check's tolerance. A candidate passes when the controller solves 16 points of the placed training pattern, its
    radii and offsets enlarged by 15 % (a margin: tracking needs more than static reach), for
    every training offset within 0.5 mm, and is then confirmed by generating the training set
    itself (``torchrc.data.training_set``: residual ≤ 1 mm on every sample);
@@ -325,26 +326,27 @@ def init(urdf, left_tip: str, right_tip: str, out=None, *, name: str | None = No
         return tried[step]
 
     try:
-        here, refused = (0, 0), set()
-        for _ in range(4 * MAX_STEPS):                  # bounded: the search ends by itself
-            if quick(here) <= QUICK_TOL and here not in refused:
-                done = _confirm(desc, shoulders, scale, here, tmp, path, echo)
-                if done is not None:
-                    return done
-                refused.add(here)                       # the training set missed: go on
-            nbrs = [(here[0] + a, here[1] + b) for a in (-1, 0, 1) for b in (-1, 0, 1)
-                    if (a, b) != (0, 0) and (here[0] + a, here[1] + b) not in refused
-                    and max(abs(here[0] + a), abs(here[1] + b)) <= MAX_STEPS]
-            if not nbrs:
-                break
-            best = min(nbrs, key=quick)
-            if quick(best) >= quick(here) and here not in refused:
-                # a local minimum above the quick check's margin: the training set decides
-                done = _confirm(desc, shoulders, scale, here, tmp, path, echo)
-                if done is not None:
-                    return done
-                break
-            here = best
+        here, refused = (0.0, 0.0), set()
+        for h in (1.0, 0.5, 0.25):                     # the step, in units of STEP: refined
+            for _ in range(int(4 * MAX_STEPS / h)):    # bounded: the search ends by itself
+                if quick(here) <= QUICK_TOL and here not in refused:
+                    done = _confirm(desc, shoulders, scale, here, tmp, path, echo)
+                    if done is not None:
+                        return done
+                    refused.add(here)                  # the training set missed: go on
+                nbrs = [(here[0] + a * h, here[1] + b * h) for a in (-1, 0, 1) for b in (-1, 0, 1)
+                        if (a, b) != (0, 0) and (here[0] + a * h, here[1] + b * h) not in refused
+                        and max(abs(here[0] + a * h), abs(here[1] + b * h)) <= MAX_STEPS]
+                if not nbrs:
+                    break
+                best = min(nbrs, key=quick)
+                if quick(best) >= quick(here) and here not in refused:
+                    break                              # a local minimum at this step: refine
+                here = best
+        if here not in refused:                        # above the margin: the training set decides
+            done = _confirm(desc, shoulders, scale, here, tmp, path, echo)
+            if done is not None:
+                return done
         lc, rc = _rule_centres(shoulders, scale, STEP * here[0], STEP * here[1])
         desc["workspace"].update(left_center=lc, right_center=rc)
         desc.pop("default_posture", None)
