@@ -98,6 +98,7 @@ def test_checkpoint_records_kind_and_old_class_paths_load(tmp_path):
     offsets = _Seq().u[0, :6].reshape(2, 3)
     for old in ("torchrc.reservoir_ik:ReservoirIK", "torchrc.models.reservoir_ik:ReservoirIK"):
         del ckpt[KIND_KEY]
+        ckpt.pop("torchrc_file_digest", None)   # old checkpoints had the weights digest only
         ckpt[CLASS_KEY] = old
         # what LightningCLI (torchrc fit / reproduce) records; the old module no longer exists
         ckpt["hyper_parameters"].update(_class_path=old.replace(":", "."),
