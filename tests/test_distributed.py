@@ -363,8 +363,8 @@ def test_interrupted_study_resumes_and_two_processes_share_one(ray_cluster, tmp_
     # 1. a 4-trial study interrupted (Ctrl-C) after its first finished trial
     proc = subprocess.Popen(_tune_cmd(ray_cluster, space, out, 4), cwd=REPO,
                             env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    deadline = time.monotonic() + 300
-    while time.monotonic() < deadline and proc.poll() is None:
+    deadline = time.monotonic() + 900   # a fresh driver's workers import torch first: slow
+    while time.monotonic() < deadline and proc.poll() is None:   # on a loaded machine
         if (out / "optuna.db").exists():
             try:
                 if _finished(url, "reservoir-asimo") >= 1:
