@@ -66,9 +66,9 @@ class ESNIK(IKModule):
     settle_steps : int
         Settle steps on the first sample, in state collection and in ``predict``.
     seed : int
-        Seed of the reservoir's weights (``Reservoir(seed=...)``) and of the feedback noise.
+        Seed of the reservoir's weights (``Reservoir.paper(seed=...)``) and of the feedback noise.
     predict_seed : int
-        Seed of the fixed random start state (``Reservoir(predict_seed=...)``).
+        Seed of the fixed random start state (``Reservoir.paper(predict_seed=...)``).
     robot : str
         Robot for the eq. (6) training tool-tip error.
 
@@ -103,7 +103,7 @@ class ESNIK(IKModule):
         predict_seed = check_seed(predict_seed, "predict_seed")
         self.save_hyperparameters()
         self.automatic_optimization = False
-        self.reservoir = Reservoir(12, self.n_joints, n_reservoir, seed=seed, settle_steps=settle_steps,
+        self.reservoir = Reservoir.paper(12, self.n_joints, n_reservoir, seed=seed, settle_steps=settle_steps,
                                    predict_seed=predict_seed)
         if dense_readout:
             cols = slice(12 + self.n_joints, None)

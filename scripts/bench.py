@@ -3,7 +3,7 @@
 Prints one markdown table: measure, ours, the anchor measured in the same run, the ratio
 (the speed-up of ours over the anchor, > 1 means ours is faster) and the target. The anchors:
 
-* training: the per-step PyTorch loop (``Reservoir(native=False)``: the implementation before
+* training: the per-step PyTorch loop (``Reservoir.paper(native=False)``: the implementation before
   issue 7, one dense ``bmm`` over ``[W_in | W_net]`` per step and the optimizers' ``step()``);
   long runs of it are extrapolated from one epoch (marked "extrap.");
 * control queries: the project's ``WholeBodyController.solve`` to 1 mm (cold start from the
@@ -79,7 +79,7 @@ def data():
 
 def train_seconds(K, u, d, epochs, use_native, threads=1):
     torch.set_num_threads(threads)
-    res = Reservoir(seeds=list(range(K)) if K > 1 else None, seed=0, native=use_native)
+    res = Reservoir.paper(seeds=list(range(K)) if K > 1 else None, seed=0, native=use_native)
     t0 = time.perf_counter()
     train_online(res, u, d, epochs=epochs)
     dt = time.perf_counter() - t0
@@ -229,7 +229,7 @@ def main() -> None:
                 f"(max error {err * 1e3:.2g} mm)", t_pk * 1e6, ">= 20x")  # fmt: skip
 
     # 9. batched inference
-    slow = Reservoir(seed=0, native=False)
+    slow = Reservoir.paper(seed=0, native=False)
     slow.load_state_dict(trained.state_dict())
     for B in (1, 64, 4096):
         qps = {}

@@ -5,7 +5,7 @@ Tables (all measured in one run, best of ``--repeats``; 1 thread unless ``--thre
 1. ``steps``: microseconds per time step for K stacked networks -- ``forward``
    (``Reservoir.forward``, no learning) and ``train`` (one learning cycle of
    ``torchrc.reservoir.online.run_epoch``: step + BPDC + IP + the lr schedules), for the compiled kernel
-   (``native``) and the PyTorch path (``torch``, ``Reservoir(native=False)``: the implementation
+   (``native``) and the PyTorch path (``torch``, ``Reservoir.paper(native=False)``: the implementation
    before issue 7, one dense ``bmm`` over ``[W_in | W_net]`` and the optimizers' ``step()``).
 2. ``layouts``: one forward step (eq. 2-4, batch 1) of K networks in each layout of the fixed
    rows -- dense ``bmm`` (the reference), ELL (padded gather: per row a fixed number of
@@ -69,7 +69,7 @@ def per_call(fn, n: int, repeats: int) -> float:
 def measure(K: int, steps: int, repeats: int, dtype, use_native: bool, device="cpu",
             n_reservoir: int = 500) -> tuple[float, float]:  # fmt: skip
     """(forward, train) microseconds per time step for K stacked networks."""
-    res = Reservoir(n_reservoir=n_reservoir, seeds=list(range(K)), dtype=dtype, device=device,
+    res = Reservoir.paper(n_reservoir=n_reservoir, seeds=list(range(K)), dtype=dtype, device=device,
                     native=use_native)  # fmt: skip
     u, d = sequence(steps)
     u, d = u.to(res.device, dtype), d.to(res.device, dtype)
@@ -91,7 +91,7 @@ def measure(K: int, steps: int, repeats: int, dtype, use_native: bool, device="c
 
 def layouts(K: int, dtype, repeats: int, compile_ell: bool = False) -> dict[str, float]:
     """Microseconds for one forward step (batch 1) of K Table I networks, per layout."""
-    res = Reservoir(seeds=list(range(K)), dtype=dtype)
+    res = Reservoir.paper(seeds=list(range(K)), dtype=dtype)
     O, R, M = res.n_outputs, res.n_inputs, res.n_reservoir
     P = R + O + M
     W, w_out, w_res = res.weight, res.w_out, res.w_res

@@ -41,7 +41,7 @@ def main(argv=None) -> None:
     torch.set_num_threads(1)
     ts = training_set()
     u, d = ts.u.float(), ts.d.float()
-    net = torchrc.Reservoir(12, 15, 500, seed=0)
+    net = torchrc.Reservoir.paper(12, 15, 500, seed=0)
     bpdc = torchrc.BPDC(net, lr=0.03, eps=0.002)
     ip = torchrc.IntrinsicPlasticity(net, lr=1e-4, mu=0.1)
     targets = training_pattern()

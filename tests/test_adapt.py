@@ -64,7 +64,7 @@ def test_rls_update_is_the_regularised_least_squares_solution():
 
 
 def test_owm_projection_keeps_protected_outputs():
-    res = torchrc.Reservoir(4, 3, 200, seed=0, dtype=torch.float64)
+    res = torchrc.Reservoir.paper(4, 3, 200, seed=0, dtype=torch.float64)
     P = res.weight.shape[-1]
     z_old = _rand(12, P, seed=6)              # 12 < units per row (~44): a null space
     prior = ((z_old.T @ z_old / 12)[None], 12)
@@ -91,7 +91,7 @@ def test_owm_projection_keeps_protected_outputs():
 
 def test_skill_moment_matches_predict():
     # the recorded z are the ones predict uses: n tr(W C W^T) == sum_t |q_t|^2 (no joint data)
-    res = torchrc.Reservoir(12, 15, 40, seed=1, dtype=torch.float64)
+    res = torchrc.Reservoir.paper(12, 15, 40, seed=1, dtype=torch.float64)
     x = circle(0.1, RIGHT_CENTER, 16)
     skills = [(x, TRAIN_OFFSETS["default"]), (x, TRAIN_OFFSETS["x-off"])]
     res.reset_state(2)
@@ -108,7 +108,7 @@ def test_skill_moment_matches_predict():
 
 
 def test_bad_arguments():
-    res = torchrc.Reservoir(12, 15, 20, seed=0)
+    res = torchrc.Reservoir.paper(12, 15, 20, seed=0)
     model = torchrc.ReservoirIK(n_reservoir=20, seed=0)
     with pytest.raises(ValueError, match="readout"):
         ReservoirAdapter(model, readout="lms")

@@ -29,8 +29,8 @@ def learned(res):
 # -------------------------------------------------------------- results unchanged (issue 7)
 # Recorded with the implementation before issue 7 (commit 9dd41c0: dense bmm step, optimizers
 # stepped after every sample), float64, one thread:
-#   small: Reservoir(4, 3, 20, seed=0, sparseness={"output_output": 0.3}), task(), 2 epochs
-#   table: Reservoir(seed=1) (Table I size), task(T=64, R=12, O=15), 2 epochs
+#   small: Reservoir.paper(4, 3, 20, seed=0, sparseness={"output_output": 0.3}), task(), 2 epochs
+#   table: Reservoir.paper(seed=1) (Table I size), task(T=64, R=12, O=15), 2 epochs
 REFERENCE = {
     "small": {
         "w_sq": 2.2122937052444662,
@@ -59,11 +59,11 @@ REFERENCE = {
 
 def reference_run(name, use_native):
     if name == "small":
-        res = Reservoir(4, 3, 20, seed=0, sparseness={"output_output": 0.3}, dtype=F64,
+        res = Reservoir.paper(4, 3, 20, seed=0, sparseness={"output_output": 0.3}, dtype=F64,
                         native=use_native)  # fmt: skip
         u, d = task()
     else:
-        res = Reservoir(seed=1, dtype=F64, native=use_native)
+        res = Reservoir.paper(seed=1, dtype=F64, native=use_native)
         u, d = task(T=64, R=12, O=15)
     return res, train_online(res, u, d, epochs=2)
 
@@ -97,7 +97,7 @@ def test_fused_epochs_equal_the_per_step_loop(feedback):
     u, d = task(T=40, R=5, O=4)
     runs = []
     for use_native in (True, False):
-        res = Reservoir(5, 4, 30, seed=2, sparseness={"output_output": feedback}, dtype=F64,
+        res = Reservoir.paper(5, 4, 30, seed=2, sparseness={"output_output": feedback}, dtype=F64,
                         native=use_native)  # fmt: skip
         total = 3 * 2 * 40
         bpdc, ip, scheds = make_learners(res, total)
@@ -125,8 +125,8 @@ def test_fused_epochs_equal_the_per_step_loop(feedback):
 @pytest.mark.parametrize("K,B", [(1, 1), (1, 5), (3, 1), (3, 4)])
 def test_kernel_step_equals_pytorch_step(K, B):
     kw = {"n_inputs": 4, "n_outputs": 3, "n_reservoir": 50, "dtype": F64}
-    fast = Reservoir(seeds=list(range(K)), **kw)
-    slow = Reservoir(seeds=list(range(K)), native=False, **kw)
+    fast = Reservoir.paper(seeds=list(range(K)), **kw)
+    slow = Reservoir.paper(seeds=list(range(K)), native=False, **kw)
     for res in (fast, slow):
         res.gain.uniform_(0.5, 2.0, generator=torch.Generator().manual_seed(1))
         res.set_input_encoding(centre=0.1, scale=torch.tensor([1.0, 2.0, 0.5, 1.5]))
@@ -145,7 +145,7 @@ def test_kernel_step_equals_pytorch_step(K, B):
     targets = torch.rand(5, 2, 3, dtype=F64)
     offsets = torch.zeros(2, 3)
     if K == 1:  # predict needs the 12 inputs of the paper's network
-        big, ref = Reservoir(n_reservoir=40, dtype=F64), Reservoir(n_reservoir=40, dtype=F64,
+        big, ref = Reservoir.paper(n_reservoir=40, dtype=F64), Reservoir.paper(n_reservoir=40, dtype=F64,
                                                                    native=False)  # fmt: skip
         torch.testing.assert_close(big.predict(targets, offsets), ref.predict(targets, offsets),
                                    **TOL)  # fmt: skip
@@ -155,8 +155,8 @@ def test_kernel_step_equals_pytorch_step(K, B):
 def test_generic_step_after_kernel_step_and_back():
     """Mixing paths (e.g. ``native`` toggled, optimizers stepped by hand) keeps one state."""
     u, d = task(T=10, R=4, O=3)
-    a = Reservoir(4, 3, 20, seed=0, dtype=F64)
-    b = Reservoir(4, 3, 20, seed=0, dtype=F64, native=False)
+    a = Reservoir.paper(4, 3, 20, seed=0, dtype=F64)
+    b = Reservoir.paper(4, 3, 20, seed=0, dtype=F64, native=False)
     oa, ob = make_learners(a, 10), make_learners(b, 10)
     for t in range(10):
         a.native = t % 3 != 0
@@ -171,14 +171,14 @@ def test_generic_step_after_kernel_step_and_back():
 @needs_native
 def test_in_place_edits_rebuild_the_sparse_layout():
     """Writing the fixed rows or the mask in place (not through BPDC) invalidates the CSR."""
-    a = Reservoir(4, 3, 30, seed=0, dtype=F64)
-    b = Reservoir(4, 3, 30, seed=0, dtype=F64, native=False)
+    a = Reservoir.paper(4, 3, 30, seed=0, dtype=F64)
+    b = Reservoir.paper(4, 3, 30, seed=0, dtype=F64, native=False)
     u = torch.rand(8, 4, dtype=F64)
     for edit in (
         lambda r: r.w_res.mul_(1.7),  # e.g. a spectral-radius sweep
         lambda r: r.mask_res[:, :, :4].fill_(False),
         lambda r: r.weight[:, 3:, :4].mul_(r.mask_res[:, :, :4]),
-        lambda r: r.load_state_dict(Reservoir(4, 3, 30, seed=5, dtype=F64).state_dict()),
+        lambda r: r.load_state_dict(Reservoir.paper(4, 3, 30, seed=5, dtype=F64).state_dict()),
     ):
         for r in (a, b):
             edit(r)
@@ -188,7 +188,7 @@ def test_in_place_edits_rebuild_the_sparse_layout():
 
 @needs_native
 def test_bad_input_in_the_kernel_leaves_the_state_alone():
-    res = Reservoir(seed=0, n_reservoir=20, dtype=F64)
+    res = Reservoir.paper(seed=0, n_reservoir=20, dtype=F64)
     res.reset_state(1)
     x, trace = res.x.clone(), res.last_step
     with pytest.raises(ValueError, match="NaN"):
@@ -208,7 +208,7 @@ def test_threads_split_networks_without_changing_results():
         for n in (1, 3):
             torch.manual_seed(0)
             torch.set_num_threads(n)
-            res = Reservoir(seeds=[0, 1, 2, 3, 4], **kw)
+            res = Reservoir.paper(seeds=[0, 1, 2, 3, 4], **kw)
             c = train_online(res, u, d, epochs=2)
             res.reset_state(2, generator=torch.Generator().manual_seed(0))
             runs.append((learned(res), c.rms_cycles, res(torch.rand(3, 2, 4, dtype=F64))))
@@ -232,11 +232,11 @@ def test_batched_grid_equals_each_network_trained_alone(use_native):
     bpdc_lr, ip_lr = (0.25, 0.001), (0.025, 0.0001)
     kw = {"n_inputs": 4, "n_outputs": 3, "n_reservoir": 30, "dtype": F64, "native": use_native,
           "sparseness": {"output_output": 0.2}}  # fmt: skip
-    stacked = Reservoir(seeds=seeds, **kw)
+    stacked = Reservoir.paper(seeds=seeds, **kw)
     curve = train_online(stacked, u, d, epochs=3, mu=mu, eps=eps, bpdc_scale=sb, ip_scale=si)
     assert curve.rms_cycles.shape == (3, 6, 4)
     for k, s in enumerate(seeds):
-        alone = Reservoir(seed=s, **kw)
+        alone = Reservoir.paper(seed=s, **kw)
         c = train_online(alone, u, d, epochs=3, mu=mu[k], eps=eps[k],
                          bpdc_lr=(bpdc_lr[0] * sb[k], bpdc_lr[1] * sb[k]),
                          ip_lr=(ip_lr[0] * si[k], ip_lr[1] * si[k]))  # fmt: skip
@@ -250,17 +250,17 @@ def test_batched_grid_equals_each_network_trained_alone(use_native):
 def test_batched_table_one_networks_equal_each_alone():
     """Table I size, the paper's schedule shape (1 washout + 5 learning cycles), 3 seeds."""
     u, d = task(T=64, R=12, O=15)
-    stacked = Reservoir(seeds=[4, 5, 6], dtype=F64)
+    stacked = Reservoir.paper(seeds=[4, 5, 6], dtype=F64)
     train_online(stacked, u, d, epochs=1)
     for k, s in enumerate([4, 5, 6]):
-        alone = Reservoir(seed=s, dtype=F64)
+        alone = Reservoir.paper(seed=s, dtype=F64)
         train_online(alone, u, d, epochs=1)
         for name, t in learned(alone).items():
             torch.testing.assert_close(getattr(stacked, name)[k], t[0], **TOL, msg=name)
 
 
 def test_per_network_hyperparameters_are_validated_and_saved():
-    res = Reservoir(3, 2, 10, seeds=[0, 1])
+    res = Reservoir.paper(3, 2, 10, seeds=[0, 1])
     bpdc, ip, scheds = make_learners(res, 10, eps=[0.002, 0.003], mu=[0.1, 0.2],
                                      bpdc_scale=[1.0, 0.5], ip_scale=[2.0, 1.0])  # fmt: skip
     assert bpdc.param_groups[0]["eps"] == (0.002, 0.003)
@@ -296,7 +296,7 @@ def test_kernel_equals_pytorch_for_any_config(R, O, M, K, B, p, seed):
 
     kw = {"sparseness": dict(zip(CONNECTIONS, p)), "init_range": {c: 0.7 for c in CONNECTIONS},
           "seeds": [seed + k for k in range(K)], "dtype": F64}  # fmt: skip
-    fast, slow = Reservoir(R, O, M, **kw), Reservoir(R, O, M, native=False, **kw)
+    fast, slow = Reservoir.paper(R, O, M, **kw), Reservoir.paper(R, O, M, native=False, **kw)
     g = torch.Generator().manual_seed(seed)
     u = torch.rand(5, B, R, dtype=F64, generator=g) * 2 - 1
     for res in (fast, slow):

@@ -140,7 +140,7 @@ def test_record_target_equals_step_with_target():
     # feedback-error learning gives the teacher after the answer: same BPDC update either way
     u = torch.rand(20, 4, generator=torch.Generator().manual_seed(1))
     d = torch.rand(20, 3, generator=torch.Generator().manual_seed(2))
-    nets = [torchrc.Reservoir(4, 3, 40, seed=5) for _ in range(2)]
+    nets = [torchrc.Reservoir.paper(4, 3, 40, seed=5) for _ in range(2)]
     opts = [torchrc.BPDC(n, lr=0.1) for n in nets]
     for n in nets:
         n.reset_state(1, generator=torch.Generator().manual_seed(0))
@@ -154,7 +154,7 @@ def test_record_target_equals_step_with_target():
     with pytest.raises(ValueError, match="already has a target"):
         nets[1].record_target(d[0])
     with pytest.raises(RuntimeError, match="step first"):
-        torchrc.Reservoir(4, 3, 40, seed=5).record_target(d[0])
+        torchrc.Reservoir.paper(4, 3, 40, seed=5).record_target(d[0])
 
 
 @pytest.mark.slow

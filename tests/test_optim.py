@@ -24,7 +24,7 @@ def tiny(seed=0, **kw):
     }
     rng = {k: 0.5 for k in sp}
     sp.update(kw.pop("sparseness", {}))
-    return Reservoir(R, O, M, sparseness=sp, init_range=rng, seed=seed, dtype=torch.float64, **kw)
+    return Reservoir.paper(R, O, M, sparseness=sp, init_range=rng, seed=seed, dtype=torch.float64, **kw)
 
 
 def fermi(x, a, b):
@@ -76,7 +76,7 @@ def test_bpdc_step_equals_hand_computed_update():
 def test_bpdc_step_reduces_the_error_of_that_step():
     """Sign check: re-running the step with the new weights shrinks each output error by exactly
     (1 - eta s_i / (||z||^2 + eps)), s_i = sum_j m_ij z_j^2 (linear outputs, gamma = -e)."""
-    res = Reservoir(3, 4, 40, seed=1, dtype=torch.float64)
+    res = Reservoir.paper(3, 4, 40, seed=1, dtype=torch.float64)
     opt = BPDC(res, lr=0.25, eps=0.002)
     res.reset_state(1)
     d = torch.tensor([[0.3, -0.4, 0.8, 0.1]], dtype=torch.float64)
@@ -92,7 +92,7 @@ def test_bpdc_step_reduces_the_error_of_that_step():
 
 
 def test_absent_connections_stay_zero_and_fixed_weights_stay_fixed():
-    res = Reservoir(3, 4, 30, seed=5, sparseness={"output_output": 0.5})
+    res = Reservoir.paper(3, 4, 30, seed=5, sparseness={"output_output": 0.5})
     w0 = res.weight.clone()
     T = 40
     t = torch.arange(T) * 2 * math.pi / T
@@ -110,7 +110,7 @@ def test_bpdc_alone_learns_a_static_map():
     u = 0.5 * torch.stack([torch.sin(t), torch.cos(t), torch.sin(2 * t + 1), torch.cos(3 * t)], 1)
     A = torch.tensor([[1.0, -0.5, 0.3, 0.2], [0.2, 0.8, -0.6, 0.1], [-0.7, 0.1, 0.4, 0.9]])
     d = torch.tanh(u @ A.T)
-    res = Reservoir(4, 3, 60, seed=1)
+    res = Reservoir.paper(4, 3, 60, seed=1)
     curve = train_online(res, u, d, epochs=10, ip_lr=None)
     initial = curve.rms_cycles[0, 0]  # first (washout) cycle, before any learning
     assert curve.rms[-1] < initial / 10
@@ -120,7 +120,7 @@ def test_bpdc_alone_learns_a_static_map():
 
 
 def test_ip_drives_mean_activity_to_mu():
-    res = Reservoir(3, 2, 100, seed=2)
+    res = Reservoir.paper(3, 2, 100, seed=2)
     ip = IntrinsicPlasticity(res, lr=0.01, mu=0.1)
     g = torch.Generator().manual_seed(0)
     res.reset_state(1)
@@ -151,7 +151,7 @@ def test_ip_step_equals_hand_computed_update():
 
 
 def test_ip_keeps_gain_positive_and_finite_under_extreme_input():
-    res = Reservoir(2, 1, 20, seed=0, init_range={"input_reservoir": 50.0})
+    res = Reservoir.paper(2, 1, 20, seed=0, init_range={"input_reservoir": 50.0})
     ip = IntrinsicPlasticity(res, lr=1.0, a_min=1e-3, a_max=10.0)
     res.reset_state(1)
     g = torch.Generator().manual_seed(1)
@@ -163,7 +163,7 @@ def test_ip_keeps_gain_positive_and_finite_under_extreme_input():
 
 
 def test_schedulers_drive_lr_from_start_to_end():
-    res = Reservoir(2, 2, 10, seed=0)
+    res = Reservoir.paper(2, 2, 10, seed=0)
     T, epochs = 8, 3
     u, d = torch.rand(T, 2), torch.rand(T, 2)
     total = epochs * 5 * T
@@ -179,7 +179,7 @@ def test_schedulers_drive_lr_from_start_to_end():
 
 
 def test_optimizer_call_order_errors():
-    res = Reservoir(2, 2, 10, seed=0)
+    res = Reservoir.paper(2, 2, 10, seed=0)
     bpdc, ip = BPDC(res), IntrinsicPlasticity(res)
     with pytest.raises(RuntimeError, match="target"):
         bpdc.step()
@@ -201,7 +201,7 @@ def test_optimizer_call_order_errors():
 
 
 def test_closure_runs_the_network_step():
-    res = Reservoir(2, 2, 10, seed=0)
+    res = Reservoir.paper(2, 2, 10, seed=0)
     res.reset_state(1)
     bpdc = BPDC(res)
     loss = bpdc.step(lambda: res.step(torch.ones(2), target=torch.zeros(2)))
@@ -211,12 +211,12 @@ def test_closure_runs_the_network_step():
 
 def test_optimizer_and_scheduler_state_round_trip_resumes_training():
     u, d = torch.rand(8, 2), torch.rand(8, 2)
-    res = Reservoir(2, 2, 10, seed=0)
+    res = Reservoir.paper(2, 2, 10, seed=0)
     bpdc, ip, scheds = make_learners(res, 4 * 5 * 8)
     for _ in range(2):
         run_epoch(res, u, d, bpdc, ip, scheds)
     saved = [o.state_dict() for o in (bpdc, ip, *scheds)]
-    fresh = Reservoir(2, 2, 10, seed=1)
+    fresh = Reservoir.paper(2, 2, 10, seed=1)
     fresh.load_state_dict(res.state_dict())
     bpdc2, ip2, scheds2 = make_learners(fresh, 4 * 5 * 8)
     for obj, sd in zip((bpdc2, ip2, *scheds2), saved):

@@ -41,7 +41,7 @@ def check_structure(res):
 
 
 def test_table_one_defaults():
-    res = Reservoir()
+    res = Reservoir.paper()
     assert (res.n_inputs, res.n_outputs, res.n_reservoir, res.n_neurons) == (12, 15, 500, 515)
     assert res.weight.shape == (1, 515, 527) and res.mask.dtype == torch.bool
     assert res.W_in.shape == (1, 515, 12) and res.W_net.shape == (1, 515, 515)
@@ -67,7 +67,7 @@ def test_table_one_defaults():
     seed=st.integers(0, 2**31 - 1),
 )
 def test_structure_for_any_config(R, O, M, p, r, seed):
-    res = Reservoir(
+    res = Reservoir.paper(
         R,
         O,
         M,
@@ -76,7 +76,7 @@ def test_structure_for_any_config(R, O, M, p, r, seed):
         seed=seed,
     )
     check_structure(res)
-    again = Reservoir(
+    again = Reservoir.paper(
         R,
         O,
         M,
@@ -103,7 +103,7 @@ def np_simulate(res, x0, u):
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_forward_follows_equations_2_to_5(dtype):
-    res = Reservoir(3, 2, 20, seed=4, init_range={k: 0.6 for k in CONNECTIONS}).to(dtype)
+    res = Reservoir.paper(3, 2, 20, seed=4, init_range={k: 0.6 for k in CONNECTIONS}).to(dtype)
     g = torch.Generator().manual_seed(0)
     res.gain.uniform_(0.5, 2.0, generator=g)
     res.bias.uniform_(-0.5, 0.5, generator=g)
@@ -117,7 +117,7 @@ def test_forward_follows_equations_2_to_5(dtype):
 
 
 def test_step_shapes_and_state():
-    res = Reservoir(3, 2, 10, seed=0)
+    res = Reservoir.paper(3, 2, 10, seed=0)
     assert res.x is None and res.last_step is None
     q = res.step(torch.zeros(3))  # auto reset, B = 1
     assert q.shape == (2,) and res.x.shape == (1, 1, 12) and res.y.shape == (1, 1, 12)
@@ -131,7 +131,7 @@ def test_step_shapes_and_state():
 
 
 def test_reset_state_distribution():
-    res = Reservoir(2, 3, 200, seed=0, state_range=0.5)
+    res = Reservoir.paper(2, 3, 200, seed=0, state_range=0.5)
     x = res.reset_state(batch=50)
     assert x.shape == (1, 50, 203)
     assert x.abs().max() <= 0.5 and x.min() < -0.45 and x.max() > 0.45
@@ -142,7 +142,7 @@ def test_reset_state_distribution():
 
 
 def test_predict_protocol():
-    res = Reservoir(seed=0, n_reservoir=50)
+    res = Reservoir.paper(seed=0, n_reservoir=50)
     T = 6
     targets = torch.rand(T, 2, 3, dtype=torch.float64)
     q = res.predict(targets, DEFAULT_OFFSETS)
@@ -158,7 +158,7 @@ def test_predict_protocol():
 
 
 def test_predict_leaves_the_training_state_alone():
-    res = Reservoir(seed=0, n_reservoir=30)
+    res = Reservoir.paper(seed=0, n_reservoir=30)
     res.reset_state(1)
     res.step(torch.ones(12))
     x, trace = res.x.clone(), res.last_step
@@ -167,11 +167,11 @@ def test_predict_leaves_the_training_state_alone():
 
 
 def test_same_seed_same_network_and_generator_seed():
-    a, b, c = Reservoir(seed=7), Reservoir(seed=7), Reservoir(seed=8)
+    a, b, c = Reservoir.paper(seed=7), Reservoir.paper(seed=7), Reservoir.paper(seed=8)
     for (n, t), t2 in zip(a.state_dict().items(), b.state_dict().values()):
         assert torch.equal(t, t2), n
     assert not torch.equal(a.weight, c.weight)
-    g = Reservoir(seed=torch.Generator().manual_seed(7))
+    g = Reservoir.paper(seed=torch.Generator().manual_seed(7))
     assert torch.equal(g.weight, a.weight)
     assert torch.equal(a.reset_state(), b.reset_state())  # same reset sequence too
 
@@ -185,13 +185,13 @@ def small_task(T=48, R=4, O=3):
 
 def test_state_dict_round_trip_gives_identical_predictions():
     u, d = small_task(R=12, O=15)
-    res = Reservoir(n_reservoir=40, seed=1)
+    res = Reservoir.paper(n_reservoir=40, seed=1)
     res.set_input_encoding(centre=0.1, scale=torch.linspace(0.5, 2.0, 12))
     train_online(res, u, d, epochs=2)
     buf = io.BytesIO()
     torch.save(res.state_dict(), buf)
     buf.seek(0)
-    fresh = Reservoir(n_reservoir=40, seed=99)
+    fresh = Reservoir.paper(n_reservoir=40, seed=99)
     fresh.load_state_dict(torch.load(buf))
     targets = torch.rand(10, 2, 3)
     assert torch.equal(
@@ -201,7 +201,7 @@ def test_state_dict_round_trip_gives_identical_predictions():
 
 def test_long_training_stays_finite():
     u, d = small_task(T=24)
-    res = Reservoir(4, 3, 25, seed=3)
+    res = Reservoir.paper(4, 3, 25, seed=3)
     curve = train_online(res, u, d, epochs=50)
     assert curve.rms.shape == (50,) and curve.rms_cycles.shape == (50, 6)
     assert torch.isfinite(curve.rms_cycles).all()
@@ -221,13 +221,13 @@ def test_stacked_networks_equal_each_trained_alone():
         "sparseness": {"output_output": 0.3},
         "dtype": torch.float64,
     }
-    stacked = Reservoir(seeds=seeds, **kw)
+    stacked = Reservoir.paper(seeds=seeds, **kw)
     assert stacked.weight.shape == (3, 23, 27) and stacked.stacked
     curve = train_online(stacked, u, d, epochs=2)
     assert curve.rms.shape == (2, 3) and curve.rms_cycles.shape == (2, 6, 3)
     torch.rand(5, 2, 3)
     for k, s in enumerate(seeds):
-        alone = Reservoir(seed=s, **kw)
+        alone = Reservoir.paper(seed=s, **kw)
         c = train_online(alone, u, d, epochs=2)
         torch.testing.assert_close(curve.rms_cycles[..., k], c.rms_cycles, rtol=1e-9, atol=1e-12)
         for name in ("weight", "gain", "bias"):
@@ -244,17 +244,17 @@ def test_stacked_networks_equal_each_trained_alone():
 
 def test_stacked_predict_matches_each_network():
     kw = {"n_reservoir": 20, "dtype": torch.float64}
-    stacked = Reservoir(seeds=[3, 4], **kw)
+    stacked = Reservoir.paper(seeds=[3, 4], **kw)
     targets = torch.rand(5, 2, 3)
     q = stacked.predict(targets, DEFAULT_OFFSETS)
     assert q.shape == (2, 5, 15)
     for k, s in enumerate([3, 4]):
-        torch.testing.assert_close(q[k], Reservoir(seed=s, **kw).predict(targets, DEFAULT_OFFSETS))
+        torch.testing.assert_close(q[k], Reservoir.paper(seed=s, **kw).predict(targets, DEFAULT_OFFSETS))
 
 
 def test_input_encoding():
-    res = Reservoir(3, 2, 10, seed=0)
-    plain = Reservoir(3, 2, 10, seed=0)
+    res = Reservoir.paper(3, 2, 10, seed=0)
+    plain = Reservoir.paper(3, 2, 10, seed=0)
     c, s = torch.tensor([0.1, -0.2, 0.3]), torch.tensor([2.0, 0.5, 1.0])
     res.set_input_encoding(centre=c, scale=s)
     u = torch.rand(6, 3)
@@ -269,7 +269,7 @@ def test_input_encoding():
 
 
 def test_to_float64_moves_state_and_everything_follows():
-    res = Reservoir(3, 2, 10, seed=0)
+    res = Reservoir.paper(3, 2, 10, seed=0)
     res.reset_state(2)
     res.double()
     assert res.weight.dtype == torch.float64 and res.x.dtype == torch.float64
@@ -281,7 +281,7 @@ def test_to_float64_moves_state_and_everything_follows():
 
 
 def test_bad_input_raises_clear_value_errors():
-    res = Reservoir(seed=0, n_reservoir=10)
+    res = Reservoir.paper(seed=0, n_reservoir=10)
     with pytest.raises(ValueError, match="12"):
         res.step(torch.zeros(11))
     with pytest.raises(ValueError, match="NaN"):
@@ -308,11 +308,11 @@ def test_bad_input_raises_clear_value_errors():
     with pytest.raises(ValueError, match="u"):
         train_online(res, torch.zeros(5, 10), torch.zeros(5, 15), epochs=1)
     with pytest.raises(ValueError, match="unknown sparseness"):
-        Reservoir(sparseness={"input_hidden": 0.1})
+        Reservoir.paper(sparseness={"input_hidden": 0.1})
     with pytest.raises(ValueError, match="sparseness"):
-        Reservoir(sparseness={"input_output": 1.5})
+        Reservoir.paper(sparseness={"input_output": 1.5})
     with pytest.raises(ValueError, match="n_reservoir"):
-        Reservoir(n_reservoir=0)
+        Reservoir.paper(n_reservoir=0)
     with pytest.raises(ValueError, match="stacked"):
         res.step(torch.zeros(1, 2, 12))
 
@@ -322,7 +322,7 @@ def test_reset_state_x0_and_replayed_predict_start():
     # reset drawn anew, every time, and it does not write into the replayed start
     from torchrc.reservoir import Reservoir
 
-    net = Reservoir(4, 2, 30, seed=3, settle_steps=5, dtype=torch.float64)
+    net = Reservoir.paper(4, 2, 30, seed=3, settle_steps=5, dtype=torch.float64)
     u = torch.randn(12, 4, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
     a = net.predict_sequence(u)
     b = net.predict_sequence(u)
@@ -331,8 +331,8 @@ def test_reset_state_x0_and_replayed_predict_start():
     net.reset_state(1, generator=[gen])
     x0 = net.x.clone()
     with torch.no_grad():
-        net.run(net.encode(u[:1]).unsqueeze(1).expand(5, 1, 4))
-        c = net.run(net.encode(u).unsqueeze(1))[:, 0, 0]
+        net.run_encoded(net.encode(u[:1]).unsqueeze(1).expand(5, 1, 4))
+        c = net.run_encoded(net.encode(u).unsqueeze(1))[:, 0, 0]
     assert torch.equal(a, c)
     net.reset_state(1, x0=x0)
     assert torch.equal(net.x, x0) and net.x.data_ptr() != x0.data_ptr()

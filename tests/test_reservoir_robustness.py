@@ -34,7 +34,7 @@ def cache(tmp_path, monkeypatch):
 
 def kernel_matches_pytorch():
     kw = {"n_inputs": 4, "n_outputs": 3, "n_reservoir": 20, "dtype": F64}
-    fast, slow = Reservoir(seed=1, **kw), Reservoir(seed=1, native=False, **kw)
+    fast, slow = Reservoir.paper(seed=1, **kw), Reservoir.paper(seed=1, native=False, **kw)
     assert fast.fused_plan() is not None
     u = torch.rand(5, 4, dtype=F64, generator=torch.Generator().manual_seed(0))
     torch.testing.assert_close(fast(u), slow(u), rtol=1e-10, atol=1e-12)
@@ -57,7 +57,7 @@ def test_group_or_world_writable_cache_is_refused_and_falls_back(cache, mode):
         native.build(F64)
     with pytest.warns(RuntimeWarning, match="writable by group or others.*PyTorch ops"):
         assert native.load(F64) is None
-    res = Reservoir(4, 3, 20, dtype=F64)
+    res = Reservoir.paper(4, 3, 20, dtype=F64)
     assert res.fused_plan() is None
     assert torch.isfinite(res(torch.rand(3, 4, dtype=F64))).all()  # PyTorch ops still work
     assert list(cache.iterdir()) == []  # nothing built there
@@ -141,27 +141,27 @@ def test_hanging_compiler_times_out_with_a_clear_fallback(cache, tmp_path, monke
 @pytest.mark.parametrize("value", [math.inf, math.nan, -math.inf])
 def test_non_finite_init_range_is_refused(value):
     with pytest.raises(ValueError, match="init_range.*finite"):
-        Reservoir(4, 3, 20, init_range={"reservoir_output": value})
+        Reservoir.paper(4, 3, 20, init_range={"reservoir_output": value})
 
 
 @pytest.mark.parametrize("lr", [math.inf, math.nan])
 @pytest.mark.parametrize("rule", [BPDC, IntrinsicPlasticity])
 def test_non_finite_learning_rates_are_refused(rule, lr):
     with pytest.raises(ValueError, match="learning rate must be finite"):
-        rule(Reservoir(4, 3, 20), lr=lr)
+        rule(Reservoir.paper(4, 3, 20), lr=lr)
 
 
 @pytest.mark.parametrize("use_native", [False, pytest.param(True, marks=needs_native)])
 def test_absurd_bpdc_rate_raises_naming_the_step(use_native):
     """lr = 1e6 makes the weights overflow: an error naming the step, never a NaN network."""
-    res = Reservoir(4, 3, 20, seed=0, dtype=F64, native=use_native)
+    res = Reservoir.paper(4, 3, 20, seed=0, dtype=F64, native=use_native)
     u, d = task()
     with pytest.raises(FloatingPointError, match=r"BPDC .*(step|steps) \d+.*non-finite"):
         train_online(res, u, d, epochs=1, bpdc_lr=(1e6, 1e6), ip_lr=None)
 
 
 def test_absurd_bpdc_rate_in_a_hand_written_loop():
-    res = Reservoir(4, 3, 20, seed=0)
+    res = Reservoir.paper(4, 3, 20, seed=0)
     bpdc = BPDC(res, lr=1e6)
     u, d = task()
     with pytest.raises(FloatingPointError, match=r"BPDC update \d+ \(reservoir step \d+\)"):
@@ -171,7 +171,7 @@ def test_absurd_bpdc_rate_in_a_hand_written_loop():
 
 
 def test_predict_refuses_to_return_nan():
-    res = Reservoir(n_reservoir=20)
+    res = Reservoir.paper(n_reservoir=20)
     with torch.no_grad():
         res.weight[0, 0, 0] = math.inf
     with pytest.raises(FloatingPointError, match="non-finite"):
@@ -180,20 +180,20 @@ def test_predict_refuses_to_return_nan():
 
 # -------------------------------------------------------------- item 5: exact resume
 def test_state_dict_holds_the_reset_generators():
-    res = Reservoir(4, 3, 20, seed=3, seeds=[3, 4])
+    res = Reservoir.paper(4, 3, 20, seed=3, seeds=[3, 4])
     res.reset_state(2)
-    fresh = Reservoir(4, 3, 20, seeds=[7, 8])
+    fresh = Reservoir.paper(4, 3, 20, seeds=[7, 8])
     fresh.load_state_dict(res.state_dict())
     assert torch.equal(fresh.reset_state(2), res.reset_state(2))
 
 
 def test_state_dict_without_generators_still_loads():
     """A checkpoint from before the generators were saved keeps the module's own generators."""
-    sd = Reservoir(4, 3, 20, seed=1).state_dict()
+    sd = Reservoir.paper(4, 3, 20, seed=1).state_dict()
     del sd["_extra_state"]
-    fresh = Reservoir(4, 3, 20, seed=1)
+    fresh = Reservoir.paper(4, 3, 20, seed=1)
     fresh.load_state_dict(sd)  # strict
-    assert torch.equal(fresh.reset_state(), Reservoir(4, 3, 20, seed=1).reset_state())
+    assert torch.equal(fresh.reset_state(), Reservoir.paper(4, 3, 20, seed=1).reset_state())
 
 
 @pytest.mark.parametrize("use_native", [False, pytest.param(True, marks=needs_native)])
@@ -206,10 +206,10 @@ def test_resumed_training_without_washout_is_exact(use_native):
         for _ in range(n):
             run_epoch(res, u, d, *learners, washout_cycles=0)
 
-    straight = Reservoir(seed=5, **kw)
+    straight = Reservoir.paper(seed=5, **kw)
     train(straight, make_learners(straight, total), epochs)
 
-    first = Reservoir(seed=5, **kw)
+    first = Reservoir.paper(seed=5, **kw)
     learners = make_learners(first, total)
     train(first, learners, 1)
     buf = io.BytesIO()
@@ -219,7 +219,7 @@ def test_resumed_training_without_washout_is_exact(use_native):
     buf.seek(0)
     ckpt = torch.load(buf, weights_only=True)  # the generator states are plain tensors
 
-    resumed = Reservoir(seed=99, **kw)
+    resumed = Reservoir.paper(seed=99, **kw)
     resumed.load_state_dict(ckpt["model"])
     bpdc2, ip2, scheds2 = make_learners(resumed, total)
     for obj, sd in zip((bpdc2, ip2, *scheds2), ckpt["opts"] + ckpt["scheds"]):

@@ -344,4 +344,4 @@ def test_cuda_without_cuda_is_a_clear_error_in_every_layer():
     with pytest.raises(ValueError, match="CUDA is not available"):
         torchrc.load_robot("asimo", device="cuda")
     with pytest.raises(ValueError, match="CUDA is not available"):
-        torchrc.Reservoir(3, 2, 10, device="cuda")
+        torchrc.Reservoir.paper(3, 2, 10, device="cuda")

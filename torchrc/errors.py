@@ -9,8 +9,8 @@ This module imports nothing from torchrc: every layer may use it.
 
 from __future__ import annotations
 
-__all__ = ["CacheError", "KinematicsError", "KinematicsWarning", "MissingPackageError",
-           "TorchrcError", "TorchrcWarning", "UnknownNameError", "URDFError"]
+__all__ = ["CacheError", "DataError", "KinematicsError", "KinematicsWarning", "MissingPackageError",
+           "ReadoutError", "ReservoirConfigError", "TorchrcError", "TorchrcWarning", "UnknownNameError", "URDFError"]
 
 
 class TorchrcError(Exception):
@@ -46,3 +46,15 @@ class CacheError(TorchrcError, RuntimeError):
 
 class KinematicsWarning(TorchrcWarning):
     """A URDF was adapted to what torchrc can use (e.g. a continuous joint given limits)."""
+
+
+class ReservoirConfigError(TorchrcError, ValueError):
+    """A reservoir knob out of range (spectral radius 0 or inf, leak outside (0, 1], ...)."""
+
+
+class ReadoutError(TorchrcError, ValueError):
+    """A readout cannot be fitted (wrong shapes, washout >= length, a singular ridge problem)."""
+
+
+class DataError(TorchrcError, ValueError):
+    """A series or dataset request is invalid (NaN/inf values, bad lengths or parameters)."""

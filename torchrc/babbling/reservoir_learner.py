@@ -49,7 +49,7 @@ class ReservoirLearner(nn.Module):
             raise ValueError(f"ip_lr must be (start, end) or None, got {ip_lr!r}")
         if not (0 < input_gain < float("inf")):
             raise ValueError(f"input_gain must be finite and > 0, got {input_gain}")
-        self.reservoir = Reservoir(12, 15, n_reservoir, seed=seed, state_range=state_range,
+        self.reservoir = Reservoir.paper(12, 15, n_reservoir, seed=seed, state_range=state_range,
                                    settle_steps=settle_steps)
         with torch.no_grad():
             self.reservoir.weight[:, :15] = 0.0  # outputs start at 0: g = q_home

@@ -76,7 +76,7 @@ class ReservoirIK(IKModule):
         seed = check_seed(seed, "seed")
         self.save_hyperparameters()
         self.automatic_optimization = False
-        self.reservoir = Reservoir(12, self.n_joints, n_reservoir, sparseness=sparseness,
+        self.reservoir = Reservoir.paper(12, self.n_joints, n_reservoir, sparseness=sparseness,
                                    init_range=init_range, seed=seed, state_range=state_range,
                                    settle_steps=settle_steps)
         self._encoding_set = input_encoding == "raw"

@@ -27,7 +27,8 @@ from torchrc.reservoir.state import ReservoirState, StepTrace, row_major
 __all__ = ["PLAN_TENSORS", "PlanCache", "kernel_step", "run_sequence"]
 
 #: Tensors the compiled kernel points into (assigning one of them drops the plan).
-PLAN_TENSORS = frozenset({"weight", "gain", "bias", "mask", "input_centre", "input_scale"})
+PLAN_TENSORS = frozenset({"weight", "gain", "bias", "mask", "input_centre", "input_scale",
+                          "out_bias"})
 
 
 class PlanCache:
@@ -70,7 +71,7 @@ class PlanCache:
         w, mask = res.weight, res.mask
         self.plan = None
         lib = None
-        if res.native and w.device.type == "cpu" and not w.requires_grad:
+        if res.native and res.config.paper_form and w.device.type == "cpu" and not w.requires_grad:
             lib = native.load(w.dtype)
         parts = (w, res.gain, res.bias, res.input_centre, res.input_scale)
         if lib is not None and all(t.is_contiguous() for t in parts):

@@ -41,6 +41,7 @@ from torch import nn
 from torchrc.devices import check_device
 from torchrc.reservoir import fast
 from torchrc.reservoir import step as eqs
+from torchrc.reservoir.config import PAPER, ReservoirConfig, scale_spectral_radius
 from torchrc.reservoir.connectivity import (
     CONNECTIONS,
     TABLE_I_INIT_RANGE,
@@ -50,16 +51,21 @@ from torchrc.reservoir.connectivity import (
     draw_network,
     merge_table,
 )
+from torchrc.reservoir.esn_fast import GeneralPlanCache, native_run
 from torchrc.reservoir.runs import ReservoirRuns
 from torchrc.reservoir.state import ReservoirState, StepTrace
 from torchrc.reservoir.views import ReservoirViews
 
-__all__ = ["CONNECTIONS", "TABLE_I_INIT_RANGE", "TABLE_I_SPARSENESS", "Reservoir",
-           "ReservoirState", "StepTrace"]  # fmt: skip
+__all__ = ["CONNECTIONS", "PAPER", "TABLE_I_INIT_RANGE", "TABLE_I_SPARSENESS", "Reservoir",
+           "ReservoirConfig", "ReservoirState", "StepTrace"]  # fmt: skip
 
 
 class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
-    """Reservoir network with linear output neurons, eqs. (2)-(5), connectivity of Table I.
+    """Reservoir network with linear output neurons: an echo-state network, or the paper's network.
+
+    By default an echo-state network (tanh units, spectral radius 0.9, readout of the new state
+    with a bias, zero initial state; knobs in :mod:`torchrc.reservoir.config`). The paper's
+    network (eqs. 2-5, Table I) is ``Reservoir.paper(...)`` = ``Reservoir(..., **PAPER)``.
 
     Parameters
     ----------
@@ -69,9 +75,15 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         ``O``, number of (linear) output neurons = joint angles (15).
     n_reservoir : int
         ``M``, number of Fermi reservoir neurons (500); ``N = O + M``.
+    spectral_radius, leak_rate, input_scaling, bias, activation, connectivity,
+    input_connectivity, feedback, feedback_scaling, readout_bias, readout, state_init
+        The reservoir-computing knobs (:class:`~torchrc.reservoir.config.ReservoirConfig`).
+        ``spectral_radius`` rescales the recurrent block at construction (its effective value:
+        :meth:`effective_spectral_radius`); ``bias`` draws the initial neuron biases uniform in
+        ``[-bias, bias]``.
     sparseness, init_range : mapping, optional
-        Per-block overrides of :data:`TABLE_I_SPARSENESS` (fraction present, in [0, 1]) and
-        :data:`TABLE_I_INIT_RANGE` (half-width of the uniform init); keys in :data:`CONNECTIONS`.
+        Per-block overrides of the tables the knobs produce (fraction present, in [0, 1];
+        half-width of the uniform init); keys in :data:`CONNECTIONS`.
     seed : int or torch.Generator
         Seed of a single network. Weights are drawn from this generator; it then keeps drawing the
         random states of :meth:`reset_state`. Same seed -> identical network.
@@ -111,6 +123,18 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         n_outputs: int = 15,
         n_reservoir: int = 500,
         *,
+        spectral_radius: float | None = 0.9,
+        leak_rate: float = 1.0,
+        input_scaling: float | None = 1.0,
+        bias: float = 0.0,
+        activation: str = "tanh",
+        connectivity: float | None = 0.1,
+        input_connectivity: float | None = 1.0,
+        feedback: bool = False,
+        feedback_scaling: float = 1.0,
+        readout_bias: bool = True,
+        readout: str = "after",
+        state_init: str = "zeros",
         sparseness: Mapping[str, float] | None = None,
         init_range: Mapping[str, float] | None = None,
         seed: SeedLike = 0,
@@ -133,8 +157,15 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
             raise ValueError(f"settle_steps must be >= 0, got {settle_steps}")
         self.n_inputs, self.n_outputs, self.n_reservoir = (
             int(n_inputs), int(n_outputs), int(n_reservoir))  # fmt: skip
-        self.sparseness = merge_table("sparseness", sparseness, TABLE_I_SPARSENESS, 0.0, 1.0)
-        self.init_range = merge_table("init_range", init_range, TABLE_I_INIT_RANGE, 0.0,
+        self.config = ReservoirConfig(
+            spectral_radius=spectral_radius, leak_rate=leak_rate, input_scaling=input_scaling,
+            bias=bias, activation=activation, connectivity=connectivity,
+            input_connectivity=input_connectivity, feedback=bool(feedback),
+            feedback_scaling=feedback_scaling, readout_bias=bool(readout_bias), readout=readout,
+            state_init=state_init)  # fmt: skip
+        sp_table, ir_table = self.config.tables()
+        self.sparseness = merge_table("sparseness", sparseness, sp_table, 0.0, 1.0)
+        self.init_range = merge_table("init_range", init_range, ir_table, 0.0,
                                       float("inf"))  # fmt: skip
         self.stacked = seeds is not None
         seed_list = list(seeds) if self.stacked else [seed]
@@ -146,6 +177,7 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         self.predict_seed = int(predict_seed)
         self.native = bool(native)
         self._fast = fast.PlanCache()
+        self._general = GeneralPlanCache()
 
         dtype = dtype or torch.get_default_dtype()
         self._generators = [as_generator(s) for s in self.seeds]
@@ -154,11 +186,27 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
                          self.init_range) for g in self._generators))  # fmt: skip
         check_device(device)
         kw = {"dtype": dtype, "device": device}
-        K, M, R = len(self.seeds), self.n_reservoir, self.n_inputs
+        K, M, R, O = len(self.seeds), self.n_reservoir, self.n_inputs, self.n_outputs
+        w_res = list(w_res)
+        sr = self.config.spectral_radius
+        if sr is not None:  # the recurrent block, per network
+            rr = slice(R + O, R + O + M)
+            for k, w in enumerate(w_res):
+                w = w.clone()
+                w[:, rr] = scale_spectral_radius(w[:, rr], sr)
+                w_res[k] = w
         weight = torch.cat((torch.stack(w_out), torch.stack(w_res)), dim=1)
         self.weight = nn.Parameter(weight.to(**kw), requires_grad=False)
         self.gain = nn.Parameter(torch.ones(K, M, **kw), requires_grad=False)
-        self.bias = nn.Parameter(torch.zeros(K, M, **kw), requires_grad=False)
+        b0 = torch.zeros(K, M, dtype=torch.float64)
+        if self.config.bias > 0:
+            for k, g in enumerate(self._generators):
+                b0[k] = (torch.rand(M, generator=g, dtype=torch.float64) * 2 - 1) * self.config.bias
+        self.bias = nn.Parameter(b0.to(**kw), requires_grad=False)
+        if self.config.readout_bias:
+            self.out_bias = nn.Parameter(torch.zeros(K, O, **kw), requires_grad=False)
+        else:
+            self.register_parameter("out_bias", None)
         self.register_buffer(
             "mask", torch.cat((torch.stack(m_out), torch.stack(m_res)), dim=1).to(device=device)
         )
@@ -178,7 +226,8 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         k = k % self.n_networks
         seed = self.seeds[k]
         net = Reservoir(
-            self.n_inputs, self.n_outputs, self.n_reservoir, sparseness=self.sparseness,
+            self.n_inputs, self.n_outputs, self.n_reservoir, **self.config.as_dict(),
+            sparseness=self.sparseness,
             init_range=self.init_range, seed=seed if isinstance(seed, int) else 0,
             state_range=self.state_range, settle_steps=self.settle_steps,
             predict_seed=self.predict_seed, dtype=self.dtype, device=self.device,
@@ -190,6 +239,33 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         }
         net.load_state_dict(sd)
         return net
+
+    @classmethod
+    def paper(cls, n_inputs: int = 12, n_outputs: int = 15, n_reservoir: int = 500,
+              **kwargs) -> Reservoir:
+        """The paper's network (Table I, eqs. 2-5): ``Reservoir(..., **PAPER, **kwargs)``.
+
+        Logistic units without leak, the raw Table I weight ranges, outputs as neurons of the
+        network (they read the old state and feed back), random resets; what every IK preset
+        builds. ``kwargs``: ``seed``, ``seeds``, ``sparseness``, ``init_range``, ...
+        """
+        return cls(n_inputs, n_outputs, n_reservoir, **{**PAPER, **kwargs})
+
+    def effective_spectral_radius(self) -> torch.Tensor:
+        """``rho((1 - a) I + a diag(g) W_rr)`` per network, ``(K,)`` float64 (single: 0-d).
+
+        The radius of the linearised state update around 0 for tanh/identity units (leak ``a``,
+        gains ``g``, recurrent block ``W_rr``); for logistic units the slope at the operating
+        point is ``g y (1 - y)``, so this is an upper bound there (times 4).
+        """
+        from torchrc.metrics import effective_spectral_radius
+
+        R, O = self.n_inputs, self.n_outputs
+        w = self.weight.detach()[:, O:, R + O:]
+        out = torch.stack([effective_spectral_radius(w[k], self.config.leak_rate,
+                                                     self.gain.detach()[k])
+                           for k in range(self.n_networks)])  # fmt: skip
+        return out if self.stacked else out[0]
 
     def extra_repr(self) -> str:
         s = f"R={self.n_inputs}, O={self.n_outputs}, M={self.n_reservoir}"
@@ -245,12 +321,14 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         x_out = self._st.x_out
         return None if x_out is None else x_out.shape[1]
 
-    def reset_state(self, batch: int = 1, generator=None, x0: torch.Tensor | None = None
-                    ) -> torch.Tensor:
-        """Re-initialise the state randomly (as the paper does at the start of every epoch).
+    def reset_state(self, batch: int = 1, generator=None, x0: torch.Tensor | None = None, *,
+                    mode: str | None = None) -> torch.Tensor:
+        """Re-initialise the state: zeros, random (as the paper does every epoch) or ``x0``.
 
-        Every activation ``x_i(0)`` (outputs and reservoir) is drawn i.i.d. uniform in
-        ``[-state_range, state_range]``; ``y = f(x)``. Network ``k`` draws its ``(B, N)`` block from
+        ``mode`` "zeros" or "random" (default: the config's ``state_init``; "random" for the
+        paper's network). Random: every activation ``x_i(0)`` (outputs and reservoir) is drawn
+        i.i.d. uniform in ``[-state_range, state_range]``. In the paper's form ``y = f(x)``; in
+        the general form the drawn values are the activities ``y`` themselves. Network ``k`` draws its ``(B, N)`` block from
         its own generator (``generator[k]``), so a stacked network starts exactly like the same seed
         alone. The recorded error is cleared (the first step has no ``e(k)``).
 
@@ -270,6 +348,9 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         """
         if isinstance(batch, bool) or not isinstance(batch, (int, np.integer)) or batch < 1:
             raise ValueError(f"batch must be a positive int, got {batch!r}")
+        mode = self.config.state_init if mode is None else mode
+        if mode not in ("zeros", "random"):
+            raise ValueError(f"reset_state mode must be 'zeros' or 'random', got {mode!r}")
         K, N, O = self.n_networks, self.n_neurons, self.n_outputs
         if generator is None:
             gens = self._generators
@@ -285,6 +366,8 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
             if not torch.isfinite(x0).all():
                 raise ValueError("x0 contains NaN or inf")
             x = x0.to(dtype=self.dtype, device=self.device, copy=True)   # the state is written
+        elif mode == "zeros":
+            x = torch.zeros(K, batch, N, dtype=self.dtype, device=self.device)
         else:
             r = self.state_range
             x = torch.stack(
@@ -294,7 +377,10 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         st = self._st
         st.x_out = x[..., :O].contiguous()
         st.x_res = x[..., O:].contiguous()
-        st.y_res = eqs.fermi(st.x_res, self.gain.unsqueeze(1), self.bias.unsqueeze(1))
+        if self.config.paper_form:
+            st.y_res = eqs.fermi(st.x_res, self.gain.unsqueeze(1), self.bias.unsqueeze(1))
+        else:  # the state is the activity itself (leaky integration)
+            st.y_res = st.x_res.clone()
         st.err = None
         st.trace = None
         return x
@@ -314,6 +400,7 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
     def _apply(self, fn, recurse=True):  # keeps the state on the module's device/dtype
         super()._apply(fn, recurse)
         self._fast = fast.PlanCache()
+        self._general = GeneralPlanCache()
         st = self._st
         for name in ("x_out", "x_res", "y_res", "err"):
             if getattr(st, name) is not None:
@@ -345,11 +432,13 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         if key in missing_keys:  # a state_dict from before the generators were saved
             missing_keys.remove(key)
         self._fast = fast.PlanCache()  # new weights: rebuild the sparse layout
+        self._general = GeneralPlanCache()
 
     def __setattr__(self, name, value):
         super().__setattr__(name, value)
         if name in fast.PLAN_TENSORS:
             self._fast = fast.PlanCache()
+            self._general = GeneralPlanCache()
 
     # ------------------------------------------------------------------ engine
     def fused_plan(self):
@@ -361,6 +450,7 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         """Note from a rule (BPDC) that wrote only rows ``:O`` of ``weight`` in place, starting at
         version ``version_before``: the compiled kernel's layout of the fixed rows stays valid."""
         self._fast.outputs_updated(self.weight, version_before)
+        self._general.outputs_updated(self, version_before)
 
     def advance(self, u_enc: torch.Tensor, target: torch.Tensor | None = None, *,
                 encode: bool = False, check: bool = False) -> torch.Tensor:  # fmt: skip
@@ -374,6 +464,8 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         """
         st = self._st
         x_out = st.x_out
+        if not self.config.paper_form:
+            return self._general_step(u_enc, target, encode, check)
         plan = None if u_enc.requires_grad or u_enc.dtype != x_out.dtype else self._fast.get(self)
         if plan is not None:
             return fast.kernel_step(st, plan, u_enc, target, encode, check)
@@ -388,7 +480,43 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         st.set_torch(out, x_res, y_res, err)
         return out
 
-    def run(self, u_enc: torch.Tensor) -> torch.Tensor:
+    def general_plan(self):
+        """The native route's :class:`~torchrc.reservoir.esn_fast.GeneralPlan` or None."""
+        if self._st.x_out is None or self._st.x_out.dtype != self.weight.dtype:
+            return None
+        return self._general.get(self)
+
+    def native_run(self, u: torch.Tensor, target=None, closed_from: int | None = None,
+                   record_states: bool = False):
+        """``T`` raw inputs (T, B or 1, R) in one native call (:func:`esn_fast.native_run`);
+        needs :meth:`general_plan`. Returns ``(outs (T, K, B, O), states or None)``."""
+        return native_run(self._st, self._general.get(self), u, target, closed_from,
+                          record_states)
+
+    def _general_step(self, u_enc, target, encode: bool, check: bool) -> torch.Tensor:
+        """:meth:`advance` in the general (echo-state) form: native kernel or PyTorch ops."""
+        st = self._st
+        if check and not torch.isfinite(u_enc).all():
+            raise ValueError("u contains NaN or inf")
+        plan = None
+        if u_enc.ndim == 2 and not u_enc.requires_grad and u_enc.dtype == st.x_out.dtype:
+            plan = self._general.get(self)
+        if plan is not None:
+            outs, _ = native_run(st, plan, u_enc.unsqueeze(0), target, encoded=not encode)
+            return outs[0]
+        if encode:
+            u_enc = self.encode(u_enc)
+        cfg = self.config
+        z, out, x_res, y_res = eqs.esn_step(
+            u_enc, st.x_out, st.y_res, self.weight, self.gain, self.bias, self.out_bias,
+            cfg.leak_rate, cfg.activation, cfg.readout == "after")  # fmt: skip
+        err = None if target is None else out - target
+        st.index += 1
+        st.trace = StepTrace(z, out, x_res, y_res, err, st.err, st.index)
+        st.set_torch(out, x_res, y_res, err)
+        return out
+
+    def run_encoded(self, u_enc: torch.Tensor) -> torch.Tensor:
         """Steps over encoded inputs (T, B, R) or (T, K, B, R) -> outputs (T, K, B, O), unvalidated.
 
         A shared batch-1 sequence runs in one kernel call (:func:`torchrc.reservoir.fast.run_sequence`);
@@ -397,6 +525,6 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         plan = None
         if u_enc.ndim == 3 and u_enc.shape[1] == 1 and not u_enc.requires_grad:
             plan = self._fast.get(self) if u_enc.dtype == self._st.x_out.dtype else None
-        if plan is not None:
+        if plan is not None and self.config.paper_form:
             return fast.run_sequence(self._st, plan, u_enc[:, 0].contiguous())
         return torch.stack([self.advance(u_t) for u_t in u_enc])

@@ -11,6 +11,7 @@ from __future__ import annotations
 import torch
 
 from torchrc.data.inputs import as_inputs
+from torchrc.optim.torch_internals import tensor_version
 from torchrc.reservoir import signals
 
 __all__ = ["ReservoirRuns"]
@@ -116,8 +117,127 @@ class ReservoirRuns:
             u_seq = u_seq.unsqueeze(1)
         batch = signals.batch_of(u_seq, "u_seq", u_seq.ndim - 1, self.stacked, self.n_networks)
         self._ensure_state(batch)
-        out = self.run(self.encode(u_seq))  # (T, K, B, O)
+        out = self.run_encoded(self.encode(u_seq))  # (T, K, B, O)
         return signals.public_shape(out, unbatched, self.stacked)
+
+    # ------------------------------------------------------------------ reservoir computing
+    @torch.no_grad()
+    def run(self, u, *, reset: bool = False) -> torch.Tensor:
+        """Collect the reservoir states of a raw input sequence (one native call on CPU).
+
+        Parameters
+        ----------
+        u : (T, R), (T, B, R) or, stacked, (T, K, B, R)
+            Raw inputs (B sequences at once; ``(T, R)``/``(T, B, R)`` go to all networks).
+        reset : bool
+            Start from :meth:`reset_state` (the config's ``state_init``) instead of the current
+            state (the default continues: a test sequence run after the training one).
+
+        Returns
+        -------
+        states : (T, M), (T, B, M) or, stacked, (T, K, M) / (T, K, B, M)
+            The reservoir activities ``y(k+1)`` after each input ``u(k)``; what
+            :mod:`torchrc.readouts` fit on. The outputs of the steps are in :attr:`last_step`.
+        """
+        u = self._signal(u, "u", self.n_inputs, 4)
+        if u.ndim < 2:
+            raise ValueError(f"u must have a time dimension (T, ..., {self.n_inputs}), "
+                             f"got {tuple(u.shape)}")
+        unbatched = u.ndim == 2
+        if unbatched:
+            u = u.unsqueeze(1)
+        batch = signals.batch_of(u, "u", u.ndim - 1, self.stacked, self.n_networks)
+        if reset:
+            self.reset_state(batch)
+        self._ensure_state(batch)
+        plan = self.general_plan() if u.ndim == 3 else None
+        if plan is not None:
+            _, states = self.native_run(u, record_states=True)
+        else:
+            states = []
+            for u_t in self.encode(u):
+                self.advance(u_t)
+                states.append(self.state.y_res)
+            states = torch.stack(states)
+        return signals.public_shape(states, unbatched, self.stacked)
+
+    @torch.no_grad()
+    def generate(self, n: int, *, warmup=None) -> torch.Tensor:
+        """Free-running (closed-loop) generation: each output becomes the next input.
+
+        Needs ``n_inputs == n_outputs`` and a trained readout (:meth:`set_readout` or an online
+        rule). ``warmup`` (T_w, R): raw inputs driven first (teacher forcing; the state continues
+        from the current one, zeros if none), whose last output is the first generated input;
+        without it the generation continues from the current state and output.
+
+        Returns
+        -------
+        y : (n, O) the ``n`` generated outputs (single network, batch 1).
+        """
+        if self.n_inputs != self.n_outputs:
+            raise ValueError(f"generate feeds outputs back as inputs: needs n_inputs == "
+                             f"n_outputs, got {self.n_inputs} and {self.n_outputs}")
+        if self.stacked:
+            raise ValueError("generate runs one network: use select(k) on a stacked Reservoir")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ValueError(f"n must be a positive int, got {n!r}")
+        R = self.n_inputs
+        if warmup is not None:
+            w = self._signal(warmup, "warmup", R, 2)
+            if w.ndim != 2 or w.shape[0] < 1:
+                raise ValueError(f"warmup must be (T_w, {R}) with T_w >= 1, got {tuple(w.shape)}")
+            self._ensure_state(1)
+            u = torch.cat([w, w.new_zeros(n, R)]).unsqueeze(1)
+            start = w.shape[0]
+        else:
+            if self.batch_size is None:
+                raise RuntimeError("generate without warmup continues a state: run inputs first")
+            self._ensure_state(1)
+            u = self.state.x_out[0].new_zeros(n, 1, R)
+            u[0] = self.state.x_out[0]
+            start = 0
+        plan = self.general_plan()
+        if plan is not None:
+            outs, _ = self.native_run(u, closed_from=start)
+        else:
+            outs, prev = [], None
+            for t in range(u.shape[0]):
+                u_t = u[t] if t < max(start, 1) else prev
+                prev = self.advance(u_t, encode=True)[0]
+                outs.append(prev)
+            outs = torch.stack(outs).unsqueeze(1).unsqueeze(1)
+        y = outs[start:, 0, 0]
+        if not torch.isfinite(y).all():
+            raise FloatingPointError("generate: the closed loop diverged (non-finite outputs)")
+        return y.contiguous()
+
+    @torch.no_grad()
+    def set_readout(self, readout) -> None:
+        """Install a fitted readout (:mod:`torchrc.readouts`) as the network's output rows.
+
+        ``readout.weight`` (O, M) goes to the connections reservoir -> outputs, its bias to
+        ``out_bias``; afterwards :meth:`step`, :meth:`forward` and :meth:`generate` produce the
+        readout's outputs (the state needs the general form's readout of the new state).
+        """
+        W = torch.as_tensor(readout.weight)
+        O, M, R = self.n_outputs, self.n_reservoir, self.n_inputs
+        if tuple(W.shape) != (O, M):
+            raise ValueError(f"readout weight must be ({O}, {M}) (outputs x reservoir states), "
+                             f"got {tuple(W.shape)}")
+        if self.config.readout != "after":
+            raise ValueError("set_readout needs readout='after' (the outputs read the new state)")
+        cols = slice(R + O, R + O + M)
+        if not bool(self.mask[:, :O, cols].all()):
+            raise ValueError("set_readout needs every reservoir -> output connection present")
+        b = getattr(readout, "bias", None)
+        if b is not None and self.out_bias is None:
+            raise ValueError("the readout has a bias but the Reservoir has readout_bias=False")
+        version = tensor_version(self.weight)
+        self.weight[:, :O, cols] = W.to(self.weight)
+        self.weight[:, :O, :R + O] = 0.0
+        self.outputs_updated(version)
+        if self.out_bias is not None:
+            self.out_bias.copy_(torch.zeros(O) if b is None else torch.as_tensor(b))
 
     # ------------------------------------------------------------------ fixed-start runs
     def _predict_start(self) -> torch.Tensor:
@@ -155,7 +275,7 @@ class ReservoirRuns:
             S = self.settle_steps
             if S:   # settling and sequence in one run (one kernel call; the same steps)
                 u_enc = torch.cat([u_enc[:1].expand(S, 1, u_enc.shape[-1]), u_enc])
-            out = self.run(u_enc)[S:]  # (T, K, 1, O)
+            out = self.run_encoded(u_enc)[S:]  # (T, K, 1, O)
         finally:
             self.restore_state(saved)
         if not torch.isfinite(out).all():

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["fermi", "fermi_fused", "net_input", "presynaptic", "step"]
+__all__ = ["activate", "esn_step", "fermi", "fermi_fused", "net_input", "presynaptic", "step"]
 
 
 def presynaptic(u_enc: torch.Tensor, x_out: torch.Tensor, y_res: torch.Tensor) -> torch.Tensor:
@@ -93,3 +93,54 @@ def step(
     O = x_out.shape[2]
     out, x_res = x[..., :O], x[..., O:]
     return z, out, x_res, fermi_fused(x_res, gain.unsqueeze(1), bias.unsqueeze(1))
+
+
+def activate(x: torch.Tensor, gain: torch.Tensor, bias: torch.Tensor, activation: str
+             ) -> torch.Tensor:
+    """``f(a x + b)`` for ``activation`` in "logistic" (eq. 4), "tanh", "identity"."""
+    v = torch.addcmul(bias, gain, x)
+    if activation == "logistic":
+        return v.sigmoid_()
+    if activation == "tanh":
+        return v.tanh_()
+    return v
+
+
+def esn_step(
+    u_enc: torch.Tensor,
+    x_out: torch.Tensor,
+    y_res: torch.Tensor,
+    weight: torch.Tensor,
+    gain: torch.Tensor,
+    bias: torch.Tensor,
+    out_bias: torch.Tensor | None,
+    leak: float,
+    activation: str,
+    readout_after: bool,
+):
+    """One step of the general (echo-state) form for ``K`` networks x ``B`` states::
+
+        z(k)    = [u_enc(k), y_O(k), y(k)]
+        x(k+1)  = W_res z(k)                                   (net input, before gain/bias)
+        y(k+1)  = (1 - a) y(k) + a f(g * x(k+1) + b)           (leaky integration, a = leak)
+        y_O(k+1) = W_out z' + b_out,  z' = [u_enc(k), y_O(k), y(k+1)]   (readout "after")
+                                      z' = z(k)                          (readout "before")
+
+    Shapes as :func:`step`; ``out_bias`` (K, O) or None. Returns ``(z', out, x_res, y_res)``:
+    ``z'`` is what the outputs read (what BPDC, RLS and LMS adapt on).
+    """
+    if u_enc.ndim == 2:
+        u_enc = u_enc.expand(x_out.shape[0], x_out.shape[1], u_enc.shape[1])
+    z = presynaptic(u_enc, x_out, y_res)
+    O = x_out.shape[2]
+    w_out, w_res = weight[:, :O], weight[:, O:]
+    x_res = net_input(z, w_res)
+    y_new = activate(x_res, gain.unsqueeze(1), bias.unsqueeze(1), activation)
+    if leak != 1.0:
+        y_new = torch.lerp(y_res, y_new, leak)
+    if readout_after:
+        z = presynaptic(u_enc, x_out, y_new)
+    out = net_input(z, w_out)
+    if out_bias is not None:
+        out = out + out_bias.unsqueeze(1)
+    return z, out, x_res, y_new

@@ -1,0 +1,64 @@
+"""Recursive least squares (RLS) readout with a forgetting factor.
+
+For the augmented row ``x~ = [x, 1]`` and target ``d`` (Haykin, Adaptive Filter Theory)::
+
+    pi  = P x~
+    k   = pi / (lambda + x~^T pi)
+    e   = d - W~ x~                         (a priori error)
+    W~ <- W~ + e k^T
+    P  <- (P - k pi^T) / lambda             P(0) = I / delta
+
+``lambda`` in (0, 1] forgets old rows (1: none, the exact least-squares solution with ridge
+``delta`` after all rows). Every step runs in preallocated buffers (no allocation).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from torchrc.errors import ReadoutError
+from torchrc.readouts.online import OnlineReadout
+
+__all__ = ["RLS"]
+
+
+class RLS(OnlineReadout):
+    """RLS readout.
+
+    Parameters
+    ----------
+    forgetting : float
+        ``lambda`` in (0, 1].
+    delta : float
+        ``P(0) = I / delta`` (> 0): the initial regularisation.
+    bias : bool
+        Learn a bias.
+    """
+
+    def __init__(self, forgetting: float = 1.0, delta: float = 1e-6, bias: bool = True) -> None:
+        super().__init__(bias)
+        if not (0.0 < forgetting <= 1.0):
+            raise ReadoutError(f"forgetting must lie in (0, 1], got {forgetting}")
+        if not (math.isfinite(delta) and delta > 0):
+            raise ReadoutError(f"delta must be finite and > 0, got {delta}")
+        self.forgetting, self.delta = float(forgetting), float(delta)
+        self.register_buffer("P", None)
+
+    def _setup(self, n_aug: int, n_outputs: int) -> None:
+        self.P = torch.eye(n_aug, dtype=self.dtype) / self.delta
+        self._pi = torch.empty(n_aug, dtype=self.dtype)
+        self._k = torch.empty(n_aug, dtype=self.dtype)
+        self._den = torch.empty((), dtype=self.dtype)
+
+    def _update(self) -> None:
+        x, e, P, pi, k, den = self._x, self._e, self.P, self._pi, self._k, self._den
+        torch.mv(P, x, out=pi)
+        torch.dot(x, pi, out=den)
+        den.add_(self.forgetting)
+        torch.div(pi, den, out=k)
+        self.w_aug.addr_(e, k)
+        P.addr_(k, pi, alpha=-1.0)
+        if self.forgetting != 1.0:
+            P.div_(self.forgetting)

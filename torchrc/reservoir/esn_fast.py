@@ -1,0 +1,130 @@
+"""The native route of the general reservoir step (:mod:`torchrc.reservoir.esn_kernel`).
+
+:class:`GeneralPlan` holds the CSR of the fixed rows into the reservoir and numpy views of every
+tensor the kernel reads; :class:`GeneralPlanCache` rebuilds it when ``weight``/``mask`` change in
+place other than by a readout rule writing only the output rows (version counters), or when a
+tensor is replaced. :func:`native_run` runs ``T`` steps of a state in one kernel call and
+records the same step trace as ``T`` PyTorch steps would leave.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from torchrc.optim.torch_internals import tensor_version
+from torchrc.reservoir.config import ACTIVATIONS
+from torchrc.reservoir.esn_kernel import run_kernel
+from torchrc.reservoir.sparse import fixed_rows
+from torchrc.reservoir.state import ReservoirState, StepTrace
+
+__all__ = ["GeneralPlan", "GeneralPlanCache", "native_run"]
+
+_EMPTY: dict = {}
+
+
+class GeneralPlan:
+    """numpy views of one reservoir for :func:`~torchrc.reservoir.esn_kernel.run_kernel`."""
+
+    def __init__(self, res) -> None:
+        O, K = res.n_outputs, res.n_networks
+        w = res.weight.detach()
+        rows = fixed_rows(w[:, O:])
+        self.row_ptr, self.col = rows.row_ptr.numpy(), rows.col.numpy()
+        self.val = rows.val.numpy()
+        self.w_out = w[:, :O].numpy()
+        ob = res.out_bias
+        self.out_bias = (ob.detach() if ob is not None
+                         else torch.zeros(K, O, dtype=w.dtype)).numpy()  # fmt: skip
+        self.gain, self.bias = res.gain.detach().numpy(), res.bias.detach().numpy()
+        self.centre = res.input_centre.numpy()
+        self.scale = res.input_scale.numpy()
+        self.no_centre, self.no_scale = np.zeros_like(self.centre), np.ones_like(self.scale)
+        cfg = res.config
+        self.leak, self.act = float(cfg.leak_rate), ACTIVATIONS[cfg.activation]
+        self.after = cfg.readout == "after"
+        self.keep = (w, rows, ob, res.gain, res.bias, res.input_centre, res.input_scale)
+
+    def empty(self, dtype, *shape):
+        key = (dtype, shape)
+        e = _EMPTY.get(key)
+        if e is None:
+            e = _EMPTY[key] = np.empty(shape, dtype=dtype)
+        return e
+
+    def run(self, u, closed_from, x_out, y_res, states, outs, z_last, x_last,
+            encoded: bool = False) -> None:
+        c, s = (self.no_centre, self.no_scale) if encoded else (self.centre, self.scale)
+        run_kernel(u, closed_from, c, s, self.row_ptr, self.col, self.val,
+                   self.w_out, self.out_bias, self.gain, self.bias, self.leak, self.act,
+                   self.after, x_out, y_res, states, outs, z_last, x_last)  # fmt: skip
+
+
+class GeneralPlanCache:
+    """Cache of a reservoir's :class:`GeneralPlan` (never saved or copied)."""
+
+    __slots__ = ("key", "plan")
+
+    def __init__(self) -> None:
+        self.plan = self.key = None
+
+    def __deepcopy__(self, memo):
+        return GeneralPlanCache()
+
+    def __getstate__(self):
+        return None
+
+    def __setstate__(self, state) -> None:
+        self.__init__()
+
+    def _key(self, res):
+        return (id(res.weight), tensor_version(res.weight), id(res.mask),
+                tensor_version(res.mask), id(res.gain), id(res.bias), id(res.out_bias))
+
+    def get(self, res) -> GeneralPlan | None:
+        """The plan, or None (PyTorch ops): ``native=False``, off CPU, not float32/64, grad."""
+        w = res.weight
+        if not res.native or w.device.type != "cpu" or w.requires_grad or \
+                w.dtype not in (torch.float32, torch.float64):
+            return None
+        key = self._key(res)
+        if key != self.key:
+            self.plan, self.key = GeneralPlan(res), key
+        return self.plan
+
+    def outputs_updated(self, res, version_before: int) -> None:
+        """Only the output rows (and the readout bias) changed: the CSR stays valid."""
+        if self.key is not None and self.key[1] == version_before:
+            self.key = self._key(res)
+
+
+def native_run(st: ReservoirState, plan: GeneralPlan, u: torch.Tensor, target=None,
+               closed_from: int | None = None, record_states: bool = False,
+               encoded: bool = False):
+    """``T`` steps of the state ``st`` in one kernel call.
+
+    u (T, B or 1, R) raw inputs (already encoded with ``encoded``); ``target`` (K, B, O) or None: the last step's desired output
+    (its error is recorded, as a PyTorch step would). Returns ``(outs (T, K, B, O), states
+    (T, K, B, M) or None)``.
+    """
+    K, B, O = st.x_out.shape
+    M = st.y_res.shape[2]
+    T, R = u.shape[0], u.shape[2]
+    dt = st.x_out.dtype
+    x_out = st.x_out.contiguous().clone()
+    y_res = st.y_res.contiguous().clone()
+    outs = torch.empty(T, K, B, O, dtype=dt)
+    states = torch.empty(T, K, B, M, dtype=dt) if record_states else None
+    z_last = torch.empty(K, B, R + O + M, dtype=dt)
+    x_last = torch.empty(K, B, M, dtype=dt)
+    npdt = x_out.numpy().dtype
+    plan.run(u.detach().contiguous().numpy(), T if closed_from is None else closed_from,
+             x_out.numpy(), y_res.numpy(),
+             states.numpy() if states is not None else plan.empty(npdt, 0, 1, 1, 1),
+             outs.numpy(), z_last.numpy(), x_last.numpy(), encoded)  # fmt: skip
+    err = None if target is None else outs[-1] - target
+    err_prev = st.err if T == 1 else None
+    st.index += T
+    st.trace = StepTrace(z_last, outs[-1], x_last, y_res, err, err_prev, st.index)
+    st.set_torch(outs[-1], x_last, y_res, err)
+    return outs, states

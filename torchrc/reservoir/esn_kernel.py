@@ -1,0 +1,118 @@
+"""Native (numba) runs of the general reservoir step: state collection, closed-loop generation.
+
+The same equations as :func:`torchrc.reservoir.step.esn_step` (the PyTorch reference), for ``K``
+networks x ``B`` states over ``T`` steps in one call, with the fixed rows into the reservoir as
+CSR (:mod:`torchrc.reservoir.sparse`) and the output rows dense::
+
+    z      = [u_enc(t), y_O, y]                              u_enc = (u - centre) / scale
+    x_i    = sum_p val_p z_col(p)                            (CSR row i)
+    f_i    = act(g_i x_i + b_i)                              act: 0 logistic, 1 tanh, 2 identity
+    y_i   <- y_i + a (f_i - y_i)       (a = leak; y_i = f_i when a = 1)
+    y_O,i  = sum_j w_ij z'_j + b_out,i     z' = z with the new y ("after") or the old ("before")
+
+From step ``closed_from`` on, the raw input of step t is the output of step t - 1 (closed loop:
+``Reservoir.generate``). Compiled by :func:`torchrc.jit.njit` on first use (cached in the private
+cache folder), one specialisation per dtype.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from torchrc.jit import njit
+
+__all__ = ["run_kernel"]
+
+
+@njit
+def run_kernel(u, closed_from, centre, scale, row_ptr, col, val, w_out, out_bias, gain, bias,
+               leak, act, readout_after, x_out, y_res, states, outs, z_last, x_last):  # fmt: skip
+    """T steps of K x B states in place.
+
+    u (T, Bu, R) raw inputs (Bu = 1: shared by all states, or B); x_out (K, B, O), y_res
+    (K, B, M): the state, updated; states (T, K, B, M) / outs (T, K, B, O): every step's
+    reservoir activities and outputs (a leading size 0 records none); z_last (K, B, P), x_last
+    (K, B, M): the last step's readout input z' and net input x. ``out_bias`` (K, O) (zeros
+    without a readout bias).
+    """
+    T, Bu, R = u.shape
+    K, B, O = x_out.shape
+    M = y_res.shape[2]
+    P = R + O + M
+    rec_s = states.shape[0] > 0
+    rec_o = outs.shape[0] > 0
+    z = np.empty(P, dtype=x_out.dtype)
+    xr = np.empty(M, dtype=x_out.dtype)
+    yn = np.empty(M, dtype=x_out.dtype)
+    o = np.empty(O, dtype=x_out.dtype)
+    one = x_out.dtype.type(1.0)
+    a = x_out.dtype.type(leak)
+    for k in range(K):
+        for b in range(B):
+            for i in range(O):
+                z[R + i] = x_out[k, b, i]
+            for i in range(M):
+                z[R + O + i] = y_res[k, b, i]
+            bu = b if Bu > 1 else 0
+            for t in range(T):
+                if t >= closed_from and t > 0:
+                    for r in range(R):
+                        z[r] = (o[r] - centre[r]) / scale[r]
+                else:
+                    for r in range(R):
+                        z[r] = (u[t, bu, r] - centre[r]) / scale[r]
+                base = k * M
+                for i in range(M):
+                    a0 = x_out.dtype.type(0.0)
+                    a1 = x_out.dtype.type(0.0)
+                    p = row_ptr[base + i]
+                    e = row_ptr[base + i + 1]
+                    while p + 1 < e:
+                        a0 += val[p] * z[col[p]]
+                        a1 += val[p + 1] * z[col[p + 1]]
+                        p += 2
+                    if p < e:
+                        a0 += val[p] * z[col[p]]
+                    x = a0 + a1
+                    xr[i] = x
+                    v = gain[k, i] * x + bias[k, i]
+                    if act == 0:
+                        f = one / (one + math.exp(-v))
+                    elif act == 1:
+                        f = math.tanh(v)
+                    else:
+                        f = v
+                    if leak == 1.0:
+                        yn[i] = f
+                    else:
+                        yo = z[R + O + i]
+                        yn[i] = yo + a * (f - yo)
+                if readout_after:
+                    for i in range(M):
+                        z[R + O + i] = yn[i]
+                for i in range(O):
+                    acc = x_out.dtype.type(0.0)
+                    for j in range(P):
+                        acc += w_out[k, i, j] * z[j]
+                    o[i] = acc + out_bias[k, i]
+                if t == T - 1:
+                    for j in range(P):
+                        z_last[k, b, j] = z[j]
+                    for i in range(M):
+                        x_last[k, b, i] = xr[i]
+                for i in range(O):
+                    z[R + i] = o[i]
+                for i in range(M):
+                    z[R + O + i] = yn[i]
+                if rec_s:
+                    for i in range(M):
+                        states[t, k, b, i] = yn[i]
+                if rec_o:
+                    for i in range(O):
+                        outs[t, k, b, i] = o[i]
+            for i in range(O):
+                x_out[k, b, i] = z[R + i]
+            for i in range(M):
+                y_res[k, b, i] = z[R + O + i]
