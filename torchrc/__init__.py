@@ -13,7 +13,7 @@ The subpackages follow the data flow::
     torchrc.tool_tip_error(robot, model.predict(targets, offsets), targets, offsets)   # eq. (6)
 """
 
-from torchrc import data
+from torchrc import data, datasets, metrics, readouts
 from torchrc.hybrid import HybridIK
 from torchrc.models import ReservoirIK, load_model
 from torchrc.optim import BPDC, IntrinsicPlasticity
@@ -22,4 +22,5 @@ from torchrc.robot import ToolKinematics, WholeBodyController, load_robot, tool_
 
 __version__ = "0.1.0"
 __all__ = ["BPDC", "HybridIK", "IntrinsicPlasticity", "Reservoir", "ReservoirIK", "ToolKinematics",
-           "WholeBodyController", "data", "load_model", "load_robot", "tool_tip_error"]
+           "WholeBodyController", "data", "datasets", "load_model", "load_robot", "metrics", "readouts",
+           "tool_tip_error"]

@@ -27,12 +27,13 @@ def _integrate(n_steps, lag, h, beta, gamma, p, x0):
     x = np.empty(n_steps + lag + 1)
     dx = np.empty(n_steps + lag + 1)
     x[: lag + 1] = x0
-    dx[: lag + 1] = 0.0  # constant history
-    dx[lag] = beta * x0 / (1.0 + x0 ** p) - gamma * x0
+    dx[: lag + 1] = 0.0  # constant history (its derivative from the left at t = 0 too)
+    f0 = beta * x0 / (1.0 + x0 ** p) - gamma * x0  # the derivative from the right at t = 0
     for i in range(lag, lag + n_steps):
         d0, d1 = x[i - lag], x[i - lag + 1]
+        m0 = f0 if i == 2 * lag else dx[i - lag]  # one-sided at the kink t = 0
         # cubic Hermite midpoint of the delayed solution
-        dm = 0.5 * (d0 + d1) + h / 8.0 * (dx[i - lag] - dx[i - lag + 1])
+        dm = 0.5 * (d0 + d1) + h / 8.0 * (m0 - dx[i - lag + 1])
         xi = x[i]
         k1 = beta * d0 / (1.0 + d0 ** p) - gamma * xi
         y = xi + 0.5 * h * k1

@@ -205,7 +205,7 @@ class ReservoirRuns:
                 u_t = u[t] if t < max(start, 1) else prev
                 prev = self.advance(u_t, encode=True)[0]
                 outs.append(prev)
-            outs = torch.stack(outs).unsqueeze(1).unsqueeze(1)
+            outs = torch.stack(outs).unsqueeze(1)  # (T, K=1, B=1, O)
         y = outs[start:, 0, 0]
         if not torch.isfinite(y).all():
             raise FloatingPointError("generate: the closed loop diverged (non-finite outputs)")
