@@ -141,3 +141,37 @@ def test_run_rejects_bad_input():
         net.run(torch.zeros(5, 3))
     with pytest.raises(ValueError, match="n_inputs == n_outputs"):
         torchrc.Reservoir(2, 1, 10).generate(3, warmup=torch.zeros(4, 2))
+
+
+def test_bpdc_and_gaussian_ip_on_an_echo_state_network_by_hand():
+    net = torchrc.Reservoir(2, 1, 15, bias=0.1, seed=5, dtype=F64)
+    bpdc = torchrc.BPDC(net, lr=0.3, eps=0.002)
+    ip = torchrc.IntrinsicPlasticity(net, lr=0.01, sigma=0.3)
+    assert ip.target == "gaussian"
+    net.reset_state()
+    u, d = torch.tensor([0.4, -0.2], dtype=F64), torch.tensor([0.5], dtype=F64)
+    W0 = net.weight[0, 0].clone()
+    a0, b0 = net.gain[0].clone(), net.bias[0].clone()
+    out = net.step(u, target=d)
+    z, x, y = net.last_step.pre[0, 0], net.last_step.x_res[0, 0], net.last_step.y_res[0, 0]
+    bpdc.step()
+    ip.step()
+    R, O = 2, 1
+    zr = z[R + O:]  # only the reservoir units reach the output (plus the bias unit)
+    e = float(out[0] - d[0])
+    norm = float(zr @ zr) + 1.0 + 0.002
+    torch.testing.assert_close(net.weight[0, 0, R + O:], W0[R + O:] - 0.3 * e * zr / norm)
+    torch.testing.assert_close(net.out_bias[0], torch.tensor([-0.3 * e / norm], dtype=F64))
+    s2 = 0.09
+    db = -0.01 * (-0.0 / s2 + y / s2 * (2 * s2 + 1 - y * y + 0.0 * y))
+    torch.testing.assert_close(net.bias[0], b0 + db)
+    torch.testing.assert_close(net.gain[0], a0 + 0.01 / a0 + x * db)
+
+
+def test_ip_rules_match_the_activation():
+    with pytest.raises(ValueError, match="tanh units"):
+        torchrc.IntrinsicPlasticity(_net(activation="logistic"), target="gaussian")
+    with pytest.raises(ValueError, match="leak_rate"):
+        torchrc.IntrinsicPlasticity(_net(leak_rate=0.5))
+    with pytest.raises(ValueError, match="no rule"):
+        torchrc.IntrinsicPlasticity(_net(activation="identity"))

@@ -19,7 +19,7 @@ __all__ = ["BPDC", "bpdc_update_"]
 
 
 def bpdc_update_(w, z, e, e_prev, pre_mask, mask, lr: float, eps, lr_scale=None,
-                 feedback: slice | None = None) -> None:  # fmt: skip
+                 feedback: slice | None = None, out_bias=None) -> None:  # fmt: skip
     r"""One BPDC update of the output rows ``w`` in place (the rule of :class:`BPDC`).
 
     Parameters
@@ -43,6 +43,9 @@ def bpdc_update_(w, z, e, e_prev, pre_mask, mask, lr: float, eps, lr_scale=None,
     feedback : slice, optional
         Columns of the output->output weights in ``w``; with ``e_prev`` they add the
         backpropagated term ``sum_s w_is e_s(k)``.
+    out_bias : (K, O), optional
+        The outputs' bias, updated in place as the weight of a constant unit ``z = 1`` (which
+        then also counts in the norm).
 
     ``w <- (w - lr / B * sum_b (g z^T) / (||z||^2 + eps)) * mask`` with ``g = e(k+1) - W_oo e(k)``
     (mean over the batch ``B``).
@@ -51,12 +54,16 @@ def bpdc_update_(w, z, e, e_prev, pre_mask, mask, lr: float, eps, lr_scale=None,
     if e_prev is not None and feedback is not None:
         g = e - torch.bmm(e_prev, w[:, :, feedback].transpose(1, 2))
     norm = torch.bmm(z * z, pre_mask).add_(eps)  # (K, B, 1): ||z(k)||^2 + eps
+    if out_bias is not None:
+        norm.add_(1.0)
     coef = g / norm
     if lr_scale is not None:  # per-network eta_k = lr * lr_scale_k
         coef.mul_(lr_scale)
     # w += eta / B * sum_b gamma^T z / norm   (mean over the batch), then re-apply the mask
     w.baddbmm_(coef.transpose(1, 2), z, alpha=-lr / z.shape[1])
     w.mul_(mask)
+    if out_bias is not None:
+        out_bias.sub_(coef.sum(1), alpha=lr / z.shape[1])
 
 
 class BPDC(Optimizer):
@@ -137,7 +144,10 @@ class BPDC(Optimizer):
         eps = per_network("BPDC eps", eps, K, 0.0, math.inf, open_lo=True)
         if lr_scale is not None:
             lr_scale = per_network("BPDC lr_scale", list(lr_scale), K, 0.0, math.inf)
-        super().__init__([reservoir.weight], {"lr": lr, "eps": eps, "lr_scale": lr_scale})
+        params = [reservoir.weight]
+        if getattr(reservoir, "out_bias", None) is not None:
+            params.append(reservoir.out_bias)
+        super().__init__(params, {"lr": lr, "eps": eps, "lr_scale": lr_scale})
         self.reservoir = reservoir
         self._applied = None  # the StepTrace last applied (refuses to apply one twice)
         self._mask_key = None
@@ -227,7 +237,9 @@ class BPDC(Optimizer):
             scale = column(scale, z, self._columns, "lr_scale")
         version = tensor_version(weight)
         w = weight[:, : res.n_outputs]  # (K, O, P) view: the rows into the outputs
-        bpdc_update_(w, z, e, tr.err_prev, pre_mask, mask, group["lr"], eps, scale, feedback)
+        out_bias = group["params"][1] if len(group["params"]) > 1 else None
+        bpdc_update_(w, z, e, tr.err_prev, pre_mask, mask, group["lr"], eps, scale, feedback,
+                     out_bias)  # fmt: skip
         res.outputs_updated(version)  # only rows :O changed: the fixed rows' layout stays valid
         self.check_finite(f"update {state['step']} (reservoir step {tr.index})")
         return e.square().mean() if return_loss else None

@@ -15,7 +15,7 @@ from torch.optim import Optimizer
 
 from torchrc.optim._hyper import all_finite, per_network, values
 
-__all__ = ["IntrinsicPlasticity", "ip_update_"]
+__all__ = ["IntrinsicPlasticity", "ip_gaussian_update_", "ip_update_"]
 
 
 def ip_update_(a, b, x, y, lr: float, h, c, inv_mu, lr_scale, a_min: float, a_max: float,
@@ -45,6 +45,23 @@ def ip_update_(a, b, x, y, lr: float, h, c, inv_mu, lr_scale, a_min: float, a_ma
         q, qa = q * lr_scale, qa * lr_scale
     a.add_(qa, alpha=lr).clamp_(a_min, a_max)
     b.add_(q, alpha=lr).clamp_(-b_max, b_max)
+
+
+def ip_gaussian_update_(a, b, x, y, lr: float, mu: float, sigma: float, a_min: float,
+                        a_max: float, b_max: float) -> None:
+    """One IP update of ``a``, ``b`` (K, M) in place for tanh units and a Gaussian target
+    ``N(mu, sigma^2)`` (Schrauwen et al. 2008), from ``x``, ``y`` (K, B, M), mean over ``B``::
+
+        Delta b = -eta (-mu / sigma^2 + y / sigma^2 (2 sigma^2 + 1 - y^2 + mu y))
+        Delta a = eta / a + x Delta b
+
+    then ``a`` clamped to ``[a_min, a_max]``, ``b`` to ``[-b_max, b_max]``.
+    """
+    s2 = sigma * sigma
+    q = (mu - y * (2.0 * s2 + 1.0 - y * y + mu * y)) / s2  # Delta b / eta
+    qa = a.reciprocal().unsqueeze(1) + x * q
+    a.add_(qa.mean(1), alpha=lr).clamp_(a_min, a_max)
+    b.add_(q.mean(1), alpha=lr).clamp_(-b_max, b_max)
 
 
 class IntrinsicPlasticity(Optimizer):
@@ -88,21 +105,62 @@ class IntrinsicPlasticity(Optimizer):
         Clamp bounds (defaults 1e-3, 1e3, 1e3).
     lr_scale : sequence of K floats, optional
         Per-network multipliers of ``lr`` (>= 0); default 1 for all.
+    target : "exponential", "gaussian" or None
+        The target distribution: exponential for logistic units (above), Gaussian
+        ``N(mu, sigma^2)`` for tanh units (:func:`ip_gaussian_update_`, Schrauwen et al. 2008);
+        None picks it from the reservoir's activation.
+    sigma : float
+        Standard deviation of the Gaussian target (default 0.2); ``mu`` is then its mean (any
+        finite value, e.g. 0).
     """
 
     def __init__(
         self,
         reservoir,
         lr: float = 0.025,
-        mu=0.1,
+        mu=None,
         a_min: float = 1e-3,
         a_max: float = 1e3,
         b_max: float = 1e3,
         *,
         lr_scale=None,
+        target: str | None = None,
+        sigma: float = 0.2,
     ) -> None:
         if not (lr >= 0.0 and math.isfinite(lr)):
             raise ValueError(f"IP learning rate must be finite and >= 0, got {lr}")
+        cfg = getattr(reservoir, "config", None)
+        act = cfg.activation if cfg is not None else "logistic"
+        if target is None:
+            target = {"logistic": "exponential", "tanh": "gaussian"}.get(act)
+            if target is None:
+                raise ValueError(f"IntrinsicPlasticity has no rule for {act!r} units")
+        if target not in ("exponential", "gaussian"):
+            raise ValueError(f"IP target must be 'exponential' or 'gaussian', got {target!r}")
+        need = "logistic" if target == "exponential" else "tanh"
+        if act != need:
+            raise ValueError(f"the {target} IP rule is for {need} units, the reservoir has {act}")
+        if cfg is not None and cfg.leak_rate != 1.0:
+            raise ValueError("IntrinsicPlasticity needs leak_rate=1 (it adapts f(g x + b) from "
+                             "the unit's own output)")
+        self.target = target
+        if target == "gaussian":
+            mu = 0.0 if mu is None else mu
+            if not (math.isfinite(sigma) and sigma > 0):
+                raise ValueError(f"IP sigma must be finite and > 0, got {sigma}")
+            if not (isinstance(mu, (int, float)) and math.isfinite(mu)):
+                raise ValueError(f"IP mean mu must be one finite float for the Gaussian rule, "
+                                 f"got {mu!r}")
+            if lr_scale is not None:
+                raise ValueError("lr_scale is only supported by the exponential rule")
+            defaults = {"lr": lr, "mu": float(mu), "sigma": float(sigma), "a_min": a_min,
+                        "a_max": a_max, "b_max": b_max, "lr_scale": None}  # fmt: skip
+            super().__init__([reservoir.gain, reservoir.bias], defaults)
+            self.reservoir = reservoir
+            self._applied = None
+            self._const_key = self._const = None
+            return
+        mu = 0.1 if mu is None else mu
         K = reservoir.gain.shape[0] if hasattr(reservoir, "gain") else 1
         try:
             mu = per_network("IP mean mu", mu, K, 0.0, 1.0, open_lo=True)
@@ -205,6 +263,11 @@ class IntrinsicPlasticity(Optimizer):
         self._applied = tr
         state["step"] = state.get("step", 0) + 1
         x, y = tr.x_res, tr.y_res  # (K, B, M)
+        if self.target == "gaussian":
+            ip_gaussian_update_(a, b, x, y, group["lr"], group["mu"], group["sigma"],
+                                group["a_min"], group["a_max"], group["b_max"])  # fmt: skip
+            self.check_finite(f"update {state['step']} (reservoir step {tr.index})")
+            return
         h, c, inv_mu = self._constants(group["mu"], y)
         scale = group.get("lr_scale")
         if scale is not None:

@@ -33,7 +33,7 @@ def fused_setup(reservoir, bpdc, ip, schedulers, learn_cycles):
     if learn_cycles < 1 or (bpdc is None and ip is None):
         return None
     plan = reservoir.fused_plan()
-    if plan is None:
+    if plan is None or (ip is not None and getattr(ip, "target", "exponential") != "exponential"):
         return None
     for opt, cls, params in (
         (bpdc, BPDC, [reservoir.weight]),
