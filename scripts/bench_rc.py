@@ -98,7 +98,8 @@ class ReservoirpyESN:
 
     def __init__(self, n_in, units, cfg, seed):
         from reservoirpy import mat_gen
-        from reservoirpy.nodes import Reservoir, Ridge as RpRidge
+        from reservoirpy.nodes import Reservoir
+        from reservoirpy.nodes import Ridge as RpRidge
 
         b = cfg["bias"]
         self.res = Reservoir(units, sr=cfg["spectral_radius"], lr=cfg["leak_rate"],
@@ -284,7 +285,9 @@ def timings(args, libs):
     res["online BPDC+IP torchrc (echo-state, float64)"] = best_of(
         torchrc_bpdc_ip(False), args.repeats) / n
     if len(libs) > 1:
-        from reservoirpy.nodes import LMS as RpLMS, RLS as RpRLS, Reservoir as RpReservoir
+        from reservoirpy.nodes import LMS as RpLMS
+        from reservoirpy.nodes import RLS as RpRLS
+        from reservoirpy.nodes import Reservoir as RpReservoir
 
         def rp_online(node):
             r = RpReservoir(N, sr=0.9, rc_connectivity=0.1, input_connectivity=1.0, seed=0)

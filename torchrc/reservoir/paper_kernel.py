@@ -1,0 +1,365 @@
+"""The paper network's native kernel in numba: one step, or a whole training cycle (BPDC + IP).
+
+The same equations as :mod:`torchrc.reservoir.step` and :mod:`torchrc.optim` (see
+:mod:`torchrc.reservoir.native` for the layout), with the floating-point operations in the order
+of the C kernel this replaces, so that every training run gives the numbers it gave:
+
+* every ``a * b + c`` is one fused multiply-add (``fma``, single rounding);
+* a dense dot product over ``P`` runs in ``L = 32 / itemsize`` lanes (8 float32, 4 float64):
+  lane ``l`` accumulates ``j = l, l + L, ...`` below ``L * (P // L)``, the remaining ``j`` go
+  into lane 0, then the lanes are added in order ``((0 + s_0) + s_1) + ...``;
+* a CSR row into the reservoir sums in 4 partial sums ``(a_0 + a_1) + (a_2 + a_3)``;
+* a batch of ``B >= 64 / itemsize`` states takes the tiled route: each dense row is one
+  sequential ``fma`` chain over the present (nonzero) weights.
+
+Compiled by :func:`torchrc.jit.njit` on first use (private cache), one specialisation per dtype.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from torchrc.jit import njit, numba
+
+__all__ = ["cycle_kernel", "ensure_compiled_helpers", "step_kernel"]
+
+# Helpers called from the kernels: numba dispatchers made by ensure_compiled_helpers() (numba is
+# imported only then), from the plain functions below.
+fma = libm_exp = vexp_wide = vexp_narrow = None
+_dense_dot = _forward1 = _tiles = _clip = _sigmoid_of_negated = None
+
+
+def ensure_compiled_helpers() -> None:
+    """Make the ``fma`` intrinsic and the helper dispatchers (before the first kernel call)."""
+    global fma, libm_exp, vexp_wide, vexp_narrow
+    global _dense_dot, _forward1, _tiles, _clip, _sigmoid_of_negated
+    if fma is not None:
+        return
+    nb = numba()
+    intrinsic = nb.extending.intrinsic
+    from llvmlite import ir
+    from numba.core import cgutils
+
+    @intrinsic
+    def _fma(typingctx, a, b, c):
+        def codegen(context, builder, sig, args):
+            return builder.fma(*args)
+        return a(a, b, c), codegen
+
+    @intrinsic
+    def _exp(typingctx, x):  # the C library's expf / exp, as the C kernel called them
+        def codegen(context, builder, sig, args):
+            f32 = sig.args[0] == nb.float32
+            t = ir.FloatType() if f32 else ir.DoubleType()
+            fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(t, [t]),
+                                                "expf" if f32 else "exp")
+            return builder.call(fn, args)
+        return x(x), codegen
+
+    import llvmlite.binding as llb
+
+    try:
+        llb.load_library_permanently("libmvec.so.1")
+        with open("/proc/cpuinfo") as f:
+            mvec = " avx2" in f.read()
+    except (OSError, RuntimeError):
+        mvec = False
+
+    def make_vexp(wide: bool):
+        @intrinsic
+        def _vexp(typingctx, arr, start):  # arr[start : start + n] = exp(...) in place
+            def codegen(context, builder, sig, args):
+                f32 = sig.args[0].dtype == nb.float32
+                t = ir.FloatType() if f32 else ir.DoubleType()
+                n = (8 if f32 else 4) if wide else (4 if f32 else 2)
+                vt = ir.VectorType(t, n)
+                ary = context.make_array(sig.args[0])(context, builder, args[0])
+                ptr = builder.gep(ary.data, [args[1]])
+                vptr = builder.bitcast(ptr, vt.as_pointer())
+                v = builder.load(vptr, align=4)
+                if mvec:
+                    name = ("_ZGVdN%dv_" if wide else "_ZGVbN%dv_") % n + ("expf" if f32 else "exp")
+                    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(vt, [vt]),
+                                                        name)
+                    r = builder.call(fn, [v])
+                else:
+                    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(t, [t]),
+                                                        "expf" if f32 else "exp")
+                    r = v
+                    for lane in range(n):
+                        r = builder.insert_element(r, builder.call(
+                            fn, [builder.extract_element(v, ir.Constant(ir.IntType(32), lane))]),
+                            ir.Constant(ir.IntType(32), lane))
+                builder.store(r, vptr, align=4)
+                return context.get_dummy_value()
+            return nb.types.none(arr, start), codegen
+        return _vexp
+
+    fma, libm_exp = _fma, _exp
+    vexp_wide, vexp_narrow = make_vexp(True), make_vexp(False)
+    _dense_dot = njit(_dense_dot_py).compiled()
+    _forward1 = njit(_forward1_py).compiled()
+    _tiles = njit(_tiles_py).compiled()
+    _clip = njit(_clip_py).compiled()
+    _sigmoid_of_negated = njit(_sigmoid_of_negated_py).compiled()
+
+
+def _dense_dot_py(w, z, P, lanes):
+    L = lanes.shape[0]
+    for l in range(L):
+        lanes[l] = 0.0
+    nv = (P // L) * L
+    for j0 in range(0, nv, L):
+        for l in range(L):
+            lanes[l] = fma(w[j0 + l], z[j0 + l], lanes[l])
+    for j in range(nv, P):
+        lanes[0] = fma(w[j], z[j], lanes[0])
+    s = lanes.dtype.type(0.0)
+    for l in range(L):
+        s += lanes[l]
+    return s
+
+
+def _forward1_py(w, k, z, out, xr, yr, row_ptr, col, val, gain, bias, O, M, P, lanes):
+    """eq. (2)-(4) for network k and one z (P): out (O), xr, yr (M)."""
+    for i in range(O):
+        out[i] = _dense_dot(w[k, i], z, P, lanes)
+    base = k * M
+    vf = lanes.shape[0]  # iterations per vector of the C compiler's loop (8 float, 4 double)
+    for i in range(M):
+        a0 = z.dtype.type(0.0)
+        a1 = a0
+        a2 = a0
+        a3 = a0
+        p = row_ptr[base + i]
+        e = row_ptr[base + i + 1]
+        n_it = (e - p) // 4
+        n_vec = (n_it // vf) * vf + (vf // 2 if n_it % vf >= vf // 2 else 0)
+        for _ in range(n_vec):  # the C compiler's vectorised part: multiply, then add
+            a0 = a0 + val[p] * z[col[p]]
+            a1 = a1 + val[p + 1] * z[col[p + 1]]
+            a2 = a2 + val[p + 2] * z[col[p + 2]]
+            a3 = a3 + val[p + 3] * z[col[p + 3]]
+            p += 4
+        while p + 3 < e:  # its scalar remainder: fused
+            a0 = fma(val[p], z[col[p]], a0)
+            a1 = fma(val[p + 1], z[col[p + 1]], a1)
+            a2 = fma(val[p + 2], z[col[p + 2]], a2)
+            a3 = fma(val[p + 3], z[col[p + 3]], a3)
+            p += 4
+        while p < e:
+            a0 = fma(val[p], z[col[p]], a0)
+            p += 1
+        xr[i] = (a0 + a1) + (a2 + a3)
+    for i in range(M):
+        yr[i] = -fma(gain[k, i], xr[i], bias[k, i])
+    _sigmoid_of_negated(yr, M, lanes.shape[0])
+
+
+@njit
+def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_res, out,
+                buf, lanes):  # fmt: skip
+    """One step of K networks x B states (``rc_step``): u (Ku, B, R) (Ku = 1: shared), state
+    x_out (K, B, O), y_res (K, B, M); out (K, B, O); buf (K, B, P + 2M) = [z | xr | yr]."""
+    K, B, O = x_out.shape
+    M = y_res.shape[2]
+    R = u.shape[2]
+    P = R + O + M
+    VL = 64 // w.itemsize
+    if B >= VL:
+        _tiles(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_res, out,
+               buf, VL)  # fmt: skip
+        return
+    for k in range(K):
+        ku = k if u.shape[0] > 1 else 0
+        for b in range(B):
+            zs = buf[k, b]
+            for r in range(R):
+                zs[r] = (u[ku, b, r] - centre[r]) / scale[r] if encode else u[ku, b, r]
+            for i in range(O):
+                zs[R + i] = x_out[k, b, i]
+            for i in range(M):
+                zs[R + O + i] = y_res[k, b, i]
+            _forward1(w, k, zs, out[k, b], zs[P: P + M], zs[P + M:], row_ptr, col, val, gain,
+                      bias, O, M, P, lanes)  # fmt: skip
+
+
+def _tiles_py(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_res, out, buf,
+           VL):  # fmt: skip
+    """The tiled route (B >= VL): per tile of VL states, every weight applied to all of them;
+    dense rows as one fma chain over the nonzero weights, CSR rows in 4 partial sums."""
+    K, B, O = x_out.shape
+    M = y_res.shape[2]
+    R = u.shape[2]
+    P = R + O + M
+    zt = np.empty((P, VL), dtype=buf.dtype)
+    acc = np.empty((4, VL), dtype=buf.dtype)
+    one = buf.dtype.type(1.0)
+    for k in range(K):
+        ku = k if u.shape[0] > 1 else 0
+        for b0 in range(0, B, VL):
+            nb = min(VL, B - b0)
+            for c in range(VL):
+                cc = c if c < nb else 0
+                zs = buf[k, b0 + cc]
+                for r in range(R):
+                    zs[r] = (u[ku, b0 + cc, r] - centre[r]) / scale[r] if encode else \
+                        u[ku, b0 + cc, r]
+                for i in range(O):
+                    zs[R + i] = x_out[k, b0 + cc, i]
+                for i in range(M):
+                    zs[R + O + i] = y_res[k, b0 + cc, i]
+                for j in range(P):
+                    zt[j, c] = zs[j]
+            for i in range(O):
+                for c in range(VL):
+                    acc[0, c] = 0.0
+                for j in range(P):
+                    wij = w[k, i, j]
+                    if wij != 0:
+                        for c in range(VL):
+                            acc[0, c] = fma(wij, zt[j, c], acc[0, c])
+                for c in range(nb):
+                    out[k, b0 + c, i] = acc[0, c]
+            for i in range(M):
+                for q in range(4):
+                    for c in range(VL):
+                        acc[q, c] = 0.0
+                p = row_ptr[k * M + i]
+                e = row_ptr[k * M + i + 1]
+                while p + 3 < e:
+                    for q in range(4):
+                        v, j = val[p + q], col[p + q]
+                        for c in range(VL):
+                            acc[q, c] = fma(v, zt[j, c], acc[q, c])
+                    p += 4
+                while p < e:
+                    v, j = val[p], col[p]
+                    for c in range(VL):
+                        acc[0, c] = fma(v, zt[j, c], acc[0, c])
+                    p += 1
+                for c in range(nb):
+                    buf[k, b0 + c, P + i] = (acc[0, c] + acc[1, c]) + (acc[2, c] + acc[3, c])
+            for c in range(nb):  # eq. (4) per state row, as the C kernel's vector loop
+                row = buf[k, b0 + c]
+                for i in range(M):
+                    row[P + M + i] = -fma(gain[k, i], row[P + i], bias[k, i])
+                _sigmoid_of_negated(row[P + M:], M, 32 // buf.itemsize)
+
+
+def _sigmoid_of_negated_py(y, M, L):
+    """``y <- 1 / (1 + exp(y))`` for ``y[:M]`` (the negated arguments), the exponentials in the
+    C kernel's vector pattern: L lanes, then L / 2, then one at a time."""
+    one = y.dtype.type(1.0)
+    i = 0
+    while i + L <= M:
+        vexp_wide(y, i)
+        i += L
+    if i + L // 2 <= M:
+        vexp_narrow(y, i)
+        i += L // 2
+    while i < M:
+        y[i] = libm_exp(y[i])
+        i += 1
+    for i in range(M):
+        y[i] = one / (one + y[i])
+
+
+def _clip_py(v, lo, hi):
+    return lo if v < lo else (hi if v > hi else v)
+
+
+@njit
+def cycle_kernel(w, m_out, pm, row_ptr, col, val, gain, bias, u, d, has_d, x_out, x_res, y_res,
+                 e_prev, has_prev, lr_b, use_b, lr_i, use_i, hyper, a_min, a_max, b_max,
+                 feedback, sq, z_last, outs, has_outs, lanes):  # fmt: skip
+    """T training steps of K networks (``rc_cycle``), state updated in place; see
+    :mod:`torchrc.reservoir.native` for the arguments and equations."""
+    T, R = u.shape
+    K, O = x_out.shape
+    M = y_res.shape[1]
+    P = R + O + M
+    dt = x_out.dtype
+    z = np.empty(P, dtype=dt)
+    out = np.empty(O, dtype=dt)
+    e = np.empty(O, dtype=dt)
+    cf = np.empty(O, dtype=dt)
+    xr = np.empty(M, dtype=dt)
+    vf = lanes.shape[0]
+    n_fb = (O // vf) * vf + (vf // 2 if O % vf >= vf // 2 else 0)
+    for k in range(K):
+        yk = y_res[k]
+        eps = dt.type(hyper[k, 2])
+        h = dt.type(hyper[k, 3])
+        c = dt.type(hyper[k, 4])
+        inv_mu = dt.type(hyper[k, 5])
+        amin, amax, bmax = dt.type(a_min), dt.type(a_max), dt.type(b_max)
+        one = dt.type(1.0)
+        s = 0.0
+        for i in range(O):
+            z[R + i] = x_out[k, i]
+        for i in range(M):
+            z[R + O + i] = yk[i]
+        for t in range(T):
+            for r in range(R):
+                z[r] = u[t, r]
+            _forward1(w, k, z, out, xr, yk, row_ptr, col, val, gain, bias, O, M, P, lanes)
+            if has_outs:
+                for i in range(O):
+                    outs[t, k, i] = out[i]
+            if has_d:
+                for i in range(O):
+                    e[i] = out[i] - d[t, i]
+                    ei = np.float64(e[i])
+                    s = fma(ei, ei, s)
+            if use_b and has_d:  # BPDC on the output rows, with the weights before the update
+                for j in range(len(lanes)):
+                    lanes[j] = 0.0
+                L = lanes.shape[0]
+                nv = (P // L) * L
+                for j0 in range(0, nv, L):
+                    for q in range(L):
+                        j = j0 + q
+                        lanes[q] = fma(z[j] * z[j], pm[k, j], lanes[q])
+                for j in range(nv, P):
+                    lanes[0] = fma(z[j] * z[j], pm[k, j], lanes[0])
+                norm = dt.type(0.0)
+                for q in range(L):
+                    norm += lanes[q]
+                norm += eps
+                alpha = dt.type(-(lr_b[t] * hyper[k, 0]))
+                for i in range(O):
+                    g = e[i]
+                    if feedback and has_prev[k]:  # vectorised part: multiply, then subtract
+                        for s2 in range(n_fb):
+                            g = g - w[k, i, R + s2] * e_prev[k, s2]
+                        for s2 in range(n_fb, O):
+                            g = fma(-w[k, i, R + s2], e_prev[k, s2], g)
+                    cf[i] = alpha * (g / norm)
+                for i in range(O):
+                    ci = cf[i]
+                    for j in range(P):
+                        w[k, i, j] = fma(ci, z[j], w[k, i, j]) * m_out[k, i, j]
+            if use_i:  # IP on gain and bias, with x = xr, y = the new activity
+                eta = dt.type(lr_i[t] * hyper[k, 1])
+                for i in range(M):
+                    tt = yk[i] - h
+                    q = fma(inv_mu * tt, tt, c)
+                    qa = fma(xr[i], q, one / gain[k, i])
+                    gain[k, i] = _clip(fma(eta, qa, gain[k, i]), amin, amax)
+                    bias[k, i] = _clip(fma(eta, q, bias[k, i]), -bmax, bmax)
+            if t == T - 1:
+                for j in range(P):
+                    z_last[k, j] = z[j]
+            for i in range(O):
+                x_out[k, i] = out[i]
+                z[R + i] = out[i]
+            if has_d:
+                for i in range(O):
+                    e_prev[k, i] = e[i]
+                has_prev[k] = 1
+            for i in range(M):
+                z[R + O + i] = yk[i]
+        for i in range(M):
+            x_res[k, i] = xr[i]
+        sq[k] = s
