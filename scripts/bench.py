@@ -93,8 +93,8 @@ def kernel_build_seconds() -> float:
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["TORCHRC_CACHE"] = tmp
         try:
-            t0 = time.perf_counter()  # the numba kernel's first call (compile or cache load)
-            Reservoir.paper(4, 3, 10, seed=0).step(torch.zeros(4))
+            t0 = time.perf_counter()
+            native.build(torch.float32)
             return time.perf_counter() - t0
         finally:
             if old is None:

@@ -194,7 +194,6 @@ def _tiles_py(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out,
     P = R + O + M
     zt = np.empty((P, VL), dtype=buf.dtype)
     acc = np.empty((4, VL), dtype=buf.dtype)
-    one = buf.dtype.type(1.0)
     for k in range(K):
         ku = k if u.shape[0] > 1 else 0
         for b0 in range(0, B, VL):
