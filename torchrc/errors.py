@@ -9,10 +9,11 @@ This module imports nothing from torchrc: every layer may use it.
 
 from __future__ import annotations
 
-__all__ = ["CacheError", "CheckpointError", "ClusterError", "ExtraNotInstalledError",
+__all__ = ["CacheError", "CheckpointError", "ClusterError", "DataError", "ExtraNotInstalledError",
            "KinematicsError", "KinematicsWarning", "MissingPackageError", "OutputBusyError",
-           "OutputPathError", "SearchSpaceError", "StorageError", "StudyMismatchError", "TaskError",
-           "TorchrcError", "TorchrcWarning", "UnknownNameError", "URDFError"]
+           "OutputPathError", "ReadoutError", "ReservoirConfigError", "SearchSpaceError",
+           "StorageError", "StudyMismatchError", "TaskError", "TorchrcError", "TorchrcWarning",
+           "UnknownNameError", "URDFError"]
 
 
 class TorchrcError(Exception):
@@ -86,3 +87,13 @@ class ClusterError(TorchrcError, ConnectionError):
 class TaskError(TorchrcError, RuntimeError):
     """A job run by an executor raised, or its worker died more often than it may be retried."""
 
+class ReservoirConfigError(TorchrcError, ValueError):
+    """A reservoir knob out of range (spectral radius 0 or inf, leak outside (0, 1], ...)."""
+
+
+class ReadoutError(TorchrcError, ValueError):
+    """A readout cannot be fitted (wrong shapes, washout >= length, a singular ridge problem)."""
+
+
+class DataError(TorchrcError, ValueError):
+    """A series or dataset request is invalid (NaN/inf values, bad lengths or parameters)."""
