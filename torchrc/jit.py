@@ -19,14 +19,19 @@ from typing import Any
 
 from torchrc.errors import CacheError, TorchrcWarning
 
-__all__ = ["njit", "numba"]
+__all__ = ["LazyJit", "njit", "numba"]
 
 
 @functools.cache
 def numba():  # noqa: ANN201 - the numba module
-    """The numba module, with its cache folder pointed at torchrc's private one (first call)."""
+    """The numba module (first call imports it and teaches it the lazy wrappers' type)."""
     import numba as nb
+    from numba.core import types
+    from numba.core.typing.typeof import typeof_impl
 
+    # a LazyJit referenced from another compiled function is typed as its dispatcher, so the
+    # kernels can call each other (compiling the callee on demand)
+    typeof_impl.register(LazyJit)(lambda val, c: types.Dispatcher(val.compiled()))
     return nb
 
 
@@ -45,24 +50,32 @@ def _cache_enabled() -> bool:
     return True
 
 
+class LazyJit:
+    """A function compiled by numba on first call (see :func:`njit`); callable from Python and
+    from other compiled functions. ``compiled()`` returns the numba dispatcher, ``py_func`` the
+    Python function."""
+
+    def __init__(self, fn: Callable, options: dict) -> None:
+        functools.update_wrapper(self, fn)
+        self.py_func, self._options, self._dispatcher = fn, options, None
+
+    def compiled(self):  # noqa: ANN201 - a numba dispatcher
+        if self._dispatcher is None:
+            cache = _cache_enabled()
+            self._dispatcher = numba().njit(cache=cache, **self._options)(self.py_func)
+        return self._dispatcher
+
+    def __call__(self, *args):
+        return (self._dispatcher or self.compiled())(*args)
+
+
 def njit(fn: Callable | None = None, **options: Any) -> Callable:
     """Like ``numba.njit(fastmath=False, cache=True)``, compiled on first call.
 
-    Use as ``@njit`` or ``@njit(parallel=False, ...)``. The wrapper's ``.compiled`` returns
-    the numba dispatcher (compiling it if needed).
+    Use as ``@njit`` or ``@njit(parallel=False, ...)``. Returns a :class:`LazyJit`: its
+    ``.compiled()`` returns the numba dispatcher (compiling it if needed); compiled functions
+    may call each other.
     """
     if fn is None:
         return lambda f: njit(f, **options)
-
-    @functools.cache
-    def compiled():
-        cache = _cache_enabled()
-        return numba().njit(cache=cache, **options)(fn)
-
-    @functools.wraps(fn)
-    def call(*args):
-        return compiled()(*args)
-
-    call.compiled = compiled
-    call.py_func = fn
-    return call
+    return LazyJit(fn, options)

@@ -18,23 +18,29 @@ improves with use — no analytic-controller data, no offline retraining::
   skills' presynaptic second moment (:class:`torchrc.optim.ReadoutRLS`,
   :func:`torchrc.hybrid.skill_moment`): the stream is fitted jointly with "keep the old
   answers"; ``protect=`` with BPDC projects each update (OWM, :class:`torchrc.optim.OutputProjection`).
+  :func:`adapter_for` (what ``adapt=True`` uses) makes the no-forgetting rule the default: RLS
+  with the model's own training skill as prior (:func:`trained_skill`).
 * :class:`GradientAdapter` — the fair peer for gradient-trained models (the GRU, the MLP): one
   Adam (or SGD) step per sample on the normalised squared error, truncated to the current step.
 
 Both return the refined trajectory and keep ``history`` (the feed-forward error per sample before
-refinement, eq. 6 in metres) for curves.
+refinement, eq. 6 in metres; the last ``history_size`` samples) for curves. An update that makes
+the weights non-finite raises ``FloatingPointError`` after restoring the weights from before it.
 """
 
 from __future__ import annotations
 
 import torch
 
-from torchrc.data.inputs import as_inputs, split_inputs
+from torchrc.data.inputs import as_inputs, offset_segments, split_inputs
 from torchrc.hybrid.protect import SkillMoment, skill_moment
 from torchrc.optim import BPDC, IntrinsicPlasticity, OutputProjection, ReadoutRLS
 from torchrc.robot.metrics import tool_tip_distances
 
-__all__ = ["GradientAdapter", "ReservoirAdapter", "adapter_for"]
+__all__ = ["GradientAdapter", "ReservoirAdapter", "adapter_for", "runner_for", "trained_skill"]
+
+#: samples of ``history`` kept by default (older ones are dropped)
+HISTORY_SIZE = 100_000
 
 
 class _Adapter:
@@ -54,13 +60,20 @@ class _Adapter:
     starts from a reset) can settle on another attractor (measured: reservoir seed 1 on the
     20 cm x-tool, 0.08 cm in the stream, 29 cm from a reset; ``docs/hybrid.md``). None: never
     (the default: one continuous run, as a control loop).
+
+    ``history_size``: how many samples ``history`` keeps (the newest; None: all).
     """
 
-    def __init__(self, rehearsal=None, reset_every: int | None = None) -> None:
+    def __init__(self, rehearsal=None, reset_every: int | None = None,
+                 history_size: int | None = HISTORY_SIZE) -> None:
         if reset_every is not None and (isinstance(reset_every, bool)
                                         or not isinstance(reset_every, int) or reset_every < 1):
             raise ValueError(f"reset_every must be None or an int >= 1, got {reset_every!r}")
+        if history_size is not None and (isinstance(history_size, bool)
+                                         or not isinstance(history_size, int) or history_size < 1):
+            raise ValueError(f"history_size must be None or an int >= 1, got {history_size!r}")
         self.history: list[float] = []     # eq. (6) error of q_ff per sample (m), stream only
+        self.history_size = history_size
         self.record = True                  # keep ``history`` (one extra FK per sample)
         self.started = False
         self.reset_every = reset_every
@@ -84,6 +97,32 @@ class _Adapter:
         """Learn from the teachers q* (B, n) for the last forward step."""
         raise NotImplementedError
 
+    def guarded(self) -> list[torch.Tensor]:
+        """The tensors an update changes (restored if it makes them non-finite)."""
+        raise NotImplementedError
+
+    def safe_update(self, q_star: torch.Tensor) -> None:
+        """``update``, rolled back (and ``FloatingPointError`` raised) if it diverges."""
+        ts = self.guarded()
+        saved = [t.detach().clone() for t in ts]
+        try:
+            self.update(q_star)
+            if not all(bool(torch.isfinite(t).all()) for t in ts):
+                raise FloatingPointError("the online update made the weights non-finite")
+        except FloatingPointError:
+            with torch.no_grad():
+                for t, v in zip(ts, saved):
+                    t.copy_(v)
+            raise
+
+    def record_error(self, e: float) -> None:
+        """Append one sample to ``history``, dropping the oldest beyond ``history_size``."""
+        h = self.history
+        h.append(e)
+        cap = self.history_size
+        if cap is not None and len(h) > cap + max(1, cap // 8):    # trim in chunks
+            del h[:len(h) - cap]
+
     def track(self, hybrid, targets, offsets, *, steps: int | None = None) -> torch.Tensor:
         """Adaptive tracking: targets (T, 2, 3), offsets (T, 2, 3) or (2, 3) -> q* (T, n)."""
         rb = hybrid.robot
@@ -105,12 +144,12 @@ class _Adapter:
             if self.record:
                 q_ff = rb.clamp(q_ff)
                 e = tool_tip_distances(rb, q_ff[:1], x[:1], d[:1]).mean()
-                self.history.append(float(e))
+                self.record_error(float(e))
             r = hybrid.refine(q_ff, x, d, steps=steps)
             qs.append(r.q[:1])
             res.append(r.residual[:1])
             taken.append(r.steps[:1])
-            self.update(r.q)
+            self.safe_update(r.q)
             self._r_index += 1
         hybrid.last_residual, hybrid.last_steps = torch.cat(res), torch.cat(taken)
         return torch.cat(qs)
@@ -151,8 +190,9 @@ class ReservoirAdapter(_Adapter):
     def __init__(self, model, *, bpdc_lr: float | None = 0.01, ip_lr: float | None = None,
                  eps: float = 0.002, mu: float = 0.1, rehearsal=None, readout: str = "bpdc",
                  protect=None, owm_alpha: float = 1e-3, rls_delta: float = 0.01,
-                 prior_weight: float = 1.0, reset_every: int | None = None) -> None:  # fmt: skip
-        super().__init__(rehearsal, reset_every)
+                 prior_weight: float = 1.0, reset_every: int | None = None,
+                 history_size: int | None = HISTORY_SIZE) -> None:  # fmt: skip
+        super().__init__(rehearsal, reset_every, history_size)
         net = getattr(model, "reservoir", None)
         if net is None:
             raise TypeError(f"{type(model).__name__} has no .reservoir to adapt")
@@ -181,6 +221,10 @@ class ReservoirAdapter(_Adapter):
     def forward_step(self, u_t):
         return self.net.step(u_t.to(self.net.dtype))
 
+    def guarded(self):
+        net = self.net
+        return [net.weight[:, :net.n_outputs], net.gain, net.bias]
+
     def update(self, q_star):
         if self.bpdc is None and self.rls is None and self.ip is None:
             return                          # learning off: the plain control loop
@@ -201,8 +245,9 @@ class GradientAdapter(_Adapter):
     feed-forward models via ``predict_u``); the recurrent state is detached after each step."""
 
     def __init__(self, model, *, lr: float = 1e-4, optimizer: str = "adam",
-                 rehearsal=None, reset_every: int | None = None) -> None:
-        super().__init__(rehearsal, reset_every)
+                 rehearsal=None, reset_every: int | None = None,
+                 history_size: int | None = HISTORY_SIZE) -> None:
+        super().__init__(rehearsal, reset_every, history_size)
         if not isinstance(model, torch.nn.Module):
             raise TypeError(f"{type(model).__name__} is not a torch.nn.Module")
         self.model = model
@@ -213,6 +258,7 @@ class GradientAdapter(_Adapter):
         if opt is None:
             raise ValueError(f"optimizer must be 'adam' or 'sgd', got {optimizer!r}")
         self.opt = opt(params, lr=lr)
+        self._params = params
         self.recurrent = hasattr(model, "step") and hasattr(model, "reset")
         self._q = None
 
@@ -245,13 +291,66 @@ class GradientAdapter(_Adapter):
         if self.recurrent:
             m.detach_state()
 
+    def guarded(self):
+        return self._params
+
+
+class _FeedForward:
+    """The per-sample answer of a model without an online rule (``predict`` on one sample)."""
+
+    def __init__(self, model) -> None:
+        self.model = model
+
+    def begin(self, u0) -> None:
+        pass
+
+    def forward_step(self, u_t):
+        x, d = split_inputs(u_t)
+        return torch.as_tensor(self.model.predict(x, d))
+
+
+def trained_skill(model) -> list:
+    """The skill a model was trained on, as ``(targets (T, 2, 3), offsets (T, 2, 3))`` pairs
+    (one per training offset): its training inputs if the model carries them
+    (``model.skill_inputs`` (T, 12), saved in its checkpoint), else the paper's training set of
+    its robot (the placed training pattern with each training offset)."""
+    u = getattr(model, "skill_inputs", None)
+    if u is not None:
+        u = torch.as_tensor(u, dtype=torch.float64)
+        return [split_inputs(u[s]) for s in offset_segments(u)]
+    from torchrc.data.workspace import placement
+    from torchrc.robot import load_robot
+
+    ws = placement(load_robot(model.robot_name))
+    pattern = ws.training_pattern()
+    return [(pattern, o) for o in ws.train_offsets.values()]
+
 
 def adapter_for(model, **kw):
-    """The natural adapter of a model: BPDC + IP for a reservoir, Adam for the others."""
+    """The natural adapter of a model (what ``adapt=True`` uses; ``kw`` override its settings).
+
+    A reservoir: :class:`ReservoirAdapter` with ``readout="rls"``, its trained skill as the
+    prior (``protect=trained_skill(model)``, so it does not forget) and ``reset_every=256``;
+    pass ``readout="bpdc", protect=None`` for plain BPDC. Others: :class:`GradientAdapter`
+    (Adam)."""
     if model is None:
         raise ValueError("adapt=True needs a model (HybridIK(None, ...) has nothing to adapt)")
     from torchrc.models import ReservoirIK
 
     if isinstance(model, ReservoirIK):
+        kw = {"readout": "rls", "reset_every": 256, **kw}
+        if "protect" not in kw:
+            kw["protect"] = trained_skill(model)
         return ReservoirAdapter(model, **kw)
     return GradientAdapter(model, **kw)
+
+
+def runner_for(model):
+    """An object running a model per sample (``begin(u0)``, ``forward_step(u_t)``) with
+    learning off, for :meth:`HybridIK.step`: the reservoir's own step, a recurrent model's
+    ``step``, otherwise its ``predict`` on the one sample."""
+    if getattr(model, "reservoir", None) is not None:
+        return ReservoirAdapter(model, bpdc_lr=None, ip_lr=None)
+    if isinstance(model, torch.nn.Module) and hasattr(model, "step") and hasattr(model, "reset"):
+        return GradientAdapter(model)
+    return _FeedForward(model)

@@ -14,6 +14,12 @@ null-space pull to the controller's default posture with joint-limit avoidance, 
 limits, the head gaze, and (optionally) the joint-speed limit as a trust region. Because the
 controller's redundancy resolution is history-free, the refined posture is the one the
 controller itself converges to, and the learned guess only has to be close to it.
+
+On the CPU the whole loop (steps until ``tol``, per-query early stop, the tasks and limits) is
+one call of the controller's native route (:mod:`torchrc.robot.native_step`); elsewhere (GPU)
+the torch route of the same step. A control loop calls :meth:`HybridIK.step` once per cycle
+(``reset`` first): one network step, then refinement from the network's guess or the last
+solution, whichever is closer to the targets.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ import torch
 from torchrc.data.inputs import as_inputs, split_inputs
 from torchrc.models.base import IKModule
 from torchrc.robot import WholeBodyController
+from torchrc.robot.inputs import robot_tensor
 from torchrc.robot.tasks import PostureTask
 
 __all__ = ["HybridIK", "RefineResult"]
@@ -39,6 +46,12 @@ class RefineResult(NamedTuple):
     steps: torch.Tensor      # (B,) refinement steps each query took
 
 
+def _check_steps(steps) -> int:
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+        raise ValueError(f"steps must be an int >= 0, got {steps!r}")
+    return int(steps)
+
+
 class HybridIK:
     """Learned inverse kinematics plus up to ``steps`` feedback refinement steps.
 
@@ -46,13 +59,13 @@ class HybridIK:
     ----------
     model : any model of the protocol (``predict(targets (T, 2, 3), offsets) -> (T, n)``:
         reservoir, ESN, MLP, GRU) or ``None`` ("no model": start from the default posture for
-        :meth:`solve`, from the previous solution in :meth:`track`).
+        :meth:`solve`, from the previous solution in :meth:`track` and :meth:`step`).
     robot : the ``ToolKinematics`` the model was trained for.
     steps : maximum refinement steps per query (0: the bare feed-forward answer).
     tol : stop refining a query once both tool tips are within ``tol`` metres.
     controller : the :class:`WholeBodyController` whose step refines (default: a new one with
-        default settings, i.e. the ground-truth controller, with ``backend="auto"``: its numpy
-        route for small CPU batches, the torch route otherwise).
+        default settings, i.e. the ground-truth controller, with ``backend="auto"``). Where it
+        has a native route (CPU) the whole refinement runs there, at any batch size.
     speed_limit : apply the controller's joint-speed limit per step (a trust region of ``dt`` of
         motion per step). Off by default: a refinement step is a solver iteration, not a motion.
     alpha : null-space step per refinement step (default ``1/(1+κ)``, as ``controller.solve``).
@@ -60,15 +73,14 @@ class HybridIK:
 
     def __init__(self, model, robot, steps: int = 3, tol: float = 1e-4, *, controller=None,
                  speed_limit: bool = False, alpha: float | None = None) -> None:
-        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
-            raise ValueError(f"steps must be an int >= 0, got {steps!r}")
+        steps = _check_steps(steps)
         if not (tol > 0 and tol < float("inf")):
             raise ValueError(f"tol must be finite and > 0, got {tol}")
         if model is not None and not callable(getattr(model, "predict", None)):
             raise TypeError(f"model must have predict(targets, offsets) or be None, got "
                             f"{type(model).__name__}")
         self.model, self.robot = model, robot
-        self.steps, self.tol, self.speed_limit = int(steps), float(tol), bool(speed_limit)
+        self.steps, self.tol, self.speed_limit = steps, float(tol), bool(speed_limit)
         self.controller = controller if controller is not None else \
             WholeBodyController(robot, backend="auto")
         if self.controller.robot is not robot and self.controller.robot.joint_names != robot.joint_names:
@@ -77,6 +89,10 @@ class HybridIK:
         self.alpha = 1.0 / (1.0 + s.limit_gain) if alpha is None else float(alpha)
         PostureTask.check_alpha(self.alpha, s.limit_gain)
         self._check_model_robot()
+        #: the online learner of ``step(adapt=True)`` / ``track(adapt=True)`` (made on first use)
+        self.learner = None
+        self._plain = None
+        self.reset()
 
     def _check_model_robot(self) -> None:
         mine = getattr(self.robot, "name", None)
@@ -88,6 +104,11 @@ class HybridIK:
     def __repr__(self) -> str:
         m = "None" if self.model is None else type(self.model).__name__
         return f"HybridIK(model={m}, robot={self.robot.name!r}, steps={self.steps}, tol={self.tol})"
+
+    @property
+    def native(self):
+        """The controller's native route (None off the CPU or with ``backend="torch"``)."""
+        return self.controller.native
 
     # ------------------------------------------------------------------ inputs
     def inputs(self, targets, offsets):
@@ -125,52 +146,44 @@ class HybridIK:
         """Per-hand tool-tip distance (B, 2) in metres, through the robot's forward kinematics."""
         return torch.linalg.vector_norm(self.robot.tool_tips(q, offsets) - targets, dim=-1)
 
+    def _native_ok(self, *ts) -> bool:
+        return self.native is not None and all(
+            t.is_cpu and not (t.requires_grad and torch.is_grad_enabled()) for t in ts)
+
     @torch.no_grad()
     def refine(self, q, targets, offsets, steps: int | None = None) -> RefineResult:
         """Up to ``steps`` controller steps from q (B, n) towards targets (B, 2, 3) / offsets.
 
-        Queries within ``tol`` stop early (they take no further step). Returns the refined q,
-        the per-hand residual (B, 2) in metres and the number of steps each query took.
-        Where the controller's step takes its numpy route (``backend="auto"``, small CPU
-        batches) the whole loop runs on numpy arrays (the same step, no tensor round trips).
+        q is clamped to the joint limits first; queries within ``tol`` stop early (they take no
+        further step). Returns the refined q, the per-hand residual (B, 2) in metres and the
+        number of steps each query took. Any float dtype is accepted (computed in the robot's);
+        NaN/inf, wrong shapes and a negative ``steps`` raise ``ValueError``. On the CPU the
+        whole loop is one native call.
         """
-        steps = self.steps if steps is None else int(steps)
-        ctrl = self.controller
-        n = self.robot.dof
+        steps = self.steps if steps is None else _check_steps(steps)
+        rb, n = self.robot, self.robot.dof
+        q = robot_tensor(rb, q, "q")
+        targets = robot_tensor(rb, targets, "targets")
+        offsets = robot_tensor(rb, offsets, "offsets")
         if q.ndim != 2 or q.shape[1] != n or targets.shape != (q.shape[0], 2, 3) \
                 or offsets.shape != targets.shape:
             raise ValueError(f"refine needs q (B, {n}), targets and offsets (B, 2, 3); got "
                              f"{tuple(q.shape)}, {tuple(targets.shape)}, {tuple(offsets.shape)}")
-        if ctrl.uses_numpy(q, targets, offsets):
-            fast, lo, hi = ctrl.fast_step, ctrl.fast_step.lo, ctrl.fast_step.hi
-            reuse = fast.uses_kinematics   # False: the compiled step computes its own
-            kin = None   # the kinematics of the last residual: the next step starts there
-
-            def residual(q, x, d):
-                nonlocal kin
-                if reuse:
-                    kin = fast.kinematics(q, d)
-                    tips = kin[0]
-                else:
-                    tips = self.robot.tree.numpy_tips_and_jacobian(q, d, False)[0]
-                r = tips - x
-                return np.sqrt((r * r).sum(-1))
-
-            def step(q, x, d, keep):
-                k = fast.select(kin, keep) if reuse else None
-                return fast(q, x, d, self.alpha, self.speed_limit, k)[0]
-
-            q, res, taken = _refine_loop(
-                np.minimum(np.maximum(q.numpy(), lo), hi), targets.numpy(), offsets.numpy(),
-                steps, self.tol, residual, step, np.flatnonzero, lambda B: np.zeros(B, np.int64))
-            return RefineResult(torch.from_numpy(q), torch.from_numpy(res),
-                                torch.from_numpy(taken))
+        if self._native_ok(q, targets, offsets):
+            return self._native_refine(q[:, None], targets, offsets, steps)
+        ctrl = self.controller
         q, res, taken = _refine_loop(
-            self.robot.clamp(q).clone(), targets, offsets, steps, self.tol, self.residual,
-            lambda q, x, d, keep: ctrl.step(q, x, d, self.alpha, limit_speed=self.speed_limit).q,
-            lambda m: m.nonzero().flatten(),
-            lambda B: torch.zeros(B, dtype=torch.long, device=targets.device))
+            rb.clamp(q).clone(), targets, offsets, steps, self.tol, self.residual,
+            lambda q, x, d: ctrl.step(q, x, d, self.alpha, limit_speed=self.speed_limit).q)
         return RefineResult(q, res, taken)
+
+    def _native_refine(self, q0, x, d, steps, chain: bool = False) -> RefineResult:
+        """One native call: q0 (B, K, n) candidate starts, x, d (B, 2, 3) CPU tensors."""
+        q, res, taken = self.native.refine(q0.numpy(), x.numpy(), d.numpy(), steps, self.tol,
+                                           self.alpha, self.speed_limit, chain)
+        dt = self.robot.dtype
+        return RefineResult(torch.from_numpy(q).to(dt), torch.from_numpy(res).to(dt),
+                            torch.from_numpy(taken))
 
     # ------------------------------------------------------------------ public API
     def solve(self, targets, offsets, *, steps: int | None = None) -> torch.Tensor:
@@ -179,19 +192,25 @@ class HybridIK:
         A recurrent model settles on the query as its ``predict`` protocol does; then up to
         ``steps`` refinement steps. ``last_residual`` (2,) holds the per-hand residual (m).
         """
-        x = self._point(targets, "targets")
-        d = self._point(offsets, "offsets")
-        u, x, d = self._validated(x[None], d[None])
-        out = self.refine(self._guess(u, x, d), x, d, steps=steps)
+        steps = self.steps if steps is None else _check_steps(steps)
+        x, d = self._point(targets, "targets"), self._point(offsets, "offsets")
+        if self.model is None and self.native is not None:
+            q0 = self.controller.default_posture.view(1, 1, -1)
+            out = self._native_refine(q0, x[None], d[None], steps)
+        else:
+            u, x, d = self._validated(x[None], d[None])
+            out = self.refine(self._guess(u, x, d), x, d, steps=steps)
         self.last_residual, self.last_steps = out.residual[0], out.steps[0]
         return out.q[0]
 
     def _point(self, v, name) -> torch.Tensor:
-        t = torch.as_tensor(v)
+        """A validated (2, 3) point set in the robot's dtype/device (cheap: one finiteness
+        check)."""
+        t = v if isinstance(v, torch.Tensor) else torch.as_tensor(np.asarray(v, np.float64))
         if t.shape != (2, 3):
-            raise ValueError(f"{name} must have shape (2, 3) for solve, got {tuple(t.shape)} "
+            raise ValueError(f"{name} must have shape (2, 3), got {tuple(t.shape)} "
                              "(use track for sequences)")
-        return t
+        return robot_tensor(self.robot, t, name)
 
     def track(self, targets, offsets, adapt: bool = False, *, steps: int | None = None,
               learner=None) -> torch.Tensor:
@@ -201,11 +220,12 @@ class HybridIK:
         dynamics along the sequence), each refined. Without one: sample t starts from the refined
         solution of sample t-1 (warm start; the first from the default posture).
         ``adapt=True`` additionally trains the model online on its own refined answers
-        (feedback-error learning, :func:`torchrc.hybrid.adapter_for`; ``learner=`` another rule,
-        e.g. ``ReservoirAdapter(model, readout="rls", protect=old_skills)``); afterwards
-        ``model.predict`` is the adapted feed-forward answer.
-        ``last_residual`` (T, 2) and ``last_steps`` (T,) describe the result.
+        (feedback-error learning, :func:`torchrc.hybrid.adapter_for`: for a reservoir, RLS with
+        the trained skill as prior, so it does not forget; ``learner=`` another rule, e.g.
+        ``ReservoirAdapter(model)`` for plain BPDC); afterwards ``model.predict`` is the adapted
+        feed-forward answer. ``last_residual`` (T, 2) and ``last_steps`` (T,) describe the result.
         """
+        steps = self.steps if steps is None else _check_steps(steps)
         if adapt:
             from torchrc.hybrid.adapt import adapter_for
 
@@ -213,8 +233,10 @@ class HybridIK:
             return learner.track(self, targets, offsets, steps=steps)
         u, x, d = self._validated(targets, offsets)
         if self.model is not None:
-            out = self.refine(self._guess(u, x, d), x, d, steps=steps)
-            q, res, taken = out
+            q, res, taken = self.refine(self._guess(u, x, d), x, d, steps=steps)
+        elif self._native_ok(x):
+            q0 = self.controller.default_posture.expand(x.shape[0], 1, -1)
+            q, res, taken = self._native_refine(q0, x, d, steps, chain=True)
         else:
             T = x.shape[0]
             q = torch.empty(T, self.robot.dof, dtype=x.dtype, device=x.device)
@@ -232,35 +254,87 @@ class HybridIK:
         """The model protocol (= ``track`` without adaptation), so every sweep runs on it."""
         return self.track(targets, offsets, adapt=False)
 
+    # ------------------------------------------------------------------ streaming
+    def reset(self) -> None:
+        """Start a new stream: the next :meth:`step` resets and settles the network on its
+        inputs and has no previous solution."""
+        self._q_prev = None
+        self._started = False
 
-def _refine_loop(q, x, d, steps: int, tol: float, residual, step, nonzero, zeros):
-    """The refinement loop on torch tensors or numpy arrays (the ops passed in): q (B, n) is
-    refined in place; -> (q, residual (B, 2), steps taken (B,)). ``step(q, x, d, keep)`` gets the
-    rows of the last ``residual`` call it continues (bool ``keep``) with the active rows. While
-    every query is still active (a single query, typically) the rows are not gathered."""
+    @torch.no_grad()
+    def step(self, targets, offsets, adapt: bool = False, *, steps: int | None = None,
+             learner=None) -> torch.Tensor:
+        """One control cycle: targets (2, 3), offsets (2, 3) -> q (n,).
+
+        One network step on u = [offsets, targets] (the first after :meth:`reset` settles the
+        network as ``predict`` does), then up to ``steps`` refinement steps from the network's
+        guess or the last solution, whichever is closer to the targets (max-hand distance).
+        Without a model: from the last solution (the default posture after ``reset``).
+        ``adapt=True`` also learns from the refined answer (the learner of :meth:`track`,
+        kept in ``self.learner``; ``learner=`` sets it). ``last_residual`` (2,) and
+        ``last_steps`` describe the result.
+        """
+        steps = self.steps if steps is None else _check_steps(steps)
+        x, d = self._point(targets, "targets")[None], self._point(offsets, "offsets")[None]
+        starts = [] if self._q_prev is None else [self._q_prev]
+        runner = None
+        if self.model is not None:
+            runner = self._runner(adapt, learner)
+            u = torch.cat([d.reshape(1, 6), x.reshape(1, 6)], -1)
+            if not self._started:
+                runner.begin(u)
+                self._started = True
+            with torch.enable_grad() if adapt else torch.no_grad():
+                q_ff = runner.forward_step(u).to(self.robot.dtype)
+            starts.insert(0, q_ff.reshape(1, -1))
+        elif not starts:
+            starts = [self.controller.default_posture[None]]
+        q0 = torch.stack(starts, 1)                                     # (1, K, n)
+        if self._native_ok(x):
+            out = self._native_refine(q0, x, d, steps)
+        else:
+            res0 = torch.stack([self.residual(self.robot.clamp(s), x, d).amax(-1)
+                                for s in starts])
+            out = self.refine(starts[int(res0.argmin())], x, d, steps=steps)
+        if adapt:
+            with torch.enable_grad():
+                runner.update(out.q)
+        self._q_prev = out.q
+        self.last_residual, self.last_steps = out.residual[0], out.steps[0]
+        return out.q[0]
+
+    def _runner(self, adapt: bool, learner):
+        """The object that runs the network per step: the learner (adapt=True) or a learner
+        with learning off; both act on the same network state."""
+        from torchrc.hybrid.adapt import adapter_for, runner_for
+
+        if adapt:
+            if learner is not None:
+                self.learner = learner
+            elif self.learner is None:
+                self.learner = adapter_for(self.model)
+            return self.learner
+        if learner is not None:
+            return learner
+        if self._plain is None:
+            self._plain = runner_for(self.model)
+        return self._plain
+
+
+def _refine_loop(q, x, d, steps: int, tol: float, residual, step):
+    """The refinement loop on torch tensors (the GPU / torch route): q (B, n) is refined in
+    place; -> (q, residual (B, 2), steps taken (B,)). Only the active queries are stepped."""
     B = q.shape[0]
-    taken = zeros(B)
+    taken = torch.zeros(B, dtype=torch.long, device=q.device)
     res = residual(q, x, d)
-    keep = (res > tol).any(-1)
-    active = None if keep.all() else nonzero(keep)     # None: all B rows
+    active = (res > tol).any(-1).nonzero().flatten()
     for _ in range(steps):
-        if active is None:
-            q = step(q, x, d, keep)
-            taken += 1
-            res = residual(q, x, d)
-            keep = (res > tol).any(-1)
-            if not keep.any():
-                break
-            if not keep.all():
-                active = nonzero(keep)
-            continue
         if active.shape[0] == 0:
             break
-        qa = step(q[active], x[active], d[active], keep)
+        qa = step(q[active], x[active], d[active])
         q[active] = qa
         taken[active] += 1
         ra = residual(qa, x[active], d[active])
         res[active] = ra
-        keep = (ra > tol).any(-1)
-        active = active[keep]
+        active = active[(ra > tol).any(-1)]
     return q, res, taken

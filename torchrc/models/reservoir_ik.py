@@ -36,6 +36,8 @@ from torchrc.reservoir.online import make_learners, run_epoch, steps_per_epoch
 __all__ = ["ReservoirIK"]
 
 _ENCODINGS = ("raw", "standard")
+#: checkpoint entry holding ``ReservoirIK.skill_inputs``
+SKILL_KEY = "torchrc_skill_inputs"
 
 
 class ReservoirIK(IKModule):
@@ -80,6 +82,9 @@ class ReservoirIK(IKModule):
                                    init_range=init_range, seed=seed, state_range=state_range,
                                    settle_steps=settle_steps)
         self._encoding_set = input_encoding == "raw"
+        #: the training inputs u (T, 12) (float64, CPU), kept with the checkpoint: the skill the
+        #: online adaptation protects (``torchrc.hybrid.adapter_for``); None before training
+        self.skill_inputs: torch.Tensor | None = None
 
     # ------------------------------------------------------------------ protocol
     def predict_u(self, u: torch.Tensor) -> torch.Tensor:
@@ -89,6 +94,19 @@ class ReservoirIK(IKModule):
 
     def forward(self, u_seq: torch.Tensor) -> torch.Tensor:
         return self.reservoir(u_seq)
+
+    # ------------------------------------------------------------------ checkpoint
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        super().on_save_checkpoint(checkpoint)
+        if self.skill_inputs is not None:
+            checkpoint[SKILL_KEY] = self.skill_inputs
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        super().on_load_checkpoint(checkpoint)
+        u = checkpoint.get(SKILL_KEY)
+        if isinstance(u, torch.Tensor) and u.ndim == 2 and u.shape[-1] == 12 \
+                and torch.isfinite(u).all():
+            self.skill_inputs = u.to("cpu", torch.float64)
 
     # ------------------------------------------------------------------ training
     def configure_optimizers(self):
@@ -124,6 +142,8 @@ class ReservoirIK(IKModule):
                              f"{tuple(u.shape)}, {tuple(d.shape)} (use PaperData(mode='sequence'))")
         if not self._encoding_set:
             self._set_encoding(u)
+        if self.skill_inputs is None:
+            self.skill_inputs = u.detach().to("cpu", torch.float64).clone()
         bpdc, ip = self._learners
         scheds = self.lr_schedulers() or []
         scheds = scheds if isinstance(scheds, list) else [scheds]

@@ -38,9 +38,9 @@ from typing import NamedTuple
 
 import torch
 
-from torchrc.robot.fast_step import NumpyStep
 from torchrc.robot.inputs import per_joint, prepare_sequence, robot_tensor
 from torchrc.robot.kinematics import FAST_BATCH, ToolKinematics
+from torchrc.robot.native_step import NativeStep
 from torchrc.robot.settings import DEFAULT_POSTURE, DEFAULT_WEIGHTS, ControllerSettings
 from torchrc.robot.tasks import GazeTask, JointLimits, PostureTask, ToolTipTask, VelocityLimit
 
@@ -82,9 +82,9 @@ class WholeBodyController:
     default_posture : dict name -> value or (n,); default the robot description's, else
         ``DEFAULT_POSTURE`` (clamped into the limits; unknown joints 0).
     backend : ``"torch"`` (default, the reference: the ground truth of the paper runs),
-        ``"numpy"`` (the same step on numpy arrays, :mod:`torchrc.robot.fast_step`, for CPU
-        tensors without gradients; several times faster at small batches) or ``"auto"`` (numpy
-        for CPU batches of at most ``FAST_BATCH`` = 8, torch otherwise).
+        ``"native"`` (the same step compiled by numba, :mod:`torchrc.robot.native_step`, for
+        CPU tensors without gradients; ``"numpy"`` is its former name) or ``"auto"`` (native
+        for CPU batches of at most ``FAST_BATCH``, torch otherwise).
     **settings : any field of ``ControllerSettings`` (rate_hz, substeps, damping, ...).
 
     Main methods: ``track(targets, offsets)`` (follow a 5 Hz target sequence, record q per
@@ -96,8 +96,9 @@ class WholeBodyController:
 
     def __init__(self, robot: ToolKinematics, *, weights=None, default_posture=None,
                  backend: str = "torch", **settings):
-        if backend not in ("torch", "numpy", "auto"):
-            raise ValueError(f"backend must be 'torch', 'numpy' or 'auto', got {backend!r}")
+        if backend not in ("torch", "native", "numpy", "auto"):
+            raise ValueError(f"backend must be 'torch', 'native' or 'auto', got {backend!r}")
+        backend = "native" if backend == "numpy" else backend
         self.robot = robot
         self.backend = backend
         names = robot.joint_names
@@ -135,14 +136,16 @@ class WholeBodyController:
             par, S = tree.joint_origin(gaze)
             self.gaze_task = GazeTask(gaze, self.gaze_index, par, S[:3, 3].clone(),
                                       float(self.max_speed[self.gaze_index]) * self.dt)
-        self._task_mask = (tree.tip_mask.sum(0) > 0).to(dt)   # joints that move a tip
+        #: (n,) 1 for the joints of the tool-tip task (those that move a tip, not the gaze)
+        self.task_mask = (tree.tip_mask.sum(0) > 0).to(dt)
         if self.gaze_index is not None:
-            self._task_mask[self.gaze_index] = 0.0
+            self.task_mask[self.gaze_index] = 0.0
         self._eye6 = torch.eye(6, dtype=dt, device=dev)
-        self._winv = self._task_mask / self.weights
-        #: the numpy route of ``step`` (``NumpyStep``; None for backend "torch" or off the CPU)
-        self.fast_step = NumpyStep(self, self._task_mask, self._winv) \
-            if backend != "torch" and robot.device.type == "cpu" else None
+        #: (n,) W⁻¹ of the tool-tip task: task_mask / weights
+        self.inverse_weights = self.task_mask / self.weights
+        #: the native route of ``step`` (``NativeStep``; None for backend "torch" or off the CPU)
+        self.native = NativeStep(self) if backend != "torch" and robot.device.type == "cpu" \
+            else None
         self.last_residual: torch.Tensor | None = None
 
     # -------------------------------------------------------------------- helpers
@@ -213,10 +216,9 @@ class WholeBodyController:
                              f"{tuple(q.shape)}, {tuple(targets.shape)}, {tuple(offsets.shape)}")
         if alpha is None:
             alpha = self.nullspace_step
-        fast = self.fast_step
-        if fast is not None and self.uses_numpy(q, targets, offsets):
-            qn, e, dq = fast(q.numpy(), targets.numpy(), offsets.numpy(), alpha, limit_speed)
-            return Step(torch.from_numpy(qn), torch.from_numpy(e), torch.from_numpy(dq))
+        if self.uses_native(q, targets, offsets):
+            out = self.native(q.numpy(), targets.numpy(), offsets.numpy(), alpha, limit_speed)
+            return Step(*(torch.from_numpy(a).to(q.dtype) for a in out))
         s, lim = self.settings, self.limits
         B = q.shape[0]
         e, J, Tw = self.robot.tree.tips_and_jacobian(q, offsets)
@@ -226,8 +228,8 @@ class WholeBodyController:
         shift = torch.stack([self.tool_tips.damping_sq(err2),
                              err2.new_full((B,), s.nullspace_eps)])           # (2, B)
         # null-space objective: pull to the default posture + joint-limit avoidance (W⁻¹∇H)
-        z = (alpha * self._task_mask) * (self.posture.pull(q) + lim.gain * lim.penetration(q))
-        winv = self._winv
+        z = (alpha * self.task_mask) * (self.posture.pull(q) + lim.gain * lim.penetration(q))
+        winv = self.inverse_weights
         locked = None
         for _ in range(2):  # a second pass only when a joint would leave its limits
             JW = J * winv.unsqueeze(-2)                                          # (B, 6, n)
@@ -261,17 +263,17 @@ class WholeBodyController:
                                          lim.upper[g.index])
         return Step(qn, err2.sqrt(), qn - q)
 
-    def uses_numpy(self, q, targets, offsets) -> bool:
-        """Whether ``step`` takes the numpy route (``fast_step``) for these tensors: backend
-        "numpy" or "auto" (batch <= FAST_BATCH), CPU tensors in the robot's dtype, no grad."""
-        if self.fast_step is None:
+    def uses_native(self, q, targets, offsets) -> bool:
+        """Whether ``step`` takes the native route (``native``) for these tensors: backend
+        "native" or "auto" (batch <= FAST_BATCH), CPU tensors in the robot's dtype, no grad."""
+        if self.native is None:
             return False
         dt = self.robot.dtype
         return (q.dtype is dt and targets.dtype is dt and offsets.dtype is dt
                 and q.is_cpu and targets.is_cpu and offsets.is_cpu
                 and not (torch.is_grad_enabled() and (q.requires_grad or targets.requires_grad
                                                       or offsets.requires_grad))
-                and (self.backend == "numpy" or q.shape[0] <= FAST_BATCH))
+                and (self.backend == "native" or q.shape[0] <= FAST_BATCH))
 
     def _residual(self, q, targets, d):
         """Per-hand tool-tip distance (..., 2)."""

@@ -1,166 +1,196 @@
-"""The robot's optional compiled kernels: the tree's forward kinematics and the controller step.
+"""The native (numba) evaluation of the kinematic tree: every node, the tool tips, the Jacobian.
 
-At batch 1 the numpy route (:class:`torchrc.robot.tree_numpy.NumpyTree`) is ~30 small array
-operations, each a microsecond of interpreter overhead for a few dozen multiply-adds. This module
-evaluates the same tree (the same nodes, constants and equations, ``kernel.c``, package data
-next to this file) in one C call: the forward kinematics of every node, both tool tips and the
-(6, n) tool-tip Jacobian (:class:`NativeTree`). On top of it, :class:`NativeStep` is one step of
-the whole-body controller in one C call — the numpy route of :mod:`torchrc.robot.fast_step`
-(the same equations, in the same order) without its ~60 array operations. The library is built on first use by the system C compiler, cached and
-verified by :mod:`torchrc.build` (a private cache folder, SHA-256 checked before loading), and
-called through ``ctypes``. Float64 only; results equal the numpy and torch routes to float
-rounding (FMA, summation order, Cholesky instead of LU), tested in ``tests/test_fast_step.py``.
+At batch 1 torch's per-operation overhead dominates the tree's few hundred multiply-adds, so the
+fast route evaluates the same tree (built from the public :meth:`KinematicTree.motion`
+description) in compiled loops (:func:`torchrc.jit.njit`, cached in torchrc's private folder).
+Only the moving frames above the output frames are nodes; fixed frames are folded into constant
+transforms C (from the nearest moving ancestor). Per node i (parents before children) and
+sample, with θ = k_i q[src_i] + c_i (mimic joints: k, c)::
 
-Control: ``TORCHRC_NATIVE=0`` disables it (numpy route), like the reservoir's kernel; without a
-working compiler or a trusted cache :func:`load` returns None (a warning says why, once) and the
-numpy route runs.
+    L_i   = sin θ B_i0 + (1 - cos θ) B_i1 + θ B_i2 + B_i3     local transform (4x4), B from C
+    W_i   = W_par(i) L_i                                      world transform
+    e_h   = R_{N+h} d_h + p_{N+h}                             tool tip h = 0, 1 (eq. 1)
+    a_i   = R_i axis_i,   col_hi = rev_hi a_i × (e_h - p_i) + pris_hi a_i
+    J[3h + r, j] = Σ_i col_hi[r] colmap[i, j]                 (6, n) tool-tip Jacobian
+
+Nodes ``N, N + 1`` are the tool-tip links, ``N + 2, ...`` the requested extra frames (e.g. the
+gaze joint's parent), the last node the identity. Equal to the torch route
+(:meth:`KinematicTree.tips_and_jacobian`) to float rounding; ``tests/test_native.py``.
 """
 
 from __future__ import annotations
 
-import ctypes
-import os
-import threading
-import warnings
-from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from torchrc.build import compile_library, dlopen
+from torchrc.jit import njit
 
-__all__ = ["NativeStep", "NativeTree", "load"]
+if TYPE_CHECKING:
+    from torchrc.robot.tree import KinematicTree
 
-_SOURCE = Path(__file__).with_name("kernel.c")
-_lib = None
-_tried = False
-_fds: list[int] = []      # descriptors of the loaded library (see torchrc.build.dlopen)
-_lock = threading.Lock()
+__all__ = ["NativeTree", "TreeArrays", "fk", "jacobian", "tree_kernel"]
 
 
-def load():
-    """The compiled library, building it on first use; None when disabled or unavailable."""
-    global _lib, _tried
-    if os.environ.get("TORCHRC_NATIVE", "1") == "0":
-        return None
-    with _lock:
-        if _tried:
-            return _lib
-        _tried = True
-        try:
-            path, fd = compile_library(_SOURCE, "tree", variants=(([], ["-lm"]),))
-            _fds.append(fd)
-            lib = dlopen(path, fd)
-            vp, i64 = ctypes.c_void_p, ctypes.c_int64
-            lib.tree_fk.argtypes = [vp, i64, vp, vp, vp, i64]
-            lib.tree_fk.restype = ctypes.c_int
-            lib.ctrl_step.argtypes = [vp, vp, i64, vp, vp, vp, ctypes.c_double, i64, vp, vp, vp,
-                                      vp]
-            lib.ctrl_step.restype = ctypes.c_int
-            _lib = lib
-        except (OSError, RuntimeError) as exc:  # CacheError is a RuntimeError
-            warnings.warn(f"torchrc.robot.native: compiled kernel unavailable ({exc}); "
-                          "using numpy", RuntimeWarning, stacklevel=3)
-        return _lib
+class TreeArrays(NamedTuple):
+    """The flattened tree (M = N + E + 1 nodes) the kernels read."""
+
+    src: np.ndarray      # (M,) int64 joint (column of q) of each node
+    kc: np.ndarray       # (M, 2) θ = k q[src] + c
+    basis: np.ndarray    # (M, 4, 16) local transform = [sin θ, 1 - cos θ, θ, 1] @ basis
+    par: np.ndarray      # (M,) int64 parent node (M - 1: the identity)
+    axes: np.ndarray     # (N, 3) joint axis in its frame
+    rev: np.ndarray      # (2, N) 1 where a revolute node is above tip h
+    pris: np.ndarray     # (2, N) 1 where a prismatic node is above tip h
+    colmap: np.ndarray   # (N, n) node -> joint columns (mimic multipliers summed)
 
 
-def reset() -> None:
-    """Forget the loaded library: the next :func:`load` checks the cache again (for tests)."""
-    global _lib, _tried
-    with _lock:
-        _lib, _tried = None, False
+@njit
+def fk(t, q, W):
+    """World transforms W (M, 16) of every node for one sample q (n,)."""
+    M = t.src.shape[0]
+    for k in range(16):
+        W[M - 1, k] = 0.0
+    W[M - 1, 0] = W[M - 1, 5] = W[M - 1, 10] = W[M - 1, 15] = 1.0
+    L = np.empty(16)
+    for i in range(M - 1):
+        th = t.kc[i, 0] * q[t.src[i]] + t.kc[i, 1]
+        c0, c1 = np.sin(th), 1.0 - np.cos(th)
+        for k in range(16):
+            L[k] = c0 * t.basis[i, 0, k] + c1 * t.basis[i, 1, k] + th * t.basis[i, 2, k] \
+                + t.basis[i, 3, k]
+        p = t.par[i]
+        for r in range(4):
+            for c in range(4):
+                W[i, 4 * r + c] = W[p, 4 * r] * L[c] + W[p, 4 * r + 1] * L[4 + c] \
+                    + W[p, 4 * r + 2] * L[8 + c] + W[p, 4 * r + 3] * L[12 + c]
 
 
-def _addr(a: np.ndarray) -> int:
-    return a.__array_interface__["data"][0]
+@njit
+def tips(t, W, d, e):
+    """Tool tips e (2, 3) from the world transforms W (M, 16) and offsets d (2, 3)."""
+    N = t.axes.shape[0]
+    for h in range(2):
+        T = W[N + h]
+        for r in range(3):
+            e[h, r] = T[4 * r] * d[h, 0] + T[4 * r + 1] * d[h, 1] + T[4 * r + 2] * d[h, 2] \
+                + T[4 * r + 3]
 
 
-class _Tree(ctypes.Structure):
-    _fields_ = [("M", ctypes.c_int64), ("N", ctypes.c_int64), ("E", ctypes.c_int64),
-                ("n", ctypes.c_int64)] + [
-        (k, ctypes.c_void_p) for k in ("src", "kc", "basis", "par", "axes", "rev", "pris",
-                                       "colmap")]
+@njit
+def jacobian(t, W, e, J):
+    """Tool-tip Jacobian J (6, n) from W (M, 16) and the tips e (2, 3)."""
+    N, n = t.axes.shape[0], J.shape[1]
+    J[:] = 0.0
+    for i in range(N):
+        T = W[i]
+        a0 = T[0] * t.axes[i, 0] + T[1] * t.axes[i, 1] + T[2] * t.axes[i, 2]
+        a1 = T[4] * t.axes[i, 0] + T[5] * t.axes[i, 1] + T[6] * t.axes[i, 2]
+        a2 = T[8] * t.axes[i, 0] + T[9] * t.axes[i, 1] + T[10] * t.axes[i, 2]
+        for h in range(2):
+            rv, pr = t.rev[h, i], t.pris[h, i]
+            if rv == 0.0 and pr == 0.0:
+                continue
+            l0, l1, l2 = e[h, 0] - T[3], e[h, 1] - T[7], e[h, 2] - T[11]
+            c0 = rv * (a1 * l2 - a2 * l1) + pr * a0
+            c1 = rv * (a2 * l0 - a0 * l2) + pr * a1
+            c2 = rv * (a0 * l1 - a1 * l0) + pr * a2
+            for j in range(n):
+                m = t.colmap[i, j]
+                if m != 0.0:
+                    J[3 * h, j] += c0 * m
+                    J[3 * h + 1, j] += c1 * m
+                    J[3 * h + 2, j] += c2 * m
+
+
+@njit
+def tree_kernel(t, q, d, want_jacobian, e_out, J_out, W_out):
+    """q (B, n), d (B, 2, 3) -> e_out (B, 2, 3), J_out (B, 6, n) (if ``want_jacobian``),
+    W_out (E - 2, B, 16) the extra frames."""
+    M = t.src.shape[0]
+    N = t.axes.shape[0]
+    W = np.empty((M, 16))
+    for b in range(q.shape[0]):
+        fk(t, q[b], W)
+        tips(t, W, d[b], e_out[b])
+        if want_jacobian:
+            jacobian(t, W, e_out[b], J_out[b])
+        for k in range(W_out.shape[0]):
+            W_out[k, b] = W[N + 2 + k]
 
 
 class NativeTree:
-    """The compiled evaluation of a ``NumpyTree``'s constants (float64).
+    """A :class:`~torchrc.robot.tree.KinematicTree` flattened for the native kernels, with the
+    extra output frames ``extra`` (positions in the tree's level order). ``arrays`` is the
+    :class:`TreeArrays` the kernels take; ``N`` moving nodes, ``E`` output frames."""
 
-    Parameters: the numpy route's arrays — ``src`` (M,), ``affine`` ((M, 1), (M, 1)) or None,
-    ``basis`` (M, 4, 16), ``parent`` (M,) (the first jump), ``axes`` (N, 3), ``rev_mask``,
-    ``pris_mask`` (2, N) or None, ``colmap`` (N, n); ``N`` moving nodes, ``E`` output frames.
-    """
+    def __init__(self, tree: KinematicTree, extra: tuple = ()) -> None:
+        mo = tree.motion()
+        S = mo.static.detach().cpu().numpy().astype(np.float64)
+        parent, n = tree.parent, tree.dof
+        motion = mo.frames
+        outs = list(tree.tip_index) + list(extra)                          # output frames
+        up = {i for t in outs for i in _path(parent, t)}                   # frames above them
+        nodes = [f for f in range(len(parent)) if f in up and f in motion]
 
-    def __init__(self, lib, *, src, affine, basis, parent, axes, rev_mask, pris_mask, colmap,
-                 N: int, E: int) -> None:
-        self.fn, self.fn_step = lib.tree_fk, lib.ctrl_step
-        f64 = np.float64
-        self.M, self.N, self.E, self.n = M, _, _, n = N + E + 1, N, E, colmap.shape[1]
-        # keep the constants alive: the C call reads them through their addresses
-        self._c = c = dict(
-            src=np.ascontiguousarray(src, np.int64),
-            kc=None if affine is None else np.ascontiguousarray(
-                np.concatenate([affine[0], affine[1]], 1), f64),
-            basis=np.ascontiguousarray(basis, f64).reshape(M, 4, 16),
-            par=np.ascontiguousarray(parent, np.int64),
-            axes=np.ascontiguousarray(axes, f64).reshape(N, 3),
-            rev=np.ascontiguousarray(rev_mask, f64).reshape(2, N),
-            pris=None if pris_mask is None else np.ascontiguousarray(pris_mask, f64).reshape(2, N),
-            colmap=np.ascontiguousarray(colmap, f64))
-        self._tree = _Tree(M, N, E, n, *(None if c[k] is None else _addr(c[k]) for k in (
-            "src", "kc", "basis", "par", "axes", "rev", "pris", "colmap")))
-        self._ref = ctypes.byref(self._tree)
+        def anchor(f):  # nearest moving ancestor of frame f, and the fixed transform to f
+            C, i = S[f], parent[f]
+            while i >= 0 and i not in nodes:
+                C, i = S[i] @ C, parent[i]
+            return i, C
 
-    @property
-    def ref(self):
-        """The C description of the tree (``ctypes.byref`` of its struct), for the step kernel."""
-        return self._ref
+        pos = {f: k for k, f in enumerate(nodes)}
+        N, E = len(nodes), len(outs)
+        M = N + E + 1
+        anc = [anchor(f) for f in nodes]
+        C = np.stack([c for _, c in anc]) if N else np.zeros((0, 4, 4))
+        mi = [motion.index(f) for f in nodes]          # motion index: < n actuated, else mimic
+        axes = mo.axes.detach().cpu().numpy().astype(np.float64)[mi].reshape(N, 3)
+        rev = np.array([mo.revolute[m] for m in mi], dtype=bool)
+        K = np.zeros((N, 3, 3))
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
+        K = (K - K.transpose(0, 2, 1)) * rev[:, None, None]
+        outs_anc = [anchor(f) if f not in pos else (f, np.eye(4)) for f in outs]
+        basis = np.zeros((M, 4, 4, 4))
+        basis[:N, 0, :3, :3] = C[:, :3, :3] @ K
+        basis[:N, 1, :3, :3] = C[:, :3, :3] @ K @ K
+        basis[:N, 2, :3, 3] = (C[:, :3, :3] @ axes[:, :, None])[..., 0] * ~rev[:, None]
+        basis[:N, 3] = C
+        basis[N:N + E, 3] = np.stack([c for _, c in outs_anc])
+        basis[M - 1, 3] = np.eye(4)
+        kc = np.array([mo.affine[m] for m in mi] + [(0.0, 0.0)] * (E + 1)).reshape(M, 2)
+        colmap = np.zeros((N, n))
+        for i, m in enumerate(mi):
+            colmap[i, mo.source[m]] += mo.affine[m][0]
+        par = [pos[a] if a >= 0 else M - 1 for a, _ in anc]
+        par += [pos.get(a, M - 1) for a, _ in outs_anc] + [M - 1]
+        above = np.array([[float(f in _path(parent, t)) for f in nodes] for t in tree.tip_index])
+        self.arrays = TreeArrays(
+            src=np.array([mo.source[m] for m in mi] + [0] * (E + 1), dtype=np.int64),
+            kc=np.ascontiguousarray(kc), basis=np.ascontiguousarray(basis.reshape(M, 4, 16)),
+            par=np.array(par, dtype=np.int64), axes=np.ascontiguousarray(axes),
+            rev=np.ascontiguousarray(above * rev), pris=np.ascontiguousarray(above * ~rev),
+            colmap=colmap)
+        self.N, self.E, self.n = N, E, n
 
-    def __call__(self, q: np.ndarray, d: np.ndarray, jacobian: bool = True):
-        """q (B, n), d (B, 2, 3) -> tips (B, 2, 3), J (B, 6, n) or None, W (M, B, 4, 4)."""
-        B, M, n = q.shape[0], self.M, self.n
+    def tips_and_jacobian(self, q: np.ndarray, d: np.ndarray, jacobian: bool = True) -> tuple:
+        """q (B, n), d (B, 2, 3) float64 -> tips (B, 2, 3), J (B, 6, n) (or None)[, the extra
+        frames' world transforms (E - 2, B, 4, 4) when there are any]."""
+        B = q.shape[0]
         q = np.ascontiguousarray(q, np.float64)
         d = np.ascontiguousarray(d, np.float64)
-        nw, nt = M * B * 16, B * 6
-        out = np.empty(nw + nt + (nt * n if jacobian else 0))
-        self.fn(self._ref, B, _addr(q), _addr(d), _addr(out), int(jacobian))
-        J = out[nw + nt:].reshape(B, 6, n) if jacobian else None
-        return out[nw:nw + nt].reshape(B, 2, 3), J, out[:nw].reshape(M, B, 4, 4)
+        e = np.empty((B, 2, 3))
+        J = np.empty((B, 6, self.n) if jacobian else (0, 6, self.n))
+        W = np.empty((self.E - 2, B, 16))
+        tree_kernel(self.arrays, q, d, jacobian, e, J, W)
+        out = (e, J if jacobian else None)
+        return (*out, W.reshape(self.E - 2, B, 4, 4)) if self.E > 2 else out
 
 
-class _Ctrl(ctypes.Structure):
-    _fields_ = [("n", ctypes.c_int64), ("gaze", ctypes.c_int64), ("gaze_node", ctypes.c_int64)] + [
-        (k, ctypes.c_double) for k in ("lam0_sq", "c_e", "eps", "gain", "gaze_step")] + [
-        (k, ctypes.c_void_p) for k in ("mask", "winv", "q_def", "lo", "hi", "lo_m", "hi_m",
-                                       "step_limit", "gaze_offset")]
-
-
-class NativeStep:
-    """One controller step in C on a :class:`NativeTree` (whose node ``gaze_node`` is the gaze
-    joint's parent frame). ``arrays``: the step's constants as float64 arrays (n,) — ``mask``,
-    ``winv``, ``q_def``, ``lo``, ``hi``, ``lo_m``, ``hi_m``, ``step_limit`` — and
-    ``gaze_offset`` (3,) or None; ``scalars``: ``lam0_sq``, ``c_e``, ``eps``, ``gain``,
-    ``gaze_step``; ``gaze``: the gaze joint's index or -1."""
-
-    def __init__(self, tree: NativeTree, *, arrays: dict, scalars: dict, gaze: int,
-                 gaze_node: int) -> None:
-        self.tree, self.fn = tree, tree.fn_step
-        self._c = c = {k: np.ascontiguousarray(v, np.float64) for k, v in arrays.items()
-                       if v is not None}
-        self._ctrl = _Ctrl(tree.n, gaze, gaze_node, *(float(scalars[k]) for k in (
-            "lam0_sq", "c_e", "eps", "gain", "gaze_step")), *(
-            _addr(c[k]) if k in c else None for k in ("mask", "winv", "q_def", "lo", "hi", "lo_m",
-                                                      "hi_m", "step_limit", "gaze_offset")))
-        self._ref = ctypes.byref(self._ctrl)
-
-    def __call__(self, q, targets, offsets, alpha: float, limit_speed: bool):
-        """q (B, n), targets, offsets (B, 2, 3) -> (q_new, |err| before, dq), or None when a
-        system was not positive definite (the caller uses another route)."""
-        B, n, M = q.shape[0], self.tree.n, self.tree.M
-        q = np.ascontiguousarray(q, np.float64)
-        x = np.ascontiguousarray(targets, np.float64)
-        d = np.ascontiguousarray(offsets, np.float64)
-        work = np.empty(M * B * 16 + B * 6 + B * 6 * n)
-        out = np.empty(B * (2 * n + 1))
-        qn, dq, err = out[:B * n].reshape(B, n), out[B * n:2 * B * n].reshape(B, n), out[2 * B * n:]
-        rc = self.fn(self.tree.ref, self._ref, B, _addr(q), _addr(x), _addr(d), float(alpha),
-                     int(limit_speed), _addr(work), _addr(qn), _addr(err), _addr(dq))
-        return None if rc else (qn, err, dq)
+def _path(parent, f) -> list[int]:
+    """Frame f and its ancestors."""
+    out = []
+    while f >= 0:
+        out.append(f)
+        f = parent[f]
+    return out

@@ -27,9 +27,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
 import torch
-
-from torchrc.robot.tree_numpy import NumpyTree
 
 __all__ = ["KinematicTree"]
 
@@ -189,7 +188,7 @@ class KinematicTree:
         self._sel = sel.view(n, 3 * F)
         self._th0 = th0.view(3 * F) if mim else None
         self._buf = None
-        self._numpy = None
+        self._native: dict = {}
         T0 = torch.zeros(F, 4, 4, dtype=dt, device=dev)
         T0[:, :3, :3] = S_R
         T0[:, :3, 3] = S_p
@@ -199,7 +198,7 @@ class KinematicTree:
     # ------------------------------------------------------------------ structure
     def motion(self) -> TreeMotion:
         """The static transforms and the moving joints of the tree, for other evaluations of
-        it (the numpy route, :mod:`torchrc.robot.tree_numpy`)."""
+        it (the native route, :mod:`torchrc.robot.native`)."""
         return TreeMotion(self._S, self._motion_frames.tolist(), self._motion_axes,
                           list(self._motion_is_rev), list(self._motion_src),
                           list(self._motion_kc))
@@ -283,28 +282,28 @@ class KinematicTree:
         J = col.permute(2, 0, 3, 1).reshape(B, 6, self.dof)
         return e.transpose(0, 1), J, Tw
 
-    # ------------------------------------------------------------------ evaluation (numpy)
-    def numpy_tips_and_jacobian(self, q, d, jacobian: bool = True, frames: tuple = (),
-                                compiled: bool = True):
-        """The same on numpy arrays (CPU, the tree's dtype), for small batches where torch's
-        per-op overhead dominates: q (B, n), d (B, 2, 3) -> tips (B, 2, 3), J (B, 6, n) or None.
-        Equal to ``tips_and_jacobian`` to float rounding (another order of the products).
-        ``frames``: positions (level order) of further frames whose world transforms
-        (len(frames), B, 4, 4) are returned as a third value (e.g. the gaze joint's parent).
-        ``compiled``: evaluate the same tree in one C call (:mod:`torchrc.robot.native`,
-        float64) when the kernel is available; ``False`` forces the numpy operations."""
-        return self.numpy_route(frames).tips_and_jacobian(q, d, jacobian, compiled)
+    # ------------------------------------------------------------------ evaluation (native)
+    def numpy_tips_and_jacobian(self, q, d, jacobian: bool = True, frames: tuple = ()):
+        """The same on numpy arrays (CPU, float64) through the native route
+        (:mod:`torchrc.robot.native`), for small batches where torch's per-op overhead
+        dominates: q (B, n), d (B, 2, 3) -> tips (B, 2, 3), J (B, 6, n) or None. Equal to
+        ``tips_and_jacobian`` to float rounding. ``frames``: positions (level order) of further
+        frames whose world transforms (len(frames), B, 4, 4) are returned as a third value
+        (e.g. the gaze joint's parent)."""
+        out = self.native_route(frames).tips_and_jacobian(q, d, jacobian)
+        if q.dtype != np.float64:     # computed in float64, returned in the caller's dtype
+            out = tuple(None if a is None else a.astype(q.dtype) for a in out)
+        return out
 
-    def numpy_route(self, frames: tuple = ()):
-        """The numpy evaluation of this tree with the extra output ``frames`` (built once and
-        cached): its nodes ``N``, ``tips_and_jacobian`` and ``native`` (the compiled
-        :class:`~torchrc.robot.native.NativeTree`, or None); the extra frames are nodes
-        ``N + 2, N + 3, ...`` of its world transforms."""
+    def native_route(self, frames: tuple = ()):
+        """The native evaluation of this tree with the extra output ``frames`` (a
+        :class:`~torchrc.robot.native.NativeTree`, built once and cached)."""
+        from torchrc.robot.native import NativeTree
+
         frames = tuple(int(f) for f in frames)
-        route = self._numpy.get(frames) if self._numpy is not None else None
+        route = self._native.get(frames)
         if route is None:
-            self._numpy = self._numpy or {}
-            route = self._numpy[frames] = NumpyTree(self, frames)
+            route = self._native[frames] = NativeTree(self, frames)
         return route
 
     def tips(self, q: torch.Tensor, d: torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,163 @@
+"""The native (numba) route equals the torch reference route: ONE table of cases (every task and
+limit, batch sizes, dtypes, robots), in the style of torch's ``test_foreach_matches_forloop``.
+
+numba is a core dependency: this module fails (never skips) where it is missing.
+"""
+
+import numba  # noqa: F401 - the native route must exist in CI
+import numpy as np
+import pytest
+import torch
+from test_robot_robustness import arm_urdf  # tests/test_robot_robustness.py
+
+import torchrc
+from torchrc.data import training_pattern
+from torchrc.hybrid import HybridIK
+
+F64, F32 = torch.float64, torch.float32
+_ROBOTS: dict = {}
+
+
+def robot_of(name, dtype, tmp_path_factory):
+    key = (name, dtype)
+    if key not in _ROBOTS:
+        if name == "mimic":       # a small tree with a mimic joint (k = -0.5, c = 0.1)
+            path = arm_urdf(tmp_path_factory.mktemp("mimic"), name="mimic", extra_joint=(
+                '<link name="l4"/><joint name="j4" type="revolute"><parent link="l2"/>'
+                '<child link="l4"/><origin xyz="0.1 0 0"/><axis xyz="0 0 1"/>'
+                '<limit lower="-2" upper="2" effort="1" velocity="1"/>'
+                '<mimic joint="j2" multiplier="-0.5" offset="0.1"/></joint>'),
+                j2_extra="")
+            text = path.read_text().replace('<parent link="l2"/><child link="tip_l"/>',
+                                '<parent link="l4"/><child link="tip_l"/>')
+            path.write_text(text)
+            rb = torchrc.load_robot(path, left_tip="tip_l", right_tip="tip_r", dtype=dtype)
+        else:
+            rb = torchrc.load_robot(name, dtype=dtype)
+        _ROBOTS[key] = (rb, torchrc.WholeBodyController(rb),
+                        torchrc.WholeBodyController(rb, backend="native"))
+    return _ROBOTS[key]
+
+
+def case(ctrl, B, kind, seed):
+    """q (B, n), targets, offsets (B, 2, 3) that exercise the task or limit ``kind``."""
+    rb = ctrl.robot
+    g = torch.Generator().manual_seed(seed)
+    dt = rb.dtype
+    lo, hi = rb.lower, rb.upper
+    randn = lambda *s: torch.randn(*s, dtype=F64, generator=g).to(dt)
+    q = ctrl.default_posture + 0.3 * randn(B, rb.dof)
+    d = 0.1 * randn(B, 2, 3)
+    if kind == "on_limits":          # joints on their limits, pushed out: the locking pass
+        edge = torch.rand(B, rb.dof, generator=g) < 0.4
+        q = torch.where(edge, torch.where(torch.rand(B, rb.dof, generator=g) < 0.5, lo, hi), q)
+    if kind == "in_margin":          # inside the avoidance margin: the limit term of z
+        q = lo + 0.03 * (hi - lo) * torch.rand(B, rb.dof, generator=g).to(dt)
+    q = q.clamp(lo, hi)
+    x = rb.tool_tips(q, d)
+    if kind == "posture":            # on target: only the null-space pull moves
+        pass
+    elif kind == "far":              # large errors: LM damping and the velocity limit
+        x = x + 0.5 * randn(B, 2, 3)
+    else:
+        x = x + 0.05 * randn(B, 2, 3)
+    return q, x, d
+
+
+KINDS = ["tool_tips", "posture", "on_limits", "in_margin", "far"]
+#: (robot, dtype, tolerance): asimo has a prismatic joint and a gaze joint, talos neither
+ROUTES = [("asimo", F64, 1e-12), ("talos", F64, 1e-12), ("mimic", F64, 1e-12),
+          ("asimo", F32, 2e-4)]
+
+
+@pytest.mark.parametrize("robot_name,dtype,tol", ROUTES)
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("B", [1, 3, 17])
+def test_native_matches_torch(robot_name, dtype, tol, kind, B, tmp_path_factory):
+    rb, ref, nat = robot_of(robot_name, dtype, tmp_path_factory)
+    q, x, d = case(ref, B, kind, seed=B * 31 + KINDS.index(kind))
+    assert nat.uses_native(q, x, d) and not ref.uses_native(q, x, d)
+    # the tree: tool tips, Jacobian (and the gaze joint's parent frame)
+    e, J, Tw = rb.tree.tips_and_jacobian(q, d)
+    extra = () if ref.gaze_task is None else (ref.gaze_task.parent,)
+    e2, J2, *W = rb.tree.numpy_tips_and_jacobian(q.numpy(), d.numpy(), True, extra)
+    assert e2.dtype == q.numpy().dtype
+    assert np.abs(e.numpy() - e2).max() <= tol and np.abs(J.numpy() - J2).max() <= tol
+    if extra:
+        assert np.abs(Tw[extra[0]].numpy() - W[0][0]).max() <= tol
+    # the controller step: every task and limit, with and without the velocity limit
+    for limit_speed in (False, True):
+        for alpha in (0.02, 0.25):
+            a = ref.step(q, x, d, alpha, limit_speed=limit_speed)
+            b = nat.step(q, x, d, alpha, limit_speed=limit_speed)
+            for name, u, v in zip(("q", "error", "dq"), a, b):
+                assert u.shape == v.shape and u.dtype == v.dtype, name
+                assert (u - v).abs().max() <= tol, (name, limit_speed, (u - v).abs().max())
+            assert rb.within_limits(b.q).all()
+    # the refinement loop in one native call = the torch loop of the same steps
+    # (a stopping tolerance below float32 resolution is only meaningful in float64)
+    for steps, rtol in ((0, 1e-3), (4, 1e-3), (4, 1e-12 if dtype == F64 else 1e-5)):
+        hy_t = HybridIK(None, rb, steps=steps, tol=rtol, controller=ref)
+        hy_n = HybridIK(None, rb, steps=steps, tol=rtol, controller=nat)
+        r_t, r_n = hy_t.refine(q, x, d), hy_n.refine(q, x, d)
+        assert torch.equal(r_t.steps, r_n.steps)
+        assert (r_t.q - r_n.q).abs().max() <= 100 * tol
+        assert (r_t.residual - r_n.residual).abs().max() <= 100 * tol
+
+
+def test_locking_pass_is_exercised(robot, monkeypatch):
+    # the table's "on_limits" cases do run the torch route's locking pass
+    ref = torchrc.WholeBodyController(robot)
+    calls = []
+    lock = type(ref.limits).lock
+    monkeypatch.setattr(type(ref.limits), "lock", lambda self, *a: calls.append(1) or lock(self, *a))
+    for B in (1, 3, 17):
+        ref.step(*case(ref, B, "on_limits", seed=B * 31 + 2), 0.25, limit_speed=False)
+    assert len(calls) >= 2
+
+
+def test_native_route_reads_the_tasks_live(robot):
+    # parameters changed after construction (in place or replaced) reach the native route
+    ref = torchrc.WholeBodyController(robot)
+    nat = torchrc.WholeBodyController(robot, backend="native")
+    q, x, d = case(ref, 3, "far", seed=5)
+    for c in (ref, nat):
+        c.tool_tips.damping, c.tool_tips.error_damping = 0.05, 2.0
+        c.posture.default_posture = c.posture.default_posture + 0.1
+        c.limits.margin.mul_(2.0)
+        c.limits.gain = 1.5
+        c.velocity.step_limit = c.velocity.step_limit * 0.5
+    for limit_speed in (False, True):
+        a = ref.step(q, x, d, 0.2, limit_speed=limit_speed)
+        b = nat.step(q, x, d, 0.2, limit_speed=limit_speed)
+        assert (a.q - b.q).abs().max() < 1e-12
+    plain = torchrc.WholeBodyController(robot, backend="native").step(q, x, d, 0.2)
+    assert (plain.q - b.q).abs().max() > 1e-6           # the changes did matter
+
+
+def test_track_and_solve_agree_across_backends(robot):
+    ref = torchrc.WholeBodyController(robot)
+    nat = torchrc.WholeBodyController(robot, backend="native")
+    x = training_pattern().double()[::64]
+    d = torchrc.data.TRAIN_OFFSETS["x-off"].double()
+    assert (ref.track(x, d) - nat.track(x, d)).abs().max() < 1e-9
+    assert (ref.solve(x[1], d) - nat.solve(x[1], d)).abs().max() < 1e-9
+    # HybridIK(None).track: one chained native call = the per-sample torch loop
+    a = HybridIK(None, robot, steps=5, controller=ref).track(x, d)
+    b = HybridIK(None, robot, steps=5, controller=nat).track(x, d)
+    assert (a - b).abs().max() < 1e-10
+
+
+def test_backend_choice(robot):
+    auto = torchrc.WholeBodyController(robot, backend="auto")
+    q1 = auto.default_posture[None]
+    x = training_pattern().double()[:1]
+    d = torchrc.data.TRAIN_OFFSETS["default"].double()[None]
+    assert auto.uses_native(q1, x, d)
+    assert not auto.uses_native(q1.expand(9, -1), x.expand(9, 2, 3), d.expand(9, 2, 3))
+    assert not auto.uses_native(q1.float(), x.float(), d.float())      # not the robot's dtype
+    assert not auto.uses_native(q1.clone().requires_grad_(True), x, d)  # autograd: torch
+    assert torchrc.WholeBodyController(robot, backend="numpy").backend == "native"  # old name
+    with pytest.raises(ValueError, match="backend"):
+        torchrc.WholeBodyController(robot, backend="cuda")
+    assert "backend='auto'" in repr(auto)

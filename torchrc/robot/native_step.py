@@ -1,0 +1,308 @@
+"""The native (numba) route of the controller step and of the whole refinement loop.
+
+The equations of :meth:`torchrc.robot.WholeBodyController.step` (module docstring of
+:mod:`torchrc.robot.control`, one task per file in :mod:`torchrc.robot.tasks`), per sample::
+
+    err = x_d - F(q, d) (6);  λ² = λ₀² + c_e |err|²                     ToolTipTask
+    z   = α m ((q_def - q) + κ p(q)),  p = max(lo + μ - q, 0) - max(q - (hi - μ), 0)
+                                                                      PostureTask, JointLimits
+    dq  = W⁻¹Jᵀ [(J W⁻¹Jᵀ + λ² I)⁻¹ err - (J W⁻¹Jᵀ + ε I)⁻¹ J z] + z
+          second pass when a joint leaves [lo, hi]: it is locked onto its limit (its column
+          dropped, its motion J·locked taken from err) and dq += locked     JointLimits.lock
+    dq <- dq / max(1, max_j |dq_j| / (v_j dt))                          VelocityLimit (optional)
+    q'  = clip(q + dq, lo, hi);  pan = atan2(v_y, v_x), v = Rᵀ (m - (p + R o)),
+          rate-limited (optional) and clipped                             GazeTask
+
+and :func:`refine_kernel`, the loop of :meth:`torchrc.hybrid.HybridIK.refine` in one call: per
+query, start from the closest of K candidate postures (max-hand residual), then step until both
+tool tips are within ``tol`` or ``steps`` steps are taken (per-query early stop).
+
+The step's parameters (:class:`StepParams`) are read from the controller's task objects at every
+call (:meth:`NativeStep.params`: numpy views of their tensors, refreshed when a tensor is
+replaced), so the route cannot drift from the torch reference. The 6x6 systems are solved by LU
+with partial pivoting, as ``torch.linalg.solve``. Equal to the torch route to float rounding
+(``tests/test_native.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from torchrc.jit import njit
+from torchrc.robot.native import NativeTree, fk, jacobian, tips
+
+__all__ = ["NativeStep", "StepParams", "refine_kernel", "step_kernel"]
+
+
+class StepParams(NamedTuple):
+    """The step's parameters as the kernels read them (arrays (n,) unless noted)."""
+
+    mask: np.ndarray         # 1 for the joints of the tool-tip task
+    winv: np.ndarray         # mask / weights
+    q_def: np.ndarray        # default posture
+    lo: np.ndarray
+    hi: np.ndarray
+    margin: np.ndarray       # μ = margin · (hi - lo)
+    step_limit: np.ndarray   # v dt
+    gaze_offset: np.ndarray  # (3,) the pan joint's origin in its parent frame
+    lam0_sq: float
+    c_e: float
+    eps: float
+    gain: float
+    gaze: int                # gaze joint index, -1 without one
+    gaze_node: int           # native tree node of the gaze joint's parent frame
+    gaze_step: float
+
+
+@njit
+def solve6(A, b, x):
+    """x = A⁻¹ b for A (6, 6) (overwritten) by LU with partial pivoting; b (6,) overwritten."""
+    for k in range(6):
+        p = k
+        for i in range(k + 1, 6):
+            if abs(A[i, k]) > abs(A[p, k]):
+                p = i
+        if p != k:
+            for j in range(6):
+                A[k, j], A[p, j] = A[p, j], A[k, j]
+            b[k], b[p] = b[p], b[k]
+        for i in range(k + 1, 6):
+            f = A[i, k] / A[k, k]
+            for j in range(k + 1, 6):
+                A[i, j] -= f * A[k, j]
+            b[i] -= f * b[k]
+    for i in range(5, -1, -1):
+        s = b[i]
+        for j in range(i + 1, 6):
+            s -= A[i, j] * x[j]
+        x[i] = s / A[i, i]
+
+
+@njit
+def step_core(p, q, x, W, e, J, alpha, limit_speed, qo):
+    """One controller step for one sample: q (n,), targets x (2, 3), the kinematics at q (W, tips
+    e (2, 3), J (6, n)) -> qo (n,); returns |err| before the step."""
+    n = q.shape[0]
+    err = np.empty(6)
+    err2 = 0.0
+    for h in range(2):
+        for r in range(3):
+            err[3 * h + r] = x[h, r] - e[h, r]
+    for r in range(6):
+        err2 += err[r] * err[r]
+    lam = p.lam0_sq + p.c_e * err2
+    winv, z, dq, locked = np.empty(n), np.empty(n), np.empty(n), np.zeros(n)
+    JW = np.empty((6, n))
+    A0, A1 = np.empty((6, 6)), np.empty((6, 6))
+    r0, r1, y0, y1 = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
+    for j in range(n):
+        pen = max(p.lo[j] + p.margin[j] - q[j], 0.0) - max(q[j] - (p.hi[j] - p.margin[j]), 0.0)
+        z[j] = (alpha * p.mask[j]) * ((p.q_def[j] - q[j]) + p.gain * pen)
+        winv[j] = p.winv[j]
+    have_locked = False
+    for _ in range(2):   # a second pass only when a joint would leave its limits
+        for r in range(6):
+            for j in range(n):
+                JW[r, j] = J[r, j] * winv[j]
+        for r in range(6):
+            for s in range(6):
+                acc = 0.0
+                for j in range(n):
+                    acc += JW[r, j] * J[s, j]
+                A0[r, s] = acc
+                A1[r, s] = acc
+            A0[r, r] += lam
+            A1[r, r] += p.eps
+            acc = 0.0
+            for j in range(n):
+                acc += J[r, j] * z[j]
+            r1[r] = acc
+            r0[r] = err[r]
+        solve6(A0, r0, y0)
+        solve6(A1, r1, y1)
+        for j in range(n):
+            acc = 0.0
+            for r in range(6):
+                acc += JW[r, j] * (y0[r] - y1[r])
+            dq[j] = acc + z[j]
+        if have_locked:
+            for j in range(n):
+                dq[j] += locked[j]
+            break
+        any_out = False
+        for j in range(n):
+            qn = q[j] + dq[j]
+            if qn < p.lo[j] or qn > p.hi[j]:
+                locked[j] = min(max(qn, p.lo[j]), p.hi[j]) - q[j]
+                winv[j] = 0.0
+                z[j] = 0.0
+                any_out = True
+        if not any_out:
+            break
+        for r in range(6):
+            acc = 0.0
+            for j in range(n):
+                acc += J[r, j] * locked[j]
+            err[r] -= acc
+        have_locked = True
+    if limit_speed:
+        ratio = 0.0
+        for j in range(n):
+            ratio = max(ratio, abs(dq[j]) / p.step_limit[j])
+        ratio = max(ratio, 1.0)
+        for j in range(n):
+            dq[j] = dq[j] / ratio
+    for j in range(n):
+        qo[j] = min(max(q[j] + dq[j], p.lo[j]), p.hi[j])
+    g = p.gaze
+    if g >= 0:
+        T = W[p.gaze_node]
+        o = p.gaze_offset
+        w = np.empty(3)
+        for r in range(3):
+            head = T[4 * r + 3] + (T[4 * r] * o[0] + T[4 * r + 1] * o[1] + T[4 * r + 2] * o[2])
+            w[r] = 0.5 * (x[0, r] + x[1, r]) - head
+        v0 = T[0] * w[0] + T[4] * w[1] + T[8] * w[2]
+        v1 = T[1] * w[0] + T[5] * w[1] + T[9] * w[2]
+        dpan = math.atan2(v1, v0) - q[g]
+        if limit_speed:
+            dpan = min(max(dpan, -p.gaze_step), p.gaze_step)
+        qo[g] = min(max(q[g] + dpan, p.lo[g]), p.hi[g])
+    return math.sqrt(err2)
+
+
+@njit
+def step_kernel(t, p, q, x, d, alpha, limit_speed, q_out, err_out):
+    """The controller step on a batch: q (B, n), targets x, offsets d (B, 2, 3) -> q_out (B, n),
+    err_out (B,) |err| before the step."""
+    B, n = q.shape
+    W = np.empty((t.src.shape[0], 16))
+    e, J = np.empty((2, 3)), np.empty((6, n))
+    for b in range(B):
+        fk(t, q[b], W)
+        tips(t, W, d[b], e)
+        jacobian(t, W, e, J)
+        err_out[b] = step_core(p, q[b], x[b], W, e, J, alpha, limit_speed, q_out[b])
+
+
+@njit
+def _residual(t, q, x, d, W, e, res):
+    """FK at q into W, e; res (2,) per-hand distance; returns max(res)."""
+    fk(t, q, W)
+    tips(t, W, d, e)
+    for h in range(2):
+        s = 0.0
+        for r in range(3):
+            s += (e[h, r] - x[h, r]) ** 2
+        res[h] = math.sqrt(s)
+    return max(res[0], res[1])
+
+
+@njit
+def refine_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, chain, q_out, res_out,
+                  taken_out):
+    """The refinement loop: q0 (B, K, n) candidate starts (clipped to the limits), targets x,
+    offsets d (B, 2, 3) -> q_out (B, n), per-hand residual res_out (B, 2), steps taken (B,).
+    ``chain``: query b > 0 starts from the solution of query b - 1 instead (a warm-started
+    trajectory)."""
+    B, K, n = q0.shape
+    W = np.empty((t.src.shape[0], 16))
+    e, J = np.empty((2, 3)), np.empty((6, n))
+    q, qn, res = np.empty(n), np.empty(n), np.empty(2)
+    for b in range(B):
+        best = np.inf
+        for k in range(1 if chain and b > 0 else K):
+            for j in range(n):
+                qn[j] = min(max(q_out[b - 1, j] if chain and b > 0 else q0[b, k, j], p.lo[j]),
+                            p.hi[j])
+            r = _residual(t, qn, x[b], d[b], W, e, res)
+            if r < best:          # strictly closer; ties keep the earlier candidate
+                best = r
+                q[:] = qn
+        if K > 1:
+            best = _residual(t, q, x[b], d[b], W, e, res)
+        taken = 0
+        while taken < steps and best > tol:
+            jacobian(t, W, e, J)
+            step_core(p, q, x[b], W, e, J, alpha, limit_speed, qn)
+            q[:] = qn
+            taken += 1
+            best = _residual(t, q, x[b], d[b], W, e, res)
+        q_out[b] = q
+        res_out[b] = res
+        taken_out[b] = taken
+
+
+class NativeStep:
+    """The native route of a controller's step (and refinement loop).
+
+    Parameters
+    ----------
+    ctrl : the :class:`~torchrc.robot.WholeBodyController`; its tasks (``tool_tips``,
+        ``posture``, ``limits``, ``velocity``, ``gaze_task``), ``task_mask``,
+        ``inverse_weights`` and ``settings.nullspace_eps`` are read at every call.
+    """
+
+    def __init__(self, ctrl) -> None:
+        self.ctrl = ctrl
+        g = ctrl.gaze_task
+        self.tree = NativeTree(ctrl.robot.tree, () if g is None else (g.parent,))
+        self._key: tuple = ()
+        self._views: tuple = ()
+
+    def params(self) -> StepParams:
+        """The step's parameters, read from the controller's tasks now (numpy views of their
+        CPU tensors, shared memory: in-place changes are seen; a replaced tensor is re-read)."""
+        c = self.ctrl
+        lim, g = c.limits, c.gaze_task
+        ts = (c.task_mask, c.inverse_weights, c.posture.default_posture, lim.lower, lim.upper,
+              lim.margin, c.velocity.step_limit, None if g is None else g.offset)
+        if len(ts) != len(self._key) or any(a is not b for a, b in zip(ts, self._key)):
+            views = [_view(v, 3) for v in ts]
+            self._views = tuple(v for v, _ in views)
+            # copies (another dtype) cannot follow in-place changes: read them again next time
+            self._key = ts if all(shared for _, shared in views) else ()
+        return StepParams(*self._views, float(c.tool_tips.damping) ** 2,
+                          float(c.tool_tips.error_damping), float(c.settings.nullspace_eps),
+                          float(lim.gain), -1 if g is None else int(g.index),
+                          self.tree.N + 2 if g is not None else 0,
+                          0.0 if g is None else float(g.step_limit))
+
+    def __call__(self, q: np.ndarray, targets: np.ndarray, offsets: np.ndarray, alpha: float,
+                 limit_speed: bool = True) -> tuple:
+        """q (B, n), targets, offsets (B, 2, 3) float64 -> (q_new (B, n), |err| before (B,),
+        dq (B, n))."""
+        q = np.ascontiguousarray(q, np.float64)
+        qn, err = np.empty_like(q), np.empty(q.shape[0])
+        step_kernel(self.tree.arrays, self.params(), q, _c(targets), _c(offsets), float(alpha),
+                    bool(limit_speed), qn, err)
+        return qn, err, qn - q
+
+    def refine(self, q0: np.ndarray, targets: np.ndarray, offsets: np.ndarray, steps: int,
+               tol: float, alpha: float, limit_speed: bool, chain: bool = False) -> tuple:
+        """:func:`refine_kernel`: q0 (B, K, n) candidate starts, targets, offsets (B, 2, 3) ->
+        (q (B, n), residual (B, 2), steps taken (B,) int64); ``chain``: see the kernel."""
+        B, n = q0.shape[0], q0.shape[2]
+        q, res, taken = np.empty((B, n)), np.empty((B, 2)), np.empty(B, np.int64)
+        refine_kernel(self.tree.arrays, self.params(), _c(q0), _c(targets), _c(offsets),
+                      int(steps), float(tol), float(alpha), bool(limit_speed), bool(chain), q, res,
+                      taken)
+        return q, res, taken
+
+
+def _c(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, np.float64)
+
+
+def _view(t, size: int) -> tuple[np.ndarray, bool]:
+    """(a float64 numpy view of a CPU tensor, True) or (a float64 copy, False); (zeros(size),
+    True) for None."""
+    if t is None:
+        return np.zeros(size), True
+    a = t.detach().numpy()
+    if a.dtype == np.float64 and a.flags.c_contiguous:
+        return a, True
+    return np.ascontiguousarray(a, np.float64), False
