@@ -68,6 +68,16 @@ class LazyJit:
     def __call__(self, *args):
         return (self._dispatcher or self.compiled())(*args)
 
+    def entry(self, *args) -> Callable:
+        """The compiled entry point for the types of ``args`` (compiling it if needed): called
+        without numba's type dispatch (microseconds less per call). Only for a caller that
+        passes arguments of exactly these types every time (same dtypes, ndims, layouts)."""
+        d = self.compiled()
+        sig = tuple(d.typeof_pyval(a) for a in args)
+        if sig not in d.overloads:
+            d.compile(sig)
+        return d.overloads[sig].entry_point
+
 
 def njit(fn: Callable | None = None, **options: Any) -> Callable:
     """Like ``numba.njit(fastmath=False, cache=True)``, compiled on first call.

@@ -46,6 +46,23 @@ class RefineResult(NamedTuple):
     steps: torch.Tensor      # (B,) refinement steps each query took
 
 
+def _array(v, name: str) -> np.ndarray:
+    """A float64 numpy view (or copy) of a CPU tensor / array-like, for the native route; the
+    kernel checks finiteness. ``ValueError`` naming ``name`` for non-real dtypes or GPU tensors."""
+    if isinstance(v, torch.Tensor):
+        if v.dtype is torch.float64 and v.is_cpu:
+            return v.detach().numpy() if v.requires_grad else v.numpy()
+        if not (v.is_floating_point() or v.dtype in (torch.int32, torch.int64)):
+            raise ValueError(f"{name} must be a float tensor, got dtype {v.dtype}")
+        return v.detach().cpu().to(torch.float64).numpy()
+    a = np.asarray(v)
+    if a.dtype == np.float64:
+        return a
+    if a.dtype.kind not in "fiu":
+        raise ValueError(f"{name} must be real numbers, got dtype {a.dtype}")
+    return a.astype(np.float64)
+
+
 def _check_steps(steps) -> int:
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
         raise ValueError(f"steps must be an int >= 0, got {steps!r}")
@@ -170,7 +187,8 @@ class HybridIK:
             raise ValueError(f"refine needs q (B, {n}), targets and offsets (B, 2, 3); got "
                              f"{tuple(q.shape)}, {tuple(targets.shape)}, {tuple(offsets.shape)}")
         if self._native_ok(q, targets, offsets):
-            return self._native_refine(q[:, None], targets, offsets, steps)
+            return self._native_refine(q.numpy()[:, None], targets.numpy(), offsets.numpy(),
+                                       steps)
         ctrl = self.controller
         q, res, taken = _refine_loop(
             rb.clamp(q).clone(), targets, offsets, steps, self.tol, self.residual,
@@ -178,12 +196,14 @@ class HybridIK:
         return RefineResult(q, res, taken)
 
     def _native_refine(self, q0, x, d, steps, chain: bool = False) -> RefineResult:
-        """One native call: q0 (B, K, n) candidate starts, x, d (B, 2, 3) CPU tensors."""
-        q, res, taken = self.native.refine(q0.numpy(), x.numpy(), d.numpy(), steps, self.tol,
-                                           self.alpha, self.speed_limit, chain)
+        """One native call: q0 (B, K, n) candidate starts, x, d (B, 2, 3) numpy arrays."""
+        q, res, taken = self.native.refine(q0, x, d, steps, self.tol, self.alpha,
+                                           self.speed_limit, chain)
+        q, res = torch.from_numpy(q), torch.from_numpy(res)
         dt = self.robot.dtype
-        return RefineResult(torch.from_numpy(q).to(dt), torch.from_numpy(res).to(dt),
-                            torch.from_numpy(taken))
+        if dt is not torch.float64:
+            q, res = q.to(dt), res.to(dt)
+        return RefineResult(q, res, torch.from_numpy(taken))
 
     # ------------------------------------------------------------------ public API
     def solve(self, targets, offsets, *, steps: int | None = None) -> torch.Tensor:
@@ -193,11 +213,14 @@ class HybridIK:
         ``steps`` refinement steps. ``last_residual`` (2,) holds the per-hand residual (m).
         """
         steps = self.steps if steps is None else _check_steps(steps)
-        x, d = self._point(targets, "targets"), self._point(offsets, "offsets")
-        if self.model is None and self.native is not None:
-            q0 = self.controller.default_posture.view(1, 1, -1)
-            out = self._native_refine(q0, x[None], d[None], steps)
+        if self.model is None and self.native is not None:   # one check + one native call
+            x, d = _array(targets, "targets"), _array(offsets, "offsets")
+            if x.shape != (2, 3) or d.shape != (2, 3):
+                self._point(targets, "targets"), self._point(offsets, "offsets")  # the error
+            q0 = _array(self.controller.default_posture, "default_posture")
+            out = self._native_refine(q0[None, None], x[None], d[None], steps)
         else:
+            x, d = self._point(targets, "targets"), self._point(offsets, "offsets")
             u, x, d = self._validated(x[None], d[None])
             out = self.refine(self._guess(u, x, d), x, d, steps=steps)
         self.last_residual, self.last_steps = out.residual[0], out.steps[0]
@@ -236,7 +259,8 @@ class HybridIK:
             q, res, taken = self.refine(self._guess(u, x, d), x, d, steps=steps)
         elif self._native_ok(x):
             q0 = self.controller.default_posture.expand(x.shape[0], 1, -1)
-            q, res, taken = self._native_refine(q0, x, d, steps, chain=True)
+            q, res, taken = self._native_refine(q0.numpy(), x.numpy(), d.numpy(), steps,
+                                                chain=True)
         else:
             T = x.shape[0]
             q = torch.empty(T, self.robot.dof, dtype=x.dtype, device=x.device)
@@ -291,7 +315,7 @@ class HybridIK:
             starts = [self.controller.default_posture[None]]
         q0 = torch.stack(starts, 1)                                     # (1, K, n)
         if self._native_ok(x):
-            out = self._native_refine(q0, x, d, steps)
+            out = self._native_refine(q0.numpy(), x.numpy(), d.numpy(), steps)
         else:
             res0 = torch.stack([self.residual(self.robot.clamp(s), x, d).amax(-1)
                                 for s in starts])

@@ -172,6 +172,7 @@ class NativeTree:
             rev=np.ascontiguousarray(above * rev), pris=np.ascontiguousarray(above * ~rev),
             colmap=colmap)
         self.N, self.E, self.n = N, E, n
+        self._entry = None
 
     def tips_and_jacobian(self, q: np.ndarray, d: np.ndarray, jacobian: bool = True) -> tuple:
         """q (B, n), d (B, 2, 3) float64 -> tips (B, 2, 3), J (B, 6, n) (or None)[, the extra
@@ -179,10 +180,15 @@ class NativeTree:
         B = q.shape[0]
         q = np.ascontiguousarray(q, np.float64)
         d = np.ascontiguousarray(d, np.float64)
+        if q.ndim != 2 or d.ndim != 3:
+            raise ValueError("the native tree needs q (B, n) and d (B, 2, 3)")
         e = np.empty((B, 2, 3))
         J = np.empty((B, 6, self.n) if jacobian else (0, 6, self.n))
         W = np.empty((self.E - 2, B, 16))
-        tree_kernel(self.arrays, q, d, jacobian, e, J, W)
+        args = (self.arrays, q, d, bool(jacobian), e, J, W)
+        if self._entry is None:      # the argument types are fixed: skip numba's dispatch
+            self._entry = tree_kernel.entry(*args)
+        self._entry(*args)
         out = (e, J if jacobian else None)
         return (*out, W.reshape(self.E - 2, B, 4, 4)) if self.E > 2 else out
 

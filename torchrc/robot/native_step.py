@@ -202,12 +202,23 @@ def _residual(t, q, x, d, W, e, res):
 
 
 @njit
+def _finite(a):
+    for v in a.ravel():
+        if not np.isfinite(v):
+            return False
+    return True
+
+
+@njit
 def refine_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, chain, q_out, res_out,
                   taken_out):
     """The refinement loop: q0 (B, K, n) candidate starts (clipped to the limits), targets x,
     offsets d (B, 2, 3) -> q_out (B, n), per-hand residual res_out (B, 2), steps taken (B,).
     ``chain``: query b > 0 starts from the solution of query b - 1 instead (a warm-started
-    trajectory)."""
+    trajectory). Returns 0, or 1, 2, 3 when q0, x, d hold NaN/inf (nothing computed)."""
+    for code, a in ((1, q0), (2, x), (3, d)):
+        if not _finite(a):
+            return code
     B, K, n = q0.shape
     W = np.empty((t.src.shape[0], 16))
     e, J = np.empty((2, 3)), np.empty((6, n))
@@ -234,6 +245,7 @@ def refine_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, chain, q_out, 
         q_out[b] = q
         res_out[b] = res
         taken_out[b] = taken
+    return 0
 
 
 class NativeStep:
@@ -252,6 +264,7 @@ class NativeStep:
         self.tree = NativeTree(ctrl.robot.tree, () if g is None else (g.parent,))
         self._key: tuple = ()
         self._views: tuple = ()
+        self._entries: dict = {}
 
     def params(self) -> StepParams:
         """The step's parameters, read from the controller's tasks now (numpy views of their
@@ -275,22 +288,37 @@ class NativeStep:
                  limit_speed: bool = True) -> tuple:
         """q (B, n), targets, offsets (B, 2, 3) float64 -> (q_new (B, n), |err| before (B,),
         dq (B, n))."""
-        q = np.ascontiguousarray(q, np.float64)
+        if q.ndim != 2 or targets.ndim != 3 or offsets.ndim != 3:
+            raise ValueError("step needs q (B, n), targets and offsets (B, 2, 3)")
+        q = _c(q)
         qn, err = np.empty_like(q), np.empty(q.shape[0])
-        step_kernel(self.tree.arrays, self.params(), q, _c(targets), _c(offsets), float(alpha),
-                    bool(limit_speed), qn, err)
+        args = (self.tree.arrays, self.params(), q, _c(targets), _c(offsets), float(alpha),
+                bool(limit_speed), qn, err)
+        self._entry(step_kernel, args)(*args)
         return qn, err, qn - q
 
     def refine(self, q0: np.ndarray, targets: np.ndarray, offsets: np.ndarray, steps: int,
                tol: float, alpha: float, limit_speed: bool, chain: bool = False) -> tuple:
         """:func:`refine_kernel`: q0 (B, K, n) candidate starts, targets, offsets (B, 2, 3) ->
         (q (B, n), residual (B, 2), steps taken (B,) int64); ``chain``: see the kernel."""
+        if q0.ndim != 3 or targets.ndim != 3 or offsets.ndim != 3:
+            raise ValueError("refine needs q0 (B, K, n), targets and offsets (B, 2, 3)")
         B, n = q0.shape[0], q0.shape[2]
         q, res, taken = np.empty((B, n)), np.empty((B, 2)), np.empty(B, np.int64)
-        refine_kernel(self.tree.arrays, self.params(), _c(q0), _c(targets), _c(offsets),
-                      int(steps), float(tol), float(alpha), bool(limit_speed), bool(chain), q, res,
-                      taken)
+        args = (self.tree.arrays, self.params(), _c(q0), _c(targets), _c(offsets), int(steps),
+                float(tol), float(alpha), bool(limit_speed), bool(chain), q, res, taken)
+        rc = self._entry(refine_kernel, args)(*args)
+        if rc:
+            raise ValueError(f"{('q', 'targets', 'offsets')[rc - 1]} contains NaN or inf")
         return q, res, taken
+
+    def _entry(self, kernel, args):
+        """The kernel's entry point for these argument types (all prepared here: float64
+        C-contiguous arrays, Python scalars, the fixed named tuples), looked up once."""
+        fn = self._entries.get(kernel)
+        if fn is None:
+            fn = self._entries[kernel] = kernel.entry(*args)
+        return fn
 
 
 def _c(a: np.ndarray) -> np.ndarray:

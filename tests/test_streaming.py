@@ -1,0 +1,156 @@
+"""The streaming API (``HybridIK.reset`` / ``HybridIK.step``), the no-forgetting default of
+``adapt=True``, and bad input to the refinement and the online learners."""
+
+import copy
+
+import pytest
+import torch
+from test_adapt import trained  # noqa: F401 - the briefly trained reservoir fixture
+
+import torchrc
+from torchrc.data import RIGHT_CENTER, TRAIN_OFFSETS, circle, training_pattern
+from torchrc.hybrid import HybridIK, ReservoirAdapter
+from torchrc.hybrid.adapt import HISTORY_SIZE, adapter_for, trained_skill
+
+
+@pytest.fixture(scope="module")
+def rb():
+    return torchrc.load_robot("asimo")
+
+
+def test_step_without_model_is_the_warm_started_track(rb):
+    x = circle(0.12, RIGHT_CENTER, 12).double()
+    o = TRAIN_OFFSETS["x-off"].double()
+    hy = HybridIK(None, rb, steps=6)
+    q_track = hy.track(x, o)
+    hy.reset()
+    q_step = torch.stack([hy.step(x[t], o) for t in range(12)])
+    assert (q_track - q_step).abs().max() < 1e-12
+    assert hy.last_residual.shape == (2,) and int(hy.last_steps) >= 0
+    # torch route: the same stream
+    ref = HybridIK(None, rb, steps=6, controller=torchrc.WholeBodyController(rb))
+    assert (torch.stack([ref.step(x[t], o) for t in range(12)]) - q_step).abs().max() < 1e-10
+    hy.reset()                                    # a new stream starts from the default posture
+    first = hy.step(x[5], o, steps=0)
+    assert torch.equal(first, hy.controller.default_posture)
+
+
+def test_step_starts_from_the_closer_of_guess_and_last_solution(rb, trained):  # noqa: F811
+    model = copy.deepcopy(trained)
+    twin = ReservoirAdapter(copy.deepcopy(trained), bpdc_lr=None)    # the same network, by hand
+    hy = HybridIK(model, rb, steps=0)
+    x = circle(0.1, RIGHT_CENTER, 6).double()
+    o = TRAIN_OFFSETS["default"].double()
+    hy.reset()
+    prev = None
+    for t in range(6):
+        q = hy.step(x[t], o)[None]
+        u = torch.cat([o.reshape(1, 6), x[t].reshape(1, 6)], -1).float()
+        if t == 0:
+            twin.begin(u)                 # the first cycle settles the network on its input
+        q_ff = rb.clamp(twin.forward_step(u).double())
+        cands = [q_ff] if prev is None else [q_ff, prev]
+        res = [hy.residual(c, x[t][None], o[None]).amax() for c in cands]
+        assert torch.allclose(q, cands[int(torch.stack(res).argmin())], rtol=0, atol=1e-12), t
+        prev = q
+    # and with refinement the cycle reaches the tolerance
+    hy2 = HybridIK(copy.deepcopy(trained), rb, steps=8, tol=1e-4)
+    for t in range(6):
+        hy2.step(x[t], o)
+        assert hy2.last_residual.max() <= 1e-4
+
+
+@pytest.mark.slow
+def test_adapt_true_does_not_forget_by_default(rb, trained):  # noqa: F811
+    # the plain call: no learner given. It learns a new tool and keeps the training skill.
+    P = training_pattern()
+    old = [(P, TRAIN_OFFSETS[k]) for k in ("default", "x-off")]
+    x = circle(0.1, RIGHT_CENTER, 64)
+    o = torch.tensor([[0.05, 0.0, 0.0], [0.16, 0.0, 0.0]])       # right tool 16 cm along x
+
+    def err(m, x, o):
+        return torchrc.tool_tip_error(rb, m.predict(x, o), x, o)
+
+    model = copy.deepcopy(trained)
+    hy = HybridIK(model, rb, steps=3, tol=1e-4)
+    for _ in range(3):
+        hy.track(x, o, adapt=True)
+    before_new, before_old = err(trained, x, o), [err(trained, *s) for s in old]
+    assert err(model, x, o) < 0.5 * before_new
+    assert max(err(model, *s) / b for s, b in zip(old, before_old)) < 1.2
+    # the streaming call learns with the same default rule, kept in hybrid.learner
+    hy2 = HybridIK(copy.deepcopy(trained), rb, steps=3)
+    for t in range(4):
+        hy2.step(x[t], o, adapt=True)
+    assert hy2.learner.readout == "rls" and hy2.learner.rls.prior_weight > 0
+
+
+def test_default_learner_protects_the_trained_skill(trained):  # noqa: F811
+    learner = adapter_for(copy.deepcopy(trained))
+    assert learner.readout == "rls" and learner.reset_every == 256
+    plain = adapter_for(copy.deepcopy(trained), readout="bpdc", protect=None)
+    assert plain.bpdc is not None and plain.projection is None     # plain BPDC stays an option
+    # the skill: the model's own training inputs when it carries them (saved with checkpoints)
+    model = copy.deepcopy(trained)
+    skills = trained_skill(model)                    # none stored: the paper's training set
+    assert len(skills) == 4 and skills[0][0].shape == (256, 2, 3)
+    u = torchrc.data.inputs.as_inputs(training_pattern()[:8], TRAIN_OFFSETS["x-off"],
+                                      dtype=torch.float64)
+    model.skill_inputs = u
+    ckpt: dict = {}
+    model.on_save_checkpoint(ckpt)
+    fresh = torchrc.ReservoirIK(n_reservoir=200, seed=0)
+    fresh.on_load_checkpoint(ckpt)
+    assert torch.equal(fresh.skill_inputs, u)
+    (tx, to), = trained_skill(fresh)
+    assert torch.equal(tx, training_pattern()[:8].double())
+
+
+def test_refine_rejects_bad_starts_and_steps(rb):
+    hy = HybridIK(None, rb)
+    x = training_pattern().double()[:2]
+    d = TRAIN_OFFSETS["default"].double().expand(2, 2, 3)
+    q = hy.controller.default_posture.expand(2, -1).clone()
+    bad = q.clone()
+    bad[1, 3] = float("nan")
+    for ctrl in (hy.controller, torchrc.WholeBodyController(rb)):
+        h = HybridIK(None, rb, controller=ctrl)
+        with pytest.raises(ValueError, match="q contains NaN"):
+            h.refine(bad, x, d)
+        with pytest.raises(ValueError, match="steps"):
+            h.refine(q, x, d, steps=-5)
+        # another float dtype is computed in the robot's
+        r32, r64 = h.refine(q.float(), x.float(), d.float()), h.refine(q, x, d)
+        assert r32.q.dtype == torch.float64 and (r32.q - r64.q).abs().max() < 1e-5
+    with pytest.raises(ValueError, match="steps"):
+        hy.solve(x[0], d[0], steps=-5)
+    with pytest.raises(ValueError, match="targets contains NaN"):
+        hy.solve(torch.full((2, 3), float("nan")), d[0])
+    with pytest.raises(ValueError, match="shape"):
+        hy.solve(x[0, 0], d[0])
+    with pytest.raises(ValueError, match="steps"):
+        hy.step(x[0], d[0], steps=-1)
+
+
+def test_diverged_adaptation_rolls_back(rb, trained):  # noqa: F811
+    model = copy.deepcopy(trained)
+    net = model.reservoir
+    hy = HybridIK(model, rb, steps=1)
+    learner = ReservoirAdapter(model, bpdc_lr=1e30)
+    x = circle(0.1, RIGHT_CENTER, 5)
+    with pytest.raises(FloatingPointError):
+        hy.track(x, TRAIN_OFFSETS["default"], adapt=True, learner=learner)
+    assert torch.isfinite(net.weight).all() and torch.isfinite(net.gain).all()
+    assert model.predict(x, TRAIN_OFFSETS["default"]).isfinite().all()
+
+
+def test_history_is_bounded(rb, trained):  # noqa: F811
+    model = copy.deepcopy(trained)
+    assert ReservoirAdapter(model).history_size == HISTORY_SIZE
+    learner = ReservoirAdapter(model, bpdc_lr=None, history_size=8)
+    hy = HybridIK(model, rb, steps=1)
+    x = circle(0.1, RIGHT_CENTER, 40)
+    hy.track(x, TRAIN_OFFSETS["default"], adapt=True, learner=learner)
+    assert 8 <= len(learner.history) <= 9
+    with pytest.raises(ValueError, match="history_size"):
+        ReservoirAdapter(model, history_size=0)
