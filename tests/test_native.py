@@ -161,3 +161,27 @@ def test_backend_choice(robot):
     with pytest.raises(ValueError, match="backend"):
         torchrc.WholeBodyController(robot, backend="cuda")
     assert "backend='auto'" in repr(auto)
+
+
+@pytest.mark.parametrize("robot_name", ["asimo", "talos"])
+def test_restarts_match_torch_and_reach_far_targets(robot_name, tmp_path_factory):
+    # far targets (tool tips of random postures within the limits): the native loop with
+    # restarts = the torch loop with the same rule, and it reaches queries the plain loop misses
+    rb, ref, nat = robot_of(robot_name, F64, tmp_path_factory)
+    g = torch.Generator().manual_seed(0)
+    q = rb.lower + (rb.upper - rb.lower) * torch.rand(200, rb.dof, generator=g, dtype=F64)
+    d = torchrc.data.TRAIN_OFFSETS["default"].double().expand(200, 2, 3).contiguous()
+    x = rb.tool_tips(q, d)
+    q0 = ref.default_posture.expand(200, -1)
+    kw = dict(steps=100, tol=1e-4, restart_every=25, restarts=3)
+    a = HybridIK(None, rb, controller=ref, **kw).refine(q0[:40], x[:40], d[:40])
+    b = HybridIK(None, rb, controller=nat, **kw).refine(q0[:40], x[:40], d[:40])
+    assert torch.equal(a.steps, b.steps)
+    assert (a.q - b.q).abs().max() < 1e-9 and (a.residual - b.residual).abs().max() < 1e-9
+    assert (b.steps > 25).any()                                   # restarts did run
+    # the defaults (restart every 25 steps, 8 postures) with a budget of 200 steps
+    full = HybridIK(None, rb, controller=nat, steps=200).refine(q0, x, d)
+    plain = HybridIK(None, rb, controller=nat, steps=200, restarts=0).refine(q0, x, d)
+    assert rb.within_limits(full.q).all() and (full.steps <= 200).all()
+    ok = lambda r: int((r.residual.amax(-1) <= 1e-4).sum())
+    assert ok(full) > ok(plain)        # measured: asimo 192 -> 198, talos 182 -> 194 of 200

@@ -86,11 +86,19 @@ class HybridIK:
     speed_limit : apply the controller's joint-speed limit per step (a trust region of ``dt`` of
         motion per step). Off by default: a refinement step is a solver iteration, not a motion.
     alpha : null-space step per refinement step (default ``1/(1+κ)``, as ``controller.solve``).
+    restart_every : a query not within ``tol`` after this many steps restarts from the next of
+        ``restart_postures`` (the best posture of all attempts is returned; ``steps`` stays the
+        budget of all attempts together); 0: never. Only runs with budgets beyond it (far
+        targets); the default budget of 3 steps never restarts.
+    restarts : number of restart postures, drawn once (seed 0) halfway between the default
+        posture and uniform postures within the limits: ``restart_postures`` (R, n).
     """
 
     def __init__(self, model, robot, steps: int = 3, tol: float = 1e-4, *, controller=None,
-                 speed_limit: bool = False, alpha: float | None = None) -> None:
+                 speed_limit: bool = False, alpha: float | None = None,
+                 restart_every: int = 25, restarts: int = 8) -> None:
         steps = _check_steps(steps)
+        restart_every, restarts = _check_steps(restart_every), _check_steps(restarts)
         if not (tol > 0 and tol < float("inf")):
             raise ValueError(f"tol must be finite and > 0, got {tol}")
         if model is not None and not callable(getattr(model, "predict", None)):
@@ -106,6 +114,13 @@ class HybridIK:
         self.alpha = 1.0 / (1.0 + s.limit_gain) if alpha is None else float(alpha)
         PostureTask.check_alpha(self.alpha, s.limit_gain)
         self._check_model_robot()
+        self.restart_every = restart_every if restarts else 0
+        q_def = self.controller.default_posture
+        g = torch.Generator().manual_seed(0)
+        u = torch.rand(restarts, robot.dof, generator=g, dtype=torch.float64).to(q_def)
+        #: (R, n) the restart postures (see ``restart_every``)
+        self.restart_postures = q_def + 0.5 * (robot.lower + (robot.upper - robot.lower) * u
+                                                - q_def)
         #: the online learner of ``step(adapt=True)`` / ``track(adapt=True)`` (made on first use)
         self.learner = None
         self._plain = None
@@ -190,20 +205,26 @@ class HybridIK:
             return self._native_refine(q.numpy()[:, None], targets.numpy(), offsets.numpy(),
                                        steps)
         ctrl = self.controller
-        q, res, taken = _refine_loop(
+        q, res, taken = _restarted(
             rb.clamp(q).clone(), targets, offsets, steps, self.tol, self.residual,
-            lambda q, x, d: ctrl.step(q, x, d, self.alpha, limit_speed=self.speed_limit).q)
+            lambda q, x, d: ctrl.step(q, x, d, self.alpha, limit_speed=self.speed_limit).q,
+            rb.clamp(self.restart_postures), self.restart_every)
         return RefineResult(q, res, taken)
 
     def _native_refine(self, q0, x, d, steps, chain: bool = False) -> RefineResult:
         """One native call: q0 (B, K, n) candidate starts, x, d (B, 2, 3) numpy arrays."""
         q, res, taken = self.native.refine(q0, x, d, steps, self.tol, self.alpha,
-                                           self.speed_limit, chain)
+                                           self.speed_limit, chain, self._restarts_np(),
+                                           self.restart_every)
         q, res = torch.from_numpy(q), torch.from_numpy(res)
         dt = self.robot.dtype
         if dt is not torch.float64:
             q, res = q.to(dt), res.to(dt)
         return RefineResult(q, res, torch.from_numpy(taken))
+
+    def _restarts_np(self) -> np.ndarray:
+        r = self.restart_postures
+        return r.numpy() if r.dtype is torch.float64 else r.double().numpy()
 
     # ------------------------------------------------------------------ public API
     def solve(self, targets, offsets, *, steps: int | None = None) -> torch.Tensor:
@@ -343,6 +364,26 @@ class HybridIK:
         if self._plain is None:
             self._plain = runner_for(self.model)
         return self._plain
+
+
+def _restarted(q, x, d, steps: int, tol: float, residual, step, restarts, every: int):
+    """:func:`_refine_loop` with restarts (the rule of the native kernel): attempts of ``every``
+    steps (the last one: the rest of the budget), each unconverged query restarting from the
+    next row of ``restarts`` (R, n); the best posture of all attempts per query."""
+    R = restarts.shape[0] if every > 0 else 0
+    q, res, taken = _refine_loop(q, x, d, min(steps, every) if R else steps, tol, residual, step)
+    for a in range(R):
+        todo = ((res > tol).any(-1) & (taken < steps)).nonzero().flatten()
+        if todo.shape[0] == 0:
+            break
+        left = steps - int(taken[todo[0]])         # the same for all: each ran every attempt
+        qa = restarts[a].expand(todo.shape[0], -1).clone()
+        qa, ra, ta = _refine_loop(qa, x[todo], d[todo], min(left, every) if a + 1 < R else left,
+                                  tol, residual, step)
+        taken[todo] += ta
+        better = ra.amax(-1) < res[todo].amax(-1)
+        q[todo[better]], res[todo[better]] = qa[better], ra[better]
+    return q, res, taken
 
 
 def _refine_loop(q, x, d, steps: int, tol: float, residual, step):

@@ -210,16 +210,22 @@ def _finite(a):
 
 
 @njit
-def refine_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, chain, q_out, res_out,
-                  taken_out):
+def refine_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, chain, restarts,
+                  restart_every, q_out, res_out, taken_out):
     """The refinement loop: q0 (B, K, n) candidate starts (clipped to the limits), targets x,
     offsets d (B, 2, 3) -> q_out (B, n), per-hand residual res_out (B, 2), steps taken (B,).
-    ``chain``: query b > 0 starts from the solution of query b - 1 instead (a warm-started
-    trajectory). Returns 0, or 1, 2, 3 when q0, x, d hold NaN/inf (nothing computed)."""
+
+    Per query: start from the candidate with the smallest max-hand residual (``chain``: query
+    b > 0 from the solution of query b - 1 instead, a warm-started trajectory), then step until
+    both hands are within ``tol``, at most ``steps`` steps in all. With ``restart_every`` > 0 a
+    query not within ``tol`` after that many steps restarts from the next of ``restarts``
+    (R, n) (the last attempt gets the remaining budget); the best end posture of all attempts
+    is returned. Returns 0, or 1, 2, 3 when q0, x, d hold NaN/inf (nothing computed)."""
     for code, a in ((1, q0), (2, x), (3, d)):
         if not _finite(a):
             return code
     B, K, n = q0.shape
+    R = restarts.shape[0] if restart_every > 0 else 0
     W = np.empty((t.src.shape[0], 16))
     e, J = np.empty((2, 3)), np.empty((6, n))
     q, qn, res = np.empty(n), np.empty(n), np.empty(2)
@@ -235,15 +241,31 @@ def refine_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, chain, q_out, 
                 q[:] = qn
         if K > 1:
             best = _residual(t, q, x[b], d[b], W, e, res)
+        top = np.inf              # the best max-hand residual after an attempt
         taken = 0
-        while taken < steps and best > tol:
-            jacobian(t, W, e, J)
-            step_core(p, q, x[b], W, e, J, alpha, limit_speed, qn)
-            q[:] = qn
-            taken += 1
+        attempt = 0
+        while True:
+            limit = steps - taken
+            if attempt < R:
+                limit = min(limit, restart_every)
+            k = 0
+            while k < limit and best > tol:
+                jacobian(t, W, e, J)
+                step_core(p, q, x[b], W, e, J, alpha, limit_speed, qn)
+                q[:] = qn
+                k += 1
+                best = _residual(t, q, x[b], d[b], W, e, res)
+            taken += k
+            if best < top:
+                top = best
+                q_out[b] = q
+                res_out[b] = res
+            if top <= tol or taken >= steps or attempt >= R:
+                break
+            for j in range(n):
+                q[j] = min(max(restarts[attempt, j], p.lo[j]), p.hi[j])
             best = _residual(t, q, x[b], d[b], W, e, res)
-        q_out[b] = q
-        res_out[b] = res
+            attempt += 1
         taken_out[b] = taken
     return 0
 
@@ -298,15 +320,19 @@ class NativeStep:
         return qn, err, qn - q
 
     def refine(self, q0: np.ndarray, targets: np.ndarray, offsets: np.ndarray, steps: int,
-               tol: float, alpha: float, limit_speed: bool, chain: bool = False) -> tuple:
+               tol: float, alpha: float, limit_speed: bool, chain: bool = False,
+               restarts: np.ndarray | None = None, restart_every: int = 0) -> tuple:
         """:func:`refine_kernel`: q0 (B, K, n) candidate starts, targets, offsets (B, 2, 3) ->
-        (q (B, n), residual (B, 2), steps taken (B,) int64); ``chain``: see the kernel."""
+        (q (B, n), residual (B, 2), steps taken (B,) int64); ``chain``, ``restarts`` (R, n),
+        ``restart_every``: see the kernel."""
         if q0.ndim != 3 or targets.ndim != 3 or offsets.ndim != 3:
             raise ValueError("refine needs q0 (B, K, n), targets and offsets (B, 2, 3)")
         B, n = q0.shape[0], q0.shape[2]
         q, res, taken = np.empty((B, n)), np.empty((B, 2)), np.empty(B, np.int64)
+        restarts = _NO_RESTARTS if restarts is None else _c(restarts).reshape(-1, n)
         args = (self.tree.arrays, self.params(), _c(q0), _c(targets), _c(offsets), int(steps),
-                float(tol), float(alpha), bool(limit_speed), bool(chain), q, res, taken)
+                float(tol), float(alpha), bool(limit_speed), bool(chain), restarts,
+                int(restart_every), q, res, taken)
         rc = self._entry(refine_kernel, args)(*args)
         if rc:
             raise ValueError(f"{('q', 'targets', 'offsets')[rc - 1]} contains NaN or inf")
@@ -319,6 +345,9 @@ class NativeStep:
         if fn is None:
             fn = self._entries[kernel] = kernel.entry(*args)
         return fn
+
+
+_NO_RESTARTS = np.zeros((0, 0))
 
 
 def _c(a: np.ndarray) -> np.ndarray:
