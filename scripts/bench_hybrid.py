@@ -1,10 +1,10 @@
 """Issue 12 speed: the hybrid solver (learned guess + controller steps) against the controller.
 
 Rows (each with its anchor measured in the same run; float64 robot, 1 thread). ``HybridIK``
-uses its default controller (``backend="auto"``: the numpy route of the step, with the compiled
-tree kinematics, for small batches). The controller anchors are given twice: with its default
+uses its default controller (``backend="auto"``: the whole refinement in one native (numba) call
+on the CPU). The controller anchors are given twice: with its default
 backend (``"torch"``, the reference that produced the paper's ground truth) and with
-``backend="numpy"`` (the same fast route HybridIK uses), so the ratio of the learned guess alone
+``backend="native"`` (the same fast route HybridIK uses), so the ratio of the learned guess alone
 is visible too.
 
 * tracking at batch 1, per sample: one network step + refinement to <= 1 mm

@@ -6,8 +6,8 @@ Both compute, for each query, both tool-tip positions (eq. 1) and the 6x15 posit
 the same URDF. pinocchio is the anchor (C++, one query at a time; a batch is a Python loop over
 queries). Prints per-query microseconds, the ratio torchrc / pinocchio (measured in the same run),
 the torch route of the tree at the same batch (``robot.tree.tips_and_jacobian``; small batches
-take the numpy route in ``robot.tool_tips_and_jacobian``, evaluated in one C call by
-``torchrc.robot.native`` when the kernel is available), the numpy route without the C kernel
+take the native route in ``robot.tool_tips_and_jacobian``, one numba call,
+``torchrc.robot.native``), the native tree on numpy arrays without the tensor wrapping
 (batch <= 8), and the largest difference from
 pinocchio with pytorch-kinematics' float32-parsed origins (the default) and with
 ``exact_origins=True`` (float64 from the URDF text).
@@ -88,7 +88,7 @@ def main():
         with torch.no_grad():
             t_ours = best_time(lambda: robot.tool_tips_and_jacobian(q, d), args.repeats)
             t_torch = best_time(lambda: robot.tree.tips_and_jacobian(q, d), args.repeats)
-            t_np = best_time(lambda: robot.tree.numpy_tips_and_jacobian(qn, dn, compiled=False),
+            t_np = best_time(lambda: robot.tree.numpy_tips_and_jacobian(qn, dn),
                              args.repeats) if batch <= 8 else float("nan")
         t_pin = best_time(lambda: [pinocchio_query(model, data, fids, idx, qn[k], dn[k])
                                    for k in range(batch)], args.repeats)
@@ -97,7 +97,7 @@ def main():
     print(f"tool tips + Jacobian per query ({platform.processor() or platform.machine()}, "
           f"{args.threads} thread, float64, best of {args.repeats})")
     print("| batch | torchrc µs/query | pinocchio µs/query | ratio torchrc/pinocchio "
-          "| torch route µs/query | numpy route without C µs/query | max abs diff (pk origins) "
+          "| torch route µs/query | native tree, numpy in/out µs/query | max abs diff (pk origins) "
           "| max abs diff (exact origins) |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|")
     for b, ours, ref, tor, npy, err, err_x in rows:

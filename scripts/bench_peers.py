@@ -1,0 +1,417 @@
+"""torchrc's whole-body IK against the solvers a roboticist would otherwise pick: pink and pinocchio.
+
+Peers (optional: ``pip install 'torchrc[bench]'``, also in ``dev``):
+
+* pink — pinocchio differential IK with a QP (daqp): a position-only ``FrameTask`` per tool tip,
+  a ``PostureTask`` (cost 1e-3, towards torchrc's default posture) and a ``ConfigurationLimit``;
+  one ``solve_ik`` + ``integrate_inplace`` (dt = 1) per iteration;
+* pinocchio DLS — a plain damped-least-squares loop in Python on pinocchio's kinematics
+  (λ² = 1e-4 + |err|², clipped to the limits), the 30-line solver one writes by hand.
+
+Both use the same URDF with the same locked joints and tool frames (FK agreement is checked first,
+<= 1e-6 m). Then, on each robot (the ASIMO-like robot and Talos):
+
+(a) cold queries from the default posture: 200 in the workspace (the robot's training pattern) and
+    200 far (the tool tips of uniform random postures within the limits), to 1 mm and 0.1 mm,
+    at most 200 iterations: µs per query (interleaved rounds: min and median of the rounds'
+    means), success rate, mean iterations;
+(b) streaming tracking of the training pattern and the 2× pattern (radius doubled about the
+    circle centres), warm-started, to 0.1 mm: µs per sample, max error, max joint jump;
+(c) a batch of B = 1024 queries (the training pattern with the four training offsets' targets);
+(d) the small pieces: tool tips + Jacobian at batch 1, one controller step, HybridIK's fixed
+    overhead (a query already solved: validation + one native call).
+
+    python scripts/bench_peers.py [--robots asimo,talos] [--rounds 3] [--out docs/peers.md]
+
+Models for ``HybridIK(model)`` (the default reservoir and MLP presets) are trained once and cached
+in ``runs/bench_peers/``. Times are of this machine under its load: compare the ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import torchrc
+from torchrc.data.workspace import placement
+
+TOLS = (1e-3, 1e-4)
+MAX_ITER = 200
+
+
+# ---------------------------------------------------------------------------- the peers
+class PinModel:
+    """pinocchio's reduced model of the robot (inactive joints locked) with two tool frames at
+    the tool tips for the offsets ``d`` (2, 3); q in torchrc's joint order."""
+
+    def __init__(self, rb, d: np.ndarray) -> None:
+        import pinocchio as pin
+
+        self.pin = pin
+        desc = rb.description
+        full = pin.buildModelFromUrdf(str(desc.urdf))
+        q_ref = pin.neutral(full)
+        for jn, v in desc.locked.items():
+            q_ref[full.joints[full.getJointId(jn)].idx_q] = v
+        keep = set(rb.joint_names)
+        lock = [j for j in range(1, full.njoints) if full.names[j] not in keep]
+        model = pin.buildReducedModel(full, lock, q_ref)
+        for h, tip in enumerate(desc.tips):
+            f = model.frames[model.getFrameId(tip)]
+            T = np.eye(4) if desc.tools is None else desc.tools[h].double().numpy().copy()
+            T[:3, 3] += T[:3, :3] @ d[h]
+            model.addFrame(pin.Frame(f"tool_{h}", f.parentJoint, f.placement * pin.SE3(T),
+                                     pin.FrameType.OP_FRAME))
+        self.model, self.data = model, model.createData()
+        self.frames = [model.getFrameId(f"tool_{h}") for h in range(2)]
+        idx = []
+        for name in rb.joint_names:
+            j = model.joints[model.getJointId(name)]
+            assert j.nq == 1, f"{name}: only 1-dof joints are mapped"
+            idx.append(j.idx_q)
+        self.idx = np.array(idx)        # torchrc joint k -> pinocchio q index
+        self.lo, self.hi = rb.lower.numpy(), rb.upper.numpy()
+
+    def to_pin(self, q: np.ndarray) -> np.ndarray:
+        qp = np.zeros(self.model.nq)
+        qp[self.idx] = q
+        return qp
+
+    def tips(self, qp: np.ndarray) -> np.ndarray:
+        pin = self.pin
+        pin.framesForwardKinematics(self.model, self.data, qp)
+        return np.stack([self.data.oMf[f].translation for f in self.frames])
+
+    def tips_and_jacobian(self, qp: np.ndarray):
+        pin = self.pin
+        m, dd = self.model, self.data
+        pin.computeJointJacobians(m, dd, qp)
+        pin.updateFramePlacements(m, dd)
+        e = np.stack([dd.oMf[f].translation for f in self.frames])
+        J = np.vstack([pin.getFrameJacobian(m, dd, f, pin.LOCAL_WORLD_ALIGNED)[:3]
+                       for f in self.frames])
+        return e, J
+
+
+def dls_solve(pm: PinModel, x: np.ndarray, qp: np.ndarray, tol: float, max_iter: int = MAX_ITER):
+    """The plain pinocchio damped-least-squares loop: -> (q, iterations, max-hand error)."""
+    lo, hi = pm.model.lowerPositionLimit, pm.model.upperPositionLimit
+    target = x.reshape(6)
+    for it in range(max_iter + 1):
+        e, J = pm.tips_and_jacobian(qp)
+        err = target - e.reshape(6)
+        r = max(np.linalg.norm(err[:3]), np.linalg.norm(err[3:]))
+        if r <= tol or it == max_iter:
+            return qp, it, r
+        lam = 1e-4 + err @ err
+        qp = np.clip(qp + J.T @ np.linalg.solve(J @ J.T + lam * np.eye(6), err), lo, hi)
+
+
+class Pink:
+    """pink's differential IK (see the module docstring)."""
+
+    def __init__(self, pm: PinModel, q_def: np.ndarray) -> None:
+        import pink
+        from pink.limits import ConfigurationLimit
+        from pink.tasks import FrameTask, PostureTask
+
+        self.pink, self.pm = pink, pm
+        self.tasks = [FrameTask(f"tool_{h}", position_cost=1.0, orientation_cost=0.0)
+                      for h in range(2)]
+        self.posture = PostureTask(cost=1e-3)
+        self.posture.set_target(pm.to_pin(q_def))
+        self.limits = [ConfigurationLimit(pm.model)]
+
+    def solve(self, x: np.ndarray, qp: np.ndarray, tol: float, max_iter: int = MAX_ITER):
+        pink, pin = self.pink, self.pm.pin
+        conf = pink.Configuration(self.pm.model, self.pm.data, qp.copy())
+        for h, t in enumerate(self.tasks):
+            t.set_target(pin.SE3(np.eye(3), x[h]))
+        tasks = [*self.tasks, self.posture]
+        for it in range(max_iter + 1):
+            e = np.stack([conf.get_transform_frame_to_world(f"tool_{h}").translation
+                          for h in range(2)])
+            r = float(np.linalg.norm(x - e, axis=-1).max())
+            if r <= tol or it == max_iter:
+                return conf.q, it, r
+            v = pink.solve_ik(conf, tasks, 1.0, solver="daqp", limits=self.limits)
+            conf.integrate_inplace(v, 1.0)
+
+
+# ---------------------------------------------------------------------------- models
+def trained(kind: str, robot: str, cache: Path):
+    """The default ``kind`` preset ("reservoir" or "mlp") trained for ``robot`` (cached)."""
+    path = cache / f"{robot}-{kind}.ckpt"
+    if path.exists():
+        return torchrc.load_model(path).eval()
+    from torchrc.training import build
+
+    epochs = {"reservoir": 15, "mlp": 100}[kind]
+    cli = build(kind, ["--trainer.max_epochs", str(epochs), "--trainer.callbacks=[]",
+                       "--model.init_args.robot", robot, "--data.init_args.robot", robot],
+                trainer_defaults={"logger": False, "enable_checkpointing": False,
+                                  "enable_progress_bar": False, "callbacks": []})
+    cli.trainer.fit(cli.model, cli.datamodule)
+    cache.mkdir(parents=True, exist_ok=True)
+    cli.trainer.save_checkpoint(path)
+    return torchrc.load_model(path).eval()
+
+
+# ---------------------------------------------------------------------------- measuring
+def _rounds(solvers: dict, run, rounds: int) -> dict:
+    """Interleaved rounds: ``run(fn)`` -> (seconds, extra) per solver per round; -> name ->
+    (min s, median s, extra of the last round)."""
+    times: dict = {k: [] for k in solvers}
+    extra: dict = {}
+    for _ in range(rounds):
+        for k, fn in solvers.items():
+            t, extra[k] = run(fn)
+            times[k].append(t)
+    return {k: (min(v), statistics.median(v), extra[k]) for k, v in times.items()}
+
+
+def cold_queries(rb, pm, pk, hybrids, ctrl, X, d, tol, rounds):
+    """(a): per solver µs/query (min, median over rounds), success, mean iterations."""
+    q_def = ctrl.default_posture.numpy()
+    qp0 = pm.to_pin(q_def)
+    dt = torch.as_tensor(d)
+    Xt = torch.as_tensor(X)
+
+    def peer(f):
+        def run():
+            it, ok = [], []
+            for x in X:
+                _, k, r = f(x, qp0.copy(), tol)
+                it.append(k)
+                ok.append(r <= tol)
+            return it, ok
+        return run
+
+    def ours(hy):
+        def run():
+            it, ok = [], []
+            for x in Xt:
+                hy.solve(x, dt, steps=MAX_ITER)
+                it.append(int(hy.last_steps))
+                ok.append(float(hy.last_residual.max()) <= tol)
+            return it, ok
+        return run
+
+    def controller():
+        q, res = ctrl.solve(Xt, dt, tol=tol, max_iter=MAX_ITER, return_residual=True)
+        ok = (res.amax(-1) <= tol).tolist()
+        return [0] * len(ok), ok
+
+    solvers = {"pink": peer(pk.solve), "pinocchio DLS loop (Python)": peer(
+        lambda x, q, t: dls_solve(pm, x, q, t))}
+    for name, hy in hybrids.items():
+        hy.tol = tol
+        solvers[name] = ours(hy)
+
+    def run(fn):
+        t0 = time.perf_counter()
+        out = fn()
+        return (time.perf_counter() - t0) / len(X), out
+
+    res = _rounds(solvers, run, rounds)
+    # the torch controller once (slow): batch solve, per query
+    t0 = time.perf_counter()
+    out = controller()
+    res["WholeBodyController.solve (torch, batched)"] = ((time.perf_counter() - t0) / len(X),) * 2 + (out,)
+    return res
+
+
+def streaming(rb, pm, pk, streams, X, d, tol, rounds):
+    """(b): warm-started tracking; -> name -> (min s, median s, (max error m, max jump rad))."""
+    q_def = streams["HybridIK(None).step"].controller.default_posture.numpy()
+    dt = torch.as_tensor(d)
+    Xt = torch.as_tensor(X)
+
+    def peer(f):
+        def run():
+            qp, qs, errs = pm.to_pin(q_def), [], []
+            for x in X:
+                qp, _, r = f(x, qp, tol)
+                qs.append(qp[pm.idx].copy())
+                errs.append(r)
+            return qs, errs
+        return run
+
+    def ours(hy):
+        def run():
+            hy.reset()
+            qs, errs = [], []
+            for x in Xt:
+                qs.append(hy.step(x, dt, steps=MAX_ITER).numpy().copy())
+                errs.append(float(hy.last_residual.max()))
+            return qs, errs
+        return run
+
+    solvers = {"pink (warm start)": peer(pk.solve),
+               "pinocchio DLS loop (warm start)": peer(lambda x, q, t: dls_solve(pm, x, q, t))}
+    for name, hy in streams.items():
+        hy.tol = tol
+        solvers[name] = ours(hy)
+
+    def run(fn):
+        t0 = time.perf_counter()
+        qs, errs = fn()
+        t = (time.perf_counter() - t0) / len(X)
+        q = np.stack(qs)
+        return t, (max(errs), float(np.abs(np.diff(q, axis=0)).max()))
+
+    return _rounds(solvers, run, rounds)
+
+
+def pieces(rb, pm, ctrl, hy, d, rounds):
+    """(d): µs of the small pieces at batch 1."""
+    q = ctrl.default_posture
+    qp = pm.to_pin(q.numpy())
+    dt = torch.as_tensor(d)
+    x = rb.tool_tips(q, dt)
+    nat = torchrc.WholeBodyController(rb, backend="native")
+    q1, x1, d1 = q[None], x[None], dt[None]
+    fns = {
+        "tool tips + Jacobian, torchrc robot.tool_tips_and_jacobian": lambda: rb.tool_tips_and_jacobian(q, dt),
+        "tool tips + Jacobian, torchrc native tree (numpy in/out)": lambda: rb.tree.numpy_tips_and_jacobian(q1.numpy(), d1.numpy()),
+        "tool tips + Jacobian, pinocchio from Python": lambda: pm.tips_and_jacobian(qp),
+        "controller step, native": lambda: nat.step(q1, x1 + 0.01, d1),
+        "controller step, torch": lambda: ctrl.step(q1, x1 + 0.01, d1),
+        "HybridIK(None).solve, already solved (fixed overhead)": lambda: hy.solve(x, dt, steps=3),
+    }
+
+    def run(fn):
+        n = 300
+        fn()
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        return (time.perf_counter() - t0) / n, None
+
+    return _rounds(fns, run, rounds)
+
+
+def batched(rb, pm, pk, hy, X, d, tol):
+    """(c): B queries in one call (ours) vs one call per query (peers), cold."""
+    q_def = hy.controller.default_posture
+    qp0 = pm.to_pin(q_def.numpy())
+    B = X.shape[0]
+    Xt = torch.as_tensor(X)
+    dt = torch.as_tensor(d).expand(B, 2, 3).contiguous()
+    out = {}
+    hy.tol = tol
+    t0 = time.perf_counter()
+    r = hy.refine(q_def.expand(B, -1), Xt, dt, steps=MAX_ITER)
+    out["HybridIK(None).refine, one call"] = (time.perf_counter() - t0,
+                                             float((r.residual.amax(-1) <= tol).float().mean()))
+    for name, f in (("pink, per query", pk.solve),
+                    ("pinocchio DLS loop, per query", lambda x, q, t: dls_solve(pm, x, q, t))):
+        t0 = time.perf_counter()
+        ok = [f(x, qp0.copy(), tol)[2] <= tol for x in X]
+        out[name] = (time.perf_counter() - t0, float(np.mean(ok)))
+    return out
+
+
+# ---------------------------------------------------------------------------- main
+def bench_robot(name: str, rounds: int, cache: Path, lines: list, queries: int = 200,
+                kinds: tuple = ("reservoir", "mlp")) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rb = torchrc.load_robot(name)
+    ws = placement(rb)
+    d = np.asarray(ws.train_offsets[next(iter(ws.train_offsets))], dtype=np.float64)
+    pm = PinModel(rb, d)
+    ctrl = torchrc.WholeBodyController(rb)
+    # FK agreement first
+    g = torch.Generator().manual_seed(0)
+    Q = rb.lower + (rb.upper - rb.lower) * torch.rand(200, rb.dof, generator=g, dtype=torch.float64)
+    ours = rb.tool_tips(Q, torch.as_tensor(d)).numpy()
+    theirs = np.stack([pm.tips(pm.to_pin(q)) for q in Q.numpy()])
+    fk_err = float(np.abs(ours - theirs).max())
+    lines += [f"## {name} ({rb.dof} joints)", "",
+              f"FK agreement with pinocchio (200 random postures, same locked joints and tool "
+              f"frames): max |Δ| = {fk_err:.2e} m", ""]
+    assert fk_err <= 1e-6, f"{name}: FK disagrees with pinocchio by {fk_err} m"
+    pk = Pink(pm, ctrl.default_posture.numpy())
+    models = {k: trained(k, name, cache) for k in kinds}
+    hybrids = {"HybridIK(None).solve": torchrc.HybridIK(None, rb)}
+    for k, m in models.items():
+        hybrids[f"HybridIK({k}).solve"] = torchrc.HybridIK(m, rb)
+    pattern = ws.training_pattern().double().numpy()
+    step = max(1, len(pattern) // queries)
+    sets = {"in the workspace (training pattern)": pattern[::step][:queries],
+            "far (tool tips of random postures)": ours.reshape(200, 2, 3)[:queries]}
+    for label, X in sets.items():
+        for tol in TOLS:
+            res = cold_queries(rb, pm, pk, hybrids, ctrl, X, d, tol, rounds)
+            pink_t = res["pink"][0]
+            lines += [f"### (a) cold queries {label}, to {tol * 1e3:g} mm", "",
+                      "| solver | min / median µs per query | vs pink (min) | success | mean iterations |",
+                      "|---|---:|---:|---:|---:|"]
+            for k, (tmin, tmed, (it, ok)) in res.items():
+                lines.append(f"| {k} | {tmin * 1e6:.0f} / {tmed * 1e6:.0f} | "
+                             f"{pink_t / tmin:.2f}× | {100 * np.mean(ok):.1f} % | "
+                             f"{np.mean(it):.1f} |")
+            lines.append("")
+            print("\n".join(lines[-len(res) - 4:]), flush=True)
+    # (b) streaming
+    c = pattern.mean(0, keepdims=True)
+    streams = {"HybridIK(None).step": torchrc.HybridIK(None, rb)}
+    for k, m in models.items():
+        streams[f"HybridIK({k}).step"] = torchrc.HybridIK(m, rb)
+    for label, X in (("training pattern", pattern), ("2× pattern", c + 2 * (pattern - c))):
+        res = streaming(rb, pm, pk, streams, X, d, 1e-4, rounds)
+        pink_t = res["pink (warm start)"][0]
+        lines += [f"### (b) streaming, {label} ({len(X)} samples), to 0.1 mm", "",
+                  "| solver | min / median µs per sample | vs pink (min) | max error mm | max joint jump rad |",
+                  "|---|---:|---:|---:|---:|"]
+        for k, (tmin, tmed, (err, jump)) in res.items():
+            lines.append(f"| {k} | {tmin * 1e6:.0f} / {tmed * 1e6:.0f} | {pink_t / tmin:.1f}× | "
+                         f"{err * 1e3:.3f} | {jump:.3f} |")
+        lines.append("")
+        print("\n".join(lines[-len(res) - 4:]), flush=True)
+    # (c) batched
+    X = np.concatenate([pattern] * 4)[:1024]
+    res = batched(rb, pm, pk, torchrc.HybridIK(None, rb), X, d, 1e-4)
+    lines += ["### (c) B = 1024 cold queries (training pattern ×4), to 0.1 mm", "",
+              "| solver | ms for the batch | vs pink | success |", "|---|---:|---:|---:|"]
+    pt = res["pink, per query"][0]
+    for k, (t, ok) in res.items():
+        lines.append(f"| {k} | {t * 1e3:.0f} | {pt / t:.1f}× | {100 * ok:.1f} % |")
+    lines.append("")
+    # (d) pieces
+    res = pieces(rb, pm, ctrl, torchrc.HybridIK(None, rb), d, rounds)
+    lines += ["### (d) small pieces at batch 1", "", "| piece | min / median µs |", "|---|---:|"]
+    for k, (tmin, tmed, _) in res.items():
+        lines.append(f"| {k} | {tmin * 1e6:.1f} / {tmed * 1e6:.1f} |")
+    lines.append("")
+    print("\n".join(lines[-len(res) - 4:]), flush=True)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--robots", default="asimo,talos")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--cache", default="runs/bench_peers", help="trained models")
+    ap.add_argument("--out", default=None, help="write the tables (markdown) here")
+    ap.add_argument("--queries", type=int, default=200, help="cold queries per set")
+    ap.add_argument("--models", default="reservoir,mlp", help="HybridIK(model) kinds ('' none)")
+    a = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    lines: list = []
+    for name in a.robots.split(","):
+        bench_robot(name, a.rounds, Path(a.cache), lines, a.queries,
+                    tuple(k for k in a.models.split(",") if k))
+        if a.out:                        # after each robot: partial results survive
+            Path(a.out).write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
