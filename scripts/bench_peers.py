@@ -169,6 +169,8 @@ def _rounds(solvers: dict, run, rounds: int) -> dict:
     (min s, median s, extra of the last round)."""
     times: dict = {k: [] for k in solvers}
     extra: dict = {}
+    for fn in solvers.values():      # warm up (compiled code loaded, caches filled): untimed
+        run(fn)
     for _ in range(rounds):
         for k, fn in solvers.items():
             t, extra[k] = run(fn)

@@ -320,6 +320,15 @@ class HybridIK:
         ``last_steps`` describe the result.
         """
         steps = self.steps if steps is None else _check_steps(steps)
+        if self.model is None and self.native is not None:   # one check + one native call
+            xa, da = _array(targets, "targets"), _array(offsets, "offsets")
+            if xa.shape != (2, 3) or da.shape != (2, 3):
+                self._point(targets, "targets"), self._point(offsets, "offsets")  # the error
+            prev = self.controller.default_posture[None] if self._q_prev is None else self._q_prev
+            out = self._native_refine(_array(prev, "q")[None], xa[None], da[None], steps)
+            self._q_prev = out.q
+            self.last_residual, self.last_steps = out.residual[0], out.steps[0]
+            return out.q[0]
         x, d = self._point(targets, "targets")[None], self._point(offsets, "offsets")[None]
         starts = [] if self._q_prev is None else [self._q_prev]
         runner = None
