@@ -11,15 +11,58 @@ The subpackages follow the data flow::
     q = torchrc.WholeBodyController(robot).track(targets, offsets)     # ground truth
     model = torchrc.load_model("runs/paper/checkpoints/reservoir-seed0.ckpt")
     torchrc.tool_tip_error(robot, model.predict(targets, offsets), targets, offsets)   # eq. (6)
+
+The top-level names are loaded on first use (module ``__getattr__``), so ``import torchrc`` costs
+little more than ``import torch``; the training stack (Lightning, TensorBoard, matplotlib) is
+imported only by the code that trains, logs or draws.
 """
 
-from torchrc import data
-from torchrc.hybrid import HybridIK
-from torchrc.models import ReservoirIK, load_model
-from torchrc.optim import BPDC, IntrinsicPlasticity
-from torchrc.reservoir import Reservoir
-from torchrc.robot import ToolKinematics, WholeBodyController, load_robot, tool_tip_error
+from __future__ import annotations
 
-__version__ = "0.1.0"
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from torchrc.version import __version__
+
+# public name -> the module that defines it (a subpackage name maps to itself)
+_LAZY = {
+    "BPDC": "torchrc.optim",
+    "HybridIK": "torchrc.hybrid",
+    "IntrinsicPlasticity": "torchrc.optim",
+    "Reservoir": "torchrc.reservoir",
+    "ReservoirIK": "torchrc.models",
+    "ToolKinematics": "torchrc.robot",
+    "WholeBodyController": "torchrc.robot",
+    "data": "torchrc.data",
+    "errors": "torchrc.errors",
+    "load_model": "torchrc.models",
+    "load_robot": "torchrc.robot",
+    "tool_tip_error": "torchrc.robot",
+}
+
 __all__ = ["BPDC", "HybridIK", "IntrinsicPlasticity", "Reservoir", "ReservoirIK", "ToolKinematics",
-           "WholeBodyController", "data", "load_model", "load_robot", "tool_tip_error"]
+           "WholeBodyController", "__version__", "data", "errors", "load_model", "load_robot",
+           "tool_tip_error"]
+
+if TYPE_CHECKING:  # static analysers and IDEs see the real names
+    from torchrc import data, errors
+    from torchrc.hybrid import HybridIK
+    from torchrc.models import ReservoirIK, load_model
+    from torchrc.optim import BPDC, IntrinsicPlasticity
+    from torchrc.reservoir import Reservoir
+    from torchrc.robot import ToolKinematics, WholeBodyController, load_robot, tool_tip_error
+
+
+def __getattr__(name: str) -> Any:
+    """Import a top-level name's module on first access (PEP 562) and cache the name here."""
+    target = _LAZY.get(name)
+    if target is None:
+        raise AttributeError(f"module 'torchrc' has no attribute {name!r}")
+    module = importlib.import_module(target)
+    value = module if target == f"torchrc.{name}" else getattr(module, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
