@@ -14,7 +14,6 @@ ground truth through the whole-body controller, an on-disk cache and a Lightning
 
 from torchrc.data.cache import DATA_VERSION, cache_dir, cache_key, cached
 from torchrc.data.groundtruth import TrainingSet, default_controller, ground_truth, training_set
-from torchrc.data.module import PaperData
 from torchrc.data.offsets import (
     DEFAULT_OFFSET,
     LEFT_OFFSET,
@@ -82,3 +81,13 @@ __all__ = [
     "training_pattern",
     "training_set",
 ]
+
+
+def __getattr__(name: str):
+    """``PaperData`` (a LightningDataModule) is imported on first use, so ``import torchrc.data``
+    does not load Lightning."""
+    if name == "PaperData":
+        from torchrc.data.module import PaperData
+
+        return PaperData
+    raise AttributeError(f"module 'torchrc.data' has no attribute {name!r}")

@@ -18,13 +18,13 @@ controller itself converges to, and the learned guess only has to be close to it
 
 from __future__ import annotations
 
+import sys
 from typing import NamedTuple
 
 import numpy as np
 import torch
 
 from torchrc.data.inputs import as_inputs, split_inputs
-from torchrc.models.base import IKModule
 from torchrc.robot import WholeBodyController
 from torchrc.robot.tasks import PostureTask
 
@@ -113,7 +113,9 @@ class HybridIK:
         m = self.model
         if m is None:
             return self.controller.default_posture.expand(x.shape[0], -1).clone()
-        if isinstance(m, IKModule) and not m.training:
+        # an IKModule exists only once its module is loaded: the check never imports Lightning
+        base = sys.modules.get("torchrc.models.base")
+        if base is not None and isinstance(m, base.IKModule) and not m.training:
             with torch.no_grad():
                 q = m.predict_u(u.to(dtype=m.dtype, device=m.device))
         else:

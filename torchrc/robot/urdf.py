@@ -36,12 +36,15 @@ import math
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 from xml.etree import ElementTree
 
-import pytorch_kinematics as pk
 import torch
 
 from torchrc.robot.errors import KinematicsWarning, URDFError
+
+if TYPE_CHECKING:
+    import pytorch_kinematics as pk
 
 __all__ = ["URDFModel", "matrix_rpy", "origin_matrix", "read_urdf"]
 
@@ -327,6 +330,8 @@ def read_urdf(urdf, locked: dict | None = None, tools: dict | None = None) -> UR
     if not root.findall("joint"):
         rd.fail("has no joints")
     try:
+        import pytorch_kinematics as pk  # imports matplotlib: only when a URDF is read
+
         chain = pk.build_chain_from_urdf(ElementTree.tostring(root))
     except Exception as exc:  # noqa: BLE001 - the parser raises many kinds
         raise URDFError(f"{path} could not be parsed as a URDF: {exc}") from exc

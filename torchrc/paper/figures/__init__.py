@@ -1,9 +1,6 @@
-"""Figures (matplotlib, headless Agg backend)."""
+"""Figures (matplotlib). Importing this package leaves matplotlib's backend alone; the ``torchrc``
+command draws headless (``MPLBACKEND=Agg`` unless set)."""
 
-import matplotlib
-
-matplotlib.use("Agg")
-
-from torchrc.paper.figures.postures import draw_postures  # noqa: E402
+from torchrc.paper.figures.postures import draw_postures
 
 __all__ = ["draw_postures"]
