@@ -9,7 +9,7 @@ This module imports nothing from torchrc: every layer may use it.
 
 from __future__ import annotations
 
-__all__ = ["CacheError", "KinematicsError", "KinematicsWarning", "MissingPackageError",
+__all__ = ["CacheError", "ClampWarning", "KinematicsError", "KinematicsWarning", "MissingPackageError",
            "TorchrcError", "TorchrcWarning", "UnknownNameError", "URDFError"]
 
 
@@ -46,3 +46,8 @@ class CacheError(TorchrcError, RuntimeError):
 
 class KinematicsWarning(TorchrcWarning):
     """A URDF was adapted to what torchrc can use (e.g. a continuous joint given limits)."""
+
+
+class ClampWarning(TorchrcWarning):
+    """A prediction left the robot's joint limits by more than
+    ``torchrc.models.base.CLAMP_WARN_MARGIN`` and was clamped into them (warned once per model)."""

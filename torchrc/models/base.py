@@ -41,8 +41,9 @@ import lightning as L
 import torch
 
 from torchrc.data.inputs import as_inputs, column_stats, offset_segments, split_inputs
+from torchrc.errors import ClampWarning  # noqa: F401  (defined there; re-exported here)
 from torchrc.models.checkpoint import CheckpointedModel, check_device
-from torchrc.reservoir.online import decay_gamma
+from torchrc.optim.schedule import decay_factor  # one definition (re-exported here)
 from torchrc.robot.metrics import tool_tip_distances
 
 __all__ = ["CLAMP_WARN_MARGIN", "ClampWarning", "IKModule", "MAX_SEGMENT_LOGS", "RNG_KEY",
@@ -50,10 +51,6 @@ __all__ = ["CLAMP_WARN_MARGIN", "ClampWarning", "IKModule", "MAX_SEGMENT_LOGS", 
 
 #: Clamping a prediction by more than this (rad; m for hip_z) into the joint limits warns (once).
 CLAMP_WARN_MARGIN = 0.05
-
-
-class ClampWarning(UserWarning):
-    """A prediction left the robot's joint limits by more than :data:`CLAMP_WARN_MARGIN`."""
 
 
 def check_seed(value, name: str = "seed") -> int:
@@ -77,16 +74,6 @@ def _loader_generators(loader) -> list[torch.Generator]:
         if isinstance(g, torch.Generator) and all(g is not f for f in found):
             found.append(g)
     return found
-
-
-def decay_factor(lr: float, lr_end: float | None, n: int):
-    """LambdaLR factor: exponential decay from ``lr`` (epoch 0) to ``lr_end`` (epoch n - 1), with
-    the per-epoch factor of :func:`torchrc.reservoir.online.decay_gamma`; constant for
-    ``lr_end=None`` or ``n <= 1``."""
-    if lr_end is None or n <= 1:
-        return lambda e: 1.0
-    g = decay_gamma(lr, lr_end, n)
-    return lambda e: g ** min(e, n - 1)
 
 
 def check_batch(batch, name: str = "batch", n_joints: int = 15) -> tuple[torch.Tensor, torch.Tensor]:
