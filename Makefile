@@ -1,5 +1,5 @@
 # The two commands of the README. Both create .venv and install on first use.
-.PHONY: setup test reproduce demo lint bench
+.PHONY: setup test reproduce demo lint bench docs
 
 setup:
 	@bash scripts/setup.sh
@@ -18,3 +18,6 @@ lint: setup
 
 bench: setup
 	.venv/bin/python scripts/bench.py
+
+docs: setup
+	.venv/bin/mkdocs build --strict --site-dir site

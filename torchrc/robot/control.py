@@ -87,6 +87,8 @@ class WholeBodyController:
         for CPU batches of at most ``FAST_BATCH`` = 8, torch otherwise).
     **settings : any field of ``ControllerSettings`` (rate_hz, substeps, damping, ...).
 
+    Notes
+    -----
     Main methods: ``track(targets, offsets)`` (follow a 5 Hz target sequence, record q per
     sample), ``solve(targets, offsets)`` (iterate to convergence on static targets), ``step``
     (one damped least-squares step; what both iterate). ``last_residual`` holds the per-hand
