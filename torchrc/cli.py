@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import signal
+import os
 import sys
 from pathlib import Path
 
@@ -308,7 +309,7 @@ def main(argv=None) -> int:
         print(_usage())
         return 0
     cmd, rest = argv[0], argv[1:]
-    from torchrc.errors import TorchrcError
+    os.environ.setdefault("MPLBACKEND", "Agg")   # the command draws into files, never windows
     handlers = {"demo": _demo, "reproduce": _reproduce, "fit": _fit, "sweep": _sweep,
                 "export": _export, "robot": _robot, "tune": _tune}
     handlers.update(view=_view, animate=_animate)

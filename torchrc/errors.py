@@ -9,11 +9,11 @@ This module imports nothing from torchrc: every layer may use it.
 
 from __future__ import annotations
 
-__all__ = ["CacheError", "CheckpointError", "ClusterError", "DataError", "ExtraNotInstalledError",
-           "KinematicsError", "KinematicsWarning", "MissingPackageError", "OutputBusyError",
-           "OutputPathError", "ReadoutError", "ReservoirConfigError", "SearchSpaceError",
-           "StorageError", "StudyMismatchError", "TaskError", "TorchrcError", "TorchrcWarning",
-           "UnknownNameError", "URDFError"]
+__all__ = ["CacheError", "CheckpointError", "ClampWarning", "ClusterError", "DataError",
+           "ExtraNotInstalledError", "KinematicsError", "KinematicsWarning", "MissingPackageError",
+           "OutputBusyError", "OutputPathError", "ReadoutError", "ReservoirConfigError",
+           "SearchSpaceError", "StorageError", "StudyMismatchError", "TaskError", "TorchrcError",
+           "TorchrcWarning", "UnknownNameError", "URDFError"]
 
 
 class TorchrcError(Exception):
@@ -87,6 +87,7 @@ class ClusterError(TorchrcError, ConnectionError):
 class TaskError(TorchrcError, RuntimeError):
     """A job run by an executor raised, or its worker died more often than it may be retried."""
 
+
 class ReservoirConfigError(TorchrcError, ValueError):
     """A reservoir knob out of range (spectral radius 0 or inf, leak outside (0, 1], ...)."""
 
@@ -97,3 +98,8 @@ class ReadoutError(TorchrcError, ValueError):
 
 class DataError(TorchrcError, ValueError):
     """A series or dataset request is invalid (NaN/inf values, bad lengths or parameters)."""
+
+
+class ClampWarning(TorchrcWarning):
+    """A prediction left the robot's joint limits by more than
+    ``torchrc.models.base.CLAMP_WARN_MARGIN`` and was clamped into them (warned once per model)."""
