@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import signal
 import os
+import signal
 import sys
 from pathlib import Path
 
