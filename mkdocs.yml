@@ -14,12 +14,16 @@ nav:
   - The closed loop: closed-loop.md
   - Reservoir computing: reservoir-computing.md
   - Goal babbling: babbling.md
+  - 3-D viewer: viewer.md
+  - Scale out (Ray, Optuna): distributed.md
+  - Threads: threads.md
   - Reproduction and results: results.md
   - Measurements:
       - Benchmarks: benchmarks.md
       - Reliability: reliability.md
       - Controller: controller.md
       - HybridIK in detail: hybrid.md
+      - Against pink and pinocchio: peers.md
       - Ablation: ablation.md
       - Hyper-parameters: hyperparameters.md
       - Reservoir performance: reservoir-performance.md
