@@ -44,38 +44,30 @@ MVEC_VARIANTS = ((["-DRC_MVEC"], ["-lmvec", "-lm"]), ([], ["-lm"]))
 
 
 def cache_dir(create: bool = True) -> Path:
-    """The private kernel cache folder, checked (and created with mode 0700 if ``create``).
+    """The private kernel cache folder ``private_dir("native")`` (:mod:`torchrc.cachedir`),
+    checked (and created with mode 0700 if ``create``).
 
-    Raises :class:`CacheError` if it is not a folder, is owned by another user, or is group- or
-    world-writable.
+    Raises :class:`CacheError` if it is not a folder, is owned by another user, is group- or
+    world-writable, or lies under a folder another user could rename entries in (no sticky bit).
     """
-    env = os.environ.get("TORCHRC_CACHE")
-    folder = (Path(env) if env else Path.home() / ".cache" / "torchrc") / "native"
-    if create:
-        try:
-            folder.parent.mkdir(parents=True, exist_ok=True)
-            folder.mkdir(mode=0o700, exist_ok=True)
-        except OSError as exc:
-            raise CacheError(f"cannot create the kernel cache folder {folder}: {exc}") from exc
+    from torchrc.cachedir import private_dir
+
+    return private_dir("native", create=create)
+
+
+def _open_folder(folder: Path) -> int:
+    """A descriptor of ``folder`` opened once (no link followed) and checked by ``fstat``: every
+    file of the cache is then opened relative to it, so swapping the folder after the check
+    changes nothing."""
     try:
-        st = os.lstat(folder)
+        dfd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | getattr(os, "O_NOFOLLOW", 0))
     except OSError as exc:
         raise CacheError(f"kernel cache folder {folder} is not usable: {exc}") from exc
-    if not stat.S_ISDIR(st.st_mode):
-        raise CacheError(f"kernel cache {folder} is not a folder (a link or file is refused)")
-    if hasattr(os, "getuid") and st.st_uid != os.getuid():
-        raise CacheError(
-            f"kernel cache folder {folder} is owned by uid {st.st_uid}, not by you "
-            f"(uid {os.getuid()}); refusing to load code from it. Point TORCHRC_CACHE at a "
-            "folder of your own."
-        )
-    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-        raise CacheError(
-            f"kernel cache folder {folder} is writable by group or others "
-            f"(mode {stat.S_IMODE(st.st_mode):o}); refusing to load code from it. "
-            f"Fix with: chmod 700 {folder}"
-        )
-    return folder
+    st = os.fstat(dfd)
+    if st.st_uid != os.getuid() or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        os.close(dfd)
+        raise CacheError(f"kernel cache folder {folder} changed owner or mode while in use")
+    return dfd
 
 
 def sha256_of(data: bytes) -> str:
@@ -115,25 +107,71 @@ def _write_atomic(path: Path, data: bytes, folder: Path) -> None:
         raise
 
 
-def open_verified(path: Path) -> int | None:
+def open_verified(path: Path, dir_fd: int | None = None) -> int | None:
     """An open read-only descriptor of ``path`` if its bytes match the recorded SHA-256, else None
-    (missing file or record, mismatch: the caller rebuilds). The caller closes the descriptor."""
-    record = path.with_name(path.name + ".sha256")
+    (missing file or record, mismatch: the caller rebuilds). ``dir_fd``: the cache folder's
+    descriptor (:func:`_open_folder`); both files are opened relative to it, without following
+    links. The caller closes the descriptor."""
+    own = dir_fd is None
+    dfd = _open_folder(path.parent) if own else dir_fd
+    flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0)
     try:
-        expected = record.read_text().strip()
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
-    except OSError:
-        return None
+        try:
+            rfd = os.open(path.name + ".sha256", flags, dir_fd=dfd)
+            with os.fdopen(rfd, "rb") as f:
+                expected = f.read().decode(errors="replace").strip()
+            fd = os.open(path.name, flags, dir_fd=dfd)
+        except OSError:
+            return None
+        try:
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                raise OSError("not a regular file")
+            with os.fdopen(os.dup(fd), "rb") as f:
+                digest = sha256_of(f.read())
+        except OSError:
+            os.close(fd)
+            return None
+        if digest != expected:
+            os.close(fd)
+            return None
+        return fd
+    finally:
+        if own:
+            os.close(dfd)
+
+
+def _compiler_id(cc: str) -> str:
+    """The resolved compiler binary and the SHA-256 of its bytes: a wrapper found on PATH once
+    gets cache entries of its own, never the real compiler's (and the other way round)."""
+    found = shutil.which(cc)
+    if found is None:
+        raise RuntimeError(f"C compiler {cc!r} not found")
+    real = os.path.realpath(found)
     try:
-        with os.fdopen(os.dup(fd), "rb") as f:
-            digest = sha256_of(f.read())
-    except OSError:
-        os.close(fd)
-        return None
-    if digest != expected:
-        os.close(fd)
-        return None
-    return fd
+        with open(real, "rb") as f:
+            return f"{real}\0{hashlib.sha256(f.read()).hexdigest()}"
+    except OSError as exc:
+        raise RuntimeError(f"C compiler {cc!r} ({real}) cannot be read: {exc}") from None
+
+
+def _run_compiler(cmd: list, cwd: str, timeout: float, cc: str) -> subprocess.CompletedProcess:
+    """``cmd`` in its own process group; on timeout the whole group is killed (a compiler's
+    children included) and a RuntimeError says so."""
+    import signal
+
+    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.communicate()
+        raise RuntimeError(f"C compiler {cc!r} did not finish within {timeout:g} s "
+                           "(set TORCHRC_CC_TIMEOUT to wait longer)") from None
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
 
 
 def compile_library(source_path: Path, prefix: str, defines=(), variants=MVEC_VARIANTS
@@ -147,32 +185,32 @@ def compile_library(source_path: Path, prefix: str, defines=(), variants=MVEC_VA
     compiler failed or timed out).
     """
     cc = os.environ.get("TORCHRC_CC", "cc")
-    if shutil.which(cc) is None:
-        raise RuntimeError(f"C compiler {cc!r} not found")
+    compiler = _compiler_id(cc)
     source = Path(source_path).read_text()
     timeout = _timeout()
     folder = cache_dir()
+    dfd = _open_folder(folder)
+    try:
+        return _build(source, prefix, defines, variants, cc, compiler, timeout, folder, dfd)
+    finally:
+        os.close(dfd)
+
+
+def _build(source, prefix, defines, variants, cc, compiler, timeout, folder, dfd):
     errors = []
     for extra, libs in variants:
         flags = [*FLAGS, *defines, *extra]
-        blob = "\0".join([source, cc, *flags, *libs, _cpu_id()])
+        blob = "\0".join([source, cc, compiler, *flags, *libs, _cpu_id()])
         key = hashlib.sha256(blob.encode()).hexdigest()[:16]
         path = folder / f"{prefix}_{key}.so"
-        fd = open_verified(path)
+        fd = open_verified(path, dfd)
         if fd is not None:
             return path, fd
         with tempfile.TemporaryDirectory(dir=folder) as tmp:  # mode 0700
             (Path(tmp) / "rc.c").write_text(source)
             out = Path(tmp) / "rc.so"
             cmd = [cc, *flags, "rc.c", "-o", "rc.so", *libs]  # relative: reproducible bytes
-            try:
-                proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
-                                      cwd=tmp)  # fmt: skip
-            except subprocess.TimeoutExpired:
-                raise RuntimeError(
-                    f"C compiler {cc!r} did not finish within {timeout:g} s "
-                    "(set TORCHRC_CC_TIMEOUT to wait longer)"
-                ) from None
+            proc = _run_compiler(cmd, tmp, timeout, cc)
             if proc.returncode != 0:
                 errors.append(proc.stderr.strip()[:1000])
                 continue
