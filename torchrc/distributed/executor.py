@@ -144,6 +144,10 @@ class RayExecutor:
         if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                     or workers < 1):
             raise ValueError(f"--workers must be a positive integer, got {workers!r}")
+        if not address:
+            # a local cluster stays on the loopback interface: Ray otherwise replaces 127.0.0.1
+            # by the machine's address (read once, when ray is first imported)
+            os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
         ray = require("ray", "running on Ray (--workers / --address)")
         self._ray = ray
         self._owns = False
