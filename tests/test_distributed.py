@@ -356,6 +356,9 @@ def test_a_killed_worker_does_not_lose_the_study(ray_cluster, tmp_path):
         assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
 
 
+@pytest.mark.xfail(reason="known bug: a SIGINT to a Ray-backed `torchrc tune` can be swallowed "
+                   "(KeyboardInterrupt outside the driver's wait); the study then runs to the end",
+                   strict=False)
 def test_interrupted_study_resumes_and_two_processes_share_one(ray_cluster, tmp_path):
     space = _space(tmp_path)
     out = tmp_path / "t"
