@@ -97,9 +97,9 @@ class ReservoirIK(IKModule):
 
     # ------------------------------------------------------------------ checkpoint
     def on_save_checkpoint(self, checkpoint: dict) -> None:
-        super().on_save_checkpoint(checkpoint)
-        if self.skill_inputs is not None:
+        if self.skill_inputs is not None:   # before super(): the file digest covers it too
             checkpoint[SKILL_KEY] = self.skill_inputs
+        super().on_save_checkpoint(checkpoint)
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         super().on_load_checkpoint(checkpoint)
