@@ -24,13 +24,13 @@ from torch.utils.data import DataLoader, Dataset, TensorDataset
 from torchrc.data.groundtruth import TrainingSet, training_set
 from torchrc.data.inputs import column_stats
 
-__all__ = ["PaperData"]
+__all__ = ["PaperData", "SequenceDataset"]
 
 _MODES = ("sequence", "samples")
 
 
-class _Sequence(Dataset):
-    """A dataset of exactly one item: the whole sequence ``(u, d)``."""
+class SequenceDataset(Dataset):
+    """A dataset of exactly one item: the whole sequence ``(u, d)`` (``(T, 12)``, ``(T, J)``)."""
 
     def __init__(self, u: torch.Tensor, d: torch.Tensor):
         self.u, self.d = u, d
@@ -109,7 +109,7 @@ class PaperData(L.LightningDataModule):
         self.setup()
         u, d = self.u, self.d
         if self.mode == "sequence":
-            return DataLoader(_Sequence(u, d), batch_size=None, shuffle=False,
+            return DataLoader(SequenceDataset(u, d), batch_size=None, shuffle=False,
                               collate_fn=_as_tuple)
         g = torch.Generator().manual_seed(self.seed)
         return DataLoader(TensorDataset(u, d), batch_size=self.batch_size, shuffle=True,

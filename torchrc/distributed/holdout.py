@@ -15,6 +15,7 @@ import torch
 from torch.utils.data import DataLoader, TensorDataset
 
 from torchrc.data.inputs import split_inputs
+from torchrc.data.module import SequenceDataset
 from torchrc.robot.metrics import tool_tip_distances
 
 __all__ = ["HOLD", "HoldoutData", "holdout_score", "train_index"]
@@ -29,19 +30,6 @@ def train_index(total: int, n: int) -> torch.Tensor:
         raise ValueError(f"segments of {n} samples (of {total}) leave nothing to train on "
                          f"with {HOLD} held out")
     return torch.cat([torch.arange(k, k + n - HOLD) for k in range(0, total, n)])
-
-
-class _Sequence(torch.utils.data.Dataset):
-    def __init__(self, u: torch.Tensor, d: torch.Tensor):
-        self.u, self.d = u, d
-
-    def __len__(self) -> int:
-        return 1
-
-    def __getitem__(self, i):
-        if i != 0:
-            raise IndexError(i)
-        return self.u, self.d
 
 
 class HoldoutData(L.LightningDataModule):
@@ -63,7 +51,7 @@ class HoldoutData(L.LightningDataModule):
 
     def train_dataloader(self) -> DataLoader:
         if self.mode == "sequence":
-            return DataLoader(_Sequence(self.u, self.d), batch_size=None, shuffle=False,
+            return DataLoader(SequenceDataset(self.u, self.d), batch_size=None, shuffle=False,
                               collate_fn=tuple)
         g = torch.Generator().manual_seed(self.seed)
         return DataLoader(TensorDataset(self.u, self.d), batch_size=self.batch_size, shuffle=True,
