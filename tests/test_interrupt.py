@@ -90,3 +90,58 @@ def test_sigterm_stops_fit_with_one_clear_line(tmp_path):
     assert proc.returncode == 128 + signal.SIGTERM, text[-2000:]
     assert "torchrc fit: stopped by SIGTERM" in text and "Traceback" not in text
     assert not [p for p in root.rglob("*") if p.name.endswith((".tmp", ".part"))]
+
+
+_SWALLOWER = """
+import sys, time
+import torchrc.cli as cli
+
+def swallow(rest):
+    # what a C callback does to the KeyboardInterrupt our handler raises: print it and go on
+    for _ in range(600):                      # bounded: ends by itself after ~60 s
+        try:
+            time.sleep(0.1)
+        except KeyboardInterrupt:
+            print("swallowed", flush=True)
+
+cli._sweep = swallow
+print("ready", flush=True)
+sys.exit(cli.main(["sweep"]))
+"""
+
+
+def test_a_swallowed_interrupt_still_stops_the_command(tmp_path):
+    """An interrupt dropped inside native code (numba's compiler calls back into Python, and an
+    exception raised there is printed and ignored) must not leave the command running: the
+    watchdog exits with the signal's code and the stop line; the command's own end would be 0."""
+    import os
+
+    env = {**os.environ, "TORCHRC_STOP_GRACE": "1"}
+    proc = subprocess.Popen([sys.executable, "-c", _SWALLOWER], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "ready"
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)   # a hang guard, not a timing
+    assert "swallowed" in out
+    assert proc.returncode == 128 + signal.SIGTERM, (out, err)
+    assert "torchrc sweep: stopped by SIGTERM" in err
+
+
+def test_the_watchdog_stands_down_when_main_returns(monkeypatch):
+    """In-process callers (a notebook, a test) survive: once ``main`` has returned after a
+    signal, the watchdog does not end the process later."""
+    import os
+
+    import torchrc.cli as cli
+
+    monkeypatch.setenv("TORCHRC_STOP_GRACE", "0.3")
+
+    def interrupted(rest):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(5)                          # the handler raises here
+
+    monkeypatch.setattr(cli, "_sweep", interrupted)
+    assert cli.main(["sweep"]) == 128 + signal.SIGINT
+    time.sleep(1.0)                            # longer than the grace: we are still alive
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -16,6 +16,7 @@ import contextlib
 import os
 import signal
 import sys
+import threading
 from pathlib import Path
 
 from torchrc.errors import TorchrcError
@@ -278,18 +279,53 @@ def _close_progress_bars() -> None:
 
 
 class _Stop:
-    """SIGINT / SIGTERM -> ``KeyboardInterrupt`` in the main thread, remembering the signal."""
+    """SIGINT / SIGTERM -> ``KeyboardInterrupt`` in the main thread, remembering the signal.
+
+    Python runs a signal handler only between bytecodes of the main thread, and an exception
+    raised while the main thread is inside a C callback (numba's compiler calling back into
+    Python, for one) is printed and dropped. So the first signal also starts a watchdog: if the
+    command has not returned ``grace_s`` seconds later, the process prints the stop line and exits
+    at once (``os._exit``). That is safe because every torchrc file is written atomically and
+    enters the output manifest when it is written (see :mod:`torchrc.paper.outputs`): what is on
+    disk is complete, and a rerun continues. A second signal exits at once the same way.
+    ``grace_s``: ``$TORCHRC_STOP_GRACE`` seconds, default 5.
+    """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    def __init__(self):
+    def __init__(self, cmd: str = "", grace_s: float | None = None):
+        self.cmd = cmd
         self.signum: int | None = None
+        self.grace_s = float(os.environ.get("TORCHRC_STOP_GRACE", 5)) if grace_s is None else grace_s
+        self.printed = False
+        self.finished = threading.Event()   # set when main() is done: the watchdog stands down
         self._old: dict = {}
 
+    def message(self) -> str:
+        """The one line printed when the command stops on a signal."""
+        name = signal.Signals(self.signum).name
+        more = " rerun the same command to continue." if self.cmd == "reproduce" else ""
+        return (f"torchrc {self.cmd}: stopped by {name}; every file written is complete "
+                f"(report.md comes last).{more}")
+
+    def _exit_now(self) -> None:
+        with contextlib.suppress(Exception):
+            sys.stdout.flush()
+            if not self.printed:
+                sys.stderr.write("\n" + self.message() + "\n")
+            sys.stderr.flush()
+        os._exit(128 + self.signum)
+
+    def _watchdog(self) -> None:
+        if not self.finished.wait(self.grace_s):
+            self._exit_now()
+
     def _handler(self, signum, frame):
-        if self.signum is None:
-            self.signum = signum
-            raise KeyboardInterrupt(signal.Signals(signum).name)
+        if self.signum is not None:
+            self._exit_now()
+        self.signum = signum
+        threading.Thread(target=self._watchdog, name="torchrc-stop", daemon=True).start()
+        raise KeyboardInterrupt(signal.Signals(signum).name)
 
     def __enter__(self):
         with contextlib.suppress(ValueError):       # not the main thread: leave them alone
@@ -316,7 +352,7 @@ def main(argv=None) -> int:
     if cmd not in handlers:
         print(f"torchrc: unknown command '{cmd}'\n\n{_usage()}", file=sys.stderr)
         return 2
-    stop = _Stop()
+    stop = _Stop(cmd)
     try:
         with stop:
             handlers[cmd](rest)
@@ -330,11 +366,11 @@ def main(argv=None) -> int:
         if stop.signum is None:
             raise
         _close_progress_bars()
-        name = signal.Signals(stop.signum).name
-        more = " rerun the same command to continue." if cmd == "reproduce" else ""
-        print(f"torchrc {cmd}: stopped by {name}; every file written is complete (report.md "
-              f"comes last).{more}", file=sys.stderr)
+        print(stop.message(), file=sys.stderr)
+        stop.printed = True
         return 128 + stop.signum
+    finally:
+        stop.finished.set()
     return 0
 
 
