@@ -98,14 +98,20 @@ import torchrc.cli as cli
 
 def swallow(rest):
     # what a C callback does to the KeyboardInterrupt our handler raises: print it and go on
-    for _ in range(600):                      # bounded: ends by itself after ~60 s
+    deadline = None
+    while True:
         try:
-            time.sleep(0.1)
+            if deadline is None:
+                deadline = time.monotonic() + 60      # bounded: ends by itself
+                print("ready", flush=True)            # the handlers are in place now
+            while time.monotonic() < deadline:
+                time.sleep(0.1)
+            return
         except KeyboardInterrupt:
             print("swallowed", flush=True)
 
+
 cli._sweep = swallow
-print("ready", flush=True)
 sys.exit(cli.main(["sweep"]))
 """
 
@@ -120,7 +126,6 @@ def test_a_swallowed_interrupt_still_stops_the_command(tmp_path):
     proc = subprocess.Popen([sys.executable, "-c", _SWALLOWER], cwd=tmp_path, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "ready"
-    time.sleep(0.5)
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=120)   # a hang guard, not a timing
     assert "swallowed" in out
@@ -145,3 +150,19 @@ def test_the_watchdog_stands_down_when_main_returns(monkeypatch):
     assert cli.main(["sweep"]) == 128 + signal.SIGINT
     time.sleep(1.0)                            # longer than the grace: we are still alive
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_a_second_signal_ends_the_command_at_once(tmp_path):
+    """Ctrl+C twice: the second one does not wait for the grace period (here 600 s)."""
+    import os
+
+    env = {**os.environ, "TORCHRC_STOP_GRACE": "600"}
+    proc = subprocess.Popen([sys.executable, "-c", _SWALLOWER], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "ready"
+    proc.send_signal(signal.SIGINT)
+    assert proc.stdout.readline().strip() == "swallowed"
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)   # without the second signal: 60 s, then exit 0
+    assert proc.returncode == 128 + signal.SIGINT, (out, err)
+    assert "torchrc sweep: stopped by SIGINT" in err

@@ -15,8 +15,10 @@ import argparse
 import contextlib
 import os
 import signal
+import socket
 import sys
 import threading
+import time
 from pathlib import Path
 
 from torchrc.errors import TorchrcError
@@ -281,14 +283,16 @@ def _close_progress_bars() -> None:
 class _Stop:
     """SIGINT / SIGTERM -> ``KeyboardInterrupt`` in the main thread, remembering the signal.
 
-    Python runs a signal handler only between bytecodes of the main thread, and an exception
-    raised while the main thread is inside a C callback (numba's compiler calling back into
-    Python, for one) is printed and dropped. So the first signal also starts a watchdog: if the
-    command has not returned ``grace_s`` seconds later, the process prints the stop line and exits
-    at once (``os._exit``). That is safe because every torchrc file is written atomically and
-    enters the output manifest when it is written (see :mod:`torchrc.paper.outputs`): what is on
-    disk is complete, and a rerun continues. A second signal exits at once the same way.
-    ``grace_s``: ``$TORCHRC_STOP_GRACE`` seconds, default 5.
+    Python runs a signal handler only between bytecodes of the main thread (a long native call
+    delays it), and an exception raised while the main thread is inside a C callback (numba's
+    compiler calling back into Python, for one) is printed and dropped. So a watchdog thread
+    hears every signal at once through ``signal.set_wakeup_fd`` (written by the C-level handler,
+    whatever the main thread is doing): if the command has not returned ``grace_s`` seconds after
+    the first signal, it prints the stop line and ends the process (``os._exit``); a second signal
+    ends it at once. That is safe because every torchrc file is written atomically and enters the
+    output manifest when it is written (:mod:`torchrc.paper.outputs`): what is on disk is
+    complete, and a rerun continues. ``grace_s``: ``$TORCHRC_STOP_GRACE`` seconds, default 5.
+    Once ``main`` has returned (``finished``), the watchdog stands down.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -298,45 +302,78 @@ class _Stop:
         self.signum: int | None = None
         self.grace_s = float(os.environ.get("TORCHRC_STOP_GRACE", 5)) if grace_s is None else grace_s
         self.printed = False
-        self.finished = threading.Event()   # set when main() is done: the watchdog stands down
+        self.finished = threading.Event()
         self._old: dict = {}
+        self._old_fd: int | None = None
+        self._pair: tuple | None = None
 
-    def message(self) -> str:
+    def message(self, signum: int | None = None) -> str:
         """The one line printed when the command stops on a signal."""
-        name = signal.Signals(self.signum).name
+        name = signal.Signals(signum or self.signum).name
         more = " rerun the same command to continue." if self.cmd == "reproduce" else ""
         return (f"torchrc {self.cmd}: stopped by {name}; every file written is complete "
                 f"(report.md comes last).{more}")
 
-    def _exit_now(self) -> None:
+    def _exit_now(self, signum: int) -> None:
         with contextlib.suppress(Exception):
             sys.stdout.flush()
             if not self.printed:
-                sys.stderr.write("\n" + self.message() + "\n")
+                sys.stderr.write("\n" + self.message(signum) + "\n")
             sys.stderr.flush()
-        os._exit(128 + self.signum)
+        os._exit(128 + signum)
 
-    def _watchdog(self) -> None:
-        if not self.finished.wait(self.grace_s):
-            self._exit_now()
+    def _watchdog(self, sock) -> None:
+        first = None                                  # (signal, deadline) of the first one
+        while not self.finished.is_set():
+            if first is not None and time.monotonic() >= first[1]:
+                self._exit_now(first[0])              # the grace is over
+            try:
+                sock.settimeout(None if first is None else max(1e-3, first[1] - time.monotonic()))
+                data = sock.recv(64)
+            except TimeoutError:
+                continue
+            except OSError:
+                return                                # closed: main() has returned
+            if self.finished.is_set() or not data:
+                return
+            data = bytes(b for b in data if b in self.SIGNALS)   # not other handlers' signals
+            if data and (first is not None or len(data) > 1):
+                self._exit_now(first[0] if first else data[0])   # a second signal: now
+            if data:
+                first = (data[0], time.monotonic() + self.grace_s)
 
     def _handler(self, signum, frame):
-        if self.signum is not None:
-            self._exit_now()
-        self.signum = signum
-        threading.Thread(target=self._watchdog, name="torchrc-stop", daemon=True).start()
-        raise KeyboardInterrupt(signal.Signals(signum).name)
+        if self.signum is None:
+            self.signum = signum
+            raise KeyboardInterrupt(signal.Signals(signum).name)
 
     def __enter__(self):
-        with contextlib.suppress(ValueError):       # not the main thread: leave them alone
-            for s in self.SIGNALS:
-                self._old[s] = signal.signal(s, self._handler)
+        if threading.current_thread() is not threading.main_thread():
+            return self                              # not the main thread: leave them alone
+        for s in self.SIGNALS:
+            self._old[s] = signal.signal(s, self._handler)
+        self._pair = socket.socketpair()
+        self._pair[0].setblocking(False)
+        self._old_fd = signal.set_wakeup_fd(self._pair[0].fileno(), warn_on_full_buffer=False)
+        threading.Thread(target=self._watchdog, args=(self._pair[1],), name="torchrc-stop",
+                         daemon=True).start()
         return self
 
     def __exit__(self, *exc):
         for s, h in self._old.items():
             signal.signal(s, h)
+        if self._pair is not None:
+            signal.set_wakeup_fd(self._old_fd if self._old_fd is not None else -1)
         return False
+
+    def close(self) -> None:
+        """The command has returned: stand the watchdog down."""
+        self.finished.set()
+        if self._pair is not None:
+            for sock in self._pair:
+                with contextlib.suppress(OSError):
+                    sock.close()
+            self._pair = None
 
 
 def main(argv=None) -> int:
@@ -370,7 +407,7 @@ def main(argv=None) -> int:
         stop.printed = True
         return 128 + stop.signum
     finally:
-        stop.finished.set()
+        stop.close()
     return 0
 
 
