@@ -411,5 +411,37 @@ def main(argv=None) -> int:
     return 0
 
 
+def _end_stopped(code: list) -> None:
+    """atexit handler of :func:`run`: after a stop by a signal, end the process here."""
+    if code:
+        if "logging" in sys.modules:
+            sys.modules["logging"].shutdown()
+        with contextlib.suppress(Exception):
+            sys.stdout.flush()
+            sys.stderr.flush()
+        os._exit(code[0])
+
+
+def run() -> None:
+    """The ``torchrc`` console command: :func:`main`, then exit with its code.
+
+    After a stop by SIGINT/SIGTERM (exit code 128 + signal) the atexit handlers of everything
+    the command imported still run (Ray and multiprocessing shut down, writers flush), then the
+    process ends (``os._exit``) without the interpreter's teardown, which spends seconds of CPU
+    freeing torch/Lightning/numba objects (9 s of wall time on a loaded 2-core machine) and, on
+    Python 3.11, turns the exit code into a SIGINT death when the interrupt landed inside an
+    ``exec``. The handler is registered before :func:`main` imports anything heavy, so it runs
+    after theirs (atexit runs last-in, first-out). Every other exit is the normal one.
+    """
+    import atexit
+
+    code: list = []
+    atexit.register(_end_stopped, code)
+    rc = main()
+    if rc > 128 and rc - 128 in (signal.SIGINT, signal.SIGTERM):
+        code.append(rc)
+    sys.exit(rc)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()
