@@ -72,9 +72,12 @@ class Run:
         self.stop_s = time.perf_counter() - t
 
     def last_line(self) -> str:
+        """How far the run got: its last ``[k/4]`` stage and the trainings finished so far."""
         with open(self.log_path) as f:
             lines = [ln.strip() for ln in f if ln.strip()]
-        return lines[-1] if lines else "(no output)"
+        stages = [ln for ln in lines if ln.startswith("[")]
+        done = sum("`Trainer.fit` stopped" in ln for ln in lines)
+        return f"{stages[-1] if stages else '(no stage yet)'}; {done} trainings finished"
 
     def result(self, wall: float) -> str:
         self.log.close()
