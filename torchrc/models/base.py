@@ -40,6 +40,7 @@ import warnings
 import lightning as L
 import torch
 
+from torchrc.compat.lightning import attached_trainer, replay_iterator_seed
 from torchrc.data.inputs import as_inputs, column_stats, offset_segments, split_inputs
 from torchrc.errors import ClampWarning  # noqa: F401  (defined there; re-exported here)
 from torchrc.models.checkpoint import CheckpointedModel, check_device
@@ -258,7 +259,7 @@ class IKModule(CheckpointedModel, L.LightningModule):
         return {}
 
     def _train_loaders(self) -> list:
-        trainer = getattr(self, "_trainer", None)
+        trainer = attached_trainer(self)
         loader = trainer.train_dataloader if trainer is not None else None
         if loader is None:
             return []
@@ -296,14 +297,11 @@ class IKModule(CheckpointedModel, L.LightningModule):
             return
         for g, state in zip(gens, states):
             g.set_state(state)
-        # Lightning created this epoch's DataLoader iterator before any hook (FitLoop.setup_data),
-        # drawing the iterator's base seed from loader.generator out of the fresh state; the
-        # uninterrupted run draws it from the restored state, so draw it once more (the
-        # shuffling permutation itself is drawn when the first batch is fetched).
+        # Lightning created this epoch's DataLoader iterator before any hook, drawing its base
+        # seed from the fresh state; the uninterrupted run draws it from the restored state
+        # (the shuffling permutation itself is drawn when the first batch is fetched).
         for loader in self._train_loaders():
-            own = getattr(loader, "generator", None)
-            if isinstance(own, torch.Generator):
-                torch.empty((), dtype=torch.int64).random_(generator=own)
+            replay_iterator_seed(loader)
 
     def on_train_epoch_end(self) -> None:
         if self.log_every_epoch and self.train_data is not None:

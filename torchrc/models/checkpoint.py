@@ -34,6 +34,7 @@ from pathlib import Path
 
 import torch
 
+from torchrc.compat.lightning import count_manual_optimizer_step
 from torchrc.devices import check_device
 from torchrc.models import registry
 
@@ -134,13 +135,9 @@ class CheckpointedModel:
 def count_optimizer_step(module) -> None:
     """Count one optimisation step for a manual-optimisation LightningModule whose (non-gradient)
     optimizers are stepped directly, not through Lightning's wrapper: ``trainer.global_step``
-    then advances, so step-based machinery (``ModelCheckpoint``, loggers) works as usual."""
-    trainer = getattr(module, "_trainer", None)
-    if trainer is None:
-        return
-    progress = trainer.fit_loop.epoch_loop.manual_optimization.optim_step_progress
-    progress.increment_ready()
-    progress.increment_completed()
+    then advances, so step-based machinery (``ModelCheckpoint``, loggers) works as usual (see
+    :func:`torchrc.compat.lightning.count_manual_optimizer_step`)."""
+    count_manual_optimizer_step(module)
 
 
 def checkpoint_kind(ckpt: dict, path="checkpoint") -> str:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import torch
 
+from torchrc.compat.lightning import attached_trainer
 from torchrc.data.inputs import column_stats
 from torchrc.models.base import IKModule, check_seed
 from torchrc.models.checkpoint import count_optimizer_step
@@ -110,7 +111,7 @@ class ReservoirIK(IKModule):
 
     # ------------------------------------------------------------------ training
     def configure_optimizers(self):
-        epochs = self.trainer.max_epochs if self._trainer is not None else 1
+        epochs = self.trainer.max_epochs if attached_trainer(self) is not None else 1
         if epochs is None or epochs < 1:
             raise ValueError("ReservoirIK needs trainer.max_epochs >= 1 (the lr schedule spans it)")
         T = self._sequence_length()
@@ -125,7 +126,7 @@ class ReservoirIK(IKModule):
         return optimizers, schedulers
 
     def _sequence_length(self) -> int:
-        dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
+        dm = getattr(self.trainer, "datamodule", None) if attached_trainer(self) is not None else None
         if dm is not None and hasattr(dm, "u"):
             return int(dm.u.shape[0])
         return 1024

@@ -38,6 +38,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from torchrc.compat.torch import StatefulModule
 from torchrc.devices import check_device
 from torchrc.reservoir import fast
 from torchrc.reservoir import step as eqs
@@ -60,7 +61,7 @@ __all__ = ["CONNECTIONS", "PAPER", "TABLE_I_INIT_RANGE", "TABLE_I_SPARSENESS", "
            "ReservoirConfig", "ReservoirState", "StepTrace"]  # fmt: skip
 
 
-class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
+class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
     """Reservoir network with linear output neurons: an echo-state network, or the paper's network.
 
     By default an echo-state network (tanh units, spectral radius 0.9, readout of the new state
@@ -397,8 +398,7 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         saved.index = max(saved.index, self._st.index)
         self._st = saved
 
-    def _apply(self, fn, recurse=True):  # keeps the state on the module's device/dtype
-        super()._apply(fn, recurse)
+    def _after_apply(self, fn) -> None:  # keeps the state on the module's device/dtype
         self._fast = fast.PlanCache()
         self._general = GeneralPlanCache()
         st = self._st
@@ -406,7 +406,6 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
             if getattr(st, name) is not None:
                 setattr(st, name, fn(getattr(st, name)))
         st.trace = None
-        return self
 
     def get_extra_state(self) -> torch.Tensor:
         """The states of the per-network reset generators, ``(K, S)`` uint8 (in the state_dict,
@@ -424,10 +423,7 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         for g, s in zip(self._generators, state.cpu()):
             g.set_state(s.clone())
 
-    def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys,
-                              unexpected_keys, error_msgs):  # fmt: skip
-        super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys,
-                                      unexpected_keys, error_msgs)  # fmt: skip
+    def _after_load_state_dict(self, prefix, missing_keys) -> None:
         key = prefix + "_extra_state"  # torch's key of get_extra_state()
         if key in missing_keys:  # a state_dict from before the generators were saved
             missing_keys.remove(key)

@@ -1,0 +1,122 @@
+"""PyTorch internals torchrc depends on (every read of torch's private state lives here).
+
+* :func:`tensor_version` -- a tensor's in-place version counter (``Tensor._version``), used to
+  notice in-place writes to a reservoir's ``weight``/``mask`` (the compiled kernel's sparse layout
+  and BPDC's float masks are rebuilt then).
+* :func:`has_step_hooks` -- whether ``Optimizer.step`` hooks are registered (per optimizer or
+  global); torch offers registration but no query. The online loop calls ``opt.step()`` (which runs
+  the hooks) when there are any, and the hook-free ``update`` of the rule otherwise.
+* :func:`fast_forward_scheduler` -- leave an ``ExponentialLR`` where ``n`` calls of ``step()``
+  would, after the fused kernel applied those ``n`` learning rates itself. ``last_epoch`` and
+  ``get_last_lr()`` are public; the step counter ``_step_count`` (read by torch's "scheduler
+  stepped before optimizer" check) and the ``_last_lr`` cache behind ``get_last_lr()`` are not.
+* :class:`StatefulModule` -- an ``nn.Module`` base whose overrides of the private
+  ``nn.Module._apply`` (called by ``.to()``, ``.cuda()``, ``.double()``, ...) and
+  ``nn.Module._load_from_state_dict`` call two protected hooks, so a subclass keeps plain tensors
+  that are neither parameters nor buffers on the module's device and dtype, and can accept state
+  dicts written before an entry existed.
+
+If a torch release renames one of these, this file is the one to change (``tests/test_compat.py``
+says which).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import torch
+import torch.optim.optimizer as _optimizer_module
+from torch import nn
+
+__all__ = ["SUPPORTED", "StatefulModule", "fast_forward_scheduler", "has_step_hooks",
+           "tensor_version"]
+
+#: The torch versions this module was checked against: ``(lowest, first unsupported)``, as the
+#: ``torch`` requirement of ``pyproject.toml``.
+SUPPORTED: tuple[str, str] = ("2.2", "3")
+
+
+def tensor_version(t: torch.Tensor) -> int:
+    """The in-place version counter of a tensor.
+
+    Parameters
+    ----------
+    t : torch.Tensor
+        Any tensor.
+
+    Returns
+    -------
+    int
+        A counter torch bumps on every in-place write to ``t`` (or to a view sharing its storage).
+    """
+    return t._version
+
+
+def has_step_hooks(opt: torch.optim.Optimizer) -> bool:
+    """Whether ``opt.step()`` would run step pre- or post-hooks.
+
+    Parameters
+    ----------
+    opt : torch.optim.Optimizer
+        The optimizer.
+
+    Returns
+    -------
+    bool
+        True when a hook is registered on ``opt`` or globally (``register_optimizer_step_*_hook``).
+    """
+    return bool(
+        opt._optimizer_step_pre_hooks
+        or opt._optimizer_step_post_hooks
+        or getattr(_optimizer_module, "_global_optimizer_pre_hooks", None)
+        or getattr(_optimizer_module, "_global_optimizer_post_hooks", None)
+    )
+
+
+def fast_forward_scheduler(scheduler: torch.optim.lr_scheduler.LRScheduler, n: int) -> None:
+    """Count ``n`` scheduler steps whose learning rates the caller already set.
+
+    ``last_epoch``, the step counter and ``get_last_lr()`` end where ``n`` calls of
+    ``scheduler.step()`` would have left them; the learning rates themselves are read from the
+    optimizer's ``param_groups`` (the caller wrote them there).
+
+    Parameters
+    ----------
+    scheduler : torch.optim.lr_scheduler.LRScheduler
+        The scheduler to advance.
+    n : int
+        The number of steps already applied.
+    """
+    scheduler.last_epoch += n
+    scheduler._step_count += n
+    scheduler._last_lr = [g["lr"] for g in scheduler.optimizer.param_groups]
+
+
+class StatefulModule(nn.Module):
+    """An ``nn.Module`` whose non-parameter state follows ``.to()`` and ``load_state_dict``.
+
+    A subclass overrides :meth:`_after_apply` (called after every ``.to()``, ``.cuda()``,
+    ``.double()``, ... with the tensor function torch applied to the parameters and buffers) and
+    :meth:`_after_load_state_dict` (called after this module's own entries were loaded). Both do
+    nothing here.
+    """
+
+    def _after_apply(self, fn: Callable[[torch.Tensor], torch.Tensor]) -> None:
+        """Apply ``fn`` to the module's own tensors that are neither parameters nor buffers."""
+
+    def _after_load_state_dict(self, prefix: str, missing_keys: list[str]) -> None:
+        """React to a loaded state dict; may remove entries of ``missing_keys`` it tolerates."""
+
+    def _apply(self, fn: Callable[..., Any], recurse: bool = True) -> StatefulModule:
+        super()._apply(fn, recurse)
+        self._after_apply(fn)
+        return self
+
+    def _load_from_state_dict(self, state_dict: dict[str, Any], prefix: str,
+                              local_metadata: dict[str, Any], strict: bool,
+                              missing_keys: list[str], unexpected_keys: list[str],
+                              error_msgs: list[str]) -> None:  # fmt: skip
+        super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys,
+                                      unexpected_keys, error_msgs)  # fmt: skip
+        self._after_load_state_dict(prefix, missing_keys)
