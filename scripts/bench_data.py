@@ -11,26 +11,21 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
 
 import torch
 
+from torchrc.eval.timing import best_time
+
 
 def timed(fn, repeat: int):
-    out, times = None, []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return out, times
+    """(last value, cold wall time of each of ``repeat`` calls): the first call counts."""
+    t = best_time(fn, repeat, warmup=False)
+    return t.out, t.times
 
 
 def per_call(fn, n: int) -> float:
-    fn()
-    t = time.perf_counter()
-    for _ in range(n):
-        fn()
-    return (time.perf_counter() - t) / n
+    """Mean time (s) of one of ``n`` calls of ``fn``, after the Timer's warm-up calls."""
+    return best_time(fn, 1, number=n).best
 
 
 def main(argv=None) -> None:

@@ -17,28 +17,18 @@ from __future__ import annotations
 
 import argparse
 import platform
-import time
 
 import numpy as np
 import pinocchio as pin
 import torch
 
 import torchrc
+from torchrc.eval import timing
 
 
 def best_time(fn, repeats, min_time=0.02):
     """Best over ``repeats`` rounds of the mean time of one call (each round >= min_time s)."""
-    fn()
-    t0 = time.perf_counter()
-    fn()
-    n = max(1, int(min_time / max(time.perf_counter() - t0, 1e-9)))
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        times.append((time.perf_counter() - t0) / n)
-    return min(times)
+    return timing.best_time(fn, repeats, min_time=min_time).best
 
 
 def pinocchio_query(model, data, fids, idx, q, d):

@@ -43,6 +43,7 @@ import torch
 
 import torchrc
 from torchrc import datasets, metrics
+from torchrc.eval.timing import best_time
 from torchrc.readouts import LMS, RLS, Ridge
 
 SPACE = dict(spectral_radius=(0.3, 1.6, "log"), leak_rate=(0.05, 1.0, "log"),
@@ -217,12 +218,8 @@ def tune_and_test(lib, task, data, args, cfgs):
 
 # ----------------------------------------------------------------------------- timings
 def best_of(fn, repeats):
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return min(out)
+    """Best wall time (s) of ``repeats`` calls of ``fn``."""
+    return best_time(fn, repeats).best
 
 
 def timings(args, libs):

@@ -29,6 +29,7 @@ import time
 
 import torch
 
+from torchrc.eval.timing import best_time
 from torchrc.reservoir import native
 from torchrc.reservoir.network import Reservoir
 from torchrc.reservoir.online import make_learners, run_epoch
@@ -43,27 +44,14 @@ def sequence(T: int, R: int = 12, O: int = 15):
     return u, d
 
 
-def sync(device):
-    if torch.device(device).type == "cuda":
-        torch.cuda.synchronize()
-
-
 def best_of(fn, repeats: int, device="cpu") -> float:
-    """Best wall time (s) of ``repeats`` calls of ``fn``."""
-    best = math.inf
-    for _ in range(repeats):
-        sync(device)
-        t0 = time.perf_counter()
-        fn()
-        sync(device)
-        best = min(best, time.perf_counter() - t0)
-    return best
+    """Best wall time (s) of ``repeats`` calls of ``fn`` (the clock synchronises ``device``)."""
+    return best_time(fn, repeats).best
 
 
 def per_call(fn, n: int, repeats: int) -> float:
     """Best mean time (s) of one call of ``fn`` over ``repeats`` runs of ``n`` calls."""
-    fn()
-    return best_of(lambda: [fn() for _ in range(n)], repeats) / n
+    return best_time(fn, repeats, number=n).best
 
 
 def measure(K: int, steps: int, repeats: int, dtype, use_native: bool, device="cpu",

@@ -34,6 +34,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from torchrc.atomic import atomic_write
 from torchrc.errors import CacheError
 
 __all__ = ["CacheError", "cache_dir", "compile_library", "dlopen", "open_verified", "sha256_of"]
@@ -92,19 +93,6 @@ def _timeout() -> float:
     if not value > 0:
         raise CacheError(f"TORCHRC_CC_TIMEOUT must be > 0, got {raw!r}")
     return value
-
-
-def _write_atomic(path: Path, data: bytes, folder: Path) -> None:
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=path.suffix)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def open_verified(path: Path, dir_fd: int | None = None) -> int | None:
@@ -221,7 +209,7 @@ def _build(source, prefix, defines, variants, cc, compiler, timeout, folder, dfd
                 digest = sha256_of(f.read())
             # record first, then the library: a reader never finds a library without its record
             # (a record newer than the library only makes that reader rebuild)
-            _write_atomic(path.with_name(path.name + ".sha256"), digest.encode(), folder)
+            atomic_write(path.with_name(path.name + ".sha256"), digest, private=True)
             os.replace(out, path)  # atomic: concurrent builders never load half a file
             return path, fd
     raise RuntimeError(f"{cc} failed: {errors[-1]}")

@@ -20,27 +20,16 @@ machine and its load; read the ratios.
 
 from __future__ import annotations
 
-import time
-
 import torch
 
 from torchrc.data import LEFT_CENTER, RIGHT_CENTER, TRAIN_OFFSETS, circle, training_pattern
+from torchrc.eval.timing import best_time
 from torchrc.hybrid import HybridIK, ReservoirAdapter
 from torchrc.robot import WholeBodyController
 
 __all__ = ["TOL", "hybrid_speed"]
 
 TOL = 1e-3
-
-
-def _best(fn, repeats=5):
-    best = float("inf")
-    out = None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def hybrid_speed(model, robot, row=None) -> list[tuple]:
@@ -72,11 +61,11 @@ def _measure(model, robot, row):
         q = hy.track(x, o, adapt=True, learner=learner)
         return q, hy.last_residual.max().item(), hy.last_steps.float().mean().item()
 
-    t_h, (_, res_h, steps_h) = _best(stream, repeats=9)
-    t_c, _ = _best(lambda: ctrl.track(x, o), repeats=2)
-    t_f, _ = _best(lambda: fast.track(x, o), repeats=3)
+    t_h, _, (_, res_h, steps_h) = best_time(stream, repeats=9)
+    t_c, _, _ = best_time(lambda: ctrl.track(x, o), repeats=2)
+    t_f, _, _ = best_time(lambda: fast.track(x, o), repeats=3)
     blind = HybridIK(None, robot, steps=5, tol=TOL)
-    t_n, _ = _best(lambda: blind.track(x, o))
+    t_n, _, _ = best_time(lambda: blind.track(x, o))
     label = (f"hybrid tracking, batch 1 (us per sample; max residual {res_h * 1e3:.2f} mm, "
              f"{steps_h:.2f} steps/sample)")
     add(label, 1e6 * t_h / T, "WholeBodyController.track (10 substeps), torch route",
@@ -94,7 +83,7 @@ def _measure(model, robot, row):
             for t in range(P.shape[0]):
                 res.append(fn(P[t]))
             return max(res)
-        best, worst = _best(run, repeats=5)
+        best, _, worst = best_time(run, repeats=5)
         return best / P.shape[0], worst
 
     def hybrid_one(p):
@@ -115,9 +104,9 @@ def _measure(model, robot, row):
 
     # --- batched
     X = torch.cat([training_pattern()] * 4).double()
-    t_hb, _ = _best(lambda: hy.track(X, o), repeats=2)
+    t_hb, _, _ = best_time(lambda: hy.track(X, o), repeats=2)
     res_hb = hy.last_residual.max().item()
-    t_cb, (_, r_cb) = _best(lambda: ctrl.solve(X, o, tol=TOL, return_residual=True), repeats=1)
+    t_cb, _, (_, r_cb) = best_time(lambda: ctrl.solve(X, o, tol=TOL, return_residual=True), repeats=1)
     add(f"batched, B = 1024 (us per query; max residual hybrid {res_hb * 1e3:.2f} mm, "
         f"controller {r_cb.max().item() * 1e3:.2f} mm)", 1e6 * t_hb / 1024,
         "WholeBodyController.solve, batch 1024", 1e6 * t_cb / 1024, "")
