@@ -19,6 +19,7 @@ CASES = {
     "import torchrc": "import torchrc",
     "import torchrc.robot": "import torchrc.robot",
     "import torchrc.reservoir": "import torchrc.reservoir",
+    "import torchrc.optim": "import torchrc.optim",
     "import torchrc.hybrid": "import torchrc.hybrid",
     "torchrc.Reservoir + torchrc.HybridIK": "import torchrc; torchrc.Reservoir; torchrc.HybridIK",
     "torchrc.load_robot('asimo')": "import torchrc; torchrc.load_robot('asimo')",

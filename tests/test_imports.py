@@ -10,6 +10,9 @@ import pytest
 
 HEAVY = ["lightning", "pytorch_lightning", "lightning_fabric", "tensorboard",
          "torch.utils.tensorboard", "matplotlib", "jsonargparse", "ray", "optuna", "viser"]
+#: Loaded only by the code that needs them: reading a URDF (pytorch_kinematics, whose package
+#: imports matplotlib; the XML parser), a fast-route solve (scipy's LAPACK), a numba kernel.
+ON_USE = ["pytorch_kinematics", "xml.etree.ElementTree", "scipy", "numba"]
 LIGHT = ["torchrc", "torchrc.robot", "torchrc.reservoir", "torchrc.optim", "torchrc.hybrid",
          "torchrc.data", "torchrc.errors"]
 
@@ -25,6 +28,16 @@ def test_import_leaves_the_training_stack_out(module):
     loaded = set(_loaded_after(f"import {module}"))
     assert module in loaded
     assert not loaded & set(HEAVY), f"import {module} loaded {sorted(loaded & set(HEAVY))}"
+    assert not loaded & set(ON_USE), f"import {module} loaded {sorted(loaded & set(ON_USE))}"
+
+
+def test_a_submodule_of_data_loads_only_itself():
+    # torchrc.hybrid needs torchrc.data.inputs; the package's other names (the controller's
+    # ground truth, the patterns, the cache, the DataModule) load on first use
+    loaded = {m for m in _loaded_after("import torchrc.data.inputs") if m.startswith("torchrc")}
+    assert loaded == {"torchrc", "torchrc.version", "torchrc.data", "torchrc.data.inputs"}
+    code = "import torchrc.data as D\nassert D.TRAIN_OFFSETS and D.circle and D.PaperData"
+    assert "torchrc.data.module" in _loaded_after(code)
 
 
 def test_top_level_names_resolve_lazily():

@@ -12,37 +12,41 @@ ground truth through the whole-body controller, an on-disk cache and a Lightning
     torchrc.data.PaperData(mode="sequence" | "samples")           # LightningDataModule
 """
 
-from torchrc.data.cache import DATA_VERSION, cache_dir, cache_key, cached
-from torchrc.data.groundtruth import TrainingSet, default_controller, ground_truth, training_set
-from torchrc.data.offsets import (
-    DEFAULT_OFFSET,
-    LEFT_OFFSET,
-    OFFSET_DIRECTIONS,
-    TEST_OFFSETS,
-    TRAIN_OFFSETS,
-    offset,
-    sweep_offset,
-    sweep_offsets,
-)
-from torchrc.data.patterns import (
-    CENTER_Y,
-    CENTER_Z,
-    LEFT_CENTER,
-    LINE_END,
-    LINE_START,
-    PLANE_X,
-    RIGHT_CENTER,
-    STATIC_TARGET,
-    TRAIN_LENGTH,
-    TRAIN_RADIUS,
-    TRAIN_REVOLUTIONS,
-    circle,
-    circle_points,
-    line,
-    static,
-    training_pattern,
-)
-from torchrc.data.workspace import Placement, placement
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load on first use
+    from torchrc.data.cache import DATA_VERSION, cache_dir, cache_key, cached
+    from torchrc.data.groundtruth import TrainingSet, default_controller, ground_truth, training_set
+    from torchrc.data.module import PaperData
+    from torchrc.data.offsets import (
+        DEFAULT_OFFSET,
+        LEFT_OFFSET,
+        OFFSET_DIRECTIONS,
+        TEST_OFFSETS,
+        TRAIN_OFFSETS,
+        offset,
+        sweep_offset,
+        sweep_offsets,
+    )
+    from torchrc.data.patterns import (
+        CENTER_Y,
+        CENTER_Z,
+        LEFT_CENTER,
+        LINE_END,
+        LINE_START,
+        PLANE_X,
+        RIGHT_CENTER,
+        STATIC_TARGET,
+        TRAIN_LENGTH,
+        TRAIN_RADIUS,
+        TRAIN_REVOLUTIONS,
+        circle,
+        circle_points,
+        line,
+        static,
+        training_pattern,
+    )
+    from torchrc.data.workspace import Placement, placement
 
 __all__ = [
     "Placement",
@@ -83,11 +87,58 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    """``PaperData`` (a LightningDataModule) is imported on first use, so ``import torchrc.data``
-    does not load Lightning."""
-    if name == "PaperData":
-        from torchrc.data.module import PaperData
+#: Public name -> the submodule defining it (imported on first use, so ``import torchrc.data``
+#: or one of its submodules loads neither the controller's ground truth nor Lightning).
+_WHERE = {
+    "DATA_VERSION": "cache",
+    "cache_dir": "cache",
+    "cache_key": "cache",
+    "cached": "cache",
+    "TrainingSet": "groundtruth",
+    "default_controller": "groundtruth",
+    "ground_truth": "groundtruth",
+    "training_set": "groundtruth",
+    "DEFAULT_OFFSET": "offsets",
+    "LEFT_OFFSET": "offsets",
+    "OFFSET_DIRECTIONS": "offsets",
+    "TEST_OFFSETS": "offsets",
+    "TRAIN_OFFSETS": "offsets",
+    "offset": "offsets",
+    "sweep_offset": "offsets",
+    "sweep_offsets": "offsets",
+    "CENTER_Y": "patterns",
+    "CENTER_Z": "patterns",
+    "LEFT_CENTER": "patterns",
+    "LINE_END": "patterns",
+    "LINE_START": "patterns",
+    "PLANE_X": "patterns",
+    "RIGHT_CENTER": "patterns",
+    "STATIC_TARGET": "patterns",
+    "TRAIN_LENGTH": "patterns",
+    "TRAIN_RADIUS": "patterns",
+    "TRAIN_REVOLUTIONS": "patterns",
+    "circle": "patterns",
+    "circle_points": "patterns",
+    "line": "patterns",
+    "static": "patterns",
+    "training_pattern": "patterns",
+    "Placement": "workspace",
+    "placement": "workspace",
+    "PaperData": "module",
+}
 
-        return PaperData
-    raise AttributeError(f"module 'torchrc.data' has no attribute {name!r}")
+
+def __getattr__(name: str):
+    """Import the submodule defining ``name`` on first use (PEP 562)."""
+    mod = _WHERE.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'torchrc.data' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f"torchrc.data.{mod}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

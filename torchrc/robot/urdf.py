@@ -41,13 +41,14 @@ import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
-from xml.etree import ElementTree
 
 import torch
 
 from torchrc.robot.errors import KinematicsWarning, URDFError
 
 if TYPE_CHECKING:
+    from xml.etree import ElementTree
+
     import pytorch_kinematics as pk
 
 __all__ = ["AXIS_RANGE", "MAX_LENGTH", "MAX_VALUE", "URDFModel", "matrix_rpy", "origin_matrix",
@@ -144,6 +145,8 @@ def _by_name(rd, root, tag: str) -> dict:
 def _kinematic_xml(root: ElementTree.Element, rd: _Reader):
     """Strip everything but the kinematics, check it, adapt floating/continuous joints.
     -> (mimic dict, origins dict)."""
+    from xml.etree import ElementTree  # only when a URDF is read
+
     for el in list(root):
         if el.tag not in ("link", "joint"):
             root.remove(el)
@@ -266,6 +269,8 @@ def matrix_rpy(T: torch.Tensor) -> tuple[list[float], list[float]]:
 
 
 def _set_origin(el, T: torch.Tensor) -> None:
+    from xml.etree import ElementTree  # only when a URDF is read
+
     o = el.find("origin")
     if o is None:
         o = ElementTree.SubElement(el, "origin")
@@ -314,6 +319,8 @@ def _lock(root, rd: _Reader, locked: dict, mimic: dict, origins: dict) -> dict:
 
 
 def _add_tools(root, rd: _Reader, tools: dict, origins: dict) -> None:
+    from xml.etree import ElementTree  # only when a URDF is read
+
     links = {ln.get("name") for ln in root.findall("link")}
     for tip, (name, T) in tools.items():
         if tip not in links:
@@ -338,6 +345,8 @@ def read_urdf(urdf, locked: dict | None = None, tools: dict | None = None) -> UR
     """Read and parse a URDF file (once). ``FileNotFoundError`` for a missing file,
     ``URDFError`` (a ``ValueError``) for anything that is not a usable URDF (module docstring).
     ``locked`` / ``tools``: joints fixed at a position and tool frames added (module docstring)."""
+    from xml.etree import ElementTree  # only when a URDF is read
+
     path = Path(urdf)
     if not path.is_file():
         raise FileNotFoundError(f"URDF file not found: {path}")
