@@ -20,4 +20,5 @@ bench: setup
 	.venv/bin/python scripts/bench.py
 
 docs: setup
+	.venv/bin/python -m pytest -q tests/test_api_docs.py  # a public name without a docstring fails
 	.venv/bin/mkdocs build --strict --site-dir site

@@ -60,15 +60,18 @@ class MLPLearner(nn.Module):
         self._n = 0  # observations seen (ring-buffer position = _n % capacity)
 
     def set_encoding(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Input statistics (12,) of the goal stream -> the network's input normalisation."""
         self.u_mean.copy_(mean)
         self.u_std.copy_(std)
 
     def plan(self, total: int) -> None:
+        """Set up the optimizer and its learning-rate decay for ``total`` learning steps (postures)."""
         self._opt = torch.optim.Adam(self.net.parameters(), lr=self.lr)
         self._gamma = decay_gamma(self.lr, self.lr_end, total)
 
     @property
     def planned(self) -> bool:
+        """Whether :meth:`plan` has run."""
         return self._opt is not None
 
     def forward(self, u: torch.Tensor) -> torch.Tensor:
@@ -77,6 +80,7 @@ class MLPLearner(nn.Module):
 
     @torch.no_grad()
     def estimate(self, targets, offsets) -> torch.Tensor:
+        """(T, 2, 3), (T, 2, 3) or (2, 3) -> r (T, J), the estimate minus q_home."""
         return self(as_inputs(targets, offsets, dtype=self.u_mean.dtype))
 
     @torch.enable_grad()

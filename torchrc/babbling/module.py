@@ -186,6 +186,7 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
 
     @property
     def robot(self):
+        """The robot (:class:`~torchrc.robot.ToolKinematics`) the learner babbles with."""
         return self._robot
 
     # ------------------------------------------------------------------ protocol

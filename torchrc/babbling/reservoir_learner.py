@@ -77,6 +77,7 @@ class ReservoirLearner(nn.Module):
 
     @property
     def planned(self) -> bool:
+        """Whether :meth:`plan` has run."""
         return self._bpdc is not None
 
     @torch.no_grad()

@@ -61,6 +61,7 @@ class TrainingSet:
 
     @property
     def segment_length(self) -> int:
+        """Samples per constant-offset segment of ``u``/``d``."""
         return len(self) // len(self.names)
 
     def segment(self, name: str) -> slice:

@@ -133,16 +133,20 @@ class PaperData(L.LightningDataModule):
 
     @property
     def input_mean(self) -> torch.Tensor:
+        """Per-column mean of the training inputs ``u`` (12,)."""
         return self.u.mean(0)
 
     @property
     def input_std(self) -> torch.Tensor:
+        """Per-column standard deviation of the training inputs ``u`` (12,)."""
         return column_stats(self.u)[1]
 
     @property
     def output_mean(self) -> torch.Tensor:
+        """Per-column mean of the training outputs ``d`` (n,)."""
         return self.d.mean(0)
 
     @property
     def output_std(self) -> torch.Tensor:
+        """Per-column standard deviation of the training outputs ``d`` (n,)."""
         return column_stats(self.d)[1]

@@ -33,11 +33,13 @@ class Placement:
 
     @property
     def is_paper(self) -> bool:
+        """Whether this is the paper's placement (scale 1, the paper's centres)."""
         return (self.scale == 1.0 and tuple(self.left_center) == _pat.LEFT_CENTER
                 and tuple(self.right_center) == _pat.RIGHT_CENTER)
 
     @property
     def plane_x(self) -> float:
+        """The x of the plane the patterns lie in (m): the right centre's."""
         return float(self.right_center[0])
 
     def length(self, paper_length: float) -> float:
@@ -46,6 +48,7 @@ class Placement:
 
     @property
     def train_radius(self) -> float:
+        """The training circles' radius (m), scaled."""
         return self.length(_pat.TRAIN_RADIUS)
 
     def _offsets(self, table: dict) -> dict:
@@ -60,17 +63,21 @@ class Placement:
 
     @property
     def test_offsets(self) -> dict:
+        """Table II's test offsets, scaled: name -> (2, 3) [left, right]."""
         return self._offsets(_off.TEST_OFFSETS)
 
     @property
     def default_offset(self) -> tuple:
+        """The default tool offset (x, y, z) (m), scaled."""
         return tuple(self.length(v) for v in _off.DEFAULT_OFFSET)
 
     @property
     def left_offset(self) -> tuple:
+        """The left tool's offset (x, y, z) (m), scaled."""
         return tuple(self.length(v) for v in _off.LEFT_OFFSET)
 
     def training_pattern(self, n: int = _pat.TRAIN_LENGTH) -> torch.Tensor:
+        """The training pattern (n, 2, 3) (Fig. 4) around this placement's centres."""
         if self.is_paper:
             return _pat.training_pattern(n)
         return _pat.training_pattern(n, self.train_radius,
@@ -78,6 +85,7 @@ class Placement:
 
     @property
     def line_start(self) -> tuple:
+        """The start of the test line (x, y, z) (m)."""
         if self.is_paper:
             return _pat.LINE_START
         x, y, z = self.right_center
@@ -85,6 +93,7 @@ class Placement:
 
     @property
     def line_end(self) -> tuple:
+        """The end of the test line (x, y, z) (m)."""
         if self.is_paper:
             return _pat.LINE_END
         x, y, z = self.right_center
@@ -92,6 +101,7 @@ class Placement:
 
     @property
     def static_target(self) -> tuple:
+        """The static test targets ((left), (right)) (m): the two centres."""
         return (tuple(self.left_center), tuple(self.right_center))
 
     def sweep_offset(self, direction, paper_length: float) -> torch.Tensor:

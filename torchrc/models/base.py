@@ -36,6 +36,8 @@ from __future__ import annotations
 
 import numbers
 import warnings
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import lightning as L
 import torch
@@ -47,6 +49,10 @@ from torchrc.models.checkpoint import CheckpointedModel, check_device
 from torchrc.models.limits import inward_limits
 from torchrc.optim.schedule import decay_factor  # one definition (re-exported here)
 from torchrc.robot.metrics import tool_tip_distances
+from torchrc.types import TensorLike
+
+if TYPE_CHECKING:
+    from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["CLAMP_WARN_MARGIN", "ClampWarning", "IKModule", "MAX_SEGMENT_LOGS", "RNG_KEY",
            "check_batch", "check_seed", "decay_factor"]
@@ -55,8 +61,26 @@ __all__ = ["CLAMP_WARN_MARGIN", "ClampWarning", "IKModule", "MAX_SEGMENT_LOGS", 
 CLAMP_WARN_MARGIN = 0.05
 
 
-def check_seed(value, name: str = "seed") -> int:
-    """An integer seed (``ValueError`` for 1.9, True, "3", ...: never silently truncated)."""
+def check_seed(value: object, name: str = "seed") -> int:
+    """An integer seed, never silently truncated.
+
+    Parameters
+    ----------
+    value : object
+        The seed to check.
+    name : str, default "seed"
+        Its name in the error message.
+
+    Returns
+    -------
+    int
+        ``value`` as an int.
+
+    Raises
+    ------
+    ValueError
+        For anything but an integer (1.9, True, "3", ...).
+    """
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise ValueError(f"{name} must be an integer, got {value!r}")
     return int(value)
@@ -78,8 +102,29 @@ def _loader_generators(loader) -> list[torch.Generator]:
     return found
 
 
-def check_batch(batch, name: str = "batch", n_joints: int = 15) -> tuple[torch.Tensor, torch.Tensor]:
-    """A training batch (u (T, 12), d (T, n_joints)) with finite values, else ``ValueError``."""
+def check_batch(batch: Sequence[torch.Tensor], name: str = "batch",
+                n_joints: int = 15) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """A training batch ``(u, d)``, checked.
+
+    Parameters
+    ----------
+    batch : sequence of torch.Tensor
+        ``(u (T, 12), d (T, n_joints), ...)``.
+    name : str, default "batch"
+        Its name in error messages.
+    n_joints : int, default 15
+        The robot's active joints (d's columns).
+
+    Returns
+    -------
+    tuple of torch.Tensor
+        ``u`` (T, 12) and ``d`` (T, n_joints).
+
+    Raises
+    ------
+    ValueError
+        For another structure or shape, or NaN/inf values.
+    """
     if not isinstance(batch, (tuple, list)) or len(batch) < 2:
         raise ValueError(f"{name} must be (u, d), got {type(batch).__name__}")
     u, d = batch[0], batch[1]
@@ -129,7 +174,7 @@ class IKModule(CheckpointedModel, L.LightningModule):
 
     # ------------------------------------------------------------------ protocol
     @property
-    def robot(self):
+    def robot(self) -> ToolKinematics:
         """The :class:`torchrc.ToolKinematics` used for the tool-tip error (loaded on first use)."""
         if self._robot is None:
             from torchrc.robot.load import load_robot
@@ -142,17 +187,41 @@ class IKModule(CheckpointedModel, L.LightningModule):
         return self.robot.dof
 
     def predict_u(self, u: torch.Tensor) -> torch.Tensor:
-        """u (T, 12) raw inputs -> q_hat (T, 15); no grad needed, the caller sets the mode."""
+        """The network's joint angles for raw inputs (implemented by each model).
+
+        Parameters
+        ----------
+        u : torch.Tensor, shape (T, 12)
+            Raw inputs (:func:`torchrc.data.inputs.as_inputs`: targets and offsets); with
+            ``batched_predict`` also (T, B, 12).
+
+        Returns
+        -------
+        torch.Tensor, shape (T, n)
+            ``q̂``; no grad needed, the caller sets the mode.
+        """
         raise NotImplementedError
 
     @torch.no_grad()
-    def predict(self, targets, offsets, clamp: bool = True) -> torch.Tensor:
-        """The model protocol: targets (T, 2, 3), offsets (T, 2, 3) or (2, 3) -> q_hat (T, 15).
+    def predict(self, targets: TensorLike, offsets: TensorLike, clamp: bool = True) -> torch.Tensor:
+        """The model protocol: joint angles for tool-tip targets and tool offsets.
 
-        Any float dtype, tensor or array; the result is a float tensor of the module's dtype, on its
-        device, without grad, computed in eval mode (the previous mode is restored). With ``clamp``
-        (default) the joint angles are clamped to ``robot.lower, robot.upper`` (a real robot
-        cannot go beyond them); ``clamp=False`` returns the raw network output.
+        Computed in eval mode (the previous mode is restored), without grad.
+
+        Parameters
+        ----------
+        targets : TensorLike, shape (T, 2, 3)
+            [left, right] tool-tip targets (m); any float dtype, tensor or array.
+        offsets : TensorLike, shape (T, 2, 3) or (2, 3)
+            Tool offsets (m).
+        clamp : bool, default True
+            Clamp the joint angles to ``robot.lower, robot.upper`` (a real robot cannot go
+            beyond them); False returns the raw network output.
+
+        Returns
+        -------
+        torch.Tensor, shape (T, n)
+            ``q̂``, a float tensor of the module's dtype, on its device.
         """
         u = as_inputs(targets, offsets, dtype=self.dtype, device=self.device)
         if not self.training:
@@ -165,15 +234,41 @@ class IKModule(CheckpointedModel, L.LightningModule):
                 self.train(True)
         return self.clamp_to_limits(q) if clamp else q
 
-    def predict_raw(self, targets, offsets) -> torch.Tensor:
-        """``predict`` without clamping to the joint limits: the network's own output."""
+    def predict_raw(self, targets: TensorLike, offsets: TensorLike) -> torch.Tensor:
+        """:meth:`predict` without clamping to the joint limits: the network's own output.
+
+        Parameters
+        ----------
+        targets : TensorLike, shape (T, 2, 3)
+            Tool-tip targets (m).
+        offsets : TensorLike, shape (T, 2, 3) or (2, 3)
+            Tool offsets (m).
+
+        Returns
+        -------
+        torch.Tensor, shape (T, n)
+            ``q̂``.
+        """
         return self.predict(targets, offsets, clamp=False)
 
     def clamp_to_limits(self, q: torch.Tensor) -> torch.Tensor:
-        """q (..., 15) clamped to the robot's joint limits in q's dtype, the limits rounded
-        inwards (:func:`torchrc.models.limits.inward_limits`: a float32 result never lies past
-        the float64 limits); warns once (per model) when an angle moved by more than
-        :data:`CLAMP_WARN_MARGIN`."""
+        """Joint angles clamped to the robot's joint limits.
+
+        The limits are rounded inwards in q's dtype (:func:`torchrc.models.limits.inward_limits`:
+        a float32 result never lies past the float64 limits). Warns once per model
+        (:class:`~torchrc.errors.ClampWarning`) when an angle moved by more than
+        :data:`CLAMP_WARN_MARGIN`.
+
+        Parameters
+        ----------
+        q : torch.Tensor, shape (..., n)
+            Joint angles.
+
+        Returns
+        -------
+        torch.Tensor, shape (..., n)
+            The clamped angles, in q's dtype and device.
+        """
         lo, hi = inward_limits(self.robot.lower, self.robot.upper, q.dtype)
         lo, hi = lo.to(q.device), hi.to(q.device)
         out = torch.maximum(torch.minimum(q, hi), lo)
@@ -193,9 +288,19 @@ class IKModule(CheckpointedModel, L.LightningModule):
 
     # ------------------------------------------------------------------ eq. (6) on training data
     def predict_segments(self, u: torch.Tensor) -> torch.Tensor:
-        """q_hat (T, 15) of ``predict_u`` run separately on every constant-offset segment of u (T, 12).
+        """:meth:`predict_u` run separately on every constant-offset segment of the inputs.
 
         With ``batched_predict``, segments of equal length run as one batch (same result, faster).
+
+        Parameters
+        ----------
+        u : torch.Tensor, shape (T, 12)
+            Raw inputs.
+
+        Returns
+        -------
+        torch.Tensor, shape (T, n)
+            ``q̂``.
         """
         segs = offset_segments(u)
         q = None
@@ -216,12 +321,23 @@ class IKModule(CheckpointedModel, L.LightningModule):
 
     @torch.no_grad()
     def segment_errors(self, u: torch.Tensor, d: torch.Tensor | None = None) -> dict[str, float]:
-        """Eq. (6) of ``predict`` on training data u (T, 12), run per constant-offset segment with
-        the test protocol (eval mode; the previous mode is restored).
+        """Eq. (6) on training data, run per constant-offset segment with the test protocol.
 
-        Returns ``tool_tip_error`` (eq. 6 over all samples, m), ``tool_tip_error/<i>`` per segment
-        ``i`` (if there are at most :data:`MAX_SEGMENT_LOGS`) and, given d (T, 15), ``rms_joint``
-        (RMS joint error over samples and joints, rad; hip_z in m).
+        Eval mode; the previous mode is restored.
+
+        Parameters
+        ----------
+        u : torch.Tensor, shape (T, 12)
+            Raw inputs.
+        d : torch.Tensor, shape (T, n), optional
+            The ground-truth joint angles.
+
+        Returns
+        -------
+        dict of str to float
+            ``tool_tip_error`` (eq. 6 over all samples, m), ``tool_tip_error/<i>`` per segment
+            ``i`` (if there are at most :data:`MAX_SEGMENT_LOGS`) and, given ``d``,
+            ``rms_joint`` (RMS joint error over samples and joints, rad; hip_z in m).
         """
         was_training = self.training
         self.eval()
@@ -241,7 +357,13 @@ class IKModule(CheckpointedModel, L.LightningModule):
         return out
 
     def log_segment_errors(self, errors: dict[str, float]) -> None:
-        """Log a ``segment_errors`` result as ``train/<name>`` (epoch values)."""
+        """Log a :meth:`segment_errors` result as ``train/<name>`` (epoch values).
+
+        Parameters
+        ----------
+        errors : dict of str to float
+            What :meth:`segment_errors` returned.
+        """
         for name, val in errors.items():
             self.log(f"train/{name}", val, on_step=False, on_epoch=True,
                      prog_bar=name == "tool_tip_error")

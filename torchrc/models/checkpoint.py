@@ -30,13 +30,21 @@ import hashlib
 import inspect
 import io
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 
 from torchrc.compat.lightning import count_manual_optimizer_step
 from torchrc.devices import check_device
 from torchrc.models import registry
+from torchrc.types import Device
+
+if TYPE_CHECKING:
+    import lightning as L
+
+    from torchrc.models.base import IKModule
 
 __all__ = ["CLASS_KEY", "DIGEST_KEY", "FILE_DIGEST_KEY", "KIND_KEY", "SAFE_GLOBALS",
            "CheckpointedModel", "checkpoint_kind", "check_device", "content_digest",
@@ -64,8 +72,19 @@ SAFE_GLOBALS = _safe_globals()
 _CLI_KEYS = ("_instantiator", "_class_path")
 
 
-def weights_digest(state_dict) -> str:
-    """SHA-256 over a state dict: every entry's name, dtype, shape and bytes, in sorted order."""
+def weights_digest(state_dict: Mapping[str, torch.Tensor]) -> str:
+    """SHA-256 over a state dict: every entry's name, dtype, shape and bytes, in sorted order.
+
+    Parameters
+    ----------
+    state_dict : mapping of str to torch.Tensor
+        A module's ``state_dict()``.
+
+    Returns
+    -------
+    str
+        The hex digest.
+    """
     h = hashlib.sha256()
     for name in sorted(state_dict):
         v = state_dict[name]
@@ -108,8 +127,18 @@ def _feed(h, v, depth: int = 0) -> None:
 
 
 def content_digest(checkpoint: dict) -> str:
-    """SHA-256 over every entry of a checkpoint dict except the digests themselves
-    (:func:`_feed`: names, dtypes, shapes, bytes, values)."""
+    """SHA-256 over every entry of a checkpoint dict except the digests themselves.
+
+    Parameters
+    ----------
+    checkpoint : dict
+        A checkpoint as Lightning saves it (nested dicts, lists, tensors and plain values).
+
+    Returns
+    -------
+    str
+        The hex digest of the entries' names, dtypes, shapes, bytes and values.
+    """
     h = hashlib.sha256()
     _feed(h, {k: v for k, v in checkpoint.items() if k not in (DIGEST_KEY, FILE_DIGEST_KEY)})
     return h.hexdigest()
@@ -121,27 +150,61 @@ class CheckpointedModel:
     them *before* calling ``super().on_save_checkpoint`` (Lightning calls the module's hook after
     every other entry is in place), so the file digest covers them."""
 
-    def on_save_checkpoint(self, checkpoint: dict) -> None:  # Lightning hook
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        """Lightning hook: add the class path, the model kind and the weight and file digests.
+
+        Parameters
+        ----------
+        checkpoint : dict
+            The checkpoint Lightning is about to write (changed in place).
+        """
         cls = type(self)
         checkpoint[CLASS_KEY] = f"{cls.__module__}:{cls.__qualname__}"
         kind = registry.kind_of(cls)
         if kind is not None:
+            """Lightning hook: add the class path, the model kind and the weight and file digests."""
             checkpoint[KIND_KEY] = kind
         if "state_dict" in checkpoint:
             checkpoint[DIGEST_KEY] = weights_digest(checkpoint["state_dict"])
         checkpoint[FILE_DIGEST_KEY] = content_digest(checkpoint)
 
 
-def count_optimizer_step(module) -> None:
-    """Count one optimisation step for a manual-optimisation LightningModule whose (non-gradient)
-    optimizers are stepped directly, not through Lightning's wrapper: ``trainer.global_step``
-    then advances, so step-based machinery (``ModelCheckpoint``, loggers) works as usual (see
-    :func:`torchrc.compat.lightning.count_manual_optimizer_step`)."""
+def count_optimizer_step(module: L.LightningModule) -> None:
+    """Count one optimisation step of a manual-optimisation module.
+
+    For a module whose (non-gradient) optimizers are stepped directly, not through Lightning's
+    wrapper: ``trainer.global_step`` then advances, so step-based machinery
+    (``ModelCheckpoint``, loggers) works as usual
+    (:func:`torchrc.compat.lightning.count_manual_optimizer_step`; no-op without a trainer).
+
+    Parameters
+    ----------
+    module : lightning.pytorch.LightningModule
+        The module, with ``automatic_optimization = False``.
+    """
     count_manual_optimizer_step(module)
 
 
-def checkpoint_kind(ckpt: dict, path="checkpoint") -> str:
-    """The registry kind a loaded checkpoint dict holds (``ValueError`` when it names none)."""
+def checkpoint_kind(ckpt: dict, path: str | Path = "checkpoint") -> str:
+    """The registry kind a loaded checkpoint dict holds.
+
+    Parameters
+    ----------
+    ckpt : dict
+        A loaded checkpoint.
+    path : str or Path, default "checkpoint"
+        Its name in error messages.
+
+    Returns
+    -------
+    str
+        The model kind (``"reservoir"``, ``"mlp"``, ...).
+
+    Raises
+    ------
+    ValueError
+        When the checkpoint names no known kind.
+    """
     if not isinstance(ckpt, dict) or (KIND_KEY not in ckpt and CLASS_KEY not in ckpt):
         raise ValueError(f"{path} is not a torchrc model checkpoint (no '{CLASS_KEY}' entry)")
     try:
@@ -214,11 +277,29 @@ def _build(cls, ckpt: dict, path: Path):
     return model
 
 
-def verify_checkpoint(path) -> str:
-    """Check a checkpoint file without building a model: readable with ``weights_only=True``, a
-    known model kind, its weights digest and finite tensors (the checks of :func:`load_model`).
-    Returns the model kind; ``FileNotFoundError`` / ``ValueError`` naming the file otherwise.
-    ``torchrc fit --ckpt_path`` runs it before Lightning resumes from the file."""
+def verify_checkpoint(path: str | Path) -> str:
+    """Check a checkpoint file without building a model (the checks of :func:`load_model`).
+
+    Readable with ``weights_only=True``, a known model kind, its weights digest and finite
+    tensors. ``torchrc fit --ckpt_path`` runs it before Lightning resumes from the file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The checkpoint file.
+
+    Returns
+    -------
+    str
+        The model kind.
+
+    Raises
+    ------
+    FileNotFoundError
+        For a missing file.
+    ValueError
+        Naming the file, for any failed check.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint not found: {path}")
@@ -228,13 +309,32 @@ def verify_checkpoint(path) -> str:
     return kind
 
 
-def load_model(path, map_location="cpu", robot: str | None = None):
+def load_model(path: str | Path, map_location: Device | None = "cpu",
+               robot: str | None = None) -> IKModule:  # fmt: skip
     """Restore any trained torchrc model from a Lightning checkpoint; ready to ``predict``.
 
-    Raises ``FileNotFoundError`` for a missing file and ``ValueError`` for a file that is not a
-    torchrc checkpoint, names no known model kind, fails its digest or holds NaN/inf weights
-    (module docstring). ``robot``: the robot the caller means (a name or robot.yaml); a checkpoint
-    trained for another robot (its ``robot`` hyperparameter) is a ``ValueError`` naming both.
+    Parameters
+    ----------
+    path : str or Path
+        The checkpoint file.
+    map_location : torch.device or str, default "cpu"
+        Where the weights go (as ``torch.load`` takes it).
+    robot : str, optional
+        The robot the caller means (a name or robot.yaml); a checkpoint trained for another
+        robot (its ``robot`` hyperparameter) is refused.
+
+    Returns
+    -------
+    IKModule
+        The model, in eval mode (a :class:`~torchrc.models.ReservoirIK`, an MLP, ...).
+
+    Raises
+    ------
+    FileNotFoundError
+        For a missing file.
+    ValueError
+        For a file that is not a torchrc checkpoint, names no known model kind, fails its
+        digest, holds NaN/inf weights (module docstring), or was trained for another robot.
     """
     path = Path(path)
     if not path.is_file():

@@ -28,11 +28,41 @@ __all__ = ["IKModel", "raw_predict", "run_recurrent"]
 class IKModel(Protocol):
     """Anything with ``predict(targets, offsets) -> (T, 15)``."""
 
-    def predict(self, targets, offsets) -> torch.Tensor: ...
+    def predict(self, targets: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
+        """Joint angles for tool-tip targets and tool offsets.
+
+        Parameters
+        ----------
+        targets : torch.Tensor, shape (T, 2, 3)
+            Tool-tip targets (m).
+        offsets : torch.Tensor, shape (T, 2, 3) or (2, 3)
+            Tool offsets (m).
+
+        Returns
+        -------
+        torch.Tensor, shape (T, n)
+            The joint angles.
+        """
+        ...
 
 
-def raw_predict(model, targets, offsets) -> torch.Tensor:
-    """The model's unclamped output: ``predict(..., clamp=False)`` where the model offers it."""
+def raw_predict(model: IKModel, targets: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
+    """The model's unclamped output: ``predict(..., clamp=False)`` where the model offers it.
+
+    Parameters
+    ----------
+    model : IKModel
+        Any model with ``predict``.
+    targets : torch.Tensor, shape (T, 2, 3)
+        Tool-tip targets (m).
+    offsets : torch.Tensor, shape (T, 2, 3) or (2, 3)
+        Tool offsets (m).
+
+    Returns
+    -------
+    torch.Tensor, shape (T, n)
+        The joint angles, unclamped.
+    """
     try:
         params = inspect.signature(model.predict).parameters
     except (TypeError, ValueError):
@@ -50,8 +80,24 @@ def run_recurrent(
 ) -> torch.Tensor:
     """The recurrent test protocol shared by every recurrent model.
 
-    u (T, B, R) or (T, R) -> outputs (T, B, O) or (T, O). ``reset(B)`` re-initialises the state,
-    then ``step`` runs ``settle_steps`` times on ``u[0]`` (outputs discarded) and once per sample.
+    ``reset(B)`` re-initialises the state, then ``step`` runs ``settle_steps`` times on ``u[0]``
+    (outputs discarded) and once per sample.
+
+    Parameters
+    ----------
+    reset : callable
+        ``reset(B)`` re-initialises the state for a batch of B.
+    step : callable
+        One step: input (B, R) -> output (B, O).
+    u : torch.Tensor, shape (T, B, R) or (T, R)
+        The input sequence.
+    settle_steps : int
+        Steps on ``u[0]`` before the first recorded output.
+
+    Returns
+    -------
+    torch.Tensor, shape (T, B, O) or (T, O)
+        The outputs.
     """
     squeeze = u.ndim == 2
     if squeeze:

@@ -40,7 +40,15 @@ _registered: dict[str, type] = {}
 
 
 def register_kind(kind: str, cls: type) -> None:
-    """Make ``cls`` loadable under ``kind`` (a user's own IK module; kinds of torchrc are fixed)."""
+    """Make a class loadable by :func:`~torchrc.models.load_model` under a kind name.
+
+    Parameters
+    ----------
+    kind : str
+        The new kind (the kinds of torchrc are fixed).
+    cls : type
+        A user's own IK module class.
+    """
     if not isinstance(kind, str) or not kind:
         raise ValueError(f"kind must be a non-empty string, got {kind!r}")
     if kind in KINDS:
@@ -51,7 +59,23 @@ def register_kind(kind: str, cls: type) -> None:
 
 
 def model_class(kind: str) -> type:
-    """The class registered under ``kind``; ``ValueError`` naming the known kinds otherwise."""
+    """The class registered under a kind.
+
+    Parameters
+    ----------
+    kind : str
+        A model kind (``"reservoir"``, ``"mlp"``, ...).
+
+    Returns
+    -------
+    type
+        Its class.
+
+    Raises
+    ------
+    ValueError
+        Naming the known kinds, for an unknown one.
+    """
     if kind in _registered:
         return _registered[kind]
     if kind not in KINDS:
@@ -60,8 +84,19 @@ def model_class(kind: str) -> type:
     return getattr(importlib.import_module(mod), qual)
 
 
-def kind_of(obj) -> str | None:
-    """The kind of a model class or instance, or None for a class that is not registered."""
+def kind_of(obj: object) -> str | None:
+    """The kind of a model class or instance.
+
+    Parameters
+    ----------
+    obj : object
+        A model class or instance.
+
+    Returns
+    -------
+    str or None
+        Its kind, or None for a class that is not registered.
+    """
     cls = obj if isinstance(obj, type) else type(obj)
     for kind, c in _registered.items():
         if c is cls:
@@ -73,8 +108,24 @@ def kind_of(obj) -> str | None:
     return None
 
 
-def kind_from_class_path(path) -> str:
-    """A recorded class path (current or an old alias) -> kind; ``ValueError`` for any other."""
+def kind_from_class_path(path: str) -> str:
+    """The kind of a recorded class path.
+
+    Parameters
+    ----------
+    path : str
+        ``"module:QualName"`` as a checkpoint records it (current or an old alias).
+
+    Returns
+    -------
+    str
+        The kind.
+
+    Raises
+    ------
+    ValueError
+        For any other path.
+    """
     if isinstance(path, str):
         if path in CLASS_ALIASES:
             return CLASS_ALIASES[path]

@@ -68,7 +68,7 @@ class ReservoirIK(IKModule):
                  washout_cycles: int = 1, settle_steps: int = 30, state_range: float = 0.1,
                  input_encoding: str = "raw", input_gain: float = 1.0,
                  sparseness: dict | None = None,
-                 init_range: dict | None = None, eval_every: int = 10):
+                 init_range: dict | None = None, eval_every: int = 10) -> None:
         super().__init__(robot)
         if input_encoding not in _ENCODINGS:
             raise ValueError(f"input_encoding must be one of {_ENCODINGS}, got {input_encoding!r}")
@@ -89,8 +89,18 @@ class ReservoirIK(IKModule):
 
     # ------------------------------------------------------------------ protocol
     def predict_u(self, u: torch.Tensor) -> torch.Tensor:
-        """u (T, 12) -> q_hat (T, 15): the reservoir's ``predict`` (reset, settle, one step per
-        sample; ``Reservoir.predict_sequence`` on u as built by ``predict``)."""
+        """The reservoir's answer for raw inputs: reset, settle, one step per sample.
+
+        Parameters
+        ----------
+        u : torch.Tensor, shape (T, 12)
+            Raw inputs, as :meth:`predict` builds them.
+
+        Returns
+        -------
+        torch.Tensor, shape (T, n)
+            ``q̂`` (``Reservoir.predict_sequence``).
+        """
         return self.reservoir.predict_sequence(u)
 
     def forward(self, u_seq: torch.Tensor) -> torch.Tensor:

@@ -34,7 +34,8 @@ dimensions. Inputs with NaN/inf raise ``ValueError``.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
 
 import torch
 
@@ -43,6 +44,7 @@ from torchrc.robot.kinematics import FAST_BATCH, ToolKinematics
 from torchrc.robot.native_step import NativeStep
 from torchrc.robot.settings import DEFAULT_POSTURE, DEFAULT_WEIGHTS, ControllerSettings
 from torchrc.robot.tasks import GazeTask, JointLimits, PostureTask, ToolTipTask, VelocityLimit
+from torchrc.types import TensorLike
 
 __all__ = [
     "DEFAULT_POSTURE",
@@ -55,7 +57,19 @@ __all__ = [
 
 
 class SolveResult(NamedTuple):
-    """What ``solve(..., full=True)`` returns."""
+    """What ``solve(..., full=True)`` returns.
+
+    Attributes
+    ----------
+    q : torch.Tensor, shape (..., n)
+        Joint angles.
+    residual : torch.Tensor, shape (..., 2)
+        Tool-tip distance per hand (m).
+    converged : torch.Tensor, shape (...)
+        Within ``tol`` and settled (bool).
+    iterations : int
+        Iterations run (for the slowest target).
+    """
 
     q: torch.Tensor            # (..., n) joint angles
     residual: torch.Tensor     # (..., 2) tool-tip distance per hand (m)
@@ -64,7 +78,17 @@ class SolveResult(NamedTuple):
 
 
 class Step(NamedTuple):
-    """What ``WholeBodyController.step`` returns."""
+    """What ``WholeBodyController.step`` returns.
+
+    Attributes
+    ----------
+    q : torch.Tensor, shape (B, n)
+        Joint angles after the step.
+    error : torch.Tensor, shape (B,)
+        ``|err|`` of both tool tips before the step (m).
+    dq : torch.Tensor, shape (B, n)
+        The step taken (after limits).
+    """
 
     q: torch.Tensor            # (B, n) joint angles after the step
     error: torch.Tensor        # (B,) |err| of both tool tips BEFORE the step (m)
@@ -76,28 +100,39 @@ class WholeBodyController:
 
     Parameters
     ----------
-    robot : the ``ToolKinematics`` to control.
-    weights : joint weights, dict name -> w or a (n,) sequence; default the robot description's
+    robot : ToolKinematics
+        The robot to control.
+    weights : mapping of str to float, or sequence of float, optional
+        Joint weights, name -> w or one per joint (n,); default the robot description's
         (``robot.controller_defaults``), else ``DEFAULT_WEIGHTS``.
-    default_posture : dict name -> value or (n,); default the robot description's, else
-        ``DEFAULT_POSTURE`` (clamped into the limits; unknown joints 0).
-    backend : ``"torch"`` (default, the reference: the ground truth of the paper runs),
-        ``"native"`` (the same step compiled by numba, :mod:`torchrc.robot.native_step`, for
-        CPU tensors without gradients; ``"numpy"`` is its former name) or ``"auto"`` (native
-        for CPU batches of at most ``FAST_BATCH``, torch otherwise).
-    **settings : any field of ``ControllerSettings`` (rate_hz, substeps, damping, ...).
+    default_posture : mapping of str to float, or sequence of float, optional
+        Name -> value or (n,); default the robot description's, else ``DEFAULT_POSTURE``
+        (clamped into the limits; unknown joints 0).
+    backend : {"torch", "native", "auto"}, default "torch"
+        ``"torch"``: the reference (the ground truth of the paper runs); ``"native"``: the same
+        step compiled by numba (:mod:`torchrc.robot.native_step`) for CPU tensors without
+        gradients (``"numpy"`` is its former name); ``"auto"``: native for CPU batches of at most
+        ``FAST_BATCH``, torch otherwise.
+    **settings
+        Any field of :class:`ControllerSettings` (``rate_hz``, ``substeps``, ``damping``, ...).
+
+    Attributes
+    ----------
+    last_residual : torch.Tensor or None
+        The per-hand tool-tip residual (m) of the last ``track`` / ``solve``.
 
     Notes
     -----
-    Main methods: ``track(targets, offsets)`` (follow a 5 Hz target sequence, record q per
-    sample), ``solve(targets, offsets)`` (iterate to convergence on static targets), ``step``
-    (one damped least-squares step; what both iterate). ``last_residual`` holds the per-hand
-    tool-tip residual (m) of the last call. The tasks: ``tool_tips``, ``posture``, ``limits``,
+    Main methods: :meth:`track` (follow a 5 Hz target sequence, record q per sample),
+    :meth:`solve` (iterate to convergence on static targets), :meth:`step` (one damped
+    least-squares step; what both iterate). The tasks: ``tool_tips``, ``posture``, ``limits``,
     ``velocity``, ``gaze_task`` (None without a gaze joint).
     """
 
-    def __init__(self, robot: ToolKinematics, *, weights=None, default_posture=None,
-                 backend: str = "torch", **settings):
+    def __init__(self, robot: ToolKinematics, *,
+                 weights: Mapping[str, float] | Sequence[float] | None = None,
+                 default_posture: Mapping[str, float] | Sequence[float] | None = None,
+                 backend: str = "torch", **settings: Any) -> None:  # fmt: skip
         if backend not in ("torch", "native", "numpy", "auto"):
             raise ValueError(f"backend must be 'torch', 'native' or 'auto', got {backend!r}")
         backend = "native" if backend == "numpy" else backend
@@ -190,26 +225,57 @@ class WholeBodyController:
             raise ValueError(f"q0 has {q0.shape[0]} rows, expected 1 or {B}")
         return self.robot.clamp(q0).clone()
 
-    def gaze(self, R_torso: torch.Tensor, p_head: torch.Tensor, targets: torch.Tensor):
-        """Head-pan angle (B,) looking at the midpoint of the two targets (B, 2, 3)
-        (``GazeTask.angle``): pan = atan2(v_y, v_x), v = R_torsoᵀ (m - p_head)."""
+    def gaze(self, R_torso: torch.Tensor, p_head: torch.Tensor,
+             targets: torch.Tensor) -> torch.Tensor:  # fmt: skip
+        """Head-pan angle looking at the midpoint ``m`` of the two targets (``GazeTask.angle``).
+
+        ``pan = atan2(v_y, v_x)`` with ``v = R_torsoᵀ (m − p_head)``.
+
+        Parameters
+        ----------
+        R_torso : torch.Tensor, shape (B, 3, 3)
+            The torso's rotation.
+        p_head : torch.Tensor, shape (B, 3)
+            The head's position.
+        targets : torch.Tensor, shape (B, 2, 3)
+            The tool-tip targets.
+
+        Returns
+        -------
+        torch.Tensor, shape (B,)
+            The pan angle (rad).
+        """
         return GazeTask.angle(R_torso, p_head, targets)
 
     # -------------------------------------------------------------------- one step
     def step(self, q: torch.Tensor, targets: torch.Tensor, offsets: torch.Tensor,
              alpha: float | None = None, *, limit_speed: bool = True) -> Step:
-        """One damped least-squares step of both tool tips (module docstring), with the
-        null-space posture, joint-limit avoidance, position and velocity limits and the gaze.
+        """One damped least-squares step of both tool tips (module docstring).
 
-        q (B, n), targets (B, 2, 3), offsets (B, 2, 3): tensors in the robot's dtype/device,
-        finite (not checked here: this is the inner loop of ``track`` and ``solve``).
-        ``alpha`` is the null-space step (default ``nullspace_step``; ``solve`` uses 1/(1+κ));
-        ``limit_speed=False`` skips the velocity limit (the position limits always hold).
-        -> ``Step(q (B, n) after the step, error (B,) |x_d - x| before it, dq (B, n))``.
-        Iterating it on fixed targets is ``solve``; on interpolated targets, ``track``. A
-        refinement loop (e.g. after a learned first guess) calls it on the fixed targets with
-        ``alpha = 1/(1+κ)`` as ``solve`` does and stops when ``error`` (the residual before the
-        step; ``robot.tool_tips`` gives the one after) is below its tolerance.
+        With the null-space posture, joint-limit avoidance, position and velocity limits and the
+        gaze. Iterating it on fixed targets is :meth:`solve`; on interpolated targets,
+        :meth:`track`. A refinement loop (e.g. after a learned first guess) calls it on the fixed
+        targets with ``alpha = 1/(1+κ)`` as ``solve`` does and stops when ``error`` (the residual
+        before the step; ``robot.tool_tips`` gives the one after) is below its tolerance.
+
+        Parameters
+        ----------
+        q : torch.Tensor, shape (B, n)
+            Joint angles, in the robot's dtype and device.
+        targets : torch.Tensor, shape (B, 2, 3)
+            Tool-tip targets [left, right] (m, world).
+        offsets : torch.Tensor, shape (B, 2, 3)
+            Tool offsets. All three finite (not checked here: this is the inner loop of
+            ``track`` and ``solve``).
+        alpha : float, optional
+            The null-space step (default ``nullspace_step``; ``solve`` uses 1/(1+κ)).
+        limit_speed : bool, default True
+            False skips the velocity limit (the position limits always hold).
+
+        Returns
+        -------
+        Step
+            ``q`` (B, n) after the step, ``error`` (B,) ``|x_d − x|`` before it, ``dq`` (B, n).
         """
         n = self.robot.dof
         if q.ndim != 2 or q.shape[1] != n or targets.shape != (q.shape[0], 2, 3) \
@@ -265,9 +331,20 @@ class WholeBodyController:
                                          lim.upper[g.index])
         return Step(qn, err2.sqrt(), qn - q)
 
-    def uses_native(self, q, targets, offsets) -> bool:
-        """Whether ``step`` takes the native route (``native``) for these tensors: backend
-        "native" or "auto" (batch <= FAST_BATCH), CPU tensors in the robot's dtype, no grad."""
+    def uses_native(self, q: torch.Tensor, targets: torch.Tensor, offsets: torch.Tensor) -> bool:
+        """Whether :meth:`step` takes the native route for these tensors.
+
+        Parameters
+        ----------
+        q, targets, offsets : torch.Tensor
+            The arguments of :meth:`step`.
+
+        Returns
+        -------
+        bool
+            True for backend "native", or "auto" with batch <= ``FAST_BATCH``, on CPU tensors in
+            the robot's dtype that need no gradient.
+        """
         if self.native is None:
             return False
         dt = self.robot.dtype
@@ -283,26 +360,53 @@ class WholeBodyController:
         return torch.linalg.vector_norm(e - targets, dim=-1)
 
     # -------------------------------------------------------------------- public API
-    def prepare_sequence(self, targets, offsets):
-        """Validated ``(B, T, 2, 3)`` targets and contiguous offsets, and whether the input was
-        batched: targets (T, 2, 3) or (B, T, 2, 3); offsets as :meth:`track` accepts them
-        (:func:`torchrc.robot.inputs.prepare_sequence`)."""
+    def prepare_sequence(self, targets: TensorLike,
+                         offsets: TensorLike) -> tuple[torch.Tensor, torch.Tensor, bool]:  # fmt: skip
+        """Validate a target sequence and its offsets (:func:`torchrc.robot.inputs.prepare_sequence`).
+
+        Parameters
+        ----------
+        targets : TensorLike, shape (T, 2, 3) or (B, T, 2, 3)
+            Tool-tip targets.
+        offsets : TensorLike
+            As :meth:`track` accepts them.
+
+        Returns
+        -------
+        tuple of (torch.Tensor, torch.Tensor, bool)
+            Targets (B, T, 2, 3), contiguous offsets (B, T, 2, 3), and whether the input was
+            batched.
+        """
         return prepare_sequence(self.robot, targets, offsets)
 
     @torch.no_grad()
-    def track(self, targets, offsets, q0=None, *, return_residual: bool = False):
+    def track(self, targets: TensorLike, offsets: TensorLike, q0: TensorLike | None = None, *,
+              return_residual: bool = False) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         """Follow a target sequence given at ``rate_hz`` and record q at each sample.
-
-        targets (T, 2, 3) or (B, T, 2, 3) [left, right] tool-tip targets (m, world);
-        offsets (2, 3), (T, 2, 3) [unbatched] or (B, 2, 3), (B, T, 2, 3) [batched];
-        q0 (n,) or (B, n) start posture (default: the default posture).
-        -> q (T, n) or (B, T, n); with ``return_residual`` also the per-hand tool-tip residual
-        (T, 2) / (B, T, 2) in metres at the recorded samples (also in ``last_residual``).
 
         Between samples the target moves linearly over ``substeps`` substeps from the previous
         target (for the first sample: from the start posture's tool tips). The first samples
         include the approach from q0 (speed-limited); everything after that is within tolerance
         on reachable targets.
+
+        Parameters
+        ----------
+        targets : TensorLike, shape (T, 2, 3) or (B, T, 2, 3)
+            [left, right] tool-tip targets (m, world).
+        offsets : TensorLike, shape (2, 3) or (T, 2, 3); batched (B, 2, 3) or (B, T, 2, 3)
+            Tool offsets.
+        q0 : TensorLike, shape (n,) or (B, n), optional
+            Start posture (default: the default posture).
+        return_residual : bool, default False
+            Also return the residual.
+
+        Returns
+        -------
+        q : torch.Tensor, shape (T, n) or (B, T, n)
+            The joint angles at the samples.
+        residual : torch.Tensor, shape (T, 2) or (B, T, 2)
+            With ``return_residual``: the per-hand tool-tip residual (m) at the samples (also in
+            ``last_residual``).
         """
         x, d, batched = self.prepare_sequence(targets, offsets)
         B, T = x.shape[:2]
@@ -326,22 +430,52 @@ class WholeBodyController:
         return (q_out, self.last_residual) if return_residual else q_out
 
     @torch.no_grad()
-    def solve(self, targets, offsets, q0=None, *, tol: float = 1e-4, step_tol: float = 1e-5,
-              max_iter: int = 400, alpha: float | None = None, return_residual: bool = False,
-              full: bool = False):
-        """Iterate ``step`` on static targets until converged (iterative IK).
+    def solve(self, targets: TensorLike, offsets: TensorLike, q0: TensorLike | None = None, *,
+              tol: float = 1e-4, step_tol: float = 1e-5, max_iter: int = 400,
+              alpha: float | None = None, return_residual: bool = False,
+              full: bool = False) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor] | SolveResult:
+        """Iterate :meth:`step` on static targets until converged (iterative IK).
 
-        targets (..., 2, 3); offsets (2, 3) or broadcastable (..., 2, 3); q0 (n,) or (..., n)
-        (default: the default posture) -> q (..., n). Converged when every tool tip is within
-        ``tol`` (m) of its target and the largest joint step is below ``step_tol`` (the posture
-        has settled in the null space); a target out of reach stops when the posture is stationary
-        (best effort, large residual). ``return_residual`` adds the per-hand residual (..., 2);
-        ``full`` returns a ``SolveResult(q, residual, converged (...), iterations)``.
-        Each iteration is one control substep on the fixed targets: joint-speed limits act as a
-        trust region (``dt`` per iteration) and the null-space step is ``alpha`` (default
-        1/(1+κ), the largest that cannot oscillate inside a limit margin). The fixed point is
-        the same as ``track``'s, so both give the same posture for the same target and offset.
-        Converged targets leave the batch early.
+        Converged when every tool tip is within ``tol`` of its target and the largest joint step
+        is below ``step_tol`` (the posture has settled in the null space); a target out of reach
+        stops when the posture is stationary (best effort, large residual). Each iteration is one
+        control substep on the fixed targets: joint-speed limits act as a trust region (``dt``
+        per iteration). The fixed point is the same as :meth:`track`'s, so both give the same
+        posture for the same target and offset. Converged targets leave the batch early.
+
+        Parameters
+        ----------
+        targets : TensorLike, shape (..., 2, 3)
+            Tool-tip targets.
+        offsets : TensorLike, shape (2, 3) or broadcastable (..., 2, 3)
+            Tool offsets.
+        q0 : TensorLike, shape (n,) or (..., n), optional
+            Start posture (default: the default posture).
+        tol : float, default 1e-4
+            Tool-tip tolerance (m).
+        step_tol : float, default 1e-5
+            Largest joint step (rad) of a settled posture.
+        max_iter : int, default 400
+            Iteration limit.
+        alpha : float, optional
+            The null-space step (default 1/(1+κ), the largest that cannot oscillate inside a
+            limit margin).
+        return_residual : bool, default False
+            Also return the per-hand residual (..., 2).
+        full : bool, default False
+            Return a :class:`SolveResult` ``(q, residual, converged (...), iterations)``.
+
+        Returns
+        -------
+        torch.Tensor or tuple or SolveResult
+            ``q`` (..., n); ``(q, residual)`` with ``return_residual``; a ``SolveResult`` with
+            ``full``.
+
+        Raises
+        ------
+        ValueError
+            For targets or offsets of the wrong shape, batch shapes that do not broadcast, or
+            ``tol <= 0`` / ``max_iter < 1``.
         """
         x = self._as(targets, "targets")
         if x.ndim < 2 or x.shape[-2:] != (2, 3):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import torch
@@ -9,6 +10,7 @@ import torch
 from torchrc.robot.description import load_description, shipped_robots
 from torchrc.robot.errors import UnknownNameError
 from torchrc.robot.kinematics import ToolKinematics
+from torchrc.types import Device
 
 __all__ = ["load_robot", "robot_identity", "robot_spec"]
 
@@ -26,6 +28,16 @@ def robot_identity(name_or_path: str | Path) -> str:
     recorded by an older checkpoint) is returned as given. Two specifications denote the same
     robot exactly when their identities are equal: ``"romeo"``, ``"robots/romeo/robot.yaml"`` and
     ``"/elsewhere/romeo/robot.yaml"`` (``name: romeo``) are one robot.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A robot specification, as :func:`load_robot` takes it.
+
+    Returns
+    -------
+    str
+        The robot's name.
     """
     s = str(name_or_path)
     if s in shipped_robots():
@@ -40,8 +52,19 @@ def robot_identity(name_or_path: str | Path) -> str:
 
 
 def robot_spec(name_or_path: str | Path) -> str:
-    """The form of a robot specification to record (in a checkpoint or config) so that it loads
-    from any working folder: a shipped name as is, a file as its absolute path."""
+    """The form of a robot specification to record (in a checkpoint or config).
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A robot specification, as :func:`load_robot` takes it.
+
+    Returns
+    -------
+    str
+        A shipped name as is, an existing file as its absolute path (so it loads from any
+        working folder), anything else as given.
+    """
     s = str(name_or_path)
     if s in shipped_robots():
         return s
@@ -50,16 +73,44 @@ def robot_spec(name_or_path: str | Path) -> str:
 
 
 def load_robot(name_or_path: str | Path = "asimo", left_tip: str | None = None,
-               right_tip: str | None = None, *, joint_names=None, dtype=torch.float64,
-               device="cpu", exact_origins: bool = False) -> ToolKinematics:
+               right_tip: str | None = None, *, joint_names: Sequence[str] | None = None,
+               dtype: torch.dtype = torch.float64, device: Device = "cpu",
+               exact_origins: bool = False) -> ToolKinematics:  # fmt: skip
     """Load a robot's tool-tip kinematics.
 
     ``load_robot("asimo")`` / ``"talos"`` / ``"icub"`` / ``"g1"`` load a shipped robot from its
-    ``robots/<name>/robot.yaml`` (``torchrc.robot.description``), ``load_robot("my/robot.yaml")``
-    any description (the real robots need ``pip install 'torchrc[robots]'``);
+    ``robots/<name>/robot.yaml`` (:mod:`torchrc.robot.description`; the real robots need
+    ``pip install 'torchrc[robots]'``), ``load_robot("my/robot.yaml")`` any description,
     ``load_robot("path/to.urdf", left_tip=..., right_tip=...)`` any URDF with two wrist links.
-    Raises ``KeyError`` for an unknown robot name or tip link, ``FileNotFoundError`` for a missing
-    file, ``ValueError`` for a malformed URDF. ``exact_origins``: see ``ToolKinematics``.
+
+    Parameters
+    ----------
+    name_or_path : str or Path, default "asimo"
+        A shipped robot's name, a ``robot.yaml`` (or a folder holding one), or a ``.urdf`` file.
+    left_tip, right_tip : str, optional
+        The wrist links carrying the tools (required for a URDF; override a description's).
+    joint_names : sequence of str, optional
+        The active joints, in order (default: the description's, or every movable joint).
+    dtype : torch.dtype, default torch.float64
+        Floating-point type of the kinematics.
+    device : torch.device or str, default "cpu"
+        Device of the kinematics.
+    exact_origins : bool, default False
+        Re-read the URDF origins in float64 (see :class:`ToolKinematics`).
+
+    Returns
+    -------
+    ToolKinematics
+        The robot, ready for ``tool_tips`` / ``tool_tips_and_jacobian``.
+
+    Raises
+    ------
+    KeyError
+        :class:`~torchrc.errors.UnknownNameError` for an unknown robot name or tip link.
+    FileNotFoundError
+        For a missing file.
+    ValueError
+        For a malformed URDF or description, or a URDF without ``left_tip``/``right_tip``.
     """
     s = str(name_or_path)
     if _is_description(s):

@@ -42,6 +42,7 @@ class ControllerSettings:
     weights: tuple = field(default_factory=tuple)          # (n,) in joint order
 
     def as_dict(self) -> dict:
+        """The settings as a plain dict (field name -> value)."""
         return asdict(self)
 
     def validate(self) -> None:

@@ -1,0 +1,165 @@
+"""The public API is documented: every public name has a docstring; the modules in STRICT are
+also fully annotated, with numpydoc sections. ``make docs`` runs this file before building the
+site, so a public name without a docstring fails the docs build.
+
+"Public" is what the packages export: ``torchrc.__all__`` and the ``__all__`` of every subpackage
+of ``torchrc``, with the public methods and properties of the classes among them.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import pkgutil
+
+import pytest
+
+import torchrc
+
+#: Public names documented elsewhere this round (their modules are being rewritten); remove an
+#: entry when its docstring lands. A name not listed here must have a docstring.
+PENDING = {
+    "torchrc.robot.kinematics.ToolKinematics.dof",
+    "torchrc.robot.kinematics.ToolKinematics.dtype",
+    "torchrc.robot.kinematics.ToolKinematics.device",
+    "torchrc.robot.kinematics.ToolKinematics.to",
+    "torchrc.robot.kinematics.ToolKinematics.frame_names",
+    "torchrc.distributed.executor.SerialExecutor.submit",
+    "torchrc.distributed.executor.SerialExecutor.wait",
+    "torchrc.distributed.executor.SerialExecutor.cancel",
+    "torchrc.distributed.executor.SerialExecutor.result",
+    "torchrc.distributed.executor.SerialExecutor.close",
+    "torchrc.distributed.executor.RayExecutor.submit",
+    "torchrc.distributed.executor.RayExecutor.wait",
+    "torchrc.distributed.executor.RayExecutor.result",
+    "torchrc.readouts.base.Readout.fitted",
+    "torchrc.readouts.base.Readout.fit",
+    "torchrc.readouts.base.Readout.partial_fit",
+    "torchrc.reservoir.state.ReservoirState.x_res",
+    "torchrc.reservoir.state.ReservoirState.y_res",
+    "torchrc.reservoir.state.StepTrace.pre",
+    "torchrc.reservoir.state.StepTrace.x_res",
+    "torchrc.reservoir.state.StepTrace.y_res",
+}
+
+#: Modules whose public functions and methods are fully annotated (every parameter and the
+#: return) and whose docstrings have numpydoc ``Parameters`` sections where there are parameters.
+STRICT = [
+    "torchrc.errors",
+    "torchrc.types",
+    "torchrc.compat.torch",
+    "torchrc.compat.lightning",
+    "torchrc.eval.timing",
+    "torchrc.models.base",
+    "torchrc.models.checkpoint",
+    "torchrc.models.protocol",
+    "torchrc.models.registry",
+    "torchrc.models.reservoir_ik",
+    "torchrc.robot.control",
+    "torchrc.robot.load",
+    "torchrc.robot.metrics",
+]
+
+
+def _packages() -> list[str]:
+    subs = [f"torchrc.{m.name}" for m in pkgutil.iter_modules(torchrc.__path__) if m.ispkg]
+    return ["torchrc", *sorted(subs)]
+
+
+def _members(obj):
+    """(name, function) of a class's own public methods and property getters."""
+    for name, m in vars(obj).items():
+        if name.startswith("_"):
+            continue
+        f = m.fget if isinstance(m, property) else getattr(m, "__func__", m)
+        if inspect.isfunction(f):
+            yield name, f
+
+
+def _public() -> dict[str, object]:
+    """Qualified name (where it is defined) -> the public class, function or method."""
+    out: dict[str, object] = {}
+    for pkg in _packages():
+        mod = importlib.import_module(pkg)
+        for name in getattr(mod, "__all__", []):
+            obj = getattr(mod, name)
+            where = getattr(obj, "__module__", None) or ""
+            if inspect.ismodule(obj) or not where.startswith("torchrc") or not (
+                    inspect.isclass(obj) or inspect.isfunction(obj)):  # fmt: skip
+                continue  # constants, re-exported third-party names, subpackages
+            qual = f"{where}.{obj.__qualname__}"
+            out[qual] = obj
+            if inspect.isclass(obj):
+                for mname, f in _members(obj):
+                    out[f"{qual}.{mname}"] = f
+    return out
+
+
+PUBLIC = _public()
+
+
+def _has_doc(qual: str, obj) -> bool:
+    """A class needs its own docstring; a method may inherit one (a framework hook it overrides)."""
+    if inspect.isclass(obj):
+        return bool((obj.__dict__.get("__doc__") or "").strip())
+    return bool(inspect.getdoc(obj))
+
+
+def test_the_walk_finds_the_api():
+    assert "torchrc.robot.control.WholeBodyController.solve" in PUBLIC
+    assert "torchrc.robot.load.load_robot" in PUBLIC
+    assert len(PUBLIC) > 300
+
+
+def test_every_public_name_has_a_docstring():
+    missing = sorted(q for q, obj in PUBLIC.items() if not _has_doc(q, obj) and q not in PENDING)
+    assert not missing, "public names without a docstring:\n  " + "\n  ".join(missing)
+
+
+def test_pending_entries_are_still_needed():
+    stale = sorted(q for q in PENDING if q in PUBLIC and _has_doc(q, PUBLIC[q]))
+    assert not stale, f"documented now, remove from PENDING: {stale}"
+
+
+def _overrides_framework(cls, name: str) -> bool:
+    """Whether ``name`` overrides a method of a base class outside torchrc (a Lightning or torch
+    hook such as ``forward`` or ``training_step``: its signature and docs are the framework's)."""
+    return any(name in vars(base) for base in cls.__mro__[1:]
+               if not base.__module__.startswith("torchrc") and base is not object)
+
+
+def _strict_functions():
+    for modname in STRICT:
+        mod = importlib.import_module(modname)
+        for name in mod.__all__:
+            obj = getattr(mod, name)
+            if getattr(obj, "__module__", None) != modname:
+                continue
+            if inspect.isfunction(obj):
+                yield f"{modname}.{name}", obj
+            elif inspect.isclass(obj):
+                init = obj.__dict__.get("__init__")
+                if inspect.isfunction(init) and init.__module__ == modname:
+                    yield f"{modname}.{name}.__init__", init
+                for mname, f in _members(obj):
+                    if not _overrides_framework(obj, mname):
+                        yield f"{modname}.{name}.{mname}", f
+
+
+@pytest.mark.parametrize("qual, fn", list(_strict_functions()), ids=lambda v: str(v)[:60])
+def test_strict_modules_are_annotated_and_numpydoc(qual, fn):
+    sig = inspect.signature(fn)
+    params = [p for p in sig.parameters.values() if p.name not in ("self", "cls")]
+    bare = [p.name for p in params if p.annotation is inspect.Parameter.empty]
+    assert not bare, f"{qual}: parameters without annotation {bare}"
+    assert sig.return_annotation is not inspect.Signature.empty, f"{qual}: no return annotation"
+    if fn.__name__ == "__init__" or isinstance(inspect.getattr_static(fn, "fget", None), property):
+        return  # documented in the class docstring
+    doc = inspect.getdoc(fn) or ""
+    assert doc, f"{qual}: no docstring"
+    named = [p.name for p in params if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+    if named:
+        assert "Parameters\n----------" in doc, f"{qual}: no numpydoc Parameters section"
+        section = doc.split("Parameters\n----------", 1)[1]
+        for name in named:
+            assert name in section, f"{qual}: parameter {name!r} is not documented"
