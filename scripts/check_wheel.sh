@@ -13,6 +13,13 @@ venv=${WHEEL_VENV:-$work/venv}
 "$repo/.venv/bin/python" -m pip wheel -q --no-deps -w "$work/dist" "$repo"
 wheel=$(ls "$work"/dist/torchrc-*.whl)
 echo "built $(basename "$wheel")"
+# the data files every install needs (a data folder without __init__.py was once left out)
+for f in LICENSE torchrc/py.typed torchrc/configs/reservoir.yaml torchrc/configs/search/reservoir.yaml \
+         torchrc/robots/asimo/asimo.urdf torchrc/robots/talos/robot.yaml torchrc/reservoir/kernel.c; do
+  "$repo/.venv/bin/python" -c "import sys, zipfile; names = zipfile.ZipFile(sys.argv[1]).namelist(); \
+sys.exit(0 if any(n == sys.argv[2] or n.endswith('/licenses/' + sys.argv[2]) for n in names) \
+else f'the wheel lacks {sys.argv[2]}')" "$wheel" "$f"
+done
 
 [ -x "$venv/bin/python" ] || "$PY" -m venv "$venv"
 "$venv/bin/python" -m pip install -q --upgrade pip
