@@ -128,13 +128,18 @@ _WHERE = {
 }
 
 
+_SUBMODULES = {"cache", "groundtruth", "inputs", "module", "offsets", "patterns", "workspace"}
+
+
 def __getattr__(name: str):
     """Import the submodule defining ``name`` on first use (PEP 562)."""
+    import importlib
+
+    if name in _SUBMODULES:  # ``torchrc.data.inputs`` after a bare ``import torchrc.data``
+        return importlib.import_module(f"torchrc.data.{name}")
     mod = _WHERE.get(name)
     if mod is None:
         raise AttributeError(f"module 'torchrc.data' has no attribute {name!r}")
-    import importlib
-
     value = getattr(importlib.import_module(f"torchrc.data.{mod}"), name)
     globals()[name] = value
     return value
