@@ -49,6 +49,8 @@ STRICT = [
     "torchrc.types",
     "torchrc.compat.torch",
     "torchrc.compat.lightning",
+    "torchrc.data.inputs",
+    "torchrc.devices",
     "torchrc.eval.timing",
     "torchrc.models.base",
     "torchrc.models.checkpoint",
@@ -57,7 +59,9 @@ STRICT = [
     "torchrc.models.reservoir_ik",
     "torchrc.robot.control",
     "torchrc.robot.load",
+    "torchrc.robot.errors",
     "torchrc.robot.metrics",
+    "torchrc.robot.settings",
 ]
 
 

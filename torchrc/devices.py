@@ -7,10 +7,18 @@ import torch
 __all__ = ["check_device"]
 
 
-def check_device(device) -> None:
-    """``ValueError`` when ``device`` names an accelerator this machine does not have.
+def check_device(device: object) -> None:
+    """Refuse a device naming an accelerator this machine does not have.
 
-    ``None``, a callable or a dict (Lightning's ``map_location`` forms) pass through unchecked.
+    Parameters
+    ----------
+    device : torch.device, str, int, callable, dict or None
+        ``None``, a callable or a dict (Lightning's ``map_location`` forms) pass unchecked.
+
+    Raises
+    ------
+    ValueError
+        For a device this machine lacks (``"cuda"`` without CUDA) or an unparsable one.
     """
     if device is None or callable(device) or isinstance(device, dict):
         return

@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from torchrc.types import Device, TensorLike
+
 __all__ = ["as_inputs", "split_inputs", "offset_segments", "column_stats", "STD_FLOOR"]
 
 
@@ -33,12 +35,30 @@ def _as_tensor(x, name: str, dtype, device) -> torch.Tensor:
     return t
 
 
-def as_inputs(targets, offsets, *, dtype=torch.float32, device=None) -> torch.Tensor:
-    """Validate targets/offsets and build the network input sequence.
+def as_inputs(targets: TensorLike, offsets: TensorLike, *, dtype: torch.dtype = torch.float32,
+              device: Device | None = None) -> torch.Tensor:  # fmt: skip
+    """Validate targets and offsets and build the network input sequence.
 
-    targets (T, 2, 3); offsets (T, 2, 3) or (2, 3) (broadcast over T) -> u (T, 12) with
-    ``u = [o_left, o_right, e_left, e_right]``. Any float dtype or array-like is accepted; the result
-    has ``dtype``/``device``. Raises ``ValueError`` for a wrong shape or NaN/inf.
+    Parameters
+    ----------
+    targets : TensorLike, shape (T, 2, 3)
+        [left, right] tool-tip targets ``e`` (m); any float dtype or array-like.
+    offsets : TensorLike, shape (T, 2, 3) or (2, 3)
+        Tool offsets ``o`` (m), a (2, 3) broadcast over T.
+    dtype : torch.dtype, default torch.float32
+        The result's dtype.
+    device : torch.device or str, optional
+        The result's device (default: the targets' for a tensor, else the CPU).
+
+    Returns
+    -------
+    torch.Tensor, shape (T, 12)
+        ``u = [o_left, o_right, e_left, e_right]``.
+
+    Raises
+    ------
+    ValueError
+        For a wrong shape or NaN/inf.
     """
     e = _as_tensor(targets, "targets", dtype, device)
     o = _as_tensor(offsets, "offsets", dtype, device)
@@ -56,14 +76,36 @@ def as_inputs(targets, offsets, *, dtype=torch.float32, device=None) -> torch.Te
 
 
 def split_inputs(u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Inverse of :func:`as_inputs`: u (T, 12) -> targets (T, 2, 3), offsets (T, 2, 3)."""
+    """Inverse of :func:`as_inputs`.
+
+    Parameters
+    ----------
+    u : torch.Tensor, shape (T, 12)
+        Network inputs.
+
+    Returns
+    -------
+    tuple of torch.Tensor
+        Targets (T, 2, 3) and offsets (T, 2, 3).
+    """
     if u.ndim != 2 or u.shape[-1] != 12:
         raise ValueError(f"u must have shape (T, 12), got {tuple(u.shape)}")
     return u[:, 6:].reshape(-1, 2, 3), u[:, :6].reshape(-1, 2, 3)
 
 
 def offset_segments(u: torch.Tensor) -> list[slice]:
-    """Runs of constant tool-tip offsets in u (T, 12): the training offsets of a served sequence."""
+    """Runs of constant tool-tip offsets: the training offsets of a served sequence.
+
+    Parameters
+    ----------
+    u : torch.Tensor, shape (T, 12)
+        Network inputs.
+
+    Returns
+    -------
+    list of slice
+        One slice of the samples per run, in order.
+    """
     o = u[:, :6]
     change = (o[1:] != o[:-1]).any(dim=1).nonzero().flatten().tolist()
     bounds = [0] + [c + 1 for c in change] + [u.shape[0]]
@@ -76,9 +118,19 @@ STD_FLOOR = 1e-6
 
 
 def column_stats(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """x (T, W) -> per-column mean (W,), population std (W,) with ``< STD_FLOOR`` replaced by 1.
+    """Per-column mean and population standard deviation, a std below ``STD_FLOOR`` set to 1.
 
     The one normalisation rule of the project (data module, reservoir encoding, baselines).
+
+    Parameters
+    ----------
+    x : torch.Tensor, shape (T, W)
+        Samples in rows.
+
+    Returns
+    -------
+    tuple of torch.Tensor
+        Mean (W,) and std (W,).
     """
     mean = x.mean(dim=0)
     std = x.std(dim=0, unbiased=False)
