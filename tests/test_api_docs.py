@@ -62,6 +62,7 @@ STRICT = [
     "torchrc.robot.errors",
     "torchrc.robot.metrics",
     "torchrc.robot.settings",
+    "torchrc.robot.tree",
 ]
 
 

@@ -25,10 +25,16 @@ its own frame with q_m and adds k times its column to its master j's column.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import torch
+
+if TYPE_CHECKING:
+    import pytorch_kinematics as pk
+
+    from torchrc.robot.native import NativeTree
 
 __all__ = ["KinematicTree"]
 
@@ -57,18 +63,35 @@ class KinematicTree:
 
     Parameters
     ----------
-    chain : the parsed pytorch-kinematics chain (already moved to the wanted dtype/device).
-    joint_names : the actuated joints, in the robot's order (n).
-    tip_links : the two tool-tip reference links [left, right].
-    mimic : joint -> (master, multiplier, offset) for mimic joints (not in ``joint_names``).
-    origins : optional joint -> 4x4 joint origins replacing pytorch-kinematics' (float32-parsed)
-        ones, e.g. ``URDFModel.origins`` (float64 from the URDF text).
+    chain : pytorch_kinematics.Chain
+        The parsed chain (already moved to the wanted dtype/device).
+    joint_names : sequence of str
+        The actuated joints, in the robot's order (n).
+    tip_links : sequence of str
+        The two tool-tip reference links [left, right].
+    mimic : mapping, optional
+        joint -> (master, multiplier, offset) for mimic joints (not in ``joint_names``).
+    origins : mapping of str to torch.Tensor, optional
+        joint -> 4x4 joint origins replacing pytorch-kinematics' (float32-parsed) ones, e.g.
+        ``URDFModel.origins`` (float64 from the URDF text).
 
-    Attributes: ``frame_names`` (F, level order), ``parent`` (F, -1 for the root), ``tip_index``,
-    ``tip_mask`` (2, n) 1 where a joint moves a tip, ``revolute`` (n,) bool.
+    Attributes
+    ----------
+    frame_names : list of str
+        The F frames, in level order.
+    parent : list of int
+        Each frame's parent position (-1 for the root).
+    tip_index : list of int
+        The frame positions of the two tip links.
+    tip_mask : torch.Tensor, shape (2, n)
+        1 where a joint moves a tip.
+    revolute : torch.Tensor, shape (n,)
+        True for a revolute joint (else prismatic).
     """
 
-    def __init__(self, chain, joint_names, tip_links, mimic=None, origins=None):
+    def __init__(self, chain: pk.Chain, joint_names: Sequence[str], tip_links: Sequence[str],
+                 mimic: Mapping[str, tuple[str, float, float]] | None = None,
+                 origins: Mapping[str, torch.Tensor] | None = None) -> None:  # fmt: skip
         mimic = dict(mimic or {})
         dt, dev = chain.dtype, torch.device(chain.device)
         names = list(joint_names)
@@ -204,11 +227,33 @@ class KinematicTree:
                           list(self._motion_kc))
 
     def frame_index(self, name: str) -> int:
-        """Position of a link frame in the level order."""
+        """Position of a link frame in the level order.
+
+        Parameters
+        ----------
+        name : str
+            A link name.
+
+        Returns
+        -------
+        int
+            Its position in ``frame_names``.
+        """
         return self.frame_names.index(name)
 
-    def joint_origin(self, joint: str):
-        """(position of the joint's parent frame, the joint frame's static 4x4 transform)."""
+    def joint_origin(self, joint: str) -> tuple[int, torch.Tensor]:
+        """Where a joint sits in the tree.
+
+        Parameters
+        ----------
+        joint : str
+            A joint name.
+
+        Returns
+        -------
+        tuple of (int, torch.Tensor)
+            The position of the joint's parent frame and the joint frame's static 4x4 transform.
+        """
         f = self._joint_frame[joint]
         return self.parent[f], self._S[f]
 
@@ -241,10 +286,20 @@ class KinematicTree:
         return bufs
 
     def frames(self, q: torch.Tensor) -> torch.Tensor:
-        """q (B, n) -> world transforms (F, B, 4, 4) of every frame (level order).
+        """World transforms of every frame (level order).
 
         No autograd (preallocated buffers): the result lives in a reused buffer, valid until the
         next call with the same batch size.
+
+        Parameters
+        ----------
+        q : torch.Tensor, shape (B, n)
+            Joint angles.
+
+        Returns
+        -------
+        torch.Tensor, shape (F, B, 4, 4)
+            The frames' world transforms.
         """
         B = q.shape[0]
         F = self._T0.shape[0]
@@ -263,8 +318,22 @@ class KinematicTree:
             torch.bmm(par, Tl, out=dst)
         return out
 
-    def tips_and_jacobian(self, q: torch.Tensor, d: torch.Tensor):
-        """q (B, n), d (B, 2, 3) -> tips (B, 2, 3), J (B, 6, n), frames (F, B, 4, 4)."""
+    def tips_and_jacobian(self, q: torch.Tensor,
+                          d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Tool tips, their Jacobian and the frames.
+
+        Parameters
+        ----------
+        q : torch.Tensor, shape (B, n)
+            Joint angles.
+        d : torch.Tensor, shape (B, 2, 3)
+            Tool offsets.
+
+        Returns
+        -------
+        tuple of torch.Tensor
+            Tips (B, 2, 3), J (B, 6, n), frames (F, B, 4, 4).
+        """
         B = q.shape[0]
         Tw = self.frames(q)
         Tt = Tw[self.tip_index]                                   # (2, B, 4, 4)
@@ -283,21 +352,49 @@ class KinematicTree:
         return e.transpose(0, 1), J, Tw
 
     # ------------------------------------------------------------------ evaluation (native)
-    def numpy_tips_and_jacobian(self, q, d, jacobian: bool = True, frames: tuple = ()):
-        """The same on numpy arrays (CPU, float64) through the native route
-        (:mod:`torchrc.robot.native`), for small batches where torch's per-op overhead
-        dominates: q (B, n), d (B, 2, 3) -> tips (B, 2, 3), J (B, 6, n) or None. Equal to
-        ``tips_and_jacobian`` to float rounding. ``frames``: positions (level order) of further
-        frames whose world transforms (len(frames), B, 4, 4) are returned as a third value
-        (e.g. the gaze joint's parent)."""
+    def numpy_tips_and_jacobian(self, q: np.ndarray, d: np.ndarray, jacobian: bool = True,
+                                frames: tuple[int, ...] = ()) -> tuple[np.ndarray | None, ...]:  # fmt: skip
+        """:meth:`tips_and_jacobian` on numpy arrays through the native route.
+
+        Computed in float64 on the CPU (:mod:`torchrc.robot.native`), for small batches where
+        torch's per-op overhead dominates; equal to ``tips_and_jacobian`` to float rounding.
+
+        Parameters
+        ----------
+        q : numpy.ndarray, shape (B, n)
+            Joint angles.
+        d : numpy.ndarray, shape (B, 2, 3)
+            Tool offsets.
+        jacobian : bool, default True
+            Also compute J.
+        frames : tuple of int, default ()
+            Positions (level order) of further frames whose world transforms are returned too
+            (e.g. the gaze joint's parent).
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            Tips (B, 2, 3), J (B, 6, n) or None, and with ``frames`` their transforms
+            (len(frames), B, 4, 4); in q's dtype.
+        """
         out = self.native_route(frames).tips_and_jacobian(q, d, jacobian)
         if q.dtype != np.float64:     # computed in float64, returned in the caller's dtype
             out = tuple(None if a is None else a.astype(q.dtype) for a in out)
         return out
 
-    def native_route(self, frames: tuple = ()):
-        """The native evaluation of this tree with the extra output ``frames`` (a
-        :class:`~torchrc.robot.native.NativeTree`, built once and cached)."""
+    def native_route(self, frames: tuple[int, ...] = ()) -> NativeTree:
+        """The native evaluation of this tree (built once per ``frames`` and cached).
+
+        Parameters
+        ----------
+        frames : tuple of int, default ()
+            Positions of the extra frames it returns.
+
+        Returns
+        -------
+        torchrc.robot.native.NativeTree
+            The compiled evaluation.
+        """
         from torchrc.robot.native import NativeTree
 
         frames = tuple(int(f) for f in frames)
@@ -307,7 +404,20 @@ class KinematicTree:
         return route
 
     def tips(self, q: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
-        """q (B, n), d (B, 2, 3) -> tool tips (B, 2, 3) (eq. 1)."""
+        """The tool tips (eq. 1).
+
+        Parameters
+        ----------
+        q : torch.Tensor, shape (B, n)
+            Joint angles.
+        d : torch.Tensor, shape (B, 2, 3)
+            Tool offsets.
+
+        Returns
+        -------
+        torch.Tensor, shape (B, 2, 3)
+            The tool tips.
+        """
         B = q.shape[0]
         Tt = self.frames(q)[self.tip_index]                       # (2, B, 4, 4)
         dh = torch.cat([d.transpose(0, 1), d.new_ones(2, B, 1)], -1)
