@@ -17,6 +17,8 @@ import math
 
 import torch
 
+from torchrc.types import TensorLike
+
 __all__ = [
     "CENTER_Y",
     "CENTER_Z",
@@ -77,9 +79,25 @@ def _point(p, name) -> torch.Tensor:
     return t
 
 
-def circle_points(center, radius, angles: torch.Tensor) -> torch.Tensor:
-    """Points of a circle in the vertical plane through ``center`` (x = const):
-    ``center + radius · (0, cos θ, sin θ)``; angles (T,) -> (T, 3)."""
+def circle_points(center: TensorLike, radius: float, angles: TensorLike) -> torch.Tensor:
+    """Points of a circle in the vertical plane through ``center`` (x = const).
+
+    ``p(θ) = center + radius · (0, cos θ, sin θ)``.
+
+    Parameters
+    ----------
+    center : TensorLike, shape (3,)
+        The centre (m).
+    radius : float
+        The radius (m), >= 0.
+    angles : TensorLike, shape (T,)
+        The angles θ (rad).
+
+    Returns
+    -------
+    torch.Tensor, shape (T, 3)
+        The points, float64.
+    """
     c = _point(center, "center")
     r = _check_radius(radius)
     a = torch.as_tensor(angles, dtype=torch.float64)
@@ -88,16 +106,34 @@ def circle_points(center, radius, angles: torch.Tensor) -> torch.Tensor:
 
 
 def training_pattern(n: int = TRAIN_LENGTH, radius: float = TRAIN_RADIUS,
-                     revolutions=TRAIN_REVOLUTIONS, plane_x: float = PLANE_X,
-                     centers=None) -> torch.Tensor:
-    """Fig. 4: concurrent circles of both tool tips -> (n, 2, 3) [left, right].
+                     revolutions: tuple[float, float] = TRAIN_REVOLUTIONS,
+                     plane_x: float = PLANE_X,
+                     centers: tuple[TensorLike, TensorLike] | None = None) -> torch.Tensor:
+    """Fig. 4: concurrent circles of both tool tips.
 
-    Sample k (k = 0..n-1) puts hand h at angle θ_h = 2π·revolutions_h·k/n on a circle of
-    ``radius`` around its centre (0.75 m high, y = ±0.25, in the plane x = ``plane_x``); the
-    default (2, -3): left two revolutions counter-clockwise (seen from the robot), right three
-    clockwise. The pattern is closed: sample n would be sample 0 again, so it repeats smoothly.
-    ``centers`` (left (3,), right (3,)): other circle centres (a robot's workspace; ``plane_x``
-    is then ignored).
+    Sample k (k = 0..n-1) puts hand h at angle ``θ_h = 2π·revolutions_h·k/n`` on a circle of
+    ``radius`` around its centre. The pattern is closed: sample n would be sample 0 again, so it
+    repeats smoothly.
+
+    Parameters
+    ----------
+    n : int, default TRAIN_LENGTH
+        Samples.
+    radius : float, default TRAIN_RADIUS
+        Circle radius (m).
+    revolutions : tuple of float, default (2, -3)
+        Per hand [left, right]: left two revolutions counter-clockwise (seen from the robot),
+        right three clockwise.
+    plane_x : float, default PLANE_X
+        The x of the circles' plane (centres 0.75 m high, y = ±0.25).
+    centers : tuple of TensorLike, optional
+        Other circle centres, left (3,) and right (3,) (a robot's workspace; ``plane_x`` is then
+        ignored).
+
+    Returns
+    -------
+    torch.Tensor, shape (n, 2, 3)
+        Targets [left, right], float64.
     """
     n = _check_n(n)
     if len(revolutions) != 2 or any(int(v) != v or v == 0 for v in revolutions):
@@ -112,12 +148,33 @@ def training_pattern(n: int = TRAIN_LENGTH, radius: float = TRAIN_RADIUS,
     return torch.stack(hands, dim=1)
 
 
-def circle(radius: float, center=RIGHT_CENTER, n: int = TRAIN_LENGTH, *, revolutions: float = 1.0,
-           phase: float = 0.0, left=LEFT_CENTER) -> torch.Tensor:
-    """Fig. 5 / 7: the right tool tip on a circle, the left one at a fixed target -> (n, 2, 3).
+def circle(radius: float, center: TensorLike = RIGHT_CENTER, n: int = TRAIN_LENGTH, *,
+           revolutions: float = 1.0, phase: float = 0.0,
+           left: TensorLike = LEFT_CENTER) -> torch.Tensor:  # fmt: skip
+    """Fig. 5 / 7: the right tool tip on a circle, the left one at a fixed target.
 
-    Right: ``center + radius · (0, cos θ, sin θ)``, θ = phase + 2π·revolutions·k/n (closed for an
-    integer number of revolutions). Left: ``left`` at every sample.
+    Right: ``center + radius · (0, cos θ, sin θ)``, ``θ = phase + 2π·revolutions·k/n`` (closed
+    for an integer number of revolutions). Left: ``left`` at every sample.
+
+    Parameters
+    ----------
+    radius : float
+        Circle radius (m).
+    center : TensorLike, shape (3,), default RIGHT_CENTER
+        Circle centre (m).
+    n : int, default TRAIN_LENGTH
+        Samples.
+    revolutions : float, default 1.0
+        Revolutions over the n samples.
+    phase : float, default 0.0
+        Start angle (rad).
+    left : TensorLike, shape (3,), default LEFT_CENTER
+        The left tool tip's fixed target.
+
+    Returns
+    -------
+    torch.Tensor, shape (n, 2, 3)
+        Targets [left, right], float64.
     """
     n = _check_n(n)
     _check_radius(radius)
@@ -129,11 +186,24 @@ def circle(radius: float, center=RIGHT_CENTER, n: int = TRAIN_LENGTH, *, revolut
     return torch.stack([lft, right], dim=1)
 
 
-def line(start, end, n: int = 50, *, left=LEFT_CENTER) -> torch.Tensor:
+def line(start: TensorLike, end: TensorLike, n: int = 50, *,
+         left: TensorLike = LEFT_CENTER) -> torch.Tensor:  # fmt: skip
     """Fig. 2b / 6b: a straight-line motion from ``start`` to ``end`` (both samples included).
 
-    ``start``/``end`` (3,): the right tool tip moves, the left stays at ``left``; (2, 3): both
-    hands move [left, right]. -> (n, 2, 3).
+    Parameters
+    ----------
+    start, end : TensorLike, shape (3,) or (2, 3)
+        (3,): the right tool tip moves, the left stays at ``left``; (2, 3): both hands move
+        [left, right].
+    n : int, default 50
+        Samples.
+    left : TensorLike, shape (3,), default LEFT_CENTER
+        The left tool tip's fixed target (for (3,) ends).
+
+    Returns
+    -------
+    torch.Tensor, shape (n, 2, 3)
+        Targets [left, right], float64.
     """
     n = _check_n(n)
     s = torch.as_tensor(start, dtype=torch.float64)
@@ -150,8 +220,21 @@ def line(start, end, n: int = 50, *, left=LEFT_CENTER) -> torch.Tensor:
     return s + w[:, None, None] * (e - s)
 
 
-def static(targets, n: int = 1) -> torch.Tensor:
-    """A static target held for n samples: (2, 3) -> (n, 2, 3)."""
+def static(targets: TensorLike, n: int = 1) -> torch.Tensor:
+    """A static target held for n samples.
+
+    Parameters
+    ----------
+    targets : TensorLike, shape (2, 3)
+        [left, right] targets (m).
+    n : int, default 1
+        Samples.
+
+    Returns
+    -------
+    torch.Tensor, shape (n, 2, 3)
+        The targets repeated, float64.
+    """
     n = _check_n(n)
     t = torch.as_tensor(targets, dtype=torch.float64)
     if t.shape != (2, 3):
