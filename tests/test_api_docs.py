@@ -50,6 +50,7 @@ STRICT = [
     "torchrc.compat.torch",
     "torchrc.compat.lightning",
     "torchrc.data.inputs",
+    "torchrc.data.offsets",
     "torchrc.data.patterns",
     "torchrc.devices",
     "torchrc.eval.timing",

@@ -8,8 +8,11 @@ of the hand; metres). Only the right hand's offset varies; the left one is fixed
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 import torch
+
+from torchrc.types import TensorLike
 
 __all__ = [
     "DEFAULT_OFFSET",
@@ -48,8 +51,29 @@ OFFSET_DIRECTIONS = {
 }
 
 
-def offset(right, left=LEFT_OFFSET, dtype=torch.float64) -> torch.Tensor:
-    """``(2, 3)`` offsets [left, right] from a right-hand offset (3,) (left default fixed)."""
+def offset(right: TensorLike, left: TensorLike = LEFT_OFFSET,
+           dtype: torch.dtype = torch.float64) -> torch.Tensor:  # fmt: skip
+    """Tool offsets [left, right] from a right-hand offset.
+
+    Parameters
+    ----------
+    right : TensorLike, shape (3,)
+        The right tool's offset (m).
+    left : TensorLike, shape (3,), default LEFT_OFFSET
+        The left tool's offset (m; fixed in the paper).
+    dtype : torch.dtype, default torch.float64
+        The result's dtype.
+
+    Returns
+    -------
+    torch.Tensor, shape (2, 3)
+        [left, right].
+
+    Raises
+    ------
+    ValueError
+        For another shape, or NaN/inf.
+    """
     r = torch.as_tensor(right, dtype=dtype)
     lft = torch.as_tensor(left, dtype=dtype)
     if r.shape != (3,) or lft.shape != (3,):
@@ -66,13 +90,37 @@ TRAIN_OFFSETS: dict[str, torch.Tensor] = {k: offset(v) for k, v in _TRAIN_RIGHT.
 TEST_OFFSETS: dict[str, torch.Tensor] = {k: offset(v) for k, v in _TEST_RIGHT.items()}
 
 
-def sweep_offset(direction, length: float, dtype=torch.float64, *, default=DEFAULT_OFFSET,
-                 left=LEFT_OFFSET) -> torch.Tensor:
-    """Fig. 7: right offset ``default + length · Δ/|Δ|`` -> (2, 3) [left, right].
+def sweep_offset(direction: str | TensorLike, length: float,
+                 dtype: torch.dtype = torch.float64, *, default: TensorLike = DEFAULT_OFFSET,
+                 left: TensorLike = LEFT_OFFSET) -> torch.Tensor:  # fmt: skip
+    """Fig. 7: the right offset ``default + length · Δ/|Δ|``.
 
-    ``direction`` is a name of ``OFFSET_DIRECTIONS`` ("x", "y", "z", "xyz") or a 3-vector Δ.
     (The paper prints the default as (0.5; 0; 0): a typo for Table II's (0.05, 0, 0).)
-    ``default`` / ``left``: the right default and the left offset (a robot's scaled ones).
+
+    Parameters
+    ----------
+    direction : str or TensorLike
+        A name of ``OFFSET_DIRECTIONS`` ("x", "y", "z", "xyz") or a 3-vector Δ.
+    length : float
+        How far along Δ (m).
+    dtype : torch.dtype, default torch.float64
+        The result's dtype.
+    default : TensorLike, shape (3,), default DEFAULT_OFFSET
+        The right default offset (a robot's scaled one).
+    left : TensorLike, shape (3,), default LEFT_OFFSET
+        The left offset.
+
+    Returns
+    -------
+    torch.Tensor, shape (2, 3)
+        [left, right].
+
+    Raises
+    ------
+    KeyError
+        For an unknown direction name.
+    ValueError
+        For a Δ that is not a finite non-zero 3-vector, or a negative or non-finite length.
     """
     if isinstance(direction, str):
         if direction not in OFFSET_DIRECTIONS:
@@ -91,6 +139,22 @@ def sweep_offset(direction, length: float, dtype=torch.float64, *, default=DEFAU
                   dtype=dtype)
 
 
-def sweep_offsets(direction, lengths, dtype=torch.float64) -> torch.Tensor:
-    """Several sweep offsets at once: lengths (L,) -> (L, 2, 3)."""
+def sweep_offsets(direction: str | TensorLike, lengths: Iterable[float],
+                  dtype: torch.dtype = torch.float64) -> torch.Tensor:  # fmt: skip
+    """Several :func:`sweep_offset` offsets at once.
+
+    Parameters
+    ----------
+    direction : str or TensorLike
+        As :func:`sweep_offset` takes it.
+    lengths : iterable of float
+        The L lengths (m).
+    dtype : torch.dtype, default torch.float64
+        The result's dtype.
+
+    Returns
+    -------
+    torch.Tensor, shape (L, 2, 3)
+        [left, right] per length.
+    """
     return torch.stack([sweep_offset(direction, float(v), dtype) for v in lengths])
