@@ -35,7 +35,8 @@ def test_a_submodule_of_data_loads_only_itself():
     # torchrc.hybrid needs torchrc.data.inputs; the package's other names (the controller's
     # ground truth, the patterns, the cache, the DataModule) load on first use
     loaded = {m for m in _loaded_after("import torchrc.data.inputs") if m.startswith("torchrc")}
-    assert loaded == {"torchrc", "torchrc.version", "torchrc.data", "torchrc.data.inputs"}
+    assert loaded == {"torchrc", "torchrc.version", "torchrc.types", "torchrc.data",
+                      "torchrc.data.inputs"}   # torchrc.types: annotation aliases only
     code = ("import torchrc.data as D\nassert D.TRAIN_OFFSETS and D.circle and D.PaperData\n"
             "assert D.inputs.as_inputs and D.cache.cached")
     assert "torchrc.data.module" in _loaded_after(code)
