@@ -88,13 +88,14 @@ def train_seconds(K, u, d, epochs, use_native, threads=1):
 
 
 def kernel_build_seconds() -> float:
-    """One-time cost of compiling the kernel (fresh cache dir)."""
+    """One-time cost of the kernel's first call in this process (numba compiles it, or loads it
+    from its cache)."""
     old = os.environ.get("TORCHRC_CACHE")
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["TORCHRC_CACHE"] = tmp
         try:
-            t0 = time.perf_counter()
-            native.build(torch.float32)
+            t0 = time.perf_counter()  # the numba kernel's first call (compile or cache load)
+            Reservoir.paper(4, 3, 10, seed=0).step(torch.zeros(4))
             return time.perf_counter() - t0
         finally:
             if old is None:

@@ -1,4 +1,4 @@
-"""Shared by the reservoir tests: a small smooth teaching task and the native-kernel skip mark."""
+"""Shared by the reservoir tests: a small smooth teaching task and the native-kernel mark."""
 
 import math
 
@@ -8,9 +8,12 @@ import torch
 from torchrc.reservoir import native
 
 F64 = torch.float64
-needs_native = pytest.mark.skipif(
-    not native.available(F64), reason="no C compiler: the PyTorch path is the only one"
-)
+
+
+# The native (numba) route is part of every install: its tests fail, never skip, where it is off.
+assert native.available(F64), "the native route is off (TORCHRC_NATIVE=0?)"
+#: marks the tests of the native route
+needs_native = pytest.mark.native
 
 
 def task(T=48, R=4, O=3):

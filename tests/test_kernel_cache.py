@@ -1,103 +1,120 @@
-"""The C kernel cache (torchrc.build): no swap of the folder, a compiler keyed by its binary, a
-hanging compiler killed with its children."""
+"""The native kernels' on-disk cache (torchrc.jit on torchrc.cachedir): machine code is only
+cached in, and loaded from, a private folder; an untrusted folder is refused (compiled in memory,
+with a warning, nothing written there); damaged cache files are recompiled, never trusted.
+
+Each case runs in a fresh interpreter: numba's cache folder is chosen once per process."""
+
+from __future__ import annotations
 
 import os
 import stat
+import subprocess
+import sys
 import textwrap
-import time
+from pathlib import Path
 
 import pytest
 
-from torchrc import build
-from torchrc.errors import CacheError
+import torchrc
 
-SOURCE = "int rc_answer(void) { return 42; }\n"
+#: a module with one cached kernel; prints its result and the warnings torchrc gave
+KERNEL = textwrap.dedent("""\
+    import numpy as np
+    from torchrc.jit import njit
 
-
-def _src(tmp_path):
-    src = tmp_path / "answer.c"
-    src.write_text(SOURCE)
-    return src
-
-
-def test_a_cache_under_a_parent_others_can_write_is_refused(tmp_path, monkeypatch):
-    shared = tmp_path / "shared"
-    shared.mkdir()
-    os.chmod(shared, 0o777)                    # no sticky bit: anyone may rename entries in it
-    monkeypatch.setenv("TORCHRC_CACHE", str(shared / "cache"))
-    with pytest.raises(CacheError, match="sticky"):
-        build.cache_dir()
-    os.chmod(shared, 0o777 | stat.S_ISVTX)     # /tmp-like: accepted
-    assert build.cache_dir().is_dir()
-
-
-def test_verified_files_are_opened_relative_to_the_checked_folder(tmp_path, monkeypatch):
-    monkeypatch.setenv("TORCHRC_CACHE", str(tmp_path / "c"))
-    path, fd = build.compile_library(_src(tmp_path), "t")
-    os.close(fd)
-    folder = path.parent
-    dfd = build._open_folder(folder)
-    try:
-        # the folder is swapped by path after it was opened: the descriptor still reads the original
-        os.rename(folder, folder.with_name("hold"))
-        evil = folder
-        evil.mkdir(mode=0o700)
-        (evil / path.name).write_bytes(b"evil")
-        (evil / (path.name + ".sha256")).write_text(build.sha256_of(b"evil"))
-        fd = build.open_verified(path, dfd)
-        assert fd is not None
-        with os.fdopen(fd, "rb") as f:
-            assert f.read() != b"evil"
-    finally:
-        os.close(dfd)
+    @njit
+    def affine(x, a, b):
+        out = np.empty_like(x)
+        for i in range(x.shape[0]):
+            out[i] = a * x[i] + b
+        return out
+""")
+RUN = textwrap.dedent("""\
+    import warnings
+    import numpy as np
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        import kernel_mod
+        y = kernel_mod.affine(np.arange(4.0), 3.0, 1.0)
+    print("result", y.tolist())
+    for w in caught:
+        print("warning", type(w.message).__name__, w.message)
+""")
 
 
-def test_a_link_instead_of_a_library_is_not_loaded(tmp_path, monkeypatch):
-    monkeypatch.setenv("TORCHRC_CACHE", str(tmp_path / "c"))
-    path, fd = build.compile_library(_src(tmp_path), "t")
-    os.close(fd)
-    target = tmp_path / "elsewhere.so"
-    target.write_bytes(path.read_bytes())
-    path.unlink()
-    path.symlink_to(target)
-    assert build.open_verified(path) is None   # rebuilt by the caller, never followed
+def _run(tmp_path: Path, cache: Path, **env) -> str:
+    src = tmp_path / "src"
+    src.mkdir(exist_ok=True)
+    (src / "kernel_mod.py").write_text(KERNEL)
+    env = {**os.environ, "TORCHRC_CACHE": str(cache), **env,
+           "PYTHONPATH": os.pathsep.join([str(src), str(Path(torchrc.__file__).parents[1])])}
+    r = subprocess.run([sys.executable, "-c", RUN], capture_output=True, text=True, env=env,
+                       timeout=300, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "result [1.0, 4.0, 7.0, 10.0]" in r.stdout, r.stdout + r.stderr
+    return r.stdout
 
 
-def test_the_cache_is_keyed_on_the_resolved_compiler_binary(tmp_path, monkeypatch):
-    monkeypatch.setenv("TORCHRC_CACHE", str(tmp_path / "c"))
-    real, fd = build.compile_library(_src(tmp_path), "t")
-    os.close(fd)
-    bindir = tmp_path / "bin"
-    bindir.mkdir()
-    wrapper = bindir / "cc"
-    wrapper.write_text(textwrap.dedent(f"""\
-        #!/bin/sh
-        exec {os.path.realpath(__import__('shutil').which('cc'))} "$@"
-        """))
-    wrapper.chmod(0o755)
-    monkeypatch.setenv("PATH", f"{bindir}:{os.environ['PATH']}")
-    wrapped, fd = build.compile_library(_src(tmp_path), "t")
-    os.close(fd)
-    assert wrapped != real                      # the wrapper's builds never reach the real key
+def _cached(folder: Path) -> list[Path]:
+    return [p for p in folder.rglob("*") if p.suffix in (".nbi", ".nbc")] if folder.exists() else []
 
 
-def test_a_hanging_compiler_is_killed_with_its_children(tmp_path, monkeypatch):
-    monkeypatch.setenv("TORCHRC_CACHE", str(tmp_path / "c"))
-    pidfile = tmp_path / "child.pid"
-    hang = tmp_path / "hangcc"
-    hang.write_text(f"#!/bin/sh\nsleep 300 &\necho $! > {pidfile}\nwait\n")
-    hang.chmod(0o755)
-    monkeypatch.setenv("TORCHRC_CC", str(hang))
-    monkeypatch.setenv("TORCHRC_CC_TIMEOUT", "2")
-    with pytest.raises(RuntimeError, match="did not finish within 2 s"):
-        build.compile_library(_src(tmp_path), "t")
-    child = int(pidfile.read_text())
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline:
-        try:
-            os.kill(child, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.1)
+def test_machine_code_is_cached_in_the_private_folder_only(tmp_path):
+    cache = tmp_path / "cache"
+    out = _run(tmp_path, cache)
+    assert "warning" not in out
+    folder = cache / "numba"
+    assert stat.S_IMODE(folder.stat().st_mode) == 0o700
+    assert stat.S_IMODE(cache.stat().st_mode) == 0o700
+    assert _cached(folder), "nothing was cached"
+    assert not _cached(tmp_path / "src"), "numba wrote its cache next to the source"
+    # the second process loads it (same index files, no new entries)
+    before = sorted(p.name for p in _cached(folder))
+    _run(tmp_path, cache)
+    assert sorted(p.name for p in _cached(folder)) == before
+
+
+@pytest.mark.parametrize("case", ["group-writable", "parent-without-sticky-bit", "link"])
+def test_an_untrusted_folder_is_not_used(tmp_path, case):
+    cache = tmp_path / "cache"
+    folder = cache / "numba"
+    if case == "group-writable":
+        folder.mkdir(parents=True, mode=0o700)
+        cache.chmod(0o700)
+        folder.chmod(0o770)
+    elif case == "parent-without-sticky-bit":
+        shared = tmp_path / "shared"
+        shared.mkdir()
+        shared.chmod(0o777)  # anyone could rename our cache folder and put theirs in its place
+        cache = shared / "cache"
+        folder = cache / "numba"
     else:
-        pytest.fail(f"the compiler's child {child} still runs")
+        real = tmp_path / "elsewhere"
+        real.mkdir(mode=0o700)
+        cache.mkdir(mode=0o700)
+        folder.symlink_to(real)
+    out = _run(tmp_path, cache)
+    assert "warning TorchrcWarning numba cache disabled" in out, out
+    assert not _cached(cache) and not _cached(tmp_path / "elsewhere")
+    assert not _cached(tmp_path / "src")
+
+
+@pytest.mark.parametrize("damage", ["junk", "truncated", "empty"])
+def test_damaged_cache_files_are_recompiled(tmp_path, damage):
+    cache = tmp_path / "cache"
+    _run(tmp_path, cache)
+    files = _cached(cache / "numba")
+    assert files
+    for f in files:
+        data = f.read_bytes()
+        f.write_bytes({"junk": b"not a cache entry" * 50, "truncated": data[: len(data) // 2],
+                       "empty": b""}[damage])
+    out = _run(tmp_path, cache)  # the right result, from freshly compiled code
+    assert "warning TorchrcWarning numba cache entry of affine is damaged" in out, out
+    assert "warning" not in _run(tmp_path, cache)  # the entry was rewritten: loads cleanly
+
+
+def test_the_cache_can_be_turned_off(tmp_path):
+    cache = tmp_path / "cache"
+    _run(tmp_path, cache, TORCHRC_NUMBA_CACHE="0")
+    assert not _cached(cache) and not _cached(tmp_path / "src")

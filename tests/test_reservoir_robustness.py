@@ -1,140 +1,18 @@
-"""Issue 15, the reservoir's part: a trusted kernel cache (item 2), no silent NaN (item 4), exact
-resume of the reset generators (item 5). Every test here fails on the code before the fix."""
+"""The reservoir's robustness: no silent NaN, exact resume of the reset generators. (The trusted
+cache of the native kernel is torchrc.jit's, tested in tests/test_kernel_cache.py.)"""
 
 import io
 import math
-import os
-import stat
-import subprocess
-import textwrap
-import time
 
 import pytest
 import torch
 from reservoir_task import needs_native, task  # tests/reservoir_task.py
 
-from torchrc.build import CacheError
 from torchrc.optim import BPDC, IntrinsicPlasticity
-from torchrc.reservoir import native
 from torchrc.reservoir.network import Reservoir
 from torchrc.reservoir.online import make_learners, run_epoch, train_online
 
 F64 = torch.float64
-
-
-# -------------------------------------------------------------- item 2: the kernel cache
-@pytest.fixture
-def cache(tmp_path, monkeypatch):
-    """A fresh TORCHRC_CACHE; the loaded libraries are forgotten before and after."""
-    monkeypatch.setenv("TORCHRC_CACHE", str(tmp_path))
-    native.reset()
-    yield tmp_path / "native"
-    native.reset()
-
-
-def kernel_matches_pytorch():
-    kw = {"n_inputs": 4, "n_outputs": 3, "n_reservoir": 20, "dtype": F64}
-    fast, slow = Reservoir.paper(seed=1, **kw), Reservoir.paper(seed=1, native=False, **kw)
-    assert fast.fused_plan() is not None
-    u = torch.rand(5, 4, dtype=F64, generator=torch.Generator().manual_seed(0))
-    torch.testing.assert_close(fast(u), slow(u), rtol=1e-10, atol=1e-12)
-
-
-@needs_native
-def test_cache_folder_is_created_private(cache):
-    path = native.build(F64)
-    assert path.parent == cache
-    assert stat.S_IMODE(os.stat(cache).st_mode) == 0o700
-    assert path.with_name(path.name + ".sha256").is_file()  # the record checked at load
-
-
-@needs_native
-@pytest.mark.parametrize("mode", [0o777, 0o770, 0o757])
-def test_group_or_world_writable_cache_is_refused_and_falls_back(cache, mode):
-    cache.mkdir()
-    cache.chmod(mode)
-    with pytest.raises(CacheError, match="writable by group or others"):
-        native.build(F64)
-    with pytest.warns(RuntimeWarning, match="writable by group or others.*PyTorch ops"):
-        assert native.load(F64) is None
-    res = Reservoir.paper(4, 3, 20, dtype=F64)
-    assert res.fused_plan() is None
-    assert torch.isfinite(res(torch.rand(3, 4, dtype=F64))).all()  # PyTorch ops still work
-    assert list(cache.iterdir()) == []  # nothing built there
-
-
-@needs_native
-@pytest.mark.skipif(not hasattr(os, "getuid") or os.getuid() != 0, reason="chown needs root")
-def test_cache_owned_by_someone_else_is_refused(cache):
-    cache.mkdir(mode=0o700)
-    os.chown(cache, 65534, 65534)
-    with pytest.raises(CacheError, match="owned by uid 65534"):
-        native.build(F64)
-
-
-def plant(path, marker):
-    """A valid shared library at ``path`` whose constructor creates ``marker`` (the attack)."""
-    src = path.parent / "plant.c"
-    src.write_text(textwrap.dedent(f"""
-        #include <stdio.h>
-        __attribute__((constructor)) static void owned(void) {{
-            FILE *f = fopen("{marker}", "w"); if (f) fclose(f);
-        }}
-        int rc_step(void) {{ return 0; }}
-        int rc_cycle(void) {{ return 0; }}
-    """))
-    tmp = path.parent / "plant.so"
-    subprocess.run([os.environ.get("TORCHRC_CC", "cc"), "-shared", "-fPIC", str(src), "-o", str(tmp)],
-                   check=True)  # fmt: skip
-    os.replace(tmp, path)
-    src.unlink()
-
-
-@needs_native
-@pytest.mark.parametrize("record", ["stale", "missing"])
-def test_planted_library_is_rebuilt_never_loaded(cache, tmp_path, record):
-    path = native.build(F64)
-    marker = tmp_path / "constructor-ran"
-    plant(path, marker)
-    if record == "missing":
-        path.with_name(path.name + ".sha256").unlink()
-    native.reset()
-    assert native.load(F64) is not None
-    assert not marker.exists(), "the planted library was loaded"
-    kernel_matches_pytorch()
-
-
-@needs_native
-@pytest.mark.parametrize("damage", ["truncated", "junk", "empty"])
-def test_corrupt_library_is_rebuilt(cache, damage):
-    path = native.build(F64)
-    good = path.read_bytes()
-    if damage == "truncated":  # loading this used to crash with SIGBUS
-        path.write_bytes(good[: len(good) // 2])
-    elif damage == "junk":  # this one used to make the fallback permanent
-        path.write_bytes(b"not a shared library" * 100)
-    else:
-        path.write_bytes(b"")
-    native.reset()
-    assert native.load(F64) is not None
-    assert path.stat().st_size > len(good) // 2
-    kernel_matches_pytorch()
-
-
-@needs_native
-def test_hanging_compiler_times_out_with_a_clear_fallback(cache, tmp_path, monkeypatch):
-    cc = tmp_path / "slow-cc"
-    cc.write_text("#!/bin/sh\nsleep 30\n")
-    cc.chmod(0o755)
-    monkeypatch.setenv("TORCHRC_CC", str(cc))
-    monkeypatch.setenv("TORCHRC_CC_TIMEOUT", "1")
-    t0 = time.monotonic()
-    with pytest.raises(RuntimeError, match="did not finish within 1 s"):
-        native.build(F64)
-    with pytest.warns(RuntimeWarning, match="did not finish within 1 s.*PyTorch ops"):
-        assert native.load(F64) is None
-    assert time.monotonic() - t0 < 15
-    assert not any(p.suffix == ".so" for p in cache.iterdir())
 
 
 # -------------------------------------------------------------- item 4: no silent NaN

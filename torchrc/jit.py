@@ -4,7 +4,8 @@
 first call, so ``import torchrc`` does not load numba. Compiled code is cached
 (``cache=True``) in ``private_dir("numba")`` (see :mod:`torchrc.cachedir`: owned by the user,
 0700, no parent another user could swap), never next to the source. If the folder cannot be
-trusted, functions still compile, without an on-disk cache, and a warning says why.
+trusted, functions still compile, without an on-disk cache, and a warning says why. A damaged
+cache entry (unreadable index or data file) is dropped and recompiled, with a warning.
 
 ``TORCHRC_NUMBA_CACHE=0`` turns the on-disk cache off.
 """
@@ -50,6 +51,38 @@ def _cache_enabled() -> bool:
     return True
 
 
+def _guard_cache(dispatcher, name: str) -> None:
+    """Make a damaged on-disk entry a cache miss: numba raises on an unreadable index or data
+    file (e.g. ``UnpicklingError``); then the function's index is reset (``flush``) and the
+    function recompiled, and a failed save only warns. (Wraps the dispatcher's cache object,
+    numba's ``Dispatcher._cache``, which has no public accessor.)"""
+    cache = getattr(dispatcher, "_cache", None)
+    if cache is None or not hasattr(cache, "load_overload"):
+        return
+    load, save = cache.load_overload, cache.save_overload
+
+    def load_overload(sig, target_context):
+        try:
+            return load(sig, target_context)
+        except Exception as exc:  # noqa: BLE001 - any damage: recompile
+            warnings.warn(f"numba cache entry of {name} is damaged ({type(exc).__name__}: "
+                          f"{exc}); recompiling it", TorchrcWarning, stacklevel=2)
+            try:
+                cache.flush()
+            except Exception:  # noqa: BLE001 - a read-only entry stays; the next save fails too
+                pass
+            return None
+
+    def save_overload(sig, data):
+        try:
+            save(sig, data)
+        except Exception as exc:  # noqa: BLE001 - the compiled code still runs
+            warnings.warn(f"numba cache entry of {name} could not be saved ({exc})",
+                          TorchrcWarning, stacklevel=2)
+
+    cache.load_overload, cache.save_overload = load_overload, save_overload
+
+
 class LazyJit:
     """A function compiled by numba on first call (see :func:`njit`); callable from Python and
     from other compiled functions. ``compiled()`` returns the numba dispatcher, ``py_func`` the
@@ -62,7 +95,10 @@ class LazyJit:
     def compiled(self):  # noqa: ANN201 - a numba dispatcher
         if self._dispatcher is None:
             cache = _cache_enabled()
-            self._dispatcher = numba().njit(cache=cache, **self._options)(self.py_func)
+            dispatcher = numba().njit(cache=cache, **self._options)(self.py_func)
+            if cache:
+                _guard_cache(dispatcher, self.py_func.__qualname__)
+            self._dispatcher = dispatcher
         return self._dispatcher
 
     def __call__(self, *args):

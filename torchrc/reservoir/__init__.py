@@ -5,8 +5,8 @@
 
 Files: ``connectivity`` (Table I, drawing a network), ``step`` (eqs. 2-4 as pure functions),
 ``state`` (dynamic state, the step trace), ``network`` (the nn.Module), ``signals`` (input checks
-and shapes), ``fast`` (the compiled fast path and its plan cache), ``native`` + ``kernel.c`` (the
-compiled kernel), ``sparse`` (CSR of the fixed rows), ``fused`` (training cycles in the kernel),
+and shapes), ``fast`` (the compiled fast path and its plan cache), ``native`` + ``paper_kernel`` (the
+native kernel, numba), ``sparse`` (CSR of the fixed rows), ``fused`` (training cycles in the kernel),
 ``online`` (the paper's schedule).
 """
 

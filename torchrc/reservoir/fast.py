@@ -1,12 +1,12 @@
-"""The compiled fast path of a reservoir: its plan cache, the kernel step, the kernel sequence.
+"""The native fast path of a reservoir: its plan cache, the kernel step, the kernel sequence.
 
 On CPU in float32/float64 (``Reservoir(native=True)``, the default; the flag plays the role of
-torch.optim's ``foreach``/``fused``) the steps run in the compiled kernel of
+torch.optim's ``foreach``/``fused``) the steps run in the native (numba) kernel of
 :mod:`torchrc.reservoir.native` instead of the PyTorch reference (:mod:`torchrc.reservoir.step`):
 the fixed rows into the reservoir (98 % zeros) as CSR (:mod:`torchrc.reservoir.sparse`), the
 adapted rows into the outputs dense, straight from ``weight``. Same equations; results equal the
 PyTorch path to float rounding (``tests/test_batched.py``, float64). The PyTorch path is used off
-CPU, with ``native=False``, with ``TORCHRC_NATIVE=0`` or without a C compiler.
+CPU, with ``native=False`` or with ``TORCHRC_NATIVE=0``.
 :func:`torchrc.reservoir.fused.fused_epoch` additionally runs whole training cycles (steps + BPDC
 + IP) in one kernel call. Measurements: ``docs/reservoir-performance.md``.
 
@@ -32,7 +32,7 @@ PLAN_TENSORS = frozenset({"weight", "gain", "bias", "mask", "input_centre", "inp
 
 
 class PlanCache:
-    """Cache of one reservoir's compiled-kernel :class:`~torchrc.reservoir.native.Plan` (never
+    """Cache of one reservoir's native-kernel :class:`~torchrc.reservoir.native.Plan` (never
     saved or copied).
 
     ``weight`` and ``mask`` are the tensors the plan was built from; ``key`` is
@@ -49,7 +49,7 @@ class PlanCache:
     def __init__(self) -> None:
         self.plan = self.key = self.weight = self.mask = None
 
-    def __deepcopy__(self, memo):  # the plan holds raw pointers: a copy rebuilds its own
+    def __deepcopy__(self, memo):  # the plan holds views of the tensors: a copy rebuilds its own
         return PlanCache()
 
     def __getstate__(self):
@@ -60,7 +60,7 @@ class PlanCache:
 
     def get(self, res):
         """The plan for ``res``'s current tensors, or None (use PyTorch ops): ``native=False``,
-        off CPU, dtypes other than float32/64, ``weight`` requiring grad, or no compiler."""
+        off CPU, dtypes other than float32/64, ``weight`` requiring grad."""
         w = self.weight
         if w is not None and self.key == (tensor_version(w), tensor_version(self.mask),
                                           w.requires_grad, res.native):  # fmt: skip

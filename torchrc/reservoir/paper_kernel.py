@@ -125,7 +125,8 @@ def _forward1_py(w, k, z, out, xr, yr, row_ptr, col, val, gain, bias, O, M, P, l
     for i in range(O):
         out[i] = _dense_dot(w[k, i], z, P, lanes)
     base = k * M
-    vf = lanes.shape[0]  # iterations per vector of the C compiler's loop (8 float, 4 double)
+    # iterations per vector of the C compiler's loop: 8 in float32; float64 rows stay scalar
+    vf = lanes.shape[0] if lanes.itemsize == 4 else 0
     for i in range(M):
         a0 = z.dtype.type(0.0)
         a1 = a0
@@ -134,7 +135,7 @@ def _forward1_py(w, k, z, out, xr, yr, row_ptr, col, val, gain, bias, O, M, P, l
         p = row_ptr[base + i]
         e = row_ptr[base + i + 1]
         n_it = (e - p) // 4
-        n_vec = (n_it // vf) * vf + (vf // 2 if n_it % vf >= vf // 2 else 0)
+        n_vec = 0 if vf == 0 else (n_it // vf) * vf + (vf // 2 if n_it % vf >= vf // 2 else 0)
         for _ in range(n_vec):  # the C compiler's vectorised part: multiply, then add
             a0 = a0 + val[p] * z[col[p]]
             a1 = a1 + val[p + 1] * z[col[p + 1]]
@@ -156,11 +157,13 @@ def _forward1_py(w, k, z, out, xr, yr, row_ptr, col, val, gain, bias, O, M, P, l
     _sigmoid_of_negated(yr, M, lanes.shape[0])
 
 
-@njit
+@njit(nogil=True)
 def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_res, out,
-                buf, lanes):  # fmt: skip
-    """One step of K networks x B states (``rc_step``): u (Ku, B, R) (Ku = 1: shared), state
-    x_out (K, B, O), y_res (K, B, M); out (K, B, O); buf (K, B, P + 2M) = [z | xr | yr]."""
+                buf, lanes_like, k0, k1):  # fmt: skip
+    """One step of networks k0..k1-1 x B states (``rc_step``): u (Ku, B, R) (Ku = 1: shared),
+    state x_out (K, B, O), y_res (K, B, M); out (K, B, O); buf (K, B, P + 2M) = [z | xr | yr].
+    ``lanes_like``: a (32 / itemsize,) array of the dtype (the lane count)."""
+    lanes = np.zeros_like(lanes_like)
     K, B, O = x_out.shape
     M = y_res.shape[2]
     R = u.shape[2]
@@ -168,9 +171,9 @@ def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_ou
     VL = 64 // w.itemsize
     if B >= VL:
         _tiles(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_res, out,
-               buf, VL)  # fmt: skip
+               buf, VL, k0, k1)  # fmt: skip
         return
-    for k in range(K):
+    for k in range(k0, k1):
         ku = k if u.shape[0] > 1 else 0
         for b in range(B):
             zs = buf[k, b]
@@ -185,7 +188,7 @@ def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_ou
 
 
 def _tiles_py(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_res, out, buf,
-           VL):  # fmt: skip
+              VL, k0, k1):  # fmt: skip
     """The tiled route (B >= VL): per tile of VL states, every weight applied to all of them;
     dense rows as one fma chain over the nonzero weights, CSR rows in 4 partial sums."""
     K, B, O = x_out.shape
@@ -194,7 +197,7 @@ def _tiles_py(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out,
     P = R + O + M
     zt = np.empty((P, VL), dtype=buf.dtype)
     acc = np.empty((4, VL), dtype=buf.dtype)
-    for k in range(K):
+    for k in range(k0, k1):
         ku = k if u.shape[0] > 1 else 0
         for b0 in range(0, B, VL):
             nb = min(VL, B - b0)
@@ -268,12 +271,13 @@ def _clip_py(v, lo, hi):
     return lo if v < lo else (hi if v > hi else v)
 
 
-@njit
+@njit(nogil=True)
 def cycle_kernel(w, m_out, pm, row_ptr, col, val, gain, bias, u, d, has_d, x_out, x_res, y_res,
                  e_prev, has_prev, lr_b, use_b, lr_i, use_i, hyper, a_min, a_max, b_max,
-                 feedback, sq, z_last, outs, has_outs, lanes):  # fmt: skip
-    """T training steps of K networks (``rc_cycle``), state updated in place; see
+                 feedback, sq, z_last, outs, has_outs, lanes_like, k0, k1):  # fmt: skip
+    """T training steps of networks k0..k1-1 (``rc_cycle``), state updated in place; see
     :mod:`torchrc.reservoir.native` for the arguments and equations."""
+    lanes = np.zeros_like(lanes_like)
     T, R = u.shape
     K, O = x_out.shape
     M = y_res.shape[1]
@@ -286,7 +290,9 @@ def cycle_kernel(w, m_out, pm, row_ptr, col, val, gain, bias, u, d, has_d, x_out
     xr = np.empty(M, dtype=dt)
     vf = lanes.shape[0]
     n_fb = (O // vf) * vf + (vf // 2 if O % vf >= vf // 2 else 0)
-    for k in range(K):
+    # squared errors: in float64 the compiler's loop squares pairs (then adds in order) when O > 3
+    n_sq = (O // 2) * 2 if x_out.itemsize == 8 and O > 3 else 0
+    for k in range(k0, k1):
         yk = y_res[k]
         eps = dt.type(hyper[k, 2])
         h = dt.type(hyper[k, 3])
@@ -310,7 +316,10 @@ def cycle_kernel(w, m_out, pm, row_ptr, col, val, gain, bias, u, d, has_d, x_out
                 for i in range(O):
                     e[i] = out[i] - d[t, i]
                     ei = np.float64(e[i])
-                    s = fma(ei, ei, s)
+                    if i < n_sq:  # the C compiler's vectorised part: square, then add
+                        s = s + ei * ei
+                    else:
+                        s = fma(ei, ei, s)
             if use_b and has_d:  # BPDC on the output rows, with the weights before the update
                 for j in range(len(lanes)):
                     lanes[j] = 0.0
