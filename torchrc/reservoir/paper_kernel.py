@@ -104,20 +104,37 @@ def ensure_compiled_helpers() -> None:
     _sigmoid_of_negated = njit(_sigmoid_of_negated_py).compiled()
 
 
+U0, U1, U2, U3, U4, U7 = (np.uint64(v) for v in (0, 1, 2, 3, 4, 7))
+
+
 def _dense_dot_py(w, z, P, lanes):
-    L = lanes.shape[0]
-    for l in range(L):
-        lanes[l] = 0.0
-    nv = (P // L) * L
-    for j0 in range(0, nv, L):
-        for l in range(L):
-            lanes[l] = fma(w[j0 + l], z[j0 + l], lanes[l])
+    """sum_j w_j z_j in the lanes of the C compiler's vector loop (8 float32, 4 float64: the
+    lane count of ``lanes``), kept in registers."""
+    zero = z.dtype.type(0.0)
+    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = zero
+    if lanes.shape[0] == 8:
+        nv = (P // 8) * 8
+        for j in range(0, nv, 8):
+            s0 = fma(w[j], z[j], s0)
+            s1 = fma(w[j + 1], z[j + 1], s1)
+            s2 = fma(w[j + 2], z[j + 2], s2)
+            s3 = fma(w[j + 3], z[j + 3], s3)
+            s4 = fma(w[j + 4], z[j + 4], s4)
+            s5 = fma(w[j + 5], z[j + 5], s5)
+            s6 = fma(w[j + 6], z[j + 6], s6)
+            s7 = fma(w[j + 7], z[j + 7], s7)
+        for j in range(nv, P):
+            s0 = fma(w[j], z[j], s0)
+        return ((((((((zero + s0) + s1) + s2) + s3) + s4) + s5) + s6) + s7)
+    nv = (P // 4) * 4
+    for j in range(0, nv, 4):
+        s0 = fma(w[j], z[j], s0)
+        s1 = fma(w[j + 1], z[j + 1], s1)
+        s2 = fma(w[j + 2], z[j + 2], s2)
+        s3 = fma(w[j + 3], z[j + 3], s3)
     for j in range(nv, P):
-        lanes[0] = fma(w[j], z[j], lanes[0])
-    s = lanes.dtype.type(0.0)
-    for l in range(L):
-        s += lanes[l]
-    return s
+        s0 = fma(w[j], z[j], s0)
+    return (((zero + s0) + s1) + s2) + s3
 
 
 def _forward1_py(w, k, z, out, xr, yr, row_ptr, col, val, gain, bias, O, M, P, lanes):
@@ -126,31 +143,34 @@ def _forward1_py(w, k, z, out, xr, yr, row_ptr, col, val, gain, bias, O, M, P, l
         out[i] = _dense_dot(w[k, i], z, P, lanes)
     base = k * M
     # iterations per vector of the C compiler's loop: 8 in float32; float64 rows stay scalar
-    vf = lanes.shape[0] if lanes.itemsize == 4 else 0
+    vf = 8 if lanes.itemsize == 4 else 0  # a compile-time constant: no integer division below
     for i in range(M):
         a0 = z.dtype.type(0.0)
         a1 = a0
         a2 = a0
         a3 = a0
-        p = row_ptr[base + i]
-        e = row_ptr[base + i + 1]
-        n_it = (e - p) // 4
-        n_vec = 0 if vf == 0 else (n_it // vf) * vf + (vf // 2 if n_it % vf >= vf // 2 else 0)
+        # unsigned indices: numba then emits no negative-index wraparound in the loops
+        p = np.uint64(row_ptr[base + i])
+        e = np.uint64(row_ptr[base + i + 1])
+        n_vec = 0
+        if vf:
+            n_it = (e - p) >> U2
+            n_vec = (n_it & ~U7) + (U4 if n_it & U7 >= U4 else U0)
         for _ in range(n_vec):  # the C compiler's vectorised part: multiply, then add
-            a0 = a0 + val[p] * z[col[p]]
-            a1 = a1 + val[p + 1] * z[col[p + 1]]
-            a2 = a2 + val[p + 2] * z[col[p + 2]]
-            a3 = a3 + val[p + 3] * z[col[p + 3]]
-            p += 4
-        while p + 3 < e:  # its scalar remainder: fused
-            a0 = fma(val[p], z[col[p]], a0)
-            a1 = fma(val[p + 1], z[col[p + 1]], a1)
-            a2 = fma(val[p + 2], z[col[p + 2]], a2)
-            a3 = fma(val[p + 3], z[col[p + 3]], a3)
-            p += 4
+            a0 = a0 + val[p] * z[np.uint64(col[p])]
+            a1 = a1 + val[p + U1] * z[np.uint64(col[p + U1])]
+            a2 = a2 + val[p + U2] * z[np.uint64(col[p + U2])]
+            a3 = a3 + val[p + U3] * z[np.uint64(col[p + U3])]
+            p += U4
+        while p + U3 < e:  # its scalar remainder: fused
+            a0 = fma(val[p], z[np.uint64(col[p])], a0)
+            a1 = fma(val[p + U1], z[np.uint64(col[p + U1])], a1)
+            a2 = fma(val[p + U2], z[np.uint64(col[p + U2])], a2)
+            a3 = fma(val[p + U3], z[np.uint64(col[p + U3])], a3)
+            p += U4
         while p < e:
-            a0 = fma(val[p], z[col[p]], a0)
-            p += 1
+            a0 = fma(val[p], z[np.uint64(col[p])], a0)
+            p += U1
         xr[i] = (a0 + a1) + (a2 + a3)
     for i in range(M):
         yr[i] = -fma(gain[k, i], xr[i], bias[k, i])
