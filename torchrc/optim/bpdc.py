@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from torch.optim import Optimizer
 
 from torchrc.optim._hyper import all_finite, column, per_network, values
-from torchrc.optim.torch_internals import tensor_version
+from torchrc.optim.torch_internals import run_own_step_hooks, tensor_version
 
 __all__ = ["BPDC", "bpdc_update_"]
 
@@ -171,8 +172,7 @@ class BPDC(Optimizer):
             self._mask_key = key
         return self._pre_mask, self._mask
 
-    @torch.no_grad()
-    def step(self, closure=None):
+    def _step(self, closure=None):
         """Apply one BPDC update from the reservoir's last recorded step.
 
         Parameters
@@ -189,6 +189,8 @@ class BPDC(Optimizer):
             with torch.enable_grad():
                 closure()
         return self.update(True)
+
+    step = run_own_step_hooks(_step)
 
     def check_finite(self, where: str) -> None:
         """Raise FloatingPointError if the output weights are non-finite (``where``: which step)."""
@@ -207,6 +209,32 @@ class BPDC(Optimizer):
         state["step"] = state.get("step", 0) + n_steps
         self._applied = trace
 
+    def _native(self, tr, group, weight) -> bool:
+        """The update in the native kernel (same rule, :func:`bpdc_update_`) when the step ran
+        there (``tr.result``) and the reservoir has a plan; False: use PyTorch ops."""
+        result = tr.result
+        if result is None or len(group["params"]) > 1:
+            return False
+        res = self.reservoir
+        plan = res.fused_plan()
+        if plan is None or weight is not res.weight:
+            return False
+        key = (group["eps"], group.get("lr_scale"), plan.K)
+        cols = self._columns.get(key)
+        if cols is None:
+            scale, eps = self.per_network()
+            cols = self._columns[key] = (np.array(eps, dtype=np.float64),
+                                         np.array(scale, dtype=np.float64))
+        e, e_prev = tr.err, tr.err_prev
+        use_prev = e_prev is not None and res.has_output_feedback
+        version = tensor_version(weight)
+        finite = plan.bpdc(result, e.contiguous(), e_prev.contiguous() if use_prev else None,
+                           use_prev, float(group["lr"]), *cols)  # fmt: skip
+        res.outputs_updated(version)
+        if not finite:
+            self.check_finite(f"update {self.state[weight]['step']} (reservoir step {tr.index})")
+        return True
+
     def update(self, return_loss: bool = False):
         """The update itself: what :meth:`step` runs, minus the closure and Optimizer hooks."""
         res = self.reservoir
@@ -223,6 +251,14 @@ class BPDC(Optimizer):
             raise RuntimeError("BPDC.step() called twice for the same reservoir step")
         self._applied = tr
         state["step"] = state.get("step", 0) + 1
+        with torch.no_grad():
+            if self._native(tr, group, weight):
+                return tr.err.square().mean() if return_loss else None
+            return self._torch_update(tr, group, weight, state, return_loss)
+
+    def _torch_update(self, tr, group, weight, state, return_loss: bool):
+        """:func:`bpdc_update_` with PyTorch ops (any device, dtype, batch)."""
+        res = self.reservoir
 
         pre_mask, mask = self._masks()
         z, e = tr.pre, tr.err  # (K, B, P), (K, B, O)

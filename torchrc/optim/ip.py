@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from torch.optim import Optimizer
 
 from torchrc.optim._hyper import all_finite, per_network, values
+from torchrc.optim.torch_internals import run_own_step_hooks
 
 __all__ = ["IntrinsicPlasticity", "ip_gaussian_update_", "ip_update_"]
 
@@ -158,7 +160,7 @@ class IntrinsicPlasticity(Optimizer):
             super().__init__([reservoir.gain, reservoir.bias], defaults)
             self.reservoir = reservoir
             self._applied = None
-            self._const_key = self._const = None
+            self._const_key = self._const = self._hyper = None
             return
         mu = 0.1 if mu is None else mu
         K = reservoir.gain.shape[0] if hasattr(reservoir, "gain") else 1
@@ -184,7 +186,7 @@ class IntrinsicPlasticity(Optimizer):
         super().__init__([reservoir.gain, reservoir.bias], defaults)
         self.reservoir = reservoir
         self._applied = None  # the StepTrace last applied (refuses to apply one twice)
-        self._const_key = self._const = None
+        self._const_key = self._const = self._hyper = None
 
     def per_network(self) -> tuple[list[float], list[float]]:
         """Per-network ``(lr_scale_k, mu_k)`` as two lists of K floats (for the fused kernel)."""
@@ -211,8 +213,7 @@ class IntrinsicPlasticity(Optimizer):
             self._const_key = key
         return self._const
 
-    @torch.no_grad()
-    def step(self, closure=None):
+    def _step(self, closure=None):
         """Apply one IP update from the reservoir's last recorded step.
 
         Parameters
@@ -232,6 +233,8 @@ class IntrinsicPlasticity(Optimizer):
         self.update()
         return loss
 
+    step = run_own_step_hooks(_step)
+
     def check_finite(self, where: str) -> None:
         """Raise FloatingPointError if gain or bias is non-finite (``where``: which step)."""
         a, b = self.param_groups[0]["params"]
@@ -248,6 +251,26 @@ class IntrinsicPlasticity(Optimizer):
         state["step"] = state.get("step", 0) + n_steps
         self._applied = trace
 
+    def _native(self, tr, group) -> bool:
+        """The update in the native kernel (same rule, :func:`ip_update_`) when the step ran
+        there (``tr.result``) and the reservoir has a plan; False: use PyTorch ops."""
+        result = tr.result
+        if result is None:
+            return False
+        res = self.reservoir
+        plan = res.fused_plan()
+        if plan is None or group["params"][0] is not res.gain or group["params"][1] is not res.bias:
+            return False
+        key = (group["mu"], group.get("lr_scale"), plan.K)
+        if self._hyper is None or self._hyper[0] != key:
+            scale, mu = self.per_network()
+            self._hyper = (key, np.array([[s, *self.constants(m)] for s, m in zip(scale, mu)],
+                                         dtype=np.float64))  # fmt: skip
+        bounds = (float(group["a_min"]), float(group["a_max"]), float(group["b_max"]))
+        if not plan.ip(result, float(group["lr"]), self._hyper[1], bounds):
+            self.check_finite(f"update {self.state[res.gain]['step']} (reservoir step {tr.index})")
+        return True
+
     def update(self, return_loss: bool = False) -> None:
         """The update itself: what :meth:`step` runs, minus the closure and Optimizer hooks."""
         tr = self.reservoir.last_step
@@ -262,6 +285,13 @@ class IntrinsicPlasticity(Optimizer):
             )
         self._applied = tr
         state["step"] = state.get("step", 0) + 1
+        if self.target == "exponential" and self._native(tr, group):
+            return
+        with torch.no_grad():
+            self._torch_update(tr, group, a, b, state)
+
+    def _torch_update(self, tr, group, a, b, state) -> None:
+        """The rule with PyTorch ops (any device, dtype, batch, target)."""
         x, y = tr.x_res, tr.y_res  # (K, B, M)
         if self.target == "gaussian":
             ip_gaussian_update_(a, b, x, y, group["lr"], group["mu"], group["sigma"],

@@ -11,6 +11,11 @@
   ``get_last_lr()`` are public; the step counter ``_step_count`` (read by torch's "scheduler
   stepped before optimizer" check) and the ``_last_lr`` cache behind ``get_last_lr()`` are not.
 
+* :func:`run_own_step_hooks` -- mark an optimizer's ``step`` as already wrapped (torch's
+  ``hooked`` flag), so ``Optimizer.__init__`` does not wrap it in its profiler/hook wrapper
+  (microseconds per call); the step itself then calls the wrapped version whenever hooks are
+  registered (:func:`has_step_hooks`), so hooks still run.
+
 If a torch release renames one of these, this file is the one to change.
 """
 
@@ -19,7 +24,7 @@ from __future__ import annotations
 import torch
 import torch.optim.optimizer as _optimizer_module
 
-__all__ = ["fast_forward_scheduler", "has_step_hooks", "tensor_version"]
+__all__ = ["fast_forward_scheduler", "has_step_hooks", "run_own_step_hooks", "tensor_version"]
 
 
 def tensor_version(t: torch.Tensor) -> int:
@@ -44,3 +49,20 @@ def fast_forward_scheduler(scheduler, n: int) -> None:
     scheduler.last_epoch += n
     scheduler._step_count += n
     scheduler._last_lr = [g["lr"] for g in scheduler.optimizer.param_groups]
+
+
+def run_own_step_hooks(plain_step):
+    """``step(self, closure=None)`` for an Optimizer subclass from ``plain_step`` (the update,
+    under ``torch.no_grad``): without hooks and closure it calls ``plain_step`` directly; else it
+    goes through torch's wrapper (profiler range, pre/post hooks) exactly as a plain subclass."""
+    hooked = torch.optim.Optimizer.profile_hook_step(plain_step)
+
+    def step(self, closure=None):
+        if closure is None and not has_step_hooks(self):
+            return plain_step(self)
+        return hooked(self, closure)
+
+    step.__doc__, step.__name__, step.__qualname__ = (plain_step.__doc__, "step",
+                                                      plain_step.__qualname__)
+    step.hooked = True  # torch's flag: Optimizer.__init__ leaves this step unwrapped
+    return step

@@ -144,6 +144,7 @@ class Plan:
         self.lanes = np.zeros(32 // weight.element_size(), dtype=self.w.dtype)
         dt = self.w.dtype
         self._none = (np.zeros((1, 1), dt), np.zeros(1), np.zeros((1, 1, 1), dt))
+        self._entries: dict = {}
 
     def step(self, u, encode: bool, check: bool, x_out, y_res, threads: int = 1):
         """One step of K networks x B states.
@@ -159,12 +160,39 @@ class Plan:
         K, B = x_out.shape[:2]
         out = x_out.new_empty(K, B, self.O)
         buf = x_out.new_empty(K, B, self.P + 2 * self.M)
-        y = y_res.y_res if isinstance(y_res, Result) else y_res
+        if isinstance(y_res, Result):  # read y_res straight from the previous step's buffer
+            y, y_off = y_res.buf.numpy(), self.P + self.M
+        else:
+            y, y_off = y_res.numpy(), 0
+        xo = x_out.numpy()
         args = (self.w, self.row_ptr, self.col, self.val, self.gain, self.bias, self.centre,
-                self.scale, uu if uu.ndim == 3 else uu[None], bool(encode), x_out.numpy(),
-                y.numpy(), out.numpy(), buf.numpy(), self.lanes)  # fmt: skip
-        _run(self.lib.step_kernel, args, K, threads)
+                self.scale, uu if uu.ndim == 3 else uu[None], bool(encode), xo, y, y_off,
+                out.numpy(), buf.numpy(), self.lanes)  # fmt: skip
+        if threads <= 1 or K == 1:
+            key = (xo.flags.c_contiguous, y.flags.c_contiguous, uu.flags.c_contiguous)
+            entry = self._entries.get(key)
+            if entry is None:  # compiled entry point: no type dispatch per call
+                entry = self._entries[key] = self.lib.step_kernel.entry(*args, 0, K)
+            entry(*args, 0, K)
+        else:
+            _run(self.lib.step_kernel, args, K, threads)
         return out, Result(buf, self.P, self.M)
+
+    def bpdc(self, result: Result, err, err_prev, use_prev: bool, lr: float, eps, scale) -> bool:
+        """One BPDC update of the output rows from the kernel step ``result`` (mean over its B
+        states): err, err_prev (K, B, O) (err_prev used when ``use_prev``); eps, scale (K,)
+        float64 numpy. Returns whether the updated rows are finite."""
+        ep = err_prev if use_prev else err
+        return self.lib.bpdc_kernel(self.w, self.m_out, self.pm, result.buf.numpy(), self.P,
+                                    err.numpy(), ep.numpy(), use_prev, self.R, lr, eps, scale,
+                                    self.lanes)  # fmt: skip
+
+    def ip(self, result: Result, lr: float, hyper, bounds) -> bool:
+        """One IP update of gain and bias from the kernel step ``result`` (mean over its B
+        states); hyper (K, 4) float64 numpy [lr scale, h, c, 1/mu]; bounds (a_min, a_max,
+        b_max). Returns whether gain and bias are finite."""
+        return self.lib.ip_kernel(self.gain, self.bias, result.buf.numpy(), self.P, lr, hyper,
+                                  *bounds)  # fmt: skip
 
     def cycle(self, u, d, x_out, x_res, y_res, e_prev, has_prev, lr_b, lr_i, hyper, bounds,
               feedback: bool, threads: int = 1, outs=None):

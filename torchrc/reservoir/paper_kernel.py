@@ -21,18 +21,20 @@ import numpy as np
 
 from torchrc.jit import njit, numba
 
-__all__ = ["cycle_kernel", "ensure_compiled_helpers", "step_kernel"]
+__all__ = ["bpdc_kernel", "cycle_kernel", "ensure_compiled_helpers", "ip_kernel", "step_kernel"]
 
 # Helpers called from the kernels: numba dispatchers made by ensure_compiled_helpers() (numba is
 # imported only then), from the plain functions below.
 fma = libm_exp = vexp_wide = vexp_narrow = None
 _dense_dot = _forward1 = _tiles = _clip = _sigmoid_of_negated = None
+_bpdc_coef = _bpdc_apply = _ip_units = None
 
 
 def ensure_compiled_helpers() -> None:
     """Make the ``fma`` intrinsic and the helper dispatchers (before the first kernel call)."""
     global fma, libm_exp, vexp_wide, vexp_narrow
     global _dense_dot, _forward1, _tiles, _clip, _sigmoid_of_negated
+    global _bpdc_coef, _bpdc_apply, _ip_units
     if fma is not None:
         return
     nb = numba()
@@ -102,6 +104,9 @@ def ensure_compiled_helpers() -> None:
     _tiles = njit(_tiles_py).compiled()
     _clip = njit(_clip_py).compiled()
     _sigmoid_of_negated = njit(_sigmoid_of_negated_py).compiled()
+    _bpdc_coef = njit(_bpdc_coef_py).compiled()
+    _bpdc_apply = njit(_bpdc_apply_py).compiled()
+    _ip_units = njit(_ip_units_py).compiled()
 
 
 U0, U1, U2, U3, U4, U7 = (np.uint64(v) for v in (0, 1, 2, 3, 4, 7))
@@ -178,19 +183,20 @@ def _forward1_py(w, k, z, out, xr, yr, row_ptr, col, val, gain, bias, O, M, P, l
 
 
 @njit(nogil=True)
-def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_res, out,
-                buf, lanes_like, k0, k1):  # fmt: skip
+def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_src, y_off,
+                out, buf, lanes_like, k0, k1):  # fmt: skip
     """One step of networks k0..k1-1 x B states (``rc_step``): u (Ku, B, R) (Ku = 1: shared),
-    state x_out (K, B, O), y_res (K, B, M); out (K, B, O); buf (K, B, P + 2M) = [z | xr | yr].
+    state x_out (K, B, O), y_res = y_src[:, :, y_off:y_off + M] (a state tensor, or the previous
+    step's buf); out (K, B, O); buf (K, B, P + 2M) = [z | xr | yr].
     ``lanes_like``: a (32 / itemsize,) array of the dtype (the lane count)."""
     lanes = np.zeros_like(lanes_like)
     K, B, O = x_out.shape
-    M = y_res.shape[2]
+    M = gain.shape[1]
     R = u.shape[2]
     P = R + O + M
     VL = 64 // w.itemsize
     if B >= VL:
-        _tiles(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_res, out,
+        _tiles(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_src, y_off, out,
                buf, VL, k0, k1)  # fmt: skip
         return
     for k in range(k0, k1):
@@ -202,17 +208,17 @@ def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_ou
             for i in range(O):
                 zs[R + i] = x_out[k, b, i]
             for i in range(M):
-                zs[R + O + i] = y_res[k, b, i]
+                zs[R + O + i] = y_src[k, b, y_off + i]
             _forward1(w, k, zs, out[k, b], zs[P: P + M], zs[P + M:], row_ptr, col, val, gain,
                       bias, O, M, P, lanes)  # fmt: skip
 
 
-def _tiles_py(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_res, out, buf,
+def _tiles_py(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_src, y_off, out, buf,
               VL, k0, k1):  # fmt: skip
     """The tiled route (B >= VL): per tile of VL states, every weight applied to all of them;
     dense rows as one fma chain over the nonzero weights, CSR rows in 4 partial sums."""
     K, B, O = x_out.shape
-    M = y_res.shape[2]
+    M = gain.shape[1]
     R = u.shape[2]
     P = R + O + M
     zt = np.empty((P, VL), dtype=buf.dtype)
@@ -230,7 +236,7 @@ def _tiles_py(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out,
                 for i in range(O):
                     zs[R + i] = x_out[k, b0 + cc, i]
                 for i in range(M):
-                    zs[R + O + i] = y_res[k, b0 + cc, i]
+                    zs[R + O + i] = y_src[k, b0 + cc, y_off + i]
                 for j in range(P):
                     zt[j, c] = zs[j]
             for i in range(O):
@@ -287,6 +293,115 @@ def _sigmoid_of_negated_py(y, M, L):
         y[i] = one / (one + y[i])
 
 
+def _bpdc_coef_py(w, k, z, e, e_prev, use_prev, pm, R, O, P, alpha, eps, lanes, n_fb, cf):
+    """BPDC's coefficients of network k for one presynaptic vector z (P):
+    ``cf_i = alpha (g_i / n)``, ``n = eps + sum_j pm_j z_j^2`` (in the lanes of the C compiler's
+    loop), ``g = e - W_oo e_prev`` with the weights before the update when ``use_prev`` (its
+    first ``n_fb`` terms multiplied, then subtracted, as that loop's vector part)."""
+    L = lanes.shape[0]
+    for j in range(L):
+        lanes[j] = 0.0
+    nv = (P // L) * L
+    for j0 in range(0, nv, L):
+        for q in range(L):
+            j = j0 + q
+            lanes[q] = fma(z[j] * z[j], pm[k, j], lanes[q])
+    for j in range(nv, P):
+        lanes[0] = fma(z[j] * z[j], pm[k, j], lanes[0])
+    norm = z.dtype.type(0.0)
+    for q in range(L):
+        norm += lanes[q]
+    norm += eps
+    for i in range(O):
+        g = e[i]
+        if use_prev:
+            for s2 in range(n_fb):
+                g = g - w[k, i, R + s2] * e_prev[s2]
+            for s2 in range(n_fb, O):
+                g = fma(-w[k, i, R + s2], e_prev[s2], g)
+        cf[i] = alpha * (g / norm)
+
+
+def _bpdc_apply_py(w, k, m_out, z, cf, O, P):
+    """``w_ij <- (w_ij + cf_i z_j) m_ij`` on the output rows of network k."""
+    for i in range(O):
+        ci = cf[i]
+        wi = w[k, i]
+        mi = m_out[k, i]
+        for j in range(P):
+            wi[j] = fma(ci, z[j], wi[j]) * mi[j]
+
+
+def _ip_units_py(gain, bias, k, x, y, eta, h, c, inv_mu, amin, amax, bmax):
+    """IP on gain and bias of network k from net inputs x and activities y (B, M), the mean over
+    the batch: ``q = c + (y - h)^2 / mu``, ``a <- clip(a + eta mean(1/a + x q))``,
+    ``b <- clip(b + eta mean(q))`` (with B = 1 no mean is taken)."""
+    B, M = x.shape
+    one = x.dtype.type(1.0)
+    for i in range(M):
+        ra = one / gain[k, i]
+        tt = y[0, i] - h
+        sq = fma(inv_mu * tt, tt, c)
+        sqa = fma(x[0, i], sq, ra)
+        if B > 1:
+            for b in range(1, B):
+                tt = y[b, i] - h
+                q = fma(inv_mu * tt, tt, c)
+                sq += q
+                sqa += fma(x[b, i], q, ra)
+            nb = x.dtype.type(B)
+            sq = sq / nb
+            sqa = sqa / nb
+        gain[k, i] = _clip(fma(eta, sqa, gain[k, i]), amin, amax)
+        bias[k, i] = _clip(fma(eta, sq, bias[k, i]), -bmax, bmax)
+
+
+@njit(nogil=True)
+def bpdc_kernel(w, m_out, pm, buf, P, err, e_prev, use_prev, R, lr, eps, scale, lanes_like):
+    """One BPDC update (:func:`torchrc.optim.bpdc.bpdc_update_`, the mean over the B states)
+    of the output rows of every network from a kernel step: z = buf[k, b, :P] (the step's
+    :class:`~torchrc.reservoir.native.Result`), err, e_prev (K, B, O); eps, scale (K,) float64.
+    Returns whether the updated rows are finite."""
+    K, B, O = err.shape
+    dt = w.dtype
+    lanes = np.zeros_like(lanes_like)
+    cf = np.empty((B, O), dtype=dt)
+    vf = lanes.shape[0]
+    n_fb = (O // vf) * vf + (vf // 2 if O % vf >= vf // 2 else 0)
+    finite = True
+    for k in range(K):
+        alpha = dt.type(-(lr * scale[k]) / B)
+        for b in range(B):
+            _bpdc_coef(w, k, buf[k, b, :P], err[k, b], e_prev[k, b], use_prev, pm, R, O, P,
+                       alpha, dt.type(eps[k]), lanes, n_fb, cf[b])  # fmt: skip
+        for b in range(B):
+            _bpdc_apply(w, k, m_out, buf[k, b, :P], cf[b], O, P)
+        for i in range(O):
+            for j in range(P):
+                if not np.isfinite(w[k, i, j]):
+                    finite = False
+    return finite
+
+
+@njit(nogil=True)
+def ip_kernel(gain, bias, buf, P, lr, hyper, a_min, a_max, b_max):
+    """One IP update (:func:`torchrc.optim.ip.ip_update_`) of every network from a kernel step:
+    x = buf[k, :, P:P+M], y = buf[k, :, P+M:]; hyper (K, 4) float64 [lr scale, h, c, 1/mu].
+    Returns whether gain and bias are finite."""
+    K, M = gain.shape
+    dt = gain.dtype
+    finite = True
+    for k in range(K):
+        eta = dt.type(lr * hyper[k, 0])
+        _ip_units(gain, bias, k, buf[k, :, P:P + M], buf[k, :, P + M:], eta, dt.type(hyper[k, 1]),
+                  dt.type(hyper[k, 2]), dt.type(hyper[k, 3]), dt.type(a_min), dt.type(a_max),
+                  dt.type(b_max))  # fmt: skip
+        for i in range(M):
+            if not (np.isfinite(gain[k, i]) and np.isfinite(bias[k, i])):
+                finite = False
+    return finite
+
+
 def _clip_py(v, lo, hi):
     return lo if v < lo else (hi if v > hi else v)
 
@@ -319,7 +434,6 @@ def cycle_kernel(w, m_out, pm, row_ptr, col, val, gain, bias, u, d, has_d, x_out
         c = dt.type(hyper[k, 4])
         inv_mu = dt.type(hyper[k, 5])
         amin, amax, bmax = dt.type(a_min), dt.type(a_max), dt.type(b_max)
-        one = dt.type(1.0)
         s = 0.0
         for i in range(O):
             z[R + i] = x_out[k, i]
@@ -341,41 +455,18 @@ def cycle_kernel(w, m_out, pm, row_ptr, col, val, gain, bias, u, d, has_d, x_out
                     else:
                         s = fma(ei, ei, s)
             if use_b and has_d:  # BPDC on the output rows, with the weights before the update
-                for j in range(len(lanes)):
-                    lanes[j] = 0.0
-                L = lanes.shape[0]
-                nv = (P // L) * L
-                for j0 in range(0, nv, L):
-                    for q in range(L):
-                        j = j0 + q
-                        lanes[q] = fma(z[j] * z[j], pm[k, j], lanes[q])
-                for j in range(nv, P):
-                    lanes[0] = fma(z[j] * z[j], pm[k, j], lanes[0])
-                norm = dt.type(0.0)
-                for q in range(L):
-                    norm += lanes[q]
-                norm += eps
                 alpha = dt.type(-(lr_b[t] * hyper[k, 0]))
-                for i in range(O):
-                    g = e[i]
-                    if feedback and has_prev[k]:  # vectorised part: multiply, then subtract
-                        for s2 in range(n_fb):
-                            g = g - w[k, i, R + s2] * e_prev[k, s2]
-                        for s2 in range(n_fb, O):
-                            g = fma(-w[k, i, R + s2], e_prev[k, s2], g)
-                    cf[i] = alpha * (g / norm)
-                for i in range(O):
-                    ci = cf[i]
-                    for j in range(P):
-                        w[k, i, j] = fma(ci, z[j], w[k, i, j]) * m_out[k, i, j]
+                use_prev = False
+                if feedback:
+                    if has_prev[k]:
+                        use_prev = True
+                _bpdc_coef(w, k, z, e, e_prev[k], use_prev, pm, R, O, P, alpha,
+                           eps, lanes, n_fb, cf)  # fmt: skip
+                _bpdc_apply(w, k, m_out, z, cf, O, P)
             if use_i:  # IP on gain and bias, with x = xr, y = the new activity
                 eta = dt.type(lr_i[t] * hyper[k, 1])
-                for i in range(M):
-                    tt = yk[i] - h
-                    q = fma(inv_mu * tt, tt, c)
-                    qa = fma(xr[i], q, one / gain[k, i])
-                    gain[k, i] = _clip(fma(eta, qa, gain[k, i]), amin, amax)
-                    bias[k, i] = _clip(fma(eta, q, bias[k, i]), -bmax, bmax)
+                _ip_units(gain, bias, k, xr.reshape(1, M), yk.reshape(1, M), eta, h, c, inv_mu,
+                          amin, amax, bmax)  # fmt: skip
             if t == T - 1:
                 for j in range(P):
                     z_last[k, j] = z[j]

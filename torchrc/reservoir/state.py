@@ -111,6 +111,12 @@ class StepTrace:
     def y_res(self) -> torch.Tensor:
         return self._y_res if self._result is None else self._result.y_res
 
+    @property
+    def result(self):
+        """The native kernel's :class:`~torchrc.reservoir.native.Result` of this step, or None
+        (a PyTorch step): the learning rules' native route reads it directly."""
+        return self._result
+
     def __repr__(self) -> str:
         return f"StepTrace(index={self.index}, K, B = {tuple(self.out.shape[:2])})"
 
