@@ -183,16 +183,24 @@ class Plan:
         states): err, err_prev (K, B, O) (err_prev used when ``use_prev``); eps, scale (K,)
         float64 numpy. Returns whether the updated rows are finite."""
         ep = err_prev if use_prev else err
-        return self.lib.bpdc_kernel(self.w, self.m_out, self.pm, result.buf.numpy(), self.P,
-                                    err.numpy(), ep.numpy(), use_prev, self.R, lr, eps, scale,
-                                    self.lanes)  # fmt: skip
+        args = (self.w, self.m_out, self.pm, result.buf.numpy(), self.P, err.numpy(), ep.numpy(),
+                use_prev, self.R, lr, eps, scale, self.lanes)  # fmt: skip
+        return self._entry(self.lib.bpdc_kernel, args)(*args)
 
     def ip(self, result: Result, lr: float, hyper, bounds) -> bool:
         """One IP update of gain and bias from the kernel step ``result`` (mean over its B
         states); hyper (K, 4) float64 numpy [lr scale, h, c, 1/mu]; bounds (a_min, a_max,
         b_max). Returns whether gain and bias are finite."""
-        return self.lib.ip_kernel(self.gain, self.bias, result.buf.numpy(), self.P, lr, hyper,
-                                  *bounds)  # fmt: skip
+        args = (self.gain, self.bias, result.buf.numpy(), self.P, lr, hyper, *bounds)
+        return self._entry(self.lib.ip_kernel, args)(*args)
+
+    def _entry(self, kernel, args):
+        """The compiled entry point of ``kernel`` for ``args`` (arrays made by this plan or the
+        kernel step: C-contiguous, the plan's dtype), made once per kernel."""
+        entry = self._entries.get(kernel)
+        if entry is None:
+            entry = self._entries[kernel] = kernel.entry(*args)
+        return entry
 
     def cycle(self, u, d, x_out, x_res, y_res, e_prev, has_prev, lr_b, lr_i, hyper, bounds,
               feedback: bool, threads: int = 1, outs=None):
