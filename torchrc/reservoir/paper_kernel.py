@@ -109,36 +109,43 @@ def ensure_compiled_helpers() -> None:
     _ip_units = njit(_ip_units_py).compiled()
 
 
-U0, U1, U2, U3, U4, U7 = (np.uint64(v) for v in (0, 1, 2, 3, 4, 7))
+U0, U1, U2, U3, U4, U5, U6, U7, U8 = (np.uint64(v) for v in range(9))
 
 
 def _dense_dot_py(w, z, P, lanes):
     """sum_j w_j z_j in the lanes of the C compiler's vector loop (8 float32, 4 float64: the
-    lane count of ``lanes``), kept in registers."""
+    lane count of ``lanes``), kept in registers; unsigned indices (no wraparound code)."""
     zero = z.dtype.type(0.0)
     s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = zero
+    n = np.uint64(P)
     if lanes.shape[0] == 8:
-        nv = (P // 8) * 8
-        for j in range(0, nv, 8):
+        nv = (n >> U3) << U3
+        j = U0
+        while j < nv:
             s0 = fma(w[j], z[j], s0)
-            s1 = fma(w[j + 1], z[j + 1], s1)
-            s2 = fma(w[j + 2], z[j + 2], s2)
-            s3 = fma(w[j + 3], z[j + 3], s3)
-            s4 = fma(w[j + 4], z[j + 4], s4)
-            s5 = fma(w[j + 5], z[j + 5], s5)
-            s6 = fma(w[j + 6], z[j + 6], s6)
-            s7 = fma(w[j + 7], z[j + 7], s7)
-        for j in range(nv, P):
+            s1 = fma(w[j + U1], z[j + U1], s1)
+            s2 = fma(w[j + U2], z[j + U2], s2)
+            s3 = fma(w[j + U3], z[j + U3], s3)
+            s4 = fma(w[j + U4], z[j + U4], s4)
+            s5 = fma(w[j + U5], z[j + U5], s5)
+            s6 = fma(w[j + U6], z[j + U6], s6)
+            s7 = fma(w[j + U7], z[j + U7], s7)
+            j += U8
+        while j < n:
             s0 = fma(w[j], z[j], s0)
+            j += U1
         return ((((((((zero + s0) + s1) + s2) + s3) + s4) + s5) + s6) + s7)
-    nv = (P // 4) * 4
-    for j in range(0, nv, 4):
+    nv = (n >> U2) << U2
+    j = U0
+    while j < nv:
         s0 = fma(w[j], z[j], s0)
-        s1 = fma(w[j + 1], z[j + 1], s1)
-        s2 = fma(w[j + 2], z[j + 2], s2)
-        s3 = fma(w[j + 3], z[j + 3], s3)
-    for j in range(nv, P):
+        s1 = fma(w[j + U1], z[j + U1], s1)
+        s2 = fma(w[j + U2], z[j + U2], s2)
+        s3 = fma(w[j + U3], z[j + U3], s3)
+        j += U4
+    while j < n:
         s0 = fma(w[j], z[j], s0)
+        j += U1
     return (((zero + s0) + s1) + s2) + s3
 
 
