@@ -77,6 +77,34 @@ def test_has_step_hooks_sees_own_and_global_hooks():
     assert not ct.has_step_hooks(opt)
 
 
+def test_run_own_step_hooks_skips_the_wrapper_but_runs_hooks():
+    """torch's ``hooked`` flag keeps ``Optimizer.__init__`` from wrapping the step; hooks and a
+    closure still go through torch's wrapper."""
+    calls = []
+
+    class Plain(torch.optim.Optimizer):
+        def __init__(self, params):
+            super().__init__(params, {})
+
+        def _update(self, closure=None):
+            if closure is not None:
+                closure()
+            calls.append("update")
+
+        step = ct.run_own_step_hooks(_update)
+
+    opt = Plain([nn.Parameter(torch.zeros(1))])
+    assert Plain.step.hooked is True          # the private flag torch's __init__ reads
+    opt.step()
+    assert calls == ["update"]
+    h = opt.register_step_pre_hook(lambda *a: calls.append("pre"))
+    opt.step()
+    assert calls == ["update", "pre", "update"]
+    h.remove()
+    opt.step(closure=lambda: calls.append("closure"))
+    assert calls[-2:] == ["closure", "update"]
+
+
 def test_fast_forward_scheduler_equals_n_steps():
     def make():
         opt = torch.optim.SGD([nn.Parameter(torch.zeros(1))], lr=0.5)

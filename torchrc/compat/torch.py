@@ -15,6 +15,10 @@
   ``nn.Module._load_from_state_dict`` call two protected hooks, so a subclass keeps plain tensors
   that are neither parameters nor buffers on the module's device and dtype, and can accept state
   dicts written before an entry existed.
+* :func:`run_own_step_hooks` -- an Optimizer subclass's ``step`` marked as already wrapped
+  (torch's private ``hooked`` flag), so ``Optimizer.__init__`` does not wrap it in its
+  profiler/hook wrapper (microseconds per call); the step goes through torch's wrapper itself
+  whenever hooks are registered or a closure is given, so hooks still run.
 
 If a torch release renames one of these, this file is the one to change (``tests/test_compat.py``
 says which).
@@ -30,7 +34,7 @@ import torch.optim.optimizer as _optimizer_module
 from torch import nn
 
 __all__ = ["SUPPORTED", "StatefulModule", "fast_forward_scheduler", "has_step_hooks",
-           "tensor_version"]
+           "run_own_step_hooks", "tensor_version"]
 
 #: The torch versions this module was checked against: ``(lowest, first unsupported)``, as the
 #: ``torch`` requirement of ``pyproject.toml``.
@@ -91,6 +95,38 @@ def fast_forward_scheduler(scheduler: torch.optim.lr_scheduler.LRScheduler, n: i
     scheduler.last_epoch += n
     scheduler._step_count += n
     scheduler._last_lr = [g["lr"] for g in scheduler.optimizer.param_groups]
+
+
+def run_own_step_hooks(plain_step: Callable[..., Any]) -> Callable[..., Any]:
+    """``step(self, closure=None)`` for an Optimizer subclass, calling ``plain_step`` directly.
+
+    Without hooks and without a closure the returned ``step`` calls ``plain_step(self)``;
+    otherwise it goes through torch's wrapper (profiler range,
+    pre/post hooks) exactly as a plain subclass's ``step`` does. It carries torch's ``hooked``
+    flag, so ``Optimizer.__init__`` leaves it unwrapped.
+
+    Parameters
+    ----------
+    plain_step : callable
+        ``plain_step(self, closure=None)``, the optimizer's update (it calls the closure first
+        when one is given).
+
+    Returns
+    -------
+    callable
+        The ``step`` method to assign in the class body.
+    """
+    hooked = torch.optim.Optimizer.profile_hook_step(plain_step)
+
+    def step(self, closure=None):
+        if closure is None and not has_step_hooks(self):
+            return plain_step(self)
+        return hooked(self, closure)
+
+    step.__doc__, step.__name__, step.__qualname__ = (plain_step.__doc__, "step",
+                                                      plain_step.__qualname__)
+    step.hooked = True  # torch's flag: Optimizer.__init__ leaves this step unwrapped
+    return step
 
 
 class StatefulModule(nn.Module):

@@ -21,18 +21,20 @@ import numpy as np
 
 from torchrc.jit import njit, numba
 
-__all__ = ["cycle_kernel", "ensure_compiled_helpers", "step_kernel"]
+__all__ = ["bpdc_kernel", "cycle_kernel", "ensure_compiled_helpers", "ip_kernel", "step_kernel"]
 
 # Helpers called from the kernels: numba dispatchers made by ensure_compiled_helpers() (numba is
 # imported only then), from the plain functions below.
 fma = libm_exp = vexp_wide = vexp_narrow = None
 _dense_dot = _forward1 = _tiles = _clip = _sigmoid_of_negated = None
+_bpdc_coef = _bpdc_apply = _ip_units = None
 
 
 def ensure_compiled_helpers() -> None:
     """Make the ``fma`` intrinsic and the helper dispatchers (before the first kernel call)."""
     global fma, libm_exp, vexp_wide, vexp_narrow
     global _dense_dot, _forward1, _tiles, _clip, _sigmoid_of_negated
+    global _bpdc_coef, _bpdc_apply, _ip_units
     if fma is not None:
         return
     nb = numba()
@@ -102,22 +104,49 @@ def ensure_compiled_helpers() -> None:
     _tiles = njit(_tiles_py).compiled()
     _clip = njit(_clip_py).compiled()
     _sigmoid_of_negated = njit(_sigmoid_of_negated_py).compiled()
+    _bpdc_coef = njit(_bpdc_coef_py).compiled()
+    _bpdc_apply = njit(_bpdc_apply_py).compiled()
+    _ip_units = njit(_ip_units_py).compiled()
+
+
+U0, U1, U2, U3, U4, U5, U6, U7, U8 = (np.uint64(v) for v in range(9))
 
 
 def _dense_dot_py(w, z, P, lanes):
-    L = lanes.shape[0]
-    for l in range(L):
-        lanes[l] = 0.0
-    nv = (P // L) * L
-    for j0 in range(0, nv, L):
-        for l in range(L):
-            lanes[l] = fma(w[j0 + l], z[j0 + l], lanes[l])
-    for j in range(nv, P):
-        lanes[0] = fma(w[j], z[j], lanes[0])
-    s = lanes.dtype.type(0.0)
-    for l in range(L):
-        s += lanes[l]
-    return s
+    """sum_j w_j z_j in the lanes of the C compiler's vector loop (8 float32, 4 float64: the
+    lane count of ``lanes``), kept in registers; unsigned indices (no wraparound code)."""
+    zero = z.dtype.type(0.0)
+    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = zero
+    n = np.uint64(P)
+    if lanes.shape[0] == 8:
+        nv = (n >> U3) << U3
+        j = U0
+        while j < nv:
+            s0 = fma(w[j], z[j], s0)
+            s1 = fma(w[j + U1], z[j + U1], s1)
+            s2 = fma(w[j + U2], z[j + U2], s2)
+            s3 = fma(w[j + U3], z[j + U3], s3)
+            s4 = fma(w[j + U4], z[j + U4], s4)
+            s5 = fma(w[j + U5], z[j + U5], s5)
+            s6 = fma(w[j + U6], z[j + U6], s6)
+            s7 = fma(w[j + U7], z[j + U7], s7)
+            j += U8
+        while j < n:
+            s0 = fma(w[j], z[j], s0)
+            j += U1
+        return ((((((((zero + s0) + s1) + s2) + s3) + s4) + s5) + s6) + s7)
+    nv = (n >> U2) << U2
+    j = U0
+    while j < nv:
+        s0 = fma(w[j], z[j], s0)
+        s1 = fma(w[j + U1], z[j + U1], s1)
+        s2 = fma(w[j + U2], z[j + U2], s2)
+        s3 = fma(w[j + U3], z[j + U3], s3)
+        j += U4
+    while j < n:
+        s0 = fma(w[j], z[j], s0)
+        j += U1
+    return (((zero + s0) + s1) + s2) + s3
 
 
 def _forward1_py(w, k, z, out, xr, yr, row_ptr, col, val, gain, bias, O, M, P, lanes):
@@ -125,52 +154,59 @@ def _forward1_py(w, k, z, out, xr, yr, row_ptr, col, val, gain, bias, O, M, P, l
     for i in range(O):
         out[i] = _dense_dot(w[k, i], z, P, lanes)
     base = k * M
-    vf = lanes.shape[0]  # iterations per vector of the C compiler's loop (8 float, 4 double)
+    # iterations per vector of the C compiler's loop: 8 in float32; float64 rows stay scalar
+    vf = 8 if lanes.itemsize == 4 else 0  # a compile-time constant: no integer division below
     for i in range(M):
         a0 = z.dtype.type(0.0)
         a1 = a0
         a2 = a0
         a3 = a0
-        p = row_ptr[base + i]
-        e = row_ptr[base + i + 1]
-        n_it = (e - p) // 4
-        n_vec = (n_it // vf) * vf + (vf // 2 if n_it % vf >= vf // 2 else 0)
+        # unsigned indices: numba then emits no negative-index wraparound in the loops
+        p = np.uint64(row_ptr[base + i])
+        e = np.uint64(row_ptr[base + i + 1])
+        n_vec = 0
+        if vf:
+            n_it = (e - p) >> U2
+            n_vec = (n_it & ~U7) + (U4 if n_it & U7 >= U4 else U0)
         for _ in range(n_vec):  # the C compiler's vectorised part: multiply, then add
-            a0 = a0 + val[p] * z[col[p]]
-            a1 = a1 + val[p + 1] * z[col[p + 1]]
-            a2 = a2 + val[p + 2] * z[col[p + 2]]
-            a3 = a3 + val[p + 3] * z[col[p + 3]]
-            p += 4
-        while p + 3 < e:  # its scalar remainder: fused
-            a0 = fma(val[p], z[col[p]], a0)
-            a1 = fma(val[p + 1], z[col[p + 1]], a1)
-            a2 = fma(val[p + 2], z[col[p + 2]], a2)
-            a3 = fma(val[p + 3], z[col[p + 3]], a3)
-            p += 4
+            a0 = a0 + val[p] * z[np.uint64(col[p])]
+            a1 = a1 + val[p + U1] * z[np.uint64(col[p + U1])]
+            a2 = a2 + val[p + U2] * z[np.uint64(col[p + U2])]
+            a3 = a3 + val[p + U3] * z[np.uint64(col[p + U3])]
+            p += U4
+        while p + U3 < e:  # its scalar remainder: fused
+            a0 = fma(val[p], z[np.uint64(col[p])], a0)
+            a1 = fma(val[p + U1], z[np.uint64(col[p + U1])], a1)
+            a2 = fma(val[p + U2], z[np.uint64(col[p + U2])], a2)
+            a3 = fma(val[p + U3], z[np.uint64(col[p + U3])], a3)
+            p += U4
         while p < e:
-            a0 = fma(val[p], z[col[p]], a0)
-            p += 1
+            a0 = fma(val[p], z[np.uint64(col[p])], a0)
+            p += U1
         xr[i] = (a0 + a1) + (a2 + a3)
     for i in range(M):
         yr[i] = -fma(gain[k, i], xr[i], bias[k, i])
     _sigmoid_of_negated(yr, M, lanes.shape[0])
 
 
-@njit
-def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_res, out,
-                buf, lanes):  # fmt: skip
-    """One step of K networks x B states (``rc_step``): u (Ku, B, R) (Ku = 1: shared), state
-    x_out (K, B, O), y_res (K, B, M); out (K, B, O); buf (K, B, P + 2M) = [z | xr | yr]."""
+@njit(nogil=True)
+def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_src, y_off,
+                out, buf, lanes_like, k0, k1):  # fmt: skip
+    """One step of networks k0..k1-1 x B states (``rc_step``): u (Ku, B, R) (Ku = 1: shared),
+    state x_out (K, B, O), y_res = y_src[:, :, y_off:y_off + M] (a state tensor, or the previous
+    step's buf); out (K, B, O); buf (K, B, P + 2M) = [z | xr | yr].
+    ``lanes_like``: a (32 / itemsize,) array of the dtype (the lane count)."""
+    lanes = np.zeros_like(lanes_like)
     K, B, O = x_out.shape
-    M = y_res.shape[2]
+    M = gain.shape[1]
     R = u.shape[2]
     P = R + O + M
     VL = 64 // w.itemsize
     if B >= VL:
-        _tiles(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_res, out,
-               buf, VL)  # fmt: skip
+        _tiles(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_src, y_off, out,
+               buf, VL, k0, k1)  # fmt: skip
         return
-    for k in range(K):
+    for k in range(k0, k1):
         ku = k if u.shape[0] > 1 else 0
         for b in range(B):
             zs = buf[k, b]
@@ -179,22 +215,22 @@ def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_ou
             for i in range(O):
                 zs[R + i] = x_out[k, b, i]
             for i in range(M):
-                zs[R + O + i] = y_res[k, b, i]
+                zs[R + O + i] = y_src[k, b, y_off + i]
             _forward1(w, k, zs, out[k, b], zs[P: P + M], zs[P + M:], row_ptr, col, val, gain,
                       bias, O, M, P, lanes)  # fmt: skip
 
 
-def _tiles_py(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_res, out, buf,
-           VL):  # fmt: skip
+def _tiles_py(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_src, y_off, out, buf,
+              VL, k0, k1):  # fmt: skip
     """The tiled route (B >= VL): per tile of VL states, every weight applied to all of them;
     dense rows as one fma chain over the nonzero weights, CSR rows in 4 partial sums."""
     K, B, O = x_out.shape
-    M = y_res.shape[2]
+    M = gain.shape[1]
     R = u.shape[2]
     P = R + O + M
     zt = np.empty((P, VL), dtype=buf.dtype)
     acc = np.empty((4, VL), dtype=buf.dtype)
-    for k in range(K):
+    for k in range(k0, k1):
         ku = k if u.shape[0] > 1 else 0
         for b0 in range(0, B, VL):
             nb = min(VL, B - b0)
@@ -207,7 +243,7 @@ def _tiles_py(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out,
                 for i in range(O):
                     zs[R + i] = x_out[k, b0 + cc, i]
                 for i in range(M):
-                    zs[R + O + i] = y_res[k, b0 + cc, i]
+                    zs[R + O + i] = y_src[k, b0 + cc, y_off + i]
                 for j in range(P):
                     zt[j, c] = zs[j]
             for i in range(O):
@@ -264,16 +300,126 @@ def _sigmoid_of_negated_py(y, M, L):
         y[i] = one / (one + y[i])
 
 
+def _bpdc_coef_py(w, k, z, e, e_prev, use_prev, pm, R, O, P, alpha, eps, lanes, n_fb, cf):
+    """BPDC's coefficients of network k for one presynaptic vector z (P):
+    ``cf_i = alpha (g_i / n)``, ``n = eps + sum_j pm_j z_j^2`` (in the lanes of the C compiler's
+    loop), ``g = e - W_oo e_prev`` with the weights before the update when ``use_prev`` (its
+    first ``n_fb`` terms multiplied, then subtracted, as that loop's vector part)."""
+    L = lanes.shape[0]
+    for j in range(L):
+        lanes[j] = 0.0
+    nv = (P // L) * L
+    for j0 in range(0, nv, L):
+        for q in range(L):
+            j = j0 + q
+            lanes[q] = fma(z[j] * z[j], pm[k, j], lanes[q])
+    for j in range(nv, P):
+        lanes[0] = fma(z[j] * z[j], pm[k, j], lanes[0])
+    norm = z.dtype.type(0.0)
+    for q in range(L):
+        norm += lanes[q]
+    norm += eps
+    for i in range(O):
+        g = e[i]
+        if use_prev:
+            for s2 in range(n_fb):
+                g = g - w[k, i, R + s2] * e_prev[s2]
+            for s2 in range(n_fb, O):
+                g = fma(-w[k, i, R + s2], e_prev[s2], g)
+        cf[i] = alpha * (g / norm)
+
+
+def _bpdc_apply_py(w, k, m_out, z, cf, O, P):
+    """``w_ij <- (w_ij + cf_i z_j) m_ij`` on the output rows of network k."""
+    for i in range(O):
+        ci = cf[i]
+        wi = w[k, i]
+        mi = m_out[k, i]
+        for j in range(P):
+            wi[j] = fma(ci, z[j], wi[j]) * mi[j]
+
+
+def _ip_units_py(gain, bias, k, x, y, eta, h, c, inv_mu, amin, amax, bmax):
+    """IP on gain and bias of network k from net inputs x and activities y (B, M), the mean over
+    the batch: ``q = c + (y - h)^2 / mu``, ``a <- clip(a + eta mean(1/a + x q))``,
+    ``b <- clip(b + eta mean(q))`` (with B = 1 no mean is taken)."""
+    B, M = x.shape
+    one = x.dtype.type(1.0)
+    for i in range(M):
+        ra = one / gain[k, i]
+        tt = y[0, i] - h
+        sq = fma(inv_mu * tt, tt, c)
+        sqa = fma(x[0, i], sq, ra)
+        if B > 1:
+            for b in range(1, B):
+                tt = y[b, i] - h
+                q = fma(inv_mu * tt, tt, c)
+                sq += q
+                sqa += fma(x[b, i], q, ra)
+            nb = x.dtype.type(B)
+            sq = sq / nb
+            sqa = sqa / nb
+        gain[k, i] = _clip(fma(eta, sqa, gain[k, i]), amin, amax)
+        bias[k, i] = _clip(fma(eta, sq, bias[k, i]), -bmax, bmax)
+
+
+@njit(nogil=True)
+def bpdc_kernel(w, m_out, pm, buf, P, err, e_prev, use_prev, R, lr, eps, scale, lanes_like):
+    """One BPDC update (:func:`torchrc.optim.bpdc.bpdc_update_`, the mean over the B states)
+    of the output rows of every network from a kernel step: z = buf[k, b, :P] (the step's
+    :class:`~torchrc.reservoir.native.Result`), err, e_prev (K, B, O); eps, scale (K,) float64.
+    Returns whether the updated rows are finite."""
+    K, B, O = err.shape
+    dt = w.dtype
+    lanes = np.zeros_like(lanes_like)
+    cf = np.empty((B, O), dtype=dt)
+    vf = lanes.shape[0]
+    n_fb = (O // vf) * vf + (vf // 2 if O % vf >= vf // 2 else 0)
+    finite = True
+    for k in range(K):
+        alpha = dt.type(-(lr * scale[k]) / B)
+        for b in range(B):
+            _bpdc_coef(w, k, buf[k, b, :P], err[k, b], e_prev[k, b], use_prev, pm, R, O, P,
+                       alpha, dt.type(eps[k]), lanes, n_fb, cf[b])  # fmt: skip
+        for b in range(B):
+            _bpdc_apply(w, k, m_out, buf[k, b, :P], cf[b], O, P)
+        for i in range(O):
+            for j in range(P):
+                if not np.isfinite(w[k, i, j]):
+                    finite = False
+    return finite
+
+
+@njit(nogil=True)
+def ip_kernel(gain, bias, buf, P, lr, hyper, a_min, a_max, b_max):
+    """One IP update (:func:`torchrc.optim.ip.ip_update_`) of every network from a kernel step:
+    x = buf[k, :, P:P+M], y = buf[k, :, P+M:]; hyper (K, 4) float64 [lr scale, h, c, 1/mu].
+    Returns whether gain and bias are finite."""
+    K, M = gain.shape
+    dt = gain.dtype
+    finite = True
+    for k in range(K):
+        eta = dt.type(lr * hyper[k, 0])
+        _ip_units(gain, bias, k, buf[k, :, P:P + M], buf[k, :, P + M:], eta, dt.type(hyper[k, 1]),
+                  dt.type(hyper[k, 2]), dt.type(hyper[k, 3]), dt.type(a_min), dt.type(a_max),
+                  dt.type(b_max))  # fmt: skip
+        for i in range(M):
+            if not (np.isfinite(gain[k, i]) and np.isfinite(bias[k, i])):
+                finite = False
+    return finite
+
+
 def _clip_py(v, lo, hi):
     return lo if v < lo else (hi if v > hi else v)
 
 
-@njit
+@njit(nogil=True)
 def cycle_kernel(w, m_out, pm, row_ptr, col, val, gain, bias, u, d, has_d, x_out, x_res, y_res,
                  e_prev, has_prev, lr_b, use_b, lr_i, use_i, hyper, a_min, a_max, b_max,
-                 feedback, sq, z_last, outs, has_outs, lanes):  # fmt: skip
-    """T training steps of K networks (``rc_cycle``), state updated in place; see
+                 feedback, sq, z_last, outs, has_outs, lanes_like, k0, k1):  # fmt: skip
+    """T training steps of networks k0..k1-1 (``rc_cycle``), state updated in place; see
     :mod:`torchrc.reservoir.native` for the arguments and equations."""
+    lanes = np.zeros_like(lanes_like)
     T, R = u.shape
     K, O = x_out.shape
     M = y_res.shape[1]
@@ -286,14 +432,15 @@ def cycle_kernel(w, m_out, pm, row_ptr, col, val, gain, bias, u, d, has_d, x_out
     xr = np.empty(M, dtype=dt)
     vf = lanes.shape[0]
     n_fb = (O // vf) * vf + (vf // 2 if O % vf >= vf // 2 else 0)
-    for k in range(K):
+    # squared errors: in float64 the compiler's loop squares pairs (then adds in order) when O > 3
+    n_sq = (O // 2) * 2 if x_out.itemsize == 8 and O > 3 else 0
+    for k in range(k0, k1):
         yk = y_res[k]
         eps = dt.type(hyper[k, 2])
         h = dt.type(hyper[k, 3])
         c = dt.type(hyper[k, 4])
         inv_mu = dt.type(hyper[k, 5])
         amin, amax, bmax = dt.type(a_min), dt.type(a_max), dt.type(b_max)
-        one = dt.type(1.0)
         s = 0.0
         for i in range(O):
             z[R + i] = x_out[k, i]
@@ -310,43 +457,23 @@ def cycle_kernel(w, m_out, pm, row_ptr, col, val, gain, bias, u, d, has_d, x_out
                 for i in range(O):
                     e[i] = out[i] - d[t, i]
                     ei = np.float64(e[i])
-                    s = fma(ei, ei, s)
+                    if i < n_sq:  # the C compiler's vectorised part: square, then add
+                        s = s + ei * ei
+                    else:
+                        s = fma(ei, ei, s)
             if use_b and has_d:  # BPDC on the output rows, with the weights before the update
-                for j in range(len(lanes)):
-                    lanes[j] = 0.0
-                L = lanes.shape[0]
-                nv = (P // L) * L
-                for j0 in range(0, nv, L):
-                    for q in range(L):
-                        j = j0 + q
-                        lanes[q] = fma(z[j] * z[j], pm[k, j], lanes[q])
-                for j in range(nv, P):
-                    lanes[0] = fma(z[j] * z[j], pm[k, j], lanes[0])
-                norm = dt.type(0.0)
-                for q in range(L):
-                    norm += lanes[q]
-                norm += eps
                 alpha = dt.type(-(lr_b[t] * hyper[k, 0]))
-                for i in range(O):
-                    g = e[i]
-                    if feedback and has_prev[k]:  # vectorised part: multiply, then subtract
-                        for s2 in range(n_fb):
-                            g = g - w[k, i, R + s2] * e_prev[k, s2]
-                        for s2 in range(n_fb, O):
-                            g = fma(-w[k, i, R + s2], e_prev[k, s2], g)
-                    cf[i] = alpha * (g / norm)
-                for i in range(O):
-                    ci = cf[i]
-                    for j in range(P):
-                        w[k, i, j] = fma(ci, z[j], w[k, i, j]) * m_out[k, i, j]
+                use_prev = False
+                if feedback:
+                    if has_prev[k]:
+                        use_prev = True
+                _bpdc_coef(w, k, z, e, e_prev[k], use_prev, pm, R, O, P, alpha,
+                           eps, lanes, n_fb, cf)  # fmt: skip
+                _bpdc_apply(w, k, m_out, z, cf, O, P)
             if use_i:  # IP on gain and bias, with x = xr, y = the new activity
                 eta = dt.type(lr_i[t] * hyper[k, 1])
-                for i in range(M):
-                    tt = yk[i] - h
-                    q = fma(inv_mu * tt, tt, c)
-                    qa = fma(xr[i], q, one / gain[k, i])
-                    gain[k, i] = _clip(fma(eta, qa, gain[k, i]), amin, amax)
-                    bias[k, i] = _clip(fma(eta, q, bias[k, i]), -bmax, bmax)
+                _ip_units(gain, bias, k, xr.reshape(1, M), yk.reshape(1, M), eta, h, c, inv_mu,
+                          amin, amax, bmax)  # fmt: skip
             if t == T - 1:
                 for j in range(P):
                     z_last[k, j] = z[j]
