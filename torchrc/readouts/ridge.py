@@ -1,12 +1,15 @@
 """Ridge regression readout (Tikhonov-regularised least squares), closed form.
 
-With the design matrix ``X = [x, 1]`` ``(n, F + 1)`` (the column of ones only with a bias)::
+With the states ``x`` ``(n, F)``, targets ``Y`` ``(n, O)`` and an unregularised bias::
 
-    [W | b]^T = (X^T X + alpha diag(1, ..., 1, 0))^{-1} X^T Y
+    W^T = (Xc^T Xc + alpha I)^{-1} Xc^T Yc,     b = mean(Y) - W mean(x)
 
-(the bias is not regularised). ``fit`` solves it in float64 with ``torch.linalg.solve`` on the
-``(F + 1)^2`` normal equations; ``partial_fit`` accumulates ``X^T X`` and ``X^T Y`` over calls
-(sequences too long for memory) and re-solves.
+where ``Xc``, ``Yc`` are the centred data (without a bias: ``Xc = x``, ``Yc = Y``, no means).
+Centring before forming the normal equations keeps them well conditioned (a constant offset of
+the states would otherwise enter ``X^T X`` squared). ``fit`` solves them in float64 by Cholesky
+(``torch.linalg.solve`` where that fails); ``partial_fit`` accumulates the means and centred
+co-moments over calls (Chan et al.'s pairwise update: each batch is centred on its own mean,
+then merged), so a long series in pieces gives the same solution as one ``fit``.
 """
 
 from __future__ import annotations
@@ -38,49 +41,64 @@ class Ridge(Readout):
         if not (math.isfinite(alpha) and alpha >= 0):
             raise ReadoutError(f"alpha must be finite and >= 0, got {alpha}")
         self.alpha = float(alpha)
-        self.xtx = self.xty = None
-
-    def _design(self, x: torch.Tensor) -> torch.Tensor:
-        x = x.to(torch.float64)
-        return torch.cat([x, x.new_ones(x.shape[0], 1)], dim=1) if self.use_bias else x
+        self.xtx = self.xty = self.mx = self.my = None
+        self.n = 0
 
     def _accumulate(self, x: torch.Tensor, y: torch.Tensor) -> None:
-        X = self._design(x)
-        y = y.to(torch.float64)
-        if self.xtx is None:
-            self.xtx, self.xty = X.T @ X, X.T @ y
+        x, y = x.to(torch.float64), y.to(torch.float64)
+        n = x.shape[0]
+        if self.use_bias:
+            mx, my = x.mean(0), y.mean(0)
+            xc, yc = x - mx, y - my
         else:
-            if self.xtx.shape[0] != X.shape[1] or self.xty.shape[1] != y.shape[1]:
-                raise ReadoutError("partial_fit data do not match the shapes accumulated so far")
-            self.xtx += X.T @ X
-            self.xty += X.T @ y
+            mx, my = x.new_zeros(x.shape[1]), y.new_zeros(y.shape[1])
+            xc, yc = x, y
+        cxx, cxy = xc.T @ xc, xc.T @ yc
+        if self.xtx is None:
+            self.n, self.mx, self.my, self.xtx, self.xty = n, mx, my, cxx, cxy
+            return
+        if self.xtx.shape[0] != x.shape[1] or self.xty.shape[1] != y.shape[1]:
+            raise ReadoutError("partial_fit data do not match the shapes accumulated so far")
+        if self.use_bias:  # merge two centred batches
+            N = self.n + n
+            dx, dy = mx - self.mx, my - self.my
+            f = self.n * n / N
+            self.xtx += cxx + f * torch.outer(dx, dx)
+            self.xty += cxy + f * torch.outer(dx, dy)
+            self.mx = self.mx + dx * (n / N)
+            self.my = self.my + dy * (n / N)
+            self.n = N
+        else:
+            self.xtx += cxx
+            self.xty += cxy
+            self.n += n
 
     def _solve(self) -> None:
-        F1 = self.xtx.shape[0]
-        reg = torch.full((F1,), self.alpha, dtype=torch.float64)
-        if self.use_bias:
-            reg[-1] = 0.0
-        A = self.xtx + torch.diag(reg)
-        try:
-            sol = torch.linalg.solve(A, self.xty)
-        except RuntimeError as exc:  # torch.linalg.LinAlgError is a RuntimeError
-            raise ReadoutError(f"the ridge problem is singular (alpha={self.alpha}): raise alpha "
-                               "or check for constant or repeated states") from exc
+        F = self.xtx.shape[0]
+        A = self.xtx + self.alpha * torch.eye(F, dtype=torch.float64)
+        L, info = torch.linalg.cholesky_ex(A)
+        if int(info) == 0:
+            sol = torch.cholesky_solve(self.xty, L)
+        else:
+            try:
+                sol = torch.linalg.solve(A, self.xty)
+            except RuntimeError as exc:  # torch.linalg.LinAlgError is a RuntimeError
+                raise ReadoutError(f"the ridge problem is singular (alpha={self.alpha}): raise "
+                                   "alpha or check for constant or repeated states") from exc
         if not torch.isfinite(sol).all() or (self.alpha == 0 and
                                              torch.linalg.cond(A) > 1e15):  # fmt: skip
             raise ReadoutError(f"the ridge problem is singular (alpha={self.alpha}): raise alpha "
                                "or check for constant or repeated states")
-        F = F1 - 1 if self.use_bias else F1
         self._init(F, sol.shape[1])
-        self.weight = sol[:F].T.contiguous()
+        self.weight = sol.T.contiguous()
         if self.use_bias:
-            self.bias = sol[F].contiguous()
+            self.bias = (self.my - self.weight @ self.mx).contiguous()
 
     def fit(self, states, targets, washout: int = 0) -> Ridge:
         """Fit on ``states (T, F)``/``(T, B, F)`` and ``targets`` after ``washout`` steps
         (drops anything accumulated before). Returns self."""
         x, y = as_rows(states, targets, washout)
-        self.xtx = self.xty = None
+        self.xtx = self.xty = self.mx = self.my = None
         self._accumulate(x, y)
         self._solve()
         return self

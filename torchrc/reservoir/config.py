@@ -11,6 +11,8 @@ A :class:`ReservoirConfig` holds the reservoir-computing knobs of :class:`torchr
     input_connectivity fraction of present input->reservoir connections
     feedback          outputs feed back into the reservoir (feedback_scaling, its half-width)
     readout_bias      a bias b_out on every output
+    readout_inputs    the outputs also read the (encoded) input: y_out = W_out [u, y] + b_out
+                      (input passthrough; "after" only, zero-initialised connections)
     readout           "after": y_out(k+1) = W_out [u(k), y_out(k), y(k+1)] + b_out (echo-state
                       readout of the new state); "before": y_out(k+1) = W_out [u(k), y_out(k),
                       y(k)] (the paper's eq. 2, the outputs are neurons of the network)
@@ -56,6 +58,7 @@ class ReservoirConfig:
     feedback_scaling: float = 1.0
     readout_bias: bool = True
     readout: str = "after"
+    readout_inputs: bool = False
     state_init: str = "zeros"
 
     def __post_init__(self) -> None:
@@ -77,6 +80,9 @@ class ReservoirConfig:
                 f"activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
         if self.readout not in ("after", "before"):
             raise ReservoirConfigError(f"readout must be 'after' or 'before', got {self.readout!r}")
+        if self.readout_inputs and self.readout != "after":
+            raise ReservoirConfigError("readout_inputs needs readout='after' (with 'before' the "
+                                       "inputs reach the outputs through Table I's blocks)")
         if self.state_init not in ("zeros", "random"):
             raise ReservoirConfigError(
                 f"state_init must be 'zeros' or 'random', got {self.state_init!r}")
@@ -104,7 +110,8 @@ class ReservoirConfig:
             ir["input_reservoir"] = self.input_scaling
         if self.readout == "after":  # echo-state readout: dense from the reservoir, zero start
             sp["reservoir_output"], ir["reservoir_output"] = 1.0, 0.0
-            sp["input_output"], ir["input_output"] = 0.0, 0.0
+            sp["input_output"] = 1.0 if self.readout_inputs else 0.0
+            ir["input_output"] = 0.0
             sp["output_output"] = 0.0
             sp["output_reservoir"] = 1.0 if self.feedback else 0.0
             ir["output_reservoir"] = self.feedback_scaling

@@ -30,7 +30,9 @@ class GeneralPlan:
         O, K = res.n_outputs, res.n_networks
         w = res.weight.detach()
         rows = fixed_rows(w[:, O:])
-        self.row_ptr, self.col = rows.row_ptr.numpy(), rows.col.numpy()
+        # unsigned indices: the kernel's inner loop then has no negative-index wraparound
+        self.row_ptr = rows.row_ptr.numpy().astype(np.uint64)
+        self.col = rows.col.numpy().astype(np.uint32)
         self.val = rows.val.numpy()
         self.w_out = w[:, :O].numpy()
         ob = res.out_bias

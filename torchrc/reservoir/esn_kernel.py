@@ -23,7 +23,38 @@ import numpy as np
 
 from torchrc.jit import njit
 
-__all__ = ["run_kernel"]
+__all__ = ["reservoir_update", "run_kernel"]
+
+
+@njit
+def reservoir_update(z, zoff, row_ptr, col, val, base, gain, bias, leak, act, xr, yn):
+    """The new reservoir activities of one state: ``yn (M,)`` and net inputs ``xr (M,)``.
+
+    z (P,) the presynaptic vector ``[u_enc, y_O, y]``; the old activities are ``z[zoff:]``;
+    CSR rows ``base ... base + M - 1`` (``row_ptr`` uint64, ``col`` uint32: unsigned indices
+    spare numba's negative-index wraparound in the inner loop); gain, bias (M,) of this network.
+    """
+    M = yn.shape[0]
+    zero = z.dtype.type(0.0)
+    one = z.dtype.type(1.0)
+    a = z.dtype.type(leak)
+    for i in range(M):
+        x = zero
+        for p in range(row_ptr[base + i], row_ptr[base + i + 1]):  # unsigned: no wraparound
+            x += val[p] * z[col[p]]
+        xr[i] = x
+        v = gain[i] * x + bias[i]
+        if act == 0:
+            f = one / (one + math.exp(-v))
+        elif act == 1:
+            f = math.tanh(v)
+        else:
+            f = v
+        if leak == 1.0:
+            yn[i] = f
+        else:
+            yo = z[zoff + i]
+            yn[i] = yo + a * (f - yo)
 
 
 @njit
@@ -47,8 +78,6 @@ def run_kernel(u, closed_from, centre, scale, row_ptr, col, val, w_out, out_bias
     xr = np.empty(M, dtype=x_out.dtype)
     yn = np.empty(M, dtype=x_out.dtype)
     o = np.empty(O, dtype=x_out.dtype)
-    one = x_out.dtype.type(1.0)
-    a = x_out.dtype.type(leak)
     for k in range(K):
         for b in range(B):
             for i in range(O):
@@ -63,32 +92,8 @@ def run_kernel(u, closed_from, centre, scale, row_ptr, col, val, w_out, out_bias
                 else:
                     for r in range(R):
                         z[r] = (u[t, bu, r] - centre[r]) / scale[r]
-                base = k * M
-                for i in range(M):
-                    a0 = x_out.dtype.type(0.0)
-                    a1 = x_out.dtype.type(0.0)
-                    p = row_ptr[base + i]
-                    e = row_ptr[base + i + 1]
-                    while p + 1 < e:
-                        a0 += val[p] * z[col[p]]
-                        a1 += val[p + 1] * z[col[p + 1]]
-                        p += 2
-                    if p < e:
-                        a0 += val[p] * z[col[p]]
-                    x = a0 + a1
-                    xr[i] = x
-                    v = gain[k, i] * x + bias[k, i]
-                    if act == 0:
-                        f = one / (one + math.exp(-v))
-                    elif act == 1:
-                        f = math.tanh(v)
-                    else:
-                        f = v
-                    if leak == 1.0:
-                        yn[i] = f
-                    else:
-                        yo = z[R + O + i]
-                        yn[i] = yo + a * (f - yo)
+                reservoir_update(z, R + O, row_ptr, col, val, k * M, gain[k], bias[k], leak, act,
+                                 xr, yn)
                 if readout_after:
                     for i in range(M):
                         z[R + O + i] = yn[i]

@@ -76,7 +76,8 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
     n_reservoir : int
         ``M``, number of Fermi reservoir neurons (500); ``N = O + M``.
     spectral_radius, leak_rate, input_scaling, bias, activation, connectivity,
-    input_connectivity, feedback, feedback_scaling, readout_bias, readout, state_init
+    input_connectivity, feedback, feedback_scaling, readout_bias, readout, state_init,
+    readout_inputs
         The reservoir-computing knobs (:class:`~torchrc.reservoir.config.ReservoirConfig`).
         ``spectral_radius`` rescales the recurrent block at construction (its effective value:
         :meth:`effective_spectral_radius`); ``bias`` draws the initial neuron biases uniform in
@@ -135,6 +136,7 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
         readout_bias: bool = True,
         readout: str = "after",
         state_init: str = "zeros",
+        readout_inputs: bool = False,
         sparseness: Mapping[str, float] | None = None,
         init_range: Mapping[str, float] | None = None,
         seed: SeedLike = 0,
@@ -162,7 +164,7 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
             bias=bias, activation=activation, connectivity=connectivity,
             input_connectivity=input_connectivity, feedback=bool(feedback),
             feedback_scaling=feedback_scaling, readout_bias=bool(readout_bias), readout=readout,
-            state_init=state_init)  # fmt: skip
+            state_init=state_init, readout_inputs=bool(readout_inputs))  # fmt: skip
         sp_table, ir_table = self.config.tables()
         self.sparseness = merge_table("sparseness", sparseness, sp_table, 0.0, 1.0)
         self.init_range = merge_table("init_range", init_range, ir_table, 0.0,
@@ -527,4 +529,8 @@ class Reservoir(ReservoirViews, ReservoirRuns, nn.Module):
             plan = self._fast.get(self) if u_enc.dtype == self._st.x_out.dtype else None
         if plan is not None and self.config.paper_form:
             return fast.run_sequence(self._st, plan, u_enc[:, 0].contiguous())
+        if u_enc.ndim == 3 and not self.config.paper_form and not u_enc.requires_grad:
+            gplan = self.general_plan() if u_enc.dtype == self._st.x_out.dtype else None
+            if gplan is not None:  # the general form: one native call
+                return native_run(self._st, gplan, u_enc, encoded=True)[0]
         return torch.stack([self.advance(u_t) for u_t in u_enc])

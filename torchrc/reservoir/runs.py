@@ -215,15 +215,20 @@ class ReservoirRuns:
     def set_readout(self, readout) -> None:
         """Install a fitted readout (:mod:`torchrc.readouts`) as the network's output rows.
 
-        ``readout.weight`` (O, M) goes to the connections reservoir -> outputs, its bias to
-        ``out_bias``; afterwards :meth:`step`, :meth:`forward` and :meth:`generate` produce the
-        readout's outputs (the state needs the general form's readout of the new state).
+        ``readout.weight`` (O, M) (reservoir states) or, with ``readout_inputs=True``, (O, R + M)
+        (the encoded input first, then the states: what :meth:`features` builds) goes to the
+        connections into the outputs, its bias to ``out_bias``; afterwards :meth:`step`,
+        :meth:`forward` and :meth:`generate` produce the readout's outputs (the state needs the
+        general form's readout of the new state).
         """
         W = torch.as_tensor(readout.weight)
         O, M, R = self.n_outputs, self.n_reservoir, self.n_inputs
-        if tuple(W.shape) != (O, M):
-            raise ValueError(f"readout weight must be ({O}, {M}) (outputs x reservoir states), "
-                             f"got {tuple(W.shape)}")
+        with_u = self.config.readout_inputs
+        shapes = [(O, M)] + ([(O, R + M)] if with_u else [])
+        if tuple(W.shape) not in shapes:
+            raise ValueError(f"readout weight must be {' or '.join(map(str, shapes))} (outputs x "
+                             f"{'[inputs,] ' if with_u else ''}reservoir states), got "
+                             f"{tuple(W.shape)}")
         if self.config.readout != "after":
             raise ValueError("set_readout needs readout='after' (the outputs read the new state)")
         cols = slice(R + O, R + O + M)
@@ -233,11 +238,22 @@ class ReservoirRuns:
         if b is not None and self.out_bias is None:
             raise ValueError("the readout has a bias but the Reservoir has readout_bias=False")
         version = tensor_version(self.weight)
-        self.weight[:, :O, cols] = W.to(self.weight)
+        self.weight[:, :O, cols] = W[:, -M:].to(self.weight)
         self.weight[:, :O, :R + O] = 0.0
+        if W.shape[1] == R + M:
+            self.weight[:, :O, :R] = W[:, :R].to(self.weight)
         self.outputs_updated(version)
         if self.out_bias is not None:
             self.out_bias.copy_(torch.zeros(O) if b is None else torch.as_tensor(b))
+
+    def features(self, u, states) -> torch.Tensor:
+        """What the outputs read: ``[u_enc, states]`` with ``readout_inputs=True``, else
+        ``states``. u (T, ..., R) raw inputs, states (T, ..., M) from :meth:`run` -> (T, ..., F)."""
+        if not self.config.readout_inputs:
+            return states
+        u = self._signal(u, "u", self.n_inputs, states.ndim)
+        u = self.encode(u).to(states.dtype)
+        return torch.cat([u.expand(*states.shape[:-1], u.shape[-1]), states], dim=-1)
 
     # ------------------------------------------------------------------ fixed-start runs
     def _predict_start(self) -> torch.Tensor:
