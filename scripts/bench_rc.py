@@ -30,8 +30,9 @@ solver centres the sums afterwards and loses precision at these error levels).
 
 Timings (same process, interleaved, best of ``--repeats``): ``fit`` (state collection +
 ridge on the training split), ``run`` (state collection, T = 10 000, N = 500), and per-sample
-online steps through each library's public API (reservoir step + readout update): RLS and LMS
-on both, torchrc's BPDC + IP on the paper's network (``net.step(u, target=d); bpdc.step();
+online steps through each library's public per-sample API (reservoir step + readout update:
+torchrc ``rc.OnlineTrainer.step(u, d)``, reservoirpy ``model.partial_fit`` of one step): RLS and
+LMS on both, torchrc's BPDC + IP on the paper's network (``net.step(u, target=d); bpdc.step();
 ip.step()``) and on an echo-state network.
 
     python scripts/bench_rc.py                         # full run (a few minutes)
@@ -53,6 +54,7 @@ import torch
 
 import torchrc
 from torchrc import datasets, metrics
+from torchrc.rc import OnlineTrainer
 from torchrc.readouts import LMS, RLS, Ridge
 
 ALPHAS = tuple(10.0 ** e for e in range(-12, -3))  # the ridge grid of the one-step tasks
@@ -283,13 +285,13 @@ def timings(args, libs):
     def torchrc_online(readout):
         esn = torchrc.Reservoir(1, 1, N, seed=0, dtype=torch.float64)
         esn.reset_state()
-        step, pf = esn.step, readout.partial_fit
-        st = esn.state
+        trainer = OnlineTrainer(esn, readout)
+        step = trainer.step
+        trainer.step(xt[0], dt_[0])  # compile
 
         def loop():
             for t in range(n):
-                step(xt[t])
-                pf(st.y_res[0, 0], dt_[t])
+                step(xt[t], dt_[t])
         return loop
 
     res["online RLS torchrc"] = best_of(torchrc_online(RLS(forgetting=0.9999, delta=1e-3)),
@@ -349,13 +351,16 @@ def main(argv=None) -> dict:
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--runs", type=int, default=20, help="free runs per test (mg84)")
     p.add_argument("--val-runs", type=int, default=10, help="free runs per tuning trial (mg84)")
-    p.add_argument("--tasks", nargs="+", default=["mg1", "mg84", "narma"])
+    p.add_argument("--tasks", nargs="*", default=["mg1", "mg84", "narma"],
+                   help="tasks to tune and test (none: timings only)")
     p.add_argument("--run-steps", type=int, default=10_000)
     p.add_argument("--online-steps", type=int, default=500)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--no-timings", action="store_true")
     p.add_argument("--quick", action="store_true", help="small smoke run")
     p.add_argument("--out", default=None, help="write the results as JSON here")
+    p.add_argument("--update", action="store_true",
+                   help="keep the other parts of an existing --out file (tasks / timings)")
     args = p.parse_args(argv)
     if args.quick:
         args.units, args.trials, args.seeds, args.runs, args.val_runs = 100, 3, 2, 5, 3
@@ -393,6 +398,15 @@ def main(argv=None) -> dict:
             print(f"\nrun: torchrc {tm['run reservoirpy'] / tm['run torchrc']:.1f}x faster "
                   f"(T = {args.run_steps}, N = {args.units})")
     out["load_average_end"] = os.getloadavg()
+    if args.out and args.update and os.path.exists(args.out):
+        with open(args.out) as f:
+            old = json.load(f)
+        if not args.tasks:
+            out["tasks"] = old.get("tasks", {})
+            out["args_tasks"] = old.get("args")
+        if args.no_timings and "timings" in old:
+            out["timings"] = old["timings"]
+            out["args_timings"] = old.get("args")
     if args.out:
         with open(args.out, "w") as f:
             json.dump(out, f, indent=1)

@@ -5,9 +5,11 @@
     y_hat = torchrc.rc.predict(net, u_test)
 
 Files: ``checks`` (series and washout checks), ``progress`` (tqdm bar, TensorBoard scalars),
-``fit`` (offline: state collection, one washout, readout fit).
+``fit`` (offline: state collection, one washout, readout fit), ``online`` + ``online_kernel``
+(per-sample online training in native code).
 """
 
 from torchrc.rc.fit import collect, fit, predict
+from torchrc.rc.online import OnlineTrainer
 
-__all__ = ["collect", "fit", "predict"]
+__all__ = ["OnlineTrainer", "collect", "fit", "predict"]

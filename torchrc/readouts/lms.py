@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import math
 
-import torch
-
 from torchrc.errors import ReadoutError
 from torchrc.readouts.online import OnlineReadout
 
@@ -43,19 +41,10 @@ class LMS(OnlineReadout):
         if not (math.isfinite(eps) and eps >= 0):
             raise ReadoutError(f"eps must be finite and >= 0, got {eps}")
         self.lr, self.eps = float(lr), float(eps)
-        self._den = torch.empty((), dtype=self.dtype)
+        self.rule = 1 if self.normalised else 0
 
-    def _setup(self, n_aug: int, n_outputs: int) -> None:
-        self._g = torch.empty(n_outputs, dtype=self.dtype)
-
-    def _update(self) -> None:
-        x, e = self._x, self._e
-        if self.normalised:
-            den = self._den
-            torch.dot(x, x, out=den)
-            den.add_(self.eps)
-            e = torch.div(e, den, out=self._g)
-        self.w_aug.addr_(e, x, alpha=self.lr)
+    def constants(self) -> tuple:
+        return (self.lr, self.eps) + super().constants()[2:]
 
 
 class BPDC(LMS):

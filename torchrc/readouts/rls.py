@@ -46,19 +46,12 @@ class RLS(OnlineReadout):
         self.forgetting, self.delta = float(forgetting), float(delta)
         self.register_buffer("P", None)
 
+    rule = 2
+
     def _setup(self, n_aug: int, n_outputs: int) -> None:
         self.P = torch.eye(n_aug, dtype=self.dtype) / self.delta
         self._pi = torch.empty(n_aug, dtype=self.dtype)
         self._k = torch.empty(n_aug, dtype=self.dtype)
-        self._den = torch.empty((), dtype=self.dtype)
 
-    def _update(self) -> None:
-        x, e, P, pi, k, den = self._x, self._e, self.P, self._pi, self._k, self._den
-        torch.mv(P, x, out=pi)
-        torch.dot(x, pi, out=den)
-        den.add_(self.forgetting)
-        torch.div(pi, den, out=k)
-        self.w_aug.addr_(e, k)
-        P.addr_(k, pi, alpha=-1.0)
-        if self.forgetting != 1.0:
-            P.div_(self.forgetting)
+    def constants(self) -> tuple:
+        return (0.0, 0.0, self.forgetting, self.P.numpy(), self._pi.numpy(), self._k.numpy())

@@ -1,0 +1,168 @@
+"""Online training of a readout on a running reservoir, per sample, in native code.
+
+    trainer = torchrc.rc.OnlineTrainer(net, torchrc.readouts.RLS(forgetting=0.9999))
+    for u_t, d_t in stream:
+        y_t = trainer.step(u_t, d_t)        # a-priori prediction, then the readout update
+    trainer.run(u, y, washout=100, epochs=3)   # or a whole series (native loop)
+    trainer.finish()                         # the readout into net, the state back into net
+
+Everything is checked once at construction (a single general-form reservoir with the readout
+of the new state and no output feedback, an online readout: RLS, LMS or BPDC) and every buffer
+is allocated then; :meth:`OnlineTrainer.step` copies ``u``/``d`` into them and makes one native
+call (:func:`torchrc.rc.online_kernel.online_step`: reservoir step + readout update). The
+readout reads what the network's outputs read (``[u_enc, x]`` with ``readout_inputs=True``).
+
+:meth:`OnlineTrainer.run` handles the washout once: the first ``washout`` steps only drive the
+reservoir (one native run), the state after them is kept, and every epoch restarts from it (no
+pass spent on washout per epoch). A tqdm bar shows long runs; ``log_dir`` writes the a-priori
+MSE every ``log_every`` steps to TensorBoard.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from torchrc.errors import DataError, ReadoutError
+from torchrc.rc.checks import as_series, check_washout
+from torchrc.rc.online_kernel import online_run, online_step
+from torchrc.rc.progress import Progress
+from torchrc.readouts.online import OnlineReadout
+
+__all__ = ["OnlineTrainer"]
+
+
+class OnlineTrainer:
+    """Per-sample online training of ``readout`` on ``net`` (see the module docstring).
+
+    Parameters
+    ----------
+    net : torchrc.Reservoir
+        Single network, general (echo-state) form, ``readout="after"``, ``feedback=False``,
+        CPU, float32/float64. Its current state (zeros if none) is where training starts.
+    readout : torchrc.readouts.RLS, LMS or BPDC
+        Fresh or already trained (then its width must match).
+    """
+
+    def __init__(self, net, readout: OnlineReadout) -> None:
+        if not isinstance(readout, OnlineReadout):
+            raise ReadoutError(f"OnlineTrainer needs an online readout (RLS, LMS, BPDC), got "
+                               f"{type(readout).__name__}")
+        cfg = net.config
+        if net.stacked or cfg.paper_form or cfg.readout != "after" or cfg.feedback:
+            raise ReadoutError("OnlineTrainer needs a single echo-state Reservoir with "
+                               "readout='after' and feedback=False")
+        if net.batch_size not in (None, 1):
+            raise ReadoutError(f"OnlineTrainer trains batch 1, the state has batch "
+                               f"{net.batch_size}: call net.reset_state()")
+        if net.batch_size is None:
+            net.reset_state()
+        plan = net.general_plan()
+        if plan is None:
+            raise ReadoutError("OnlineTrainer runs the native kernel: the Reservoir must be on "
+                               "CPU in float32/float64 with native=True")
+        self.net, self.readout = net, readout
+        R, O, M = net.n_inputs, net.n_outputs, net.n_reservoir
+        self.n_in_feat = R if cfg.readout_inputs else 0
+        readout.prepare(self.n_in_feat + M, O)
+        dt = plan.val.dtype
+        if readout.dtype != net.dtype:
+            raise ReadoutError(f"readout dtype {readout.dtype} != reservoir dtype {net.dtype}")
+        st = net.state
+        self.z = np.zeros(R + O + M, dtype=dt)
+        self.z[R + O:] = st.y_res[0, 0].numpy()
+        self.xr, self.yn = np.empty(M, dtype=dt), np.empty(M, dtype=dt)
+        self._u, self._d = np.empty(R, dtype=dt), np.empty(O, dtype=dt)
+        self._plan = plan  # keeps the arrays the kernel reads alive
+        w, xa, db, e, *rule = readout.kernel_args()
+        self._res = (plan.centre, plan.scale, plan.row_ptr, plan.col, plan.val, plan.gain[0],
+                     plan.bias[0], plan.leak, plan.act, self.n_in_feat, self.z, self.xr,
+                     self.yn)  # fmt: skip
+        self._ro = (w, xa, db, e, *rule)
+        self._args = (self._u, self._d) + self._res + self._ro
+        self._step = online_step.entry(*self._args)
+        self._pred = np.empty(O, dtype=dt)
+        self.prediction = torch.from_numpy(self._pred)
+        self.steps = 0
+
+    def _fill(self, v, buf: np.ndarray, name: str) -> None:
+        a = v.detach().numpy() if isinstance(v, torch.Tensor) else np.asarray(v, dtype=buf.dtype)
+        if a.shape != buf.shape:
+            a = a.reshape(-1) if a.size == buf.size else a
+            if a.shape != buf.shape:
+                raise DataError(f"{name} must have shape {buf.shape}, got {a.shape}")
+        buf[:] = a
+
+    def step(self, u, d) -> torch.Tensor:
+        """One sample: drive the reservoir with ``u (R,)``, update the readout towards ``d (O,)``.
+
+        Returns the a-priori prediction ``y = d - e`` ``(O,)`` (a buffer overwritten by the next
+        step: clone it to keep it). DataError (nothing changed) for NaN/inf or a wrong shape.
+        """
+        self._fill(u, self._u, "u")
+        self._fill(d, self._d, "d")
+        code = self._step(*self._args)
+        if code:
+            raise DataError(f"{'u' if code == 1 else 'd'} contains NaN or inf")
+        np.subtract(self._d, self._ro[3], out=self._pred)
+        self.steps += 1
+        return self.prediction
+
+    def run(self, u, y, *, washout: int = 0, epochs: int = 1, chunk: int = 1000,
+            progress: bool | None = None, log_dir: str | Path | None = None,
+            log_every: int = 1000) -> OnlineReadout:  # fmt: skip
+        """Train on a whole series from the current state: the washout once, then ``epochs``
+        passes over ``u[washout:]``, each from the state after the washout. Returns the readout.
+
+        ``log_dir``: TensorBoard scalar ``online/mse`` (a-priori, mean over ``log_every`` steps).
+        """
+        u = as_series(u, "u", self.net.n_inputs).to(self.net.dtype)
+        y = as_series(y, "y", self.net.n_outputs).to(self.net.dtype)
+        if y.shape[0] != u.shape[0]:
+            raise DataError(f"u has {u.shape[0]} steps but y has {y.shape[0]}")
+        washout = check_washout(washout, u.shape[0])
+        if isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1:
+            raise DataError(f"epochs must be a positive int, got {epochs!r}")
+        chunk = max(1, min(int(chunk), int(log_every)))
+        O = self.net.n_outputs
+        if washout:
+            self._drive(u[:washout])
+        start = self.z.copy()
+        un, yn = u[washout:].numpy(), y[washout:].numpy()
+        T = un.shape[0]
+        sq = np.empty(T, dtype=self.z.dtype)
+        with Progress(T * epochs, "online training", progress, log_dir) as bar:
+            for ep in range(epochs):
+                self.z[:] = start
+                for s in range(0, T, chunk):
+                    bad = online_run(un[s: s + chunk], yn[s: s + chunk], sq[s: s + chunk],
+                                     *self._res, *self._ro)  # fmt: skip
+                    if bad >= 0:  # as_series checked: cannot happen, kept as a guard
+                        raise DataError(f"non-finite data at step {washout + s + bad}")
+                    bar.update(min(chunk, T - s))
+                    done = ep * T + s + min(chunk, T - s)
+                    if bar.writer is not None and (done % log_every == 0 or s + chunk >= T):
+                        bar.scalar("online/mse", float(sq[s: s + chunk].mean()) / O, done)
+                self.steps += T
+        return self.readout
+
+    def _drive(self, u: torch.Tensor) -> None:
+        """Run the reservoir on ``u`` without updates (the washout), from the trainer's state."""
+        self._sync_net()
+        self.net.run(u)
+        R, O = self.net.n_inputs, self.net.n_outputs
+        self.z[R + O:] = self.net.state.y_res[0, 0].numpy()
+
+    def _sync_net(self) -> None:
+        R, O = self.net.n_inputs, self.net.n_outputs
+        x0 = torch.from_numpy(self.z[R:].copy()).to(self.net.dtype).view(1, 1, -1)
+        x0[..., :O] = 0.0
+        self.net.reset_state(1, x0=x0)
+
+    def finish(self) -> OnlineReadout:
+        """Install the readout into ``net`` (``set_readout``) and give it the trainer's state."""
+        self._sync_net()
+        self.net.set_readout(self.readout)
+        return self.readout
