@@ -39,16 +39,17 @@ _LAZY = {
     "load_model": "torchrc.models",
     "load_robot": "torchrc.robot",
     "metrics": "torchrc.metrics",
+    "rc": "torchrc.rc",
     "readouts": "torchrc.readouts",
     "tool_tip_error": "torchrc.robot",
 }
 
 __all__ = ["BPDC", "HybridIK", "IntrinsicPlasticity", "Reservoir", "ReservoirIK", "ToolKinematics",
            "WholeBodyController", "__version__", "data", "datasets", "errors", "load_model",
-           "load_robot", "metrics", "readouts", "tool_tip_error"]
+           "load_robot", "metrics", "rc", "readouts", "tool_tip_error"]
 
 if TYPE_CHECKING:  # static analysers and IDEs see the real names
-    from torchrc import data, datasets, errors, metrics, readouts
+    from torchrc import data, datasets, errors, metrics, rc, readouts
     from torchrc.hybrid import HybridIK
     from torchrc.models import ReservoirIK, load_model
     from torchrc.optim import BPDC, IntrinsicPlasticity

@@ -6,10 +6,14 @@
 
 Files: ``checks`` (series and washout checks), ``progress`` (tqdm bar, TensorBoard scalars),
 ``fit`` (offline: state collection, one washout, readout fit), ``online`` + ``online_kernel``
-(per-sample online training in native code).
+(per-sample online training in native code), ``saving`` (one file, ``weights_only=True``),
+``export`` (TorchScript / torch.export / ONNX of a trained step).
 """
 
+from torchrc.rc.export import ESNStep, export_esn_step
 from torchrc.rc.fit import collect, fit, predict
 from torchrc.rc.online import OnlineTrainer
+from torchrc.rc.saving import load, save
 
-__all__ = ["OnlineTrainer", "collect", "fit", "predict"]
+__all__ = ["ESNStep", "OnlineTrainer", "collect", "export_esn_step", "fit", "load", "predict",
+           "save"]
