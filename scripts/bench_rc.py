@@ -360,7 +360,7 @@ def main(argv=None) -> dict:
     p.add_argument("--quick", action="store_true", help="small smoke run")
     p.add_argument("--out", default=None, help="write the results as JSON here")
     p.add_argument("--update", action="store_true",
-                   help="keep the other parts of an existing --out file (tasks / timings)")
+                   help="merge into an existing --out file (its other tasks and timings stay)")
     args = p.parse_args(argv)
     if args.quick:
         args.units, args.trials, args.seeds, args.runs, args.val_runs = 100, 3, 2, 5, 3
@@ -398,15 +398,19 @@ def main(argv=None) -> dict:
             print(f"\nrun: torchrc {tm['run reservoirpy'] / tm['run torchrc']:.1f}x faster "
                   f"(T = {args.run_steps}, N = {args.units})")
     out["load_average_end"] = os.getloadavg()
-    if args.out and args.update and os.path.exists(args.out):
+    part = {"args": vars(args), "load_average": [out["load_average_start"],
+                                                 out["load_average_end"]],
+            "parts": list(args.tasks) + ([] if args.no_timings else ["timings"])}
+    out["runs"] = [part]
+    if args.out and args.update and os.path.exists(args.out):  # merge into the earlier runs
         with open(args.out) as f:
             old = json.load(f)
-        if not args.tasks:
-            out["tasks"] = old.get("tasks", {})
-            out["args_tasks"] = old.get("args")
+        out["tasks"] = {**old.get("tasks", {}), **out["tasks"]}
         if args.no_timings and "timings" in old:
             out["timings"] = old["timings"]
-            out["args_timings"] = old.get("args")
+        first = [{"args": old.get("args"), "parts": list(old.get("tasks", {})),
+                  "load_average": [old.get("load_average_start"), old.get("load_average_end")]}]
+        out["runs"] = old.get("runs", first) + [part]
     if args.out:
         with open(args.out, "w") as f:
             json.dump(out, f, indent=1)

@@ -126,8 +126,8 @@ def test_generate_feeds_outputs_back(native):
     net.reset_state()
     for t in range(100):
         out = net.step(u[t])
-    ref = []
-    for _ in range(5):
+    ref = [out]  # the last warm-up output predicts u[100]; then 4 closed-loop steps
+    for _ in range(4):
         out = net.step(out)
         ref.append(out)
     torch.testing.assert_close(y, torch.stack(ref), rtol=1e-12, atol=1e-12)

@@ -167,12 +167,15 @@ class ReservoirRuns:
 
         Needs ``n_inputs == n_outputs`` and a trained readout (:meth:`set_readout` or an online
         rule). ``warmup`` (T_w, R): raw inputs driven first (teacher forcing; the state continues
-        from the current one, zeros if none), whose last output is the first generated input;
-        without it the generation continues from the current state and output.
+        from the current one, zeros if none); the output of the last warm-up step (the
+        prediction of the sample after the warm-up) is the first generated value and the input
+        of the first closed-loop step, so ``n - 1`` closed-loop steps follow. Without it the
+        generation continues from the current state and output: ``n`` closed-loop steps.
 
         Returns
         -------
-        y : (n, O) the ``n`` generated outputs (single network, batch 1).
+        y : (n, O) the ``n`` generated outputs (single network, batch 1); with ``warmup``,
+        ``y[0]`` predicts the sample after ``warmup[-1]``.
         """
         if self.n_inputs != self.n_outputs:
             raise ValueError(f"generate feeds outputs back as inputs: needs n_inputs == "
@@ -187,7 +190,7 @@ class ReservoirRuns:
             if w.ndim != 2 or w.shape[0] < 1:
                 raise ValueError(f"warmup must be (T_w, {R}) with T_w >= 1, got {tuple(w.shape)}")
             self._ensure_state(1)
-            u = torch.cat([w, w.new_zeros(n, R)]).unsqueeze(1)
+            u = torch.cat([w, w.new_zeros(n - 1, R)]).unsqueeze(1)
             start = w.shape[0]
         else:
             if self.batch_size is None:
@@ -206,7 +209,7 @@ class ReservoirRuns:
                 prev = self.advance(u_t, encode=True)[0]
                 outs.append(prev)
             outs = torch.stack(outs).unsqueeze(1)  # (T, K=1, B=1, O)
-        y = outs[start:, 0, 0]
+        y = outs[start - 1 if warmup is not None else 0:, 0, 0]
         if not torch.isfinite(y).all():
             raise FloatingPointError("generate: the closed loop diverged (non-finite outputs)")
         return y.contiguous()
