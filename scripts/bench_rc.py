@@ -21,7 +21,9 @@ continuing the training run's state. Tuning budget: ``--trials`` optuna TPE tria
 input scaling (0.01-5, log) and bias scaling (0-2), scored on the validation split with weight
 seed 0; for the one-step tasks every trial also picks the best ridge alpha of the grid
 1e-12 ... 1e-4 (one state run, 9 ridge fits), for ``mg84`` alpha is a searched parameter
-(1e-12-1e-2, log; ``--val-runs`` free runs per trial). The best configuration of each library
+(1e-12-1e-2, log; ``--val-runs`` free runs per trial; with ``--tune-seeds n`` a trial
+scores the worst of weight seeds 0 ... n-1, so a configuration whose free run diverges for
+some weights is not picked). The best configuration of each library
 is then refitted on fit + validation with ``--seeds`` weight seeds and scored on the test split:
 NRMSE mean +- std. Weight distributions are each library's own (torchrc: uniform W, W_in and
 biases; reservoirpy: normal W, Bernoulli W_in, uniform biases via ``mat_gen.uniform``);
@@ -225,9 +227,9 @@ def tune_and_test(lib, task, data, args):
 
     def objective(trial):
         cfg = suggest(trial, task)
-        if task == "mg84":
-            return free_run_score(lib, data, cfg, 0, args.units, data["fit"], data["val"],
-                                  args.val_runs)  # fmt: skip
+        if task == "mg84":  # the worst of --tune-seeds weight seeds (1: seed 0 alone)
+            return max(free_run_score(lib, data, cfg, s, args.units, data["fit"], data["val"],
+                                      args.val_runs) for s in range(args.tune_seeds))  # fmt: skip
         scores, _ = one_step_scores(lib, data, cfg, 0, args.units, data["fit"], data["val"],
                                     ALPHAS)  # fmt: skip
         a = min(scores, key=scores.get)
@@ -348,6 +350,8 @@ def main(argv=None) -> dict:
     p.add_argument("--units", type=int, default=500)
     p.add_argument("--trials", type=int, default=30)
     p.add_argument("--tune-seed", type=int, default=0)
+    p.add_argument("--tune-seeds", type=int, default=1,
+                   help="mg84: a trial scores the worst of this many weight seeds")
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--runs", type=int, default=20, help="free runs per test (mg84)")
     p.add_argument("--val-runs", type=int, default=10, help="free runs per tuning trial (mg84)")
