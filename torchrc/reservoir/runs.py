@@ -167,12 +167,15 @@ class ReservoirRuns:
 
         Needs ``n_inputs == n_outputs`` and a trained readout (:meth:`set_readout` or an online
         rule). ``warmup`` (T_w, R): raw inputs driven first (teacher forcing; the state continues
-        from the current one, zeros if none), whose last output is the first generated input;
-        without it the generation continues from the current state and output.
+        from the current one, zeros if none); the output of the last warm-up step (the
+        prediction of the sample after the warm-up) is the first generated value and the input
+        of the first closed-loop step, so ``n - 1`` closed-loop steps follow. Without it the
+        generation continues from the current state and output: ``n`` closed-loop steps.
 
         Returns
         -------
-        y : (n, O) the ``n`` generated outputs (single network, batch 1).
+        y : (n, O) the ``n`` generated outputs (single network, batch 1); with ``warmup``,
+        ``y[0]`` predicts the sample after ``warmup[-1]``.
         """
         if self.n_inputs != self.n_outputs:
             raise ValueError(f"generate feeds outputs back as inputs: needs n_inputs == "
@@ -187,7 +190,7 @@ class ReservoirRuns:
             if w.ndim != 2 or w.shape[0] < 1:
                 raise ValueError(f"warmup must be (T_w, {R}) with T_w >= 1, got {tuple(w.shape)}")
             self._ensure_state(1)
-            u = torch.cat([w, w.new_zeros(n, R)]).unsqueeze(1)
+            u = torch.cat([w, w.new_zeros(n - 1, R)]).unsqueeze(1)
             start = w.shape[0]
         else:
             if self.batch_size is None:
@@ -206,7 +209,7 @@ class ReservoirRuns:
                 prev = self.advance(u_t, encode=True)[0]
                 outs.append(prev)
             outs = torch.stack(outs).unsqueeze(1)  # (T, K=1, B=1, O)
-        y = outs[start:, 0, 0]
+        y = outs[start - 1 if warmup is not None else 0:, 0, 0]
         if not torch.isfinite(y).all():
             raise FloatingPointError("generate: the closed loop diverged (non-finite outputs)")
         return y.contiguous()
@@ -215,15 +218,20 @@ class ReservoirRuns:
     def set_readout(self, readout) -> None:
         """Install a fitted readout (:mod:`torchrc.readouts`) as the network's output rows.
 
-        ``readout.weight`` (O, M) goes to the connections reservoir -> outputs, its bias to
-        ``out_bias``; afterwards :meth:`step`, :meth:`forward` and :meth:`generate` produce the
-        readout's outputs (the state needs the general form's readout of the new state).
+        ``readout.weight`` (O, M) (reservoir states) or, with ``readout_inputs=True``, (O, R + M)
+        (the encoded input first, then the states: what :meth:`features` builds) goes to the
+        connections into the outputs, its bias to ``out_bias``; afterwards :meth:`step`,
+        :meth:`forward` and :meth:`generate` produce the readout's outputs (the state needs the
+        general form's readout of the new state).
         """
         W = torch.as_tensor(readout.weight)
         O, M, R = self.n_outputs, self.n_reservoir, self.n_inputs
-        if tuple(W.shape) != (O, M):
-            raise ValueError(f"readout weight must be ({O}, {M}) (outputs x reservoir states), "
-                             f"got {tuple(W.shape)}")
+        with_u = self.config.readout_inputs
+        shapes = [(O, M)] + ([(O, R + M)] if with_u else [])
+        if tuple(W.shape) not in shapes:
+            raise ValueError(f"readout weight must be {' or '.join(map(str, shapes))} (outputs x "
+                             f"{'[inputs,] ' if with_u else ''}reservoir states), got "
+                             f"{tuple(W.shape)}")
         if self.config.readout != "after":
             raise ValueError("set_readout needs readout='after' (the outputs read the new state)")
         cols = slice(R + O, R + O + M)
@@ -233,11 +241,22 @@ class ReservoirRuns:
         if b is not None and self.out_bias is None:
             raise ValueError("the readout has a bias but the Reservoir has readout_bias=False")
         version = tensor_version(self.weight)
-        self.weight[:, :O, cols] = W.to(self.weight)
+        self.weight[:, :O, cols] = W[:, -M:].to(self.weight)
         self.weight[:, :O, :R + O] = 0.0
+        if W.shape[1] == R + M:
+            self.weight[:, :O, :R] = W[:, :R].to(self.weight)
         self.outputs_updated(version)
         if self.out_bias is not None:
             self.out_bias.copy_(torch.zeros(O) if b is None else torch.as_tensor(b))
+
+    def features(self, u, states) -> torch.Tensor:
+        """What the outputs read: ``[u_enc, states]`` with ``readout_inputs=True``, else
+        ``states``. u (T, ..., R) raw inputs, states (T, ..., M) from :meth:`run` -> (T, ..., F)."""
+        if not self.config.readout_inputs:
+            return states
+        u = self._signal(u, "u", self.n_inputs, states.ndim)
+        u = self.encode(u).to(states.dtype)
+        return torch.cat([u.expand(*states.shape[:-1], u.shape[-1]), states], dim=-1)
 
     # ------------------------------------------------------------------ fixed-start runs
     def _predict_start(self) -> torch.Tensor:
