@@ -1,78 +1,168 @@
-"""Per-robot presets: tune a config on a robot's hold-out data, then compare the tuned config with
-the default on that robot's test sweeps (which the search never saw).
+"""Per-robot presets: tune each config on a robot's hold-out data (``torchrc tune``, the shipped
+default enqueued as the first trial), then measure the default and the tuned config on that
+robot's test sweeps (which the search never saw).
 
-    python scripts/tune_presets.py [--robots talos icub g1] [--config reservoir] [--trials 12]
-                                   [--workers 2] [--seeds 0 1] [--out runs/presets]
+    python scripts/tune_presets.py [--robots talos icub g1] [--configs reservoir mlp]
+                                   [--trials reservoir=10 mlp=3] [--seeds 0 1]
+                                   [--out runs/presets] [--write]
 
-For each robot: ``torchrc tune --config CONFIG --robot ROBOT`` (study ``CONFIG-ROBOT`` in
-``<out>/optuna.db``), then the default config, the tuned one and the default MLP are trained with
-``--seeds`` and evaluated on every sweep. Prints, per robot, the issue's targets: spatial r = 20 cm
-(2x) and tool 15 cm (3x) errors divided by the robot's scale (ASIMO's: 2.67 and 2.57 cm) and the
-Table II tests against the MLP. A tuned config is worth shipping only if it beats the default.
+For each robot and config: study ``preset-CONFIG-ROBOT`` in ``<out>/optuna.db`` over
+``torchrc/configs/search/presets/CONFIG.yaml`` (a narrow space around the ASIMO defaults), trials
+one after another in this process (one intra-op thread), TPE seeded by the space, so rerunning the
+command rebuilds (or continues) the same database. ``--write`` ships each study's best
+configuration (chosen on the hold-out only) as ``torchrc/configs/presets/ROBOT/CONFIG.yaml``,
+which ``torchrc reproduce --robot ROBOT`` then trains.
+
+Then every (config, default|tuned) is trained with ``--seeds`` and evaluated on every sweep (a
+tuned config whose best trial is the default itself is not trained twice). Printed, per robot: the
+spatial r = 20 cm (2x) and tool 15 cm (3x) errors divided by the robot's scale (ASIMO's default
+reservoir: 2.67 and 2.57 cm) and the Table II tests (circle, line, static). Rows are cached in
+``<out>/eval/`` so a rerun only computes what is missing.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import time
 import warnings
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parents[1]
+PRESET_SPACES = ROOT / "torchrc" / "configs" / "search" / "presets"
+#: ASIMO's default reservoir (docs/results): spatial 2x and tool 3x errors (cm)
+ASIMO_SPATIAL_20, ASIMO_TOOL_15 = 2.67, 2.57
+
 
 def train_and_sweep(config: str, robot_name: str, seeds: list[int]) -> list[dict]:
-    """Rows of every sweep for ``config`` trained on ``robot_name`` with each seed."""
+    """Rows of every sweep for ``config`` trained on ``robot_name`` with each seed (1 thread)."""
     import torchrc
     from torchrc.data import placement
     from torchrc.eval.sweeps import all_cases, evaluate
+    from torchrc.threads import threads_scope
     from torchrc.training import build, seed_overrides
 
     robot = torchrc.load_robot(robot_name)
     cases = all_cases(ws=placement(robot))
     rows = []
-    for seed in seeds:
-        cli = build(config, seed_overrides(config, seed) + [
-            "--trainer.callbacks=[]", "--trainer.logger=false",
-            "--trainer.enable_checkpointing=false", "--trainer.enable_progress_bar=false",
-            f"--model.init_args.robot={robot_name}", f"--data.init_args.robot={robot_name}"])
-        cli.trainer.fit(cli.model, cli.datamodule)
-        rows += evaluate(cli.model.eval(), robot, cases, "m", seed)
+    with threads_scope(1):
+        for seed in seeds:
+            cli = build(config, seed_overrides(config, seed) + [
+                "--trainer.callbacks=[]", "--trainer.logger=false",
+                "--trainer.enable_checkpointing=false", "--trainer.enable_progress_bar=false",
+                "--trainer.enable_model_summary=false",
+                f"--model.init_args.robot={robot_name}", f"--data.init_args.robot={robot_name}"])
+            cli.trainer.fit(cli.model, cli.datamodule)
+            rows += evaluate(cli.model.eval(), robot, cases, "m", seed)
     return rows
+
+
+def _cached_rows(path: Path, config: str, robot: str, seeds: list[int]) -> tuple[list, float]:
+    if path.is_file():
+        rec = json.loads(path.read_text())
+        return rec["rows"], rec["seconds"]
+    t0 = time.perf_counter()
+    rows = train_and_sweep(config, robot, seeds)
+    seconds = time.perf_counter() - t0
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"config": config, "robot": robot, "seeds": seeds,
+                                "seconds": seconds, "rows": rows}))
+    return rows, seconds
+
+
+def ship(best: Path, robot: str, config: str, command: str) -> Path:
+    """Copy a study's best config to ``torchrc/configs/presets/<robot>/<config>.yaml`` with the
+    command that rebuilds its study in the header."""
+    from torchrc.configs.presets import PRESET_DIR
+
+    dest = PRESET_DIR / robot / f"{config}.yaml"
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    text = best.read_text()
+    head = (f"# Preset of '{config}' for the robot {robot}, picked by `torchrc reproduce --robot "
+            f"{robot}`.\n# Rebuild its study: {command}\n")
+    dest.write_text(head + text)
+    return dest
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", nargs="+", default=["talos", "icub", "g1"])
-    ap.add_argument("--config", default="reservoir")
-    ap.add_argument("--trials", type=int, default=12)
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--configs", nargs="+", default=["reservoir", "mlp"])
+    ap.add_argument("--trials", nargs="+", default=["reservoir=10", "mlp=3"],
+                    help="CONFIG=N finished trials per study")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--out", default="runs/presets")
+    ap.add_argument("--write", action="store_true", help="ship the best configs as presets")
     args = ap.parse_args(argv)
+    trials = {k: int(v) for k, v in (t.split("=") for t in args.trials)}
     warnings.filterwarnings("ignore")
     logging.getLogger("lightning.pytorch").setLevel(logging.ERROR)
+    import optuna
+
     import torchrc
     from torchrc.data import placement
+    from torchrc.distributed.executor import SerialExecutor
+    from torchrc.distributed.storage import default_storage
     from torchrc.distributed.study import tune
-    from torchrc.eval.summaries import SPATIAL_20, TESTS, TOOL_15
+    from torchrc.eval.summaries import SPATIAL_20, TEST_CIRCLE, TEST_LINE, TEST_STATIC, TOOL_15
 
-    print("| robot | model | hold-out (mm) | spatial 20 / scale (cm) | tool 15 / scale (cm) | "
-          "tests (cm) | tune (s) | eval (s) |")
-    print("|---|---|---|---|---|---|---|---|")
+    out = Path(args.out)
+    t_all = time.perf_counter()
+    lines = ["| robot | model | hold-out (mm) | spatial 20 / scale (cm) | tool 15 / scale (cm) | "
+             "circle (cm) | line (cm) | static (cm) | tune (s) | train+sweeps (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for robot in args.robots:
         scale = placement(torchrc.load_robot(robot)).scale
-        res = tune(args.config, robot=robot, trials=args.trials, workers=args.workers,
-                   out=args.out, progress=False)
-        for label, cfg, hold in ((f"{args.config} (default)", args.config, None),
-                                 (f"{args.config} (tuned)", str(res.best_config),
-                                  res.best_value), ("mlp (default)", "mlp", None)):
-            t0 = time.perf_counter()
-            rows = train_and_sweep(cfg, robot, args.seeds)
-            sp, tl, te = (s.stat(rows, "m")[0] * 100 for s in (SPATIAL_20, TOOL_15, TESTS))
-            print(f"| {robot} | {label} | {'' if hold is None else f'{hold * 1e3:.2f}'} | "
-                  f"{sp / scale:.2f} | {tl / scale:.2f} | {te:.2f} | "
-                  f"{res.wall_s:.0f} | {time.perf_counter() - t0:.0f} |", flush=True)
-    print(f"\nstudies in {Path(args.out) / 'optuna.db'}; seeds {args.seeds}")
+        stats: dict[str, list[float]] = {}
+        for config in args.configs:
+            study = f"preset-{config}-{robot}"
+            res = tune(config, robot=robot, trials=trials[config], study=study,
+                       space=PRESET_SPACES / f"{config}.yaml", out=out, progress=False,
+                       executor=SerialExecutor(), enqueue_default=True, threads=1)
+            s = optuna.load_study(study_name=study, storage=default_storage(out))
+            default = next(t for t in s.trials if t.user_attrs.get("torchrc_default"))
+            best_is_default = s.best_trial.number == default.number
+            print(f"{robot} {config}: {res.complete} complete, {res.pruned} pruned, {res.failed} "
+                  f"failed in {res.wall_s:.0f} s; default {default.value * 1e3:.3f} mm, best "
+                  f"#{s.best_trial.number} {s.best_value * 1e3:.3f} mm {res.best_params}",
+                  flush=True)
+            if args.write:
+                cmd = (f"python scripts/tune_presets.py --robots {robot} --configs {config} "
+                       f"--trials {config}={trials[config]}")
+                print(f"  shipped {ship(res.best_config, robot, config, cmd)}", flush=True)
+            variants = [("default", config, default.value)]
+            if not best_is_default:
+                variants.append(("tuned", str(res.best_config), s.best_value))
+            for label, cfg, hold in variants:
+                rows, sec = _cached_rows(out / "eval" / f"{robot}-{config}-{label}.json", cfg,
+                                         robot, args.seeds)
+                sp, tl = (x.stat(rows, "m")[0] * 100 / scale for x in (SPATIAL_20, TOOL_15))
+                tests = [x.stat(rows, "m")[0] * 100 for x in (TEST_CIRCLE, TEST_LINE, TEST_STATIC)]
+                stats[f"{config} ({label})"] = [sp, tl, *tests]
+                lines.append(f"| {robot} | {config} ({label}{', = best' if label == 'default' and best_is_default else ''}) | "
+                             f"{hold * 1e3:.3f} | {sp:.2f} | {tl:.2f} | "
+                             + " | ".join(f"{t:.2f}" for t in tests)
+                             + f" | {res.wall_s:.0f} | {sec:.0f} |")
+                print(lines[-1], flush=True)
+        _targets(robot, stats, args.configs)
+    print("\n" + "\n".join(lines))
+    print(f"\nseeds {args.seeds}; trials {trials}; studies in {default_storage(out)}; "
+          f"total {time.perf_counter() - t_all:.0f} s")
+
+
+def _targets(robot: str, stats: dict, configs: list[str]) -> None:
+    """The issue's targets for the shipped (best-on-hold-out) reservoir against the MLP."""
+    if "reservoir" not in configs or "mlp" not in configs:
+        return
+    res = stats.get("reservoir (tuned)", stats["reservoir (default)"])
+    mlp = stats.get("mlp (tuned)", stats["mlp (default)"])
+    ok = [res[0] <= ASIMO_SPATIAL_20, res[1] <= ASIMO_TOOL_15,
+          *(r <= 1.1 * m for r, m in zip(res[2:], mlp[2:]))]
+    print(f"{robot} targets: spatial-20/scale {res[0]:.2f} <= {ASIMO_SPATIAL_20}: {ok[0]}; "
+          f"tool-15/scale {res[1]:.2f} <= {ASIMO_TOOL_15}: {ok[1]}; Table II within 10 % of "
+          f"the MLP (circle, line, static): {ok[2:]} (ratios "
+          + ", ".join(f"{r / m:.2f}" for r, m in zip(res[2:], mlp[2:])) + ")", flush=True)
 
 
 if __name__ == "__main__":

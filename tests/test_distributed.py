@@ -187,6 +187,73 @@ def test_serial_study_writes_a_fit_config_resumes_and_refuses_another_kind(tmp_p
              space=space, executor=SerialExecutor(), progress=False)
 
 
+def test_enqueued_default_is_the_first_trial_and_trials_train_on_the_asked_threads(
+        tmp_path, monkeypatch):
+    from torchrc.distributed import objective
+
+    seen = []
+    original = objective.build_trial
+
+    def spy(*args, **kw):   # what a trial trains with, inside the worker
+        seen.append(torch.get_num_threads())
+        return original(*args, **kw)
+
+    monkeypatch.setattr(objective, "build_trial", spy)
+    before = torch.get_num_threads()
+    want = 2 if before != 2 else 1
+    res = tune("reservoir", trials=2, space=_space(tmp_path), out=tmp_path / "t",
+               executor=SerialExecutor(), progress=False, enqueue_default=True, threads=want)
+    assert res.ran == 2 and seen == [want, want] and torch.get_num_threads() == before
+    first = optuna.load_study(study_name="reservoir-asimo",
+                              storage=res.storage).trials[0]
+    shipped = yaml.safe_load((REPO / "torchrc/configs/reservoir.yaml").read_text())
+    assert first.user_attrs["torchrc_default"] is True
+    assert first.params == {"model.init_args.input_gain": shipped["model"]["init_args"]["input_gain"],
+                            "model.init_args.bpdc_lr.1": shipped["model"]["init_args"]["bpdc_lr"][1]}
+    # continuing the study enqueues nothing more
+    tune("reservoir", trials=3, space=_space(tmp_path), out=tmp_path / "t",
+         executor=SerialExecutor(), progress=False, enqueue_default=True)
+    trials = optuna.load_study(study_name="reservoir-asimo", storage=res.storage).trials
+    assert [bool(t.user_attrs.get("torchrc_default")) for t in trials] == [True, False, False]
+
+
+def test_a_default_outside_its_range_cannot_be_enqueued(tmp_path):
+    sp = load_space("reservoir", _space(tmp_path, params={
+        "model.init_args.input_gain": {"type": "float", "low": 0.2, "high": 0.3}}))
+    with pytest.raises(SearchSpaceError, match="input_gain=0.1 .* outside the searched range"):
+        sp.default_values()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_stops_a_serial_tune_cleanly(tmp_path, sig):
+    out = tmp_path / "t"
+    url = f"sqlite:///{(out / 'optuna.db').resolve()}"
+    cmd = [sys.executable, "-m", "torchrc.cli", "tune", "--serial", "--space",
+           str(_space(tmp_path)), "--out", str(out), "--trials", "200", "--no-progress"]
+    proc = subprocess.Popen(cmd, cwd=REPO, env=_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            if _finished(url, "reservoir-asimo") >= 1:
+                break
+        except Exception:   # not created yet
+            pass
+        time.sleep(0.2)
+    assert proc.poll() is None, proc.communicate()[1].decode()[-2000:]
+    proc.send_signal(sig)
+    stdout, stderr = (x.decode() for x in proc.communicate(timeout=120))
+    assert proc.returncode == 128 + sig, stderr[-2000:]
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "rerun the same command to continue" in lines[0], stderr[-2000:]
+    assert signal.Signals(sig).name in lines[0]
+    trials = optuna.load_study(study_name="reservoir-asimo", storage=url).trials
+    assert "RUNNING" not in {t.state.name for t in trials}
+    failed = [t for t in trials if t.state.name == "FAIL"]
+    assert all(t.user_attrs.get("error") == "interrupted" for t in failed)
+    assert 1 <= _finished(url, "reservoir-asimo") < 200
+
+
 def test_bad_storage_and_address_are_one_clear_line(tmp_path, capsys):
     with pytest.raises(StorageError, match="cannot open the study storage"):
         tune("reservoir", storage="postgresql://nobody@127.0.0.1:1/none", trials=1,
@@ -356,9 +423,6 @@ def test_a_killed_worker_does_not_lose_the_study(ray_cluster, tmp_path):
         assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
 
 
-@pytest.mark.xfail(reason="known bug: a SIGINT to a Ray-backed `torchrc tune` can be swallowed "
-                   "(KeyboardInterrupt outside the driver's wait); the study then runs to the end",
-                   strict=False)
 def test_interrupted_study_resumes_and_two_processes_share_one(ray_cluster, tmp_path):
     space = _space(tmp_path)
     out = tmp_path / "t"

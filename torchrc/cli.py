@@ -327,7 +327,7 @@ def main(argv=None) -> int:
         return 2
     except (KeyboardInterrupt, SystemExit):
         # Lightning turns a KeyboardInterrupt during fit into sys.exit(1) after its own cleanup
-        if stop.signum is None:
+        if stop.signum is None or cmd == "tune":   # tune prints its own line and exit status
             raise
         _close_progress_bars()
         name = signal.Signals(stop.signum).name

@@ -103,3 +103,16 @@ class DataError(TorchrcError, ValueError):
 class ClampWarning(TorchrcWarning):
     """A prediction left the robot's joint limits by more than
     ``torchrc.models.base.CLAMP_WARN_MARGIN`` and was clamped into them (warned once per model)."""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A run stopped by a signal (SIGINT / SIGTERM) after cleaning up; ``signum`` says which.
+
+    A ``KeyboardInterrupt``, not an error: nothing failed, and ``except Exception`` passes it on.
+    """
+
+    def __init__(self, signum: int):
+        import signal
+
+        super().__init__(signal.Signals(signum).name)
+        self.signum = int(signum)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import signal
+import sys
 from collections.abc import Callable
 
 
@@ -26,22 +28,44 @@ def tune_main(argv: list[str], description: str, add_scale_out_args: Callable) -
                     "the best config <study>.yaml (default runs/tune)")
     ap.add_argument("--seed", type=int, default=None, help="seed of the TPE sampler")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--enqueue-default", action="store_true", help="a new study's first trial "
+                    "is the config's own values (the shipped default as the baseline)")
+    ap.add_argument("--threads", type=int, default=None, help="intra-op torch threads of each "
+                    "trial (default: $TORCHRC_THREADS, else 1)")
+    ap.add_argument("--serial", action="store_true", help="run the trials one after another in "
+                    "this process, without Ray")
     add_scale_out_args(ap, "the trials (default: Ray on all local cores)")
     args = ap.parse_args(argv)
+    if args.serial and (args.workers is not None or args.address is not None):
+        ap.error("--serial runs without Ray: not with --workers / --address")
+    from torchrc.distributed.executor import SerialExecutor
     from torchrc.distributed.study import tune
 
     try:
         res = tune(args.config, robot=args.robot, trials=args.trials, timeout=args.timeout,
                    storage=args.storage, study=args.study, workers=args.workers,
                    address=args.address, space=args.space, out=args.out,
-                   progress=not args.no_progress, sampler_seed=args.seed)
-    except KeyboardInterrupt:
-        print("torchrc tune: interrupted; finished trials are kept in the study: rerun the same "
-              "command to continue it")
-        raise SystemExit(130) from None
+                   progress=not args.no_progress, sampler_seed=args.seed,
+                   executor=SerialExecutor() if args.serial else None,
+                   enqueue_default=args.enqueue_default, threads=args.threads)
+    except KeyboardInterrupt as exc:
+        signum = _signum(exc)
+        print(f"torchrc tune: stopped by {signal.Signals(signum).name}; finished trials are kept "
+              "in the study and running ones marked failed: rerun the same command to continue",
+              file=sys.stderr, flush=True)
+        raise SystemExit(128 + signum) from None
     print(f"study '{res.study}' in {res.storage}: {res.complete} complete, {res.pruned} pruned, "
           f"{res.failed} failed ({res.ran} run now, {res.wall_s:.0f} s)")
     if res.best_config is not None:
         print(f"best hold-out tool-tip error {res.best_value * 1000:.3f} mm with {res.best_params}")
         print(f"wrote {res.best_config}  (torchrc fit --config {res.best_config})")
     print(f"inspect: optuna-dashboard {res.storage}")
+
+
+def _signum(exc: KeyboardInterrupt) -> int:
+    """The signal behind an interrupt: ``RunInterrupted.signum``, a signal name as the message
+    (the CLI's own handler), else SIGINT (Ctrl-C)."""
+    if hasattr(exc, "signum"):
+        return int(exc.signum)
+    name = exc.args[0] if exc.args else ""
+    return int(signal.Signals[name]) if name in signal.Signals.__members__ else int(signal.SIGINT)

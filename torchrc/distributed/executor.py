@@ -74,6 +74,7 @@ class SerialExecutor:
     """Jobs run in this process, in submission order, when submitted."""
 
     workers = 1
+    in_process = True   # a job runs in the caller's thread (a signal handler may interrupt it)
 
     def submit(self, fn: Callable, *args) -> _Done:
         return _Done(fn, args)

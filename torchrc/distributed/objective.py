@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import lightning as L
-import torch
 import yaml
 
 from torchrc.distributed.holdout import HoldoutData, holdout_score
@@ -83,9 +82,16 @@ def run_trial(job: TrialJob) -> dict:
     "fail", "value": mean hold-out score (m) or the pruned trial's last score, "scores",
     "seconds", "message"}.
 
-    A training that diverges (non-finite values) is a failed trial, not an error.
+    A training that diverges (non-finite values) is a failed trial, not an error. Trains with
+    ``job.threads`` intra-op threads (restored afterwards).
     """
-    torch.set_num_threads(job.threads)
+    from torchrc.threads import threads_scope
+
+    with threads_scope(job.threads):
+        return _run_trial(job)
+
+
+def _run_trial(job: TrialJob) -> dict:
     warnings.filterwarnings("ignore", module="lightning")
     logging.getLogger("lightning.pytorch").setLevel(logging.ERROR)
     logging.getLogger("lightning.fabric").setLevel(logging.ERROR)

@@ -35,7 +35,7 @@ import yaml
 from torchrc.errors import SearchSpaceError
 from torchrc.training import CONFIG_DIR, config_path
 
-__all__ = ["SPACE_DIR", "Param", "SearchSpace", "load_space", "space_path", "set_path"]
+__all__ = ["SPACE_DIR", "Param", "SearchSpace", "load_space", "space_path", "set_path", "get_path"]
 
 #: the packaged search spaces, one per config
 SPACE_DIR = CONFIG_DIR / "search"
@@ -113,6 +113,36 @@ class SearchSpace:
                     set_path(cfg, f"{part}.init_args.robot", robot)
         return cfg
 
+    def default_values(self) -> dict[str, Any]:
+        """The config's own values of the varied paths, as Optuna parameters (for
+        ``study.enqueue_trial``: the shipped default as a study's first trial).
+
+        Raises
+        ------
+        SearchSpaceError
+            A varied path the config does not set, or a default outside its range / choices.
+        """
+        cfg = self.base_config()
+        for path, value in self.fixed.items():
+            set_path(cfg, path, value)
+        out = {}
+        for path, p in self.params.items():
+            try:
+                value = get_path(cfg, path)
+            except (KeyError, IndexError, TypeError):
+                raise SearchSpaceError(f"{self.source}: '{path}' is not set in config "
+                                       f"'{self.config}', so its default cannot be enqueued") from None
+            if p.type == "categorical":
+                value = json.dumps(value) if p.encoded else value
+                ok = value in p.choices
+            else:
+                ok = p.low <= value <= p.high
+            if not ok:
+                raise SearchSpaceError(f"{self.source}: the default {path}={value!r} of "
+                                       f"'{self.config}' is outside the searched range")
+            out[path] = value
+        return out
+
     def digest(self) -> str:
         """A short hash of what the space varies and fixes (recorded in the study)."""
         spec = {"params": {k: vars(p) for k, p in sorted(self.params.items())},
@@ -132,6 +162,14 @@ def space_path(config: str) -> Path:
 
 def _parts(path: str) -> list:
     return [int(p) if p.isdigit() else p for p in path.split(".")]
+
+
+def get_path(cfg: dict, path: str) -> Any:
+    """``cfg[a][b][..]`` for the dotted ``path`` (numeric parts index lists)."""
+    node: Any = cfg
+    for p in _parts(path):
+        node = node[p]
+    return node
 
 
 def set_path(cfg: dict, path: str, value: Any) -> None:

@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import os
 import re
+import signal
 import socket
+import threading
 import time
 import warnings
 from dataclasses import dataclass
@@ -30,7 +32,13 @@ from torchrc.distributed.extra import require
 from torchrc.distributed.objective import TrialJob, run_trial
 from torchrc.distributed.space import SearchSpace, load_space
 from torchrc.distributed.storage import HEARTBEAT_S, default_storage, open_storage, safe_url
-from torchrc.errors import StorageError, StudyMismatchError, TaskError, TorchrcWarning
+from torchrc.errors import (
+    RunInterrupted,
+    StorageError,
+    StudyMismatchError,
+    TaskError,
+    TorchrcWarning,
+)
 
 __all__ = ["TuneResult", "tune", "write_best_config", "MAX_CONSECUTIVE_ERRORS"]
 
@@ -108,7 +116,8 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
          timeout: float | None = None, storage: str | None = None, study: str | None = None,
          workers: int | None = None, address: str | None = None, space: str | Path | None = None,
          out: str | Path = "runs/tune", progress: bool = True, executor=None,
-         sampler_seed: int | None = None) -> TuneResult:
+         sampler_seed: int | None = None, enqueue_default: bool = False,
+         threads: int | str | None = None) -> TuneResult:
     """Run (or continue) the study until it holds ``trials`` finished trials or ``timeout`` s pass.
 
     Parameters
@@ -124,6 +133,10 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
     out : folder of the default storage and of the best config ``<out>/<study>.yaml``.
     executor : run trials here instead (e.g. :class:`~torchrc.distributed.executor.SerialExecutor`).
     sampler_seed : seed of the TPE sampler (default: the space's ``sampler.seed``).
+    enqueue_default : a new study's first trial is the config's own values
+        (``study.enqueue_trial``; the trial has user attribute ``torchrc_default``).
+    threads : intra-op torch threads of each trial (:func:`torchrc.threads.intra_op_threads`;
+        default 1).
     """
     optuna = require("optuna", "torchrc tune")
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
@@ -162,7 +175,12 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
     with warnings.catch_warnings():   # trials of a process that stopped beating -> failed
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         optuna.storages.fail_stale_trials(s)
+    if enqueue_default and not s.get_trials(deepcopy=False):
+        s.enqueue_trial(sp.default_values(), user_attrs={"torchrc_default": True})
     study_id = st.get_study_id_from_name(name)
+    from torchrc.threads import intra_op_threads
+
+    n_threads = intra_op_threads(threads)
     own = executor is None
     ex = executor if executor is not None else RayExecutor(workers=workers, address=address)
     from tqdm.auto import tqdm
@@ -171,56 +189,83 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
     bar = tqdm(total=trials, initial=min(trials, counts["COMPLETE"] + counts["PRUNED"]),
                desc=f"study {name}", unit="trial", disable=not progress, dynamic_ncols=True)
     inflight: dict = {}
+    asked = None   # a trial being submitted (a serial executor runs it inside submit)
     ran, errors, last_error = 0, 0, ""
     driver = f"{socket.gethostname()}:{os.getpid()}"   # which tune process ran a trial
+    # a signal sets a flag, checked between steps (so the study's bookkeeping is never cut);
+    # only a trial running in this process is interrupted at once
+    in_process = getattr(ex, "in_process", False)
+    stop = _StopFlag()
+    beat = time.monotonic()
     try:
-        while True:
-            counts = _counts(s)
-            finished = counts["COMPLETE"] + counts["PRUNED"]
-            bar.n = min(trials, finished)
-            bar.refresh()
-            in_time = timeout is None or time.perf_counter() - t_start < timeout
-            while (in_time and len(inflight) < ex.workers
-                   and finished + counts["RUNNING"] < trials):
-                trial = s.ask(sp.distributions())
-                trial.set_user_attr("driver", driver)
-                tid = st.get_trial_id_from_study_id_trial_number(study_id, trial.number)
-                job = TrialJob(sp, dict(trial.params), str(robot), name, url, tid)
-                inflight[ex.submit(run_trial, job)] = trial
-                counts["RUNNING"] += 1
-            if not inflight:
-                break
-            done, _ = ex.wait(list(inflight), timeout=HEARTBEAT_S / 2)
-            for h in done:
-                trial = inflight.pop(h)
-                ran += 1
-                try:
-                    res = ex.result(h)
-                except TaskError as exc:
-                    errors, last_error = errors + 1, str(exc)
-                    _finish(s, trial, optuna.trial.TrialState.FAIL, error=str(exc))
-                    if errors >= MAX_CONSECUTIVE_ERRORS:
-                        raise TaskError(f"{errors} trials in a row failed; the last: "
-                                        f"{last_error}") from exc
-                    continue
-                errors = 0
-                trial.set_user_attr("seconds", round(res["seconds"], 3))
-                if res["state"] == "complete":
-                    trial.set_user_attr("scores", res["scores"])
-                    _finish(s, trial, None, value=res["value"])
-                elif res["state"] == "pruned":
-                    _finish(s, trial, optuna.trial.TrialState.PRUNED)
-                else:
-                    _finish(s, trial, optuna.trial.TrialState.FAIL, error=res["message"])
-            for trial in inflight.values():   # the workers beat too; this covers a busy worker
-                st.record_heartbeat(st.get_trial_id_from_study_id_trial_number(study_id,
-                                                                              trial.number))
-            if any(t.state.name == "COMPLETE" for t in s.get_trials(deepcopy=False)):
-                bar.set_postfix(best_mm=f"{s.best_value * 1000:.3f}")
+        with stop:
+            while True:
+                stop.check()
+                counts = _counts(s)
+                finished = counts["COMPLETE"] + counts["PRUNED"]
+                bar.n = min(trials, finished)
+                bar.refresh()
+                in_time = timeout is None or time.perf_counter() - t_start < timeout
+                while (in_time and len(inflight) < ex.workers
+                       and finished + counts["RUNNING"] < trials):
+                    stop.check()
+                    asked = s.ask(sp.distributions())
+                    asked.set_user_attr("driver", driver)
+                    tid = st.get_trial_id_from_study_id_trial_number(study_id, asked.number)
+                    job = TrialJob(sp, dict(asked.params), str(robot), name, url, tid, n_threads)
+                    stop.raise_now = in_process   # a serial trial runs inside submit
+                    try:
+                        handle = ex.submit(run_trial, job)
+                    finally:
+                        stop.raise_now = False
+                    inflight[handle] = asked
+                    asked = None
+                    counts["RUNNING"] += 1
+                if not inflight:
+                    break
+                # short waits: a signal is acted on within a second (the handler only sets a flag)
+                done, _ = ex.wait(list(inflight), timeout=1.0)
+                stop.check()
+                for h in done:
+                    trial = inflight.pop(h)
+                    ran += 1
+                    try:
+                        res = ex.result(h)
+                    except TaskError as exc:
+                        errors, last_error = errors + 1, str(exc)
+                        _finish(s, trial, optuna.trial.TrialState.FAIL, error=str(exc))
+                        if errors >= MAX_CONSECUTIVE_ERRORS:
+                            raise TaskError(f"{errors} trials in a row failed; the last: "
+                                            f"{last_error}") from exc
+                        continue
+                    errors = 0
+                    trial.set_user_attr("seconds", round(res["seconds"], 3))
+                    if res["state"] == "complete":
+                        trial.set_user_attr("scores", res["scores"])
+                        _finish(s, trial, None, value=res["value"])
+                    elif res["state"] == "pruned":
+                        _finish(s, trial, optuna.trial.TrialState.PRUNED)
+                    else:
+                        _finish(s, trial, optuna.trial.TrialState.FAIL, error=res["message"])
+                if time.monotonic() - beat > HEARTBEAT_S / 2:   # the workers beat too; this
+                    beat = time.monotonic()                      # covers a busy worker
+                    for trial in inflight.values():
+                        st.record_heartbeat(st.get_trial_id_from_study_id_trial_number(
+                            study_id, trial.number))
+                if done and any(t.state.name == "COMPLETE" for t in s.get_trials(deepcopy=False)):
+                    bar.set_postfix(best_mm=f"{s.best_value * 1000:.3f}")
     except BaseException:
-        for h, trial in inflight.items():   # Ctrl-C or a failure: stop ours, keep the rest
-            ex.cancel(h)
+        # a signal or a failure: stop our in-flight trials (their Ray tasks are cancelled) and
+        # mark them failed "interrupted"; every finished trial stays in the study
+        if asked is not None:
+            inflight[None] = asked
+        for h, trial in inflight.items():
+            if h is not None:
+                ex.cancel(h)
             _finish(s, trial, optuna.trial.TrialState.FAIL, error="interrupted")
+        inflight.clear()
+        if stop.signum is not None:   # whatever the signal surfaced as (Lightning: SystemExit)
+            raise RunInterrupted(stop.signum) from None
         raise
     finally:
         bar.close()
@@ -239,6 +284,46 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
                       best_config=best_path, complete=counts["COMPLETE"],
                       pruned=counts["PRUNED"], failed=counts["FAIL"], ran=ran,
                       wall_s=time.perf_counter() - t_start)
+
+
+class _StopFlag:
+    """SIGINT / SIGTERM while the study runs -> ``signum`` set; the driver loop checks it
+    (:meth:`check`) between one-second waits, so the signal never surfaces inside Ray's code,
+    which could swallow a ``KeyboardInterrupt``. While ``raise_now`` is set (a trial running in
+    this process) the handler raises :class:`~torchrc.errors.RunInterrupted` at once, so that
+    trial stops. Installed only in the main thread; the previous handlers come back on
+    exit."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self, raise_now: bool = False):
+        self.signum: int | None = None
+        self.raise_now = raise_now
+        self._old: dict = {}
+
+    def _handler(self, signum, frame) -> None:
+        first = self.signum is None
+        if first:
+            self.signum = signum
+        if first and self.raise_now:
+            raise RunInterrupted(signum)
+
+    def check(self) -> None:
+        """Raise :class:`~torchrc.errors.RunInterrupted` once a signal has come."""
+        if self.signum is not None:
+            raise RunInterrupted(self.signum)
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self._old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+        self._old.clear()
+        return False
 
 
 def _finish(study, trial, state, value: float | None = None, error: str = "") -> None:

@@ -121,7 +121,7 @@ def _train_one(job: dict, out: Path) -> dict:
     name, seed, progress = job["name"], job["seed"], job["progress"]
     logger = lazy_instance(TensorBoardLogger, save_dir=str(out / "tb"), name=name,
                            version=f"seed{seed}", default_hp_metric=False)
-    cli = build(MODELS[name], job["overrides"], trainer_defaults={
+    cli = build(job.get("config", MODELS[name]), job["overrides"], trainer_defaults={
         "logger": logger, "enable_checkpointing": False, "enable_progress_bar": False,
         "enable_model_summary": False, "callbacks": [EpochBar(f"{name} seed {seed}")]
         if progress else []})
@@ -263,6 +263,19 @@ def _reuse(stash: dict, ckpt: Path, key: dict):
         return None
 
 
+def _config_for(name: str, identity: str, echo) -> str:
+    """The config of model ``name`` on robot ``identity``: its per-robot preset
+    (``torchrc/configs/presets/<robot>/<config>.yaml``) where one ships, else the packaged one."""
+    from torchrc.configs.presets import preset_path
+    from torchrc.robot.description import shipped_robots
+
+    path = preset_path(MODELS[name], identity) if identity in shipped_robots() else None
+    if path is None:
+        return MODELS[name]
+    echo(f"      {name}: the {identity} preset {path.parent.name}/{path.name}")
+    return str(path)
+
+
 def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo, ablation: bool,
          t_start: float, hybrid: bool = True, robot: str = "asimo", identity: str = "asimo",
          stash: dict | None = None, executor=None) -> dict:
@@ -299,13 +312,14 @@ def _run(out: Path, models: list, seeds: int, quick: bool, progress: bool, echo,
     record: dict = {}
     jobs = []
     for name in models:
+        config = _config_for(name, identity, echo)
         for seed in range(seeds):
             # the config's ModelCheckpoint is dropped: reproduce saves <model>-seed<k>.ckpt itself
-            overrides = (seed_overrides(MODELS[name], seed) + ["--trainer.callbacks=[]"] + robot_args
+            overrides = (seed_overrides(config, seed) + ["--trainer.callbacks=[]"] + robot_args
                          + (QUICK_OVERRIDES.get(name, []) if quick else []))
             jobs.append({"name": name, "seed": seed, "quick": quick, "robot": robot,
-                         "overrides": overrides, "cases": cases,
-                         "key": _resume_key(MODELS[name], overrides, seed, identity),
+                         "overrides": overrides, "cases": cases, "config": config,
+                         "key": _resume_key(config, overrides, seed, identity),
                          "progress": progress and executor is None,
                          "keep_model": executor is None})
 
