@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import time
 import warnings
 from pathlib import Path
@@ -79,6 +80,8 @@ def ship(best: Path, robot: str, config: str, command: str) -> Path:
     dest = PRESET_DIR / robot / f"{config}.yaml"
     dest.parent.mkdir(parents=True, exist_ok=True)
     text = best.read_text()
+    db = (best.parent / "optuna.db").resolve()   # the recorded storage: relative to the checkout
+    text = text.replace(f"sqlite:///{db}", f"sqlite:///{os.path.relpath(db, ROOT)}")
     head = (f"# Preset of '{config}' for the robot {robot}, picked by `torchrc reproduce --robot "
             f"{robot}`.\n# Rebuild its study: {command}\n")
     dest.write_text(head + text)

@@ -175,6 +175,8 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
     with warnings.catch_warnings():   # trials of a process that stopped beating -> failed
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         optuna.storages.fail_stale_trials(s)
+    if opts.get("seed") is not None and "torchrc_sampler_seed" not in s.user_attrs:
+        s.set_user_attr("torchrc_sampler_seed", int(opts["seed"]))   # rebuilds the same study
     if enqueue_default and not s.get_trials(deepcopy=False):
         s.enqueue_trial(sp.default_values(), user_attrs={"torchrc_default": True})
     study_id = st.get_study_id_from_name(name)
