@@ -1,7 +1,7 @@
 # Preset of 'reservoir' for the robot talos, picked by `torchrc reproduce --robot talos`.
 # Rebuild its study: python scripts/tune_presets.py --robots talos --configs reservoir --trials reservoir=10
-# Tuned by `torchrc tune`: study 'preset-reservoir-talos' in sqlite:////work/wt/i22/runs/presets/optuna.db
-# (optuna-dashboard sqlite:////work/wt/i22/runs/presets/optuna.db). Best of 10 finished trials: #4, hold-out tool-tip error 15.548 mm (seeds [0]),
+# Tuned by `torchrc tune`: study 'preset-reservoir-talos' in sqlite:///runs/presets/optuna.db
+# (optuna-dashboard sqlite:///runs/presets/optuna.db). Best of 10 finished trials: #4, hold-out tool-tip error 15.548 mm (seeds [0]),
 # search space reservoir.yaml (digest 931025f02c96), robot talos.
 # Varied: model.init_args.input_gain=0.056419218967484495, model.init_args.bpdc_lr.0=0.103307547914168, model.init_args.bpdc_lr.1=0.06801737161546002, model.init_args.eps=0.003498712266001759, trainer.max_epochs=23
 model:
