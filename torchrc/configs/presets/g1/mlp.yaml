@@ -1,0 +1,32 @@
+# Preset of 'mlp' for the robot g1, picked by `torchrc reproduce --robot g1`.
+# Rebuild its study: python scripts/tune_presets.py --robots g1 --configs mlp --trials mlp=3
+# Tuned by `torchrc tune`: study 'preset-mlp-g1' in sqlite:///runs/presets/optuna.db
+# (optuna-dashboard sqlite:///runs/presets/optuna.db). Best of 3 finished trials: #1, hold-out tool-tip error 1.953 mm (seeds [0]),
+# search space mlp.yaml (digest c701c8cb43da), robot g1.
+# Varied: model.init_args.hidden=[256, 256, 256], model.init_args.lr=0.004006483661964395, model.init_args.weight_decay=0.0
+model:
+  class_path: torchrc.baselines.mlp.MLPIK
+  init_args:
+    hidden:
+    - 256
+    - 256
+    - 256
+    activation: silu
+    lr: 0.004006483661964395
+    lr_end: 0.0001
+    weight_decay: 0.0
+    robot: g1
+    seed: 0
+data:
+  class_path: torchrc.data.PaperData
+  init_args:
+    mode: samples
+    batch_size: 32
+    robot: g1
+trainer:
+  callbacks:
+  - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+    init_args:
+      filename: mlp-{epoch}
+  max_epochs: 100
+  enable_model_summary: false
