@@ -3,6 +3,9 @@
 # One epoch = collect teacher-forced states over the training sequence, solve. Defaults chosen on
 # the training data only by `python scripts/search_baselines.py esn --seeds 0 1 2`
 # (the measured search: docs/hyperparameters.md).
+# Provenance: study 'default-esn' in sqlite:///runs/defaults/optuna.db, rebuilt by
+#   torchrc tune --config esn --serial --enqueue-default --trials 3 --seed 0 --study default-esn --out runs/defaults
+# Its trial #0 is these defaults: hold-out 14.150 mm; of 3 finished trials the defaults are the best.
 model:
   class_path: torchrc.baselines.esn.ESNIK
   init_args:

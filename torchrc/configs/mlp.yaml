@@ -2,6 +2,9 @@
 #   torchrc fit --config mlp      (or: torchrc fit --config torchrc/configs/mlp.yaml)
 # Defaults chosen on the training data only by `python scripts/search_baselines.py mlp`
 # (the measured search: docs/hyperparameters.md).
+# Provenance: study 'default-mlp' in sqlite:///runs/defaults/optuna.db, rebuilt by
+#   torchrc tune --config mlp --serial --enqueue-default --trials 2 --seed 0 --study default-mlp --out runs/defaults
+# Its trial #0 is these defaults: hold-out 2.196 mm; of 2 finished trials the defaults are the best.
 model:
   class_path: torchrc.baselines.mlp.MLPIK
   init_args:

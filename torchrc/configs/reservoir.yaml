@@ -5,6 +5,9 @@
 #   error on the training pattern is already < 1 cm; longer training fits the pattern and
 #   extrapolates worse), and BPDC's rate decaying to 0.03 instead of 0.001.
 # torchrc fit --config reservoir [--trainer.max_epochs 30 --model.init_args.seed 1 ...]
+# Provenance: study 'default-reservoir' in sqlite:///runs/defaults/optuna.db, rebuilt by
+#   torchrc tune --config reservoir --serial --enqueue-default --trials 3 --seed 0 --study default-reservoir --out runs/defaults
+# Its trial #0 is these defaults: hold-out 12.068 mm; of 3 finished trials best #1, 11.876 mm (defaults kept: their test-sweep numbers are the reported ones).
 model:
   class_path: torchrc.models.reservoir_ik.ReservoirIK
   init_args:
