@@ -2,6 +2,9 @@
 #   torchrc fit --config rnn      (or: torchrc fit --config torchrc/configs/rnn.yaml)
 # Defaults chosen on the training data only by `python scripts/search_baselines.py rnn`
 # (the measured search: docs/hyperparameters.md).
+# Provenance: study 'default-rnn' in sqlite:///runs/defaults/optuna.db, rebuilt by
+#   torchrc tune --config rnn --serial --enqueue-default --trials 2 --seed 0 --study default-rnn --out runs/defaults
+# Its trial #0 is these defaults: hold-out 5.997 mm; of 2 finished trials the defaults are the best.
 model:
   class_path: torchrc.baselines.rnn.RNNIK
   init_args:
