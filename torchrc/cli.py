@@ -291,16 +291,22 @@ class _Stop:
     the first signal, it prints the stop line and ends the process (``os._exit``); a second signal
     ends it at once. That is safe because every torchrc file is written atomically and enters the
     output manifest when it is written (:mod:`torchrc.paper.outputs`): what is on disk is
-    complete, and a rerun continues. ``grace_s``: ``$TORCHRC_STOP_GRACE`` seconds, default 5.
+    complete, and a rerun continues. ``grace_s``: ``$TORCHRC_STOP_GRACE`` seconds, default 5
+    (``tune``: 60, see :attr:`GRACE`).
     Once ``main`` has returned (``finished``), the watchdog stands down.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    #: Commands that stop themselves (``tune`` acts on a flag within a second, then cancels its
+    #: Ray tasks and marks their trials failed): the watchdog only backs them up.
+    GRACE = {"tune": 60.0}
 
     def __init__(self, cmd: str = "", grace_s: float | None = None):
         self.cmd = cmd
         self.signum: int | None = None
-        self.grace_s = float(os.environ.get("TORCHRC_STOP_GRACE", 5)) if grace_s is None else grace_s
+        if grace_s is None:
+            grace_s = float(os.environ.get("TORCHRC_STOP_GRACE", self.GRACE.get(cmd, 5.0)))
+        self.grace_s = grace_s
         self.printed = False
         self.finished = threading.Event()
         self._old: dict = {}
