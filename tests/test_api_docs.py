@@ -153,7 +153,7 @@ def _strict_functions():
                         yield f"{modname}.{name}.{mname}", f
 
 
-@pytest.mark.parametrize("qual, fn", list(_strict_functions()), ids=lambda v: str(v)[:60])
+@pytest.mark.parametrize("qual, fn", [pytest.param(q, f, id=q) for q, f in _strict_functions()])
 def test_strict_modules_are_annotated_and_numpydoc(qual, fn):
     sig = inspect.signature(fn)
     params = [p for p in sig.parameters.values() if p.name not in ("self", "cls")]
