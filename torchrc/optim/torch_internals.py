@@ -4,7 +4,11 @@ The functions live in :mod:`torchrc.compat.torch` (the one module that reads tor
 state); they are re-exported here for the modules that import them from this path.
 """
 
-from torchrc.compat.torch import (fast_forward_scheduler, has_step_hooks, run_own_step_hooks,
-                                  tensor_version)
+from torchrc.compat.torch import (
+                                  fast_forward_scheduler,
+                                  has_step_hooks,
+                                  run_own_step_hooks,
+                                  tensor_version,
+)
 
 __all__ = ["fast_forward_scheduler", "has_step_hooks", "run_own_step_hooks", "tensor_version"]
