@@ -42,19 +42,18 @@ from __future__ import annotations
 
 import copy
 import json
-import warnings
 from pathlib import Path
 
 import torch
 from torch import nn
 
 from torchrc.atomic import atomic_path, atomic_write
+from torchrc.graph import FORMATS, write_step_graph
 from torchrc.models.limits import inward_limits
 from torchrc.models.registry import kind_of
 
 __all__ = ["FORMATS", "SafeStep", "export_step", "step_module"]
 
-FORMATS = ("torchscript", "onnx", "pt2")
 
 
 class ReservoirStep(nn.Module):
@@ -170,28 +169,6 @@ def step_module(model):
     return step, step.initial_state(), settle
 
 
-def _write_graph(step: nn.Module, example: tuple, tmp: Path, fmt: str) -> None:
-    with torch.no_grad():
-        if fmt == "torchscript":
-            with warnings.catch_warnings():   # kept on purpose (module docstring)
-                warnings.filterwarnings("ignore", category=DeprecationWarning,
-                                        message=r".*torch\.jit.*")
-                torch.jit.save(torch.jit.trace(step, example), str(tmp))
-        elif fmt == "pt2":
-            torch.export.save(torch.export.export(step, example), str(tmp))
-        else:
-            try:
-                import onnx  # noqa: F401
-                import onnxscript  # noqa: F401
-            except ImportError as exc:
-                raise ValueError(f"ONNX export needs the packages onnx and onnxscript ({exc}); "
-                                 "pip install 'torchrc[export]'") from None
-            prog = torch.onnx.export(step, example, input_names=["u", "state"],
-                                     output_names=["q", "state_next"], dynamo=True,
-                                     external_data=False, verbose=False)
-            prog.save(str(tmp), external_data=False)
-
-
 def export_step(model, out, fmt: str = "torchscript") -> Path:
     """Write the model's step to ``out`` (TorchScript ``.pt``, ONNX ``.onnx`` or torch.export
     ``.pt2``) and ``out.json``.
@@ -208,7 +185,7 @@ def export_step(model, out, fmt: str = "torchscript") -> Path:
     robot = model.robot
     O = robot.dof
     with atomic_path(out) as tmp:
-        _write_graph(step, (torch.zeros(12), s0), tmp, fmt)
+        write_step_graph(step, (torch.zeros(12), s0), tmp, fmt, ("q", "state_next"))
     meta = {
         "format": fmt, "model": type(model).__name__, "robot": getattr(robot, "name", None),
         "inputs": {"u": [12, "[o_left, o_right, e_left, e_right] in metres (offsets in the "

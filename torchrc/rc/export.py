@@ -20,17 +20,16 @@ loads), ``pt2`` (``torch.export.save``) and ``onnx`` (``torch.onnx.export(dynamo
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import torch
 from torch import nn
 
 from torchrc.atomic import atomic_path
+from torchrc.graph import FORMATS, write_step_graph
 
 __all__ = ["ESNStep", "export_esn_step"]
 
-FORMATS = ("torchscript", "pt2", "onnx")
 
 
 class ESNStep(nn.Module):
@@ -87,23 +86,6 @@ def export_esn_step(net, out: str | Path, fmt: str = "torchscript") -> Path:
     step = ESNStep(net).eval()
     example = (torch.zeros(net.n_inputs, dtype=net.dtype),
                torch.zeros(net.n_neurons, dtype=net.dtype))  # fmt: skip
-    with atomic_path(out) as tmp, torch.no_grad():
-        if fmt == "torchscript":
-            with warnings.catch_warnings():  # deprecated in torch 2.13, kept: libtorch loads it
-                warnings.filterwarnings("ignore", category=DeprecationWarning,
-                                        message=r".*torch\.jit.*")
-                torch.jit.save(torch.jit.trace(step, example), str(tmp))
-        elif fmt == "pt2":
-            torch.export.save(torch.export.export(step, example), str(tmp))
-        else:
-            try:
-                import onnx  # noqa: F401
-                import onnxscript  # noqa: F401
-            except ImportError as exc:
-                raise ValueError(f"ONNX export needs the packages onnx and onnxscript ({exc}); "
-                                 "pip install 'torchrc[export]'") from None
-            prog = torch.onnx.export(step, example, input_names=["u", "state"],
-                                     output_names=["y", "state_next"], dynamo=True,
-                                     external_data=False, verbose=False)
-            prog.save(str(tmp), external_data=False)
+    with atomic_path(out) as tmp:
+        write_step_graph(step, example, tmp, fmt, ("y", "state_next"))
     return out
