@@ -13,8 +13,8 @@ import numpy as np
 import torch
 from torch.optim import Optimizer
 
+from torchrc.compat.torch import run_own_step_hooks, tensor_version
 from torchrc.optim._hyper import all_finite, column, per_network, values
-from torchrc.optim.torch_internals import run_own_step_hooks, tensor_version
 
 __all__ = ["BPDC", "bpdc_update_"]
 

@@ -14,8 +14,8 @@ import numpy as np
 import torch
 from torch.optim import Optimizer
 
+from torchrc.compat.torch import run_own_step_hooks
 from torchrc.optim._hyper import all_finite, per_network, values
-from torchrc.optim.torch_internals import run_own_step_hooks
 
 __all__ = ["IntrinsicPlasticity", "ip_gaussian_update_", "ip_update_"]
 

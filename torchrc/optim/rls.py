@@ -37,8 +37,8 @@ import math
 
 import torch
 
+from torchrc.compat.torch import tensor_version
 from torchrc.optim.rows import OutputRows, check_moment
-from torchrc.optim.torch_internals import tensor_version
 
 __all__ = ["ReadoutRLS", "rls_update_"]
 

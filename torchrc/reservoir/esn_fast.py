@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from torchrc.optim.torch_internals import tensor_version
+from torchrc.compat.torch import tensor_version
 from torchrc.reservoir.config import ACTIVATIONS
 from torchrc.reservoir.esn_kernel import run_kernel
 from torchrc.reservoir.sparse import fixed_rows

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import torch
 
-from torchrc.optim.torch_internals import tensor_version
+from torchrc.compat.torch import tensor_version
 from torchrc.reservoir import native
 from torchrc.reservoir.sparse import fixed_rows
 from torchrc.reservoir.state import ReservoirState, StepTrace, row_major

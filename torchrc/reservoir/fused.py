@@ -20,8 +20,8 @@ import numpy as np
 import torch
 from torch.optim.lr_scheduler import ExponentialLR
 
+from torchrc.compat.torch import fast_forward_scheduler, has_step_hooks
 from torchrc.optim import BPDC, IntrinsicPlasticity
-from torchrc.optim.torch_internals import fast_forward_scheduler, has_step_hooks
 from torchrc.reservoir.state import StepTrace
 
 __all__ = ["fused_epoch", "fused_setup"]

@@ -27,9 +27,9 @@ from dataclasses import dataclass
 import torch
 from torch.optim.lr_scheduler import ExponentialLR
 
+from torchrc.compat.torch import has_step_hooks
 from torchrc.optim import BPDC, IntrinsicPlasticity
 from torchrc.optim.schedule import decay_gamma
-from torchrc.optim.torch_internals import has_step_hooks
 from torchrc.reservoir.fused import fused_epoch, fused_setup
 from torchrc.reservoir.network import Reservoir
 from torchrc.reservoir.signals import as_signal

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import torch
 
+from torchrc.compat.torch import tensor_version
 from torchrc.data.inputs import as_inputs
-from torchrc.optim.torch_internals import tensor_version
 from torchrc.reservoir import signals
 
 __all__ = ["ReservoirRuns"]
