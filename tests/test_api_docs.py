@@ -65,6 +65,12 @@ STRICT = [
     "torchrc.robot.metrics",
     "torchrc.robot.settings",
     "torchrc.robot.tree",
+    # i20 (session 3)
+    "torchrc.atomic",
+    "torchrc.cachedir",
+    "torchrc.graph",
+    "torchrc.jit",
+    "torchrc.threads",
 ]
 
 

@@ -48,19 +48,42 @@ class Observer(Protocol):
 
     root: Path
 
-    def on_write(self, path: Path, sha256: str, size: int) -> None: ...
+    def on_write(self, path: Path, sha256: str, size: int) -> None:
+        """Called after each atomic write below :attr:`root`.
+
+        Parameters
+        ----------
+        path : Path
+            The file written (as the writer named it).
+        sha256 : str
+            Hex SHA-256 of its content.
+        size : int
+            Its size in bytes.
+        """
 
 
 _observers: list[Observer] = []
 
 
 def observe(obs: Observer) -> None:
-    """Report every later atomic write below ``obs.root`` to ``obs.on_write``."""
+    """Report every later atomic write below ``obs.root`` to ``obs.on_write``.
+
+    Parameters
+    ----------
+    obs : Observer
+        The observer to register (its ``root`` and ``on_write``).
+    """
     _observers.append(obs)
 
 
 def unobserve(obs: Observer) -> None:
-    """Stop reporting to ``obs``."""
+    """Stop reporting to ``obs`` (nothing happens if it is not registered).
+
+    Parameters
+    ----------
+    obs : Observer
+        An observer given to :func:`observe`.
+    """
     with contextlib.suppress(ValueError):
         _observers.remove(obs)
 
@@ -109,12 +132,26 @@ def _open_dir(name: str | os.PathLike, dir_fd: int | None, shown: Path) -> int:
         raise
 
 
-def open_folder(folder, root=None) -> int:
+def open_folder(folder: str | os.PathLike, root: str | os.PathLike | None = None) -> int:
     """A directory descriptor of ``folder`` (created with its missing parents).
 
-    With ``root`` (a folder containing ``folder``): every component below ``root`` is opened
-    without following links (:class:`~torchrc.errors.OutputPathError` for a link or a path that
-    leaves ``root``); ``root`` itself may be a link (the user chose it). The caller closes it.
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The folder to open.
+    root : str or os.PathLike, optional
+        A folder containing ``folder``: every component below it is opened without following
+        links; ``root`` itself may be a link (the user chose it).
+
+    Returns
+    -------
+    int
+        An open directory descriptor; the caller closes it.
+
+    Raises
+    ------
+    OutputPathError
+        A component below ``root`` is a link or not a folder, or ``folder`` leaves ``root``.
     """
     folder = _lexical(Path(folder))
     if root is None:
@@ -144,7 +181,18 @@ def open_folder(folder, root=None) -> int:
 
 
 def file_digest(fd: int) -> tuple[str, int]:
-    """(SHA-256 hex, size) of the open file ``fd``, read from the start."""
+    """SHA-256 and size of an open file, read from its start.
+
+    Parameters
+    ----------
+    fd : int
+        A file descriptor open for reading (its offset is moved).
+
+    Returns
+    -------
+    tuple of (str, int)
+        The hex SHA-256 digest and the size in bytes.
+    """
     h = hashlib.sha256()
     size = 0
     os.lseek(fd, 0, os.SEEK_SET)
@@ -169,10 +217,32 @@ def _tmp_path(dfd: int, folder: Path, name: str) -> Path:
 
 
 @contextlib.contextmanager
-def atomic_path(path, *, root=None, private: bool = False) -> Iterator[Path]:
-    """Context manager: a fresh temporary path in ``path``'s folder; on success it is renamed onto
-    ``path`` (module docstring), on error removed. ``root``: the output folder ``path`` must stay
-    in (default: the root of an observer containing it, else none)."""
+def atomic_path(path: str | os.PathLike, *, root: str | os.PathLike | None = None,
+                private: bool = False) -> Iterator[Path]:
+    """Context manager: a fresh temporary path in ``path``'s folder, renamed onto ``path`` on
+    success and removed on error (the steps are in the module docstring).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write.
+    root : str or os.PathLike, optional
+        The output folder ``path`` must stay in (default: the root of an observer containing it,
+        else none).
+    private : bool, default False
+        Keep mode 0600 (else ``0666 & ~umask``).
+
+    Yields
+    ------
+    Path
+        The temporary path to write to (a regular file that exists, empty).
+
+    Raises
+    ------
+    OutputPathError
+        A link below the root, a path that leaves it, or a temporary file replaced during the
+        write.
+    """
     path = Path(path)
     found, observers = _root_for(path)
     root = found if root is None else root
@@ -211,8 +281,38 @@ def atomic_path(path, *, root=None, private: bool = False) -> Iterator[Path]:
         obs.on_write(path, digest, size)
 
 
-def atomic_write(path, data: bytes | str, *, root=None, private: bool = False) -> Path:
-    """Write ``data`` (str: UTF-8) to ``path`` atomically (module docstring); returns ``path``."""
+def atomic_write(path: str | os.PathLike, data: bytes | str, *,
+                 root: str | os.PathLike | None = None, private: bool = False) -> Path:
+    """Write ``data`` to ``path`` atomically (the steps are in the module docstring).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write.
+    data : bytes or str
+        The content (a str is written as UTF-8).
+    root : str or os.PathLike, optional
+        The output folder ``path`` must stay in (see :func:`atomic_path`).
+    private : bool, default False
+        Keep mode 0600.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    OutputPathError
+        As :func:`atomic_path`.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> p = atomic_write(pathlib.Path(tempfile.mkdtemp()) / "a.txt", "hello")
+    >>> p.read_text()
+    'hello'
+    """
     blob = data.encode() if isinstance(data, str) else bytes(data)
     with atomic_path(path, root=root, private=private) as tmp:
         fd = os.open(tmp, os.O_WRONLY | os.O_TRUNC | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0))

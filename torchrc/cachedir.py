@@ -69,9 +69,24 @@ def check_private(folder: Path) -> Path:
 
 
 def private_dir(name: str, create: bool = True) -> Path:
-    """The checked private sub-folder ``root()/name`` (created with mode 0700 if ``create``).
+    """The checked private sub-folder ``root()/name``.
 
-    Raises :class:`~torchrc.errors.CacheError` if it cannot be created or trusted.
+    Parameters
+    ----------
+    name : str
+        The sub-folder's name (one per cache: ``"numba"``, ``"native"``, ...).
+    create : bool, default True
+        Create it (and its parents) with mode 0700 when missing.
+
+    Returns
+    -------
+    Path
+        The folder, checked by :func:`check_private`.
+
+    Raises
+    ------
+    CacheError
+        It cannot be created, or it (or a parent) cannot be trusted.
     """
     folder = root() / name
     if create:

@@ -16,6 +16,7 @@ import functools
 import os
 import warnings
 from collections.abc import Callable
+from types import ModuleType
 from typing import Any
 
 from torchrc.errors import CacheError, TorchrcWarning
@@ -24,8 +25,14 @@ __all__ = ["LazyJit", "njit", "numba"]
 
 
 @functools.cache
-def numba():  # noqa: ANN201 - the numba module
-    """The numba module (first call imports it and teaches it the lazy wrappers' type)."""
+def numba() -> ModuleType:
+    """The numba module (the first call imports it and teaches it the lazy wrappers' type).
+
+    Returns
+    -------
+    ModuleType
+        ``numba``.
+    """
     import numba as nb
     from numba.core import types
     from numba.core.typing.typeof import typeof_impl
@@ -84,15 +91,30 @@ def _guard_cache(dispatcher, name: str) -> None:
 
 
 class LazyJit:
-    """A function compiled by numba on first call (see :func:`njit`); callable from Python and
-    from other compiled functions. ``compiled()`` returns the numba dispatcher, ``py_func`` the
-    Python function."""
+    """A function compiled by numba on first call (see :func:`njit`).
+
+    Callable from Python and from other compiled functions.
+
+    Parameters
+    ----------
+    fn : callable
+        The pure numpy function to compile (available as ``py_func``).
+    options : dict
+        Keyword arguments of ``numba.njit`` (``cache`` is set by torchrc).
+    """
 
     def __init__(self, fn: Callable, options: dict) -> None:
         functools.update_wrapper(self, fn)
         self.py_func, self._options, self._dispatcher = fn, options, None
 
-    def compiled(self):  # noqa: ANN201 - a numba dispatcher
+    def compiled(self) -> Any:
+        """The numba dispatcher, compiled on the first call.
+
+        Returns
+        -------
+        numba.core.registry.CPUDispatcher
+            The dispatcher of ``py_func`` (cached on disk unless the cache is off).
+        """
         if self._dispatcher is None:
             cache = _cache_enabled()
             dispatcher = numba().njit(cache=cache, **self._options)(self.py_func)
@@ -101,13 +123,26 @@ class LazyJit:
             self._dispatcher = dispatcher
         return self._dispatcher
 
-    def __call__(self, *args):
+    def __call__(self, *args: Any) -> Any:
         return (self._dispatcher or self.compiled())(*args)
 
-    def entry(self, *args) -> Callable:
-        """The compiled entry point for the types of ``args`` (compiling it if needed): called
-        without numba's type dispatch (microseconds less per call). Only for a caller that
-        passes arguments of exactly these types every time (same dtypes, ndims, layouts)."""
+    def entry(self, *args: Any) -> Callable:
+        """The compiled entry point for the types of ``args`` (compiling it if needed).
+
+        It is called without numba's type dispatch (microseconds less per call): only for a
+        caller that passes arguments of exactly these types every time (same dtypes, ndims,
+        layouts).
+
+        Parameters
+        ----------
+        *args
+            Example arguments; only their numba types are used.
+
+        Returns
+        -------
+        callable
+            The compiled function for that signature.
+        """
         d = self.compiled()
         sig = tuple(d.typeof_pyval(a) for a in args)
         if sig not in d.overloads:
@@ -118,9 +153,20 @@ class LazyJit:
 def njit(fn: Callable | None = None, **options: Any) -> Callable:
     """Like ``numba.njit(fastmath=False, cache=True)``, compiled on first call.
 
-    Use as ``@njit`` or ``@njit(parallel=False, ...)``. Returns a :class:`LazyJit`: its
-    ``.compiled()`` returns the numba dispatcher (compiling it if needed); compiled functions
-    may call each other.
+    Use as ``@njit`` or ``@njit(parallel=False, ...)``; compiled functions may call each other.
+
+    Parameters
+    ----------
+    fn : callable, optional
+        The function to wrap (absent when used as ``@njit(...)``).
+    **options
+        Keyword arguments of ``numba.njit``.
+
+    Returns
+    -------
+    LazyJit or callable
+        A :class:`LazyJit` (its ``.compiled()`` is the numba dispatcher), or, without ``fn``, a
+        decorator that makes one.
     """
     if fn is None:
         return lambda f: njit(f, **options)

@@ -33,9 +33,23 @@ ENV = "TORCHRC_THREADS"
 
 
 def intra_op_threads(threads: int | str | None = None) -> int:
-    """The thread count to use: ``threads``, else ``$TORCHRC_THREADS``, else 1; 0 = torch's own.
+    """The intra-op thread count to use.
 
-    Raises ``ValueError`` naming the source for a value that is not an integer >= 0.
+    Parameters
+    ----------
+    threads : int or str, optional
+        The count asked for; when absent, ``$TORCHRC_THREADS``; when that is unset or empty,
+        :data:`DEFAULT_THREADS`.
+
+    Returns
+    -------
+    int
+        The count, >= 0 (0 keeps torch's own default).
+
+    Raises
+    ------
+    ValueError
+        The value is not an integer >= 0 (the message names where it came from).
     """
     source, value = ("threads", threads) if threads is not None else (ENV, os.environ.get(ENV))
     if value is None or value == "":
@@ -53,9 +67,19 @@ def intra_op_threads(threads: int | str | None = None) -> int:
 
 @contextlib.contextmanager
 def threads_scope(threads: int | str | None = None) -> Iterator[int]:
-    """Run the block with :func:`intra_op_threads` (``threads``) intra-op threads; restored after.
+    """Run the block with :func:`intra_op_threads` (``threads``) intra-op threads.
 
-    Yields the thread count in effect inside the block.
+    ``torch.set_num_threads`` is restored after the block.
+
+    Parameters
+    ----------
+    threads : int or str, optional
+        As :func:`intra_op_threads`.
+
+    Yields
+    ------
+    int
+        The thread count in effect inside the block.
     """
     import torch
 
