@@ -68,6 +68,10 @@ STRICT = [
     # i20 (session 3)
     "torchrc.atomic",
     "torchrc.cachedir",
+    "torchrc.data.cache",
+    "torchrc.data.groundtruth",
+    "torchrc.data.module",
+    "torchrc.data.workspace",
     "torchrc.graph",
     "torchrc.jit",
     "torchrc.threads",

@@ -31,6 +31,7 @@ import stat
 import warnings
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -49,8 +50,19 @@ DATA_VERSION = 2
 _MAGIC = b"torchrc-cache 1 "
 
 
-def cache_dir(path=None) -> Path:
-    """The cache folder: ``path`` if given, else ``cachedir.root() / "data"`` (not created)."""
+def cache_dir(path: str | os.PathLike | None = None) -> Path:
+    """The data cache folder (not created).
+
+    Parameters
+    ----------
+    path : str or os.PathLike, optional
+        An explicit folder.
+
+    Returns
+    -------
+    Path
+        ``path`` if given, else ``cachedir.root() / "data"``.
+    """
     if path is not None:
         return Path(path)
     return cachedir.root() / "data"
@@ -77,16 +89,41 @@ def _canon(x):
     return x
 
 
-def cache_key(**parts) -> str:
-    """SHA-256 hex digest of the canonical JSON of ``parts`` (plus ``DATA_VERSION``)."""
+def cache_key(**parts: Any) -> str:
+    """The key of a cache entry.
+
+    Parameters
+    ----------
+    **parts
+        Everything that determines the data: tensors and arrays (hashed by dtype, shape and
+        bytes), dicts, lists, bytes, paths and plain values.
+
+    Returns
+    -------
+    str
+        The SHA-256 hex digest of the canonical JSON of ``parts`` (plus ``DATA_VERSION``).
+    """
     blob = json.dumps(_canon({"version": DATA_VERSION, **parts}), sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
-def robot_fingerprint(robot, urdf: bytes | None = None) -> dict:
-    """What identifies a robot's kinematics: its URDF bytes (``urdf``, else read from
-    ``robot.path``), joint order, tip links, dtype, and a description's adaptations (locked
-    joints, tool frames; absent for a plain URDF, so its keys are unchanged)."""
+def robot_fingerprint(robot: Any, urdf: bytes | None = None) -> dict:
+    """What identifies a robot's kinematics, for :func:`cache_key`.
+
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot (its ``path``, ``joint_names``, ``tip_links``, ``dtype`` and, for a
+        description, ``adaptations``).
+    urdf : bytes, optional
+        The URDF's bytes (default: read from ``robot.path``).
+
+    Returns
+    -------
+    dict
+        The URDF bytes, joint order, tip links, dtype, and a description's adaptations (locked
+        joints, tool frames; absent for a plain URDF, so its keys are unchanged).
+    """
     fp = {"urdf": Path(robot.path).read_bytes() if urdf is None else urdf,
           "joints": list(robot.joint_names), "tips": list(robot.tip_links),
           "dtype": str(robot.dtype)}
@@ -179,16 +216,39 @@ def _store(path: Path, data: dict, key: str) -> None:
                       stacklevel=3)
 
 
-def cached(name: str, key: str, build: Callable[[], dict], *, directory=None,
-           enabled: bool = True, verify: Callable[[dict], str] | None = None
-           ) -> tuple[dict, bool]:
-    """Load entry ``name``/``key`` or build it (a dict of tensors and plain values) and store it.
+def cached(name: str, key: str, build: Callable[[], dict], *,
+           directory: str | os.PathLike | None = None, enabled: bool = True,
+           verify: Callable[[dict], str] | None = None) -> tuple[dict, bool]:
+    """Load entry ``name``/``key``, or build it and store it.
 
-    Returns ``(data, from_cache)``. With ``enabled=False`` the cache is neither read nor written.
-    ``verify(data) -> str``: an empty string accepts a loaded entry, else the reason it is wrong
-    (the entry is then regenerated, with a warning). The folder is checked before ``build``
-    (module docstring): an unwritable one raises ``OSError`` naming it (and ``TORCHRC_CACHE``), an
-    untrusted one :class:`~torchrc.errors.CacheError`.
+    Parameters
+    ----------
+    name : str
+        The entry's name (the file is ``<name>-<key[:20]>.pt``).
+    key : str
+        Its :func:`cache_key`.
+    build : callable
+        ``build() -> dict`` of tensors and plain values, called on a miss.
+    directory : str or os.PathLike, optional
+        The cache folder (default :func:`cache_dir`).
+    enabled : bool, default True
+        With ``False`` the cache is neither read nor written.
+    verify : callable, optional
+        ``verify(data) -> str``: an empty string accepts a loaded entry, else the reason it is
+        wrong (the entry is then regenerated, with a warning).
+
+    Returns
+    -------
+    tuple of (dict, bool)
+        ``(data, from_cache)``.
+
+    Raises
+    ------
+    OSError
+        The folder is not writable (the message names it and ``TORCHRC_CACHE``); it is checked
+        before ``build``.
+    CacheError
+        The folder cannot be trusted (module docstring).
     """
     if not enabled:
         return build(), False

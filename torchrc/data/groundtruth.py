@@ -13,6 +13,7 @@ one batch through the controller.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import torch
@@ -23,6 +24,7 @@ from torchrc.data.workspace import placement
 from torchrc.robot.control import WholeBodyController
 from torchrc.robot.errors import KinematicsError
 from torchrc.robot.kinematics import ToolKinematics
+from torchrc.types import TensorLike
 
 __all__ = ["CHECK_SAMPLES", "TrainingSet", "check_sample", "default_controller", "ground_truth",
            "training_set"]
@@ -40,11 +42,24 @@ UNREACHABLE = 1e-3
 class TrainingSet:
     """The paper's training data (float64, CPU).
 
-    u (T, 12) network inputs [o_left, o_right, e_left, e_right]; d (T, 15) joint angles (targets
-    of the network) in ``robot.joint_names`` order; targets (T, 2, 3); offsets (T, 2, 3);
-    names: the offsets' names, one segment of ``segment_length`` samples each, in order;
-    residual (T, 2): controller tool-tip error per hand (m); key: the cache key;
-    from_cache: whether it was read from disk.
+    Parameters
+    ----------
+    u : Tensor, shape (T, 12)
+        Network inputs [o_left, o_right, e_left, e_right].
+    d : Tensor, shape (T, n_joints)
+        Joint angles (the network's targets) in ``robot.joint_names`` order.
+    targets : Tensor, shape (T, 2, 3)
+        Left and right targets (m).
+    offsets : Tensor, shape (T, 2, 3)
+        Left and right tool offsets (m).
+    names : list of str
+        The offsets' names, one segment of ``segment_length`` samples each, in order.
+    residual : Tensor, shape (T, 2)
+        The controller's tool-tip error per hand (m).
+    key : str
+        The cache key.
+    from_cache : bool
+        Whether it was read from disk.
     """
 
     u: torch.Tensor
@@ -65,7 +80,23 @@ class TrainingSet:
         return len(self) // len(self.names)
 
     def segment(self, name: str) -> slice:
-        """The time slice of one offset's recording."""
+        """The time slice of one offset's recording.
+
+        Parameters
+        ----------
+        name : str
+            One of :attr:`names`.
+
+        Returns
+        -------
+        slice
+            Its samples in ``u``/``d``.
+
+        Raises
+        ------
+        KeyError
+            No offset of that name.
+        """
         if name not in self.names:
             raise KeyError(f"no offset '{name}' in this training set; it has {self.names}")
         i = self.names.index(name)
@@ -73,8 +104,29 @@ class TrainingSet:
         return slice(i * L, (i + 1) * L)
 
 
-def default_controller(robot=None, controller=None) -> WholeBodyController:
-    """Resolve the (robot, controller) pair: defaults are ASIMO and its default controller."""
+def default_controller(robot: ToolKinematics | None = None,
+                       controller: WholeBodyController | None = None) -> WholeBodyController:
+    """Resolve the (robot, controller) pair.
+
+    Parameters
+    ----------
+    robot : ToolKinematics, optional
+        Default ASIMO (when no controller is given either).
+    controller : WholeBodyController, optional
+        Default ``WholeBodyController(robot)``.
+
+    Returns
+    -------
+    WholeBodyController
+        ``controller``, or a default one for ``robot``.
+
+    Raises
+    ------
+    TypeError
+        ``controller`` or ``robot`` has the wrong type.
+    ValueError
+        ``controller`` controls a different robot than ``robot``.
+    """
     if controller is not None:
         if not isinstance(controller, WholeBodyController):
             raise TypeError(
@@ -90,12 +142,34 @@ def default_controller(robot=None, controller=None) -> WholeBodyController:
     return WholeBodyController(robot)
 
 
-def check_sample(robot: ToolKinematics, q, targets, offsets, residual,
-                 n: int = CHECK_SAMPLES) -> str:
-    """Why cached ground truth is wrong, or "" when it is right: the tool tips of ``n`` joint
-    vectors spread over q (..., T, n_joints) are recomputed (eq. 1) and their distances to
-    ``targets`` (..., T, 2, 3) must equal the stored ``residual`` (..., T, 2) to 1e-6 m (float64;
-    1e-4 m for a float32 robot). ``offsets`` (..., T, 2, 3)."""
+def check_sample(robot: ToolKinematics, q: TensorLike, targets: TensorLike, offsets: TensorLike,
+                 residual: TensorLike, n: int = CHECK_SAMPLES) -> str:
+    """Why cached ground truth is wrong, or ``""`` when it is right.
+
+    The tool tips of ``n`` joint vectors spread over ``q`` are recomputed (eq. 1); their
+    distances to ``targets`` must equal the stored ``residual`` to 1e-6 m (float64; 1e-4 m for a
+    float32 robot).
+
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot the data was generated for.
+    q : TensorLike, shape (..., T, n_joints)
+        Joint angles.
+    targets : TensorLike, shape (..., T, 2, 3)
+        Targets (m).
+    offsets : TensorLike, shape (..., T, 2, 3)
+        Tool offsets (m).
+    residual : TensorLike, shape (..., T, 2)
+        The stored tool-tip errors (m).
+    n : int, default CHECK_SAMPLES
+        Samples to recompute.
+
+    Returns
+    -------
+    str
+        The reason the data is wrong, or ``""``.
+    """
     try:
         q = torch.as_tensor(q).reshape(-1, robot.dof)
         e = torch.as_tensor(targets).reshape(-1, 2, 3)
@@ -118,15 +192,39 @@ def check_sample(robot: ToolKinematics, q, targets, offsets, residual,
 
 
 def training_set(robot: ToolKinematics | None = None,
-                 controller: WholeBodyController | None = None, *, pattern=None, offsets=None,
-                 settle_cycles: int = 1, cache: bool = True, cache_dir=None) -> TrainingSet:
+                 controller: WholeBodyController | None = None, *,
+                 pattern: TensorLike | None = None,
+                 offsets: dict[str, TensorLike] | None = None, settle_cycles: int = 1,
+                 cache: bool = True, cache_dir: str | os.PathLike | None = None) -> TrainingSet:
     """Generate (or load from the cache) the paper's training set.
 
-    robot / controller: default ASIMO and ``WholeBodyController(robot)``. pattern (P, 2, 3):
-    default the robot's placed ``training_pattern()``; offsets: dict name -> (2, 3), default its
-    placed ``TRAIN_OFFSETS`` (``torchrc.data.placement``; the paper's for the ASIMO-like robot).
-    ``settle_cycles`` unrecorded cycles precede the recorded one. -> ``TrainingSet`` with
-    T = len(offsets) · P samples (1024 for the paper).
+    Parameters
+    ----------
+    robot : ToolKinematics, optional
+        Default ASIMO.
+    controller : WholeBodyController, optional
+        Default ``WholeBodyController(robot)``.
+    pattern : TensorLike, shape (P, 2, 3), optional
+        Default the robot's placed ``training_pattern()``.
+    offsets : dict of str to TensorLike (2, 3), optional
+        Default its placed ``train_offsets`` (:func:`torchrc.data.placement`; the paper's Table
+        II for the ASIMO-like robot).
+    settle_cycles : int, default 1
+        Unrecorded cycles before the recorded one.
+    cache : bool, default True
+        Read and write the on-disk cache (:mod:`torchrc.data.cache`).
+    cache_dir : str or os.PathLike, optional
+        The cache folder.
+
+    Returns
+    -------
+    TrainingSet
+        T = len(offsets) · P samples (1024 for the paper).
+
+    Raises
+    ------
+    KinematicsError
+        The placed pattern is unreachable (the controller's residual exceeds 1 mm).
     """
     ctrl = default_controller(robot, controller)
     robot = ctrl.robot
@@ -217,22 +315,48 @@ def _unreachable(robot, ws, data: dict, tol: float) -> str:
 
 
 @torch.no_grad()
-def ground_truth(targets, offsets, robot: ToolKinematics | None = None,
+def ground_truth(targets: TensorLike, offsets: TensorLike, robot: ToolKinematics | None = None,
                  controller: WholeBodyController | None = None, *, settle: str = "solve",
-                 return_residual: bool = False, cache: bool = False, cache_dir=None):
+                 return_residual: bool = False, cache: bool = False,
+                 cache_dir: str | os.PathLike | None = None,
+                 ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
     """Ground-truth joint angles of any target motion, through the controller.
 
-    targets (T, 2, 3) or (B, T, 2, 3); offsets as ``WholeBodyController.track`` accepts them
-    ((2, 3), (T, 2, 3); batched also (B, 2, 3), (B, T, 2, 3)). ``settle``:
+    Parameters
+    ----------
+    targets : TensorLike, shape (T, 2, 3) or (B, T, 2, 3)
+        Left and right targets (m).
+    offsets : TensorLike
+        As ``WholeBodyController.track`` accepts them: (2, 3), (T, 2, 3); batched also
+        (B, 2, 3), (B, T, 2, 3).
+    robot : ToolKinematics, optional
+        Default ASIMO.
+    controller : WholeBodyController, optional
+        Default ``WholeBodyController(robot)``.
+    settle : {"solve", "cycle", "none"}
+        ``"solve"`` (default): start from the converged posture on the first target, so there
+        is no initial approach (every sample is within tolerance on reachable targets);
+        ``"cycle"``: run the motion once unrecorded first (for closed motions such as circles:
+        the recorded cycle is then periodic, like the training set); ``"none"``: start from the
+        default posture (the first samples include the approach).
+    return_residual : bool, default False
+        Also return the residual.
+    cache : bool, default False
+        Store the result on disk keyed by robot, controller, targets and offsets.
+    cache_dir : str or os.PathLike, optional
+        The cache folder.
 
-    * ``"solve"`` (default): start from the converged posture on the first target, so there is
-      no initial approach (every sample is within tolerance on reachable targets);
-    * ``"cycle"``: run the motion once unrecorded first (for closed motions such as circles:
-      the recorded cycle is then periodic, like the training set);
-    * ``"none"``: start from the default posture (the first samples include the approach).
+    Returns
+    -------
+    q : Tensor, shape (T, n_joints) or (B, T, n_joints)
+        Joint angles, float64.
+    residual : Tensor, shape (..., T, 2)
+        The tool-tip errors (m); only with ``return_residual``.
 
-    -> q (T, 15) / (B, T, 15) float64; with ``return_residual`` also the residual (..., T, 2) (m).
-    ``cache=True`` stores the result on disk keyed by robot, controller, targets and offsets.
+    Raises
+    ------
+    ValueError
+        ``settle`` is not one of the three.
     """
     ctrl = default_controller(robot, controller)
     if settle not in _SETTLE:

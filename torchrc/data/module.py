@@ -30,9 +30,17 @@ _MODES = ("sequence", "samples")
 
 
 class SequenceDataset(Dataset):
-    """A dataset of exactly one item: the whole sequence ``(u, d)`` (``(T, 12)``, ``(T, J)``)."""
+    """A dataset of exactly one item: the whole sequence ``(u, d)``.
 
-    def __init__(self, u: torch.Tensor, d: torch.Tensor):
+    Parameters
+    ----------
+    u : Tensor, shape (T, 12)
+        Network inputs.
+    d : Tensor, shape (T, J)
+        Joint-angle targets.
+    """
+
+    def __init__(self, u: torch.Tensor, d: torch.Tensor) -> None:
         self.u, self.d = u, d
 
     def __len__(self) -> int:
@@ -56,19 +64,30 @@ class PaperData(L.LightningDataModule):
 
     Parameters
     ----------
-    mode : "sequence" (one batch ``(u (T,12), d (T,15))`` per epoch) or "samples" (shuffled
-        batches ``(u (b,12), d (b,15))``).
-    batch_size : samples per batch in "samples" mode.
-    robot : a shipped robot name (asimo, talos, icub, g1), a robot.yaml, or a URDF path (with the
+    mode : {"sequence", "samples"}
+        ``"sequence"``: one batch ``(u (T, 12), d (T, J))`` per epoch; ``"samples"``: shuffled
+        batches ``(u (b, 12), d (b, J))``.
+    batch_size : int, default 64
+        Samples per batch in ``"samples"`` mode.
+    robot : str, default "asimo"
+        A shipped robot name (asimo, talos, icub, g1), a robot.yaml, or a URDF path (with the
         ASIMO tip links) for the ground truth; the training set is placed in its workspace and
         d has ``robot.dof`` columns.
-    cache_dir : cache folder (default ``$TORCHRC_CACHE`` or ``~/.cache/torchrc``).
-    seed : seed of the shuffling in "samples" mode.
-    num_workers : DataLoader workers ("samples" mode).
+    cache_dir : str, optional
+        Cache folder (default ``$TORCHRC_CACHE`` or ``~/.cache/torchrc``).
+    seed : int, default 0
+        Seed of the shuffling in ``"samples"`` mode.
+    num_workers : int, default 0
+        DataLoader workers (``"samples"`` mode).
+
+    Raises
+    ------
+    ValueError
+        An unknown ``mode`` or a ``batch_size`` that is not a positive int.
     """
 
     def __init__(self, mode: str = "sequence", batch_size: int = 64, robot: str = "asimo",
-                 cache_dir: str | None = None, seed: int = 0, num_workers: int = 0):
+                 cache_dir: str | None = None, seed: int = 0, num_workers: int = 0) -> None:
         super().__init__()
         if mode not in _MODES:
             raise ValueError(f"mode must be one of {_MODES}, got {mode!r}")

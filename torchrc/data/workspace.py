@@ -14,18 +14,30 @@ into metres on this robot.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import torch
 
 from torchrc.data import offsets as _off
 from torchrc.data import patterns as _pat
 
+if TYPE_CHECKING:
+    from torchrc.types import TensorLike
+
 __all__ = ["Placement", "placement"]
 
 
 @dataclass(frozen=True)
 class Placement:
-    """The placed paper motions for one workspace (module docstring)."""
+    """The placed paper motions for one workspace (module docstring).
+
+    Parameters
+    ----------
+    left_center, right_center : tuple of float
+        The circle centres (x, y, z) of the left and right hand (m).
+    scale : float, default 1.0
+        The robot's arm length over the paper's 0.43 m.
+    """
 
     left_center: tuple = _pat.LEFT_CENTER
     right_center: tuple = _pat.RIGHT_CENTER
@@ -43,7 +55,18 @@ class Placement:
         return float(self.right_center[0])
 
     def length(self, paper_length: float) -> float:
-        """A length of the paper (m, for the 0.43 m arm) on this robot."""
+        """A length of the paper on this robot.
+
+        Parameters
+        ----------
+        paper_length : float
+            A length in the paper's units (m, for the 0.43 m arm).
+
+        Returns
+        -------
+        float
+            ``paper_length · scale`` (m).
+        """
         return paper_length * self.scale if self.scale != 1.0 else paper_length
 
     @property
@@ -77,7 +100,18 @@ class Placement:
         return tuple(self.length(v) for v in _off.LEFT_OFFSET)
 
     def training_pattern(self, n: int = _pat.TRAIN_LENGTH) -> torch.Tensor:
-        """The training pattern (n, 2, 3) (Fig. 4) around this placement's centres."""
+        """The training pattern (Fig. 4) around this placement's centres.
+
+        Parameters
+        ----------
+        n : int, default ``patterns.TRAIN_LENGTH``
+            Number of samples.
+
+        Returns
+        -------
+        Tensor, shape (n, 2, 3)
+            Left and right targets (m).
+        """
         if self.is_paper:
             return _pat.training_pattern(n)
         return _pat.training_pattern(n, self.train_radius,
@@ -104,17 +138,41 @@ class Placement:
         """The static test targets ((left), (right)) (m): the two centres."""
         return (tuple(self.left_center), tuple(self.right_center))
 
-    def sweep_offset(self, direction, paper_length: float) -> torch.Tensor:
-        """Fig. 7 offset ``default + length · Δ/|Δ|`` (paper length, scaled here) -> (2, 3)."""
+    def sweep_offset(self, direction: str | TensorLike, paper_length: float) -> torch.Tensor:
+        """The Fig. 7 offset ``default + length · Δ/|Δ|`` on this robot.
+
+        Parameters
+        ----------
+        direction : str or TensorLike
+            A direction name of :func:`torchrc.data.offsets.sweep_offset` or a vector (3,).
+        paper_length : float
+            The tool length in the paper's units (scaled here).
+
+        Returns
+        -------
+        Tensor, shape (2, 3)
+            The [left, right] offsets (m).
+        """
         if self.scale == 1.0:
             return _off.sweep_offset(direction, paper_length)
         return _off.sweep_offset(direction, self.length(paper_length),
                                  default=self.default_offset, left=self.left_offset)
 
 
-def placement(robot=None) -> Placement:
-    """The placement of a robot's workspace (``robot.workspace`` of its description); the paper's
-    (ASIMO-like robot) for ``None`` or a robot without one."""
+def placement(robot: Any = None) -> Placement:
+    """The placement of a robot's workspace.
+
+    Parameters
+    ----------
+    robot : ToolKinematics or Description, optional
+        Anything with a ``workspace`` (its description's); ``None`` or a robot without one gives
+        the paper's placement (the ASIMO-like robot).
+
+    Returns
+    -------
+    Placement
+        The centres and scale of that workspace.
+    """
     ws = getattr(robot, "workspace", None)
     if ws is None:
         return Placement()
