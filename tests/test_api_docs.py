@@ -73,6 +73,9 @@ STRICT = [
     "torchrc.data.module",
     "torchrc.data.workspace",
     "torchrc.graph",
+    "torchrc.models.ensemble",
+    "torchrc.models.export",
+    "torchrc.models.limits",
     "torchrc.jit",
     "torchrc.threads",
 ]

@@ -42,7 +42,9 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 from torch import nn
@@ -51,6 +53,9 @@ from torchrc.atomic import atomic_path, atomic_write
 from torchrc.graph import FORMATS, write_step_graph
 from torchrc.models.limits import inward_limits
 from torchrc.models.registry import kind_of
+
+if TYPE_CHECKING:
+    from torchrc.models.base import IKModule
 
 __all__ = ["FORMATS", "SafeStep", "export_step", "step_module"]
 
@@ -118,11 +123,24 @@ def _finite(t: torch.Tensor) -> torch.Tensor:
 
 
 class SafeStep(nn.Module):
-    """A model step that never commands NaN (module docstring): (u (12,), s (M + O,)) ->
-    (q (O,), s'), ``s = [model state (M,), last command (O,)]``, q clamped to float32 limits
-    rounded inwards."""
+    """A model step that never commands NaN (module docstring).
 
-    def __init__(self, inner: nn.Module, x0: torch.Tensor, lower, upper) -> None:
+    ``forward(u (12,), s (M + O,)) -> (q (O,), s')`` with ``s = [model state (M,), last command
+    (O,)]``; q is clamped to the float32 limits rounded inwards; a NaN/inf input or state holds
+    the last command.
+
+    Parameters
+    ----------
+    inner : nn.Module
+        The unclamped step ``(u (12,), x (M,)) -> (q (O,), x' (M,))``.
+    x0 : Tensor, shape (M,)
+        The model's initial state.
+    lower, upper : Tensor, shape (O,)
+        The joint limits.
+    """
+
+    def __init__(self, inner: nn.Module, x0: torch.Tensor, lower: torch.Tensor,
+                 upper: torch.Tensor) -> None:
         super().__init__()
         self.inner = inner
         lo, hi = inward_limits(lower, upper, torch.float32)
@@ -136,7 +154,7 @@ class SafeStep(nn.Module):
         """(M + O,) float32: the model's initial state and the start posture as last command."""
         return torch.cat([self.x0, self.start])
 
-    def forward(self, u: torch.Tensor, s: torch.Tensor):
+    def forward(self, u: torch.Tensor, s: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         x, q_last = s[: self.n_model], s[self.n_model:]
         q_last = torch.where(torch.isfinite(q_last), q_last, self.start)
         q_raw, x_next = self.inner(u, x)
@@ -147,8 +165,28 @@ class SafeStep(nn.Module):
         return q, torch.cat([x_out, q])
 
 
-def step_module(model):
-    """model -> (:class:`SafeStep` nn.Module, initial_state (M + O,) float32, settle_steps int)."""
+def step_module(model: IKModule) -> tuple[SafeStep, torch.Tensor, int]:
+    """A trained model's single step, as a module to export.
+
+    Parameters
+    ----------
+    model : IKModule
+        A trained reservoir, GRU or MLP model.
+
+    Returns
+    -------
+    step : SafeStep
+        The guarded step module (eval mode, float32, CPU).
+    initial_state : Tensor, shape (M + O,)
+        float32: the model's initial state and the start posture as last command.
+    settle_steps : int
+        Steps to run on the first input before using the output.
+
+    Raises
+    ------
+    ValueError
+        Another model kind, or a reservoir of several networks.
+    """
     robot = model.robot
     lo, hi = robot.lower.detach().cpu(), robot.upper.detach().cpu()
     net = getattr(model, "reservoir", None)
@@ -169,12 +207,30 @@ def step_module(model):
     return step, step.initial_state(), settle
 
 
-def export_step(model, out, fmt: str = "torchscript") -> Path:
-    """Write the model's step to ``out`` (TorchScript ``.pt``, ONNX ``.onnx`` or torch.export
-    ``.pt2``) and ``out.json``.
+def export_step(model: IKModule, out: str | os.PathLike, fmt: str = "torchscript") -> Path:
+    """Write the model's step (:func:`step_module`) to ``out`` and its description to
+    ``out.json``.
 
-    Returns the path written. ``ValueError`` for an unknown format or model kind,
-    ``FileNotFoundError`` when ``out``'s folder does not exist.
+    Parameters
+    ----------
+    model : IKModule
+        A trained reservoir, GRU or MLP model.
+    out : str or os.PathLike
+        The file to write (its folder must exist).
+    fmt : {"torchscript", "onnx", "pt2"}
+        TorchScript ``.pt``, ONNX ``.onnx`` or torch.export ``.pt2`` (:data:`FORMATS`).
+
+    Returns
+    -------
+    Path
+        The path written.
+
+    Raises
+    ------
+    ValueError
+        An unknown format or model kind.
+    FileNotFoundError
+        ``out``'s folder does not exist.
     """
     if fmt not in FORMATS:
         raise ValueError(f"format must be one of {FORMATS}, got {fmt!r}")

@@ -16,7 +16,21 @@ __all__ = ["inward_limits"]
 
 def inward_limits(lower: torch.Tensor, upper: torch.Tensor,
                   dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
-    """(lower (n,), upper (n,)) -> the same limits in ``dtype``, rounded inwards (module doc)."""
+    """The same joint limits in ``dtype``, rounded inwards (module docstring).
+
+    Parameters
+    ----------
+    lower, upper : Tensor, shape (n,)
+        The limits.
+    dtype : torch.dtype
+        The dtype to express them in.
+
+    Returns
+    -------
+    lower, upper : Tensor, shape (n,)
+        In ``dtype``; never outside the given limits (an interval narrower than one ulp becomes
+        a single value).
+    """
     lower, upper = torch.as_tensor(lower), torch.as_tensor(upper)
     if torch.finfo(dtype).bits >= torch.finfo(lower.dtype).bits:
         return lower.to(dtype), upper.to(dtype)
