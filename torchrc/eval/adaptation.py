@@ -1,4 +1,4 @@
-"""Feedback-error learning measured: the issue-12 demonstration cases, one run, its figure.
+"""Feedback-error learning measured: the demonstration cases, one run, its figure.
 
 Two cases the network was never trained on (:data:`CASES`, both reachable by the controller):
 ``tool20x`` — the training pattern with the right tool 20 cm along x (offset (0.20, 0, 0)) — and
@@ -19,7 +19,9 @@ Used by ``scripts/hybrid_adaptation.py`` (all options) and by the report
 
 from __future__ import annotations
 
+import os
 import time
+from typing import TYPE_CHECKING, Any
 
 import torch
 
@@ -27,21 +29,38 @@ from torchrc.data import LEFT_CENTER, RIGHT_CENTER, TRAIN_OFFSETS, circle, train
 from torchrc.hybrid import HybridIK
 from torchrc.robot.metrics import tool_tip_error
 
+if TYPE_CHECKING:
+    from torchrc.hybrid.adapt import GradientAdapter, ReservoirAdapter
+    from torchrc.models.protocol import IKModel
+    from torchrc.robot.control import WholeBodyController
+    from torchrc.robot.kinematics import ToolKinematics
+
 __all__ = ["CASES", "adaptation_run", "cases", "old_skills", "plot_adaptation"]
 
 CASES = ("tool20x", "circle20")
 
 
 def cases() -> dict:
-    """name -> (targets (256, 2, 3), offsets (2, 3)) of :data:`CASES`."""
+    """The inputs of the cases.
+
+    Returns
+    -------
+    dict of str to (Tensor, Tensor)
+        name (:data:`CASES`) -> (targets (256, 2, 3), offsets (2, 3)) (m).
+    """
     return {"tool20x": (training_pattern(), torch.tensor([[0.05, 0.0, 0.0], [0.20, 0.0, 0.0]])),
             "circle20": (circle(0.2, RIGHT_CENTER, 256, left=LEFT_CENTER),
                          TRAIN_OFFSETS["default"])}
 
 
 def old_skills() -> list:
-    """The trained skill, inputs only: the training pattern with each training offset (what
-    ``ReservoirAdapter(protect=...)`` keeps)."""
+    """The trained skill, inputs only (what ``ReservoirAdapter(protect=...)`` keeps).
+
+    Returns
+    -------
+    list of (Tensor, Tensor)
+        The training pattern (256, 2, 3) with each training offset (2, 3).
+    """
     P = training_pattern()
     return [(P, TRAIN_OFFSETS[k]) for k in TRAIN_OFFSETS]
 
@@ -50,12 +69,39 @@ def _err(robot, model, x, o) -> float:
     return tool_tip_error(robot, model.predict(x, o), x, o)
 
 
-def adaptation_run(model, robot, case: str, learner, *, revs: int = 20, controller=None,
-                   writer=None) -> dict:
-    """``revs`` revolutions of adaptive tracking of ``case`` with ``learner`` (an adapter of
-    ``model``, which is changed in place). ``writer``: an optional TensorBoard ``SummaryWriter``
-    (``adapt/feed_forward_error`` per sample, ``adapt/feed_forward_error_per_rev``). Returns the
-    quantities of the module docstring (metres) and ``wall_s``."""
+def adaptation_run(model: IKModel, robot: ToolKinematics, case: str,
+                   learner: ReservoirAdapter | GradientAdapter, *, revs: int = 20,
+                   controller: WholeBodyController | None = None, writer: Any = None) -> dict:
+    """``revs`` revolutions of adaptive tracking of ``case``.
+
+    Parameters
+    ----------
+    model : IKModel
+        The trained model (changed in place by ``learner``).
+    robot : ToolKinematics
+        Its robot.
+    case : str
+        One of :data:`CASES`.
+    learner : ReservoirAdapter or GradientAdapter
+        An adapter of ``model``.
+    revs : int, default 20
+        Revolutions of 256 samples.
+    controller : WholeBodyController, optional
+        The refining controller (default ``HybridIK``'s).
+    writer : torch.utils.tensorboard.SummaryWriter, optional
+        Logs ``adapt/feed_forward_error`` per sample and ``adapt/feed_forward_error_per_rev``.
+
+    Returns
+    -------
+    dict
+        The quantities of the module docstring (m), ``case``, ``first_rev_below_1cm`` and
+        ``wall_s``.
+
+    Raises
+    ------
+    ValueError
+        An unknown case or ``revs`` < 1.
+    """
     if case not in CASES:
         raise ValueError(f"case must be one of {CASES}, got {case!r}")
     if not (isinstance(revs, int) and revs >= 1):
@@ -87,8 +133,18 @@ def adaptation_run(model, robot, case: str, learner, *, revs: int = 20, controll
             "refined_max": res_max, "wall_s": wall}
 
 
-def plot_adaptation(curves: dict, path, title: str = "") -> None:
-    """curves: (model, case) -> per-revolution feed-forward error (m); one panel per case."""
+def plot_adaptation(curves: dict, path: str | os.PathLike, title: str = "") -> None:
+    """Draw the per-revolution feed-forward error, one panel per case, to a PNG.
+
+    Parameters
+    ----------
+    curves : dict of (str, str) to list of float
+        (model name, case) -> the per-revolution feed-forward error (m).
+    path : str or os.PathLike
+        The PNG to write.
+    title : str, optional
+        Added to each panel's title.
+    """
     import matplotlib
 
     matplotlib.use("Agg")

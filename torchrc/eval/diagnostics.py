@@ -14,9 +14,15 @@ outputs still move after k settle steps.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
 
 from torchrc.data.inputs import as_inputs
+
+if TYPE_CHECKING:
+    from torchrc.reservoir import Reservoir
+    from torchrc.types import TensorLike
 
 __all__ = ["loop_jacobian", "loop_spectral_radius", "settling"]
 
@@ -32,8 +38,24 @@ def _settle(reservoir, u: torch.Tensor, steps: int, seed: int = 0):
 
 
 @torch.no_grad()
-def loop_jacobian(reservoir) -> torch.Tensor:
-    """``A = W_net · diag(f'(x))`` (N, N) at the reservoir's current state (single network)."""
+def loop_jacobian(reservoir: Reservoir) -> torch.Tensor:
+    """The loop Jacobian ``A = W_net · diag(f'(x))`` at the reservoir's current state.
+
+    Parameters
+    ----------
+    reservoir : Reservoir
+        A single network (``reservoir.select(k)`` picks one).
+
+    Returns
+    -------
+    Tensor, shape (N, N)
+        ``A``.
+
+    Raises
+    ------
+    ValueError
+        More than one network.
+    """
     if reservoir.n_networks != 1:
         raise ValueError("loop_jacobian takes a single network; use reservoir.select(k)")
     y_res = reservoir.y[..., reservoir.n_outputs:].reshape(-1)
@@ -43,8 +65,26 @@ def loop_jacobian(reservoir) -> torch.Tensor:
 
 
 @torch.no_grad()
-def loop_spectral_radius(reservoir, targets, offsets, settle_steps: int | None = None) -> torch.Tensor:
-    """ρ(A) after settling on each sample: targets (T, 2, 3), offsets (2, 3) or (T, 2, 3) -> (T,)."""
+def loop_spectral_radius(reservoir: Reservoir, targets: TensorLike, offsets: TensorLike,
+                         settle_steps: int | None = None) -> torch.Tensor:
+    """The spectral radius ρ(A) of the :func:`loop_jacobian` after settling on each sample.
+
+    Parameters
+    ----------
+    reservoir : Reservoir
+        A single network.
+    targets : TensorLike, shape (T, 2, 3)
+        Targets (m).
+    offsets : TensorLike, shape (2, 3) or (T, 2, 3)
+        Tool offsets (m).
+    settle_steps : int, optional
+        Steps on each sample's fixed input (default ``reservoir.settle_steps``; at least 1).
+
+    Returns
+    -------
+    Tensor, shape (T,)
+        ρ(A) per sample (float64).
+    """
     u = as_inputs(targets, offsets, dtype=reservoir.dtype)
     steps = reservoir.settle_steps if settle_steps is None else settle_steps
     rho = []
@@ -55,10 +95,25 @@ def loop_spectral_radius(reservoir, targets, offsets, settle_steps: int | None =
 
 
 @torch.no_grad()
-def settling(reservoir, targets, offsets, steps: int = 200) -> torch.Tensor:
+def settling(reservoir: Reservoir, targets: TensorLike, offsets: TensorLike,
+             steps: int = 200) -> torch.Tensor:
     """Output movement ‖q̂(k) − q̂(k−1)‖ during ``steps`` steps on each sample's fixed input.
 
-    -> (T, steps - 1) in radians; a stable attractor shows a geometric decay to ~0.
+    Parameters
+    ----------
+    reservoir : Reservoir
+        A single network.
+    targets : TensorLike, shape (T, 2, 3)
+        Targets (m).
+    offsets : TensorLike, shape (2, 3) or (T, 2, 3)
+        Tool offsets (m).
+    steps : int, default 200
+        Steps per sample.
+
+    Returns
+    -------
+    Tensor, shape (T, steps - 1)
+        The movement (rad); a stable attractor shows a geometric decay to ~0.
     """
     u = as_inputs(targets, offsets, dtype=reservoir.dtype)
     moves = []

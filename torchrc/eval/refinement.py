@@ -11,9 +11,18 @@ Rows: ``model, seed, sweep, parameter, offset, steps, error, max_error``.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import TYPE_CHECKING, Any
+
 import torch
 
 from torchrc.hybrid import HybridIK
+
+if TYPE_CHECKING:
+    from torchrc.eval.sweeps import Case
+    from torchrc.models.protocol import IKModel
+    from torchrc.robot.control import WholeBodyController
+    from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["STEP_COUNTS", "refinement_rows", "summarise_refinement"]
 
@@ -21,9 +30,44 @@ STEP_COUNTS = (0, 1, 2, 3, 5)
 
 
 @torch.no_grad()
-def refinement_rows(model, robot, cases, name: str, seed=None, *, steps=STEP_COUNTS,
-                    tol: float = 1e-4, controller=None, progress=None) -> list[dict]:
-    """Rows of eq. (6) mean/max after each step count in ``steps`` (see module docstring)."""
+def refinement_rows(model: IKModel | None, robot: ToolKinematics, cases: Iterable[Case],
+                    name: str, seed: int | None = None, *, steps: Iterable[int] = STEP_COUNTS,
+                    tol: float = 1e-4, controller: WholeBodyController | None = None,
+                    progress: Any = None) -> list[dict]:
+    """Rows of eq. (6) mean/max after each step count in ``steps`` (module docstring).
+
+    Parameters
+    ----------
+    model : IKModel or None
+        The model giving the guess; ``None``: the default posture / previous solution
+        (warm-started, each step count its own run).
+    robot : ToolKinematics
+        Its robot.
+    cases : iterable of Case
+        Sweep cases (:mod:`torchrc.eval.sweeps`).
+    name : str
+        The rows' ``model`` entry.
+    seed : int, optional
+        The rows' ``seed`` entry.
+    steps : iterable of int, default STEP_COUNTS
+        Refinement step counts (>= 0).
+    tol : float, default 1e-4
+        ``HybridIK``'s tolerance (m): a query within it takes no step.
+    controller : WholeBodyController, optional
+        The refining controller.
+    progress : tqdm-like, optional
+        ``progress.update(1)`` after each case.
+
+    Returns
+    -------
+    list of dict
+        ``model, seed, sweep, parameter, offset, steps, error, max_error`` (m).
+
+    Raises
+    ------
+    ValueError
+        A negative step count.
+    """
     steps = sorted({int(k) for k in steps})
     if steps[0] < 0:
         raise ValueError(f"step counts must be >= 0, got {steps}")
@@ -55,8 +99,21 @@ def refinement_rows(model, robot, cases, name: str, seed=None, *, steps=STEP_COU
     return rows
 
 
-def summarise_refinement(rows, sweeps=None) -> dict:
-    """{(model, sweep, steps): (mean of case means, max of case maxima)} over seeds and cases."""
+def summarise_refinement(rows: Iterable[dict], sweeps: Iterable[str] | None = None) -> dict:
+    """Summarise :func:`refinement_rows` over seeds and cases.
+
+    Parameters
+    ----------
+    rows : iterable of dict
+        Rows of :func:`refinement_rows`.
+    sweeps : iterable of str, optional
+        Keep only these sweeps (default all).
+
+    Returns
+    -------
+    dict
+        ``(model, sweep, steps) -> (mean of case means, max of case maxima)`` (m).
+    """
     out: dict = {}
     for r in rows:
         if sweeps is not None and r["sweep"] not in sweeps:

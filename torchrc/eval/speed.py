@@ -1,4 +1,4 @@
-"""HybridIK's speed at batch 1 and batched, against the controller (issue 12), as table rows.
+"""HybridIK's speed at batch 1 and batched, against the controller, as table rows.
 
 :func:`hybrid_speed` measures (float64 robot, 1 thread, best of several repeats, every anchor in
 the same run):
@@ -20,6 +20,9 @@ machine and its load; read the ratios.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
 import torch
 
 from torchrc.data import LEFT_CENTER, RIGHT_CENTER, TRAIN_OFFSETS, circle, training_pattern
@@ -27,14 +30,33 @@ from torchrc.eval.timing import best_time
 from torchrc.hybrid import HybridIK, ReservoirAdapter
 from torchrc.robot import WholeBodyController
 
+if TYPE_CHECKING:
+    from torchrc.models.protocol import IKModel
+    from torchrc.robot.kinematics import ToolKinematics
+
 __all__ = ["TOL", "hybrid_speed"]
 
 TOL = 1e-3
 
 
-def hybrid_speed(model, robot, row=None) -> list[tuple]:
-    """The rows of the module docstring for a reservoir ``model`` (an IK model with
-    ``.reservoir``) on ``robot``; ``row(*r)`` is called per row if given."""
+def hybrid_speed(model: IKModel, robot: ToolKinematics,
+                 row: Callable[..., Any] | None = None) -> list[tuple]:
+    """The rows of the module docstring, measured with one intra-op thread.
+
+    Parameters
+    ----------
+    model : IKModel
+        A reservoir model (an IK model with ``.reservoir``).
+    robot : ToolKinematics
+        Its robot.
+    row : callable, optional
+        Called as ``row(*r)`` per row as it is measured (the rows are then not collected).
+
+    Returns
+    -------
+    list of tuple
+        The rows (empty when ``row`` is given).
+    """
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
+from collections.abc import Callable, Collection, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,19 +29,64 @@ TOL = 1e-9
 #: The Table II test sweeps, in report order.
 TEST_SWEEPS = ("test-circle", "test-line", "test-static")
 
+#: A parameter selection: a predicate ``p -> bool`` or a collection of values.
+Params = Callable[[float], bool] | Collection[float]
 
-def at_most(limit: float):
-    """Parameter predicate p ≤ limit (within :data:`TOL`)."""
+
+def at_most(limit: float) -> Callable[[float], bool]:
+    """The parameter predicate p ≤ limit (within :data:`TOL`).
+
+    Parameters
+    ----------
+    limit : float
+        The largest parameter kept (m).
+
+    Returns
+    -------
+    callable
+        ``p -> bool``.
+    """
     return lambda p: p <= limit + TOL
 
 
-def equal_to(value: float):
-    """Parameter predicate p = value (within :data:`TOL`)."""
+def equal_to(value: float) -> Callable[[float], bool]:
+    """The parameter predicate p = value (within :data:`TOL`).
+
+    Parameters
+    ----------
+    value : float
+        The parameter kept (m).
+
+    Returns
+    -------
+    callable
+        ``p -> bool``.
+    """
     return lambda p: abs(p - value) < TOL
 
 
-def select(rows, model, sweep, params=None, offsets=None):
-    """Rows of one model and sweep; ``params`` a predicate or a collection; ``offsets`` names."""
+def select(rows: Iterable[dict], model: str, sweep: str, params: Params | None = None,
+           offsets: Collection[str] | None = None) -> list[dict]:
+    """The rows of one model and sweep.
+
+    Parameters
+    ----------
+    rows : iterable of dict
+        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+    model : str
+        The rows' ``model``.
+    sweep : str
+        The rows' ``sweep``.
+    params : callable or collection of float, optional
+        A predicate on ``parameter`` or the values to keep (within :data:`TOL`).
+    offsets : collection of str, optional
+        The offset names to keep.
+
+    Returns
+    -------
+    list of dict
+        The selected rows, in order.
+    """
     out = []
     for r in rows:
         if r["model"] != model or r["sweep"] != sweep:
@@ -56,9 +102,22 @@ def select(rows, model, sweep, params=None, offsets=None):
     return out
 
 
-def seed_stat(rows, key="error"):
-    """Mean over rows per seed, then (mean, std, n_seeds) over seeds; (nan, nan, 0) if empty;
-    std is nan for a single seed (an ensemble, the controller)."""
+def seed_stat(rows: Iterable[dict], key: str = "error") -> tuple[float, float, int]:
+    """The mean over rows per seed, then its mean and std over seeds.
+
+    Parameters
+    ----------
+    rows : iterable of dict
+        Selected rows.
+    key : str, default "error"
+        The column to average.
+
+    Returns
+    -------
+    tuple of (float, float, int)
+        ``(mean, std, n_seeds)``; ``(nan, nan, 0)`` if empty; std is nan for a single seed (an
+        ensemble, the controller).
+    """
     per = defaultdict(list)
     for r in rows:
         per[r["seed"]].append(r[key])
@@ -69,8 +128,21 @@ def seed_stat(rows, key="error"):
     return float(vals.mean()), std, len(vals)
 
 
-def worst(rows, key="error"):
-    """Max over (parameter, offset) points of the seed-mean error; nan if empty."""
+def worst(rows: Iterable[dict], key: str = "error") -> float:
+    """The max over (parameter, offset) points of the seed-mean error.
+
+    Parameters
+    ----------
+    rows : iterable of dict
+        Selected rows.
+    key : str, default "error"
+        The column.
+
+    Returns
+    -------
+    float
+        The worst point's mean; nan if empty.
+    """
     pts = defaultdict(list)
     for r in rows:
         pts[(r["parameter"], r["offset"])].append(r[key])
@@ -81,8 +153,16 @@ def worst(rows, key="error"):
 class Summary:
     """A named selection of sweep rows.
 
-    name : short label ("spatial r ≤ 15"); key : TensorBoard tag suffix (``summary/<key>``);
-    sweeps : the sweeps whose rows it pools, in this order; params : parameter predicate or None.
+    Parameters
+    ----------
+    name : str
+        Short label (``"spatial r ≤ 15"``).
+    key : str
+        TensorBoard tag suffix (``summary/<key>``).
+    sweeps : tuple of str
+        The sweeps whose rows it pools, in this order.
+    params : callable or collection of float, optional
+        Parameter selection (as :func:`select`); ``None`` keeps every parameter.
     """
 
     name: str
@@ -90,16 +170,55 @@ class Summary:
     sweeps: tuple[str, ...]
     params: object = None
 
-    def rows(self, rows, model) -> list[dict]:
-        """The selected rows of ``model`` (sweep by sweep, each in row order)."""
+    def rows(self, rows: Iterable[dict], model: str) -> list[dict]:
+        """The selected rows of ``model``.
+
+        Parameters
+        ----------
+        rows : iterable of dict
+            Sweep rows.
+        model : str
+            The model's name.
+
+        Returns
+        -------
+        list of dict
+            Sweep by sweep, each in row order.
+        """
         return [r for s in self.sweeps for r in select(rows, model, s, self.params)]
 
-    def stat(self, rows, model):
-        """(mean, std, n_seeds) of the selected rows (:func:`seed_stat`)."""
+    def stat(self, rows: Iterable[dict], model: str) -> tuple[float, float, int]:
+        """``(mean, std, n_seeds)`` of the selected rows (:func:`seed_stat`).
+
+        Parameters
+        ----------
+        rows : iterable of dict
+            Sweep rows.
+        model : str
+            The model's name.
+
+        Returns
+        -------
+        tuple of (float, float, int)
+            As :func:`seed_stat`.
+        """
         return seed_stat(self.rows(rows, model))
 
-    def worst(self, rows, model) -> float:
-        """The worst (parameter, offset) point's seed-mean error (:func:`worst`)."""
+    def worst(self, rows: Iterable[dict], model: str) -> float:
+        """The worst (parameter, offset) point's seed-mean error (:func:`worst`).
+
+        Parameters
+        ----------
+        rows : iterable of dict
+            Sweep rows.
+        model : str
+            The model's name.
+
+        Returns
+        -------
+        float
+            As :func:`worst`.
+        """
         return worst(self.rows(rows, model))
 
 

@@ -27,8 +27,9 @@ revolution, close to the training circles' 85 (right hand) and 128 (left hand).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 
@@ -47,8 +48,10 @@ from torchrc.data import (
     sweep_offset,
 )
 from torchrc.models.protocol import IKModel, raw_predict
+from torchrc.robot.control import WholeBodyController
 from torchrc.robot.kinematics import ToolKinematics
 from torchrc.robot.metrics import tool_tip_distances, tool_tip_error
+from torchrc.types import TensorLike
 
 __all__ = ["Case", "SPATIAL_RADII", "TOOL_LENGTHS", "TOOL_DIRECTIONS", "SAMPLES_PER_REV",
            "LINE_START", "LINE_END", "STATIC_TARGET", "spatial_cases", "tool_cases",
@@ -64,7 +67,21 @@ STATIC_SAMPLES = 10  # Fig. 2a / 6a target (torchrc.data.STATIC_TARGET), held
 
 @dataclass(frozen=True)
 class Case:
-    """One test trajectory: targets (T, 2, 3) with offsets (2, 3), metres."""
+    """One test trajectory.
+
+    Parameters
+    ----------
+    sweep : str
+        The sweep it belongs to (``"spatial"``, ``"tool"``, ``"test-circle"``, ...).
+    parameter : float
+        The swept parameter in the paper's units (m): a radius, a tool length, or 0.
+    offset : str
+        The offset's name (or ``"<what>/<offset>"``).
+    targets : Tensor, shape (T, 2, 3)
+        Left and right targets (m).
+    offsets : Tensor, shape (2, 3)
+        Left and right tool offsets (m).
+    """
 
     sweep: str
     parameter: float
@@ -74,6 +91,7 @@ class Case:
 
     @property
     def key(self) -> tuple:
+        """``(sweep, parameter, offset)``: what identifies the case among a sweep's rows."""
         return (self.sweep, self.parameter, self.offset)
 
 
@@ -87,11 +105,33 @@ def _check_values(name, values, low=0.0):
     return vals
 
 
-def spatial_cases(radii: Iterable[float] = SPATIAL_RADII, offsets=None,
+def spatial_cases(radii: Iterable[float] = SPATIAL_RADII,
+                  offsets: Mapping[str, TensorLike] | None = None,
                   samples_per_rev: int = SAMPLES_PER_REV, ws: Placement | None = None) -> list[Case]:
-    """Fig. 5: right circle of each radius around ``RIGHT_CENTER``, left fixed at ``LEFT_CENTER``.
-    ``ws``: a robot's placement (``torchrc.data.placement``; radii stay in paper units, the
-    ``parameter`` column, and are scaled to the robot)."""
+    """Fig. 5: a right circle of each radius around the right centre, the left hand fixed.
+
+    Parameters
+    ----------
+    radii : iterable of float, default SPATIAL_RADII
+        Radii in the paper's units (m, > 0); they are the ``parameter`` column.
+    offsets : mapping of str to TensorLike (2, 3), optional
+        Default the (placed) training offsets.
+    samples_per_rev : int, default SAMPLES_PER_REV
+        Samples per circle.
+    ws : Placement, optional
+        A robot's placement (:func:`torchrc.data.placement`; radii are scaled to the robot).
+        Default the paper's.
+
+    Returns
+    -------
+    list of Case
+        One per (offset, radius).
+
+    Raises
+    ------
+    ValueError
+        Empty, non-finite or non-positive radii.
+    """
     radii = _check_values("radii", radii)
     if any(r == 0 for r in radii):
         raise ValueError("radii must be > 0")
@@ -105,10 +145,34 @@ def spatial_cases(radii: Iterable[float] = SPATIAL_RADII, offsets=None,
             for name, o in offsets.items() for r in radii]
 
 
-def tool_cases(lengths: Iterable[float] = TOOL_LENGTHS, directions=TOOL_DIRECTIONS,
+def tool_cases(lengths: Iterable[float] = TOOL_LENGTHS, directions: Iterable[str] = TOOL_DIRECTIONS,
                radius: float = TRAIN_RADIUS, samples_per_rev: int = SAMPLES_PER_REV,
                ws: Placement | None = None) -> list[Case]:
-    """Fig. 7: the training-radius circle with right offset ``default + length·Δ/|Δ|``."""
+    """Fig. 7: the training-radius circle with right offset ``default + length·Δ/|Δ|``.
+
+    Parameters
+    ----------
+    lengths : iterable of float, default TOOL_LENGTHS
+        Tool lengths in the paper's units (m, >= 0).
+    directions : iterable of str, default TOOL_DIRECTIONS
+        Direction names Δ (:func:`torchrc.data.sweep_offset`).
+    radius : float, default TRAIN_RADIUS
+        The circle's radius in the paper's units (m).
+    samples_per_rev : int, default SAMPLES_PER_REV
+        Samples per circle.
+    ws : Placement, optional
+        A robot's placement (default the paper's).
+
+    Returns
+    -------
+    list of Case
+        One per (direction, length).
+
+    Raises
+    ------
+    ValueError
+        Empty, non-finite or negative lengths.
+    """
     lengths = _check_values("lengths", lengths)
     if ws is not None and not ws.is_paper:
         targets = circle(ws.length(radius), ws.right_center, samples_per_rev, left=ws.left_center)
@@ -118,9 +182,24 @@ def tool_cases(lengths: Iterable[float] = TOOL_LENGTHS, directions=TOOL_DIRECTIO
     return [Case("tool", L, d, targets, sweep_offset(d, L)) for d in directions for L in lengths]
 
 
-def test_cases(offsets=None, samples_per_rev: int = SAMPLES_PER_REV,
-               ws: Placement | None = None) -> list[Case]:
-    """Table II test offsets on the training circle, the Fig. 6b line and the Fig. 6a target."""
+def test_cases(offsets: Mapping[str, TensorLike] | None = None,
+               samples_per_rev: int = SAMPLES_PER_REV, ws: Placement | None = None) -> list[Case]:
+    """Table II test offsets on the training circle, the Fig. 6b line and the Fig. 6a target.
+
+    Parameters
+    ----------
+    offsets : mapping of str to TensorLike (2, 3), optional
+        Default the (placed) Table II test offsets.
+    samples_per_rev : int, default SAMPLES_PER_REV
+        Samples of the circle.
+    ws : Placement, optional
+        A robot's placement (default the paper's).
+
+    Returns
+    -------
+    list of Case
+        Three per offset (``test-circle``, ``test-line``, ``test-static``).
+    """
     ws = ws or Placement()
     offsets = ws.test_offsets if offsets is None else offsets
     circ = circle(ws.train_radius, ws.right_center, samples_per_rev, left=ws.left_center)
@@ -133,9 +212,24 @@ def test_cases(offsets=None, samples_per_rev: int = SAMPLES_PER_REV,
     return cases
 
 
-def train_cases(offsets=None, ws: Placement | None = None) -> list[Case]:
-    """The training pattern (Fig. 4) with each training offset: the training error, measured with
-    the test protocol (reset, settle, free run)."""
+def train_cases(offsets: Mapping[str, TensorLike] | None = None,
+                ws: Placement | None = None) -> list[Case]:
+    """The training pattern (Fig. 4) with each training offset.
+
+    This is the training error, measured with the test protocol (reset, settle, free run).
+
+    Parameters
+    ----------
+    offsets : mapping of str to TensorLike (2, 3), optional
+        Default the (placed) training offsets.
+    ws : Placement, optional
+        A robot's placement (default the paper's).
+
+    Returns
+    -------
+    list of Case
+        One per offset.
+    """
     ws = ws or Placement()
     offsets = ws.train_offsets if offsets is None else offsets
     pattern = ws.training_pattern()
@@ -175,9 +269,24 @@ def _shape(kind: str, n: int, ws: Placement | None = None) -> torch.Tensor:
 
 
 def heldout_cases(samples_per_rev: int = SAMPLES_PER_REV, ws: Placement | None = None) -> list[Case]:
-    """Validation never used for training or tuning (issue: generalization): new shapes (ellipse,
-    figure-eight, square) with the training offsets, and the training circle with offsets along
-    new directions (5 and 10 cm from the default). ``offset`` = "<what>/<offset>"."""
+    """Validation cases never used for training or tuning.
+
+    New shapes (ellipse, figure-eight, square) with the training offsets (``offset`` =
+    ``"<shape>/<offset>"``), and the training circle with offsets along new directions
+    (:data:`HELDOUT_DIRECTIONS`, 5 and 10 cm from the default).
+
+    Parameters
+    ----------
+    samples_per_rev : int, default SAMPLES_PER_REV
+        Samples per shape.
+    ws : Placement, optional
+        A robot's placement (default the paper's).
+
+    Returns
+    -------
+    list of Case
+        ``heldout-shape`` and ``heldout-offset`` cases.
+    """
     ws = ws or Placement()
     cases = []
     for kind in ("ellipse", "eight", "square"):
@@ -191,9 +300,24 @@ def heldout_cases(samples_per_rev: int = SAMPLES_PER_REV, ws: Placement | None =
     return cases
 
 
-def all_cases(radii=SPATIAL_RADII, lengths=TOOL_LENGTHS, ws: Placement | None = None) -> list[Case]:
-    """Every sweep of the paper, and the training pattern; ``ws``: a robot's placement
-    (``torchrc.data.placement(robot)``; default the paper's)."""
+def all_cases(radii: Iterable[float] = SPATIAL_RADII, lengths: Iterable[float] = TOOL_LENGTHS,
+              ws: Placement | None = None) -> list[Case]:
+    """Every sweep of the paper, the training pattern and the held-out cases.
+
+    Parameters
+    ----------
+    radii : iterable of float, default SPATIAL_RADII
+        The spatial sweep's radii (:func:`spatial_cases`).
+    lengths : iterable of float, default TOOL_LENGTHS
+        The tool sweep's lengths (:func:`tool_cases`).
+    ws : Placement, optional
+        A robot's placement (``torchrc.data.placement(robot)``; default the paper's).
+
+    Returns
+    -------
+    list of Case
+        Train, spatial, tool, test and held-out cases, in that order.
+    """
     return (train_cases(ws=ws) + spatial_cases(radii, ws=ws) + tool_cases(lengths, ws=ws)
             + test_cases(ws=ws) + heldout_cases(ws=ws))
 
@@ -209,9 +333,34 @@ def _row(model: str, seed, case: Case, robot: ToolKinematics, q: torch.Tensor) -
 
 
 def evaluate(model: IKModel, robot: ToolKinematics, cases: list[Case], name: str,
-             seed=None, progress=None) -> list[dict]:
-    """Run ``model.predict`` (raw: ``clamp=False`` where offered) on every case -> rows (see module
-    docstring; ``error`` clamps, ``error_unclamped`` does not)."""
+             seed: int | None = None, progress: Any = None) -> list[dict]:
+    """Run ``model.predict`` (raw: ``clamp=False`` where offered) on every case.
+
+    Parameters
+    ----------
+    model : IKModel
+        The model.
+    robot : ToolKinematics
+        Its robot.
+    cases : list of Case
+        The cases.
+    name : str
+        The rows' ``model``.
+    seed : int, optional
+        The rows' ``seed``.
+    progress : tqdm-like, optional
+        ``progress.update(1)`` after each case.
+
+    Returns
+    -------
+    list of dict
+        One row per case (module docstring; ``error`` clamps, ``error_unclamped`` does not).
+
+    Raises
+    ------
+    ValueError
+        ``predict`` returned the wrong shape or NaN/inf.
+    """
     rows = []
     with torch.no_grad():
         for case in cases:
@@ -227,13 +376,31 @@ def evaluate(model: IKModel, robot: ToolKinematics, cases: list[Case], name: str
     return rows
 
 
-def reference(cases: list[Case], robot: ToolKinematics | None = None, controller=None,
-              cache: bool = True) -> tuple:
+def reference(cases: list[Case], robot: ToolKinematics | None = None,
+              controller: WholeBodyController | None = None, cache: bool = True) -> tuple:
     """The analytic controller on the same cases (the floor of every curve).
 
     Cases of equal length are batched into one ``torchrc.data.ground_truth`` call, which starts
     from the posture that ``solve`` finds for the first sample (so the initial approach is not
-    counted); results are cached on disk. Returns (rows, {case.key: q (T, n)}).
+    counted).
+
+    Parameters
+    ----------
+    cases : list of Case
+        The cases.
+    robot : ToolKinematics, optional
+        Default the controller's robot, else ASIMO.
+    controller : WholeBodyController, optional
+        Default ``WholeBodyController(robot)``.
+    cache : bool, default True
+        Cache the ground truth on disk.
+
+    Returns
+    -------
+    rows : list of dict
+        Rows of model ``"controller"`` (seed ``None``).
+    postures : dict
+        ``case.key -> q (T, n)``.
     """
     from torchrc.data import ground_truth
 

@@ -1,4 +1,4 @@
-"""The report's hybrid section: eq. (6) after 0, 1, 2, 3, 5 feedback refinement steps (issue 12).
+"""The report's hybrid section: eq. (6) after 0, 1, 2, 3, 5 feedback refinement steps.
 
 For the first seed of every trained model and for "no model" (``HybridIK(None, robot)``: the
 default posture for the first sample, then the previous solution), every sweep case is refined
