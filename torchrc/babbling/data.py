@@ -18,9 +18,20 @@ __all__ = ["BabblingTicks"]
 
 
 class BabblingTicks(L.LightningDataModule):
-    """``chunks_per_epoch`` dummy batches per epoch (see the module docstring)."""
+    """``chunks_per_epoch`` dummy batches per epoch (see the module docstring).
 
-    def __init__(self, chunks_per_epoch: int = 10):
+    Parameters
+    ----------
+    chunks_per_epoch : int, default 10
+        Batches (babbling chunks) per epoch, >= 1.
+
+    Raises
+    ------
+    ValueError
+        ``chunks_per_epoch`` is not an int >= 1.
+    """
+
+    def __init__(self, chunks_per_epoch: int = 10) -> None:
         super().__init__()
         if isinstance(chunks_per_epoch, bool) or not isinstance(chunks_per_epoch, int) \
                 or chunks_per_epoch < 1:

@@ -45,6 +45,7 @@ from dataclasses import dataclass
 import torch
 
 from torchrc.data import LEFT_CENTER, PLANE_X, RIGHT_CENTER, TRAIN_OFFSETS
+from torchrc.types import TensorLike
 
 __all__ = ["MAX_TAKE", "GoalChunk", "GoalStream"]
 
@@ -121,11 +122,12 @@ class GoalStream:
         The offsets paths choose from (default the Table II ``TRAIN_OFFSETS``).
     """
 
-    def __init__(self, noise_scale, home_goal, seed: int = 0, *, step: float = 0.01,
+    def __init__(self, noise_scale: TensorLike, home_goal: TensorLike, seed: int = 0, *, step: float = 0.01,
                  radius: float = 0.12, centre_jitter: float = 0.02, circle_prob: float = 0.5,
                  home_prob: float = 0.1, home_steps: int = 10, offset_noise: float = 0.01,
                  noise_corr: float = 0.98, unreachable: float = 0.0, plane_x: float = PLANE_X,
-                 exploration: bool = True, centres=None, train_offsets=None):
+                 exploration: bool = True, centres: TensorLike | None = None,
+                 train_offsets: TensorLike | None = None) -> None:
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ValueError(f"seed must be an int, got {seed!r}")
         self.noise_scale = torch.as_tensor(noise_scale, dtype=torch.float64).clone()
@@ -264,7 +266,19 @@ class GoalStream:
 
     # ------------------------------------------------------------------ public
     def take(self, n: int) -> GoalChunk:
-        """The next ``n`` samples of the stream (1 <= n <= :data:`MAX_TAKE`)."""
+        """The next ``n`` samples of the stream.
+
+        Parameters
+        ----------
+        n : int
+            Samples, 1 <= n <= :data:`MAX_TAKE`.
+
+        Returns
+        -------
+        GoalChunk
+            ``goals``, ``offsets`` (n, 2, 3), ``noise`` (n, J), ``home``, ``start``,
+            ``unreachable`` (n,).
+        """
         if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_TAKE:
             raise ValueError(f"n must be a positive int (number of samples, at most {MAX_TAKE}), "
                              f"got {n!r}")

@@ -11,7 +11,12 @@ the controller.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
+
+if TYPE_CHECKING:
+    from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["HOME_POSTURE", "home_vector"]
 
@@ -22,10 +27,25 @@ HOME_POSTURE: dict[str, float] = {
 }
 
 
-def home_vector(robot, posture: dict[str, float] | None = None) -> torch.Tensor:
-    """The home posture as a (n,) tensor in ``robot.joint_names`` order, clamped to the limits.
+def home_vector(robot: ToolKinematics, posture: dict[str, float] | None = None) -> torch.Tensor:
+    """The home posture in ``robot.joint_names`` order, clamped to the limits.
 
-    ``posture`` overrides ``HOME_POSTURE`` entries; an unknown joint name raises ``KeyError``.
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot.
+    posture : dict of str to float, optional
+        Joint name -> angle, overriding ``HOME_POSTURE`` entries.
+
+    Returns
+    -------
+    Tensor, shape (n,)
+        The home posture.
+
+    Raises
+    ------
+    KeyError
+        An unknown joint name.
     """
     names = list(robot.joint_names)
     values = dict(HOME_POSTURE)

@@ -18,6 +18,7 @@ from torch import nn
 
 from torchrc.data.inputs import as_inputs
 from torchrc.optim import decay_gamma
+from torchrc.types import TensorLike
 
 __all__ = ["MLPLearner"]
 
@@ -27,7 +28,7 @@ class MLPLearner(nn.Module):
 
     def __init__(self, out_scale: torch.Tensor, hidden: Sequence[int] = (256, 256), seed: int = 0,
                  lr: float = 3e-3, lr_end: float = 3e-4, batch: int = 64, steps: int = 8,
-                 buffer: int = 20000):
+                 buffer: int = 20000) -> None:
         super().__init__()
         hidden = [int(h) for h in hidden]
         if not hidden or min(hidden) < 1:
@@ -60,12 +61,24 @@ class MLPLearner(nn.Module):
         self._n = 0  # observations seen (ring-buffer position = _n % capacity)
 
     def set_encoding(self, mean: torch.Tensor, std: torch.Tensor) -> None:
-        """Input statistics (12,) of the goal stream -> the network's input normalisation."""
+        """Set the network's input encoding from the goal stream's statistics.
+
+        Parameters
+        ----------
+        mean, std : Tensor, shape (12,)
+            Per-column mean and std of the goal-stream inputs (:func:`encoding_stats`).
+        """
         self.u_mean.copy_(mean)
         self.u_std.copy_(std)
 
     def plan(self, total: int) -> None:
-        """Set up the optimizer and its learning-rate decay for ``total`` learning steps (postures)."""
+        """Set up the optimizer and its learning-rate decay for a run.
+
+        Parameters
+        ----------
+        total : int
+            Learning steps (postures) of the whole run.
+        """
         self._opt = torch.optim.Adam(self.net.parameters(), lr=self.lr)
         self._gamma = decay_gamma(self.lr, self.lr_end, total)
 
@@ -79,14 +92,44 @@ class MLPLearner(nn.Module):
         return self.out_scale * self.net((u - self.u_mean) / self.u_std)
 
     @torch.no_grad()
-    def estimate(self, targets, offsets) -> torch.Tensor:
-        """(T, 2, 3), (T, 2, 3) or (2, 3) -> r (T, J), the estimate minus q_home."""
+    def estimate(self, targets: TensorLike, offsets: TensorLike) -> torch.Tensor:
+        """The learner's estimate, relative to the home posture.
+
+        Parameters
+        ----------
+        targets : TensorLike, shape (T, 2, 3)
+            Tool-tip targets (m).
+        offsets : TensorLike, shape (T, 2, 3) or (2, 3)
+            Tool offsets (m).
+
+        Returns
+        -------
+        Tensor, shape (T, J)
+            ``r``, the estimate minus ``q_home``.
+        """
         return self(as_inputs(targets, offsets, dtype=self.u_mean.dtype))
 
     @torch.enable_grad()
-    def learn(self, targets, offsets, d, w) -> float:
-        """Add observations x (T, 2, 3) / offsets (T, 2, 3) / targets d (T, J) / weights w (T,)
-        to the buffer, then ``steps`` Adam steps; returns their mean loss."""
+    def learn(self, targets: torch.Tensor, offsets: torch.Tensor, d: torch.Tensor,
+              w: torch.Tensor) -> float:
+        """Add weighted observations to the replay buffer, then take ``steps`` Adam steps.
+
+        Parameters
+        ----------
+        targets : Tensor, shape (T, 2, 3)
+            Observed tool tips x (m), the network's inputs.
+        offsets : Tensor, shape (T, 2, 3)
+            Tool offsets (m).
+        d : Tensor, shape (T, J)
+            Target outputs (executed posture minus ``q_home``).
+        w : Tensor, shape (T,)
+            Goal-babbling weights in [0, 1].
+
+        Returns
+        -------
+        float
+            The steps' mean loss.
+        """
         if not self.planned:
             raise RuntimeError("call plan(total) before learn()")
         u = as_inputs(targets, offsets, dtype=torch.float32)

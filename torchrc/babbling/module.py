@@ -39,6 +39,8 @@ error-vs-postures curve). ``curve`` keeps ``(postures, error)`` in memory.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import lightning as L
 import torch
 
@@ -52,6 +54,10 @@ from torchrc.data import placement
 from torchrc.data.inputs import STD_FLOOR, as_inputs, column_stats
 from torchrc.models.checkpoint import CheckpointedModel, count_optimizer_step
 from torchrc.models.limits import inward_limits
+from torchrc.types import TensorLike
+
+if TYPE_CHECKING:
+    from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["GoalBabbling", "LEARNERS", "encoding_stats"]
 
@@ -66,6 +72,16 @@ def encoding_stats(u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     targets, which the goals hardly vary (they lie in the target plane), by ~1 mm -- and observed
     tool tips, which do leave the plane, would drive the network 30 std out of range. A vector whose
     columns are all constant (the left offset) gets std 1 (only centred).
+
+    Parameters
+    ----------
+    u : Tensor, shape (T, 12)
+        Goal-stream inputs.
+
+    Returns
+    -------
+    mean, std : Tensor, shape (12,)
+        The encoding.
     """
     mean, std = column_stats(u)
     std = std.clone()
@@ -122,7 +138,7 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
                  mu: float = 0.1, input_gain: float = 0.1,
                  mlp_hidden: tuple[int, ...] = (256, 256), mlp_lr: float = 3e-3,
                  mlp_lr_end: float = 3e-4, mlp_batch: int = 64, mlp_steps: int = 8,
-                 mlp_buffer: int = 20000, peer: bool = False):
+                 mlp_buffer: int = 20000, peer: bool = False) -> None:
         super().__init__()
         if learner not in LEARNERS:
             raise ValueError(f"learner must be one of {LEARNERS}, got {learner!r}")
@@ -185,20 +201,39 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
                     train_offsets=torch.stack(list(ws.train_offsets.values())))
 
     @property
-    def robot(self):
+    def robot(self) -> ToolKinematics:
         """The robot (:class:`~torchrc.robot.ToolKinematics`) the learner babbles with."""
         return self._robot
 
     # ------------------------------------------------------------------ protocol
     @torch.no_grad()
-    def predict(self, targets, offsets) -> torch.Tensor:
-        """(T, 2, 3), (T, 2, 3) or (2, 3) -> q_hat (T, 15) = clamp(q_home + g(o, e))."""
+    def predict(self, targets: TensorLike, offsets: TensorLike) -> torch.Tensor:
+        """Joint angles ``q_hat = clamp(q_home + g(o, e))``.
+
+        Parameters
+        ----------
+        targets : TensorLike, shape (T, 2, 3)
+            Tool-tip targets (m).
+        offsets : TensorLike, shape (T, 2, 3) or (2, 3)
+            Tool offsets (m).
+
+        Returns
+        -------
+        Tensor, shape (T, n_joints)
+            Joint angles, clamped to the limits.
+        """
         q = self.home + self.learner.estimate(targets, offsets).to(self.home)
         return torch.clamp(q, self.lower, self.upper)
 
     # ------------------------------------------------------------------ babbling
     def prepare(self, total: int | None = None) -> None:
-        """Input encoding from the goal distribution (once) and the learner's schedules."""
+        """Input encoding from the goal distribution (once) and the learner's schedules.
+
+        Parameters
+        ----------
+        total : int, optional
+            Postures of the whole run (default ``total_postures``).
+        """
         if not bool(self.encoded):
             hp = self.hparams
             stats = GoalStream(torch.zeros(self._robot.dof, dtype=torch.float64),
@@ -217,8 +252,19 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
 
     @torch.no_grad()
     def babble(self, n: int | None = None) -> dict:
-        """Execute, observe and learn ``n`` (default ``chunk``) postures. Returns the chunk's
-        ``goals, offsets, q, x, w, w_dir, w_eff`` (float64 tensors) and ``goal_error`` (m)."""
+        """Execute, observe and learn postures.
+
+        Parameters
+        ----------
+        n : int, optional
+            Postures (default ``chunk``).
+
+        Returns
+        -------
+        dict
+            The chunk's ``goals, offsets, q, x, w, w_dir, w_eff`` (float64 tensors) and
+            ``goal_error`` (m).
+        """
         if not self.learner.planned:
             self.prepare()
         c = self.stream.take(n or self.hparams.chunk)

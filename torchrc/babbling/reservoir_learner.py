@@ -23,6 +23,7 @@ from torch import nn
 from torchrc import Reservoir
 from torchrc.data.inputs import as_inputs
 from torchrc.optim import BPDC, IntrinsicPlasticity, decay_gamma
+from torchrc.types import TensorLike
 
 __all__ = ["ReservoirLearner"]
 
@@ -41,9 +42,9 @@ class ReservoirLearner(nn.Module):
     """
 
     def __init__(self, n_reservoir: int = 500, seed: int = 0, settle_steps: int = 30,
-                 state_range: float = 0.1, bpdc_lr=(0.25, 0.03), ip_lr=(0.025, 1e-4),
-                 eps: float = 0.002, mu: float = 0.1, input_gain: float = 0.1,
-                 n_joints: int = 15):
+                 state_range: float = 0.1, bpdc_lr: tuple[float, float] = (0.25, 0.03),
+                 ip_lr: tuple[float, float] = (0.025, 1e-4), eps: float = 0.002, mu: float = 0.1,
+                 input_gain: float = 0.1, n_joints: int = 15) -> None:
         super().__init__()
         if bpdc_lr is None or len(bpdc_lr) != 2:
             raise ValueError(f"bpdc_lr must be (start, end), got {bpdc_lr!r}")
@@ -62,11 +63,23 @@ class ReservoirLearner(nn.Module):
         self._lr = None
 
     def set_encoding(self, mean: torch.Tensor, std: torch.Tensor) -> None:
-        """Input statistics (12,) of the goal stream -> the reservoir's fixed input encoding."""
+        """Set the network's input encoding from the goal stream's statistics.
+
+        Parameters
+        ----------
+        mean, std : Tensor, shape (12,)
+            Per-column mean and std of the goal-stream inputs (:func:`encoding_stats`).
+        """
         self.reservoir.set_input_encoding(centre=mean, scale=std / self.input_gain)
 
     def plan(self, total: int) -> None:
-        """Set up the optimizers for ``total`` learning steps (postures)."""
+        """Set up the optimizers (and their decays) for a run.
+
+        Parameters
+        ----------
+        total : int
+            Learning steps (postures) of the whole run.
+        """
         self._bpdc = BPDC(self.reservoir, lr=self.bpdc_lr[0], eps=self.eps)
         self._ip = None if self.ip_lr is None else IntrinsicPlasticity(
             self.reservoir, lr=self.ip_lr[0], mu=self.mu)
@@ -81,15 +94,44 @@ class ReservoirLearner(nn.Module):
         return self._bpdc is not None
 
     @torch.no_grad()
-    def estimate(self, targets, offsets) -> torch.Tensor:
-        """(T, 2, 3), (T, 2, 3) or (2, 3) -> r (T, J), the estimate minus q_home."""
+    def estimate(self, targets: TensorLike, offsets: TensorLike) -> torch.Tensor:
+        """The learner's estimate, relative to the home posture.
+
+        Parameters
+        ----------
+        targets : TensorLike, shape (T, 2, 3)
+            Tool-tip targets (m).
+        offsets : TensorLike, shape (T, 2, 3) or (2, 3)
+            Tool offsets (m).
+
+        Returns
+        -------
+        Tensor, shape (T, J)
+            ``r``, the estimate minus ``q_home``.
+        """
         return self.reservoir.predict(targets, offsets)
 
     @torch.no_grad()
     def learn(self, targets: torch.Tensor, offsets: torch.Tensor, d: torch.Tensor,
               w: torch.Tensor) -> float:
-        """Steps over observations x (T, 2, 3) with offsets (T, 2, 3), targets d (T, J), weights
-        w (T,); returns the mean squared output error before each update."""
+        """One weighted BPDC/IP step per observation, in order.
+
+        Parameters
+        ----------
+        targets : Tensor, shape (T, 2, 3)
+            Observed tool tips x (m), the network's inputs.
+        offsets : Tensor, shape (T, 2, 3)
+            Tool offsets (m).
+        d : Tensor, shape (T, J)
+            Target outputs (executed posture minus ``q_home``).
+        w : Tensor, shape (T,)
+            Goal-babbling weights in [0, 1].
+
+        Returns
+        -------
+        float
+            The mean squared output error before each update.
+        """
         if not self.planned:
             raise RuntimeError("call plan(total) before learn()")
         u = as_inputs(targets, offsets, dtype=self.reservoir.dtype)

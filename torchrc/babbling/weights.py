@@ -30,7 +30,9 @@ __all__ = ["efficiency_weights"]
 TINY = 1e-12
 
 
-def efficiency_weights(goal_prev, goal, x_prev, x, q_prev, q, eff_scale: float = 0.2):
+def efficiency_weights(goal_prev: torch.Tensor, goal: torch.Tensor, x_prev: torch.Tensor,
+                       x: torch.Tensor, q_prev: torch.Tensor, q: torch.Tensor,
+                       eff_scale: float = 0.2) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Goal-babbling weights of consecutive observations.
 
     Parameters
@@ -46,7 +48,8 @@ def efficiency_weights(goal_prev, goal, x_prev, x, q_prev, q, eff_scale: float =
 
     Returns
     -------
-    w, w_dir, w_eff : (...,) tensors in [0, 1]
+    w, w_dir, w_eff : Tensor, shape (...,)
+        The weight and its direction and efficiency factors, in [0, 1].
     """
     if not (float(eff_scale) > 0 and float(eff_scale) < float("inf")):
         raise ValueError(f"eff_scale must be finite and > 0, got {eff_scale}")

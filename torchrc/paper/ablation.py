@@ -13,7 +13,9 @@ diagnostics of ``torchrc.eval.diagnostics``) and ``rows.csv`` into ``--out``.
 from __future__ import annotations
 
 import argparse
+import os
 import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import torch
@@ -27,6 +29,8 @@ from torchrc.paper.outputs import atomic_write_text
 from torchrc.paper.report import fmt_cm, write_csv
 from torchrc.robot.load import load_robot
 from torchrc.training import build, seed_overrides
+
+__all__ = ["COLS", "VARIANTS", "main", "run"]
 
 E = "--trainer.max_epochs"
 STD = ["--model.init_args.input_encoding", "standard", "--model.init_args.input_gain", "0.1"]
@@ -49,9 +53,31 @@ COLS = [("train", sm.TRAIN), ("spatial ≤15", sm.SPATIAL_LE_15), ("spatial 20",
         ("held-out shapes", sm.HELDOUT_SHAPES), ("held-out offsets", sm.HELDOUT_OFFSETS)]
 
 
-def run(out, seeds: int = 5, names=tuple(VARIANTS), echo=print) -> str:
-    """Train every variant for every seed, run all sweeps; write ``ablation.md`` and ``rows.csv``
-    into ``out``; return the markdown."""
+def run(out: str | os.PathLike, seeds: int = 5, names: Iterable[str] = tuple(VARIANTS),
+        echo: Callable[[str], object] = print) -> str:
+    """Train every variant for every seed and run all sweeps.
+
+    Parameters
+    ----------
+    out : str or os.PathLike
+        The folder that gets ``ablation.md`` and ``rows.csv``.
+    seeds : int, default 5
+        Seeds per variant.
+    names : iterable of str, default every variant
+        Names of :data:`VARIANTS`.
+    echo : callable, default print
+        Progress lines.
+
+    Returns
+    -------
+    str
+        The markdown of ``ablation.md``.
+
+    Raises
+    ------
+    KeyError
+        An unknown variant.
+    """
     unknown = [n for n in names if n not in VARIANTS]
     if unknown:
         raise KeyError(f"unknown ablation variant(s) {unknown}; known: {list(VARIANTS)}")
@@ -101,7 +127,8 @@ def run(out, seeds: int = 5, names=tuple(VARIANTS), echo=print) -> str:
     return text
 
 
-def main():
+def main() -> None:
+    """The command line of ``scripts/ablation.py`` (``--seeds``, ``--out``, ``--variants``)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--out", default="runs/ablation")

@@ -11,9 +11,16 @@ batch-1 speed table (:func:`speed_section`).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from torchrc.eval.refinement import STEP_COUNTS, refinement_rows
+
+if TYPE_CHECKING:
+    from torchrc.eval.sweeps import Case
+    from torchrc.models.protocol import IKModel
+    from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["GROUPS", "TARGET_M", "adaptation_section", "hybrid_section", "speed_section"]
 
@@ -92,9 +99,32 @@ def _figure(rows, models, path: Path) -> Path:
     return path
 
 
-def hybrid_section(out: Path, robot, models: dict, cases, *, progress: bool = True,
-                   echo=print) -> tuple[str, list[dict], Path]:
-    """Refinement rows of every model in ``models`` (name -> model) and of "no model"."""
+def hybrid_section(out: Path, robot: ToolKinematics, models: dict, cases: Iterable[Case], *,
+                   progress: bool = True, echo: Callable[[str], object] = print
+                   ) -> tuple[str, list[dict], Path]:
+    """Refinement rows (:func:`torchrc.eval.refinement.refinement_rows`) of every model and of
+    "no model", written to ``refinement.csv``.
+
+    Parameters
+    ----------
+    out : Path
+        The output folder.
+    robot : ToolKinematics
+        The models' robot.
+    models : dict of str to IKModel
+        Name -> model.
+    cases : iterable of Case
+        The sweep cases.
+    progress : bool, default True
+        Show a progress bar.
+    echo : callable, default print
+        Progress lines.
+
+    Returns
+    -------
+    tuple of (str, list of dict, Path)
+        The markdown section, the rows and the CSV's path.
+    """
     from tqdm.auto import tqdm
 
     from torchrc.paper.outputs import atomic_path
@@ -127,13 +157,33 @@ def hybrid_section(out: Path, robot, models: dict, cases, *, progress: bool = Tr
     return "\n".join(L), rows, fig_path
 
 
-def adaptation_section(out: Path, robot, models: dict, *, revs: int = 20, echo=print
-                       ) -> tuple[str, list[dict]]:
-    """Feedback-error learning on the two demonstration cases (:mod:`torchrc.eval.adaptation`)
-    for the first seed of ``reservoir`` (RLS with the old-skill prior, and the paper's BPDC)
+def adaptation_section(out: Path, robot: ToolKinematics, models: dict, *, revs: int = 20,
+                       echo: Callable[[str], object] = print) -> tuple[str, list[dict]]:
+    """Feedback-error learning on the two demonstration cases (:mod:`torchrc.eval.adaptation`).
+
+    For the first seed of ``reservoir`` (RLS with the old-skill prior, and the paper's BPDC)
     and ``rnn`` (Adam, the gradient peer), each on a copy of the model, with a reset every
     revolution. Writes ``adaptation.csv``, ``figures/adaptation.png`` and TensorBoard scalars
-    (``tb/adapt/<rule>-<case>``); returns the markdown and the rows."""
+    (``tb/adapt/<rule>-<case>``).
+
+    Parameters
+    ----------
+    out : Path
+        The output folder.
+    robot : ToolKinematics
+        The models' robot.
+    models : dict of str to IKModel
+        Model name (``"reservoir"``, ``"rnn"``) -> its first-seed model; others are ignored.
+    revs : int, default 20
+        Revolutions per case.
+    echo : callable, default print
+        Progress lines.
+
+    Returns
+    -------
+    tuple of (str, list of dict)
+        The markdown section and the rows.
+    """
     import copy
 
     from torch.utils.tensorboard import SummaryWriter
@@ -194,8 +244,21 @@ def adaptation_section(out: Path, robot, models: dict, *, revs: int = 20, echo=p
     return "\n".join(L), rows
 
 
-def speed_section(robot, model) -> str:
-    """The batch-1 speed table (:func:`torchrc.eval.speed.hybrid_speed`) for a reservoir model."""
+def speed_section(robot: ToolKinematics, model: IKModel) -> str:
+    """The batch-1 speed table (:func:`torchrc.eval.speed.hybrid_speed`) for a reservoir model.
+
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The model's robot.
+    model : IKModel
+        A reservoir model.
+
+    Returns
+    -------
+    str
+        The markdown table.
+    """
     from torchrc.eval.speed import hybrid_speed
 
     rows = hybrid_speed(model, robot)

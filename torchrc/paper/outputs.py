@@ -38,6 +38,7 @@ import json
 import os
 import re
 import stat
+from collections.abc import Iterable
 from pathlib import Path, PurePosixPath
 
 from torchrc import atomic
@@ -58,8 +59,21 @@ STREAMS = (("tb", "events.out.tfevents.*"),)
 _HEX = re.compile(r"[0-9a-f]{64}")
 
 
-def atomic_write_text(path, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically (:func:`torchrc.atomic.atomic_write`)."""
+def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically (:func:`torchrc.atomic.atomic_write`).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    text : str
+        Its content (UTF-8).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     return atomic_write(path, text)
 
 
@@ -164,7 +178,8 @@ class OutputFolder:
     the run's status (``complete`` or ``failed``) and the lock is released.
     """
 
-    def __init__(self, root, tool: str, *, overwrite: bool = False, planned=()):
+    def __init__(self, root: str | os.PathLike, tool: str, *, overwrite: bool = False,
+                 planned: Iterable[str] = ()) -> None:
         self.root = Path(root)
         self.tool = tool
         self.overwrite = overwrite
@@ -210,6 +225,13 @@ class OutputFolder:
         return out
 
     def write_manifest(self, status: str | None = None) -> None:
+        """Write the manifest (the recorded files, the tool, torchrc's version, the status).
+
+        Parameters
+        ----------
+        status : str, optional
+            The run's new status (``"running"``, ``"complete"``, ``"failed"``); default: keep it.
+        """
         from torchrc import __version__
 
         if status is not None:
@@ -219,7 +241,17 @@ class OutputFolder:
         atomic_write(self.root / MANIFEST, json.dumps(data, indent=1) + "\n", root=self.root)
 
     def on_write(self, path: Path, sha256: str, size: int) -> None:
-        """An atomic write below the root finished: record it and rewrite the manifest."""
+        """An atomic write below the root finished: record it and rewrite the manifest.
+
+        Parameters
+        ----------
+        path : Path
+            The file written.
+        sha256 : str
+            Its hex SHA-256.
+        size : int
+            Its size in bytes.
+        """
         rel = Path(os.path.abspath(path)).relative_to(Path(os.path.abspath(self.root))).as_posix()
         if rel.rsplit("/", 1)[-1] in (MANIFEST, LOCK):  # ours, or a nested output folder's
             return

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import csv
 import math
+import os
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +50,21 @@ TARGETS = [
 COMPARISON = (SPATIAL_LE_15, SPATIAL_20, TOOL_LE_10, TOOL_15, TESTS, HELDOUT_SHAPES, HELDOUT_OFFSETS)
 
 
-def fmt_cm(mean, std=None) -> str:
+def fmt_cm(mean: float | None, std: float | None = None) -> str:
+    """A length in metres as centimetres for the tables.
+
+    Parameters
+    ----------
+    mean : float or None
+        The value (m); ``None`` or nan gives ``"–"``.
+    std : float, optional
+        Its spread (m), added as ``" ± s"`` unless nan.
+
+    Returns
+    -------
+    str
+        E.g. ``"1.23 ± 0.04"`` (cm, two decimals).
+    """
     if mean is None or (isinstance(mean, float) and math.isnan(mean)):
         return "–"
     s = f"{mean * 100:.2f}"
@@ -60,8 +76,24 @@ def fmt_cm(mean, std=None) -> str:
 ROW_KEYS = ("model", "sweep", "parameter", "offset", "seed", "error", "error_unclamped", "max_error")
 
 
-def write_csv(rows, path, keys=ROW_KEYS) -> Path:
-    """Rows -> CSV with the columns ``keys`` (the sweep rows' by default), written atomically."""
+def write_csv(rows: Iterable[dict], path: str | os.PathLike,
+              keys: Iterable[str] = ROW_KEYS) -> Path:
+    """Write rows as a CSV file, atomically.
+
+    Parameters
+    ----------
+    rows : iterable of dict
+        The rows (a missing key is an empty cell; other keys are left out).
+    path : str or os.PathLike
+        The file.
+    keys : iterable of str, default ROW_KEYS
+        The columns (the sweep rows' by default).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     keys = list(keys)
     with atomic_path(path) as tmp, tmp.open("w", newline="") as f:
@@ -72,10 +104,24 @@ def write_csv(rows, path, keys=ROW_KEYS) -> Path:
     return path
 
 
-def main_table(rows, model: str) -> str:
-    """The issue's main table for one model: spatial r = 10/14/16/20 cm (mean over the training
-    offsets; 15 cm is not on the paper's 2 cm grid), tool length 5/10/15 cm per direction,
-    Table II tests; cm, mean ± std over seeds."""
+def main_table(rows: Sequence[dict], model: str) -> str:
+    """The main table for one model.
+
+    Spatial r = 10/14/16/20 cm (mean over the training offsets; 15 cm is not on the paper's 2 cm
+    grid), tool length 5/10/15 cm per direction, Table II tests; cm, mean ± std over seeds.
+
+    Parameters
+    ----------
+    rows : iterable of dict
+        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+    model : str
+        The model's name.
+
+    Returns
+    -------
+    str
+        The markdown table.
+    """
     lines = ["| sweep | point | error [cm] (mean ± std over seeds) | controller floor [cm] |",
              "|---|---|---:|---:|"]
     for r in (0.10, 0.14, 0.16, 0.20):
@@ -96,8 +142,23 @@ def main_table(rows, model: str) -> str:
     return "\n".join(lines)
 
 
-def comparison_table(rows, models, timings: dict) -> str:
-    """One line per model: the key sweep figures and training wall time."""
+def comparison_table(rows: Sequence[dict], models: Iterable[str], timings: dict) -> str:
+    """One line per model: the key sweep figures and training wall time.
+
+    Parameters
+    ----------
+    rows : iterable of dict
+        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+    models : iterable of str
+        Model names, in table order.
+    timings : dict
+        Model name -> its training wall times (s).
+
+    Returns
+    -------
+    str
+        The markdown table.
+    """
     head = "| model | " + " | ".join(c.name + " [cm]" for c in COMPARISON) + " | train time / seed [s] |"
     lines = [head, "|---|" + "---:|" * (len(COMPARISON) + 1)]
     for model in list(models) + ["controller"]:
@@ -108,8 +169,21 @@ def comparison_table(rows, models, timings: dict) -> str:
     return "\n".join(lines)
 
 
-def targets_table(rows, model: str) -> str:
-    """The generalization targets: mean and worst point (seed-mean), against the target."""
+def targets_table(rows: Sequence[dict], model: str) -> str:
+    """The generalization targets: mean and worst point (seed-mean), against the target.
+
+    Parameters
+    ----------
+    rows : iterable of dict
+        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+    model : str
+        The model's name.
+
+    Returns
+    -------
+    str
+        The markdown table.
+    """
     lines = ["| sweep | target [cm] | mean ± std [cm] | worst point [cm] | met |",
              "|---|---:|---:|---:|:---:|"]
     for label, summary, target in TARGETS:
@@ -121,8 +195,21 @@ def targets_table(rows, model: str) -> str:
     return "\n".join(lines)
 
 
-def heldout_table(rows, models) -> str:
-    """Validation never trained or tuned on: each held-out shape / offset direction, per model."""
+def heldout_table(rows: Sequence[dict], models: Iterable[str]) -> str:
+    """Validation never trained or tuned on: each held-out shape / offset direction, per model.
+
+    Parameters
+    ----------
+    rows : iterable of dict
+        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+    models : iterable of str
+        Model names, in column order.
+
+    Returns
+    -------
+    str
+        The markdown table.
+    """
     keys = sorted({(r["sweep"], r["offset"].split("/")[0]) for r in rows
                    if r["sweep"].startswith("heldout")})
     lines = ["| model | " + " | ".join(f"{k[1]}" for k in keys) + " |",
@@ -136,8 +223,21 @@ def heldout_table(rows, models) -> str:
     return "\n".join(lines)
 
 
-def paper_checks(rows, model: str) -> list[str]:
-    """Plain sentences comparing ``model`` with what the paper states."""
+def paper_checks(rows: Sequence[dict], model: str) -> list[str]:
+    """Plain sentences comparing ``model`` with what the paper states.
+
+    Parameters
+    ----------
+    rows : iterable of dict
+        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+    model : str
+        The model's name.
+
+    Returns
+    -------
+    list of str
+        The sentences.
+    """
     out = []
     lo, at20 = SPATIAL_LE_15.rows(rows, model), SPATIAL_20.rows(rows, model)
     if lo and at20:
@@ -162,8 +262,23 @@ def paper_checks(rows, model: str) -> list[str]:
     return out
 
 
-def train_table(rows, models, timings: dict) -> str:
-    """Training error (eq. 6 on the training pattern, per training offset) and wall time."""
+def train_table(rows: Sequence[dict], models: Iterable[str], timings: dict) -> str:
+    """Training error (eq. 6 on the training pattern, per training offset) and wall time.
+
+    Parameters
+    ----------
+    rows : iterable of dict
+        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+    models : iterable of str
+        Model names, in table order.
+    timings : dict
+        Model name -> its training wall times (s).
+
+    Returns
+    -------
+    str
+        The markdown table.
+    """
     offs = ["default", "x-off", "y-off", "z-off"]
     lines = ["| model | " + " | ".join(f"{o} [cm]" for o in offs) + " | mean [cm] | train time / seed [s] |",
              "|---|" + "---:|" * (len(offs) + 2)]
@@ -176,10 +291,41 @@ def train_table(rows, models, timings: dict) -> str:
     return "\n".join(lines)
 
 
-def write_report(path, rows, models, timings, figures: dict, *, seeds: int, quick: bool,
-                 wall_s: float, machine: str, ablation: str | None = None,
-                 hybrid: str | None = None) -> Path:
-    """The markdown report of a reproduction (written last: its presence marks a complete run)."""
+def write_report(path: str | os.PathLike, rows: Sequence[dict], models: Sequence[str],
+                 timings: dict, figures: dict, *, seeds: int, quick: bool, wall_s: float,
+                 machine: str, ablation: str | None = None, hybrid: str | None = None) -> Path:
+    """The markdown report of a reproduction (written last: its presence marks a complete run).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The report file (``report.md``).
+    rows : iterable of dict
+        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+    models : sequence of str
+        Model names, in report order.
+    timings : dict
+        Model name -> its training wall times (s).
+    figures : dict
+        Figure name -> its file (a path below the report's folder).
+    seeds : int
+        Seeds per model.
+    quick : bool
+        Whether the quick presets were used (the report says so).
+    wall_s : float
+        The run's wall time (s).
+    machine : str
+        A description of the machine.
+    ablation : str, optional
+        The ablation section (markdown).
+    hybrid : str, optional
+        The closed-loop section (markdown).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     import datetime
 
     path = Path(path)

@@ -27,9 +27,12 @@ each model's own ``train/*`` curves.
 from __future__ import annotations
 
 import json
+import os
 import platform
 import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import Any
 
 import torch
 
@@ -53,8 +56,18 @@ QUICK_RADII = (0.10, 0.20)
 QUICK_LENGTHS = (0.05, 0.15)
 
 
-def log_sweeps(writer, rows, step_scale: float = 1000.0) -> None:
-    """Sweep rows -> TensorBoard scalars (tags in the module docstring)."""
+def log_sweeps(writer: Any, rows: Iterable[dict], step_scale: float = 1000.0) -> None:
+    """Log sweep rows as TensorBoard scalars (tags in the module docstring).
+
+    Parameters
+    ----------
+    writer : torch.utils.tensorboard.SummaryWriter
+        The writer.
+    rows : iterable of dict
+        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+    step_scale : float, default 1000.0
+        The sweep parameter (m) times this is the scalar's step (mm).
+    """
     for r in rows:
         step = int(round(r["parameter"] * step_scale)) if r["sweep"] in ("spatial", "tool") else 0
         writer.add_scalar(f"sweep/{r['sweep']}/{r['offset']}", r["error"], step)
@@ -159,18 +172,47 @@ def _sweep_one(job: dict, out: Path, model, seconds: float, logger=None) -> dict
     return {"rows": r, "seconds": seconds, "model": model if job["keep_model"] else None}
 
 
-def reproduce(out="runs/paper", models=DEFAULT_MODELS, seeds: int = 3, quick: bool = False,
-              progress: bool = True, echo=print, ablation: bool = False,
+def reproduce(out: str | os.PathLike = "runs/paper", models: Iterable[str] = DEFAULT_MODELS,
+              seeds: int = 3, quick: bool = False, progress: bool = True,
+              echo: Callable[[str], object] = print, ablation: bool = False,
               overwrite: bool = False, hybrid: bool = True, robot: str = "asimo",
-              threads: int | None = None, executor=None) -> dict:
-    """Run the whole reproduction; returns {"rows", "timings", "out", "wall_s"}.
+              threads: int | None = None, executor: Any = None) -> dict:
+    """Run the whole reproduction.
 
-    ``overwrite``: accept an output folder that is not a previous torchrc output (module docstring).
-    ``hybrid``: add the closed-loop section (:mod:`torchrc.paper.hybrid`: ``refinement.csv``).
-    ``robot``: a shipped robot name or robot.yaml (any folder; the robot is its ``name``); data
-    and sweeps in its workspace. ``threads``: intra-op threads (:mod:`torchrc.threads`).
-    ``executor``: run the (model, seed) trainings and their sweeps as tasks
-    (:func:`torchrc.distributed.make_executor`); None: one after another here. Same rows either way.
+    Parameters
+    ----------
+    out : str or os.PathLike, default "runs/paper"
+        The output folder.
+    models : iterable of str, default DEFAULT_MODELS
+        Model kinds to train and evaluate.
+    seeds : int, default 3
+        Seeds per model.
+    quick : bool, default False
+        The quick presets (minutes, not the paper's figures).
+    progress : bool, default True
+        Show progress bars.
+    echo : callable, default print
+        Progress lines.
+    ablation : bool, default False
+        Also run the ablation table.
+    overwrite : bool, default False
+        Accept an output folder that is not a previous torchrc output (module docstring).
+    hybrid : bool, default True
+        Add the closed-loop section (:mod:`torchrc.paper.hybrid`: ``refinement.csv``).
+    robot : str, default "asimo"
+        A shipped robot name or robot.yaml (any folder; the robot is its ``name``); data and
+        sweeps in its workspace.
+    threads : int, optional
+        Intra-op threads (:mod:`torchrc.threads`).
+    executor : SerialExecutor or RayExecutor, optional
+        Run the (model, seed) trainings and their sweeps as tasks
+        (:func:`torchrc.distributed.make_executor`); ``None``: one after another here. Same rows
+        either way.
+
+    Returns
+    -------
+    dict
+        ``{"rows", "timings", "out", "wall_s"}``.
     """
     from torchrc.threads import threads_scope
 

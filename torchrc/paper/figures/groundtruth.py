@@ -8,6 +8,10 @@ sweep reference postures it already holds) or solved here.
 
 from __future__ import annotations
 
+import os
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
+
 import matplotlib.pyplot as plt
 import numpy as np
 import torch
@@ -24,6 +28,12 @@ from torchrc.data import (
     training_pattern,
 )
 from torchrc.paper.figures.postures import draw_postures, save
+from torchrc.robot.control import WholeBodyController
+from torchrc.robot.kinematics import ToolKinematics
+from torchrc.types import TensorLike
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["figure_2a", "figure_2b", "figure_4"]
 
@@ -31,15 +41,40 @@ __all__ = ["figure_2a", "figure_2b", "figure_4"]
 LINE_SAMPLES = 50
 
 
-def figure_2a(robot=None, controller=None, *, target=None, offsets=None, postures=None, path=None,
-              view=(18, -105)):
-    """Fig. 2a: the same target reached with different tool-tip offsets (default: Table II's
-    test offsets x-test, y-test, z-test on the right hand; the left hand holds its target).
+def figure_2a(robot: ToolKinematics | None = None,
+              controller: WholeBodyController | None = None, *,
+              target: TensorLike | None = None, offsets: Mapping[str, TensorLike] | None = None,
+              postures: Mapping[str, TensorLike] | None = None,
+              path: str | os.PathLike | None = None,
+              view: tuple[float, float] = (18, -105)) -> Figure:
+    """Fig. 2a: the same target reached with different tool-tip offsets.
 
-    target (2, 3) [left, right], default the two circle centres; offsets: dict name -> (2, 3).
-    postures: dict name -> joint angles (15,) or (T, 15) (the last sample is drawn) already solved
-    for ``target`` (e.g. the ``test-static`` sweep's reference postures); default: the controller
-    solves them here. The legend shows each posture's tool-tip residual (max over the hands).
+    The legend shows each posture's tool-tip residual (max over the hands).
+
+    Parameters
+    ----------
+    robot : ToolKinematics, optional
+        Default the controller's, else ASIMO.
+    controller : WholeBodyController, optional
+        Solves the postures (default ``WholeBodyController(robot)``).
+    target : TensorLike, shape (2, 3), optional
+        [left, right] target (m); default the two circle centres.
+    offsets : mapping of str to TensorLike (2, 3), optional
+        Default Table II's test offsets x-test, y-test, z-test on the right hand (the left hand
+        holds its target).
+    postures : mapping of str to TensorLike, optional
+        Offset name -> joint angles (n,) or (T, n) (the last sample is drawn) already solved for
+        ``target`` (e.g. the ``test-static`` sweep's reference postures); default: the
+        controller solves them here.
+    path : str or os.PathLike, optional
+        Save the PNG there.
+    view : tuple of (float, float), default (18, -105)
+        Elevation and azimuth (degrees).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (closed when saved).
     """
     ctrl = default_controller(robot, controller) if postures is None or robot is None else None
     robot = ctrl.robot if ctrl is not None else robot
@@ -72,15 +107,43 @@ def figure_2a(robot=None, controller=None, *, target=None, offsets=None, posture
     return fig
 
 
-def figure_2b(robot=None, controller=None, *, start=LINE_START, end=LINE_END, offset=None,
-              n: int = LINE_SAMPLES, postures: int = 5, q=None, path=None, view=(22, -40),
-              left=LEFT_CENTER):
-    """Fig. 2b: the right tool tip moves along a straight line (blue) with a constant offset
-    (default z-test, as in Fig. 6b); the wrist point's path (green) is strongly curved.
+def figure_2b(robot: ToolKinematics | None = None,
+              controller: WholeBodyController | None = None, *,
+              start: TensorLike = LINE_START, end: TensorLike = LINE_END,
+              offset: TensorLike | None = None, n: int = LINE_SAMPLES, postures: int = 5,
+              q: TensorLike | None = None, path: str | os.PathLike | None = None,
+              view: tuple[float, float] = (22, -40), left: TensorLike = LEFT_CENTER) -> Figure:
+    """Fig. 2b: the right tool tip moves along a straight line (blue) with a constant offset;
+    the wrist point's path (green) is strongly curved.
 
-    ``postures`` evenly spaced postures of the ``n``-sample motion are drawn. ``q`` (n, 15): the
-    motion's joint angles already tracked (e.g. the ``test-line`` sweep's reference postures);
-    default: the controller tracks the line here.
+    Parameters
+    ----------
+    robot : ToolKinematics, optional
+        Default the controller's, else ASIMO.
+    controller : WholeBodyController, optional
+        Tracks the line (default ``WholeBodyController(robot)``).
+    start, end : TensorLike, shape (3,)
+        The right target's line (m).
+    offset : TensorLike, shape (2, 3), optional
+        The constant offset (default z-test, as in Fig. 6b).
+    n : int, default LINE_SAMPLES
+        Samples of the motion.
+    postures : int, default 5
+        Evenly spaced postures drawn.
+    q : TensorLike, shape (n, n_joints), optional
+        The motion's joint angles already tracked (e.g. the ``test-line`` sweep's reference
+        postures); default: the controller tracks the line here.
+    path : str or os.PathLike, optional
+        Save the PNG there.
+    view : tuple of (float, float), default (22, -40)
+        Elevation and azimuth (degrees).
+    left : TensorLike, shape (3,)
+        The left hand's fixed target (m).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (closed when saved).
     """
     ctrl = default_controller(robot, controller) if q is None or robot is None else None
     robot = ctrl.robot if ctrl is not None else robot
@@ -105,9 +168,23 @@ def figure_2b(robot=None, controller=None, *, start=LINE_START, end=LINE_END, of
     return fig
 
 
-def figure_4(pattern=None, *, path=None):
+def figure_4(pattern: TensorLike | None = None, *,
+             path: str | os.PathLike | None = None) -> Figure:
     """Fig. 4: the training pattern, both tool tips in the target plane (y-z, seen from the
-    robot's front) with their directions and revolutions, and their coordinates over time."""
+    robot's front) with their directions and revolutions, and their coordinates over time.
+
+    Parameters
+    ----------
+    pattern : TensorLike, shape (T, 2, 3), optional
+        Default :func:`torchrc.data.training_pattern`.
+    path : str or os.PathLike, optional
+        Save the PNG there.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (closed when saved).
+    """
     P = training_pattern() if pattern is None else torch.as_tensor(pattern, dtype=torch.float64)
     if P.ndim != 3 or P.shape[1:] != (2, 3):
         raise ValueError(f"pattern must have shape (T, 2, 3), got {tuple(P.shape)}")

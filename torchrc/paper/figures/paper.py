@@ -3,19 +3,52 @@ bottom) and a model comparison. ``write_figures`` saves them as PNGs and returns
 
 from __future__ import annotations
 
+import os
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 import torch
 
 from torchrc.paper.figures.postures import draw_postures, save
 from torchrc.paper.figures.sweeps import plot_error_curves, plot_model_comparison, plot_trajectories
+from torchrc.robot.kinematics import ToolKinematics
+from torchrc.types import TensorLike
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from torchrc.data.groundtruth import TrainingSet
 
 __all__ = ["fig_line", "fig_static_postures", "figure_files", "write_figures"]
 
 
-def fig_static_postures(robot, q_by_offset: dict, offsets: dict, target, title: str, ax=None):
-    """Fig. 2a / 6a: the same target reached with several offsets, postures overlaid."""
+def fig_static_postures(robot: ToolKinematics, q_by_offset: dict, offsets: dict,
+                        target: TensorLike, title: str, ax: Axes | None = None) -> Figure:
+    """Fig. 2a / 6a: the same target reached with several offsets, postures overlaid.
+
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot.
+    q_by_offset : dict of str to TensorLike
+        Offset name -> joint angles (T, n) (the last sample is drawn).
+    offsets : dict of str to TensorLike (2, 3)
+        Offset name -> offsets (m).
+    target : TensorLike, shape (2, 3)
+        The target (m).
+    title : str
+        The axes' title.
+    ax : matplotlib.axes.Axes, optional
+        A 3-D axes to draw into.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     names = list(q_by_offset)
     q = torch.stack([torch.as_tensor(q_by_offset[n])[-1] for n in names])
     o = torch.stack([torch.as_tensor(offsets[n]) for n in names])
@@ -23,8 +56,30 @@ def fig_static_postures(robot, q_by_offset: dict, offsets: dict, target, title: 
                          title=title, view=(10, -35))
 
 
-def fig_line(robot, q, targets, offsets, title: str, ax=None):
-    """Fig. 2b / 6b: a straight-line motion: postures, tool-tip path (blue), wrist path (green)."""
+def fig_line(robot: ToolKinematics, q: TensorLike, targets: TensorLike, offsets: TensorLike,
+             title: str, ax: Axes | None = None) -> Figure:
+    """Fig. 2b / 6b: a straight-line motion: postures, tool-tip path (blue), wrist path (green).
+
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot.
+    q : TensorLike, shape (T, n)
+        The motion's joint angles (first, middle and last posture drawn).
+    targets : TensorLike, shape (T, 2, 3)
+        Its targets (m).
+    offsets : TensorLike, shape (2, 3)
+        Its offsets (m).
+    title : str
+        The axes' title.
+    ax : matplotlib.axes.Axes, optional
+        A 3-D axes to draw into.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     q = torch.as_tensor(q, dtype=robot.dtype)
     q = robot.clamp(q)
     idx = [0, q.shape[0] // 2, q.shape[0] - 1]
@@ -46,8 +101,19 @@ def _pair(draw_left, draw_right, title):
     return fig
 
 
-def figure_files(order) -> list[str]:
-    """The file names ``write_figures`` writes for the model names ``order``."""
+def figure_files(order: Sequence[str]) -> list[str]:
+    """The file names :func:`write_figures` writes.
+
+    Parameters
+    ----------
+    order : sequence of str
+        Model names, as given to :func:`write_figures`.
+
+    Returns
+    -------
+    list of str
+        File names relative to the figure folder.
+    """
     names = ["fig4_training_pattern.png", "fig2a_controller_offsets.png",
              "fig2b_controller_line.png", "fig6a_network_offsets.png", "fig6b_network_line.png",
              "fig5_top_trajectories.png", "fig7_top_circle_ytest.png"]
@@ -57,12 +123,32 @@ def figure_files(order) -> list[str]:
     return names + (["comparison.png"] if len(order) > 1 else [])
 
 
-def write_figures(folder, robot, rows, models: dict, ref_q: dict, training, order) -> dict:
-    """Write every figure into ``folder``; returns {figure name: path}.
+def write_figures(folder: str | os.PathLike, robot: ToolKinematics, rows: Sequence[dict],
+                  models: Mapping, ref_q: dict, training: TrainingSet,
+                  order: Sequence[str]) -> dict:
+    """Write every figure into ``folder``.
 
-    models: {name: trained model (first seed)}; ref_q: controller postures by case key (from
-    ``torchrc.eval.sweeps.reference``); training: the ``TrainingSet``; order: model names, the first
-    is the one shown in Fig. 5–7 (top) and 6.
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The figure folder.
+    robot : ToolKinematics
+        The models' robot.
+    rows : sequence of dict
+        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+    models : mapping of str to IKModel
+        Name -> trained model (first seed).
+    ref_q : dict
+        Controller postures by case key (:func:`torchrc.eval.sweeps.reference`).
+    training : TrainingSet
+        The training set (Fig. 4).
+    order : sequence of str
+        Model names; the first is the one shown in Fig. 5–7 (top) and 6.
+
+    Returns
+    -------
+    dict
+        Figure name -> path.
     """
     from torchrc.data import placement
     from torchrc.eval.sweeps import Case, spatial_cases, test_cases

@@ -2,19 +2,40 @@
 
 from __future__ import annotations
 
+import os
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
 from torchrc.robot.kinematics import ToolKinematics
+from torchrc.types import TensorLike
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 __all__ = ["draw_postures", "ground_height", "save"]
 
 
-def save(fig, path) -> Path:
-    """Save a figure as PNG (creating the folder) and close it."""
+def save(fig: Figure, path: str | os.PathLike) -> Path:
+    """Save a figure as PNG (creating the folder, atomically) and close it.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : str or os.PathLike
+        The PNG file.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     from torchrc.paper.outputs import atomic_path
 
     path = Path(path)
@@ -26,10 +47,24 @@ def save(fig, path) -> Path:
     return path
 
 
-def ground_height(robot: ToolKinematics, q=None) -> float:
-    """The ground under the robot (m): the lowest point of its skeleton at ``q`` (default: every
-    joint at 0, clamped), e.g. the soles of locked legs; 0 for a robot whose root is on the
-    ground (the ASIMO-like one). Figures stand the robot on it instead of on z = 0."""
+def ground_height(robot: ToolKinematics, q: TensorLike | None = None) -> float:
+    """The ground under the robot: the lowest point of its skeleton.
+
+    E.g. the soles of locked legs; 0 for a robot whose root is on the ground (the ASIMO-like
+    one). Figures stand the robot on it instead of on z = 0.
+
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot.
+    q : TensorLike, shape (n,), optional
+        The posture (default: every joint at 0, clamped).
+
+    Returns
+    -------
+    float
+        The height (m).
+    """
     if q is None:
         q = robot.clamp(torch.zeros(robot.dof, dtype=robot.dtype))
     with torch.no_grad():
@@ -54,25 +89,46 @@ def _set_limits(ax, robot, pts: np.ndarray, extra: list) -> None:
     ax.tick_params(labelsize=7, pad=0)
 
 
-def draw_postures(robot: ToolKinematics, q, offsets, targets=None, *, paths=None, ax=None,
-                  title: str | None = None, colors=None, view=(15, -60), path=None,
-                  labels=None):
+def draw_postures(robot: ToolKinematics, q: TensorLike, offsets: TensorLike,
+                  targets: TensorLike | None = None, *,
+                  paths: Mapping[str, TensorLike] | None = None, ax: Axes | None = None,
+                  title: str | None = None, colors: Sequence[Any] | None = None,
+                  view: tuple[float, float] = (15, -60), path: str | os.PathLike | None = None,
+                  labels: Sequence[str] | None = None) -> Figure:
     """Draw one or several postures overlaid.
-
-    Parameters
-    ----------
-    q : (15,) or (P, 15) joint angles.
-    offsets : (2, 3) or (P, 2, 3) tool-tip offsets; drawn in red from wrist to tool tip.
-    targets : optional (..., 2, 3) or (..., 3) target points, drawn as black crosses.
-    paths : optional {label: (T, 3) array} of trajectories (e.g. the wrist path in green and the
-        tool-tip path in blue, as in Fig. 2b); a label may end in ":color" to pick the colour.
-    ax : an existing 3-D axes to draw into; otherwise a new figure is made.
-    path : if given, the PNG is saved there.
-    labels : optional one legend entry per posture (its colour), e.g. the offsets' names.
 
     The axes fit what is drawn, with the ground at ``ground_height(robot)`` (not z = 0).
 
-    Returns the matplotlib Figure.
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot.
+    q : TensorLike, shape (n,) or (P, n)
+        Joint angles.
+    offsets : TensorLike, shape (2, 3) or (P, 2, 3)
+        Tool-tip offsets; drawn in red from wrist to tool tip.
+    targets : TensorLike, shape (..., 2, 3) or (..., 3), optional
+        Target points, drawn as black crosses.
+    paths : mapping of str to TensorLike (T, 3), optional
+        Trajectories by label (e.g. the wrist path in green and the tool-tip path in blue, as in
+        Fig. 2b); a label may end in ``":color"`` to pick the colour.
+    ax : matplotlib.axes.Axes, optional
+        An existing 3-D axes to draw into; otherwise a new figure is made.
+    title : str, optional
+        The axes' title.
+    colors : sequence of matplotlib colours, optional
+        One per posture.
+    view : tuple of (float, float), default (15, -60)
+        Elevation and azimuth (degrees).
+    path : str or os.PathLike, optional
+        Save the PNG there.
+    labels : sequence of str, optional
+        One legend entry per posture (its colour), e.g. the offsets' names.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
     """
     q = torch.as_tensor(q, dtype=robot.dtype)
     if q.ndim == 1:

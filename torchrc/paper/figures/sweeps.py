@@ -3,21 +3,43 @@
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 import numpy as np
 import torch
+
+from torchrc.robot.kinematics import ToolKinematics
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 __all__ = ["aggregate", "plot_error_curves", "plot_model_comparison", "plot_trajectories"]
 
 _XLABEL = {"spatial": "circle radius [cm]", "tool": "offset length [cm]"}
 
 
-def aggregate(rows, sweep: str, model: str, by: str = "offset"):
-    """Rows -> {group: (parameters (P,), mean (P,), std (P,))}, mean/std over seeds.
+def aggregate(rows: Iterable[dict], sweep: str, model: str, by: str | None = "offset") -> dict:
+    """One curve per group of a sweep's rows: mean and std over seeds per parameter.
 
-    ``by="offset"``: one curve per offset/direction; ``by=None``: one curve, averaged over the
-    offsets first (per seed), then mean/std over seeds.
+    Parameters
+    ----------
+    rows : iterable of dict
+        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+    sweep : str
+        The sweep.
+    model : str
+        The model's name.
+    by : {"offset", None}
+        ``"offset"``: one curve per offset/direction; ``None``: one curve, averaged over the
+        offsets first (per seed), then mean/std over seeds.
+
+    Returns
+    -------
+    dict
+        group -> (parameters (P,), mean (P,), std (P,)) arrays (m).
     """
     per = defaultdict(list)  # (group, parameter, seed) -> errors
     for r in rows:
@@ -43,9 +65,34 @@ def _band(ax, x, m, s, label, **kw):
     return line
 
 
-def plot_error_curves(rows, sweep: str, model: str, *, reference: str | None = "controller",
-                      title: str | None = None, paper_marks=None, ax=None):
-    """Fig. 5 / 7 bottom: error [cm] vs radius / length, one line (± std band) per offset."""
+def plot_error_curves(rows: Sequence[dict], sweep: str, model: str, *,
+                      reference: str | None = "controller", title: str | None = None,
+                      paper_marks: Iterable[tuple[float, float, str]] | None = None,
+                      ax: Axes | None = None) -> Figure:
+    """Fig. 5 / 7 bottom: error [cm] vs radius / length, one line (± std band) per offset.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Sweep rows.
+    sweep : str
+        ``"spatial"`` or ``"tool"``.
+    model : str
+        The model's name.
+    reference : str or None, default "controller"
+        A model drawn as a dotted floor line (``None``: none).
+    title : str, optional
+        The axes' title.
+    paper_marks : iterable of (x, y, text), optional
+        Values the paper states (x, y in the plotted cm), drawn as red stars.
+    ax : matplotlib.axes.Axes, optional
+        An axes to draw into.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     if ax is None:
         fig, ax = plt.subplots(figsize=(6, 4))
     else:
@@ -68,9 +115,25 @@ def plot_error_curves(rows, sweep: str, model: str, *, reference: str | None = "
     return fig
 
 
-def plot_model_comparison(rows, models, *, reference: str | None = "controller"):
+def plot_model_comparison(rows: Sequence[dict], models: Iterable[str], *,
+                          reference: str | None = "controller") -> Figure:
     """Spatial and tool sweeps side by side, one line per model (averaged over offsets/directions,
-    ± std over seeds)."""
+    ± std over seeds).
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Sweep rows.
+    models : iterable of str
+        Model names.
+    reference : str or None, default "controller"
+        A model drawn as a dotted floor line (``None``: none).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for ax, sweep in zip(axes, ("spatial", "tool")):
         low = np.inf                                   # the lowest model value on this axis
@@ -103,10 +166,25 @@ def plot_model_comparison(rows, models, *, reference: str | None = "controller")
     return fig
 
 
-def plot_trajectories(robot, runs, *, title: str, ax=None):
+def plot_trajectories(robot: ToolKinematics, runs: Sequence[tuple], *, title: str,
+                      ax: Axes | None = None) -> Figure:
     """Fig. 5 / 7 top: target and reached tool-tip paths in the target plane (y–z).
 
-    runs: list of (label, q (T, n), targets (T, 2, 3), offsets (2, 3)).
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot.
+    runs : sequence of tuple
+        (label, q (T, n), targets (T, 2, 3), offsets (2, 3)) per run.
+    title : str
+        The axes' title.
+    ax : matplotlib.axes.Axes, optional
+        An axes to draw into.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
     """
     if ax is None:
         fig, ax = plt.subplots(figsize=(6, 4.5))
