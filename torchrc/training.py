@@ -7,8 +7,11 @@ the command line with jsonargparse syntax (``--model.init_args.seed 3``, ``--tra
 
 from __future__ import annotations
 
+import os
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import lightning as L
 from lightning.pytorch.cli import LightningCLI
@@ -23,11 +26,25 @@ def known_configs() -> list[str]:
     return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
 
 
-def config_path(config) -> Path:
-    """A packaged config name (``"reservoir"``) or a YAML path -> an existing file.
+def config_path(config: str | os.PathLike) -> Path:
+    """The file of a config.
 
-    ``KeyError`` naming the known configs for an unknown name, ``FileNotFoundError`` for a
-    missing file.
+    Parameters
+    ----------
+    config : str or os.PathLike
+        A packaged config name (``"reservoir"``) or a .yaml/.yml/.json path.
+
+    Returns
+    -------
+    Path
+        An existing file.
+
+    Raises
+    ------
+    KeyError
+        An unknown name (the message lists the known configs).
+    FileNotFoundError
+        A missing file.
     """
     s = str(config)
     if s in known_configs():
@@ -41,9 +58,24 @@ def config_path(config) -> Path:
                    "(or pass a path to a .yaml file)")
 
 
-def seed_overrides(config, seed: int) -> list[str]:
-    """``--seed_everything`` always, plus ``--model.init_args.seed`` / ``--data.init_args.seed``
-    where the configured class takes a ``seed`` (Lightning refuses differing duplicate hparams)."""
+def seed_overrides(config: str | os.PathLike, seed: int) -> list[str]:
+    """The command-line overrides that seed a run of a config.
+
+    ``--seed_everything`` always, plus ``--model.init_args.seed`` / ``--data.init_args.seed``
+    where the configured class takes a ``seed`` (Lightning refuses differing duplicate hparams).
+
+    Parameters
+    ----------
+    config : str or os.PathLike
+        As :func:`config_path`.
+    seed : int
+        The seed.
+
+    Returns
+    -------
+    list of str
+        The overrides.
+    """
     import importlib
     import inspect
 
@@ -76,9 +108,22 @@ class TorchrcCLI(LightningCLI):
 
             verify_checkpoint(path)
 
-    def fit(self, model, **kwargs) -> None:
+    def fit(self, model: L.LightningModule, **kwargs: Any) -> None:
         """``trainer.fit``; ``--ckpt_path last`` with no last checkpoint is an error (Lightning
-        would warn and train from scratch)."""
+        would warn and train from scratch).
+
+        Parameters
+        ----------
+        model : LightningModule
+            The model.
+        **kwargs
+            ``Trainer.fit``'s other arguments (``datamodule``, ``ckpt_path``, ...).
+
+        Raises
+        ------
+        ValueError
+            ``ckpt_path="last"`` and no last checkpoint exists.
+        """
         if kwargs.get("ckpt_path") != "last":
             return self.trainer.fit(model, **kwargs)
         import warnings
@@ -148,11 +193,23 @@ def run_cli(args: list[str]) -> None:
         sys.argv = old
 
 
-def build(config, overrides=(), trainer_defaults: dict | None = None) -> LightningCLI:
+def build(config: str | os.PathLike, overrides: Sequence[str] = (),
+          trainer_defaults: dict | None = None) -> LightningCLI:
     """Instantiate model, datamodule and trainer from a config without running anything.
 
-    Returns the ``LightningCLI`` (``.model``, ``.datamodule``, ``.trainer``). ``overrides`` are
-    extra command-line style arguments, e.g. ``["--model.init_args.seed", "3"]``.
+    Parameters
+    ----------
+    config : str or os.PathLike
+        As :func:`config_path`.
+    overrides : sequence of str, optional
+        Extra command-line style arguments, e.g. ``["--model.init_args.seed", "3"]``.
+    trainer_defaults : dict, optional
+        Defaults of the ``Trainer``'s arguments (the config and overrides win).
+
+    Returns
+    -------
+    LightningCLI
+        With ``.model``, ``.datamodule``, ``.trainer``.
     """
     args = ["--config", str(config_path(config)), *map(str, overrides)]
     old = sys.argv
@@ -167,10 +224,19 @@ def build(config, overrides=(), trainer_defaults: dict | None = None) -> Lightni
 
 
 class EpochBar(L.Callback):
-    """A tqdm bar over epochs (Lightning's own bar counts batches: one per epoch here)."""
+    """A tqdm bar over epochs (Lightning's own bar counts batches: one per epoch here).
 
-    def __init__(self, desc: str = "train", metrics=("train/rms_joint", "train/tool_tip_error",
-                                                    "train/loss")):
+    Parameters
+    ----------
+    desc : str, default "train"
+        The bar's label.
+    metrics : sequence of str
+        Logged metrics shown after each epoch (those present).
+    """
+
+    def __init__(self, desc: str = "train",
+                 metrics: Sequence[str] = ("train/rms_joint", "train/tool_tip_error",
+                                           "train/loss")) -> None:
         self.desc, self.metrics, self.bar = desc, metrics, None
 
     def on_train_start(self, trainer, pl_module):

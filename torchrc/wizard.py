@@ -45,13 +45,18 @@ import math
 import os
 import tempfile
 import warnings
+from collections.abc import Callable, Sequence
 from importlib import metadata
 from pathlib import Path
+from typing import TYPE_CHECKING
 from xml.etree import ElementTree
 
 import torch
 
 from torchrc.errors import KinematicsError, UnknownNameError
+
+if TYPE_CHECKING:
+    from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["check", "fk_vs_pinocchio", "init", "main", "propose"]
 
@@ -122,11 +127,34 @@ def _package_ref(urdf: Path):
 
 
 # ----------------------------------------------------------------------------- the proposal
-def propose(urdf, left_tip: str, right_tip: str, *, name: str | None = None,
+def propose(urdf: str | os.PathLike, left_tip: str, right_tip: str, *, name: str | None = None,
             active: list[str] | None = None) -> dict:
     """The description the URDF suggests before the controller is asked (module docstring,
-    steps 1–3 and the rule workspace): a dict in ``robot.yaml`` form, plus ``"_shoulders"``
-    (the two shoulder points) for the workspace search."""
+    steps 1–3 and the rule workspace).
+
+    Parameters
+    ----------
+    urdf : str or os.PathLike
+        The URDF file.
+    left_tip, right_tip : str
+        The links that hold the tools.
+    name : str, optional
+        The robot's name (default: the URDF's).
+    active : list of str, optional
+        The joints to keep active (default: the moving joints on the paths from the root to
+        the two tip links; module docstring, step 1).
+
+    Returns
+    -------
+    dict
+        The description in ``robot.yaml`` form, plus ``"_shoulders"`` (the two shoulder points)
+        for the workspace search.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such URDF.
+    """
     from torchrc.robot.urdf import matrix_rpy, read_urdf
 
     urdf = Path(urdf)
@@ -288,13 +316,38 @@ def _default_posture(robot) -> dict:
     return out
 
 
-def init(urdf, left_tip: str, right_tip: str, out=None, *, name: str | None = None,
-         active: list[str] | None = None, echo=print) -> Path:
-    """Write ``<out>/robot.yaml`` for ``urdf`` (module docstring); returns its path.
+def init(urdf: str | os.PathLike, left_tip: str, right_tip: str,
+         out: str | os.PathLike | None = None, *, name: str | None = None,
+         active: list[str] | None = None, echo: Callable[[str], object] = print) -> Path:
+    """Write ``<out>/robot.yaml`` for ``urdf`` (module docstring).
 
-    ``out`` defaults to a folder named after the robot in the working folder. Refuses to replace
-    an existing robot.yaml (``FileExistsError``). Raises ``KinematicsError`` naming the closest
-    candidate's unreachable (hand, offset) pairs and binding limits when no candidate passes.
+    Parameters
+    ----------
+    urdf : str or os.PathLike
+        The URDF file.
+    left_tip, right_tip : str
+        The links that hold the tools.
+    out : str or os.PathLike, optional
+        The folder (default: one named after the robot in the working folder).
+    name : str, optional
+        The robot's name.
+    active : list of str, optional
+        The joints to keep active (as :func:`propose`).
+    echo : callable, default print
+        Progress lines.
+
+    Returns
+    -------
+    Path
+        The robot.yaml written.
+
+    Raises
+    ------
+    FileExistsError
+        A robot.yaml exists there (it is never replaced).
+    KinematicsError
+        No candidate workspace passes (the message names the closest candidate's unreachable
+        (hand, offset) pairs and binding limits).
     """
     from torchrc.data import training_set
 
@@ -382,10 +435,26 @@ def _confirm(desc, shoulders, scale, step, tmp: Path, path: Path, echo):
 
 
 # ----------------------------------------------------------------------------- checking
-def fk_vs_pinocchio(robot, n: int = 200, seed: int = 0) -> float | None:
-    """Max distance (m) between ``robot.tool_tips`` and pinocchio's FK of the same URDF (locked
-    joints applied, tool frame and an offset included) over ``n`` uniform random postures; None
-    when pinocchio is not installed."""
+def fk_vs_pinocchio(robot: ToolKinematics, n: int = 200, seed: int = 0) -> float | None:
+    """The largest distance between ``robot.tool_tips`` and pinocchio's FK of the same URDF.
+
+    Locked joints applied, tool frame and an offset included, over ``n`` uniform random
+    postures.
+
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot (a description's).
+    n : int, default 200
+        Random postures.
+    seed : int, default 0
+        Their seed.
+
+    Returns
+    -------
+    float or None
+        The distance (m); ``None`` when pinocchio is not installed.
+    """
     try:
         import pinocchio as pin
     except ImportError:
@@ -423,11 +492,28 @@ def fk_vs_pinocchio(robot, n: int = 200, seed: int = 0) -> float | None:
     return worst
 
 
-def check(path, *, echo=print) -> dict:
+def check(path: str | os.PathLike, *, echo: Callable[[str], object] = print) -> dict:
     """Verify a robot.yaml: FK vs pinocchio, the controller on the training pattern per offset
-    and hand, binding limits. Returns ``{"fk_max", "residual": {offset: [left, right]},
-    "binding": {offset: [...]}, "reachable"}``; raises ``KinematicsError`` (after printing) when
-    the workspace is not reachable."""
+    and hand, binding limits.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The robot.yaml.
+    echo : callable, default print
+        The report's lines.
+
+    Returns
+    -------
+    dict
+        ``{"fk_max", "residual": {offset: [left, right]}, "binding": {offset: [...]},
+        "reachable"}`` (m).
+
+    Raises
+    ------
+    KinematicsError
+        The workspace is not reachable (raised after printing the report).
+    """
     from torchrc.data import placement, training_set
     from torchrc.data.groundtruth import UNREACHABLE
     from torchrc.robot.reach import binding_limits, describe_binding
@@ -461,9 +547,15 @@ def check(path, *, echo=print) -> dict:
 
 
 # ----------------------------------------------------------------------------- command line
-def main(argv) -> None:
+def main(argv: Sequence[str] | None) -> None:
     """``torchrc robot init URDF --left-tip L --right-tip R [--out DIR]`` /
-    ``torchrc robot check robot.yaml``."""
+    ``torchrc robot check robot.yaml``.
+
+    Parameters
+    ----------
+    argv : sequence of str or None
+        The command's arguments (``None``: ``sys.argv[1:]``).
+    """
     ap = argparse.ArgumentParser(prog="torchrc robot", description="write or check a robot.yaml")
     sub = ap.add_subparsers(dest="what", required=True)
     a = sub.add_parser("init", help="write a robot.yaml for a URDF (module torchrc.wizard)")

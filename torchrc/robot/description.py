@@ -34,14 +34,20 @@ Every problem is one ``KinematicsError`` naming the file and what is wrong.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from importlib import metadata, resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 
 from torchrc.errors import KinematicsError, MissingPackageError, UnknownNameError
 from torchrc.robot.urdf import MAX_LENGTH, MAX_VALUE, origin_matrix, read_urdf
+
+if TYPE_CHECKING:
+    from torchrc.robot.kinematics import ToolKinematics
+    from torchrc.types import Device
 
 __all__ = ["PAPER_ARM_LENGTH", "Description", "MissingPackageError", "Workspace", "check_values",
            "load_description", "shipped_robots"]
@@ -80,7 +86,29 @@ class Description:
     workspace: Workspace = field(default_factory=Workspace)
     controller: dict = field(default_factory=dict)
 
-    def load(self, dtype=torch.float64, device="cpu"):
+    def load(self, dtype: torch.dtype = torch.float64, device: Device = "cpu") -> ToolKinematics:
+        """Build the robot this description describes.
+
+        Parameters
+        ----------
+        dtype : torch.dtype, default torch.float64
+            The kinematics' dtype.
+        device : torch.device or str, default "cpu"
+            Its device.
+
+        Returns
+        -------
+        ToolKinematics
+            With the description's active joints, locked joints, tool frames and velocity
+            limits; its ``controller_defaults``, ``workspace`` and ``description`` set.
+
+        Raises
+        ------
+        UnknownNameError
+            ``default_posture`` or ``weights`` name a joint that is not active.
+        KinematicsError
+            A default posture outside the limits or a weight <= 0.
+        """
         from torchrc.robot.kinematics import ToolKinematics
 
         robot = ToolKinematics(self.urdf, *self.tips, joint_names=self.active, dtype=dtype,
@@ -194,8 +222,25 @@ def _resolve(name_or_path) -> Path:
     return p
 
 
-def load_description(name_or_path) -> Description:
-    """Read a shipped robot's (by name) or any ``robot.yaml`` (module docstring)."""
+def load_description(name_or_path: str | os.PathLike) -> Description:
+    """Read a shipped robot's (by name) or any ``robot.yaml`` (module docstring).
+
+    Parameters
+    ----------
+    name_or_path : str or os.PathLike
+        A shipped robot's name, a robot.yaml, or a folder holding one.
+
+    Returns
+    -------
+    Description
+        The checked description.
+
+    Raises
+    ------
+    KinematicsError
+        Invalid YAML, unknown or missing keys, or bad values (the message names the file and
+        the entry).
+    """
     import yaml
 
     src = _resolve(name_or_path)
@@ -278,13 +323,26 @@ def load_description(name_or_path) -> Description:
 _WORKSPACE_KEYS = {"left_center", "right_center", "scale", "arm_length"}
 
 
-def check_values(src, raw: dict) -> None:
+def check_values(src: str | os.PathLike, raw: dict) -> None:
     """Types and magnitudes of a parsed ``robot.yaml`` (``raw``: its top-level mapping), before
     anything is built from it: one :class:`~torchrc.errors.KinematicsError` naming the file and the
     entry. Strings where text is meant, mappings where mappings are, booleans as YAML booleans
     (``exact_origins: 'false'`` is refused, not read as True), numbers as numbers (not strings or
     booleans) and no absurd magnitudes (a string that reads as a number counts: YAML 1.1 reads ``1e-3`` as one), (lengths up to ``MAX_LENGTH`` m, angles and joint values up
-    to ``MAX_VALUE``), and only the known keys inside ``workspace``."""
+    to ``MAX_VALUE``), and only the known keys inside ``workspace``.
+
+    Parameters
+    ----------
+    src : str or os.PathLike
+        The file (named in the error).
+    raw : dict
+        Its parsed top-level mapping.
+
+    Raises
+    ------
+    KinematicsError
+        The first bad entry.
+    """
     def fail(msg):
         raise KinematicsError(f"{src}: {msg}")
 

@@ -5,20 +5,50 @@ Shapes and the errors they raise are documented per function; every error names 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import torch
 
 from torchrc.robot.errors import UnknownNameError
 from torchrc.robot.kinematics import real_tensor
+from torchrc.types import TensorLike
+
+if TYPE_CHECKING:
+    from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["per_joint", "prepare_sequence", "robot_tensor"]
 
 
-def per_joint(names, value, defaults: dict, fill: float, what: str) -> torch.Tensor:
-    """A per-joint quantity (n,) float64 on the CPU, in the order of ``names``.
+def per_joint(names: Sequence[str], value: dict | TensorLike | None, defaults: dict,
+              fill: float, what: str) -> torch.Tensor:
+    """A per-joint quantity in the order of ``names``.
 
-    ``value``: None (``defaults`` by joint name, ``fill`` for the others), a dict name -> value
-    (the others from ``defaults``/``fill``; unknown names raise ``UnknownNameError``) or a
-    sequence/tensor of shape (n,) (``ValueError`` otherwise).
+    Parameters
+    ----------
+    names : sequence of str
+        The joints (n).
+    value : dict, TensorLike or None
+        None (``defaults`` by joint name, ``fill`` for the others), a dict name -> value (the
+        others from ``defaults``/``fill``) or a sequence/tensor of shape (n,).
+    defaults : dict
+        Joint name -> default value.
+    fill : float
+        The value of a joint without a default.
+    what : str
+        The quantity's name, for the error messages.
+
+    Returns
+    -------
+    Tensor, shape (n,)
+        float64, on the CPU.
+
+    Raises
+    ------
+    UnknownNameError
+        A dict naming a joint not in ``names``.
+    ValueError
+        A sequence of the wrong shape.
     """
     names = list(names)
     if value is None:
@@ -35,9 +65,28 @@ def per_joint(names, value, defaults: dict, fill: float, what: str) -> torch.Ten
     return t.clone()
 
 
-def robot_tensor(robot, x, name: str) -> torch.Tensor:
-    """``x`` as a tensor in the robot's dtype and device; ``ValueError`` (naming ``name``) for a
-    non-numeric dtype or NaN/inf."""
+def robot_tensor(robot: ToolKinematics, x: TensorLike, name: str) -> torch.Tensor:
+    """``x`` as a tensor in the robot's dtype and device.
+
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot.
+    x : TensorLike
+        The values.
+    name : str
+        Their name, for the error message.
+
+    Returns
+    -------
+    Tensor
+        ``x`` in ``robot.dtype`` on ``robot.device``.
+
+    Raises
+    ------
+    ValueError
+        A non-numeric dtype or NaN/inf.
+    """
     if not isinstance(x, torch.Tensor):
         x = real_tensor(x, name, robot.dtype)
     if not (x.is_floating_point() or x.dtype in (torch.int32, torch.int64)):
@@ -48,10 +97,34 @@ def robot_tensor(robot, x, name: str) -> torch.Tensor:
     return x
 
 
-def prepare_sequence(robot, targets, offsets):
-    """Validated ``(B, T, 2, 3)`` targets and contiguous offsets, and whether the input was
-    batched: targets (T, 2, 3) or (B, T, 2, 3); offsets (2, 3), (T, 2, 3) [unbatched] or
-    (B, 2, 3), (B, T, 2, 3) [batched]."""
+def prepare_sequence(robot: ToolKinematics, targets: TensorLike, offsets: TensorLike
+                     ) -> tuple[torch.Tensor, torch.Tensor, bool]:
+    """Validated targets and offsets of a sequence, batched.
+
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot (dtype and device).
+    targets : TensorLike, shape (T, 2, 3) or (B, T, 2, 3)
+        Targets (m), T >= 1.
+    offsets : TensorLike
+        (2, 3) or (T, 2, 3) for unbatched targets; (2, 3), (B, 2, 3) or (B, T, 2, 3) for
+        batched ones (m).
+
+    Returns
+    -------
+    targets : Tensor, shape (B, T, 2, 3)
+        B = 1 for unbatched input.
+    offsets : Tensor, shape (B, T, 2, 3)
+        Contiguous.
+    batched : bool
+        Whether the input was batched.
+
+    Raises
+    ------
+    ValueError
+        Wrong shapes, an empty sequence, or non-finite values.
+    """
     x = robot_tensor(robot, targets, "targets")
     if x.ndim not in (3, 4) or x.shape[-2:] != (2, 3):
         raise ValueError(f"targets must have shape (T, 2, 3) or (B, T, 2, 3), got {tuple(x.shape)}")

@@ -8,19 +8,39 @@ to move a workspace.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
+
+if TYPE_CHECKING:
+    from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["binding_limits", "describe_binding"]
 
 
-def binding_limits(robot, q: torch.Tensor, frac: float = 0.01,
+def binding_limits(robot: ToolKinematics, q: torch.Tensor, frac: float = 0.01,
                    hand: int | None = None) -> list[tuple[str, str, float, float]]:
-    """Joints within ``frac`` of their range from a limit in any of the postures ``q`` (..., n);
-    with ``hand`` (0 left, 1 right) only the joints that move that hand's tool tip.
+    """Joints within ``frac`` of their range from a limit in any of the postures.
 
-    Returns ``[(joint, "lower" | "upper", limit, share)]``, ``share`` the fraction of the postures
-    at that limit, most frequent first. A joint counts as at its limit when
-    ``q <= lower + frac·(upper − lower)`` (or the same at the upper end).
+    A joint counts as at its limit when ``q <= lower + frac·(upper − lower)`` (or the same at
+    the upper end).
+
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot.
+    q : Tensor, shape (..., n)
+        Postures.
+    frac : float, default 0.01
+        The share of the range that counts as at the limit.
+    hand : int, optional
+        0 (left) or 1 (right): only the joints that move that hand's tool tip.
+
+    Returns
+    -------
+    list of (str, str, float, float)
+        ``(joint, "lower" | "upper", limit, share)``, ``share`` the fraction of the postures at
+        that limit, most frequent first.
     """
     q = torch.as_tensor(q, dtype=torch.float64).reshape(-1, robot.dof)
     lo, hi = robot.lower.to(torch.float64).cpu(), robot.upper.to(torch.float64).cpu()
@@ -35,8 +55,19 @@ def binding_limits(robot, q: torch.Tensor, frac: float = 0.01,
     return sorted(out, key=lambda t: -t[3])
 
 
-def describe_binding(binding) -> str:
-    """``binding_limits`` -> one phrase: "LElbowYaw at its upper limit 2.086 (40 % of samples)"."""
+def describe_binding(binding: list[tuple[str, str, float, float]]) -> str:
+    """One phrase for :func:`binding_limits`' answer.
+
+    Parameters
+    ----------
+    binding : list of (str, str, float, float)
+        As :func:`binding_limits` returns.
+
+    Returns
+    -------
+    str
+        E.g. ``"LElbowYaw at its upper limit 2.086 (40% of samples)"``.
+    """
     if not binding:
         return "no joint at a limit (the target is beyond the arm's reach)"
     return ", ".join(f"{j} at its {side} limit {lim:.3f} ({share:.0%} of samples)"

@@ -37,7 +37,9 @@ Optionally (``read_urdf(path, locked=..., tools=...)``, what a robot description
 from __future__ import annotations
 
 import math
+import os
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -85,8 +87,21 @@ class URDFModel:
     notes: list = field(default_factory=list)
 
 
-def origin_matrix(xyz, rpy) -> torch.Tensor:
-    """URDF ``<origin xyz rpy>`` -> homogeneous 4x4 (float64): R = Rz(yaw)·Ry(pitch)·Rx(roll)."""
+def origin_matrix(xyz: Sequence[float], rpy: Sequence[float]) -> torch.Tensor:
+    """The homogeneous transform of a URDF ``<origin xyz rpy>``: R = Rz(yaw)·Ry(pitch)·Rx(roll).
+
+    Parameters
+    ----------
+    xyz : sequence of float
+        Translation (m), 3 values.
+    rpy : sequence of float
+        Roll, pitch, yaw (rad), 3 values.
+
+    Returns
+    -------
+    Tensor, shape (4, 4)
+        float64.
+    """
     r, p, y = (torch.tensor(float(a), dtype=torch.float64) for a in rpy)
     cr, sr, cp, sp, cy, sy = r.cos(), r.sin(), p.cos(), p.sin(), y.cos(), y.sin()
     T = torch.eye(4, dtype=torch.float64)
@@ -257,7 +272,18 @@ def _axis_motion(jt: str, axis, value: float) -> torch.Tensor:
 
 
 def matrix_rpy(T: torch.Tensor) -> tuple[list[float], list[float]]:
-    """4x4 -> (xyz, rpy) of a URDF origin (the inverse of ``origin_matrix``)."""
+    """The URDF origin of a homogeneous transform (the inverse of :func:`origin_matrix`).
+
+    Parameters
+    ----------
+    T : Tensor, shape (4, 4)
+        The transform.
+
+    Returns
+    -------
+    xyz, rpy : list of float
+        Translation (m) and roll, pitch, yaw (rad).
+    """
     R = T[:3, :3]
     p = math.atan2(-float(R[2, 0]), math.hypot(float(R[0, 0]), float(R[1, 0])))
     if abs(math.cos(p)) > 1e-9:
@@ -341,10 +367,31 @@ def _add_tools(root, rd: _Reader, tools: dict, origins: dict) -> None:
         links.add(name)
 
 
-def read_urdf(urdf, locked: dict | None = None, tools: dict | None = None) -> URDFModel:
-    """Read and parse a URDF file (once). ``FileNotFoundError`` for a missing file,
-    ``URDFError`` (a ``ValueError``) for anything that is not a usable URDF (module docstring).
-    ``locked`` / ``tools``: joints fixed at a position and tool frames added (module docstring)."""
+def read_urdf(urdf: str | os.PathLike, locked: dict | None = None,
+              tools: dict | None = None) -> URDFModel:
+    """Read and parse a URDF file (once).
+
+    Parameters
+    ----------
+    urdf : str or os.PathLike
+        The file.
+    locked : dict, optional
+        Joint name -> the position it is fixed at (module docstring).
+    tools : dict, optional
+        Tool frames to add (module docstring).
+
+    Returns
+    -------
+    URDFModel
+        The parsed model.
+
+    Raises
+    ------
+    FileNotFoundError
+        A missing file.
+    URDFError
+        Anything that is not a usable URDF (a ``ValueError``; module docstring).
+    """
     from xml.etree import ElementTree  # only when a URDF is read
 
     path = Path(urdf)

@@ -14,13 +14,19 @@ only, no display, no GPU) and written by imageio: a ``.gif`` (Pillow) or an ``.m
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from torchrc.errors import ExtraNotInstalledError
 from torchrc.viz.motions import ANIMATIONS, motion
+
+if TYPE_CHECKING:
+    from torchrc.models.protocol import IKModel
+    from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["FORMATS", "animate", "check_out", "render_frames"]
 
@@ -45,14 +51,38 @@ def _segments(pts, pairs) -> np.ndarray:
     return out
 
 
-def render_frames(robot, runs: dict, targets, offsets, frames: int, *, title: str = "",
-                  size=(9.6, 4.8), dpi: int = 100) -> np.ndarray:
-    """Draw ``frames`` evenly spaced samples of each run {label: q (T, n)} side by side.
+def render_frames(robot: ToolKinematics, runs: dict, targets: torch.Tensor,
+                  offsets: torch.Tensor, frames: int, *, title: str = "",
+                  size: tuple[float, float] = (9.6, 4.8), dpi: int = 100) -> np.ndarray:
+    """Draw ``frames`` evenly spaced samples of each run side by side.
 
     Each panel: the stick figure (grey), both tools (red, wrist -> tool tip), the targets
     (black crosses), the right target's path (grey) and tool-tip path (blue) so far, and the
     eq. (6) error per hand in the title. The artists are made once and moved per frame.
-    Returns the frames as an array (frames, H, W, 3) of uint8.
+
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot.
+    runs : dict of str to Tensor (T, n)
+        Panel label -> joint angles.
+    targets : Tensor, shape (T, 2, 3)
+        Targets (m).
+    offsets : Tensor, shape (T, 2, 3)
+        Tool offsets (m).
+    frames : int
+        Frames to draw.
+    title : str, optional
+        The figure's title.
+    size : tuple of (float, float), default (9.6, 4.8)
+        Figure size (in).
+    dpi : int, default 100
+        Resolution.
+
+    Returns
+    -------
+    ndarray, shape (frames, H, W, 3)
+        The frames, uint8.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -112,21 +142,57 @@ def render_frames(robot, runs: dict, targets, offsets, frames: int, *, title: st
     return np.stack(out)
 
 
-def check_out(out) -> Path:
-    """The output path, if it ends in one of ``FORMATS`` (else ``ValueError``)."""
+def check_out(out: str | os.PathLike) -> Path:
+    """The output path, checked.
+
+    Parameters
+    ----------
+    out : str or os.PathLike
+        The animation file.
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    ValueError
+        It does not end in one of :data:`FORMATS`.
+    """
     out = Path(out)
     if out.suffix.lower() not in FORMATS:
         raise ValueError(f"--out must end in {' or '.join(FORMATS)}, got '{out.name}'")
     return out
 
 
-def animate(model, robot, motion_name: str, out, *, frames: int = 48, fps: float = 12.0,
-            n: int | None = None, dpi: int = 100) -> Path:
-    """Write the animation of ``motion_name`` (``ANIMATIONS``) to ``out`` (.gif or .mp4).
+def animate(model: IKModel, robot: ToolKinematics, motion_name: str, out: str | os.PathLike, *,
+            frames: int = 48, fps: float = 12.0, n: int | None = None, dpi: int = 100) -> Path:
+    """Write the animation of a motion to a .gif or .mp4 file.
 
-    model : a trained model of the protocol for ``robot``; n : samples of the motion (default:
-    the paper's length, :func:`torchrc.viz.motions.motion`); dpi : of the 9.6 x 4.8 in frames.
-    Returns the path written.
+    Parameters
+    ----------
+    model : IKModel
+        A trained model of the protocol for ``robot``.
+    robot : ToolKinematics
+        Its robot.
+    motion_name : str
+        One of ``ANIMATIONS``.
+    out : str or os.PathLike
+        The file (.gif or .mp4).
+    frames : int, default 48
+        Frames.
+    fps : float, default 12.0
+        Frames per second.
+    n : int, optional
+        Samples of the motion (default: the paper's length, :func:`torchrc.viz.motions.motion`).
+    dpi : int, default 100
+        Resolution of the 9.6 x 4.8 in frames.
+
+    Returns
+    -------
+    Path
+        The path written.
     """
     out = check_out(out)
     if motion_name not in ANIMATIONS:

@@ -21,14 +21,20 @@ playing), and redraws. ``run(seconds=...)`` stops by itself; without it, at Ctrl
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
+from torchrc.types import TensorLike
 from torchrc.viz.camera import view_of
 from torchrc.viz.motions import MOTIONS, motion
 from torchrc.viz.scene import GHOST_COLOR, RobotDrawing, require_viz
-from torchrc.viz.solvers import Solvers
+from torchrc.viz.solvers import Answer, Solvers
+
+if TYPE_CHECKING:
+    from torchrc.models.protocol import IKModel
+    from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["Viewer"]
 
@@ -40,16 +46,21 @@ class Viewer:
 
     Parameters
     ----------
-    robot : the ``ToolKinematics`` to show.
-    model : a trained model of the protocol for ``robot`` (or None: "no model" and the controller).
-    port : the port to serve on (127.0.0.1); if it is taken the next free one is used and
+    robot : ToolKinematics
+        The robot to show.
+    model : IKModel, optional
+        A trained model of the protocol for ``robot`` (None: "no model" and the controller).
+    port : int, default 8080
+        The port to serve on (127.0.0.1); if it is taken the next free one is used and
         ``port_note`` says so.
-    steps, tol : the refinement of ``HybridIK``.
-    play_samples : samples per motion played by the buttons.
+    steps, tol : int, float
+        The refinement of ``HybridIK``.
+    play_samples : int, default 128
+        Samples per motion played by the buttons.
     """
 
-    def __init__(self, robot, model=None, *, port: int = 8080, steps: int = 3, tol: float = 1e-4,
-                 play_samples: int = 128) -> None:
+    def __init__(self, robot: ToolKinematics, model: IKModel | None = None, *, port: int = 8080,
+                 steps: int = 3, tol: float = 1e-4, play_samples: int = 128) -> None:
         viser = require_viz()
         self.robot = robot
         self.solvers = Solvers(robot, model, steps=steps, tol=tol)
@@ -134,21 +145,39 @@ class Viewer:
         return torch.tensor([[s.value for s in hand] for hand in self.sliders],
                             dtype=self.robot.dtype)
 
-    def set_targets(self, targets) -> None:
-        """Move both target gizmos to targets (2, 3) (what dragging them does)."""
+    def set_targets(self, targets: TensorLike) -> None:
+        """Move both target gizmos (what dragging them does).
+
+        Parameters
+        ----------
+        targets : TensorLike, shape (2, 3)
+            Targets (m).
+        """
         t = np.asarray(torch.as_tensor(targets), dtype=float).reshape(2, 3)
         for g, p in zip(self.gizmos, t):
             g.position = tuple(p)
 
-    def set_offsets(self, offsets) -> None:
-        """Set the tool-offset sliders to offsets (2, 3)."""
+    def set_offsets(self, offsets: TensorLike) -> None:
+        """Set the tool-offset sliders.
+
+        Parameters
+        ----------
+        offsets : TensorLike, shape (2, 3)
+            Tool offsets (m).
+        """
         d = np.asarray(torch.as_tensor(offsets), dtype=float).reshape(2, 3)
         for hand, row in zip(self.sliders, d):
             for s, v in zip(hand, row):
                 s.value = float(v)
 
     def play(self, name: str | None) -> None:
-        """Start playing the motion ``name`` (``MOTIONS``), or stop with None."""
+        """Start playing a motion, or stop.
+
+        Parameters
+        ----------
+        name : str or None
+            One of ``MOTIONS``; ``None`` stops.
+        """
         if name is None:
             self._playing = None
             return
@@ -158,6 +187,7 @@ class Viewer:
 
     @property
     def playing(self) -> bool:
+        """Whether a motion is playing."""
         return self._playing is not None
 
     # ------------------------------------------------------------------ loop
@@ -175,8 +205,18 @@ class Viewer:
         return self.update()
 
     def update(self, force: bool = False) -> bool:
-        """Solve and redraw if the targets, offsets or selectors changed (always while
-        adapting or with ``force``)."""
+        """Solve and redraw if the targets, offsets or selectors changed.
+
+        Parameters
+        ----------
+        force : bool, default False
+            Solve even if nothing changed (it always solves while adapting).
+
+        Returns
+        -------
+        bool
+            Whether it solved.
+        """
         x, d = self._read_targets(), self._read_offsets()
         adapt = bool(self.adapt.value) and self.solver.value == "model"
         key = (tuple(x.flatten().tolist()), tuple(d.flatten().tolist()), self.solver.value)
@@ -199,8 +239,19 @@ class Viewer:
         return True
 
     @staticmethod
-    def readout_text(a) -> str:
-        """The readout's markdown for an answer."""
+    def readout_text(a: Answer) -> str:
+        """The readout's markdown for an answer.
+
+        Parameters
+        ----------
+        a : Answer
+            A solved query.
+
+        Returns
+        -------
+        str
+            A markdown table (errors in mm, steps, time in ms).
+        """
         mm = [f"{1e3 * float(e):.1f}" for e in a.error]
         ff = "—" if a.ff_mean is None else (
             " / ".join(f"{1e3 * float(e):.1f}" for e in a.error_ff) if a.error_ff is not None
@@ -211,8 +262,20 @@ class Viewer:
                 f"| solve time (ms) | {1e3 * a.seconds:.1f} |")
 
     def run(self, seconds: float | None = None, period: float = 0.05) -> int:
-        """The control loop: :meth:`tick` every ``period`` s, for ``seconds`` (None: until
-        Ctrl-C). Returns the number of ticks that solved."""
+        """The control loop: :meth:`tick` every ``period`` s.
+
+        Parameters
+        ----------
+        seconds : float, optional
+            How long to run (None: until Ctrl-C).
+        period : float, default 0.05
+            Seconds per tick.
+
+        Returns
+        -------
+        int
+            The number of ticks that solved.
+        """
         solved = 0
         end = None if seconds is None else time.monotonic() + float(seconds)
         try:
@@ -225,6 +288,7 @@ class Viewer:
         return solved
 
     def close(self) -> None:
+        """Stop the server (once; later calls do nothing)."""
         if not self._closed:
             self._closed = True
             self.server.stop()

@@ -46,19 +46,50 @@ class Camera:
 
         return tf.SO3.from_matrix(self.rotation).wxyz
 
-    def project(self, points, height: int, width: int) -> np.ndarray:
-        """Pixels (u right, v down) of world points: (..., 3) -> (..., 2)."""
+    def project(self, points: np.ndarray, height: int, width: int) -> np.ndarray:
+        """Pixels (u right, v down) of world points.
+
+        Parameters
+        ----------
+        points : array_like, shape (..., 3)
+            World points (m).
+        height, width : int
+            The image size (pixels).
+
+        Returns
+        -------
+        ndarray, shape (..., 2)
+            ``(u, v)`` pixel coordinates.
+        """
         X = (np.asarray(points, float) - np.asarray(self.position, float)) @ self.rotation
         f = (height / 2) / np.tan(self.fov / 2)
         return np.stack([width / 2 + f * X[..., 0] / X[..., 2],
                          height / 2 + f * X[..., 1] / X[..., 2]], axis=-1)
 
 
-def view_of(points, fov: float = 0.8, azimuth: float = 0.5, elevation: float = 0.25,
+def view_of(points: np.ndarray, fov: float = 0.8, azimuth: float = 0.5, elevation: float = 0.25,
             margin: float = 1.3) -> Camera:
-    """A camera that sees all ``points`` (N, 3): in front of them (+x), turned by ``azimuth``
-    about z and raised by ``elevation`` (radians), far enough that their bounding sphere, times
-    ``margin``, fills the vertical field of view."""
+    """A camera that sees all ``points``.
+
+    It stands in front of them (+x), turned by ``azimuth`` about z and raised by ``elevation``,
+    far enough that their bounding sphere, times ``margin``, fills the vertical field of view.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        World points (m).
+    fov : float, default 0.8
+        Vertical field of view (rad).
+    azimuth, elevation : float
+        The view direction's turn about z and its height (rad).
+    margin : float, default 1.3
+        Factor on the bounding sphere's radius.
+
+    Returns
+    -------
+    Camera
+        The camera.
+    """
     pts = np.asarray(points, float).reshape(-1, 3)
     lo, hi = pts.min(0), pts.max(0)
     center = (lo + hi) / 2

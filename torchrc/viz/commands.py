@@ -9,9 +9,15 @@ Both take ``--robot`` (a shipped robot or a robot.yaml) and ``--ckpt`` (a checkp
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from torchrc.viz.motions import ANIMATIONS
+
+if TYPE_CHECKING:
+    from torchrc.models.protocol import IKModel
+    from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["ANIMATE_HELP", "VIEW_HELP", "animate_command", "robot_and_model", "view_command"]
 
@@ -21,8 +27,21 @@ ANIMATE_HELP = ("the robot tracking a motion, learned vs controller: torchrc ani
                 "--motion circle|line|eight --out FILE.gif|.mp4")
 
 
-def robot_and_model(robot: str | None, ckpt: str | None):
-    """-> (ToolKinematics, model or None) for the command-line options (module docstring)."""
+def robot_and_model(robot: str | None, ckpt: str | None) -> tuple[ToolKinematics, IKModel | None]:
+    """The robot and model of the command-line options (module docstring).
+
+    Parameters
+    ----------
+    robot : str or None
+        A shipped robot name or a robot.yaml (default: the checkpoint's robot, else asimo).
+    ckpt : str or None
+        A trained model's checkpoint.
+
+    Returns
+    -------
+    tuple of (ToolKinematics, IKModel or None)
+        The robot, and the model (``None`` without ``ckpt``).
+    """
     import torchrc
     from torchrc.robot.description import shipped_robots
     from torchrc.viz.solvers import trained_robot
@@ -35,7 +54,14 @@ def robot_and_model(robot: str | None, ckpt: str | None):
     return torchrc.load_robot(robot), model
 
 
-def view_command(argv) -> None:
+def view_command(argv: Sequence[str] | None) -> None:
+    """``torchrc view``: the interactive viewer (:class:`torchrc.viz.app.Viewer`).
+
+    Parameters
+    ----------
+    argv : sequence of str or None
+        The command's arguments (``None``: ``sys.argv[1:]``).
+    """
     ap = argparse.ArgumentParser(prog="torchrc view", description=VIEW_HELP)
     ap.add_argument("--robot", default=None, help="shipped robot (asimo, talos, icub, g1) or a "
                     "robot.yaml (default: the checkpoint's robot, else asimo)")
@@ -62,7 +88,14 @@ def view_command(argv) -> None:
         v.run(seconds=args.seconds)
 
 
-def animate_command(argv) -> None:
+def animate_command(argv: Sequence[str] | None) -> None:
+    """``torchrc animate``: write a motion's animation (:func:`torchrc.viz.animate.animate`).
+
+    Parameters
+    ----------
+    argv : sequence of str or None
+        The command's arguments (``None``: ``sys.argv[1:]``).
+    """
     ap = argparse.ArgumentParser(prog="torchrc animate", description=ANIMATE_HELP)
     ap.add_argument("--ckpt", required=True, help="a trained model's checkpoint")
     ap.add_argument("--motion", required=True, choices=ANIMATIONS)

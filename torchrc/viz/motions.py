@@ -16,11 +16,15 @@ motions on each robot):
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import torch
 
 from torchrc.data import patterns as _pat
 from torchrc.data.workspace import placement
+
+if TYPE_CHECKING:
+    from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["ANIMATIONS", "MOTIONS", "motion"]
 
@@ -35,19 +39,24 @@ def _with(offset: torch.Tensor, targets: torch.Tensor):
     return targets, offset.to(targets).expand(targets.shape[0], 2, 3).clone()
 
 
-def motion(name: str, robot=None, n: int | None = None):
+def motion(name: str, robot: ToolKinematics | None = None,
+           n: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """The motion ``name`` (module docstring) on ``robot``'s workspace.
 
     Parameters
     ----------
-    name : one of ``MOTIONS``.
-    robot : a ``ToolKinematics`` with a workspace (``None``: the paper's, ASIMO-like robot).
-    n : samples (per Table II offset for ``table2``); default 256 for the circles and the
+    name : str
+        One of ``MOTIONS``.
+    robot : ToolKinematics, optional
+        A robot with a workspace (``None``: the paper's, ASIMO-like robot).
+    n : int, optional
+        Samples (per Table II offset for ``table2``); default 256 for the circles and the
         figure-eight, 50 for the line (the paper's lengths).
 
     Returns
     -------
-    targets, offsets : (T, 2, 3) float64 tensors.
+    targets, offsets : Tensor, shape (T, 2, 3)
+        float64 (m).
     """
     if name not in MOTIONS:
         raise KeyError(f"unknown motion '{name}'; motions are {sorted(MOTIONS)}")

@@ -10,12 +10,19 @@ same joint values (active joints from q, locked joints at their locked values).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import partial
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
 from torchrc.errors import ExtraNotInstalledError
+from torchrc.types import TensorLike
+
+if TYPE_CHECKING:
+    from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["RobotDrawing", "load_urdf", "require_viz", "urdf_config"]
 
@@ -23,8 +30,19 @@ TOOL_COLOR = (220, 30, 30)
 GHOST_COLOR = (0.35, 0.6, 1.0, 0.35)
 
 
-def require_viz():
-    """Import and return viser; a ``ExtraNotInstalledError`` naming the extra when it is missing."""
+def require_viz() -> ModuleType:
+    """Import and return viser.
+
+    Returns
+    -------
+    ModuleType
+        ``viser``.
+
+    Raises
+    ------
+    ExtraNotInstalledError
+        viser or yourdfpy is missing (the message names the ``viz`` extra).
+    """
     try:
         import viser
         import yourdfpy  # noqa: F401  (ViserUrdf needs it)
@@ -34,9 +52,21 @@ def require_viz():
     return viser
 
 
-def load_urdf(robot):
-    """The robot's URDF as a ``yourdfpy.URDF`` with its visual meshes loaded (``package://``
-    and relative mesh paths are looked up from the URDF's folder upwards)."""
+def load_urdf(robot: ToolKinematics) -> Any:
+    """The robot's URDF with its visual meshes loaded.
+
+    ``package://`` and relative mesh paths are looked up from the URDF's folder upwards.
+
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot (its ``path``).
+
+    Returns
+    -------
+    yourdfpy.URDF
+        The URDF.
+    """
     require_viz()
     import yourdfpy
 
@@ -44,11 +74,33 @@ def load_urdf(robot):
         yourdfpy.filename_handler_magic, dir=robot.path.parent))
 
 
-def urdf_config(robot, joint_names, q, limits=None) -> np.ndarray:
-    """The URDF's configuration for torchrc's joint angles: (..., n) -> (..., len(joint_names)).
+def urdf_config(robot: ToolKinematics, joint_names: Sequence[str], q: TensorLike,
+                limits: dict | None = None) -> np.ndarray:
+    """The URDF's configuration for torchrc's joint angles.
 
     Each URDF joint takes q of the active joint of that name, else its locked value
-    (``robot.adaptations["locked"]``), else 0 clipped into ``limits`` {name: (lower, upper)}.
+    (``robot.adaptations["locked"]``), else 0 clipped into ``limits``.
+
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot.
+    joint_names : sequence of str
+        The URDF's actuated joints, in its order.
+    q : TensorLike, shape (..., n)
+        torchrc's joint angles (``robot.joint_names`` order).
+    limits : dict, optional
+        URDF joint name -> (lower, upper).
+
+    Returns
+    -------
+    ndarray, shape (..., len(joint_names))
+        The configuration.
+
+    Raises
+    ------
+    ValueError
+        ``q`` does not have ``robot.dof`` columns.
     """
     q = np.asarray(torch.as_tensor(q).detach().cpu(), dtype=float)
     if q.shape[-1] != robot.dof:
@@ -72,15 +124,21 @@ class RobotDrawing:
 
     Parameters
     ----------
-    server : a ``viser.ViserServer``.
-    robot : the ``ToolKinematics`` to draw.
-    name : the scene node under which everything is drawn (``/robot``).
-    urdf : a ``yourdfpy.URDF`` of the robot to reuse (default: :func:`load_urdf`).
-    color : None for the URDF's own colours, or an RGBA tuple (floats 0..1) for every mesh, e.g.
+    server : viser.ViserServer
+        The server.
+    robot : ToolKinematics
+        The robot to draw.
+    name : str, default "/robot"
+        The scene node under which everything is drawn.
+    urdf : yourdfpy.URDF, optional
+        The robot's URDF to reuse (default: :func:`load_urdf`).
+    color : tuple of float, optional
+        None for the URDF's own colours, or an RGBA tuple (floats 0..1) for every mesh, e.g.
         a transparent ghost ``GHOST_COLOR``.
     """
 
-    def __init__(self, server, robot, name: str = "/robot", *, urdf=None, color=None) -> None:
+    def __init__(self, server: Any, robot: ToolKinematics, name: str = "/robot", *,
+                 urdf: Any = None, color: tuple[float, ...] | None = None) -> None:
         require_viz()
         from viser.extras import ViserUrdf
 
@@ -96,12 +154,36 @@ class RobotDrawing:
             point_shape="circle")
         self.q = None
 
-    def config(self, q) -> np.ndarray:
-        """The URDF configuration of q (n,) (:func:`urdf_config`)."""
+    def config(self, q: TensorLike) -> np.ndarray:
+        """The URDF configuration of a posture (:func:`urdf_config`).
+
+        Parameters
+        ----------
+        q : TensorLike, shape (n,)
+            Joint angles.
+
+        Returns
+        -------
+        ndarray
+            The configuration of the URDF's actuated joints.
+        """
         return urdf_config(self.robot, self.joint_names, q, self._limits)
 
-    def show(self, q, offsets) -> np.ndarray:
-        """Pose the robot at q (n,) and draw its tools for offsets (2, 3); -> tool tips (2, 3)."""
+    def show(self, q: TensorLike, offsets: TensorLike) -> np.ndarray:
+        """Pose the robot and draw its tools.
+
+        Parameters
+        ----------
+        q : TensorLike, shape (n,)
+            Joint angles.
+        offsets : TensorLike, shape (2, 3)
+            Tool offsets (m).
+
+        Returns
+        -------
+        ndarray, shape (2, 3)
+            The tool tips (m).
+        """
         rb = self.robot
         q = torch.as_tensor(q, dtype=rb.dtype, device=rb.device)
         d = torch.as_tensor(offsets, dtype=rb.dtype, device=rb.device)
@@ -116,6 +198,7 @@ class RobotDrawing:
 
     @property
     def visible(self) -> bool:
+        """Whether the robot and its tools are drawn (settable)."""
         return self._viser.show_visual
 
     @visible.setter

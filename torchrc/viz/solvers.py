@@ -16,17 +16,34 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import torch
+
+from torchrc.types import TensorLike
+
+if TYPE_CHECKING:
+    from torchrc.models.protocol import IKModel
+    from torchrc.robot.kinematics import ToolKinematics
 
 __all__ = ["SOLVERS", "Answer", "Solvers", "trained_robot"]
 
 SOLVERS = ("model", "no model", "controller")
 
 
-def trained_robot(model) -> str:
-    """The robot a model was trained for (its ``robot`` hyperparameter; the paper's robot
-    "asimo" when it records none)."""
+def trained_robot(model: Any) -> str:
+    """The robot a model was trained for.
+
+    Parameters
+    ----------
+    model : IKModel
+        A trained model.
+
+    Returns
+    -------
+    str
+        Its ``robot`` hyperparameter; the paper's robot ``"asimo"`` when it records none.
+    """
     hp = getattr(model, "hparams", None)
     return str(hp.get("robot", "asimo")) if hasattr(hp, "get") else "asimo"
 
@@ -50,10 +67,22 @@ class Answer:
 class Solvers:
     """The three solvers for one robot (and optionally a model); see the module docstring.
 
-    ``steps``, ``tol``: the refinement of ``HybridIK``. The three share one controller.
+    The three share one controller.
+
+    Parameters
+    ----------
+    robot : ToolKinematics
+        The robot.
+    model : IKModel, optional
+        A trained model for it (without one there is no "model" solver).
+    steps : int, default 3
+        ``HybridIK``'s refinement steps.
+    tol : float, default 1e-4
+        ``HybridIK``'s tolerance (m).
     """
 
-    def __init__(self, robot, model=None, *, steps: int = 3, tol: float = 1e-4) -> None:
+    def __init__(self, robot: ToolKinematics, model: IKModel | None = None, *, steps: int = 3,
+                 tol: float = 1e-4) -> None:
         from torchrc.hybrid import HybridIK
         from torchrc.robot import WholeBodyController
 
@@ -72,6 +101,7 @@ class Solvers:
 
     @property
     def can_adapt(self) -> bool:
+        """Whether the "model" solver can adapt online (there is a model)."""
         return self.model is not None
 
     def _errors(self, q, x, d) -> torch.Tensor:
@@ -79,8 +109,26 @@ class Solvers:
             return torch.linalg.vector_norm(self.robot.tool_tips(q, d) - x, dim=-1)
 
     @torch.no_grad()
-    def solve(self, solver: str, targets, offsets, *, adapt: bool = False) -> Answer:
-        """Answer one query (2, 3), (2, 3) with ``solver`` (one of :attr:`names`)."""
+    def solve(self, solver: str, targets: TensorLike, offsets: TensorLike, *,
+              adapt: bool = False) -> Answer:
+        """Answer one query.
+
+        Parameters
+        ----------
+        solver : str
+            One of :attr:`names`.
+        targets : TensorLike, shape (2, 3)
+            Targets (m).
+        offsets : TensorLike, shape (2, 3)
+            Tool offsets (m).
+        adapt : bool, default False
+            With the "model" solver: learn from the refined answer (feedback-error learning).
+
+        Returns
+        -------
+        Answer
+            The joint angles, errors, steps and time.
+        """
         if solver not in self.names:
             raise ValueError(f"unknown solver '{solver}'; available are {list(self.names)}")
         rb = self.robot
