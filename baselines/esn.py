@@ -113,18 +113,42 @@ class ESNIK(IKModule):
 
     # ------------------------------------------------------------------ protocol
     def predict_u(self, u: torch.Tensor) -> torch.Tensor:
-        """u (T, 12) -> q_hat (T, 15): the reservoir's closed-loop :meth:`Reservoir.predict`."""
+        """The reservoir's closed-loop :meth:`Reservoir.predict`.
+
+        Parameters
+        ----------
+        u : Tensor, shape (T, 12)
+            Network inputs.
+
+        Returns
+        -------
+        Tensor, shape (T, n_joints)
+            ``q_hat``.
+        """
         targets, offsets = split_inputs(u)
         return self.reservoir.predict(targets, offsets)
 
     # ------------------------------------------------------------------ readout
     @torch.no_grad()
-    def collect_states(self, u: torch.Tensor, d: torch.Tensor, generator=None):
+    def collect_states(self, u: torch.Tensor, d: torch.Tensor,
+                       generator: torch.Generator | None = None) -> torch.Tensor:
         """Teacher-forced presynaptic vectors (module docstring).
 
-        u (T, 12), d (T, 15) -> Z (T, P) in the reservoir's dtype, with ``Z[t] = z(t)``, whose
-        readout target is ``d[t]``. ``generator``: for the start state (default: ``predict_seed``).
         Resets the reservoir's running state (as ``Reservoir.reset_state`` does).
+
+        Parameters
+        ----------
+        u : Tensor, shape (T, 12)
+            Network inputs.
+        d : Tensor, shape (T, n_joints)
+            Joint-angle targets (teacher-forced as the outputs).
+        generator : torch.Generator, optional
+            For the start state (default: seeded with ``predict_seed``).
+
+        Returns
+        -------
+        Tensor, shape (T, P)
+            ``Z[t] = z(t)`` in the reservoir's dtype, whose readout target is ``d[t]``.
         """
         res = self.reservoir
         u = u.to(res.dtype)
@@ -159,7 +183,17 @@ class ESNIK(IKModule):
     def fit_readout(self, Z: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
         """Ridge regression per output neuron over its present connections; sets ``reservoir.w_out``.
 
-        Z (T, P), d (T, O) -> w_out (O, P) (float64 solution, also copied into the reservoir).
+        Parameters
+        ----------
+        Z : Tensor, shape (T, P)
+            Presynaptic vectors (:meth:`collect_states`).
+        d : Tensor, shape (T, O)
+            Targets.
+
+        Returns
+        -------
+        Tensor, shape (O, P)
+            ``w_out`` (the float64 solution, also copied into the reservoir).
         """
         res = self.reservoir
         Z = Z.to(torch.float64)

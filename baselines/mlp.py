@@ -86,7 +86,18 @@ class MLPIK(IKModule):
     log_every_epoch = True
 
     def predict_u(self, u: torch.Tensor) -> torch.Tensor:
-        """u (..., 12) -> q_hat (..., 15)."""
+        """The network's joint angles.
+
+        Parameters
+        ----------
+        u : Tensor, shape (..., 12)
+            Network inputs.
+
+        Returns
+        -------
+        Tensor, shape (..., n_joints)
+            ``q_hat``.
+        """
         return self(u)
 
     # ------------------------------------------------------------------ training

@@ -100,12 +100,29 @@ class RNNIK(IKModule):
         return self.q_mean + self.q_std * self.readout(y), h
 
     def reset(self, batch: int) -> None:
-        """Zero hidden state for ``batch`` sequences (the test-time reset)."""
+        """Zero hidden state (the test-time reset).
+
+        Parameters
+        ----------
+        batch : int
+            Sequences.
+        """
         hp = self.hparams
         self._h = torch.zeros(hp.num_layers, batch, hp.hidden_size, dtype=self.dtype, device=self.device)
 
     def step(self, u_t: torch.Tensor) -> torch.Tensor:
-        """One step: u_t (B, 12) -> q_hat (B, 15); advances the stored hidden state."""
+        """One step; advances the stored hidden state.
+
+        Parameters
+        ----------
+        u_t : Tensor, shape (B, 12)
+            Network inputs.
+
+        Returns
+        -------
+        Tensor, shape (B, n_joints)
+            ``q_hat``.
+        """
         q, self._h = self(u_t.unsqueeze(1), self._h)
         return q[:, 0]
 
@@ -118,8 +135,19 @@ class RNNIK(IKModule):
     log_every_epoch = True
 
     def predict_u(self, u: torch.Tensor) -> torch.Tensor:
-        """u (T, 12) or (T, B, 12) -> q_hat (T, 15) or (T, B, 15) by :func:`torchrc.models.run_recurrent`
-        (zero reset, ``settle_steps`` on the first sample, one step per sample)."""
+        """The test protocol by :func:`torchrc.models.run_recurrent` (zero reset,
+        ``settle_steps`` on the first sample, one step per sample).
+
+        Parameters
+        ----------
+        u : Tensor, shape (T, 12) or (T, B, 12)
+            Network inputs.
+
+        Returns
+        -------
+        Tensor, shape (T, n_joints) or (T, B, n_joints)
+            ``q_hat``.
+        """
         return run_recurrent(self.reset, self.step, u, self.settle_steps)
 
     # ------------------------------------------------------------------ training
@@ -131,8 +159,21 @@ class RNNIK(IKModule):
         super().on_train_start()
         self.copy_statistics()
 
-    def windows(self, u: torch.Tensor, d: torch.Tensor):
-        """Chop u (T, 12), d (T, 15) at a random phase into (n, L, 12), (n, L, 15), shuffled."""
+    def windows(self, u: torch.Tensor, d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Chop a sequence at a random phase into shuffled training windows.
+
+        Parameters
+        ----------
+        u : Tensor, shape (T, 12)
+            Network inputs.
+        d : Tensor, shape (T, n_joints)
+            Joint-angle targets.
+
+        Returns
+        -------
+        u, d : Tensor, shape (n, L, 12) and (n, L, n_joints)
+            The windows, in the same shuffled order.
+        """
         L, T = self.hparams.window, u.shape[0]
         if T < L:
             return u.unsqueeze(0), d.unsqueeze(0)
@@ -143,7 +184,21 @@ class RNNIK(IKModule):
         return u[sl].reshape(n, L, -1)[order], d[sl].reshape(n, L, -1)[order]
 
     def window_loss(self, u: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
-        """u (B, L, 12), d (B, L, 15): zero state, settle on u[:, 0], MSE of normalised q over the window."""
+        """The training loss of a batch of windows: zero state, settle on ``u[:, 0]``, MSE of the
+        normalised q over the window.
+
+        Parameters
+        ----------
+        u : Tensor, shape (B, L, 12)
+            Network inputs.
+        d : Tensor, shape (B, L, n_joints)
+            Joint-angle targets.
+
+        Returns
+        -------
+        Tensor
+            The scalar loss.
+        """
         S = self.settle_steps
         x = torch.cat([u[:, :1].expand(-1, S, -1), u], dim=1) if S else u
         q, _ = self(x)

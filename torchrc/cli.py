@@ -19,9 +19,12 @@ import socket
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 from torchrc.errors import TorchrcError
+
+__all__ = ["COMMANDS", "main", "run"]
 
 COMMANDS = {
     "reproduce": "the main job: data, training of every model, every sweep, figures, report.md",
@@ -382,7 +385,20 @@ class _Stop:
             self._pair = None
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
+    """The ``torchrc`` command line: run one command (:data:`COMMANDS`).
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments, the command first (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit code: 0 done, 2 a usage or input error (printed as one line naming the
+        command), 128 + the signal after a stop by SIGINT/SIGTERM.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
         print(_usage())

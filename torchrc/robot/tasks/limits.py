@@ -23,42 +23,121 @@ __all__ = ["JointLimits", "VelocityLimit"]
 
 
 class JointLimits(Task):
-    """Position limits ``lower``/``upper`` (n,), avoidance ``margin`` (fraction), gain κ."""
+    """Joint position limits and their avoidance.
+
+    Parameters
+    ----------
+    lower, upper : Tensor, shape (n,)
+        The limits.
+    margin : float
+        The avoidance zone, a fraction of each range.
+    gain : float
+        κ, the avoidance gain.
+    """
 
     name = "joint_limits"
 
-    def __init__(self, lower: torch.Tensor, upper: torch.Tensor, margin: float, gain: float):
+    def __init__(self, lower: torch.Tensor, upper: torch.Tensor, margin: float,
+                 gain: float) -> None:
         self.lower, self.upper = lower, upper
         self.gain = gain
         self.margin = (margin * (upper - lower)).to(lower.dtype)
 
     def penetration(self, q: torch.Tensor) -> torch.Tensor:
-        """q (B, n) -> p(q) (B, n): positive near the lower limit, negative near the upper."""
+        """The limit penetration p(q): positive near the lower limit, negative near the upper.
+
+        Parameters
+        ----------
+        q : Tensor, shape (B, n)
+            Joint angles.
+
+        Returns
+        -------
+        Tensor, shape (B, n)
+            p(q).
+        """
         lo, hi, m = self.lower, self.upper, self.margin
         return torch.clamp(lo + m - q, min=0) - torch.clamp(q - (hi - m), min=0)
 
     def outside(self, q: torch.Tensor) -> torch.Tensor:
-        """Bool (B, n): joints of q beyond their limits."""
+        """The joints beyond their limits.
+
+        Parameters
+        ----------
+        q : Tensor, shape (B, n)
+            Joint angles.
+
+        Returns
+        -------
+        Tensor, shape (B, n)
+            bool.
+        """
         return (q < self.lower) | (q > self.upper)
 
     def lock(self, q: torch.Tensor, q_new: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
-        """The motion (B, n) that puts the joints ``out`` exactly onto their limits (0 elsewhere)."""
+        """The motion that puts the joints ``out`` exactly onto their limits.
+
+        Parameters
+        ----------
+        q : Tensor, shape (B, n)
+            The current joint angles.
+        q_new : Tensor, shape (B, n)
+            The proposed joint angles.
+        out : Tensor, shape (B, n)
+            bool: the joints to lock.
+
+        Returns
+        -------
+        Tensor, shape (B, n)
+            The motion (0 where not ``out``).
+        """
         return torch.where(out, torch.clamp(q_new, self.lower, self.upper) - q, torch.zeros_like(q))
 
     def clamp(self, q: torch.Tensor) -> torch.Tensor:
+        """``q`` clamped into the limits.
+
+        Parameters
+        ----------
+        q : Tensor, shape (..., n)
+            Joint angles.
+
+        Returns
+        -------
+        Tensor, shape (..., n)
+            Clamped.
+        """
         return torch.clamp(q, self.lower, self.upper)
 
 
 class VelocityLimit(Task):
-    """Joint speeds: ``max_speed`` (n,) in rad/s (m/s), steps of ``dt`` seconds."""
+    """Joint speed limits.
+
+    Parameters
+    ----------
+    max_speed : Tensor, shape (n,)
+        Speeds v_j (rad/s; m/s for a prismatic joint).
+    dt : float
+        Seconds per step.
+    """
 
     name = "velocity_limit"
 
-    def __init__(self, max_speed: torch.Tensor, dt: float):
+    def __init__(self, max_speed: torch.Tensor, dt: float) -> None:
         self.max_speed = max_speed
         self.step_limit = max_speed * dt
 
     def scale(self, dq: torch.Tensor) -> torch.Tensor:
-        """dq (B, n) -> dq / max(1, max_j |dq_j| / (v_j dt)) (direction kept)."""
+        """Scale a step to the speed limits, keeping its direction.
+
+        Parameters
+        ----------
+        dq : Tensor, shape (B, n)
+            The step.
+
+        Returns
+        -------
+        Tensor, shape (B, n)
+            ``dq / max(1, max_j |dq_j| / (v_j dt))``.
+        """
         ratio = (dq.abs() / self.step_limit).amax(-1, keepdim=True)
         return dq / torch.clamp(ratio, min=1.0)

@@ -21,20 +21,50 @@ __all__ = ["PostureTask"]
 
 
 class PostureTask(Task):
-    """The pull ``q_def - q`` to the default posture ``q_def`` (n,)."""
+    """The pull ``q_def - q`` to the default posture.
+
+    Parameters
+    ----------
+    default_posture : Tensor, shape (n,)
+        ``q_def``.
+    """
 
     name = "posture"
 
-    def __init__(self, default_posture: torch.Tensor):
+    def __init__(self, default_posture: torch.Tensor) -> None:
         self.default_posture = default_posture
 
     def pull(self, q: torch.Tensor) -> torch.Tensor:
-        """q (B, n) -> q_def - q (B, n)."""
+        """The pull to the default posture.
+
+        Parameters
+        ----------
+        q : Tensor, shape (B, n)
+            Joint angles.
+
+        Returns
+        -------
+        Tensor, shape (B, n)
+            ``q_def - q``.
+        """
         return self.default_posture - q
 
     @staticmethod
     def check_alpha(alpha: float, limit_gain: float) -> None:
-        """Raise ``ValueError`` unless 0 < α(1+κ) <= 1 (stable, non-oscillating)."""
+        """Check that 0 < α(1+κ) <= 1 (stable, non-oscillating).
+
+        Parameters
+        ----------
+        alpha : float
+            α, the posture gain.
+        limit_gain : float
+            κ, the joint-limit gain.
+
+        Raises
+        ------
+        ValueError
+            Otherwise.
+        """
         if not 0 < alpha * (1 + limit_gain) <= 1 + 1e-12:
             raise ValueError(
                 f"null-space step α = {alpha:g} per substep with limit_gain κ = {limit_gain:g} "

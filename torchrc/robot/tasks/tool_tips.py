@@ -24,20 +24,52 @@ __all__ = ["ToolTipTask"]
 
 
 class ToolTipTask(Task):
-    """err and λ² of the two tool tips. ``damping`` λ₀ (m), ``error_damping`` c_e."""
+    """The error and the damping λ² of the two tool tips.
+
+    Parameters
+    ----------
+    damping : float
+        λ₀ (m).
+    error_damping : float
+        c_e.
+    """
 
     name = "tool_tips"
 
-    def __init__(self, damping: float, error_damping: float):
+    def __init__(self, damping: float, error_damping: float) -> None:
         self.damping = damping
         self.error_damping = error_damping
 
     def error(self, tips: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
-        """tips, targets (B, 2, 3) -> err = x_d - x (B, 6)."""
+        """The tool-tip error.
+
+        Parameters
+        ----------
+        tips : Tensor, shape (B, 2, 3)
+            Tool tips x (m).
+        targets : Tensor, shape (B, 2, 3)
+            Targets x_d (m).
+
+        Returns
+        -------
+        Tensor, shape (B, 6)
+            ``err = x_d - x``.
+        """
         return (targets - tips).reshape(tips.shape[0], 6)
 
     def damping_sq(self, err2: torch.Tensor) -> torch.Tensor:
-        """|err|² (B,) -> λ² = λ₀² + c_e·|err|² (B,)."""
+        """The error-dependent damping.
+
+        Parameters
+        ----------
+        err2 : Tensor, shape (B,)
+            ``|err|²``.
+
+        Returns
+        -------
+        Tensor, shape (B,)
+            ``λ² = λ₀² + c_e·|err|²``.
+        """
         return self.damping ** 2 + self.error_damping * err2
 
     def __repr__(self) -> str:
