@@ -33,8 +33,10 @@ class Placement:
 
     Parameters
     ----------
-    left_center, right_center : tuple of float
-        The circle centres (x, y, z) of the left and right hand (m).
+    left_center : tuple of float
+        The left hand's circle centre (x, y, z) (m).
+    right_center : tuple of float
+        The right hand's circle centre (x, y, z) (m).
     scale : float, default 1.0
         The robot's arm length over the paper's 0.43 m.
     """
