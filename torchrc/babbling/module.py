@@ -98,30 +98,48 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
 
     Parameters
     ----------
-    learner : "reservoir" (BPDC + IP) or "mlp" (weighted Adam).
-    robot : robot name or URDF path (``torchrc.load_robot``).
-    seed : seeds the goal stream and the learner's weights.
-    chunk : executed postures per training step.
-    total_postures : postures the learning-rate schedules span; default: what the trainer will run
+    learner : {"reservoir", "mlp"}
+        ``"reservoir"`` (BPDC + IP) or ``"mlp"`` (weighted Adam).
+    robot : str, default "asimo"
+        Robot name or URDF path (``torchrc.load_robot``).
+    seed : int, default 0
+        Seeds the goal stream and the learner's weights.
+    chunk : int, default 500
+        Executed postures per training step.
+    total_postures : int, optional
+        Postures the learning-rate schedules span; default: what the trainer will run
         (``max_epochs`` x batches per epoch x ``chunk``), or 100000 without a trainer.
-    noise : exploratory noise σ_j = noise x (range of joint j).
-    noise_corr, step, radius, centre_jitter, circle_prob, home_prob, home_steps, offset_noise,
-    unreachable : of the :class:`~torchrc.babbling.goals.GoalStream`.
-    eff_scale : ``s`` of the efficiency weight (m/rad).
-    home_weight : weight of the home posture observation at the end of a return.
-    reject_distance : if set (m), observations whose tool tip ended farther than this from its goal
-        (either hand) get weight 0: attempts at goals the learner cannot approach (out of reach)
-        are not learned from (default 0.2 m: on reachable goals it hardly triggers -- 128 of
-        1e5 observations of the default run, all while bootstrapping; docs/babbling.md). None:
-        every observation is weighted by efficiency alone.
-    home_posture : joint name -> value, overrides of ``HOME_POSTURE``.
-    eval_every : chunks between the eq. (6) evaluations.
-    n_reservoir, settle_steps, state_range, bpdc_lr, ip_lr, eps, mu, input_gain : reservoir learner.
-    mlp_hidden, mlp_lr, mlp_lr_end, mlp_batch, mlp_steps, mlp_buffer : MLP learner.
-    peer : also train a *passive* MLP peer (``self.peer``, an :class:`MLPLearner` with the ``mlp_*``
-        settings) on exactly this learner's weighted observations; it never executes anything.
-        Its eq. (6) error is logged as ``peer/tool_tip_error`` (``peer_training_error``, ``peer_curve``);
-        ``predict`` stays the learner's.
+    noise : float, default 0.02
+        Exploratory noise σ_j = noise x (range of joint j).
+    noise_corr, step, radius, centre_jitter, circle_prob, home_prob, home_steps, offset_noise, unreachable : float or int
+        The :class:`~torchrc.babbling.goals.GoalStream`'s parameters of the same names.
+    eff_scale : float, default 0.2
+        ``s`` of the efficiency weight (m/rad).
+    home_weight : float, default 1.0
+        Weight of the home posture observation at the end of a return.
+    reject_distance : float or None, default 0.2
+        If set (m), observations whose tool tip ended farther than this from its goal (either
+        hand) get weight 0: attempts at goals the learner cannot approach (out of reach) are
+        not learned from (on reachable goals it hardly triggers; docs/babbling.md). None: every
+        observation is weighted by efficiency alone.
+    home_posture : dict of str to float, optional
+        Joint name -> value, overrides of ``HOME_POSTURE``.
+    eval_every : int, default 10
+        Chunks between the eq. (6) evaluations.
+    n_reservoir, settle_steps, state_range, bpdc_lr, ip_lr, eps, mu, input_gain : various
+        The reservoir learner's parameters (:class:`ReservoirLearner`).
+    mlp_hidden, mlp_lr, mlp_lr_end, mlp_batch, mlp_steps, mlp_buffer : various
+        The MLP learner's parameters (:class:`MLPLearner`).
+    peer : bool, default False
+        Also train a *passive* MLP peer (``self.peer``, an :class:`MLPLearner` with the
+        ``mlp_*`` settings) on exactly this learner's weighted observations; it never executes
+        anything. Its eq. (6) error is logged as ``peer/tool_tip_error``
+        (``peer_training_error``, ``peer_curve``); ``predict`` stays the learner's.
+
+    Raises
+    ------
+    ValueError
+        An unknown learner or a ``chunk``/``eval_every`` that is not a positive int.
     """
 
     def __init__(self, learner: str = "reservoir", robot: str = "asimo", seed: int = 0,
