@@ -24,7 +24,30 @@ __all__ = ["MLPLearner"]
 
 
 class MLPLearner(nn.Module):
-    """MLP inverse estimate + online weighted Adam (see the module docstring)."""
+    """MLP inverse estimate + online weighted Adam (see the module docstring).
+
+    Parameters
+    ----------
+    out_scale : Tensor, shape (J,)
+        ``s``: half of each joint's range.
+    hidden : sequence of int, default (256, 256)
+        Hidden layer widths (SiLU).
+    seed : int, default 0
+        Seeds the weights and the replay draws.
+    lr, lr_end : float
+        Adam's learning rate, decayed exponentially from ``lr`` to ``lr_end`` (> 0).
+    batch : int, default 64
+        Observations per minibatch.
+    steps : int, default 8
+        Adam steps per chunk.
+    buffer : int, default 20000
+        Observations in the replay ring buffer.
+
+    Raises
+    ------
+    ValueError
+        Empty or non-positive widths, non-positive counts or learning rates.
+    """
 
     def __init__(self, out_scale: torch.Tensor, hidden: Sequence[int] = (256, 256), seed: int = 0,
                  lr: float = 3e-3, lr_end: float = 3e-4, batch: int = 64, steps: int = 8,

@@ -33,17 +33,23 @@ class ReservoirLearner(nn.Module):
 
     Parameters
     ----------
-    n_reservoir, seed, settle_steps, state_range : of the :class:`torchrc.Reservoir`.
-    bpdc_lr, ip_lr : (start, end) exponential schedules over the planned postures; ``None``
-        disables IP (BPDC is required).
-    eps, mu : BPDC regulariser and IP target mean (Table I).
-    input_gain : std of each encoded input column.
-    n_joints : outputs (the robot's joints; 15 for the ASIMO-like robot).
+    n_reservoir, seed, settle_steps, state_range : int or float
+        The :class:`torchrc.Reservoir`'s parameters of the same names.
+    bpdc_lr : tuple of (float, float), default (0.25, 0.03)
+        BPDC's (start, end) exponential learning-rate schedule over the planned postures.
+    ip_lr : tuple of (float, float) or None, default (0.025, 1e-4)
+        The same for IP; ``None`` disables IP.
+    eps, mu : float
+        BPDC regulariser and IP target mean (Table I).
+    input_gain : float, default 0.1
+        Std of each encoded input column.
+    n_joints : int, default 15
+        Outputs (the robot's joints; 15 for the ASIMO-like robot).
     """
 
     def __init__(self, n_reservoir: int = 500, seed: int = 0, settle_steps: int = 30,
                  state_range: float = 0.1, bpdc_lr: tuple[float, float] = (0.25, 0.03),
-                 ip_lr: tuple[float, float] = (0.025, 1e-4), eps: float = 0.002, mu: float = 0.1,
+                 ip_lr: tuple[float, float] | None = (0.025, 1e-4), eps: float = 0.002, mu: float = 0.1,
                  input_gain: float = 0.1, n_joints: int = 15) -> None:
         super().__init__()
         if bpdc_lr is None or len(bpdc_lr) != 2:

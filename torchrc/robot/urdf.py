@@ -70,12 +70,24 @@ _TYPES = {"revolute", "continuous", "prismatic", "fixed", "floating"}
 class URDFModel:
     """A parsed robot file.
 
-    path : the file; data : its bytes as read; name : ``<robot name=...>``;
-    chain : pytorch-kinematics' parsed tree (float32 as parsed; move it with ``.to``);
-    mimic : joint -> (master joint, multiplier, offset) for ``<mimic>`` joints
-    (q_joint = multiplier · q_master + offset);
-    origins : joint -> its ``<origin>`` as a float64 4x4 (pytorch-kinematics 0.10 parses origins
-    in float32; ``origin_matrix``); notes : what was adapted (also warned).
+    Parameters
+    ----------
+    path : Path
+        The file.
+    data : bytes
+        Its bytes as read.
+    name : str
+        ``<robot name=...>``.
+    chain : pytorch_kinematics.Chain
+        pytorch-kinematics' parsed tree (float32 as parsed; move it with ``.to``).
+    mimic : dict
+        Joint -> (master joint, multiplier, offset) for ``<mimic>`` joints
+        (q_joint = multiplier · q_master + offset).
+    origins : dict
+        Joint -> its ``<origin>`` as a float64 4x4 (pytorch-kinematics 0.10 parses origins in
+        float32; :func:`origin_matrix`).
+    notes : list
+        What was adapted (also warned).
     """
 
     path: Path
