@@ -34,9 +34,10 @@ class MLPIK(IKModule):
         Widths of the hidden layers.
     activation : str
         One of ``tanh``, ``relu``, ``gelu``, ``silu``.
-    lr, lr_end : float
-        Adam learning rate at the first and the last epoch (exponential decay in between; ``lr_end``
-        None: constant).
+    lr : float
+        Adam learning rate at the first epoch.
+    lr_end : float or None
+        At the last epoch (exponential decay in between; None: constant).
     weight_decay : float
         Adam L2 penalty.
     robot : str

@@ -38,14 +38,18 @@ class RNNIK(IKModule):
 
     Parameters
     ----------
-    hidden_size, num_layers : int
-        GRU width and depth.
+    hidden_size : int
+        GRU width.
+    num_layers : int
+        GRU depth.
     window : int
         Truncated-BPTT window length (samples with loss per window).
     batch_windows : int
         Windows per Adam step.
-    lr, lr_end : float
-        Adam learning rate at the first and last epoch (exponential decay; ``lr_end`` None: constant).
+    lr : float
+        Adam learning rate at the first epoch.
+    lr_end : float or None
+        At the last epoch (exponential decay; None: constant).
     clip : float
         Gradient-norm clipping.
     settle_steps : int

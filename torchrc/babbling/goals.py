@@ -101,9 +101,12 @@ class GoalStream:
         Radius (m) of the disks around the two centres that lines and circles stay in.
     centre_jitter : float
         Circle centres are drawn uniformly in a disk of this radius around the pattern centres.
-    circle_prob, home_prob, unreachable : float
-        Probabilities of a circle path (else a line), of a return home after a path, and of an
-        unreachable path.
+    circle_prob : float
+        Probability of a circle path (else a line).
+    home_prob : float
+        Probability of a return home after a path.
+    unreachable : float
+        Probability of an unreachable path.
     home_steps : int
         Samples of a return to the home posture.
     offset_noise : float

@@ -34,8 +34,10 @@ class MLPLearner(nn.Module):
         Hidden layer widths (SiLU).
     seed : int, default 0
         Seeds the weights and the replay draws.
-    lr, lr_end : float
-        Adam's learning rate, decayed exponentially from ``lr`` to ``lr_end`` (> 0).
+    lr : float, default 3e-3
+        Adam's first learning rate (> 0).
+    lr_end : float, default 3e-4
+        Its last: the rate decays exponentially from ``lr`` to ``lr_end`` (> 0).
     batch : int, default 64
         Observations per minibatch.
     steps : int, default 8

@@ -111,8 +111,24 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
         (``max_epochs`` x batches per epoch x ``chunk``), or 100000 without a trainer.
     noise : float, default 0.02
         Exploratory noise σ_j = noise x (range of joint j).
-    noise_corr, step, radius, centre_jitter, circle_prob, home_prob, home_steps, offset_noise, unreachable : float or int
-        The :class:`~torchrc.babbling.goals.GoalStream`'s parameters of the same names.
+    noise_corr : float, default 0.98
+        :class:`~torchrc.babbling.goals.GoalStream`'s ``noise_corr``.
+    step : float, default 0.01
+        :class:`~torchrc.babbling.goals.GoalStream`'s ``step``.
+    radius : float, default 0.12
+        :class:`~torchrc.babbling.goals.GoalStream`'s ``radius``.
+    centre_jitter : float, default 0.02
+        :class:`~torchrc.babbling.goals.GoalStream`'s ``centre_jitter``.
+    circle_prob : float, default 0.5
+        :class:`~torchrc.babbling.goals.GoalStream`'s ``circle_prob``.
+    home_prob : float, default 0.1
+        :class:`~torchrc.babbling.goals.GoalStream`'s ``home_prob``.
+    home_steps : int, default 10
+        :class:`~torchrc.babbling.goals.GoalStream`'s ``home_steps``.
+    offset_noise : float, default 0.01
+        :class:`~torchrc.babbling.goals.GoalStream`'s ``offset_noise``.
+    unreachable : float, default 0.0
+        :class:`~torchrc.babbling.goals.GoalStream`'s ``unreachable``.
     eff_scale : float, default 0.2
         ``s`` of the efficiency weight (m/rad).
     home_weight : float, default 1.0
@@ -126,10 +142,34 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
         Joint name -> value, overrides of ``HOME_POSTURE``.
     eval_every : int, default 10
         Chunks between the eq. (6) evaluations.
-    n_reservoir, settle_steps, state_range, bpdc_lr, ip_lr, eps, mu, input_gain : various
-        The reservoir learner's parameters (:class:`ReservoirLearner`).
-    mlp_hidden, mlp_lr, mlp_lr_end, mlp_batch, mlp_steps, mlp_buffer : various
-        The MLP learner's parameters (:class:`MLPLearner`).
+    n_reservoir : int, default 500
+        :class:`ReservoirLearner`'s ``n_reservoir``.
+    settle_steps : int, default 30
+        :class:`ReservoirLearner`'s ``settle_steps``.
+    state_range : float, default 0.1
+        :class:`ReservoirLearner`'s ``state_range``.
+    bpdc_lr : tuple of (float, float), default (0.25, 0.03)
+        :class:`ReservoirLearner`'s ``bpdc_lr``.
+    ip_lr : tuple of (float, float) or None, default (0.025, 1e-4)
+        :class:`ReservoirLearner`'s ``ip_lr``.
+    eps : float, default 0.002
+        :class:`ReservoirLearner`'s ``eps``.
+    mu : float, default 0.1
+        :class:`ReservoirLearner`'s ``mu``.
+    input_gain : float, default 0.1
+        :class:`ReservoirLearner`'s ``input_gain``.
+    mlp_hidden : tuple of int, default (256, 256)
+        :class:`MLPLearner`'s ``hidden``.
+    mlp_lr : float, default 3e-3
+        :class:`MLPLearner`'s ``lr``.
+    mlp_lr_end : float, default 3e-4
+        :class:`MLPLearner`'s ``lr_end``.
+    mlp_batch : int, default 64
+        :class:`MLPLearner`'s ``batch``.
+    mlp_steps : int, default 8
+        :class:`MLPLearner`'s ``steps``.
+    mlp_buffer : int, default 20000
+        :class:`MLPLearner`'s ``buffer``.
     peer : bool, default False
         Also train a *passive* MLP peer (``self.peer``, an :class:`MLPLearner` with the
         ``mlp_*`` settings) on exactly this learner's weighted observations; it never executes

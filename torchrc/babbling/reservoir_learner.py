@@ -33,14 +33,22 @@ class ReservoirLearner(nn.Module):
 
     Parameters
     ----------
-    n_reservoir, seed, settle_steps, state_range : int or float
-        The :class:`torchrc.Reservoir`'s parameters of the same names.
+    n_reservoir : int, default 500
+        Neurons (:class:`torchrc.Reservoir`).
+    seed : int, default 0
+        The reservoir's seed.
+    settle_steps : int, default 30
+        The reservoir's settling steps.
+    state_range : float, default 0.1
+        The reservoir's initial-state range.
     bpdc_lr : tuple of (float, float), default (0.25, 0.03)
         BPDC's (start, end) exponential learning-rate schedule over the planned postures.
     ip_lr : tuple of (float, float) or None, default (0.025, 1e-4)
         The same for IP; ``None`` disables IP.
-    eps, mu : float
-        BPDC regulariser and IP target mean (Table I).
+    eps : float, default 0.002
+        BPDC regulariser (Table I).
+    mu : float, default 0.1
+        IP target mean (Table I).
     input_gain : float, default 0.1
         Std of each encoded input column.
     n_joints : int, default 15

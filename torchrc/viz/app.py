@@ -53,8 +53,10 @@ class Viewer:
     port : int, default 8080
         The port to serve on (127.0.0.1); if it is taken the next free one is used and
         ``port_note`` says so.
-    steps, tol : int, float
-        The refinement of ``HybridIK``.
+    steps : int, default 3
+        ``HybridIK``'s refinement steps.
+    tol : float, default 1e-4
+        ``HybridIK``'s tolerance (m).
     play_samples : int, default 128
         Samples per motion played by the buttons.
     """

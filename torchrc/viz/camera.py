@@ -80,8 +80,10 @@ def view_of(points: np.ndarray, fov: float = 0.8, azimuth: float = 0.5, elevatio
         World points (m).
     fov : float, default 0.8
         Vertical field of view (rad).
-    azimuth, elevation : float
-        The view direction's turn about z and its height (rad).
+    azimuth : float, default 0.5
+        The view direction's turn about z (rad).
+    elevation : float, default 0.25
+        Its height (rad).
     margin : float, default 1.3
         Factor on the bounding sphere's radius.
 

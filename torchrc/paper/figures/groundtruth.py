@@ -122,8 +122,10 @@ def figure_2b(robot: ToolKinematics | None = None,
         Default the controller's, else ASIMO.
     controller : WholeBodyController, optional
         Tracks the line (default ``WholeBodyController(robot)``).
-    start, end : TensorLike, shape (3,)
-        The right target's line (m).
+    start : TensorLike, shape (3,)
+        The right target's line starts here (m).
+    end : TensorLike, shape (3,)
+        And ends here (m).
     offset : TensorLike, shape (2, 3), optional
         The constant offset (default z-test, as in Fig. 6b).
     n : int, default LINE_SAMPLES
