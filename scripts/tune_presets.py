@@ -1,10 +1,10 @@
-"""Per-robot presets: tune each config on a robot's hold-out data (``torchrc tune``, the shipped
-default enqueued as the first trial), then measure the default and the tuned config on that
-robot's test sweeps (which the search never saw).
+"""Per-robot presets: tune each config on a robot's training data (``torchrc tune``, the objective
+of its search space; the packaged default enqueued as the first trial), then measure the default
+and the tuned config on that robot's test sweeps (which the search never saw).
 
     python scripts/tune_presets.py [--robots talos icub g1] [--configs reservoir mlp]
-                                   [--trials reservoir=10 mlp=3] [--seeds 0 1]
-                                   [--out runs/presets] [--write]
+                                   [--trials reservoir=12 mlp=3] [--seeds 0 1]
+                                   [--out runs/presets] [--write] [--compare mlp]
 
 For each robot and config: study ``preset-CONFIG-ROBOT`` in ``<out>/optuna.db`` over
 ``torchrc/configs/search/presets/CONFIG.yaml`` (a narrow space around the ASIMO defaults), trials
@@ -14,7 +14,9 @@ configuration (chosen on the hold-out only) as ``torchrc/configs/presets/ROBOT/C
 which ``torchrc reproduce --robot ROBOT`` then trains.
 
 Then every (config, default|tuned) is trained with ``--seeds`` and evaluated on every sweep (a
-tuned config whose best trial is the default itself is not trained twice). Printed, per robot: the
+tuned config whose best trial is the default itself is not trained twice), and scored with the
+interpolating hold-out (seed 0) for comparison. ``--compare mlp`` also evaluates the MLP that
+ships for the robot now (its preset, or the packaged config) without tuning it, for the targets. Printed, per robot: the
 spatial r = 20 cm (2x) and tool 15 cm (3x) errors divided by the robot's scale (ASIMO's default
 reservoir: 2.67 and 2.57 cm) and the Table II tests (circle, line, static). Rows are cached in
 ``<out>/eval/`` so a rerun only computes what is missing.
@@ -72,6 +74,19 @@ def _cached_rows(path: Path, config: str, robot: str, seeds: list[int]) -> tuple
     return rows, seconds
 
 
+def _cached_holdout(path: Path, config: str, robot: str) -> float:
+    """The interpolating hold-out score (m, seed 0) of ``config`` on ``robot``, cached."""
+    from torchrc.distributed.objective import evaluate_config
+
+    if path.is_file():
+        return json.loads(path.read_text())["value"]
+    res = evaluate_config(config, robot, "holdout", seeds=(0,), threads=1)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"config": config, "robot": robot, "value": res["value"],
+                                "seconds": res["seconds"]}))
+    return res["value"]
+
+
 def ship(best: Path, robot: str, config: str, command: str) -> Path:
     """Copy a study's best config to ``torchrc/configs/presets/<robot>/<config>.yaml`` with the
     command that rebuilds its study in the header."""
@@ -82,8 +97,8 @@ def ship(best: Path, robot: str, config: str, command: str) -> Path:
     text = best.read_text()
     db = (best.parent / "optuna.db").resolve()   # the recorded storage: relative to the checkout
     text = text.replace(f"sqlite:///{db}", f"sqlite:///{os.path.relpath(db, ROOT)}")
-    head = (f"# Preset of '{config}' for the robot {robot}, picked by `torchrc reproduce --robot "
-            f"{robot}`.\n# Rebuild its study: {command}\n")
+    head = (f"# Preset of '{config}' for the robot {robot}, picked by `torchrc reproduce|fit|tune "
+            f"--robot {robot}`.\n# Rebuild its study: {command}\n")
     dest.write_text(head + text)
     return dest
 
@@ -92,11 +107,13 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", nargs="+", default=["talos", "icub", "g1"])
     ap.add_argument("--configs", nargs="+", default=["reservoir", "mlp"])
-    ap.add_argument("--trials", nargs="+", default=["reservoir=10", "mlp=3"],
+    ap.add_argument("--trials", nargs="+", default=["reservoir=12", "mlp=3"],
                     help="CONFIG=N finished trials per study")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--out", default="runs/presets")
     ap.add_argument("--write", action="store_true", help="ship the best configs as presets")
+    ap.add_argument("--compare", nargs="*", default=[], help="configs evaluated as they ship for "
+                    "the robot (preset or packaged), not tuned: the MLP of the targets")
     args = ap.parse_args(argv)
     trials = {k: int(v) for k, v in (t.split("=") for t in args.trials)}
     warnings.filterwarnings("ignore")
@@ -112,9 +129,10 @@ def main(argv=None) -> None:
 
     out = Path(args.out)
     t_all = time.perf_counter()
-    lines = ["| robot | model | hold-out (mm) | spatial 20 / scale (cm) | tool 15 / scale (cm) | "
-             "circle (cm) | line (cm) | static (cm) | tune (s) | train+sweeps (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| robot | model | objective (mm) | hold-out (mm) | spatial 20 / scale (cm) | "
+             "tool 15 / scale (cm) | circle (cm) | line (cm) | static (cm) | tune (s) | "
+             "train+sweeps (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for robot in args.robots:
         scale = placement(torchrc.load_robot(robot)).scale
         stats: dict[str, list[float]] = {}
@@ -122,17 +140,18 @@ def main(argv=None) -> None:
             study = f"preset-{config}-{robot}"
             res = tune(config, robot=robot, trials=trials[config], study=study,
                        space=PRESET_SPACES / f"{config}.yaml", out=out, progress=False,
-                       executor=SerialExecutor(), enqueue_default=True, threads=1)
+                       executor=SerialExecutor(), enqueue_default=True, threads=1, preset=False)
             s = optuna.load_study(study_name=study, storage=default_storage(out))
             default = next(t for t in s.trials if t.user_attrs.get("torchrc_default"))
             best_is_default = s.best_trial.number == default.number
             print(f"{robot} {config}: {res.complete} complete, {res.pruned} pruned, {res.failed} "
                   f"failed in {res.wall_s:.0f} s; default {default.value * 1e3:.3f} mm, best "
-                  f"#{s.best_trial.number} {s.best_value * 1e3:.3f} mm {res.best_params}",
+                  f"#{s.best_trial.number} {s.best_value * 1e3:.3f} mm {res.best_params} "
+                  f"(objective {res.objective})",
                   flush=True)
             if args.write:
                 cmd = (f"python scripts/tune_presets.py --robots {robot} --configs {config} "
-                       f"--trials {config}={trials[config]}")
+                       f"--trials {config}={trials[config]} --out {args.out}")
                 print(f"  shipped {ship(res.best_config, robot, config, cmd)}", flush=True)
             variants = [("default", config, default.value)]
             if not best_is_default:
@@ -140,15 +159,29 @@ def main(argv=None) -> None:
             for label, cfg, hold in variants:
                 rows, sec = _cached_rows(out / "eval" / f"{robot}-{config}-{label}.json", cfg,
                                          robot, args.seeds)
+                interp = _cached_holdout(out / "eval" / f"{robot}-{config}-{label}-holdout.json",
+                                         cfg, robot)
                 sp, tl = (x.stat(rows, "m")[0] * 100 / scale for x in (SPATIAL_20, TOOL_15))
                 tests = [x.stat(rows, "m")[0] * 100 for x in (TEST_CIRCLE, TEST_LINE, TEST_STATIC)]
                 stats[f"{config} ({label})"] = [sp, tl, *tests]
                 lines.append(f"| {robot} | {config} ({label}{', = best' if label == 'default' and best_is_default else ''}) | "
-                             f"{hold * 1e3:.3f} | {sp:.2f} | {tl:.2f} | "
+                             f"{hold * 1e3:.3f} | {interp * 1e3:.3f} | {sp:.2f} | {tl:.2f} | "
                              + " | ".join(f"{t:.2f}" for t in tests)
                              + f" | {res.wall_s:.0f} | {sec:.0f} |")
                 print(lines[-1], flush=True)
-        _targets(robot, stats, args.configs)
+        from torchrc.configs.presets import resolve
+
+        for config in args.compare:
+            cfg = resolve(config, robot)
+            rows, sec = _cached_rows(out / "eval" / f"{robot}-{config}-shipped.json", cfg, robot,
+                                     args.seeds)
+            sp, tl = (x.stat(rows, "m")[0] * 100 / scale for x in (SPATIAL_20, TOOL_15))
+            tests = [x.stat(rows, "m")[0] * 100 for x in (TEST_CIRCLE, TEST_LINE, TEST_STATIC)]
+            stats[f"{config} (tuned)"] = [sp, tl, *tests]
+            lines.append(f"| {robot} | {config} (shipped: {Path(cfg).name}) | - | - | {sp:.2f} | "
+                         f"{tl:.2f} | " + " | ".join(f"{t:.2f}" for t in tests) + f" | - | {sec:.0f} |")
+            print(lines[-1], flush=True)
+        _targets(robot, stats, args.configs + args.compare)
     print("\n" + "\n".join(lines))
     print(f"\nseeds {args.seeds}; trials {trials}; studies in {default_storage(out)}; "
           f"total {time.perf_counter() - t_all:.0f} s")
@@ -158,8 +191,8 @@ def _targets(robot: str, stats: dict, configs: list[str]) -> None:
     """The issue's targets for the shipped (best-on-hold-out) reservoir against the MLP."""
     if "reservoir" not in configs or "mlp" not in configs:
         return
-    res = stats.get("reservoir (tuned)", stats["reservoir (default)"])
-    mlp = stats.get("mlp (tuned)", stats["mlp (default)"])
+    res = stats.get("reservoir (tuned)") or stats["reservoir (default)"]
+    mlp = stats.get("mlp (tuned)") or stats["mlp (default)"]
     ok = [res[0] <= ASIMO_SPATIAL_20, res[1] <= ASIMO_TOOL_15,
           *(r <= 1.1 * m for r, m in zip(res[2:], mlp[2:]))]
     print(f"{robot} targets: spatial-20/scale {res[0]:.2f} <= {ASIMO_SPATIAL_20}: {ok[0]}; "

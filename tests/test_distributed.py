@@ -25,7 +25,15 @@ import yaml
 
 from torchrc.cli import main
 from torchrc.distributed.executor import SerialExecutor
-from torchrc.distributed.holdout import HOLD, HoldoutData, holdout_score, train_index
+from torchrc.distributed.holdout import (
+    HOLD,
+    HoldoutData,
+    Objective,
+    Split,
+    extrapolating_folds,
+    holdout_score,
+    train_index,
+)
 from torchrc.distributed.space import load_space
 from torchrc.distributed.study import tune
 from torchrc.errors import (
@@ -69,13 +77,26 @@ def _finished(storage: str, study: str) -> int:
 
 
 # ------------------------------------------------------------------------ search spaces
-@pytest.mark.parametrize("config", ["reservoir", "mlp", "rnn", "esn"])
+@pytest.mark.parametrize("config", ["reservoir", "mlp", "rnn", "esn", "esn-mackey-glass",
+                                    "esn-narma10"])
 def test_packaged_spaces_load_against_their_configs(config):
     sp = load_space(config)
     assert sp.params and set(sp.distributions()) == set(sp.params)
     cfg = sp.apply({k: p.distribution().to_external_repr(p.distribution().to_internal_repr(
         p.choices[0] if p.type == "categorical" else p.low)) for k, p in sp.params.items()})
-    assert cfg["model"]["class_path"] == sp.base_config()["model"]["class_path"]
+    base = sp.base_config()
+    if "task" in cfg:   # an echo-state task: the reservoir and readout vary, the data do not
+        assert cfg["task"] == base["task"]
+    else:
+        assert cfg["model"]["class_path"] == base["model"]["class_path"]
+    assert sp.default_values().keys() == sp.params.keys()
+
+
+def test_every_packaged_space_is_tested():
+    from torchrc.distributed.space import SPACE_DIR
+
+    assert {p.stem for p in SPACE_DIR.glob("*.yaml")} == {
+        "reservoir", "mlp", "rnn", "esn", "esn-mackey-glass", "esn-narma10"}
 
 
 def test_space_sets_list_items_and_decodes_list_choices(tmp_path):
@@ -147,6 +168,152 @@ def test_holdout_split_and_score_leave_training_untouched():
         t, o = split_inputs(data.u_all[k: k + HOLD])
         errs.append(tool_tip_distances(model.robot, model.predict(t, o), t, o).mean())
     assert score == pytest.approx(float(torch.stack(errs).mean()), rel=1e-12)
+
+
+def test_offset_out_leaves_each_fold_out_and_defaults_to_the_extrapolating_one():
+    from torchrc.data import training_set
+
+    ts = training_set()
+    names, n = list(ts.names), ts.segment_length
+    assert names == ["default", "x-off", "y-off", "z-off"] and n == 256
+    # x-off, y-off, z-off are the only tools that vary x, y, z: only 'default' can go
+    assert extrapolating_folds(names, ts.offsets[::n]) == ["default"]
+    [auto] = Objective.parse("offset-out").splits(names, n, ts.offsets[::n])
+    assert auto.name == "default" and auto.chunks == ((0, 256),)
+    assert auto.train.tolist() == list(range(256, 1024))
+    splits = Objective.parse({"kind": "offset-out", "folds": ["z-off", "x-off"]}).splits(names, n)
+    assert [s.name for s in splits] == ["z-off", "x-off"]
+    assert splits[0].train.tolist() == list(range(768)) and splits[0].chunks == ((768, 1024),)
+    assert splits[1].train.tolist() == list(range(256)) + list(range(512, 1024))
+    # two tools along x and one along y: either x tool can go, the y tool cannot
+    o = torch.zeros(3, 2, 3)
+    o[0, 1, 0], o[1, 1, 0], o[2, 1, 1] = 0.05, 0.10, 0.05
+    assert extrapolating_folds(["a", "b", "c"], o) == ["a", "b"]
+    [hold] = Objective().splits(names, n)
+    assert hold.train.tolist() == train_index(1024, n).tolist()
+    assert hold.chunks == tuple((k + n - HOLD, k + n) for k in range(0, 1024, n))
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("nope", "unknown objective 'nope'"), ("holdout:x-off", "takes no folds"),
+    ({"kind": "offset-out", "folds": "x-off"}, "folds must be a list"),
+    ({"kind": "offset-out", "fold": ["x-off"]}, "needs 'holdout'"),
+])
+def test_a_bad_objective_is_one_clear_error(tmp_path, spec, message):
+    with pytest.raises(SearchSpaceError) as err:
+        load_space("reservoir", _space(tmp_path, objective=spec))
+    assert message in str(err.value), str(err.value)
+    with pytest.raises(SearchSpaceError, match="not training offsets"):
+        Objective.parse("offset-out:w-off").splits(["default", "x-off"], 256)
+
+
+def test_an_offset_out_trial_scores_the_left_out_tool_as_a_sweep_predicts(tmp_path):
+    """The trial's value, against the same network trained by hand on the other three tools and
+    run through ``predict`` on the left-out tool's whole pattern."""
+    from torchrc.data.inputs import split_inputs
+    from torchrc.distributed.objective import evaluate_config
+    from torchrc.robot.metrics import tool_tip_distances
+    from torchrc.training import build, seed_overrides
+
+    cfg = yaml.safe_load((REPO / "torchrc" / "configs" / "reservoir.yaml").read_text())
+    cfg["model"]["init_args"].update(n_reservoir=30, learn_cycles=1)
+    cfg["trainer"].update(max_epochs=2, callbacks=[])
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    res = evaluate_config(path, "asimo", "offset-out:x-off", seeds=(1,))
+    assert res["state"] == "complete" and res["splits"] == ["x-off"]
+    cli = build(path, seed_overrides(path, 1) + ["--trainer.logger=false",
+                                                  "--trainer.enable_checkpointing=false",
+                                                  "--trainer.enable_progress_bar=false"])
+    keep = torch.cat([torch.arange(0, 256), torch.arange(512, 1024)])   # all but x-off
+    data = HoldoutData(cli.datamodule, Split("x-off", keep, ((256, 512),)))
+    torch.testing.assert_close(data.d, cli.datamodule.d[keep])
+    cli.trainer.fit(cli.model, datamodule=data)
+    t, o = split_inputs(cli.datamodule.u[256:512])
+    want = tool_tip_distances(cli.model.robot, cli.model.predict(t, o), t, o).mean()
+    assert res["value"] == pytest.approx(float(want), rel=1e-9)
+    assert res["value"] == res["scores"][0]
+
+
+def test_a_study_keeps_its_objective(tmp_path):
+    space = _space(tmp_path, fixed={**TINY["fixed"], "trainer.max_epochs": 1})
+    res = tune("reservoir", trials=1, space=space, out=tmp_path / "t", executor=SerialExecutor(),
+               progress=False, sampler_seed=0, objective="offset-out")
+    assert res.objective == "offset-out" and res.complete == 1
+    head = res.best_config.read_text().splitlines()
+    assert "leave-one-offset-out" in head[1], head[1]
+    url = f"sqlite:///{(tmp_path / 't' / 'optuna.db').resolve()}"
+    with pytest.raises(StudyMismatchError, match="offset-out objective, not holdout"):
+        tune("reservoir", trials=2, space=space, storage=url, executor=SerialExecutor(),
+             progress=False)
+    assert _finished(url, "reservoir-asimo") == 1
+
+
+# ------------------------------------------------------------------------ echo-state tasks
+RC_TINY = {"seeds": [0, 1],
+           "fixed": {"reservoir.n_reservoir": 40, "task.args.n": 1601, "task.washout": 100},
+           "params": {"reservoir.spectral_radius": {"type": "float", "low": 0.5, "high": 1.5},
+                      "readout.alpha": {"type": "float", "low": 1e-10, "high": 1e-4,
+                                        "log": True}},
+           "sampler": {"n_startup_trials": 3}}
+
+
+def test_an_esn_study_scores_the_validation_nrmse_and_never_reads_the_test_part(
+        tmp_path, monkeypatch):
+    import torchrc
+    import torchrc.datasets
+    from torchrc.metrics import nrmse
+    from torchrc.readouts import Ridge
+
+    real = torchrc.datasets.mackey_glass
+
+    def poisoned(n, **kw):   # the test part (the last 20 %) is NaN: a search that read it fails
+        x = real(n, **kw).copy()
+        x[int(round(0.8 * (n - 1))) + 1:] = float("nan")
+        return x
+
+    monkeypatch.setattr(torchrc.datasets, "mackey_glass", poisoned)
+    space = tmp_path / "space.yaml"
+    space.write_text(yaml.safe_dump(RC_TINY))
+    res = tune("esn-mackey-glass", trials=3, space=space, out=tmp_path / "t",
+               executor=SerialExecutor(), progress=False, sampler_seed=0)
+    assert res.study == "esn-mackey-glass" and res.objective == "validation-nrmse"
+    assert res.complete == 3 and res.best_value > 0
+    best = yaml.safe_load(res.best_config.read_text())
+    assert "validation NRMSE" in res.best_config.read_text().splitlines()[1]
+    assert best["reservoir"]["spectral_radius"] == res.best_params["reservoir.spectral_radius"]
+    assert best["reservoir"]["n_reservoir"] == 40 and best["task"]["args"]["n"] == 1601
+    # by hand: fit on the first 75 % of the training part, NRMSE on its last 25 %
+    x = torch.as_tensor(real(1601, tau=17, h=0.1, dt=1.0))
+    u, y = x[:-1, None], x[1:, None]
+    n_train = round(0.8 * 1600)
+    a = n_train - round(0.25 * n_train)
+    scores = []
+    for seed in (0, 1):
+        net = torchrc.Reservoir(1, 1, dtype=torch.float64, **{**best["reservoir"], "seed": seed})
+        torchrc.rc.fit(net, u[:a], y[:a], readout=Ridge(best["readout"]["alpha"]), washout=100)
+        scores.append(nrmse(torchrc.rc.predict(net, u[a:n_train]), y[a:n_train]))
+    assert res.best_value == pytest.approx(sum(scores) / 2, rel=1e-9)
+    with pytest.raises(SearchSpaceError, match="validation NRMSE"):
+        tune("esn-mackey-glass", trials=4, space=space, out=tmp_path / "t",
+             executor=SerialExecutor(), progress=False, objective="offset-out")
+
+
+def test_a_bad_task_config_is_one_clear_error(tmp_path):
+    from torchrc.distributed.rc_task import load_series, split_sizes
+
+    with pytest.raises(SearchSpaceError, match="not a torchrc.datasets generator"):
+        load_series({"task": {"dataset": "no_such"}})
+    with pytest.raises(SearchSpaceError, match="unknown key"):
+        load_series({"task": {"dataset": "narma", "epochs": 3}})
+    with pytest.raises(SearchSpaceError, match="fraction"):
+        split_sizes({"task": {"dataset": "narma", "train": 1.5}}, 100)
+    with pytest.raises(SearchSpaceError, match="no fit or validation part"):
+        split_sizes({"task": {"dataset": "narma", "washout": 90}}, 100)
+    from torchrc.distributed.space import config_file
+
+    with pytest.raises(KeyError, match="echo-state tasks"):
+        config_file("esn-no-such-task")
 
 
 # ------------------------------------------------------------------------ studies (no Ray)

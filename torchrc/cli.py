@@ -232,6 +232,11 @@ def _fit(argv):
     from torchrc.training import run_cli
 
     argv, threads = _pop_threads(list(argv))
+    from torchrc.configs.presets import fit_args  # --robot X: the robot's preset config
+
+    argv, note = fit_args(argv)
+    if note:
+        print(note, file=sys.stderr)
     with threads_scope(threads):
         run_cli(["fit", *argv])
 

@@ -11,8 +11,8 @@ from collections.abc import Callable
 def tune_main(argv: list[str], description: str, add_scale_out_args: Callable) -> None:
     """Parse ``torchrc tune`` arguments, run the study, print where the best config went."""
     ap = argparse.ArgumentParser(prog="torchrc tune", description=description)
-    ap.add_argument("--config", default="reservoir", help="packaged config or YAML to tune "
-                    "(default: reservoir)")
+    ap.add_argument("--config", default="reservoir", help="packaged config, echo-state task "
+                    "(esn-mackey-glass, esn-narma10) or YAML to tune (default: reservoir)")
     ap.add_argument("--robot", default="asimo", help="shipped robot (asimo, talos, icub, g1)")
     ap.add_argument("--trials", type=int, default=20, help="finished trials the study should "
                     "hold (rerunning continues it; default 20)")
@@ -32,6 +32,12 @@ def tune_main(argv: list[str], description: str, add_scale_out_args: Callable) -
                     "is the config's own values (the shipped default as the baseline)")
     ap.add_argument("--threads", type=int, default=None, help="intra-op torch threads of each "
                     "trial (default: $TORCHRC_THREADS, else 1)")
+    ap.add_argument("--objective", default=None, metavar="KIND", help="validation scheme: "
+                    "holdout (the last 12.5 %% of each training offset) or offset-out[:NAME,...] "
+                    "(leave each training tool out in turn and predict it); default: the search "
+                    "space's objective, else holdout")
+    ap.add_argument("--no-preset", action="store_true", help="start from the packaged config "
+                    "even where the robot has a preset (torchrc/configs/presets/ROBOT/)")
     ap.add_argument("--serial", action="store_true", help="run the trials one after another in "
                     "this process, without Ray")
     add_scale_out_args(ap, "the trials (default: Ray on all local cores)")
@@ -47,17 +53,21 @@ def tune_main(argv: list[str], description: str, add_scale_out_args: Callable) -
                    address=args.address, space=args.space, out=args.out,
                    progress=not args.no_progress, sampler_seed=args.seed,
                    executor=SerialExecutor() if args.serial else None,
-                   enqueue_default=args.enqueue_default, threads=args.threads)
+                   enqueue_default=args.enqueue_default, threads=args.threads,
+                   objective=args.objective, preset=not args.no_preset)
     except KeyboardInterrupt as exc:
         signum = _signum(exc)
         print(f"torchrc tune: stopped by {signal.Signals(signum).name}; finished trials are kept "
               "in the study and running ones marked failed: rerun the same command to continue",
               file=sys.stderr, flush=True)
         raise SystemExit(128 + signum) from None
-    print(f"study '{res.study}' in {res.storage}: {res.complete} complete, {res.pruned} pruned, "
+    print(f"study '{res.study}' (from {res.base}) in {res.storage}: {res.complete} complete, "
+          f"{res.pruned} pruned, "
           f"{res.failed} failed ({res.ran} run now, {res.wall_s:.0f} s)")
     if res.best_config is not None:
-        print(f"best hold-out tool-tip error {res.best_value * 1000:.3f} mm with {res.best_params}")
+        score = (f"validation NRMSE {res.best_value:.6g}" if res.objective == "validation-nrmse"
+                 else f"tool-tip error {res.best_value * 1000:.3f} mm ({res.objective})")
+        print(f"best {score} with {res.best_params}")
         print(f"wrote {res.best_config}  (torchrc fit --config {res.best_config})")
     print(f"inspect: optuna-dashboard {res.storage}")
 

@@ -1,14 +1,29 @@
-"""The tuning objective's data: held-out validation inside the training distribution.
+"""The tuning objective's data: validation inside the training data, never the test sweeps.
 
-The training set (4 offsets x 256 samples, :func:`torchrc.data.training_set`) is split per offset
-segment: the first ``n - HOLD`` samples of each train, the last ``HOLD`` (12.5 %) are held out.
-The score is eq. (6) tool-tip error (m) on the held-out samples, predicted the way the sweeps
-predict a new motion: each held-out chunk runs through ``model.predict`` on its own (reset, settle
-on its first sample, one step per sample), so a recurrent model's start-up transient counts. The
-test sweeps are never touched.
+The training set (K offsets x n samples, :func:`torchrc.data.training_set`; 4 x 256 for the paper)
+is split into a training part and held-out chunks by one of two schemes (:class:`Objective`):
+
+``holdout`` (interpolation)
+    the first ``n - HOLD`` samples of every offset's segment train, the last ``HOLD`` (12.5 %) are
+    held out: one split.
+``offset-out`` (leave one training tool out: extrapolation to an unseen tool)
+    one split per held-out offset (``folds``): the other offsets' whole segments train, the
+    held-out offset's whole pattern is predicted, as the sweeps predict a new tool. By default
+    the folds are the offsets whose removal leaves every offset coordinate that varies in the set
+    still varying (:func:`extrapolating_folds`): the held-out tool is then an extrapolation along
+    directions the training tools still span, as the test tools are, not a guess about an input
+    that never varied. For the paper's set (default, x-off, y-off, z-off) that is ``default`` alone:
+    x-off, y-off and z-off are the only tools that vary x, y and z.
+
+The score of a split is the mean eq. (6) tool-tip error (m) over its held-out chunks, each chunk
+predicted through ``model.predict`` on its own (reset, settle on its first sample, one step per
+sample), so a recurrent model's start-up transient counts; the objective's value is the mean over
+its splits (and seeds).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import lightning as L
 import torch
@@ -16,40 +31,242 @@ from torch.utils.data import DataLoader, TensorDataset
 
 from torchrc.data.inputs import split_inputs
 from torchrc.data.module import SequenceDataset
+from torchrc.errors import SearchSpaceError
 from torchrc.robot.metrics import tool_tip_distances
 
-__all__ = ["HOLD", "HoldoutData", "holdout_score", "train_index"]
+__all__ = ["HOLD", "OBJECTIVES", "Objective", "Split", "HoldoutData", "extrapolating_folds",
+           "holdout_score", "split_score", "train_index"]
 
 #: held-out samples at the end of every offset's segment (12.5 % of 256)
 HOLD = 32
+#: the validation schemes (:class:`Objective` ``kind``)
+OBJECTIVES = ("holdout", "offset-out")
 
 
 def train_index(total: int, n: int) -> torch.Tensor:
-    """Indices of the training part: the first ``n - HOLD`` of every ``n``-sample segment."""
+    """Indices of the ``holdout`` training part: the first ``n - HOLD`` of every segment.
+
+    Parameters
+    ----------
+    total : int
+        Samples of the training set.
+    n : int
+        Samples per offset segment.
+
+    Returns
+    -------
+    torch.Tensor, shape (total / n * (n - HOLD),)
+        int64 indices in time order.
+
+    Raises
+    ------
+    ValueError
+        If the segments leave nothing to train on or do not tile ``total``.
+    """
     if n <= HOLD or total % n:
         raise ValueError(f"segments of {n} samples (of {total}) leave nothing to train on "
                          f"with {HOLD} held out")
     return torch.cat([torch.arange(k, k + n - HOLD) for k in range(0, total, n)])
 
 
-class HoldoutData(L.LightningDataModule):
-    """A configured ``PaperData`` minus its held-out tails, served the same way.
+def extrapolating_folds(names: list[str], offsets: torch.Tensor) -> list[str]:
+    """The training offsets that can be left out without losing a direction of variation.
 
-    ``mode="sequence"``: one batch ``(u (T', 12), d (T', 15))`` per epoch in time order
-    (T' = 4·(n − HOLD)); ``"samples"``: shuffled batches of ``batch_size`` seeded by ``seed``.
-    ``u``/``d`` are the training part, ``u_all`` the whole set and ``segment_length`` n.
+    Parameters
+    ----------
+    names : list of str
+        The offsets' names (K).
+    offsets : torch.Tensor, shape (K, 2, 3)
+        Each segment's [left, right] tool offset (m).
+
+    Returns
+    -------
+    list of str
+        Names of the offsets j such that every coordinate that varies over all K offsets still
+        varies over the other K - 1 (in the given order).
+    """
+    flat = torch.as_tensor(offsets, dtype=torch.float64).reshape(len(names), -1)
+
+    def varying(x: torch.Tensor) -> torch.Tensor:
+        return (x.max(0).values - x.min(0).values) > 1e-12
+
+    full = varying(flat)
+    return [name for j, name in enumerate(names)
+            if torch.equal(varying(torch.cat([flat[:j], flat[j + 1:]])), full)]
+
+
+@dataclass(frozen=True)
+class Split:
+    """One train / held-out split of the training set.
+
+    Attributes
+    ----------
+    name : str
+        ``"holdout"`` or the held-out offset's name.
+    train : torch.Tensor, shape (T',)
+        Indices of the training samples, in time order.
+    chunks : tuple of (int, int)
+        Held-out ``[start, stop)`` ranges, each predicted on its own.
     """
 
-    def __init__(self, base):
+    name: str
+    train: torch.Tensor
+    chunks: tuple[tuple[int, int], ...]
+
+
+@dataclass(frozen=True)
+class Objective:
+    """A validation scheme: ``kind`` in :data:`OBJECTIVES`; ``folds`` the held-out offsets of
+    ``offset-out`` (empty: :func:`extrapolating_folds`)."""
+
+    kind: str = "holdout"
+    folds: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.kind not in OBJECTIVES:
+            raise SearchSpaceError(f"unknown objective '{self.kind}' (known: {list(OBJECTIVES)})")
+        if self.kind == "holdout" and self.folds:
+            raise SearchSpaceError("the holdout objective takes no folds")
+
+    @classmethod
+    def parse(cls, spec: object, where: str = "objective") -> Objective:
+        """An objective from YAML or the command line.
+
+        Parameters
+        ----------
+        spec : None, str, Objective or dict
+            ``None`` or ``"holdout"``; ``"offset-out"``, ``"offset-out:x-off,z-off"``; or a
+            mapping ``{kind: offset-out, folds: [x-off, z-off]}``.
+        where : str
+            Named in the error message.
+
+        Returns
+        -------
+        Objective
+
+        Raises
+        ------
+        SearchSpaceError
+            An unknown kind or option, or folds that are not a list of names.
+        """
+        if spec is None:
+            return cls()
+        if isinstance(spec, cls):
+            return spec
+        if isinstance(spec, str):
+            kind, _, folds = spec.partition(":")
+            spec = {"kind": kind.strip(), "folds": [f.strip() for f in folds.split(",") if f.strip()]}
+        if not isinstance(spec, dict) or set(spec) - {"kind", "folds"} or "kind" not in spec:
+            raise SearchSpaceError(f"{where}: needs 'holdout', 'offset-out[:NAME,...]' or "
+                                   f"{{kind: ..., folds: [...]}}, got {spec!r}")
+        folds = spec.get("folds") or []
+        if not isinstance(folds, list) or not all(isinstance(f, str) and f for f in folds):
+            raise SearchSpaceError(f"{where}: folds must be a list of offset names, got {folds!r}")
+        try:
+            return cls(str(spec["kind"]), tuple(folds))
+        except SearchSpaceError as exc:
+            raise SearchSpaceError(f"{where}: {exc}") from None
+
+    def __str__(self) -> str:
+        return self.kind + (":" + ",".join(self.folds) if self.folds else "")
+
+    def describe(self) -> str:
+        """One line for headers and reports."""
+        if self.kind == "holdout":
+            return f"hold-out (last {HOLD} samples of each training offset)"
+        return ("leave-one-offset-out (" + (", ".join(self.folds) or "the offsets whose removal "
+                "keeps every direction of variation") + ")")
+
+    def splits(self, names: list[str], n: int, offsets: torch.Tensor | None = None) -> list[Split]:
+        """The splits of a training set of ``len(names)`` segments of ``n`` samples.
+
+        Parameters
+        ----------
+        names : list of str
+            The offsets' names, one segment each, in order (``TrainingSet.names``).
+        n : int
+            Samples per segment.
+        offsets : torch.Tensor, shape (K, 2, 3), optional
+            Each segment's tool offset; needed by ``offset-out`` without explicit folds.
+
+        Returns
+        -------
+        list of Split
+            One for ``holdout``; one per fold for ``offset-out``.
+
+        Raises
+        ------
+        SearchSpaceError
+            A fold that is not an offset of the set, fewer than two offsets for ``offset-out``, or
+            no offset that can be left out without losing a direction (name folds then).
+        """
+        total = len(names) * n
+        if self.kind == "holdout":
+            return [Split("holdout", train_index(total, n),
+                          tuple((k + n - HOLD, k + n) for k in range(0, total, n)))]
+        if len(names) < 2:
+            raise SearchSpaceError("the offset-out objective needs at least two training offsets")
+        unknown = [f for f in self.folds if f not in names]
+        if unknown:
+            raise SearchSpaceError(f"objective folds {unknown} are not training offsets "
+                                   f"(the training set has {list(names)})")
+        folds = list(self.folds)
+        if not folds:
+            if offsets is None:
+                raise SearchSpaceError("offset-out without folds needs the segments' offsets")
+            folds = extrapolating_folds(list(names), offsets)
+            if not folds:
+                raise SearchSpaceError(f"no training offset of {list(names)} can be left out "
+                                       "without losing a direction of variation; name the folds "
+                                       "(offset-out:NAME,...)")
+        out = []
+        for name in folds:
+            j = list(names).index(name)
+            keep = [torch.arange(i * n, (i + 1) * n) for i in range(len(names)) if i != j]
+            out.append(Split(name, torch.cat(keep), ((j * n, (j + 1) * n),)))
+        return out
+
+
+class HoldoutData(L.LightningDataModule):
+    """A configured ``PaperData`` restricted to one split's training part, served the same way.
+
+    ``mode="sequence"``: one batch ``(u (T', 12), d (T', n_joints))`` per epoch in time order;
+    ``"samples"``: shuffled batches of ``batch_size`` seeded by ``seed``.
+
+    Parameters
+    ----------
+    base : torchrc.data.PaperData
+        The configured data module (its ``mode``, ``batch_size``, ``seed`` are kept).
+    split : Split, optional
+        Default: the ``holdout`` split.
+
+    Attributes
+    ----------
+    u, d : torch.Tensor, shape (T', 12), (T', n_joints)
+        The training part.
+    u_all : torch.Tensor, shape (T, 12)
+        The whole training set's inputs.
+    segment_length : int
+        Samples per offset segment.
+    names : list of str
+        The offsets' names.
+    split : Split
+    """
+
+    def __init__(self, base: L.LightningDataModule, split: Split | None = None):
         super().__init__()
         base.setup("fit")
         self.mode, self.batch_size, self.seed = base.mode, base.batch_size, base.seed
         self.u_all, d_all = base.u, base.d
         self.segment_length = int(base.data.segment_length)
-        idx = train_index(len(self.u_all), self.segment_length)
+        self.names = list(base.data.names)
+        self.split = split if split is not None else \
+            Objective().splits(self.names, self.segment_length)[0]
+        idx = self.split.train
         self.u, self.d = self.u_all[idx], d_all[idx]
 
     def train_dataloader(self) -> DataLoader:
+        """The training part as ``PaperData`` serves it (see the class docstring)."""
         if self.mode == "sequence":
             return DataLoader(SequenceDataset(self.u, self.d), batch_size=None, shuffle=False,
                               collate_fn=tuple)
@@ -57,23 +274,47 @@ class HoldoutData(L.LightningDataModule):
         return DataLoader(TensorDataset(self.u, self.d), batch_size=self.batch_size, shuffle=True,
                           generator=g)
 
+    def score(self, model: L.LightningModule) -> float:
+        """:func:`split_score` of ``model`` on this split's held-out chunks (m)."""
+        return split_score(model, self.u_all, self.split.chunks)
+
 
 @torch.no_grad()
-def holdout_score(model, u: torch.Tensor, n: int) -> float:
-    """Mean eq. (6) error (m) over the held-out tails of u (T, 12), each chunk predicted on its own.
+def split_score(model: L.LightningModule, u: torch.Tensor,
+                chunks: tuple[tuple[int, int], ...]) -> float:
+    """Mean eq. (6) tool-tip error (m) over held-out chunks of u, each predicted on its own.
 
     The global torch RNG and the model's train/eval mode are left as they were, so scoring during
     training does not change the training.
+
+    Parameters
+    ----------
+    model : torchrc.models.base.IKModel
+        Anything with ``predict(targets, offsets)`` and ``robot``.
+    u : torch.Tensor, shape (T, 12)
+        Raw inputs of the whole training set.
+    chunks : tuple of (int, int)
+        ``[start, stop)`` ranges of u.
+
+    Returns
+    -------
+    float
+        The mean over chunks of each chunk's mean error (NaN/inf if the model's output is).
     """
     was_training = model.training
     model.eval()
     try:
         with torch.random.fork_rng(devices=[]):
             errs = []
-            for k in range(n - HOLD, len(u), n):
-                targets, offsets = split_inputs(u[k: k + HOLD])
+            for a, b in chunks:
+                targets, offsets = split_inputs(u[a:b])
                 q = model.predict(targets, offsets)
                 errs.append(tool_tip_distances(model.robot, q, targets, offsets).mean())
     finally:
         model.train(was_training)
     return float(torch.stack(errs).mean())
+
+
+def holdout_score(model: L.LightningModule, u: torch.Tensor, n: int) -> float:
+    """:func:`split_score` on the ``holdout`` tails of u (T, 12) with segments of ``n`` samples."""
+    return split_score(model, u, tuple((k, k + HOLD) for k in range(n - HOLD, len(u), n)))

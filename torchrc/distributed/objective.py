@@ -1,5 +1,7 @@
-"""One tuning trial, run wherever the executor puts it: train the trial's config on the training
-part of the data, report the hold-out score every epoch (pruning), return the final score.
+"""One tuning trial, run wherever the executor puts it: for every seed and every split of the
+space's objective (:class:`~torchrc.distributed.holdout.Objective`), train the trial's config on
+the split's training part and score its held-out chunks; the first (seed, split) reports its score
+every epoch (pruning); the trial's value is the mean over all of them.
 
 The trial talks to the study's storage itself (``optuna.trial.Trial(study, trial_id)``): its
 per-epoch reports and the pruning decision go through the shared storage, so a worker on another
@@ -20,10 +22,10 @@ from pathlib import Path
 import lightning as L
 import yaml
 
-from torchrc.distributed.holdout import HoldoutData, holdout_score
+from torchrc.distributed.holdout import HoldoutData, Objective, Split
 from torchrc.distributed.space import SearchSpace
 
-__all__ = ["TrialJob", "run_trial", "build_trial"]
+__all__ = ["TrialJob", "run_trial", "build_trial", "evaluate_config"]
 
 
 @dataclass
@@ -49,7 +51,7 @@ class _Report(L.Callback):
     def on_train_epoch_end(self, trainer, pl_module):
         import optuna
 
-        score = holdout_score(pl_module, self.data.u_all, self.data.segment_length)
+        score = self.data.score(pl_module)
         epoch = trainer.current_epoch
         self.last = (epoch, score)
         if math.isfinite(score):
@@ -60,9 +62,30 @@ class _Report(L.Callback):
             raise optuna.TrialPruned(f"pruned at epoch {epoch}: hold-out {score:.4g} m")
 
 
-def build_trial(space: SearchSpace, values: dict, robot: str, seed: int):
-    """The trial's (model, HoldoutData, trainer) for one seed, through ``torchrc.training.build``
-    (the path of ``torchrc fit``) on the trial's config written to a temporary YAML."""
+def build_trial(space: SearchSpace, values: dict, robot: str, seed: int,
+                split: Split | None = None) -> tuple[L.LightningModule, HoldoutData, L.Trainer]:
+    """The trial's model, data and trainer for one seed and split.
+
+    Built through ``torchrc.training.build`` (the path of ``torchrc fit``) from the trial's config
+    written to a temporary YAML.
+
+    Parameters
+    ----------
+    space : SearchSpace
+    values : dict
+        The trial's sampled values (``trial.params``).
+    robot : str
+        Shipped robot name.
+    seed : int
+        The run's seed (:func:`torchrc.training.seed_overrides`).
+    split : Split, optional
+        The training / held-out split (default: the ``holdout`` one).
+
+    Returns
+    -------
+    tuple
+        ``(model, HoldoutData, trainer)``, the trainer without callbacks, logger or checkpoints.
+    """
     from torchrc.training import build, seed_overrides
 
     cfg = space.apply(values, robot)
@@ -74,16 +97,73 @@ def build_trial(space: SearchSpace, values: dict, robot: str, seed: int):
             "--trainer.enable_checkpointing=false", "--trainer.enable_progress_bar=false",
             "--trainer.enable_model_summary=false", "--trainer.accelerator=cpu",
             "--trainer.devices=1"])
-    return cli.model, HoldoutData(cli.datamodule), cli.trainer
+    return cli.model, HoldoutData(cli.datamodule, split), cli.trainer
+
+
+def _splits(space: SearchSpace, values: dict, robot: str) -> list[Split]:
+    """The objective's splits of the trial's training set (its data module, read once)."""
+    import importlib
+
+    cfg = space.apply(values, robot)["data"]
+    mod, _, cls = cfg["class_path"].rpartition(".")
+    dm = getattr(importlib.import_module(mod), cls)(**(cfg.get("init_args") or {}))
+    dm.setup("fit")
+    data, n = dm.data, int(dm.data.segment_length)
+    return space.objective.splits(list(data.names), n, data.offsets[::n])
+
+
+def evaluate_config(config: str | Path, robot: str, objective: str | Objective | None = None,
+                    seeds: tuple[int, ...] = (0,), threads: int | str | None = None) -> dict:
+    """Score one config with a tuning objective, outside any study (the value a trial of it
+    would get).
+
+    Parameters
+    ----------
+    config : str or Path
+        Packaged config name or YAML path (its own robot is replaced by ``robot``).
+    robot : str
+        Shipped robot name.
+    objective : str, Objective or None
+        :meth:`Objective.parse` spec; default ``holdout``.
+    seeds : tuple of int
+        Networks trained per split; the value is the mean over seeds and splits.
+    threads : int, str or None
+        Intra-op threads (:func:`torchrc.threads.intra_op_threads`; default 1).
+
+    Returns
+    -------
+    dict
+        As :func:`run_trial` (``state``, ``value`` in m, ``scores`` per (seed, split) in that
+        order, ``splits`` their names, ``seconds``).
+    """
+    from torchrc.threads import intra_op_threads
+
+    space = SearchSpace(config=str(config), params={}, seeds=tuple(seeds),
+                        objective=Objective.parse(objective))
+    return run_trial(TrialJob(space, {}, str(robot), threads=intra_op_threads(threads)))
 
 
 def run_trial(job: TrialJob) -> dict:
-    """Train ``job.values`` for every seed of the space; returns {"state": "complete" | "pruned" |
-    "fail", "value": mean hold-out score (m) or the pruned trial's last score, "scores",
-    "seconds", "message"}.
+    """Train ``job.values`` for every seed and split of the space's objective and score it.
 
     A training that diverges (non-finite values) is a failed trial, not an error. Trains with
     ``job.threads`` intra-op threads (restored afterwards).
+
+    Parameters
+    ----------
+    job : TrialJob
+
+    Returns
+    -------
+    dict
+        ``state`` ("complete" | "pruned" | "fail"), ``value`` (the mean score in m, or the
+        pruned trial's last reported score, or None), ``scores`` (per (seed, split), seeds
+        outer), ``splits`` (the split names), ``seconds``, ``message``.
+
+    Raises
+    ------
+    Exception
+        Whatever building or training raises, other than divergence and pruning.
     """
     from torchrc.threads import threads_scope
 
@@ -92,6 +172,11 @@ def run_trial(job: TrialJob) -> dict:
 
 
 def _run_trial(job: TrialJob) -> dict:
+    from torchrc.distributed.rc_task import is_rc_config, score_rc
+
+    cfg = job.space.apply(job.values, job.robot)
+    if is_rc_config(cfg):   # an echo-state task: one ridge fit per seed, nothing to prune
+        return score_rc(cfg, job.space.seeds)
     warnings.filterwarnings("ignore", module="lightning")
     logging.getLogger("lightning.pytorch").setLevel(logging.ERROR)
     logging.getLogger("lightning.fabric").setLevel(logging.ERROR)
@@ -105,26 +190,33 @@ def _run_trial(job: TrialJob) -> dict:
         study = optuna.load_study(study_name=job.study, storage=storage)
         trial = optuna.trial.Trial(study, job.trial_id)
     t0 = time.perf_counter()
+    splits = _splits(job.space, job.values, job.robot)
+    names = [sp.name for sp in splits]
     scores: list[float] = []
-    for i, seed in enumerate(job.space.seeds):
-        model, data, trainer = build_trial(job.space, job.values, job.robot, seed)
-        report = _Report(trial, job.trial_id, data, storage) if trial is not None and i == 0 else None
-        if report is not None:
-            trainer.callbacks.append(report)
-        try:
-            trainer.fit(model, datamodule=data)
-        except FloatingPointError as exc:
-            return {"state": "fail", "value": None, "scores": scores,
-                    "seconds": time.perf_counter() - t0, "message": f"diverged: {exc}"}
-        except Exception as exc:
-            if type(exc).__name__ == "TrialPruned":
-                epoch, score = report.last
-                return {"state": "pruned", "value": score, "step": epoch, "scores": scores,
-                        "seconds": time.perf_counter() - t0, "message": str(exc)}
-            raise
-        scores.append(holdout_score(model, data.u_all, data.segment_length))
-        if not math.isfinite(scores[-1]):
-            return {"state": "fail", "value": None, "scores": scores,
-                    "seconds": time.perf_counter() - t0, "message": "non-finite hold-out score"}
-    return {"state": "complete", "value": sum(scores) / len(scores), "scores": scores,
-            "seconds": time.perf_counter() - t0, "message": ""}
+
+    def result(state: str, value, message: str = "", **extra) -> dict:
+        return {"state": state, "value": value, "scores": scores, "splits": names,
+                "seconds": time.perf_counter() - t0, "message": message, **extra}
+
+    first = True
+    for seed in job.space.seeds:
+        for split in splits:
+            model, data, trainer = build_trial(job.space, job.values, job.robot, seed, split)
+            report = _Report(trial, job.trial_id, data, storage) if trial is not None and first \
+                else None
+            first = False
+            if report is not None:
+                trainer.callbacks.append(report)
+            try:
+                trainer.fit(model, datamodule=data)
+            except FloatingPointError as exc:
+                return result("fail", None, f"diverged: {exc}")
+            except Exception as exc:
+                if type(exc).__name__ == "TrialPruned":
+                    epoch, score = report.last
+                    return result("pruned", score, str(exc), step=epoch)
+                raise
+            scores.append(data.score(model))
+            if not math.isfinite(scores[-1]):
+                return result("fail", None, f"non-finite score on split {split.name}")
+    return result("complete", sum(scores) / len(scores))

@@ -10,6 +10,7 @@
       model.init_args.bpdc_lr.1:  {type: float, low: 0.003, high: 0.1, log: true}   # list item 1
       model.init_args.n_reservoir: {type: int, low: 200, high: 800, step: 100}
       model.init_args.activation: {type: categorical, choices: [tanh, silu]}
+    objective: holdout              # or offset-out / {kind: offset-out, folds: [x-off]} (optional)
     sampler: {n_startup_trials: 8}  # Optuna TPE options (optional)
     pruner: {n_startup_trials: 4, n_warmup_steps: 3}   # Optuna median pruner (optional)
 
@@ -17,6 +18,9 @@ A path names a key of the config (``model.init_args.X``, ``data.init_args.X``, `
 numeric part indexes a list (``bpdc_lr.1`` is the end rate of the ``(start, end)`` schedule). A
 key that is not in the config must be a parameter of the configured class (or of
 ``lightning.Trainer``): anything else is a :class:`~torchrc.errors.SearchSpaceError` naming it.
+``objective`` is the validation scheme (:class:`~torchrc.distributed.holdout.Objective`: the
+default ``holdout`` interpolates inside the training pattern, ``offset-out`` leaves each training
+tool out in turn and predicts it).
 """
 
 from __future__ import annotations
@@ -32,17 +36,19 @@ from typing import Any
 
 import yaml
 
+from torchrc.distributed.holdout import Objective
 from torchrc.errors import SearchSpaceError
-from torchrc.training import CONFIG_DIR, config_path
+from torchrc.training import CONFIG_DIR, config_path, known_configs
 
-__all__ = ["SPACE_DIR", "Param", "SearchSpace", "load_space", "space_path", "set_path", "get_path"]
+__all__ = ["SPACE_DIR", "Param", "SearchSpace", "config_file", "load_space", "space_path",
+           "set_path", "get_path"]
 
 #: the packaged search spaces, one per config
 SPACE_DIR = CONFIG_DIR / "search"
 
 _TYPES = {"float": {"low", "high", "log", "step"}, "int": {"low", "high", "log", "step"},
           "categorical": {"choices"}}
-_TOP = {"seeds", "fixed", "params", "sampler", "pruner"}
+_TOP = {"seeds", "fixed", "params", "sampler", "pruner", "objective"}
 _SAMPLER = {"n_startup_trials", "seed", "multivariate"}
 _PRUNER = {"n_startup_trials", "n_warmup_steps", "interval_steps"}
 
@@ -88,6 +94,8 @@ class SearchSpace:
     sampler: dict = field(default_factory=dict)
     pruner: dict = field(default_factory=dict)
     source: str = ""
+    objective: Objective = field(default_factory=Objective)
+    base: dict | None = None   # the config as read when the space was loaded (travels to workers)
 
     def distributions(self) -> dict:
         """{path: optuna distribution} for ``study.ask(...)``."""
@@ -98,8 +106,11 @@ class SearchSpace:
         return {k: self.params[k].decode(v) if k in self.params else v for k, v in values.items()}
 
     def base_config(self) -> dict:
-        """The config's YAML as a dict (a fresh copy)."""
-        return yaml.safe_load(config_path(self.config).read_text())
+        """The config's YAML as a dict (a fresh copy; read when the space was loaded, so a worker
+        on another machine needs no copy of the file)."""
+        if self.base is not None:
+            return copy.deepcopy(self.base)
+        return yaml.safe_load(config_file(self.config).read_text())
 
     def apply(self, values: dict[str, Any], robot: str | None = None) -> dict:
         """The config with ``fixed`` and then the sampled ``values`` set (and ``robot`` for model
@@ -147,7 +158,35 @@ class SearchSpace:
         """A short hash of what the space varies and fixes (recorded in the study)."""
         spec = {"params": {k: vars(p) for k, p in sorted(self.params.items())},
                 "fixed": self.fixed, "seeds": list(self.seeds)}
+        if self.objective != Objective():   # studies of the default objective keep their digest
+            spec["objective"] = str(self.objective)
         return hashlib.sha256(json.dumps(spec, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def config_file(config: str) -> Path:
+    """A config name or path -> its file: a packaged Lightning config
+    (:func:`torchrc.training.config_path`), a packaged echo-state task
+    (``torchrc/configs/rc/<name>.yaml``, :mod:`torchrc.distributed.rc_task`) or a YAML path.
+
+    Raises
+    ------
+    KeyError
+        An unknown name (naming the known ones).
+    FileNotFoundError
+        A YAML path that does not exist.
+    """
+    from torchrc.distributed.rc_task import RC_CONFIG_DIR
+
+    rc = RC_CONFIG_DIR / f"{config}.yaml"
+    if "/" not in str(config) and rc.is_file():
+        return rc
+    try:
+        return config_path(config)
+    except KeyError:
+        tasks = sorted(p.stem for p in RC_CONFIG_DIR.glob("*.yaml"))
+        raise KeyError(f"unknown config '{config}'; packaged configs are "
+                       f"{known_configs()}"
+                       f", echo-state tasks {tasks} (or pass a path to a .yaml file)") from None
 
 
 def space_path(config: str) -> Path:
@@ -290,7 +329,7 @@ def load_space(config: str, space: str | Path | None = None) -> SearchSpace:
     fixed = raw.get("fixed") or {}
     if not isinstance(fixed, dict):
         raise SearchSpaceError(f"{where}: 'fixed:' must map paths to values")
-    cfg = yaml.safe_load(config_path(config).read_text())
+    cfg = yaml.safe_load(config_file(config).read_text())
     for key in list(fixed) + list(raw["params"]):
         _check_path(cfg, str(key), where)
     both = set(fixed) & set(raw["params"])
@@ -299,4 +338,6 @@ def load_space(config: str, space: str | Path | None = None) -> SearchSpace:
     params = {str(k): _param(str(k), v, where) for k, v in raw["params"].items()}
     return SearchSpace(config=str(config), params=params, fixed=copy.deepcopy(fixed),
                        seeds=tuple(seeds), sampler=dict(raw.get("sampler") or {}),
-                       pruner=dict(raw.get("pruner") or {}), source=where)
+                       pruner=dict(raw.get("pruner") or {}), source=where,
+                       objective=Objective.parse(raw.get("objective"), f"{where}: objective"),
+                       base=copy.deepcopy(cfg))

@@ -22,25 +22,28 @@ import socket
 import threading
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import yaml
 
 from torchrc.distributed.executor import RayExecutor
 from torchrc.distributed.extra import require
+from torchrc.distributed.holdout import Objective
 from torchrc.distributed.objective import TrialJob, run_trial
+from torchrc.distributed.rc_task import is_rc_config
 from torchrc.distributed.space import SearchSpace, load_space
 from torchrc.distributed.storage import HEARTBEAT_S, default_storage, open_storage, safe_url
 from torchrc.errors import (
     RunInterrupted,
+    SearchSpaceError,
     StorageError,
     StudyMismatchError,
     TaskError,
     TorchrcWarning,
 )
 
-__all__ = ["TuneResult", "tune", "write_best_config", "MAX_CONSECUTIVE_ERRORS"]
+__all__ = ["TuneResult", "tune", "start_config", "write_best_config", "MAX_CONSECUTIVE_ERRORS"]
 
 #: trials in a row whose job raised (not a diverged training) before the search stops
 MAX_CONSECUTIVE_ERRORS = 3
@@ -60,12 +63,49 @@ class TuneResult:
     failed: int
     ran: int
     wall_s: float
+    objective: str = "holdout"
+    base: str = ""
 
 
 def _attrs(space: SearchSpace, robot: str) -> dict:
     cfg = space.base_config()
-    return {"torchrc_config": Path(space.config).stem, "torchrc_robot": str(robot),
-            "torchrc_model": cfg["model"]["class_path"], "torchrc_space": space.digest()}
+    rc = is_rc_config(cfg)
+    return {"torchrc_config": Path(space.config).stem, "torchrc_robot": "-" if rc else str(robot),
+            "torchrc_model": "torchrc.Reservoir" if rc else cfg["model"]["class_path"],
+            "torchrc_space": space.digest(), "torchrc_objective": _objective_name(space),
+            "torchrc_base": _base_name(space.config)}
+
+
+def start_config(config: str, robot: str, preset: bool = True) -> str:
+    """The config a study of ``config`` on ``robot`` starts from: the robot's preset where one
+    ships and ``preset`` is set (:func:`torchrc.configs.presets.resolve`), else ``config``."""
+    from torchrc.configs.presets import resolve
+
+    return resolve(config, robot) if preset else str(config)
+
+
+def _objective_name(space: SearchSpace) -> str:
+    """What the study's values are: ``validation-nrmse`` (an echo-state task) or the IK
+    objective (``holdout``, ``offset-out[:...]``)."""
+    return "validation-nrmse" if is_rc_config(space.base_config()) else str(space.objective)
+
+
+def _score_text(space: SearchSpace, value: float) -> str:
+    """A trial's value in words, for the best config's header."""
+    if is_rc_config(space.base_config()):
+        return f"validation NRMSE {value:.6g} (the end of the training part)"
+    return f"tool-tip error {value * 1000:.3f} mm on the {space.objective.describe()}"
+
+
+def _base_name(config: str) -> str:
+    """The config a study starts from, as recorded: a packaged name, ``presets/<robot>/<name>``
+    or the path."""
+    from torchrc.configs.presets import PRESET_DIR
+
+    p = Path(str(config))
+    if p.suffix and p.resolve().parent.parent == PRESET_DIR.resolve():
+        return f"presets/{p.parent.name}/{p.stem}"
+    return str(config)
 
 
 def _check_study(study, space: SearchSpace, robot: str) -> None:
@@ -82,6 +122,16 @@ def _check_study(study, space: SearchSpace, robot: str) -> None:
                 f"({have.get('torchrc_model')}) on {have.get('torchrc_robot')}, not "
                 f"{want['torchrc_config']} ({want['torchrc_model']}) on {want['torchrc_robot']}; "
                 "choose another --study (its trials are kept)")
+    # a study from before objectives were selectable used the hold-out
+    if have.get("torchrc_objective", "holdout") != want["torchrc_objective"]:
+        raise StudyMismatchError(
+            f"study '{study.study_name}' scores trials by the {have.get('torchrc_objective', 'holdout')} "
+            f"objective, not {want['torchrc_objective']} (their values do not compare); choose "
+            "another --study (its trials are kept)")
+    if have.get("torchrc_base", want["torchrc_base"]) != want["torchrc_base"]:
+        warnings.warn(f"study '{study.study_name}' was started from {have['torchrc_base']}, now "
+                      f"{want['torchrc_base']} (the values it does not vary differ); continuing "
+                      "it", TorchrcWarning, stacklevel=3)
     if have.get("torchrc_space") != want["torchrc_space"]:
         warnings.warn(f"study '{study.study_name}' was started with another search space "
                       f"(digest {have.get('torchrc_space')}, now {want['torchrc_space']}); "
@@ -98,9 +148,9 @@ def write_best_config(path: Path, space: SearchSpace, robot: str, study, storage
     n = sum(t.state.name in ("COMPLETE", "PRUNED") for t in study.get_trials(deepcopy=False))
     head = [f"# Tuned by `torchrc tune`: study '{study.study_name}' in {safe_url(storage_url)}",
             f"# (optuna-dashboard {safe_url(storage_url)}). Best of {n} finished trials: "
-            f"#{best.number}, hold-out tool-tip error {best.value * 1000:.3f} mm "
-            f"(seeds {list(space.seeds)}),",
-            f"# search space {Path(space.source).name} (digest {space.digest()}), robot {robot}.",
+            f"#{best.number}, {_score_text(space, best.value)} (seeds {list(space.seeds)}),",
+            f"# search space {Path(space.source).name} (digest {space.digest()})"
+            + ("." if is_rc_config(cfg) else f", robot {robot}."),
             "# Varied: " + ", ".join(f"{k}={v!r}" for k, v in space.decode(best.params).items())]
     return atomic_write_text(path, "\n".join(head) + "\n" + yaml.safe_dump(cfg, sort_keys=False))
 
@@ -117,7 +167,8 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
          workers: int | None = None, address: str | None = None, space: str | Path | None = None,
          out: str | Path = "runs/tune", progress: bool = True, executor=None,
          sampler_seed: int | None = None, enqueue_default: bool = False,
-         threads: int | str | None = None) -> TuneResult:
+         threads: int | str | None = None,
+         objective: str | Objective | None = None, preset: bool = True) -> TuneResult:
     """Run (or continue) the study until it holds ``trials`` finished trials or ``timeout`` s pass.
 
     Parameters
@@ -137,6 +188,11 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
         (``study.enqueue_trial``; the trial has user attribute ``torchrc_default``).
     threads : intra-op torch threads of each trial (:func:`torchrc.threads.intra_op_threads`;
         default 1).
+    objective : the validation scheme (:meth:`~torchrc.distributed.holdout.Objective.parse`:
+        ``"holdout"``, ``"offset-out"``, ``"offset-out:x-off,z-off"``); default the space's
+        ``objective:`` (else holdout). A study keeps one objective.
+    preset : a packaged ``config`` name starts from the robot's preset
+        (:func:`torchrc.configs.presets.resolve`) where one ships; False: the packaged config.
     """
     optuna = require("optuna", "torchrc tune")
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
@@ -144,7 +200,10 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
     if timeout is not None and not timeout > 0:
         raise ValueError(f"--timeout must be > 0 seconds, got {timeout!r}")
     t_start = time.perf_counter()
+    config = start_config(config, robot, preset)
     sp = load_space(config, space)
+    if objective is not None:
+        sp = replace(sp, objective=Objective.parse(objective, "--objective"))
     from torchrc.robot.description import shipped_robots
 
     if str(robot) not in shipped_robots() and not str(robot).endswith((".yaml", ".yml")):
@@ -153,7 +212,11 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
     out = Path(out)
     url = storage or default_storage(out)
     st = open_storage(url)
-    name = study or f"{Path(str(config)).stem}-{robot}"
+    rc = is_rc_config(sp.base_config())
+    if rc and sp.objective != Objective():
+        raise SearchSpaceError(f"{sp.source}: an echo-state task is scored by its validation "
+                               f"NRMSE; the objective '{sp.objective}' is for the IK models")
+    name = study or (Path(str(config)).stem if rc else f"{Path(str(config)).stem}-{robot}")
     opts = {"n_startup_trials": 10, **sp.sampler}
     if sampler_seed is not None:
         opts["seed"] = sampler_seed
@@ -255,7 +318,8 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
                         st.record_heartbeat(st.get_trial_id_from_study_id_trial_number(
                             study_id, trial.number))
                 if done and any(t.state.name == "COMPLETE" for t in s.get_trials(deepcopy=False)):
-                    bar.set_postfix(best_mm=f"{s.best_value * 1000:.3f}")
+                    bar.set_postfix(best=f"{s.best_value:.4g}" if rc else
+                                    f"{s.best_value * 1000:.3f} mm")
     except BaseException:
         # a signal or a failure: stop our in-flight trials (their Ray tasks are cancelled) and
         # mark them failed "interrupted"; every finished trial stays in the study
@@ -285,7 +349,8 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
                       best_params=sp.decode(s.best_params) if counts["COMPLETE"] else {},
                       best_config=best_path, complete=counts["COMPLETE"],
                       pruned=counts["PRUNED"], failed=counts["FAIL"], ran=ran,
-                      wall_s=time.perf_counter() - t_start)
+                      wall_s=time.perf_counter() - t_start, objective=_objective_name(sp),
+                      base=_base_name(sp.config))
 
 
 class _StopFlag:
