@@ -89,3 +89,55 @@ def test_each_shipped_default_names_the_study_that_produced_it(config):
     assert "--enqueue-default" in cmd and "--seed" in cmd and "--serial" in cmd
     assert f"default-{config}" in cmd
     assert re.search(r"trial #0 is these defaults: hold-out \d+\.\d+ mm", text)
+
+
+# ------------------------------------------------------------------ fit / tune --robot
+def test_fit_with_a_robot_starts_from_its_preset():
+    from torchrc.configs.presets import fit_args
+
+    talos = str(preset_path("reservoir", "talos"))
+    args, note = fit_args(["--config", "reservoir", "--robot", "talos", "--trainer.max_epochs", "1"])
+    assert args == ["--config", talos, "--trainer.max_epochs", "1",
+                    "--model.init_args.robot", "talos"]
+    assert "talos preset talos/reservoir.yaml" in note
+    args, note = fit_args(["--config=mlp", "--model.init_args.robot=icub"])
+    assert args == [f"--config={preset_path('mlp', 'icub')}", "--model.init_args.robot=icub"]
+    # no preset: asimo, a robot.yaml, a config path, a config without presets, --no-preset
+    for argv in (["--config", "reservoir", "--robot", "asimo"],
+                 ["--config", "reservoir", "--robot", "my/robot.yaml"],
+                 ["--config", "my.yaml", "--robot", "talos"],
+                 ["--config", "rnn", "--robot", "talos"],
+                 ["--config", "reservoir", "--robot", "talos", "--no-preset"]):
+        args, note = fit_args(argv)
+        assert note is None and args[:2] == argv[:2] and "--no-preset" not in args
+        assert args[-2:] == ["--model.init_args.robot", argv[3]]
+    # a flag without a value does not swallow --robot
+    args, _ = fit_args(["--config", "reservoir", "--print_config", "--robot", "talos"])
+    assert args[1] == talos and args[-1] == "talos"
+    with pytest.raises(ValueError, match="--robot needs"):
+        fit_args(["--config", "reservoir", "--robot"])
+
+
+def test_torchrc_fit_robot_trains_the_preset_values(capsys):
+    from torchrc.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["fit", "--config", "mlp", "--robot", "talos", "--print_config"])
+    assert exc.value.code in (0, None)
+    out = capsys.readouterr()
+    printed = yaml.safe_load(out.out)
+    preset = yaml.safe_load(preset_path("mlp", "talos").read_text())
+    assert printed["model"]["init_args"]["lr"] == preset["model"]["init_args"]["lr"]
+    assert printed["model"]["init_args"]["hidden"] == preset["model"]["init_args"]["hidden"]
+    assert printed["data"]["init_args"]["robot"] == "talos"
+    assert "talos preset talos/mlp.yaml" in out.err
+
+
+def test_tune_with_a_robot_starts_from_its_preset():
+    from torchrc.distributed.study import _base_name, start_config
+
+    assert start_config("reservoir", "talos") == str(preset_path("reservoir", "talos"))
+    assert start_config("reservoir", "talos", preset=False) == "reservoir"
+    assert start_config("reservoir", "asimo") == "reservoir"
+    assert _base_name(start_config("mlp", "g1")) == "presets/g1/mlp"
+    assert _base_name("mlp") == "mlp"

@@ -102,6 +102,8 @@ def fit_args(args: list[str]) -> tuple[list[str], str | None]:
             no_preset, i = True, i + 1
             continue
         key, value, used = _value(args, i)
+        if a == "--robot" and key is None:
+            raise ValueError("torchrc fit: --robot needs a robot name")
         if key == "--robot":
             if value is None:
                 raise ValueError("torchrc fit: --robot needs a robot name")
