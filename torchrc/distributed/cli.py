@@ -7,9 +7,26 @@ import signal
 import sys
 from collections.abc import Callable
 
+__all__ = ["tune_main"]
+
 
 def tune_main(argv: list[str], description: str, add_scale_out_args: Callable) -> None:
-    """Parse ``torchrc tune`` arguments, run the study, print where the best config went."""
+    """Parse ``torchrc tune`` arguments, run the study, print where the best config went.
+
+    Parameters
+    ----------
+    argv : list of str
+        The arguments after ``torchrc tune``.
+    description : str
+        The command's one-line help.
+    add_scale_out_args : callable
+        Adds ``--workers`` / ``--address`` to a parser (shared with ``reproduce``).
+
+    Raises
+    ------
+    SystemExit
+        128 + the signal number when a signal stopped the study (one line on stderr).
+    """
     ap = argparse.ArgumentParser(prog="torchrc tune", description=description)
     ap.add_argument("--config", default="reservoir", help="packaged config, echo-state task "
                     "(esn-mackey-glass, esn-narma10) or YAML to tune (default: reservoir)")

@@ -31,13 +31,37 @@ __all__ = ["SerialExecutor", "RayExecutor", "make_executor", "collect_files",
 
 
 def collect_files(root: Path) -> dict[str, bytes]:
-    """Every file below ``root`` as {relative posix path: bytes}."""
+    """Every file below a folder, read into memory.
+
+    Parameters
+    ----------
+    root : Path
+        The folder.
+
+    Returns
+    -------
+    dict of str to bytes
+        {path relative to ``root`` (posix): contents}, sorted by path.
+    """
     return {p.relative_to(root).as_posix(): p.read_bytes()
             for p in sorted(Path(root).rglob("*")) if p.is_file()}
 
 
 def write_files(root: Path, files: dict[str, bytes]) -> None:
-    """Write {relative path: bytes} below ``root``, each file atomically (temp file + rename)."""
+    """Write files below a folder, each atomically (temporary file + rename).
+
+    Parameters
+    ----------
+    root : Path
+        The folder (created as needed).
+    files : dict of str to bytes
+        {relative path: contents}, as :func:`collect_files` returns.
+
+    Raises
+    ------
+    ValueError
+        A path that is absolute or leaves ``root`` (``..``).
+    """
     root = Path(root)
     for rel, data in files.items():
         path = root / rel
@@ -76,24 +100,92 @@ class SerialExecutor:
     workers = 1
     in_process = True   # a job runs in the caller's thread (a signal handler may interrupt it)
 
-    def submit(self, fn: Callable, *args) -> _Done:
+    def submit(self, fn: Callable, *args: Any) -> _Done:
+        """Run ``fn(*args)`` now.
+
+        Parameters
+        ----------
+        fn : callable
+            The job.
+        *args
+            Its arguments.
+
+        Returns
+        -------
+        handle
+            The finished job (its value or exception, re-raised by :meth:`result`).
+        """
         return _Done(fn, args)
 
     def wait(self, handles: list, timeout: float | None = None) -> tuple[list, list]:
+        """Every serial job is finished when submitted.
+
+        Parameters
+        ----------
+        handles : list
+            Handles from :meth:`submit`.
+        timeout : float, optional
+            Ignored.
+
+        Returns
+        -------
+        tuple of list
+            ``(done, pending)``: all of ``handles``, none.
+        """
         return list(handles), []
 
     def cancel(self, handle: _Done) -> None:
-        pass
+        """Nothing to stop: the job has finished.
 
-    def result(self, handle: _Done):
+        Parameters
+        ----------
+        handle : handle
+            From :meth:`submit`.
+        """
+
+    def result(self, handle: _Done) -> Any:
+        """The job's value.
+
+        Parameters
+        ----------
+        handle : handle
+            From :meth:`submit`.
+
+        Returns
+        -------
+        Any
+            What the job returned.
+
+        Raises
+        ------
+        TaskError
+            The job raised (the exception is its cause).
+        """
         if handle.error is not None:
             raise TaskError(f"job failed: {handle.error}") from handle.error
         return handle.value
 
     def map(self, fn: Callable, items: Iterable, out: Path | None = None,
             progress: Callable[[], None] | None = None) -> list:
-        """``[fn(item) ...]`` or, with ``out``, ``[fn(item, out) ...]`` (errors propagate as
-        raised: the serial path behaves like a plain loop)."""
+        """Run ``fn`` on every item, in order (errors propagate as raised: the serial path
+        behaves like a plain loop).
+
+        Parameters
+        ----------
+        fn : callable
+            ``fn(item)``, or ``fn(item, out)`` with ``out``.
+        items : iterable
+            The jobs' inputs.
+        out : Path, optional
+            The folder the jobs write into.
+        progress : callable, optional
+            Called after each job.
+
+        Returns
+        -------
+        list
+            The results in the order of ``items``.
+        """
         results = []
         for item in items:
             results.append(fn(item) if out is None else fn(item, Path(out)))
@@ -102,7 +194,7 @@ class SerialExecutor:
         return results
 
     def close(self) -> None:
-        pass
+        """Nothing to release."""
 
     def __enter__(self):
         return self
@@ -133,15 +225,24 @@ class RayExecutor:
 
     Parameters
     ----------
-    workers : with no ``address``: start a local Ray on this machine with this many CPUs
-        (default: all cores). With ``address``: at most this many jobs at once (default: the
-        cluster's CPUs).
-    address : join a running cluster (``host:port`` of its head, or ``"auto"``).
-    max_retries : times a task is re-run when its worker process dies.
+    workers : int, optional
+        With no ``address``: start a local Ray on this machine with this many CPUs (default: all
+        cores). With ``address``: at most this many jobs at once (default: the cluster's CPUs).
+    address : str, optional
+        Join a running cluster (``host:port`` of its head, or ``"auto"``).
+    max_retries : int
+        Times a task is re-run when its worker process dies.
+
+    Raises
+    ------
+    ValueError
+        ``workers`` is not a positive integer.
+    ClusterError
+        Ray cannot start, or no cluster answers at ``address``.
     """
 
     def __init__(self, workers: int | None = None, address: str | None = None,
-                 max_retries: int = 1):
+                 max_retries: int = 1) -> None:
         if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                     or workers < 1):
             raise ValueError(f"--workers must be a positive integer, got {workers!r}")
@@ -183,19 +284,70 @@ class RayExecutor:
                                                 retry_exceptions=False)(fn)
         return self._remote[fn]
 
-    def submit(self, fn: Callable, *args):
+    def submit(self, fn: Callable, *args: Any) -> Any:
+        """Start ``fn(*args)`` as a Ray task (one CPU, retried when its worker dies).
+
+        Parameters
+        ----------
+        fn : callable
+            The job (picklable, importable on the workers).
+        *args
+            Its arguments (they travel to the worker).
+
+        Returns
+        -------
+        ray.ObjectRef
+            The task's handle.
+        """
         return self._task(fn).remote(*args)
 
     def wait(self, handles: list, timeout: float | None = None) -> tuple[list, list]:
+        """Wait until one task has finished, or ``timeout`` seconds.
+
+        Parameters
+        ----------
+        handles : list
+            Handles from :meth:`submit`.
+        timeout : float, optional
+            Seconds; None waits for one.
+
+        Returns
+        -------
+        tuple of list
+            ``(done, pending)`` (``ray.wait`` with ``num_returns=1``).
+        """
         if not handles:
             return [], []
         return self._ray.wait(list(handles), num_returns=1, timeout=timeout)
 
-    def cancel(self, handle) -> None:
-        """Stop a task that is still running (its worker process is killed)."""
+    def cancel(self, handle: Any) -> None:
+        """Stop a task that is still running (its worker process is killed).
+
+        Parameters
+        ----------
+        handle : ray.ObjectRef
+            From :meth:`submit`.
+        """
         self._ray.cancel(handle, force=True)
 
-    def result(self, handle):
+    def result(self, handle: Any) -> Any:
+        """The task's value.
+
+        Parameters
+        ----------
+        handle : ray.ObjectRef
+            From :meth:`submit`.
+
+        Returns
+        -------
+        Any
+            What the job returned.
+
+        Raises
+        ------
+        TaskError
+            The job raised, or its worker died more often than ``max_retries``.
+        """
         try:
             return self._ray.get(handle)
         except self._ray.exceptions.RayError as exc:
@@ -205,8 +357,29 @@ class RayExecutor:
 
     def map(self, fn: Callable, items: Iterable, out: Path | None = None,
             progress: Callable[[], None] | None = None) -> list:
-        """Results in the order of ``items``; at most ``workers`` tasks are in flight. With
-        ``out``: ``fn(item, scratch)`` on the worker, its files written below ``out`` here."""
+        """Run ``fn`` on every item as Ray tasks, at most ``workers`` in flight.
+
+        Parameters
+        ----------
+        fn : callable
+            ``fn(item)``, or with ``out`` ``fn(item, scratch)`` in a scratch folder on the worker.
+        items : iterable
+            The jobs' inputs.
+        out : Path, optional
+            The files each job wrote to its scratch folder are written below ``out`` here.
+        progress : callable, optional
+            Called after each job.
+
+        Returns
+        -------
+        list
+            The results in the order of ``items``.
+
+        Raises
+        ------
+        TaskError
+            A job failed (the other tasks are cancelled).
+        """
         items = list(items)
         handles: dict[Any, int] = {}
         results: list = [None] * len(items)
@@ -255,8 +428,27 @@ class RayExecutor:
 
 def make_executor(workers: int | None = None, address: str | None = None,
                   max_retries: int = 1) -> SerialExecutor | RayExecutor:
-    """Neither given: :class:`SerialExecutor` (Ray not imported). Otherwise a :class:`RayExecutor`
-    on ``workers`` local CPUs or on the cluster at ``address``."""
+    """The executor for ``--workers`` / ``--address``.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Local Ray CPUs (or the most tasks at once on a cluster).
+    address : str, optional
+        A Ray cluster to join (``host:port`` or ``"auto"``).
+    max_retries : int
+        Re-runs of a task whose worker died.
+
+    Returns
+    -------
+    SerialExecutor or RayExecutor
+        Serial (Ray not imported) when neither ``workers`` nor ``address`` is given.
+
+    Raises
+    ------
+    ClusterError
+        Ray cannot start, or no cluster answers at ``address``.
+    """
     if workers is None and address is None:
         return SerialExecutor()
     return RayExecutor(workers=workers, address=address, max_retries=max_retries)

@@ -16,6 +16,18 @@ EXTRA = "distributed"
 def require(module: str, feature: str) -> ModuleType:
     """Import ``module`` (``"ray"``, ``"optuna"``) or raise one line naming the extra to install.
 
+    Parameters
+    ----------
+    module : str
+        The module to import.
+    feature : str
+        What needs it (named in the error).
+
+    Returns
+    -------
+    ModuleType
+        The module.
+
     Raises
     ------
     ExtraNotInstalledError

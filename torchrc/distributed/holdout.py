@@ -253,7 +253,7 @@ class HoldoutData(L.LightningDataModule):
     split : Split
     """
 
-    def __init__(self, base: L.LightningDataModule, split: Split | None = None):
+    def __init__(self, base: L.LightningDataModule, split: Split | None = None) -> None:
         super().__init__()
         base.setup("fit")
         self.mode, self.batch_size, self.seed = base.mode, base.batch_size, base.seed
@@ -275,7 +275,18 @@ class HoldoutData(L.LightningDataModule):
                           generator=g)
 
     def score(self, model: L.LightningModule) -> float:
-        """:func:`split_score` of ``model`` on this split's held-out chunks (m)."""
+        """:func:`split_score` of a model on this split's held-out chunks.
+
+        Parameters
+        ----------
+        model : torchrc.models.base.IKModel
+            The trained (or training) model.
+
+        Returns
+        -------
+        float
+            The mean eq. (6) error (m).
+        """
         return split_score(model, self.u_all, self.split.chunks)
 
 
@@ -316,5 +327,20 @@ def split_score(model: L.LightningModule, u: torch.Tensor,
 
 
 def holdout_score(model: L.LightningModule, u: torch.Tensor, n: int) -> float:
-    """:func:`split_score` on the ``holdout`` tails of u (T, 12) with segments of ``n`` samples."""
+    """:func:`split_score` on the ``holdout`` tails of a training set.
+
+    Parameters
+    ----------
+    model : torchrc.models.base.IKModel
+        Anything with ``predict(targets, offsets)`` and ``robot``.
+    u : torch.Tensor, shape (T, 12)
+        Raw inputs of the whole training set.
+    n : int
+        Samples per offset segment.
+
+    Returns
+    -------
+    float
+        The mean eq. (6) error (m) over the last :data:`HOLD` samples of every segment.
+    """
     return split_score(model, u, tuple((k, k + HOLD) for k in range(n - HOLD, len(u), n)))

@@ -28,9 +28,12 @@ import copy
 import math
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
+
+if TYPE_CHECKING:
+    from torchrc.reservoir import Reservoir
 
 from torchrc.errors import SearchSpaceError
 
@@ -45,7 +48,17 @@ _DTYPES = {"float64": torch.float64, "float32": torch.float32}
 
 
 def is_rc_config(cfg: dict) -> bool:
-    """Whether a parsed config is an echo-state task (it has a ``task:`` section)."""
+    """Whether a parsed config is an echo-state task (it has a ``task:`` section).
+
+    Parameters
+    ----------
+    cfg : dict
+        A parsed config.
+
+    Returns
+    -------
+    bool
+    """
     return isinstance(cfg, dict) and "task" in cfg
 
 
@@ -102,7 +115,19 @@ def load_series(cfg: dict) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def split_sizes(cfg: dict, total: int) -> tuple[int, int]:
-    """``(n_train, n_val)`` of a series of ``total`` samples (module docstring).
+    """The training and validation sizes of a series (module docstring).
+
+    Parameters
+    ----------
+    cfg : dict
+        A task config.
+    total : int
+        Samples of the whole series.
+
+    Returns
+    -------
+    tuple of int
+        ``(n_train, n_val)``.
 
     Raises
     ------
@@ -119,9 +144,22 @@ def split_sizes(cfg: dict, total: int) -> tuple[int, int]:
     return n_train, n_val
 
 
-def build_esn(cfg: dict, n_inputs: int, n_outputs: int, seed: int | None = None):
-    """The config's ``torchrc.Reservoir`` (``reservoir:`` keyword arguments; ``seed`` replaces the
-    config's seed when given)."""
+def build_esn(cfg: dict, n_inputs: int, n_outputs: int, seed: int | None = None) -> Reservoir:
+    """The config's network.
+
+    Parameters
+    ----------
+    cfg : dict
+        A task config (``reservoir:`` are ``torchrc.Reservoir`` keyword arguments).
+    n_inputs, n_outputs : int
+        Input and output widths.
+    seed : int, optional
+        Replaces the config's reservoir seed.
+
+    Returns
+    -------
+    torchrc.Reservoir
+    """
     from torchrc import Reservoir
 
     kw = copy.deepcopy(cfg.get("reservoir") or {})
@@ -131,8 +169,19 @@ def build_esn(cfg: dict, n_inputs: int, n_outputs: int, seed: int | None = None)
                      **kw)
 
 
-def fit_esn(cfg: dict, u: torch.Tensor, y: torch.Tensor, seed: int | None = None):
-    """Build the config's network and fit its ridge readout on ``u``, ``y`` (the task's washout).
+def fit_esn(cfg: dict, u: torch.Tensor, y: torch.Tensor, seed: int | None = None) -> Reservoir:
+    """Build the config's network and fit its ridge readout (the task's washout).
+
+    Parameters
+    ----------
+    cfg : dict
+        A task config.
+    u : torch.Tensor, shape (T, R)
+        Inputs.
+    y : torch.Tensor, shape (T, O)
+        Targets.
+    seed : int, optional
+        Replaces the config's reservoir seed.
 
     Returns
     -------

@@ -68,11 +68,22 @@ class Param:
     encoded: bool = False   # choices that are lists/mappings are offered to Optuna as JSON text
 
     def decode(self, value: Any) -> Any:
-        """A sampled value -> the config value (JSON choices parsed back)."""
+        """A sampled value as the config value (JSON-encoded choices parsed back).
+
+        Parameters
+        ----------
+        value : Any
+            What Optuna sampled.
+
+        Returns
+        -------
+        Any
+        """
         return json.loads(value) if self.encoded else value
 
-    def distribution(self):
-        """The Optuna distribution of this value."""
+    def distribution(self) -> Any:
+        """The Optuna distribution of this value (``FloatDistribution``, ``IntDistribution`` or
+        ``CategoricalDistribution``)."""
         from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
 
         if self.type == "float":
@@ -102,7 +113,18 @@ class SearchSpace:
         return {k: p.distribution() for k, p in self.params.items()}
 
     def decode(self, values: dict[str, Any]) -> dict[str, Any]:
-        """Sampled values (``trial.params``) -> config values."""
+        """Sampled values as config values.
+
+        Parameters
+        ----------
+        values : dict
+            ``trial.params`` ({path: sampled value}).
+
+        Returns
+        -------
+        dict
+            {path: config value}.
+        """
         return {k: self.params[k].decode(v) if k in self.params else v for k, v in values.items()}
 
     def base_config(self) -> dict:
@@ -113,8 +135,20 @@ class SearchSpace:
         return yaml.safe_load(config_file(self.config).read_text())
 
     def apply(self, values: dict[str, Any], robot: str | None = None) -> dict:
-        """The config with ``fixed`` and then the sampled ``values`` set (and ``robot`` for model
-        and data)."""
+        """The trial's config.
+
+        Parameters
+        ----------
+        values : dict
+            ``trial.params``; set after ``fixed``.
+        robot : str, optional
+            Set for the model and the data where their classes take a robot.
+
+        Returns
+        -------
+        dict
+            A fresh copy of the config with the values set.
+        """
         cfg = self.base_config()
         for path, value in {**self.fixed, **self.decode(values)}.items():
             set_path(cfg, path, value)
@@ -164,9 +198,18 @@ class SearchSpace:
 
 
 def config_file(config: str) -> Path:
-    """A config name or path -> its file: a packaged Lightning config
-    (:func:`torchrc.training.config_path`), a packaged echo-state task
-    (``torchrc/configs/rc/<name>.yaml``, :mod:`torchrc.distributed.rc_task`) or a YAML path.
+    """The file of a config.
+
+    Parameters
+    ----------
+    config : str
+        A packaged Lightning config name (:func:`torchrc.training.config_path`), a packaged
+        echo-state task (``torchrc/configs/rc/<name>.yaml``, :mod:`torchrc.distributed.rc_task`)
+        or a YAML path.
+
+    Returns
+    -------
+    Path
 
     Raises
     ------
@@ -190,7 +233,23 @@ def config_file(config: str) -> Path:
 
 
 def space_path(config: str) -> Path:
-    """The packaged search space of a config name (``SPACE_DIR/<name>.yaml``)."""
+    """The packaged search space of a config.
+
+    Parameters
+    ----------
+    config : str
+        A config name or path (its stem names the space).
+
+    Returns
+    -------
+    Path
+        ``SPACE_DIR/<name>.yaml``.
+
+    Raises
+    ------
+    SearchSpaceError
+        No space ships for it.
+    """
     p = SPACE_DIR / f"{Path(str(config)).stem}.yaml"
     if not p.is_file():
         known = sorted(q.stem for q in SPACE_DIR.glob("*.yaml"))
@@ -204,7 +263,25 @@ def _parts(path: str) -> list:
 
 
 def get_path(cfg: dict, path: str) -> Any:
-    """``cfg[a][b][..]`` for the dotted ``path`` (numeric parts index lists)."""
+    """The value at a dotted path.
+
+    Parameters
+    ----------
+    cfg : dict
+        A parsed config.
+    path : str
+        ``a.b.c``; numeric parts index lists.
+
+    Returns
+    -------
+    Any
+        ``cfg[a][b][c]``.
+
+    Raises
+    ------
+    KeyError, IndexError, TypeError
+        The path is not in ``cfg``.
+    """
     node: Any = cfg
     for p in _parts(path):
         node = node[p]
@@ -212,8 +289,17 @@ def get_path(cfg: dict, path: str) -> Any:
 
 
 def set_path(cfg: dict, path: str, value: Any) -> None:
-    """Set ``cfg[a][b][..]`` for the dotted ``path`` (numeric parts index lists; missing
-    ``init_args`` keys are created)."""
+    """Set the value at a dotted path (missing mapping keys are created).
+
+    Parameters
+    ----------
+    cfg : dict
+        A parsed config, changed in place.
+    path : str
+        ``a.b.c``; numeric parts index lists.
+    value : Any
+        The new value.
+    """
     parts = _parts(path)
     node = cfg
     for p in parts[:-1]:
@@ -295,7 +381,18 @@ def _param(path: str, spec: Any, where: str) -> Param:
 
 
 def load_space(config: str, space: str | Path | None = None) -> SearchSpace:
-    """Read and check the search space of ``config`` (default: its packaged space).
+    """Read and check the search space of a config.
+
+    Parameters
+    ----------
+    config : str
+        Config name or YAML path (:func:`config_file`).
+    space : str or Path, optional
+        The space's YAML (default: the packaged one, :func:`space_path`).
+
+    Returns
+    -------
+    SearchSpace
 
     Raises
     ------

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
+from typing import Any
 
 from torchrc.distributed.extra import require
 from torchrc.errors import StorageError
@@ -20,14 +21,36 @@ HEARTBEAT_S, GRACE_S = 20, 120
 
 
 def default_storage(out: str | Path) -> str:
-    """``sqlite:///<out>/optuna.db`` with an absolute path (workers may run in other folders)."""
+    """The default study storage of a folder (created), with an absolute path (workers may run
+    in other folders).
+
+    Parameters
+    ----------
+    out : str or Path
+        The folder.
+
+    Returns
+    -------
+    str
+        ``sqlite:///<out>/optuna.db``.
+    """
     path = Path(out).expanduser().resolve() / "optuna.db"
     path.parent.mkdir(parents=True, exist_ok=True)
     return f"sqlite:///{path}"
 
 
 def safe_url(url: str) -> str:
-    """The URL with any password masked (for logs and the written config)."""
+    """A storage URL with any password masked (for logs and the written config).
+
+    Parameters
+    ----------
+    url : str
+        A SQLAlchemy URL.
+
+    Returns
+    -------
+    str
+    """
     try:
         from sqlalchemy.engine import make_url
 
@@ -36,9 +59,18 @@ def safe_url(url: str) -> str:
         return url.split("@")[-1] if "@" in url else url
 
 
-def open_storage(url: str):
-    """An ``optuna.storages.RDBStorage`` on ``url`` (SQLite waits up to 60 s for a lock; a plain
-    ``postgresql://`` URL uses psycopg 3, the driver the extra installs).
+def open_storage(url: str) -> Any:
+    """Open a study storage with heartbeats (:data:`HEARTBEAT_S`, :data:`GRACE_S`).
+
+    Parameters
+    ----------
+    url : str
+        A SQLAlchemy URL; SQLite waits up to 60 s for a lock, a plain ``postgresql://`` URL uses
+        psycopg 3 (the driver the extra installs).
+
+    Returns
+    -------
+    optuna.storages.RDBStorage
 
     Raises
     ------

@@ -24,10 +24,11 @@ import time
 import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import yaml
 
-from torchrc.distributed.executor import RayExecutor
+from torchrc.distributed.executor import RayExecutor, SerialExecutor
 from torchrc.distributed.extra import require
 from torchrc.distributed.holdout import Objective
 from torchrc.distributed.objective import TrialJob, run_trial
@@ -77,8 +78,22 @@ def _attrs(space: SearchSpace, robot: str) -> dict:
 
 
 def start_config(config: str, robot: str, preset: bool = True) -> str:
-    """The config a study of ``config`` on ``robot`` starts from: the robot's preset where one
-    ships and ``preset`` is set (:func:`torchrc.configs.presets.resolve`), else ``config``."""
+    """The config a study starts from.
+
+    Parameters
+    ----------
+    config : str
+        Config name or path.
+    robot : str
+        The study's robot.
+    preset : bool
+        Use the robot's preset where one ships (:func:`torchrc.configs.presets.resolve`).
+
+    Returns
+    -------
+    str
+        The preset's path, or ``config``.
+    """
     from torchrc.configs.presets import resolve
 
     return resolve(config, robot) if preset else str(config)
@@ -138,9 +153,28 @@ def _check_study(study, space: SearchSpace, robot: str) -> None:
                       "continuing it", TorchrcWarning, stacklevel=3)
 
 
-def write_best_config(path: Path, space: SearchSpace, robot: str, study, storage_url: str) -> Path:
-    """The best trial's config -> ``path`` (YAML for ``torchrc fit --config``), written atomically;
-    the header names the study, its storage and the best hold-out score."""
+def write_best_config(path: Path, space: SearchSpace, robot: str, study: Any,
+                      storage_url: str) -> Path:
+    """Write the best trial's config as a YAML for ``torchrc fit --config`` (or a task config),
+    atomically; the header names the study, its storage, the best score and the varied values.
+
+    Parameters
+    ----------
+    path : Path
+        Where to write.
+    space : SearchSpace
+    robot : str
+        The study's robot.
+    study : optuna.Study
+        With at least one complete trial.
+    storage_url : str
+        The study's storage (its password is masked in the header).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     from torchrc.paper.outputs import atomic_write_text
 
     best = study.best_trial
@@ -165,7 +199,8 @@ def _counts(study) -> dict[str, int]:
 def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
          timeout: float | None = None, storage: str | None = None, study: str | None = None,
          workers: int | None = None, address: str | None = None, space: str | Path | None = None,
-         out: str | Path = "runs/tune", progress: bool = True, executor=None,
+         out: str | Path = "runs/tune", progress: bool = True,
+         executor: SerialExecutor | RayExecutor | None = None,
          sampler_seed: int | None = None, enqueue_default: bool = False,
          threads: int | str | None = None,
          objective: str | Objective | None = None, preset: bool = True) -> TuneResult:
@@ -173,26 +208,62 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
 
     Parameters
     ----------
-    config : packaged config name or YAML path; its search space is ``configs/search/<name>.yaml``
-        unless ``space`` names another file.
-    robot : shipped robot name (set for the model and the data).
-    trials : finished (complete + pruned) trials the study should hold.
-    timeout : seconds after which no new trial starts (running ones finish).
-    storage : SQLAlchemy URL (default ``sqlite:///<out>/optuna.db``).
-    study : study name (default ``<config>-<robot>``).
-    workers, address : local Ray on ``workers`` cores (default all) or the cluster at ``address``.
-    out : folder of the default storage and of the best config ``<out>/<study>.yaml``.
-    executor : run trials here instead (e.g. :class:`~torchrc.distributed.executor.SerialExecutor`).
-    sampler_seed : seed of the TPE sampler (default: the space's ``sampler.seed``).
-    enqueue_default : a new study's first trial is the config's own values
-        (``study.enqueue_trial``; the trial has user attribute ``torchrc_default``).
-    threads : intra-op torch threads of each trial (:func:`torchrc.threads.intra_op_threads`;
-        default 1).
-    objective : the validation scheme (:meth:`~torchrc.distributed.holdout.Objective.parse`:
+    config : str
+        Packaged config name, echo-state task or YAML path; its search space is
+        ``configs/search/<name>.yaml`` unless ``space`` names another file.
+    robot : str
+        Shipped robot name (set for the model and the data; ignored by echo-state tasks).
+    trials : int
+        Finished (complete + pruned) trials the study should hold.
+    timeout : float, optional
+        Seconds after which no new trial starts (running ones finish).
+    storage : str, optional
+        SQLAlchemy URL (default ``sqlite:///<out>/optuna.db``).
+    study : str, optional
+        Study name (default ``<config>-<robot>``; an echo-state task: ``<config>``).
+    workers : int, optional
+        Local Ray on this many cores (default all).
+    address : str, optional
+        The Ray cluster to join.
+    space : str or Path, optional
+        The search space's YAML.
+    out : str or Path
+        Folder of the default storage and of the best config ``<out>/<study>.yaml``.
+    progress : bool
+        Show a progress bar.
+    executor : SerialExecutor or RayExecutor, optional
+        Run the trials here instead of a Ray started for this call.
+    sampler_seed : int, optional
+        Seed of the TPE sampler (default: the space's ``sampler.seed``).
+    enqueue_default : bool
+        A new study's first trial is the config's own values (``study.enqueue_trial``; the trial
+        has user attribute ``torchrc_default``).
+    threads : int or str, optional
+        Intra-op torch threads of each trial (:func:`torchrc.threads.intra_op_threads`; default 1).
+    objective : str or Objective, optional
+        The validation scheme (:meth:`~torchrc.distributed.holdout.Objective.parse`:
         ``"holdout"``, ``"offset-out"``, ``"offset-out:x-off,z-off"``); default the space's
         ``objective:`` (else holdout). A study keeps one objective.
-    preset : a packaged ``config`` name starts from the robot's preset
+    preset : bool
+        A packaged ``config`` name starts from the robot's preset
         (:func:`torchrc.configs.presets.resolve`) where one ships; False: the packaged config.
+
+    Returns
+    -------
+    TuneResult
+
+    Raises
+    ------
+    SearchSpaceError
+        A malformed space or objective.
+    StudyMismatchError
+        The study tunes another config, model, robot or objective (its trials are kept).
+    StorageError
+        The storage cannot be opened.
+    TaskError
+        Trials failed :data:`MAX_CONSECUTIVE_ERRORS` times in a row, or none completed.
+    RunInterrupted
+        SIGINT / SIGTERM (running trials marked failed, finished ones kept).
     """
     optuna = require("optuna", "torchrc tune")
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
