@@ -25,7 +25,8 @@ from torchrc.errors import TorchrcError
 
 COMMANDS = {
     "reproduce": "the main job: data, training of every model, every sweep, figures, report.md",
-    "fit": "train one model from a config (LightningCLI): torchrc fit --config reservoir",
+    "fit": "train one model from a config (LightningCLI): torchrc fit --config reservoir "
+           "[--robot talos: its preset]",
     "sweep": "run every generalization sweep on a checkpoint: torchrc sweep --ckpt PATH",
     "export": "write a model's single step for a control loop: torchrc export --ckpt PATH "
               "--format torchscript|onnx|pt2 --out FILE",
