@@ -1,9 +1,9 @@
-# Preset of 'mlp' for the robot icub, picked by `torchrc reproduce --robot icub`.
-# Rebuild its study: python scripts/tune_presets.py --robots icub --configs mlp --trials mlp=3
-# Tuned by `torchrc tune`: study 'preset-mlp-icub' in sqlite:///runs/presets/optuna.db
-# (optuna-dashboard sqlite:///runs/presets/optuna.db). Best of 3 finished trials: #2, hold-out tool-tip error 1.112 mm (seeds [0]),
-# search space mlp.yaml (digest c701c8cb43da), robot icub.
-# Varied: model.init_args.hidden=[256, 256], model.init_args.lr=0.0077942261151609515, model.init_args.weight_decay=0.0
+# Preset of 'mlp' for the robot icub, picked by `torchrc reproduce|fit|tune --robot icub`.
+# Rebuild its study: python scripts/tune_presets.py --robots icub --configs mlp --trials mlp=3 --out runs/presets2
+# Tuned by `torchrc tune`: study 'preset-mlp-icub' in sqlite:///runs/presets2/optuna.db
+# (optuna-dashboard sqlite:///runs/presets2/optuna.db). Best of 3 finished trials: #0, tool-tip error 13.054 mm on the leave-one-offset-out (the offsets whose removal keeps every direction of variation) (seeds [0]),
+# search space mlp.yaml (digest 44fa741b3fe0), robot icub.
+# Varied: model.init_args.hidden=[256, 256], model.init_args.lr=0.003, model.init_args.weight_decay=0.0
 model:
   class_path: torchrc.baselines.mlp.MLPIK
   init_args:
@@ -11,7 +11,7 @@ model:
     - 256
     - 256
     activation: silu
-    lr: 0.0077942261151609515
+    lr: 0.003
     lr_end: 0.0001
     weight_decay: 0.0
     robot: icub
