@@ -85,7 +85,9 @@ def tune_main(argv: list[str], description: str, add_scale_out_args: Callable) -
         score = (f"validation NRMSE {res.best_value:.6g}" if res.objective == "validation-nrmse"
                  else f"tool-tip error {res.best_value * 1000:.3f} mm ({res.objective})")
         print(f"best {score} with {res.best_params}")
-        print(f"wrote {res.best_config}  (torchrc fit --config {res.best_config})")
+        use = ("an echo-state task config: torchrc.distributed.rc_task.fit_esn"
+               if res.objective == "validation-nrmse" else f"torchrc fit --config {res.best_config}")
+        print(f"wrote {res.best_config}  ({use})")
     print(f"inspect: optuna-dashboard {res.storage}")
 
 
