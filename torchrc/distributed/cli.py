@@ -51,8 +51,9 @@ def tune_main(argv: list[str], description: str, add_scale_out_args: Callable) -
                     "trial (default: $TORCHRC_THREADS, else 1)")
     ap.add_argument("--objective", default=None, metavar="KIND", help="validation scheme: "
                     "holdout (the last 12.5 %% of each training offset) or offset-out[:NAME,...] "
-                    "(leave each training tool out in turn and predict it); default: the search "
-                    "space's objective, else holdout")
+                    "(leave a training tool out and predict it; without names the tools whose "
+                    "removal keeps every direction of variation); default: the search space's "
+                    "objective, else holdout")
     ap.add_argument("--no-preset", action="store_true", help="start from the packaged config "
                     "even where the robot has a preset (torchrc/configs/presets/ROBOT/)")
     ap.add_argument("--serial", action="store_true", help="run the trials one after another in "
