@@ -24,14 +24,6 @@ PENDING = {
     "torchrc.robot.kinematics.ToolKinematics.device",
     "torchrc.robot.kinematics.ToolKinematics.to",
     "torchrc.robot.kinematics.ToolKinematics.frame_names",
-    "torchrc.distributed.executor.SerialExecutor.submit",
-    "torchrc.distributed.executor.SerialExecutor.wait",
-    "torchrc.distributed.executor.SerialExecutor.cancel",
-    "torchrc.distributed.executor.SerialExecutor.result",
-    "torchrc.distributed.executor.SerialExecutor.close",
-    "torchrc.distributed.executor.RayExecutor.submit",
-    "torchrc.distributed.executor.RayExecutor.wait",
-    "torchrc.distributed.executor.RayExecutor.result",
     "torchrc.readouts.base.Readout.fitted",
     "torchrc.readouts.base.Readout.fit",
     "torchrc.readouts.base.Readout.partial_fit",
@@ -122,6 +114,16 @@ STRICT = [
     "torchrc.viz.scene",
     "torchrc.viz.solvers",
     "torchrc.wizard",
+    # i22 (session 3)
+    "torchrc.distributed.cli",
+    "torchrc.distributed.executor",
+    "torchrc.distributed.extra",
+    "torchrc.distributed.holdout",
+    "torchrc.distributed.objective",
+    "torchrc.distributed.rc_task",
+    "torchrc.distributed.space",
+    "torchrc.distributed.storage",
+    "torchrc.distributed.study",
 ]
 
 

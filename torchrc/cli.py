@@ -28,7 +28,8 @@ __all__ = ["COMMANDS", "main", "run"]
 
 COMMANDS = {
     "reproduce": "the main job: data, training of every model, every sweep, figures, report.md",
-    "fit": "train one model from a config (LightningCLI): torchrc fit --config reservoir",
+    "fit": "train one model from a config (LightningCLI): torchrc fit --config reservoir "
+           "[--robot talos: its preset]",
     "sweep": "run every generalization sweep on a checkpoint: torchrc sweep --ckpt PATH",
     "export": "write a model's single step for a control loop: torchrc export --ckpt PATH "
               "--format torchscript|onnx|pt2 --out FILE",
@@ -235,6 +236,11 @@ def _fit(argv):
     from torchrc.training import run_cli
 
     argv, threads = _pop_threads(list(argv))
+    from torchrc.configs.presets import fit_args  # --robot X: the robot's preset config
+
+    argv, note = fit_args(argv)
+    if note:
+        print(note, file=sys.stderr)
     with threads_scope(threads):
         run_cli(["fit", *argv])
 

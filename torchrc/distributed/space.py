@@ -10,6 +10,7 @@
       model.init_args.bpdc_lr.1:  {type: float, low: 0.003, high: 0.1, log: true}   # list item 1
       model.init_args.n_reservoir: {type: int, low: 200, high: 800, step: 100}
       model.init_args.activation: {type: categorical, choices: [tanh, silu]}
+    objective: holdout              # or offset-out / {kind: offset-out, folds: [x-off]} (optional)
     sampler: {n_startup_trials: 8}  # Optuna TPE options (optional)
     pruner: {n_startup_trials: 4, n_warmup_steps: 3}   # Optuna median pruner (optional)
 
@@ -17,6 +18,9 @@ A path names a key of the config (``model.init_args.X``, ``data.init_args.X``, `
 numeric part indexes a list (``bpdc_lr.1`` is the end rate of the ``(start, end)`` schedule). A
 key that is not in the config must be a parameter of the configured class (or of
 ``lightning.Trainer``): anything else is a :class:`~torchrc.errors.SearchSpaceError` naming it.
+``objective`` is the validation scheme (:class:`~torchrc.distributed.holdout.Objective`: the
+default ``holdout`` interpolates inside the training pattern, ``offset-out`` leaves each training
+tool out in turn and predicts it).
 """
 
 from __future__ import annotations
@@ -32,17 +36,19 @@ from typing import Any
 
 import yaml
 
+from torchrc.distributed.holdout import Objective
 from torchrc.errors import SearchSpaceError
-from torchrc.training import CONFIG_DIR, config_path
+from torchrc.training import CONFIG_DIR, config_path, known_configs
 
-__all__ = ["SPACE_DIR", "Param", "SearchSpace", "load_space", "space_path", "set_path", "get_path"]
+__all__ = ["SPACE_DIR", "Param", "SearchSpace", "config_file", "load_space", "space_path",
+           "set_path", "get_path"]
 
 #: the packaged search spaces, one per config
 SPACE_DIR = CONFIG_DIR / "search"
 
 _TYPES = {"float": {"low", "high", "log", "step"}, "int": {"low", "high", "log", "step"},
           "categorical": {"choices"}}
-_TOP = {"seeds", "fixed", "params", "sampler", "pruner"}
+_TOP = {"seeds", "fixed", "params", "sampler", "pruner", "objective"}
 _SAMPLER = {"n_startup_trials", "seed", "multivariate"}
 _PRUNER = {"n_startup_trials", "n_warmup_steps", "interval_steps"}
 
@@ -62,11 +68,22 @@ class Param:
     encoded: bool = False   # choices that are lists/mappings are offered to Optuna as JSON text
 
     def decode(self, value: Any) -> Any:
-        """A sampled value -> the config value (JSON choices parsed back)."""
+        """A sampled value as the config value (JSON-encoded choices parsed back).
+
+        Parameters
+        ----------
+        value : Any
+            What Optuna sampled.
+
+        Returns
+        -------
+        Any
+        """
         return json.loads(value) if self.encoded else value
 
-    def distribution(self):
-        """The Optuna distribution of this value."""
+    def distribution(self) -> Any:
+        """The Optuna distribution of this value (``FloatDistribution``, ``IntDistribution`` or
+        ``CategoricalDistribution``)."""
         from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
 
         if self.type == "float":
@@ -88,22 +105,50 @@ class SearchSpace:
     sampler: dict = field(default_factory=dict)
     pruner: dict = field(default_factory=dict)
     source: str = ""
+    objective: Objective = field(default_factory=Objective)
+    base: dict | None = None   # the config as read when the space was loaded (travels to workers)
 
     def distributions(self) -> dict:
         """{path: optuna distribution} for ``study.ask(...)``."""
         return {k: p.distribution() for k, p in self.params.items()}
 
     def decode(self, values: dict[str, Any]) -> dict[str, Any]:
-        """Sampled values (``trial.params``) -> config values."""
+        """Sampled values as config values.
+
+        Parameters
+        ----------
+        values : dict
+            ``trial.params`` ({path: sampled value}).
+
+        Returns
+        -------
+        dict
+            {path: config value}.
+        """
         return {k: self.params[k].decode(v) if k in self.params else v for k, v in values.items()}
 
     def base_config(self) -> dict:
-        """The config's YAML as a dict (a fresh copy)."""
-        return yaml.safe_load(config_path(self.config).read_text())
+        """The config's YAML as a dict (a fresh copy; read when the space was loaded, so a worker
+        on another machine needs no copy of the file)."""
+        if self.base is not None:
+            return copy.deepcopy(self.base)
+        return yaml.safe_load(config_file(self.config).read_text())
 
     def apply(self, values: dict[str, Any], robot: str | None = None) -> dict:
-        """The config with ``fixed`` and then the sampled ``values`` set (and ``robot`` for model
-        and data)."""
+        """The trial's config.
+
+        Parameters
+        ----------
+        values : dict
+            ``trial.params``; set after ``fixed``.
+        robot : str, optional
+            Set for the model and the data where their classes take a robot.
+
+        Returns
+        -------
+        dict
+            A fresh copy of the config with the values set.
+        """
         cfg = self.base_config()
         for path, value in {**self.fixed, **self.decode(values)}.items():
             set_path(cfg, path, value)
@@ -147,11 +192,64 @@ class SearchSpace:
         """A short hash of what the space varies and fixes (recorded in the study)."""
         spec = {"params": {k: vars(p) for k, p in sorted(self.params.items())},
                 "fixed": self.fixed, "seeds": list(self.seeds)}
+        if self.objective != Objective():   # studies of the default objective keep their digest
+            spec["objective"] = str(self.objective)
         return hashlib.sha256(json.dumps(spec, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
+def config_file(config: str) -> Path:
+    """The file of a config.
+
+    Parameters
+    ----------
+    config : str
+        A packaged Lightning config name (:func:`torchrc.training.config_path`), a packaged
+        echo-state task (``torchrc/configs/rc/<name>.yaml``, :mod:`torchrc.distributed.rc_task`)
+        or a YAML path.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    KeyError
+        An unknown name (naming the known ones).
+    FileNotFoundError
+        A YAML path that does not exist.
+    """
+    from torchrc.distributed.rc_task import RC_CONFIG_DIR
+
+    rc = RC_CONFIG_DIR / f"{config}.yaml"
+    if "/" not in str(config) and rc.is_file():
+        return rc
+    try:
+        return config_path(config)
+    except KeyError:
+        tasks = sorted(p.stem for p in RC_CONFIG_DIR.glob("*.yaml"))
+        raise KeyError(f"unknown config '{config}'; packaged configs are "
+                       f"{known_configs()}"
+                       f", echo-state tasks {tasks} (or pass a path to a .yaml file)") from None
+
+
 def space_path(config: str) -> Path:
-    """The packaged search space of a config name (``SPACE_DIR/<name>.yaml``)."""
+    """The packaged search space of a config.
+
+    Parameters
+    ----------
+    config : str
+        A config name or path (its stem names the space).
+
+    Returns
+    -------
+    Path
+        ``SPACE_DIR/<name>.yaml``.
+
+    Raises
+    ------
+    SearchSpaceError
+        No space ships for it.
+    """
     p = SPACE_DIR / f"{Path(str(config)).stem}.yaml"
     if not p.is_file():
         known = sorted(q.stem for q in SPACE_DIR.glob("*.yaml"))
@@ -165,7 +263,25 @@ def _parts(path: str) -> list:
 
 
 def get_path(cfg: dict, path: str) -> Any:
-    """``cfg[a][b][..]`` for the dotted ``path`` (numeric parts index lists)."""
+    """The value at a dotted path.
+
+    Parameters
+    ----------
+    cfg : dict
+        A parsed config.
+    path : str
+        ``a.b.c``; numeric parts index lists.
+
+    Returns
+    -------
+    Any
+        ``cfg[a][b][c]``.
+
+    Raises
+    ------
+    KeyError, IndexError, TypeError
+        The path is not in ``cfg``.
+    """
     node: Any = cfg
     for p in _parts(path):
         node = node[p]
@@ -173,8 +289,17 @@ def get_path(cfg: dict, path: str) -> Any:
 
 
 def set_path(cfg: dict, path: str, value: Any) -> None:
-    """Set ``cfg[a][b][..]`` for the dotted ``path`` (numeric parts index lists; missing
-    ``init_args`` keys are created)."""
+    """Set the value at a dotted path (missing mapping keys are created).
+
+    Parameters
+    ----------
+    cfg : dict
+        A parsed config, changed in place.
+    path : str
+        ``a.b.c``; numeric parts index lists.
+    value : Any
+        The new value.
+    """
     parts = _parts(path)
     node = cfg
     for p in parts[:-1]:
@@ -256,7 +381,18 @@ def _param(path: str, spec: Any, where: str) -> Param:
 
 
 def load_space(config: str, space: str | Path | None = None) -> SearchSpace:
-    """Read and check the search space of ``config`` (default: its packaged space).
+    """Read and check the search space of a config.
+
+    Parameters
+    ----------
+    config : str
+        Config name or YAML path (:func:`config_file`).
+    space : str or Path, optional
+        The space's YAML (default: the packaged one, :func:`space_path`).
+
+    Returns
+    -------
+    SearchSpace
 
     Raises
     ------
@@ -290,7 +426,7 @@ def load_space(config: str, space: str | Path | None = None) -> SearchSpace:
     fixed = raw.get("fixed") or {}
     if not isinstance(fixed, dict):
         raise SearchSpaceError(f"{where}: 'fixed:' must map paths to values")
-    cfg = yaml.safe_load(config_path(config).read_text())
+    cfg = yaml.safe_load(config_file(config).read_text())
     for key in list(fixed) + list(raw["params"]):
         _check_path(cfg, str(key), where)
     both = set(fixed) & set(raw["params"])
@@ -299,4 +435,6 @@ def load_space(config: str, space: str | Path | None = None) -> SearchSpace:
     params = {str(k): _param(str(k), v, where) for k, v in raw["params"].items()}
     return SearchSpace(config=str(config), params=params, fixed=copy.deepcopy(fixed),
                        seeds=tuple(seeds), sampler=dict(raw.get("sampler") or {}),
-                       pruner=dict(raw.get("pruner") or {}), source=where)
+                       pruner=dict(raw.get("pruner") or {}), source=where,
+                       objective=Objective.parse(raw.get("objective"), f"{where}: objective"),
+                       base=copy.deepcopy(cfg))

@@ -22,25 +22,29 @@ import socket
 import threading
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import yaml
 
-from torchrc.distributed.executor import RayExecutor
+from torchrc.distributed.executor import RayExecutor, SerialExecutor
 from torchrc.distributed.extra import require
+from torchrc.distributed.holdout import Objective
 from torchrc.distributed.objective import TrialJob, run_trial
+from torchrc.distributed.rc_task import is_rc_config
 from torchrc.distributed.space import SearchSpace, load_space
 from torchrc.distributed.storage import HEARTBEAT_S, default_storage, open_storage, safe_url
 from torchrc.errors import (
     RunInterrupted,
+    SearchSpaceError,
     StorageError,
     StudyMismatchError,
     TaskError,
     TorchrcWarning,
 )
 
-__all__ = ["TuneResult", "tune", "write_best_config", "MAX_CONSECUTIVE_ERRORS"]
+__all__ = ["TuneResult", "tune", "start_config", "write_best_config", "MAX_CONSECUTIVE_ERRORS"]
 
 #: trials in a row whose job raised (not a diverged training) before the search stops
 MAX_CONSECUTIVE_ERRORS = 3
@@ -60,12 +64,63 @@ class TuneResult:
     failed: int
     ran: int
     wall_s: float
+    objective: str = "holdout"
+    base: str = ""
 
 
 def _attrs(space: SearchSpace, robot: str) -> dict:
     cfg = space.base_config()
-    return {"torchrc_config": Path(space.config).stem, "torchrc_robot": str(robot),
-            "torchrc_model": cfg["model"]["class_path"], "torchrc_space": space.digest()}
+    rc = is_rc_config(cfg)
+    return {"torchrc_config": Path(space.config).stem, "torchrc_robot": "-" if rc else str(robot),
+            "torchrc_model": "torchrc.Reservoir" if rc else cfg["model"]["class_path"],
+            "torchrc_space": space.digest(), "torchrc_objective": _objective_name(space),
+            "torchrc_base": _base_name(space.config)}
+
+
+def start_config(config: str, robot: str, preset: bool = True) -> str:
+    """The config a study starts from.
+
+    Parameters
+    ----------
+    config : str
+        Config name or path.
+    robot : str
+        The study's robot.
+    preset : bool
+        Use the robot's preset where one ships (:func:`torchrc.configs.presets.resolve`).
+
+    Returns
+    -------
+    str
+        The preset's path, or ``config``.
+    """
+    from torchrc.configs.presets import resolve
+
+    return resolve(config, robot) if preset else str(config)
+
+
+def _objective_name(space: SearchSpace) -> str:
+    """What the study's values are: ``validation-nrmse`` (an echo-state task) or the IK
+    objective (``holdout``, ``offset-out[:...]``)."""
+    return "validation-nrmse" if is_rc_config(space.base_config()) else str(space.objective)
+
+
+def _score_text(space: SearchSpace, value: float) -> str:
+    """A trial's value in words, for the best config's header."""
+    if is_rc_config(space.base_config()):
+        return f"validation NRMSE {value:.6g} (the end of the training part)"
+    return f"tool-tip error {value * 1000:.3f} mm on the {space.objective.describe()}"
+
+
+def _base_name(config: str) -> str:
+    """The config a study starts from, as recorded: a packaged name, ``presets/<robot>/<name>``
+    or the path."""
+    from torchrc.configs.presets import PRESET_DIR
+
+    p = Path(str(config))
+    if p.suffix and p.resolve().parent.parent == PRESET_DIR.resolve():
+        return f"presets/{p.parent.name}/{p.stem}"
+    return str(config)
 
 
 def _check_study(study, space: SearchSpace, robot: str) -> None:
@@ -82,15 +137,44 @@ def _check_study(study, space: SearchSpace, robot: str) -> None:
                 f"({have.get('torchrc_model')}) on {have.get('torchrc_robot')}, not "
                 f"{want['torchrc_config']} ({want['torchrc_model']}) on {want['torchrc_robot']}; "
                 "choose another --study (its trials are kept)")
+    # a study from before objectives were selectable used the hold-out
+    if have.get("torchrc_objective", "holdout") != want["torchrc_objective"]:
+        raise StudyMismatchError(
+            f"study '{study.study_name}' scores trials by the {have.get('torchrc_objective', 'holdout')} "
+            f"objective, not {want['torchrc_objective']} (their values do not compare); choose "
+            "another --study (its trials are kept)")
+    if have.get("torchrc_base", want["torchrc_base"]) != want["torchrc_base"]:
+        warnings.warn(f"study '{study.study_name}' was started from {have['torchrc_base']}, now "
+                      f"{want['torchrc_base']} (the values it does not vary differ); continuing "
+                      "it", TorchrcWarning, stacklevel=3)
     if have.get("torchrc_space") != want["torchrc_space"]:
         warnings.warn(f"study '{study.study_name}' was started with another search space "
                       f"(digest {have.get('torchrc_space')}, now {want['torchrc_space']}); "
                       "continuing it", TorchrcWarning, stacklevel=3)
 
 
-def write_best_config(path: Path, space: SearchSpace, robot: str, study, storage_url: str) -> Path:
-    """The best trial's config -> ``path`` (YAML for ``torchrc fit --config``), written atomically;
-    the header names the study, its storage and the best hold-out score."""
+def write_best_config(path: Path, space: SearchSpace, robot: str, study: Any,
+                      storage_url: str) -> Path:
+    """Write the best trial's config as a YAML for ``torchrc fit --config`` (or a task config),
+    atomically; the header names the study, its storage, the best score and the varied values.
+
+    Parameters
+    ----------
+    path : Path
+        Where to write.
+    space : SearchSpace
+    robot : str
+        The study's robot.
+    study : optuna.Study
+        With at least one complete trial.
+    storage_url : str
+        The study's storage (its password is masked in the header).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     from torchrc.paper.outputs import atomic_write_text
 
     best = study.best_trial
@@ -98,9 +182,9 @@ def write_best_config(path: Path, space: SearchSpace, robot: str, study, storage
     n = sum(t.state.name in ("COMPLETE", "PRUNED") for t in study.get_trials(deepcopy=False))
     head = [f"# Tuned by `torchrc tune`: study '{study.study_name}' in {safe_url(storage_url)}",
             f"# (optuna-dashboard {safe_url(storage_url)}). Best of {n} finished trials: "
-            f"#{best.number}, hold-out tool-tip error {best.value * 1000:.3f} mm "
-            f"(seeds {list(space.seeds)}),",
-            f"# search space {Path(space.source).name} (digest {space.digest()}), robot {robot}.",
+            f"#{best.number}, {_score_text(space, best.value)} (seeds {list(space.seeds)}),",
+            f"# search space {Path(space.source).name} (digest {space.digest()})"
+            + ("." if is_rc_config(cfg) else f", robot {robot}."),
             "# Varied: " + ", ".join(f"{k}={v!r}" for k, v in space.decode(best.params).items())]
     return atomic_write_text(path, "\n".join(head) + "\n" + yaml.safe_dump(cfg, sort_keys=False))
 
@@ -115,28 +199,71 @@ def _counts(study) -> dict[str, int]:
 def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
          timeout: float | None = None, storage: str | None = None, study: str | None = None,
          workers: int | None = None, address: str | None = None, space: str | Path | None = None,
-         out: str | Path = "runs/tune", progress: bool = True, executor=None,
+         out: str | Path = "runs/tune", progress: bool = True,
+         executor: SerialExecutor | RayExecutor | None = None,
          sampler_seed: int | None = None, enqueue_default: bool = False,
-         threads: int | str | None = None) -> TuneResult:
+         threads: int | str | None = None,
+         objective: str | Objective | None = None, preset: bool = True) -> TuneResult:
     """Run (or continue) the study until it holds ``trials`` finished trials or ``timeout`` s pass.
 
     Parameters
     ----------
-    config : packaged config name or YAML path; its search space is ``configs/search/<name>.yaml``
-        unless ``space`` names another file.
-    robot : shipped robot name (set for the model and the data).
-    trials : finished (complete + pruned) trials the study should hold.
-    timeout : seconds after which no new trial starts (running ones finish).
-    storage : SQLAlchemy URL (default ``sqlite:///<out>/optuna.db``).
-    study : study name (default ``<config>-<robot>``).
-    workers, address : local Ray on ``workers`` cores (default all) or the cluster at ``address``.
-    out : folder of the default storage and of the best config ``<out>/<study>.yaml``.
-    executor : run trials here instead (e.g. :class:`~torchrc.distributed.executor.SerialExecutor`).
-    sampler_seed : seed of the TPE sampler (default: the space's ``sampler.seed``).
-    enqueue_default : a new study's first trial is the config's own values
-        (``study.enqueue_trial``; the trial has user attribute ``torchrc_default``).
-    threads : intra-op torch threads of each trial (:func:`torchrc.threads.intra_op_threads`;
-        default 1).
+    config : str
+        Packaged config name, echo-state task or YAML path; its search space is
+        ``configs/search/<name>.yaml`` unless ``space`` names another file.
+    robot : str
+        Shipped robot name (set for the model and the data; ignored by echo-state tasks).
+    trials : int
+        Finished (complete + pruned) trials the study should hold.
+    timeout : float, optional
+        Seconds after which no new trial starts (running ones finish).
+    storage : str, optional
+        SQLAlchemy URL (default ``sqlite:///<out>/optuna.db``).
+    study : str, optional
+        Study name (default ``<config>-<robot>``; an echo-state task: ``<config>``).
+    workers : int, optional
+        Local Ray on this many cores (default all).
+    address : str, optional
+        The Ray cluster to join.
+    space : str or Path, optional
+        The search space's YAML.
+    out : str or Path
+        Folder of the default storage and of the best config ``<out>/<study>.yaml``.
+    progress : bool
+        Show a progress bar.
+    executor : SerialExecutor or RayExecutor, optional
+        Run the trials here instead of a Ray started for this call.
+    sampler_seed : int, optional
+        Seed of the TPE sampler (default: the space's ``sampler.seed``).
+    enqueue_default : bool
+        A new study's first trial is the config's own values (``study.enqueue_trial``; the trial
+        has user attribute ``torchrc_default``).
+    threads : int or str, optional
+        Intra-op torch threads of each trial (:func:`torchrc.threads.intra_op_threads`; default 1).
+    objective : str or Objective, optional
+        The validation scheme (:meth:`~torchrc.distributed.holdout.Objective.parse`:
+        ``"holdout"``, ``"offset-out"``, ``"offset-out:x-off,z-off"``); default the space's
+        ``objective:`` (else holdout). A study keeps one objective.
+    preset : bool
+        A packaged ``config`` name starts from the robot's preset
+        (:func:`torchrc.configs.presets.resolve`) where one ships; False: the packaged config.
+
+    Returns
+    -------
+    TuneResult
+
+    Raises
+    ------
+    SearchSpaceError
+        A malformed space or objective.
+    StudyMismatchError
+        The study tunes another config, model, robot or objective (its trials are kept).
+    StorageError
+        The storage cannot be opened.
+    TaskError
+        Trials failed :data:`MAX_CONSECUTIVE_ERRORS` times in a row, or none completed.
+    RunInterrupted
+        SIGINT / SIGTERM (running trials marked failed, finished ones kept).
     """
     optuna = require("optuna", "torchrc tune")
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
@@ -144,7 +271,10 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
     if timeout is not None and not timeout > 0:
         raise ValueError(f"--timeout must be > 0 seconds, got {timeout!r}")
     t_start = time.perf_counter()
+    config = start_config(config, robot, preset)
     sp = load_space(config, space)
+    if objective is not None:
+        sp = replace(sp, objective=Objective.parse(objective, "--objective"))
     from torchrc.robot.description import shipped_robots
 
     if str(robot) not in shipped_robots() and not str(robot).endswith((".yaml", ".yml")):
@@ -153,7 +283,11 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
     out = Path(out)
     url = storage or default_storage(out)
     st = open_storage(url)
-    name = study or f"{Path(str(config)).stem}-{robot}"
+    rc = is_rc_config(sp.base_config())
+    if rc and sp.objective != Objective():
+        raise SearchSpaceError(f"{sp.source}: an echo-state task is scored by its validation "
+                               f"NRMSE; the objective '{sp.objective}' is for the IK models")
+    name = study or (Path(str(config)).stem if rc else f"{Path(str(config)).stem}-{robot}")
     opts = {"n_startup_trials": 10, **sp.sampler}
     if sampler_seed is not None:
         opts["seed"] = sampler_seed
@@ -255,7 +389,8 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
                         st.record_heartbeat(st.get_trial_id_from_study_id_trial_number(
                             study_id, trial.number))
                 if done and any(t.state.name == "COMPLETE" for t in s.get_trials(deepcopy=False)):
-                    bar.set_postfix(best_mm=f"{s.best_value * 1000:.3f}")
+                    bar.set_postfix(best=f"{s.best_value:.4g}" if rc else
+                                    f"{s.best_value * 1000:.3f} mm")
     except BaseException:
         # a signal or a failure: stop our in-flight trials (their Ray tasks are cancelled) and
         # mark them failed "interrupted"; every finished trial stays in the study
@@ -285,7 +420,8 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
                       best_params=sp.decode(s.best_params) if counts["COMPLETE"] else {},
                       best_config=best_path, complete=counts["COMPLETE"],
                       pruned=counts["PRUNED"], failed=counts["FAIL"], ran=ran,
-                      wall_s=time.perf_counter() - t_start)
+                      wall_s=time.perf_counter() - t_start, objective=_objective_name(sp),
+                      base=_base_name(sp.config))
 
 
 class _StopFlag:
