@@ -14,7 +14,7 @@ import torch
 
 from torchrc.optim.torch_internals import tensor_version
 from torchrc.reservoir.config import ACTIVATIONS
-from torchrc.reservoir.esn_kernel import run_kernel
+from torchrc.reservoir.esn_kernel import ensure_helpers, run_kernel
 from torchrc.reservoir.sparse import fixed_rows
 from torchrc.reservoir.state import ReservoirState, StepTrace
 
@@ -27,6 +27,7 @@ class GeneralPlan:
     """numpy views of one reservoir for :func:`~torchrc.reservoir.esn_kernel.run_kernel`."""
 
     def __init__(self, res) -> None:
+        ensure_helpers()  # the kernels' math intrinsics, before their first call
         O, K = res.n_outputs, res.n_networks
         w = res.weight.detach()
         rows = fixed_rows(w[:, O:])

@@ -17,13 +17,59 @@ cache folder), one specialisation per dtype.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from torchrc.jit import njit
+from torchrc.reservoir import vecmath
 
-__all__ = ["reservoir_update", "run_kernel"]
+__all__ = ["activate_", "ensure_helpers", "reservoir_update", "run_kernel"]
+
+
+# Intrinsics (torchrc.reservoir.vecmath), set by ensure_helpers() before the first compile.
+fma = vtanh_wide = vtanh_narrow = vexp_wide = vexp_narrow = libm_tanh = libm_exp = None
+
+
+def ensure_helpers() -> None:
+    """Make the math intrinsics the kernels call (before their first compile or cache load)."""
+    global fma, vtanh_wide, vtanh_narrow, vexp_wide, vexp_narrow, libm_tanh, libm_exp
+    if fma is None:
+        v = vecmath.intrinsics()
+        vtanh_wide, vtanh_narrow, vexp_wide, vexp_narrow = (
+            v.vtanh_wide, v.vtanh_narrow, v.vexp_wide, v.vexp_narrow)  # fmt: skip
+        libm_tanh, libm_exp, fma = v.tanh, v.exp, v.fma
+
+
+@njit
+def activate_(y, act) -> None:
+    """``y <- f(y)`` in place: 0 logistic ``1 / (1 + exp(-y))``, 1 ``tanh``, 2 identity; the
+    exponentials / tanh in vector lanes (:mod:`torchrc.reservoir.vecmath`)."""
+    if act == 2:
+        return
+    M = y.shape[0]
+    L = 32 // y.itemsize
+    one = y.dtype.type(1.0)
+    if act == 0:
+        for i in range(M):
+            y[i] = -y[i]
+    i = 0
+    while i + L <= M:
+        if act == 1:
+            vtanh_wide(y, i)
+        else:
+            vexp_wide(y, i)
+        i += L
+    if i + L // 2 <= M:
+        if act == 1:
+            vtanh_narrow(y, i)
+        else:
+            vexp_narrow(y, i)
+        i += L // 2
+    while i < M:
+        y[i] = libm_tanh(y[i]) if act == 1 else libm_exp(y[i])
+        i += 1
+    if act == 0:
+        for i in range(M):
+            y[i] = one / (one + y[i])
 
 
 @njit
@@ -33,28 +79,34 @@ def reservoir_update(z, zoff, row_ptr, col, val, base, gain, bias, leak, act, xr
     z (P,) the presynaptic vector ``[u_enc, y_O, y]``; the old activities are ``z[zoff:]``;
     CSR rows ``base ... base + M - 1`` (``row_ptr`` uint64, ``col`` uint32: unsigned indices
     spare numba's negative-index wraparound in the inner loop); gain, bias (M,) of this network.
+    A row sums in 4 fused multiply-add chains ``(a0 + a1) + (a2 + a3)`` (independent chains:
+    the gathers overlap instead of waiting on one add).
     """
     M = yn.shape[0]
     zero = z.dtype.type(0.0)
-    one = z.dtype.type(1.0)
     a = z.dtype.type(leak)
+    u1, u2, u3, u4 = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
     for i in range(M):
-        x = zero
-        for p in range(row_ptr[base + i], row_ptr[base + i + 1]):  # unsigned: no wraparound
-            x += val[p] * z[col[p]]
+        a0 = a1 = a2 = a3 = zero
+        p = row_ptr[base + i]
+        e = row_ptr[base + i + 1]
+        while p + u3 < e:
+            a0 = fma(val[p], z[col[p]], a0)
+            a1 = fma(val[p + u1], z[col[p + u1]], a1)
+            a2 = fma(val[p + u2], z[col[p + u2]], a2)
+            a3 = fma(val[p + u3], z[col[p + u3]], a3)
+            p += u4
+        while p < e:
+            a0 = fma(val[p], z[col[p]], a0)
+            p += u1
+        x = (a0 + a1) + (a2 + a3)
         xr[i] = x
-        v = gain[i] * x + bias[i]
-        if act == 0:
-            f = one / (one + math.exp(-v))
-        elif act == 1:
-            f = math.tanh(v)
-        else:
-            f = v
-        if leak == 1.0:
-            yn[i] = f
-        else:
+        yn[i] = fma(gain[i], x, bias[i])
+    activate_(yn, act)
+    if leak != 1.0:
+        for i in range(M):
             yo = z[zoff + i]
-            yn[i] = yo + a * (f - yo)
+            yn[i] = fma(a, yn[i] - yo, yo)
 
 
 @njit

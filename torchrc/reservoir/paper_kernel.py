@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from torchrc.jit import njit, numba
+from torchrc.jit import njit
+from torchrc.reservoir import vecmath
 
 __all__ = ["bpdc_kernel", "cycle_kernel", "ensure_compiled_helpers", "ip_kernel", "step_kernel"]
 
@@ -37,68 +38,8 @@ def ensure_compiled_helpers() -> None:
     global _bpdc_coef, _bpdc_apply, _ip_units
     if fma is not None:
         return
-    nb = numba()
-    intrinsic = nb.extending.intrinsic
-    from llvmlite import ir
-    from numba.core import cgutils
-
-    @intrinsic
-    def _fma(typingctx, a, b, c):
-        def codegen(context, builder, sig, args):
-            return builder.fma(*args)
-        return a(a, b, c), codegen
-
-    @intrinsic
-    def _exp(typingctx, x):  # the C library's expf / exp, as the C kernel called them
-        def codegen(context, builder, sig, args):
-            f32 = sig.args[0] == nb.float32
-            t = ir.FloatType() if f32 else ir.DoubleType()
-            fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(t, [t]),
-                                                "expf" if f32 else "exp")
-            return builder.call(fn, args)
-        return x(x), codegen
-
-    import llvmlite.binding as llb
-
-    try:
-        llb.load_library_permanently("libmvec.so.1")
-        with open("/proc/cpuinfo") as f:
-            mvec = " avx2" in f.read()
-    except (OSError, RuntimeError):
-        mvec = False
-
-    def make_vexp(wide: bool):
-        @intrinsic
-        def _vexp(typingctx, arr, start):  # arr[start : start + n] = exp(...) in place
-            def codegen(context, builder, sig, args):
-                f32 = sig.args[0].dtype == nb.float32
-                t = ir.FloatType() if f32 else ir.DoubleType()
-                n = (8 if f32 else 4) if wide else (4 if f32 else 2)
-                vt = ir.VectorType(t, n)
-                ary = context.make_array(sig.args[0])(context, builder, args[0])
-                ptr = builder.gep(ary.data, [args[1]])
-                vptr = builder.bitcast(ptr, vt.as_pointer())
-                v = builder.load(vptr, align=4)
-                if mvec:
-                    name = ("_ZGVdN%dv_" if wide else "_ZGVbN%dv_") % n + ("expf" if f32 else "exp")
-                    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(vt, [vt]),
-                                                        name)
-                    r = builder.call(fn, [v])
-                else:
-                    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(t, [t]),
-                                                        "expf" if f32 else "exp")
-                    r = v
-                    for lane in range(n):
-                        r = builder.insert_element(r, builder.call(
-                            fn, [builder.extract_element(v, ir.Constant(ir.IntType(32), lane))]),
-                            ir.Constant(ir.IntType(32), lane))
-                builder.store(r, vptr, align=4)
-                return context.get_dummy_value()
-            return nb.types.none(arr, start), codegen
-        return _vexp
-
-    fma, libm_exp = _fma, _exp
-    vexp_wide, vexp_narrow = make_vexp(True), make_vexp(False)
+    v = vecmath.intrinsics()
+    fma, libm_exp, vexp_wide, vexp_narrow = v.fma, v.exp, v.vexp_wide, v.vexp_narrow
     _dense_dot = njit(_dense_dot_py).compiled()
     _forward1 = njit(_forward1_py).compiled()
     _tiles = njit(_tiles_py).compiled()
