@@ -209,37 +209,38 @@ class BPDC(Optimizer):
         state["step"] = state.get("step", 0) + n_steps
         self._applied = trace
 
-    def _native(self, tr, group, weight) -> bool:
+    def _native(self, tr, group, weight):
         """The update in the native kernel (same rule, :func:`bpdc_update_`) when the step ran
-        there (``tr.result``) and the reservoir has a plan; False: use PyTorch ops."""
+        there (``tr.result``) and the reservoir has a plan. Returns the sum of the squared
+        errors of the step divided by their number (a 0-d array), or None: use PyTorch ops."""
         result = tr.result
         if result is None or len(group["params"]) > 1:
-            return False
+            return None
         res = self.reservoir
         plan = res.fused_plan()
         if plan is None or weight is not res.weight:
-            return False
+            return None
         key = (group["eps"], group.get("lr_scale"), plan.K)
         cols = self._columns.get(key)
         if cols is None:
             scale, eps = self.per_network()
             cols = self._columns[key] = (np.array(eps, dtype=np.float64),
                                          np.array(scale, dtype=np.float64))
-        e, e_prev = tr.err, tr.err_prev
+        e, e_prev = tr.err_arrays()
         use_prev = e_prev is not None and res.has_output_feedback
-        version = tensor_version(weight)
-        finite = plan.bpdc(result, e.contiguous(), e_prev.contiguous() if use_prev else None,
-                           use_prev, float(group["lr"]), *cols)  # fmt: skip
-        res.outputs_updated(version)
+        # the kernel writes rows :O through numpy (no version bump): the plan's layout of the
+        # fixed rows stays valid, nothing to tell the reservoir
+        finite, sq = plan.bpdc(result, e, e_prev if use_prev else None, use_prev,
+                               float(group["lr"]), *cols)  # fmt: skip
         if not finite:
             self.check_finite(f"update {self.state[weight]['step']} (reservoir step {tr.index})")
-        return True
+        return np.array(sq / e.size, dtype=e.dtype)  # 0-d: mean(e**2) in the weights' dtype
 
     def update(self, return_loss: bool = False):
         """The update itself: what :meth:`step` runs, minus the closure and Optimizer hooks."""
         res = self.reservoir
         tr = res.last_step
-        if tr is None or tr.err is None:
+        if tr is None or not tr.has_err():
             raise RuntimeError(
                 "BPDC.step() needs a reservoir step with a target: "
                 "call reservoir.step(u, target=d) first"
@@ -251,9 +252,10 @@ class BPDC(Optimizer):
             raise RuntimeError("BPDC.step() called twice for the same reservoir step")
         self._applied = tr
         state["step"] = state.get("step", 0) + 1
+        loss = self._native(tr, group, weight)
+        if loss is not None:
+            return torch.from_numpy(loss) if return_loss else None
         with torch.no_grad():
-            if self._native(tr, group, weight):
-                return tr.err.square().mean() if return_loss else None
             return self._torch_update(tr, group, weight, state, return_loss)
 
     def _torch_update(self, tr, group, weight, state, return_loss: bool):

@@ -24,7 +24,8 @@ from torchrc.reservoir import native
 from torchrc.reservoir.sparse import fixed_rows
 from torchrc.reservoir.state import ReservoirState, StepTrace, row_major
 
-__all__ = ["PLAN_TENSORS", "PlanCache", "kernel_step", "run_sequence"]
+__all__ = ["PLAN_TENSORS", "PlanCache", "kernel_step", "public_step", "record_kernel_step",
+           "run_sequence"]
 
 #: Tensors the compiled kernel points into (assigning one of them drops the plan).
 PLAN_TENSORS = frozenset({"weight", "gain", "bias", "mask", "input_centre", "input_scale",
@@ -102,19 +103,46 @@ class PlanCache:
 def kernel_step(st: ReservoirState, plan, u_enc, target, encode: bool, check: bool):
     """One kernel step of the state ``st`` (updated, trace recorded); returns x_O(k+1) (K, B, O).
 
-    Raises ValueError (state untouched) if ``check`` and the input has NaN/inf.
+    Raises ValueError (state untouched) if ``check`` and the input has NaN/inf, or if the target
+    has NaN/inf.
     """
-    out, result = plan.step(
-        u_enc.contiguous(), encode, check, row_major(st.x_out), st.result or row_major(st.y_res),
-        torch.get_num_threads(),
+    prev = st.result
+    d = None if target is None else target.detach().numpy()
+    code, result = plan.step_np(
+        u_enc.detach().numpy(), encode, check, None if prev else row_major(st.x_out),
+        prev or row_major(st.y_res), d, torch.get_num_threads(),
     )  # fmt: skip
-    if result is None:
-        raise ValueError("u contains NaN or inf")
-    err = None if target is None else out - target
+    if code:
+        raise ValueError(f"{'u' if code == 1 else 'target'} contains NaN or inf")
+    record_kernel_step(st, result)
+    return result.out
+
+
+def public_step(st: ReservoirState, plan, u: torch.Tensor, target, stacked: bool):
+    """The public per-sample step (``Reservoir.step``) of one unbatched sample in the kernel.
+
+    u (R,), target (O,) or None: CPU tensors of the plan's dtype (the caller checked type,
+    dtype, device and shape); the NaN/inf checks run in the kernel. The state must have batch 1.
+    Returns x_O(k+1) in the public shape, ``(O,)`` or, stacked, ``(K, O)``. Raises ValueError
+    (state untouched) for NaN/inf in u or the target.
+    """
+    prev = st.result
+    code, result = plan.step_np(
+        u.numpy(), True, True, None if prev else row_major(st.x_out), prev or row_major(st.y_res),
+        None if target is None else target.numpy(), torch.get_num_threads() if plan.K > 1 else 1,
+    )  # fmt: skip
+    if code:
+        raise ValueError(f"{'u' if code == 1 else 'target'} contains NaN or inf")
+    record_kernel_step(st, result)
+    o = result.out_np
+    return torch.from_numpy(o[:, 0] if stacked else o[0, 0])
+
+
+def record_kernel_step(st: ReservoirState, result) -> None:
+    """Make the kernel step ``result`` the state of ``st`` and its last-step trace."""
     st.index += 1
-    st.trace = StepTrace(None, out, None, None, err, st.err, st.index, result)
-    st.x_out, st.err, st.result = out, err, result
-    return out
+    st.trace = StepTrace(None, None, None, None, None, st.error_source(), st.index, result)
+    st.set_kernel(result)
 
 
 def run_sequence(st: ReservoirState, plan, u: torch.Tensor) -> torch.Tensor:

@@ -86,16 +86,28 @@ def _run(fn, args, K: int, threads: int) -> None:
 
 
 class Result:
-    """The buffer ``(K, B, P + 2M) = [z | x_res | y_res]`` of one :meth:`Plan.step`.
+    """One :meth:`Plan.step`: the buffer ``arr (K, B, P + 2M) = [z | x_res | y_res]``, the new
+    outputs ``out_np (K, B, O)`` and, for a step with targets, the errors ``err_np (K, B, O)``
+    (``out - d``; else None), all numpy.
 
-    ``z``, ``x_res``, ``y_res`` are views made on first access (a step that nobody inspects makes
-    none); the next step reads ``y_res`` from it.
+    The tensors ``z``, ``x_res``, ``y_res`` (views of ``arr``), ``out`` and ``err`` are made on
+    first access (a step that nobody inspects makes none); the next step reads ``y_res`` and
+    ``out`` straight from the arrays, the learning rules read ``arr`` and ``err_np``.
     """
 
-    __slots__ = ("M", "P", "_views", "buf")
+    __slots__ = ("M", "P", "_buf", "_err", "_out", "_views", "arr", "err_np", "out_np")
 
-    def __init__(self, buf: torch.Tensor, P: int, M: int) -> None:
-        self.buf, self.P, self.M, self._views = buf, P, M, None
+    def __init__(self, arr: np.ndarray, out_np: np.ndarray, err_np: np.ndarray | None, P: int,
+                 M: int) -> None:  # fmt: skip
+        self.arr, self.out_np, self.err_np, self.P, self.M = arr, out_np, err_np, P, M
+        self._buf = self._out = self._err = self._views = None
+
+    @property
+    def buf(self) -> torch.Tensor:
+        """``arr`` as a tensor (shares memory)."""
+        if self._buf is None:
+            self._buf = torch.from_numpy(self.arr)
+        return self._buf
 
     def _split(self):
         if self._views is None:
@@ -113,6 +125,20 @@ class Result:
     @property
     def y_res(self) -> torch.Tensor:
         return self._split()[2]
+
+    @property
+    def out(self) -> torch.Tensor:
+        """The new outputs ``x_O(k+1)`` (K, B, O) (shares memory with ``out_np``)."""
+        if self._out is None:
+            self._out = torch.from_numpy(self.out_np)
+        return self._out
+
+    @property
+    def err(self) -> torch.Tensor | None:
+        """``e(k+1) = out - d`` (K, B, O) (shares memory with ``err_np``), None without targets."""
+        if self._err is None and self.err_np is not None:
+            self._err = torch.from_numpy(self.err_np)
+        return self._err
 
 
 class Plan:
@@ -134,6 +160,7 @@ class Plan:
         K, N, P = weight.shape
         O = m_out.shape[1]
         self.lib, self.K, self.R, self.O, self.M, self.P = lib, K, n_inputs, O, N - O, P
+        self.dtype = weight.dtype
         self._keep = (weight, m_out, pm, rows, gain, bias, centre, scale)
         self.w = weight.detach().numpy()
         self.m_out, self.pm = m_out.numpy(), pm.numpy()
@@ -146,52 +173,83 @@ class Plan:
         self._none = (np.zeros((1, 1), dt), np.zeros(1), np.zeros((1, 1, 1), dt))
         self._entries: dict = {}
 
-    def step(self, u, encode: bool, check: bool, x_out, y_res, threads: int = 1):
+    def step(self, u, encode: bool, check: bool, x_out, y_res, threads: int = 1, target=None):
         """One step of K networks x B states.
 
-        u (B, R) shared or (K, B, R); encoded unless ``encode``; ``check``: refuse NaN/inf
-        inputs. x_out (K, B, O): the state; y_res: a (K, B, M) tensor or the :class:`Result` of
-        the previous step. Returns ``(out (K, B, O), Result)``, or ``(None, None)`` if ``check``
-        found NaN/inf (nothing written).
+        u (B, R) shared or (K, B, R) tensor; encoded unless ``encode``; ``check``: refuse
+        NaN/inf inputs. x_out (K, B, O) tensor: the state; y_res: a (K, B, M) tensor, or the
+        :class:`Result` of the previous step (its outputs and activities are then the state,
+        ``x_out`` is not read); target: (B, O) or (K, B, O) tensor, or None. Returns
+        ``(out (K, B, O), Result)``, or ``(None, None)`` if ``check`` found NaN/inf in u
+        (nothing written); ValueError for NaN/inf in the target.
         """
-        uu = u.detach().numpy()
-        if check and not np.isfinite(uu).all():
+        d = None if target is None else target.detach().numpy()
+        code, result = self.step_np(u.detach().numpy(), encode, check, x_out, y_res, d, threads)
+        if code == 1:
             return None, None
-        K, B = x_out.shape[:2]
-        out = x_out.new_empty(K, B, self.O)
-        buf = x_out.new_empty(K, B, self.P + 2 * self.M)
-        if isinstance(y_res, Result):  # read y_res straight from the previous step's buffer
-            y, y_off = y_res.buf.numpy(), self.P + self.M
+        if code == 2:
+            raise ValueError("target contains NaN or inf")
+        return result.out, result
+
+    def step_np(self, uu: np.ndarray, encode: bool, check: bool, x_out, y_res, d, threads: int
+                ) -> tuple[int, Result | None]:  # fmt: skip
+        """:meth:`step` on numpy inputs: uu (B, R) or (K, B, R), d (B, O), (K, B, O) or None.
+        Returns ``(0, Result)``, or ``(1, None)`` / ``(2, None)`` when ``check`` found NaN/inf
+        in uu / d is not finite (nothing written)."""
+        if isinstance(y_res, Result):  # read the state straight from the previous step's arrays
+            y, y_off, xo = y_res.arr, self.P + self.M, y_res.out_np
+            K, B = xo.shape[:2]
         else:
-            y, y_off = y_res.numpy(), 0
-        xo = x_out.numpy()
+            y, y_off, xo = y_res.numpy(), 0, x_out.numpy()
+            K, B = x_out.shape[:2]
+        if uu.ndim < 3:
+            uu = uu.reshape((1,) * (3 - uu.ndim) + uu.shape)
+        has_d = d is not None
+        dt = self.w.dtype
+        if has_d:
+            d = d.reshape((1,) * (3 - d.ndim) + d.shape) if d.ndim < 3 else d
+            if d.dtype != dt:
+                d = d.astype(dt)
+        out = np.empty((K, B, self.O), dtype=dt)
+        arr = np.empty((K, B, self.P + 2 * self.M), dtype=dt)
+        err = np.empty((K, B, self.O), dtype=dt) if has_d else None
+        no = self._none[2]
         args = (self.w, self.row_ptr, self.col, self.val, self.gain, self.bias, self.centre,
-                self.scale, uu if uu.ndim == 3 else uu[None], bool(encode), xo, y, y_off,
-                out.numpy(), buf.numpy(), self.lanes)  # fmt: skip
+                self.scale, uu, bool(encode), bool(check), xo, y, y_off, out, arr,
+                d if has_d else no, has_d, err if has_d else no, self.lanes)  # fmt: skip
         if threads <= 1 or K == 1:
-            key = (xo.flags.c_contiguous, y.flags.c_contiguous, uu.flags.c_contiguous)
+            key = (xo.flags.c_contiguous, y.flags.c_contiguous, uu.flags.c_contiguous,
+                   d.flags.c_contiguous if has_d else True)  # fmt: skip
             entry = self._entries.get(key)
             if entry is None:  # compiled entry point: no type dispatch per call
                 entry = self._entries[key] = self.lib.step_kernel.entry(*args, 0, K)
-            entry(*args, 0, K)
-        else:
-            _run(self.lib.step_kernel, args, K, threads)
-        return out, Result(buf, self.P, self.M)
+            code = entry(*args, 0, K)
+            if code:
+                return code, None
+        else:  # threads: check first, so that nothing is written on bad input
+            if check and not np.isfinite(uu).all():
+                return 1, None
+            if has_d and not np.isfinite(d).all():
+                return 2, None
+            _run(self.lib.step_kernel, args[:10] + (False,) + args[11:], K, threads)
+        return 0, Result(arr, out, err, self.P, self.M)
 
-    def bpdc(self, result: Result, err, err_prev, use_prev: bool, lr: float, eps, scale) -> bool:
+    def bpdc(self, result: Result, err: np.ndarray, err_prev, use_prev: bool, lr: float, eps,
+             scale) -> tuple[bool, float]:  # fmt: skip
         """One BPDC update of the output rows from the kernel step ``result`` (mean over its B
-        states): err, err_prev (K, B, O) (err_prev used when ``use_prev``); eps, scale (K,)
-        float64 numpy. Returns whether the updated rows are finite."""
+        states): err, err_prev (K, B, O) numpy of the plan's dtype (err_prev used when
+        ``use_prev``); eps, scale (K,) float64 numpy. Returns ``(finite, sq)``: whether the
+        updated rows are finite, and the sum of the squared errors (float64)."""
         ep = err_prev if use_prev else err
-        args = (self.w, self.m_out, self.pm, result.buf.numpy(), self.P, err.numpy(), ep.numpy(),
-                use_prev, self.R, lr, eps, scale, self.lanes)  # fmt: skip
+        args = (self.w, self.m_out, self.pm, result.arr, self.P, err, ep, use_prev, self.R, lr,
+                eps, scale, self.lanes)  # fmt: skip
         return self._entry(self.lib.bpdc_kernel, args)(*args)
 
     def ip(self, result: Result, lr: float, hyper, bounds) -> bool:
         """One IP update of gain and bias from the kernel step ``result`` (mean over its B
         states); hyper (K, 4) float64 numpy [lr scale, h, c, 1/mu]; bounds (a_min, a_max,
         b_max). Returns whether gain and bias are finite."""
-        args = (self.gain, self.bias, result.buf.numpy(), self.P, lr, hyper, *bounds)
+        args = (self.gain, self.bias, result.arr, self.P, lr, hyper, *bounds)
         return self._entry(self.lib.ip_kernel, args)(*args)
 
     def _entry(self, kernel, args):

@@ -27,14 +27,14 @@ __all__ = ["bpdc_kernel", "cycle_kernel", "ensure_compiled_helpers", "ip_kernel"
 # Helpers called from the kernels: numba dispatchers made by ensure_compiled_helpers() (numba is
 # imported only then), from the plain functions below.
 fma = libm_exp = vexp_wide = vexp_narrow = None
-_dense_dot = _forward1 = _tiles = _clip = _sigmoid_of_negated = None
+_dense_dot = _forward1 = _tiles = _steps = _all_finite = _clip = _sigmoid_of_negated = None
 _bpdc_coef = _bpdc_apply = _ip_units = None
 
 
 def ensure_compiled_helpers() -> None:
     """Make the ``fma`` intrinsic and the helper dispatchers (before the first kernel call)."""
     global fma, libm_exp, vexp_wide, vexp_narrow
-    global _dense_dot, _forward1, _tiles, _clip, _sigmoid_of_negated
+    global _dense_dot, _forward1, _tiles, _steps, _all_finite, _clip, _sigmoid_of_negated
     global _bpdc_coef, _bpdc_apply, _ip_units
     if fma is not None:
         return
@@ -43,6 +43,8 @@ def ensure_compiled_helpers() -> None:
     _dense_dot = njit(_dense_dot_py).compiled()
     _forward1 = njit(_forward1_py).compiled()
     _tiles = njit(_tiles_py).compiled()
+    _steps = njit(_steps_py).compiled()
+    _all_finite = njit(_all_finite_py).compiled()
     _clip = njit(_clip_py).compiled()
     _sigmoid_of_negated = njit(_sigmoid_of_negated_py).compiled()
     _bpdc_coef = njit(_bpdc_coef_py).compiled()
@@ -131,12 +133,21 @@ def _forward1_py(w, k, z, out, xr, yr, row_ptr, col, val, gain, bias, O, M, P, l
 
 
 @njit(nogil=True)
-def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_src, y_off,
-                out, buf, lanes_like, k0, k1):  # fmt: skip
+def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, check, x_out, y_src,
+                y_off, out, buf, d, has_d, err, lanes_like, k0, k1):  # fmt: skip
     """One step of networks k0..k1-1 x B states (``rc_step``): u (Ku, B, R) (Ku = 1: shared),
     state x_out (K, B, O), y_res = y_src[:, :, y_off:y_off + M] (a state tensor, or the previous
-    step's buf); out (K, B, O); buf (K, B, P + 2M) = [z | xr | yr].
-    ``lanes_like``: a (32 / itemsize,) array of the dtype (the lane count)."""
+    step's buf); out (K, B, O); buf (K, B, P + 2M) = [z | xr | yr]; with ``has_d`` the error
+    ``err = out - d`` (K, B, O) of the targets d (Kd, B, O) (Kd = 1: shared), else err is not
+    written.
+    ``lanes_like``: a (32 / itemsize,) array of the dtype (the lane count).
+
+    Returns 0, or (with ``check``, before anything is written) 1 if u holds NaN/inf, 2 if d does.
+    """
+    if check and not _all_finite(u):
+        return 1
+    if has_d and not _all_finite(d):
+        return 2
     lanes = np.zeros_like(lanes_like)
     K, B, O = x_out.shape
     M = gain.shape[1]
@@ -146,7 +157,25 @@ def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_ou
     if B >= VL:
         _tiles(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_src, y_off, out,
                buf, VL, k0, k1)  # fmt: skip
-        return
+    else:
+        _steps(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_src, y_off,
+               out, buf, lanes, k0, k1)  # fmt: skip
+    if has_d:
+        for k in range(k0, k1):
+            kd = k if d.shape[0] > 1 else 0
+            for b in range(B):
+                for i in range(O):
+                    err[k, b, i] = out[k, b, i] - d[kd, b, i]
+    return 0
+
+
+def _steps_py(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_src, y_off,
+              out, buf, lanes, k0, k1):  # fmt: skip
+    """The per-state route (B < VL) of :func:`step_kernel`."""
+    K, B, O = x_out.shape
+    M = gain.shape[1]
+    R = u.shape[2]
+    P = R + O + M
     for k in range(k0, k1):
         ku = k if u.shape[0] > 1 else 0
         for b in range(B):
@@ -159,6 +188,16 @@ def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_ou
                 zs[R + O + i] = y_src[k, b, y_off + i]
             _forward1(w, k, zs, out[k, b], zs[P: P + M], zs[P + M:], row_ptr, col, val, gain,
                       bias, O, M, P, lanes)  # fmt: skip
+
+
+def _all_finite_py(a):
+    """Whether every element of the 3-d array ``a`` is finite (any layout, no copy)."""
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            for q in range(a.shape[2]):
+                if not np.isfinite(a[i, j, q]):
+                    return False
+    return True
 
 
 def _tiles_py(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_src, y_off, out, buf,
@@ -309,7 +348,8 @@ def bpdc_kernel(w, m_out, pm, buf, P, err, e_prev, use_prev, R, lr, eps, scale, 
     """One BPDC update (:func:`torchrc.optim.bpdc.bpdc_update_`, the mean over the B states)
     of the output rows of every network from a kernel step: z = buf[k, b, :P] (the step's
     :class:`~torchrc.reservoir.native.Result`), err, e_prev (K, B, O); eps, scale (K,) float64.
-    Returns whether the updated rows are finite."""
+    Returns ``(finite, sq)``: whether the updated rows are finite, and the sum of the squared
+    errors ``sum(err**2)`` (float64, in index order; the loss is ``sq / err.size``)."""
     K, B, O = err.shape
     dt = w.dtype
     lanes = np.zeros_like(lanes_like)
@@ -317,7 +357,11 @@ def bpdc_kernel(w, m_out, pm, buf, P, err, e_prev, use_prev, R, lr, eps, scale, 
     vf = lanes.shape[0]
     n_fb = (O // vf) * vf + (vf // 2 if O % vf >= vf // 2 else 0)
     finite = True
+    sq = 0.0
     for k in range(K):
+        for b in range(B):
+            for i in range(O):
+                sq += np.float64(err[k, b, i]) * np.float64(err[k, b, i])
         alpha = dt.type(-(lr * scale[k]) / B)
         for b in range(B):
             _bpdc_coef(w, k, buf[k, b, :P], err[k, b], e_prev[k, b], use_prev, pm, R, O, P,
@@ -328,7 +372,7 @@ def bpdc_kernel(w, m_out, pm, buf, P, err, e_prev, use_prev, R, lr, eps, scale, 
             for j in range(P):
                 if not np.isfinite(w[k, i, j]):
                     finite = False
-    return finite
+    return finite, sq
 
 
 @njit(nogil=True)

@@ -12,7 +12,7 @@ import torch
 
 from torchrc.data.inputs import as_inputs
 from torchrc.optim.torch_internals import tensor_version
-from torchrc.reservoir import signals
+from torchrc.reservoir import fast, signals
 
 __all__ = ["ReservoirRuns"]
 
@@ -51,6 +51,9 @@ class ReservoirRuns:
             Output activations ``x_1..O(k+1)``. Starts from a random state (:meth:`reset_state`)
             if none exists.
         """
+        out = self._step_lane(u, target)
+        if out is not None:
+            return out
         u = self._signal(u, "u", self.n_inputs, 3, finite=False)  # advance checks
         K, stacked = self.n_networks, self.stacked
         batch = signals.batch_of(u, "u", u.ndim, stacked, K)
@@ -64,6 +67,29 @@ class ReservoirRuns:
         self._ensure_state(batch)
         out = self.advance(u if u.ndim > 1 else u.unsqueeze(0), target, encode=True, check=True)
         return signals.public_shape(out, u.ndim == 1, stacked)
+
+    def _step_lane(self, u, target):
+        """:meth:`step` of one unbatched sample straight in the kernel (same result), or None
+        when it does not apply: u (R,) and target (O,) or None, CPU tensors of the module's
+        dtype without grad, an existing batch-1 state, the paper form with a kernel plan."""
+        if type(u) is not torch.Tensor or u.ndim != 1 or u.requires_grad or not u.is_cpu:
+            return None
+        if target is not None and (type(target) is not torch.Tensor or target.ndim != 1
+                                   or target.requires_grad or not target.is_cpu):  # fmt: skip
+            return None
+        plan = self.fused_plan()
+        if plan is None or u.dtype is not plan.dtype or u.shape[0] != plan.R:
+            return None
+        if target is not None and (target.dtype is not plan.dtype or target.shape[0] != plan.O):
+            return None
+        st = self.state
+        r = st.result
+        if r is not None:
+            if r.out_np.shape[1] != 1:
+                return None
+        elif st.x_out is None or st.x_out.shape[1] != 1:
+            return None
+        return fast.public_step(st, plan, u, target, self.stacked)
 
     def record_target(self, target) -> None:
         """Give the last step its desired output after the fact: ``e(k+1) = q_hat(k+1) - d``.

@@ -19,49 +19,84 @@ class ReservoirState:
     x_out : (K, B, O) or None
         Output activations ``x_O(k) = q_hat(k)`` (linear neurons: also their activity).
     x_res, y_res : (K, B, M) or None
-        Reservoir net inputs ``x(k)`` and activities ``f(x(k))``, eq. (4). After a step of the
-        compiled kernel they are views of its result buffer, made on first access (``result``, a
-        :class:`torchrc.reservoir.native.Result`; the next kernel step reads ``y_res`` straight
-        from it, so a step makes no views it does not need).
+        Reservoir net inputs ``x(k)`` and activities ``f(x(k))``, eq. (4).
     err : (K, B, O) or None
         ``e(k) = x_O(k) - d(k)`` of the last step with a target.
+    result : torchrc.reservoir.native.Result or None
+        After a step of the compiled kernel: its result arrays, which then hold ``x_out``,
+        ``x_res``, ``y_res`` and ``err`` (the tensors are made on first access; the next kernel
+        step reads the arrays, so a step makes no tensors nobody asked for). Assigning any of
+        the four attributes turns the state back into plain tensors.
     trace : StepTrace or None
         What the last step recorded (``Reservoir.last_step``).
     index : int
         Running step counter (for diagnostics; monotonic).
     """
 
-    __slots__ = ("_x_res", "_y_res", "err", "index", "result", "trace", "x_out")
+    __slots__ = ("_err", "_x_out", "_x_res", "_y_res", "index", "result", "trace")
 
     def __init__(self) -> None:
-        self.x_out = self._x_res = self._y_res = self.err = self.trace = self.result = None
+        self._x_out = self._x_res = self._y_res = self._err = self.trace = self.result = None
         self.index = 0
 
     def _materialise(self) -> None:
-        if self.result is not None:
-            self._x_res, self._y_res, self.result = self.result.x_res, self.result.y_res, None
+        r = self.result
+        if r is not None:
+            self._x_out, self._x_res, self._y_res, self._err = r.out, r.x_res, r.y_res, r.err
+            self.result = None
 
     @property
-    def x_res(self):
+    def x_out(self) -> torch.Tensor | None:
+        return self._x_out if self.result is None else self.result.out
+
+    @x_out.setter
+    def x_out(self, value: torch.Tensor | None) -> None:
+        self._materialise()
+        self._x_out = value
+
+    @property
+    def x_res(self) -> torch.Tensor | None:
         return self._x_res if self.result is None else self.result.x_res
 
     @x_res.setter
-    def x_res(self, value) -> None:
+    def x_res(self, value: torch.Tensor | None) -> None:
         self._materialise()
         self._x_res = value
 
     @property
-    def y_res(self):
+    def y_res(self) -> torch.Tensor | None:
         return self._y_res if self.result is None else self.result.y_res
 
     @y_res.setter
-    def y_res(self, value) -> None:
+    def y_res(self, value: torch.Tensor | None) -> None:
         self._materialise()
         self._y_res = value
 
+    @property
+    def err(self) -> torch.Tensor | None:
+        return self._err if self.result is None else self.result.err
+
+    @err.setter
+    def err(self, value: torch.Tensor | None) -> None:
+        self._materialise()
+        self._err = value
+
+    def error_source(self):
+        """``e(k)`` as the next step's trace keeps it: the kernel :class:`Result` holding it
+        (its tensor made only if somebody reads ``err_prev``), a tensor, or None."""
+        r = self.result
+        if r is None:
+            return self._err
+        return r if r.err_np is not None else None
+
     def set_torch(self, out, x_res, y_res, err) -> None:
         """Record a PyTorch step's new state (drops any kernel result buffer)."""
-        self.x_out, self.err, self.result, self._x_res, self._y_res = out, err, None, x_res, y_res
+        self._x_out, self._err, self.result, self._x_res, self._y_res = out, err, None, x_res, y_res
+
+    def set_kernel(self, result) -> None:
+        """Record a kernel step's new state: its :class:`~torchrc.reservoir.native.Result`."""
+        self.result = result
+        self._x_out = self._x_res = self._y_res = self._err = None
 
 
 class StepTrace:
@@ -89,19 +124,23 @@ class StepTrace:
     index : int
         running step counter of the module (for diagnostics).
 
-    ``pre``, ``x_res`` and ``y_res`` of a compiled-kernel step are views of its result buffer,
-    made on first access.
+    ``pre``, ``out``, ``x_res``, ``y_res``, ``err`` and ``err_prev`` of a compiled-kernel step
+    are tensors on its result arrays, made on first access.
     """
 
-    __slots__ = ("_pre", "_result", "_x_res", "_y_res", "err", "err_prev", "index", "out")
+    __slots__ = ("_err", "_err_prev", "_out", "_pre", "_result", "_x_res", "_y_res", "index")
 
     def __init__(self, pre, out, x_res, y_res, err, err_prev, index: int, result=None) -> None:
-        self._pre, self.out, self._x_res, self._y_res = pre, out, x_res, y_res
-        self.err, self.err_prev, self.index, self._result = err, err_prev, index, result
+        self._pre, self._out, self._x_res, self._y_res = pre, out, x_res, y_res
+        self._err, self._err_prev, self.index, self._result = err, err_prev, index, result
 
     @property
     def pre(self) -> torch.Tensor:
         return self._pre if self._result is None else self._result.z
+
+    @property
+    def out(self) -> torch.Tensor:
+        return self._out if self._result is None else self._result.out
 
     @property
     def x_res(self) -> torch.Tensor:
@@ -110,6 +149,36 @@ class StepTrace:
     @property
     def y_res(self) -> torch.Tensor:
         return self._y_res if self._result is None else self._result.y_res
+
+    @property
+    def err(self) -> torch.Tensor | None:
+        if self._err is None and self._result is not None:
+            return self._result.err
+        return self._err
+
+    @err.setter
+    def err(self, value: torch.Tensor | None) -> None:
+        self._err = value
+
+    @property
+    def err_prev(self) -> torch.Tensor | None:
+        e = self._err_prev
+        return e if e is None or isinstance(e, torch.Tensor) else e.err
+
+    def has_err(self) -> bool:
+        """Whether the step has a target (``err`` is not None), without making a tensor."""
+        return self._err is not None or (self._result is not None and
+                                         self._result.err_np is not None)
+
+    def err_arrays(self):
+        """``(err, err_prev)`` as C-contiguous numpy arrays (K, B, O) (``err_prev`` None when
+        there is none): what the native learning rules read. Only for a kernel step on CPU."""
+        e = self._err
+        e = self._result.err_np if e is None else e.contiguous().numpy()
+        p = self._err_prev
+        if p is not None:
+            p = p.contiguous().numpy() if isinstance(p, torch.Tensor) else p.err_np
+        return e, p
 
     @property
     def result(self):
