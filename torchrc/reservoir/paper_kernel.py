@@ -149,10 +149,7 @@ def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, chec
     if has_d and not _all_finite(d):
         return 2
     lanes = np.zeros_like(lanes_like)
-    K, B, O = x_out.shape
-    M = gain.shape[1]
-    R = u.shape[2]
-    P = R + O + M
+    B, O = x_out.shape[1], x_out.shape[2]
     VL = 64 // w.itemsize
     if B >= VL:
         _tiles(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_src, y_off, out,
