@@ -88,7 +88,10 @@ class OnlineTrainer:
         self.steps = 0
 
     def _fill(self, v, buf: np.ndarray, name: str) -> None:
-        a = v.detach().numpy() if isinstance(v, torch.Tensor) else np.asarray(v, dtype=buf.dtype)
+        if type(v) is torch.Tensor and v.is_cpu:
+            a = v.detach().numpy() if v.requires_grad else v.numpy()
+        else:
+            a = np.asarray(v.detach().cpu() if isinstance(v, torch.Tensor) else v, dtype=buf.dtype)
         if a.shape != buf.shape:
             a = a.reshape(-1) if a.size == buf.size else a
             if a.shape != buf.shape:
