@@ -100,6 +100,25 @@ def test_native_run_matches_torch_reference(act, leak, readout, feedback, batch)
     torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, F64])
+@pytest.mark.parametrize("act,leak", [("tanh", 1.0), ("logistic", 0.3)])
+def test_batched_run_equals_single_runs_bitwise(act, leak, dtype):
+    # B sequences stepped together (one pass over the weights per step) give each sequence
+    # exactly the numbers of its own B = 1 run
+    kw = dict(activation=act, leak_rate=leak, bias=0.3, readout_inputs=True)
+    net = torchrc.Reservoir(2, 2, 30, seed=3, dtype=dtype, **kw)
+    with torch.no_grad():
+        net.weight[:, :2] = torch.randn(1, 2, net.weight.shape[2], dtype=dtype) * 0.1
+        net.weight.mul_(net.mask)
+    u = torch.randn(25, 3, 2, dtype=dtype)
+    states = net.run(u, reset=True)
+    out = net.last_step.out.clone()
+    for b in range(3):
+        s = net.run(u[:, b], reset=True)
+        assert torch.equal(s, states[:, b])
+        assert torch.equal(net.last_step.out[0, 0], out[0, b])
+
+
 def test_run_states_are_the_equations_by_hand():
     net = torchrc.Reservoir(1, 1, 10, leak_rate=0.5, bias=0.2, seed=2, dtype=F64)
     u = torch.tensor([[0.3], [-0.1], [0.7]], dtype=F64)
