@@ -22,8 +22,7 @@ import numpy as np
 from torchrc.jit import njit
 from torchrc.reservoir import vecmath
 
-__all__ = ["activate_", "ensure_helpers", "reservoir_update", "rows_batched", "run_batched",
-           "run_kernel"]
+__all__ = ["activate_", "ensure_helpers", "reservoir_update", "run_kernel"]
 
 
 # Intrinsics (torchrc.reservoir.vecmath), set by ensure_helpers() before the first compile.
@@ -119,15 +118,10 @@ def run_kernel(u, closed_from, centre, scale, row_ptr, col, val, w_out, out_bias
     (K, B, M): the state, updated; states (T, K, B, M) / outs (T, K, B, O): every step's
     reservoir activities and outputs (a leading size 0 records none); z_last (K, B, P), x_last
     (K, B, M): the last step's readout input z' and net input x. ``out_bias`` (K, O) (zeros
-    without a readout bias). ``B > 1`` states run in :func:`run_batched` (one pass over the
-    weights per step for all of them; the same sums, bitwise).
+    without a readout bias).
     """
     T, Bu, R = u.shape
     K, B, O = x_out.shape
-    if B > 1:
-        run_batched(u, closed_from, centre, scale, row_ptr, col, val, w_out, out_bias, gain, bias,
-                    leak, act, readout_after, x_out, y_res, states, outs, z_last, x_last)
-        return
     M = y_res.shape[2]
     P = R + O + M
     rec_s = states.shape[0] > 0
@@ -179,114 +173,3 @@ def run_kernel(u, closed_from, centre, scale, row_ptr, col, val, w_out, out_bias
                 x_out[k, b, i] = z[R + i]
             for i in range(M):
                 y_res[k, b, i] = z[R + O + i]
-
-
-@njit
-def rows_batched(Z, row_ptr, col, val, base, acc, XR) -> None:
-    """``XR[i, b] = sum_p val_p Z[col_p, b]`` for CSR rows ``base ... base + M - 1`` and every
-    state b at once: each weight is read once for all B states, the sums are those of
-    :func:`reservoir_update` (4 fused multiply-add chains, ``(a0 + a1) + (a2 + a3)``).
-
-    Z (P, B) the presynaptic vectors as columns; acc (4, B) scratch; XR (M, B).
-    """
-    M, B = XR.shape
-    u1, u2, u3, u4 = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
-    for i in range(M):
-        for q in range(4):
-            for b in range(B):
-                acc[q, b] = 0.0
-        p = row_ptr[base + i]
-        e = row_ptr[base + i + 1]
-        a0, a1, a2, a3 = acc[0], acc[1], acc[2], acc[3]
-        while p + u3 < e:
-            v0, v1, v2, v3 = val[p], val[p + u1], val[p + u2], val[p + u3]
-            z0, z1, z2, z3 = Z[col[p]], Z[col[p + u1]], Z[col[p + u2]], Z[col[p + u3]]
-            for b in range(B):
-                a0[b] = fma(v0, z0[b], a0[b])
-                a1[b] = fma(v1, z1[b], a1[b])
-                a2[b] = fma(v2, z2[b], a2[b])
-                a3[b] = fma(v3, z3[b], a3[b])
-            p += u4
-        while p < e:
-            v0 = val[p]
-            z0 = Z[col[p]]
-            for b in range(B):
-                a0[b] = fma(v0, z0[b], a0[b])
-            p += u1
-        for b in range(B):
-            XR[i, b] = (a0[b] + a1[b]) + (a2[b] + a3[b])
-
-
-@njit
-def run_batched(u, closed_from, centre, scale, row_ptr, col, val, w_out, out_bias, gain, bias,
-                leak, act, readout_after, x_out, y_res, states, outs, z_last, x_last):  # fmt: skip
-    """:func:`run_kernel` for B states stepped together (arguments as there): per step the
-    presynaptic vectors of all B states are the columns of ``Z (P, B)``, so each fixed weight
-    is read once per step (:func:`rows_batched`); every state's numbers are those of a B = 1
-    run (the same operations in the same order)."""
-    T, Bu, R = u.shape
-    K, B, O = x_out.shape
-    M = y_res.shape[2]
-    P = R + O + M
-    dt = x_out.dtype
-    rec_s = states.shape[0] > 0
-    rec_o = outs.shape[0] > 0
-    a = dt.type(leak)
-    Z = np.empty((P, B), dtype=dt)
-    XR = np.empty((M, B), dtype=dt)
-    YN = np.empty((B, M), dtype=dt)
-    acc = np.empty((4, B), dtype=dt)
-    o = np.empty((B, O), dtype=dt)
-    for k in range(K):
-        for b in range(B):
-            for i in range(O):
-                Z[R + i, b] = x_out[k, b, i]
-            for i in range(M):
-                Z[R + O + i, b] = y_res[k, b, i]
-        for t in range(T):
-            for b in range(B):
-                bu = b if Bu > 1 else 0
-                if t >= closed_from and t > 0:
-                    for r in range(R):
-                        Z[r, b] = (o[b, r] - centre[r]) / scale[r]
-                else:
-                    for r in range(R):
-                        Z[r, b] = (u[t, bu, r] - centre[r]) / scale[r]
-            rows_batched(Z, row_ptr, col, val, k * M, acc, XR)
-            for b in range(B):
-                yn = YN[b]
-                for i in range(M):
-                    yn[i] = fma(gain[k, i], XR[i, b], bias[k, i])
-                activate_(yn, act)
-                if leak != 1.0:
-                    for i in range(M):
-                        yo = Z[R + O + i, b]
-                        yn[i] = fma(a, yn[i] - yo, yo)
-                if readout_after:
-                    for i in range(M):
-                        Z[R + O + i, b] = yn[i]
-                for i in range(O):
-                    s = dt.type(0.0)
-                    for j in range(P):
-                        s += w_out[k, i, j] * Z[j, b]
-                    o[b, i] = s + out_bias[k, i]
-                if t == T - 1:
-                    for j in range(P):
-                        z_last[k, b, j] = Z[j, b]
-                    for i in range(M):
-                        x_last[k, b, i] = XR[i, b]
-                for i in range(O):
-                    Z[R + i, b] = o[b, i]
-                for i in range(M):
-                    Z[R + O + i, b] = yn[i]
-                if rec_s:
-                    for i in range(M):
-                        states[t, k, b, i] = yn[i]
-                if rec_o:
-                    for i in range(O):
-                        outs[t, k, b, i] = o[b, i]
-        for b in range(B):
-            for i in range(O):
-                x_out[k, b, i] = Z[R + i, b]
-            for i in range(M):
-                y_res[k, b, i] = Z[R + O + i, b]
