@@ -32,14 +32,6 @@ PENDING = {
     "torchrc.distributed.executor.RayExecutor.submit",
     "torchrc.distributed.executor.RayExecutor.wait",
     "torchrc.distributed.executor.RayExecutor.result",
-    "torchrc.readouts.base.Readout.fitted",
-    "torchrc.readouts.base.Readout.fit",
-    "torchrc.readouts.base.Readout.partial_fit",
-    "torchrc.reservoir.state.ReservoirState.x_res",
-    "torchrc.reservoir.state.ReservoirState.y_res",
-    "torchrc.reservoir.state.StepTrace.pre",
-    "torchrc.reservoir.state.StepTrace.x_res",
-    "torchrc.reservoir.state.StepTrace.y_res",
 }
 
 #: Modules whose public functions and methods are fully annotated (every parameter and the
@@ -65,6 +57,22 @@ STRICT = [
     "torchrc.robot.metrics",
     "torchrc.robot.settings",
     "torchrc.robot.tree",
+    "torchrc.reservoir.state",
+    "torchrc.readouts.base",
+    "torchrc.readouts.ridge",
+    "torchrc.readouts.rls",
+    "torchrc.readouts.lms",
+    "torchrc.readouts.online",
+    "torchrc.readouts.kernels",
+    "torchrc.metrics",
+    "torchrc.datasets",
+    "torchrc.rc.checks",
+    "torchrc.rc.fit",
+    "torchrc.rc.online",
+    "torchrc.rc.saving",
+    "torchrc.rc.export",
+    "torchrc.rc.progress",
+    "torchrc.rc.online_kernel",
 ]
 
 

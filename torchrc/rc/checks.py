@@ -6,15 +6,33 @@ import numpy as np
 import torch
 
 from torchrc.errors import DataError
+from torchrc.types import TensorLike
 
 __all__ = ["as_series", "check_washout"]
 
 
-def as_series(v, name: str, width: int | None = None) -> torch.Tensor:
+def as_series(v: TensorLike, name: str, width: int | None = None) -> torch.Tensor:
     """``v`` as a float64 tensor ``(T, W)`` (a ``(T,)`` series becomes ``(T, 1)``).
 
-    Raises DataError for a non-numeric value, another number of dimensions, a width other than
-    ``width``, an empty series or NaN/inf (with the first bad step).
+    Parameters
+    ----------
+    v : (T,) or (T, W)
+        A series (tensor, array or nested sequence).
+    name : str
+        Its name in error messages.
+    width : int, optional
+        The required ``W``.
+
+    Returns
+    -------
+    torch.Tensor
+        (T, W) float64.
+
+    Raises
+    ------
+    DataError
+        A non-numeric value, another number of dimensions, a width other than ``width``, an
+        empty series or NaN/inf (with the first bad step).
     """
     try:
         t = torch.as_tensor(v.detach() if isinstance(v, torch.Tensor) else np.asarray(v),
@@ -37,8 +55,28 @@ def as_series(v, name: str, width: int | None = None) -> torch.Tensor:
     return t
 
 
-def check_washout(washout, length: int, name: str = "washout") -> int:
-    """``washout`` as an int in ``[0, length)``; DataError otherwise."""
+def check_washout(washout: int, length: int, name: str = "washout") -> int:
+    """``washout`` as an int in ``[0, length)``.
+
+    Parameters
+    ----------
+    washout : int
+        Steps to drop.
+    length : int
+        Length of the series.
+    name : str
+        Its name in error messages.
+
+    Returns
+    -------
+    int
+        ``washout``.
+
+    Raises
+    ------
+    DataError
+        Not an int, negative, or ``>= length``.
+    """
     if isinstance(washout, bool) or not isinstance(washout, (int, np.integer)) or washout < 0:
         raise DataError(f"{name} must be an int >= 0, got {washout!r}")
     if washout >= length:

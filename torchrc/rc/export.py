@@ -21,12 +21,16 @@ loads), ``pt2`` (``torch.export.save``) and ``onnx`` (``torch.onnx.export(dynamo
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 from torch import nn
 
 from torchrc.atomic import atomic_path
 from torchrc.graph import FORMATS, write_step_graph
+
+if TYPE_CHECKING:
+    from torchrc.reservoir.network import Reservoir
 
 __all__ = ["ESNStep", "export_esn_step"]
 
@@ -35,7 +39,7 @@ __all__ = ["ESNStep", "export_esn_step"]
 class ESNStep(nn.Module):
     """One step of a single general-form :class:`torchrc.Reservoir` (module docstring)."""
 
-    def __init__(self, net) -> None:
+    def __init__(self, net: Reservoir) -> None:
         super().__init__()
         if net.stacked:
             raise ValueError("export needs a single network (Reservoir.select(k) picks one)")
@@ -72,11 +76,29 @@ class ESNStep(nn.Module):
         return y, torch.cat([y, x_new])
 
 
-def export_esn_step(net, out: str | Path, fmt: str = "torchscript") -> Path:
-    """Write the step of ``net`` (module docstring) to ``out``; returns the path.
+def export_esn_step(net: Reservoir, out: str | Path, fmt: str = "torchscript") -> Path:
+    """Write the step of ``net`` (module docstring) to ``out``.
 
-    ValueError for an unknown format or a network that is not a single echo-state one;
-    FileNotFoundError when ``out``'s folder does not exist.
+    Parameters
+    ----------
+    net : torchrc.Reservoir
+        A single echo-state network (``readout="after"``).
+    out : str or Path
+        The file to write (its folder must exist).
+    fmt : str
+        "torchscript", "pt2" or "onnx".
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    ValueError
+        An unknown format or a network that is not a single echo-state one.
+    FileNotFoundError
+        ``out``'s folder does not exist.
     """
     if fmt not in FORMATS:
         raise ValueError(f"format must be one of {FORMATS}, got {fmt!r}")

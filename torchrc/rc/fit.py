@@ -16,22 +16,47 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 
 from torchrc.errors import DataError
 from torchrc.rc.checks import as_series, check_washout
 from torchrc.rc.progress import Progress
+from torchrc.types import TensorLike
+
+if TYPE_CHECKING:
+    from torchrc.readouts.base import Readout
+    from torchrc.reservoir.network import Reservoir
 
 __all__ = ["collect", "fit", "predict"]
 
 
 @torch.no_grad()
-def collect(net, u, *, reset: bool = False, chunk: int = 5000, progress: bool | None = None,
-            log_dir: str | Path | None = None) -> torch.Tensor:  # fmt: skip
-    """The readout features ``(T, F)`` of the raw inputs ``u (T, R)`` (see the module docstring).
+def collect(net: Reservoir, u: TensorLike, *, reset: bool = False, chunk: int = 5000,
+            progress: bool | None = None, log_dir: str | Path | None = None
+            ) -> torch.Tensor:  # fmt: skip
+    """The readout features of a raw input series (see the module docstring).
 
-    ``reset``: start from ``net.reset_state()`` (else continue the current state; zeros if none).
+    Parameters
+    ----------
+    net : torchrc.Reservoir
+        A single general-form reservoir.
+    u : (T, R) or (T,)
+        Raw inputs.
+    reset : bool
+        Start from ``net.reset_state()`` (else continue the current state; zeros if none).
+    chunk : int
+        Steps per native run (the state continues between runs; paces the progress bar).
+    progress : bool, optional
+        Show a tqdm bar (default: for long series only).
+    log_dir : str or Path, optional
+        TensorBoard folder (unused here; the signature of :func:`fit`).
+
+    Returns
+    -------
+    torch.Tensor
+        (T, F) features: ``[u_enc, x]`` with ``readout_inputs=True``, else ``x``.
     """
     u = as_series(u, "u", net.n_inputs)
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
@@ -48,8 +73,9 @@ def collect(net, u, *, reset: bool = False, chunk: int = 5000, progress: bool | 
     return torch.cat(parts)
 
 
-def fit(net, u, y, readout=None, *, washout: int = 0, reset: bool = True, chunk: int = 5000,
-        progress: bool | None = None, log_dir: str | Path | None = None):  # fmt: skip
+def fit(net: Reservoir, u: TensorLike, y: TensorLike, readout: Readout | None = None, *,
+        washout: int = 0, reset: bool = True, chunk: int = 5000, progress: bool | None = None,
+        log_dir: str | Path | None = None) -> Readout:  # fmt: skip
     """Fit ``readout`` (default ``Ridge(1e-6)``) on the states of ``u`` against ``y``, install it.
 
     Parameters
@@ -57,8 +83,9 @@ def fit(net, u, y, readout=None, *, washout: int = 0, reset: bool = True, chunk:
     net : torchrc.Reservoir
         A single (unstacked) general-form reservoir with ``readout="after"``.
     u : (T, R) or (T,)
-        Raw inputs; ``y`` (T, O) or (T,) the targets (row ``t`` is what the output after
-        input ``u[t]`` should be).
+        Raw inputs.
+    y : (T, O) or (T,)
+        The targets (row ``t`` is what the output after input ``u[t]`` should be).
     readout : torchrc.readouts.Readout, optional
         Any readout (an online one makes one pass).
     washout : int
@@ -94,9 +121,23 @@ def fit(net, u, y, readout=None, *, washout: int = 0, reset: bool = True, chunk:
 
 
 @torch.no_grad()
-def predict(net, u, *, reset: bool = False) -> torch.Tensor:
-    """The installed readout's outputs ``(T, O)`` for raw inputs ``u (T, R)`` (one native run;
-    the state continues unless ``reset``)."""
+def predict(net: Reservoir, u: TensorLike, *, reset: bool = False) -> torch.Tensor:
+    """The installed readout's outputs for a raw input series (one native run).
+
+    Parameters
+    ----------
+    net : torchrc.Reservoir
+        A reservoir with a readout (``rc.fit``, ``set_readout`` or an online rule).
+    u : (T, R) or (T,)
+        Raw inputs.
+    reset : bool
+        Start from ``net.reset_state()`` instead of continuing the state.
+
+    Returns
+    -------
+    torch.Tensor
+        (T, O) outputs.
+    """
     u = as_series(u, "u", net.n_inputs)
     if reset:
         net.reset_state()

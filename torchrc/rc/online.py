@@ -21,6 +21,7 @@ MSE every ``log_every`` steps to TensorBoard.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -30,6 +31,10 @@ from torchrc.rc.checks import as_series, check_washout
 from torchrc.rc.online_kernel import online_run, online_step
 from torchrc.rc.progress import Progress
 from torchrc.readouts.online import OnlineReadout
+from torchrc.types import TensorLike
+
+if TYPE_CHECKING:
+    from torchrc.reservoir.network import Reservoir
 
 __all__ = ["OnlineTrainer"]
 
@@ -46,7 +51,7 @@ class OnlineTrainer:
         Fresh or already trained (then its width must match).
     """
 
-    def __init__(self, net, readout: OnlineReadout) -> None:
+    def __init__(self, net: Reservoir, readout: OnlineReadout) -> None:
         if not isinstance(readout, OnlineReadout):
             raise ReadoutError(f"OnlineTrainer needs an online readout (RLS, LMS, BPDC), got "
                                f"{type(readout).__name__}")
@@ -98,11 +103,26 @@ class OnlineTrainer:
                 raise DataError(f"{name} must have shape {buf.shape}, got {a.shape}")
         buf[:] = a
 
-    def step(self, u, d) -> torch.Tensor:
-        """One sample: drive the reservoir with ``u (R,)``, update the readout towards ``d (O,)``.
+    def step(self, u: TensorLike, d: TensorLike) -> torch.Tensor:
+        """One sample: drive the reservoir with ``u``, update the readout towards ``d``.
 
-        Returns the a-priori prediction ``y = d - e`` ``(O,)`` (a buffer overwritten by the next
-        step: clone it to keep it). DataError (nothing changed) for NaN/inf or a wrong shape.
+        Parameters
+        ----------
+        u : (R,)
+            Raw input.
+        d : (O,)
+            Desired output after this input.
+
+        Returns
+        -------
+        torch.Tensor
+            The a-priori prediction ``y = d - e`` ``(O,)`` (a buffer overwritten by the next
+            step: clone it to keep it).
+
+        Raises
+        ------
+        DataError
+            NaN/inf or a wrong shape (nothing changed).
         """
         self._fill(u, self._u, "u")
         self._fill(d, self._d, "d")
@@ -113,11 +133,35 @@ class OnlineTrainer:
         self.steps += 1
         return self.prediction
 
-    def run(self, u, y, *, washout: int = 0, epochs: int = 1, chunk: int = 1000,
-            progress: bool | None = None, log_dir: str | Path | None = None,
+    def run(self, u: TensorLike, y: TensorLike, *, washout: int = 0, epochs: int = 1,
+            chunk: int = 1000, progress: bool | None = None, log_dir: str | Path | None = None,
             log_every: int = 1000) -> OnlineReadout:  # fmt: skip
         """Train on a whole series from the current state: the washout once, then ``epochs``
-        passes over ``u[washout:]``, each from the state after the washout. Returns the readout.
+        passes over ``u[washout:]``, each from the state after the washout.
+
+        Parameters
+        ----------
+        u : (T, R) or (T,)
+            Raw inputs.
+        y : (T, O) or (T,)
+            Targets.
+        washout : int
+            Initial steps that only drive the reservoir (once).
+        epochs : int
+            Passes over ``u[washout:]``.
+        chunk : int
+            Steps per native call (paces the bar and the log).
+        progress : bool, optional
+            Show a tqdm bar (default: long runs only).
+        log_dir : str or Path, optional
+            TensorBoard folder.
+        log_every : int
+            Steps per logged point.
+
+        Returns
+        -------
+        OnlineReadout
+            The readout.
 
         ``log_dir``: TensorBoard scalar ``online/mse`` (a-priori, mean over ``log_every`` steps).
         """

@@ -34,14 +34,33 @@ class Progress:
             self.writer = SummaryWriter(str(log_dir))
 
     def update(self, n: int) -> None:
+        """Advance the bar.
+
+        Parameters
+        ----------
+        n : int
+            Steps done since the last call.
+        """
         if self.bar is not None:
             self.bar.update(n)
 
     def scalar(self, tag: str, value: float, step: int) -> None:
+        """Log a TensorBoard scalar (when a ``log_dir`` was given).
+
+        Parameters
+        ----------
+        tag : str
+            Its name.
+        value : float
+            Its value.
+        step : int
+            The global step.
+        """
         if self.writer is not None:
             self.writer.add_scalar(tag, float(value), step)
 
     def close(self) -> None:
+        """Close the bar and flush and close the writer."""
         if self.bar is not None:
             self.bar.close()
         if self.writer is not None:

@@ -19,11 +19,16 @@ atomic (:func:`torchrc.atomic.atomic_path`).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 
 from torchrc.atomic import atomic_path
 from torchrc.errors import CheckpointError
+
+if TYPE_CHECKING:
+    from torchrc.reservoir.network import Reservoir
+    from torchrc.types import Device
 
 __all__ = ["FORMAT", "load", "save"]
 
@@ -44,8 +49,21 @@ def _init_args(net) -> dict:
     return args
 
 
-def save(net, path: str | Path) -> Path:
-    """Write ``net`` (a :class:`torchrc.Reservoir`, single or stacked) to ``path``; returns it."""
+def save(net: Reservoir, path: str | Path) -> Path:
+    """Write a reservoir, its readout and its exact state to one file.
+
+    Parameters
+    ----------
+    net : torchrc.Reservoir
+        Single or stacked.
+    path : str or Path
+        The file (written atomically).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     st = net.state
     state = None
     if st.x_out is not None:  # activations x = [x_O, x_M] and the activities y_M, exactly
@@ -60,10 +78,25 @@ def save(net, path: str | Path) -> Path:
     return path
 
 
-def load(path: str | Path, *, device=None):
+def load(path: str | Path, *, device: Device | None = None) -> Reservoir:
     """The :class:`torchrc.Reservoir` saved by :func:`save` (read with ``weights_only=True``).
 
-    CheckpointError for a file of another format.
+    Parameters
+    ----------
+    path : str or Path
+        A file written by :func:`save`.
+    device : torch.device or str, optional
+        Move the network there.
+
+    Returns
+    -------
+    torchrc.Reservoir
+        With its weights, readout and state.
+
+    Raises
+    ------
+    CheckpointError
+        A file of another format.
     """
     from torchrc.reservoir import Reservoir
 

@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from torchrc.errors import ReadoutError
+from torchrc.types import TensorLike
 
 __all__ = ["Readout", "as_rows"]
 
@@ -27,10 +28,29 @@ def _tensor(v, name: str) -> torch.Tensor:
                            ) from exc
 
 
-def as_rows(states, targets, washout: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+def as_rows(states: TensorLike, targets: TensorLike, washout: int = 0
+            ) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
     """States and targets as rows ``(n, F)``, ``(n, O)`` after dropping ``washout`` steps.
 
-    Raises ReadoutError for mismatched shapes, ``washout >= T`` or NaN/inf.
+    Parameters
+    ----------
+    states : (T, F) or (T, B, F)
+        Reservoir states (time first).
+    targets : (T, O), (T, B, O), or (T,) / (T, B) for one output
+        Desired outputs, aligned with ``states``.
+    washout : int
+        Steps dropped at the start of every sequence (>= 0, < T).
+
+    Returns
+    -------
+    x : (n, F) tensor
+    y : (n, O) tensor
+        ``n = (T - washout) * B`` rows.
+
+    Raises
+    ------
+    ReadoutError
+        Mismatched shapes, a bad or too long ``washout``, NaN/inf in either.
     """
     x, y = _tensor(states, "states"), _tensor(targets, "targets")
     if isinstance(washout, bool) or not isinstance(washout, (int, np.integer)) or washout < 0:
@@ -73,6 +93,7 @@ class Readout(nn.Module):
 
     @property
     def fitted(self) -> bool:
+        """Whether the readout has parameters (after the first ``fit`` / ``partial_fit``)."""
         return self.weight is not None
 
     def _init(self, n_features: int, n_outputs: int) -> None:
@@ -83,8 +104,8 @@ class Readout(nn.Module):
             raise ReadoutError(f"this readout maps {self.weight.shape[1]} features to "
                                f"{self.weight.shape[0]} outputs, got {n_features} -> {n_outputs}")
 
-    def forward(self, states) -> torch.Tensor:
-        """``states (..., F) -> (..., O)``: ``x W^T + b``."""
+    def forward(self, states: TensorLike) -> torch.Tensor:
+        """``states (..., F) -> (..., O)``: ``x W^T + b`` (in the states' dtype)."""
         if self.weight is None:
             raise ReadoutError("readout is not fitted: call fit() or partial_fit() first")
         x = _tensor(states, "states")
@@ -96,8 +117,40 @@ class Readout(nn.Module):
             y = y + self.bias
         return y.to(x.dtype) if x.is_floating_point() else y
 
-    def fit(self, states, targets, washout: int = 0) -> Readout:  # pragma: no cover - abstract
+    def fit(self, states: TensorLike, targets: TensorLike,
+            washout: int = 0) -> Readout:  # pragma: no cover - abstract
+        """Fit on a whole series (what was learnt before is dropped).
+
+        Parameters
+        ----------
+        states : (T, F) or (T, B, F)
+            Reservoir states, time first.
+        targets : (T, O) or (T, B, O)
+            Desired outputs.
+        washout : int
+            Steps dropped at the start of every sequence.
+
+        Returns
+        -------
+        Readout
+            ``self``, fitted.
+        """
         raise NotImplementedError
 
-    def partial_fit(self, states, targets) -> Readout:  # pragma: no cover - abstract
+    def partial_fit(self, states: TensorLike,
+                    targets: TensorLike) -> Readout:  # pragma: no cover - abstract
+        """Learn from more data, keeping what was learnt before.
+
+        Parameters
+        ----------
+        states : (F,), (n, F) or (T, B, F)
+            Reservoir states.
+        targets : like ``states`` with ``O`` for ``F``
+            Desired outputs.
+
+        Returns
+        -------
+        Readout
+            ``self``, updated.
+        """
         raise NotImplementedError

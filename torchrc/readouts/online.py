@@ -15,6 +15,7 @@ import torch
 from torchrc.errors import ReadoutError
 from torchrc.readouts.base import Readout, as_rows
 from torchrc.readouts.kernels import readout_update
+from torchrc.types import TensorLike
 
 __all__ = ["OnlineReadout"]
 
@@ -34,8 +35,20 @@ class OnlineReadout(Readout):
         self._x = self._e = None
 
     def prepare(self, n_features: int, n_outputs: int) -> None:
-        """Create the weights (zeros) and buffers for ``n_features -> n_outputs`` (once; a later
-        call with other sizes raises ReadoutError)."""
+        """Create the weights (zeros) and buffers, once.
+
+        Parameters
+        ----------
+        n_features : int
+            ``F``, the width of a state row.
+        n_outputs : int
+            ``O``.
+
+        Raises
+        ------
+        ReadoutError
+            A later call with other sizes.
+        """
         if self.w_aug is None:
             F1 = n_features + int(self.use_bias)
             self.w_aug = torch.zeros(n_outputs, F1, dtype=self.dtype)
@@ -75,10 +88,20 @@ class OnlineReadout(Readout):
         readout_update(*args)
 
     @torch.no_grad()
-    def partial_fit(self, states, targets) -> OnlineReadout:
-        """Update on one row ``states (F,)``, ``targets (O,)`` (or rows ``(n, F)``, in order).
+    def partial_fit(self, states: TensorLike, targets: TensorLike) -> OnlineReadout:
+        """Update on one row, or on rows in order.
 
-        Returns self; :attr:`error` holds ``d - y`` of the last row before its update.
+        Parameters
+        ----------
+        states : (F,) or (n, F)
+            State rows.
+        targets : (O,) or (n, O)
+            Desired outputs.
+
+        Returns
+        -------
+        OnlineReadout
+            ``self``; :attr:`error` holds ``d - y`` of the last row before its update.
         """
         if isinstance(states, torch.Tensor) and states.ndim == 1:
             x = states.detach().to(self.dtype).numpy()
@@ -97,9 +120,26 @@ class OnlineReadout(Readout):
             self._row(x[t], d[t], args)
         return self
 
-    def fit(self, states, targets, washout: int = 0, epochs: int = 1) -> OnlineReadout:
-        """Online passes over ``states``/``targets`` after ``washout`` (``epochs`` of them, each
-        sequence in time order). Returns self."""
+    def fit(self, states: TensorLike, targets: TensorLike, washout: int = 0,
+            epochs: int = 1) -> OnlineReadout:  # fmt: skip
+        """Online passes over a series (each sequence in time order).
+
+        Parameters
+        ----------
+        states : (T, F) or (T, B, F)
+            Reservoir states, time first.
+        targets : (T, O) or (T, B, O)
+            Desired outputs.
+        washout : int
+            Steps dropped at the start of every sequence.
+        epochs : int
+            Passes over the data (>= 1).
+
+        Returns
+        -------
+        OnlineReadout
+            ``self``, updated.
+        """
         if epochs < 1:
             raise ReadoutError(f"epochs must be >= 1, got {epochs}")
         x, d = as_rows(states, targets, washout)

@@ -20,6 +20,7 @@ import torch
 
 from torchrc.errors import ReadoutError
 from torchrc.readouts.base import Readout, as_rows
+from torchrc.types import TensorLike
 
 __all__ = ["Ridge"]
 
@@ -94,17 +95,51 @@ class Ridge(Readout):
         if self.use_bias:
             self.bias = (self.my - self.weight @ self.mx).contiguous()
 
-    def fit(self, states, targets, washout: int = 0) -> Ridge:
-        """Fit on ``states (T, F)``/``(T, B, F)`` and ``targets`` after ``washout`` steps
-        (drops anything accumulated before). Returns self."""
+    def fit(self, states: TensorLike, targets: TensorLike, washout: int = 0) -> Ridge:
+        """Fit on a series, dropping anything accumulated before.
+
+        Parameters
+        ----------
+        states : (T, F) or (T, B, F)
+            Reservoir states, time first.
+        targets : (T, O) or (T, B, O)
+            Desired outputs.
+        washout : int
+            Steps dropped at the start of every sequence.
+
+        Returns
+        -------
+        Ridge
+            ``self``, fitted.
+
+        Raises
+        ------
+        ReadoutError
+            Bad shapes, NaN/inf, ``washout >= T``, a singular problem.
+        """
         x, y = as_rows(states, targets, washout)
         self.xtx = self.xty = self.mx = self.my = None
         self._accumulate(x, y)
         self._solve()
         return self
 
-    def partial_fit(self, states, targets, washout: int = 0) -> Ridge:
-        """Add ``states``/``targets`` to the normal equations and re-solve. Returns self."""
+    def partial_fit(self, states: TensorLike, targets: TensorLike, washout: int = 0) -> Ridge:
+        """Add a batch to the (centred) normal equations and re-solve.
+
+        Parameters
+        ----------
+        states : (T, F) or (T, B, F)
+            Reservoir states, time first.
+        targets : (T, O) or (T, B, O)
+            Desired outputs.
+        washout : int
+            Steps of this batch dropped at the start of every sequence.
+
+        Returns
+        -------
+        Ridge
+            ``self``, updated.
+        """
         x, y = as_rows(states, targets, washout)
         self._accumulate(x, y)
         self._solve()

@@ -6,6 +6,9 @@ Shapes: ``K`` networks, ``B`` state copies per network, ``O`` outputs, ``M`` res
 
 from __future__ import annotations
 
+from typing import Any
+
+import numpy as np
 import torch
 
 __all__ = ["ReservoirState", "StepTrace", "row_major"]
@@ -47,6 +50,7 @@ class ReservoirState:
 
     @property
     def x_out(self) -> torch.Tensor | None:
+        """Output activations ``x_O(k)`` (K, B, O), or None before the first reset."""
         return self._x_out if self.result is None else self.result.out
 
     @x_out.setter
@@ -56,6 +60,7 @@ class ReservoirState:
 
     @property
     def x_res(self) -> torch.Tensor | None:
+        """Reservoir net inputs ``x(k)`` (K, B, M), or None before the first reset."""
         return self._x_res if self.result is None else self.result.x_res
 
     @x_res.setter
@@ -65,6 +70,7 @@ class ReservoirState:
 
     @property
     def y_res(self) -> torch.Tensor | None:
+        """Reservoir activities ``f(x(k))`` (K, B, M), or None before the first reset."""
         return self._y_res if self.result is None else self.result.y_res
 
     @y_res.setter
@@ -74,6 +80,7 @@ class ReservoirState:
 
     @property
     def err(self) -> torch.Tensor | None:
+        """``e(k) = x_O(k) - d(k)`` (K, B, O) of the last step, None if it had no target."""
         return self._err if self.result is None else self.result.err
 
     @err.setter
@@ -81,20 +88,43 @@ class ReservoirState:
         self._materialise()
         self._err = value
 
-    def error_source(self):
-        """``e(k)`` as the next step's trace keeps it: the kernel :class:`Result` holding it
-        (its tensor made only if somebody reads ``err_prev``), a tensor, or None."""
+    def error_source(self) -> Any:
+        """``e(k)`` as the next step's trace keeps it.
+
+        Returns
+        -------
+        Result, torch.Tensor or None
+            The kernel's :class:`~torchrc.reservoir.native.Result` holding it (its tensor is
+            made only if somebody reads ``err_prev``), a (K, B, O) tensor, or None.
+        """
         r = self.result
         if r is None:
             return self._err
         return r if r.err_np is not None else None
 
-    def set_torch(self, out, x_res, y_res, err) -> None:
-        """Record a PyTorch step's new state (drops any kernel result buffer)."""
+    def set_torch(self, out: torch.Tensor, x_res: torch.Tensor, y_res: torch.Tensor,
+                  err: torch.Tensor | None) -> None:  # fmt: skip
+        """Record a PyTorch step's new state (drops any kernel result buffer).
+
+        Parameters
+        ----------
+        out : (K, B, O)
+            ``x_O(k+1)``.
+        x_res, y_res : (K, B, M)
+            ``x(k+1)`` and ``f(x(k+1))``.
+        err : (K, B, O) or None
+            ``e(k+1)``, None without a target.
+        """
         self._x_out, self._err, self.result, self._x_res, self._y_res = out, err, None, x_res, y_res
 
-    def set_kernel(self, result) -> None:
-        """Record a kernel step's new state: its :class:`~torchrc.reservoir.native.Result`."""
+    def set_kernel(self, result: Any) -> None:
+        """Record a kernel step's new state.
+
+        Parameters
+        ----------
+        result : torchrc.reservoir.native.Result
+            The step's result arrays; they hold the state from now on.
+        """
         self.result = result
         self._x_out = self._x_res = self._y_res = self._err = None
 
@@ -130,28 +160,36 @@ class StepTrace:
 
     __slots__ = ("_err", "_err_prev", "_out", "_pre", "_result", "_x_res", "_y_res", "index")
 
-    def __init__(self, pre, out, x_res, y_res, err, err_prev, index: int, result=None) -> None:
+    def __init__(self, pre: torch.Tensor | None, out: torch.Tensor | None,
+                 x_res: torch.Tensor | None, y_res: torch.Tensor | None,
+                 err: torch.Tensor | None, err_prev: Any, index: int,
+                 result: Any = None) -> None:  # fmt: skip
         self._pre, self._out, self._x_res, self._y_res = pre, out, x_res, y_res
         self._err, self._err_prev, self.index, self._result = err, err_prev, index, result
 
     @property
     def pre(self) -> torch.Tensor:
+        """``z(k)`` (K, B, P), the presynaptic vector of the step."""
         return self._pre if self._result is None else self._result.z
 
     @property
     def out(self) -> torch.Tensor:
+        """``x_O(k+1)`` (K, B, O), the new outputs."""
         return self._out if self._result is None else self._result.out
 
     @property
     def x_res(self) -> torch.Tensor:
+        """``x(k+1)`` (K, B, M), the new reservoir net inputs."""
         return self._x_res if self._result is None else self._result.x_res
 
     @property
     def y_res(self) -> torch.Tensor:
+        """``f(x(k+1))`` (K, B, M), the new reservoir activities."""
         return self._y_res if self._result is None else self._result.y_res
 
     @property
     def err(self) -> torch.Tensor | None:
+        """``e(k+1)`` (K, B, O), or None for a step without target."""
         if self._err is None and self._result is not None:
             return self._result.err
         return self._err
@@ -162,6 +200,7 @@ class StepTrace:
 
     @property
     def err_prev(self) -> torch.Tensor | None:
+        """``e(k)`` (K, B, O) of the previous step, or None."""
         e = self._err_prev
         return e if e is None or isinstance(e, torch.Tensor) else e.err
 
@@ -170,9 +209,17 @@ class StepTrace:
         return self._err is not None or (self._result is not None and
                                          self._result.err_np is not None)
 
-    def err_arrays(self):
-        """``(err, err_prev)`` as C-contiguous numpy arrays (K, B, O) (``err_prev`` None when
-        there is none): what the native learning rules read. Only for a kernel step on CPU."""
+    def err_arrays(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(err, err_prev)`` as C-contiguous numpy arrays: what the native rules read.
+
+        Only for a kernel step with a target, on CPU.
+
+        Returns
+        -------
+        err : (K, B, O) ndarray
+        err_prev : (K, B, O) ndarray or None
+            None when the step has no ``e(k)``.
+        """
         e = self._err
         e = self._result.err_np if e is None else e.contiguous().numpy()
         p = self._err_prev
@@ -181,7 +228,7 @@ class StepTrace:
         return e, p
 
     @property
-    def result(self):
+    def result(self) -> Any:
         """The native kernel's :class:`~torchrc.reservoir.native.Result` of this step, or None
         (a PyTorch step): the learning rules' native route reads it directly."""
         return self._result
@@ -191,7 +238,17 @@ class StepTrace:
 
 
 def row_major(t: torch.Tensor) -> torch.Tensor:
-    """``t`` (K, B, W) if its rows are evenly strided with unit last stride, else a copy."""
+    """``t`` if its rows are evenly strided with unit last stride, else a contiguous copy.
+
+    Parameters
+    ----------
+    t : (K, B, W) tensor
+
+    Returns
+    -------
+    torch.Tensor
+        ``t`` itself or its copy (K, B, W).
+    """
     if t.stride(2) == 1 and t.stride(0) == t.shape[1] * t.stride(1):
         return t
     return t.contiguous()
