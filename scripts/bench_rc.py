@@ -56,7 +56,6 @@ import torch
 
 import torchrc
 from torchrc import datasets, metrics
-from torchrc.eval.timing import best_time
 from torchrc.rc import OnlineTrainer
 from torchrc.readouts import LMS, RLS, Ridge
 
@@ -256,55 +255,65 @@ def tune_and_test(lib, task, data, args):
 
 
 # ----------------------------------------------------------------------------- timings
-def best_of(fn, repeats):
-    """Best wall time (s) of ``repeats`` calls of ``fn``."""
-    return best_time(fn, repeats).best
+def interleaved(fns: dict, repeats: int) -> tuple[dict, dict]:
+    """Time every ``fns[name]()`` once per round, ``repeats`` rounds, the names interleaved in
+    each round (so a change of machine load hits all alike). Returns ``(min, median)`` dicts
+    of seconds per call."""
+    times = {k: [] for k in fns}
+    for f in fns.values():  # warm up (compiles)
+        f()
+    for _ in range(repeats):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - t0)
+    return ({k: min(v) for k, v in times.items()},
+            {k: float(np.median(v)) for k, v in times.items()})  # fmt: skip
 
 
 def timings(args, libs):
+    """``(min, median)`` dicts: ``run`` in s per run, the online steps in s per step."""
     rng = np.random.default_rng(0)
     T, N = args.run_steps, args.units
     u = rng.uniform(-1, 1, (T, 1))
-    res = {}
+    runs = {}
     net = torchrc.Reservoir(1, 1, N, seed=0, dtype=torch.float64)
-    net.run(u[:10], reset=True)  # compile
-    res["run torchrc"] = best_of(lambda: net.run(u, reset=True), args.repeats)
+    runs["run torchrc"] = lambda: net.run(u, reset=True)
     if len(libs) > 1:
         from reservoirpy.nodes import Reservoir as RpReservoir
 
         rp = RpReservoir(N, sr=0.9, rc_connectivity=0.1, input_connectivity=1.0, seed=0)
-        rp.run(u[:10])
-        res["run reservoirpy"] = best_of(lambda: (rp.reset(), rp.run(u)), args.repeats)
+        rp.run(u[:10])  # initialise
+        runs["run reservoirpy"] = lambda: (rp.reset(), rp.run(u))
 
     n = args.online_steps
     x = rng.uniform(-1, 1, (n, 1))
     d = np.roll(x, -1, 0)
     xt, dt_ = torch.as_tensor(x), torch.as_tensor(d)
+    xs, ds = list(xt), list(dt_)
 
     def torchrc_online(readout):
         esn = torchrc.Reservoir(1, 1, N, seed=0, dtype=torch.float64)
         esn.reset_state()
         trainer = OnlineTrainer(esn, readout)
         step = trainer.step
-        trainer.step(xt[0], dt_[0])  # compile
 
         def loop():
             for t in range(n):
-                step(xt[t], dt_[t])
+                step(xs[t], ds[t])
         return loop
 
-    res["online RLS torchrc"] = best_of(torchrc_online(RLS(forgetting=0.9999, delta=1e-3)),
-                                        args.repeats) / n  # fmt: skip
-    res["online LMS torchrc"] = best_of(torchrc_online(LMS(lr=1e-3)), args.repeats) / n
+    steps = {"online RLS torchrc": torchrc_online(RLS(forgetting=0.9999, delta=1e-3)),
+             "online LMS torchrc": torchrc_online(LMS(lr=1e-3))}
 
     def torchrc_bpdc_ip(paper: bool):
         if paper:
             net = torchrc.Reservoir.paper(12, 15, 500, seed=0)
-            uu = torch.rand(n, 12, dtype=net.dtype) * 0.1
-            dd = torch.rand(n, 15, dtype=net.dtype) * 0.1
+            uu = list(torch.rand(n, 12, dtype=net.dtype) * 0.1)
+            dd = list(torch.rand(n, 15, dtype=net.dtype) * 0.1)
         else:
             net = torchrc.Reservoir(1, 1, N, seed=0, dtype=torch.float64)
-            uu, dd = xt, dt_
+            uu, dd = xs, ds
         bpdc = torchrc.BPDC(net, lr=0.01, eps=0.002)
         ip = torchrc.IntrinsicPlasticity(net, lr=1e-4)
         net.reset_state()
@@ -316,10 +325,8 @@ def timings(args, libs):
                 ip.step()
         return loop
 
-    res["online BPDC+IP torchrc (paper network, float32)"] = best_of(
-        torchrc_bpdc_ip(True), args.repeats) / n
-    res["online BPDC+IP torchrc (echo-state, float64)"] = best_of(
-        torchrc_bpdc_ip(False), args.repeats) / n
+    steps["online BPDC+IP torchrc (paper network, float32)"] = torchrc_bpdc_ip(True)
+    steps["online BPDC+IP torchrc (echo-state, float64)"] = torchrc_bpdc_ip(False)
     if len(libs) > 1:
         from reservoirpy.nodes import LMS as RpLMS
         from reservoirpy.nodes import RLS as RpRLS
@@ -335,11 +342,13 @@ def timings(args, libs):
                     model.partial_fit(x[t: t + 1], d[t: t + 1])
             return loop
 
-        res["online RLS reservoirpy"] = best_of(rp_online(RpRLS(alpha=1e-3, forgetting=0.9999)),
-                                                args.repeats) / n  # fmt: skip
-        res["online LMS reservoirpy"] = best_of(rp_online(RpLMS(learning_rate=1e-3)),
-                                                args.repeats) / n  # fmt: skip
-    return res
+        steps["online RLS reservoirpy"] = rp_online(RpRLS(alpha=1e-3, forgetting=0.9999))
+        steps["online LMS reservoirpy"] = rp_online(RpLMS(learning_rate=1e-3))
+    lo, med = interleaved(runs, args.repeats)
+    slo, smed = interleaved(steps, args.repeats)
+    lo.update({k: v / n for k, v in slo.items()})
+    med.update({k: v / n for k, v in smed.items()})
+    return lo, med
 
 
 def main(argv=None) -> dict:
@@ -389,12 +398,12 @@ def main(argv=None) -> dict:
             print(f"| {task} | {lib.name} | {r['mean']:.3g} +- {r['std']:.2g} | {r['val']:.3g} | "
                   f"{fit} | {cfg} |", flush=True)
     if not args.no_timings:
-        tm = timings(args, libs)
-        out["timings"] = tm
-        print("\n| timing | value |\n|---|---:|")
+        tm, tmed = timings(args, libs)
+        out["timings"], out["timings_median"] = tm, tmed
+        print(f"\n| timing ({args.repeats} interleaved rounds) | min | median |\n|---|---:|---:|")
         for k, v in tm.items():
-            unit = ("s", v) if k.startswith("run") else ("us/step", v * 1e6)
-            print(f"| {k} | {unit[1]:.4g} {unit[0]} |")
+            sc, unit = (1.0, "s") if k.startswith("run") else (1e6, "us/step")
+            print(f"| {k} | {v * sc:.4g} {unit} | {tmed[k] * sc:.4g} {unit} |")
         if "run reservoirpy" in tm:
             print(f"\nrun: torchrc {tm['run reservoirpy'] / tm['run torchrc']:.1f}x faster "
                   f"(T = {args.run_steps}, N = {args.units})")
@@ -409,6 +418,8 @@ def main(argv=None) -> dict:
         out["tasks"] = {**old.get("tasks", {}), **out["tasks"]}
         if args.no_timings and "timings" in old:
             out["timings"] = old["timings"]
+            if "timings_median" in old:
+                out["timings_median"] = old["timings_median"]
         first = [{"args": old.get("args"), "parts": list(old.get("tasks", {})),
                   "load_average": [old.get("load_average_start"), old.get("load_average_end")]}]
         out["runs"] = old.get("runs", first) + [part]
