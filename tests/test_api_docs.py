@@ -73,6 +73,11 @@ STRICT = [
     "torchrc.rc.export",
     "torchrc.rc.progress",
     "torchrc.rc.online_kernel",
+    "torchrc.optim.schedule",
+    "torchrc.reservoir.views",
+    "torchrc.reservoir.config",
+    "torchrc.reservoir.sparse",
+    "torchrc.reservoir.vecmath",
 ]
 
 

@@ -15,7 +15,25 @@ __all__ = ["decay_factor", "decay_gamma"]
 
 
 def decay_gamma(start: float, end: float, n_steps: int) -> float:
-    """Per-step factor of an exponential decay from ``start`` (step 0) to ``end`` (last step)."""
+    """Per-step factor of an exponential decay from ``start`` (step 0) to ``end`` (last step).
+
+    Parameters
+    ----------
+    start, end : float
+        First and last learning rate (> 0).
+    n_steps : int
+        Number of steps of the decay.
+
+    Returns
+    -------
+    float
+        ``gamma = (end / start) ** (1 / (n_steps - 1))`` (1 for ``n_steps <= 1``).
+
+    Raises
+    ------
+    ValueError
+        A learning rate <= 0.
+    """
     if start <= 0 or end <= 0:
         raise ValueError(
             f"learning rates must be > 0 for an exponential decay, got {start} -> {end}"
@@ -24,8 +42,23 @@ def decay_gamma(start: float, end: float, n_steps: int) -> float:
 
 
 def decay_factor(start: float, end: float | None, n_steps: int) -> Callable[[int], float]:
-    """``LambdaLR`` factor ``e -> gamma ** min(e, n_steps - 1)`` of the same decay (constant 1
-    when ``end`` is None or ``n_steps <= 1``)."""
+    """``LambdaLR`` factor of the same decay.
+
+    Parameters
+    ----------
+    start : float
+        First learning rate.
+    end : float or None
+        Last learning rate; None: no decay.
+    n_steps : int
+        Number of steps of the decay.
+
+    Returns
+    -------
+    callable
+        ``e -> gamma ** min(e, n_steps - 1)`` (constant 1 when ``end`` is None or
+        ``n_steps <= 1``).
+    """
     if end is None or n_steps <= 1:
         return lambda e: 1.0
     g = decay_gamma(start, end, n_steps)

@@ -95,6 +95,7 @@ class ReservoirConfig:
                 and self.readout == "before" and not self.readout_bias)
 
     def as_dict(self) -> dict:
+        """The knobs as keyword arguments of :class:`~torchrc.reservoir.Reservoir`."""
         return asdict(self)
 
     def tables(self) -> tuple[dict, dict]:
@@ -128,10 +129,25 @@ PAPER = dict(spectral_radius=None, leak_rate=1.0, input_scaling=None, bias=0.0,
 
 
 def scale_spectral_radius(w: torch.Tensor, target: float) -> torch.Tensor:
-    """``w (M, M)`` rescaled so that its spectral radius is ``target`` (float64).
+    """``w`` rescaled so that its spectral radius is ``target``.
 
-    Raises ReservoirConfigError when the radius of ``w`` is 0 (e.g. too few connections to form
-    a cycle): no scaling reaches ``target`` then.
+    Parameters
+    ----------
+    w : (M, M) tensor
+        The recurrent block.
+    target : float
+        The wanted spectral radius.
+
+    Returns
+    -------
+    torch.Tensor
+        (M, M), ``w * target / rho(w)`` (float64).
+
+    Raises
+    ------
+    ReservoirConfigError
+        The radius of ``w`` is 0 or not finite (e.g. too few connections to form a cycle): no
+        scaling reaches ``target`` then.
     """
     rho = float(spectral_radius(w))
     if not (rho > 0 and math.isfinite(rho)):

@@ -52,15 +52,30 @@ class FixedRows:
 
     @property
     def nnz(self) -> int:
+        """Number of stored (nonzero) entries."""
         return int(self.col.numel())
 
 
 def fixed_rows(weight: torch.Tensor) -> FixedRows:
-    """CSR of the nonzero entries of ``weight`` (K, M, P) -> :class:`FixedRows`.
+    """CSR of the nonzero entries of ``weight``.
 
     Exactly the dense product: only zeros are left out (absent connections are zero by the
     module's invariant; a present connection whose weight is 0 contributes nothing either).
-    The result lives on ``weight``'s device (int32 indices, ``weight``'s dtype).
+
+    Parameters
+    ----------
+    weight : (K, M, P) tensor
+        The fixed rows of K networks.
+
+    Returns
+    -------
+    FixedRows
+        On ``weight``'s device (int32 indices, ``weight``'s dtype).
+
+    Raises
+    ------
+    ValueError
+        ``weight`` is not 3-d.
     """
     if weight.ndim != 3:
         raise ValueError(f"weight must be (K, M, P), got {tuple(weight.shape)}")
@@ -82,9 +97,18 @@ def fixed_rows(weight: torch.Tensor) -> FixedRows:
 
 
 def block_diagonal(rows: FixedRows) -> torch.Tensor:
-    """The same rows as one torch sparse CSR matrix ``(K*M, K*P)`` (network k's block at k, k).
+    """The same rows as one torch sparse CSR matrix (network k's block at k, k).
 
-    ``block_diagonal(rows) @ z.reshape(K*P)`` gives ``x_res.reshape(K*M)`` (for a torch ``mv``).
+    Parameters
+    ----------
+    rows : FixedRows
+        From :func:`fixed_rows`.
+
+    Returns
+    -------
+    torch.Tensor
+        Sparse CSR ``(K*M, K*P)``: ``block_diagonal(rows) @ z.reshape(K*P)`` gives
+        ``x_res.reshape(K*M)`` (for a torch ``mv``).
     """
     K, M, P = rows.n_networks, rows.n_rows, rows.n_cols
     net = torch.repeat_interleave(

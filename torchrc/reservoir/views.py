@@ -29,10 +29,12 @@ class ReservoirViews:
 
     @property
     def dtype(self) -> torch.dtype:
+        """The dtype of the parameters."""
         return self.weight.dtype
 
     @property
     def device(self) -> torch.device:
+        """The device of the parameters."""
         return self.weight.device
 
     @property
