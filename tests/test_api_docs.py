@@ -78,6 +78,7 @@ STRICT = [
     "torchrc.reservoir.config",
     "torchrc.reservoir.sparse",
     "torchrc.reservoir.vecmath",
+    "torchrc.reservoir.signals",
 ]
 
 

@@ -10,15 +10,39 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from torchrc.types import TensorLike
+
 __all__ = ["as_signal", "batch_of", "public_shape"]
 
 
-def as_signal(v, name: str, width: int, max_ndim: int, like: torch.Tensor,
+def as_signal(v: TensorLike, name: str, width: int, max_ndim: int, like: torch.Tensor,
               finite: bool = True) -> torch.Tensor:  # fmt: skip
     """``v`` as a tensor of ``like``'s dtype and device with shape ``(..., width)``.
 
-    Raises ValueError for non-numeric input, a wrong shape (last dim ``width``, at most
-    ``max_ndim`` dims) or, with ``finite``, NaN/inf.
+    Parameters
+    ----------
+    v : (..., width)
+        A tensor, array or nested sequence.
+    name : str
+        Its name in error messages.
+    width : int
+        The required last dimension.
+    max_ndim : int
+        The most dimensions allowed.
+    like : torch.Tensor
+        Gives dtype and device.
+    finite : bool
+        Refuse NaN/inf (False: the caller checks).
+
+    Returns
+    -------
+    torch.Tensor
+        ``v`` (converted only where needed).
+
+    Raises
+    ------
+    ValueError
+        Non-numeric input, a wrong shape or, with ``finite``, NaN/inf.
     """
     if not isinstance(v, torch.Tensor):
         try:
@@ -46,7 +70,31 @@ def as_signal(v, name: str, width: int, max_ndim: int, like: torch.Tensor,
 
 
 def batch_of(v: torch.Tensor, name: str, per_step_ndim: int, stacked: bool, n_networks: int) -> int:
-    """Batch size of a per-step signal of ``per_step_ndim`` dims: (W,), (B, W), (K, B, W)."""
+    """Batch size of a per-step signal: (W,), (B, W), (K, B, W).
+
+    Parameters
+    ----------
+    v : torch.Tensor
+        The signal (a sequence's may have a leading time dimension).
+    name : str
+        Its name in error messages.
+    per_step_ndim : int
+        Dimensions of one step of it (1, 2 or 3).
+    stacked : bool
+        Whether the reservoir is stacked (only then is a ``K`` dimension allowed).
+    n_networks : int
+        ``K``.
+
+    Returns
+    -------
+    int
+        ``B`` (1 for an unbatched signal).
+
+    Raises
+    ------
+    ValueError
+        A ``K`` dimension on a single network, or one of the wrong size.
+    """
     if per_step_ndim == 3:
         if not stacked:
             raise ValueError(f"{name}: a (K, B, W) signal needs a stacked Reservoir (seeds=...)")
@@ -58,7 +106,23 @@ def batch_of(v: torch.Tensor, name: str, per_step_ndim: int, stacked: bool, n_ne
 
 
 def public_shape(out: torch.Tensor, unbatched: bool, stacked: bool) -> torch.Tensor:
-    """(..., K, B, O) -> public shape: drop K for a single network, B for unbatched input."""
+    """The public shape of an internal signal: K dropped for a single network, B for
+    unbatched input.
+
+    Parameters
+    ----------
+    out : (..., K, B, O) tensor
+        Internal signal.
+    unbatched : bool
+        The input had no batch dimension (B = 1 is dropped).
+    stacked : bool
+        The reservoir is stacked (K is kept).
+
+    Returns
+    -------
+    torch.Tensor
+        A view of ``out``.
+    """
     if unbatched:
         if stacked:
             return out.select(-2, 0)
