@@ -24,14 +24,6 @@ PENDING = {
     "torchrc.robot.kinematics.ToolKinematics.device",
     "torchrc.robot.kinematics.ToolKinematics.to",
     "torchrc.robot.kinematics.ToolKinematics.frame_names",
-    "torchrc.readouts.base.Readout.fitted",
-    "torchrc.readouts.base.Readout.fit",
-    "torchrc.readouts.base.Readout.partial_fit",
-    "torchrc.reservoir.state.ReservoirState.x_res",
-    "torchrc.reservoir.state.ReservoirState.y_res",
-    "torchrc.reservoir.state.StepTrace.pre",
-    "torchrc.reservoir.state.StepTrace.x_res",
-    "torchrc.reservoir.state.StepTrace.y_res",
 }
 
 #: Modules whose public functions and methods are fully annotated (every parameter and the
@@ -124,6 +116,29 @@ STRICT = [
     "torchrc.distributed.space",
     "torchrc.distributed.storage",
     "torchrc.distributed.study",
+    # i21 (session 3)
+    "torchrc.reservoir.state",
+    "torchrc.readouts.base",
+    "torchrc.readouts.ridge",
+    "torchrc.readouts.rls",
+    "torchrc.readouts.lms",
+    "torchrc.readouts.online",
+    "torchrc.readouts.kernels",
+    "torchrc.metrics",
+    "torchrc.datasets",
+    "torchrc.rc.checks",
+    "torchrc.rc.fit",
+    "torchrc.rc.online",
+    "torchrc.rc.saving",
+    "torchrc.rc.export",
+    "torchrc.rc.progress",
+    "torchrc.rc.online_kernel",
+    "torchrc.optim.schedule",
+    "torchrc.reservoir.views",
+    "torchrc.reservoir.config",
+    "torchrc.reservoir.sparse",
+    "torchrc.reservoir.vecmath",
+    "torchrc.reservoir.signals",
 ]
 
 
