@@ -85,6 +85,11 @@ def test_native_matches_torch(robot_name, dtype, tol, kind, B, tmp_path_factory)
     assert np.abs(e.numpy() - e2).max() <= tol and np.abs(J.numpy() - J2).max() <= tol
     if extra:
         assert np.abs(Tw[extra[0]].numpy() - W[0][0]).max() <= tol
+    # the tensor API (its native route for B <= FAST_BATCH, the torch route above)
+    e3, J3 = rb.tool_tips_and_jacobian(q, d)
+    assert e3.dtype == J3.dtype == dtype and e3.shape == e.shape and J3.shape == J.shape
+    assert (e3 - e).abs().max() <= tol and (J3 - J).abs().max() <= tol
+    assert (rb.tool_tips(q, d) - e).abs().max() <= tol
     # the controller step: every task and limit, with and without the velocity limit
     for limit_speed in (False, True):
         for alpha in (0.02, 0.25):
@@ -185,3 +190,37 @@ def test_restarts_match_torch_and_reach_far_targets(robot_name, tmp_path_factory
     assert rb.within_limits(full.q).all() and (full.steps <= 200).all()
     ok = lambda r: int((r.residual.amax(-1) <= 1e-4).sum())
     assert ok(full) > ok(plain)        # measured: asimo 192 -> 198, talos 182 -> 194 of 200
+
+
+@pytest.mark.parametrize("qs,ds", [((), ()), ((1,), (1,)), ((3,), ()), ((2, 2), (2, 2)),
+                                   ((2, 2), ())])
+def test_tensor_api_native_shapes(qs, ds):
+    """Batch shapes of the tensor API's native route (q (..., n), offsets (..., 2, 3) or one
+    pair for all) equal the torch route; NaN/inf named; non-contiguous inputs."""
+    from torchrc.robot import kinematics
+
+    rb = robot_of("asimo", F64, None)[0]
+    g = torch.Generator().manual_seed(len(qs) + 7 * len(ds))
+    q = rb.lower + (rb.upper - rb.lower) * torch.rand(*qs, rb.dof, generator=g, dtype=F64)
+    d = 0.1 * torch.randn(*ds, 2, 3, generator=g, dtype=F64)
+    assert q.numel() <= rb.dof * kinematics.FAST_BATCH
+    e, J = rb.tool_tips_and_jacobian(q, d)
+    qb = q.reshape(-1, rb.dof)
+    db = d.expand(*qs, 2, 3).reshape(-1, 2, 3)
+    e_t, J_t, _ = rb.tree.tips_and_jacobian(qb, db)
+    assert e.shape == (*qs, 2, 3) and J.shape == (*qs, 6, rb.dof)
+    assert (e.reshape(-1, 2, 3) - e_t).abs().max() <= 1e-12
+    assert (J.reshape(-1, 6, rb.dof) - J_t).abs().max() <= 1e-12
+    qt = torch.cat([q, q], -1)[..., ::2]                   # a strided view of other values
+    e2, _ = rb.tool_tips_and_jacobian(qt, d)
+    e2_t, _, _ = rb.tree.tips_and_jacobian(qt.reshape(-1, rb.dof).contiguous(), db)
+    assert (e2.reshape(-1, 2, 3) - e2_t).abs().max() <= 1e-12
+    for bad in (float("nan"), float("inf")):
+        qn, dn = q.clone(), d.clone()
+        qn.view(-1)[-1], dn.view(-1)[-1] = bad, bad
+        with pytest.raises(ValueError, match="q contains NaN or inf"):
+            rb.tool_tips_and_jacobian(qn, d)
+        with pytest.raises(ValueError, match="offsets contains NaN or inf"):
+            rb.tool_tips(q, dn)
+        with pytest.raises(ValueError, match="q contains NaN or inf"):
+            rb.tool_tips(qn, dn)

@@ -39,6 +39,7 @@ __all__ = ["KinematicsError", "ToolKinematics", "real_tensor"]
 DEFAULT_VELOCITY = 2.0
 #: largest batch evaluated on numpy (CPU, no grad): below it torch's per-op overhead dominates
 FAST_BATCH = 8
+_NO_JACOBIAN = np.zeros((0, 6, 1))
 
 
 def _check_finite(name: str, t: torch.Tensor) -> None:
@@ -220,6 +221,7 @@ class ToolKinematics:
         self.velocity_limit = self._velocity64.to(dtype=dt).to(dev)
         self._chain_src = self._chain_src.to(dev)
         self._dtype, self._dof, self._cpu = dt, self.dof, dev.type == "cpu"
+        self._route = None      # the native tree (built on the first small CPU batch)
         self._ref_order = self._chain.get_frame_indices(*self.tree.frame_names).to(dev)
         self._ref_tips = self._chain.get_frame_indices(*self.tip_links).to(dev)
         if self._chain_affine is not None:
@@ -275,28 +277,36 @@ class ToolKinematics:
         return qb.to(self.device), db.to(self.device), batch, q
 
     def _fast(self, q, offsets, jacobian: bool):
-        """The numpy route for small CPU batches without gradients: -> (tips, J or None) as
-        tensors, or None when the torch route applies (it also validates and reports)."""
+        """The native route for small CPU float64 batches without gradients: -> (tips, J or
+        None) as tensors, or None when the torch route applies. One compiled call that also
+        checks q and offsets for NaN/inf (``ValueError`` naming the input)."""
         if not (type(q) is torch.Tensor and type(offsets) is torch.Tensor):
             return None
-        dt, n = self._dtype, self._dof
-        if (q.dtype is not dt or offsets.dtype is not dt or not q.is_cpu or not offsets.is_cpu
-                or not self._cpu or q.requires_grad or offsets.requires_grad
-                or q.ndim == 0 or q.shape[-1] != n or offsets.ndim < 2
-                or offsets.shape[-2:] != (2, 3) or q.numel() > n * FAST_BATCH):
+        n, dt = self._dof, self._dtype
+        if (q.dtype is not dt or offsets.dtype is not dt or not self._cpu
+                or not q.is_cpu or not offsets.is_cpu or q.requires_grad or offsets.requires_grad or q.ndim == 0
+                or q.shape[-1] != n or offsets.ndim < 2 or q.numel() > n * FAST_BATCH):
             return None
         batch, ds = q.shape[:-1], offsets.shape[:-2]
-        qn = q.numpy().reshape(-1, n)
-        dn = offsets.numpy().reshape(-1, 2, 3)
-        if ds != batch:
-            if ds:
-                return None
-            dn = np.broadcast_to(dn, (qn.shape[0], 2, 3))
-        if not (np.isfinite(qn).all() and np.isfinite(dn).all()):
-            return None         # the torch route says which input
-        e, J = self.tree.numpy_tips_and_jacobian(qn, dn, jacobian)
-        e = torch.from_numpy(e.reshape(*batch, 2, 3))
-        return e, (torch.from_numpy(J.reshape(*batch, 6, n)) if jacobian else None)
+        if (ds != batch and ds) or offsets.shape[-2:] != (2, 3):
+            return None
+        qn, dn = q.numpy(), offsets.numpy()
+        if not qn.flags.c_contiguous or dt is not torch.float64:   # computed in float64
+            qn = np.ascontiguousarray(qn, np.float64)
+        if not dn.flags.c_contiguous or dt is not torch.float64:
+            dn = np.ascontiguousarray(dn, np.float64)
+        e = np.empty((*batch, 2, 3))
+        J = np.empty((*batch, 6, n)) if jacobian else _NO_JACOBIAN
+        route = self._route
+        if route is None:
+            route = self._route = self.tree.native_route(())
+        rc = route.checked(qn, dn, e, J, jacobian)
+        if rc:
+            raise ValueError(f"{('q', 'offsets')[rc - 1]} contains NaN or inf")
+        if dt is not torch.float64:                  # returned in the robot's dtype
+            return (torch.from_numpy(e).to(dt),
+                    torch.from_numpy(J).to(dt) if jacobian else None)
+        return torch.from_numpy(e), (torch.from_numpy(J) if jacobian else None)
 
     @staticmethod
     def _needs_grad(*ts) -> bool:

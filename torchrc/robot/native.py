@@ -29,7 +29,7 @@ from torchrc.jit import njit
 if TYPE_CHECKING:
     from torchrc.robot.tree import KinematicTree
 
-__all__ = ["NativeTree", "TreeArrays", "fk", "jacobian", "tree_kernel"]
+__all__ = ["NativeTree", "TreeArrays", "checked_kernel", "fk", "jacobian", "tree_kernel"]
 
 
 class TreeArrays(NamedTuple):
@@ -119,6 +119,33 @@ def tree_kernel(t, q, d, want_jacobian, e_out, J_out, W_out):
             W_out[k, b] = W[N + 2 + k]
 
 
+@njit
+def checked_kernel(t, q, d, want_jacobian, e_out, J_out):
+    """The tensor API's batch kernel: q (..., n), d (..., 2, 3) or (2, 3) (one offset pair for
+    every sample), any number of leading dimensions (C order) -> e_out (..., 2, 3),
+    J_out (..., 6, n) (if ``want_jacobian``). Checks the inputs first: returns 1 if q holds NaN
+    or inf, 2 if d does (nothing computed), else 0."""
+    qf, df = q.reshape(-1), d.reshape(-1)
+    for k in range(qf.shape[0]):
+        if not np.isfinite(qf[k]):
+            return 1
+    for k in range(df.shape[0]):
+        if not np.isfinite(df[k]):
+            return 2
+    n = t.colmap.shape[1]
+    B = qf.shape[0] // n
+    qb, db = qf.reshape(B, n), df.reshape(-1, 2, 3)
+    eb = e_out.reshape(B, 2, 3)
+    Jb = J_out.reshape(-1, 6, n)
+    W = np.empty((t.src.shape[0], 16))
+    for b in range(B):
+        fk(t, qb[b], W)
+        tips(t, W, db[b if db.shape[0] > 1 else 0], eb[b])
+        if want_jacobian:
+            jacobian(t, W, eb[b], Jb[b])
+    return 0
+
+
 class NativeTree:
     """A :class:`~torchrc.robot.tree.KinematicTree` flattened for the native kernels, with the
     extra output frames ``extra`` (positions in the tree's level order). ``arrays`` is the
@@ -173,6 +200,17 @@ class NativeTree:
             colmap=colmap)
         self.N, self.E, self.n = N, E, n
         self._entry = None
+        self._checked: dict = {}
+
+    def checked(self, q: np.ndarray, d: np.ndarray, e: np.ndarray, J: np.ndarray,
+                jacobian: bool) -> int:
+        """:func:`checked_kernel` on C-contiguous float64 arrays (the caller allocates e, J):
+        -> 0, or 1 / 2 when q / d holds NaN or inf. One compiled entry point per array ranks."""
+        key = (q.ndim, d.ndim, e.ndim, J.ndim)
+        fn = self._checked.get(key)
+        if fn is None:
+            fn = self._checked[key] = checked_kernel.entry(self.arrays, q, d, True, e, J)
+        return fn(self.arrays, q, d, jacobian, e, J)
 
     def tips_and_jacobian(self, q: np.ndarray, d: np.ndarray, jacobian: bool = True) -> tuple:
         """q (B, n), d (B, 2, 3) float64 -> tips (B, 2, 3), J (B, 6, n) (or None)[, the extra
