@@ -124,6 +124,9 @@ class HybridIK:
         #: the online learner of ``step(adapt=True)`` / ``track(adapt=True)`` (made on first use)
         self.learner = None
         self._plain = None
+        self._views: dict = {}           # numpy views of live tensors, by name (see _np)
+        self._guess_fn: tuple = (None, None)
+        self._last: tuple = (None, None)
         self.reset()
 
     def _check_model_robot(self) -> None:
@@ -145,6 +148,74 @@ class HybridIK:
     def native(self):
         """The controller's native route (None off the CPU or with ``backend="torch"``)."""
         return self.controller.native
+
+    @property
+    def last_residual(self) -> torch.Tensor | None:
+        """Per-hand residual (m) of the last ``solve`` (2,) / ``step`` (2,) / ``track`` (T, 2)."""
+        r = self._last[0]
+        if isinstance(r, np.ndarray):
+            r = torch.from_numpy(r).to(self.robot.dtype)
+            self._last = (r, self._last[1])
+        return r
+
+    @last_residual.setter
+    def last_residual(self, value) -> None:
+        self._last = (value, self._last[1])
+
+    @property
+    def last_steps(self) -> torch.Tensor | None:
+        """Refinement steps the last ``solve`` / ``step`` (0-d) or ``track`` (T,) took."""
+        s = self._last[1]
+        if isinstance(s, np.ndarray):
+            s = torch.from_numpy(s)
+            self._last = (self._last[0], s)
+        return s
+
+    @last_steps.setter
+    def last_steps(self, value) -> None:
+        self._last = (self._last[0], value)
+
+    def _np(self, name: str, t: torch.Tensor) -> np.ndarray:
+        """A float64 numpy view of the live tensor ``t`` (made once per tensor object; a float64
+        CPU view follows in-place changes, a copy of another dtype is re-made every call)."""
+        key, view = self._views.get(name, (None, None))
+        if key is not t or view is None:
+            view = _array(t, name)
+            shared = t.dtype is torch.float64 and t.is_cpu and view.flags.c_contiguous
+            self._views[name] = (t if shared else None, view)
+        return view
+
+    def _native_start(self):
+        """The native guess for one query: ``fn(x, d) -> q0 (n,)`` float64 (the default posture
+        without a model, the model's native forward, :mod:`torchrc.hybrid.guess`), or None
+        (ask the model through torch)."""
+        m = self.model
+        if m is None:
+            return lambda x, d: self._np("default_posture", self.controller.default_posture)
+        if getattr(m, "training", False):
+            return None
+        key, fn = self._guess_fn
+        if key is not m:
+            from torchrc.hybrid.guess import native_guess
+
+            fn = native_guess(m)
+            self._guess_fn = (m, fn)
+        return fn
+
+    def _native_np(self, q0: np.ndarray, x: np.ndarray, d: np.ndarray, steps: int,
+                   chain: bool = False) -> tuple:
+        """One native refinement call on numpy arrays: q0 (B, K, n) candidate starts, x, d
+        (B, 2, 3) -> (q (B, n), residual (B, 2), steps (B,)) float64 numpy."""
+        return self.native.refine(q0, x, d, steps, self.tol, self.alpha, self.speed_limit,
+                                  chain, self._np("restart_postures", self.restart_postures),
+                                  self.restart_every)
+
+    def _one(self, out: tuple) -> torch.Tensor:
+        """q (n,) of a one-query native result; ``last_residual``, ``last_steps`` set."""
+        q, res, taken = out
+        self._last = (res[0], taken[0, ...])
+        qt = torch.from_numpy(q[0])
+        return qt if self.robot.dtype is torch.float64 else qt.to(self.robot.dtype)
 
     # ------------------------------------------------------------------ inputs
     def inputs(self, targets, offsets):
@@ -219,18 +290,12 @@ class HybridIK:
 
     def _native_refine(self, q0, x, d, steps, chain: bool = False) -> RefineResult:
         """One native call: q0 (B, K, n) candidate starts, x, d (B, 2, 3) numpy arrays."""
-        q, res, taken = self.native.refine(q0, x, d, steps, self.tol, self.alpha,
-                                           self.speed_limit, chain, self._restarts_np(),
-                                           self.restart_every)
+        q, res, taken = self._native_np(q0, x, d, steps, chain)
         q, res = torch.from_numpy(q), torch.from_numpy(res)
         dt = self.robot.dtype
         if dt is not torch.float64:
             q, res = q.to(dt), res.to(dt)
         return RefineResult(q, res, torch.from_numpy(taken))
-
-    def _restarts_np(self) -> np.ndarray:
-        r = self.restart_postures
-        return r.numpy() if r.dtype is torch.float64 else r.double().numpy()
 
     # ------------------------------------------------------------------ public API
     def solve(self, targets, offsets, *, steps: int | None = None) -> torch.Tensor:
@@ -240,18 +305,24 @@ class HybridIK:
         ``steps`` refinement steps. ``last_residual`` (2,) holds the per-hand residual (m).
         """
         steps = self.steps if steps is None else _check_steps(steps)
-        if self.model is None and self.native is not None:   # one check + one native call
-            x, d = _array(targets, "targets"), _array(offsets, "offsets")
-            if x.shape != (2, 3) or d.shape != (2, 3):
-                self._point(targets, "targets"), self._point(offsets, "offsets")  # the error
-            q0 = _array(self.controller.default_posture, "default_posture")
-            out = self._native_refine(q0[None, None], x[None], d[None], steps)
+        start = None if self.native is None else self._native_start()
+        if start is not None:           # cheap checks, the native guess, one native call
+            x, d = self._pair(targets, offsets)
+            return self._one(self._native_np(start(x, d)[None, None], x[None], d[None], steps))
         else:
             x, d = self._point(targets, "targets"), self._point(offsets, "offsets")
             u, x, d = self._validated(x[None], d[None])
             out = self.refine(self._guess(u, x, d), x, d, steps=steps)
         self.last_residual, self.last_steps = out.residual[0], out.steps[0]
         return out.q[0]
+
+    def _pair(self, targets, offsets) -> tuple[np.ndarray, np.ndarray]:
+        """targets, offsets as (2, 3) float64 numpy arrays (views where possible; the kernels
+        check finiteness); ``ValueError`` for other shapes or non-real values."""
+        x, d = _array(targets, "targets"), _array(offsets, "offsets")
+        if x.shape != (2, 3) or d.shape != (2, 3):
+            self._point(targets, "targets"), self._point(offsets, "offsets")  # the error
+        return x, d
 
     def _point(self, v, name) -> torch.Tensor:
         """A validated (2, 3) point set in the robot's dtype/device (cheap: one finiteness
@@ -326,17 +397,21 @@ class HybridIK:
         ``last_steps`` describe the result.
         """
         steps = self.steps if steps is None else _check_steps(steps)
-        if self.model is None and self.native is not None:   # one check + one native call
-            xa, da = _array(targets, "targets"), _array(offsets, "offsets")
-            if xa.shape != (2, 3) or da.shape != (2, 3):
-                self._point(targets, "targets"), self._point(offsets, "offsets")  # the error
-            prev = self.controller.default_posture[None] if self._q_prev is None else self._q_prev
-            out = self._native_refine(_array(prev, "q")[None], xa[None], da[None], steps)
-            self._q_prev = out.q
-            self.last_residual, self.last_steps = out.residual[0], out.steps[0]
-            return out.q[0]
+        start = None if self.native is None or adapt or learner is not None \
+            else self._native_start()
+        if start is not None:          # cheap checks, the native guess, one native call
+            xa, da = self._pair(targets, offsets)
+            prev = self._q_prev
+            if self.model is None:
+                q0 = start(xa, da)[None, None] if prev is None else prev[None]
+            else:        # the guess and the last solution: the kernel starts from the closer
+                g = start(xa, da)
+                q0 = g[None, None] if prev is None else np.stack([g, prev[0]])[None]
+            out = self._native_np(q0, xa[None], da[None], steps)
+            self._q_prev = out[0]
+            return self._one(out)
         x, d = self._point(targets, "targets")[None], self._point(offsets, "offsets")[None]
-        starts = [] if self._q_prev is None else [self._q_prev]
+        starts = [] if self._q_prev is None else [self._prev()]
         runner = None
         if self.model is not None:
             runner = self._runner(adapt, learner)
@@ -359,9 +434,13 @@ class HybridIK:
         if adapt:
             with torch.enable_grad():
                 runner.update(out.q)
-        self._q_prev = out.q
+        self._q_prev = out.q.detach().cpu().to(torch.float64).numpy()
         self.last_residual, self.last_steps = out.residual[0], out.steps[0]
         return out.q[0]
+
+    def _prev(self) -> torch.Tensor:
+        """The last solution (1, n) in the robot's dtype and device."""
+        return torch.from_numpy(self._q_prev).to(dtype=self.robot.dtype, device=self.robot.device)
 
     def _runner(self, adapt: bool, learner):
         """The object that runs the network per step: the learner (adapt=True) or a learner

@@ -1,0 +1,163 @@
+"""A native feed-forward guess for one query: the MLP's forward pass in one compiled call.
+
+At batch 1 torch's per-operation and module-call overhead is far larger than an MLP's few
+ten thousand multiply-adds, so :class:`HybridIK` asks a model with a native forward (the MLP
+baseline, ``torchrc.baselines.mlp.MLPIK``) through it in :meth:`HybridIK.solve` and
+:meth:`HybridIK.step`. The forward is the model's own (layers ``l = 1..L``, activation σ of the
+model; the last layer linear)::
+
+    h_0 = (u - u_mean) / u_std                      u = [d_left, d_right, x_left, x_right] (12,)
+    h_l = σ(W_l h_{l-1} + b_l)                      l < L
+    q   = q_mean + q_std ⊙ (W_L h_{L-1} + b_L)      (n,)
+
+computed in the model's dtype from its parameters, read live (numpy views of its tensors; a
+tensor moved to new storage, e.g. by ``model.double()``, is re-read). Equal to the torch forward
+to float rounding (``tests/test_hybrid_guess.py``). :meth:`HybridIK.track` keeps the torch
+forward (the evaluation sweeps' numbers stay those of the torch model).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+import torch
+
+from torchrc.jit import njit
+
+__all__ = ["MLPGuess", "mlp_kernel", "native_guess"]
+
+#: activation module class name -> kernel code
+ACTIVATIONS = {"Identity": 0, "Tanh": 1, "ReLU": 2, "GELU": 3, "SiLU": 4}
+
+
+@njit
+def _act(s, code):
+    if code == 1:
+        return math.tanh(s)
+    if code == 2:
+        return s if s > 0.0 else 0.0
+    if code == 3:
+        return 0.5 * s * (1.0 + math.erf(s / math.sqrt(2.0)))
+    if code == 4:
+        return s / (1.0 + math.exp(-s))
+    return s
+
+
+@njit
+def mlp_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, q_out):
+    """The forward pass above for targets x (2, 3), offsets d (2, 3) float64 -> q_out (n,)
+    float64; Ws, bs: tuples of the layers' (out, in) weights and (out,) biases, computed in
+    their dtype (matrix-vector products by BLAS). Returns 1 / 2 if x / d holds NaN or inf
+    (nothing computed), 3 if q is not finite, else 0."""
+    for i in range(6):
+        if not np.isfinite(x[i // 3, i % 3]):
+            return 1
+    for i in range(6):
+        if not np.isfinite(d[i // 3, i % 3]):
+            return 2
+    h = np.empty(12, Ws[0].dtype)
+    for i in range(6):
+        h[i] = (d[i // 3, i % 3] - u_mean[i]) / u_std[i]
+        h[6 + i] = (x[i // 3, i % 3] - u_mean[6 + i]) / u_std[6 + i]
+    L = len(Ws)
+    for layer in range(L):
+        h = np.dot(Ws[layer], h)
+        bias = bs[layer]
+        for j in range(h.shape[0]):
+            s = h[j] + bias[j]
+            h[j] = _act(s, act) if layer + 1 < L else s
+    ok = True
+    for j in range(q_out.shape[0]):
+        q_out[j] = q_mean[j] + q_std[j] * h[j]
+        ok = ok and np.isfinite(q_out[j])
+    return 0 if ok else 3
+
+
+class MLPGuess:
+    """The native forward of an MLP model (see the module docstring).
+
+    Parameters
+    ----------
+    model : torch.nn.Module
+        A model whose ``net`` is ``nn.Sequential(Linear, σ, ..., Linear)`` and whose forward is
+        ``q_mean + q_std * net((u - u_mean) / u_std)``.
+    """
+
+    def __init__(self, model: torch.nn.Module) -> None:
+        self.model = model
+        net = model.net
+        linears = [m for m in net if isinstance(m, torch.nn.Linear)]
+        acts = {type(m).__name__ for m in net if not isinstance(m, torch.nn.Linear)}
+        if not linears or len(acts) > 1 or not acts <= set(ACTIVATIONS) \
+                or len(net) != 2 * len(linears) - 1 or not isinstance(net[-1], torch.nn.Linear):
+            raise ValueError("MLPGuess needs net = Sequential(Linear, activation, ..., Linear)")
+        self.act = ACTIVATIONS[acts.pop()] if acts else 0
+        self.tensors = [t for lin in linears for t in (lin.weight, lin.bias)] + [
+            model.u_mean, model.u_std, model.q_mean, model.q_std]
+        self.n = linears[-1].out_features
+        self._ptrs: tuple = ()
+        self._args: tuple = ()
+        self._entry = None
+
+    def _read(self) -> tuple:
+        """The kernel's array arguments: numpy views of the model's tensors, re-made when a
+        tensor moved to new storage."""
+        ptrs = tuple(t.data_ptr() for t in self.tensors)
+        if ptrs != self._ptrs:
+            views = [t.detach().numpy() for t in self.tensors]
+            if len({v.dtype for v in views}) != 1 or not all(v.flags.c_contiguous for v in views):
+                views = [np.ascontiguousarray(v, np.float64) for v in views]
+            L = (len(views) - 4) // 2
+            self._args = (tuple(views[0:2 * L:2]), tuple(views[1:2 * L:2]), self.act,
+                          *views[2 * L:])
+            self._ptrs, self._entry = ptrs, None
+        return self._args
+
+    def __call__(self, x: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """Targets x (2, 3), offsets d (2, 3) float64 -> the guess q (n,) float64.
+
+        Raises
+        ------
+        ValueError
+            x or d holds NaN or inf.
+        FloatingPointError
+            The network's answer is not finite.
+        """
+        Ws, bs, act, um, us, qm, qs = self._read()
+        q = np.empty(self.n)
+        args = (Ws, bs, act, x, d, um, us, qm, qs, q)
+        if self._entry is None:
+            self._entry = mlp_kernel.entry(*args)
+        rc = self._entry(*args)
+        if rc == 3:
+            raise FloatingPointError("the model's answer is not finite")
+        if rc:
+            raise ValueError(f"{('targets', 'offsets')[rc - 1]} contains NaN or inf")
+        return q
+
+
+def native_guess(model) -> MLPGuess | None:
+    """The native forward of ``model`` (an MLP baseline in eval mode on the CPU), else None.
+
+    Parameters
+    ----------
+    model : object
+        Any model of the protocol.
+
+    Returns
+    -------
+    MLPGuess or None
+        None where the model has no native forward (then :class:`HybridIK` asks it through
+        torch).
+    """
+    mlp = sys.modules.get("torchrc.baselines.mlp")
+    if mlp is None or not isinstance(model, mlp.MLPIK):
+        return None
+    cls = type(model)
+    if cls.forward is not mlp.MLPIK.forward or cls.predict_u is not mlp.MLPIK.predict_u:
+        return None       # a subclass with its own forward: ask it through torch
+    if model.u_mean.device.type != "cpu":
+        return None
+    return MLPGuess(model)
