@@ -30,6 +30,7 @@ in ``runs/bench_peers/``. Times are of this machine under its load: compare the 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 import warnings
@@ -271,14 +272,23 @@ def streaming(rb, pm, pk, streams, X, d, tol, rounds):
     return _rounds(solvers, run, rounds)
 
 
-def pieces(rb, pm, ctrl, hy, d, rounds):
+def pieces(rb, pm, ctrl, hy, d, rounds, models):
     """(d): µs of the small pieces at batch 1."""
+    from torchrc.hybrid.guess import native_guess
+
     q = ctrl.default_posture
     qp = pm.to_pin(q.numpy())
     dt = torch.as_tensor(d)
     x = rb.tool_tips(q, dt)
     nat = torchrc.WholeBodyController(rb, backend="native")
     q1, x1, d1 = q[None], x[None], dt[None]
+    u = torch.cat([dt.reshape(1, 6), x.reshape(1, 6)], -1)
+    x3, d3, q3 = x1.numpy(), d1.numpy(), q[None, None].numpy()
+    rs = hy.restart_postures.numpy()
+
+    def kernel_only():     # the one native call of a solve (no validation, no conversions)
+        hy.native.refine(q3, x3, d3, 3, hy.tol, hy.alpha, False, False, rs, hy.restart_every)
+
     fns = {
         "tool tips + Jacobian, torchrc robot.tool_tips_and_jacobian": lambda: rb.tool_tips_and_jacobian(q, dt),
         "tool tips + Jacobian, torchrc native tree (numpy in/out)": lambda: rb.tree.numpy_tips_and_jacobian(q1.numpy(), d1.numpy()),
@@ -286,17 +296,27 @@ def pieces(rb, pm, ctrl, hy, d, rounds):
         "controller step, native": lambda: nat.step(q1, x1 + 0.01, d1),
         "controller step, torch": lambda: ctrl.step(q1, x1 + 0.01, d1),
         "HybridIK(None).solve, already solved (fixed overhead)": lambda: hy.solve(x, dt, steps=3),
+        "the native refinement call alone, already solved (anchor of the overhead)": kernel_only,
     }
+    for k, m in models.items():
+        um = u.to(m.dtype)
+        fns[f"{k} guess, torch predict_u"] = lambda m=m, um=um: m.predict_u(um)
+        g = native_guess(m)
+        if g is not None:
+            xn, dn = x.numpy(), dt.numpy()
+            fns[f"{k} guess, native forward (HybridIK's)"] = lambda g=g, xn=xn, dn=dn: g(xn, dn)
 
     def run(fn):
         n = 300
-        fn()
-        t0 = time.perf_counter()
-        for _ in range(n):
+        with torch.no_grad():
             fn()
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            for _ in range(n):
+                fn()
         return (time.perf_counter() - t0) / n, None
 
-    return _rounds(fns, run, rounds)
+    return _rounds(fns, run, max(rounds, 7))
 
 
 def batched(rb, pm, pk, hy, X, d, tol):
@@ -337,6 +357,8 @@ def bench_robot(name: str, rounds: int, cache: Path, lines: list, queries: int =
     theirs = np.stack([pm.tips(pm.to_pin(q)) for q in Q.numpy()])
     fk_err = float(np.abs(ours - theirs).max())
     lines += [f"## {name} ({rb.dof} joints)", "",
+              f"Load average at the start: {' / '.join(f'{v:.2f}' for v in os.getloadavg())} "
+              f"(1 / 5 / 15 min; {os.cpu_count()} cores)", "",
               f"FK agreement with pinocchio (200 random postures, same locked joints and tool "
               f"frames): max |Δ| = {fk_err:.2e} m", ""]
     assert fk_err <= 1e-6, f"{name}: FK disagrees with pinocchio by {fk_err} m"
@@ -388,12 +410,13 @@ def bench_robot(name: str, rounds: int, cache: Path, lines: list, queries: int =
         lines.append(f"| {k} | {t * 1e3:.0f} | {pt / t:.1f}× | {100 * ok:.1f} % |")
     lines.append("")
     # (d) pieces
-    res = pieces(rb, pm, ctrl, torchrc.HybridIK(None, rb), d, rounds)
+    res = pieces(rb, pm, ctrl, torchrc.HybridIK(None, rb), d, rounds, models)
     lines += ["### (d) small pieces at batch 1", "", "| piece | min / median µs |", "|---|---:|"]
     for k, (tmin, tmed, _) in res.items():
         lines.append(f"| {k} | {tmin * 1e6:.1f} / {tmed * 1e6:.1f} |")
-    lines.append("")
-    print("\n".join(lines[-len(res) - 4:]), flush=True)
+    lines += ["", f"Load average at the end: {' / '.join(f'{v:.2f}' for v in os.getloadavg())}",
+              ""]
+    print("\n".join(lines[-len(res) - 6:]), flush=True)
 
 
 def main(argv=None) -> None:
