@@ -19,11 +19,6 @@ import torchrc
 #: Public names documented elsewhere this round (their modules are being rewritten); remove an
 #: entry when its docstring lands. A name not listed here must have a docstring.
 PENDING = {
-    "torchrc.robot.kinematics.ToolKinematics.dof",
-    "torchrc.robot.kinematics.ToolKinematics.dtype",
-    "torchrc.robot.kinematics.ToolKinematics.device",
-    "torchrc.robot.kinematics.ToolKinematics.to",
-    "torchrc.robot.kinematics.ToolKinematics.frame_names",
     "torchrc.distributed.executor.SerialExecutor.submit",
     "torchrc.distributed.executor.SerialExecutor.wait",
     "torchrc.distributed.executor.SerialExecutor.cancel",
@@ -65,6 +60,8 @@ STRICT = [
     "torchrc.robot.metrics",
     "torchrc.robot.settings",
     "torchrc.robot.tree",
+    "torchrc.robot.kinematics",
+    "torchrc.hybrid.guess",
 ]
 
 

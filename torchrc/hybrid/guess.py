@@ -138,7 +138,7 @@ class MLPGuess:
         return q
 
 
-def native_guess(model) -> MLPGuess | None:
+def native_guess(model: object) -> MLPGuess | None:
     """The native forward of ``model`` (an MLP baseline in eval mode on the CPU), else None.
 
     Parameters

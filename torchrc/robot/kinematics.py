@@ -25,6 +25,9 @@ ground-truth reference); inputs of other float dtypes are cast in and results ca
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
+
 import numpy as np
 import torch
 
@@ -32,6 +35,7 @@ from torchrc.devices import check_device
 from torchrc.robot.errors import KinematicsError, UnknownNameError
 from torchrc.robot.tree import KinematicTree
 from torchrc.robot.urdf import read_urdf
+from torchrc.types import TensorLike
 
 __all__ = ["KinematicsError", "ToolKinematics", "real_tensor"]
 
@@ -47,10 +51,29 @@ def _check_finite(name: str, t: torch.Tensor) -> None:
         raise ValueError(f"{name} contains NaN or inf")
 
 
-def real_tensor(x, name: str, dtype: torch.dtype | None = None) -> torch.Tensor:
-    """``x`` as a tensor of real numbers; ``ValueError`` naming ``name`` for bool or complex
-    values (which torch would silently turn into 0/1 or drop the imaginary part of). A tensor is
-    returned as it is; other input is converted (to ``dtype`` when given)."""
+def real_tensor(x: TensorLike, name: str, dtype: torch.dtype | None = None) -> torch.Tensor:
+    """``x`` as a tensor of real numbers.
+
+    Parameters
+    ----------
+    x : TensorLike
+        A tensor (returned as it is) or array-like (converted).
+    name : str
+        What ``x`` is, for the error message.
+    dtype : torch.dtype, optional
+        dtype of a converted array-like.
+
+    Returns
+    -------
+    torch.Tensor
+        ``x`` as a tensor.
+
+    Raises
+    ------
+    ValueError
+        Bool or complex values (which torch would silently turn into 0/1 or drop the imaginary
+        part of), or values that are not numbers.
+    """
     if isinstance(x, torch.Tensor):
         if x.dtype == torch.bool or x.is_complex():
             raise ValueError(f"{name} must be real numbers, got dtype {x.dtype}")
@@ -76,30 +99,49 @@ class ToolKinematics:
 
     Parameters
     ----------
-    urdf : path to a URDF file.
-    left_tip, right_tip : names of the left and right wrist links (frame W: x along the forearm,
-        out of the hand).
-    joint_names : optional order of the actuated joints (the network's output order); default the
-        URDF's order. Must name every actuated joint exactly once.
-    dtype, device : of the kinematics (float64, cpu by default).
-    name : a short name for reports (default: the URDF's robot name).
-    default_velocity : velocity limit of joints whose URDF gives none.
-    exact_origins : take the joint origins from the URDF text in float64 instead of
-        pytorch-kinematics' float32 parse (which differs by up to ~1e-7 m; the shipped data and
-        results use pytorch-kinematics' numbers, the default). The autograd reference keeps
+    urdf : str or os.PathLike
+        Path to a URDF file.
+    left_tip, right_tip : str
+        Names of the left and right wrist links (frame W: x along the forearm, out of the hand).
+    joint_names : sequence of str, optional
+        Order of the actuated joints (the network's output order); default the URDF's order.
+        Must name every actuated joint exactly once.
+    dtype : torch.dtype, default torch.float64
+        dtype of the kinematics.
+    device : str or torch.device, default "cpu"
+        Device of the kinematics.
+    name : str, optional
+        A short name for reports (default: the URDF's robot name).
+    default_velocity : float, default DEFAULT_VELOCITY
+        Velocity limit of joints whose URDF gives none.
+    exact_origins : bool, default False
+        Take the joint origins from the URDF text in float64 instead of pytorch-kinematics'
+        float32 parse (which differs by up to ~1e-7 m; the shipped data and results use
+        pytorch-kinematics' numbers, the default). The autograd reference keeps
         pytorch-kinematics' origins.
-    locked : optional {joint: position}: joints fixed at that position (they are not among
-        ``joint_names``; ``torchrc.robot.urdf``); mimics of a locked joint are locked with it.
-    tools : optional (left 4x4, right 4x4) transforms from each tip link to its tool frame W;
-        the tool-tip reference frames are then ``<tip>__W`` (``tip_links``), the URDF's links
-        stay in ``wrist_links``.
-    velocity_limits : optional {joint: |q̇| max} replacing the URDF's.
+    locked : dict of str to float, optional
+        Joints fixed at that position (they are not among ``joint_names``;
+        ``torchrc.robot.urdf``); mimics of a locked joint are locked with it.
+    tools : pair of (4, 4) TensorLike, optional
+        (left, right) transforms from each tip link to its tool frame W; the tool-tip reference
+        frames are then ``<tip>__W`` (``tip_links``), the URDF's links stay in ``wrist_links``.
+    velocity_limits : dict of str to float, optional
+        ``{joint: |q̇| max}`` replacing the URDF's.
+
+    Raises
+    ------
+    UnknownNameError
+        A tip link or joint name that the URDF does not have.
+    KinematicsError
+        Joints without finite limits, a tip below no actuated joint, a bad dtype or velocity.
     """
 
-    def __init__(self, urdf, left_tip: str, right_tip: str, joint_names=None,
-                 dtype=torch.float64, device="cpu", name: str | None = None,
+    def __init__(self, urdf: str | os.PathLike, left_tip: str, right_tip: str,
+                 joint_names: Sequence[str] | None = None, dtype: torch.dtype = torch.float64,
+                 device: str | torch.device = "cpu", name: str | None = None,
                  default_velocity: float = DEFAULT_VELOCITY, exact_origins: bool = False,
-                 locked: dict | None = None, tools=None, velocity_limits: dict | None = None):
+                 locked: dict | None = None, tools: Sequence[TensorLike] | None = None,
+                 velocity_limits: dict | None = None) -> None:
         _check_dtype(dtype)
         tool_map = {}
         if tools is not None:
@@ -195,19 +237,41 @@ class ToolKinematics:
     # ------------------------------------------------------------------ basics
     @property
     def dof(self) -> int:
+        """Number of actuated joints n."""
         return len(self.joint_names)
 
     @property
     def dtype(self) -> torch.dtype:
+        """dtype the kinematics compute in."""
         return self._chain.dtype
 
     @property
     def device(self) -> torch.device:
+        """Device the kinematics compute on."""
         return torch.device(self._chain.device)
 
-    def to(self, dtype=None, device=None) -> ToolKinematics:
+    def to(self, dtype: torch.dtype | None = None,
+           device: str | torch.device | None = None) -> ToolKinematics:
+        """Move the kinematics and limits (in place).
+
+        Parameters
+        ----------
+        dtype : torch.dtype, optional
+            New floating dtype (unchanged if None).
+        device : str or torch.device, optional
+            New device (unchanged if None).
+
+        Returns
+        -------
+        ToolKinematics
+            self.
+
+        Raises
+        ------
+        KinematicsError
+            A dtype that is not floating.
+        """
         check_device(device)
-        """Move the kinematics and limits (in place); returns self."""
         if dtype is not None:
             _check_dtype(dtype)
         self._chain = self._chain.to(dtype=dtype, device=device)
@@ -234,13 +298,47 @@ class ToolKinematics:
         return (f"ToolKinematics(name={self.name!r}, dof={self.dof}, tips={self.tip_links}, "
                 f"dtype={self.dtype})")
 
-    def clamp(self, q: torch.Tensor) -> torch.Tensor:
-        """Clamp joint angles ``(..., n)`` into ``[lower, upper]``."""
+    def clamp(self, q: TensorLike) -> torch.Tensor:
+        """Clamp joint angles into ``[lower, upper]``.
+
+        Parameters
+        ----------
+        q : TensorLike, shape (..., n)
+            Joint angles.
+
+        Returns
+        -------
+        torch.Tensor, shape (..., n)
+            The clamped angles.
+
+        Raises
+        ------
+        ValueError
+            A wrong shape, NaN or inf.
+        """
         q = self._check_q(q)
         return torch.clamp(q, self.lower.to(q), self.upper.to(q))
 
-    def within_limits(self, q: torch.Tensor, tol: float = 1e-9) -> torch.Tensor:
-        """Bool ``(...)``: every joint of q inside its limits (up to ``tol``)."""
+    def within_limits(self, q: TensorLike, tol: float = 1e-9) -> torch.Tensor:
+        """Whether every joint of q is inside its limits.
+
+        Parameters
+        ----------
+        q : TensorLike, shape (..., n)
+            Joint angles.
+        tol : float, default 1e-9
+            Allowed excess beyond a limit.
+
+        Returns
+        -------
+        torch.Tensor, shape (...)
+            bool.
+
+        Raises
+        ------
+        ValueError
+            A wrong shape, NaN or inf.
+        """
         q = self._check_q(q)
         return ((q >= self.lower.to(q) - tol) & (q <= self.upper.to(q) + tol)).all(-1)
 
@@ -320,9 +418,19 @@ class ToolKinematics:
             qc = qc * self._chain_affine[0] + self._chain_affine[1]
         return qc
 
-    def reference_frames(self, q) -> torch.Tensor:
-        """All frames ``(F, B, 4, 4)`` (``frame_names`` order) from pytorch-kinematics' own
-        differentiable forward kinematics; q (B, n)."""
+    def reference_frames(self, q: torch.Tensor) -> torch.Tensor:
+        """All frames from pytorch-kinematics' own differentiable forward kinematics.
+
+        Parameters
+        ----------
+        q : torch.Tensor, shape (B, n)
+            Joint angles.
+
+        Returns
+        -------
+        torch.Tensor, shape (F, B, 4, 4)
+            World transforms in ``frame_names`` order.
+        """
         T = self._chain.forward_kinematics_tensor(self._chain_q(q), analytical_grad=False)
         return T[self._ref_order]
 
@@ -330,17 +438,52 @@ class ToolKinematics:
         T = self._chain.forward_kinematics_tensor(self._chain_q(qb), analytical_grad=False)
         return T[self._ref_tips]                                              # (2, B, 4, 4)
 
-    def reference_tool_tips(self, q, offsets) -> torch.Tensor:
-        """Eq. (1) through pytorch-kinematics' own (differentiable) forward kinematics: the
-        reference of ``tool_tips`` (equal to float rounding). Same shapes as ``tool_tips``."""
+    def reference_tool_tips(self, q: TensorLike, offsets: TensorLike) -> torch.Tensor:
+        """Eq. (1) through pytorch-kinematics' own (differentiable) forward kinematics.
+
+        The reference of :meth:`tool_tips` (equal to float rounding).
+
+        Parameters
+        ----------
+        q : TensorLike, shape (..., n)
+            Joint angles.
+        offsets : TensorLike, shape (..., 2, 3)
+            Tool-tip offsets d in the wrist frames; leading dimensions broadcast with q's.
+
+        Returns
+        -------
+        torch.Tensor, shape (..., 2, 3)
+            The tool tips [left, right].
+
+        Raises
+        ------
+        ValueError
+            Wrong shapes, NaN or inf, non-real values.
+        """
         qb, db, batch, q = self._prepare(q, offsets)
         T = self._reference_tips(qb).transpose(0, 1)                          # (B, 2, 4, 4)
         e = T[..., :3, 3] + (T[..., :3, :3] @ db.unsqueeze(-1)).squeeze(-1)
         return e.reshape(*batch, 2, 3).to(q)
 
     # ------------------------------------------------------------------ kinematics
-    def wrist_frames(self, q) -> torch.Tensor:
-        """Homogeneous wrist transforms ``(..., 2, 4, 4)`` (world <- W), [left, right]."""
+    def wrist_frames(self, q: TensorLike) -> torch.Tensor:
+        """Homogeneous wrist transforms (world <- W).
+
+        Parameters
+        ----------
+        q : TensorLike, shape (..., n)
+            Joint angles.
+
+        Returns
+        -------
+        torch.Tensor, shape (..., 2, 4, 4)
+            [left, right].
+
+        Raises
+        ------
+        ValueError
+            Wrong shapes, NaN or inf, non-real values.
+        """
         q = self._check_q(q)
         batch = q.shape[:-1]
         qb = q.reshape(-1, self.dof).to(device=self.device, dtype=self.dtype)
@@ -350,10 +493,25 @@ class ToolKinematics:
             T = self.tree.frames(qb)[self.tree.tip_index].transpose(0, 1).clone()
         return T.reshape(*batch, 2, 4, 4).to(q)
 
-    def skeleton(self, q):
-        """Origins of every link frame ``(..., F, 3)`` and the tree's edges [(parent, child)].
+    def skeleton(self, q: TensorLike) -> tuple[torch.Tensor, list[tuple[int, int]]]:
+        """Origins of every link frame and the tree's edges, for drawing stick figures.
 
-        For drawing stick figures; frame order is ``self.frame_names``.
+        Parameters
+        ----------
+        q : TensorLike, shape (..., n)
+            Joint angles.
+
+        Returns
+        -------
+        points : torch.Tensor, shape (..., F, 3)
+            Frame origins in ``frame_names`` order.
+        edges : list of (int, int)
+            (parent, child) frame positions.
+
+        Raises
+        ------
+        ValueError
+            Wrong shapes, NaN or inf, non-real values.
         """
         q = self._check_q(q)
         batch = q.shape[:-1]
@@ -363,18 +521,73 @@ class ToolKinematics:
 
     @property
     def frame_names(self) -> list[str]:
+        """Names of every frame of the tree, in its level order."""
         return list(self.tree.frame_names)
 
-    def wrists(self, q) -> torch.Tensor:
-        """Wrist points F^w(q): ``(..., n) -> (..., 2, 3)``."""
+    def wrists(self, q: TensorLike) -> torch.Tensor:
+        """Wrist points F^w(q).
+
+        Parameters
+        ----------
+        q : TensorLike, shape (..., n)
+            Joint angles.
+
+        Returns
+        -------
+        torch.Tensor, shape (..., 2, 3)
+            [left, right].
+
+        Raises
+        ------
+        ValueError
+            Wrong shapes, NaN or inf, non-real values.
+        """
         return self.wrist_frames(q)[..., :3, 3]
 
-    def wrist_rotations(self, q) -> torch.Tensor:
-        """Wrist orientations T^0_W(q): ``(..., n) -> (..., 2, 3, 3)``."""
+    def wrist_rotations(self, q: TensorLike) -> torch.Tensor:
+        """Wrist orientations T^0_W(q).
+
+        Parameters
+        ----------
+        q : TensorLike, shape (..., n)
+            Joint angles.
+
+        Returns
+        -------
+        torch.Tensor, shape (..., 2, 3, 3)
+            [left, right].
+
+        Raises
+        ------
+        ValueError
+            Wrong shapes, NaN or inf, non-real values.
+        """
         return self.wrist_frames(q)[..., :3, :3]
 
-    def tool_tips(self, q, offsets) -> torch.Tensor:
-        """Eq. (1): e = F^w(q) + T^0_W(q)·d.  ``(..., n), (..., 2, 3) -> (..., 2, 3)``."""
+    def tool_tips(self, q: TensorLike, offsets: TensorLike) -> torch.Tensor:
+        """Eq. (1): e = F^w(q) + T^0_W(q)·d.
+
+        Small CPU batches (<= ``FAST_BATCH``) without gradients take the native route (one
+        compiled call, :mod:`torchrc.robot.native`); inputs that require gradients go through
+        pytorch-kinematics (differentiable).
+
+        Parameters
+        ----------
+        q : TensorLike, shape (..., n)
+            Joint angles.
+        offsets : TensorLike, shape (..., 2, 3)
+            Tool-tip offsets d in the wrist frames; leading dimensions broadcast with q's.
+
+        Returns
+        -------
+        torch.Tensor, shape (..., 2, 3)
+            The tool tips [left, right], in q's dtype.
+
+        Raises
+        ------
+        ValueError
+            Wrong shapes, NaN or inf, non-real values.
+        """
         fast = self._fast(q, offsets, jacobian=False)
         if fast is not None:
             return fast[0]
@@ -383,8 +596,9 @@ class ToolKinematics:
             return self.reference_tool_tips(q, offsets)
         return self.tree.tips(qb, db).reshape(*batch, 2, 3).to(q)
 
-    def tool_tips_and_jacobian(self, q, offsets):
-        """Tool tips ``(..., 2, 3)`` and positional Jacobian ``(..., 6, n)`` from one FK pass.
+    def tool_tips_and_jacobian(self, q: TensorLike,
+                               offsets: TensorLike) -> tuple[torch.Tensor, torch.Tensor]:
+        """Tool tips and their positional Jacobian from one FK pass.
 
         The geometric Jacobian column of joint j for tip h is (``torchrc.robot.tree``)::
 
@@ -394,6 +608,26 @@ class ToolKinematics:
         with z_j the joint axis and p_j the joint frame origin in world coordinates. Rows are
         [left x, y, z, right x, y, z]; columns follow ``joint_names``; a joint that moves neither
         tip (the head) has a zero column. Not differentiable (use ``tool_tips`` with autograd).
+        Small CPU batches (<= ``FAST_BATCH``) are one native call.
+
+        Parameters
+        ----------
+        q : TensorLike, shape (..., n)
+            Joint angles.
+        offsets : TensorLike, shape (..., 2, 3)
+            Tool-tip offsets d in the wrist frames; leading dimensions broadcast with q's.
+
+        Returns
+        -------
+        tips : torch.Tensor, shape (..., 2, 3)
+            The tool tips.
+        J : torch.Tensor, shape (..., 6, n)
+            d tips / d q.
+
+        Raises
+        ------
+        ValueError
+            Wrong shapes, NaN or inf, non-real values.
         """
         fast = self._fast(q, offsets, jacobian=True)
         if fast is not None:
@@ -403,6 +637,24 @@ class ToolKinematics:
             e, J, _ = self.tree.tips_and_jacobian(qb, db)
         return e.reshape(*batch, 2, 3).to(q), J.reshape(*batch, 6, self.dof).to(q)
 
-    def jacobian(self, q, offsets) -> torch.Tensor:
-        """d e / d q of both tool tips: ``(..., n), (..., 2, 3) -> (..., 6, n)``."""
+    def jacobian(self, q: TensorLike, offsets: TensorLike) -> torch.Tensor:
+        """d e / d q of both tool tips (:meth:`tool_tips_and_jacobian`).
+
+        Parameters
+        ----------
+        q : TensorLike, shape (..., n)
+            Joint angles.
+        offsets : TensorLike, shape (..., 2, 3)
+            Tool-tip offsets d in the wrist frames; leading dimensions broadcast with q's.
+
+        Returns
+        -------
+        torch.Tensor, shape (..., 6, n)
+            The positional Jacobian.
+
+        Raises
+        ------
+        ValueError
+            Wrong shapes, NaN or inf, non-real values.
+        """
         return self.tool_tips_and_jacobian(q, offsets)[1]
