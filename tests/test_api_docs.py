@@ -62,6 +62,7 @@ STRICT = [
     "torchrc.robot.tree",
     "torchrc.robot.kinematics",
     "torchrc.hybrid.guess",
+    "torchrc.hybrid.solver",
 ]
 
 

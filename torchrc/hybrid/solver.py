@@ -25,15 +25,19 @@ solution, whichever is closer to the targets.
 from __future__ import annotations
 
 import sys
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import torch
 
 from torchrc.data.inputs import as_inputs, split_inputs
-from torchrc.robot import WholeBodyController
+from torchrc.robot import ToolKinematics, WholeBodyController
 from torchrc.robot.inputs import robot_tensor
 from torchrc.robot.tasks import PostureTask
+from torchrc.types import TensorLike
+
+if TYPE_CHECKING:
+    from torchrc.robot.native_step import NativeStep
 
 __all__ = ["HybridIK", "RefineResult"]
 
@@ -74,27 +78,46 @@ class HybridIK:
 
     Parameters
     ----------
-    model : any model of the protocol (``predict(targets (T, 2, 3), offsets) -> (T, n)``:
+    model : object or None
+        Any model of the protocol (``predict(targets (T, 2, 3), offsets) -> (T, n)``:
         reservoir, ESN, MLP, GRU) or ``None`` ("no model": start from the default posture for
-        :meth:`solve`, from the previous solution in :meth:`track` and :meth:`step`).
-    robot : the ``ToolKinematics`` the model was trained for.
-    steps : maximum refinement steps per query (0: the bare feed-forward answer).
-    tol : stop refining a query once both tool tips are within ``tol`` metres.
-    controller : the :class:`WholeBodyController` whose step refines (default: a new one with
-        default settings, i.e. the ground-truth controller, with ``backend="auto"``). Where it
-        has a native route (CPU) the whole refinement runs there, at any batch size.
-    speed_limit : apply the controller's joint-speed limit per step (a trust region of ``dt`` of
-        motion per step). Off by default: a refinement step is a solver iteration, not a motion.
-    alpha : null-space step per refinement step (default ``1/(1+κ)``, as ``controller.solve``).
-    restart_every : a query not within ``tol`` after this many steps restarts from the next of
+        :meth:`solve`, from the previous solution in :meth:`track` and :meth:`step`). An MLP
+        baseline in eval mode is asked through its native forward in :meth:`solve` and
+        :meth:`step` (:mod:`torchrc.hybrid.guess`), other models through torch.
+    robot : ToolKinematics
+        The robot the model was trained for.
+    steps : int, default 3
+        Maximum refinement steps per query (0: the bare feed-forward answer).
+    tol : float, default 1e-4
+        Stop refining a query once both tool tips are within ``tol`` metres.
+    controller : WholeBodyController, optional
+        The controller whose step refines (default: a new one with default settings, i.e. the
+        ground-truth controller, with ``backend="auto"``). Where it has a native route (CPU)
+        the whole refinement runs there, at any batch size.
+    speed_limit : bool, default False
+        Apply the controller's joint-speed limit per step (a trust region of ``dt`` of motion
+        per step). Off by default: a refinement step is a solver iteration, not a motion.
+    alpha : float, optional
+        Null-space step per refinement step (default ``1/(1+κ)``, as ``controller.solve``).
+    restart_every : int, default 25
+        A query not within ``tol`` after this many steps restarts from the next of
         ``restart_postures`` (the best posture of all attempts is returned; ``steps`` stays the
         budget of all attempts together); 0: never. Only runs with budgets beyond it (far
         targets); the default budget of 3 steps never restarts.
-    restarts : number of restart postures, drawn once (seed 0) halfway between the default
-        posture and uniform postures within the limits: ``restart_postures`` (R, n).
+    restarts : int, default 8
+        Number of restart postures, drawn once (seed 0) halfway between the default posture and
+        uniform postures within the limits: ``restart_postures`` (R, n).
+
+    Raises
+    ------
+    ValueError
+        Negative ``steps``, a bad ``tol`` or ``alpha``, a controller or model of another robot.
+    TypeError
+        A model without ``predict``.
     """
 
-    def __init__(self, model, robot, steps: int = 3, tol: float = 1e-4, *, controller=None,
+    def __init__(self, model: object | None, robot: ToolKinematics, steps: int = 3,
+                 tol: float = 1e-4, *, controller: WholeBodyController | None = None,
                  speed_limit: bool = False, alpha: float | None = None,
                  restart_every: int = 25, restarts: int = 8) -> None:
         steps = _check_steps(steps)
@@ -145,7 +168,7 @@ class HybridIK:
         return f"HybridIK(model={m}, robot={self.robot.name!r}, steps={self.steps}, tol={self.tol})"
 
     @property
-    def native(self):
+    def native(self) -> NativeStep | None:
         """The controller's native route (None off the CPU or with ``backend="torch"``)."""
         return self.controller.native
 
@@ -159,7 +182,7 @@ class HybridIK:
         return r
 
     @last_residual.setter
-    def last_residual(self, value) -> None:
+    def last_residual(self, value: torch.Tensor | None) -> None:
         self._last = (value, self._last[1])
 
     @property
@@ -172,7 +195,7 @@ class HybridIK:
         return s
 
     @last_steps.setter
-    def last_steps(self, value) -> None:
+    def last_steps(self, value: torch.Tensor | None) -> None:
         self._last = (self._last[0], value)
 
     def _np(self, name: str, t: torch.Tensor) -> np.ndarray:
@@ -218,8 +241,25 @@ class HybridIK:
         return qt if self.robot.dtype is torch.float64 else qt.to(self.robot.dtype)
 
     # ------------------------------------------------------------------ inputs
-    def inputs(self, targets, offsets):
-        """Validated (T, 2, 3) targets and offsets in the robot's dtype (ValueError for NaN/inf)."""
+    def inputs(self, targets: TensorLike, offsets: TensorLike) -> tuple[torch.Tensor, torch.Tensor]:
+        """Validated targets and offsets in the robot's dtype.
+
+        Parameters
+        ----------
+        targets : TensorLike, shape (T, 2, 3)
+            Tool-tip targets [left, right] (m).
+        offsets : TensorLike, shape (T, 2, 3) or (2, 3)
+            Tool offsets (m).
+
+        Returns
+        -------
+        targets, offsets : torch.Tensor, shape (T, 2, 3)
+
+        Raises
+        ------
+        ValueError
+            NaN/inf, wrong shapes.
+        """
         return self._validated(targets, offsets)[1:]
 
     def _validated(self, targets, offsets):
@@ -229,8 +269,21 @@ class HybridIK:
         x, d = split_inputs(u)
         return u, x.contiguous(), d.contiguous()
 
-    def feed_forward(self, targets, offsets) -> torch.Tensor:
-        """The model's answer (T, n), clamped to the joint limits (no refinement)."""
+    def feed_forward(self, targets: TensorLike, offsets: TensorLike) -> torch.Tensor:
+        """The model's answer, clamped to the joint limits (no refinement).
+
+        Parameters
+        ----------
+        targets : TensorLike, shape (T, 2, 3)
+            Tool-tip targets [left, right] (m).
+        offsets : TensorLike, shape (T, 2, 3) or (2, 3)
+            Tool offsets (m).
+
+        Returns
+        -------
+        torch.Tensor, shape (T, n)
+            Joint angles in the robot's dtype.
+        """
         return self.robot.clamp(self._guess(*self._validated(targets, offsets)))
 
     def _guess(self, u, x, d) -> torch.Tensor:
@@ -251,8 +304,21 @@ class HybridIK:
         return q.to(dtype=self.robot.dtype, device=self.robot.device)
 
     # ------------------------------------------------------------------ refinement
-    def residual(self, q, targets, offsets) -> torch.Tensor:
-        """Per-hand tool-tip distance (B, 2) in metres, through the robot's forward kinematics."""
+    def residual(self, q: TensorLike, targets: TensorLike, offsets: TensorLike) -> torch.Tensor:
+        """Per-hand tool-tip distance, through the robot's forward kinematics.
+
+        Parameters
+        ----------
+        q : TensorLike, shape (B, n)
+            Joint angles.
+        targets, offsets : TensorLike, shape (B, 2, 3)
+            Tool-tip targets and tool offsets (m).
+
+        Returns
+        -------
+        torch.Tensor, shape (B, 2)
+            Distances in metres.
+        """
         return torch.linalg.vector_norm(self.robot.tool_tips(q, offsets) - targets, dim=-1)
 
     def _native_ok(self, *ts) -> bool:
@@ -260,14 +326,33 @@ class HybridIK:
             t.is_cpu and not (t.requires_grad and torch.is_grad_enabled()) for t in ts)
 
     @torch.no_grad()
-    def refine(self, q, targets, offsets, steps: int | None = None) -> RefineResult:
-        """Up to ``steps`` controller steps from q (B, n) towards targets (B, 2, 3) / offsets.
+    def refine(self, q: TensorLike, targets: TensorLike, offsets: TensorLike,
+               steps: int | None = None) -> RefineResult:
+        """Up to ``steps`` controller steps from q towards the targets.
 
         q is clamped to the joint limits first; queries within ``tol`` stop early (they take no
-        further step). Returns the refined q, the per-hand residual (B, 2) in metres and the
-        number of steps each query took. Any float dtype is accepted (computed in the robot's);
-        NaN/inf, wrong shapes and a negative ``steps`` raise ``ValueError``. On the CPU the
+        further step). Any float dtype is accepted (computed in the robot's). On the CPU the
         whole loop is one native call.
+
+        Parameters
+        ----------
+        q : TensorLike, shape (B, n)
+            Start joint angles.
+        targets, offsets : TensorLike, shape (B, 2, 3)
+            Tool-tip targets and tool offsets (m).
+        steps : int, optional
+            Step budget (default ``self.steps``).
+
+        Returns
+        -------
+        RefineResult
+            The refined q (B, n), the per-hand residual (B, 2) in metres and the number of
+            steps each query took (B,).
+
+        Raises
+        ------
+        ValueError
+            NaN/inf, wrong shapes, a negative ``steps``.
         """
         steps = self.steps if steps is None else _check_steps(steps)
         rb, n = self.robot, self.robot.dof
@@ -298,11 +383,33 @@ class HybridIK:
         return RefineResult(q, res, torch.from_numpy(taken))
 
     # ------------------------------------------------------------------ public API
-    def solve(self, targets, offsets, *, steps: int | None = None) -> torch.Tensor:
-        """One query: targets (2, 3), offsets (2, 3) -> q (n,).
+    def solve(self, targets: TensorLike, offsets: TensorLike, *,
+              steps: int | None = None) -> torch.Tensor:
+        """One query: the model's guess (the default posture without a model), refined.
 
         A recurrent model settles on the query as its ``predict`` protocol does; then up to
-        ``steps`` refinement steps. ``last_residual`` (2,) holds the per-hand residual (m).
+        ``steps`` refinement steps. ``last_residual`` (2,) holds the per-hand residual (m),
+        ``last_steps`` the steps taken. Without a model or with a native guess (an MLP) the
+        call is a few cheap checks plus one native call.
+
+        Parameters
+        ----------
+        targets : TensorLike, shape (2, 3)
+            Tool-tip targets [left, right] (m).
+        offsets : TensorLike, shape (2, 3)
+            Tool offsets (m).
+        steps : int, optional
+            Step budget (default ``self.steps``).
+
+        Returns
+        -------
+        torch.Tensor, shape (n,)
+            Joint angles within the limits.
+
+        Raises
+        ------
+        ValueError
+            NaN/inf, wrong shapes, a negative ``steps``.
         """
         steps = self.steps if steps is None else _check_steps(steps)
         start = None if self.native is None else self._native_start()
@@ -333,9 +440,9 @@ class HybridIK:
                              "(use track for sequences)")
         return robot_tensor(self.robot, t, name)
 
-    def track(self, targets, offsets, adapt: bool = False, *, steps: int | None = None,
-              learner=None) -> torch.Tensor:
-        """A trajectory: targets (T, 2, 3), offsets (T, 2, 3) or (2, 3) -> q (T, n).
+    def track(self, targets: TensorLike, offsets: TensorLike, adapt: bool = False, *,
+              steps: int | None = None, learner: object | None = None) -> torch.Tensor:
+        """A trajectory, each sample refined.
 
         With a model: its feed-forward answer for every sample (recurrent models run their
         dynamics along the sequence), each refined. Without one: sample t starts from the refined
@@ -345,6 +452,29 @@ class HybridIK:
         the trained skill as prior, so it does not forget; ``learner=`` another rule, e.g.
         ``ReservoirAdapter(model)`` for plain BPDC); afterwards ``model.predict`` is the adapted
         feed-forward answer. ``last_residual`` (T, 2) and ``last_steps`` (T,) describe the result.
+
+        Parameters
+        ----------
+        targets : TensorLike, shape (T, 2, 3)
+            Tool-tip targets [left, right] (m).
+        offsets : TensorLike, shape (T, 2, 3) or (2, 3)
+            Tool offsets (m).
+        adapt : bool, default False
+            Learn online from the refined answers.
+        steps : int, optional
+            Step budget per sample (default ``self.steps``).
+        learner : object, optional
+            The online rule for ``adapt=True`` (default :func:`torchrc.hybrid.adapter_for`).
+
+        Returns
+        -------
+        torch.Tensor, shape (T, n)
+            Joint angles within the limits.
+
+        Raises
+        ------
+        ValueError
+            NaN/inf, wrong shapes, a negative ``steps``.
         """
         steps = self.steps if steps is None else _check_steps(steps)
         if adapt:
@@ -372,8 +502,21 @@ class HybridIK:
         self.last_residual, self.last_steps = res, taken
         return q
 
-    def predict(self, targets, offsets) -> torch.Tensor:
-        """The model protocol (= ``track`` without adaptation), so every sweep runs on it."""
+    def predict(self, targets: TensorLike, offsets: TensorLike) -> torch.Tensor:
+        """The model protocol (= ``track`` without adaptation), so every sweep runs on it.
+
+        Parameters
+        ----------
+        targets : TensorLike, shape (T, 2, 3)
+            Tool-tip targets [left, right] (m).
+        offsets : TensorLike, shape (T, 2, 3) or (2, 3)
+            Tool offsets (m).
+
+        Returns
+        -------
+        torch.Tensor, shape (T, n)
+            Joint angles within the limits.
+        """
         return self.track(targets, offsets, adapt=False)
 
     # ------------------------------------------------------------------ streaming
@@ -384,9 +527,9 @@ class HybridIK:
         self._started = False
 
     @torch.no_grad()
-    def step(self, targets, offsets, adapt: bool = False, *, steps: int | None = None,
-             learner=None) -> torch.Tensor:
-        """One control cycle: targets (2, 3), offsets (2, 3) -> q (n,).
+    def step(self, targets: TensorLike, offsets: TensorLike, adapt: bool = False, *,
+             steps: int | None = None, learner: object | None = None) -> torch.Tensor:
+        """One control cycle.
 
         One network step on u = [offsets, targets] (the first after :meth:`reset` settles the
         network as ``predict`` does), then up to ``steps`` refinement steps from the network's
@@ -394,7 +537,31 @@ class HybridIK:
         Without a model: from the last solution (the default posture after ``reset``).
         ``adapt=True`` also learns from the refined answer (the learner of :meth:`track`,
         kept in ``self.learner``; ``learner=`` sets it). ``last_residual`` (2,) and
-        ``last_steps`` describe the result.
+        ``last_steps`` describe the result. Without a model, or with a native guess (an MLP)
+        and ``adapt=False``, the call is a few cheap checks plus one native call.
+
+        Parameters
+        ----------
+        targets : TensorLike, shape (2, 3)
+            Tool-tip targets [left, right] (m).
+        offsets : TensorLike, shape (2, 3)
+            Tool offsets (m).
+        adapt : bool, default False
+            Also learn online from the refined answer.
+        steps : int, optional
+            Step budget (default ``self.steps``).
+        learner : object, optional
+            The online rule (kept in ``self.learner`` with ``adapt=True``).
+
+        Returns
+        -------
+        torch.Tensor, shape (n,)
+            Joint angles within the limits.
+
+        Raises
+        ------
+        ValueError
+            NaN/inf, wrong shapes, a negative ``steps``.
         """
         steps = self.steps if steps is None else _check_steps(steps)
         start = None if self.native is None or adapt or learner is not None \

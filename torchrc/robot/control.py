@@ -286,6 +286,8 @@ class WholeBodyController:
             alpha = self.nullspace_step
         if self.uses_native(q, targets, offsets):
             out = self.native(q.numpy(), targets.numpy(), offsets.numpy(), alpha, limit_speed)
+            if q.dtype is torch.float64:
+                return Step(*map(torch.from_numpy, out))
             return Step(*(torch.from_numpy(a).to(q.dtype) for a in out))
         s, lim = self.settings, self.limits
         B = q.shape[0]
