@@ -27,6 +27,7 @@ with partial pivoting, as ``torch.linalg.solve``. Equal to the torch route to fl
 from __future__ import annotations
 
 import math
+import operator
 from typing import NamedTuple
 
 import numpy as np
@@ -286,6 +287,7 @@ class NativeStep:
         self.tree = NativeTree(ctrl.robot.tree, () if g is None else (g.parent,))
         self._key: tuple = ()
         self._views: tuple = ()
+        self._params: tuple | None = None
         self._entries: dict = {}
 
     def params(self) -> StepParams:
@@ -295,16 +297,21 @@ class NativeStep:
         lim, g = c.limits, c.gaze_task
         ts = (c.task_mask, c.inverse_weights, c.posture.default_posture, lim.lower, lim.upper,
               lim.margin, c.velocity.step_limit, None if g is None else g.offset)
-        if len(ts) != len(self._key) or any(a is not b for a, b in zip(ts, self._key)):
+        if len(ts) != len(self._key) or not all(map(operator.is_, ts, self._key)):
             views = [_view(v, 3) for v in ts]
             self._views = tuple(v for v, _ in views)
             # copies (another dtype) cannot follow in-place changes: read them again next time
             self._key = ts if all(shared for _, shared in views) else ()
-        return StepParams(*self._views, float(c.tool_tips.damping) ** 2,
-                          float(c.tool_tips.error_damping), float(c.settings.nullspace_eps),
-                          float(lim.gain), -1 if g is None else int(g.index),
-                          self.tree.N + 2 if g is not None else 0,
-                          0.0 if g is None else float(g.step_limit))
+            self._params = None
+        tt = c.tool_tips
+        scalars = (float(tt.damping) ** 2, float(tt.error_damping),
+                   float(c.settings.nullspace_eps), float(lim.gain),
+                   -1 if g is None else int(g.index), self.tree.N + 2 if g is not None else 0,
+                   0.0 if g is None else float(g.step_limit))
+        p = self._params
+        if p is None or p[1] != scalars:            # the same views and numbers: reuse
+            p = self._params = (StepParams(*self._views, *scalars), scalars)
+        return p[0]
 
     def __call__(self, q: np.ndarray, targets: np.ndarray, offsets: np.ndarray, alpha: float,
                  limit_speed: bool = True) -> tuple:
@@ -350,7 +357,12 @@ class NativeStep:
 _NO_RESTARTS = np.zeros((0, 0))
 
 
+_F64 = np.dtype(np.float64)
+
+
 def _c(a: np.ndarray) -> np.ndarray:
+    if a.dtype is _F64 and a.flags.c_contiguous:
+        return a
     return np.ascontiguousarray(a, np.float64)
 
 
