@@ -35,13 +35,13 @@ ACTIVATIONS = {"Identity": 0, "Tanh": 1, "ReLU": 2, "GELU": 3, "SiLU": 4}
 @njit
 def _act(s, code):
     if code == 1:
-        return math.tanh(s)
+        return np.tanh(s)
     if code == 2:
         return s if s > 0.0 else 0.0
     if code == 3:
         return 0.5 * s * (1.0 + math.erf(s / math.sqrt(2.0)))
     if code == 4:
-        return s / (1.0 + math.exp(-s))
+        return s / (1.0 + np.exp(-s))
     return s
 
 
