@@ -63,6 +63,9 @@ STRICT = [
     "torchrc.robot.kinematics",
     "torchrc.hybrid.guess",
     "torchrc.hybrid.solver",
+    "torchrc.hybrid.protect",
+    "torchrc.robot.native",
+    "torchrc.robot.native_step",
 ]
 
 

@@ -18,6 +18,7 @@ recording ``last_step.pre`` (the ``z(t)`` that produced the output of sample t);
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import torch
@@ -47,13 +48,27 @@ def _skill_list(skills):
 
 
 @torch.no_grad()
-def skill_moment(reservoir, skills) -> SkillMoment:
-    """Run each skill ``(targets (T, 2, 3), offsets (T, 2, 3) or (2, 3))`` with the predict
-    protocol and return the second moment of the presynaptic vectors (module docstring).
+def skill_moment(reservoir: torch.nn.Module,
+                 skills: tuple | Sequence[tuple]) -> SkillMoment:
+    """The second moment of the presynaptic vectors of skills run with the predict protocol.
 
-    ``reservoir``: a :class:`torchrc.Reservoir` or a model holding one as ``.reservoir``.
-    ``skills``: one pair or a sequence of pairs (each is reset and settled separately, as
-    ``model.predict`` runs it).
+    Parameters
+    ----------
+    reservoir : torch.nn.Module
+        A :class:`torchrc.Reservoir` or a model holding one as ``.reservoir``.
+    skills : tuple or sequence of tuple
+        One ``(targets (T, 2, 3), offsets (T, 2, 3) or (2, 3))`` pair or a sequence of pairs
+        (each is reset and settled separately, as ``model.predict`` runs it).
+
+    Returns
+    -------
+    SkillMoment
+        ``E[z zᵀ]`` (K, P, P) float64 and the number of vectors (module docstring).
+
+    Raises
+    ------
+    ValueError
+        Not a reservoir, or malformed skills.
     """
     net = getattr(reservoir, "reservoir", reservoir)
     if not hasattr(net, "last_step") or not hasattr(net, "save_state"):

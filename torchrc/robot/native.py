@@ -147,11 +147,21 @@ def checked_kernel(t, q, d, want_jacobian, e_out, J_out):
 
 
 class NativeTree:
-    """A :class:`~torchrc.robot.tree.KinematicTree` flattened for the native kernels, with the
-    extra output frames ``extra`` (positions in the tree's level order). ``arrays`` is the
-    :class:`TreeArrays` the kernels take; ``N`` moving nodes, ``E`` output frames."""
+    """A :class:`~torchrc.robot.tree.KinematicTree` flattened for the native kernels.
 
-    def __init__(self, tree: KinematicTree, extra: tuple = ()) -> None:
+    ``arrays`` is the :class:`TreeArrays` the kernels take; ``N`` moving nodes, ``E`` output
+    frames (the two tool-tip links and ``extra``).
+
+    Parameters
+    ----------
+    tree : KinematicTree
+        The tree (its public :meth:`~KinematicTree.motion` description).
+    extra : tuple of int, default ()
+        Further output frames (positions in the tree's level order), e.g. the gaze joint's
+        parent.
+    """
+
+    def __init__(self, tree: KinematicTree, extra: tuple[int, ...] = ()) -> None:
         mo = tree.motion()
         S = mo.static.detach().cpu().numpy().astype(np.float64)
         parent, n = tree.parent, tree.dof
@@ -204,8 +214,28 @@ class NativeTree:
 
     def checked(self, q: np.ndarray, d: np.ndarray, e: np.ndarray, J: np.ndarray,
                 jacobian: bool) -> int:
-        """:func:`checked_kernel` on C-contiguous float64 arrays (the caller allocates e, J):
-        -> 0, or 1 / 2 when q / d holds NaN or inf. One compiled entry point per array ranks."""
+        """:func:`checked_kernel` on C-contiguous float64 arrays (the caller allocates e, J).
+
+        One compiled entry point per combination of array ranks.
+
+        Parameters
+        ----------
+        q : numpy.ndarray, shape (..., n)
+            Joint angles.
+        d : numpy.ndarray, shape (..., 2, 3) or (2, 3)
+            Tool offsets (one pair for every sample, or one per sample).
+        e : numpy.ndarray, shape (..., 2, 3)
+            Receives the tool tips.
+        J : numpy.ndarray, shape (..., 6, n) or (0, 6, 1)
+            Receives the Jacobian (if ``jacobian``).
+        jacobian : bool
+            Compute J.
+
+        Returns
+        -------
+        int
+            0, or 1 / 2 when q / d holds NaN or inf (nothing computed).
+        """
         key = (q.ndim, d.ndim, e.ndim, J.ndim)
         fn = self._checked.get(key)
         if fn is None:
@@ -213,8 +243,28 @@ class NativeTree:
         return fn(self.arrays, q, d, jacobian, e, J)
 
     def tips_and_jacobian(self, q: np.ndarray, d: np.ndarray, jacobian: bool = True) -> tuple:
-        """q (B, n), d (B, 2, 3) float64 -> tips (B, 2, 3), J (B, 6, n) (or None)[, the extra
-        frames' world transforms (E - 2, B, 4, 4) when there are any]."""
+        """Tool tips, Jacobian and the extra frames of a batch.
+
+        Parameters
+        ----------
+        q : numpy.ndarray, shape (B, n)
+            Joint angles (converted to float64).
+        d : numpy.ndarray, shape (B, 2, 3)
+            Tool offsets.
+        jacobian : bool, default True
+            Compute J.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            tips (B, 2, 3), J (B, 6, n) or None, and the extra frames' world transforms
+            (E - 2, B, 4, 4) when there are any; float64.
+
+        Raises
+        ------
+        ValueError
+            Wrong ranks.
+        """
         B = q.shape[0]
         q = np.ascontiguousarray(q, np.float64)
         d = np.ascontiguousarray(d, np.float64)

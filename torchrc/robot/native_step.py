@@ -28,12 +28,15 @@ from __future__ import annotations
 
 import math
 import operator
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from torchrc.jit import njit
 from torchrc.robot.native import NativeTree, fk, jacobian, tips
+
+if TYPE_CHECKING:
+    from torchrc.robot.control import WholeBodyController
 
 __all__ = ["NativeStep", "StepParams", "refine_kernel", "step_kernel"]
 
@@ -276,12 +279,12 @@ class NativeStep:
 
     Parameters
     ----------
-    ctrl : the :class:`~torchrc.robot.WholeBodyController`; its tasks (``tool_tips``,
-        ``posture``, ``limits``, ``velocity``, ``gaze_task``), ``task_mask``,
-        ``inverse_weights`` and ``settings.nullspace_eps`` are read at every call.
+    ctrl : WholeBodyController
+        Its tasks (``tool_tips``, ``posture``, ``limits``, ``velocity``, ``gaze_task``),
+        ``task_mask``, ``inverse_weights`` and ``settings.nullspace_eps`` are read at every call.
     """
 
-    def __init__(self, ctrl) -> None:
+    def __init__(self, ctrl: WholeBodyController) -> None:
         self.ctrl = ctrl
         g = ctrl.gaze_task
         self.tree = NativeTree(ctrl.robot.tree, () if g is None else (g.parent,))
@@ -291,8 +294,17 @@ class NativeStep:
         self._entries: dict = {}
 
     def params(self) -> StepParams:
-        """The step's parameters, read from the controller's tasks now (numpy views of their
-        CPU tensors, shared memory: in-place changes are seen; a replaced tensor is re-read)."""
+        """The step's parameters, read from the controller's tasks now.
+
+        Numpy views of their CPU tensors (shared memory: in-place changes are seen; a replaced
+        tensor is re-read; tensors of another dtype are copied at every call), the scalars read
+        at every call.
+
+        Returns
+        -------
+        StepParams
+            What the kernels read.
+        """
         c = self.ctrl
         lim, g = c.limits, c.gaze_task
         ts = (c.task_mask, c.inverse_weights, c.posture.default_posture, lim.lower, lim.upper,
@@ -329,9 +341,42 @@ class NativeStep:
     def refine(self, q0: np.ndarray, targets: np.ndarray, offsets: np.ndarray, steps: int,
                tol: float, alpha: float, limit_speed: bool, chain: bool = False,
                restarts: np.ndarray | None = None, restart_every: int = 0) -> tuple:
-        """:func:`refine_kernel`: q0 (B, K, n) candidate starts, targets, offsets (B, 2, 3) ->
-        (q (B, n), residual (B, 2), steps taken (B,) int64); ``chain``, ``restarts`` (R, n),
-        ``restart_every``: see the kernel."""
+        """The whole refinement loop in one native call (:func:`refine_kernel`).
+
+        Parameters
+        ----------
+        q0 : numpy.ndarray, shape (B, K, n)
+            Candidate starts (each query starts from the one closest to its targets).
+        targets, offsets : numpy.ndarray, shape (B, 2, 3)
+            Tool-tip targets and offsets.
+        steps : int
+            Step budget per query (all attempts together).
+        tol : float
+            Stop a query once both tips are within ``tol`` m.
+        alpha : float
+            Null-space step.
+        limit_speed : bool
+            Apply the velocity limit per step.
+        chain : bool, default False
+            Query b starts from the solution of query b - 1 (``track`` without a model).
+        restarts : numpy.ndarray, shape (R, n), optional
+            Restart postures.
+        restart_every : int, default 0
+            Steps per attempt before a restart (0: never).
+
+        Returns
+        -------
+        q : numpy.ndarray, shape (B, n)
+        residual : numpy.ndarray, shape (B, 2)
+            Per-hand distance (m).
+        taken : numpy.ndarray, shape (B,)
+            Steps taken, int64.
+
+        Raises
+        ------
+        ValueError
+            Wrong ranks; q0, targets or offsets with NaN or inf (named).
+        """
         if q0.ndim != 3 or targets.ndim != 3 or offsets.ndim != 3:
             raise ValueError("refine needs q0 (B, K, n), targets and offsets (B, 2, 3)")
         B, n = q0.shape[0], q0.shape[2]
