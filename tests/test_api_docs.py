@@ -64,6 +64,7 @@ STRICT = [
     "torchrc.hybrid.guess",
     "torchrc.hybrid.solver",
     "torchrc.hybrid.protect",
+    "torchrc.hybrid.adapt",
     "torchrc.robot.native",
     "torchrc.robot.native_step",
 ]

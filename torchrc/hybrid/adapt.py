@@ -30,6 +30,8 @@ the weights non-finite raises ``FloatingPointError`` after restoring the weights
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 
 from torchrc.data.inputs import as_inputs, offset_segments, split_inputs
@@ -164,6 +166,40 @@ class _Adapter:
 class ReservoirAdapter(_Adapter):
     """Online learning of a model holding a :class:`torchrc.Reservoir` as ``model.reservoir``.
 
+    Parameters
+    ----------
+    model : torch.nn.Module
+        Holds the network as ``model.reservoir``.
+    bpdc_lr : float or None, default 0.01
+        BPDC's constant rate (None: no BPDC).
+    ip_lr : float or None
+        IP's constant rate (None: off).
+    eps, mu : float
+        As Table I.
+    rehearsal : tuple, optional
+        Pseudo-rehearsal inputs (see ``_Adapter``).
+    readout : {"bpdc", "rls"}, default "bpdc"
+        The rule for the connections into the outputs (below).
+    protect : tuple, sequence of tuple or SkillMoment, optional
+        Skills to keep (below).
+    owm_alpha : float, default 1e-3
+        Plasticity of the OWM projection (BPDC with ``protect``).
+    rls_delta : float, default 0.01
+        RLS ridge.
+    prior_weight : float, default 1.0
+        Weight per old sample of the RLS prior.
+    reset_every : int, optional
+        Reset and settle every that many samples (None: one continuous run).
+    history_size : int, optional
+        Samples of ``history`` kept (None: all).
+
+    Raises
+    ------
+    TypeError
+        A model without ``.reservoir``.
+    ValueError
+        An unknown ``readout``, a bad ``reset_every`` or ``history_size``.
+
     ``readout``: the rule for the connections into the outputs,
 
     * ``"bpdc"`` (default): BPDC with the constant rate ``bpdc_lr``. With ``protect``, every
@@ -187,9 +223,11 @@ class ReservoirAdapter(_Adapter):
 
     READOUTS = ("bpdc", "rls")
 
-    def __init__(self, model, *, bpdc_lr: float | None = 0.01, ip_lr: float | None = None,
-                 eps: float = 0.002, mu: float = 0.1, rehearsal=None, readout: str = "bpdc",
-                 protect=None, owm_alpha: float = 1e-3, rls_delta: float = 0.01,
+    def __init__(self, model: torch.nn.Module, *, bpdc_lr: float | None = 0.01,
+                 ip_lr: float | None = None, eps: float = 0.002, mu: float = 0.1,
+                 rehearsal: tuple | None = None, readout: str = "bpdc",
+                 protect: tuple | Sequence[tuple] | SkillMoment | None = None,
+                 owm_alpha: float = 1e-3, rls_delta: float = 0.01,
                  prior_weight: float = 1.0, reset_every: int | None = None,
                  history_size: int | None = HISTORY_SIZE) -> None:  # fmt: skip
         super().__init__(rehearsal, reset_every, history_size)
@@ -211,21 +249,53 @@ class ReservoirAdapter(_Adapter):
                 self.projection = OutputProjection(net, moment, alpha=owm_alpha)
         self.ip = IntrinsicPlasticity(net, lr=ip_lr, mu=mu) if ip_lr else None
 
-    def begin(self, u0):
+    def begin(self, u0: torch.Tensor) -> None:
+        """Reset and settle the model on the first inputs (the predict protocol).
+
+        Parameters
+        ----------
+        u0 : torch.Tensor, shape (B, 12)
+            The first inputs.
+        """
         net = self.net
         net.reset_state(u0.shape[0])
         with torch.no_grad():
             for _ in range(net.settle_steps):
                 net.step(u0.to(net.dtype))
 
-    def forward_step(self, u_t):
+    def forward_step(self, u_t: torch.Tensor) -> torch.Tensor:
+        """One feed-forward step.
+
+        Parameters
+        ----------
+        u_t : torch.Tensor, shape (B, 12)
+            Inputs of this sample.
+
+        Returns
+        -------
+        torch.Tensor, shape (B, n)
+            The feed-forward answer q_ff.
+        """
         return self.net.step(u_t.to(self.net.dtype))
 
-    def guarded(self):
+    def guarded(self) -> list[torch.Tensor]:
+        """The tensors an update changes (restored if it makes them non-finite).
+
+        Returns
+        -------
+        list of torch.Tensor
+        """
         net = self.net
         return [net.weight[:, :net.n_outputs], net.gain, net.bias]
 
-    def update(self, q_star):
+    def update(self, q_star: torch.Tensor) -> None:
+        """Learn from the teachers for the last forward step.
+
+        Parameters
+        ----------
+        q_star : torch.Tensor, shape (B, n)
+            The refined answers.
+        """
         if self.bpdc is None and self.rls is None and self.ip is None:
             return                          # learning off: the plain control loop
         self.net.record_target(q_star.to(self.net.dtype))
@@ -241,11 +311,36 @@ class ReservoirAdapter(_Adapter):
 
 
 class GradientAdapter(_Adapter):
-    """One optimizer step per sample on ``|(q_ff - q*) / q_std|²`` (GRU via ``reset``/``step``,
-    feed-forward models via ``predict_u``); the recurrent state is detached after each step."""
+    """One optimizer step per sample on ``|(q_ff - q*) / q_std|²``.
 
-    def __init__(self, model, *, lr: float = 1e-4, optimizer: str = "adam",
-                 rehearsal=None, reset_every: int | None = None,
+    GRU via ``reset``/``step``, feed-forward models via ``predict_u``; the recurrent state is
+    detached after each step.
+
+    Parameters
+    ----------
+    model : torch.nn.Module
+        The model (its trainable parameters are adapted).
+    lr : float, default 1e-4
+        Learning rate.
+    optimizer : {"adam", "sgd"}, default "adam"
+        The optimizer.
+    rehearsal : tuple, optional
+        Pseudo-rehearsal inputs (see ``_Adapter``).
+    reset_every : int, optional
+        Reset and settle every that many samples (None: one continuous run).
+    history_size : int, optional
+        Samples of ``history`` kept (None: all).
+
+    Raises
+    ------
+    TypeError
+        Not a module, or no trainable parameters.
+    ValueError
+        An unknown optimizer.
+    """
+
+    def __init__(self, model: torch.nn.Module, *, lr: float = 1e-4, optimizer: str = "adam",
+                 rehearsal: tuple | None = None, reset_every: int | None = None,
                  history_size: int | None = HISTORY_SIZE) -> None:
         super().__init__(rehearsal, reset_every, history_size)
         if not isinstance(model, torch.nn.Module):
@@ -262,7 +357,14 @@ class GradientAdapter(_Adapter):
         self.recurrent = hasattr(model, "step") and hasattr(model, "reset")
         self._q = None
 
-    def begin(self, u0):
+    def begin(self, u0: torch.Tensor) -> None:
+        """Reset and settle the model on the first inputs (the predict protocol).
+
+        Parameters
+        ----------
+        u0 : torch.Tensor, shape (B, 12)
+            The first inputs.
+        """
         m = self.model
         m.eval()
         if self.recurrent:
@@ -271,14 +373,33 @@ class GradientAdapter(_Adapter):
                 for _ in range(getattr(m, "settle_steps", 0)):
                     m.step(u0.to(m.dtype))
 
-    def forward_step(self, u_t):
+    def forward_step(self, u_t: torch.Tensor) -> torch.Tensor:
+        """One feed-forward step.
+
+        Parameters
+        ----------
+        u_t : torch.Tensor, shape (B, 12)
+            Inputs of this sample.
+
+        Returns
+        -------
+        torch.Tensor, shape (B, n)
+            The feed-forward answer q_ff.
+        """
         m = self.model
         with torch.enable_grad():
             u = u_t.to(m.dtype)
             self._q = m.step(u) if self.recurrent else m.predict_u(u)
         return self._q.detach()
 
-    def update(self, q_star):
+    def update(self, q_star: torch.Tensor) -> None:
+        """Learn from the teachers for the last forward step.
+
+        Parameters
+        ----------
+        q_star : torch.Tensor, shape (B, n)
+            The refined answers.
+        """
         m = self.model
         scale = getattr(m, "q_std", None)
         err = self._q - q_star.to(self._q.dtype)
@@ -291,7 +412,13 @@ class GradientAdapter(_Adapter):
         if self.recurrent:
             m.detach_state()
 
-    def guarded(self):
+    def guarded(self) -> list[torch.Tensor]:
+        """The tensors an update changes (restored if it makes them non-finite).
+
+        Returns
+        -------
+        list of torch.Tensor
+        """
         return self._params
 
 
@@ -309,11 +436,23 @@ class _FeedForward:
         return torch.as_tensor(self.model.predict(x, d))
 
 
-def trained_skill(model) -> list:
-    """The skill a model was trained on, as ``(targets (T, 2, 3), offsets (T, 2, 3))`` pairs
-    (one per training offset): its training inputs if the model carries them
-    (``model.skill_inputs`` (T, 12), saved in its checkpoint), else the paper's training set of
-    its robot (the placed training pattern with each training offset)."""
+def trained_skill(model: torch.nn.Module) -> list:
+    """The skill a model was trained on.
+
+    Its training inputs if the model carries them (``model.skill_inputs`` (T, 12), saved in its
+    checkpoint), else the paper's training set of its robot (the placed training pattern with
+    each training offset).
+
+    Parameters
+    ----------
+    model : torch.nn.Module
+        A trained model (``skill_inputs`` or ``robot_name``).
+
+    Returns
+    -------
+    list of tuple
+        ``(targets (T, 2, 3), offsets (T, 2, 3) or (2, 3))``, one pair per training offset.
+    """
     u = getattr(model, "skill_inputs", None)
     if u is not None:
         u = torch.as_tensor(u, dtype=torch.float64)
@@ -326,13 +465,30 @@ def trained_skill(model) -> list:
     return [(pattern, o) for o in ws.train_offsets.values()]
 
 
-def adapter_for(model, **kw):
-    """The natural adapter of a model (what ``adapt=True`` uses; ``kw`` override its settings).
+def adapter_for(model: torch.nn.Module, **kw: object) -> ReservoirAdapter | GradientAdapter:
+    """The natural adapter of a model (what ``adapt=True`` uses).
 
     A reservoir: :class:`ReservoirAdapter` with ``readout="rls"``, its trained skill as the
     prior (``protect=trained_skill(model)``, so it does not forget) and ``reset_every=256``;
     pass ``readout="bpdc", protect=None`` for plain BPDC. Others: :class:`GradientAdapter`
-    (Adam)."""
+    (Adam).
+
+    Parameters
+    ----------
+    model : torch.nn.Module
+        The model to adapt.
+    **kw
+        Override the adapter's settings.
+
+    Returns
+    -------
+    ReservoirAdapter or GradientAdapter
+
+    Raises
+    ------
+    ValueError
+        ``model`` is None.
+    """
     if model is None:
         raise ValueError("adapt=True needs a model (HybridIK(None, ...) has nothing to adapt)")
     from torchrc.models import ReservoirIK
@@ -345,10 +501,22 @@ def adapter_for(model, **kw):
     return GradientAdapter(model, **kw)
 
 
-def runner_for(model):
-    """An object running a model per sample (``begin(u0)``, ``forward_step(u_t)``) with
-    learning off, for :meth:`HybridIK.step`: the reservoir's own step, a recurrent model's
-    ``step``, otherwise its ``predict`` on the one sample."""
+def runner_for(model: object) -> object:
+    """An object running a model per sample with learning off, for :meth:`HybridIK.step`.
+
+    The reservoir's own step, a recurrent model's ``step``, otherwise its ``predict`` on the
+    one sample.
+
+    Parameters
+    ----------
+    model : object
+        Any model of the protocol.
+
+    Returns
+    -------
+    object
+        With ``begin(u0)`` and ``forward_step(u_t)``.
+    """
     if getattr(model, "reservoir", None) is not None:
         return ReservoirAdapter(model, bpdc_lr=None, ip_lr=None)
     if isinstance(model, torch.nn.Module) and hasattr(model, "step") and hasattr(model, "reset"):
