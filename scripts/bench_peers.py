@@ -282,6 +282,7 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
     x = rb.tool_tips(q, dt)
     nat = torchrc.WholeBodyController(rb, backend="native")
     q1, x1, d1 = q[None], x[None], dt[None]
+    x1s = x1 + 0.01             # a step that moves
     u = torch.cat([dt.reshape(1, 6), x.reshape(1, 6)], -1)
     x3, d3, q3 = x1.numpy(), d1.numpy(), q[None, None].numpy()
     rs = hy.restart_postures.numpy()
@@ -293,8 +294,8 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
         "tool tips + Jacobian, torchrc robot.tool_tips_and_jacobian": lambda: rb.tool_tips_and_jacobian(q, dt),
         "tool tips + Jacobian, torchrc native tree (numpy in/out)": lambda: rb.tree.numpy_tips_and_jacobian(q1.numpy(), d1.numpy()),
         "tool tips + Jacobian, pinocchio from Python": lambda: pm.tips_and_jacobian(qp),
-        "controller step, native": lambda: nat.step(q1, x1 + 0.01, d1),
-        "controller step, torch": lambda: ctrl.step(q1, x1 + 0.01, d1),
+        "controller step, native": lambda: nat.step(q1, x1s, d1),
+        "controller step, torch": lambda: ctrl.step(q1, x1s, d1),
         "HybridIK(None).solve, already solved (fixed overhead)": lambda: hy.solve(x, dt, steps=3),
         "the native refinement call alone, already solved (anchor of the overhead)": kernel_only,
     }
