@@ -19,11 +19,6 @@ import torchrc
 #: Public names documented elsewhere this round (their modules are being rewritten); remove an
 #: entry when its docstring lands. A name not listed here must have a docstring.
 PENDING = {
-    "torchrc.robot.kinematics.ToolKinematics.dof",
-    "torchrc.robot.kinematics.ToolKinematics.dtype",
-    "torchrc.robot.kinematics.ToolKinematics.device",
-    "torchrc.robot.kinematics.ToolKinematics.to",
-    "torchrc.robot.kinematics.ToolKinematics.frame_names",
 }
 
 #: Modules whose public functions and methods are fully annotated (every parameter and the
@@ -139,6 +134,14 @@ STRICT = [
     "torchrc.reservoir.sparse",
     "torchrc.reservoir.vecmath",
     "torchrc.reservoir.signals",
+    # i19 (session 3)
+    "torchrc.robot.kinematics",
+    "torchrc.hybrid.guess",
+    "torchrc.hybrid.solver",
+    "torchrc.hybrid.protect",
+    "torchrc.hybrid.adapt",
+    "torchrc.robot.native",
+    "torchrc.robot.native_step",
 ]
 
 

@@ -27,12 +27,16 @@ with partial pivoting, as ``torch.linalg.solve``. Equal to the torch route to fl
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+import operator
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from torchrc.jit import njit
 from torchrc.robot.native import NativeTree, fk, jacobian, tips
+
+if TYPE_CHECKING:
+    from torchrc.robot.control import WholeBodyController
 
 __all__ = ["NativeStep", "StepParams", "refine_kernel", "step_kernel"]
 
@@ -275,36 +279,51 @@ class NativeStep:
 
     Parameters
     ----------
-    ctrl : the :class:`~torchrc.robot.WholeBodyController`; its tasks (``tool_tips``,
-        ``posture``, ``limits``, ``velocity``, ``gaze_task``), ``task_mask``,
-        ``inverse_weights`` and ``settings.nullspace_eps`` are read at every call.
+    ctrl : WholeBodyController
+        Its tasks (``tool_tips``, ``posture``, ``limits``, ``velocity``, ``gaze_task``),
+        ``task_mask``, ``inverse_weights`` and ``settings.nullspace_eps`` are read at every call.
     """
 
-    def __init__(self, ctrl) -> None:
+    def __init__(self, ctrl: WholeBodyController) -> None:
         self.ctrl = ctrl
         g = ctrl.gaze_task
         self.tree = NativeTree(ctrl.robot.tree, () if g is None else (g.parent,))
         self._key: tuple = ()
         self._views: tuple = ()
+        self._params: tuple | None = None
         self._entries: dict = {}
 
     def params(self) -> StepParams:
-        """The step's parameters, read from the controller's tasks now (numpy views of their
-        CPU tensors, shared memory: in-place changes are seen; a replaced tensor is re-read)."""
+        """The step's parameters, read from the controller's tasks now.
+
+        Numpy views of their CPU tensors (shared memory: in-place changes are seen; a replaced
+        tensor is re-read; tensors of another dtype are copied at every call), the scalars read
+        at every call.
+
+        Returns
+        -------
+        StepParams
+            What the kernels read.
+        """
         c = self.ctrl
         lim, g = c.limits, c.gaze_task
         ts = (c.task_mask, c.inverse_weights, c.posture.default_posture, lim.lower, lim.upper,
               lim.margin, c.velocity.step_limit, None if g is None else g.offset)
-        if len(ts) != len(self._key) or any(a is not b for a, b in zip(ts, self._key)):
+        if len(ts) != len(self._key) or not all(map(operator.is_, ts, self._key)):
             views = [_view(v, 3) for v in ts]
             self._views = tuple(v for v, _ in views)
             # copies (another dtype) cannot follow in-place changes: read them again next time
             self._key = ts if all(shared for _, shared in views) else ()
-        return StepParams(*self._views, float(c.tool_tips.damping) ** 2,
-                          float(c.tool_tips.error_damping), float(c.settings.nullspace_eps),
-                          float(lim.gain), -1 if g is None else int(g.index),
-                          self.tree.N + 2 if g is not None else 0,
-                          0.0 if g is None else float(g.step_limit))
+            self._params = None
+        tt = c.tool_tips
+        scalars = (float(tt.damping) ** 2, float(tt.error_damping),
+                   float(c.settings.nullspace_eps), float(lim.gain),
+                   -1 if g is None else int(g.index), self.tree.N + 2 if g is not None else 0,
+                   0.0 if g is None else float(g.step_limit))
+        p = self._params
+        if p is None or p[1] != scalars:            # the same views and numbers: reuse
+            p = self._params = (StepParams(*self._views, *scalars), scalars)
+        return p[0]
 
     def __call__(self, q: np.ndarray, targets: np.ndarray, offsets: np.ndarray, alpha: float,
                  limit_speed: bool = True) -> tuple:
@@ -322,9 +341,42 @@ class NativeStep:
     def refine(self, q0: np.ndarray, targets: np.ndarray, offsets: np.ndarray, steps: int,
                tol: float, alpha: float, limit_speed: bool, chain: bool = False,
                restarts: np.ndarray | None = None, restart_every: int = 0) -> tuple:
-        """:func:`refine_kernel`: q0 (B, K, n) candidate starts, targets, offsets (B, 2, 3) ->
-        (q (B, n), residual (B, 2), steps taken (B,) int64); ``chain``, ``restarts`` (R, n),
-        ``restart_every``: see the kernel."""
+        """The whole refinement loop in one native call (:func:`refine_kernel`).
+
+        Parameters
+        ----------
+        q0 : numpy.ndarray, shape (B, K, n)
+            Candidate starts (each query starts from the one closest to its targets).
+        targets, offsets : numpy.ndarray, shape (B, 2, 3)
+            Tool-tip targets and offsets.
+        steps : int
+            Step budget per query (all attempts together).
+        tol : float
+            Stop a query once both tips are within ``tol`` m.
+        alpha : float
+            Null-space step.
+        limit_speed : bool
+            Apply the velocity limit per step.
+        chain : bool, default False
+            Query b starts from the solution of query b - 1 (``track`` without a model).
+        restarts : numpy.ndarray, shape (R, n), optional
+            Restart postures.
+        restart_every : int, default 0
+            Steps per attempt before a restart (0: never).
+
+        Returns
+        -------
+        q : numpy.ndarray, shape (B, n)
+        residual : numpy.ndarray, shape (B, 2)
+            Per-hand distance (m).
+        taken : numpy.ndarray, shape (B,)
+            Steps taken, int64.
+
+        Raises
+        ------
+        ValueError
+            Wrong ranks; q0, targets or offsets with NaN or inf (named).
+        """
         if q0.ndim != 3 or targets.ndim != 3 or offsets.ndim != 3:
             raise ValueError("refine needs q0 (B, K, n), targets and offsets (B, 2, 3)")
         B, n = q0.shape[0], q0.shape[2]
@@ -350,7 +402,12 @@ class NativeStep:
 _NO_RESTARTS = np.zeros((0, 0))
 
 
+_F64 = np.dtype(np.float64)
+
+
 def _c(a: np.ndarray) -> np.ndarray:
+    if a.dtype is _F64 and a.flags.c_contiguous:
+        return a
     return np.ascontiguousarray(a, np.float64)
 
 
