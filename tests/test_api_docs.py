@@ -142,6 +142,15 @@ STRICT = [
     "torchrc.hybrid.adapt",
     "torchrc.robot.native",
     "torchrc.robot.native_step",
+    # i20 (session 3, part 2)
+    "torchrc.datasets.chaotic",
+    "torchrc.datasets.mackey_glass",
+    "torchrc.datasets.mso",
+    "torchrc.datasets.narma",
+    "torchrc.datasets.windows",
+    "torchrc.metrics.errors",
+    "torchrc.metrics.memory",
+    "torchrc.metrics.spectral",
 ]
 
 
@@ -228,6 +237,22 @@ def _strict_functions():
                 for mname, f in _members(obj):
                     if not _overrides_framework(obj, mname):
                         yield f"{modname}.{name}.{mname}", f
+
+
+def test_strict_names_are_checked_where_they_are_defined():
+    """A name a STRICT module exports is checked under its defining module (``_strict_functions``
+    skips re-exports), so a STRICT package that re-exports names needs its submodules in STRICT
+    too; otherwise listing the package would check nothing."""
+    unchecked = []
+    for modname in STRICT:
+        mod = importlib.import_module(modname)
+        for name in mod.__all__:
+            obj = getattr(mod, name)
+            where = getattr(obj, "__module__", None) or ""
+            if (inspect.isfunction(obj) or inspect.isclass(obj)) and where.startswith("torchrc") \
+                    and where not in STRICT:  # fmt: skip
+                unchecked.append(f"{modname}.{name} (defined in {where})")
+    assert not unchecked, "add the defining modules to STRICT:\n  " + "\n  ".join(unchecked)
 
 
 @pytest.mark.parametrize("qual, fn", [pytest.param(q, f, id=q) for q, f in _strict_functions()])

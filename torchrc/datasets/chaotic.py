@@ -10,11 +10,16 @@ of ``h``) after ``discard`` time units; the map is iterated after ``discard`` it
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from torchrc.datasets._checks import check_finite_series, positive_float, positive_int
 from torchrc.errors import DataError
 from torchrc.jit import njit
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 __all__ = ["henon", "lorenz", "rossler"]
 
@@ -66,21 +71,111 @@ def _flow(system: int, name: str, n, params, x0, dt, h, discard) -> np.ndarray:
 
 
 def lorenz(n: int, sigma: float = 10.0, rho: float = 28.0, beta: float = 8.0 / 3.0,
-           x0=(1.0, 1.0, 1.0), dt: float = 0.01, h: float = 0.01, discard: float = 10.0
-           ) -> np.ndarray:
-    """``n`` samples ``(n, 3)`` of the Lorenz system (see the module docstring)."""
+           x0: Sequence[float] = (1.0, 1.0, 1.0), dt: float = 0.01, h: float = 0.01,
+           discard: float = 10.0) -> np.ndarray:
+    """Sample the Lorenz system, integrated with RK4.
+
+    ``x' = sigma (y - x)``, ``y' = x (rho - z) - y``, ``z' = x y - beta z``.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    sigma : float
+        The parameter sigma.
+    rho : float
+        The parameter rho.
+    beta : float
+        The parameter beta.
+    x0 : Sequence[float]
+        Initial state ``(x, y, z)``, 3 finite numbers.
+    dt : float
+        Sampling interval (a multiple of ``h``).
+    h : float
+        RK4 step.
+    discard : float
+        Time units of initial transient dropped (>= 0).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, 3)`` float64, the columns ``x, y, z``.
+
+    Raises
+    ------
+    DataError
+        A non-positive ``n``, ``dt`` or ``h``, a negative ``discard``, ``dt`` not a multiple of
+        ``h``, a bad ``x0``, or a non-finite series.
+    """
     return _flow(0, "lorenz", n, (sigma, rho, beta), x0, dt, h, discard)
 
 
-def rossler(n: int, a: float = 0.2, b: float = 0.2, c: float = 5.7, x0=(1.0, 1.0, 1.0),
-            dt: float = 0.05, h: float = 0.01, discard: float = 50.0) -> np.ndarray:
-    """``n`` samples ``(n, 3)`` of the Rössler system (see the module docstring)."""
+def rossler(n: int, a: float = 0.2, b: float = 0.2, c: float = 5.7,
+            x0: Sequence[float] = (1.0, 1.0, 1.0), dt: float = 0.05, h: float = 0.01,
+            discard: float = 50.0) -> np.ndarray:
+    """Sample the Rössler system, integrated with RK4.
+
+    ``x' = -y - z``, ``y' = x + a y``, ``z' = b + z (x - c)``.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    a : float
+        The parameter a.
+    b : float
+        The parameter b.
+    c : float
+        The parameter c.
+    x0 : Sequence[float]
+        Initial state ``(x, y, z)``, 3 finite numbers.
+    dt : float
+        Sampling interval (a multiple of ``h``).
+    h : float
+        RK4 step.
+    discard : float
+        Time units of initial transient dropped (>= 0).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, 3)`` float64, the columns ``x, y, z``.
+
+    Raises
+    ------
+    DataError
+        As for ``lorenz``.
+    """
     return _flow(1, "rossler", n, (a, b, c), x0, dt, h, discard)
 
 
-def henon(n: int, a: float = 1.4, b: float = 0.3, x0=(0.0, 0.0), discard: int = 100
-          ) -> np.ndarray:
-    """``n`` iterates ``(n, 2)`` of the Hénon map after ``discard`` iterations."""
+def henon(n: int, a: float = 1.4, b: float = 0.3, x0: Sequence[float] = (0.0, 0.0),
+          discard: int = 100) -> np.ndarray:
+    """Iterate the Hénon map ``x(k+1) = 1 - a x(k)^2 + y(k)``, ``y(k+1) = b x(k)``.
+
+    Parameters
+    ----------
+    n : int
+        Number of iterates returned.
+    a : float
+        The parameter a.
+    b : float
+        The parameter b.
+    x0 : Sequence[float]
+        Initial point ``(x, y)``.
+    discard : int
+        Iterations dropped before the first returned one (>= 0).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, 2)`` float64, the columns ``x, y``.
+
+    Raises
+    ------
+    DataError
+        A non-positive ``n``, a negative ``discard``, or a diverging (non-finite) orbit.
+    """
     n = positive_int(n, "n")
     discard = positive_int(discard, "discard", 0)
     x, y = (float(v) for v in x0)

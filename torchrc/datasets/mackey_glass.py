@@ -54,14 +54,39 @@ def mackey_glass(n: int, tau: float = 17.0, beta: float = 0.2, gamma: float = 0.
                  discard: float = 1000.0) -> np.ndarray:
     """``n`` samples of the Mackey–Glass series, every ``dt`` time units (float64 ``(n,)``).
 
+    ``dx/dt = beta x(t - tau) / (1 + x(t - tau)^p) - gamma x(t)``.
+
     Parameters
     ----------
-    n : number of samples.
-    tau, beta, gamma, p : the equation's parameters.
-    dt : sampling interval (a multiple of ``h``).
-    h : RK4 step (``tau / h`` must be an integer).
-    x0 : constant history for ``t <= 0``.
-    discard : time units of initial transient dropped.
+    n : int
+        Number of samples.
+    tau : float
+        The delay.
+    beta : float
+        The gain of the delayed term.
+    gamma : float
+        The decay rate.
+    p : float
+        The exponent of the delayed term.
+    dt : float
+        Sampling interval (a multiple of ``h``).
+    h : float
+        RK4 step (``tau / h`` must be an integer).
+    x0 : float
+        Constant history for ``t <= 0``.
+    discard : float
+        Time units of initial transient dropped (>= 0).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n,)`` float64.
+
+    Raises
+    ------
+    DataError
+        A non-positive ``n``, ``tau``, ``h`` or ``dt``, a negative ``discard``, ``tau`` or
+        ``dt`` not a multiple of ``h``, or a non-finite series.
     """
     n = positive_int(n, "n")
     tau, h, dt = positive_float(tau, "tau"), positive_float(h, "h"), positive_float(dt, "dt")

@@ -20,10 +20,33 @@ __all__ = ["narma"]
 
 def narma(n: int, order: int = 10, seed: int = 0, washout: int = 200
           ) -> tuple[np.ndarray, np.ndarray]:
-    """``(u (n, 1), y (n, 1))`` float64 of NARMA-``order`` (see the module docstring).
+    """Generate NARMA-``order`` inputs and targets (see the module docstring).
 
-    ``washout`` initial samples (the zero start) are generated and dropped. ``seed`` seeds
-    ``numpy.random.default_rng`` for the inputs.
+    ``y(t+1) = 0.3 y(t) + 0.05 y(t) sum_{i=0}^{n-1} y(t-i) + 1.5 u(t-n+1) u(t) + 0.1`` with
+    ``u(t) ~ U[0, 0.5]``.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples returned.
+    order : int
+        The order of the task (``>= 2``; 10 is NARMA-10).
+    seed : int
+        Seed of ``numpy.random.default_rng`` for the inputs.
+    washout : int
+        Initial samples (the zero start) generated and dropped (>= 0).
+
+    Returns
+    -------
+    u : numpy.ndarray
+        ``(n, 1)`` float64 inputs.
+    y : numpy.ndarray
+        ``(n, 1)`` float64 targets; row ``t`` is ``y(t+1)``.
+
+    Raises
+    ------
+    DataError
+        A bad ``n``, ``order`` or ``washout``, or a diverging (non-finite) series.
     """
     n = positive_int(n, "n")
     order = positive_int(order, "order", 2)

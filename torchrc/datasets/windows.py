@@ -2,19 +2,43 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from torchrc.datasets._checks import positive_int
 from torchrc.errors import DataError
 
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
 __all__ = ["to_forecasting"]
 
 
-def to_forecasting(series, horizon: int = 1, test_size: int | None = None):
-    """``(x, y)`` with ``x = series[:-horizon]``, ``y = series[horizon:]`` (2-D: ``(T, D)``).
+def to_forecasting(series: npt.ArrayLike, horizon: int = 1, test_size: int | None = None
+                   ) -> tuple[np.ndarray, ...]:
+    """Make forecasting pairs ``x = series[:-horizon]``, ``y = series[horizon:]``.
 
-    With ``test_size``: ``(x_train, y_train, x_test, y_test)``, the last ``test_size`` pairs for
-    testing. Raises DataError for NaN/inf, a series too short, or a bad horizon.
+    Parameters
+    ----------
+    series : numpy.typing.ArrayLike
+        ``(T,)`` or ``(T, D)``, finite.
+    horizon : int
+        Steps ahead of the target (>= 1).
+    test_size : int or None
+        If given, the last ``test_size`` pairs are split off for testing.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(x, y)``, each ``(T - horizon, D)`` float64; with ``test_size``
+        ``(x_train, y_train, x_test, y_test)``.
+
+    Raises
+    ------
+    DataError
+        NaN/inf in the series, a series too short, a bad ``horizon``, or a ``test_size`` that
+        leaves no training pairs.
     """
     s = np.asarray(series, dtype=np.float64)
     if s.ndim == 1:

@@ -9,16 +9,21 @@ For predictions ``p`` and targets ``d`` of shape ``(T,)`` or ``(T, O)`` (time fi
 
 The NRMSE84 of Jaeger & Haas (Science 2004): over ``R`` independent free runs, each started
 after a teacher-forced warm-up, the prediction 84 steps ahead ``p_r(84)`` against the truth
-``d_r(84)``: ``sqrt(mean_r (p_r(84) - d_r(84))^2) / std(signal)``. :func:`nrmse84` takes the
+``d_r(84)``: ``sqrt(mean_r (p_r(84) - d_r(84))^2) / std(signal)``. ``nrmse84`` takes the
 ``(R, >= 84)`` free-run predictions and truths and the signal's std.
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import torch
 
 from torchrc.errors import DataError
+
+if TYPE_CHECKING:
+    from torchrc.types import TensorLike
 
 __all__ = ["nrmse", "nrmse84", "r2", "rmse"]
 
@@ -37,14 +42,50 @@ def _pair(pred, target) -> tuple[torch.Tensor, torch.Tensor]:
     return p, d
 
 
-def rmse(pred, target) -> float:
-    """Root-mean-square error over all entries."""
+def rmse(pred: TensorLike, target: TensorLike) -> float:
+    """Root-mean-square error over all entries, ``sqrt(mean (p - d)^2)``.
+
+    Parameters
+    ----------
+    pred : TensorLike
+        Predictions ``(T,)`` or ``(T, O)``.
+    target : TensorLike
+        Targets, the same shape as ``pred``.
+
+    Returns
+    -------
+    float
+        The RMSE (computed in float64).
+
+    Raises
+    ------
+    DataError
+        Shapes that differ, empty inputs, or NaN/inf in either.
+    """
     p, d = _pair(pred, target)
     return float((p - d).square().mean().sqrt())
 
 
-def nrmse(pred, target) -> float:
-    """RMSE divided by the (population) standard deviation of ``target``."""
+def nrmse(pred: TensorLike, target: TensorLike) -> float:
+    """RMSE divided by the (population) standard deviation of ``target``, ``rmse / std(d)``.
+
+    Parameters
+    ----------
+    pred : TensorLike
+        Predictions ``(T,)`` or ``(T, O)``.
+    target : TensorLike
+        Targets, the same shape as ``pred``.
+
+    Returns
+    -------
+    float
+        The NRMSE (computed in float64).
+
+    Raises
+    ------
+    DataError
+        Shapes that differ, empty inputs, or NaN/inf in either. A constant target (std 0).
+    """
     p, d = _pair(pred, target)
     sd = float(d.std(correction=0))
     if sd == 0:
@@ -52,8 +93,28 @@ def nrmse(pred, target) -> float:
     return float((p - d).square().mean().sqrt()) / sd
 
 
-def r2(pred, target) -> float:
-    """Coefficient of determination ``1 - SS_res / SS_tot``."""
+def r2(pred: TensorLike, target: TensorLike) -> float:
+    """Coefficient of determination ``1 - SS_res / SS_tot``.
+
+    ``SS_res = sum (p - d)^2``, ``SS_tot = sum (d - mean d)^2``.
+
+    Parameters
+    ----------
+    pred : TensorLike
+        Predictions ``(T,)`` or ``(T, O)``.
+    target : TensorLike
+        Targets, the same shape as ``pred``.
+
+    Returns
+    -------
+    float
+        R^2 (computed in float64).
+
+    Raises
+    ------
+    DataError
+        Shapes that differ, empty inputs, or NaN/inf in either. A constant target (``SS_tot = 0``).
+    """
     p, d = _pair(pred, target)
     ss_tot = float((d - d.mean()).square().sum())
     if ss_tot == 0:
@@ -61,11 +122,32 @@ def r2(pred, target) -> float:
     return 1.0 - float((p - d).square().sum()) / ss_tot
 
 
-def nrmse84(free_runs, truths, signal_std: float, horizon: int = 84) -> float:
+def nrmse84(free_runs: TensorLike, truths: TensorLike, signal_std: float, horizon: int = 84
+            ) -> float:
     """NRMSE of the ``horizon``-th free-run step over ``R`` runs (Jaeger & Haas 2004).
 
-    free_runs, truths : (R, >= horizon) predictions and true continuations (step 1 at index 0).
-    signal_std : std of the whole signal (the normaliser).
+    ``sqrt(mean_r (p_r(h) - d_r(h))^2) / signal_std``.
+
+    Parameters
+    ----------
+    free_runs : TensorLike
+        ``(R, >= horizon)`` free-run predictions (step 1 at index 0).
+    truths : TensorLike
+        ``(R, >= horizon)`` true continuations, aligned with ``free_runs``.
+    signal_std : float
+        Standard deviation of the whole signal (the normaliser), finite and > 0.
+    horizon : int
+        The step scored (84 in Jaeger & Haas).
+
+    Returns
+    -------
+    float
+        The NRMSE at step ``horizon``.
+
+    Raises
+    ------
+    DataError
+        Shapes that differ or are not ``(R, >= horizon)``, NaN/inf, or a bad ``signal_std``.
     """
     p, d = _pair(free_runs, truths)
     if p.ndim != 2 or p.shape[1] < horizon:

@@ -9,28 +9,51 @@ measure the squared correlation on a test part::
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
+
+if TYPE_CHECKING:
+    from torchrc.reservoir.network import Reservoir
 
 __all__ = ["memory_capacity"]
 
 
 @torch.no_grad()
-def memory_capacity(net, n: int = 4000, max_delay: int = 100, washout: int = 200,
+def memory_capacity(net: Reservoir, n: int = 4000, max_delay: int = 100, washout: int = 200,
                     alpha: float = 1e-8, seed: int = 0) -> tuple[float, torch.Tensor]:
-    """Memory capacity of a single-input :class:`torchrc.Reservoir`.
+    """Memory capacity of a single-input ``torchrc.Reservoir``.
+
+    ``MC_d = cov(y_d, u(t - d))^2 / (var(y_d) var(u))``, ``MC = sum_d MC_d``.
 
     Parameters
     ----------
-    net : Reservoir with ``n_inputs == 1`` (its state is reset to its ``state_init``).
-    n : length of the driving sequence (first half after ``washout`` trains, second half tests).
-    max_delay : ``D``.
-    washout : initial steps dropped.
-    alpha : ridge regularisation of the per-delay readouts.
-    seed : seed of the input.
+    net : Reservoir
+        A reservoir with ``n_inputs == 1`` (its state is reset to its ``state_init``).
+    n : int
+        Length of the driving sequence (after ``washout`` and ``max_delay`` steps, the first
+        half trains, the second half tests).
+    max_delay : int
+        The largest delay ``D``.
+    washout : int
+        Initial steps dropped.
+    alpha : float
+        Ridge regularisation of the per-delay readouts.
+    seed : int
+        Seed of the input.
 
     Returns
     -------
-    (MC, MC_d (D,)) : the total and the per-delay capacities.
+    mc : float
+        The total capacity ``MC``.
+    mc_d : torch.Tensor
+        ``(D,)`` float64, the per-delay capacities ``MC_d``.
+
+    Raises
+    ------
+    ValueError
+        A reservoir with more than one input, or ``n`` too short for ``washout`` and
+        ``max_delay``.
     """
     from torchrc.readouts import Ridge
 

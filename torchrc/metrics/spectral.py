@@ -16,7 +16,23 @@ __all__ = ["effective_spectral_radius", "spectral_radius"]
 
 
 def spectral_radius(w: torch.Tensor) -> torch.Tensor:
-    """``max |eig(w)|`` of square matrices ``(..., M, M)`` (computed in float64) -> ``(...)``."""
+    """Spectral radius ``max |eig(w)|`` of square matrices (computed in float64).
+
+    Parameters
+    ----------
+    w : torch.Tensor
+        ``(..., M, M)`` square matrices.
+
+    Returns
+    -------
+    torch.Tensor
+        ``(...)`` float64, the radius of each matrix.
+
+    Raises
+    ------
+    ValueError
+        ``w`` is not a (batch of) square matrix.
+    """
     w = torch.as_tensor(w)
     if w.ndim < 2 or w.shape[-1] != w.shape[-2]:
         raise ValueError(f"w must be square (..., M, M), got {tuple(w.shape)}")
@@ -29,9 +45,22 @@ def effective_spectral_radius(w: torch.Tensor, leak_rate: float = 1.0,
 
     Parameters
     ----------
-    w : (M, M) recurrent weights.
-    leak_rate : ``a`` in (0, 1].
-    gain : (M,) per-neuron gains ``g`` (default 1).
+    w : torch.Tensor
+        ``(M, M)`` recurrent weights.
+    leak_rate : float
+        The leak rate ``a`` in (0, 1].
+    gain : torch.Tensor or None
+        ``(M,)`` per-neuron gains ``g`` (default 1).
+
+    Returns
+    -------
+    torch.Tensor
+        0-d float64, the effective spectral radius.
+
+    Raises
+    ------
+    ValueError
+        ``w`` not square, or ``leak_rate`` outside (0, 1].
     """
     w = torch.as_tensor(w).to(torch.float64)
     if w.ndim != 2 or w.shape[0] != w.shape[1]:
