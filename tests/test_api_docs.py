@@ -151,6 +151,11 @@ STRICT = [
     "torchrc.metrics.errors",
     "torchrc.metrics.memory",
     "torchrc.metrics.spectral",
+    "torchrc.optim.bpdc",
+    "torchrc.optim.ip",
+    "torchrc.optim.owm",
+    "torchrc.optim.rls",
+    "torchrc.optim.rows",
 ]
 
 

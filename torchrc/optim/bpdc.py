@@ -8,6 +8,7 @@ uses it for the connections into the 15 output neurons: eta 0.25 -> 0.001, epsil
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -16,36 +17,48 @@ from torch.optim import Optimizer
 from torchrc.compat.torch import run_own_step_hooks, tensor_version
 from torchrc.optim._hyper import all_finite, column, per_network, values
 
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from torchrc.reservoir.network import Reservoir
+    from torchrc.reservoir.state import StepTrace
+
 __all__ = ["BPDC", "bpdc_update_"]
 
 
-def bpdc_update_(w, z, e, e_prev, pre_mask, mask, lr: float, eps, lr_scale=None,
-                 feedback: slice | None = None, out_bias=None) -> None:  # fmt: skip
+def bpdc_update_(w: torch.Tensor, z: torch.Tensor, e: torch.Tensor, e_prev: torch.Tensor | None,
+                 pre_mask: torch.Tensor, mask: torch.Tensor, lr: float, eps: float | torch.Tensor,
+                 lr_scale: torch.Tensor | None = None, feedback: slice | None = None,
+                 out_bias: torch.Tensor | None = None) -> None:  # fmt: skip
     r"""One BPDC update of the output rows ``w`` in place (the rule of :class:`BPDC`).
 
     Parameters
     ----------
-    w : (K, O, P)
-        Weights into the outputs (a view of the reservoir's ``weight``), updated in place.
-    z : (K, B, P)
-        Presynaptic vectors ``z(k)`` of the step.
-    e, e_prev : (K, B, O), (K, B, O) or None
-        ``e(k+1)`` and ``e(k)``.
-    pre_mask : (K, P, 1) float
-        1 for presynaptic units wired to some output (the units of the norm).
-    mask : (K, O, P) float
-        Present connections into the outputs.
+    w : torch.Tensor
+        ``(K, O, P)`` weights into the outputs (a view of the reservoir's ``weight``), updated
+        in place.
+    z : torch.Tensor
+        ``(K, B, P)`` presynaptic vectors ``z(k)`` of the step.
+    e : torch.Tensor
+        ``(K, B, O)`` output errors ``e(k+1)``.
+    e_prev : torch.Tensor or None
+        ``(K, B, O)`` output errors ``e(k)`` of the previous step (None: 0).
+    pre_mask : torch.Tensor
+        ``(K, P, 1)`` float, 1 for presynaptic units wired to some output (the units of the
+        norm).
+    mask : torch.Tensor
+        ``(K, O, P)`` float, present connections into the outputs.
     lr : float
         :math:`\eta`.
-    eps : float or (K, 1, 1) tensor
-        :math:`\varepsilon`.
-    lr_scale : (K, 1, 1) tensor, optional
-        Per-network multipliers of ``lr``.
+    eps : float or torch.Tensor
+        :math:`\varepsilon`, one float or a ``(K, 1, 1)`` tensor.
+    lr_scale : torch.Tensor or None
+        ``(K, 1, 1)`` per-network multipliers of ``lr``.
     feedback : slice, optional
         Columns of the output->output weights in ``w``; with ``e_prev`` they add the
         backpropagated term ``sum_s w_is e_s(k)``.
-    out_bias : (K, O), optional
-        The outputs' bias, updated in place as the weight of a constant unit ``z = 1`` (which
+    out_bias : torch.Tensor or None
+        ``(K, O)``, the outputs' bias, updated in place as the weight of a constant unit ``z = 1`` (which
         then also counts in the norm).
 
     ``w <- (w - lr / B * sum_b (g z^T) / (||z||^2 + eps)) * mask`` with ``g = e(k+1) - W_oo e(k)``
@@ -136,7 +149,9 @@ class BPDC(Optimizer):
         Per-network multipliers of ``lr`` (>= 0); default 1 for all.
     """
 
-    def __init__(self, reservoir, lr: float = 0.25, eps=0.002, *, lr_scale=None) -> None:
+    def __init__(self, reservoir: Reservoir, lr: float = 0.25,
+                 eps: float | Sequence[float] = 0.002, *,
+                 lr_scale: Sequence[float] | None = None) -> None:  # fmt: skip
         if not (lr >= 0.0 and math.isfinite(lr)):
             raise ValueError(f"BPDC learning rate must be finite and >= 0, got {lr}")
         if not hasattr(reservoir, "weight") or not hasattr(reservoir, "last_step"):
@@ -193,7 +208,18 @@ class BPDC(Optimizer):
     step = run_own_step_hooks(_step)
 
     def check_finite(self, where: str) -> None:
-        """Raise FloatingPointError if the output weights are non-finite (``where``: which step)."""
+        """Raise FloatingPointError if the output weights are non-finite.
+
+        Parameters
+        ----------
+        where : str
+            Which step, for the message (e.g. ``"update 12 (reservoir step 40)"``).
+
+        Raises
+        ------
+        FloatingPointError
+            NaN or inf in the rows into the outputs.
+        """
         res = self.reservoir
         if not all_finite(res.weight[:, : res.n_outputs]):
             raise FloatingPointError(
@@ -202,9 +228,18 @@ class BPDC(Optimizer):
                 "diverged"
             )
 
-    def count_applied(self, trace, n_steps: int) -> None:
-        """Record ``n_steps`` updates applied elsewhere (the fused kernel), the last one for
-        ``trace``: the step count advances, and ``step()`` on ``trace`` is refused."""
+    def count_applied(self, trace: StepTrace, n_steps: int) -> None:
+        """Record ``n_steps`` updates applied elsewhere (the fused kernel).
+
+        The step count advances, and ``step()`` on ``trace`` is refused.
+
+        Parameters
+        ----------
+        trace : StepTrace
+            The reservoir step of the last of the updates.
+        n_steps : int
+            Number of updates applied.
+        """
         state = self.state[self.param_groups[0]["params"][0]]
         state["step"] = state.get("step", 0) + n_steps
         self._applied = trace
@@ -236,8 +271,26 @@ class BPDC(Optimizer):
             self.check_finite(f"update {self.state[weight]['step']} (reservoir step {tr.index})")
         return np.array(sq / e.size, dtype=e.dtype)  # 0-d: mean(e**2) in the weights' dtype
 
-    def update(self, return_loss: bool = False):
-        """The update itself: what :meth:`step` runs, minus the closure and Optimizer hooks."""
+    def update(self, return_loss: bool = False) -> torch.Tensor | None:
+        """The update itself: what ``step`` runs, minus the closure and Optimizer hooks.
+
+        Parameters
+        ----------
+        return_loss : bool
+            Return the step's loss (else None).
+
+        Returns
+        -------
+        torch.Tensor or None
+            0-d, ``mean(e(k+1)**2)`` of the step before the update, with ``return_loss``.
+
+        Raises
+        ------
+        RuntimeError
+            No reservoir step with a target yet, or a second update for the same step.
+        FloatingPointError
+            The update made the output weights non-finite.
+        """
         res = self.reservoir
         tr = res.last_step
         if tr is None or not tr.has_err():

@@ -9,6 +9,7 @@ backpropagation-decorrelation and echo state learning", Neural Networks 20(3), 2
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -17,19 +18,52 @@ from torch.optim import Optimizer
 from torchrc.compat.torch import run_own_step_hooks
 from torchrc.optim._hyper import all_finite, per_network, values
 
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from torchrc.reservoir.network import Reservoir
+    from torchrc.reservoir.state import StepTrace
+
 __all__ = ["IntrinsicPlasticity", "ip_gaussian_update_", "ip_update_"]
 
 
-def ip_update_(a, b, x, y, lr: float, h, c, inv_mu, lr_scale, a_min: float, a_max: float,
+def ip_update_(a: torch.Tensor, b: torch.Tensor, x: torch.Tensor, y: torch.Tensor, lr: float,
+               h: float | torch.Tensor, c: torch.Tensor, inv_mu: float | torch.Tensor,
+               lr_scale: torch.Tensor | None, a_min: float, a_max: float,
                b_max: float) -> None:  # fmt: skip
-    """One IP update of gain ``a`` and bias ``b`` (K, M) in place (the rule of
-    :class:`IntrinsicPlasticity`), from the step's net inputs ``x`` and activities ``y``
-    (K, B, M); the mean over the batch ``B`` is applied.
+    """One IP update of gain ``a`` and bias ``b`` in place (the rule of ``IntrinsicPlasticity``).
 
-    ``h, c, inv_mu`` are :meth:`IntrinsicPlasticity.constants` of ``mu``: Python floats (one mu;
-    ``c`` as a 0-d tensor) or (K, 1, 1) tensors (one mu per network). ``lr_scale``: None or
-    (K, 1) per-network multipliers of ``lr``. Then ``a`` is clamped to ``[a_min, a_max]`` and
-    ``b`` to ``[-b_max, b_max]``.
+    ``Delta b = eta ((y - h)^2 / mu + c)`` (``= eta (1 - (2 + 1/mu) y + y^2 / mu)``),
+    ``Delta a = eta / a + x Delta b``, the mean over the batch ``B`` applied; then ``a`` is
+    clamped to ``[a_min, a_max]`` and ``b`` to ``[-b_max, b_max]``.
+
+    Parameters
+    ----------
+    a : torch.Tensor
+        ``(K, M)`` gains, updated in place.
+    b : torch.Tensor
+        ``(K, M)`` biases, updated in place.
+    x : torch.Tensor
+        ``(K, B, M)`` net inputs of the step.
+    y : torch.Tensor
+        ``(K, B, M)`` activities of the step.
+    lr : float
+        The learning rate ``eta``.
+    h : float or torch.Tensor
+        ``mu + 1/2`` (``IntrinsicPlasticity.constants``): a float (one mu) or ``(K, 1, 1)``
+        (one mu per network).
+    c : torch.Tensor
+        ``1 - h^2 / mu``: 0-d (one mu) or ``(K, 1, 1)``.
+    inv_mu : float or torch.Tensor
+        ``1 / mu``: a float (one mu) or ``(K, 1, 1)``.
+    lr_scale : torch.Tensor or None
+        ``(K, 1)`` per-network multipliers of ``lr``.
+    a_min : float
+        Lower bound of the gains.
+    a_max : float
+        Upper bound of the gains.
+    b_max : float
+        Bound of the biases' magnitude.
     """
     # Delta b / eta = 1 - (2 + 1/mu) y + y^2/mu = (y - h)^2 / mu + c,
     # with h = mu + 1/2 and c = 1 - h^2/mu (two tensor ops instead of four)
@@ -49,15 +83,41 @@ def ip_update_(a, b, x, y, lr: float, h, c, inv_mu, lr_scale, a_min: float, a_ma
     b.add_(q, alpha=lr).clamp_(-b_max, b_max)
 
 
-def ip_gaussian_update_(a, b, x, y, lr: float, mu: float, sigma: float, a_min: float,
-                        a_max: float, b_max: float) -> None:
-    """One IP update of ``a``, ``b`` (K, M) in place for tanh units and a Gaussian target
-    ``N(mu, sigma^2)`` (Schrauwen et al. 2008), from ``x``, ``y`` (K, B, M), mean over ``B``::
+def ip_gaussian_update_(a: torch.Tensor, b: torch.Tensor, x: torch.Tensor, y: torch.Tensor,
+                        lr: float, mu: float, sigma: float, a_min: float, a_max: float,
+                        b_max: float) -> None:  # fmt: skip
+    """One IP update of ``a``, ``b`` in place for tanh units and a Gaussian target.
+
+    The target is ``N(mu, sigma^2)`` (Schrauwen et al. 2008); the mean over the batch ``B`` is
+    applied::
 
         Delta b = -eta (-mu / sigma^2 + y / sigma^2 (2 sigma^2 + 1 - y^2 + mu y))
         Delta a = eta / a + x Delta b
 
     then ``a`` clamped to ``[a_min, a_max]``, ``b`` to ``[-b_max, b_max]``.
+
+    Parameters
+    ----------
+    a : torch.Tensor
+        ``(K, M)`` gains, updated in place.
+    b : torch.Tensor
+        ``(K, M)`` biases, updated in place.
+    x : torch.Tensor
+        ``(K, B, M)`` net inputs of the step.
+    y : torch.Tensor
+        ``(K, B, M)`` activities of the step.
+    lr : float
+        The learning rate ``eta``.
+    mu : float
+        Mean of the target distribution.
+    sigma : float
+        Standard deviation of the target distribution.
+    a_min : float
+        Lower bound of the gains.
+    a_max : float
+        Upper bound of the gains.
+    b_max : float
+        Bound of the biases' magnitude.
     """
     s2 = sigma * sigma
     q = (mu - y * (2.0 * s2 + 1.0 - y * y + mu * y)) / s2  # Delta b / eta
@@ -118,14 +178,14 @@ class IntrinsicPlasticity(Optimizer):
 
     def __init__(
         self,
-        reservoir,
+        reservoir: Reservoir,
         lr: float = 0.025,
-        mu=None,
+        mu: float | Sequence[float] | None = None,
         a_min: float = 1e-3,
         a_max: float = 1e3,
         b_max: float = 1e3,
         *,
-        lr_scale=None,
+        lr_scale: Sequence[float] | None = None,
         target: str | None = None,
         sigma: float = 0.2,
     ) -> None:
@@ -195,7 +255,18 @@ class IntrinsicPlasticity(Optimizer):
 
     @staticmethod
     def constants(mu: float) -> tuple[float, float, float]:
-        """``(h, c, 1/mu)`` of the update ``Delta b / eta = (y - h)^2 / mu + c`` (see below)."""
+        """The constants of the update ``Delta b / eta = (y - h)^2 / mu + c``.
+
+        Parameters
+        ----------
+        mu : float
+            Mean of the exponential target, in (0, 1).
+
+        Returns
+        -------
+        tuple[float, float, float]
+            ``(h, c, 1/mu)`` with ``h = mu + 1/2`` and ``c = 1 - h^2 / mu``.
+        """
         h = mu + 0.5
         return h, 1.0 - h * h / mu, 1.0 / mu
 
@@ -236,7 +307,18 @@ class IntrinsicPlasticity(Optimizer):
     step = run_own_step_hooks(_step)
 
     def check_finite(self, where: str) -> None:
-        """Raise FloatingPointError if gain or bias is non-finite (``where``: which step)."""
+        """Raise FloatingPointError if gain or bias is non-finite.
+
+        Parameters
+        ----------
+        where : str
+            Which step, for the message.
+
+        Raises
+        ------
+        FloatingPointError
+            NaN or inf in the gains or biases.
+        """
         a, b = self.param_groups[0]["params"]
         if not (all_finite(a) and all_finite(b)):
             raise FloatingPointError(
@@ -244,9 +326,18 @@ class IntrinsicPlasticity(Optimizer):
                 f"{self.param_groups[0]['lr']:g}; non-finite reservoir activity?)"
             )
 
-    def count_applied(self, trace, n_steps: int) -> None:
-        """Record ``n_steps`` updates applied elsewhere (the fused kernel), the last one for
-        ``trace``: the step count advances, and ``step()`` on ``trace`` is refused."""
+    def count_applied(self, trace: StepTrace, n_steps: int) -> None:
+        """Record ``n_steps`` updates applied elsewhere (the fused kernel).
+
+        The step count advances, and ``step()`` on ``trace`` is refused.
+
+        Parameters
+        ----------
+        trace : StepTrace
+            The reservoir step of the last of the updates.
+        n_steps : int
+            Number of updates applied.
+        """
         state = self.state[self.param_groups[0]["params"][0]]
         state["step"] = state.get("step", 0) + n_steps
         self._applied = trace
@@ -272,7 +363,20 @@ class IntrinsicPlasticity(Optimizer):
         return True
 
     def update(self, return_loss: bool = False) -> None:
-        """The update itself: what :meth:`step` runs, minus the closure and Optimizer hooks."""
+        """The update itself: what ``step`` runs, minus the closure and Optimizer hooks.
+
+        Parameters
+        ----------
+        return_loss : bool
+            Accepted for symmetry with ``BPDC.update``; IP has no loss, nothing is returned.
+
+        Raises
+        ------
+        RuntimeError
+            No reservoir step yet, or a second update for the same step.
+        FloatingPointError
+            The update made the gains or biases non-finite.
+        """
         tr = self.reservoir.last_step
         if tr is None:
             raise RuntimeError("IntrinsicPlasticity.step() needs a reservoir step first")

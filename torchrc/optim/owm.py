@@ -23,17 +23,40 @@ least-squares version of the same idea is :class:`~torchrc.optim.ReadoutRLS` wit
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import torch
 
 from torchrc.compat.torch import tensor_version
 from torchrc.optim.rows import OutputRows, check_moment
 
+if TYPE_CHECKING:
+    from torchrc.reservoir.network import Reservoir
+    from torchrc.types import TensorLike
+
 __all__ = ["OutputProjection", "owm_projectors"]
 
 
 def owm_projectors(moment_rows: torch.Tensor, alpha: float) -> torch.Tensor:
-    """``α (C + α I)^{-1}`` for every row: moment_rows (K, O, S, S) -> (K, O, S, S) (float64)."""
+    """The projectors ``Π = α (C + α I)^{-1}`` of every output row.
+
+    Parameters
+    ----------
+    moment_rows : torch.Tensor
+        ``(K, O, S, S)`` moments ``C`` of each row's presynaptic units.
+    alpha : float
+        ``α`` > 0.
+
+    Returns
+    -------
+    torch.Tensor
+        ``(K, O, S, S)`` float64.
+
+    Raises
+    ------
+    ValueError
+        ``alpha`` not finite and > 0.
+    """
     if not (alpha > 0 and math.isfinite(alpha)):
         raise ValueError(f"OWM alpha must be finite and > 0, got {alpha}")
     c = moment_rows.to(torch.float64)
@@ -48,8 +71,8 @@ class OutputProjection:
     ----------
     reservoir : Reservoir
         The module whose rows ``weight[:, :O]`` a rule (BPDC) updates.
-    prior : pair (mean (K, P, P), count)
-        ``C_old = E[z zᵀ]`` of the skill to protect (the count is not used).
+    prior : tuple[TensorLike, float]
+        ``(mean (K, P, P), count)``: ``C_old = E[z zᵀ]`` of the skill to protect (the count is not used).
     alpha : float
         ``α`` > 0 (plasticity: larger learns more, protects less).
 
@@ -57,7 +80,8 @@ class OutputProjection:
     become ``w0 + (w - w0) Π`` (row-wise, present connections only).
     """
 
-    def __init__(self, reservoir, prior, alpha: float = 1e-3) -> None:
+    def __init__(self, reservoir: Reservoir, prior: tuple[TensorLike, float],
+                 alpha: float = 1e-3) -> None:
         if not hasattr(reservoir, "weight") or not hasattr(reservoir, "mask"):
             raise ValueError(f"OutputProjection needs a torchrc Reservoir, got "
                              f"{type(reservoir).__name__}")
@@ -68,13 +92,27 @@ class OutputProjection:
         self.proj = owm_projectors(self.rows.gather_moment(mean.to(reservoir.weight.device)), alpha)
 
     def snapshot(self) -> torch.Tensor:
-        """A copy of the output rows (K, O, P) before an update."""
+        """A copy of the output rows before an update.
+
+        Returns
+        -------
+        torch.Tensor
+            ``(K, O, P)``, detached.
+        """
         res = self.reservoir
         return res.weight[:, : res.n_outputs].detach().clone()
 
     @torch.no_grad()
     def apply_(self, before: torch.Tensor) -> None:
-        """Replace the update since ``before`` (K, O, P) by its projection, in place."""
+        """Replace the update since ``before`` by its projection, in place.
+
+        The rows become ``before + (w - before) Π`` (row-wise, present connections only).
+
+        Parameters
+        ----------
+        before : torch.Tensor
+            ``(K, O, P)``, the rows from ``snapshot`` before the update.
+        """
         res = self.reservoir
         w = res.weight[:, : res.n_outputs]
         delta = (w - before).to(torch.float64)                       # (K, O, P)

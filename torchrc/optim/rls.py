@@ -34,22 +34,39 @@ networks (``K``) are independent. ``P`` is kept in float64.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import torch
 
 from torchrc.compat.torch import tensor_version
 from torchrc.optim.rows import OutputRows, check_moment
 
+if TYPE_CHECKING:
+    from torchrc.reservoir.network import Reservoir
+    from torchrc.types import TensorLike
+
 __all__ = ["ReadoutRLS", "rls_update_"]
 
 
 def rls_update_(w: torch.Tensor, p: torch.Tensor, z: torch.Tensor, e: torch.Tensor,
                 rows: OutputRows) -> None:  # fmt: skip
-    """One RLS step of the output rows in place (the rule of :class:`ReadoutRLS`).
+    """One RLS step of the output rows in place (the rule of ``ReadoutRLS``).
 
-    w (K, O, P) rows into the outputs (a view of ``weight[:, :O]``); p (K, O, S, S) float64
-    inverse precisions, updated in place; z (K, B, P) presynaptic vectors of the step; e (K, B, O)
-    a-priori output errors ``x_O(k+1) - d(k+1)``; rows: :class:`OutputRows`.
+    Per row ``i`` and batch copy: ``g = P z / (1 + zᵀ P z)``, ``w_i <- w_i - e_i g``,
+    ``P <- P - g (P z)ᵀ``, with the error corrected for the earlier copies' updates.
+
+    Parameters
+    ----------
+    w : torch.Tensor
+        ``(K, O, P)`` rows into the outputs (a view of ``weight[:, :O]``), updated in place.
+    p : torch.Tensor
+        ``(K, O, S, S)`` float64 inverse precisions, updated in place.
+    z : torch.Tensor
+        ``(K, B, P)`` presynaptic vectors of the step.
+    e : torch.Tensor
+        ``(K, B, O)`` a-priori output errors ``x_O(k+1) - d(k+1)``.
+    rows : OutputRows
+        The rows' presynaptic units.
     """
     zg = rows.gather(z.to(p.dtype))                         # (K, B, O, S)
     e = e.to(p.dtype)
@@ -74,8 +91,8 @@ class ReadoutRLS:
         Its rows ``weight[:, :O]`` are adapted (present connections only); nothing else changes.
     delta : float
         Ridge ``δ`` > 0 on the weight change (``P_i = A_i^{-1}``: smaller = faster, noisier).
-    prior : pair (mean (K, P, P), count), optional
-        ``C_old = E[z zᵀ]`` over ``count`` presynaptic vectors of the skills to keep
+    prior : tuple[TensorLike, float] or None
+        ``(mean (K, P, P), count)``: ``C_old = E[z zᵀ]`` over ``count`` presynaptic vectors of the skills to keep
         (:func:`torchrc.hybrid.skill_moment`). None: no prior (plain RLS).
     prior_weight : float
         ``β`` >= 0, the weight of one old sample relative to one new one.
@@ -84,7 +101,8 @@ class ReadoutRLS:
     ``step(u, target=d)``), then :meth:`step`. See the module docstring for the equations.
     """
 
-    def __init__(self, reservoir, *, delta: float = 0.01, prior=None,
+    def __init__(self, reservoir: Reservoir, *, delta: float = 0.01,
+                 prior: tuple[TensorLike, float] | None = None,
                  prior_weight: float = 1.0) -> None:  # fmt: skip
         if not hasattr(reservoir, "weight") or not hasattr(reservoir, "last_step"):
             raise ValueError(f"ReadoutRLS needs a torchrc Reservoir, got {type(reservoir).__name__}")
@@ -108,8 +126,20 @@ class ReadoutRLS:
 
     @torch.no_grad()
     def step(self) -> torch.Tensor:
-        """Apply one RLS step from the reservoir's last recorded step; returns ``mean(e**2)``
-        before the update. RuntimeError without a target or when called twice for one step."""
+        """Apply one RLS step from the reservoir's last recorded step.
+
+        Returns
+        -------
+        torch.Tensor
+            0-d, ``mean(e**2)`` of the step before the update.
+
+        Raises
+        ------
+        RuntimeError
+            No step with a target, or a second call for the same step.
+        FloatingPointError
+            The step made the output weights non-finite.
+        """
         res = self.reservoir
         tr = res.last_step
         if tr is None or tr.err is None:

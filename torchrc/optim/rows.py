@@ -16,9 +16,13 @@ effect. :class:`OutputRows` stores the sets padded to ``S = max |S_ki|``::
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import torch
+
+if TYPE_CHECKING:
+    from torchrc.reservoir.network import Reservoir
+    from torchrc.types import TensorLike
 
 __all__ = ["OutputRows", "check_moment"]
 
@@ -31,7 +35,23 @@ class OutputRows(NamedTuple):
 
     @classmethod
     def from_mask(cls, mask_out: torch.Tensor) -> OutputRows:
-        """``mask_out`` (K, O, P) bool (present connections into the outputs) -> OutputRows."""
+        """The rows of a connection mask.
+
+        Parameters
+        ----------
+        mask_out : torch.Tensor
+            ``(K, O, P)`` bool, present connections into the outputs.
+
+        Returns
+        -------
+        OutputRows
+            ``index``, ``valid`` of shape ``(K, O, S)``, ``S`` the largest row's unit count.
+
+        Raises
+        ------
+        ValueError
+            ``mask_out`` is not 3-D.
+        """
         if mask_out.ndim != 3:
             raise ValueError(f"mask_out must be (K, O, P), got {tuple(mask_out.shape)}")
         m = mask_out.bool()
@@ -43,19 +63,52 @@ class OutputRows(NamedTuple):
         return cls(torch.where(valid, order, torch.zeros_like(order)), valid)
 
     @classmethod
-    def of(cls, reservoir) -> OutputRows:
-        """The rows of a :class:`~torchrc.reservoir.Reservoir` (its ``mask[:, :O]``)."""
+    def of(cls, reservoir: Reservoir) -> OutputRows:
+        """The rows of a ``torchrc.reservoir.Reservoir`` (its ``mask[:, :O]``).
+
+        Parameters
+        ----------
+        reservoir : Reservoir
+            The network.
+
+        Returns
+        -------
+        OutputRows
+            As ``from_mask``.
+        """
         return cls.from_mask(reservoir.mask[:, : reservoir.n_outputs])
 
     def gather(self, v: torch.Tensor) -> torch.Tensor:
-        """v (K, B, P) -> (K, B, O, S): each row's units, 0 on the padding."""
+        """Each row's units of ``v``, 0 on the padding.
+
+        Parameters
+        ----------
+        v : torch.Tensor
+            ``(K, B, P)`` presynaptic vectors.
+
+        Returns
+        -------
+        torch.Tensor
+            ``(K, B, O, S)``.
+        """
         K, O, S = self.index.shape
         idx = self.index.reshape(K, 1, O * S).expand(K, v.shape[1], O * S)
         out = torch.gather(v, 2, idx).reshape(K, v.shape[1], O, S)
         return out * self.valid[:, None].to(v.dtype)
 
     def gather_moment(self, m: torch.Tensor) -> torch.Tensor:
-        """m (K, P, P) -> (K, O, S, S) with ``out[k, i] = m[k][S_ki][:, S_ki]`` (0 on padding)."""
+        """Each row's block ``out[k, i] = m[k][S_ki][:, S_ki]`` of a moment (0 on padding).
+
+        Parameters
+        ----------
+        m : torch.Tensor
+            ``(K, P, P)`` moments.
+
+        Returns
+        -------
+        torch.Tensor
+            ``(K, O, S, S)``.
+        """
         K, O, S = self.index.shape
         rows = torch.stack([m[k][self.index[k]] for k in range(K)])          # (K, O, S, P)
         out = torch.gather(rows, 3, self.index[..., None, :].expand(K, O, S, S))
@@ -63,13 +116,42 @@ class OutputRows(NamedTuple):
         return out * v[..., :, None] * v[..., None, :]
 
     def scatter_add_(self, w: torch.Tensor, d: torch.Tensor) -> None:
-        """``w`` (K, O, P) += ``d`` (K, O, S) at the row units, in place (padding adds 0)."""
+        """Add ``d`` to ``w`` at the row units, in place (padding adds 0).
+
+        Parameters
+        ----------
+        w : torch.Tensor
+            ``(K, O, P)`` rows, updated in place.
+        d : torch.Tensor
+            ``(K, O, S)`` changes, one per row unit.
+        """
         w.scatter_add_(2, self.index, (d * self.valid.to(d.dtype)).to(w.dtype))
 
 
-def check_moment(prior, K: int, P: int) -> tuple[torch.Tensor, float]:
-    """Validate a prior ``(mean (K, P, P), count)`` of presynaptic vectors: ``mean = E[z zᵀ]``
-    over ``count`` samples. Returns it as (float64 tensor, float); ValueError if malformed."""
+def check_moment(prior: tuple[TensorLike, float], K: int, P: int) -> tuple[torch.Tensor, float]:
+    """Validate a prior of presynaptic vectors: ``mean = E[z zᵀ]`` over ``count`` samples.
+
+    Parameters
+    ----------
+    prior : tuple[TensorLike, float]
+        ``(mean (K, P, P), count)``.
+    K : int
+        Number of stacked networks.
+    P : int
+        Number of presynaptic units.
+
+    Returns
+    -------
+    mean : torch.Tensor
+        ``(K, P, P)`` float64.
+    count : float
+        Finite and > 0.
+
+    Raises
+    ------
+    ValueError
+        Not a pair, a wrong shape, NaN/inf in the mean, or a bad count.
+    """
     try:
         mean, count = prior
     except (TypeError, ValueError) as exc:
