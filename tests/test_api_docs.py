@@ -156,6 +156,8 @@ STRICT = [
     "torchrc.optim.owm",
     "torchrc.optim.rls",
     "torchrc.optim.rows",
+    "torchrc.reservoir.network",
+    "torchrc.reservoir.online",
 ]
 
 

@@ -33,6 +33,7 @@ from :class:`torchrc.reservoir.runs.ReservoirRuns`.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -56,6 +57,11 @@ from torchrc.reservoir.esn_fast import GeneralPlanCache, native_run
 from torchrc.reservoir.runs import ReservoirRuns
 from torchrc.reservoir.state import ReservoirState, StepTrace
 from torchrc.reservoir.views import ReservoirViews
+
+if TYPE_CHECKING:
+    from torchrc.reservoir.esn_fast import GeneralPlan
+    from torchrc.reservoir.native import Plan
+    from torchrc.types import Device, TensorLike
 
 __all__ = ["CONNECTIONS", "PAPER", "TABLE_I_INIT_RANGE", "TABLE_I_SPARSENESS", "Reservoir",
            "ReservoirConfig", "ReservoirState", "StepTrace"]  # fmt: skip
@@ -146,7 +152,7 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
         settle_steps: int = 30,
         predict_seed: int = 0,
         dtype: torch.dtype | None = None,
-        device=None,
+        device: Device | None = None,
         native: bool = True,
     ) -> None:
         super().__init__()
@@ -218,11 +224,26 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
         self._st = ReservoirState()  # a plain object: hot-path updates bypass nn.Module
 
     def select(self, k: int) -> Reservoir:
-        """Network ``k`` of a stacked module as a single (unstacked) :class:`Reservoir` (a copy).
+        """Network ``k`` of a stacked module as a single (unstacked) ``Reservoir`` (a copy).
 
         Weights, gain/bias, masks, input encoding and the state of network k's reset generator
         are copied (the copy's ``seed`` is ``seeds[k]``, 0 if that was a Generator). Its dynamic
         state is empty.
+
+        Parameters
+        ----------
+        k : int
+            Index of the network, ``-K <= k < K``.
+
+        Returns
+        -------
+        Reservoir
+            The copy, ``n_networks == 1``.
+
+        Raises
+        ------
+        ValueError
+            ``k`` out of range.
         """
         if not (-self.n_networks <= k < self.n_networks):
             raise ValueError(f"network index {k} out of range for {self.n_networks} networks")
@@ -245,12 +266,29 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
 
     @classmethod
     def paper(cls, n_inputs: int = 12, n_outputs: int = 15, n_reservoir: int = 500,
-              **kwargs) -> Reservoir:
+              **kwargs: Any) -> Reservoir:
         """The paper's network (Table I, eqs. 2-5): ``Reservoir(..., **PAPER, **kwargs)``.
 
         Logistic units without leak, the raw Table I weight ranges, outputs as neurons of the
         network (they read the old state and feed back), random resets; what every IK preset
-        builds. ``kwargs``: ``seed``, ``seeds``, ``sparseness``, ``init_range``, ...
+        builds.
+
+        Parameters
+        ----------
+        n_inputs : int
+            ``R``.
+        n_outputs : int
+            ``O``.
+        n_reservoir : int
+            ``M``.
+        **kwargs
+            Further ``Reservoir`` arguments (``seed``, ``seeds``, ``sparseness``,
+            ``init_range``, ...); they override ``PAPER``.
+
+        Returns
+        -------
+        Reservoir
+            The network.
         """
         return cls(n_inputs, n_outputs, n_reservoir, **{**PAPER, **kwargs})
 
@@ -275,10 +313,21 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
         return s + (f", seeds={self.seeds}" if self.stacked else f", seed={self.seeds[0]}")
 
     # ------------------------------------------------------------------ input encoding
-    def set_input_encoding(self, centre=None, scale=None) -> None:
-        """Set the fixed affine encoding ``u_enc = (u - centre) / scale`` (each ``(R,)`` or scalar).
+    def set_input_encoding(self, centre: TensorLike | None = None,
+                           scale: TensorLike | None = None) -> None:
+        """Set the fixed affine encoding ``u_enc = (u - centre) / scale``.
 
-        ``None`` leaves that part unchanged. ``scale`` must be finite and positive.
+        Parameters
+        ----------
+        centre : TensorLike or None
+            ``(R,)`` or a scalar; None leaves it unchanged.
+        scale : TensorLike or None
+            ``(R,)`` or a scalar, finite and > 0; None leaves it unchanged.
+
+        Raises
+        ------
+        ValueError
+            NaN/inf in either, or a scale that is not positive.
         """
         for name, val, buf in (("centre", centre, self.input_centre),
                                ("scale", scale, self.input_scale)):  # fmt: skip
@@ -292,7 +341,18 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
             buf.copy_(t)
 
     def encode(self, u: torch.Tensor) -> torch.Tensor:
-        """``(..., R) -> (..., R)``: ``(u - input_centre) / input_scale``."""
+        """Encode raw inputs: ``(u - input_centre) / input_scale``.
+
+        Parameters
+        ----------
+        u : torch.Tensor
+            ``(..., R)`` raw inputs.
+
+        Returns
+        -------
+        torch.Tensor
+            ``(..., R)`` encoded inputs.
+        """
         return (u - self.input_centre) / self.input_scale
 
     # ------------------------------------------------------------------ state
@@ -324,7 +384,9 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
         x_out = self._st.x_out
         return None if x_out is None else x_out.shape[1]
 
-    def reset_state(self, batch: int = 1, generator=None, x0: torch.Tensor | None = None, *,
+    def reset_state(self, batch: int = 1,
+                    generator: torch.Generator | Sequence[torch.Generator] | None = None,
+                    x0: torch.Tensor | None = None, *,
                     mode: str | None = None) -> torch.Tensor:
         """Re-initialise the state: zeros, random (as the paper does every epoch) or ``x0``.
 
@@ -345,9 +407,18 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
             Use these activations instead of drawing (e.g. the draw of an earlier reset with a
             fixed seed, which is what ``predict_sequence`` replays); ``generator`` is ignored.
 
+        mode : str or None
+            "zeros" or "random"; None: the config's ``state_init``.
+
         Returns
         -------
-        x : (K, B, N) initial activations (also :attr:`x`).
+        torch.Tensor
+            ``(K, B, N)`` initial activations (also ``x``).
+
+        Raises
+        ------
+        ValueError
+            A bad ``batch``, ``mode``, ``generator`` or ``x0``.
         """
         if isinstance(batch, bool) or not isinstance(batch, (int, np.integer)) or batch < 1:
             raise ValueError(f"batch must be a positive int, got {batch!r}")
@@ -389,14 +460,27 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
         return x
 
     def save_state(self) -> ReservoirState:
-        """Detach the current dynamic state and return it; the module starts with an empty one
-        (same step counter). :meth:`restore_state` puts it back."""
+        """Detach the current dynamic state and return it.
+
+        The module starts with an empty one (same step counter); ``restore_state`` puts it back.
+
+        Returns
+        -------
+        ReservoirState
+            The detached state.
+        """
         saved, self._st = self._st, ReservoirState()
         self._st.index = saved.index
         return saved
 
     def restore_state(self, saved: ReservoirState) -> None:
-        """Reinstall a state from :meth:`save_state` (the step counter stays monotonic)."""
+        """Reinstall a state from ``save_state`` (the step counter stays monotonic).
+
+        Parameters
+        ----------
+        saved : ReservoirState
+            What ``save_state`` returned.
+        """
         saved.index = max(saved.index, self._st.index)
         self._st = saved
 
@@ -439,14 +523,26 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
             self._general = GeneralPlanCache()
 
     # ------------------------------------------------------------------ engine
-    def fused_plan(self):
-        """The compiled kernel's :class:`~torchrc.reservoir.native.Plan` for the current tensors,
-        or None (PyTorch ops): see :class:`torchrc.reservoir.fast.PlanCache`."""
+    def fused_plan(self) -> Plan | None:
+        """The compiled kernel's plan for the current tensors (see ``fast.PlanCache``).
+
+        Returns
+        -------
+        Plan or None
+            A ``torchrc.reservoir.native.Plan``, or None: use PyTorch ops.
+        """
         return self._fast.get(self)
 
     def outputs_updated(self, version_before: int) -> None:
-        """Note from a rule (BPDC) that wrote only rows ``:O`` of ``weight`` in place, starting at
-        version ``version_before``: the compiled kernel's layout of the fixed rows stays valid."""
+        """Note from a rule (BPDC) that wrote only rows ``:O`` of ``weight`` in place.
+
+        The compiled kernel's layout of the fixed rows stays valid.
+
+        Parameters
+        ----------
+        version_before : int
+            ``weight``'s version counter before the rule's write.
+        """
         self._fast.outputs_updated(self.weight, version_before)
         self._general.outputs_updated(self, version_before)
 
@@ -454,11 +550,24 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
                 encode: bool = False, check: bool = False) -> torch.Tensor:  # fmt: skip
         """One step of eqs. (2)-(4) without validation (the hot path of the online schedule).
 
-        u_enc (B, R) or (K, B, R), already encoded (raw with ``encode=True``); target (B, O) or
-        (K, B, O) or None; a state must exist (:meth:`reset_state`). ``check``: raise ValueError
-        (and leave the state alone) if the input has NaN/inf. Returns x_O(k+1) (K, B, O) and
-        records :attr:`last_step`. Runs in the compiled kernel when :meth:`fused_plan` has one,
-        else in PyTorch ops (:func:`torchrc.reservoir.step.step`).
+        A state must exist (``reset_state``). Records ``last_step``. Runs in the compiled kernel
+        when ``fused_plan`` has one, else in PyTorch ops (``torchrc.reservoir.step.step``).
+
+        Parameters
+        ----------
+        u_enc : torch.Tensor
+            ``(B, R)`` or ``(K, B, R)``, already encoded (raw with ``encode=True``).
+        target : torch.Tensor or None
+            ``(B, O)`` or ``(K, B, O)`` desired outputs (the error is recorded), or None.
+        encode : bool
+            Encode ``u_enc`` first.
+        check : bool
+            Raise ValueError (and leave the state alone) if the input has NaN/inf.
+
+        Returns
+        -------
+        torch.Tensor
+            ``(K, B, O)``, the outputs ``x_O(k+1)``.
         """
         st = self._st
         x_out = st.x_out
@@ -478,16 +587,42 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
         st.set_torch(out, x_res, y_res, err)
         return out
 
-    def general_plan(self):
-        """The native route's :class:`~torchrc.reservoir.esn_fast.GeneralPlan` or None."""
+    def general_plan(self) -> GeneralPlan | None:
+        """The native route's plan in the general (echo-state) form.
+
+        Returns
+        -------
+        GeneralPlan or None
+            A ``torchrc.reservoir.esn_fast.GeneralPlan``, or None (no state, another dtype, or
+            no native route).
+        """
         if self._st.x_out is None or self._st.x_out.dtype != self.weight.dtype:
             return None
         return self._general.get(self)
 
-    def native_run(self, u: torch.Tensor, target=None, closed_from: int | None = None,
-                   record_states: bool = False):
-        """``T`` raw inputs (T, B or 1, R) in one native call (:func:`esn_fast.native_run`);
-        needs :meth:`general_plan`. Returns ``(outs (T, K, B, O), states or None)``."""
+    def native_run(self, u: torch.Tensor, target: torch.Tensor | None = None,
+                   closed_from: int | None = None, record_states: bool = False
+                   ) -> tuple[torch.Tensor, torch.Tensor | None]:  # fmt: skip
+        """``T`` raw inputs in one native call (``esn_fast.native_run``); needs ``general_plan``.
+
+        Parameters
+        ----------
+        u : torch.Tensor
+            ``(T, B or 1, R)`` raw inputs.
+        target : torch.Tensor or None
+            ``(K, B, O)``, the last step's desired output (its error is recorded), or None.
+        closed_from : int or None
+            First step that feeds the outputs back as inputs (closed loop), or None.
+        record_states : bool
+            Also return the reservoir states.
+
+        Returns
+        -------
+        outs : torch.Tensor
+            ``(T, K, B, O)``.
+        states : torch.Tensor or None
+            ``(T, K, B, M)`` with ``record_states``, else None.
+        """
         return native_run(self._st, self._general.get(self), u, target, closed_from,
                           record_states)
 
@@ -515,10 +650,20 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
         return out
 
     def run_encoded(self, u_enc: torch.Tensor) -> torch.Tensor:
-        """Steps over encoded inputs (T, B, R) or (T, K, B, R) -> outputs (T, K, B, O), unvalidated.
+        """Steps over encoded inputs, unvalidated.
 
-        A shared batch-1 sequence runs in one kernel call (:func:`torchrc.reservoir.fast.run_sequence`);
-        otherwise one :meth:`advance` per sample. Both leave the same state and last-step trace.
+        A shared batch-1 sequence runs in one kernel call (``torchrc.reservoir.fast.run_sequence``);
+        otherwise one ``advance`` per sample. Both leave the same state and last-step trace.
+
+        Parameters
+        ----------
+        u_enc : torch.Tensor
+            ``(T, B, R)`` or ``(T, K, B, R)`` encoded inputs.
+
+        Returns
+        -------
+        torch.Tensor
+            ``(T, K, B, O)`` outputs.
         """
         plan = None
         if u_enc.ndim == 3 and u_enc.shape[1] == 1 and not u_enc.requires_grad:

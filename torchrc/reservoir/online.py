@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 from torch.optim.lr_scheduler import ExponentialLR
@@ -33,6 +34,9 @@ from torchrc.optim.schedule import decay_gamma
 from torchrc.reservoir.fused import fused_epoch, fused_setup
 from torchrc.reservoir.network import Reservoir
 from torchrc.reservoir.signals import as_signal
+
+if TYPE_CHECKING:
+    from torchrc.types import TensorLike
 
 __all__ = [
     "TrainingCurve",
@@ -54,11 +58,13 @@ class TrainingCurve:
 
     Attributes
     ----------
-    rms : (E,) or, stacked, (E, K)
-        RMS joint error (radians, over samples and the O outputs) of each epoch's learning cycles,
-        measured online: the output of each step before that step's BPDC update.
-    rms_cycles : (E, C) or, stacked, (E, C, K)
-        Per-cycle RMS error, ``C = washout_cycles + learn_cycles`` (washout cycles first).
+    rms : torch.Tensor
+        ``(E,)`` or, stacked, ``(E, K)``: RMS joint error (radians, over samples and the O
+        outputs) of each epoch's learning cycles, measured online: the output of each step
+        before that step's BPDC update.
+    rms_cycles : torch.Tensor
+        ``(E, C)`` or, stacked, ``(E, C, K)``: per-cycle RMS error,
+        ``C = washout_cycles + learn_cycles`` (washout cycles first).
     """
 
     rms: torch.Tensor
@@ -66,7 +72,20 @@ class TrainingCurve:
 
 
 def steps_per_epoch(T: int, learn_cycles: int = 5) -> int:
-    """Number of learning steps (BPDC/IP updates, scheduler steps) in one epoch."""
+    """Number of learning steps (BPDC/IP updates, scheduler steps) in one epoch.
+
+    Parameters
+    ----------
+    T : int
+        Samples of the training sequence.
+    learn_cycles : int
+        Cycles with learning per epoch.
+
+    Returns
+    -------
+    int
+        ``T * learn_cycles``.
+    """
     return T * learn_cycles
 
 
@@ -76,32 +95,42 @@ def make_learners(
     *,
     bpdc_lr: tuple[float, float] | None = BPDC_LR,
     ip_lr: tuple[float, float] | None = IP_LR,
-    eps=0.002,
-    mu=0.1,
-    bpdc_scale=None,
-    ip_scale=None,
-):
+    eps: float | Sequence[float] = 0.002,
+    mu: float | Sequence[float] = 0.1,
+    bpdc_scale: Sequence[float] | None = None,
+    ip_scale: Sequence[float] | None = None,
+) -> tuple[BPDC | None, IntrinsicPlasticity | None, list[ExponentialLR]]:
     """Build the optimizers and their exponential lr schedules for ``total_steps`` learning steps.
 
     Parameters
     ----------
     reservoir : Reservoir
+        The network the rules train.
     total_steps : int
         Learning steps of the whole training, e.g. ``epochs * steps_per_epoch(T)``.
-    bpdc_lr, ip_lr : (start, end) or None
-        Table I defaults; ``None`` disables that rule (e.g. BPDC alone).
-    eps, mu : float or sequence of K floats
-        BPDC epsilon and IP mean (Table I), one for all networks or one per network.
-    bpdc_scale, ip_scale : sequence of K floats, optional
-        Per-network multipliers of the whole BPDC / IP schedule (network k learns with
+    bpdc_lr : tuple[float, float] or None
+        BPDC's ``(start, end)`` learning rate (Table I default); None disables BPDC.
+    ip_lr : tuple[float, float] or None
+        IP's ``(start, end)`` learning rate (Table I default); None disables IP (e.g. BPDC
+        alone).
+    eps : float or Sequence[float]
+        BPDC epsilon (Table I), one for all networks or one per network.
+    mu : float or Sequence[float]
+        IP target mean (Table I), one for all networks or one per network.
+    bpdc_scale : Sequence[float] or None
+        Per-network multipliers of the whole BPDC schedule (network k learns with
         ``scale_k * lr(n)``), e.g. a grid of start rates with the same decay.
+    ip_scale : Sequence[float] or None
+        Per-network multipliers of the whole IP schedule.
 
     Returns
     -------
     bpdc : BPDC or None
+        The BPDC optimizer.
     ip : IntrinsicPlasticity or None
+        The IP optimizer.
     schedulers : list of ExponentialLR
-        Step them once after every learning step (:func:`run_epoch` does).
+        Step them once after every learning step (``run_epoch`` does).
     """
     bpdc = ip = None
     schedulers = []
@@ -131,39 +160,54 @@ def _sequences(reservoir: Reservoir, u, d):
 @torch.no_grad()
 def run_epoch(
     reservoir: Reservoir,
-    u,
-    d,
+    u: TensorLike,
+    d: TensorLike,
     bpdc: BPDC | None = None,
     ip: IntrinsicPlasticity | None = None,
-    schedulers: Sequence = (),
+    schedulers: Sequence[ExponentialLR] = (),
     *,
     learn_cycles: int = 5,
     washout_cycles: int = 1,
-    generator=None,
+    generator: torch.Generator | Sequence[torch.Generator] | None = None,
 ) -> torch.Tensor:
     """One epoch (section IV.A): random reset, cycles without, then with learning.
 
     Parameters
     ----------
     reservoir : Reservoir
-    u : (T, R)
-        Raw training inputs (encoded by the reservoir); shared by all stacked networks.
-    d : (T, O)
-        Target outputs (joint angles); ``d(t)`` is the target of the step that consumes ``u(t)``.
-    bpdc, ip : optimizers or None
-        Applied after every sample of the learning cycles (BPDC first, then IP).
-    schedulers : sequence
+        The network, trained in place.
+    u : TensorLike
+        ``(T, R)`` raw training inputs (encoded by the reservoir); shared by all stacked
+        networks.
+    d : TensorLike
+        ``(T, O)`` target outputs (joint angles); ``d(t)`` is the target of the step that
+        consumes ``u(t)``.
+    bpdc : BPDC or None
+        Applied after every sample of the learning cycles (first).
+    ip : IntrinsicPlasticity or None
+        Applied after every sample of the learning cycles (after BPDC).
+    schedulers : Sequence[ExponentialLR]
         Learning-rate schedulers, stepped after every learning step (state kept by the caller).
         The optimizers' first update of the epoch goes through ``opt.step()``; later ones call
         their public ``update()`` directly when no step hooks are registered, skipping
         ``Optimizer.step``'s profiling wrapper (a large share of a step's cost).
-    generator : optional
+    learn_cycles : int
+        Cycles with learning.
+    washout_cycles : int
+        Cycles without learning, first.
+    generator : torch.Generator or Sequence[torch.Generator] or None
         For the random reset (default: the reservoir's own generators).
 
     Returns
     -------
-    rms : (C,) or, stacked, (C, K)
-        RMS output error per cycle, ``C = washout_cycles + learn_cycles``.
+    torch.Tensor
+        ``(C,)`` or, stacked, ``(C, K)``: RMS output error per cycle,
+        ``C = washout_cycles + learn_cycles``.
+
+    Raises
+    ------
+    ValueError
+        ``u`` or ``d`` of the wrong shape, with NaN/inf, or of different lengths.
     """
     u, d = _sequences(reservoir, u, d)
     fused = fused_setup(reservoir, bpdc, ip, schedulers, learn_cycles)
@@ -200,49 +244,67 @@ def run_epoch(
 
 def train_online(
     reservoir: Reservoir,
-    u,
-    d,
+    u: TensorLike,
+    d: TensorLike,
     epochs: int,
     *,
     learn_cycles: int = 5,
     washout_cycles: int = 1,
     bpdc_lr: tuple[float, float] | None = BPDC_LR,
     ip_lr: tuple[float, float] | None = IP_LR,
-    eps=0.002,
-    mu=0.1,
-    bpdc_scale=None,
-    ip_scale=None,
-    generator=None,
+    eps: float | Sequence[float] = 0.002,
+    mu: float | Sequence[float] = 0.1,
+    bpdc_scale: Sequence[float] | None = None,
+    ip_scale: Sequence[float] | None = None,
+    generator: torch.Generator | Sequence[torch.Generator] | None = None,
     callback: Callable[[int, torch.Tensor], None] | None = None,
 ) -> TrainingCurve:
     """Train a reservoir online with the paper's schedule (section IV.A, Table I).
 
-    ``epochs`` times :func:`run_epoch`; the learning rates decay exponentially over all
-    ``epochs * learn_cycles * T`` learning steps (:func:`make_learners`).
+    ``epochs`` times ``run_epoch``; the learning rates decay exponentially over all
+    ``epochs * learn_cycles * T`` learning steps (``make_learners``): ``lr(n) = start *
+    gamma^n`` with ``gamma = (end / start)^(1 / (total - 1))`` (``decay_gamma``).
 
     Parameters
     ----------
     reservoir : Reservoir
         Trained in place (single or stacked).
-    u : (T, R), d : (T, O)
-        Training sequence (the paper: T = 1024, four offsets concatenated in time).
+    u : TensorLike
+        ``(T, R)`` training inputs (the paper: T = 1024, four offsets concatenated in time).
+    d : TensorLike
+        ``(T, O)`` target outputs.
     epochs : int
-    learn_cycles, washout_cycles : int
-        Cycles per epoch with / without learning (paper: 5 and 1).
-    bpdc_lr, ip_lr : (start, end) or None
-        Learning-rate schedules; ``None`` disables that rule.
-    eps, mu : float or sequence of K floats
-        BPDC epsilon, IP target mean (one per network for a grid).
-    bpdc_scale, ip_scale : sequence of K floats, optional
-        Per-network multipliers of the learning-rate schedules (:func:`make_learners`).
-    generator : optional
+        Number of epochs (>= 1).
+    learn_cycles : int
+        Cycles per epoch with learning (paper: 5).
+    washout_cycles : int
+        Cycles per epoch without learning, first (paper: 1).
+    bpdc_lr : tuple[float, float] or None
+        BPDC's ``(start, end)`` learning rate; None disables BPDC.
+    ip_lr : tuple[float, float] or None
+        IP's ``(start, end)`` learning rate; None disables IP.
+    eps : float or Sequence[float]
+        BPDC epsilon (one per network for a grid).
+    mu : float or Sequence[float]
+        IP target mean (one per network for a grid).
+    bpdc_scale : Sequence[float] or None
+        Per-network multipliers of the BPDC schedule (``make_learners``).
+    ip_scale : Sequence[float] or None
+        Per-network multipliers of the IP schedule.
+    generator : torch.Generator or Sequence[torch.Generator] or None
         Random resets (default: the reservoir's own generators).
-    callback : callable(epoch, rms_cycles), optional
-        Called after every epoch, e.g. for logging.
+    callback : Callable[[int, torch.Tensor], None] or None
+        ``callback(epoch, rms_cycles)`` after every epoch, e.g. for logging.
 
     Returns
     -------
     TrainingCurve
+        The per-epoch and per-cycle RMS errors.
+
+    Raises
+    ------
+    ValueError
+        ``epochs < 1``, or bad ``u``/``d`` (as ``run_epoch``).
     """
     if epochs < 1:
         raise ValueError(f"epochs must be >= 1, got {epochs}")
