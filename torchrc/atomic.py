@@ -3,10 +3,10 @@
 ``atomic_write(path, data)`` and ``with atomic_path(path) as tmp: writer(tmp)``:
 
 1. the target's folder is opened once as a directory descriptor (missing folders created); inside
-   an output root (``root=``, or the root of an active :class:`~torchrc.paper.outputs.OutputFolder`
+   an output root (``root=``, or the root of an active ``OutputFolder``
    that contains ``path``) every folder between the root and the file is opened with
    ``O_NOFOLLOW``, so a symbolic link anywhere below the root is refused
-   (:class:`~torchrc.errors.OutputPathError`) and ``..`` cannot leave it;
+   (``OutputPathError``) and ``..`` cannot leave it;
 2. a temporary file with an unpredictable name is created in that folder with ``O_CREAT|O_EXCL|
    O_NOFOLLOW`` (mode 0600): it cannot be an existing file or a planted link, and no fixed name
    such as ``FILE.tmp`` is ever opened;
@@ -19,10 +19,10 @@
 4. on any error the temporary file is removed and the target is untouched.
 
 Every successful write is reported, as ``(path, sha256, size)``, to the registered observers
-whose root contains it (:func:`observe`): this is how an output folder's manifest records each
+whose root contains it (``observe``): this is how an output folder's manifest records each
 file the moment torchrc creates it.
 
-This module imports nothing from torchrc but :mod:`torchrc.errors`, so every layer may use it.
+This module imports nothing from torchrc but ``torchrc.errors``, so every layer may use it.
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ class Observer(Protocol):
     root: Path
 
     def on_write(self, path: Path, sha256: str, size: int) -> None:
-        """Called after each atomic write below :attr:`root`.
+        """Called after each atomic write below ``root``.
 
         Parameters
         ----------
@@ -82,7 +82,7 @@ def unobserve(obs: Observer) -> None:
     Parameters
     ----------
     obs : Observer
-        An observer given to :func:`observe`.
+        An observer given to ``observe``.
     """
     with contextlib.suppress(ValueError):
         _observers.remove(obs)
@@ -292,7 +292,7 @@ def atomic_write(path: str | os.PathLike, data: bytes | str, *,
     data : bytes or str
         The content (a str is written as UTF-8).
     root : str or os.PathLike, optional
-        The output folder ``path`` must stay in (see :func:`atomic_path`).
+        The output folder ``path`` must stay in (see ``atomic_path``).
     private : bool, default False
         Keep mode 0600.
 
@@ -304,7 +304,7 @@ def atomic_write(path: str | os.PathLike, data: bytes | str, *,
     Raises
     ------
     OutputPathError
-        As :func:`atomic_path`.
+        As ``atomic_path``.
 
     Examples
     --------

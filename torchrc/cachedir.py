@@ -48,7 +48,7 @@ def _check_ancestors(folder: Path) -> None:
 
 def check_private(folder: Path) -> Path:
     """``folder`` if it is a real folder owned by the user, not group/other-writable, under
-    safe parents; :class:`~torchrc.errors.CacheError` naming the problem otherwise."""
+    safe parents; ``CacheError`` naming the problem otherwise."""
     try:
         st = os.lstat(folder)
     except OSError as exc:
@@ -81,7 +81,7 @@ def private_dir(name: str, create: bool = True) -> Path:
     Returns
     -------
     Path
-        The folder, checked by :func:`check_private`.
+        The folder, checked by ``check_private``.
 
     Raises
     ------

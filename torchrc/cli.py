@@ -6,7 +6,7 @@ traceback, printed on its own line (open progress bars are closed first). SIGINT
 command within a few seconds (exit 130 / 143): files are written atomically and ``report.md``
 last, so nothing half-written looks complete, and rerunning the same ``reproduce`` continues
 from the checkpoints already saved. ``reproduce``, ``fit`` and ``sweep`` run with one intra-op
-thread unless ``--threads N`` or ``TORCHRC_THREADS`` says otherwise (:mod:`torchrc.threads`).
+thread unless ``--threads N`` or ``TORCHRC_THREADS`` says otherwise (``torchrc.threads``).
 """
 
 from __future__ import annotations
@@ -299,9 +299,9 @@ class _Stop:
     whatever the main thread is doing): if the command has not returned ``grace_s`` seconds after
     the first signal, it prints the stop line and ends the process (``os._exit``); a second signal
     ends it at once. That is safe because every torchrc file is written atomically and enters the
-    output manifest when it is written (:mod:`torchrc.paper.outputs`): what is on disk is
+    output manifest when it is written (``torchrc.paper.outputs``): what is on disk is
     complete, and a rerun continues. ``grace_s``: ``$TORCHRC_STOP_GRACE`` seconds, default 5
-    (``tune``: 60, see :attr:`GRACE`).
+    (``tune``: 60, see ``GRACE``).
     Once ``main`` has returned (``finished``), the watchdog stands down.
     """
 
@@ -392,7 +392,7 @@ class _Stop:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """The ``torchrc`` command line: run one command (:data:`COMMANDS`).
+    """The ``torchrc`` command line: run one command (``COMMANDS``).
 
     Parameters
     ----------
@@ -440,7 +440,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _end_stopped(code: list) -> None:
-    """atexit handler of :func:`run`: after a stop by a signal, end the process here."""
+    """atexit handler of ``run``: after a stop by a signal, end the process here."""
     if code:
         if "logging" in sys.modules:
             sys.modules["logging"].shutdown()
@@ -451,14 +451,14 @@ def _end_stopped(code: list) -> None:
 
 
 def run() -> None:
-    """The ``torchrc`` console command: :func:`main`, then exit with its code.
+    """The ``torchrc`` console command: ``main``, then exit with its code.
 
     After a stop by SIGINT/SIGTERM (exit code 128 + signal) the atexit handlers of everything
     the command imported still run (Ray and multiprocessing shut down, writers flush), then the
     process ends (``os._exit``) without the interpreter's teardown, which spends seconds of CPU
     freeing torch/Lightning/numba objects (9 s of wall time on a loaded 2-core machine) and, on
     Python 3.11, turns the exit code into a SIGINT death when the interrupt landed inside an
-    ``exec``. The handler is registered before :func:`main` imports anything heavy, so it runs
+    ``exec``. The handler is registered before ``main`` imports anything heavy, so it runs
     after theirs (atexit runs last-in, first-out). Every other exit is the normal one.
     """
     import atexit

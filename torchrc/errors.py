@@ -1,6 +1,6 @@
 """Every exception and warning torchrc raises, in one module (mink-style).
 
-Each error derives from :class:`TorchrcError` *and* from the builtin it is (``ValueError``,
+Each error derives from ``TorchrcError`` *and* from the builtin it is (``ValueError``,
 ``KeyError``, ``RuntimeError``, ...), so ``except ValueError`` keeps working while
 ``except torchrc.errors.TorchrcError`` catches everything torchrc raises on purpose.
 

@@ -1,7 +1,7 @@
 """Write one step module as a graph file: TorchScript, torch.export or ONNX.
 
-The one writer behind :func:`torchrc.models.export.export_step` (IK models) and
-:func:`torchrc.rc.export_esn_step` (echo-state networks). ``step(u, state) -> (out, state_next)``
+The one writer behind ``torchrc.models.export.export_step`` (IK models) and
+``torchrc.rc.export_esn_step`` (echo-state networks). ``step(u, state) -> (out, state_next)``
 is traced with ``example = (u, state)``:
 
 * ``torchscript`` -- ``torch.jit.trace`` + ``torch.jit.save`` (deprecated in torch 2.13, kept on
@@ -38,7 +38,7 @@ def write_step_graph(step: nn.Module, example: tuple, path: Path, fmt: str,
     path : pathlib.Path
         The file written (the caller makes it atomic).
     fmt : str
-        One of :data:`FORMATS`.
+        One of ``FORMATS``.
     output_names : tuple of str
         The ONNX names of the two outputs (the inputs are ``u`` and ``state``).
     """

@@ -2,7 +2,7 @@
 
 ``@njit`` marks a pure numpy function for compilation; nothing is imported or compiled until its
 first call, so ``import torchrc`` does not load numba. Compiled code is cached
-(``cache=True``) in ``private_dir("numba")`` (see :mod:`torchrc.cachedir`: owned by the user,
+(``cache=True``) in ``private_dir("numba")`` (see ``torchrc.cachedir``: owned by the user,
 0700, no parent another user could swap), never next to the source. If the folder cannot be
 trusted, functions still compile, without an on-disk cache, and a warning says why. A damaged
 cache entry (unreadable index or data file) is dropped and recompiled, with a warning.
@@ -91,7 +91,7 @@ def _guard_cache(dispatcher, name: str) -> None:
 
 
 class LazyJit:
-    """A function compiled by numba on first call (see :func:`njit`).
+    """A function compiled by numba on first call (see ``njit``).
 
     Callable from Python and from other compiled functions.
 
@@ -165,7 +165,7 @@ def njit(fn: Callable | None = None, **options: Any) -> Callable:
     Returns
     -------
     LazyJit or callable
-        A :class:`LazyJit` (its ``.compiled()`` is the numba dispatcher), or, without ``fn``, a
+        A ``LazyJit`` (its ``.compiled()`` is the numba dispatcher), or, without ``fn``, a
         decorator that makes one.
     """
     if fn is None:

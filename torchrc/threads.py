@@ -7,12 +7,12 @@ training step measured 11.8 s with torch's default of 2 threads on a loaded 2-co
 0.71 s with 1). Parallelism belongs across runs (seeds, models), not inside one layer.
 
 Every command that trains or evaluates (``torchrc reproduce``, ``fit``, ``sweep``) and
-:func:`torchrc.paper.reproduce.reproduce` therefore run under :func:`threads_scope`, which sets
+``torchrc.paper.reproduce.reproduce`` therefore run under ``threads_scope``, which sets
 ``torch.set_num_threads`` to, in order of precedence:
 
 1. the ``threads`` argument (the ``--threads N`` flag),
 2. the environment variable ``TORCHRC_THREADS``,
-3. :data:`DEFAULT_THREADS` (1).
+3. ``DEFAULT_THREADS`` (1).
 
 ``0`` (or ``TORCHRC_THREADS=0``) keeps torch's own default (``OMP_NUM_THREADS`` or the number of
 cores), e.g. for a GPU-free machine running one large model alone.
@@ -28,7 +28,7 @@ __all__ = ["DEFAULT_THREADS", "ENV", "intra_op_threads", "threads_scope"]
 
 #: Intra-op threads when neither the argument nor ``TORCHRC_THREADS`` says otherwise.
 DEFAULT_THREADS = 1
-#: The environment variable read by :func:`intra_op_threads`.
+#: The environment variable read by ``intra_op_threads``.
 ENV = "TORCHRC_THREADS"
 
 
@@ -39,7 +39,7 @@ def intra_op_threads(threads: int | str | None = None) -> int:
     ----------
     threads : int or str, optional
         The count asked for; when absent, ``$TORCHRC_THREADS``; when that is unset or empty,
-        :data:`DEFAULT_THREADS`.
+        ``DEFAULT_THREADS``.
 
     Returns
     -------
@@ -67,14 +67,14 @@ def intra_op_threads(threads: int | str | None = None) -> int:
 
 @contextlib.contextmanager
 def threads_scope(threads: int | str | None = None) -> Iterator[int]:
-    """Run the block with :func:`intra_op_threads` (``threads``) intra-op threads.
+    """Run the block with ``intra_op_threads`` (``threads``) intra-op threads.
 
     ``torch.set_num_threads`` is restored after the block.
 
     Parameters
     ----------
     threads : int or str, optional
-        As :func:`intra_op_threads`.
+        As ``intra_op_threads``.
 
     Yields
     ------

@@ -67,7 +67,7 @@ def seed_overrides(config: str | os.PathLike, seed: int) -> list[str]:
     Parameters
     ----------
     config : str or os.PathLike
-        As :func:`config_path`.
+        As ``config_path``.
     seed : int
         The seed.
 
@@ -200,7 +200,7 @@ def build(config: str | os.PathLike, overrides: Sequence[str] = (),
     Parameters
     ----------
     config : str or os.PathLike
-        As :func:`config_path`.
+        As ``config_path``.
     overrides : sequence of str, optional
         Extra command-line style arguments, e.g. ``["--model.init_args.seed", "3"]``.
     trainer_defaults : dict, optional

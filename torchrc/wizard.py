@@ -2,7 +2,7 @@
 check`` verifies one.
 
 ``init(urdf, left_tip, right_tip, out)`` proposes every field of a robot description
-(:mod:`torchrc.robot.description`) from the URDF alone and confirms it with the controller:
+(``torchrc.robot.description``) from the URDF alone and confirms it with the controller:
 
 1. **active joints**: the moving (non-mimic) joints on the paths from the root to the two tip
    links: the torso (shared by both paths) and the arms; every other joint is locked at 0
@@ -332,7 +332,7 @@ def init(urdf: str | os.PathLike, left_tip: str, right_tip: str,
     name : str, optional
         The robot's name.
     active : list of str, optional
-        The joints to keep active (as :func:`propose`).
+        The joints to keep active (as ``propose``).
     echo : callable, default print
         Progress lines.
 

@@ -1,7 +1,7 @@
 """``BabblingTicks``: the DataModule of goal babbling -- it serves nothing but the beat.
 
 Goal babbling makes its own data: the goal stream lives in the
-:class:`~torchrc.babbling.module.GoalBabbling` module because the postures it executes depend on
+``GoalBabbling`` module because the postures it executes depend on
 the learner's current inverse estimate. Lightning still wants a train dataloader; this one yields
 ``chunks_per_epoch`` indices per epoch, and each index is one chunk of babbling (one training
 step), so Lightning's progress bar counts chunks and ``max_epochs x chunks_per_epoch x chunk`` is

@@ -5,8 +5,8 @@ dimensions" (ICDL 2011): the learner does not sample postures, it tries to *reac
 along continuous paths through the workspace; after a path it sometimes returns to its home
 posture (in joint space), and its attempts are perturbed by a slowly changing exploratory noise.
 
-:class:`GoalStream` generates, path by path and fully determined by its seed, everything that does
-not depend on the learner, as a :class:`GoalChunk` of ``n`` consecutive samples:
+``GoalStream`` generates, path by path and fully determined by its seed, everything that does
+not depend on the learner, as a ``GoalChunk`` of ``n`` consecutive samples:
 
 * ``goals (n, 2, 3)`` tool-tip goals [left, right] (m, world frame). A path is either
   *circles*: each hand on a circle in the target plane ``x = plane_x`` around its training-pattern
@@ -55,7 +55,7 @@ MAX_TAKE = 100_000
 
 @dataclass
 class GoalChunk:
-    """``n`` consecutive samples of a :class:`GoalStream` (see the module docstring)."""
+    """``n`` consecutive samples of a ``GoalStream`` (see the module docstring)."""
 
     goals: torch.Tensor    # (n, 2, 3)
     offsets: torch.Tensor  # (n, 2, 3)
@@ -120,7 +120,7 @@ class GoalStream:
         goal distribution cheaply.
     centres : (2, 3), optional
         The hands' pattern centres (default ``LEFT_CENTER``, ``RIGHT_CENTER``; a robot's own from
-        :func:`torchrc.data.placement`); their x replaced by ``plane_x``.
+        ``torchrc.data.placement``); their x replaced by ``plane_x``.
     train_offsets : (K, 2, 3), optional
         The offsets paths choose from (default the Table II ``TRAIN_OFFSETS``).
     """
@@ -274,7 +274,7 @@ class GoalStream:
         Parameters
         ----------
         n : int
-            Samples, 1 <= n <= :data:`MAX_TAKE`.
+            Samples, 1 <= n <= ``MAX_TAKE``.
 
         Returns
         -------

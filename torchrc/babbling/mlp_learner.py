@@ -91,7 +91,7 @@ class MLPLearner(nn.Module):
         Parameters
         ----------
         mean, std : Tensor, shape (12,)
-            Per-column mean and std of the goal-stream inputs (:func:`encoding_stats`).
+            Per-column mean and std of the goal-stream inputs (``encoding_stats``).
         """
         self.u_mean.copy_(mean)
         self.u_std.copy_(std)
@@ -109,7 +109,7 @@ class MLPLearner(nn.Module):
 
     @property
     def planned(self) -> bool:
-        """Whether :meth:`plan` has run."""
+        """Whether ``plan`` has run."""
         return self._opt is not None
 
     def forward(self, u: torch.Tensor) -> torch.Tensor:

@@ -5,24 +5,24 @@ The only access to the robot is "execute a posture, observe the tool tips":
 ``robot.tool_tips(q, offsets)`` (eq. 1), plus its joint limits and names. No controller, no
 Jacobian, no ground-truth data. One *chunk* (one Lightning training step) of ``chunk`` samples:
 
-1. the goal stream (:class:`torchrc.babbling.goals.GoalStream`, seeded) gives goals ``x*_t``
+1. the goal stream (``torchrc.babbling.goals.GoalStream``, seeded) gives goals ``x*_t``
    (2, 3), tool offsets ``o_t`` (2, 3), exploratory noise ``E_t`` (15,) and the home-return
    fractions;
 2. the learner's inverse estimate ``g(o_t, x*_t)`` (the same ``predict`` the sweeps use, before
    clamping) plus ``E_t`` is the posture tried; on a return home the posture is instead the
    joint-space interpolation from where the return started to ``q_home``; every posture is
    clamped to the joint limits, ``q_t = clamp(...)``, and executed: ``x_t = tool_tips(q_t, o_t)``;
-3. each observation gets its efficiency weight ``w_t`` (:func:`torchrc.babbling.efficiency_weights`:
+3. each observation gets its efficiency weight ``w_t`` (``torchrc.babbling.efficiency_weights``:
    direction of ``x_t - x_{t-1}`` vs ``x*_t - x*_{t-1}`` times effect size per joint motion);
    ``w = 0`` on a path's first sample (its offset changed) and during a return home, except the
    home posture itself (``home_weight``);
 4. the learner learns ``(o_t, x_t) -> q_t`` with weight ``w_t``
-   (:class:`~torchrc.babbling.reservoir_learner.ReservoirLearner`: BPDC + IP online;
-   :class:`~torchrc.babbling.mlp_learner.MLPLearner`: weighted Adam with replay).
+   (``ReservoirLearner``: BPDC + IP online;
+   ``MLPLearner``: weighted Adam with replay).
 
 Any robot: the learners have one output per joint of ``robot`` (15 for the ASIMO-like robot) and
-the goals lie in its workspace (:func:`torchrc.data.placement`: pattern centres, target plane,
-scaled offsets). ``chunk`` is at most :data:`~torchrc.babbling.goals.MAX_TAKE` postures.
+the goals lie in its workspace (``torchrc.data.placement``: pattern centres, target plane,
+scaled offsets). ``chunk`` is at most ``MAX_TAKE`` postures.
 
 ``predict(targets, offsets) -> (T, J)`` (the model protocol) is ``clamp(q_home + g(o, e))``, so a
 checkpoint goes through ``torchrc.load_model`` and ``torchrc sweep`` unchanged.
@@ -68,7 +68,7 @@ def encoding_stats(u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Input encoding of goal-stream inputs u (T, 12): per-column mean, and one *isotropic* std
     per 3-vector (o_left, o_right, e_left, e_right): the RMS of its three column stds.
 
-    Per-column stds (:func:`torchrc.data.inputs.column_stats`) would divide the depth coordinate of the
+    Per-column stds (``torchrc.data.inputs.column_stats``) would divide the depth coordinate of the
     targets, which the goals hardly vary (they lie in the target plane), by ~1 mm -- and observed
     tool tips, which do leave the plane, would drive the network 30 std out of range. A vector whose
     columns are all constant (the left offset) gets std 1 (only centred).
@@ -112,23 +112,23 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
     noise : float, default 0.02
         Exploratory noise σ_j = noise x (range of joint j).
     noise_corr : float, default 0.98
-        :class:`~torchrc.babbling.goals.GoalStream`'s ``noise_corr``.
+        ``GoalStream``'s ``noise_corr``.
     step : float, default 0.01
-        :class:`~torchrc.babbling.goals.GoalStream`'s ``step``.
+        ``GoalStream``'s ``step``.
     radius : float, default 0.12
-        :class:`~torchrc.babbling.goals.GoalStream`'s ``radius``.
+        ``GoalStream``'s ``radius``.
     centre_jitter : float, default 0.02
-        :class:`~torchrc.babbling.goals.GoalStream`'s ``centre_jitter``.
+        ``GoalStream``'s ``centre_jitter``.
     circle_prob : float, default 0.5
-        :class:`~torchrc.babbling.goals.GoalStream`'s ``circle_prob``.
+        ``GoalStream``'s ``circle_prob``.
     home_prob : float, default 0.1
-        :class:`~torchrc.babbling.goals.GoalStream`'s ``home_prob``.
+        ``GoalStream``'s ``home_prob``.
     home_steps : int, default 10
-        :class:`~torchrc.babbling.goals.GoalStream`'s ``home_steps``.
+        ``GoalStream``'s ``home_steps``.
     offset_noise : float, default 0.01
-        :class:`~torchrc.babbling.goals.GoalStream`'s ``offset_noise``.
+        ``GoalStream``'s ``offset_noise``.
     unreachable : float, default 0.0
-        :class:`~torchrc.babbling.goals.GoalStream`'s ``unreachable``.
+        ``GoalStream``'s ``unreachable``.
     eff_scale : float, default 0.2
         ``s`` of the efficiency weight (m/rad).
     home_weight : float, default 1.0
@@ -143,35 +143,35 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
     eval_every : int, default 10
         Chunks between the eq. (6) evaluations.
     n_reservoir : int, default 500
-        :class:`ReservoirLearner`'s ``n_reservoir``.
+        ``ReservoirLearner``'s ``n_reservoir``.
     settle_steps : int, default 30
-        :class:`ReservoirLearner`'s ``settle_steps``.
+        ``ReservoirLearner``'s ``settle_steps``.
     state_range : float, default 0.1
-        :class:`ReservoirLearner`'s ``state_range``.
+        ``ReservoirLearner``'s ``state_range``.
     bpdc_lr : tuple of (float, float), default (0.25, 0.03)
-        :class:`ReservoirLearner`'s ``bpdc_lr``.
+        ``ReservoirLearner``'s ``bpdc_lr``.
     ip_lr : tuple of (float, float) or None, default (0.025, 1e-4)
-        :class:`ReservoirLearner`'s ``ip_lr``.
+        ``ReservoirLearner``'s ``ip_lr``.
     eps : float, default 0.002
-        :class:`ReservoirLearner`'s ``eps``.
+        ``ReservoirLearner``'s ``eps``.
     mu : float, default 0.1
-        :class:`ReservoirLearner`'s ``mu``.
+        ``ReservoirLearner``'s ``mu``.
     input_gain : float, default 0.1
-        :class:`ReservoirLearner`'s ``input_gain``.
+        ``ReservoirLearner``'s ``input_gain``.
     mlp_hidden : tuple of int, default (256, 256)
-        :class:`MLPLearner`'s ``hidden``.
+        ``MLPLearner``'s ``hidden``.
     mlp_lr : float, default 3e-3
-        :class:`MLPLearner`'s ``lr``.
+        ``MLPLearner``'s ``lr``.
     mlp_lr_end : float, default 3e-4
-        :class:`MLPLearner`'s ``lr_end``.
+        ``MLPLearner``'s ``lr_end``.
     mlp_batch : int, default 64
-        :class:`MLPLearner`'s ``batch``.
+        ``MLPLearner``'s ``batch``.
     mlp_steps : int, default 8
-        :class:`MLPLearner`'s ``steps``.
+        ``MLPLearner``'s ``steps``.
     mlp_buffer : int, default 20000
-        :class:`MLPLearner`'s ``buffer``.
+        ``MLPLearner``'s ``buffer``.
     peer : bool, default False
-        Also train a *passive* MLP peer (``self.peer``, an :class:`MLPLearner` with the
+        Also train a *passive* MLP peer (``self.peer``, an ``MLPLearner`` with the
         ``mlp_*`` settings) on exactly this learner's weighted observations; it never executes
         anything. Its eq. (6) error is logged as ``peer/tool_tip_error``
         (``peer_training_error``, ``peer_curve``); ``predict`` stays the learner's.
@@ -260,7 +260,7 @@ class GoalBabbling(CheckpointedModel, L.LightningModule):
 
     @property
     def robot(self) -> ToolKinematics:
-        """The robot (:class:`~torchrc.robot.ToolKinematics`) the learner babbles with."""
+        """The robot (``ToolKinematics``) the learner babbles with."""
         return self._robot
 
     # ------------------------------------------------------------------ protocol

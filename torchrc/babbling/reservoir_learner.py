@@ -8,7 +8,7 @@ goal babbling bootstraps from the home posture.
 Learning: the reservoir runs *continuously* (never reset) over the observed inputs
 ``u_t = [o_t, x_t]`` (x_t the tool tips the executed posture really reached) with target
 ``d_t = q_t - q_home``; after each step BPDC adapts the rows into the outputs with learning rate
-``w_t · η_BPDC(n)`` (``w_t`` the efficiency weight, :mod:`torchrc.babbling.weights`) and IP adapts
+``w_t · η_BPDC(n)`` (``w_t`` the efficiency weight, ``torchrc.babbling.weights``) and IP adapts
 the reservoir neurons with ``η_IP(n)``; both rates decay exponentially over the planned number of
 postures (start/end as in Table I / the default preset). The inputs are encoded like the default
 preset (``input_encoding: standard``): centred and scaled to std ``input_gain`` per column, with the
@@ -34,7 +34,7 @@ class ReservoirLearner(nn.Module):
     Parameters
     ----------
     n_reservoir : int, default 500
-        Neurons (:class:`torchrc.Reservoir`).
+        Neurons (``torchrc.Reservoir``).
     seed : int, default 0
         The reservoir's seed.
     settle_steps : int, default 30
@@ -82,7 +82,7 @@ class ReservoirLearner(nn.Module):
         Parameters
         ----------
         mean, std : Tensor, shape (12,)
-            Per-column mean and std of the goal-stream inputs (:func:`encoding_stats`).
+            Per-column mean and std of the goal-stream inputs (``encoding_stats``).
         """
         self.reservoir.set_input_encoding(centre=mean, scale=std / self.input_gain)
 
@@ -104,7 +104,7 @@ class ReservoirLearner(nn.Module):
 
     @property
     def planned(self) -> bool:
-        """Whether :meth:`plan` has run."""
+        """Whether ``plan`` has run."""
         return self._bpdc is not None
 
     @torch.no_grad()

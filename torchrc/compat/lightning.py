@@ -1,17 +1,17 @@
 """Lightning internals torchrc depends on (every read of Lightning's private state lives here).
 
-* :func:`attached_trainer` -- the trainer a ``LightningModule`` is attached to, or None. The
+* ``attached_trainer`` -- the trainer a ``LightningModule`` is attached to, or None. The
   public ``module.trainer`` raises when none is; the private ``_trainer`` does not.
-* :func:`count_manual_optimizer_step` -- one optimisation step for a manual-optimisation module
+* ``count_manual_optimizer_step`` -- one optimisation step for a manual-optimisation module
   whose (non-gradient) optimizers are stepped directly, not through Lightning's wrapper: it
   advances ``trainer.fit_loop.epoch_loop.manual_optimization.optim_step_progress``, so
   ``trainer.global_step`` and step-based machinery (``ModelCheckpoint``, loggers) work as usual.
-* :func:`replay_iterator_seed` -- Lightning creates an epoch's DataLoader iterator in
+* ``replay_iterator_seed`` -- Lightning creates an epoch's DataLoader iterator in
   ``FitLoop.setup_data``, before any module hook runs; creating it draws the iterator's base seed
   (one ``int64``) from ``loader.generator``. A resumed run restores that generator in a hook, after
   the draw, so it repeats the draw to stay in step with an uninterrupted run.
 
-Nothing here imports Lightning (the functions take its objects); :data:`SUPPORTED` is the range of
+Nothing here imports Lightning (the functions take its objects); ``SUPPORTED`` is the range of
 the ``lightning`` requirement in ``pyproject.toml``, and ``tests/test_compat.py`` checks the
 installed version against it and each private name on a real ``Trainer``.
 """

@@ -1,21 +1,21 @@
 """PyTorch internals torchrc depends on (every read of torch's private state lives here).
 
-* :func:`tensor_version` -- a tensor's in-place version counter (``Tensor._version``), used to
+* ``tensor_version`` -- a tensor's in-place version counter (``Tensor._version``), used to
   notice in-place writes to a reservoir's ``weight``/``mask`` (the compiled kernel's sparse layout
   and BPDC's float masks are rebuilt then).
-* :func:`has_step_hooks` -- whether ``Optimizer.step`` hooks are registered (per optimizer or
+* ``has_step_hooks`` -- whether ``Optimizer.step`` hooks are registered (per optimizer or
   global); torch offers registration but no query. The online loop calls ``opt.step()`` (which runs
   the hooks) when there are any, and the hook-free ``update`` of the rule otherwise.
-* :func:`fast_forward_scheduler` -- leave an ``ExponentialLR`` where ``n`` calls of ``step()``
+* ``fast_forward_scheduler`` -- leave an ``ExponentialLR`` where ``n`` calls of ``step()``
   would, after the fused kernel applied those ``n`` learning rates itself. ``last_epoch`` and
   ``get_last_lr()`` are public; the step counter ``_step_count`` (read by torch's "scheduler
   stepped before optimizer" check) and the ``_last_lr`` cache behind ``get_last_lr()`` are not.
-* :class:`StatefulModule` -- an ``nn.Module`` base whose overrides of the private
+* ``StatefulModule`` -- an ``nn.Module`` base whose overrides of the private
   ``nn.Module._apply`` (called by ``.to()``, ``.cuda()``, ``.double()``, ...) and
   ``nn.Module._load_from_state_dict`` call two protected hooks, so a subclass keeps plain tensors
   that are neither parameters nor buffers on the module's device and dtype, and can accept state
   dicts written before an entry existed.
-* :func:`run_own_step_hooks` -- an Optimizer subclass's ``step`` marked as already wrapped
+* ``run_own_step_hooks`` -- an Optimizer subclass's ``step`` marked as already wrapped
   (torch's private ``hooked`` flag), so ``Optimizer.__init__`` does not wrap it in its
   profiler/hook wrapper (microseconds per call); the step goes through torch's wrapper itself
   whenever hooks are registered or a closure is given, so hooks still run.
@@ -132,9 +132,9 @@ def run_own_step_hooks(plain_step: Callable[..., Any]) -> Callable[..., Any]:
 class StatefulModule(nn.Module):
     """An ``nn.Module`` whose non-parameter state follows ``.to()`` and ``load_state_dict``.
 
-    A subclass overrides :meth:`_after_apply` (called after every ``.to()``, ``.cuda()``,
+    A subclass overrides ``_after_apply`` (called after every ``.to()``, ``.cuda()``,
     ``.double()``, ... with the tensor function torch applied to the parameters and buffers) and
-    :meth:`_after_load_state_dict` (called after this module's own entries were loaded). Both do
+    ``_after_load_state_dict`` (called after this module's own entries were loaded). Both do
     nothing here.
     """
 

@@ -2,8 +2,8 @@
 
 Files live in ``cache_dir()`` = ``torchrc.cachedir.private_dir("data")`` (``$TORCHRC_CACHE/data``,
 default ``~/.cache/torchrc/data``), or in an explicit ``directory``; either folder must pass the
-private-cache rules of :mod:`torchrc.cachedir` (a real folder owned by the user, not writable by
-group or others, no parent another user could swap), else :class:`~torchrc.errors.CacheError`.
+private-cache rules of ``torchrc.cachedir`` (a real folder owned by the user, not writable by
+group or others, no parent another user could swap), else ``CacheError``.
 Each entry is ``<name>-<key[:20]>.pt`` where the key is a SHA-256 over everything that determines
 the data (the URDF's bytes, joint order and tip links, the target pattern and offsets, the
 controller's settings, ``DATA_VERSION``). A changed URDF or setting gives a new key, so stale data
@@ -14,9 +14,9 @@ digest covers. It is used only if it is a regular file (not a link) owned by the
 writable by group or others, its digest matches, it loads with ``weights_only=True``, its stored key
 matches, and the caller's ``verify`` accepts it (the ground-truth entries recompute the forward
 kinematics of a sample of the cached joint angles and compare the tool tips with the targets and
-stored residuals: :func:`torchrc.data.groundtruth.check_sample`). Anything else is regenerated,
-with a :class:`~torchrc.errors.TorchrcWarning` saying why. Entries are written with
-:func:`torchrc.atomic.atomic_path` (fresh temporary file, fsync, rename; mode 0600); a failed write
+stored residuals: ``torchrc.data.groundtruth.check_sample``). Anything else is regenerated,
+with a ``TorchrcWarning`` saying why. Entries are written with
+``torchrc.atomic.atomic_path`` (fresh temporary file, fsync, rename; mode 0600); a failed write
 (a full disk) warns and returns the generated data uncached.
 """
 
@@ -108,7 +108,7 @@ def cache_key(**parts: Any) -> str:
 
 
 def robot_fingerprint(robot: Any, urdf: bytes | None = None) -> dict:
-    """What identifies a robot's kinematics, for :func:`cache_key`.
+    """What identifies a robot's kinematics, for ``cache_key``.
 
     Parameters
     ----------
@@ -142,7 +142,7 @@ def _source(directory) -> str:
 
 def _folder(directory) -> Path:
     """The checked cache folder (created 0700). ``OSError`` naming the folder and where it came
-    from when it cannot be created; :class:`CacheError` when it cannot be trusted."""
+    from when it cannot be created; ``CacheError`` when it cannot be trusted."""
     folder = cache_dir(directory)
     try:
         folder.parent.mkdir(parents=True, exist_ok=True)
@@ -226,11 +226,11 @@ def cached(name: str, key: str, build: Callable[[], dict], *,
     name : str
         The entry's name (the file is ``<name>-<key[:20]>.pt``).
     key : str
-        Its :func:`cache_key`.
+        Its ``cache_key``.
     build : callable
         ``build() -> dict`` of tensors and plain values, called on a miss.
     directory : str or os.PathLike, optional
-        The cache folder (default :func:`cache_dir`).
+        The cache folder (default ``cache_dir``).
     enabled : bool, default True
         With ``False`` the cache is neither read nor written.
     verify : callable, optional

@@ -85,7 +85,7 @@ class TrainingSet:
         Parameters
         ----------
         name : str
-            One of :attr:`names`.
+            One of ``names``.
 
         Returns
         -------
@@ -207,12 +207,12 @@ def training_set(robot: ToolKinematics | None = None,
     pattern : TensorLike, shape (P, 2, 3), optional
         Default the robot's placed ``training_pattern()``.
     offsets : dict of str to TensorLike (2, 3), optional
-        Default its placed ``train_offsets`` (:func:`torchrc.data.placement`; the paper's Table
+        Default its placed ``train_offsets`` (``torchrc.data.placement``; the paper's Table
         II for the ASIMO-like robot).
     settle_cycles : int, default 1
         Unrecorded cycles before the recorded one.
     cache : bool, default True
-        Read and write the on-disk cache (:mod:`torchrc.data.cache`).
+        Read and write the on-disk cache (``torchrc.data.cache``).
     cache_dir : str or os.PathLike, optional
         The cache folder.
 

@@ -76,7 +76,7 @@ def as_inputs(targets: TensorLike, offsets: TensorLike, *, dtype: torch.dtype = 
 
 
 def split_inputs(u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Inverse of :func:`as_inputs`.
+    """Inverse of ``as_inputs``.
 
     Parameters
     ----------

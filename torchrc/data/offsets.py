@@ -141,12 +141,12 @@ def sweep_offset(direction: str | TensorLike, length: float,
 
 def sweep_offsets(direction: str | TensorLike, lengths: Iterable[float],
                   dtype: torch.dtype = torch.float64) -> torch.Tensor:  # fmt: skip
-    """Several :func:`sweep_offset` offsets at once.
+    """Several ``sweep_offset`` offsets at once.
 
     Parameters
     ----------
     direction : str or TensorLike
-        As :func:`sweep_offset` takes it.
+        As ``sweep_offset`` takes it.
     lengths : iterable of float
         The L lengths (m).
     dtype : torch.dtype, default torch.float64

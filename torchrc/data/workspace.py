@@ -146,7 +146,7 @@ class Placement:
         Parameters
         ----------
         direction : str or TensorLike
-            A direction name of :func:`torchrc.data.offsets.sweep_offset` or a vector (3,).
+            A direction name of ``torchrc.data.offsets.sweep_offset`` or a vector (3,).
         paper_length : float
             The tool length in the paper's units (scaled here).
 

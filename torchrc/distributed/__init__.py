@@ -1,10 +1,10 @@
 """Scale-out: hyper-parameter search (Optuna) and independent jobs on Ray.
 
-``torchrc tune`` (:func:`tune`) searches a config's space (``torchrc/configs/search/*.yaml``,
-:mod:`.space`) on validation inside the training data (:mod:`.holdout`: the interpolating
-hold-out or a left-out training tool; :mod:`.rc_task`: an echo-state task's validation NRMSE);
+``torchrc tune`` (``tune``) searches a config's space (``torchrc/configs/search/*.yaml``,
+``.space``) on validation inside the training data (``.holdout``: the interpolating
+hold-out or a left-out training tool; ``.rc_task``: an echo-state task's validation NRMSE);
 ``torchrc reproduce --workers K`` /
-``--address ADDR`` maps its trainings through :func:`make_executor`. Ray and Optuna come with the
+``--address ADDR`` maps its trainings through ``make_executor``. Ray and Optuna come with the
 extra ``torchrc[distributed]`` and are imported only when used: importing this package imports
 neither.
 """

@@ -1,4 +1,4 @@
-"""The ``torchrc tune`` command (its arguments and output; the work is :func:`~.study.tune`)."""
+"""The ``torchrc tune`` command (its arguments and output; the work is ``tune``)."""
 
 from __future__ import annotations
 

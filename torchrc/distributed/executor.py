@@ -1,5 +1,5 @@
-"""Where independent jobs run: here, one after another (:class:`SerialExecutor`), or as Ray tasks
-on this machine's cores or a cluster (:class:`RayExecutor`).
+"""Where independent jobs run: here, one after another (``SerialExecutor``), or as Ray tasks
+on this machine's cores or a cluster (``RayExecutor``).
 
 Both offer the same four calls: ``submit(fn, *args)`` -> handle, ``wait(handles, timeout)`` ->
 (done, pending), ``result(handle)``, and ``map(fn, items, out=...)`` -> results in input order.
@@ -11,7 +11,7 @@ by the driver. So the same job function gives the same files both ways.
 
 Every Ray task runs with one CPU and one torch thread (Ray's default ``OMP_NUM_THREADS=1``), and is
 retried ``max_retries`` times when its worker process dies. Ray is imported only here, and only
-when a :class:`RayExecutor` is made.
+when a ``RayExecutor`` is made.
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def write_files(root: Path, files: dict[str, bytes]) -> None:
     root : Path
         The folder (created as needed).
     files : dict of str to bytes
-        {relative path: contents}, as :func:`collect_files` returns.
+        {relative path: contents}, as ``collect_files`` returns.
 
     Raises
     ------
@@ -113,7 +113,7 @@ class SerialExecutor:
         Returns
         -------
         handle
-            The finished job (its value or exception, re-raised by :meth:`result`).
+            The finished job (its value or exception, re-raised by ``result``).
         """
         return _Done(fn, args)
 
@@ -123,7 +123,7 @@ class SerialExecutor:
         Parameters
         ----------
         handles : list
-            Handles from :meth:`submit`.
+            Handles from ``submit``.
         timeout : float, optional
             Ignored.
 
@@ -140,7 +140,7 @@ class SerialExecutor:
         Parameters
         ----------
         handle : handle
-            From :meth:`submit`.
+            From ``submit``.
         """
 
     def result(self, handle: _Done) -> Any:
@@ -149,7 +149,7 @@ class SerialExecutor:
         Parameters
         ----------
         handle : handle
-            From :meth:`submit`.
+            From ``submit``.
 
         Returns
         -------
@@ -307,7 +307,7 @@ class RayExecutor:
         Parameters
         ----------
         handles : list
-            Handles from :meth:`submit`.
+            Handles from ``submit``.
         timeout : float, optional
             Seconds; None waits for one.
 
@@ -326,7 +326,7 @@ class RayExecutor:
         Parameters
         ----------
         handle : ray.ObjectRef
-            From :meth:`submit`.
+            From ``submit``.
         """
         self._ray.cancel(handle, force=True)
 
@@ -336,7 +336,7 @@ class RayExecutor:
         Parameters
         ----------
         handle : ray.ObjectRef
-            From :meth:`submit`.
+            From ``submit``.
 
         Returns
         -------

@@ -1,7 +1,7 @@
 """The tuning objective's data: validation inside the training data, never the test sweeps.
 
-The training set (K offsets x n samples, :func:`torchrc.data.training_set`; 4 x 256 for the paper)
-is split into a training part and held-out chunks by one of two schemes (:class:`Objective`):
+The training set (K offsets x n samples, ``torchrc.data.training_set``; 4 x 256 for the paper)
+is split into a training part and held-out chunks by one of two schemes (``Objective``):
 
 ``holdout`` (interpolation)
     the first ``n - HOLD`` samples of every offset's segment train, the last ``HOLD`` (12.5 %) are
@@ -10,7 +10,7 @@ is split into a training part and held-out chunks by one of two schemes (:class:
     one split per held-out offset (``folds``): the other offsets' whole segments train, the
     held-out offset's whole pattern is predicted, as the sweeps predict a new tool. By default
     the folds are the offsets whose removal leaves every offset coordinate that varies in the set
-    still varying (:func:`extrapolating_folds`): the held-out tool is then an extrapolation along
+    still varying (``extrapolating_folds``): the held-out tool is then an extrapolation along
     directions the training tools still span, as the test tools are, not a guess about an input
     that never varied. For the paper's set (default, x-off, y-off, z-off) that is ``default`` alone:
     x-off, y-off and z-off are the only tools that vary x, y and z.
@@ -39,7 +39,7 @@ __all__ = ["HOLD", "OBJECTIVES", "Objective", "Split", "HoldoutData", "extrapola
 
 #: held-out samples at the end of every offset's segment (12.5 % of 256)
 HOLD = 32
-#: the validation schemes (:class:`Objective` ``kind``)
+#: the validation schemes (``Objective`` ``kind``)
 OBJECTIVES = ("holdout", "offset-out")
 
 
@@ -116,8 +116,8 @@ class Split:
 
 @dataclass(frozen=True)
 class Objective:
-    """A validation scheme: ``kind`` in :data:`OBJECTIVES`; ``folds`` the held-out offsets of
-    ``offset-out`` (empty: :func:`extrapolating_folds`)."""
+    """A validation scheme: ``kind`` in ``OBJECTIVES``; ``folds`` the held-out offsets of
+    ``offset-out`` (empty: ``extrapolating_folds``)."""
 
     kind: str = "holdout"
     folds: tuple[str, ...] = ()
@@ -275,7 +275,7 @@ class HoldoutData(L.LightningDataModule):
                           generator=g)
 
     def score(self, model: L.LightningModule) -> float:
-        """:func:`split_score` of a model on this split's held-out chunks.
+        """``split_score`` of a model on this split's held-out chunks.
 
         Parameters
         ----------
@@ -327,7 +327,7 @@ def split_score(model: L.LightningModule, u: torch.Tensor,
 
 
 def holdout_score(model: L.LightningModule, u: torch.Tensor, n: int) -> float:
-    """:func:`split_score` on the ``holdout`` tails of a training set.
+    """``split_score`` on the ``holdout`` tails of a training set.
 
     Parameters
     ----------
@@ -341,6 +341,6 @@ def holdout_score(model: L.LightningModule, u: torch.Tensor, n: int) -> float:
     Returns
     -------
     float
-        The mean eq. (6) error (m) over the last :data:`HOLD` samples of every segment.
+        The mean eq. (6) error (m) over the last ``HOLD`` samples of every segment.
     """
     return split_score(model, u, tuple((k, k + HOLD) for k in range(n - HOLD, len(u), n)))

@@ -1,5 +1,5 @@
 """One tuning trial, run wherever the executor puts it: for every seed and every split of the
-space's objective (:class:`~torchrc.distributed.holdout.Objective`), train the trial's config on
+space's objective (``Objective``), train the trial's config on
 the split's training part and score its held-out chunks; the first (seed, split) reports its score
 every epoch (pruning); the trial's value is the mean over all of them.
 
@@ -77,7 +77,7 @@ def build_trial(space: SearchSpace, values: dict, robot: str, seed: int,
     robot : str
         Shipped robot name.
     seed : int
-        The run's seed (:func:`torchrc.training.seed_overrides`).
+        The run's seed (``torchrc.training.seed_overrides``).
     split : Split, optional
         The training / held-out split (default: the ``holdout`` one).
 
@@ -124,16 +124,16 @@ def evaluate_config(config: str | Path, robot: str, objective: str | Objective |
     robot : str
         Shipped robot name.
     objective : str, Objective or None
-        :meth:`Objective.parse` spec; default ``holdout``.
+        ``Objective.parse`` spec; default ``holdout``.
     seeds : tuple of int
         Networks trained per split; the value is the mean over seeds and splits.
     threads : int, str or None
-        Intra-op threads (:func:`torchrc.threads.intra_op_threads`; default 1).
+        Intra-op threads (``torchrc.threads.intra_op_threads``; default 1).
 
     Returns
     -------
     dict
-        As :func:`run_trial` (``state``, ``value`` in m, ``scores`` per (seed, split) in that
+        As ``run_trial`` (``state``, ``value`` in m, ``scores`` per (seed, split) in that
         order, ``splits`` their names, ``seconds``).
     """
     from torchrc.threads import intra_op_threads

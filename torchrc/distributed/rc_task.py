@@ -17,9 +17,9 @@ A task config (``torchrc/configs/rc/<name>.yaml``, or any YAML with a ``task:`` 
 A generator that returns one series ``x (n,)`` is a one-step forecast (``u = x[:-1]``,
 ``y = x[1:]``); one that returns ``(u, y)`` is used as it is. With ``T`` samples,
 ``n_train = round(train·T)`` and ``n_val = round(validation·n_train)``: a trial fits the readout
-(:func:`torchrc.rc.fit`, one washout) on ``[0, n_train - n_val)`` and predicts
+(``torchrc.rc.fit``, one washout) on ``[0, n_train - n_val)`` and predicts
 ``[n_train - n_val, n_train)`` continuing the state; its value is
-:func:`torchrc.metrics.nrmse` there, mean over the space's seeds (the reservoir's ``seed``).
+``torchrc.metrics.nrmse`` there, mean over the space's seeds (the reservoir's ``seed``).
 """
 
 from __future__ import annotations
@@ -210,7 +210,7 @@ def score_rc(cfg: dict, seeds: tuple[int, ...] = (0,)) -> dict[str, Any]:
     Returns
     -------
     dict
-        As :func:`torchrc.distributed.objective.run_trial`: ``state`` "complete" or "fail" (a
+        As ``torchrc.distributed.objective.run_trial``: ``state`` "complete" or "fail" (a
         non-finite NRMSE or a singular ridge problem), ``value``, ``scores``, ``splits``
         (``["validation"]``), ``seconds``, ``message``.
     """

@@ -17,8 +17,8 @@
 A path names a key of the config (``model.init_args.X``, ``data.init_args.X``, ``trainer.X``); a
 numeric part indexes a list (``bpdc_lr.1`` is the end rate of the ``(start, end)`` schedule). A
 key that is not in the config must be a parameter of the configured class (or of
-``lightning.Trainer``): anything else is a :class:`~torchrc.errors.SearchSpaceError` naming it.
-``objective`` is the validation scheme (:class:`~torchrc.distributed.holdout.Objective`: the
+``lightning.Trainer``): anything else is a ``SearchSpaceError`` naming it.
+``objective`` is the validation scheme (``Objective``: the
 default ``holdout`` interpolates inside the training pattern, ``offset-out`` leaves each training
 tool out in turn and predicts it).
 """
@@ -203,8 +203,8 @@ def config_file(config: str) -> Path:
     Parameters
     ----------
     config : str
-        A packaged Lightning config name (:func:`torchrc.training.config_path`), a packaged
-        echo-state task (``torchrc/configs/rc/<name>.yaml``, :mod:`torchrc.distributed.rc_task`)
+        A packaged Lightning config name (``torchrc.training.config_path``), a packaged
+        echo-state task (``torchrc/configs/rc/<name>.yaml``, ``torchrc.distributed.rc_task``)
         or a YAML path.
 
     Returns
@@ -386,9 +386,9 @@ def load_space(config: str, space: str | Path | None = None) -> SearchSpace:
     Parameters
     ----------
     config : str
-        Config name or YAML path (:func:`config_file`).
+        Config name or YAML path (``config_file``).
     space : str or Path, optional
-        The space's YAML (default: the packaged one, :func:`space_path`).
+        The space's YAML (default: the packaged one, ``space_path``).
 
     Returns
     -------

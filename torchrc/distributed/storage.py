@@ -1,7 +1,7 @@
 """Study storage: a SQLite file by default, any SQLAlchemy URL (PostgreSQL) for a shared study.
 
 Opened with heartbeats: a trial whose process stops (killed driver, lost machine) stops beating
-and is marked failed by the next ``torchrc tune`` on the study after :data:`GRACE_S` seconds
+and is marked failed by the next ``torchrc tune`` on the study after ``GRACE_S`` seconds
 (``optuna.storages.fail_stale_trials``), so a study never keeps a trial "running" forever.
 """
 
@@ -60,7 +60,7 @@ def safe_url(url: str) -> str:
 
 
 def open_storage(url: str) -> Any:
-    """Open a study storage with heartbeats (:data:`HEARTBEAT_S`, :data:`GRACE_S`).
+    """Open a study storage with heartbeats (``HEARTBEAT_S``, ``GRACE_S``).
 
     Parameters
     ----------

@@ -1,8 +1,8 @@
-"""``torchrc tune`` (:func:`tune`): an Optuna study over a config's search space, its trials as Ray tasks.
+"""``torchrc tune`` (``tune``): an Optuna study over a config's search space, its trials as Ray tasks.
 
 The driver asks the study for a trial (TPE sampler with ``constant_liar``, so parallel trials
 spread out; median pruner on the per-epoch hold-out reports), hands it to the executor
-(:mod:`torchrc.distributed.objective` runs it on a worker), tells the study the outcome, and keeps
+(``torchrc.distributed.objective`` runs it on a worker), tells the study the outcome, and keeps
 ``workers`` trials in flight until the study holds ``trials`` finished (complete or pruned) trials
 or ``timeout`` seconds have passed. ``trials`` counts the whole study, so rerunning the command
 continues an interrupted study, and several ``torchrc tune`` processes (on several machines, with
@@ -87,7 +87,7 @@ def start_config(config: str, robot: str, preset: bool = True) -> str:
     robot : str
         The study's robot.
     preset : bool
-        Use the robot's preset where one ships (:func:`torchrc.configs.presets.resolve`).
+        Use the robot's preset where one ships (``torchrc.configs.presets.resolve``).
 
     Returns
     -------
@@ -239,14 +239,14 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
         A new study's first trial is the config's own values (``study.enqueue_trial``; the trial
         has user attribute ``torchrc_default``).
     threads : int or str, optional
-        Intra-op torch threads of each trial (:func:`torchrc.threads.intra_op_threads`; default 1).
+        Intra-op torch threads of each trial (``torchrc.threads.intra_op_threads``; default 1).
     objective : str or Objective, optional
-        The validation scheme (:meth:`~torchrc.distributed.holdout.Objective.parse`:
+        The validation scheme (``parse``:
         ``"holdout"``, ``"offset-out"``, ``"offset-out:x-off,z-off"``); default the space's
         ``objective:`` (else holdout). A study keeps one objective.
     preset : bool
         A packaged ``config`` name starts from the robot's preset
-        (:func:`torchrc.configs.presets.resolve`) where one ships; False: the packaged config.
+        (``torchrc.configs.presets.resolve``) where one ships; False: the packaged config.
 
     Returns
     -------
@@ -261,7 +261,7 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
     StorageError
         The storage cannot be opened.
     TaskError
-        Trials failed :data:`MAX_CONSECUTIVE_ERRORS` times in a row, or none completed.
+        Trials failed ``MAX_CONSECUTIVE_ERRORS`` times in a row, or none completed.
     RunInterrupted
         SIGINT / SIGTERM (running trials marked failed, finished ones kept).
     """
@@ -426,9 +426,9 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
 
 class _StopFlag:
     """SIGINT / SIGTERM while the study runs -> ``signum`` set; the driver loop checks it
-    (:meth:`check`) between one-second waits, so the signal never surfaces inside Ray's code,
+    (``check``) between one-second waits, so the signal never surfaces inside Ray's code,
     which could swallow a ``KeyboardInterrupt``. While ``raise_now`` is set (a trial running in
-    this process) the handler raises :class:`~torchrc.errors.RunInterrupted` at once, so that
+    this process) the handler raises ``RunInterrupted`` at once, so that
     trial stops. Installed only in the main thread; the previous handlers come back on
     exit."""
 
@@ -447,7 +447,7 @@ class _StopFlag:
             raise RunInterrupted(signum)
 
     def check(self) -> None:
-        """Raise :class:`~torchrc.errors.RunInterrupted` once a signal has come."""
+        """Raise ``RunInterrupted`` once a signal has come."""
         if self.signum is not None:
             raise RunInterrupted(self.signum)
 

@@ -1,8 +1,8 @@
 """Feedback-error learning measured: the demonstration cases, one run, its figure.
 
-Two cases the network was never trained on (:data:`CASES`, both reachable by the controller):
+Two cases the network was never trained on (``CASES``, both reachable by the controller):
 ``tool20x`` — the training pattern with the right tool 20 cm along x (offset (0.20, 0, 0)) — and
-``circle20`` — right-hand circles of r = 20 cm (default offset). :func:`adaptation_run` runs
+``circle20`` — right-hand circles of r = 20 cm (default offset). ``adaptation_run`` runs
 ``revs`` revolutions (256 samples each) of ``HybridIK(model, robot, steps=3).track(...,
 adapt=True, learner=learner)`` and reports, in metres:
 
@@ -14,7 +14,7 @@ adapt=True, learner=learner)`` and reports, in metres:
 * ``refined_max`` — the largest residual after refinement.
 
 Used by ``scripts/hybrid_adaptation.py`` (all options) and by the report
-(:mod:`torchrc.paper.hybrid`).
+(``torchrc.paper.hybrid``).
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def cases() -> dict:
     Returns
     -------
     dict of str to (Tensor, Tensor)
-        name (:data:`CASES`) -> (targets (256, 2, 3), offsets (2, 3)) (m).
+        name (``CASES``) -> (targets (256, 2, 3), offsets (2, 3)) (m).
     """
     return {"tool20x": (training_pattern(), torch.tensor([[0.05, 0.0, 0.0], [0.20, 0.0, 0.0]])),
             "circle20": (circle(0.2, RIGHT_CENTER, 256, left=LEFT_CENTER),
@@ -81,7 +81,7 @@ def adaptation_run(model: IKModel, robot: ToolKinematics, case: str,
     robot : ToolKinematics
         Its robot.
     case : str
-        One of :data:`CASES`.
+        One of ``CASES``.
     learner : ReservoirAdapter or GradientAdapter
         An adapter of ``model``.
     revs : int, default 20

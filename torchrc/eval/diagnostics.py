@@ -67,7 +67,7 @@ def loop_jacobian(reservoir: Reservoir) -> torch.Tensor:
 @torch.no_grad()
 def loop_spectral_radius(reservoir: Reservoir, targets: TensorLike, offsets: TensorLike,
                          settle_steps: int | None = None) -> torch.Tensor:
-    """The spectral radius ρ(A) of the :func:`loop_jacobian` after settling on each sample.
+    """The spectral radius ρ(A) of the ``loop_jacobian`` after settling on each sample.
 
     Parameters
     ----------

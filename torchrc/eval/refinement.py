@@ -1,7 +1,7 @@
 """What the learned guess buys: eq. (6) after 0, 1, 2, … feedback refinement steps, per sweep case.
 
 For a model (or ``None``, the default posture / previous solution) and the sweep cases of
-:mod:`torchrc.eval.sweeps`, :func:`refinement_rows` runs :class:`torchrc.HybridIK` once per case
+``torchrc.eval.sweeps``, ``refinement_rows`` runs ``torchrc.HybridIK`` once per case
 and records the tool-tip error (mean and max over samples and both hands, metres) after each
 number of refinement steps in ``STEP_COUNTS``. Refining k+1 steps equals refining k steps and one
 more (a query within ``tol`` takes no step), so one pass per case gives every column.
@@ -44,7 +44,7 @@ def refinement_rows(model: IKModel | None, robot: ToolKinematics, cases: Iterabl
     robot : ToolKinematics
         Its robot.
     cases : iterable of Case
-        Sweep cases (:mod:`torchrc.eval.sweeps`).
+        Sweep cases (``torchrc.eval.sweeps``).
     name : str
         The rows' ``model`` entry.
     seed : int, optional
@@ -100,12 +100,12 @@ def refinement_rows(model: IKModel | None, robot: ToolKinematics, cases: Iterabl
 
 
 def summarise_refinement(rows: Iterable[dict], sweeps: Iterable[str] | None = None) -> dict:
-    """Summarise :func:`refinement_rows` over seeds and cases.
+    """Summarise ``refinement_rows`` over seeds and cases.
 
     Parameters
     ----------
     rows : iterable of dict
-        Rows of :func:`refinement_rows`.
+        Rows of ``refinement_rows``.
     sweeps : iterable of str, optional
         Keep only these sweeps (default all).
 

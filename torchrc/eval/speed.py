@@ -1,6 +1,6 @@
 """HybridIK's speed at batch 1 and batched, against the controller, as table rows.
 
-:func:`hybrid_speed` measures (float64 robot, 1 thread, best of several repeats, every anchor in
+``hybrid_speed`` measures (float64 robot, 1 thread, best of several repeats, every anchor in
 the same run):
 
 * tracking at batch 1, per sample: one network step + refinement to <= 1 mm (the control-loop

@@ -1,14 +1,14 @@
 """The named summaries of sweep rows, defined once: what "r ≤ 15", "tool 15", "Table II tests" mean.
 
-Rows come from :func:`torchrc.eval.sweeps.evaluate` (one per model, sweep, parameter, offset, seed).
+Rows come from ``torchrc.eval.sweeps.evaluate`` (one per model, sweep, parameter, offset, seed).
 Statistics follow one rule throughout: for each seed, average the selected rows' eq. (6) errors;
-then report mean ± std over seeds (:func:`seed_stat`). "worst" is the maximum over the selected
-(parameter, offset) points of the seed-mean error (:func:`worst`).
+then report mean ± std over seeds (``seed_stat``). "worst" is the maximum over the selected
+(parameter, offset) points of the seed-mean error (``worst``).
 
-A :class:`Summary` selects rows of some sweeps and a parameter range; the report, the TensorBoard
+A ``Summary`` selects rows of some sweeps and a parameter range; the report, the TensorBoard
 ``summary/*`` scalars and the ablation table all use the ones below. The parameter grids are
 2, 4, …, 20 cm (spatial) and 0, 1, …, 15 cm (tool), so "≤ 15 cm" is r ∈ {2, …, 14} cm and "≤ 10 cm"
-is length ∈ {0, …, 10} cm; a point counts as equal within :data:`TOL` (1e-9 m).
+is length ∈ {0, …, 10} cm; a point counts as equal within ``TOL`` (1e-9 m).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ Params = Callable[[float], bool] | Collection[float]
 
 
 def at_most(limit: float) -> Callable[[float], bool]:
-    """The parameter predicate p ≤ limit (within :data:`TOL`).
+    """The parameter predicate p ≤ limit (within ``TOL``).
 
     Parameters
     ----------
@@ -50,7 +50,7 @@ def at_most(limit: float) -> Callable[[float], bool]:
 
 
 def equal_to(value: float) -> Callable[[float], bool]:
-    """The parameter predicate p = value (within :data:`TOL`).
+    """The parameter predicate p = value (within ``TOL``).
 
     Parameters
     ----------
@@ -72,13 +72,13 @@ def select(rows: Iterable[dict], model: str, sweep: str, params: Params | None =
     Parameters
     ----------
     rows : iterable of dict
-        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+        Sweep rows (``torchrc.eval.sweeps.evaluate``).
     model : str
         The rows' ``model``.
     sweep : str
         The rows' ``sweep``.
     params : callable or collection of float, optional
-        A predicate on ``parameter`` or the values to keep (within :data:`TOL`).
+        A predicate on ``parameter`` or the values to keep (within ``TOL``).
     offsets : collection of str, optional
         The offset names to keep.
 
@@ -162,7 +162,7 @@ class Summary:
     sweeps : tuple of str
         The sweeps whose rows it pools, in this order.
     params : callable or collection of float, optional
-        Parameter selection (as :func:`select`); ``None`` keeps every parameter.
+        Parameter selection (as ``select``); ``None`` keeps every parameter.
     """
 
     name: str
@@ -188,7 +188,7 @@ class Summary:
         return [r for s in self.sweeps for r in select(rows, model, s, self.params)]
 
     def stat(self, rows: Iterable[dict], model: str) -> tuple[float, float, int]:
-        """``(mean, std, n_seeds)`` of the selected rows (:func:`seed_stat`).
+        """``(mean, std, n_seeds)`` of the selected rows (``seed_stat``).
 
         Parameters
         ----------
@@ -200,12 +200,12 @@ class Summary:
         Returns
         -------
         tuple of (float, float, int)
-            As :func:`seed_stat`.
+            As ``seed_stat``.
         """
         return seed_stat(self.rows(rows, model))
 
     def worst(self, rows: Iterable[dict], model: str) -> float:
-        """The worst (parameter, offset) point's seed-mean error (:func:`worst`).
+        """The worst (parameter, offset) point's seed-mean error (``worst``).
 
         Parameters
         ----------
@@ -217,7 +217,7 @@ class Summary:
         Returns
         -------
         float
-            As :func:`worst`.
+            As ``worst``.
         """
         return worst(self.rows(rows, model))
 

@@ -119,7 +119,7 @@ def spatial_cases(radii: Iterable[float] = SPATIAL_RADII,
     samples_per_rev : int, default SAMPLES_PER_REV
         Samples per circle.
     ws : Placement, optional
-        A robot's placement (:func:`torchrc.data.placement`; radii are scaled to the robot).
+        A robot's placement (``torchrc.data.placement``; radii are scaled to the robot).
         Default the paper's.
 
     Returns
@@ -155,7 +155,7 @@ def tool_cases(lengths: Iterable[float] = TOOL_LENGTHS, directions: Iterable[str
     lengths : iterable of float, default TOOL_LENGTHS
         Tool lengths in the paper's units (m, >= 0).
     directions : iterable of str, default TOOL_DIRECTIONS
-        Direction names Δ (:func:`torchrc.data.sweep_offset`).
+        Direction names Δ (``torchrc.data.sweep_offset``).
     radius : float, default TRAIN_RADIUS
         The circle's radius in the paper's units (m).
     samples_per_rev : int, default SAMPLES_PER_REV
@@ -273,7 +273,7 @@ def heldout_cases(samples_per_rev: int = SAMPLES_PER_REV, ws: Placement | None =
 
     New shapes (ellipse, figure-eight, square) with the training offsets (``offset`` =
     ``"<shape>/<offset>"``), and the training circle with offsets along new directions
-    (:data:`HELDOUT_DIRECTIONS`, 5 and 10 cm from the default).
+    (``HELDOUT_DIRECTIONS``, 5 and 10 cm from the default).
 
     Parameters
     ----------
@@ -307,9 +307,9 @@ def all_cases(radii: Iterable[float] = SPATIAL_RADII, lengths: Iterable[float] =
     Parameters
     ----------
     radii : iterable of float, default SPATIAL_RADII
-        The spatial sweep's radii (:func:`spatial_cases`).
+        The spatial sweep's radii (``spatial_cases``).
     lengths : iterable of float, default TOOL_LENGTHS
-        The tool sweep's lengths (:func:`tool_cases`).
+        The tool sweep's lengths (``tool_cases``).
     ws : Placement, optional
         A robot's placement (``torchrc.data.placement(robot)``; default the paper's).
 

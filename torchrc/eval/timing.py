@@ -1,4 +1,4 @@
-"""One timing helper for the benchmarks and the speed table: :func:`best_time`.
+"""One timing helper for the benchmarks and the speed table: ``best_time``.
 
 Warm timings use ``torch.utils.benchmark.Timer`` (its warm-up calls before each measured run, a
 clock that synchronises an accelerator, and the caller's thread count: the Timer's default of one
@@ -20,7 +20,7 @@ __all__ = ["Timing", "best_time"]
 
 
 class Timing(NamedTuple):
-    """The result of :func:`best_time`.
+    """The result of ``best_time``.
 
     Attributes
     ----------

@@ -2,7 +2,7 @@
 
 Kawato's feedback-error learning, as the paper's outlook (section V.A) proposes: while the hybrid
 loop runs, the refined posture ``q*(t)`` (feed-forward guess + feedback refinement,
-:class:`~torchrc.hybrid.HybridIK`) is the teacher of the feed-forward network, so its guess
+``HybridIK``) is the teacher of the feed-forward network, so its guess
 improves with use — no analytic-controller data, no offline retraining::
 
     q_ff(t) = network step on u(t) = [o(t), x*(t)]     (the network runs continuously)
@@ -10,17 +10,17 @@ improves with use — no analytic-controller data, no offline retraining::
     update  the network towards q*(t)                    BPDC + IP (reservoir) or one optimizer
                                                          step on |q_ff - q*|² (GRU, MLP)
 
-* :class:`ReservoirAdapter` — the reservoir's own online rules: the output error
+* ``ReservoirAdapter`` — the reservoir's own online rules: the output error
   ``e(t) = q_ff(t) - q*(t)`` is recorded on the network's last step
-  (:meth:`torchrc.Reservoir.record_target`), then ``BPDC.step()`` and
+  (``torchrc.Reservoir.record_target``), then ``BPDC.step()`` and
   ``IntrinsicPlasticity.step()`` with constant rates. Without forgetting: ``readout="rls",
   protect=old_skills`` — recursive least squares on the output rows whose prior is the old
-  skills' presynaptic second moment (:class:`torchrc.optim.ReadoutRLS`,
-  :func:`torchrc.hybrid.skill_moment`): the stream is fitted jointly with "keep the old
-  answers"; ``protect=`` with BPDC projects each update (OWM, :class:`torchrc.optim.OutputProjection`).
-  :func:`adapter_for` (what ``adapt=True`` uses) makes the no-forgetting rule the default: RLS
-  with the model's own training skill as prior (:func:`trained_skill`).
-* :class:`GradientAdapter` — the fair peer for gradient-trained models (the GRU, the MLP): one
+  skills' presynaptic second moment (``torchrc.optim.ReadoutRLS``,
+  ``torchrc.hybrid.skill_moment``): the stream is fitted jointly with "keep the old
+  answers"; ``protect=`` with BPDC projects each update (OWM, ``torchrc.optim.OutputProjection``).
+  ``adapter_for`` (what ``adapt=True`` uses) makes the no-forgetting rule the default: RLS
+  with the model's own training skill as prior (``trained_skill``).
+* ``GradientAdapter`` — the fair peer for gradient-trained models (the GRU, the MLP): one
   Adam (or SGD) step per sample on the normalised squared error, truncated to the current step.
 
 Both return the refined trajectory and keep ``history`` (the feed-forward error per sample before
@@ -55,7 +55,7 @@ class _Adapter:
     the old skill is again the model's own refined answer (pseudo-rehearsal), which keeps the
     adaptation from overwriting it.
 
-    ``reset_every``: reset and settle the model (the ``predict`` protocol, :meth:`begin`) every
+    ``reset_every``: reset and settle the model (the ``predict`` protocol, ``begin``) every
     that many samples, so that it also learns from the transient after a reset. Without it the
     model runs continuously: it learns the stream's own state trajectory, and a recurrent
     network can come out bistable — right while it keeps running, but ``model.predict`` (which
@@ -164,7 +164,7 @@ class _Adapter:
 
 
 class ReservoirAdapter(_Adapter):
-    """Online learning of a model holding a :class:`torchrc.Reservoir` as ``model.reservoir``.
+    """Online learning of a model holding a ``torchrc.Reservoir`` as ``model.reservoir``.
 
     Parameters
     ----------
@@ -204,8 +204,8 @@ class ReservoirAdapter(_Adapter):
 
     * ``"bpdc"`` (default): BPDC with the constant rate ``bpdc_lr``. With ``protect``, every
       BPDC update is projected onto the directions the protected skills do not excite (OWM,
-      :class:`torchrc.optim.OutputProjection`, plasticity ``owm_alpha``).
-    * ``"rls"``: recursive least squares (:class:`torchrc.optim.ReadoutRLS`, ridge
+      ``torchrc.optim.OutputProjection``, plasticity ``owm_alpha``).
+    * ``"rls"``: recursive least squares (``torchrc.optim.ReadoutRLS``, ridge
       ``rls_delta``); with ``protect`` its prior is the protected skills' presynaptic second
       moment, weighted ``prior_weight`` per old sample, i.e. the rows minimise the squared
       error on the stream plus ``prior_weight`` times the squared change of the old answers.
@@ -213,10 +213,10 @@ class ReservoirAdapter(_Adapter):
 
     ``protect``: skills to keep, ``(targets, offsets)`` or a sequence of such pairs (e.g. the
     training pattern with each training offset; inputs only, no joint data), run once through
-    the network at construction (:func:`torchrc.hybrid.skill_moment`); or a precomputed
-    :class:`~torchrc.hybrid.SkillMoment`. ``ip_lr``: IP with a constant rate (``None``: off);
+    the network at construction (``torchrc.hybrid.skill_moment``); or a precomputed
+    ``SkillMoment``. ``ip_lr``: IP with a constant rate (``None``: off);
     ``eps``, ``mu`` as Table I. The network runs continuously (``reset_every`` None) or is reset
-    and settled every ``reset_every`` samples (see :class:`_Adapter`; recommended with
+    and settled every ``reset_every`` samples (see ``_Adapter``; recommended with
     ``readout="rls"`` when ``model.predict`` is used afterwards); ``model.predict`` afterwards
     uses the adapted weights.
     """
@@ -468,9 +468,9 @@ def trained_skill(model: torch.nn.Module) -> list:
 def adapter_for(model: torch.nn.Module, **kw: object) -> ReservoirAdapter | GradientAdapter:
     """The natural adapter of a model (what ``adapt=True`` uses).
 
-    A reservoir: :class:`ReservoirAdapter` with ``readout="rls"``, its trained skill as the
+    A reservoir: ``ReservoirAdapter`` with ``readout="rls"``, its trained skill as the
     prior (``protect=trained_skill(model)``, so it does not forget) and ``reset_every=256``;
-    pass ``readout="bpdc", protect=None`` for plain BPDC. Others: :class:`GradientAdapter`
+    pass ``readout="bpdc", protect=None`` for plain BPDC. Others: ``GradientAdapter``
     (Adam).
 
     Parameters
@@ -502,7 +502,7 @@ def adapter_for(model: torch.nn.Module, **kw: object) -> ReservoirAdapter | Grad
 
 
 def runner_for(model: object) -> object:
-    """An object running a model per sample with learning off, for :meth:`HybridIK.step`.
+    """An object running a model per sample with learning off, for ``HybridIK.step``.
 
     The reservoir's own step, a recurrent model's ``step``, otherwise its ``predict`` on the
     one sample.

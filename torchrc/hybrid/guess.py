@@ -1,9 +1,9 @@
 """A native feed-forward guess for one query: the MLP's forward pass in one compiled call.
 
 At batch 1 torch's per-operation and module-call overhead is far larger than an MLP's few
-ten thousand multiply-adds, so :class:`HybridIK` asks a model with a native forward (the MLP
-baseline, ``torchrc.baselines.mlp.MLPIK``) through it in :meth:`HybridIK.solve` and
-:meth:`HybridIK.step`. The forward is the model's own (layers ``l = 1..L``, activation σ of the
+ten thousand multiply-adds, so ``HybridIK`` asks a model with a native forward (the MLP
+baseline, ``torchrc.baselines.mlp.MLPIK``) through it in ``HybridIK.solve`` and
+``HybridIK.step``. The forward is the model's own (layers ``l = 1..L``, activation σ of the
 model; the last layer linear)::
 
     h_0 = (u - u_mean) / u_std                      u = [d_left, d_right, x_left, x_right] (12,)
@@ -12,7 +12,7 @@ model; the last layer linear)::
 
 computed in the model's dtype from its parameters, read live (numpy views of its tensors; a
 tensor moved to new storage, e.g. by ``model.double()``, is re-read). Equal to the torch forward
-to float rounding (``tests/test_hybrid_guess.py``). :meth:`HybridIK.track` keeps the torch
+to float rounding (``tests/test_hybrid_guess.py``). ``HybridIK.track`` keeps the torch
 forward (the evaluation sweeps' numbers stay those of the torch model).
 """
 
@@ -149,7 +149,7 @@ def native_guess(model: object) -> MLPGuess | None:
     Returns
     -------
     MLPGuess or None
-        None where the model has no native forward (then :class:`HybridIK` asks it through
+        None where the model has no native forward (then ``HybridIK`` asks it through
         torch).
     """
     mlp = sys.modules.get("torchrc.baselines.mlp")

@@ -2,16 +2,16 @@
 
 A reservoir's outputs are linear in its presynaptic vector ``z(k) = [u_enc(k), y(k)]`` (eq. 2),
 so how much a change ``ΔW`` of the output rows disturbs an old skill is ``ΔW z`` over the ``z``
-the old skill produces. :func:`skill_moment` runs the skills' *inputs only* (no joint data)
+the old skill produces. ``skill_moment`` runs the skills' *inputs only* (no joint data)
 through the network with the ``predict`` protocol and returns
 
     mean  (K, P, P) = E[z zᵀ]      over all recorded steps (P = R + N presynaptic units)
     count            = number of recorded steps
 
-which :class:`torchrc.optim.ReadoutRLS` (``prior=``) and :class:`torchrc.optim.OutputProjection`
+which ``torchrc.optim.ReadoutRLS`` (``prior=``) and ``torchrc.optim.OutputProjection``
 take. How ``z`` is obtained, through the reservoir's public surface: ``save_state()``; per skill
 ``reset_state(1, generator=Generator().manual_seed(predict_seed))`` and ``settle_steps`` steps on
-the first input (as :meth:`Reservoir.predict_sequence`), then one ``step(u(t))`` per sample,
+the first input (as ``Reservoir.predict_sequence``), then one ``step(u(t))`` per sample,
 recording ``last_step.pre`` (the ``z(t)`` that produced the output of sample t); finally
 ``restore_state()``, so a running state is untouched. The weights are not changed.
 """
@@ -55,7 +55,7 @@ def skill_moment(reservoir: torch.nn.Module,
     Parameters
     ----------
     reservoir : torch.nn.Module
-        A :class:`torchrc.Reservoir` or a model holding one as ``.reservoir``.
+        A ``torchrc.Reservoir`` or a model holding one as ``.reservoir``.
     skills : tuple or sequence of tuple
         One ``(targets (T, 2, 3), offsets (T, 2, 3) or (2, 3))`` pair or a sequence of pairs
         (each is reset and settled separately, as ``model.predict`` runs it).

@@ -8,7 +8,7 @@ implement a fine-tuning of the kinematic solution and improve the accuracy". For
                                                       the previous solution without a model)
     q_{k+1} = step(q_k, x*, d)                        k < steps, until max_hand |F(q_k, d) - x*| <= tol
 
-``step`` is ONE substep of :class:`torchrc.robot.WholeBodyController` — the same code, not a copy:
+``step`` is ONE substep of ``torchrc.robot.WholeBodyController`` — the same code, not a copy:
 a damped (Levenberg-Marquardt), weighted pseudo-inverse step on both tool tips (eq. 1), the
 null-space pull to the controller's default posture with joint-limit avoidance, hard joint
 limits, the head gaze, and (optionally) the joint-speed limit as a trust region. Because the
@@ -16,8 +16,8 @@ controller's redundancy resolution is history-free, the refined posture is the o
 controller itself converges to, and the learned guess only has to be close to it.
 
 On the CPU the whole loop (steps until ``tol``, per-query early stop, the tasks and limits) is
-one call of the controller's native route (:mod:`torchrc.robot.native_step`); elsewhere (GPU)
-the torch route of the same step. A control loop calls :meth:`HybridIK.step` once per cycle
+one call of the controller's native route (``torchrc.robot.native_step``); elsewhere (GPU)
+the torch route of the same step. A control loop calls ``HybridIK.step`` once per cycle
 (``reset`` first): one network step, then refinement from the network's guess or the last
 solution, whichever is closer to the targets.
 """
@@ -43,7 +43,7 @@ __all__ = ["HybridIK", "RefineResult"]
 
 
 class RefineResult(NamedTuple):
-    """What :meth:`HybridIK.refine` returns."""
+    """What ``HybridIK.refine`` returns."""
 
     q: torch.Tensor          # (B, n) refined joint angles
     residual: torch.Tensor   # (B, 2) per-hand tool-tip distance, m
@@ -81,9 +81,9 @@ class HybridIK:
     model : object or None
         Any model of the protocol (``predict(targets (T, 2, 3), offsets) -> (T, n)``:
         reservoir, ESN, MLP, GRU) or ``None`` ("no model": start from the default posture for
-        :meth:`solve`, from the previous solution in :meth:`track` and :meth:`step`). An MLP
-        baseline in eval mode is asked through its native forward in :meth:`solve` and
-        :meth:`step` (:mod:`torchrc.hybrid.guess`), other models through torch.
+        ``solve``, from the previous solution in ``track`` and ``step``). An MLP
+        baseline in eval mode is asked through its native forward in ``solve`` and
+        ``step`` (``torchrc.hybrid.guess``), other models through torch.
     robot : ToolKinematics
         The robot the model was trained for.
     steps : int, default 3
@@ -210,7 +210,7 @@ class HybridIK:
 
     def _native_start(self):
         """The native guess for one query: ``fn(x, d) -> q0 (n,)`` float64 (the default posture
-        without a model, the model's native forward, :mod:`torchrc.hybrid.guess`), or None
+        without a model, the model's native forward, ``torchrc.hybrid.guess``), or None
         (ask the model through torch)."""
         m = self.model
         if m is None:
@@ -288,7 +288,7 @@ class HybridIK:
 
     def _guess(self, u, x, d) -> torch.Tensor:
         """The model's raw answer (T, n) in the robot's dtype (``refine`` clamps it), for the
-        validated inputs of :meth:`_validated`. A torchrc model in eval mode is asked through its
+        validated inputs of ``_validated``. A torchrc model in eval mode is asked through its
         raw protocol ``predict_u`` on u (the inputs are validated already; the same answer as
         ``predict`` before clamping)."""
         m = self.model
@@ -448,7 +448,7 @@ class HybridIK:
         dynamics along the sequence), each refined. Without one: sample t starts from the refined
         solution of sample t-1 (warm start; the first from the default posture).
         ``adapt=True`` additionally trains the model online on its own refined answers
-        (feedback-error learning, :func:`torchrc.hybrid.adapter_for`: for a reservoir, RLS with
+        (feedback-error learning, ``torchrc.hybrid.adapter_for``: for a reservoir, RLS with
         the trained skill as prior, so it does not forget; ``learner=`` another rule, e.g.
         ``ReservoirAdapter(model)`` for plain BPDC); afterwards ``model.predict`` is the adapted
         feed-forward answer. ``last_residual`` (T, 2) and ``last_steps`` (T,) describe the result.
@@ -464,7 +464,7 @@ class HybridIK:
         steps : int, optional
             Step budget per sample (default ``self.steps``).
         learner : object, optional
-            The online rule for ``adapt=True`` (default :func:`torchrc.hybrid.adapter_for`).
+            The online rule for ``adapt=True`` (default ``torchrc.hybrid.adapter_for``).
 
         Returns
         -------
@@ -521,7 +521,7 @@ class HybridIK:
 
     # ------------------------------------------------------------------ streaming
     def reset(self) -> None:
-        """Start a new stream: the next :meth:`step` resets and settles the network on its
+        """Start a new stream: the next ``step`` resets and settles the network on its
         inputs and has no previous solution."""
         self._q_prev = None
         self._started = False
@@ -531,11 +531,11 @@ class HybridIK:
              steps: int | None = None, learner: object | None = None) -> torch.Tensor:
         """One control cycle.
 
-        One network step on u = [offsets, targets] (the first after :meth:`reset` settles the
+        One network step on u = [offsets, targets] (the first after ``reset`` settles the
         network as ``predict`` does), then up to ``steps`` refinement steps from the network's
         guess or the last solution, whichever is closer to the targets (max-hand distance).
         Without a model: from the last solution (the default posture after ``reset``).
-        ``adapt=True`` also learns from the refined answer (the learner of :meth:`track`,
+        ``adapt=True`` also learns from the refined answer (the learner of ``track``,
         kept in ``self.learner``; ``learner=`` sets it). ``last_residual`` (2,) and
         ``last_steps`` describe the result. Without a model, or with a native guess (an MLP)
         and ``adapt=False``, the call is a few cheap checks plus one native call.
@@ -628,7 +628,7 @@ class HybridIK:
 
 
 def _restarted(q, x, d, steps: int, tol: float, residual, step, restarts, every: int):
-    """:func:`_refine_loop` with restarts (the rule of the native kernel): attempts of ``every``
+    """``_refine_loop`` with restarts (the rule of the native kernel): attempts of ``every``
     steps (the last one: the rest of the budget), each unconverged query restarting from the
     next row of ``restarts`` (R, n); the best posture of all attempts per query."""
     R = restarts.shape[0] if every > 0 else 0

@@ -7,25 +7,25 @@ A subclass implements one method,
 
 and its training; it gets from here:
 
-* ``predict(targets, offsets)`` -- the model protocol of :mod:`torchrc.models.protocol`: validation
-  through :func:`torchrc.data.inputs.as_inputs` (ValueError for bad shapes/NaN), eval mode, no grad,
+* ``predict(targets, offsets)`` -- the model protocol of ``torchrc.models.protocol``: validation
+  through ``torchrc.data.inputs.as_inputs`` (ValueError for bad shapes/NaN), eval mode, no grad,
   the joint angles clamped to the robot's limits (``clamp=False`` or ``predict_raw``: the raw
-  network output; a :class:`ClampWarning`, once per model, when clamping moved an angle by more
-  than :data:`CLAMP_WARN_MARGIN`);
-* ``robot``: the :class:`torchrc.ToolKinematics` of ``hparams.robot`` (loaded on first use);
+  network output; a ``ClampWarning``, once per model, when clamping moved an angle by more
+  than ``CLAMP_WARN_MARGIN``);
+* ``robot``: the ``torchrc.ToolKinematics`` of ``hparams.robot`` (loaded on first use);
 * ``segment_errors(u, d)`` -- THE eq. (6) evaluator on training data: ``predict_u`` run *segment by
   segment* (a segment = a run of samples with the same tool-tip offsets, one training offset of the
   served sequence), each with the recurrent models' reset/settle protocol -- exactly what the
   sweeps measure on test data -- and ``log_segment_errors`` logging its result under the tags
   ``train/tool_tip_error`` (m), ``train/tool_tip_error/<i>`` per segment (at most
-  :data:`MAX_SEGMENT_LOGS` segments) and, with ``d``, ``train/rms_joint`` (rad; hip_z in m);
+  ``MAX_SEGMENT_LOGS`` segments) and, with ``d``, ``train/rms_joint`` (rad; hip_z in m);
 * with ``log_every_epoch`` (the baselines): the training set read once when training starts
   (``training_data``) and ``segment_errors`` logged after every epoch;
 * the normalisation buffers ``u_mean, u_std`` (12,), ``q_mean, q_std`` (15,)
   (``register_normalisation``, filled by ``copy_statistics`` with
-  :func:`torchrc.data.inputs.column_stats`, saved in checkpoints);
+  ``torchrc.data.inputs.column_stats``, saved in checkpoints);
 * ``configure_optimizers``: Adam with ``hparams.lr``, ``hparams.weight_decay`` (default 0) and a
-  per-epoch exponential decay to ``hparams.lr_end`` (:func:`decay_factor`);
+  per-epoch exponential decay to ``hparams.lr_end`` (``decay_factor``);
 * exact resume (``Trainer.fit(ckpt_path=...)`` equals the uninterrupted run): checkpoints also hold
   the states of the module's own random generators (``generators()``, e.g. the GRU's window
   phases) and of the train dataloader's shuffling generator, restored when training resumes
@@ -175,7 +175,7 @@ class IKModule(CheckpointedModel, L.LightningModule):
     # ------------------------------------------------------------------ protocol
     @property
     def robot(self) -> ToolKinematics:
-        """The :class:`torchrc.ToolKinematics` used for the tool-tip error (loaded on first use)."""
+        """The ``torchrc.ToolKinematics`` used for the tool-tip error (loaded on first use)."""
         if self._robot is None:
             from torchrc.robot.load import load_robot
             self._robot = load_robot(self.robot_name)
@@ -192,7 +192,7 @@ class IKModule(CheckpointedModel, L.LightningModule):
         Parameters
         ----------
         u : torch.Tensor, shape (T, 12)
-            Raw inputs (:func:`torchrc.data.inputs.as_inputs`: targets and offsets); with
+            Raw inputs (``torchrc.data.inputs.as_inputs``: targets and offsets); with
             ``batched_predict`` also (T, B, 12).
 
         Returns
@@ -235,7 +235,7 @@ class IKModule(CheckpointedModel, L.LightningModule):
         return self.clamp_to_limits(q) if clamp else q
 
     def predict_raw(self, targets: TensorLike, offsets: TensorLike) -> torch.Tensor:
-        """:meth:`predict` without clamping to the joint limits: the network's own output.
+        """``predict`` without clamping to the joint limits: the network's own output.
 
         Parameters
         ----------
@@ -254,10 +254,10 @@ class IKModule(CheckpointedModel, L.LightningModule):
     def clamp_to_limits(self, q: torch.Tensor) -> torch.Tensor:
         """Joint angles clamped to the robot's joint limits.
 
-        The limits are rounded inwards in q's dtype (:func:`torchrc.models.limits.inward_limits`:
+        The limits are rounded inwards in q's dtype (``torchrc.models.limits.inward_limits``:
         a float32 result never lies past the float64 limits). Warns once per model
-        (:class:`~torchrc.errors.ClampWarning`) when an angle moved by more than
-        :data:`CLAMP_WARN_MARGIN`.
+        (``ClampWarning``) when an angle moved by more than
+        ``CLAMP_WARN_MARGIN``.
 
         Parameters
         ----------
@@ -288,7 +288,7 @@ class IKModule(CheckpointedModel, L.LightningModule):
 
     # ------------------------------------------------------------------ eq. (6) on training data
     def predict_segments(self, u: torch.Tensor) -> torch.Tensor:
-        """:meth:`predict_u` run separately on every constant-offset segment of the inputs.
+        """``predict_u`` run separately on every constant-offset segment of the inputs.
 
         With ``batched_predict``, segments of equal length run as one batch (same result, faster).
 
@@ -336,7 +336,7 @@ class IKModule(CheckpointedModel, L.LightningModule):
         -------
         dict of str to float
             ``tool_tip_error`` (eq. 6 over all samples, m), ``tool_tip_error/<i>`` per segment
-            ``i`` (if there are at most :data:`MAX_SEGMENT_LOGS`) and, given ``d``,
+            ``i`` (if there are at most ``MAX_SEGMENT_LOGS``) and, given ``d``,
             ``rms_joint`` (RMS joint error over samples and joints, rad; hip_z in m).
         """
         was_training = self.training
@@ -357,12 +357,12 @@ class IKModule(CheckpointedModel, L.LightningModule):
         return out
 
     def log_segment_errors(self, errors: dict[str, float]) -> None:
-        """Log a :meth:`segment_errors` result as ``train/<name>`` (epoch values).
+        """Log a ``segment_errors`` result as ``train/<name>`` (epoch values).
 
         Parameters
         ----------
         errors : dict of str to float
-            What :meth:`segment_errors` returned.
+            What ``segment_errors`` returned.
         """
         for name, val in errors.items():
             self.log(f"train/{name}", val, on_step=False, on_epoch=True,
@@ -439,7 +439,7 @@ class IKModule(CheckpointedModel, L.LightningModule):
         self.register_buffer("q_std", torch.ones(self.n_joints))
 
     def copy_statistics(self) -> None:
-        """Training data statistics (:func:`torchrc.data.inputs.column_stats` of ``train_data``)
+        """Training data statistics (``torchrc.data.inputs.column_stats`` of ``train_data``)
         into the normalisation buffers."""
         u, d = self.train_data
         for buf, val in zip((self.u_mean, self.u_std, self.q_mean, self.q_std),
@@ -449,7 +449,7 @@ class IKModule(CheckpointedModel, L.LightningModule):
     # ------------------------------------------------------------------ optimisation
     def configure_optimizers(self):
         """Adam (``hparams.lr``, ``hparams.weight_decay``), lr decaying per epoch to ``hparams.lr_end``
-        over ``trainer.max_epochs`` epochs (:func:`decay_factor`)."""
+        over ``trainer.max_epochs`` epochs (``decay_factor``)."""
         hp = self.hparams
         opt = torch.optim.Adam(self.parameters(), lr=hp.lr, weight_decay=hp.get("weight_decay", 0.0))
         n = self.trainer.max_epochs if self.trainer.max_epochs and self.trainer.max_epochs > 0 else 1

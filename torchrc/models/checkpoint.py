@@ -3,16 +3,16 @@
 What a checkpoint must hold, and what ``load_model`` checks before it builds anything:
 
 * it is read with ``torch.load(weights_only=True)``: plain containers, numbers, strings and tensors
-  only (Lightning's checkpoints need no other type; :data:`SAFE_GLOBALS` lists the few allowed
+  only (Lightning's checkpoints need no other type; ``SAFE_GLOBALS`` lists the few allowed
   classes), so a crafted file cannot run code;
-* the model class comes only from the registry of model kinds (:mod:`torchrc.models.registry`):
+* the model class comes only from the registry of model kinds (``torchrc.models.registry``):
   the checkpoint records its kind (``torchrc_kind``) and, for older readers, its class path
   (``torchrc_class``); old class paths are aliases of their kinds; anything else is refused;
 * the Lightning entries ``state_dict`` and ``hyper_parameters`` are present;
 * the SHA-256 digest of *everything in the file* torchrc or Lightning reads
   (``torchrc_file_digest``: weights, hyper-parameters, optimizer and scheduler states, loops,
   callback states, generator states, ... -- every entry but the digests themselves, written at
-  save time by :class:`CheckpointedModel` after every other entry, :func:`content_digest`)
+  save time by ``CheckpointedModel`` after every other entry, ``content_digest``)
   matches: a flipped bit in the hyper-parameters or an Adam moment is an error, not a different
   network; a checkpoint with only the older weights digest (``torchrc_digest``) is checked on its
   weights and loads with a warning that the rest is not covered; one without digests loads with
@@ -66,7 +66,7 @@ def _safe_globals() -> list:
     return [AttributeDict]
 
 
-#: See :func:`_safe_globals`.
+#: See ``_safe_globals``.
 SAFE_GLOBALS = _safe_globals()
 #: Hyper-parameter entries LightningCLI adds that are not constructor arguments.
 _CLI_KEYS = ("_instantiator", "_class_path")
@@ -175,7 +175,7 @@ def count_optimizer_step(module: L.LightningModule) -> None:
     For a module whose (non-gradient) optimizers are stepped directly, not through Lightning's
     wrapper: ``trainer.global_step`` then advances, so step-based machinery
     (``ModelCheckpoint``, loggers) works as usual
-    (:func:`torchrc.compat.lightning.count_manual_optimizer_step`; no-op without a trainer).
+    (``torchrc.compat.lightning.count_manual_optimizer_step``; no-op without a trainer).
 
     Parameters
     ----------
@@ -278,7 +278,7 @@ def _build(cls, ckpt: dict, path: Path):
 
 
 def verify_checkpoint(path: str | Path) -> str:
-    """Check a checkpoint file without building a model (the checks of :func:`load_model`).
+    """Check a checkpoint file without building a model (the checks of ``load_model``).
 
     Readable with ``weights_only=True``, a known model kind, its weights digest and finite
     tensors. ``torchrc fit --ckpt_path`` runs it before Lightning resumes from the file.
@@ -326,7 +326,7 @@ def load_model(path: str | Path, map_location: Device | None = "cpu",
     Returns
     -------
     IKModule
-        The model, in eval mode (a :class:`~torchrc.models.ReservoirIK`, an MLP, ...).
+        The model, in eval mode (a ``ReservoirIK``, an MLP, ...).
 
     Raises
     ------

@@ -32,7 +32,7 @@ AOTInductor) and ``torchscript`` (``torch.jit.trace``; deprecated in torch 2.13 
 the one format libtorch C++ loads without a compiler -- torch.export's C++ route, AOTInductor,
 compiles a platform-specific shared library at export time and needs a C++ toolchain there).
 
-Files are written with :func:`torchrc.atomic.atomic_path` (fresh temporary file, then rename):
+Files are written with ``torchrc.atomic.atomic_path`` (fresh temporary file, then rename):
 a planted ``FILE.tmp`` (or a link of that name) is never touched. The folder must exist.
 
 Reservoir step (eqs. 2-4): ``y = [x_O, f(a ∘ x_M + b)]``, ``x' = W [ (u - c) / σ, y ]``, ``q = x'_O``.
@@ -62,8 +62,8 @@ __all__ = ["FORMATS", "SafeStep", "export_step", "step_module"]
 
 
 class ReservoirStep(nn.Module):
-    """One step of a single :class:`torchrc.Reservoir`: (u (R,), x (N,)) -> (q (O,), x' (N,)),
-    q unclamped (:class:`SafeStep` clamps and guards)."""
+    """One step of a single ``torchrc.Reservoir``: (u (R,), x (N,)) -> (q (O,), x' (N,)),
+    q unclamped (``SafeStep`` clamps and guards)."""
 
     def __init__(self, net) -> None:
         super().__init__()
@@ -208,7 +208,7 @@ def step_module(model: IKModule) -> tuple[SafeStep, torch.Tensor, int]:
 
 
 def export_step(model: IKModule, out: str | os.PathLike, fmt: str = "torchscript") -> Path:
-    """Write the model's step (:func:`step_module`) to ``out`` and its description to
+    """Write the model's step (``step_module``) to ``out`` and its description to
     ``out.json``.
 
     Parameters
@@ -218,7 +218,7 @@ def export_step(model: IKModule, out: str | os.PathLike, fmt: str = "torchscript
     out : str or os.PathLike
         The file to write (its folder must exist).
     fmt : {"torchscript", "onnx", "pt2"}
-        TorchScript ``.pt``, ONNX ``.onnx`` or torch.export ``.pt2`` (:data:`FORMATS`).
+        TorchScript ``.pt``, ONNX ``.onnx`` or torch.export ``.pt2`` (``FORMATS``).
 
     Returns
     -------

@@ -7,9 +7,9 @@ Every model implements ``predict(targets, offsets) -> q_hat``::
     q_hat    (T, 15)              joint angles in ``robot.joint_names`` order
 
 ``predict`` clamps the joint angles to the robot's limits; ``predict(..., clamp=False)`` returns the
-raw output (:func:`raw_predict` asks any model for it, falling back to ``predict`` for a model
-without the option). The input layout is :func:`torchrc.data.inputs.as_inputs`. Recurrent models follow one protocol
-(:func:`run_recurrent`): reset the state, settle ``settle_steps`` steps on the first sample, then
+raw output (``raw_predict`` asks any model for it, falling back to ``predict`` for a model
+without the option). The input layout is ``torchrc.data.inputs.as_inputs``. Recurrent models follow one protocol
+(``run_recurrent``): reset the state, settle ``settle_steps`` steps on the first sample, then
 take one step per sample.
 """
 

@@ -8,7 +8,7 @@
 kind (``torchrc_kind``), or, when written before kinds existed, a class path that is one of the
 known aliases below. Nothing else is imported, so a checkpoint cannot make torchrc import an
 arbitrary callable. Kinds map to import paths inside torchrc (imported on first use, so this layer
-does not import the baselines statically); :func:`register_kind` adds a user's own class.
+does not import the baselines statically); ``register_kind`` adds a user's own class.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ _registered: dict[str, type] = {}
 
 
 def register_kind(kind: str, cls: type) -> None:
-    """Make a class loadable by :func:`~torchrc.models.load_model` under a kind name.
+    """Make a class loadable by ``load_model`` under a kind name.
 
     Parameters
     ----------

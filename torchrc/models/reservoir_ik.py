@@ -94,7 +94,7 @@ class ReservoirIK(IKModule):
         Parameters
         ----------
         u : torch.Tensor, shape (T, 12)
-            Raw inputs, as :meth:`predict` builds them.
+            Raw inputs, as ``predict`` builds them.
 
         Returns
         -------

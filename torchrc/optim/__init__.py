@@ -1,16 +1,16 @@
 """Non-gradient online learning rules of the paper, as ``torch.optim.Optimizer`` subclasses.
 
-* :class:`BPDC` -- backpropagation-decorrelation (Steil 2004) for the connections into the outputs.
-* :class:`IntrinsicPlasticity` -- IP (Triesch 2005, Steil 2007) for the reservoir gain/bias.
-* :class:`ReadoutRLS` -- recursive least squares on the output rows, optionally with an
+* ``BPDC`` -- backpropagation-decorrelation (Steil 2004) for the connections into the outputs.
+* ``IntrinsicPlasticity`` -- IP (Triesch 2005, Steil 2007) for the reservoir gain/bias.
+* ``ReadoutRLS`` -- recursive least squares on the output rows, optionally with an
   old-skill prior (online adaptation without forgetting; not an ``Optimizer``, no lr).
-* :class:`OutputProjection` -- projects output-row updates away from old inputs (OWM).
+* ``OutputProjection`` -- projects output-row updates away from old inputs (OWM).
 
-Both read what :class:`torchrc.reservoir.Reservoir` recorded in its last step
-(:attr:`~torchrc.reservoir.Reservoir.last_step`), never ``.grad``; their learning rates live in
+Both read what ``torchrc.reservoir.Reservoir`` recorded in its last step
+(``last_step``), never ``.grad``; their learning rates live in
 ``param_groups`` so any ``torch.optim.lr_scheduler`` (e.g. ``ExponentialLR`` with
-:func:`decay_gamma`) drives them. The update math is in the pure functions :func:`bpdc_update_`
-and :func:`ip_update_`.
+``decay_gamma``) drives them. The update math is in the pure functions ``bpdc_update_``
+and ``ip_update_``.
 """
 
 from torchrc.optim.bpdc import BPDC, bpdc_update_

@@ -1,6 +1,6 @@
 """Per-network hyper-parameters of the learning rules (shared by BPDC and IP).
 
-A stacked :class:`~torchrc.reservoir.Reservoir` holds ``K`` independent networks; a rule's
+A stacked ``Reservoir`` holds ``K`` independent networks; a rule's
 constant (BPDC ``eps``, IP ``mu``) or learning-rate multiplier (``lr_scale``) may be one float for
 all of them or one value per network (a hyper-parameter grid trained in one batched run). In the
 optimizer's ``param_groups`` such a value is stored as a float or a tuple of ``K`` floats (plain

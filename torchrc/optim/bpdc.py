@@ -30,7 +30,7 @@ def bpdc_update_(w: torch.Tensor, z: torch.Tensor, e: torch.Tensor, e_prev: torc
                  pre_mask: torch.Tensor, mask: torch.Tensor, lr: float, eps: float | torch.Tensor,
                  lr_scale: torch.Tensor | None = None, feedback: slice | None = None,
                  out_bias: torch.Tensor | None = None) -> None:  # fmt: skip
-    r"""One BPDC update of the output rows ``w`` in place (the rule of :class:`BPDC`).
+    r"""One BPDC update of the output rows ``w`` in place (the rule of ``BPDC``).
 
     Parameters
     ----------
@@ -49,9 +49,9 @@ def bpdc_update_(w: torch.Tensor, z: torch.Tensor, e: torch.Tensor, e_prev: torc
     mask : torch.Tensor
         ``(K, O, P)`` float, present connections into the outputs.
     lr : float
-        :math:`\eta`.
+        ``\eta``.
     eps : float or torch.Tensor
-        :math:`\varepsilon`, one float or a ``(K, 1, 1)`` tensor.
+        ``\varepsilon``, one float or a ``(K, 1, 1)`` tensor.
     lr_scale : torch.Tensor or None
         ``(K, 1, 1)`` per-network multipliers of ``lr``.
     feedback : slice, optional
@@ -81,10 +81,10 @@ def bpdc_update_(w: torch.Tensor, z: torch.Tensor, e: torch.Tensor, e_prev: torc
 
 
 class BPDC(Optimizer):
-    r"""BPDC on the connections into the output neurons of a :class:`~torchrc.reservoir.Reservoir`.
+    r"""BPDC on the connections into the output neurons of a ``Reservoir``.
 
-    Discrete time (:math:`\Delta t = 1`). For output neurons :math:`i, s \in O` and every
-    presynaptic unit :math:`j` (inputs and neurons), with the errors recorded by the reservoir,
+    Discrete time (``\Delta t = 1``). For output neurons ``i, s \in O`` and every
+    presynaptic unit ``j`` (inputs and neurons), with the errors recorded by the reservoir,
 
     .. math::
 
@@ -93,48 +93,48 @@ class BPDC(Optimizer):
         \Delta w_{ij}(k+1) &= \frac{\eta}{\lVert z(k) \rVert^2 + \varepsilon}\,
             z_j(k)\, \gamma_i(k+1)\, m_{ij}
 
-    applied after step :math:`k \to k+1`, where
+    applied after step ``k \to k+1``, where
 
-    * :math:`z(k) = [u_{enc}(k), y(k)]` is the presynaptic vector that produced :math:`x(k+1)`
+    * ``z(k) = [u_{enc}(k), y(k)]`` is the presynaptic vector that produced ``x(k+1)``
       (eq. 2); the inputs are part of it because input->output weights are adapted too;
-    * :math:`\lVert z(k) \rVert^2 = \sum_{j \in P} z_j(k)^2` runs over the presynaptic units
-      :math:`P` with at least one (present) connection into an output: the inputs, the reservoir
+    * ``\lVert z(k) \rVert^2 = \sum_{j \in P} z_j(k)^2`` runs over the presynaptic units
+      ``P`` with at least one (present) connection into an output: the inputs, the reservoir
       neurons wired to an output, and the outputs themselves only when output->output
       connections exist (none in Table I);
-    * :math:`f'(x_s) = 1` because the output neurons are linear (a Fermi neuron would have
-      :math:`f' = a\,y(1-y)`, but only outputs enter the sum); :math:`w_{is}` are the
+    * ``f'(x_s) = 1`` because the output neurons are linear (a Fermi neuron would have
+      ``f' = a\,y(1-y)``, but only outputs enter the sum); ``w_{is}`` are the
       output->output weights before the update, so with Table I (no output->output connections)
-      :math:`\gamma_i = -e_i(k+1)` and BPDC reduces to a normalised LMS step on the output rows;
-    * :math:`m_{ij}` is the connection mask: absent connections stay exactly zero.
+      ``\gamma_i = -e_i(k+1)`` and BPDC reduces to a normalised LMS step on the output rows;
+    * ``m_{ij}`` is the connection mask: absent connections stay exactly zero.
 
-    Sign: Steil 2004 writes :math:`\Delta w_{ij} = \frac{\eta}{\Delta t}\,
-    \frac{f(x_j(k))}{\sum_s f(x_s(k))^2 + \varepsilon}\,\gamma_i(k+1)` with
-    :math:`\gamma_i = \sum_s ((1-\Delta t)\delta_{is} + \Delta t\, w_{is} f'(x_s(k)))
-    e_s(k) - e_i(k+1)`,
-    i.e. a *positive* :math:`\eta` in front of :math:`\gamma` (the :math:`-e_i(k+1)` inside
-    :math:`\gamma` makes it descend): re-evaluating the step with the new weights gives
-    :math:`x_i(k+1) \approx x_i(k+1) + \eta \gamma_i`, so the error :math:`e_i(k+1)` shrinks by
-    the factor :math:`(1 - \eta \lVert z \rVert^2 / (\lVert z \rVert^2 + \varepsilon))`.
+    Sign: Steil 2004 writes ``\Delta w_{ij} = \frac{\eta}{\Delta t}\,
+    \frac{f(x_j(k))}{\sum_s f(x_s(k))^2 + \varepsilon}\,\gamma_i(k+1)`` with
+    ``\gamma_i = \sum_s ((1-\Delta t)\delta_{is} + \Delta t\, w_{is} f'(x_s(k)))
+    e_s(k) - e_i(k+1)``,
+    i.e. a *positive* ``\eta`` in front of ``\gamma`` (the ``-e_i(k+1)`` inside
+    ``\gamma`` makes it descend): re-evaluating the step with the new weights gives
+    ``x_i(k+1) \approx x_i(k+1) + \eta \gamma_i``, so the error ``e_i(k+1)`` shrinks by
+    the factor ``(1 - \eta \lVert z \rVert^2 / (\lVert z \rVert^2 + \varepsilon))``.
     (A minus sign in front, as written in some summaries, would *increase* the error.)
 
     How the target arrives: pass it to the network step, ``reservoir.step(u, target=d)`` (or the
-    hot-path ``reservoir.advance(u_enc, d)`` used by :mod:`torchrc.reservoir.online`); the module records
+    hot-path ``reservoir.advance(u_enc, d)`` used by ``torchrc.reservoir.online``); the module records
     ``e(k+1)`` and keeps ``e(k)`` from the previous step (``None`` -> 0 after a reset or a step
-    without target). :meth:`step` then reads :attr:`Reservoir.last_step`.
+    without target). ``step`` then reads ``Reservoir.last_step``.
 
     Batches: with a state batch ``B > 1`` (copies sharing the weights) the update is the mean of
     the per-copy updates. Stacked networks (``K``) are updated independently.
 
     Per-network hyper-parameters (a grid in one stacked run): ``eps`` may be one value per
     network, and ``lr_scale`` multiplies the (scheduled) ``lr`` per network, so network ``k``
-    learns with :math:`\eta_k = \texttt{lr} \cdot \texttt{lr\_scale}_k` and
-    :math:`\varepsilon_k`. An ``ExponentialLR`` on ``lr`` thus scales every network's schedule
+    learns with ``\eta_k = \texttt{lr} \cdot \texttt{lr\_scale}_k`` and
+    ``\varepsilon_k``. An ``ExponentialLR`` on ``lr`` thus scales every network's schedule
     alike. Stored in ``param_groups[0]`` as floats or tuples of ``K`` floats.
 
-    The rule is :func:`bpdc_update_` (:meth:`step` applies it with PyTorch ops);
-    :func:`torchrc.reservoir.online.run_epoch` may instead run whole cycles in the fused kernel
-    (:mod:`torchrc.reservoir.fused`), which reads this optimizer's ``lr``/``eps``/``lr_scale``
-    (:meth:`per_network`), implements the same equations and reports with :meth:`count_applied`.
+    The rule is ``bpdc_update_`` (``step`` applies it with PyTorch ops);
+    ``torchrc.reservoir.online.run_epoch`` may instead run whole cycles in the fused kernel
+    (``torchrc.reservoir.fused``), which reads this optimizer's ``lr``/``eps``/``lr_scale``
+    (``per_network``), implements the same equations and reports with ``count_applied``.
 
     Parameters
     ----------
@@ -142,9 +142,9 @@ class BPDC(Optimizer):
         The module whose rows into the outputs, ``weight[:, :O]`` (``w_out``, ``(K, O, R+N)``), are
         adapted. ``weight`` is the optimizer's only parameter; its other rows are never touched.
     lr : float
-        :math:`\eta` (Table I: 0.25 at the start, decayed to 0.001, e.g. with ``ExponentialLR``).
+        ``\eta`` (Table I: 0.25 at the start, decayed to 0.001, e.g. with ``ExponentialLR``).
     eps : float or sequence of K floats
-        :math:`\varepsilon` regulariser of the normalisation (Table I: 0.002), > 0.
+        ``\varepsilon`` regulariser of the normalisation (Table I: 0.002), > 0.
     lr_scale : sequence of K floats, optional
         Per-network multipliers of ``lr`` (>= 0); default 1 for all.
     """
@@ -245,7 +245,7 @@ class BPDC(Optimizer):
         self._applied = trace
 
     def _native(self, tr, group, weight):
-        """The update in the native kernel (same rule, :func:`bpdc_update_`) when the step ran
+        """The update in the native kernel (same rule, ``bpdc_update_``) when the step ran
         there (``tr.result``) and the reservoir has a plan. Returns the sum of the squared
         errors of the step divided by their number (a 0-d array), or None: use PyTorch ops."""
         result = tr.result
@@ -312,7 +312,7 @@ class BPDC(Optimizer):
             return self._torch_update(tr, group, weight, state, return_loss)
 
     def _torch_update(self, tr, group, weight, state, return_loss: bool):
-        """:func:`bpdc_update_` with PyTorch ops (any device, dtype, batch)."""
+        """``bpdc_update_`` with PyTorch ops (any device, dtype, batch)."""
         res = self.reservoir
 
         pre_mask, mask = self._masks()

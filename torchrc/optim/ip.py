@@ -129,38 +129,38 @@ def ip_gaussian_update_(a: torch.Tensor, b: torch.Tensor, x: torch.Tensor, y: to
 class IntrinsicPlasticity(Optimizer):
     r"""IP on the gain ``a`` and bias ``b`` of the reservoir neurons, eq. (4).
 
-    For every reservoir neuron with activity :math:`y = f(x) = 1/(1 + \exp(-a x - b))`, where
-    :math:`x` is the net input *before* gain and bias (eq. 2), one stochastic-gradient step towards
-    an exponential output distribution of mean :math:`\mu` (minimum KL divergence, Triesch 2005):
+    For every reservoir neuron with activity ``y = f(x) = 1/(1 + \exp(-a x - b))``, where
+    ``x`` is the net input *before* gain and bias (eq. 2), one stochastic-gradient step towards
+    an exponential output distribution of mean ``\mu`` (minimum KL divergence, Triesch 2005):
 
     .. math::
 
         \Delta b &= \eta \left(1 - \left(2 + \tfrac{1}{\mu}\right) y + \tfrac{y^2}{\mu}\right) \\
         \Delta a &= \tfrac{\eta}{a} + x\, \Delta b
 
-    with :math:`x = x(k+1)`, :math:`y = y(k+1)` of the reservoir's last step and the old :math:`a`;
-    then :math:`a \leftarrow a + \Delta a`, :math:`b \leftarrow b + \Delta b`. Output neurons are
+    with ``x = x(k+1)``, ``y = y(k+1)`` of the reservoir's last step and the old ``a``;
+    then ``a \leftarrow a + \Delta a``, ``b \leftarrow b + \Delta b``. Output neurons are
     linear and not adapted. With a state batch ``B > 1`` the mean over the batch is applied;
     stacked networks are updated independently.
 
     Numerical guard: after each update ``a`` is clamped to ``[a_min, a_max]`` (positive, finite;
-    the :math:`\eta/a` term pushes small gains up, the clamp catches a large negative
-    :math:`x \Delta b`) and ``b`` to ``[-b_max, b_max]``.
+    the ``\eta/a`` term pushes small gains up, the clamp catches a large negative
+    ``x \Delta b``) and ``b`` to ``[-b_max, b_max]``.
 
     Per-network hyper-parameters (a grid in one stacked run): ``mu`` may be one value per network
     and ``lr_scale`` multiplies the (scheduled) ``lr`` per network (network ``k`` uses
-    :math:`\eta_k = \texttt{lr} \cdot \texttt{lr\_scale}_k`, :math:`\mu_k`); stored in
-    ``param_groups[0]`` as floats or tuples of ``K`` floats. The rule is :func:`ip_update_`; the
-    fused kernel (:mod:`torchrc.reservoir.fused`, used by
-    :func:`torchrc.reservoir.online.run_epoch`) reads the hyper-parameters through
-    :meth:`per_network`, implements the same update and reports with :meth:`count_applied`.
+    ``\eta_k = \texttt{lr} \cdot \texttt{lr\_scale}_k``, ``\mu_k``); stored in
+    ``param_groups[0]`` as floats or tuples of ``K`` floats. The rule is ``ip_update_``; the
+    fused kernel (``torchrc.reservoir.fused``, used by
+    ``torchrc.reservoir.online.run_epoch``) reads the hyper-parameters through
+    ``per_network``, implements the same update and reports with ``count_applied``.
 
     Parameters
     ----------
     reservoir : Reservoir
         Its ``gain`` and ``bias`` ``(K, M)`` are the parameters of this optimizer.
     lr : float
-        :math:`\eta` (Table I: 0.025 at the start, decayed to 0.0001).
+        ``\eta`` (Table I: 0.025 at the start, decayed to 0.0001).
     mu : float or sequence of K floats
         Mean of the target exponential distribution (Table I: 0.1), in (0, 1).
     a_min, a_max, b_max : float
@@ -169,7 +169,7 @@ class IntrinsicPlasticity(Optimizer):
         Per-network multipliers of ``lr`` (>= 0); default 1 for all.
     target : "exponential", "gaussian" or None
         The target distribution: exponential for logistic units (above), Gaussian
-        ``N(mu, sigma^2)`` for tanh units (:func:`ip_gaussian_update_`, Schrauwen et al. 2008);
+        ``N(mu, sigma^2)`` for tanh units (``ip_gaussian_update_``, Schrauwen et al. 2008);
         None picks it from the reservoir's activation.
     sigma : float
         Standard deviation of the Gaussian target (default 0.2); ``mu`` is then its mean (any
@@ -343,7 +343,7 @@ class IntrinsicPlasticity(Optimizer):
         self._applied = trace
 
     def _native(self, tr, group) -> bool:
-        """The update in the native kernel (same rule, :func:`ip_update_`) when the step ran
+        """The update in the native kernel (same rule, ``ip_update_``) when the step ran
         there (``tr.result``) and the reservoir has a plan; False: use PyTorch ops."""
         result = tr.result
         if result is None:

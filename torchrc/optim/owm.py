@@ -4,8 +4,8 @@ G. Zeng, Y. Chen, B. Cui, S. Yu, "Continual learning of context-dependent proces
 networks", Nature Machine Intelligence 1, 364-372 (2019). The outputs are linear in the
 presynaptic vector ``z`` (eq. 2); an update ``ΔW`` of the output rows changes the old answers by
 ``ΔW z_old``. With ``C_old = E[z zᵀ]`` over the old skill's presynaptic vectors
-(:func:`torchrc.hybrid.skill_moment`) and, per output row ``i`` on its present units ``S_i``
-(:class:`~torchrc.optim.rows.OutputRows`),
+(``torchrc.hybrid.skill_moment``) and, per output row ``i`` on its present units ``S_i``
+(``OutputRows``),
 
 .. math::
 
@@ -17,7 +17,7 @@ is scaled by ``α / (λ + α)``: directions the old inputs excite are frozen, th
 
 Measured on feedback-error learning (docs/hybrid.md): the projection keeps the old skill, but the
 projected BPDC step, normalised by the full ``||z||²``, then learns too slowly; the
-least-squares version of the same idea is :class:`~torchrc.optim.ReadoutRLS` with a prior.
+least-squares version of the same idea is ``ReadoutRLS`` with a prior.
 """
 
 from __future__ import annotations

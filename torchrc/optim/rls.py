@@ -1,9 +1,9 @@
 r"""Recursive least squares (RLS) on the output rows of a reservoir, with an old-skill prior.
 
-An alternative to :class:`~torchrc.optim.BPDC` for online adaptation (feedback-error learning,
-:class:`torchrc.hybrid.ReservoirAdapter` with ``readout="rls"``). The outputs are linear in the
+An alternative to ``BPDC`` for online adaptation (feedback-error learning,
+``torchrc.hybrid.ReservoirAdapter`` with ``readout="rls"``). The outputs are linear in the
 presynaptic vector ``z(k)`` (eq. 2), so each output row ``w_i`` (restricted to its present units
-``S_i``, :class:`~torchrc.optim.rows.OutputRows`) is a linear regression. After the steps
+``S_i``, ``OutputRows``) is a linear regression. After the steps
 ``k = 1..n`` with teachers ``d(k)`` the rows are the exact minimisers of
 
 .. math::
@@ -13,8 +13,8 @@ presynaptic vector ``z(k)`` (eq. 2), so each output row ``w_i`` (restricted to i
     \qquad A_i = \beta\, n_{old}\, C_{old}[S_i, S_i] + \delta I,
 
 where ``w^0`` are the weights at construction and ``C_old = E[z zᵀ]`` over the ``n_old``
-presynaptic vectors of earlier skills (``prior``; :func:`torchrc.hybrid.skill_moment` runs them).
-Since :math:`(w_i - w_i^0)^\top n_{old} C_{old} (w_i - w_i^0) = \sum_{old} ((w_i - w_i^0) z_{old})^2`,
+presynaptic vectors of earlier skills (``prior``; ``torchrc.hybrid.skill_moment`` runs them).
+Since ``(w_i - w_i^0)^\top n_{old} C_{old} (w_i - w_i^0) = \sum_{old} ((w_i - w_i^0) z_{old})^2``,
 the prior is the squared change of the old outputs: the new data are fitted jointly with "keep
 the old answers" (weight ``beta``), and ``delta`` is a ridge on the weight change. Without a
 prior, ``A_i = delta I`` (plain RLS; fast, but it forgets).
@@ -83,7 +83,7 @@ def rls_update_(w: torch.Tensor, p: torch.Tensor, z: torch.Tensor, e: torch.Tens
 
 
 class ReadoutRLS:
-    """RLS on the connections into the outputs of a :class:`~torchrc.reservoir.Reservoir`.
+    """RLS on the connections into the outputs of a ``Reservoir``.
 
     Parameters
     ----------
@@ -93,12 +93,12 @@ class ReadoutRLS:
         Ridge ``δ`` > 0 on the weight change (``P_i = A_i^{-1}``: smaller = faster, noisier).
     prior : tuple[TensorLike, float] or None
         ``(mean (K, P, P), count)``: ``C_old = E[z zᵀ]`` over ``count`` presynaptic vectors of the skills to keep
-        (:func:`torchrc.hybrid.skill_moment`). None: no prior (plain RLS).
+        (``torchrc.hybrid.skill_moment``). None: no prior (plain RLS).
     prior_weight : float
         ``β`` >= 0, the weight of one old sample relative to one new one.
 
     Usage, like BPDC: ``reservoir.step(u)``, ``reservoir.record_target(d)`` (or
-    ``step(u, target=d)``), then :meth:`step`. See the module docstring for the equations.
+    ``step(u, target=d)``), then ``step``. See the module docstring for the equations.
     """
 
     def __init__(self, reservoir: Reservoir, *, delta: float = 0.01,

@@ -4,7 +4,7 @@ The rows into the outputs, ``w_out = weight[:, :O]`` ``(K, O, P)``, are sparse (
 reservoir->output 0.2, input->output 1.0): output ``i`` of network ``k`` only reads the units
 ``S_ki = {j : mask[k, i, j]}``. A rule that couples the units of a row (a projection, a
 least-squares precision) must work on that set only, or re-masking the update would undo its
-effect. :class:`OutputRows` stores the sets padded to ``S = max |S_ki|``::
+effect. ``OutputRows`` stores the sets padded to ``S = max |S_ki|``::
 
     index (K, O, S) long   unit j of the s-th present connection of row (k, i); padding: unit 0
     valid (K, O, S) bool   False on the padding

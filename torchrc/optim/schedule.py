@@ -3,8 +3,8 @@
 The paper decays both learning rates exponentially from their start to their end value over all
 learning steps: ``lr(n) = start * gamma ** n`` with ``gamma = (end / start) ** (1 / (S - 1))`` for
 step ``n = 0 .. S-1``. With ``torch.optim.lr_scheduler.ExponentialLR(opt, decay_gamma(...))``
-stepped after every learning step (what :mod:`torchrc.reservoir.online` does), or as a
-``LambdaLR`` factor with :func:`decay_factor`.
+stepped after every learning step (what ``torchrc.reservoir.online`` does), or as a
+``LambdaLR`` factor with ``decay_factor``.
 """
 
 from __future__ import annotations

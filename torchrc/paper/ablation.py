@@ -64,7 +64,7 @@ def run(out: str | os.PathLike, seeds: int = 5, names: Iterable[str] = tuple(VAR
     seeds : int, default 5
         Seeds per variant.
     names : iterable of str, default every variant
-        Names of :data:`VARIANTS`.
+        Names of ``VARIANTS``.
     echo : callable, default print
         Progress lines.
 

@@ -2,11 +2,11 @@
 
 For the first seed of every trained model and for "no model" (``HybridIK(None, robot)``: the
 default posture for the first sample, then the previous solution), every sweep case is refined
-by :class:`torchrc.HybridIK` (:func:`torchrc.eval.refinement.refinement_rows`). Writes
+by ``torchrc.HybridIK`` (``torchrc.eval.refinement.refinement_rows``). Writes
 ``refinement.csv`` and ``figures/refinement.png`` and returns the markdown section. On the
 ASIMO-like robot the section also carries feedback-error learning on the two demonstration
-cases (:func:`adaptation_section`: ``adaptation.csv``, ``figures/adaptation.png``) and the
-batch-1 speed table (:func:`speed_section`).
+cases (``adaptation_section``: ``adaptation.csv``, ``figures/adaptation.png``) and the
+batch-1 speed table (``speed_section``).
 """
 
 from __future__ import annotations
@@ -102,7 +102,7 @@ def _figure(rows, models, path: Path) -> Path:
 def hybrid_section(out: Path, robot: ToolKinematics, models: dict, cases: Iterable[Case], *,
                    progress: bool = True, echo: Callable[[str], object] = print
                    ) -> tuple[str, list[dict], Path]:
-    """Refinement rows (:func:`torchrc.eval.refinement.refinement_rows`) of every model and of
+    """Refinement rows (``torchrc.eval.refinement.refinement_rows``) of every model and of
     "no model", written to ``refinement.csv``.
 
     Parameters
@@ -159,7 +159,7 @@ def hybrid_section(out: Path, robot: ToolKinematics, models: dict, cases: Iterab
 
 def adaptation_section(out: Path, robot: ToolKinematics, models: dict, *, revs: int = 20,
                        echo: Callable[[str], object] = print) -> tuple[str, list[dict]]:
-    """Feedback-error learning on the two demonstration cases (:mod:`torchrc.eval.adaptation`).
+    """Feedback-error learning on the two demonstration cases (``torchrc.eval.adaptation``).
 
     For the first seed of ``reservoir`` (RLS with the old-skill prior, and the paper's BPDC)
     and ``rnn`` (Adam, the gradient peer), each on a copy of the model, with a reset every
@@ -245,7 +245,7 @@ def adaptation_section(out: Path, robot: ToolKinematics, models: dict, *, revs: 
 
 
 def speed_section(robot: ToolKinematics, model: IKModel) -> str:
-    """The batch-1 speed table (:func:`torchrc.eval.speed.hybrid_speed`) for a reservoir model.
+    """The batch-1 speed table (``torchrc.eval.speed.hybrid_speed``) for a reservoir model.
 
     Parameters
     ----------

@@ -1,14 +1,14 @@
 """Output folders that never lose the user's files: a locked folder, a manifest of what torchrc
 wrote (with content digests), link-safe atomic writes.
 
-``torchrc reproduce --out DIR`` and ``torchrc sweep --out DIR`` write through :class:`OutputFolder`:
+``torchrc reproduce --out DIR`` and ``torchrc sweep --out DIR`` write through ``OutputFolder``:
 
 * **Lock.** A run holds an exclusive ``flock`` on ``DIR/.torchrc-lock`` for its whole length; a
-  second run into the same folder is refused (:class:`~torchrc.errors.OutputBusyError`), so two
+  second run into the same folder is refused (``OutputBusyError``), so two
   runs never mix their outputs. The kernel drops the lock when the process dies (even SIGKILL).
 * **Manifest.** ``DIR/.torchrc-manifest.json`` lists every file torchrc wrote, each with the SHA-256
   and size of the content it wrote. A file enters the manifest *when it is written* (every
-  :func:`~torchrc.atomic.atomic_path` write below ``DIR`` is reported to the open folder, and the
+  ``atomic_path`` write below ``DIR`` is reported to the open folder, and the
   manifest is rewritten at once), so a run killed with SIGKILL leaves a manifest that still names
   everything it wrote (status ``running``). Files torchrc did not write -- the user's, files saved
   into the folder during a run, files torchrc wrote that the user edited afterwards -- are never in
@@ -21,7 +21,7 @@ wrote (with content digests), link-safe atomic writes.
   this run would replace but that is not such a verified output is refused (``FileExistsError``)
   unless ``overwrite=True`` (``--overwrite``), which replaces it and keeps every other file.
 * **Paths.** Every output path must stay inside ``DIR``: a symbolic link below ``DIR`` (e.g.
-  ``DIR/figures`` -> a user's folder) is refused (:class:`~torchrc.errors.OutputPathError`) before
+  ``DIR/figures`` -> a user's folder) is refused (``OutputPathError``) before
   the run starts (for the planned outputs) and at every write; so is a path whose ``..`` leaves it.
 
 A manifest that is unreadable, too large, too deeply nested or of the wrong shape is a
@@ -60,7 +60,7 @@ _HEX = re.compile(r"[0-9a-f]{64}")
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically (:func:`torchrc.atomic.atomic_write`).
+    """Write ``text`` to ``path`` atomically (``torchrc.atomic.atomic_write``).
 
     Parameters
     ----------
@@ -350,7 +350,7 @@ class OutputFolder:
             self._unlock()
 
     def _record_streams(self) -> None:
-        """Record the streamed outputs (:data:`STREAMS`) this run created, with their digests."""
+        """Record the streamed outputs (``STREAMS``) this run created, with their digests."""
         now = _walk(self.root)[0]
         for rel in sorted(now - self._before - set(self.files)):
             for folder, pattern in STREAMS:

@@ -2,7 +2,7 @@
 
 Rows come from ``torchrc.eval.sweeps`` (one per model, sweep, parameter, offset, seed); the named
 summaries and their statistics (``select``, ``seed_stat``, ``worst``) are those of
-:mod:`torchrc.eval.summaries`.
+``torchrc.eval.summaries``.
 """
 
 from __future__ import annotations
@@ -113,7 +113,7 @@ def main_table(rows: Sequence[dict], model: str) -> str:
     Parameters
     ----------
     rows : iterable of dict
-        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+        Sweep rows (``torchrc.eval.sweeps.evaluate``).
     model : str
         The model's name.
 
@@ -148,7 +148,7 @@ def comparison_table(rows: Sequence[dict], models: Iterable[str], timings: dict)
     Parameters
     ----------
     rows : iterable of dict
-        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+        Sweep rows (``torchrc.eval.sweeps.evaluate``).
     models : iterable of str
         Model names, in table order.
     timings : dict
@@ -175,7 +175,7 @@ def targets_table(rows: Sequence[dict], model: str) -> str:
     Parameters
     ----------
     rows : iterable of dict
-        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+        Sweep rows (``torchrc.eval.sweeps.evaluate``).
     model : str
         The model's name.
 
@@ -201,7 +201,7 @@ def heldout_table(rows: Sequence[dict], models: Iterable[str]) -> str:
     Parameters
     ----------
     rows : iterable of dict
-        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+        Sweep rows (``torchrc.eval.sweeps.evaluate``).
     models : iterable of str
         Model names, in column order.
 
@@ -229,7 +229,7 @@ def paper_checks(rows: Sequence[dict], model: str) -> list[str]:
     Parameters
     ----------
     rows : iterable of dict
-        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+        Sweep rows (``torchrc.eval.sweeps.evaluate``).
     model : str
         The model's name.
 
@@ -268,7 +268,7 @@ def train_table(rows: Sequence[dict], models: Iterable[str], timings: dict) -> s
     Parameters
     ----------
     rows : iterable of dict
-        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+        Sweep rows (``torchrc.eval.sweeps.evaluate``).
     models : iterable of str
         Model names, in table order.
     timings : dict
@@ -301,7 +301,7 @@ def write_report(path: str | os.PathLike, rows: Sequence[dict], models: Sequence
     path : str or os.PathLike
         The report file (``report.md``).
     rows : iterable of dict
-        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+        Sweep rows (``torchrc.eval.sweeps.evaluate``).
     models : sequence of str
         Model names, in report order.
     timings : dict

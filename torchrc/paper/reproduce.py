@@ -14,7 +14,7 @@ output without ``report.md``) reuses each checkpoint whose record matches instea
 again (its sweeps are rerun; its TensorBoard training curves are not kept). A finished folder is
 rerun from scratch.
 
-Threads: the run uses :func:`torchrc.threads.threads_scope` (1 intra-op thread unless ``threads``
+Threads: the run uses ``torchrc.threads.threads_scope`` (1 intra-op thread unless ``threads``
 or ``TORCHRC_THREADS`` says otherwise); the training of each (model, seed) is independent, so
 parallelism belongs across them.
 
@@ -64,7 +64,7 @@ def log_sweeps(writer: Any, rows: Iterable[dict], step_scale: float = 1000.0) ->
     writer : torch.utils.tensorboard.SummaryWriter
         The writer.
     rows : iterable of dict
-        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+        Sweep rows (``torchrc.eval.sweeps.evaluate``).
     step_scale : float, default 1000.0
         The sweep parameter (m) times this is the scalar's step (mm).
     """
@@ -75,7 +75,7 @@ def log_sweeps(writer: Any, rows: Iterable[dict], step_scale: float = 1000.0) ->
 
 
 def _summary_metrics(rows, model) -> dict:
-    """The TensorBoard ``summary/<key>`` hparams metrics (:mod:`torchrc.eval.summaries`)."""
+    """The TensorBoard ``summary/<key>`` hparams metrics (``torchrc.eval.summaries``)."""
     from torchrc.eval.summaries import SPATIAL_20, SPATIAL_LE_15, TESTS, TOOL_15, TOOL_LE_10
 
     return {f"summary/{s.key}": s.stat(rows, model)[0]
@@ -120,10 +120,10 @@ def _claim_hparams(logger, cli) -> None:
 
 def _train_one(job: dict, out: Path) -> dict:
     """One (model, seed) of the reproduction: build from its config, train, save
-    ``<out>/checkpoints/<model>-seed<k>.ckpt``, then run every sweep (:func:`_sweep_one`).
+    ``<out>/checkpoints/<model>-seed<k>.ckpt``, then run every sweep (``_sweep_one``).
 
     Returns {"rows", "seconds", "model"} (``model`` None unless ``job["keep_model"]``). Runs the same
-    here or as a task elsewhere (:mod:`torchrc.distributed.executor`, files written below ``out``).
+    here or as a task elsewhere (``torchrc.distributed.executor``, files written below ``out``).
     """
     from jsonargparse import lazy_instance
     from lightning.pytorch.loggers import TensorBoardLogger
@@ -198,15 +198,15 @@ def reproduce(out: str | os.PathLike = "runs/paper", models: Iterable[str] = DEF
     overwrite : bool, default False
         Accept an output folder that is not a previous torchrc output (module docstring).
     hybrid : bool, default True
-        Add the closed-loop section (:mod:`torchrc.paper.hybrid`: ``refinement.csv``).
+        Add the closed-loop section (``torchrc.paper.hybrid``: ``refinement.csv``).
     robot : str, default "asimo"
         A shipped robot name or robot.yaml (any folder; the robot is its ``name``); data and
         sweeps in its workspace.
     threads : int, optional
-        Intra-op threads (:mod:`torchrc.threads`).
+        Intra-op threads (``torchrc.threads``).
     executor : SerialExecutor or RayExecutor, optional
         Run the (model, seed) trainings and their sweeps as tasks
-        (:func:`torchrc.distributed.make_executor`); ``None``: one after another here. Same rows
+        (``torchrc.distributed.make_executor``); ``None``: one after another here. Same rows
         either way.
 
     Returns

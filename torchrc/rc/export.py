@@ -1,6 +1,6 @@
 """Export a trained echo-state network's single step (TorchScript, torch.export or ONNX).
 
-The exported graph is one step of the general form (:func:`torchrc.reservoir.step.esn_step`)
+The exported graph is one step of the general form (``torchrc.reservoir.step.esn_step``)
 for one network and one state, with dense weights, in the network's dtype::
 
     y, s_next = step(u, s)
@@ -13,7 +13,7 @@ for one network and one state, with dense weights, in the network's dtype::
     x(k+1) = (1 - a) x + a f(g * (W_res z) + b)
     y      = W_out [u_enc, y_O, x(k+1)] + b_out,     s_next = [y, x(k+1)]
 
-Formats as :mod:`torchrc.models.export`: ``torchscript`` (``torch.jit.trace``; what libtorch C++
+Formats as ``torchrc.models.export``: ``torchscript`` (``torch.jit.trace``; what libtorch C++
 loads), ``pt2`` (``torch.export.save``) and ``onnx`` (``torch.onnx.export(dynamo=True)``; needs
 ``onnx`` and ``onnxscript``). A closed loop (generation) feeds ``y`` back as ``u``.
 """
@@ -37,7 +37,7 @@ __all__ = ["ESNStep", "export_esn_step"]
 
 
 class ESNStep(nn.Module):
-    """One step of a single general-form :class:`torchrc.Reservoir` (module docstring)."""
+    """One step of a single general-form ``torchrc.Reservoir`` (module docstring)."""
 
     def __init__(self, net: Reservoir) -> None:
         super().__init__()

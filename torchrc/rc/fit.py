@@ -4,7 +4,7 @@
     readout = torchrc.rc.fit(net, u, y, readout=Ridge(1e-8), washout=500)
     y_hat = torchrc.rc.predict(net, u_test)         # continues the state
 
-:func:`fit` resets the state (the config's ``state_init``), collects the states of the whole
+``fit`` resets the state (the config's ``state_init``), collects the states of the whole
 series in native runs of ``chunk`` steps (the state continues between chunks, so the states are
 those of one run; the chunks only pace the progress bar), drops the first ``washout`` rows once,
 fits the readout on what the outputs read (``net.features``: ``[u_enc, x]`` with
@@ -51,7 +51,7 @@ def collect(net: Reservoir, u: TensorLike, *, reset: bool = False, chunk: int = 
     progress : bool, optional
         Show a tqdm bar (default: for long series only).
     log_dir : str or Path, optional
-        TensorBoard folder (unused here; the signature of :func:`fit`).
+        TensorBoard folder (unused here; the signature of ``fit``).
 
     Returns
     -------
@@ -91,7 +91,7 @@ def fit(net: Reservoir, u: TensorLike, y: TensorLike, readout: Readout | None = 
     washout : int
         Initial steps dropped once (the transient from the reset state), ``0 <= washout < T``.
     reset, chunk, progress, log_dir
-        See :func:`collect`; ``progress=None`` shows a tqdm bar only for long series;
+        See ``collect``; ``progress=None`` shows a tqdm bar only for long series;
         ``log_dir`` writes the training NRMSE and the fit time to TensorBoard.
 
     Returns

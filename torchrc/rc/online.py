@@ -8,11 +8,11 @@
 
 Everything is checked once at construction (a single general-form reservoir with the readout
 of the new state and no output feedback, an online readout: RLS, LMS or BPDC) and every buffer
-is allocated then; :meth:`OnlineTrainer.step` copies ``u``/``d`` into them and makes one native
-call (:func:`torchrc.rc.online_kernel.online_step`: reservoir step + readout update). The
+is allocated then; ``OnlineTrainer.step`` copies ``u``/``d`` into them and makes one native
+call (``torchrc.rc.online_kernel.online_step``: reservoir step + readout update). The
 readout reads what the network's outputs read (``[u_enc, x]`` with ``readout_inputs=True``).
 
-:meth:`OnlineTrainer.run` handles the washout once: the first ``washout`` steps only drive the
+``OnlineTrainer.run`` handles the washout once: the first ``washout`` steps only drive the
 reservoir (one native run), the state after them is kept, and every epoch restarts from it (no
 pass spent on washout per epoch). A tqdm bar shows long runs; ``log_dir`` writes the a-priori
 MSE every ``log_every`` steps to TensorBoard.

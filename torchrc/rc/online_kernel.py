@@ -1,6 +1,6 @@
 """Native (numba) online training of a readout on a running reservoir: one step, or many.
 
-One step of :func:`online_step` (single network, batch 1, no output feedback)::
+One step of ``online_step`` (single network, batch 1, no output feedback)::
 
     z[:R]   = (u - centre) / scale                                  (encoded input)
     y       <- reservoir_update(z)                                  (esn_kernel: leak, activation)
@@ -9,7 +9,7 @@ One step of :func:`online_step` (single network, batch 1, no output feedback)::
 
 ``z (P,)`` = ``[u_enc, y_O, y]`` is the trainer's state (the outputs ``y_O`` stay 0: no
 feedback). Returns 0, or 1 / 2 when ``u`` / ``d`` hold NaN or inf (nothing is changed then).
-:func:`online_run` runs ``T`` such steps and records each a-priori squared error.
+``online_run`` runs ``T`` such steps and records each a-priori squared error.
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def online_step(u, d, centre, scale, row_ptr, col, val, gain, bias, leak, act, n
 @njit
 def online_run(u, d, sq_err, centre, scale, row_ptr, col, val, gain, bias, leak, act, n_in_feat,
                z, xr, yn, w, xa, db, e, rule, lr, eps, forgetting, P, pi, kv):  # fmt: skip
-    """``T`` steps of :func:`online_step` over ``u (T, R)``, ``d (T, O)``; ``sq_err (T,)`` gets
+    """``T`` steps of ``online_step`` over ``u (T, R)``, ``d (T, O)``; ``sq_err (T,)`` gets
     each step's a-priori squared error summed over outputs. Returns ``-1`` when all steps ran,
     else the index of the first step with NaN/inf in ``u`` or ``d`` (steps before it ran)."""
     for t in range(u.shape[0]):

@@ -10,10 +10,10 @@ The file is a plain ``torch.save`` of a dict of tensors, numbers, strings and li
      "state": {"x": (K, B, N) activations, "y_res": (K, B, M) activities} or None}
 
 so ``torch.load(path, weights_only=True)`` reads it without unpickling code. The readout of
-:func:`torchrc.rc.fit` / ``set_readout`` lives in the network's output rows and ``out_bias``, so
+``torchrc.rc.fit`` / ``set_readout`` lives in the network's output rows and ``out_bias``, so
 it is saved with it; the dynamic state (what ``net.x``/``net.y`` hold) is saved when there is
-one, and :func:`load` reinstalls it (a generation continues where it stopped). The write is
-atomic (:func:`torchrc.atomic.atomic_path`).
+one, and ``load`` reinstalls it (a generation continues where it stopped). The write is
+atomic (``torchrc.atomic.atomic_path``).
 """
 
 from __future__ import annotations
@@ -79,12 +79,12 @@ def save(net: Reservoir, path: str | Path) -> Path:
 
 
 def load(path: str | Path, *, device: Device | None = None) -> Reservoir:
-    """The :class:`torchrc.Reservoir` saved by :func:`save` (read with ``weights_only=True``).
+    """The ``torchrc.Reservoir`` saved by ``save`` (read with ``weights_only=True``).
 
     Parameters
     ----------
     path : str or Path
-        A file written by :func:`save`.
+        A file written by ``save``.
     device : torch.device or str, optional
         Move the network there.
 

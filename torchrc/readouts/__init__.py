@@ -5,7 +5,7 @@
     y_hat = readout(states)                                    # (T, O)
     net.set_readout(readout)                                   # then net.generate(...)
 
-One interface (:class:`~torchrc.readouts.base.Readout`): ``fit(states, targets, washout=)``
+One interface (``Readout``): ``fit(states, targets, washout=)``
 offline, ``partial_fit(states, targets)`` online (one or more rows at a time), ``forward``.
 Files: ``base`` (the interface, shape checks), ``ridge`` (closed form, accumulating),
 ``rls`` (recursive least squares with a forgetting factor), ``lms`` (LMS and BPDC's normalised

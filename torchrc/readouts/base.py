@@ -78,7 +78,7 @@ class Readout(nn.Module):
     """Base of every readout: ``weight (O, F)``, ``bias (O,)`` or None, ``forward``.
 
     Parameters are created on the first ``fit``/``partial_fit`` (``F``, ``O`` from the data).
-    Subclasses implement :meth:`fit` and :meth:`partial_fit`.
+    Subclasses implement ``fit`` and ``partial_fit``.
     """
 
     weight: torch.Tensor | None

@@ -9,7 +9,7 @@ For ``W~ (O, F1)`` (``[W | b]``), the row ``x~ (F1,)`` and the target ``d (O,)``
                      P <- (P - k pi^T) / lambda
 
 ``P`` is symmetric, so ``pi = P^T x~`` is computed row by row (contiguous, vectorisable without
-reassociating sums). Compiled by :func:`torchrc.jit.njit` on first use.
+reassociating sums). Compiled by ``torchrc.jit.njit`` on first use.
 """
 
 from __future__ import annotations

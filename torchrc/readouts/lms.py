@@ -6,7 +6,7 @@ For the augmented row ``x~ = [x, 1]`` and the a-priori error ``e = d - W~ x~``::
     BPDC:  W~ <- W~ + eta e x~^T / (||x~||^2 + eps)
 
 BPDC (Steil 2004) on the connections into linear outputs without output->output feedback is
-exactly this normalised rule (see :class:`torchrc.optim.BPDC`, which applies it inside the
+exactly this normalised rule (see ``torchrc.optim.BPDC``, which applies it inside the
 recurrent network, with the feedback term when outputs feed each other); here it adapts a
 readout of collected states, like the other readouts.
 """

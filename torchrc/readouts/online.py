@@ -1,10 +1,10 @@
 """Shared machinery of the online readouts (RLS, LMS, BPDC): one row at a time, no allocation.
 
-:class:`OnlineReadout` keeps the augmented input ``x~ = [x, 1]`` (with a bias) and the error in
+``OnlineReadout`` keeps the augmented input ``x~ = [x, 1]`` (with a bias) and the error in
 preallocated buffers and the weights as one ``(O, F + 1)`` matrix ``W~ = [W | b]``, whose
 ``weight``/``bias`` are views. Every row is one call of the native update
-:func:`torchrc.readouts.kernels.readout_update` on numpy views of these buffers (the rule's code
-and constants come from the subclass: :attr:`rule`, :meth:`constants`).
+``torchrc.readouts.kernels.readout_update`` on numpy views of these buffers (the rule's code
+and constants come from the subclass: ``rule``, ``constants``).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ _NONE1 = np.empty(0)
 class OnlineReadout(Readout):
     """Base of the online readouts (see the module docstring)."""
 
-    #: The rule's code in :func:`~torchrc.readouts.kernels.readout_update` (0 LMS, 1 BPDC, 2 RLS).
+    #: The rule's code in ``readout_update`` (0 LMS, 1 BPDC, 2 RLS).
     rule: int = 0
 
     def __init__(self, bias: bool = True) -> None:
@@ -77,7 +77,7 @@ class OnlineReadout(Readout):
 
     def kernel_args(self) -> tuple:
         """``(w_aug, x~, d, e, rule, lr, eps, forgetting, P, pi, k)`` as numpy views (after
-        :meth:`prepare`): the arguments of :func:`~torchrc.readouts.kernels.readout_update`
+        ``prepare``): the arguments of ``readout_update``
         with ``x~``/``d`` the buffers to fill (``x~``'s last entry is the bias's 1)."""
         x, d, e = self._np
         return (self.w_aug.numpy(), x, d, e, self.rule) + self.constants()
@@ -101,7 +101,7 @@ class OnlineReadout(Readout):
         Returns
         -------
         OnlineReadout
-            ``self``; :attr:`error` holds ``d - y`` of the last row before its update.
+            ``self``; ``error`` holds ``d - y`` of the last row before its update.
         """
         if isinstance(states, torch.Tensor) and states.ndim == 1:
             x = states.detach().to(self.dtype).numpy()

@@ -1,6 +1,6 @@
 """The knobs of a reservoir (echo-state network or the paper's network) and what they draw.
 
-A :class:`ReservoirConfig` holds the reservoir-computing knobs of :class:`torchrc.Reservoir`::
+A ``ReservoirConfig`` holds the reservoir-computing knobs of ``torchrc.Reservoir``::
 
     spectral_radius   rho(W_rr) after construction (None: the raw uniform draw, Table I)
     leak_rate         a in y(k+1) = (1 - a) y(k) + a f(g x(k+1) + b),   0 < a <= 1
@@ -18,12 +18,12 @@ A :class:`ReservoirConfig` holds the reservoir-computing knobs of :class:`torchr
                       y(k)] (the paper's eq. 2, the outputs are neurons of the network)
     state_init        what ``reset_state()`` starts from: "zeros" or "random"
 
-:data:`PAPER` is the paper's network (Table I, logistic units, no leak, output feedback, random
+``PAPER`` is the paper's network (Table I, logistic units, no leak, output feedback, random
 resets); every IK preset passes it explicitly. The echo-state defaults follow the field's usual
 choices (tanh, rho = 0.9, 10 % recurrent connectivity, dense input, readout of the new state with
 a bias, zero initial state). The per-block tables ``sparseness`` / ``init_range`` of
-:mod:`torchrc.reservoir.connectivity` stay the lowest level: a config produces them
-(:meth:`ReservoirConfig.tables`) and explicit per-block overrides win.
+``torchrc.reservoir.connectivity`` stay the lowest level: a config produces them
+(``ReservoirConfig.tables``) and explicit per-block overrides win.
 """
 
 from __future__ import annotations
@@ -95,12 +95,12 @@ class ReservoirConfig:
                 and self.readout == "before" and not self.readout_bias)
 
     def as_dict(self) -> dict:
-        """The knobs as keyword arguments of :class:`~torchrc.reservoir.Reservoir`."""
+        """The knobs as keyword arguments of ``Reservoir``."""
         return asdict(self)
 
     def tables(self) -> tuple[dict, dict]:
         """``(sparseness, init_range)`` per block (keys of
-        :data:`torchrc.reservoir.connectivity.CONNECTIONS`) before explicit overrides."""
+        ``torchrc.reservoir.connectivity.CONNECTIONS``) before explicit overrides."""
         sp, ir = dict(TABLE_I_SPARSENESS), dict(TABLE_I_INIT_RANGE)
         if self.connectivity is not None:
             sp["reservoir_reservoir"] = self.connectivity

@@ -1,9 +1,9 @@
-"""The native route of the general reservoir step (:mod:`torchrc.reservoir.esn_kernel`).
+"""The native route of the general reservoir step (``torchrc.reservoir.esn_kernel``).
 
-:class:`GeneralPlan` holds the CSR of the fixed rows into the reservoir and numpy views of every
-tensor the kernel reads; :class:`GeneralPlanCache` rebuilds it when ``weight``/``mask`` change in
+``GeneralPlan`` holds the CSR of the fixed rows into the reservoir and numpy views of every
+tensor the kernel reads; ``GeneralPlanCache`` rebuilds it when ``weight``/``mask`` change in
 place other than by a readout rule writing only the output rows (version counters), or when a
-tensor is replaced. :func:`native_run` runs ``T`` steps of a state in one kernel call and
+tensor is replaced. ``native_run`` runs ``T`` steps of a state in one kernel call and
 records the same step trace as ``T`` PyTorch steps would leave.
 """
 
@@ -24,7 +24,7 @@ _EMPTY: dict = {}
 
 
 class GeneralPlan:
-    """numpy views of one reservoir for :func:`~torchrc.reservoir.esn_kernel.run_kernel`."""
+    """numpy views of one reservoir for ``run_kernel``."""
 
     def __init__(self, res) -> None:
         ensure_helpers()  # the kernels' math intrinsics, before their first call
@@ -64,7 +64,7 @@ class GeneralPlan:
 
 
 class GeneralPlanCache:
-    """Cache of a reservoir's :class:`GeneralPlan` (never saved or copied)."""
+    """Cache of a reservoir's ``GeneralPlan`` (never saved or copied)."""
 
     __slots__ = ("key", "plan")
 

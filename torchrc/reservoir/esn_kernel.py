@@ -1,8 +1,8 @@
 """Native (numba) runs of the general reservoir step: state collection, closed-loop generation.
 
-The same equations as :func:`torchrc.reservoir.step.esn_step` (the PyTorch reference), for ``K``
+The same equations as ``torchrc.reservoir.step.esn_step`` (the PyTorch reference), for ``K``
 networks x ``B`` states over ``T`` steps in one call, with the fixed rows into the reservoir as
-CSR (:mod:`torchrc.reservoir.sparse`) and the output rows dense::
+CSR (``torchrc.reservoir.sparse``) and the output rows dense::
 
     z      = [u_enc(t), y_O, y]                              u_enc = (u - centre) / scale
     x_i    = sum_p val_p z_col(p)                            (CSR row i)
@@ -11,7 +11,7 @@ CSR (:mod:`torchrc.reservoir.sparse`) and the output rows dense::
     y_O,i  = sum_j w_ij z'_j + b_out,i     z' = z with the new y ("after") or the old ("before")
 
 From step ``closed_from`` on, the raw input of step t is the output of step t - 1 (closed loop:
-``Reservoir.generate``). Compiled by :func:`torchrc.jit.njit` on first use (cached in the private
+``Reservoir.generate``). Compiled by ``torchrc.jit.njit`` on first use (cached in the private
 cache folder), one specialisation per dtype.
 """
 
@@ -42,7 +42,7 @@ def ensure_helpers() -> None:
 @njit
 def activate_(y, act) -> None:
     """``y <- f(y)`` in place: 0 logistic ``1 / (1 + exp(-y))``, 1 ``tanh``, 2 identity; the
-    exponentials / tanh in vector lanes (:mod:`torchrc.reservoir.vecmath`)."""
+    exponentials / tanh in vector lanes (``torchrc.reservoir.vecmath``)."""
     if act == 2:
         return
     M = y.shape[0]

@@ -2,15 +2,15 @@
 
 On CPU in float32/float64 (``Reservoir(native=True)``, the default; the flag plays the role of
 torch.optim's ``foreach``/``fused``) the steps run in the native (numba) kernel of
-:mod:`torchrc.reservoir.native` instead of the PyTorch reference (:mod:`torchrc.reservoir.step`):
-the fixed rows into the reservoir (98 % zeros) as CSR (:mod:`torchrc.reservoir.sparse`), the
+``torchrc.reservoir.native`` instead of the PyTorch reference (``torchrc.reservoir.step``):
+the fixed rows into the reservoir (98 % zeros) as CSR (``torchrc.reservoir.sparse``), the
 adapted rows into the outputs dense, straight from ``weight``. Same equations; results equal the
 PyTorch path to float rounding (``tests/test_batched.py``, float64). The PyTorch path is used off
 CPU, with ``native=False`` or with ``TORCHRC_NATIVE=0``.
-:func:`torchrc.reservoir.fused.fused_epoch` additionally runs whole training cycles (steps + BPDC
+``torchrc.reservoir.fused.fused_epoch`` additionally runs whole training cycles (steps + BPDC
 + IP) in one kernel call. Measurements: ``docs/reservoir-performance.md``.
 
-The kernel's :class:`~torchrc.reservoir.native.Plan` is built lazily (:class:`PlanCache`) and
+The kernel's ``Plan`` is built lazily (``PlanCache``) and
 rebuilt when ``weight`` or ``mask`` is written in place by anything but BPDC (version counters)
 or a tensor is replaced.
 """
@@ -33,13 +33,13 @@ PLAN_TENSORS = frozenset({"weight", "gain", "bias", "mask", "input_centre", "inp
 
 
 class PlanCache:
-    """Cache of one reservoir's native-kernel :class:`~torchrc.reservoir.native.Plan` (never
+    """Cache of one reservoir's native-kernel ``Plan`` (never
     saved or copied).
 
     ``weight`` and ``mask`` are the tensors the plan was built from; ``key`` is
     ``(weight version, mask version, weight.requires_grad, native)`` at that time. BPDC's own
     in-place updates touch only rows ``:O`` of ``weight`` and move ``key`` along
-    (:meth:`outputs_updated`); any other in-place write to ``weight`` or ``mask`` changes a
+    (``outputs_updated``); any other in-place write to ``weight`` or ``mask`` changes a
     version, so the plan (with its CSR of the fixed rows) is rebuilt. Replacing a tensor
     (``.to()``, ``load_state_dict``, attribute assignment) drops the cache (the module makes a new
     one).

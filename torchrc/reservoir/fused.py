@@ -1,9 +1,9 @@
 """Fused training epochs: every cycle of steps + BPDC + IP in one call of the compiled kernel.
 
-When the reservoir has a compiled kernel (:meth:`Reservoir.fused_plan`, CPU, float32/64), the
-learners are plain :class:`~torchrc.optim.BPDC` / :class:`~torchrc.optim.IntrinsicPlasticity` of
+When the reservoir has a compiled kernel (``Reservoir.fused_plan``, CPU, float32/64), the
+learners are plain ``BPDC`` / ``IntrinsicPlasticity`` of
 this reservoir without step hooks and the schedulers are ``ExponentialLR`` on them,
-:func:`torchrc.reservoir.online.run_epoch` runs every cycle as one kernel call (``T`` steps, each
+``torchrc.reservoir.online.run_epoch`` runs every cycle as one kernel call (``T`` steps, each
 followed by BPDC then IP) instead of ``T`` x ~20 PyTorch ops. The learning rate of each step is
 the one the schedulers would have produced (``lr_{n+1} = lr_n * gamma``, the same float products),
 and afterwards the optimizers' step counts, ``param_groups`` lrs and the schedulers'
@@ -76,9 +76,9 @@ def _lr_sequence(opt, scheds: dict, T: int):
 
 
 def fused_epoch(reservoir, u, d, bpdc, ip, fused, learn_cycles, washout_cycles, generator):
-    """:func:`torchrc.reservoir.online.run_epoch` with every cycle in one kernel call.
+    """``torchrc.reservoir.online.run_epoch`` with every cycle in one kernel call.
 
-    u (T, R) raw, d (T, O); ``fused`` from :func:`fused_setup`. Returns rms (C, K). Raises
+    u (T, R) raw, d (T, O); ``fused`` from ``fused_setup``. Returns rms (C, K). Raises
     FloatingPointError (naming the cycle and its steps) when a cycle leaves the adapted weights
     or the output error non-finite; the network then holds the non-finite values.
     """

@@ -4,21 +4,21 @@ Why: at Table I size the arithmetic of one step is small (~9.4k multiply-adds pe
 eq. 2, plus ~8k each for the dense BPDC row update and the output dot products), while every
 PyTorch op costs a few microseconds of dispatch on a CPU; a training step in eager PyTorch is ~20
 ops, so Python/dispatch overhead, not arithmetic, dominates (see ``scripts/bench.py``). The
-kernels (:mod:`torchrc.reservoir.paper_kernel`, compiled by numba on first use and cached in
-torchrc's private cache folder, :mod:`torchrc.jit`) are:
+kernels (``torchrc.reservoir.paper_kernel``, compiled by numba on first use and cached in
+torchrc's private cache folder, ``torchrc.jit``) are:
 
-* :meth:`Plan.step`: one step of eqs. (2)-(4) for ``K`` networks x ``B`` states (inference,
-  :meth:`Reservoir.step`, ``forward``, ``predict``);
-* :meth:`Plan.cycle`: ``T`` consecutive training steps of ``K`` networks (batch 1), each followed
-  by BPDC on the output rows and IP on gain/bias -- what :func:`torchrc.reservoir.online.run_epoch`
+* ``Plan.step``: one step of eqs. (2)-(4) for ``K`` networks x ``B`` states (inference,
+  ``Reservoir.step``, ``forward``, ``predict``);
+* ``Plan.cycle``: ``T`` consecutive training steps of ``K`` networks (batch 1), each followed
+  by BPDC on the output rows and IP on gain/bias -- what ``torchrc.reservoir.online.run_epoch``
   runs per cycle; learning rates come in as one value per step (the ``ExponentialLR``
   sequence). Without targets and learning rates it runs a batch-1 sequence.
 
-Layout per network ``k`` (``P = R + O + M``; see :mod:`torchrc.reservoir.sparse`): rows into the
+Layout per network ``k`` (``P = R + O + M``; see ``torchrc.reservoir.sparse``): rows into the
 outputs dense, read and updated in place in ``Reservoir.weight[k, :O]``; rows into the reservoir
-as CSR (:class:`torchrc.reservoir.sparse.FixedRows`), fixed; ``z = [u_enc, x_out, y_res]``.
+as CSR (``torchrc.reservoir.sparse.FixedRows``), fixed; ``z = [u_enc, x_out, y_res]``.
 
-Equations (the same as :mod:`torchrc.reservoir.step` and :mod:`torchrc.optim`; float or double, as
+Equations (the same as ``torchrc.reservoir.step`` and ``torchrc.optim``; float or double, as
 the module's dtype)::
 
     out_i  = sum_j w_ij z_j                  i < O    (dense row)       eq. (2), outputs
@@ -31,7 +31,7 @@ the module's dtype)::
            b <- clip(b + eta_i q)
 
 The floating-point order is the one of the compiled C kernel this replaced (so training runs give
-the numbers they gave, :mod:`torchrc.reservoir.paper_kernel`). Results equal the PyTorch path to
+the numbers they gave, ``torchrc.reservoir.paper_kernel``). Results equal the PyTorch path to
 float rounding (``tests/test_batched.py``, float64). ``TORCHRC_NATIVE=0`` disables the kernel
 (PyTorch path everywhere).
 """
@@ -86,7 +86,7 @@ def _run(fn, args, K: int, threads: int) -> None:
 
 
 class Result:
-    """One :meth:`Plan.step`: the buffer ``arr (K, B, P + 2M) = [z | x_res | y_res]``, the new
+    """One ``Plan.step``: the buffer ``arr (K, B, P + 2M) = [z | x_res | y_res]``, the new
     outputs ``out_np (K, B, O)`` and, for a step with targets, the errors ``err_np (K, B, O)``
     (``out - d``; else None), all numpy.
 
@@ -142,17 +142,17 @@ class Result:
 
 
 class Plan:
-    """numpy views of one :class:`~torchrc.reservoir.Reservoir` for the kernel (built by the
+    """numpy views of one ``Reservoir`` for the kernel (built by the
     module); holds references to every tensor it reads, so they stay alive. All tensors must be
     CPU, contiguous and of one dtype.
 
     Parameters
     ----------
-    lib : the kernel module from :func:`load`
-    weight : (K, N, P); rows ``:O`` are read and, by :meth:`cycle`, updated in place
+    lib : the kernel module from ``load``
+    weight : (K, N, P); rows ``:O`` are read and, by ``cycle``, updated in place
     m_out : (K, O, P) 0/1 float mask;  pm : (K, P) 0/1 float (units wired to an output)
-    rows : :class:`torchrc.reservoir.sparse.FixedRows` of ``weight[:, O:]``
-    gain, bias : (K, M), updated in place by :meth:`cycle`
+    rows : ``torchrc.reservoir.sparse.FixedRows`` of ``weight[:, O:]``
+    gain, bias : (K, M), updated in place by ``cycle``
     centre, scale : (R,) input encoding
     """
 
@@ -178,7 +178,7 @@ class Plan:
 
         u (B, R) shared or (K, B, R) tensor; encoded unless ``encode``; ``check``: refuse
         NaN/inf inputs. x_out (K, B, O) tensor: the state; y_res: a (K, B, M) tensor, or the
-        :class:`Result` of the previous step (its outputs and activities are then the state,
+        ``Result`` of the previous step (its outputs and activities are then the state,
         ``x_out`` is not read); target: (B, O) or (K, B, O) tensor, or None. Returns
         ``(out (K, B, O), Result)``, or ``(None, None)`` if ``check`` found NaN/inf in u
         (nothing written); ValueError for NaN/inf in the target.
@@ -193,7 +193,7 @@ class Plan:
 
     def step_np(self, uu: np.ndarray, encode: bool, check: bool, x_out, y_res, d, threads: int
                 ) -> tuple[int, Result | None]:  # fmt: skip
-        """:meth:`step` on numpy inputs: uu (B, R) or (K, B, R), d (B, O), (K, B, O) or None.
+        """``step`` on numpy inputs: uu (B, R) or (K, B, R), d (B, O), (K, B, O) or None.
         Returns ``(0, Result)``, or ``(1, None)`` / ``(2, None)`` when ``check`` found NaN/inf
         in uu / d is not finite (nothing written)."""
         if isinstance(y_res, Result):  # read the state straight from the previous step's arrays

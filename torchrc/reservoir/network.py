@@ -2,32 +2,32 @@
 
 The first ``O`` neurons are the linear outputs (``x(k) = (q_hat(k), x_{O+1}(k), ..., x_N(k))``,
 eq. 5; ``q_hat`` feeds back into the reservoir), the others Fermi neurons with gain ``a`` and bias
-``b`` (eq. 4, adapted by :class:`torchrc.optim.IntrinsicPlasticity`). Connections *into* the
-outputs are adapted by :class:`torchrc.optim.BPDC`; all others are random and fixed. Equations:
-:mod:`torchrc.reservoir.step`; connectivity (Table I): :mod:`torchrc.reservoir.connectivity`;
-compiled fast path: :mod:`torchrc.reservoir.fast`.
+``b`` (eq. 4, adapted by ``torchrc.optim.IntrinsicPlasticity``). Connections *into* the
+outputs are adapted by ``torchrc.optim.BPDC``; all others are random and fixed. Equations:
+``torchrc.reservoir.step``; connectivity (Table I): ``torchrc.reservoir.connectivity``;
+compiled fast path: ``torchrc.reservoir.fast``.
 
 Weight layout: one parameter ``weight = [W_in | W_net]`` ``(K, N, P)`` acts on the presynaptic
 vector ``z(k) = [u_enc(k), y(k)]`` (``P = R + N``: inputs, the ``O`` outputs, the ``M = N - O``
 reservoir neurons), so eq. (2) is ``x(k+1) = weight @ z(k)``. Views: ``w_out = weight[:, :O]``
 (into the outputs, what BPDC adapts), ``w_res = weight[:, O:]`` (fixed), ``W_in``, ``W_net``. The
 bool buffer ``mask`` marks present connections; absent ones are exactly zero. The input encoding
-``u_enc = (u - input_centre) / input_scale`` (:meth:`Reservoir.set_input_encoding`, identity by
+``u_enc = (u - input_centre) / input_scale`` (``Reservoir.set_input_encoding``, identity by
 default) is applied to every input.
 
 Several networks at once: ``Reservoir(seeds=[0, 1, 2])`` holds ``K = 3`` independent networks
 (leading dimension ``K`` everywhere, state ``(K, B, N)``, one batched computation). Network ``k``
 is bitwise the network ``Reservoir(seed=seeds[k])`` would build and (up to float rounding of the
-batched products) trains and predicts like it; :meth:`Reservoir.select` extracts it. A stacked
+batched products) trains and predicts like it; ``Reservoir.select`` extracts it. A stacked
 module returns signals with the ``K`` dimension, a single one (``seed=``) without it.
 
-Engine surface (what :mod:`torchrc.reservoir.online`, :mod:`torchrc.reservoir.fused`,
-:mod:`torchrc.reservoir.runs` and :mod:`torchrc.optim` use): :meth:`Reservoir.advance` (the
-unvalidated hot-path step), :meth:`Reservoir.run` (a sequence of them), :attr:`Reservoir.last_step`
-(the :class:`StepTrace` BPDC and IP read), :attr:`Reservoir.state`, :meth:`Reservoir.save_state` /
-:meth:`Reservoir.restore_state`, :meth:`Reservoir.fused_plan` and :meth:`Reservoir.outputs_updated`.
+Engine surface (what ``torchrc.reservoir.online``, ``torchrc.reservoir.fused``,
+``torchrc.reservoir.runs`` and ``torchrc.optim`` use): ``Reservoir.advance`` (the
+unvalidated hot-path step), ``Reservoir.run`` (a sequence of them), ``Reservoir.last_step``
+(the ``StepTrace`` BPDC and IP read), ``Reservoir.state``, ``Reservoir.save_state`` /
+``Reservoir.restore_state``, ``Reservoir.fused_plan`` and ``Reservoir.outputs_updated``.
 The validated user-facing runs (``step``, ``forward``, ``predict_sequence``, ``predict``) come
-from :class:`torchrc.reservoir.runs.ReservoirRuns`.
+from ``torchrc.reservoir.runs.ReservoirRuns``.
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
     """Reservoir network with linear output neurons: an echo-state network, or the paper's network.
 
     By default an echo-state network (tanh units, spectral radius 0.9, readout of the new state
-    with a bias, zero initial state; knobs in :mod:`torchrc.reservoir.config`). The paper's
+    with a bias, zero initial state; knobs in ``torchrc.reservoir.config``). The paper's
     network (eqs. 2-5, Table I) is ``Reservoir.paper(...)`` = ``Reservoir(..., **PAPER)``.
 
     Parameters
@@ -85,30 +85,30 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
     spectral_radius, leak_rate, input_scaling, bias, activation, connectivity,
     input_connectivity, feedback, feedback_scaling, readout_bias, readout, state_init,
     readout_inputs
-        The reservoir-computing knobs (:class:`~torchrc.reservoir.config.ReservoirConfig`).
+        The reservoir-computing knobs (``ReservoirConfig``).
         ``spectral_radius`` rescales the recurrent block at construction (its effective value:
-        :meth:`effective_spectral_radius`); ``bias`` draws the initial neuron biases uniform in
+        ``effective_spectral_radius``); ``bias`` draws the initial neuron biases uniform in
         ``[-bias, bias]``.
     sparseness, init_range : mapping, optional
         Per-block overrides of the tables the knobs produce (fraction present, in [0, 1];
-        half-width of the uniform init); keys in :data:`CONNECTIONS`.
+        half-width of the uniform init); keys in ``CONNECTIONS``.
     seed : int or torch.Generator
         Seed of a single network. Weights are drawn from this generator; it then keeps drawing the
-        random states of :meth:`reset_state`. Same seed -> identical network.
+        random states of ``reset_state``. Same seed -> identical network.
     seeds : sequence of int or torch.Generator, optional
         Build a *stacked* module of ``K = len(seeds)`` independent networks instead; overrides
         ``seed``.
     state_range : float
-        :meth:`reset_state` draws every activation ``x_i`` i.i.d. uniform in
+        ``reset_state`` draws every activation ``x_i`` i.i.d. uniform in
         ``[-state_range, state_range]`` (default 0.1).
     settle_steps : int
-        Steps on the first sample before :meth:`predict_sequence` records outputs (default 30).
+        Steps on the first sample before ``predict_sequence`` records outputs (default 30).
     predict_seed : int
-        Seed of the (fixed) random start state of :meth:`predict_sequence` (deterministic).
+        Seed of the (fixed) random start state of ``predict_sequence`` (deterministic).
     dtype, device
         Of parameters and buffers (default: torch's default dtype, CPU). ``.to()`` works as usual.
     native : bool
-        Use the compiled kernel (:mod:`torchrc.reservoir.fast`) for steps on CPU in
+        Use the compiled kernel (``torchrc.reservoir.fast``) for steps on CPU in
         float32/float64 (default True; falls back to PyTorch ops when it is unavailable). Same
         results to float rounding.
 
@@ -358,7 +358,7 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
     # ------------------------------------------------------------------ state
     @property
     def state(self) -> ReservoirState:
-        """The dynamic state (:class:`ReservoirState`; not saved in the state_dict)."""
+        """The dynamic state (``ReservoirState``; not saved in the state_dict)."""
         return self._st
 
     @property
@@ -375,7 +375,7 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
 
     @property
     def last_step(self) -> StepTrace | None:
-        """The :class:`StepTrace` of the most recent step (what BPDC and IP read)."""
+        """The ``StepTrace`` of the most recent step (what BPDC and IP read)."""
         return self._st.trace
 
     @property
@@ -627,7 +627,7 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
                           record_states)
 
     def _general_step(self, u_enc, target, encode: bool, check: bool) -> torch.Tensor:
-        """:meth:`advance` in the general (echo-state) form: native kernel or PyTorch ops."""
+        """``advance`` in the general (echo-state) form: native kernel or PyTorch ops."""
         st = self._st
         if check and not torch.isfinite(u_enc).all():
             raise ValueError("u contains NaN or inf")

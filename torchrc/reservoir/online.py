@@ -8,15 +8,15 @@ their start to their end value over all learning steps of the whole training (Ta
 ``lr(n) = start * (end / start) ** (n / (S - 1))`` for learning step ``n = 0 .. S-1``, implemented
 with ``torch.optim.lr_scheduler.ExponentialLR`` stepped after every learning step.
 
-:func:`train_online` runs the whole thing; :func:`make_learners` + :func:`run_epoch` let a caller
+``train_online`` runs the whole thing; ``make_learners`` + ``run_epoch`` let a caller
 (e.g. a LightningModule) run one epoch at a time while keeping optimizers and schedulers itself.
 
 Fused epochs: with the compiled kernel, plain BPDC/IP learners and ``ExponentialLR`` schedules,
-:func:`run_epoch` runs each cycle in one kernel call (:mod:`torchrc.reservoir.fused`); results equal
+``run_epoch`` runs each cycle in one kernel call (``torchrc.reservoir.fused``); results equal
 the per-step loop to float rounding. Anything else takes the per-step loop.
 
 Several networks (``Reservoir(seeds=[...])``) train in the same calls, independently: per-network
-``lr_scale``, ``eps`` and ``mu`` (see :func:`make_learners`) make it a hyper-parameter grid.
+``lr_scale``, ``eps`` and ``mu`` (see ``make_learners``) make it a hyper-parameter grid.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ IP_LR = (0.025, 0.0001)
 
 @dataclass
 class TrainingCurve:
-    """Training curve returned by :func:`train_online`.
+    """Training curve returned by ``train_online``.
 
     Attributes
     ----------

@@ -1,7 +1,7 @@
 """The paper network's native kernel in numba: one step, or a whole training cycle (BPDC + IP).
 
-The same equations as :mod:`torchrc.reservoir.step` and :mod:`torchrc.optim` (see
-:mod:`torchrc.reservoir.native` for the layout), with the floating-point operations in the order
+The same equations as ``torchrc.reservoir.step`` and ``torchrc.optim`` (see
+``torchrc.reservoir.native`` for the layout), with the floating-point operations in the order
 of the C kernel this replaces, so that every training run gives the numbers it gave:
 
 * every ``a * b + c`` is one fused multiply-add (``fma``, single rounding);
@@ -12,7 +12,7 @@ of the C kernel this replaces, so that every training run gives the numbers it g
 * a batch of ``B >= 64 / itemsize`` states takes the tiled route: each dense row is one
   sequential ``fma`` chain over the present (nonzero) weights.
 
-Compiled by :func:`torchrc.jit.njit` on first use (private cache), one specialisation per dtype.
+Compiled by ``torchrc.jit.njit`` on first use (private cache), one specialisation per dtype.
 """
 
 from __future__ import annotations
@@ -168,7 +168,7 @@ def step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, chec
 
 def _steps_py(w, row_ptr, col, val, gain, bias, centre, scale, u, encode, x_out, y_src, y_off,
               out, buf, lanes, k0, k1):  # fmt: skip
-    """The per-state route (B < VL) of :func:`step_kernel`."""
+    """The per-state route (B < VL) of ``step_kernel``."""
     K, B, O = x_out.shape
     M = gain.shape[1]
     R = u.shape[2]
@@ -342,9 +342,9 @@ def _ip_units_py(gain, bias, k, x, y, eta, h, c, inv_mu, amin, amax, bmax):
 
 @njit(nogil=True)
 def bpdc_kernel(w, m_out, pm, buf, P, err, e_prev, use_prev, R, lr, eps, scale, lanes_like):
-    """One BPDC update (:func:`torchrc.optim.bpdc.bpdc_update_`, the mean over the B states)
+    """One BPDC update (``torchrc.optim.bpdc.bpdc_update_``, the mean over the B states)
     of the output rows of every network from a kernel step: z = buf[k, b, :P] (the step's
-    :class:`~torchrc.reservoir.native.Result`), err, e_prev (K, B, O); eps, scale (K,) float64.
+    ``Result``), err, e_prev (K, B, O); eps, scale (K,) float64.
     Returns ``(finite, sq)``: whether the updated rows are finite, and the sum of the squared
     errors ``sum(err**2)`` (float64, in index order; the loss is ``sq / err.size``)."""
     K, B, O = err.shape
@@ -374,7 +374,7 @@ def bpdc_kernel(w, m_out, pm, buf, P, err, e_prev, use_prev, R, lr, eps, scale, 
 
 @njit(nogil=True)
 def ip_kernel(gain, bias, buf, P, lr, hyper, a_min, a_max, b_max):
-    """One IP update (:func:`torchrc.optim.ip.ip_update_`) of every network from a kernel step:
+    """One IP update (``torchrc.optim.ip.ip_update_``) of every network from a kernel step:
     x = buf[k, :, P:P+M], y = buf[k, :, P+M:]; hyper (K, 4) float64 [lr scale, h, c, 1/mu].
     Returns whether gain and bias are finite."""
     K, M = gain.shape
@@ -400,7 +400,7 @@ def cycle_kernel(w, m_out, pm, row_ptr, col, val, gain, bias, u, d, has_d, x_out
                  e_prev, has_prev, lr_b, use_b, lr_i, use_i, hyper, a_min, a_max, b_max,
                  feedback, sq, z_last, outs, has_outs, lanes_like, k0, k1):  # fmt: skip
     """T training steps of networks k0..k1-1 (``rc_cycle``), state updated in place; see
-    :mod:`torchrc.reservoir.native` for the arguments and equations."""
+    ``torchrc.reservoir.native`` for the arguments and equations."""
     lanes = np.zeros_like(lanes_like)
     T, R = u.shape
     K, O = x_out.shape

@@ -1,9 +1,9 @@
 """The validated public runs of a reservoir: ``step``, ``forward``, ``predict_sequence``, ``predict``.
 
-:class:`ReservoirRuns` is a mixin of :class:`torchrc.reservoir.Reservoir` written only against its
+``ReservoirRuns`` is a mixin of ``torchrc.reservoir.Reservoir`` written only against its
 public engine surface (``advance``, ``run``, ``reset_state``, ``save_state``/``restore_state``,
 ``batch_size``, ``encode``): it checks and reshapes the user's signals
-(:mod:`torchrc.reservoir.signals`) and runs the fixed-start protocol of the IK models.
+(``torchrc.reservoir.signals``) and runs the fixed-start protocol of the IK models.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ __all__ = ["ReservoirRuns"]
 
 
 class ReservoirRuns:
-    """Public, validated runs of a :class:`~torchrc.reservoir.Reservoir` (see module docstring)."""
+    """Public, validated runs of a ``Reservoir`` (see module docstring)."""
 
     def _signal(self, v, name: str, width: int, max_ndim: int, finite: bool = True):
         return signals.as_signal(v, name, width, max_ndim, self.weight, finite)
@@ -42,13 +42,13 @@ class ReservoirRuns:
             Raw input ``u(k)`` (encoded internally); ``(R,)`` and ``(B, R)`` go to all networks.
         target : like the output, optional
             Desired output ``d(k+1)``. When given, the module records ``e(k+1) = q_hat(k+1) - d``
-            in :attr:`last_step`, which :class:`torchrc.optim.BPDC` reads. This is how the target
+            in ``last_step``, which ``torchrc.optim.BPDC`` reads. This is how the target
             reaches the optimizer.
 
         Returns
         -------
         q_hat : (O,), (B, O) or, stacked, (K, O) / (K, B, O)
-            Output activations ``x_1..O(k+1)``. Starts from a random state (:meth:`reset_state`)
+            Output activations ``x_1..O(k+1)``. Starts from a random state (``reset_state``)
             if none exists.
         """
         out = self._step_lane(u, target)
@@ -69,7 +69,7 @@ class ReservoirRuns:
         return signals.public_shape(out, u.ndim == 1, stacked)
 
     def _step_lane(self, u, target):
-        """:meth:`step` of one unbatched sample straight in the kernel (same result), or None
+        """``step`` of one unbatched sample straight in the kernel (same result), or None
         when it does not apply: u (R,) and target (O,) or None, CPU tensors of the module's
         dtype without grad, an existing batch-1 state, the paper form with a kernel plan."""
         if type(u) is not torch.Tensor or u.ndim != 1 or u.requires_grad or not u.is_cpu:
@@ -95,7 +95,7 @@ class ReservoirRuns:
         """Give the last step its desired output after the fact: ``e(k+1) = q_hat(k+1) - d``.
 
         For feedback-error learning the teacher ``d(k+1)`` is known only after the network has
-        answered (e.g. the refined posture of :class:`torchrc.HybridIK`): ``step(u)``, compute
+        answered (e.g. the refined posture of ``torchrc.HybridIK``): ``step(u)``, compute
         ``d``, ``record_target(d)``, then ``BPDC.step()`` — the same update as
         ``step(u, target=d)``. ``target`` is shaped like that step's output. ``RuntimeError``
         without a step, ``ValueError`` if the last step already has a target or for a bad shape.
@@ -130,7 +130,7 @@ class ReservoirRuns:
         -------
         q_hat : (T, O), (T, B, O) or, stacked, (T, K, O) / (T, K, B, O)
             Output activations after each step. The state continues from where it was (a random
-            reset if there is none); call :meth:`reset_state` to start afresh.
+            reset if there is none); call ``reset_state`` to start afresh.
         """
         u_seq = self._signal(u_seq, "u_seq", self.n_inputs, 4)
         if u_seq.ndim < 2:
@@ -156,14 +156,14 @@ class ReservoirRuns:
         u : (T, R), (T, B, R) or, stacked, (T, K, B, R)
             Raw inputs (B sequences at once; ``(T, R)``/``(T, B, R)`` go to all networks).
         reset : bool
-            Start from :meth:`reset_state` (the config's ``state_init``) instead of the current
+            Start from ``reset_state`` (the config's ``state_init``) instead of the current
             state (the default continues: a test sequence run after the training one).
 
         Returns
         -------
         states : (T, M), (T, B, M) or, stacked, (T, K, M) / (T, K, B, M)
             The reservoir activities ``y(k+1)`` after each input ``u(k)``; what
-            :mod:`torchrc.readouts` fit on. The outputs of the steps are in :attr:`last_step`.
+            ``torchrc.readouts`` fit on. The outputs of the steps are in ``last_step``.
         """
         u = self._signal(u, "u", self.n_inputs, 4)
         if u.ndim < 2:
@@ -191,7 +191,7 @@ class ReservoirRuns:
     def generate(self, n: int, *, warmup=None) -> torch.Tensor:
         """Free-running (closed-loop) generation: each output becomes the next input.
 
-        Needs ``n_inputs == n_outputs`` and a trained readout (:meth:`set_readout` or an online
+        Needs ``n_inputs == n_outputs`` and a trained readout (``set_readout`` or an online
         rule). ``warmup`` (T_w, R): raw inputs driven first (teacher forcing; the state continues
         from the current one, zeros if none); the output of the last warm-up step (the
         prediction of the sample after the warm-up) is the first generated value and the input
@@ -242,12 +242,12 @@ class ReservoirRuns:
 
     @torch.no_grad()
     def set_readout(self, readout) -> None:
-        """Install a fitted readout (:mod:`torchrc.readouts`) as the network's output rows.
+        """Install a fitted readout (``torchrc.readouts``) as the network's output rows.
 
         ``readout.weight`` (O, M) (reservoir states) or, with ``readout_inputs=True``, (O, R + M)
-        (the encoded input first, then the states: what :meth:`features` builds) goes to the
-        connections into the outputs, its bias to ``out_bias``; afterwards :meth:`step`,
-        :meth:`forward` and :meth:`generate` produce the readout's outputs (the state needs the
+        (the encoded input first, then the states: what ``features`` builds) goes to the
+        connections into the outputs, its bias to ``out_bias``; afterwards ``step``,
+        ``forward`` and ``generate`` produce the readout's outputs (the state needs the
         general form's readout of the new state).
         """
         W = torch.as_tensor(readout.weight)
@@ -277,7 +277,7 @@ class ReservoirRuns:
 
     def features(self, u, states) -> torch.Tensor:
         """What the outputs read: ``[u_enc, states]`` with ``readout_inputs=True``, else
-        ``states``. u (T, ..., R) raw inputs, states (T, ..., M) from :meth:`run` -> (T, ..., F)."""
+        ``states``. u (T, ..., R) raw inputs, states (T, ..., M) from ``run`` -> (T, ..., F)."""
         if not self.config.readout_inputs:
             return states
         u = self._signal(u, "u", self.n_inputs, states.ndim)
@@ -286,7 +286,7 @@ class ReservoirRuns:
 
     # ------------------------------------------------------------------ fixed-start runs
     def _predict_start(self) -> torch.Tensor:
-        """The fixed random start (K, 1, N) of :meth:`predict_sequence`: the draw of fresh
+        """The fixed random start (K, 1, N) of ``predict_sequence``: the draw of fresh
         generators seeded with ``predict_seed`` (made once, then replayed: the same numbers)."""
         key = (self.predict_seed, self.state_range, self.n_networks, self.n_neurons, self.dtype,
                self.device)
@@ -304,7 +304,7 @@ class ReservoirRuns:
     def predict_sequence(self, u) -> torch.Tensor:
         """Deterministic closed-loop run of a raw input sequence ``u`` (T, R) -> (T, O).
 
-        The protocol of :func:`torchrc.models.run_recurrent`: reset to the fixed random state of
+        The protocol of ``torchrc.models.run_recurrent``: reset to the fixed random state of
         ``predict_seed``, settle ``settle_steps`` steps on ``u[0]``, then one step per sample (the
         settling and the sequence each in one kernel call on CPU). The running state is saved and
         restored, so this never disturbs training. Stacked: (K, T, O), row k is network k.
@@ -333,11 +333,11 @@ class ReservoirRuns:
 
     @torch.no_grad()
     def predict(self, targets, offsets) -> torch.Tensor:
-        """The IK model protocol of :mod:`torchrc.models`: joint angles for a target sequence.
+        """The IK model protocol of ``torchrc.models``: joint angles for a target sequence.
 
         targets (T, 2, 3), offsets (T, 2, 3) or (2, 3) -> q_hat (T, O) (stacked: (K, T, O)), in the
         module's dtype. The input ``u = [o_left, o_right, e_left, e_right]`` is built by
-        :func:`torchrc.data.inputs.as_inputs`; the run is :meth:`predict_sequence`.
+        ``torchrc.data.inputs.as_inputs``; the run is ``predict_sequence``.
         """
         u = as_inputs(targets, offsets, dtype=self.dtype, device=self.device)
         if u.shape[-1] != self.n_inputs:

@@ -12,8 +12,8 @@ never change during training, so they are stored once as CSR (compressed sparse 
 
 with ``z = [u_enc, y]`` the presynaptic vector ``(P,)``. ``col`` indexes *within* one network's
 ``z`` (``0 <= col < P``), so the K networks of a stacked module are one CSR of ``K * M`` rows whose
-row ``r`` reads network ``r // M``. This is what :mod:`torchrc.reservoir.native` consumes;
-:func:`block_diagonal` builds the equivalent torch sparse CSR matrix ``(K*M, K*P)`` for a torch
+row ``r`` reads network ``r // M``. This is what ``torchrc.reservoir.native`` consumes;
+``block_diagonal`` builds the equivalent torch sparse CSR matrix ``(K*M, K*P)`` for a torch
 ``mv``/``mm``. Why CSR (and not ELL or dense), with measurements: ``docs/reservoir-performance.md``.
 """
 
@@ -102,7 +102,7 @@ def block_diagonal(rows: FixedRows) -> torch.Tensor:
     Parameters
     ----------
     rows : FixedRows
-        From :func:`fixed_rows`.
+        From ``fixed_rows``.
 
     Returns
     -------

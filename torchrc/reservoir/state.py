@@ -15,7 +15,7 @@ __all__ = ["ReservoirState", "StepTrace", "row_major"]
 
 
 class ReservoirState:
-    """Mutable dynamic state of a :class:`~torchrc.reservoir.Reservoir` (not in its state_dict).
+    """Mutable dynamic state of a ``Reservoir`` (not in its state_dict).
 
     Attributes
     ----------
@@ -94,7 +94,7 @@ class ReservoirState:
         Returns
         -------
         Result, torch.Tensor or None
-            The kernel's :class:`~torchrc.reservoir.native.Result` holding it (its tensor is
+            The kernel's ``Result`` holding it (its tensor is
             made only if somebody reads ``err_prev``), a (K, B, O) tensor, or None.
         """
         r = self.result
@@ -130,8 +130,8 @@ class ReservoirState:
 
 
 class StepTrace:
-    """What one step of :class:`~torchrc.reservoir.Reservoir` recorded for the non-gradient
-    optimizers (:attr:`Reservoir.last_step <torchrc.reservoir.Reservoir.last_step>`).
+    """What one step of ``Reservoir`` recorded for the non-gradient
+    optimizers (``Reservoir.last_step``).
 
     All tensors have a leading network dimension ``K`` and batch dimension ``B``.
 
@@ -229,7 +229,7 @@ class StepTrace:
 
     @property
     def result(self) -> Any:
-        """The native kernel's :class:`~torchrc.reservoir.native.Result` of this step, or None
+        """The native kernel's ``Result`` of this step, or None
         (a PyTorch step): the learning rules' native route reads it directly."""
         return self._result
 

@@ -6,7 +6,7 @@
   in place, ``n = 8`` float32 / 4 float64 lanes (``wide``) or half that, through glibc's vector
   math library (libmvec, AVX2 variants) when the CPU has AVX2, else lane by lane in libm.
 
-Made on first use by :func:`intrinsics` (numba is imported then); the same code generation for
+Made on first use by ``intrinsics`` (numba is imported then); the same code generation for
 every kernel that uses them, so results do not depend on which kernel computed them.
 """
 

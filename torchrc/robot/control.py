@@ -110,11 +110,11 @@ class WholeBodyController:
         (clamped into the limits; unknown joints 0).
     backend : {"torch", "native", "auto"}, default "torch"
         ``"torch"``: the reference (the ground truth of the paper runs); ``"native"``: the same
-        step compiled by numba (:mod:`torchrc.robot.native_step`) for CPU tensors without
+        step compiled by numba (``torchrc.robot.native_step``) for CPU tensors without
         gradients (``"numpy"`` is its former name); ``"auto"``: native for CPU batches of at most
         ``FAST_BATCH``, torch otherwise.
     **settings
-        Any field of :class:`ControllerSettings` (``rate_hz``, ``substeps``, ``damping``, ...).
+        Any field of ``ControllerSettings`` (``rate_hz``, ``substeps``, ``damping``, ...).
 
     Attributes
     ----------
@@ -123,8 +123,8 @@ class WholeBodyController:
 
     Notes
     -----
-    Main methods: :meth:`track` (follow a 5 Hz target sequence, record q per sample),
-    :meth:`solve` (iterate to convergence on static targets), :meth:`step` (one damped
+    Main methods: ``track`` (follow a 5 Hz target sequence, record q per sample),
+    ``solve`` (iterate to convergence on static targets), ``step`` (one damped
     least-squares step; what both iterate). The tasks: ``tool_tips``, ``posture``, ``limits``,
     ``velocity``, ``gaze_task`` (None without a gaze joint).
     """
@@ -253,8 +253,8 @@ class WholeBodyController:
         """One damped least-squares step of both tool tips (module docstring).
 
         With the null-space posture, joint-limit avoidance, position and velocity limits and the
-        gaze. Iterating it on fixed targets is :meth:`solve`; on interpolated targets,
-        :meth:`track`. A refinement loop (e.g. after a learned first guess) calls it on the fixed
+        gaze. Iterating it on fixed targets is ``solve``; on interpolated targets,
+        ``track``. A refinement loop (e.g. after a learned first guess) calls it on the fixed
         targets with ``alpha = 1/(1+κ)`` as ``solve`` does and stops when ``error`` (the residual
         before the step; ``robot.tool_tips`` gives the one after) is below its tolerance.
 
@@ -334,12 +334,12 @@ class WholeBodyController:
         return Step(qn, err2.sqrt(), qn - q)
 
     def uses_native(self, q: torch.Tensor, targets: torch.Tensor, offsets: torch.Tensor) -> bool:
-        """Whether :meth:`step` takes the native route for these tensors.
+        """Whether ``step`` takes the native route for these tensors.
 
         Parameters
         ----------
         q, targets, offsets : torch.Tensor
-            The arguments of :meth:`step`.
+            The arguments of ``step``.
 
         Returns
         -------
@@ -364,14 +364,14 @@ class WholeBodyController:
     # -------------------------------------------------------------------- public API
     def prepare_sequence(self, targets: TensorLike,
                          offsets: TensorLike) -> tuple[torch.Tensor, torch.Tensor, bool]:  # fmt: skip
-        """Validate a target sequence and its offsets (:func:`torchrc.robot.inputs.prepare_sequence`).
+        """Validate a target sequence and its offsets (``torchrc.robot.inputs.prepare_sequence``).
 
         Parameters
         ----------
         targets : TensorLike, shape (T, 2, 3) or (B, T, 2, 3)
             Tool-tip targets.
         offsets : TensorLike
-            As :meth:`track` accepts them.
+            As ``track`` accepts them.
 
         Returns
         -------
@@ -436,13 +436,13 @@ class WholeBodyController:
               tol: float = 1e-4, step_tol: float = 1e-5, max_iter: int = 400,
               alpha: float | None = None, return_residual: bool = False,
               full: bool = False) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor] | SolveResult:
-        """Iterate :meth:`step` on static targets until converged (iterative IK).
+        """Iterate ``step`` on static targets until converged (iterative IK).
 
         Converged when every tool tip is within ``tol`` of its target and the largest joint step
         is below ``step_tol`` (the posture has settled in the null space); a target out of reach
         stops when the posture is stationary (best effort, large residual). Each iteration is one
         control substep on the fixed targets: joint-speed limits act as a trust region (``dt``
-        per iteration). The fixed point is the same as :meth:`track`'s, so both give the same
+        per iteration). The fixed point is the same as ``track``'s, so both give the same
         posture for the same target and offset. Converged targets leave the batch early.
 
         Parameters
@@ -465,7 +465,7 @@ class WholeBodyController:
         return_residual : bool, default False
             Also return the per-hand residual (..., 2).
         full : bool, default False
-            Return a :class:`SolveResult` ``(q, residual, converged (...), iterations)``.
+            Return a ``SolveResult`` ``(q, residual, converged (...), iterations)``.
 
         Returns
         -------

@@ -325,7 +325,7 @@ _WORKSPACE_KEYS = {"left_center", "right_center", "scale", "arm_length"}
 
 def check_values(src: str | os.PathLike, raw: dict) -> None:
     """Types and magnitudes of a parsed ``robot.yaml`` (``raw``: its top-level mapping), before
-    anything is built from it: one :class:`~torchrc.errors.KinematicsError` naming the file and the
+    anything is built from it: one ``KinematicsError`` naming the file and the
     entry. Strings where text is meant, mappings where mappings are, booleans as YAML booleans
     (``exact_origins: 'false'`` is refused, not read as True), numbers as numbers (not strings or
     booleans) and no absurd magnitudes (a string that reads as a number counts: YAML 1.1 reads ``1e-3`` as one), (lengths up to ``MAX_LENGTH`` m, angles and joint values up

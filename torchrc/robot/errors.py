@@ -1,4 +1,4 @@
-"""The robot layer's exceptions and warnings; defined in :mod:`torchrc.errors`, re-exported here.
+"""The robot layer's exceptions and warnings; defined in ``torchrc.errors``, re-exported here.
 
 Every error is a ``ValueError`` (or, for a name that does not exist, also a ``KeyError``), so
 callers that catch the built-in types keep working.

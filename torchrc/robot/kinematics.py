@@ -441,7 +441,7 @@ class ToolKinematics:
     def reference_tool_tips(self, q: TensorLike, offsets: TensorLike) -> torch.Tensor:
         """Eq. (1) through pytorch-kinematics' own (differentiable) forward kinematics.
 
-        The reference of :meth:`tool_tips` (equal to float rounding).
+        The reference of ``tool_tips`` (equal to float rounding).
 
         Parameters
         ----------
@@ -568,7 +568,7 @@ class ToolKinematics:
         """Eq. (1): e = F^w(q) + T^0_W(q)·d.
 
         Small CPU batches (<= ``FAST_BATCH``) without gradients take the native route (one
-        compiled call, :mod:`torchrc.robot.native`); inputs that require gradients go through
+        compiled call, ``torchrc.robot.native``); inputs that require gradients go through
         pytorch-kinematics (differentiable).
 
         Parameters
@@ -638,7 +638,7 @@ class ToolKinematics:
         return e.reshape(*batch, 2, 3).to(q), J.reshape(*batch, 6, self.dof).to(q)
 
     def jacobian(self, q: TensorLike, offsets: TensorLike) -> torch.Tensor:
-        """d e / d q of both tool tips (:meth:`tool_tips_and_jacobian`).
+        """d e / d q of both tool tips (``tool_tips_and_jacobian``).
 
         Parameters
         ----------

@@ -32,7 +32,7 @@ def robot_identity(name_or_path: str | Path) -> str:
     Parameters
     ----------
     name_or_path : str or Path
-        A robot specification, as :func:`load_robot` takes it.
+        A robot specification, as ``load_robot`` takes it.
 
     Returns
     -------
@@ -57,7 +57,7 @@ def robot_spec(name_or_path: str | Path) -> str:
     Parameters
     ----------
     name_or_path : str or Path
-        A robot specification, as :func:`load_robot` takes it.
+        A robot specification, as ``load_robot`` takes it.
 
     Returns
     -------
@@ -79,7 +79,7 @@ def load_robot(name_or_path: str | Path = "asimo", left_tip: str | None = None,
     """Load a robot's tool-tip kinematics.
 
     ``load_robot("asimo")`` / ``"talos"`` / ``"icub"`` / ``"g1"`` load a shipped robot from its
-    ``robots/<name>/robot.yaml`` (:mod:`torchrc.robot.description`; the real robots need
+    ``robots/<name>/robot.yaml`` (``torchrc.robot.description``; the real robots need
     ``pip install 'torchrc[robots]'``), ``load_robot("my/robot.yaml")`` any description,
     ``load_robot("path/to.urdf", left_tip=..., right_tip=...)`` any URDF with two wrist links.
 
@@ -96,7 +96,7 @@ def load_robot(name_or_path: str | Path = "asimo", left_tip: str | None = None,
     device : torch.device or str, default "cpu"
         Device of the kinematics.
     exact_origins : bool, default False
-        Re-read the URDF origins in float64 (see :class:`ToolKinematics`).
+        Re-read the URDF origins in float64 (see ``ToolKinematics``).
 
     Returns
     -------
@@ -106,7 +106,7 @@ def load_robot(name_or_path: str | Path = "asimo", left_tip: str | None = None,
     Raises
     ------
     KeyError
-        :class:`~torchrc.errors.UnknownNameError` for an unknown robot name or tip link.
+        ``UnknownNameError`` for an unknown robot name or tip link.
     FileNotFoundError
         For a missing file.
     ValueError

@@ -76,6 +76,6 @@ def tool_tip_error(robot: ToolKinematics, q: TensorLike, targets: TensorLike,
     Returns
     -------
     float
-        The mean of :func:`tool_tip_distances` over samples and hands.
+        The mean of ``tool_tip_distances`` over samples and hands.
     """
     return float(tool_tip_distances(robot, q, targets, offsets, clamp).mean())

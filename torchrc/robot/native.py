@@ -1,8 +1,8 @@
 """The native (numba) evaluation of the kinematic tree: every node, the tool tips, the Jacobian.
 
 At batch 1 torch's per-operation overhead dominates the tree's few hundred multiply-adds, so the
-fast route evaluates the same tree (built from the public :meth:`KinematicTree.motion`
-description) in compiled loops (:func:`torchrc.jit.njit`, cached in torchrc's private folder).
+fast route evaluates the same tree (built from the public ``KinematicTree.motion``
+description) in compiled loops (``torchrc.jit.njit``, cached in torchrc's private folder).
 Only the moving frames above the output frames are nodes; fixed frames are folded into constant
 transforms C (from the nearest moving ancestor). Per node i (parents before children) and
 sample, with θ = k_i q[src_i] + c_i (mimic joints: k, c)::
@@ -15,7 +15,7 @@ sample, with θ = k_i q[src_i] + c_i (mimic joints: k, c)::
 
 Nodes ``N, N + 1`` are the tool-tip links, ``N + 2, ...`` the requested extra frames (e.g. the
 gaze joint's parent), the last node the identity. Equal to the torch route
-(:meth:`KinematicTree.tips_and_jacobian`) to float rounding; ``tests/test_native.py``.
+(``KinematicTree.tips_and_jacobian``) to float rounding; ``tests/test_native.py``.
 """
 
 from __future__ import annotations
@@ -147,15 +147,15 @@ def checked_kernel(t, q, d, want_jacobian, e_out, J_out):
 
 
 class NativeTree:
-    """A :class:`~torchrc.robot.tree.KinematicTree` flattened for the native kernels.
+    """A ``KinematicTree`` flattened for the native kernels.
 
-    ``arrays`` is the :class:`TreeArrays` the kernels take; ``N`` moving nodes, ``E`` output
+    ``arrays`` is the ``TreeArrays`` the kernels take; ``N`` moving nodes, ``E`` output
     frames (the two tool-tip links and ``extra``).
 
     Parameters
     ----------
     tree : KinematicTree
-        The tree (its public :meth:`~KinematicTree.motion` description).
+        The tree (its public ``motion`` description).
     extra : tuple of int, default ()
         Further output frames (positions in the tree's level order), e.g. the gaze joint's
         parent.
@@ -214,7 +214,7 @@ class NativeTree:
 
     def checked(self, q: np.ndarray, d: np.ndarray, e: np.ndarray, J: np.ndarray,
                 jacobian: bool) -> int:
-        """:func:`checked_kernel` on C-contiguous float64 arrays (the caller allocates e, J).
+        """``checked_kernel`` on C-contiguous float64 arrays (the caller allocates e, J).
 
         One compiled entry point per combination of array ranks.
 

@@ -1,7 +1,7 @@
 """The native (numba) route of the controller step and of the whole refinement loop.
 
-The equations of :meth:`torchrc.robot.WholeBodyController.step` (module docstring of
-:mod:`torchrc.robot.control`, one task per file in :mod:`torchrc.robot.tasks`), per sample::
+The equations of ``torchrc.robot.WholeBodyController.step`` (module docstring of
+``torchrc.robot.control``, one task per file in ``torchrc.robot.tasks``), per sample::
 
     err = x_d - F(q, d) (6);  λ² = λ₀² + c_e |err|²                     ToolTipTask
     z   = α m ((q_def - q) + κ p(q)),  p = max(lo + μ - q, 0) - max(q - (hi - μ), 0)
@@ -13,12 +13,12 @@ The equations of :meth:`torchrc.robot.WholeBodyController.step` (module docstrin
     q'  = clip(q + dq, lo, hi);  pan = atan2(v_y, v_x), v = Rᵀ (m - (p + R o)),
           rate-limited (optional) and clipped                             GazeTask
 
-and :func:`refine_kernel`, the loop of :meth:`torchrc.hybrid.HybridIK.refine` in one call: per
+and ``refine_kernel``, the loop of ``torchrc.hybrid.HybridIK.refine`` in one call: per
 query, start from the closest of K candidate postures (max-hand residual), then step until both
 tool tips are within ``tol`` or ``steps`` steps are taken (per-query early stop).
 
-The step's parameters (:class:`StepParams`) are read from the controller's task objects at every
-call (:meth:`NativeStep.params`: numpy views of their tensors, refreshed when a tensor is
+The step's parameters (``StepParams``) are read from the controller's task objects at every
+call (``NativeStep.params``: numpy views of their tensors, refreshed when a tensor is
 replaced), so the route cannot drift from the torch reference. The 6x6 systems are solved by LU
 with partial pivoting, as ``torch.linalg.solve``. Equal to the torch route to float rounding
 (``tests/test_native.py``).
@@ -341,7 +341,7 @@ class NativeStep:
     def refine(self, q0: np.ndarray, targets: np.ndarray, offsets: np.ndarray, steps: int,
                tol: float, alpha: float, limit_speed: bool, chain: bool = False,
                restarts: np.ndarray | None = None, restart_every: int = 0) -> tuple:
-        """The whole refinement loop in one native call (:func:`refine_kernel`).
+        """The whole refinement loop in one native call (``refine_kernel``).
 
         Parameters
         ----------

@@ -56,12 +56,12 @@ def binding_limits(robot: ToolKinematics, q: torch.Tensor, frac: float = 0.01,
 
 
 def describe_binding(binding: list[tuple[str, str, float, float]]) -> str:
-    """One phrase for :func:`binding_limits`' answer.
+    """One phrase for ``binding_limits``' answer.
 
     Parameters
     ----------
     binding : list of (str, str, float, float)
-        As :func:`binding_limits` returns.
+        As ``binding_limits`` returns.
 
     Returns
     -------

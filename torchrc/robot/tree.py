@@ -48,7 +48,7 @@ def _skew(a: torch.Tensor) -> torch.Tensor:
 
 
 class TreeMotion(NamedTuple):
-    """What :meth:`KinematicTree.motion` returns (frames in the tree's level order)."""
+    """What ``KinematicTree.motion`` returns (frames in the tree's level order)."""
 
     static: torch.Tensor                 # (F, 4, 4) each frame's transform from its parent at q = 0
     frames: list                         # (n + m,) frame of each motion: the n joints, then mimics
@@ -221,7 +221,7 @@ class KinematicTree:
     # ------------------------------------------------------------------ structure
     def motion(self) -> TreeMotion:
         """The static transforms and the moving joints of the tree, for other evaluations of
-        it (the native route, :mod:`torchrc.robot.native`)."""
+        it (the native route, ``torchrc.robot.native``)."""
         return TreeMotion(self._S, self._motion_frames.tolist(), self._motion_axes,
                           list(self._motion_is_rev), list(self._motion_src),
                           list(self._motion_kc))
@@ -354,9 +354,9 @@ class KinematicTree:
     # ------------------------------------------------------------------ evaluation (native)
     def numpy_tips_and_jacobian(self, q: np.ndarray, d: np.ndarray, jacobian: bool = True,
                                 frames: tuple[int, ...] = ()) -> tuple[np.ndarray | None, ...]:  # fmt: skip
-        """:meth:`tips_and_jacobian` on numpy arrays through the native route.
+        """``tips_and_jacobian`` on numpy arrays through the native route.
 
-        Computed in float64 on the CPU (:mod:`torchrc.robot.native`), for small batches where
+        Computed in float64 on the CPU (``torchrc.robot.native``), for small batches where
         torch's per-op overhead dominates; equal to ``tips_and_jacobian`` to float rounding.
 
         Parameters

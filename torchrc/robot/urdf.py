@@ -12,8 +12,8 @@ are kept. Then, with a clear ``URDFError`` (a ``ValueError``) naming the joint o
 - duplicate link or joint names, joints naming missing links, unsupported joint types (planar),
   and NaN/inf or malformed numbers in an origin, axis, limit or mimic are refused; so are absurd
   finite ones, which would give NaN/inf tool tips: an origin ``xyz`` or a tool frame beyond
-  :data:`MAX_LENGTH` m, an ``rpy`` or joint limit beyond :data:`MAX_VALUE`, a mimic multiplier
-  beyond :data:`MAX_VALUE`, and an ``<axis>`` whose length is not in [1e-6, 1e6] (it cannot be
+  ``MAX_LENGTH`` m, an ``rpy`` or joint limit beyond ``MAX_VALUE``, a mimic multiplier
+  beyond ``MAX_VALUE``, and an ``<axis>`` whose length is not in [1e-6, 1e6] (it cannot be
   normalised reliably: ``0 1e-300 0``);
 - a ``floating`` joint at the root (a floating base) is fixed at its origin, with a
   ``KinematicsWarning``; a floating joint elsewhere is refused;
@@ -85,7 +85,7 @@ class URDFModel:
         (q_joint = multiplier · q_master + offset).
     origins : dict
         Joint -> its ``<origin>`` as a float64 4x4 (pytorch-kinematics 0.10 parses origins in
-        float32; :func:`origin_matrix`).
+        float32; ``origin_matrix``).
     notes : list
         What was adapted (also warned).
     """
@@ -284,7 +284,7 @@ def _axis_motion(jt: str, axis, value: float) -> torch.Tensor:
 
 
 def matrix_rpy(T: torch.Tensor) -> tuple[list[float], list[float]]:
-    """The URDF origin of a homogeneous transform (the inverse of :func:`origin_matrix`).
+    """The URDF origin of a homogeneous transform (the inverse of ``origin_matrix``).
 
     Parameters
     ----------

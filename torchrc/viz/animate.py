@@ -1,6 +1,6 @@
 """``torchrc animate``: the robot tracking a motion with its tools, learned vs controller.
 
-For a motion (targets x*(t), offsets d(t), :mod:`torchrc.viz.motions`) two trajectories::
+For a motion (targets x*(t), offsets d(t), ``torchrc.viz.motions``) two trajectories::
 
     learned     q̂(t) = clamp(model.predict(x*, d))     the network's feed-forward answer
     controller  q(t)  = controller.track(x*, d)          the ground truth (WholeBodyController)
@@ -158,7 +158,7 @@ def check_out(out: str | os.PathLike) -> Path:
     Raises
     ------
     ValueError
-        It does not end in one of :data:`FORMATS`.
+        It does not end in one of ``FORMATS``.
     """
     out = Path(out)
     if out.suffix.lower() not in FORMATS:
@@ -185,7 +185,7 @@ def animate(model: IKModel, robot: ToolKinematics, motion_name: str, out: str | 
     fps : float, default 12.0
         Frames per second.
     n : int, optional
-        Samples of the motion (default: the paper's length, :func:`torchrc.viz.motions.motion`).
+        Samples of the motion (default: the paper's length, ``torchrc.viz.motions.motion``).
     dpi : int, default 100
         Resolution of the 9.6 x 4.8 in frames.
 

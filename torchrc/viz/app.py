@@ -1,18 +1,18 @@
 """``torchrc view``: the robot in a browser, the learned IK answering under the mouse.
 
-:class:`Viewer` serves a viser scene on 127.0.0.1:
+``Viewer`` serves a viser scene on 127.0.0.1:
 
-* the robot with its meshes (:class:`~torchrc.viz.scene.RobotDrawing`), both tools as red
+* the robot with its meshes (``RobotDrawing``), both tools as red
   segments wrist -> tool tip; the feed-forward posture as a transparent ghost;
 * a draggable target gizmo per hand and three tool-offset sliders per hand (wrist frame W);
 * a readout of the feed-forward and refined error (mm, eq. 6), refinement steps and solve time;
-* buttons that play the motions of :mod:`torchrc.viz.motions` (training circle, 2x circle,
+* buttons that play the motions of ``torchrc.viz.motions`` (training circle, 2x circle,
   line, figure-eight, Table II tests);
 * a solver selector (the checkpoint's model, "no model", the controller) and an ``adapt``
   toggle: the model learns online while it runs (feedback-error learning), its feed-forward
   error plotted live.
 
-The control loop is :meth:`Viewer.run`: every ``period`` seconds :meth:`Viewer.tick` reads the
+The control loop is ``Viewer.run``: every ``period`` seconds ``Viewer.tick`` reads the
 gizmos, sliders and selectors (so a target moved through viser's server API is answered the same
 way as one dragged in the browser), solves when something changed (every tick while adapting or
 playing), and redraws. ``run(seconds=...)`` stops by itself; without it, at Ctrl-C.
@@ -264,7 +264,7 @@ class Viewer:
                 f"| solve time (ms) | {1e3 * a.seconds:.1f} |")
 
     def run(self, seconds: float | None = None, period: float = 0.05) -> int:
-        """The control loop: :meth:`tick` every ``period`` s.
+        """The control loop: ``tick`` every ``period`` s.
 
         Parameters
         ----------

@@ -55,7 +55,7 @@ def robot_and_model(robot: str | None, ckpt: str | None) -> tuple[ToolKinematics
 
 
 def view_command(argv: Sequence[str] | None) -> None:
-    """``torchrc view``: the interactive viewer (:class:`torchrc.viz.app.Viewer`).
+    """``torchrc view``: the interactive viewer (``torchrc.viz.app.Viewer``).
 
     Parameters
     ----------
@@ -89,7 +89,7 @@ def view_command(argv: Sequence[str] | None) -> None:
 
 
 def animate_command(argv: Sequence[str] | None) -> None:
-    """``torchrc animate``: write a motion's animation (:func:`torchrc.viz.animate.animate`).
+    """``torchrc animate``: write a motion's animation (``torchrc.viz.animate.animate``).
 
     Parameters
     ----------

@@ -120,7 +120,7 @@ def urdf_config(robot: ToolKinematics, joint_names: Sequence[str], q: TensorLike
 
 
 class RobotDrawing:
-    """A robot and its two tools in a viser scene, posed by :meth:`show`.
+    """A robot and its two tools in a viser scene, posed by ``show``.
 
     Parameters
     ----------
@@ -131,7 +131,7 @@ class RobotDrawing:
     name : str, default "/robot"
         The scene node under which everything is drawn.
     urdf : yourdfpy.URDF, optional
-        The robot's URDF to reuse (default: :func:`load_urdf`).
+        The robot's URDF to reuse (default: ``load_urdf``).
     color : tuple of float, optional
         None for the URDF's own colours, or an RGBA tuple (floats 0..1) for every mesh, e.g.
         a transparent ghost ``GHOST_COLOR``.
@@ -155,7 +155,7 @@ class RobotDrawing:
         self.q = None
 
     def config(self, q: TensorLike) -> np.ndarray:
-        """The URDF configuration of a posture (:func:`urdf_config`).
+        """The URDF configuration of a posture (``urdf_config``).
 
         Parameters
         ----------

@@ -116,7 +116,7 @@ class Solvers:
         Parameters
         ----------
         solver : str
-            One of :attr:`names`.
+            One of ``names``.
         targets : TensorLike, shape (2, 3)
             Targets (m).
         offsets : TensorLike, shape (2, 3)

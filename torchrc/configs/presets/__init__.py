@@ -2,7 +2,7 @@
 
 ``torchrc reproduce --robot talos``, ``torchrc fit --config reservoir --robot talos`` and
 ``torchrc tune --config reservoir --robot talos`` start from ``presets/talos/reservoir.yaml`` where
-it exists and from the packaged ``reservoir.yaml`` otherwise (:func:`resolve`; ``--no-preset``
+it exists and from the packaged ``reservoir.yaml`` otherwise (``resolve``; ``--no-preset``
 keeps the packaged one). Each preset's header names the study that produced it and the command
 that rebuilds that study (``scripts/tune_presets.py``). The default robot (asimo) has no presets:
 its configs are the packaged ones.

@@ -178,7 +178,7 @@ def figure_4(pattern: TensorLike | None = None, *,
     Parameters
     ----------
     pattern : TensorLike, shape (T, 2, 3), optional
-        Default :func:`torchrc.data.training_pattern`.
+        Default ``torchrc.data.training_pattern``.
     path : str or os.PathLike, optional
         Save the PNG there.
 

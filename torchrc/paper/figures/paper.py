@@ -102,12 +102,12 @@ def _pair(draw_left, draw_right, title):
 
 
 def figure_files(order: Sequence[str]) -> list[str]:
-    """The file names :func:`write_figures` writes.
+    """The file names ``write_figures`` writes.
 
     Parameters
     ----------
     order : sequence of str
-        Model names, as given to :func:`write_figures`.
+        Model names, as given to ``write_figures``.
 
     Returns
     -------
@@ -135,11 +135,11 @@ def write_figures(folder: str | os.PathLike, robot: ToolKinematics, rows: Sequen
     robot : ToolKinematics
         The models' robot.
     rows : sequence of dict
-        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+        Sweep rows (``torchrc.eval.sweeps.evaluate``).
     models : mapping of str to IKModel
         Name -> trained model (first seed).
     ref_q : dict
-        Controller postures by case key (:func:`torchrc.eval.sweeps.reference`).
+        Controller postures by case key (``torchrc.eval.sweeps.reference``).
     training : TrainingSet
         The training set (Fig. 4).
     order : sequence of str

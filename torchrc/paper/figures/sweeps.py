@@ -27,7 +27,7 @@ def aggregate(rows: Iterable[dict], sweep: str, model: str, by: str | None = "of
     Parameters
     ----------
     rows : iterable of dict
-        Sweep rows (:func:`torchrc.eval.sweeps.evaluate`).
+        Sweep rows (``torchrc.eval.sweeps.evaluate``).
     sweep : str
         The sweep.
     model : str
