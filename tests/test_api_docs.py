@@ -158,6 +158,8 @@ STRICT = [
     "torchrc.optim.rows",
     "torchrc.reservoir.network",
     "torchrc.reservoir.online",
+    "torchrc.reservoir.connectivity",
+    "torchrc.reservoir.step",
 ]
 
 

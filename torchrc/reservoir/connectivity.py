@@ -68,7 +68,23 @@ SeedLike = int | torch.Generator
 
 
 def as_generator(seed: SeedLike) -> torch.Generator:
-    """``seed`` itself if it is a ``torch.Generator``, else a new generator seeded with it."""
+    """``seed`` itself if it is a ``torch.Generator``, else a new generator seeded with it.
+
+    Parameters
+    ----------
+    seed : SeedLike
+        An int or a ``torch.Generator``.
+
+    Returns
+    -------
+    torch.Generator
+        The generator.
+
+    Raises
+    ------
+    TypeError
+        ``seed`` is neither (a bool or a float included).
+    """
     if isinstance(seed, torch.Generator):
         return seed
     if isinstance(seed, (bool, float)) or not isinstance(seed, (int, np.integer)):
@@ -77,8 +93,32 @@ def as_generator(seed: SeedLike) -> torch.Generator:
 
 
 def merge_table(name: str, given: Mapping | None, defaults: Mapping, lo: float, hi: float) -> dict:
-    """``defaults`` updated with the per-block overrides ``given`` (each finite, in ``[lo, hi]``;
-    else ValueError: an infinite or NaN init range would make the network NaN)."""
+    """``defaults`` updated with the per-block overrides ``given``.
+
+    Parameters
+    ----------
+    name : str
+        The table's name, for messages (``"sparseness"``, ``"init_range"``).
+    given : Mapping or None
+        Overrides, block name -> value.
+    defaults : Mapping
+        The full table, block name -> value.
+    lo : float
+        Smallest allowed value.
+    hi : float
+        Largest allowed value.
+
+    Returns
+    -------
+    dict
+        The merged table.
+
+    Raises
+    ------
+    ValueError
+        An unknown block, or a value not finite or outside ``[lo, hi]`` (an infinite or NaN
+        init range would make the network NaN).
+    """
     out = dict(defaults)
     for key, val in dict(given or {}).items():
         if key not in defaults:
@@ -97,12 +137,38 @@ def draw_network(
     n_reservoir: int,
     sparseness: Mapping[str, float],
     init_range: Mapping[str, float],
-):
-    """Masks and initial weights of one network, drawn from ``g`` in the fixed order of
-    :data:`CONNECTIONS` (per block: a random permutation picks the present connections, then a
-    uniform draw gives every weight of the block; absent ones are zeroed).
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Masks and initial weights of one network, drawn from ``g``.
 
-    Returns ``w_out (O, P), w_res (M, P)`` float64 and ``m_out (O, P), m_res (M, P)`` bool.
+    In the fixed order of ``CONNECTIONS``, per block: a random permutation picks the present
+    connections, then a uniform draw in ``[-init_range, init_range]`` gives every weight of the
+    block; absent ones are zeroed.
+
+    Parameters
+    ----------
+    g : torch.Generator
+        The random source.
+    n_inputs : int
+        ``R``.
+    n_outputs : int
+        ``O``.
+    n_reservoir : int
+        ``M``.
+    sparseness : Mapping[str, float]
+        Fraction of present connections per block (keys of ``CONNECTIONS``).
+    init_range : Mapping[str, float]
+        Half-width of the uniform weight draw per block.
+
+    Returns
+    -------
+    w_out : torch.Tensor
+        ``(O, P)`` float64.
+    w_res : torch.Tensor
+        ``(M, P)`` float64.
+    m_out : torch.Tensor
+        ``(O, P)`` bool.
+    m_res : torch.Tensor
+        ``(M, P)`` bool.
     """
     R, O, M = n_inputs, n_outputs, n_reservoir
     rows = {"output": O, "reservoir": M}

@@ -11,9 +11,9 @@ With ``weight = [W_in | W_net]`` ``(N, P)`` acting on the presynaptic vector
 ``z(k) = [u_enc(k), y(k)] = [u_enc(k), x_O(k), y_res(k)]`` (``P = R + N``; the first ``O`` of
 the ``N`` neurons are the linear outputs), eq. (2) is ``x(k+1) = weight @ z(k)``.
 
-Used by :class:`torchrc.reservoir.Reservoir` (its PyTorch path) and by the ESN baseline's
+Used by ``torchrc.reservoir.Reservoir`` (its PyTorch path) and by the ESN baseline's
 teacher forcing (``baselines/esn.py``), which clamps the fed-back outputs ``x_O`` to targets.
-The compiled kernel (:mod:`torchrc.reservoir.native`) implements the same equations.
+The compiled kernel (``torchrc.reservoir.native``) implements the same equations.
 """
 
 from __future__ import annotations
@@ -24,15 +24,40 @@ __all__ = ["activate", "esn_step", "fermi", "fermi_fused", "net_input", "presyna
 
 
 def presynaptic(u_enc: torch.Tensor, x_out: torch.Tensor, y_res: torch.Tensor) -> torch.Tensor:
-    """``z(k) = [u_enc(k), x_O(k), y_res(k)]``: ``(..., R), (..., O), (..., M) -> (..., P)``."""
+    """The presynaptic vector ``z(k) = [u_enc(k), x_O(k), y_res(k)]``.
+
+    Parameters
+    ----------
+    u_enc : torch.Tensor
+        ``(..., R)`` encoded inputs.
+    x_out : torch.Tensor
+        ``(..., O)`` output activations.
+    y_res : torch.Tensor
+        ``(..., M)`` reservoir activities.
+
+    Returns
+    -------
+    torch.Tensor
+        ``(..., P)``, ``P = R + O + M``.
+    """
     return torch.cat((u_enc, x_out, y_res), dim=-1)
 
 
 def net_input(z: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
     """Eq. (2), ``x(k+1) = weight @ z(k)``.
 
-    ``z (P,)`` with ``weight (N, P)`` -> ``(N,)`` (one vector, a matrix-vector product), or
-    ``z (K, B, P)`` with ``weight (K, N, P)`` -> ``(K, B, N)`` (K networks x B states, one ``bmm``).
+    Parameters
+    ----------
+    z : torch.Tensor
+        ``(P,)`` (one vector, a matrix-vector product) or ``(K, B, P)`` (K networks x B
+        states, one ``bmm``).
+    weight : torch.Tensor
+        ``(N, P)`` with a 1-D ``z``, else ``(K, N, P)``.
+
+    Returns
+    -------
+    torch.Tensor
+        ``(N,)`` or ``(K, B, N)``.
     """
     if z.ndim == 1:
         return weight @ z
@@ -40,16 +65,45 @@ def net_input(z: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
 
 
 def fermi(x: torch.Tensor, gain: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
-    """Eq. (4), ``y = 1 / (1 + exp(-(a x + b)))`` (gain ``a`` and bias ``b`` broadcast to ``x``)."""
+    """Eq. (4), ``y = 1 / (1 + exp(-(a x + b)))``.
+
+    Parameters
+    ----------
+    x : torch.Tensor
+        Net inputs.
+    gain : torch.Tensor
+        Gains ``a``, broadcast to ``x``.
+    bias : torch.Tensor
+        Biases ``b``, broadcast to ``x``.
+
+    Returns
+    -------
+    torch.Tensor
+        The activities, shaped as ``x``.
+    """
     return torch.sigmoid(gain * x + bias)
 
 
 def fermi_fused(x: torch.Tensor, gain: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
     """Eq. (4) as one fused multiply-add (``addcmul``) and an in-place sigmoid: the step's form.
 
-    Equal to :func:`fermi` up to the rounding of ``a x + b`` (the fused op may round once where
-    :func:`fermi` rounds twice); each caller keeps the form it was validated with, so results stay
+    Equal to ``fermi`` up to the rounding of ``a x + b`` (the fused op may round once where
+    ``fermi`` rounds twice); each caller keeps the form it was validated with, so results stay
     bitwise what they were.
+
+    Parameters
+    ----------
+    x : torch.Tensor
+        Net inputs.
+    gain : torch.Tensor
+        Gains ``a``, broadcast to ``x``.
+    bias : torch.Tensor
+        Biases ``b``, broadcast to ``x``.
+
+    Returns
+    -------
+    torch.Tensor
+        The activities, shaped as ``x``.
     """
     return torch.addcmul(bias, gain, x).sigmoid_()
 
@@ -61,30 +115,35 @@ def step(
     weight: torch.Tensor,
     gain: torch.Tensor,
     bias: torch.Tensor,
-):
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """One step ``k -> k+1`` of eqs. (2)-(4) for ``K`` networks x ``B`` states.
 
     Parameters
     ----------
-    u_enc : (K, B, R) or (B, R)
-        Encoded inputs ``u_enc(k)``; ``(B, R)`` is shared by all networks.
-    x_out : (K, B, O)
-        Output activations ``x_O(k)``.
-    y_res : (K, B, M)
-        Reservoir activities ``y_res(k)``.
-    weight : (K, N, P)
-        ``[W_in | W_net]``, rows ``[outputs | reservoir]``.
-    gain, bias : (K, M)
-        ``a``, ``b`` of eq. (4).
+    u_enc : torch.Tensor
+        ``(K, B, R)`` or ``(B, R)`` encoded inputs ``u_enc(k)``; ``(B, R)`` is shared by all
+        networks.
+    x_out : torch.Tensor
+        ``(K, B, O)`` output activations ``x_O(k)``.
+    y_res : torch.Tensor
+        ``(K, B, M)`` reservoir activities ``y_res(k)``.
+    weight : torch.Tensor
+        ``(K, N, P)``, ``[W_in | W_net]``, rows ``[outputs | reservoir]``.
+    gain : torch.Tensor
+        ``(K, M)``, ``a`` of eq. (4).
+    bias : torch.Tensor
+        ``(K, M)``, ``b`` of eq. (4).
 
     Returns
     -------
-    z : (K, B, P)
-        The presynaptic vector ``z(k)``.
-    out : (K, B, O)
-        ``x_O(k+1)`` (linear outputs).
-    x_res, y_res : (K, B, M)
-        ``x(k+1)`` and ``f(x(k+1))`` of the reservoir neurons.
+    z : torch.Tensor
+        ``(K, B, P)``, the presynaptic vector ``z(k)``.
+    out : torch.Tensor
+        ``(K, B, O)``, ``x_O(k+1)`` (linear outputs).
+    x_res : torch.Tensor
+        ``(K, B, M)``, ``x(k+1)`` of the reservoir neurons.
+    y_res : torch.Tensor
+        ``(K, B, M)``, ``f(x(k+1))`` of the reservoir neurons.
     """
     if u_enc.ndim == 2:
         u_enc = u_enc.expand(x_out.shape[0], x_out.shape[1], u_enc.shape[1])
@@ -97,7 +156,24 @@ def step(
 
 def activate(x: torch.Tensor, gain: torch.Tensor, bias: torch.Tensor, activation: str
              ) -> torch.Tensor:
-    """``f(a x + b)`` for ``activation`` in "logistic" (eq. 4), "tanh", "identity"."""
+    """The activation ``f(a x + b)``.
+
+    Parameters
+    ----------
+    x : torch.Tensor
+        Net inputs.
+    gain : torch.Tensor
+        Gains ``a``, broadcast to ``x``.
+    bias : torch.Tensor
+        Biases ``b``, broadcast to ``x``.
+    activation : str
+        "logistic" (eq. 4), "tanh" or "identity" (any other name).
+
+    Returns
+    -------
+    torch.Tensor
+        The activities, shaped as ``x``.
+    """
     v = torch.addcmul(bias, gain, x)
     if activation == "logistic":
         return v.sigmoid_()
@@ -117,7 +193,7 @@ def esn_step(
     leak: float,
     activation: str,
     readout_after: bool,
-):
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """One step of the general (echo-state) form for ``K`` networks x ``B`` states::
 
         z(k)    = [u_enc(k), y_O(k), y(k)]
@@ -126,8 +202,39 @@ def esn_step(
         y_O(k+1) = W_out z' + b_out,  z' = [u_enc(k), y_O(k), y(k+1)]   (readout "after")
                                       z' = z(k)                          (readout "before")
 
-    Shapes as :func:`step`; ``out_bias`` (K, O) or None. Returns ``(z', out, x_res, y_res)``:
-    ``z'`` is what the outputs read (what BPDC, RLS and LMS adapt on).
+    Parameters
+    ----------
+    u_enc : torch.Tensor
+        ``(K, B, R)`` or ``(B, R)`` encoded inputs (as ``step``).
+    x_out : torch.Tensor
+        ``(K, B, O)`` outputs ``y_O(k)``.
+    y_res : torch.Tensor
+        ``(K, B, M)`` reservoir activities ``y(k)``.
+    weight : torch.Tensor
+        ``(K, N, P)``, rows ``[W_out | W_res]``.
+    gain : torch.Tensor
+        ``(K, M)`` gains ``g``.
+    bias : torch.Tensor
+        ``(K, M)`` biases ``b``.
+    out_bias : torch.Tensor or None
+        ``(K, O)`` output bias ``b_out``.
+    leak : float
+        The leak rate ``a``.
+    activation : str
+        "logistic", "tanh" or "identity".
+    readout_after : bool
+        The outputs read the new state (readout "after"), else the old one.
+
+    Returns
+    -------
+    z : torch.Tensor
+        ``(K, B, P)``, ``z'``: what the outputs read (what BPDC, RLS and LMS adapt on).
+    out : torch.Tensor
+        ``(K, B, O)``, ``y_O(k+1)``.
+    x_res : torch.Tensor
+        ``(K, B, M)``, the net input ``x(k+1)``.
+    y_res : torch.Tensor
+        ``(K, B, M)``, ``y(k+1)``.
     """
     if u_enc.ndim == 2:
         u_enc = u_enc.expand(x_out.shape[0], x_out.shape[1], u_enc.shape[1])
