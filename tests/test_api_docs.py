@@ -160,6 +160,7 @@ STRICT = [
     "torchrc.reservoir.online",
     "torchrc.reservoir.connectivity",
     "torchrc.reservoir.step",
+    "torchrc.reservoir.runs",
 ]
 
 

@@ -8,11 +8,17 @@ public engine surface (``advance``, ``run``, ``reset_state``, ``save_state``/``r
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
 
 from torchrc.compat.torch import tensor_version
 from torchrc.data.inputs import as_inputs
 from torchrc.reservoir import fast, signals
+
+if TYPE_CHECKING:
+    from torchrc.readouts.base import Readout
+    from torchrc.types import TensorLike
 
 __all__ = ["ReservoirRuns"]
 
@@ -33,22 +39,24 @@ class ReservoirRuns:
                 f"call reset_state(batch={batch})"
             )
 
-    def step(self, u, target=None) -> torch.Tensor:
+    def step(self, u: TensorLike, target: TensorLike | None = None) -> torch.Tensor:
         """One time step ``k -> k+1`` of eqs. (2)-(4); optionally records the output error.
 
         Parameters
         ----------
-        u : (R,), (B, R) or, stacked, (K, B, R)
-            Raw input ``u(k)`` (encoded internally); ``(R,)`` and ``(B, R)`` go to all networks.
-        target : like the output, optional
-            Desired output ``d(k+1)``. When given, the module records ``e(k+1) = q_hat(k+1) - d``
+        u : TensorLike
+            ``(R,)``, ``(B, R)`` or, stacked, ``(K, B, R)``: raw input ``u(k)`` (encoded
+            internally); ``(R,)`` and ``(B, R)`` go to all networks.
+        target : TensorLike or None
+            Shaped like the output: desired output ``d(k+1)``. When given, the module records ``e(k+1) = q_hat(k+1) - d``
             in ``last_step``, which ``torchrc.optim.BPDC`` reads. This is how the target
             reaches the optimizer.
 
         Returns
         -------
-        q_hat : (O,), (B, O) or, stacked, (K, O) / (K, B, O)
-            Output activations ``x_1..O(k+1)``. Starts from a random state (``reset_state``)
+        torch.Tensor
+            ``(O,)``, ``(B, O)`` or, stacked, ``(K, O)`` / ``(K, B, O)``: output activations
+            ``x_1..O(k+1)``. Starts from a random state (``reset_state``)
             if none exists.
         """
         out = self._step_lane(u, target)
@@ -91,14 +99,25 @@ class ReservoirRuns:
             return None
         return fast.public_step(st, plan, u, target, self.stacked)
 
-    def record_target(self, target) -> None:
+    def record_target(self, target: TensorLike) -> None:
         """Give the last step its desired output after the fact: ``e(k+1) = q_hat(k+1) - d``.
 
         For feedback-error learning the teacher ``d(k+1)`` is known only after the network has
         answered (e.g. the refined posture of ``torchrc.HybridIK``): ``step(u)``, compute
         ``d``, ``record_target(d)``, then ``BPDC.step()`` — the same update as
-        ``step(u, target=d)``. ``target`` is shaped like that step's output. ``RuntimeError``
-        without a step, ``ValueError`` if the last step already has a target or for a bad shape.
+        ``step(u, target=d)``.
+
+        Parameters
+        ----------
+        target : TensorLike
+            The desired output ``d(k+1)``, shaped like the last step's output.
+
+        Raises
+        ------
+        RuntimeError
+            No step yet.
+        ValueError
+            The last step already has a target, or a bad shape.
         """
         trace = self.last_step
         if trace is None:
@@ -118,18 +137,19 @@ class ReservoirRuns:
         trace.err = err
         self.state.err = err
 
-    def forward(self, u_seq) -> torch.Tensor:
+    def forward(self, u_seq: TensorLike) -> torch.Tensor:
         """Run a whole input sequence from the current state (eqs. 2-4, one step per sample).
 
         Parameters
         ----------
-        u_seq : (T, R), (T, B, R) or, stacked, (T, K, B, R)
-            Raw inputs; ``(T, R)``/``(T, B, R)`` are shared by all networks of a stacked module.
+        u_seq : TensorLike
+            ``(T, R)``, ``(T, B, R)`` or, stacked, ``(T, K, B, R)`` raw inputs; ``(T, R)``/``(T, B, R)`` are shared by all networks of a stacked module.
 
         Returns
         -------
-        q_hat : (T, O), (T, B, O) or, stacked, (T, K, O) / (T, K, B, O)
-            Output activations after each step. The state continues from where it was (a random
+        torch.Tensor
+            ``(T, O)``, ``(T, B, O)`` or, stacked, ``(T, K, O)`` / ``(T, K, B, O)``: output
+            activations after each step. The state continues from where it was (a random
             reset if there is none); call ``reset_state`` to start afresh.
         """
         u_seq = self._signal(u_seq, "u_seq", self.n_inputs, 4)
@@ -148,21 +168,22 @@ class ReservoirRuns:
 
     # ------------------------------------------------------------------ reservoir computing
     @torch.no_grad()
-    def run(self, u, *, reset: bool = False) -> torch.Tensor:
+    def run(self, u: TensorLike, *, reset: bool = False) -> torch.Tensor:
         """Collect the reservoir states of a raw input sequence (one native call on CPU).
 
         Parameters
         ----------
-        u : (T, R), (T, B, R) or, stacked, (T, K, B, R)
-            Raw inputs (B sequences at once; ``(T, R)``/``(T, B, R)`` go to all networks).
+        u : TensorLike
+            ``(T, R)``, ``(T, B, R)`` or, stacked, ``(T, K, B, R)`` raw inputs (B sequences at once; ``(T, R)``/``(T, B, R)`` go to all networks).
         reset : bool
             Start from ``reset_state`` (the config's ``state_init``) instead of the current
             state (the default continues: a test sequence run after the training one).
 
         Returns
         -------
-        states : (T, M), (T, B, M) or, stacked, (T, K, M) / (T, K, B, M)
-            The reservoir activities ``y(k+1)`` after each input ``u(k)``; what
+        torch.Tensor
+            ``(T, M)``, ``(T, B, M)`` or, stacked, ``(T, K, M)`` / ``(T, K, B, M)``: the
+            reservoir activities ``y(k+1)`` after each input ``u(k)``; what
             ``torchrc.readouts`` fit on. The outputs of the steps are in ``last_step``.
         """
         u = self._signal(u, "u", self.n_inputs, 4)
@@ -188,7 +209,7 @@ class ReservoirRuns:
         return signals.public_shape(states, unbatched, self.stacked)
 
     @torch.no_grad()
-    def generate(self, n: int, *, warmup=None) -> torch.Tensor:
+    def generate(self, n: int, *, warmup: TensorLike | None = None) -> torch.Tensor:
         """Free-running (closed-loop) generation: each output becomes the next input.
 
         Needs ``n_inputs == n_outputs`` and a trained readout (``set_readout`` or an online
@@ -198,10 +219,18 @@ class ReservoirRuns:
         of the first closed-loop step, so ``n - 1`` closed-loop steps follow. Without it the
         generation continues from the current state and output: ``n`` closed-loop steps.
 
+        Parameters
+        ----------
+        n : int
+            Number of generated outputs.
+        warmup : TensorLike or None
+            ``(T_w, R)`` raw inputs driven first (teacher forcing), or None.
+
         Returns
         -------
-        y : (n, O) the ``n`` generated outputs (single network, batch 1); with ``warmup``,
-        ``y[0]`` predicts the sample after ``warmup[-1]``.
+        torch.Tensor
+            ``(n, O)``, the ``n`` generated outputs (single network, batch 1); with ``warmup``,
+            ``y[0]`` predicts the sample after ``warmup[-1]``.
         """
         if self.n_inputs != self.n_outputs:
             raise ValueError(f"generate feeds outputs back as inputs: needs n_inputs == "
@@ -241,7 +270,7 @@ class ReservoirRuns:
         return y.contiguous()
 
     @torch.no_grad()
-    def set_readout(self, readout) -> None:
+    def set_readout(self, readout: Readout) -> None:
         """Install a fitted readout (``torchrc.readouts``) as the network's output rows.
 
         ``readout.weight`` (O, M) (reservoir states) or, with ``readout_inputs=True``, (O, R + M)
@@ -249,6 +278,11 @@ class ReservoirRuns:
         connections into the outputs, its bias to ``out_bias``; afterwards ``step``,
         ``forward`` and ``generate`` produce the readout's outputs (the state needs the
         general form's readout of the new state).
+
+        Parameters
+        ----------
+        readout : Readout
+            A fitted readout, ``weight`` ``(O, M)`` or ``(O, R + M)``.
         """
         W = torch.as_tensor(readout.weight)
         O, M, R = self.n_outputs, self.n_reservoir, self.n_inputs
@@ -275,9 +309,21 @@ class ReservoirRuns:
         if self.out_bias is not None:
             self.out_bias.copy_(torch.zeros(O) if b is None else torch.as_tensor(b))
 
-    def features(self, u, states) -> torch.Tensor:
-        """What the outputs read: ``[u_enc, states]`` with ``readout_inputs=True``, else
-        ``states``. u (T, ..., R) raw inputs, states (T, ..., M) from ``run`` -> (T, ..., F)."""
+    def features(self, u: TensorLike, states: torch.Tensor) -> torch.Tensor:
+        """What the outputs read: ``[u_enc, states]`` with ``readout_inputs=True``, else ``states``.
+
+        Parameters
+        ----------
+        u : TensorLike
+            ``(T, ..., R)`` raw inputs.
+        states : torch.Tensor
+            ``(T, ..., M)`` from ``run``.
+
+        Returns
+        -------
+        torch.Tensor
+            ``(T, ..., F)``, ``F = R + M`` or ``M``.
+        """
         if not self.config.readout_inputs:
             return states
         u = self._signal(u, "u", self.n_inputs, states.ndim)
@@ -301,14 +347,28 @@ class ReservoirRuns:
         return start[1]
 
     @torch.no_grad()
-    def predict_sequence(self, u) -> torch.Tensor:
+    def predict_sequence(self, u: TensorLike) -> torch.Tensor:
         """Deterministic closed-loop run of a raw input sequence ``u`` (T, R) -> (T, O).
 
         The protocol of ``torchrc.models.run_recurrent``: reset to the fixed random state of
         ``predict_seed``, settle ``settle_steps`` steps on ``u[0]``, then one step per sample (the
         settling and the sequence each in one kernel call on CPU). The running state is saved and
-        restored, so this never disturbs training. Stacked: (K, T, O), row k is network k.
-        Raises FloatingPointError if the output is non-finite (never returns NaN silently).
+        restored, so this never disturbs training.
+
+        Parameters
+        ----------
+        u : TensorLike
+            ``(T, R)`` raw inputs.
+
+        Returns
+        -------
+        torch.Tensor
+            ``(T, O)``; stacked ``(K, T, O)``, row k is network k.
+
+        Raises
+        ------
+        FloatingPointError
+            The output is non-finite (never returns NaN silently).
         """
         u = self._signal(u, "u", self.n_inputs, 2)
         if u.ndim != 2:
@@ -332,11 +392,24 @@ class ReservoirRuns:
         return out.transpose(0, 1).contiguous() if self.stacked else out[:, 0].contiguous()
 
     @torch.no_grad()
-    def predict(self, targets, offsets) -> torch.Tensor:
+    def predict(self, targets: TensorLike, offsets: TensorLike) -> torch.Tensor:
         """The IK model protocol of ``torchrc.models``: joint angles for a target sequence.
 
-        targets (T, 2, 3), offsets (T, 2, 3) or (2, 3) -> q_hat (T, O) (stacked: (K, T, O)), in the
-        module's dtype. The input ``u = [o_left, o_right, e_left, e_right]`` is built by
+        Parameters
+        ----------
+        targets : TensorLike
+            ``(T, 2, 3)`` [left, right] tool-tip targets ``e`` (m).
+        offsets : TensorLike
+            ``(T, 2, 3)`` or ``(2, 3)`` tool offsets ``o`` (m), a ``(2, 3)`` broadcast over T.
+
+        Returns
+        -------
+        torch.Tensor
+            ``q_hat`` ``(T, O)`` (stacked: ``(K, T, O)``), in the module's dtype.
+
+        Notes
+        -----
+        The input ``u = [o_left, o_right, e_left, e_right]`` is built by
         ``torchrc.data.inputs.as_inputs``; the run is ``predict_sequence``.
         """
         u = as_inputs(targets, offsets, dtype=self.dtype, device=self.device)
