@@ -161,6 +161,8 @@ STRICT = [
     "torchrc.reservoir.connectivity",
     "torchrc.reservoir.step",
     "torchrc.reservoir.runs",
+    "torchrc.reservoir.fast",
+    "torchrc.reservoir.fused",
 ]
 
 

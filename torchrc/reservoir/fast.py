@@ -17,12 +17,18 @@ or a tensor is replaced.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
 
 from torchrc.compat.torch import tensor_version
 from torchrc.reservoir import native
 from torchrc.reservoir.sparse import fixed_rows
 from torchrc.reservoir.state import ReservoirState, StepTrace, row_major
+
+if TYPE_CHECKING:
+    from torchrc.reservoir.native import Plan, Result
+    from torchrc.reservoir.network import Reservoir
 
 __all__ = ["PLAN_TENSORS", "PlanCache", "kernel_step", "public_step", "record_kernel_step",
            "run_sequence"]
@@ -59,9 +65,20 @@ class PlanCache:
     def __setstate__(self, state) -> None:
         self.__init__()
 
-    def get(self, res):
-        """The plan for ``res``'s current tensors, or None (use PyTorch ops): ``native=False``,
-        off CPU, dtypes other than float32/64, ``weight`` requiring grad."""
+    def get(self, res: Reservoir) -> Plan | None:
+        """The plan for ``res``'s current tensors (rebuilt when they changed).
+
+        Parameters
+        ----------
+        res : Reservoir
+            The network.
+
+        Returns
+        -------
+        Plan or None
+            None (use PyTorch ops) with ``native=False``, off CPU, dtypes other than
+            float32/64, or ``weight`` requiring grad.
+        """
         w = self.weight
         if w is not None and self.key == (tensor_version(w), tensor_version(self.mask),
                                           w.requires_grad, res.native):  # fmt: skip
@@ -94,17 +111,48 @@ class PlanCache:
         return self.plan
 
     def outputs_updated(self, weight: torch.Tensor, version_before: int) -> None:
-        """After an in-place write of only rows ``:O`` of ``weight`` (from ``version_before``):
-        the CSR of the fixed rows is still valid."""
+        """Note an in-place write of only rows ``:O`` of ``weight``: the CSR of the fixed rows
+        is still valid.
+
+        Parameters
+        ----------
+        weight : torch.Tensor
+            The written ``weight``.
+        version_before : int
+            Its version counter before the write.
+        """
         if self.key is not None and self.key[0] == version_before:
             self.key = (tensor_version(weight), *self.key[1:])
 
 
-def kernel_step(st: ReservoirState, plan, u_enc, target, encode: bool, check: bool):
-    """One kernel step of the state ``st`` (updated, trace recorded); returns x_O(k+1) (K, B, O).
+def kernel_step(st: ReservoirState, plan: Plan, u_enc: torch.Tensor,
+                target: torch.Tensor | None, encode: bool, check: bool) -> torch.Tensor:
+    """One kernel step of the state ``st`` (updated, trace recorded).
 
-    Raises ValueError (state untouched) if ``check`` and the input has NaN/inf, or if the target
-    has NaN/inf.
+    Parameters
+    ----------
+    st : ReservoirState
+        The state, updated.
+    plan : Plan
+        The kernel plan.
+    u_enc : torch.Tensor
+        ``(B, R)`` or ``(K, B, R)`` CPU inputs, encoded (raw with ``encode``).
+    target : torch.Tensor or None
+        ``(B, O)`` or ``(K, B, O)`` desired outputs (the error is recorded), or None.
+    encode : bool
+        Encode ``u_enc`` in the kernel.
+    check : bool
+        Check the input for NaN/inf.
+
+    Returns
+    -------
+    torch.Tensor
+        ``(K, B, O)``, ``x_O(k+1)``.
+
+    Raises
+    ------
+    ValueError
+        (State untouched.) ``check`` and NaN/inf in the input, or NaN/inf in the target.
     """
     prev = st.result
     d = None if target is None else target.detach().numpy()
@@ -118,13 +166,34 @@ def kernel_step(st: ReservoirState, plan, u_enc, target, encode: bool, check: bo
     return result.out
 
 
-def public_step(st: ReservoirState, plan, u: torch.Tensor, target, stacked: bool):
+def public_step(st: ReservoirState, plan: Plan, u: torch.Tensor, target: torch.Tensor | None,
+                stacked: bool) -> torch.Tensor:
     """The public per-sample step (``Reservoir.step``) of one unbatched sample in the kernel.
 
-    u (R,), target (O,) or None: CPU tensors of the plan's dtype (the caller checked type,
-    dtype, device and shape); the NaN/inf checks run in the kernel. The state must have batch 1.
-    Returns x_O(k+1) in the public shape, ``(O,)`` or, stacked, ``(K, O)``. Raises ValueError
-    (state untouched) for NaN/inf in u or the target.
+    The caller checked type, dtype, device and shape; the NaN/inf checks run in the kernel.
+
+    Parameters
+    ----------
+    st : ReservoirState
+        The state, batch 1, updated.
+    plan : Plan
+        The kernel plan.
+    u : torch.Tensor
+        ``(R,)`` raw input, a CPU tensor of the plan's dtype.
+    target : torch.Tensor or None
+        ``(O,)`` desired output, or None.
+    stacked : bool
+        Return the stacked shape.
+
+    Returns
+    -------
+    torch.Tensor
+        ``x_O(k+1)`` in the public shape, ``(O,)`` or, stacked, ``(K, O)``.
+
+    Raises
+    ------
+    ValueError
+        (State untouched.) NaN/inf in ``u`` or the target.
     """
     prev = st.result
     code, result = plan.step_np(
@@ -138,17 +207,39 @@ def public_step(st: ReservoirState, plan, u: torch.Tensor, target, stacked: bool
     return torch.from_numpy(o[:, 0] if stacked else o[0, 0])
 
 
-def record_kernel_step(st: ReservoirState, result) -> None:
-    """Make the kernel step ``result`` the state of ``st`` and its last-step trace."""
+def record_kernel_step(st: ReservoirState, result: Result) -> None:
+    """Make the kernel step ``result`` the state of ``st`` and its last-step trace.
+
+    Parameters
+    ----------
+    st : ReservoirState
+        The state, updated.
+    result : Result
+        The kernel step's result.
+    """
     st.index += 1
     st.trace = StepTrace(None, None, None, None, None, st.error_source(), st.index, result)
     st.set_kernel(result)
 
 
-def run_sequence(st: ReservoirState, plan, u: torch.Tensor) -> torch.Tensor:
-    """u (T, R) encoded, batch-1 state ``st`` -> (T, K, 1, O), T steps in one kernel call.
+def run_sequence(st: ReservoirState, plan: Plan, u: torch.Tensor) -> torch.Tensor:
+    """T steps of a batch-1 state in one kernel call.
 
     Leaves the same state and last-step trace as T single steps.
+
+    Parameters
+    ----------
+    st : ReservoirState
+        The batch-1 state, updated.
+    plan : Plan
+        The kernel plan.
+    u : torch.Tensor
+        ``(T, R)`` encoded inputs.
+
+    Returns
+    -------
+    torch.Tensor
+        ``(T, K, 1, O)`` outputs.
     """
     K, O = st.x_out.shape[0], st.x_out.shape[2]
     M = st.y_res.shape[2]

@@ -14,7 +14,9 @@ per-step loop.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from numbers import Real
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -24,12 +26,36 @@ from torchrc.compat.torch import fast_forward_scheduler, has_step_hooks
 from torchrc.optim import BPDC, IntrinsicPlasticity
 from torchrc.reservoir.state import StepTrace
 
+if TYPE_CHECKING:
+    from torchrc.reservoir.native import Plan
+    from torchrc.reservoir.network import Reservoir
+
 __all__ = ["fused_epoch", "fused_setup"]
 
 
-def fused_setup(reservoir, bpdc, ip, schedulers, learn_cycles):
-    """``(plan, {id(optimizer): scheduler})`` when the epoch can run in the fused kernel (see the
-    module docstring), else None."""
+def fused_setup(reservoir: Reservoir, bpdc: BPDC | None, ip: IntrinsicPlasticity | None,
+                schedulers: Sequence[ExponentialLR], learn_cycles: int
+                ) -> tuple[Plan, dict[int, ExponentialLR]] | None:  # fmt: skip
+    """Whether the epoch can run in the fused kernel (see the module docstring).
+
+    Parameters
+    ----------
+    reservoir : Reservoir
+        The network.
+    bpdc : BPDC or None
+        Its BPDC optimizer.
+    ip : IntrinsicPlasticity or None
+        Its IP optimizer.
+    schedulers : Sequence[ExponentialLR]
+        The learning-rate schedulers of the optimizers.
+    learn_cycles : int
+        Cycles with learning in the epoch.
+
+    Returns
+    -------
+    tuple[Plan, dict[int, ExponentialLR]] or None
+        ``(plan, {id(optimizer): scheduler})``, or None: run the per-step loop.
+    """
     if learn_cycles < 1 or (bpdc is None and ip is None):
         return None
     plan = reservoir.fused_plan()
@@ -75,12 +101,44 @@ def _lr_sequence(opt, scheds: dict, T: int):
     return torch.from_numpy(seq[:T].copy()), advance
 
 
-def fused_epoch(reservoir, u, d, bpdc, ip, fused, learn_cycles, washout_cycles, generator):
+def fused_epoch(reservoir: Reservoir, u: torch.Tensor, d: torch.Tensor, bpdc: BPDC | None,
+                ip: IntrinsicPlasticity | None, fused: tuple[Plan, dict[int, ExponentialLR]],
+                learn_cycles: int, washout_cycles: int,
+                generator: torch.Generator | Sequence[torch.Generator] | None
+                ) -> torch.Tensor:  # fmt: skip
     """``torchrc.reservoir.online.run_epoch`` with every cycle in one kernel call.
 
-    u (T, R) raw, d (T, O); ``fused`` from ``fused_setup``. Returns rms (C, K). Raises
-    FloatingPointError (naming the cycle and its steps) when a cycle leaves the adapted weights
-    or the output error non-finite; the network then holds the non-finite values.
+    Parameters
+    ----------
+    reservoir : Reservoir
+        The network, trained in place.
+    u : torch.Tensor
+        ``(T, R)`` raw inputs (checked).
+    d : torch.Tensor
+        ``(T, O)`` targets (checked).
+    bpdc : BPDC or None
+        The BPDC optimizer.
+    ip : IntrinsicPlasticity or None
+        The IP optimizer.
+    fused : tuple[Plan, dict[int, ExponentialLR]]
+        What ``fused_setup`` returned.
+    learn_cycles : int
+        Cycles with learning.
+    washout_cycles : int
+        Cycles without learning, first.
+    generator : torch.Generator or Sequence[torch.Generator] or None
+        For the random reset.
+
+    Returns
+    -------
+    torch.Tensor
+        ``(C, K)`` RMS output error per cycle.
+
+    Raises
+    ------
+    FloatingPointError
+        A cycle left the adapted weights or the output error non-finite (naming the cycle and
+        its steps); the network then holds the non-finite values.
     """
     plan, scheds = fused
     K, O, M = reservoir.n_networks, reservoir.n_outputs, reservoir.n_reservoir
