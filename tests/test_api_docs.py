@@ -163,6 +163,7 @@ STRICT = [
     "torchrc.reservoir.runs",
     "torchrc.reservoir.fast",
     "torchrc.reservoir.fused",
+    "torchrc.reservoir.esn_fast",
 ]
 
 

@@ -9,6 +9,8 @@ records the same step trace as ``T`` PyTorch steps would leave.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import torch
 
@@ -18,15 +20,26 @@ from torchrc.reservoir.esn_kernel import ensure_helpers, run_kernel
 from torchrc.reservoir.sparse import fixed_rows
 from torchrc.reservoir.state import ReservoirState, StepTrace
 
+if TYPE_CHECKING:
+    from numpy.typing import DTypeLike
+
+    from torchrc.reservoir.network import Reservoir
+
 __all__ = ["GeneralPlan", "GeneralPlanCache", "native_run"]
 
 _EMPTY: dict = {}
 
 
 class GeneralPlan:
-    """numpy views of one reservoir for ``run_kernel``."""
+    """numpy views of one reservoir for ``run_kernel``.
 
-    def __init__(self, res) -> None:
+    Parameters
+    ----------
+    res : Reservoir
+        The network (general form, CPU, float32/64).
+    """
+
+    def __init__(self, res: Reservoir) -> None:
         ensure_helpers()  # the kernels' math intrinsics, before their first call
         O, K = res.n_outputs, res.n_networks
         w = res.weight.detach()
@@ -48,15 +61,53 @@ class GeneralPlan:
         self.after = cfg.readout == "after"
         self.keep = (w, rows, ob, res.gain, res.bias, res.input_centre, res.input_scale)
 
-    def empty(self, dtype, *shape):
+    def empty(self, dtype: DTypeLike, *shape: int) -> np.ndarray:
+        """A shared (cached, uninitialised) placeholder array.
+
+        Parameters
+        ----------
+        dtype : numpy.typing.DTypeLike
+            Its dtype.
+        *shape : int
+            Its shape.
+
+        Returns
+        -------
+        numpy.ndarray
+            The same array for the same ``(dtype, shape)``; never read by the kernel.
+        """
         key = (dtype, shape)
         e = _EMPTY.get(key)
         if e is None:
             e = _EMPTY[key] = np.empty(shape, dtype=dtype)
         return e
 
-    def run(self, u, closed_from, x_out, y_res, states, outs, z_last, x_last,
-            encoded: bool = False) -> None:
+    def run(self, u: np.ndarray, closed_from: int, x_out: np.ndarray, y_res: np.ndarray,
+            states: np.ndarray, outs: np.ndarray, z_last: np.ndarray, x_last: np.ndarray,
+            encoded: bool = False) -> None:  # fmt: skip
+        """Run ``run_kernel`` on this plan; the arrays are written in place.
+
+        Parameters
+        ----------
+        u : numpy.ndarray
+            ``(T, B or 1, R)`` inputs.
+        closed_from : int
+            First step whose input is the previous output (``T``: open loop throughout).
+        x_out : numpy.ndarray
+            ``(K, B, O)`` outputs, the start state; updated.
+        y_res : numpy.ndarray
+            ``(K, B, M)`` reservoir activities, the start state; updated.
+        states : numpy.ndarray
+            ``(T, K, B, M)`` recorded states, or an empty placeholder (``empty``).
+        outs : numpy.ndarray
+            ``(T, K, B, O)`` outputs of every step.
+        z_last : numpy.ndarray
+            ``(K, B, P)`` the last step's presynaptic vector.
+        x_last : numpy.ndarray
+            ``(K, B, M)`` the last step's net input.
+        encoded : bool
+            ``u`` is already encoded.
+        """
         c, s = (self.no_centre, self.no_scale) if encoded else (self.centre, self.scale)
         run_kernel(u, closed_from, c, s, self.row_ptr, self.col, self.val,
                    self.w_out, self.out_bias, self.gain, self.bias, self.leak, self.act,
@@ -84,8 +135,19 @@ class GeneralPlanCache:
         return (id(res.weight), tensor_version(res.weight), id(res.mask),
                 tensor_version(res.mask), id(res.gain), id(res.bias), id(res.out_bias))
 
-    def get(self, res) -> GeneralPlan | None:
-        """The plan, or None (PyTorch ops): ``native=False``, off CPU, not float32/64, grad."""
+    def get(self, res: Reservoir) -> GeneralPlan | None:
+        """The plan for ``res``'s current tensors (rebuilt when they changed).
+
+        Parameters
+        ----------
+        res : Reservoir
+            The network.
+
+        Returns
+        -------
+        GeneralPlan or None
+            None (PyTorch ops) with ``native=False``, off CPU, not float32/64, or with grad.
+        """
         w = res.weight
         if not res.native or w.device.type != "cpu" or w.requires_grad or \
                 w.dtype not in (torch.float32, torch.float64):
@@ -95,20 +157,50 @@ class GeneralPlanCache:
             self.plan, self.key = GeneralPlan(res), key
         return self.plan
 
-    def outputs_updated(self, res, version_before: int) -> None:
-        """Only the output rows (and the readout bias) changed: the CSR stays valid."""
+    def outputs_updated(self, res: Reservoir, version_before: int) -> None:
+        """Only the output rows (and the readout bias) changed: the CSR stays valid.
+
+        Parameters
+        ----------
+        res : Reservoir
+            The network.
+        version_before : int
+            ``weight``'s version counter before the write.
+        """
         if self.key is not None and self.key[1] == version_before:
             self.key = self._key(res)
 
 
-def native_run(st: ReservoirState, plan: GeneralPlan, u: torch.Tensor, target=None,
-               closed_from: int | None = None, record_states: bool = False,
-               encoded: bool = False):
+def native_run(st: ReservoirState, plan: GeneralPlan, u: torch.Tensor,
+               target: torch.Tensor | None = None, closed_from: int | None = None,
+               record_states: bool = False, encoded: bool = False
+               ) -> tuple[torch.Tensor, torch.Tensor | None]:  # fmt: skip
     """``T`` steps of the state ``st`` in one kernel call.
 
-    u (T, B or 1, R) raw inputs (already encoded with ``encoded``); ``target`` (K, B, O) or None: the last step's desired output
-    (its error is recorded, as a PyTorch step would). Returns ``(outs (T, K, B, O), states
-    (T, K, B, M) or None)``.
+    Parameters
+    ----------
+    st : ReservoirState
+        The state, updated (and its last-step trace recorded).
+    plan : GeneralPlan
+        The plan of the reservoir.
+    u : torch.Tensor
+        ``(T, B or 1, R)`` raw inputs (already encoded with ``encoded``).
+    target : torch.Tensor or None
+        ``(K, B, O)``, the last step's desired output (its error is recorded, as a PyTorch step
+        would), or None.
+    closed_from : int or None
+        From this step on the input is the previous output (closed loop); None: open loop.
+    record_states : bool
+        Also return the reservoir states.
+    encoded : bool
+        ``u`` is already encoded.
+
+    Returns
+    -------
+    outs : torch.Tensor
+        ``(T, K, B, O)``.
+    states : torch.Tensor or None
+        ``(T, K, B, M)`` with ``record_states``, else None.
     """
     K, B, O = st.x_out.shape
     M = st.y_res.shape[2]
