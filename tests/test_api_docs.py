@@ -164,6 +164,7 @@ STRICT = [
     "torchrc.reservoir.fast",
     "torchrc.reservoir.fused",
     "torchrc.reservoir.esn_fast",
+    "torchrc.reservoir.native",
 ]
 
 

@@ -40,20 +40,36 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from torchrc.reservoir import paper_kernel as pk
 
+if TYPE_CHECKING:
+    from types import ModuleType
+
+    from torchrc.reservoir.sparse import FixedRows
+
 __all__ = ["Plan", "Result", "available", "load"]
 
 _DTYPES = (torch.float32, torch.float64)
 
 
-def load(dtype: torch.dtype):
-    """The kernel module for ``dtype`` (float32/float64), or None (``TORCHRC_NATIVE=0``, other
-    dtypes)."""
+def load(dtype: torch.dtype) -> ModuleType | None:
+    """The kernel module for ``dtype`` (float32/float64).
+
+    Parameters
+    ----------
+    dtype : torch.dtype
+        The tensors' dtype.
+
+    Returns
+    -------
+    types.ModuleType or None
+        The kernels, or None (``TORCHRC_NATIVE=0``, other dtypes).
+    """
     if os.environ.get("TORCHRC_NATIVE", "1") == "0" or dtype not in _DTYPES:
         return None
     pk.ensure_compiled_helpers()
@@ -61,7 +77,18 @@ def load(dtype: torch.dtype):
 
 
 def available(dtype: torch.dtype = torch.float32) -> bool:
-    """Whether the native kernel runs for ``dtype``."""
+    """Whether the native kernel runs for ``dtype``.
+
+    Parameters
+    ----------
+    dtype : torch.dtype
+        The tensors' dtype.
+
+    Returns
+    -------
+    bool
+        ``load(dtype) is not None``.
+    """
     return load(dtype) is not None
 
 
@@ -116,14 +143,17 @@ class Result:
 
     @property
     def z(self) -> torch.Tensor:
+        """The presynaptic vector ``z(k)`` (K, B, P), a view of ``arr``."""
         return self._split()[0]
 
     @property
     def x_res(self) -> torch.Tensor:
+        """The reservoir's net input ``x(k+1)`` (K, B, M), a view of ``arr``."""
         return self._split()[1]
 
     @property
     def y_res(self) -> torch.Tensor:
+        """The reservoir's activities ``y(k+1)`` (K, B, M), a view of ``arr``."""
         return self._split()[2]
 
     @property
@@ -148,15 +178,31 @@ class Plan:
 
     Parameters
     ----------
-    lib : the kernel module from ``load``
-    weight : (K, N, P); rows ``:O`` are read and, by ``cycle``, updated in place
-    m_out : (K, O, P) 0/1 float mask;  pm : (K, P) 0/1 float (units wired to an output)
-    rows : ``torchrc.reservoir.sparse.FixedRows`` of ``weight[:, O:]``
-    gain, bias : (K, M), updated in place by ``cycle``
-    centre, scale : (R,) input encoding
+    lib : types.ModuleType
+        The kernel module from ``load``.
+    weight : torch.Tensor
+        ``(K, N, P)``; rows ``:O`` are read and, by ``cycle``, updated in place.
+    m_out : torch.Tensor
+        ``(K, O, P)`` 0/1 float mask of the connections into the outputs.
+    pm : torch.Tensor
+        ``(K, P)`` 0/1 float, the units wired to an output.
+    rows : FixedRows
+        ``torchrc.reservoir.sparse.FixedRows`` of ``weight[:, O:]``.
+    gain : torch.Tensor
+        ``(K, M)``, updated in place by ``cycle``.
+    bias : torch.Tensor
+        ``(K, M)``, updated in place by ``cycle``.
+    centre : torch.Tensor
+        ``(R,)`` input encoding centre.
+    scale : torch.Tensor
+        ``(R,)`` input encoding scale.
+    n_inputs : int
+        ``R``.
     """
 
-    def __init__(self, lib, weight, m_out, pm, rows, gain, bias, centre, scale, n_inputs: int):
+    def __init__(self, lib: ModuleType, weight: torch.Tensor, m_out: torch.Tensor,
+                 pm: torch.Tensor, rows: FixedRows, gain: torch.Tensor, bias: torch.Tensor,
+                 centre: torch.Tensor, scale: torch.Tensor, n_inputs: int) -> None:
         K, N, P = weight.shape
         O = m_out.shape[1]
         self.lib, self.K, self.R, self.O, self.M, self.P = lib, K, n_inputs, O, N - O, P
@@ -173,15 +219,40 @@ class Plan:
         self._none = (np.zeros((1, 1), dt), np.zeros(1), np.zeros((1, 1, 1), dt))
         self._entries: dict = {}
 
-    def step(self, u, encode: bool, check: bool, x_out, y_res, threads: int = 1, target=None):
+    def step(self, u: torch.Tensor, encode: bool, check: bool, x_out: torch.Tensor | None,
+             y_res: torch.Tensor | Result, threads: int = 1, target: torch.Tensor | None = None
+             ) -> tuple[torch.Tensor | None, Result | None]:  # fmt: skip
         """One step of K networks x B states.
 
-        u (B, R) shared or (K, B, R) tensor; encoded unless ``encode``; ``check``: refuse
-        NaN/inf inputs. x_out (K, B, O) tensor: the state; y_res: a (K, B, M) tensor, or the
-        ``Result`` of the previous step (its outputs and activities are then the state,
-        ``x_out`` is not read); target: (B, O) or (K, B, O) tensor, or None. Returns
-        ``(out (K, B, O), Result)``, or ``(None, None)`` if ``check`` found NaN/inf in u
-        (nothing written); ValueError for NaN/inf in the target.
+        Parameters
+        ----------
+        u : torch.Tensor
+            ``(B, R)`` shared or ``(K, B, R)`` inputs; encoded unless ``encode``.
+        encode : bool
+            Encode ``u`` in the kernel.
+        check : bool
+            Refuse NaN/inf inputs.
+        x_out : torch.Tensor or None
+            ``(K, B, O)``, the outputs of the state (not read when ``y_res`` is a ``Result``).
+        y_res : torch.Tensor or Result
+            ``(K, B, M)`` activities, or the ``Result`` of the previous step (its outputs and
+            activities are then the state).
+        threads : int
+            Threads over the networks.
+        target : torch.Tensor or None
+            ``(B, O)`` or ``(K, B, O)`` desired outputs, or None.
+
+        Returns
+        -------
+        out : torch.Tensor or None
+            ``(K, B, O)``; None if ``check`` found NaN/inf in ``u`` (nothing written).
+        result : Result or None
+            The step; None as ``out``.
+
+        Raises
+        ------
+        ValueError
+            NaN/inf in the target.
         """
         d = None if target is None else target.detach().numpy()
         code, result = self.step_np(u.detach().numpy(), encode, check, x_out, y_res, d, threads)
@@ -191,11 +262,34 @@ class Plan:
             raise ValueError("target contains NaN or inf")
         return result.out, result
 
-    def step_np(self, uu: np.ndarray, encode: bool, check: bool, x_out, y_res, d, threads: int
+    def step_np(self, uu: np.ndarray, encode: bool, check: bool, x_out: torch.Tensor | None,
+                y_res: torch.Tensor | Result, d: np.ndarray | None, threads: int
                 ) -> tuple[int, Result | None]:  # fmt: skip
-        """``step`` on numpy inputs: uu (B, R) or (K, B, R), d (B, O), (K, B, O) or None.
-        Returns ``(0, Result)``, or ``(1, None)`` / ``(2, None)`` when ``check`` found NaN/inf
-        in uu / d is not finite (nothing written)."""
+        """``step`` on numpy inputs.
+
+        Parameters
+        ----------
+        uu : numpy.ndarray
+            ``(R,)``, ``(B, R)`` or ``(K, B, R)`` inputs.
+        encode : bool
+            Encode ``uu`` in the kernel.
+        check : bool
+            Refuse NaN/inf inputs.
+        x_out : torch.Tensor or None
+            As in ``step``.
+        y_res : torch.Tensor or Result
+            As in ``step``.
+        d : numpy.ndarray or None
+            ``(O,)``, ``(B, O)`` or ``(K, B, O)`` desired outputs, or None.
+        threads : int
+            Threads over the networks.
+
+        Returns
+        -------
+        tuple[int, Result or None]
+            ``(0, Result)``, or ``(1, None)`` / ``(2, None)`` when ``check`` found NaN/inf in
+            ``uu`` / ``d`` is not finite (nothing written).
+        """
         if isinstance(y_res, Result):  # read the state straight from the previous step's arrays
             y, y_off, xo = y_res.arr, self.P + self.M, y_res.out_np
             K, B = xo.shape[:2]
@@ -234,21 +328,60 @@ class Plan:
             _run(self.lib.step_kernel, args[:10] + (False,) + args[11:], K, threads)
         return 0, Result(arr, out, err, self.P, self.M)
 
-    def bpdc(self, result: Result, err: np.ndarray, err_prev, use_prev: bool, lr: float, eps,
-             scale) -> tuple[bool, float]:  # fmt: skip
+    def bpdc(self, result: Result, err: np.ndarray, err_prev: np.ndarray | None, use_prev: bool,
+             lr: float, eps: np.ndarray, scale: np.ndarray) -> tuple[bool, float]:  # fmt: skip
         """One BPDC update of the output rows from the kernel step ``result`` (mean over its B
-        states): err, err_prev (K, B, O) numpy of the plan's dtype (err_prev used when
-        ``use_prev``); eps, scale (K,) float64 numpy. Returns ``(finite, sq)``: whether the
-        updated rows are finite, and the sum of the squared errors (float64)."""
+        states).
+
+        Parameters
+        ----------
+        result : Result
+            The kernel step.
+        err : numpy.ndarray
+            ``(K, B, O)`` errors ``e(k+1)``, the plan's dtype.
+        err_prev : numpy.ndarray or None
+            ``(K, B, O)`` errors ``e(k)``, used when ``use_prev``.
+        use_prev : bool
+            Add the output-feedback term of ``err_prev``.
+        lr : float
+            The learning rate ``eta``.
+        eps : numpy.ndarray
+            ``(K,)`` float64 per-network epsilon.
+        scale : numpy.ndarray
+            ``(K,)`` float64 per-network multipliers of ``lr``.
+
+        Returns
+        -------
+        tuple[bool, float]
+            ``(finite, sq)``: whether the updated rows are finite, and the sum of the squared
+            errors (float64).
+        """
         ep = err_prev if use_prev else err
         args = (self.w, self.m_out, self.pm, result.arr, self.P, err, ep, use_prev, self.R, lr,
                 eps, scale, self.lanes)  # fmt: skip
         return self._entry(self.lib.bpdc_kernel, args)(*args)
 
-    def ip(self, result: Result, lr: float, hyper, bounds) -> bool:
+    def ip(self, result: Result, lr: float, hyper: np.ndarray,
+           bounds: tuple[float, float, float]) -> bool:
         """One IP update of gain and bias from the kernel step ``result`` (mean over its B
-        states); hyper (K, 4) float64 numpy [lr scale, h, c, 1/mu]; bounds (a_min, a_max,
-        b_max). Returns whether gain and bias are finite."""
+        states).
+
+        Parameters
+        ----------
+        result : Result
+            The kernel step.
+        lr : float
+            The learning rate ``eta``.
+        hyper : numpy.ndarray
+            ``(K, 4)`` float64 ``[lr scale, h, c, 1/mu]``.
+        bounds : tuple[float, float, float]
+            ``(a_min, a_max, b_max)``.
+
+        Returns
+        -------
+        bool
+            Whether gain and bias are finite.
+        """
         args = (self.gain, self.bias, result.arr, self.P, lr, hyper, *bounds)
         return self._entry(self.lib.ip_kernel, args)(*args)
 
@@ -260,15 +393,51 @@ class Plan:
             entry = self._entries[kernel] = kernel.entry(*args)
         return entry
 
-    def cycle(self, u, d, x_out, x_res, y_res, e_prev, has_prev, lr_b, lr_i, hyper, bounds,
-              feedback: bool, threads: int = 1, outs=None):
+    def cycle(self, u: torch.Tensor, d: torch.Tensor | None, x_out: torch.Tensor,
+              x_res: torch.Tensor, y_res: torch.Tensor, e_prev: torch.Tensor,
+              has_prev: torch.Tensor, lr_b: torch.Tensor | None, lr_i: torch.Tensor | None,
+              hyper: torch.Tensor, bounds: tuple[float, float, float], feedback: bool,
+              threads: int = 1, outs: torch.Tensor | None = None
+              ) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
         """T steps (batch 1), with learning if ``lr_b``/``lr_i``; see the module docstring.
 
-        u (T, R) encoded, d (T, O) or None (no targets); state x_out (K, O), x_res, y_res (K, M),
-        e_prev (K, O), has_prev (K,) int32, all updated in place; lr_b, lr_i (T,) float64 or
-        None; hyper (K, 6) float64 [BPDC lr scale, IP lr scale, eps, h, c, 1/mu]; bounds =
-        (a_min, a_max, b_max); outs (T, K, 1, O) or None: receives every step's outputs.
-        Returns (sq (K,) float64, z_last (K, P)).
+        Parameters
+        ----------
+        u : torch.Tensor
+            ``(T, R)`` encoded inputs.
+        d : torch.Tensor or None
+            ``(T, O)`` targets, or None (no targets).
+        x_out : torch.Tensor
+            ``(K, O)`` state outputs, updated in place.
+        x_res : torch.Tensor
+            ``(K, M)`` state net inputs, updated in place.
+        y_res : torch.Tensor
+            ``(K, M)`` state activities, updated in place.
+        e_prev : torch.Tensor
+            ``(K, O)`` previous errors, updated in place.
+        has_prev : torch.Tensor
+            ``(K,)`` int32, whether ``e_prev`` holds an error; updated in place.
+        lr_b : torch.Tensor or None
+            ``(T,)`` float64 BPDC learning rate of each step, or None (no BPDC).
+        lr_i : torch.Tensor or None
+            ``(T,)`` float64 IP learning rate of each step, or None (no IP).
+        hyper : torch.Tensor
+            ``(K, 6)`` float64 ``[BPDC lr scale, IP lr scale, eps, h, c, 1/mu]``.
+        bounds : tuple[float, float, float]
+            ``(a_min, a_max, b_max)``.
+        feedback : bool
+            The network has output->output connections (BPDC's feedback term).
+        threads : int
+            Threads over the networks.
+        outs : torch.Tensor or None
+            ``(T, K, 1, O)``, receives every step's outputs, or None.
+
+        Returns
+        -------
+        sq : torch.Tensor
+            ``(K,)`` float64 sums of the squared errors.
+        z_last : torch.Tensor
+            ``(K, P)``, the last step's presynaptic vector.
         """
         sq = torch.zeros(self.K, dtype=torch.float64)
         z_last = torch.empty(self.K, self.P, dtype=x_out.dtype)
