@@ -118,3 +118,43 @@ def test_the_cache_can_be_turned_off(tmp_path):
     cache = tmp_path / "cache"
     _run(tmp_path, cache, TORCHRC_NUMBA_CACHE="0")
     assert not _cached(cache) and not _cached(tmp_path / "src")
+
+
+def test_the_digest_follows_the_kernel_files_only(tmp_path):
+    """numba checks a cached kernel against its own file only; a callee in another file changed
+    must not load stale code, so the cache folder is named by the digest of every kernel file."""
+    from torchrc.jit import kernel_digest
+
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "a.py").write_text("from torchrc.jit import njit\n@njit\ndef f(x):\n    return g(x)\n")
+    (pkg / "sub" / "b.py").write_text("from torchrc.jit import njit\n@njit\ndef g(x):\n    return x\n")
+    (pkg / "plain.py").write_text("X = 1\n")
+    first = kernel_digest(pkg)
+    assert kernel_digest(pkg) == first and len(first) == 16
+    (pkg / "plain.py").write_text("X = 2\n")  # not a kernel file: same cache
+    assert kernel_digest(pkg) == first
+    (pkg / "sub" / "b.py").write_text("from torchrc.jit import njit\n@njit\ndef g(x):\n    return 2 * x\n")
+    changed = kernel_digest(pkg)
+    assert changed != first  # the callee changed: a fresh cache folder
+    assert kernel_digest() != changed  # torchrc's own files give their own digest
+
+
+def test_the_cache_folder_is_the_digests_and_old_ones_are_pruned(tmp_path):
+    from torchrc.jit import STALE_DAYS, kernel_digest
+
+    cache = tmp_path / "cache"
+    top = cache / "numba"
+    old, recent = top / "0123456789abcdef", top / "fedcba9876543210"
+    for folder in (old, recent):
+        folder.mkdir(parents=True, mode=0o700)
+        (folder / "x.nbi").write_bytes(b"")
+    cache.chmod(0o700)
+    top.chmod(0o700)
+    long_ago = os.stat(old).st_mtime - (STALE_DAYS + 1) * 86400
+    os.utime(old, (long_ago, long_ago))
+    _run(tmp_path, cache)
+    assert _cached(top / kernel_digest()), "nothing cached in the digest's folder"
+    assert not old.exists(), "a folder unused for longer than STALE_DAYS was kept"
+    assert recent.exists(), "a recently used folder of another version was removed"
+    assert stat.S_IMODE((top / kernel_digest()).stat().st_mode) == 0o700

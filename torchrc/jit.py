@@ -7,21 +7,34 @@ first call, so ``import torchrc`` does not load numba. Compiled code is cached
 trusted, functions still compile, without an on-disk cache, and a warning says why. A damaged
 cache entry (unreadable index or data file) is dropped and recompiled, with a warning.
 
+numba checks a cached function against its own source file only, so a kernel whose callee (in
+another file) changed would load stale machine code. The cache therefore lives in a sub-folder
+named by :func:`kernel_digest` (numba's version and the text of every torchrc file that holds
+kernels): any change there starts a fresh sub-folder. Sub-folders unused for
+``STALE_DAYS`` days are removed.
+
 ``TORCHRC_NUMBA_CACHE=0`` turns the on-disk cache off.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import os
+import shutil
+import time
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 from torchrc.errors import CacheError, TorchrcWarning
 
-__all__ = ["LazyJit", "njit", "numba"]
+__all__ = ["LazyJit", "kernel_digest", "njit", "numba"]
+
+#: cache sub-folders of other kernel versions unused for this many days are removed
+STALE_DAYS = 14
 
 
 @functools.cache
@@ -43,6 +56,42 @@ def numba() -> ModuleType:
     return nb
 
 
+def kernel_digest(package: Path | None = None) -> str:
+    """A digest of the compiled code's sources: numba's version and every ``.py`` file below
+    ``package`` that mentions ``numba`` or ``njit`` (path and text).
+
+    Parameters
+    ----------
+    package : Path, optional
+        The package folder; torchrc's own by default.
+
+    Returns
+    -------
+    str
+        16 hex digits; it changes when any kernel file changes, not for other files.
+    """
+    package = Path(__file__).parent if package is None else Path(package)
+    h = hashlib.sha256(numba().__version__.encode())
+    for path in sorted(package.rglob("*.py")):
+        text = path.read_bytes()
+        if b"numba" in text or b"njit" in text:
+            h.update(path.relative_to(package).as_posix().encode() + b"\0" + text + b"\0")
+    return h.hexdigest()[:16]
+
+
+def _prune(folder: Path, keep: Path) -> None:
+    """Remove the sibling sub-folders of ``keep`` not used for ``STALE_DAYS`` days."""
+    now = time.time()
+    os.utime(keep)  # this one is in use
+    for other in folder.iterdir():
+        try:
+            if other != keep and other.is_dir() and not other.is_symlink() \
+                    and now - other.stat().st_mtime > STALE_DAYS * 86400:
+                shutil.rmtree(other)
+        except OSError:
+            pass  # another process may be using or removing it
+
+
 @functools.cache
 def _cache_enabled() -> bool:
     if os.environ.get("TORCHRC_NUMBA_CACHE", "1") == "0":
@@ -50,7 +99,9 @@ def _cache_enabled() -> bool:
     from torchrc.cachedir import private_dir
 
     try:
-        folder = private_dir("numba")
+        top = private_dir("numba")  # checked first: a link here is refused
+        folder = private_dir(f"numba/{kernel_digest()}")
+        _prune(top, folder)
     except CacheError as exc:
         warnings.warn(f"numba cache disabled: {exc}", TorchrcWarning, stacklevel=3)
         return False
