@@ -9,7 +9,7 @@ cache entry (unreadable index or data file) is dropped and recompiled, with a wa
 
 numba checks a cached function against its own source file only, so a kernel whose callee (in
 another file) changed would load stale machine code. The cache therefore lives in a sub-folder
-named by :func:`kernel_digest` (numba's version and the text of every torchrc file that holds
+named by ``kernel_digest`` (numba's version and the text of every torchrc file that holds
 kernels): any change there starts a fresh sub-folder. Sub-folders unused for
 ``STALE_DAYS`` days are removed.
 
