@@ -6,6 +6,8 @@
 * ``has_step_hooks`` -- whether ``Optimizer.step`` hooks are registered (per optimizer or
   global); torch offers registration but no query. The online loop calls ``opt.step()`` (which runs
   the hooks) when there are any, and the hook-free ``update`` of the rule otherwise.
+* ``mark_step_called`` -- the scheduler's "was the optimizer stepped" flag (``_opt_called``),
+  set when a fused kernel applied an update without ``opt.step()``.
 * ``fast_forward_scheduler`` -- leave an ``ExponentialLR`` where ``n`` calls of ``step()``
   would, after the fused kernel applied those ``n`` learning rates itself. ``last_epoch`` and
   ``get_last_lr()`` are public; the step counter ``_step_count`` (read by torch's "scheduler
@@ -34,7 +36,7 @@ import torch.optim.optimizer as _optimizer_module
 from torch import nn
 
 __all__ = ["SUPPORTED", "StatefulModule", "fast_forward_scheduler", "has_step_hooks",
-           "run_own_step_hooks", "tensor_version"]
+           "mark_step_called", "run_own_step_hooks", "tensor_version"]
 
 #: The torch versions this module was checked against: ``(lowest, first unsupported)``, as the
 #: ``torch`` requirement of ``pyproject.toml``.
@@ -76,6 +78,20 @@ def has_step_hooks(opt: torch.optim.Optimizer) -> bool:
         or getattr(_optimizer_module, "_global_optimizer_pre_hooks", None)
         or getattr(_optimizer_module, "_global_optimizer_post_hooks", None)
     )
+
+
+def mark_step_called(opt: torch.optim.Optimizer) -> None:
+    """Tell a learning-rate scheduler that ``opt`` was stepped, when an update ran without
+    calling ``opt.step()`` (a fused kernel applied it): torch's warning "lr_scheduler.step()
+    before optimizer.step()" reads the private flag ``_opt_called`` that the scheduler's wrapper
+    of ``opt.step`` sets.
+
+    Parameters
+    ----------
+    opt : torch.optim.Optimizer
+        The optimizer whose update was applied.
+    """
+    opt._opt_called = True
 
 
 def fast_forward_scheduler(scheduler: torch.optim.lr_scheduler.LRScheduler, n: int) -> None:

@@ -14,7 +14,12 @@ import numpy as np
 import torch
 from torch.optim import Optimizer
 
-from torchrc.compat.torch import run_own_step_hooks, tensor_version
+from torchrc.compat.torch import (
+    has_step_hooks,
+    mark_step_called,
+    run_own_step_hooks,
+    tensor_version,
+)
 from torchrc.optim._hyper import all_finite, column, per_network, values
 
 if TYPE_CHECKING:
@@ -243,6 +248,37 @@ class BPDC(Optimizer):
         state = self.state[self.param_groups[0]["params"][0]]
         state["step"] = state.get("step", 0) + n_steps
         self._applied = trace
+        mark_step_called(self)
+
+    def native_terms(self) -> tuple[float, np.ndarray, np.ndarray] | None:
+        """The terms of one update for a native kernel that applies it itself.
+
+        ``Reservoir.step(u, target=d, learn=(bpdc, ...))`` runs the step and this update in one
+        kernel call, then records it with ``count_applied(trace, 1)`` (the step count and the
+        refusal of a second ``step()`` on that trace are those of ``step()``).
+
+        Returns
+        -------
+        tuple[float, numpy.ndarray, numpy.ndarray] or None
+            ``(lr, eps (K,), lr_scale (K,))`` float64, read from ``param_groups`` now; None
+            when the update must go through ``step()``: step hooks registered, more than one
+            parameter group or parameter (``out_bias``), a learning rate that is not a real
+            number.
+        """
+        groups = self.param_groups
+        group = groups[0]
+        params = group["params"]
+        lr = group["lr"]
+        if len(groups) != 1 or len(params) != 1 or params[0] is not self.reservoir.weight \
+                or not isinstance(lr, (float, int)) or has_step_hooks(self):
+            return None
+        key = (group["eps"], group.get("lr_scale"), self.reservoir.weight.shape[0])
+        cols = self._columns.get(key)
+        if cols is None:
+            scale, eps = self.per_network()
+            cols = self._columns[key] = (np.array(eps, dtype=np.float64),
+                                         np.array(scale, dtype=np.float64))
+        return float(lr), cols[0], cols[1]
 
     def _native(self, tr, group, weight):
         """The update in the native kernel (same rule, ``bpdc_update_``) when the step ran
@@ -255,7 +291,7 @@ class BPDC(Optimizer):
         plan = res.fused_plan()
         if plan is None or weight is not res.weight:
             return None
-        key = (group["eps"], group.get("lr_scale"), plan.K)
+        key = (group["eps"], group.get("lr_scale"), plan.K)  # as native_terms
         cols = self._columns.get(key)
         if cols is None:
             scale, eps = self.per_network()

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch.optim import Optimizer
 
-from torchrc.compat.torch import run_own_step_hooks
+from torchrc.compat.torch import has_step_hooks, mark_step_called, run_own_step_hooks
 from torchrc.optim._hyper import all_finite, per_network, values
 
 if TYPE_CHECKING:
@@ -341,6 +341,41 @@ class IntrinsicPlasticity(Optimizer):
         state = self.state[self.param_groups[0]["params"][0]]
         state["step"] = state.get("step", 0) + n_steps
         self._applied = trace
+        mark_step_called(self)
+
+    def native_terms(self) -> tuple[float, np.ndarray, tuple[float, float, float]] | None:
+        """The terms of one update for a native kernel that applies it itself.
+
+        ``Reservoir.step(u, target=d, learn=(..., ip))`` runs the step and this update in one
+        kernel call, then records it with ``count_applied(trace, 1)``.
+
+        Returns
+        -------
+        tuple[float, numpy.ndarray, tuple[float, float, float]] or None
+            ``(lr, hyper (K, 4) float64 [lr scale, h, c, 1/mu], (a_min, a_max, b_max))``, read
+            from ``param_groups`` now; None when the update must go through ``step()``: the
+            Gaussian rule, step hooks registered, more than one parameter group, parameters
+            other than the reservoir's gain and bias, a learning rate that is not a real number.
+        """
+        groups = self.param_groups
+        group = groups[0]
+        a, b = group["params"]
+        res = self.reservoir
+        lr = group["lr"]
+        if self.target != "exponential" or len(groups) != 1 or a is not res.gain \
+                or b is not res.bias or not isinstance(lr, (float, int)) or has_step_hooks(self):
+            return None
+        return float(lr), self._hyper_table(group, a.shape[0]), (
+            float(group["a_min"]), float(group["a_max"]), float(group["b_max"]))
+
+    def _hyper_table(self, group, K: int) -> np.ndarray:
+        """``(K, 4)`` float64 ``[lr scale, h, c, 1/mu]`` of the native kernels (cached)."""
+        key = (group["mu"], group.get("lr_scale"), K)
+        if self._hyper is None or self._hyper[0] != key:
+            scale, mu = self.per_network()
+            self._hyper = (key, np.array([[s, *self.constants(m)] for s, m in zip(scale, mu)],
+                                         dtype=np.float64))  # fmt: skip
+        return self._hyper[1]
 
     def _native(self, tr, group) -> bool:
         """The update in the native kernel (same rule, ``ip_update_``) when the step ran
@@ -352,13 +387,8 @@ class IntrinsicPlasticity(Optimizer):
         plan = res.fused_plan()
         if plan is None or group["params"][0] is not res.gain or group["params"][1] is not res.bias:
             return False
-        key = (group["mu"], group.get("lr_scale"), plan.K)
-        if self._hyper is None or self._hyper[0] != key:
-            scale, mu = self.per_network()
-            self._hyper = (key, np.array([[s, *self.constants(m)] for s, m in zip(scale, mu)],
-                                         dtype=np.float64))  # fmt: skip
         bounds = (float(group["a_min"]), float(group["a_max"]), float(group["b_max"]))
-        if not plan.ip(result, float(group["lr"]), self._hyper[1], bounds):
+        if not plan.ip(result, float(group["lr"]), self._hyper_table(group, plan.K), bounds):
             self.check_finite(f"update {self.state[res.gain]['step']} (reservoir step {tr.index})")
         return True
 

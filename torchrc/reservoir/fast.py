@@ -17,7 +17,7 @@ or a tensor is replaced.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import torch
 
@@ -51,10 +51,10 @@ class PlanCache:
     one).
     """
 
-    __slots__ = ("key", "mask", "plan", "weight")
+    __slots__ = ("key", "lane", "mask", "plan", "weight")
 
     def __init__(self) -> None:
-        self.plan = self.key = self.weight = self.mask = None
+        self.plan = self.key = self.weight = self.mask = self.lane = None
 
     def __deepcopy__(self, memo):  # the plan holds views of the tensors: a copy rebuilds its own
         return PlanCache()
@@ -109,6 +109,29 @@ class PlanCache:
         self.weight, self.mask = w, mask
         self.key = (tensor_version(w), tensor_version(mask), w.requires_grad, res.native)
         return self.plan
+
+    def lane_for(self, res: Reservoir, learn: tuple) -> Any:
+        """The cached one-call route of ``res.step(u, target=d, learn=learn)``
+        (``torchrc.reservoir.learn_lane.LearnLane``), made anew for other optimizers.
+
+        Parameters
+        ----------
+        res : Reservoir
+            The network.
+        learn : tuple
+            The optimizers.
+
+        Returns
+        -------
+        LearnLane
+            The route (it checks at every call whether it applies).
+        """
+        lane = self.lane
+        if lane is None or not lane.serves(learn):
+            from torchrc.reservoir.learn_lane import LearnLane  # it imports this module
+
+            lane = self.lane = LearnLane(res, learn)
+        return lane
 
     def outputs_updated(self, weight: torch.Tensor, version_before: int) -> None:
         """Note an in-place write of only rows ``:O`` of ``weight``: the CSR of the fixed rows

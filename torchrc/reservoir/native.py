@@ -217,6 +217,18 @@ class Plan:
         self.lanes = np.zeros(32 // weight.element_size(), dtype=self.w.dtype)
         dt = self.w.dtype
         self._none = (np.zeros((1, 1), dt), np.zeros(1), np.zeros((1, 1, 1), dt))
+        parts = {"w": self.w, "m_out": self.m_out, "pm": self.pm, "row_ptr": self.row_ptr,
+                 "col": self.col, "val": self.val, "gain": self.gain, "bias": self.bias,
+                 "centre": self.centre, "scale": self.scale}
+        for a in parts.values():
+            if not a.flags.c_contiguous:
+                raise ValueError("Plan arrays must be C-contiguous")
+        dims = {"K": K, "N": N, "P": P, "R": n_inputs, "O": O, "M": N - O,
+                "nnz": self.val.shape[0]}
+        #: addresses and sizes of the arrays above (``paper_kernel.TABLE``; kept alive here)
+        self.table = np.array([parts[n].ctypes.data if n in parts else dims[n]
+                               for n in lib.TABLE], dtype=np.int64)
+        self._learn = None
         self._entries: dict = {}
 
     def step(self, u: torch.Tensor, encode: bool, check: bool, x_out: torch.Tensor | None,
@@ -327,6 +339,74 @@ class Plan:
                 return 2, None
             _run(self.lib.step_kernel, args[:10] + (False,) + args[11:], K, threads)
         return 0, Result(arr, out, err, self.P, self.M)
+
+    def learn_np(self, u_addr: int, d_addr: int, prev: Result, hyper: np.ndarray,
+                 sc: np.ndarray) -> tuple[int, Result | None]:  # fmt: skip
+        """One batch-1 step with its BPDC and IP updates, in one kernel call (``online_kernel``).
+
+        The same arithmetic as ``step_np`` followed by ``bpdc`` and ``ip`` on its result.
+
+        Parameters
+        ----------
+        u_addr : int
+            Address of the ``(R,)`` raw input, C-contiguous, the plan's dtype, alive during the
+            call (encoded in the kernel; NaN/inf refused).
+        d_addr : int
+            Address of the ``(O,)`` desired output, likewise.
+        prev : Result
+            The previous step (batch 1): its outputs and activities are the state, its errors
+            the feedback term's ``e(k)``.
+        hyper : numpy.ndarray
+            ``(K, 6)`` float64 ``[BPDC lr scale, eps, IP lr scale, h, c, 1/mu]``.
+        sc : numpy.ndarray
+            ``(8,)`` float64 ``[lr_b, lr_i, a_min, a_max, b_max, use_b, use_i, use_prev]``.
+
+        Returns
+        -------
+        tuple[int, Result or None]
+            ``(code, result)``: code 0; 1 / 2 for NaN/inf in ``uu`` / ``d`` (nothing written,
+            result None); 3 if BPDC made the output rows non-finite (IP not applied); 4 if IP
+            made gain or bias non-finite.
+        """
+        K, dt, O = self.K, self.w.dtype, self.O
+        out = np.empty((K, 1, O), dtype=dt)
+        arr = np.empty((K, 1, self.P + 2 * self.M), dtype=dt)
+        err = np.empty((K, 1, O), dtype=dt)
+        e_prev = prev.err_np
+        args = (self.table, u_addr, d_addr, prev.out_np, prev.arr, self.P + self.M,
+                err if e_prev is None else e_prev, out, arr, err, hyper, sc, self.lanes)
+        entry = self._learn
+        if entry is None:
+            entry = self._learn = self.lib.online_kernel.entry(*args)
+        code, _ = entry(*args)
+        if code == 1 or code == 2:
+            return code, None
+        return code, Result(arr, out, err, self.P, self.M)
+
+    def start(self, x_out: torch.Tensor, y_res: torch.Tensor, err: torch.Tensor | None) -> Result:
+        """A batch-1 state given as tensors as a ``Result``: what ``learn_np`` reads.
+
+        Parameters
+        ----------
+        x_out : torch.Tensor
+            ``(K, 1, O)`` outputs.
+        y_res : torch.Tensor
+            ``(K, 1, M)`` activities.
+        err : torch.Tensor or None
+            ``(K, 1, O)`` errors of the state's step, or None.
+
+        Returns
+        -------
+        Result
+            Its ``arr`` holds ``y_res`` at ``[P + M:]`` (the rest zero); ``out_np`` and
+            ``err_np`` are copies of ``x_out`` and ``err``.
+        """
+        dt = self.w.dtype
+        arr = np.zeros((self.K, 1, self.P + 2 * self.M), dtype=dt)
+        arr[:, :, self.P + self.M:] = y_res.detach().numpy()
+        e = None if err is None else np.array(err.detach().numpy(), dtype=dt, order="C")
+        return Result(arr, np.array(x_out.detach().numpy(), dtype=dt, order="C"), e, self.P,
+                      self.M)
 
     def bpdc(self, result: Result, err: np.ndarray, err_prev: np.ndarray | None, use_prev: bool,
              lr: float, eps: np.ndarray, scale: np.ndarray) -> tuple[bool, float]:  # fmt: skip

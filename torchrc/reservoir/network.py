@@ -60,6 +60,7 @@ from torchrc.reservoir.views import ReservoirViews
 
 if TYPE_CHECKING:
     from torchrc.reservoir.esn_fast import GeneralPlan
+    from torchrc.reservoir.learn_lane import LearnLane
     from torchrc.reservoir.native import Plan
     from torchrc.types import Device, TensorLike
 
@@ -532,6 +533,21 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
             A ``torchrc.reservoir.native.Plan``, or None: use PyTorch ops.
         """
         return self._fast.get(self)
+
+    def learn_lane(self, learn: tuple) -> LearnLane:
+        """The one-call route of ``step(u, target=d, learn=learn)`` (cached with the plan).
+
+        Parameters
+        ----------
+        learn : tuple
+            The optimizers to step after the network step.
+
+        Returns
+        -------
+        LearnLane
+            A ``torchrc.reservoir.learn_lane.LearnLane``.
+        """
+        return self._fast.lane_for(self, learn)
 
     def outputs_updated(self, version_before: int) -> None:
         """Note from a rule (BPDC) that wrote only rows ``:O`` of ``weight`` in place.

@@ -19,25 +19,28 @@ from __future__ import annotations
 
 import numpy as np
 
-from torchrc.jit import njit
+from torchrc.jit import njit, numba
 from torchrc.reservoir import vecmath
 
-__all__ = ["bpdc_kernel", "cycle_kernel", "ensure_compiled_helpers", "ip_kernel", "step_kernel"]
+__all__ = ["bpdc_kernel", "cycle_kernel", "ensure_compiled_helpers", "ip_kernel", "online_kernel",
+           "step_kernel", "SCALARS", "TABLE"]
 
 # Helpers called from the kernels: numba dispatchers made by ensure_compiled_helpers() (numba is
 # imported only then), from the plain functions below.
 fma = libm_exp = vexp_wide = vexp_narrow = None
 _dense_dot = _forward1 = _tiles = _steps = _all_finite = _clip = _sigmoid_of_negated = None
 _bpdc_coef = _bpdc_apply = _ip_units = None
+carray = _address = None
 
 
 def ensure_compiled_helpers() -> None:
     """Make the ``fma`` intrinsic and the helper dispatchers (before the first kernel call)."""
     global fma, libm_exp, vexp_wide, vexp_narrow
     global _dense_dot, _forward1, _tiles, _steps, _all_finite, _clip, _sigmoid_of_negated
-    global _bpdc_coef, _bpdc_apply, _ip_units
+    global _bpdc_coef, _bpdc_apply, _ip_units, carray, _address
     if fma is not None:
         return
+    carray, _address = numba().carray, _address_intrinsic()
     v = vecmath.intrinsics()
     fma, libm_exp, vexp_wide, vexp_narrow = v.fma, v.exp, v.vexp_wide, v.vexp_narrow
     _dense_dot = njit(_dense_dot_py).compiled()
@@ -50,6 +53,24 @@ def ensure_compiled_helpers() -> None:
     _bpdc_coef = njit(_bpdc_coef_py).compiled()
     _bpdc_apply = njit(_bpdc_apply_py).compiled()
     _ip_units = njit(_ip_units_py).compiled()
+
+
+def _address_intrinsic():
+    """``_address(addr, like)``: the int64 address ``addr`` as a pointer to ``like``'s type (a
+    scalar), for ``carray``; the arrays behind the addresses are kept alive by their owner."""
+    nb = numba()
+    types = nb.core.types
+
+    @nb.extending.intrinsic
+    def _address(typingctx, addr, like):
+        ptr_t = types.CPointer(like)
+
+        def codegen(context, builder, sig, args):
+            return builder.inttoptr(args[0], context.get_value_type(ptr_t))
+
+        return ptr_t(addr, like), codegen
+
+    return _address
 
 
 U0, U1, U2, U3, U4, U5, U6, U7, U8 = (np.uint64(v) for v in range(9))
@@ -389,6 +410,66 @@ def ip_kernel(gain, bias, buf, P, lr, hyper, a_min, a_max, b_max):
             if not (np.isfinite(gain[k, i]) and np.isfinite(bias[k, i])):
                 finite = False
     return finite
+
+
+#: layout of a plan's address table (``online_kernel``): the int64 entries
+TABLE = ("w", "m_out", "pm", "row_ptr", "col", "val", "gain", "bias", "centre", "scale",
+         "K", "N", "P", "R", "O", "M", "nnz")
+#: layout of ``online_kernel``'s float64 scalars
+SCALARS = ("lr_b", "lr_i", "a_min", "a_max", "b_max", "use_b", "use_i", "use_prev")
+
+
+@njit(nogil=True)
+def online_kernel(table, u_addr, d_addr, x_out, y_src, y_off, e_prev, out, buf, err, hyper, sc,
+                  lanes_like):  # fmt: skip
+    """One public online step of every network, batch 1: ``step_kernel`` on the raw input
+    u (R,) with the target d (O,) (encoded, both checked; given by the addresses ``u_addr``,
+    ``d_addr`` of C-contiguous arrays of the plan's dtype, kept alive by the caller), then ``bpdc_kernel`` and
+    ``ip_kernel`` on its result -- the three kernels of ``net.step(u, target=d); bpdc.step();
+    ip.step()`` in one call and in that order, so the results are those of the three calls.
+
+    The plan's arrays come as addresses (``table``, layout ``TABLE``: the arrays of
+    ``torchrc.reservoir.native.Plan``, which keeps them alive), so a call unboxes a few
+    arrays instead of twenty. x_out, y_src, y_off, out, buf, err as in ``step_kernel``
+    (B = 1); e_prev (K, 1, O) the previous errors; hyper (K, 6) float64 ``[BPDC lr scale,
+    eps, IP lr scale, h, c, 1/mu]``; sc float64 scalars (layout ``SCALARS``; the ``use_*``
+    flags 0/1).
+
+    Returns ``(code, sq)``: code 0, or 1 / 2 if u / d holds NaN or inf (nothing written),
+    3 if BPDC made the output rows non-finite (IP then not applied), 4 if IP made gain or
+    bias non-finite; sq the sum of the squared errors (0.0 without BPDC).
+    """
+    f0 = lanes_like.dtype.type(0.0)
+    i0 = np.int32(0)
+    K, N, P, R, O, M, nnz = table[10], table[11], table[12], table[13], table[14], table[15], \
+        table[16]
+    w = carray(_address(table[0], f0), (K, N, P))
+    m_out = carray(_address(table[1], f0), (K, O, P))
+    pm = carray(_address(table[2], f0), (K, P))
+    row_ptr = carray(_address(table[3], i0), (K * M + 1,))
+    col = carray(_address(table[4], i0), (nnz,))
+    val = carray(_address(table[5], f0), (nnz,))
+    gain = carray(_address(table[6], f0), (K, M))
+    bias = carray(_address(table[7], f0), (K, M))
+    centre = carray(_address(table[8], f0), (R,))
+    scale = carray(_address(table[9], f0), (R,))
+    u = carray(_address(u_addr, f0), (1, 1, R))
+    d = carray(_address(d_addr, f0), (1, 1, O))
+    code = step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, True, True, x_out,
+                       y_src, y_off, out, buf, d, True, err, lanes_like, 0, K)  # fmt: skip
+    if code:
+        return code, 0.0
+    sq = 0.0
+    if sc[5] != 0.0:
+        use_prev = sc[7] != 0.0
+        finite, sq = bpdc_kernel(w, m_out, pm, buf, P, err, e_prev if use_prev else err, use_prev,
+                                 R, sc[0], hyper[:, 1], hyper[:, 0], lanes_like)  # fmt: skip
+        if not finite:
+            return 3, sq
+    if sc[6] != 0.0 and not ip_kernel(gain, bias, buf, P, sc[1], hyper[:, 2:], sc[2], sc[3],
+                                      sc[4]):  # fmt: skip
+        return 4, sq
+    return 0, sq
 
 
 def _clip_py(v, lo, hi):

@@ -17,6 +17,10 @@ from torchrc.data.inputs import as_inputs
 from torchrc.reservoir import fast, signals
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from torch.optim import Optimizer
+
     from torchrc.readouts.base import Readout
     from torchrc.types import TensorLike
 
@@ -39,7 +43,8 @@ class ReservoirRuns:
                 f"call reset_state(batch={batch})"
             )
 
-    def step(self, u: TensorLike, target: TensorLike | None = None) -> torch.Tensor:
+    def step(self, u: TensorLike, target: TensorLike | None = None, *,
+             learn: Sequence[Optimizer] = ()) -> torch.Tensor:
         """One time step ``k -> k+1`` of eqs. (2)-(4); optionally records the output error.
 
         Parameters
@@ -51,6 +56,14 @@ class ReservoirRuns:
             Shaped like the output: desired output ``d(k+1)``. When given, the module records ``e(k+1) = q_hat(k+1) - d``
             in ``last_step``, which ``torchrc.optim.BPDC`` reads. This is how the target
             reaches the optimizer.
+        learn : Sequence[Optimizer]
+            Optimizers of this network to step after the network step, in order:
+            ``net.step(u, target=d, learn=(bpdc, ip))`` is ``out = net.step(u, target=d);
+            bpdc.step(); ip.step()`` -- the same updates, step counts and errors. For one
+            unbatched sample on the native route with a plain ``BPDC`` and/or
+            ``IntrinsicPlasticity`` (no step hooks) the step and both updates run in one kernel
+            call; otherwise the optimizers' ``step()`` is called. The losses of the steps are
+            not returned (``last_step.err`` holds the error).
 
         Returns
         -------
@@ -59,6 +72,14 @@ class ReservoirRuns:
             ``x_1..O(k+1)``. Starts from a random state (``reset_state``)
             if none exists.
         """
+        if learn:
+            learn = learn if type(learn) is tuple else tuple(learn)
+            out = self.learn_lane(learn).step(u, target)
+            if out is None:  # the per-call route
+                out = self.step(u, target)
+                for opt in learn:
+                    opt.step()
+            return out
         out = self._step_lane(u, target)
         if out is not None:
             return out

@@ -1,0 +1,219 @@
+"""One online-learning step in one native call: ``Reservoir.step(u, target=d, learn=(bpdc, ip))``.
+
+``net.step(u, target=d, learn=(bpdc, ip))`` means exactly ``out = net.step(u, target=d);
+bpdc.step(); ip.step()``. For one unbatched sample of the paper network on the native route
+(``Reservoir.fused_plan``) with a plain ``torchrc.optim.BPDC`` and/or
+``torchrc.optim.IntrinsicPlasticity`` of the same network (no step hooks), the step and the
+updates run in ONE kernel call (``torchrc.reservoir.paper_kernel.online_kernel``, which calls
+the same three kernels as the separate calls: the results are bitwise those of the three
+calls). The optimizers' hyper-parameters are read from their ``param_groups`` at every call
+(a scheduler's new ``lr`` applies to the next call) and their step counts advance through
+``count_applied``, so their state afterwards is the one the three calls leave.
+
+Why an argument and not a deferred update: ``bpdc.step()`` must leave the weights updated when
+it returns (torch.optim semantics; anybody may read ``net.weight``, a state dict or the
+optimizer's parameters next), so its work cannot wait for the next ``net.step``; and
+``net.step`` alone cannot apply updates nobody asked for yet. ``learn=`` says both at once.
+
+``LearnLane`` is the route for one ``learn`` tuple, cached by the reservoir's plan cache
+(dropped with it: ``.to()``, ``load_state_dict``, replaced tensors).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+
+from torchrc.compat.torch import has_step_hooks
+from torchrc.optim.bpdc import BPDC
+from torchrc.optim.ip import IntrinsicPlasticity
+from torchrc.reservoir.fast import record_kernel_step
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from torchrc.reservoir.network import Reservoir
+
+__all__ = ["LearnLane"]
+
+
+class LearnLane:
+    """The one-call route of ``Reservoir.step(u, target=d, learn=learn)`` (see the module
+    docstring).
+
+    Parameters
+    ----------
+    reservoir : Reservoir
+        The network.
+    learn : Sequence
+        The optimizers, in the order they are stepped.
+    """
+
+    __slots__ = ("b_seen", "bpdc", "dtype", "hyper", "i_seen", "ip", "learn", "ok", "reservoir",
+                 "sc", "shapes")
+
+    def __init__(self, reservoir: Reservoir, learn: Sequence[Any]) -> None:
+        self.reservoir, self.learn = reservoir, tuple(learn)
+        self.bpdc = self.ip = None
+        ok = 1 <= len(self.learn) <= 2
+        for i, opt in enumerate(self.learn):  # exactly these classes: a subclass may change step
+            if getattr(opt, "reservoir", None) is not reservoir:
+                ok = False
+            elif type(opt) is BPDC and i == 0:
+                self.bpdc = opt
+            elif type(opt) is IntrinsicPlasticity and self.ip is None:
+                self.ip = opt
+            else:
+                ok = False
+        #: whether the route can apply at all (else every call takes the per-call route)
+        self.ok = ok and reservoir.config.paper_form
+        K = reservoir.n_networks
+        self.hyper = np.ones((K, 6))  # [BPDC lr scale, eps, IP lr scale, h, c, 1/mu]
+        self.sc = np.zeros(8)         # [lr_b, lr_i, a_min, a_max, b_max, use_b, use_i, use_prev]
+        self.sc[5] = self.bpdc is not None
+        self.sc[6] = self.ip is not None
+        #: per optimizer, the param_groups entries the hyper-parameters were read from
+        self.b_seen = self.i_seen = ()
+        self.dtype = reservoir.dtype
+        self.shapes = ((reservoir.n_inputs,), (reservoir.n_outputs,))
+
+    def serves(self, learn: Sequence[Any]) -> bool:
+        """Whether this lane is the route of ``learn`` (the same optimizers in the same order).
+
+        Parameters
+        ----------
+        learn : Sequence
+            The ``learn`` argument of a call.
+
+        Returns
+        -------
+        bool
+            True for the same optimizer objects in the same order.
+        """
+        mine = self.learn
+        if len(learn) != len(mine):
+            return False
+        for a, b in zip(learn, mine):
+            if a is not b:
+                return False
+        return True
+
+    def step(self, u: Any, target: Any) -> torch.Tensor | None:
+        """The step and the updates in one kernel call, or None where that does not apply
+        (nothing done then: the caller takes the per-call route).
+
+        Parameters
+        ----------
+        u : Any
+            The ``u`` of ``Reservoir.step``; the route takes an ``(R,)`` C-contiguous CPU
+            tensor of the module's dtype without grad.
+        target : Any
+            The ``target``; the route takes an ``(O,)`` tensor likewise.
+
+        Returns
+        -------
+        torch.Tensor or None
+            ``x_O(k+1)``, ``(O,)`` or, stacked, ``(K, O)``; None: not applicable.
+
+        Raises
+        ------
+        ValueError
+            (State untouched.) NaN/inf in ``u`` or the target.
+        FloatingPointError
+            An update made its parameters non-finite (as that optimizer's ``step()`` raises).
+        """
+        if not self.ok or type(u) is not torch.Tensor or type(target) is not torch.Tensor:
+            return None
+        dt = self.dtype
+        if u.dtype is not dt or target.dtype is not dt or u.requires_grad or target.requires_grad \
+                or not u.is_cpu or not target.is_cpu or u.shape != self.shapes[0] \
+                or target.shape != self.shapes[1] or not u.is_contiguous() \
+                or not target.is_contiguous():  # fmt: skip
+            return None
+        res = self.reservoir
+        plan = res.fused_plan()
+        if plan is None:
+            return None
+        st = res.state
+        prev = st.result
+        if prev is None:  # a state of tensors (after a reset): batch 1 only
+            if st.x_out is None or st.x_out.shape[1] != 1:
+                return None
+            prev = plan.start(st.x_out, st.y_res, st.err)
+        elif prev.out_np.shape[1] != 1:
+            return None
+        sc, bpdc, ip = self.sc, self.bpdc, self.ip
+        if bpdc is not None:
+            groups = bpdc.param_groups
+            g = groups[0]
+            lr = g["lr"]
+            seen = self.b_seen
+            if len(groups) != 1 or not seen or g is not seen[0] or g["eps"] is not seen[1] \
+                    or g["lr_scale"] is not seen[2] or g["params"] is not seen[3] \
+                    or type(lr) is not float:  # fmt: skip
+                if not self._read_bpdc():
+                    return None
+            elif has_step_hooks(bpdc):
+                return None
+            sc[0] = lr
+            sc[7] = prev.err_np is not None and res.has_output_feedback
+        if ip is not None:
+            groups = ip.param_groups
+            g = groups[0]
+            lr = g["lr"]
+            seen = self.i_seen
+            if len(groups) != 1 or not seen or g is not seen[0] or g["mu"] is not seen[1] \
+                    or g["lr_scale"] is not seen[2] or g["params"] is not seen[3] \
+                    or g["a_min"] is not seen[4] or g["a_max"] is not seen[5] \
+                    or g["b_max"] is not seen[6] or type(lr) is not float:  # fmt: skip
+                if not self._read_ip():
+                    return None
+            elif has_step_hooks(ip):
+                return None
+            sc[1] = lr
+        code, result = plan.learn_np(u.data_ptr(), target.data_ptr(), prev, self.hyper, sc)
+        if result is None:
+            raise ValueError(f"{'u' if code == 1 else 'target'} contains NaN or inf")
+        record_kernel_step(st, result)
+        tr = st.trace
+        if bpdc is not None:
+            bpdc.count_applied(tr, 1)
+            if code == 3:
+                bpdc.check_finite(f"update {bpdc.state[res.weight]['step']} "
+                                  f"(reservoir step {tr.index})")
+        if ip is not None:
+            ip.count_applied(tr, 1)
+            if code == 4:
+                ip.check_finite(f"update {ip.state[res.gain]['step']} (reservoir step {tr.index})")
+        o = result.out_np
+        return torch.from_numpy(o[:, 0] if res.stacked else o[0, 0])
+
+    def _read_bpdc(self) -> bool:
+        """Read BPDC's hyper-parameters into the kernel's table (``BPDC.native_terms``);
+        False: its update must go through ``step()``."""
+        terms = self.bpdc.native_terms()
+        if terms is None:
+            self.b_seen = ()
+            return False
+        g = self.bpdc.param_groups[0]
+        self.hyper[:, 1], self.hyper[:, 0] = terms[1], terms[2]
+        self.sc[0] = terms[0]
+        self.b_seen = (g, g["eps"], g["lr_scale"], g["params"]) if type(g["lr"]) is float else ()
+        return True
+
+    def _read_ip(self) -> bool:
+        """Read IP's hyper-parameters into the kernel's table (``native_terms``); False: its
+        update must go through ``step()``."""
+        terms = self.ip.native_terms()
+        if terms is None:
+            self.i_seen = ()
+            return False
+        g = self.ip.param_groups[0]
+        self.hyper[:, 2:] = terms[1]
+        self.sc[1] = terms[0]
+        self.sc[2], self.sc[3], self.sc[4] = terms[2]
+        self.i_seen = (g, g["mu"], g["lr_scale"], g["params"], g["a_min"], g["a_max"],
+                       g["b_max"]) if type(g["lr"]) is float else ()  # fmt: skip
+        return True
