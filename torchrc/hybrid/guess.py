@@ -20,11 +20,15 @@ from __future__ import annotations
 
 import math
 import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from torchrc.jit import njit
+
+if TYPE_CHECKING:
+    from torchrc.hybrid.reservoir_guess import ReservoirGuess
 
 __all__ = ["MLPGuess", "mlp_kernel", "native_guess"]
 
@@ -138,8 +142,9 @@ class MLPGuess:
         return q
 
 
-def native_guess(model: object) -> MLPGuess | None:
-    """The native forward of ``model`` (an MLP baseline in eval mode on the CPU), else None.
+def native_guess(model: object) -> MLPGuess | ReservoirGuess | None:
+    """The native forward of ``model`` (an MLP baseline in eval mode on the CPU, or the
+    reservoir model with a native route: ``torchrc.hybrid.reservoir_guess``), else None.
 
     Parameters
     ----------
@@ -148,10 +153,15 @@ def native_guess(model: object) -> MLPGuess | None:
 
     Returns
     -------
-    MLPGuess or None
+    MLPGuess, ReservoirGuess or None
         None where the model has no native forward (then ``HybridIK`` asks it through
         torch).
     """
+    rik = sys.modules.get("torchrc.models.reservoir_ik")  # the reservoir model: settle + query
+    if rik is not None and type(model) is rik.ReservoirIK and not model.training:
+        from torchrc.hybrid.reservoir_guess import ReservoirGuess
+
+        return ReservoirGuess(model) if model.reservoir.fused_plan() is not None else None
     mlp = sys.modules.get("torchrc.baselines.mlp")
     if mlp is None or not isinstance(model, mlp.MLPIK):
         return None

@@ -566,6 +566,8 @@ class HybridIK:
         steps = self.steps if steps is None else _check_steps(steps)
         start = None if self.native is None or adapt or learner is not None \
             else self._native_start()
+        if getattr(start, "cold", False):  # a recurrent model's cold guess: the stream steps it
+            start = None
         if start is not None:          # cheap checks, the native guess, one native call
             xa, da = self._pair(targets, offsets)
             prev = self._q_prev

@@ -228,7 +228,7 @@ class Plan:
         #: addresses and sizes of the arrays above (``paper_kernel.TABLE``; kept alive here)
         self.table = np.array([parts[n].ctypes.data if n in parts else dims[n]
                                for n in lib.TABLE], dtype=np.int64)
-        self._learn = None
+        self._learn = self._settle = None
         self._entries: dict = {}
 
     def step(self, u: torch.Tensor, encode: bool, check: bool, x_out: torch.Tensor | None,
@@ -407,6 +407,38 @@ class Plan:
         e = None if err is None else np.array(err.detach().numpy(), dtype=dt, order="C")
         return Result(arr, np.array(x_out.detach().numpy(), dtype=dt, order="C"), e, self.P,
                       self.M)
+
+    def settle(self, u: np.ndarray, x0: np.ndarray, steps: int, out: np.ndarray) -> int:
+        """``predict_sequence`` of one raw sample in one kernel call (``settle_kernel``).
+
+        From the fixed start ``x0``, ``steps`` steps on ``u`` and one more; the running state
+        is not read or written.
+
+        Parameters
+        ----------
+        u : numpy.ndarray
+            ``(R,)`` raw input, C-contiguous, the plan's dtype.
+        x0 : numpy.ndarray
+            ``(K, N)`` start ``[x_out | x_res]``, C-contiguous, the plan's dtype.
+        steps : int
+            Settling steps before the query step (>= 0).
+        out : numpy.ndarray
+            ``(K, O)``, C-contiguous, the plan's dtype: receives the query step's outputs.
+
+        Returns
+        -------
+        int
+            0; 1 if ``u`` holds NaN or inf (nothing computed); 3 if an output is not finite.
+        """
+        if self._settle is None:  # the output mask as CSR (read live from ``w`` there)
+            present = self.m_out.reshape(self.K * self.O, self.P) != 0
+            ptr = np.zeros(self.K * self.O + 1, dtype=np.int64)
+            np.cumsum(present.sum(1), out=ptr[1:])
+            cols = np.nonzero(present)[1].astype(np.int32)
+            args = (self.table, ptr, cols, x0, u, int(steps), out, self.lanes)
+            self._settle = (ptr, cols, self.lib.settle_kernel.entry(*args))
+        ptr, cols, entry = self._settle
+        return entry(self.table, ptr, cols, x0, u, steps, out, self.lanes)
 
     def bpdc(self, result: Result, err: np.ndarray, err_prev: np.ndarray | None, use_prev: bool,
              lr: float, eps: np.ndarray, scale: np.ndarray) -> tuple[bool, float]:  # fmt: skip

@@ -23,12 +23,12 @@ from torchrc.jit import njit, numba
 from torchrc.reservoir import vecmath
 
 __all__ = ["bpdc_kernel", "cycle_kernel", "ensure_compiled_helpers", "ip_kernel", "online_kernel",
-           "step_kernel", "SCALARS", "TABLE"]
+           "settle_kernel", "step_kernel", "SCALARS", "TABLE"]
 
 # Helpers called from the kernels: numba dispatchers made by ensure_compiled_helpers() (numba is
 # imported only then), from the plain functions below.
 fma = libm_exp = vexp_wide = vexp_narrow = None
-_dense_dot = _forward1 = _tiles = _steps = _all_finite = _clip = _sigmoid_of_negated = None
+_dense_dot = _forward1 = _reservoir_rows = _tiles = _steps = _all_finite = _clip = _sigmoid_of_negated = None
 _bpdc_coef = _bpdc_apply = _ip_units = None
 carray = _address = None
 
@@ -36,7 +36,7 @@ carray = _address = None
 def ensure_compiled_helpers() -> None:
     """Make the ``fma`` intrinsic and the helper dispatchers (before the first kernel call)."""
     global fma, libm_exp, vexp_wide, vexp_narrow
-    global _dense_dot, _forward1, _tiles, _steps, _all_finite, _clip, _sigmoid_of_negated
+    global _dense_dot, _forward1, _reservoir_rows, _tiles, _steps, _all_finite, _clip, _sigmoid_of_negated
     global _bpdc_coef, _bpdc_apply, _ip_units, carray, _address
     if fma is not None:
         return
@@ -45,6 +45,7 @@ def ensure_compiled_helpers() -> None:
     fma, libm_exp, vexp_wide, vexp_narrow = v.fma, v.exp, v.vexp_wide, v.vexp_narrow
     _dense_dot = njit(_dense_dot_py).compiled()
     _forward1 = njit(_forward1_py).compiled()
+    _reservoir_rows = njit(_reservoir_rows_py).compiled()
     _tiles = njit(_tiles_py).compiled()
     _steps = njit(_steps_py).compiled()
     _all_finite = njit(_all_finite_py).compiled()
@@ -117,6 +118,11 @@ def _forward1_py(w, k, z, out, xr, yr, row_ptr, col, val, gain, bias, O, M, P, l
     """eq. (2)-(4) for network k and one z (P): out (O), xr, yr (M)."""
     for i in range(O):
         out[i] = _dense_dot(w[k, i], z, P, lanes)
+    _reservoir_rows(k, z, xr, yr, row_ptr, col, val, gain, bias, M, lanes)
+
+
+def _reservoir_rows_py(k, z, xr, yr, row_ptr, col, val, gain, bias, M, lanes):
+    """eq. (2) of the reservoir rows of network k (CSR) and eq. (4): xr, yr (M) from z."""
     base = k * M
     # iterations per vector of the C compiler's loop: 8 in float32; float64 rows stay scalar
     vf = 8 if lanes.itemsize == 4 else 0  # a compile-time constant: no integer division below
@@ -470,6 +476,82 @@ def online_kernel(table, u_addr, d_addr, x_out, y_src, y_off, e_prev, out, buf, 
                                       sc[4]):  # fmt: skip
         return 4, sq
     return 0, sq
+
+
+@njit(nogil=True)
+def settle_kernel(table, out_ptr, out_col, x0, u, steps, out, lanes_like):
+    """``Reservoir.predict_sequence`` of ONE raw sample u (R,), every network, without a
+    running state: from the fixed start x0 (K, N) = [x_out | x_res] (activities
+    ``y = 1 / (1 + exp(-(a x + b)))`` of it), ``steps`` steps on u then one more (the query),
+    all on the encoded ``(u - centre) / scale``; the last outputs into out (K, O).
+
+    The plan's arrays come by address (``table``, layout ``TABLE``). The rows into the outputs
+    are read live from ``w`` at their present connections only (``out_ptr`` (K*O + 1,),
+    ``out_col``: a CSR of the output mask), as one ``fma`` chain per row in 4 partial sums --
+    the same sums as the dense rows of ``step_kernel`` but for the order of the additions.
+
+    Returns 0, 1 if u holds NaN or inf (nothing computed), 3 if an output is not finite.
+    """
+    f0 = lanes_like.dtype.type(0.0)
+    i0 = np.int32(0)
+    K, N, P, R, O, M, nnz = table[10], table[11], table[12], table[13], table[14], table[15], \
+        table[16]
+    for r in range(R):
+        if not np.isfinite(u[r]):
+            return 1
+    w = carray(_address(table[0], f0), (K, N, P))
+    row_ptr = carray(_address(table[3], i0), (K * M + 1,))
+    col = carray(_address(table[4], i0), (nnz,))
+    val = carray(_address(table[5], f0), (nnz,))
+    gain = carray(_address(table[6], f0), (K, M))
+    bias = carray(_address(table[7], f0), (K, M))
+    centre = carray(_address(table[8], f0), (R,))
+    scale = carray(_address(table[9], f0), (R,))
+    lanes = np.zeros_like(lanes_like)
+    one = f0 + 1.0
+    z = np.empty(P, dtype=lanes.dtype)
+    xr = np.empty(M, dtype=lanes.dtype)
+    code = 0
+    for k in range(K):
+        for r in range(R):
+            z[r] = (u[r] - centre[r]) / scale[r]
+        for i in range(O):
+            z[R + i] = x0[k, i]
+        y = z[R + O:]
+        for i in range(M):
+            y[i] = one / (one + np.exp(-(gain[k, i] * x0[k, O + i] + bias[k, i])))
+        for t in range(steps + 1):
+            for i in range(O):  # the present connections into output i
+                a0 = f0
+                a1 = f0
+                a2 = f0
+                a3 = f0
+                p = np.uint64(out_ptr[k * O + i])
+                e = np.uint64(out_ptr[k * O + i + 1])
+                wi = w[k, i]
+                while p + U3 < e:
+                    j0, j1 = np.uint64(out_col[p]), np.uint64(out_col[p + U1])
+                    j2, j3 = np.uint64(out_col[p + U2]), np.uint64(out_col[p + U3])
+                    a0 = fma(wi[j0], z[j0], a0)
+                    a1 = fma(wi[j1], z[j1], a1)
+                    a2 = fma(wi[j2], z[j2], a2)
+                    a3 = fma(wi[j3], z[j3], a3)
+                    p += U4
+                while p < e:
+                    j0 = np.uint64(out_col[p])
+                    a0 = fma(wi[j0], z[j0], a0)
+                    p += U1
+                out[k, i] = (a0 + a1) + (a2 + a3)
+            # z still holds y(k): the reservoir rows read it before y(k+1) replaces it
+            _reservoir_rows(k, z, xr, xr, row_ptr, col, val, gain, bias, M, lanes)
+            for i in range(M):
+                y[i] = xr[i]
+            for i in range(O):
+                z[R + i] = out[k, i]
+        for i in range(O):
+            if not np.isfinite(out[k, i]):
+                code = 3
+    return code
 
 
 def _clip_py(v, lo, hi):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numpy as np
 import torch
 
 from torchrc.compat.torch import tensor_version
@@ -411,6 +412,58 @@ class ReservoirRuns:
             )
         out = out[:, :, 0]
         return out.transpose(0, 1).contiguous() if self.stacked else out[:, 0].contiguous()
+
+    def settle_query(self, u: np.ndarray, steps: int | None = None) -> np.ndarray | None:
+        """``predict_sequence`` of ONE raw sample in one native call, on numpy arrays.
+
+        From the fixed start of ``predict_seed``: ``steps`` settling steps on ``u``, then the
+        query step (``predict_sequence(u[None])[0]`` for ``steps = settle_steps``; the
+        outputs' sums are added in another order, equal to rounding). The running state is
+        neither read nor written. For a caller that asks one query at a time (the guess of
+        ``torchrc.HybridIK``); ``predict_sequence`` is the general, validated route.
+
+        Parameters
+        ----------
+        u : numpy.ndarray
+            ``(R,)`` raw input (cast to the module's dtype).
+        steps : int, optional
+            Settling steps before the query step (default ``settle_steps``).
+
+        Returns
+        -------
+        numpy.ndarray or None
+            ``(O,)`` or, stacked, ``(K, O)`` in the module's dtype; None where the network has
+            no native route (then use ``predict_sequence``).
+
+        Raises
+        ------
+        ValueError
+            ``u`` is not ``(R,)``, holds NaN or inf, or ``steps`` is negative.
+        FloatingPointError
+            The output is not finite.
+        """
+        plan = self.fused_plan()
+        if plan is None:
+            return None
+        u = np.ascontiguousarray(u, dtype=plan.w.dtype)
+        if u.shape != (plan.R,):
+            raise ValueError(f"u must be ({plan.R},), got {u.shape}")
+        steps = self.settle_steps if steps is None else steps
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+            raise ValueError(f"steps must be an int >= 0, got {steps!r}")
+        start = self._predict_start()
+        cached = self.__dict__.get("_settle_start")
+        if cached is None or cached[0] is not start:  # (K, 1, N) -> a (K, N) numpy view
+            cached = (start, np.ascontiguousarray(start.reshape(start.shape[0], -1).numpy()))
+            self.__dict__["_settle_start"] = cached
+        out = np.empty((plan.K, plan.O), dtype=plan.w.dtype)
+        code = plan.settle(u, cached[1], int(steps), out)
+        if code == 1:
+            raise ValueError("u contains NaN or inf")
+        if code:
+            raise FloatingPointError("settle_query: the network output is non-finite "
+                                     "(non-finite or diverging weights?)")
+        return out if self.stacked else out[0]
 
     @torch.no_grad()
     def predict(self, targets: TensorLike, offsets: TensorLike) -> torch.Tensor:
