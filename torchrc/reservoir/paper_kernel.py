@@ -520,7 +520,7 @@ def settle_kernel(table, out_ptr, out_col, x0, u, steps, out, lanes_like):
         y = z[R + O:]
         for i in range(M):
             y[i] = one / (one + np.exp(-(gain[k, i] * x0[k, O + i] + bias[k, i])))
-        for t in range(steps + 1):
+        for _ in range(steps + 1):
             for i in range(O):  # the present connections into output i
                 a0 = f0
                 a1 = f0
