@@ -2,6 +2,8 @@
 native guess (``torchrc.hybrid.reservoir_guess``) equal the torch route (``predict_sequence``,
 ``predict_u``) to 1e-12 in float64; ``HybridIK(reservoir)`` answers as with the torch guess."""
 
+import copy
+
 import numpy as np
 import pytest
 import torch
@@ -58,6 +60,10 @@ def test_settle_query_reads_the_live_weights_and_refuses_bad_input():
         net.gain.mul_(1.5)
     torch.testing.assert_close(torch.from_numpy(net.settle_query(u.numpy())),
                                net.predict_sequence(u[None])[0], **TOL)
+    net.predict_seed = 11          # another fixed start: followed
+    torch.testing.assert_close(torch.from_numpy(net.settle_query(u.numpy())),
+                               net.predict_sequence(u[None])[0], **TOL)
+    copy.deepcopy(net)             # nothing unpicklable left on the module
     with pytest.raises(ValueError, match="u contains NaN or inf"):
         net.settle_query(np.full(12, np.nan))
     with pytest.raises(ValueError, match=r"u must be \(12,\)"):

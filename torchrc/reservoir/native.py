@@ -229,6 +229,8 @@ class Plan:
         self.table = np.array([parts[n].ctypes.data if n in parts else dims[n]
                                for n in lib.TABLE], dtype=np.int64)
         self._learn = self._settle = None
+        #: free for a caller's arrays derived from this plan's tensors (dropped with the plan)
+        self.start_cache: tuple | None = None
         self._entries: dict = {}
 
     def step(self, u: torch.Tensor, encode: bool, check: bool, x_out: torch.Tensor | None,

@@ -448,16 +448,20 @@ class ReservoirRuns:
         u = np.ascontiguousarray(u, dtype=plan.w.dtype)
         if u.shape != (plan.R,):
             raise ValueError(f"u must be ({plan.R},), got {u.shape}")
-        steps = self.settle_steps if steps is None else steps
-        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+        if steps is None:
+            steps = self.settle_steps
+        elif isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
             raise ValueError(f"steps must be an int >= 0, got {steps!r}")
-        start = self._predict_start()
-        cached = self.__dict__.get("_settle_start")
-        if cached is None or cached[0] is not start:  # (K, 1, N) -> a (K, N) numpy view
-            cached = (start, np.ascontiguousarray(start.reshape(start.shape[0], -1).numpy()))
-            self.__dict__["_settle_start"] = cached
+        # the start of _predict_start as a (K, N) array, kept by the plan (a new plan comes
+        # with new tensors, dtype or device) with the draw's seed and range
+        seed, r = self.predict_seed, self.state_range
+        cached = plan.start_cache
+        if cached is None or cached[0] != seed or cached[1] != r:
+            start = self._predict_start()
+            cached = plan.start_cache = (seed, r, np.ascontiguousarray(
+                start.reshape(plan.K, -1).numpy()))
         out = np.empty((plan.K, plan.O), dtype=plan.w.dtype)
-        code = plan.settle(u, cached[1], int(steps), out)
+        code = plan.settle(u, cached[2], int(steps), out)
         if code == 1:
             raise ValueError("u contains NaN or inf")
         if code:
