@@ -165,6 +165,9 @@ STRICT = [
     "torchrc.reservoir.fused",
     "torchrc.reservoir.esn_fast",
     "torchrc.reservoir.native",
+    "torchrc.reservoir.learn_lane",
+    "torchrc.hybrid.reservoir_guess",
+    "torchrc.reservoir.paper_kernel",
 ]
 
 
