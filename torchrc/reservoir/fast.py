@@ -219,10 +219,16 @@ def public_step(st: ReservoirState, plan: Plan, u: torch.Tensor, target: torch.T
         (State untouched.) NaN/inf in ``u`` or the target.
     """
     prev = st.result
-    code, result = plan.step_np(
-        u.numpy(), True, True, None if prev else row_major(st.x_out), prev or row_major(st.y_res),
-        None if target is None else target.numpy(), torch.get_num_threads() if plan.K > 1 else 1,
-    )  # fmt: skip
+    if prev is not None and target is not None and plan.K == 1 and u.is_contiguous() \
+            and target.is_contiguous():  # fmt: skip
+        # the online kernel without updates: the same step, fewer conversions and arguments
+        code, result = plan.learn_np(u.data_ptr(), target.data_ptr(), prev, *plan.no_learning)
+    else:
+        code, result = plan.step_np(
+            u.numpy(), True, True, None if prev else row_major(st.x_out),
+            prev or row_major(st.y_res), None if target is None else target.numpy(),
+            torch.get_num_threads() if plan.K > 1 else 1,
+        )  # fmt: skip
     if code:
         raise ValueError(f"{'u' if code == 1 else 'target'} contains NaN or inf")
     record_kernel_step(st, result)

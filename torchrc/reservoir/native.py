@@ -229,6 +229,8 @@ class Plan:
         self.table = np.array([parts[n].ctypes.data if n in parts else dims[n]
                                for n in lib.TABLE], dtype=np.int64)
         self._learn = self._settle = None
+        #: ``learn_np``'s (hyper, scalars) of a step without updates
+        self.no_learning = (np.ones((K, 6)), np.zeros(8))
         #: free for a caller's arrays derived from this plan's tensors (dropped with the plan)
         self.start_cache: tuple | None = None
         self._entries: dict = {}
