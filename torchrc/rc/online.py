@@ -82,15 +82,28 @@ class OnlineTrainer:
         self._u, self._d = np.empty(R, dtype=dt), np.empty(O, dtype=dt)
         self._plan = plan  # keeps the arrays the kernel reads alive
         w, xa, db, e, *rule = readout.kernel_args()
-        self._res = (plan.centre, plan.scale, plan.row_ptr, plan.col, plan.val, plan.gain[0],
-                     plan.bias[0], plan.leak, plan.act, self.n_in_feat, self.z, self.xr,
-                     self.yn)  # fmt: skip
-        self._ro = (w, xa, db, e, *rule)
-        self._args = (self._u, self._d) + self._res + self._ro
-        self._step = online_step.entry(*self._args)
         self._pred = np.empty(O, dtype=dt)
+        self._res = (plan.centre, plan.scale, plan.row_ptr, plan.col, plan.val, plan.order,
+                     plan.gain[0], plan.bias[0], plan.leak, plan.act, self.n_in_feat, self.z,
+                     self.xr, self.yn, self._pred)  # fmt: skip
+        self._ro = (w, xa, db, e, *rule)
+        self._rest = self._res + self._ro
+        self._step = online_step.entry(self._u, self._d, *self._rest)
+        self._tdtype = net.dtype
         self.prediction = torch.from_numpy(self._pred)
         self.steps = 0
+
+    def _array(self, v, buf: np.ndarray, name: str) -> np.ndarray:
+        """``v`` as the kernel's array: a CPU tensor of the right dtype and shape is passed
+        as its numpy view (no copy); anything else is checked and copied into ``buf``."""
+        if type(v) is torch.Tensor and v.dtype is self._tdtype and v.shape == buf.shape \
+                and v.is_contiguous():
+            try:  # fails with grad or off CPU: then copied
+                return v.numpy()
+            except (RuntimeError, TypeError):
+                pass
+        self._fill(v, buf, name)
+        return buf
 
     def _fill(self, v, buf: np.ndarray, name: str) -> None:
         if type(v) is torch.Tensor and v.is_cpu:
@@ -124,12 +137,10 @@ class OnlineTrainer:
         DataError
             NaN/inf or a wrong shape (nothing changed).
         """
-        self._fill(u, self._u, "u")
-        self._fill(d, self._d, "d")
-        code = self._step(*self._args)
+        code = self._step(self._array(u, self._u, "u"), self._array(d, self._d, "d"),
+                          *self._rest)  # fmt: skip
         if code:
             raise DataError(f"{'u' if code == 1 else 'd'} contains NaN or inf")
-        np.subtract(self._d, self._ro[3], out=self._pred)
         self.steps += 1
         return self.prediction
 

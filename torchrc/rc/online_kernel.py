@@ -6,6 +6,7 @@ One step of ``online_step`` (single network, batch 1, no output feedback)::
     y       <- reservoir_update(z)                                  (esn_kernel: leak, activation)
     x~      = [z[:R] (readout_inputs), y, 1 (bias)]
     e       = d - W~ x~ ,  W~ <- rule(W~, x~, e)                    (readouts.kernels)
+    pred    = d - e                                                 (the a-priori prediction)
 
 ``z (P,)`` = ``[u_enc, y_O, y]`` is the trainer's state (the outputs ``y_O`` stay 0: no
 feedback). Returns 0, or 1 / 2 when ``u`` / ``d`` hold NaN or inf (nothing is changed then).
@@ -24,10 +25,12 @@ __all__ = ["online_run", "online_step"]
 
 
 @njit
-def online_step(u, d, centre, scale, row_ptr, col, val, gain, bias, leak, act, n_in_feat, z,
-                xr, yn, w, xa, db, e, rule, lr, eps, forgetting, P, pi, kv):  # fmt: skip
+def online_step(u, d, centre, scale, row_ptr, col, val, order, gain, bias, leak, act,
+                n_in_feat, z, xr, yn, pred, w, xa, db, e, rule, lr, eps, forgetting, P, pi,
+                kv):  # fmt: skip
     """One step (see the module docstring); ``xa (F1,)`` the augmented-row buffer (its bias
-    entry already 1), ``db (O,)`` the target buffer, ``n_in_feat`` R (inputs read) or 0."""
+    entry already 1), ``db (O,)`` the target buffer, ``n_in_feat`` R (inputs read) or 0,
+    ``pred (O,)`` gets the a-priori prediction."""
     R = u.shape[0]
     O = d.shape[0]
     M = yn.shape[0]
@@ -39,7 +42,7 @@ def online_step(u, d, centre, scale, row_ptr, col, val, gain, bias, leak, act, n
             return 2
     for r in range(R):
         z[r] = (u[r] - centre[r]) / scale[r]
-    reservoir_update(z, R + O, row_ptr, col, val, 0, gain, bias, leak, act, xr, yn)
+    reservoir_update(z, R + O, row_ptr, col, val, order, 0, gain, bias, leak, act, xr, yn)
     for i in range(M):
         z[R + O + i] = yn[i]
     for r in range(n_in_feat):
@@ -49,19 +52,22 @@ def online_step(u, d, centre, scale, row_ptr, col, val, gain, bias, leak, act, n
     for o in range(O):
         db[o] = d[o]
     readout_update(w, xa, db, e, rule, lr, eps, forgetting, P, pi, kv)
+    for o in range(O):
+        pred[o] = db[o] - e[o]
     return 0
 
 
 @njit
-def online_run(u, d, sq_err, centre, scale, row_ptr, col, val, gain, bias, leak, act, n_in_feat,
-               z, xr, yn, w, xa, db, e, rule, lr, eps, forgetting, P, pi, kv):  # fmt: skip
+def online_run(u, d, sq_err, centre, scale, row_ptr, col, val, order, gain, bias, leak, act,
+               n_in_feat, z, xr, yn, pred, w, xa, db, e, rule, lr, eps, forgetting, P, pi,
+               kv):  # fmt: skip
     """``T`` steps of ``online_step`` over ``u (T, R)``, ``d (T, O)``; ``sq_err (T,)`` gets
     each step's a-priori squared error summed over outputs. Returns ``-1`` when all steps ran,
     else the index of the first step with NaN/inf in ``u`` or ``d`` (steps before it ran)."""
     for t in range(u.shape[0]):
-        code = online_step(u[t], d[t], centre, scale, row_ptr, col, val, gain, bias, leak, act,
-                           n_in_feat, z, xr, yn, w, xa, db, e, rule, lr, eps, forgetting, P, pi,
-                           kv)  # fmt: skip
+        code = online_step(u[t], d[t], centre, scale, row_ptr, col, val, order, gain, bias,
+                           leak, act, n_in_feat, z, xr, yn, pred, w, xa, db, e, rule, lr, eps,
+                           forgetting, P, pi, kv)  # fmt: skip
         if code != 0:
             return t
         s = 0.0

@@ -17,7 +17,7 @@ import torch
 from torchrc.compat.torch import tensor_version
 from torchrc.reservoir.config import ACTIVATIONS
 from torchrc.reservoir.esn_kernel import ensure_helpers, run_kernel
-from torchrc.reservoir.sparse import fixed_rows
+from torchrc.reservoir.sparse import fixed_rows, padded_rows
 from torchrc.reservoir.state import ReservoirState, StepTrace
 
 if TYPE_CHECKING:
@@ -44,10 +44,9 @@ class GeneralPlan:
         O, K = res.n_outputs, res.n_networks
         w = res.weight.detach()
         rows = fixed_rows(w[:, O:])
-        # unsigned indices: the kernel's inner loop then has no negative-index wraparound
-        self.row_ptr = rows.row_ptr.numpy().astype(np.uint64)
-        self.col = rows.col.numpy().astype(np.uint32)
-        self.val = rows.val.numpy()
+        # rows padded to 4-lane groups, sorted by length; unsigned indices (no wraparound)
+        pr = padded_rows(rows)
+        self.row_ptr, self.col, self.val, self.order = pr.row_ptr, pr.col, pr.val, pr.order
         self.w_out = w[:, :O].numpy()
         ob = res.out_bias
         self.out_bias = (ob.detach() if ob is not None
@@ -109,7 +108,7 @@ class GeneralPlan:
             ``u`` is already encoded.
         """
         c, s = (self.no_centre, self.no_scale) if encoded else (self.centre, self.scale)
-        run_kernel(u, closed_from, c, s, self.row_ptr, self.col, self.val,
+        run_kernel(u, closed_from, c, s, self.row_ptr, self.col, self.val, self.order,
                    self.w_out, self.out_bias, self.gain, self.bias, self.leak, self.act,
                    self.after, x_out, y_res, states, outs, z_last, x_last)  # fmt: skip
 

@@ -2,10 +2,11 @@
 
 The same equations as ``torchrc.reservoir.step.esn_step`` (the PyTorch reference), for ``K``
 networks x ``B`` states over ``T`` steps in one call, with the fixed rows into the reservoir as
-CSR (``torchrc.reservoir.sparse``) and the output rows dense::
+CSR rows padded to multiples of 4 and sorted by length (``torchrc.reservoir.sparse.padded_rows``)
+and the output rows dense::
 
     z      = [u_enc(t), y_O, y]                              u_enc = (u - centre) / scale
-    x_i    = sum_p val_p z_col(p)                            (CSR row i)
+    x_i    = sum_p val_p z_col(p)                            (row i, vecmath.row_dot)
     f_i    = act(g_i x_i + b_i)                              act: 0 logistic, 1 tanh, 2 identity
     y_i   <- y_i + a (f_i - y_i)       (a = leak; y_i = f_i when a = 1)
     y_O,i  = sum_j w_ij z'_j + b_out,i     z' = z with the new y ("after") or the old ("before")
@@ -22,84 +23,76 @@ import numpy as np
 from torchrc.jit import njit
 from torchrc.reservoir import vecmath
 
-__all__ = ["activate_", "ensure_helpers", "reservoir_update", "run_kernel"]
+__all__ = ["activate_", "dot4", "ensure_helpers", "reservoir_update", "run_kernel"]
 
 
 # Intrinsics (torchrc.reservoir.vecmath), set by ensure_helpers() before the first compile.
-fma = vtanh_wide = vtanh_narrow = vexp_wide = vexp_narrow = libm_tanh = libm_exp = None
+fma = vtanh_block = vexp_wide = vexp_narrow = libm_tanh = libm_exp = row_dot = None
+TANH_BYTES = 32  # bytes per vtanh_block call (vecmath.tanh_block())
 
 
 def ensure_helpers() -> None:
     """Make the math intrinsics the kernels call (before their first compile or cache load)."""
-    global fma, vtanh_wide, vtanh_narrow, vexp_wide, vexp_narrow, libm_tanh, libm_exp
+    global fma, vtanh_block, vexp_wide, vexp_narrow, libm_tanh, libm_exp, row_dot, TANH_BYTES
     if fma is None:
         v = vecmath.intrinsics()
-        vtanh_wide, vtanh_narrow, vexp_wide, vexp_narrow = (
-            v.vtanh_wide, v.vtanh_narrow, v.vexp_wide, v.vexp_narrow)  # fmt: skip
+        vtanh_block, vexp_wide, vexp_narrow, row_dot = (
+            v.vtanh_block, v.vexp_wide, v.vexp_narrow, v.row_dot)  # fmt: skip
         libm_tanh, libm_exp, fma = v.tanh, v.exp, v.fma
+        TANH_BYTES = vecmath.tanh_block()
 
 
 @njit
 def activate_(y, act) -> None:
-    """``y <- f(y)`` in place: 0 logistic ``1 / (1 + exp(-y))``, 1 ``tanh``, 2 identity; the
-    exponentials / tanh in vector lanes (``torchrc.reservoir.vecmath``)."""
+    """``y <- f(y)`` in place: 0 logistic ``1 / (1 + exp(-y))``, 1 ``tanh``, 2 identity; tanh
+    in blocks of ``vecmath.vtanh_block`` (the last ``< block`` entries through libm), the
+    exponentials in vector lanes (``torchrc.reservoir.vecmath``)."""
     if act == 2:
         return
     M = y.shape[0]
+    i = 0
+    if act == 1:
+        L = TANH_BYTES // y.itemsize
+        while i + L <= M:
+            vtanh_block(y, i)
+            i += L
+        while i < M:
+            y[i] = libm_tanh(y[i])
+            i += 1
+        return
     L = 32 // y.itemsize
     one = y.dtype.type(1.0)
-    if act == 0:
-        for i in range(M):
-            y[i] = -y[i]
+    for i in range(M):
+        y[i] = -y[i]
     i = 0
     while i + L <= M:
-        if act == 1:
-            vtanh_wide(y, i)
-        else:
-            vexp_wide(y, i)
+        vexp_wide(y, i)
         i += L
     if i + L // 2 <= M:
-        if act == 1:
-            vtanh_narrow(y, i)
-        else:
-            vexp_narrow(y, i)
+        vexp_narrow(y, i)
         i += L // 2
     while i < M:
-        y[i] = libm_tanh(y[i]) if act == 1 else libm_exp(y[i])
+        y[i] = libm_exp(y[i])
         i += 1
-    if act == 0:
-        for i in range(M):
-            y[i] = one / (one + y[i])
+    for i in range(M):
+        y[i] = one / (one + y[i])
 
 
 @njit
-def reservoir_update(z, zoff, row_ptr, col, val, base, gain, bias, leak, act, xr, yn):
+def reservoir_update(z, zoff, row_ptr, col, val, order, base, gain, bias, leak, act, xr, yn):
     """The new reservoir activities of one state: ``yn (M,)`` and net inputs ``xr (M,)``.
 
     z (P,) the presynaptic vector ``[u_enc, y_O, y]``; the old activities are ``z[zoff:]``;
-    CSR rows ``base ... base + M - 1`` (``row_ptr`` uint64, ``col`` uint32: unsigned indices
-    spare numba's negative-index wraparound in the inner loop); gain, bias (M,) of this network.
-    A row sums in 4 fused multiply-add chains ``(a0 + a1) + (a2 + a3)`` (independent chains:
-    the gathers overlap instead of waiting on one add).
+    rows in the layout of ``torchrc.reservoir.sparse.padded_rows``: slots ``base ... base + M -
+    1`` (``row_ptr`` uint64, ``col`` uint32), slot ``base + s`` holding row ``order[base + s]``;
+    gain, bias (M,) of this network. A row sums in ``vecmath.row_dot`` (two 4-lane vector
+    accumulators).
     """
     M = yn.shape[0]
-    zero = z.dtype.type(0.0)
     a = z.dtype.type(leak)
-    u1, u2, u3, u4 = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
-    for i in range(M):
-        a0 = a1 = a2 = a3 = zero
-        p = row_ptr[base + i]
-        e = row_ptr[base + i + 1]
-        while p + u3 < e:
-            a0 = fma(val[p], z[col[p]], a0)
-            a1 = fma(val[p + u1], z[col[p + u1]], a1)
-            a2 = fma(val[p + u2], z[col[p + u2]], a2)
-            a3 = fma(val[p + u3], z[col[p + u3]], a3)
-            p += u4
-        while p < e:
-            a0 = fma(val[p], z[col[p]], a0)
-            p += u1
-        x = (a0 + a1) + (a2 + a3)
+    for s in range(M):
+        i = order[base + s]
+        x = row_dot(val, col, z, row_ptr[base + s], row_ptr[base + s + 1])
         xr[i] = x
         yn[i] = fma(gain[i], x, bias[i])
     activate_(yn, act)
@@ -110,8 +103,27 @@ def reservoir_update(z, zoff, row_ptr, col, val, base, gain, bias, leak, act, xr
 
 
 @njit
-def run_kernel(u, closed_from, centre, scale, row_ptr, col, val, w_out, out_bias, gain, bias,
-               leak, act, readout_after, x_out, y_res, states, outs, z_last, x_last):  # fmt: skip
+def dot4(w, z):
+    """``sum_j w[j] z[j]`` in 4 fused multiply-add chains ``(a0 + a1) + (a2 + a3)``."""
+    n = z.shape[0]
+    zero = z.dtype.type(0.0)
+    a0 = a1 = a2 = a3 = zero
+    j = 0
+    while j + 4 <= n:
+        a0 = fma(w[j], z[j], a0)
+        a1 = fma(w[j + 1], z[j + 1], a1)
+        a2 = fma(w[j + 2], z[j + 2], a2)
+        a3 = fma(w[j + 3], z[j + 3], a3)
+        j += 4
+    while j < n:
+        a0 = fma(w[j], z[j], a0)
+        j += 1
+    return (a0 + a1) + (a2 + a3)
+
+
+@njit
+def run_kernel(u, closed_from, centre, scale, row_ptr, col, val, order, w_out, out_bias, gain,
+               bias, leak, act, readout_after, x_out, y_res, states, outs, z_last, x_last):  # fmt: skip
     """T steps of K x B states in place.
 
     u (T, Bu, R) raw inputs (Bu = 1: shared by all states, or B); x_out (K, B, O), y_res
@@ -144,16 +156,13 @@ def run_kernel(u, closed_from, centre, scale, row_ptr, col, val, w_out, out_bias
                 else:
                     for r in range(R):
                         z[r] = (u[t, bu, r] - centre[r]) / scale[r]
-                reservoir_update(z, R + O, row_ptr, col, val, k * M, gain[k], bias[k], leak, act,
-                                 xr, yn)
+                reservoir_update(z, R + O, row_ptr, col, val, order, k * M, gain[k], bias[k],
+                                 leak, act, xr, yn)
                 if readout_after:
                     for i in range(M):
                         z[R + O + i] = yn[i]
                 for i in range(O):
-                    acc = x_out.dtype.type(0.0)
-                    for j in range(P):
-                        acc += w_out[k, i, j] * z[j]
-                    o[i] = acc + out_bias[k, i]
+                    o[i] = dot4(w_out[k, i], z) + out_bias[k, i]
                 if t == T - 1:
                     for j in range(P):
                         z_last[k, b, j] = z[j]

@@ -15,6 +15,12 @@ with ``z = [u_enc, y]`` the presynaptic vector ``(P,)``. ``col`` indexes *within
 row ``r`` reads network ``r // M``. This is what ``torchrc.reservoir.native`` consumes;
 ``block_diagonal`` builds the equivalent torch sparse CSR matrix ``(K*M, K*P)`` for a torch
 ``mv``/``mm``. Why CSR (and not ELL or dense), with measurements: ``docs/reservoir-performance.md``.
+
+``padded_rows`` is the layout of the echo-state kernel (``torchrc.reservoir.esn_kernel``): the
+same entries, each row padded to a multiple of 4 with zero weights (so a row is whole 4-lane
+vector groups, ``torchrc.reservoir.vecmath.row_dot``), and the rows of each network stored in
+order of length (``order[k * M + s]`` is the row of slot ``s``: the row loops' trip counts then
+change rarely from one row to the next, which the branch predictor follows).
 """
 
 from __future__ import annotations
@@ -22,9 +28,10 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
-__all__ = ["FixedRows", "block_diagonal", "fixed_rows"]
+__all__ = ["FixedRows", "PaddedRows", "block_diagonal", "fixed_rows", "padded_rows"]
 
 
 @dataclass(frozen=True)
@@ -120,3 +127,72 @@ def block_diagonal(rows: FixedRows) -> torch.Tensor:
         return torch.sparse_csr_tensor(
             rows.row_ptr.to(torch.int64), col, rows.val, size=(K * M, K * P)
         )
+
+
+@dataclass(frozen=True)
+class PaddedRows:
+    """The rows of ``FixedRows`` padded to a multiple of ``multiple`` entries, sorted by length
+    within each network (see the module docstring); numpy arrays for the kernels.
+
+    Attributes
+    ----------
+    row_ptr : (K*M + 1,) uint64
+        Slot ``s`` holds entries ``row_ptr[s] : row_ptr[s + 1]`` (a multiple of ``multiple``).
+    col : (nnz_padded,) uint32
+        Presynaptic index within the network's ``z``; a padding entry repeats the row's last
+        column (its weight is 0, so it adds ``+0`` and no value the row does not read already).
+    val : (nnz_padded,) weight dtype
+        Connection weights, 0 on padding.
+    order : (K*M,) int64
+        ``order[k * M + s]``: the row (within network k, in ``[0, M)``) stored in slot
+        ``k * M + s``.
+    """
+
+    row_ptr: np.ndarray
+    col: np.ndarray
+    val: np.ndarray
+    order: np.ndarray
+
+
+def padded_rows(rows: FixedRows, multiple: int = 4) -> PaddedRows:
+    """The padded, length-sorted layout of ``rows`` (CPU).
+
+    Parameters
+    ----------
+    rows : FixedRows
+        From ``fixed_rows``.
+    multiple : int
+        Every row's length is padded up to a multiple of this.
+
+    Returns
+    -------
+    PaddedRows
+        The same products: slot ``k * M + s`` sums row ``order[k * M + s]`` of network k.
+    """
+    K, M = rows.n_networks, rows.n_rows
+    rp = rows.row_ptr.cpu().numpy().astype(np.int64)
+    col, val = rows.col.cpu().numpy(), rows.val.detach().cpu().numpy()
+    lens = np.diff(rp).reshape(K, M)
+    order = np.argsort(lens, axis=1, kind="stable")  # (K, M): slot -> row, shortest first
+    src = (order + M * np.arange(K)[:, None]).reshape(-1)  # global row of each slot
+    n = lens.reshape(-1)[src]
+    padded = -(-n // multiple) * multiple
+    row_ptr = np.zeros(K * M + 1, dtype=np.uint64)
+    np.cumsum(padded, out=row_ptr[1:])
+    total = int(row_ptr[-1])
+    slot = np.empty(K * M, dtype=np.int64)
+    slot[src] = np.arange(K * M)  # global row -> its slot
+    flat = lens.reshape(-1)
+    row_of = np.repeat(np.arange(K * M), flat)  # the row of every stored entry
+    dest = row_ptr[slot[row_of]].astype(np.int64) + (np.arange(col.size) - rp[row_of])
+    pcol = np.zeros(total, dtype=np.uint32)
+    pval = np.zeros(total, dtype=val.dtype)
+    pcol[dest] = col
+    pval[dest] = val
+    pad = padded - n  # per slot
+    pad_slot = np.repeat(np.arange(K * M), pad)
+    if pad_slot.size:  # padding repeats the row's last column (weight 0)
+        start = row_ptr[pad_slot + 1].astype(np.int64) - np.repeat(pad, pad)
+        pos = start + (np.arange(pad_slot.size) - np.repeat(np.cumsum(pad) - pad, pad))
+        pcol[pos] = col[rp[src[pad_slot] + 1] - 1]
+    return PaddedRows(row_ptr, pcol, pval, order.reshape(-1).astype(np.int64))
