@@ -43,14 +43,13 @@ def online_step(u, d, centre, scale, row_ptr, col, val, order, gain, bias, leak,
     for r in range(R):
         z[r] = (u[r] - centre[r]) / scale[r]
     reservoir_update(z, R + O, row_ptr, col, val, order, 0, gain, bias, leak, act, xr, yn)
-    for i in range(M):
-        z[R + O + i] = yn[i]
+    # views: plain contiguous copies (an offset index keeps numba's per-element wraparound,
+    # which LLVM vectorises with gather/scatter instructions, slow on these CPUs)
+    z[R + O:] = yn
     for r in range(n_in_feat):
         xa[r] = z[r]
-    for i in range(M):
-        xa[n_in_feat + i] = yn[i]
-    for o in range(O):
-        db[o] = d[o]
+    xa[n_in_feat:n_in_feat + M] = yn
+    db[:] = d
     readout_update(w, xa, db, e, rule, lr, eps, forgetting, P, pi, kv)
     for o in range(O):
         pred[o] = db[o] - e[o]

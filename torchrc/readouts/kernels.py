@@ -27,11 +27,19 @@ def readout_update(w, x, d, e, rule, lr, eps, forgetting, P, pi, kv) -> None:
     """
     O, F1 = w.shape
     zero = w.dtype.type(0.0)
-    for o in range(O):
-        acc = zero
-        for j in range(F1):
-            acc += w[o, j] * x[j]
-        e[o] = d[o] - acc
+    for o in range(O):  # W~ x~ in 4 independent chains (not one dependent add per entry)
+        a0 = a1 = a2 = a3 = zero
+        j = 0
+        while j + 4 <= F1:
+            a0 += w[o, j] * x[j]
+            a1 += w[o, j + 1] * x[j + 1]
+            a2 += w[o, j + 2] * x[j + 2]
+            a3 += w[o, j + 3] * x[j + 3]
+            j += 4
+        while j < F1:
+            a0 += w[o, j] * x[j]
+            j += 1
+        e[o] = d[o] - ((a0 + a1) + (a2 + a3))
     if rule == 2:
         for j in range(F1):
             pi[j] = zero

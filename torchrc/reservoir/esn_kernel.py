@@ -28,18 +28,16 @@ __all__ = ["activate_", "dot4", "ensure_helpers", "reservoir_update", "run_kerne
 
 # Intrinsics (torchrc.reservoir.vecmath), set by ensure_helpers() before the first compile.
 fma = vtanh_block = vexp_wide = vexp_narrow = libm_tanh = libm_exp = row_dot = None
-TANH_BYTES = 32  # bytes per vtanh_block call (vecmath.tanh_block())
 
 
 def ensure_helpers() -> None:
     """Make the math intrinsics the kernels call (before their first compile or cache load)."""
-    global fma, vtanh_block, vexp_wide, vexp_narrow, libm_tanh, libm_exp, row_dot, TANH_BYTES
+    global fma, vtanh_block, vexp_wide, vexp_narrow, libm_tanh, libm_exp, row_dot
     if fma is None:
         v = vecmath.intrinsics()
         vtanh_block, vexp_wide, vexp_narrow, row_dot = (
             v.vtanh_block, v.vexp_wide, v.vexp_narrow, v.row_dot)  # fmt: skip
         libm_tanh, libm_exp, fma = v.tanh, v.exp, v.fma
-        TANH_BYTES = vecmath.tanh_block()
 
 
 @njit
@@ -51,8 +49,8 @@ def activate_(y, act) -> None:
         return
     M = y.shape[0]
     i = 0
+    L = 32 // y.itemsize
     if act == 1:
-        L = TANH_BYTES // y.itemsize
         while i + L <= M:
             vtanh_block(y, i)
             i += L
@@ -60,7 +58,6 @@ def activate_(y, act) -> None:
             y[i] = libm_tanh(y[i])
             i += 1
         return
-    L = 32 // y.itemsize
     one = y.dtype.type(1.0)
     for i in range(M):
         y[i] = -y[i]
@@ -97,8 +94,9 @@ def reservoir_update(z, zoff, row_ptr, col, val, order, base, gain, bias, leak, 
         yn[i] = fma(gain[i], x, bias[i])
     activate_(yn, act)
     if leak != 1.0:
+        zy = z[zoff:]  # a view: no per-element wraparound (see run_kernel)
         for i in range(M):
-            yo = z[zoff + i]
+            yo = zy[i]
             yn[i] = fma(a, yn[i] - yo, yo)
 
 
@@ -142,12 +140,14 @@ def run_kernel(u, closed_from, centre, scale, row_ptr, col, val, order, w_out, o
     xr = np.empty(M, dtype=x_out.dtype)
     yn = np.empty(M, dtype=x_out.dtype)
     o = np.empty(O, dtype=x_out.dtype)
+    # views, so that the copies are plain contiguous loops (an offset index such as
+    # z[R + O + i] keeps numba's negative-index wraparound per element, which LLVM turns
+    # into gather/scatter instructions: slow on these CPUs)
+    zo, zy = z[R:R + O], z[R + O:]
     for k in range(K):
         for b in range(B):
-            for i in range(O):
-                z[R + i] = x_out[k, b, i]
-            for i in range(M):
-                z[R + O + i] = y_res[k, b, i]
+            zo[:] = x_out[k, b]
+            zy[:] = y_res[k, b]
             bu = b if Bu > 1 else 0
             for t in range(T):
                 if t >= closed_from and t > 0:
@@ -159,26 +159,18 @@ def run_kernel(u, closed_from, centre, scale, row_ptr, col, val, order, w_out, o
                 reservoir_update(z, R + O, row_ptr, col, val, order, k * M, gain[k], bias[k],
                                  leak, act, xr, yn)
                 if readout_after:
-                    for i in range(M):
-                        z[R + O + i] = yn[i]
+                    zy[:] = yn
                 for i in range(O):
                     o[i] = dot4(w_out[k, i], z) + out_bias[k, i]
                 if t == T - 1:
-                    for j in range(P):
-                        z_last[k, b, j] = z[j]
-                    for i in range(M):
-                        x_last[k, b, i] = xr[i]
-                for i in range(O):
-                    z[R + i] = o[i]
-                for i in range(M):
-                    z[R + O + i] = yn[i]
+                    z_last[k, b] = z
+                    x_last[k, b] = xr
+                zo[:] = o
+                if not readout_after:
+                    zy[:] = yn
                 if rec_s:
-                    for i in range(M):
-                        states[t, k, b, i] = yn[i]
+                    states[t, k, b] = yn
                 if rec_o:
-                    for i in range(O):
-                        outs[t, k, b, i] = o[i]
-            for i in range(O):
-                x_out[k, b, i] = z[R + i]
-            for i in range(M):
-                y_res[k, b, i] = z[R + O + i]
+                    outs[t, k, b] = o
+            x_out[k, b] = zo
+            y_res[k, b] = zy

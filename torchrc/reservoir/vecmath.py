@@ -5,10 +5,12 @@
 * ``vector(name, wide)(arr, start)``: ``arr[start : start + n] = name(arr[start : start + n])``
   in place, ``n = 8`` float32 / 4 float64 lanes (``wide``) or half that, through glibc's vector
   math library (libmvec, AVX2 variants) when the CPU has AVX2, else lane by lane in libm;
-* ``vtanh_block(arr, start)``: ``tanh`` of ``TANH_BLOCK // itemsize`` entries in place (64 bytes
-  with AVX-512, else 32) as ``t / (t + 2)``, ``t = expm1(2 x)`` (x clipped to +-20, where tanh
-  is +-1 in both precisions; NaN stays NaN), through libmvec's ``expm1`` (a few ulp: glibc's
-  vector ``tanh`` costs twice as much on these CPUs);
+* ``vtanh_block(arr, start)``: ``tanh`` of 4 float64 / 8 float32 entries in place as
+  ``t / (t + 2)``, ``t = expm1(2 x)`` (x clipped to +-20, where tanh is +-1 in both precisions;
+  NaN stays NaN), through libmvec's AVX2 ``expm1`` (a few ulp; glibc's vector ``tanh`` costs
+  twice as much). Not the AVX-512 variants: faster alone, but one 512-bit instruction per
+  step lowers the core's clock for all the rest of the kernel (measured: the whole echo-state
+  step 28 % slower);
 * ``row_dot(val, col, z, p, e)``: ``sum_{q = p}^{e - 1} val[q] z[col[q]]`` for a row padded to
   a multiple of 4 entries (``torchrc.reservoir.sparse.padded_rows``) in two 4-lane vector
   accumulators (each ``z`` entry loaded on its own, no gather instruction: gathers are slow on
@@ -26,19 +28,7 @@ from types import SimpleNamespace
 
 from torchrc.jit import numba
 
-__all__ = ["intrinsics", "tanh_block"]
-
-
-@functools.cache
-def _cpu_flags() -> set[str]:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("flags"):
-                    return set(line.split(":", 1)[1].split())
-    except OSError:
-        pass
-    return set()
+__all__ = ["intrinsics"]
 
 
 @functools.cache
@@ -47,20 +37,10 @@ def _libmvec() -> bool:
 
     try:
         llb.load_library_permanently("libmvec.so.1")
+        with open("/proc/cpuinfo") as f:
+            return " avx2" in f.read()
     except (OSError, RuntimeError):
         return False
-    return "avx2" in _cpu_flags()
-
-
-def tanh_block() -> int:
-    """Bytes per ``vtanh_block`` call: 64 with AVX-512 (and libmvec), else 32.
-
-    Returns
-    -------
-    int
-        64 or 32.
-    """
-    return 64 if _libmvec() and "avx512f" in _cpu_flags() else 32
 
 
 @functools.cache
@@ -139,14 +119,12 @@ def intrinsics() -> SimpleNamespace:
                                        idx)
         return r
 
-    block = tanh_block()
-
     @intrinsic
     def _vtanh_block(typingctx, arr, start):  # arr[start : start + n] = tanh(...) in place
         def codegen(context, builder, sig, args):
             f32 = sig.args[0].dtype == nb.float32
             t = ir.FloatType() if f32 else ir.DoubleType()
-            n = block // (4 if f32 else 8)
+            n = 8 if f32 else 4
             vt = ir.VectorType(t, n)
             ary = context.make_array(sig.args[0])(context, builder, args[0])
             vptr = builder.bitcast(builder.gep(ary.data, [args[1]]), vt.as_pointer())
@@ -157,7 +135,7 @@ def intrinsics() -> SimpleNamespace:
             x2 = builder.fadd(x, x)
             sname = "expm1f" if f32 else "expm1"
             if mvec:
-                name = ("_ZGVeN%dv_" if block == 64 else "_ZGVdN%dv_") % n + sname
+                name = "_ZGVdN%dv_" % n + sname
                 fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(vt, [vt]),
                                                     name)
                 e = builder.call(fn, [x2])

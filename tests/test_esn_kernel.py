@@ -1,0 +1,86 @@
+"""The echo-state kernel's pieces: the padded row layout, the vector row sums, the tanh blocks."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from torchrc.reservoir import esn_kernel
+from torchrc.reservoir.sparse import fixed_rows, padded_rows
+
+
+def _weights(K, M, P, density, seed, dtype=torch.float64):
+    g = torch.Generator().manual_seed(seed)
+    w = torch.randn(K, M, P, generator=g, dtype=dtype)
+    return w * (torch.rand(K, M, P, generator=g) < density)
+
+
+@settings(max_examples=40, deadline=None)
+@given(K=st.integers(1, 3), M=st.integers(1, 25), P=st.integers(1, 40),
+       density=st.floats(0.0, 1.0), seed=st.integers(0, 2**16))
+def test_padded_rows_hold_the_same_products(K, M, P, density, seed):
+    w = _weights(K, M, P, density, seed)
+    pr = padded_rows(fixed_rows(w))
+    z = np.random.default_rng(seed).standard_normal((K, P))
+    lens = np.diff(pr.row_ptr.astype(np.int64))
+    assert (lens % 4 == 0).all()
+    for k in range(K):
+        rows = pr.order[k * M:(k + 1) * M]
+        assert sorted(rows) == list(range(M))  # every row once
+        assert (np.diff(lens[k * M:(k + 1) * M]) >= 0).all()  # shortest first
+        for s in range(M):
+            a, b = int(pr.row_ptr[k * M + s]), int(pr.row_ptr[k * M + s + 1])
+            r = rows[s]
+            present = set(np.flatnonzero(w[k, r].numpy()))
+            assert set(pr.col[a:b].tolist()) <= present  # padding reads the row's own columns
+            assert b - a - len(present) < 4
+            np.testing.assert_allclose((pr.val[a:b] * z[k, pr.col[a:b]]).sum(),
+                                       w[k, r].numpy() @ z[k], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_reservoir_update_row_sums_and_activation(dtype):
+    # rows of every length 0 ... 41 (both loops of row_dot: 8 per pass, a last 4), K = 2
+    K, M, P = 2, 42, 50
+    rng = np.random.default_rng(1)
+    w = np.zeros((K, M, P))
+    for k in range(K):
+        for i in range(M):
+            w[k, i, rng.choice(P, (i + 7 * k) % M, replace=False)] = rng.standard_normal()
+    w = w.astype(dtype)
+    pr = padded_rows(fixed_rows(torch.from_numpy(w)))
+    z = rng.uniform(-1, 1, P).astype(dtype)
+    gain, bias = rng.uniform(0.5, 2, M).astype(dtype), rng.uniform(-1, 1, M).astype(dtype)
+    tol = 1e-12 if dtype == np.float64 else 2e-5
+    for k in range(K):
+        for act, f in ((1, np.tanh), (0, lambda x: 1 / (1 + np.exp(-x))), (2, lambda x: x)):
+            xr, yn = np.empty(M, dtype), np.empty(M, dtype)
+            esn_kernel.ensure_helpers()
+            esn_kernel.reservoir_update(z, P - M, pr.row_ptr, pr.col, pr.val, pr.order, k * M,
+                                        gain, bias, 1.0, act, xr, yn)  # fmt: skip
+            x = w[k].astype(np.float64) @ z.astype(np.float64)
+            np.testing.assert_allclose(xr, x, rtol=tol, atol=tol)
+            np.testing.assert_allclose(yn, f(gain * x + bias), rtol=tol, atol=tol)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_tanh_blocks_are_accurate_at_the_edges(dtype):
+    edge = [0.0, -0.0, 1e-300 if dtype == np.float64 else 1e-40, -1e-20, 5e-9, 1e-5, -3e-3, 0.5,
+            -0.7, 1.5, 9.0, -19.0, 20.0, 20.5, 25.0, -800.0, 1e300 if dtype == np.float64
+            else 3e38, math.inf, -math.inf, math.nan]  # fmt: skip
+    body = np.random.default_rng(0).uniform(-6, 6, 77).tolist()
+    y = np.array(edge + body + edge, dtype=dtype)  # the edge values in blocks and in the tail
+    ref = np.tanh(y.astype(np.float64))
+    esn_kernel.ensure_helpers()
+    esn_kernel.activate_(y, 1)
+    assert np.isnan(y[np.isnan(ref)]).all()
+    ok = ~np.isnan(ref)
+    ulp = np.spacing(np.abs(ref[ok]).astype(dtype)).astype(np.float64)
+    err = np.abs(y[ok].astype(np.float64) - ref[ok])
+    assert (err <= 4 * np.maximum(ulp, np.finfo(dtype).tiny)).all(), err.max()
+    assert (np.signbit(y[ok]) == np.signbit(ref[ok])).all()  # -0 stays -0
