@@ -135,7 +135,7 @@ def intrinsics() -> SimpleNamespace:
             x2 = builder.fadd(x, x)
             sname = "expm1f" if f32 else "expm1"
             if mvec:
-                name = "_ZGVdN%dv_" % n + sname
+                name = f"_ZGVdN{n}v_{sname}"
                 fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(vt, [vt]),
                                                     name)
                 e = builder.call(fn, [x2])
