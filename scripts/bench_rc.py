@@ -255,24 +255,30 @@ def tune_and_test(lib, task, data, args):
 
 
 # ----------------------------------------------------------------------------- timings
-def interleaved(fns: dict, repeats: int) -> tuple[dict, dict]:
+def interleaved(fns: dict, repeats: int) -> tuple[dict, dict, dict, dict]:
     """Time every ``fns[name]()`` once per round, ``repeats`` rounds, the names interleaved in
     each round (so a change of machine load hits all alike). Returns ``(min, median)`` dicts
-    of seconds per call."""
+    of wall-clock seconds per call, then the same of the thread's CPU seconds
+    (``time.thread_time``: the time the process was descheduled on a busy machine left out)."""
     times = {k: [] for k in fns}
+    cpu = {k: [] for k in fns}
     for f in fns.values():  # warm up (compiles)
         f()
     for _ in range(repeats):
         for k, f in fns.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             f()
+            cpu[k].append(time.thread_time() - c0)
             times[k].append(time.perf_counter() - t0)
     return ({k: min(v) for k, v in times.items()},
-            {k: float(np.median(v)) for k, v in times.items()})  # fmt: skip
+            {k: float(np.median(v)) for k, v in times.items()},
+            {k: min(v) for k, v in cpu.items()},
+            {k: float(np.median(v)) for k, v in cpu.items()})  # fmt: skip
 
 
 def timings(args, libs):
-    """``(min, median)`` dicts: ``run`` in s per run, the online steps in s per step."""
+    """``(min, median, cpu min, cpu median)`` dicts (``interleaved``): ``run`` in s per run,
+    the online steps in s per step."""
     rng = np.random.default_rng(0)
     T, N = args.run_steps, args.units
     u = rng.uniform(-1, 1, (T, 1))
@@ -344,11 +350,10 @@ def timings(args, libs):
 
         steps["online RLS reservoirpy"] = rp_online(RpRLS(alpha=1e-3, forgetting=0.9999))
         steps["online LMS reservoirpy"] = rp_online(RpLMS(learning_rate=1e-3))
-    lo, med = interleaved(runs, args.repeats)
-    slo, smed = interleaved(steps, args.repeats)
-    lo.update({k: v / n for k, v in slo.items()})
-    med.update({k: v / n for k, v in smed.items()})
-    return lo, med
+    res = interleaved(runs, args.repeats)
+    for r, s in zip(res, interleaved(steps, args.repeats)):
+        r.update({k: v / n for k, v in s.items()})
+    return res
 
 
 def main(argv=None) -> dict:
@@ -367,6 +372,9 @@ def main(argv=None) -> dict:
     p.add_argument("--online-steps", type=int, default=500)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--no-timings", action="store_true")
+    p.add_argument("--libs", nargs="*", default=None,
+                   help="tune and test only these libraries (default: all installed); with "
+                        "--update the other libraries' results of a task stay")
     p.add_argument("--quick", action="store_true", help="small smoke run")
     p.add_argument("--out", default=None, help="write the results as JSON here")
     p.add_argument("--update", action="store_true",
@@ -378,6 +386,7 @@ def main(argv=None) -> dict:
     torch.set_num_threads(1)
     warnings.filterwarnings("ignore", message="An ill-conditioned matrix")  # reservoirpy's solver
     libs = libraries()
+    task_libs = [lb for lb in libs if args.libs is None or lb.name in args.libs]
     data = make_tasks(args.quick)
     out = {"args": vars(args), "load_average_start": os.getloadavg(), "tasks": {}}
     print(f"N = {args.units}, {args.trials} optuna trials per library and task (the same "
@@ -387,26 +396,39 @@ def main(argv=None) -> dict:
     print("|---|---|---:|---:|---:|---|")
     for task in args.tasks:
         d = data["narma" if task == "narma" else "mg"]
-        out["tasks"][task] = {}
-        for lib in libs:
+        key = f"mg84_tuned_on_{args.tune_seeds}_seeds" if task == "mg84" and \
+            args.tune_seeds > 1 else task  # fmt: skip
+        out["tasks"][key] = {}
+        for lib in task_libs:
             t0 = time.perf_counter()
             r = tune_and_test(lib, task, d, args)
             r["wall_s"] = time.perf_counter() - t0
-            out["tasks"][task][lib.name] = r
+            r["load_average_end"] = os.getloadavg()
+            out["tasks"][key][lib.name] = r
             cfg = ", ".join(f"{k}={v:.3g}" for k, v in r["best"].items())
             fit = f"{r['fit_s']:.3f}" if r["fit_s"] is not None else "-"
             print(f"| {task} | {lib.name} | {r['mean']:.3g} +- {r['std']:.2g} | {r['val']:.3g} | "
                   f"{fit} | {cfg} |", flush=True)
     if not args.no_timings:
-        tm, tmed = timings(args, libs)
+        load0 = os.getloadavg()
+        tm, tmed, tcpu, tcmed = timings(args, libs)
         out["timings"], out["timings_median"] = tm, tmed
-        print(f"\n| timing ({args.repeats} interleaved rounds) | min | median |\n|---|---:|---:|")
+        out["timings_cpu"], out["timings_cpu_median"] = tcpu, tcmed
+        out["timings_load_average"] = [load0, os.getloadavg()]
+        print(f"\n| timing ({args.repeats} interleaved rounds) | min | median | CPU min | CPU median "
+              f"|\n|---|---:|---:|---:|---:|")
         for k, v in tm.items():
             sc, unit = (1.0, "s") if k.startswith("run") else (1e6, "us/step")
-            print(f"| {k} | {v * sc:.4g} {unit} | {tmed[k] * sc:.4g} {unit} |")
-        if "run reservoirpy" in tm:
-            print(f"\nrun: torchrc {tm['run reservoirpy'] / tm['run torchrc']:.1f}x faster "
-                  f"(T = {args.run_steps}, N = {args.units})")
+            print(f"| {k} | {v * sc:.4g} {unit} | {tmed[k] * sc:.4g} {unit} | "
+                  f"{tcpu[k] * sc:.4g} {unit} | {tcmed[k] * sc:.4g} {unit} |")
+        for what, a, b in (("run", "run reservoirpy", "run torchrc"),
+                           ("online LMS", "online LMS reservoirpy", "online LMS torchrc"),
+                           ("online RLS", "online RLS reservoirpy", "online RLS torchrc")):
+            if a in tm:
+                print(f"{what}: torchrc {tm[a] / tm[b]:.1f}x faster (min; median "
+                      f"{tmed[a] / tmed[b]:.1f}x; CPU time {tcpu[a] / tcpu[b]:.1f}x / "
+                      f"{tcmed[a] / tcmed[b]:.1f}x)")
+        print(f"load average {load0[0]:.1f} -> {os.getloadavg()[0]:.1f}")
     out["load_average_end"] = os.getloadavg()
     part = {"args": vars(args), "load_average": [out["load_average_start"],
                                                  out["load_average_end"]],
@@ -415,11 +437,14 @@ def main(argv=None) -> dict:
     if args.out and args.update and os.path.exists(args.out):  # merge into the earlier runs
         with open(args.out) as f:
             old = json.load(f)
-        out["tasks"] = {**old.get("tasks", {}), **out["tasks"]}
-        if args.no_timings and "timings" in old:
-            out["timings"] = old["timings"]
-            if "timings_median" in old:
-                out["timings_median"] = old["timings_median"]
+        out["tasks"] = {**old.get("tasks", {}),
+                        **{t: {**old.get("tasks", {}).get(t, {}), **v}
+                           for t, v in out["tasks"].items()}}
+        if args.no_timings:
+            for key in ("timings", "timings_median", "timings_cpu", "timings_cpu_median",
+                        "timings_load_average"):
+                if key in old:
+                    out[key] = old[key]
         first = [{"args": old.get("args"), "parts": list(old.get("tasks", {})),
                   "load_average": [old.get("load_average_start"), old.get("load_average_end")]}]
         out["runs"] = old.get("runs", first) + [part]
