@@ -10,6 +10,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import torchrc
 from torchrc.reservoir import esn_kernel
 from torchrc.reservoir.sparse import fixed_rows, padded_rows
 
@@ -84,3 +85,22 @@ def test_tanh_blocks_are_accurate_at_the_edges(dtype):
     err = np.abs(y[ok].astype(np.float64) - ref[ok])
     assert (err <= 4 * np.maximum(ulp, np.finfo(dtype).tiny)).all(), err.max()
     assert (np.signbit(y[ok]) == np.signbit(ref[ok])).all()  # -0 stays -0
+
+
+def test_huge_page_advice_leaves_the_states_unchanged(monkeypatch):
+    from torchrc.reservoir import esn_fast
+
+    net = torchrc.Reservoir(1, 1, 30, seed=0, dtype=torch.float64)
+    u = torch.rand(20_000, 1, dtype=torch.float64)  # (20 000, 30) float64: 4.8 MB of states
+    monkeypatch.setattr(esn_fast, "HUGE_PAGES_FROM", 1 << 62)  # off
+    plain = net.run(u, reset=True)
+    monkeypatch.setattr(esn_fast, "HUGE_PAGES_FROM", 1 << 20)
+    advised = net.run(u, reset=True)
+    assert torch.equal(plain, advised)
+    t = torch.empty(4 << 20, dtype=torch.uint8)
+    try:
+        thp = open("/sys/kernel/mm/transparent_hugepage/enabled").read()
+    except OSError:
+        thp = "[never]"
+    assert esn_fast.advise_huge_pages(t) == ("[never]" not in thp)
+    assert not esn_fast.advise_huge_pages(torch.empty(16, dtype=torch.uint8))  # too small

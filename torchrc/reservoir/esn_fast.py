@@ -9,6 +9,9 @@ records the same step trace as ``T`` PyTorch steps would leave.
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import sys
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -25,9 +28,54 @@ if TYPE_CHECKING:
 
     from torchrc.reservoir.network import Reservoir
 
-__all__ = ["GeneralPlan", "GeneralPlanCache", "native_run"]
+__all__ = ["GeneralPlan", "GeneralPlanCache", "advise_huge_pages", "native_run"]
 
 _EMPTY: dict = {}
+
+#: ``native_run`` asks Linux for transparent huge pages on state records at least this large
+HUGE_PAGES_FROM = 4 << 20
+_HUGE = 2 << 20  # bytes per huge page (x86-64)
+
+
+@functools.cache
+def _madvise():
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        fn = ctypes.CDLL(None, use_errno=True).madvise
+    except (OSError, AttributeError):
+        return None
+    fn.argtypes, fn.restype = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int], ctypes.c_int
+    return fn
+
+
+def advise_huge_pages(t: torch.Tensor) -> bool:
+    """Ask for transparent huge pages on the (untouched) memory of a large new tensor.
+
+    A fresh ``torch.empty`` of tens of MB is mapped on first write, one 4 KiB page fault per
+    page: for a state record ``(T, 500)`` float64 that is one fault per step, which cost as
+    much as a quarter of the step on the machine measured. With ``MADV_HUGEPAGE`` (Linux,
+    ``/sys/kernel/mm/transparent_hugepage/enabled`` = ``always`` or ``madvise``) the kernel maps
+    2 MiB at a time. Contents and semantics are unchanged; where it is not available nothing
+    happens.
+
+    Parameters
+    ----------
+    t : torch.Tensor
+        A contiguous CPU tensor not written yet.
+
+    Returns
+    -------
+    bool
+        Whether the advice was given and accepted.
+    """
+    fn = _madvise()
+    n = t.numel() * t.element_size()
+    if fn is None or n < HUGE_PAGES_FROM or t.device.type != "cpu":
+        return False
+    a = t.data_ptr()
+    lo, hi = (a + _HUGE - 1) // _HUGE * _HUGE, (a + n) // _HUGE * _HUGE
+    return hi > lo and fn(lo, hi - lo, 14) == 0  # 14: MADV_HUGEPAGE
 
 
 class GeneralPlan:
@@ -209,6 +257,8 @@ def native_run(st: ReservoirState, plan: GeneralPlan, u: torch.Tensor,
     y_res = st.y_res.contiguous().clone()
     outs = torch.empty(T, K, B, O, dtype=dt)
     states = torch.empty(T, K, B, M, dtype=dt) if record_states else None
+    if states is not None:
+        advise_huge_pages(states)
     z_last = torch.empty(K, B, R + O + M, dtype=dt)
     x_last = torch.empty(K, B, M, dtype=dt)
     npdt = x_out.numpy().dtype
