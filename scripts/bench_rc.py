@@ -40,6 +40,7 @@ ip.step()``) and on an echo-state network.
     python scripts/bench_rc.py                         # full run (a few minutes)
     python scripts/bench_rc.py --quick                 # small smoke run
     python scripts/bench_rc.py --out bench_rc.json
+    python scripts/bench_rc.py --tasks --floor          # timings + where the step time goes
 """
 
 from __future__ import annotations
@@ -56,8 +57,10 @@ import torch
 
 import torchrc
 from torchrc import datasets, metrics
+from torchrc.jit import njit
 from torchrc.rc import OnlineTrainer
 from torchrc.readouts import LMS, RLS, Ridge
+from torchrc.reservoir import esn_kernel
 
 ALPHAS = tuple(10.0 ** e for e in range(-12, -3))  # the ridge grid of the one-step tasks
 
@@ -356,6 +359,68 @@ def timings(args, libs):
     return res
 
 
+@njit
+def _bare_steps(n, z, row_ptr, col, val, order, gain, bias, xr, yn):
+    """``n`` times torchrc's row sums + tanh of one state (the native kernel's own code)."""
+    for _ in range(n):
+        esn_kernel.reservoir_update(z, 2, row_ptr, col, val, order, 0, gain, bias, 1.0, 1, xr,
+                                    yn)  # fmt: skip
+
+
+@njit
+def _textbook_csr(n, indptr, indices, data, x, y):
+    """``n`` times the textbook CSR product ``y = W x`` (one accumulator, int32 indices, as
+    scipy's ``csr_matvec``), compiled by numba."""
+    for _ in range(n):
+        for i in range(y.shape[0]):
+            acc = 0.0
+            for p in range(indptr[i], indptr[i + 1]):
+                acc += data[p] * x[indices[p]]
+            y[i] = acc
+
+
+def floor(args, libs) -> dict:
+    """Where the per-step time goes (``--floor``): short windows (``--floor-steps`` steps, the
+    least-disturbed of ``--floor-rounds`` interleaved rounds, CPU time), us per step of
+
+    * torchrc's bare recurrent product + tanh (``esn_kernel.reservoir_update`` of one state on
+      a fixed presynaptic vector, a compiled loop: no state record, no Python);
+    * torchrc's ``net.run`` and reservoirpy's ``run`` (the whole public step);
+    * with reservoirpy: the textbook CSR product on reservoirpy's own ``W`` in a compiled
+      loop, and scipy's ``W @ x`` called from Python as reservoirpy's step does."""
+    T, N, R = args.floor_steps, args.units, args.floor_rounds
+    rng = np.random.default_rng(1)
+    u = rng.uniform(-1, 1, (T, 1))
+    net = torchrc.Reservoir(1, 1, N, seed=0, dtype=torch.float64)
+    net.reset_state()
+    plan = net.general_plan()
+    z = rng.uniform(-1, 1, N + 2)
+    xr, yn = np.empty(N), np.empty(N)
+    fns = {"torchrc bare product + tanh (compiled loop)": lambda: _bare_steps(
+               T, z, plan.row_ptr, plan.col, plan.val, plan.order, plan.gain[0], plan.bias[0],
+               xr, yn),
+           "torchrc net.run": lambda: net.run(u, reset=True)}  # fmt: skip
+    if len(libs) > 1:
+        from reservoirpy.nodes import Reservoir as RpReservoir
+
+        rp = RpReservoir(N, sr=0.9, rc_connectivity=0.1, input_connectivity=1.0, seed=0)
+        rp.run(u[:10])
+        W, x, y = rp.W, rng.uniform(-1, 1, N), np.empty(N)
+
+        def matvec():
+            for _ in range(T):
+                W @ x
+
+        fns["reservoirpy run"] = lambda: (rp.reset(), rp.run(u))
+        fns["textbook CSR W x, reservoirpy's W (compiled loop)"] = lambda: _textbook_csr(
+            T, W.indptr, W.indices, W.data, x, y)
+        fns["scipy W @ x from Python (as in reservoirpy's step)"] = matvec
+    _, _, lo, med = interleaved(fns, R)
+    return {"min_us": {k: v / T * 1e6 for k, v in lo.items()},
+            "median_us": {k: v / T * 1e6 for k, v in med.items()},
+            "nnz": int(plan.col.size), "steps": T, "rounds": R}
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--units", type=int, default=500)
@@ -372,6 +437,10 @@ def main(argv=None) -> dict:
     p.add_argument("--online-steps", type=int, default=500)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--no-timings", action="store_true")
+    p.add_argument("--floor", action="store_true",
+                   help="also time the per-step floor in short windows (see floor())")
+    p.add_argument("--floor-steps", type=int, default=200)
+    p.add_argument("--floor-rounds", type=int, default=200)
     p.add_argument("--libs", nargs="*", default=None,
                    help="tune and test only these libraries (default: all installed); with "
                         "--update the other libraries' results of a task stay")
@@ -429,10 +498,21 @@ def main(argv=None) -> dict:
                       f"{tmed[a] / tmed[b]:.1f}x; CPU time {tcpu[a] / tcpu[b]:.1f}x / "
                       f"{tcmed[a] / tcmed[b]:.1f}x)")
         print(f"load average {load0[0]:.1f} -> {os.getloadavg()[0]:.1f}")
+    if args.floor:
+        load0 = os.getloadavg()
+        out["floor"] = fl = floor(args, libs)
+        fl["load_average"] = [load0, os.getloadavg()]
+        print(f"\n| per step, {fl['steps']}-step windows, CPU time, {fl['rounds']} rounds | min | "
+              f"median |\n|---|---:|---:|")
+        for k, v in fl["min_us"].items():
+            print(f"| {k} | {v:.1f} us | {fl['median_us'][k]:.1f} us |")
+        print(f"({fl['nnz']} stored weights per step; load average {load0[0]:.1f} -> "
+              f"{os.getloadavg()[0]:.1f})")
     out["load_average_end"] = os.getloadavg()
     part = {"args": vars(args), "load_average": [out["load_average_start"],
                                                  out["load_average_end"]],
-            "parts": list(args.tasks) + ([] if args.no_timings else ["timings"])}
+            "parts": list(args.tasks) + ([] if args.no_timings else ["timings"])
+            + (["floor"] if args.floor else [])}
     out["runs"] = [part]
     if args.out and args.update and os.path.exists(args.out):  # merge into the earlier runs
         with open(args.out) as f:
@@ -445,6 +525,8 @@ def main(argv=None) -> dict:
                         "timings_load_average"):
                 if key in old:
                     out[key] = old[key]
+        if not args.floor and "floor" in old:
+            out["floor"] = old["floor"]
         first = [{"args": old.get("args"), "parts": list(old.get("tasks", {})),
                   "load_average": [old.get("load_average_start"), old.get("load_average_end")]}]
         out["runs"] = old.get("runs", first) + [part]
