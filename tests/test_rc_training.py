@@ -137,6 +137,34 @@ def test_online_trainer_bad_input_changes_nothing():
         rc.OnlineTrainer(_net(feedback=True), LMS())
 
 
+def test_online_trainer_step_takes_every_input_form_alike():
+    # tensors of the trainer's dtype go to the kernel as views; lists, numpy, float32, grad and
+    # non-contiguous tensors are copied: every form gives the same numbers, inputs untouched
+    u, y = _series(60)
+    g = torch.tensor(u[:, 0], requires_grad=True)
+    wide = torch.as_tensor(np.repeat(u, 2, axis=1))  # column 0: a strided (non-contiguous) view
+    forms = {"tensor": lambda t: (torch.as_tensor(u[t]), torch.as_tensor(y[t])),
+             "list": lambda t: (u[t].tolist(), y[t].tolist()),
+             "numpy": lambda t: (u[t], y[t]),
+             "float32": lambda t: (torch.as_tensor(u[t], dtype=torch.float32), y[t]),
+             "grad": lambda t: (g[t:t + 1], torch.as_tensor(y[t])),
+             "strided": lambda t: (wide[t, ::2], torch.as_tensor(y[t]))}  # fmt: skip
+    out = {}
+    for name, form in forms.items():
+        tr = rc.OnlineTrainer(_net(), LMS(0.05))
+        preds = []
+        for t in range(len(u)):
+            a, b = form(t)
+            preds.append(tr.step(a, b).clone())
+        out[name] = (torch.stack(preds), tr.readout.w_aug.clone())
+    ref = out["numpy"]
+    for name, (p, w) in out.items():
+        tol = 1e-6 if name == "float32" else 0.0
+        torch.testing.assert_close(p, ref[0], rtol=tol, atol=tol, msg=name)
+        torch.testing.assert_close(w, ref[1], rtol=tol, atol=tol, msg=name)
+    assert np.array_equal(g.detach().numpy(), u[:, 0])
+
+
 @pytest.mark.parametrize("u, y, washout, match", [
     (np.full((50, 1), np.nan), np.zeros((50, 1)), 0, "u contains NaN or inf"),
     (np.zeros((50, 1)), np.r_[np.zeros((49, 1)), [[np.inf]]], 0, r"y contains NaN or inf \(first at step 49\)"),
