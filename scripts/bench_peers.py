@@ -146,16 +146,24 @@ class Pink:
 
 
 # ---------------------------------------------------------------------------- models
+#: model kind -> (config, epochs, extra overrides): the default presets and small MLPs made for
+#: HybridIK's guess (the shipped ``mlp`` config with narrower hidden layers)
+KINDS = {"reservoir": ("reservoir", 15, []), "mlp": ("mlp", 100, []),
+         "mlp64": ("mlp", 100, ["--model.init_args.hidden", "[64, 64]"]),
+         "mlp32": ("mlp", 100, ["--model.init_args.hidden", "[32, 32]"])}
+
+
 def trained(kind: str, robot: str, cache: Path):
-    """The default ``kind`` preset ("reservoir" or "mlp") trained for ``robot`` (cached)."""
+    """The ``kind`` model (``KINDS``) trained for ``robot`` (cached)."""
     path = cache / f"{robot}-{kind}.ckpt"
     if path.exists():
         return torchrc.load_model(path).eval()
     from torchrc.training import build
 
-    epochs = {"reservoir": 15, "mlp": 100}[kind]
-    cli = build(kind, ["--trainer.max_epochs", str(epochs), "--trainer.callbacks=[]",
-                       "--model.init_args.robot", robot, "--data.init_args.robot", robot],
+    config, epochs, extra = KINDS[kind]
+    cli = build(config, ["--trainer.max_epochs", str(epochs), "--trainer.callbacks=[]",
+                         "--model.init_args.robot", robot, "--data.init_args.robot", robot,
+                         *extra],
                 trainer_defaults={"logger": False, "enable_checkpointing": False,
                                   "enable_progress_bar": False, "callbacks": []})
     cli.trainer.fit(cli.model, cli.datamodule)

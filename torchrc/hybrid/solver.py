@@ -67,6 +67,10 @@ def _array(v, name: str) -> np.ndarray:
     return a.astype(np.float64)
 
 
+_F64 = np.dtype(np.float64)
+_PAIR = (2, 3)
+
+
 def _check_steps(steps) -> int:
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
         raise ValueError(f"steps must be an int >= 0, got {steps!r}")
@@ -150,6 +154,7 @@ class HybridIK:
         self._views: dict = {}           # numpy views of live tensors, by name (see _np)
         self._guess_fn: tuple = (None, None)
         self._last: tuple = (None, None)
+        self._info: np.ndarray | None = None   # [steps, residual (2,), q] of the one-query lane
         self.reset()
 
     def _check_model_robot(self) -> None:
@@ -175,28 +180,35 @@ class HybridIK:
     @property
     def last_residual(self) -> torch.Tensor | None:
         """Per-hand residual (m) of the last ``solve`` (2,) / ``step`` (2,) / ``track`` (T, 2)."""
-        r = self._last[0]
-        if isinstance(r, np.ndarray):
-            r = torch.from_numpy(r).to(self.robot.dtype)
-            self._last = (r, self._last[1])
-        return r
+        if self._info is not None:
+            self._unpack()
+        return self._last[0]
 
     @last_residual.setter
     def last_residual(self, value: torch.Tensor | None) -> None:
+        if self._info is not None:
+            self._unpack()
         self._last = (value, self._last[1])
 
     @property
     def last_steps(self) -> torch.Tensor | None:
         """Refinement steps the last ``solve`` / ``step`` (0-d) or ``track`` (T,) took."""
-        s = self._last[1]
-        if isinstance(s, np.ndarray):
-            s = torch.from_numpy(s)
-            self._last = (self._last[0], s)
-        return s
+        if self._info is not None:
+            self._unpack()
+        return self._last[1]
 
     @last_steps.setter
     def last_steps(self, value: torch.Tensor | None) -> None:
+        if self._info is not None:
+            self._unpack()
         self._last = (self._last[0], value)
+
+    def _unpack(self) -> None:
+        """``last_residual``, ``last_steps`` from the one-query lane's info buffer (converted on
+        first read: a control loop that does not read them does not pay for them)."""
+        info, self._info = self._info, None
+        self._last = (torch.from_numpy(info[1:3].copy()).to(self.robot.dtype),
+                      torch.tensor(int(info[0])))
 
     def _np(self, name: str, t: torch.Tensor) -> np.ndarray:
         """A float64 numpy view of the live tensor ``t`` (made once per tensor object; a float64
@@ -233,11 +245,18 @@ class HybridIK:
                                   chain, self._np("restart_postures", self.restart_postures),
                                   self.restart_every)
 
-    def _one(self, out: tuple) -> torch.Tensor:
-        """q (n,) of a one-query native result; ``last_residual``, ``last_steps`` set."""
-        q, res, taken = out
-        self._last = (res[0], taken[0, ...])
-        qt = torch.from_numpy(q[0])
+    def _one(self, native: NativeStep, q0: np.ndarray, x: np.ndarray, d: np.ndarray,
+             steps: int) -> torch.Tensor:
+        """The one-query lane: q0 (K * n,) candidate starts, x, d (2, 3) C-contiguous float64
+        -> q (n,); ``last_residual``, ``last_steps`` (and the stream's last solution) kept in
+        the info buffer."""
+        n = self.robot.dof
+        q, info = np.empty(n), np.empty(n + 3)
+        native.refine_one(q0, x, d, steps, self.tol, self.alpha, self.speed_limit,
+                          self._np("restart_postures", self.restart_postures),
+                          self.restart_every, q, info)
+        self._info = info
+        qt = torch.from_numpy(q)
         return qt if self.robot.dtype is torch.float64 else qt.to(self.robot.dtype)
 
     # ------------------------------------------------------------------ inputs
@@ -412,24 +431,36 @@ class HybridIK:
             NaN/inf, wrong shapes, a negative ``steps``.
         """
         steps = self.steps if steps is None else _check_steps(steps)
-        start = None if self.native is None else self._native_start()
-        if start is not None:           # cheap checks, the native guess, one native call
-            x, d = self._pair(targets, offsets)
-            return self._one(self._native_np(start(x, d)[None, None], x[None], d[None], steps))
-        else:
-            x, d = self._point(targets, "targets"), self._point(offsets, "offsets")
-            u, x, d = self._validated(x[None], d[None])
-            out = self.refine(self._guess(u, x, d), x, d, steps=steps)
+        native = self.controller.native
+        if native is not None:          # cheap checks, the native guess, one native call
+            if self.model is None:
+                x, d = self._pair(targets, offsets)
+                return self._one(native, self._np("default_posture",
+                                                  self.controller.default_posture), x, d, steps)
+            start = self._native_start()
+            if start is not None:
+                x, d = self._pair(targets, offsets)
+                return self._one(native, start(x, d), x, d, steps)
+        x, d = self._point(targets, "targets"), self._point(offsets, "offsets")
+        u, x, d = self._validated(x[None], d[None])
+        out = self.refine(self._guess(u, x, d), x, d, steps=steps)
         self.last_residual, self.last_steps = out.residual[0], out.steps[0]
         return out.q[0]
 
     def _pair(self, targets, offsets) -> tuple[np.ndarray, np.ndarray]:
-        """targets, offsets as (2, 3) float64 numpy arrays (views where possible; the kernels
-        check finiteness); ``ValueError`` for other shapes or non-real values."""
+        """targets, offsets as C-contiguous (2, 3) float64 numpy arrays (views where possible;
+        the kernels check finiteness); ``ValueError`` for other shapes or non-real values."""
+        try:               # the common case first: float64 CPU tensors without grad
+            x, d = targets.numpy(), offsets.numpy()
+            if x.dtype is _F64 and d.dtype is _F64 and x.shape == _PAIR and d.shape == _PAIR \
+                    and x.flags.c_contiguous and d.flags.c_contiguous:
+                return x, d
+        except (AttributeError, TypeError, RuntimeError):
+            pass
         x, d = _array(targets, "targets"), _array(offsets, "offsets")
         if x.shape != (2, 3) or d.shape != (2, 3):
             self._point(targets, "targets"), self._point(offsets, "offsets")  # the error
-        return x, d
+        return np.ascontiguousarray(x), np.ascontiguousarray(d)
 
     def _point(self, v, name) -> torch.Tensor:
         """A validated (2, 3) point set in the robot's dtype/device (cheap: one finiteness
@@ -564,19 +595,23 @@ class HybridIK:
             NaN/inf, wrong shapes, a negative ``steps``.
         """
         steps = self.steps if steps is None else _check_steps(steps)
-        start = None if self.native is None or adapt or learner is not None \
-            else self._native_start()
-        if start is not None:          # cheap checks, the native guess, one native call
-            xa, da = self._pair(targets, offsets)
-            prev = self._q_prev
-            if self.model is None:
-                q0 = start(xa, da)[None, None] if prev is None else prev[None]
-            else:        # the guess and the last solution: the kernel starts from the closer
-                g = start(xa, da)
-                q0 = g[None, None] if prev is None else np.stack([g, prev[0]])[None]
-            out = self._native_np(q0, xa[None], da[None], steps)
-            self._q_prev = out[0]
-            return self._one(out)
+        native = self.controller.native
+        if native is not None and not adapt and learner is None:
+            # cheap checks, the native guess, one native call
+            start = None if self.model is None else self._native_start()
+            if self.model is None:     # from the last solution (the default posture first)
+                xa, da = self._pair(targets, offsets)
+                prev = self._q_prev
+                q0 = self._np("default_posture", self.controller.default_posture) \
+                    if prev is None else prev
+            elif start is not None:    # the guess and the last solution: the closer one
+                xa, da = self._pair(targets, offsets)
+                prev, g = self._q_prev, start(xa, da)
+                q0 = g if prev is None else np.concatenate((g, prev))
+            if self.model is None or start is not None:
+                q = self._one(native, q0, xa, da, steps)
+                self._q_prev = self._info[3:]
+                return q
         x, d = self._point(targets, "targets")[None], self._point(offsets, "offsets")[None]
         starts = [] if self._q_prev is None else [self._prev()]
         runner = None
@@ -601,13 +636,14 @@ class HybridIK:
         if adapt:
             with torch.enable_grad():
                 runner.update(out.q)
-        self._q_prev = out.q.detach().cpu().to(torch.float64).numpy()
+        self._q_prev = out.q[0].detach().cpu().to(torch.float64).numpy().copy()
         self.last_residual, self.last_steps = out.residual[0], out.steps[0]
         return out.q[0]
 
     def _prev(self) -> torch.Tensor:
         """The last solution (1, n) in the robot's dtype and device."""
-        return torch.from_numpy(self._q_prev).to(dtype=self.robot.dtype, device=self.robot.device)
+        return torch.from_numpy(self._q_prev[None]).to(dtype=self.robot.dtype,
+                                                       device=self.robot.device)
 
     def _runner(self, adapt: bool, learner):
         """The object that runs the network per step: the learner (adapt=True) or a learner

@@ -34,6 +34,7 @@ dimensions. Inputs with NaN/inf raise ``ValueError``.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
@@ -183,6 +184,10 @@ class WholeBodyController:
         #: the native route of ``step`` (``NativeStep``; None for backend "torch" or off the CPU)
         self.native = NativeStep(self) if backend != "torch" and robot.device.type == "cpu" \
             else None
+        # the fast lane of ``step`` (float64 robots with a native route): batches up to this
+        self._lane = self.native is not None and dt is torch.float64
+        self._lane_batch = sys.maxsize if backend == "native" else FAST_BATCH
+        self._alpha: tuple = (None, 0.0)
         self.last_residual: torch.Tensor | None = None
 
     # -------------------------------------------------------------------- helpers
@@ -194,7 +199,10 @@ class WholeBodyController:
     @property
     def nullspace_step(self) -> float:
         """α per substep of ``track``: nullspace_gain·dt, capped at 1/(1+κ) (see PostureTask)."""
-        return min(self.settings.nullspace_gain * self.dt, 1.0 / (1.0 + self.settings.limit_gain))
+        s = self.settings
+        alpha = min(s.nullspace_gain * self.dt, 1.0 / (1.0 + s.limit_gain))
+        self._alpha = (s, alpha)    # the (frozen) settings it was computed from
+        return alpha
 
     @property
     def dt(self) -> float:
@@ -277,15 +285,21 @@ class WholeBodyController:
         Step
             ``q`` (B, n) after the step, ``error`` (B,) ``|x_d − x|`` before it, ``dq`` (B, n).
         """
+        if alpha is None:
+            alpha = self._alpha[1] if self._alpha[0] is self.settings else self.nullspace_step
+        if self._lane:    # float64 CPU tensors: straight into the kernel (checks NaN/inf)
+            out = self.native.step_tensors(q, targets, offsets, alpha, limit_speed,
+                                           self._lane_batch)
+            if out is not None:
+                return Step(*out)
         n = self.robot.dof
         if q.ndim != 2 or q.shape[1] != n or targets.shape != (q.shape[0], 2, 3) \
                 or offsets.shape != targets.shape:
             raise ValueError(f"step needs q (B, {n}), targets and offsets (B, 2, 3); got "
                              f"{tuple(q.shape)}, {tuple(targets.shape)}, {tuple(offsets.shape)}")
-        if alpha is None:
-            alpha = self.nullspace_step
         if self.uses_native(q, targets, offsets):
-            out = self.native(q.numpy(), targets.numpy(), offsets.numpy(), alpha, limit_speed)
+            out = self.native(q.detach().numpy(), targets.detach().numpy(),
+                              offsets.detach().numpy(), alpha, limit_speed)
             if q.dtype is torch.float64:
                 return Step(*map(torch.from_numpy, out))
             return Step(*(torch.from_numpy(a).to(q.dtype) for a in out))

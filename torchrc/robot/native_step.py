@@ -31,6 +31,7 @@ import operator
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
+import torch
 
 from torchrc.jit import njit
 from torchrc.robot.native import NativeTree, fk, jacobian, tips
@@ -38,7 +39,7 @@ from torchrc.robot.native import NativeTree, fk, jacobian, tips
 if TYPE_CHECKING:
     from torchrc.robot.control import WholeBodyController
 
-__all__ = ["NativeStep", "StepParams", "refine_kernel", "step_kernel"]
+__all__ = ["NativeStep", "StepParams", "refine_kernel", "refine_one_kernel", "step_kernel"]
 
 
 class StepParams(NamedTuple):
@@ -86,11 +87,24 @@ def solve6(A, b, x):
 
 
 @njit
-def step_core(p, q, x, W, e, J, alpha, limit_speed, qo):
+def scratch_size(n):
+    """Length of the float64 scratch ``step_core`` works in, for n joints."""
+    return 10 * n + 2 * 36 + 6 * 6 + 3
+
+
+@njit
+def step_core(p, q, x, W, e, J, alpha, limit_speed, qo, ws):
     """One controller step for one sample: q (n,), targets x (2, 3), the kinematics at q (W, tips
-    e (2, 3), J (6, n)) -> qo (n,); returns |err| before the step."""
+    e (2, 3), J (6, n)) -> qo (n,) and dq (n,) = ``ws[2n:3n]``; returns |err| before the step.
+    ``ws`` (``scratch_size(n)``,) is the scratch (no allocation per step)."""
     n = q.shape[0]
-    err = np.empty(6)
+    winv, z, dq, locked = ws[0:n], ws[n:2 * n], ws[2 * n:3 * n], ws[3 * n:4 * n]
+    JW = ws[4 * n:10 * n].reshape((6, n))
+    o = 10 * n
+    A0, A1 = ws[o:o + 36].reshape((6, 6)), ws[o + 36:o + 72].reshape((6, 6))
+    o += 72
+    err, r0, r1, y0, y1, w = (ws[o:o + 6], ws[o + 6:o + 12], ws[o + 12:o + 18],
+                              ws[o + 18:o + 24], ws[o + 24:o + 30], ws[o + 30:o + 33])
     err2 = 0.0
     for h in range(2):
         for r in range(3):
@@ -98,14 +112,11 @@ def step_core(p, q, x, W, e, J, alpha, limit_speed, qo):
     for r in range(6):
         err2 += err[r] * err[r]
     lam = p.lam0_sq + p.c_e * err2
-    winv, z, dq, locked = np.empty(n), np.empty(n), np.empty(n), np.zeros(n)
-    JW = np.empty((6, n))
-    A0, A1 = np.empty((6, 6)), np.empty((6, 6))
-    r0, r1, y0, y1 = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
     for j in range(n):
         pen = max(p.lo[j] + p.margin[j] - q[j], 0.0) - max(q[j] - (p.hi[j] - p.margin[j]), 0.0)
         z[j] = (alpha * p.mask[j]) * ((p.q_def[j] - q[j]) + p.gain * pen)
         winv[j] = p.winv[j]
+        locked[j] = 0.0
     have_locked = False
     for _ in range(2):   # a second pass only when a joint would leave its limits
         for r in range(6):
@@ -164,10 +175,9 @@ def step_core(p, q, x, W, e, J, alpha, limit_speed, qo):
     g = p.gaze
     if g >= 0:
         T = W[p.gaze_node]
-        o = p.gaze_offset
-        w = np.empty(3)
+        go = p.gaze_offset
         for r in range(3):
-            head = T[4 * r + 3] + (T[4 * r] * o[0] + T[4 * r + 1] * o[1] + T[4 * r + 2] * o[2])
+            head = T[4 * r + 3] + (T[4 * r] * go[0] + T[4 * r + 1] * go[1] + T[4 * r + 2] * go[2])
             w[r] = 0.5 * (x[0, r] + x[1, r]) - head
         v0 = T[0] * w[0] + T[4] * w[1] + T[8] * w[2]
         v1 = T[1] * w[0] + T[5] * w[1] + T[9] * w[2]
@@ -175,21 +185,33 @@ def step_core(p, q, x, W, e, J, alpha, limit_speed, qo):
         if limit_speed:
             dpan = min(max(dpan, -p.gaze_step), p.gaze_step)
         qo[g] = min(max(q[g] + dpan, p.lo[g]), p.hi[g])
+    for j in range(n):
+        dq[j] = qo[j] - q[j]
     return math.sqrt(err2)
 
 
 @njit
-def step_kernel(t, p, q, x, d, alpha, limit_speed, q_out, err_out):
+def step_kernel(t, p, q, x, d, alpha, limit_speed, q_out, err_out, dq_out):
     """The controller step on a batch: q (B, n), targets x, offsets d (B, 2, 3) -> q_out (B, n),
-    err_out (B,) |err| before the step."""
+    err_out (B,) |err| before the step, dq_out (B, n) = q_out - q. Returns 0, or 1, 2, 3 when
+    q, x, d hold NaN/inf (nothing computed)."""
+    if not _finite(q):
+        return 1
+    if not _finite(x):
+        return 2
+    if not _finite(d):
+        return 3
     B, n = q.shape
     W = np.empty((t.src.shape[0], 16))
     e, J = np.empty((2, 3)), np.empty((6, n))
+    ws = np.empty(scratch_size(n))
     for b in range(B):
         fk(t, q[b], W)
         tips(t, W, d[b], e)
         jacobian(t, W, e, J)
-        err_out[b] = step_core(p, q[b], x[b], W, e, J, alpha, limit_speed, q_out[b])
+        err_out[b] = step_core(p, q[b], x[b], W, e, J, alpha, limit_speed, q_out[b], ws)
+        dq_out[b] = ws[2 * n:3 * n]
+    return 0
 
 
 @njit
@@ -233,6 +255,7 @@ def refine_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, chain, restart
     W = np.empty((t.src.shape[0], 16))
     e, J = np.empty((2, 3)), np.empty((6, n))
     q, qn, res = np.empty(n), np.empty(n), np.empty(2)
+    ws = np.empty(scratch_size(n))
     for b in range(B):
         best = np.inf
         for k in range(1 if chain and b > 0 else K):
@@ -255,7 +278,7 @@ def refine_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, chain, restart
             k = 0
             while k < limit and best > tol:
                 jacobian(t, W, e, J)
-                step_core(p, q, x[b], W, e, J, alpha, limit_speed, qn)
+                step_core(p, q, x[b], W, e, J, alpha, limit_speed, qn, ws)
                 q[:] = qn
                 k += 1
                 best = _residual(t, q, x[b], d[b], W, e, res)
@@ -272,6 +295,29 @@ def refine_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, chain, restart
             attempt += 1
         taken_out[b] = taken
     return 0
+
+
+@njit
+def refine_one_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, restarts, restart_every,
+                      q_out, info):
+    """``refine_kernel`` for ONE query: q0 (K * n,) candidate starts (flat), targets x, offsets
+    d (2, 3) -> q_out (n,) and info (n + 3,) = [steps taken, residual (2,), q]. Returns
+    ``refine_kernel``'s code."""
+    n = q_out.shape[0]
+    xb, db = np.empty((1, 2, 3)), np.empty((1, 2, 3))
+    for h in range(2):
+        for r in range(3):
+            xb[0, h, r] = x[h, r]
+            db[0, h, r] = d[h, r]
+    q, res, taken = np.empty((1, n)), np.empty((1, 2)), np.empty(1, np.int64)
+    rc = refine_kernel(t, p, q0.reshape((1, q0.shape[0] // n, n)), xb, db, steps, tol, alpha,
+                       limit_speed, False, restarts, restart_every, q, res, taken)
+    if rc == 0:
+        info[0] = taken[0]
+        info[1], info[2] = res[0, 0], res[0, 1]
+        for j in range(n):
+            q_out[j] = info[3 + j] = q[0, j]
+    return rc
 
 
 class NativeStep:
@@ -292,6 +338,7 @@ class NativeStep:
         self._views: tuple = ()
         self._params: tuple | None = None
         self._entries: dict = {}
+        self._step_entry = self._one_entry = None
 
     def params(self) -> StepParams:
         """The step's parameters, read from the controller's tasks now.
@@ -332,11 +379,66 @@ class NativeStep:
         if q.ndim != 2 or targets.ndim != 3 or offsets.ndim != 3:
             raise ValueError("step needs q (B, n), targets and offsets (B, 2, 3)")
         q = _c(q)
-        qn, err = np.empty_like(q), np.empty(q.shape[0])
+        qn, err, dq = np.empty_like(q), np.empty(q.shape[0]), np.empty_like(q)
         args = (self.tree.arrays, self.params(), q, _c(targets), _c(offsets), float(alpha),
-                bool(limit_speed), qn, err)
-        self._entry(step_kernel, args)(*args)
-        return qn, err, qn - q
+                bool(limit_speed), qn, err, dq)
+        _raise(self._entry(step_kernel, args)(*args), _STEP_NAMES)
+        return qn, err, dq
+
+    def step_tensors(self, q: torch.Tensor, targets: torch.Tensor, offsets: torch.Tensor,
+                     alpha: float, limit_speed: bool, max_batch: int) -> tuple | None:
+        """The controller step's fast lane for float64 CPU tensors, or None (the caller's route).
+
+        The tensors' memory is handed to the kernel as is (``Tensor.numpy()`` views, no copy);
+        the outputs are allocated in their final shape and wrapped once (``torch.from_numpy``).
+        NaN/inf are checked inside the kernel.
+
+        Parameters
+        ----------
+        q : torch.Tensor, shape (B, n)
+            Joint angles.
+        targets, offsets : torch.Tensor, shape (B, 2, 3)
+            Tool-tip targets and tool offsets.
+        alpha : float
+            Null-space step.
+        limit_speed : bool
+            Apply the velocity limit.
+        max_batch : int
+            Largest batch for this lane (larger batches: None).
+
+        Returns
+        -------
+        tuple of torch.Tensor or None
+            ``(q_new (B, n), |err| before (B,), dq (B, n))``, float64; None when the lane does
+            not apply (another dtype or device, a tensor that requires grad, other shapes, not
+            C-contiguous, a larger batch).
+
+        Raises
+        ------
+        ValueError
+            q, targets or offsets hold NaN or inf (named).
+        """
+        try:
+            qa, xa, da = q.numpy(), targets.numpy(), offsets.numpy()
+        except (AttributeError, TypeError, RuntimeError):   # not a CPU tensor without grad
+            return None
+        qs = qa.shape
+        if (qa.dtype is not _F64 or xa.dtype is not _F64 or da.dtype is not _F64
+                or len(qs) != 2 or qs[1] != self.tree.n or qs[0] > max_batch
+                or xa.shape != (qs[0], 2, 3) or da.shape != xa.shape
+                or not (qa.flags.c_contiguous and xa.flags.c_contiguous
+                        and da.flags.c_contiguous)):
+            return None
+        qn, err, dq = np.empty(qs), np.empty(qs[0]), np.empty(qs)
+        fn = self._step_entry
+        if fn is None:
+            fn = self._step_entry = self._entry(step_kernel, (
+                self.tree.arrays, self.params(), qa, xa, da, 0.0, True, qn, err, dq))
+        # (the entry point converts alpha and limit_speed as float() and bool() do)
+        rc = fn(self.tree.arrays, self.params(), qa, xa, da, alpha, limit_speed, qn, err, dq)
+        if rc:
+            _raise(rc, _STEP_NAMES)
+        return torch.from_numpy(qn), torch.from_numpy(err), torch.from_numpy(dq)
 
     def refine(self, q0: np.ndarray, targets: np.ndarray, offsets: np.ndarray, steps: int,
                tol: float, alpha: float, limit_speed: bool, chain: bool = False,
@@ -387,8 +489,44 @@ class NativeStep:
                 int(restart_every), q, res, taken)
         rc = self._entry(refine_kernel, args)(*args)
         if rc:
-            raise ValueError(f"{('q', 'targets', 'offsets')[rc - 1]} contains NaN or inf")
+            _raise(rc, _STEP_NAMES)
         return q, res, taken
+
+    def refine_one(self, q0: np.ndarray, targets: np.ndarray, offsets: np.ndarray, steps: int,
+                   tol: float, alpha: float, limit_speed: bool, restarts: np.ndarray,
+                   restart_every: int, q: np.ndarray, info: np.ndarray) -> None:
+        """``refine`` for one query, into the caller's buffers (``refine_one_kernel``).
+
+        Parameters
+        ----------
+        q0 : numpy.ndarray, shape (K * n,)
+            The K candidate starts, flat, C-contiguous float64.
+        targets, offsets : numpy.ndarray, shape (2, 3)
+            C-contiguous float64.
+        steps, tol, alpha, limit_speed, restart_every
+            As ``refine``.
+        restarts : numpy.ndarray, shape (R, n)
+            Restart postures, C-contiguous float64.
+        q : numpy.ndarray, shape (n,)
+            Receives the refined joint angles.
+        info : numpy.ndarray, shape (n + 3,)
+            Receives [steps taken, per-hand residual (2,), the refined q].
+
+        Raises
+        ------
+        ValueError
+            q0, targets or offsets with NaN or inf (named; nothing written).
+        """
+        fn = self._one_entry
+        args = (self.tree.arrays, self.params(), q0, targets, offsets, steps, tol, alpha,
+                limit_speed, restarts, restart_every, q, info)
+        if fn is None:    # typed once from canonical types (later calls convert the same way)
+            fn = self._one_entry = refine_one_kernel.entry(*args[:5], int(steps), float(tol),
+                                                           float(alpha), bool(limit_speed),
+                                                           restarts, int(restart_every), q, info)
+        rc = fn(*args)
+        if rc:
+            _raise(rc, _STEP_NAMES)
 
     def _entry(self, kernel, args):
         """The kernel's entry point for these argument types (all prepared here: float64
@@ -400,6 +538,13 @@ class NativeStep:
 
 
 _NO_RESTARTS = np.zeros((0, 0))
+_STEP_NAMES = ("q", "targets", "offsets")
+
+
+def _raise(rc: int, names: tuple) -> None:
+    """A kernel's return code 1, 2, ... -> ``ValueError`` naming the input with NaN or inf."""
+    if rc:
+        raise ValueError(f"{names[rc - 1]} contains NaN or inf")
 
 
 _F64 = np.dtype(np.float64)
