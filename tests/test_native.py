@@ -224,3 +224,41 @@ def test_tensor_api_native_shapes(qs, ds):
             rb.tool_tips(q, dn)
         with pytest.raises(ValueError, match="q contains NaN or inf"):
             rb.tool_tips(qn, dn)
+
+
+def test_step_fast_lane():
+    """``WholeBodyController.step``'s fast lane (float64 CPU tensors straight into the kernel)
+    equals the torch route for the "auto" backend at B <= FAST_BATCH and for strided inputs;
+    NaN/inf named; what it does not take (grad, other shapes) goes the general way."""
+    rb, ref, nat = robot_of("asimo", F64, None)
+    auto = torchrc.WholeBodyController(rb, backend="auto")
+    q, x, d = case(ref, 3, "on_limits", seed=11)
+    assert nat.native.step_tensors(q, x, d, 0.25, True, 8) is not None      # the lane is taken
+    for c in (auto, nat):
+        for B in (1, 3):
+            a, b = ref.step(q[:B], x[:B], d[:B]), c.step(q[:B], x[:B], d[:B])
+            for u, v in zip(a, b):
+                assert u.shape == v.shape and (u - v).abs().max() <= 1e-12
+    # strided (not C-contiguous) inputs: the general native route, the same numbers
+    qs = torch.cat([q, q], -1)[:, ::2]
+    assert nat.native.step_tensors(qs, x, d, 0.25, True, 8) is None
+    a, b = ref.step(qs, x, d, 0.25), nat.step(qs, x, d, 0.25)
+    assert (a.q - b.q).abs().max() <= 1e-12 and (a.dq - b.dq).abs().max() <= 1e-12
+    # NaN / inf: named, nothing returned
+    for bad in (float("nan"), float("inf")):
+        for k, name in enumerate(("q", "targets", "offsets")):
+            args = [q.clone(), x.clone(), d.clone()]
+            args[k].view(-1)[-1] = bad
+            with pytest.raises(ValueError, match=f"{name} contains NaN or inf"):
+                nat.step(*args)
+    # wrong shapes: the documented error
+    with pytest.raises(ValueError, match="step needs"):
+        nat.step(q, x[:2], d)
+    # a tensor that requires grad is not taken by the lane; without grad mode it still runs
+    # natively (through the general route), with the same numbers
+    qg = q.clone().requires_grad_(True)
+    assert nat.native.step_tensors(qg, x, d, 0.25, True, 8) is None
+    assert not auto.uses_native(qg, x, d)
+    with torch.no_grad():
+        assert auto.uses_native(qg, x, d)
+        assert (auto.step(qg, x, d).q - ref.step(q, x, d).q).abs().max() <= 1e-12

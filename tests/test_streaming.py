@@ -35,6 +35,32 @@ def test_step_without_model_is_the_warm_started_track(rb):
     assert torch.equal(first, hy.controller.default_posture)
 
 
+def test_one_query_lane_results_are_the_callers(rb):
+    """The one-call lane of ``solve`` / ``step``: the returned q is the caller's (changing it
+    does not move the stream's next start), ``last_residual`` / ``last_steps`` are the
+    refinement's, read late or early alike, and equal the torch route's."""
+    x = circle(0.12, RIGHT_CENTER, 6).double()
+    o = TRAIN_OFFSETS["default"].double()
+    hy = HybridIK(None, rb, steps=6)
+    ref = HybridIK(None, rb, steps=6, controller=torchrc.WholeBodyController(rb))
+    for h in (hy, ref):
+        h.reset()
+    for t in range(6):
+        q = hy.step(x[t], o)
+        q_ref = ref.step(x[t], o)
+        assert (q - q_ref).abs().max() < 1e-10
+        if t % 2:                                    # read on odd cycles only
+            assert torch.equal(hy.last_steps, ref.last_steps)
+            assert hy.last_steps.dtype == torch.int64 and hy.last_steps.shape == ()
+            r = hy.residual(q[None], x[t][None], o[None])[0]
+            assert (hy.last_residual - r).abs().max() < 1e-12
+        q.add_(0.3)                                  # the caller's tensor: the stream unchanged
+    q = hy.solve(x[0], o)
+    assert (hy.last_residual - hy.residual(q[None], x[0][None], o[None])[0]).abs().max() < 1e-12
+    hy.last_residual = None                          # the setters still work
+    assert hy.last_residual is None and hy.last_steps is not None
+
+
 def test_step_starts_from_the_closer_of_guess_and_last_solution(rb, trained):  # noqa: F811
     model = copy.deepcopy(trained)
     twin = ReservoirAdapter(copy.deepcopy(trained), bpdc_lr=None)    # the same network, by hand
