@@ -150,7 +150,8 @@ class Pink:
 #: HybridIK's guess (the shipped ``mlp`` config with narrower hidden layers)
 KINDS = {"reservoir": ("reservoir", 15, []), "mlp": ("mlp", 100, []),
          "mlp64": ("mlp", 100, ["--model.init_args.hidden", "[64, 64]"]),
-         "mlp32": ("mlp", 100, ["--model.init_args.hidden", "[32, 32]"])}
+         "mlp32": ("mlp", 100, ["--model.init_args.hidden", "[32, 32]"]),
+         "mlp16": ("mlp", 100, ["--model.init_args.hidden", "[16, 16]"])}
 
 
 def trained(kind: str, robot: str, cache: Path):

@@ -112,3 +112,31 @@ def test_hybrid_solve_and_step_with_native_guess_equal_torch_guess(monkeypatch):
         assert (a - b).abs().max() <= 1e-9 and torch.equal(nat.last_steps, ref.last_steps)
     with pytest.raises(ValueError, match="targets contains NaN or inf"):
         nat.solve(torch.full((2, 3), float("nan"), dtype=torch.float64), d)
+
+
+def test_fused_guess_and_refinement_equal_the_two_calls(monkeypatch):
+    """``MLPGuess.refine_one`` (the guess and the refinement in one native call, what
+    ``HybridIK`` uses) = the guess, then the one-query refinement; its errors are named."""
+    rb = torchrc.load_robot("asimo")
+    m = mlp("tanh")
+    with torch.no_grad():
+        m.q_mean.copy_(torchrc.WholeBodyController(rb).default_posture.double())
+        m.q_std.fill_(0.05)
+    g = native_guess(m)
+    fused, split = HybridIK(m, rb, steps=8, tol=1e-6), HybridIK(m, rb, steps=8, tol=1e-6)
+    monkeypatch.setattr(split, "_native_start", lambda: (lambda x, d: g(x, d)))  # no refine_one
+    d = torch.tensor([[0.05, 0, 0], [0.02, 0.01, 0]], dtype=torch.float64)
+    for k, (x, _) in enumerate(queries(4, seed=5)):
+        x = rb.tool_tips(fused.controller.default_posture + 0.05 * k, d) + 0.01 * x
+        a, b = fused.solve(x, d), split.solve(x, d)
+        assert torch.equal(a, b) and torch.equal(fused.last_steps, split.last_steps)
+        a, b = fused.step(x, d), split.step(x, d)        # with the last solution as a candidate
+        assert torch.equal(a, b) and torch.equal(fused.last_residual, split.last_residual)
+    bad = d.clone()
+    bad[1, 1] = float("inf")
+    with pytest.raises(ValueError, match="offsets contains NaN or inf"):
+        fused.solve(x, bad)
+    with torch.no_grad():
+        m.net[2].weight[0, 0] = float("nan")
+    with pytest.raises(FloatingPointError):
+        fused.step(x, d)

@@ -20,13 +20,18 @@ from __future__ import annotations
 
 import math
 import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from torchrc.jit import njit
+from torchrc.robot.native_step import refine_one_kernel
 
-__all__ = ["MLPGuess", "mlp_kernel", "native_guess"]
+if TYPE_CHECKING:
+    from torchrc.robot.native_step import NativeStep
+
+__all__ = ["MLPGuess", "guess_refine_kernel", "mlp_kernel", "native_guess"]
 
 #: activation module class name -> kernel code
 ACTIVATIONS = {"Identity": 0, "Tanh": 1, "ReLU": 2, "GELU": 3, "SiLU": 4}
@@ -75,6 +80,23 @@ def mlp_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, q_out):
     return 0 if ok else 3
 
 
+@njit
+def guess_refine_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, prev, t, p, steps, tol,
+                        alpha, limit_speed, restarts, restart_every, q_out, info):
+    """The guess (``mlp_kernel``) and its refinement in one call: the refinement
+    (``torchrc.robot.native_step.refine_one_kernel``, tree ``t``, step parameters ``p``)
+    starts from the closer of the guess and ``prev`` (n,) (the last solution; (0,): none)
+    -> q_out (n,), info (n + 3,). Returns 0, 10 + the guess's code, or the refinement's."""
+    n = q_out.shape[0]
+    q0 = np.empty(n + prev.shape[0])
+    rc = mlp_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, q0[:n])
+    if rc:
+        return 10 + rc
+    q0[n:] = prev
+    return refine_one_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, restarts,
+                             restart_every, q_out, info)
+
+
 class MLPGuess:
     """The native forward of an MLP model (see the module docstring).
 
@@ -99,12 +121,12 @@ class MLPGuess:
         self.n = linears[-1].out_features
         self._ptrs: tuple = ()
         self._args: tuple = ()
-        self._entry = None
+        self._entry = self._fused = None
 
     def _read(self) -> tuple:
         """The kernel's array arguments: numpy views of the model's tensors, re-made when a
         tensor moved to new storage."""
-        ptrs = tuple(t.data_ptr() for t in self.tensors)
+        ptrs = tuple(map(_DATA_PTR, self.tensors))
         if ptrs != self._ptrs:
             views = [t.detach().numpy() for t in self.tensors]
             if len({v.dtype for v in views}) != 1 or not all(v.flags.c_contiguous for v in views):
@@ -112,7 +134,7 @@ class MLPGuess:
             L = (len(views) - 4) // 2
             self._args = (tuple(views[0:2 * L:2]), tuple(views[1:2 * L:2]), self.act,
                           *views[2 * L:])
-            self._ptrs, self._entry = ptrs, None
+            self._ptrs, self._entry, self._fused = ptrs, None, None
         return self._args
 
     def __call__(self, x: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -136,6 +158,55 @@ class MLPGuess:
         if rc:
             raise ValueError(f"{('targets', 'offsets')[rc - 1]} contains NaN or inf")
         return q
+
+
+    def refine_one(self, native: NativeStep, prev: np.ndarray, x: np.ndarray, d: np.ndarray,
+                   steps: int, tol: float, alpha: float, limit_speed: bool,
+                   restarts: np.ndarray, restart_every: int, q: np.ndarray,
+                   info: np.ndarray) -> None:
+        """The guess and ``native.refine_one`` from it in ONE native call
+        (``guess_refine_kernel``).
+
+        Parameters
+        ----------
+        native : torchrc.robot.native_step.NativeStep
+            The controller's native route (its tree and live step parameters).
+        prev : numpy.ndarray, shape (n,) or (0,)
+            The last solution (a second candidate start), or none.
+        x, d : numpy.ndarray, shape (2, 3)
+            Targets and offsets, C-contiguous float64.
+        steps, tol, alpha, limit_speed, restarts, restart_every
+            As ``NativeStep.refine_one``.
+        q : numpy.ndarray, shape (n,)
+            Receives the refined joint angles.
+        info : numpy.ndarray, shape (n + 3,)
+            Receives [steps taken, per-hand residual (2,), the refined q].
+
+        Raises
+        ------
+        ValueError
+            x or d holds NaN or inf.
+        FloatingPointError
+            The network's answer is not finite.
+        """
+        Ws, bs, act, um, us, qm, qs = self._read()
+        args = (Ws, bs, act, x, d, um, us, qm, qs, prev, native.tree.arrays, native.params(),
+                steps, tol, alpha, limit_speed, restarts, restart_every, q, info)
+        fn = self._fused
+        if fn is None:     # typed once from canonical types (later calls convert the same way)
+            fn = self._fused = guess_refine_kernel.entry(
+                *args[:12], int(steps), float(tol), float(alpha), bool(limit_speed), restarts,
+                int(restart_every), q, info)
+        rc = fn(*args)
+        if rc == 13:
+            raise FloatingPointError("the model's answer is not finite")
+        if rc:
+            raise ValueError(f"{_FUSED_CODES[rc]} contains NaN or inf")
+
+
+_DATA_PTR = torch.Tensor.data_ptr
+#: ``guess_refine_kernel``'s return codes -> the input with NaN or inf
+_FUSED_CODES = {1: "q", 2: "targets", 3: "offsets", 11: "targets", 12: "offsets"}
 
 
 def native_guess(model: object) -> MLPGuess | None:

@@ -69,6 +69,7 @@ def _array(v, name: str) -> np.ndarray:
 
 _F64 = np.dtype(np.float64)
 _PAIR = (2, 3)
+_NO_PREV = np.zeros(0)
 
 
 def _check_steps(steps) -> int:
@@ -259,6 +260,24 @@ class HybridIK:
         qt = torch.from_numpy(q)
         return qt if self.robot.dtype is torch.float64 else qt.to(self.robot.dtype)
 
+    def _guessed(self, native: NativeStep, start, prev: np.ndarray, x: np.ndarray,
+                 d: np.ndarray, steps: int) -> torch.Tensor:
+        """The one-query lane with a native guess ``start``: the guess and the refinement from
+        the closer of it and ``prev`` (n,) ((0,): none) in one native call where the guess
+        offers it (``refine_one``), else the guess, then the lane."""
+        fused = getattr(start, "refine_one", None)
+        if fused is None:
+            g = start(x, d)
+            return self._one(native, g if prev.shape[0] == 0 else np.concatenate((g, prev)),
+                             x, d, steps)
+        n = self.robot.dof
+        q, info = np.empty(n), np.empty(n + 3)
+        fused(native, prev, x, d, steps, self.tol, self.alpha, self.speed_limit,
+              self._np("restart_postures", self.restart_postures), self.restart_every, q, info)
+        self._info = info
+        qt = torch.from_numpy(q)
+        return qt if self.robot.dtype is torch.float64 else qt.to(self.robot.dtype)
+
     # ------------------------------------------------------------------ inputs
     def inputs(self, targets: TensorLike, offsets: TensorLike) -> tuple[torch.Tensor, torch.Tensor]:
         """Validated targets and offsets in the robot's dtype.
@@ -440,7 +459,7 @@ class HybridIK:
             start = self._native_start()
             if start is not None:
                 x, d = self._pair(targets, offsets)
-                return self._one(native, start(x, d), x, d, steps)
+                return self._guessed(native, start, _NO_PREV, x, d, steps)
         x, d = self._point(targets, "targets"), self._point(offsets, "offsets")
         u, x, d = self._validated(x[None], d[None])
         out = self.refine(self._guess(u, x, d), x, d, steps=steps)
@@ -598,18 +617,18 @@ class HybridIK:
         native = self.controller.native
         if native is not None and not adapt and learner is None:
             # cheap checks, the native guess, one native call
-            start = None if self.model is None else self._native_start()
+            prev = self._q_prev
             if self.model is None:     # from the last solution (the default posture first)
                 xa, da = self._pair(targets, offsets)
-                prev = self._q_prev
-                q0 = self._np("default_posture", self.controller.default_posture) \
-                    if prev is None else prev
-            elif start is not None:    # the guess and the last solution: the closer one
+                q = self._one(native, self._np("default_posture", self.controller.default_posture)
+                              if prev is None else prev, xa, da, steps)
+                self._q_prev = self._info[3:]
+                return q
+            start = self._native_start()
+            if start is not None:      # the guess and the last solution: the closer one
                 xa, da = self._pair(targets, offsets)
-                prev, g = self._q_prev, start(xa, da)
-                q0 = g if prev is None else np.concatenate((g, prev))
-            if self.model is None or start is not None:
-                q = self._one(native, q0, xa, da, steps)
+                q = self._guessed(native, start, _NO_PREV if prev is None else prev, xa, da,
+                                  steps)
                 self._q_prev = self._info[3:]
                 return q
         x, d = self._point(targets, "targets")[None], self._point(offsets, "offsets")[None]
