@@ -12,8 +12,10 @@ model; the last layer linear)::
 
 computed in the model's dtype from its parameters, read live (numpy views of its tensors; a
 tensor moved to new storage, e.g. by ``model.double()``, is re-read). Equal to the torch forward
-to float rounding (``tests/test_hybrid_guess.py``). ``HybridIK.track`` keeps the torch
-forward (the evaluation sweeps' numbers stay those of the torch model).
+to float rounding (``tests/test_hybrid_guess.py``). ``HybridIK.solve`` / ``HybridIK.step``
+run the guess and its refinement in ONE native call (``guess_refine_kernel``,
+``MLPGuess.refine_one``). ``HybridIK.track`` keeps the torch forward (the evaluation sweeps'
+numbers stay those of the torch model).
 """
 
 from __future__ import annotations

@@ -273,8 +273,9 @@ class WholeBodyController:
         targets : torch.Tensor, shape (B, 2, 3)
             Tool-tip targets [left, right] (m, world).
         offsets : torch.Tensor, shape (B, 2, 3)
-            Tool offsets. All three finite (not checked here: this is the inner loop of
-            ``track`` and ``solve``).
+            Tool offsets. All three finite: the native route checks them inside its kernel
+            (``ValueError`` naming the input); the torch route does not (this is the inner
+            loop of ``track`` and ``solve``, whose inputs are checked once).
         alpha : float, optional
             The null-space step (default ``nullspace_step``; ``solve`` uses 1/(1+κ)).
         limit_speed : bool, default True
@@ -284,6 +285,17 @@ class WholeBodyController:
         -------
         Step
             ``q`` (B, n) after the step, ``error`` (B,) ``|x_d − x|`` before it, ``dq`` (B, n).
+
+        Raises
+        ------
+        ValueError
+            Wrong shapes; on the native route also NaN/inf in q, targets or offsets.
+
+        Notes
+        -----
+        Float64 CPU tensors (C-contiguous, no gradient) of a float64 robot with a native route
+        take a fast lane: their memory goes straight into the compiled step (no copies, no
+        torch operations), the three outputs are allocated once in their final shape.
         """
         if alpha is None:
             alpha = self._alpha[1] if self._alpha[0] is self.settings else self.nullspace_step

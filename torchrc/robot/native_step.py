@@ -15,7 +15,12 @@ The equations of ``torchrc.robot.WholeBodyController.step`` (module docstring of
 
 and ``refine_kernel``, the loop of ``torchrc.hybrid.HybridIK.refine`` in one call: per
 query, start from the closest of K candidate postures (max-hand residual), then step until both
-tool tips are within ``tol`` or ``steps`` steps are taken (per-query early stop).
+tool tips are within ``tol`` or ``steps`` steps are taken (per-query early stop);
+``refine_one_kernel`` is that loop for the one query of ``HybridIK.solve`` / ``HybridIK.step``
+(flat inputs, results into the caller's buffers). NaN/inf inputs are found inside the kernels
+(a return code; ``ValueError`` naming the input), so the batch-1 wrappers
+(``NativeStep.step_tensors``, ``NativeStep.refine_one``) do no numpy work of their own. One
+step works in a scratch buffer allocated once per call (``scratch_size``).
 
 The step's parameters (``StepParams``) are read from the controller's task objects at every
 call (``NativeStep.params``: numpy views of their tensors, refreshed when a tensor is
