@@ -363,6 +363,32 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
     return _rounds(fns, run, max(rounds, 7))
 
 
+def guess_rounds(hybrids: dict, X, d, tol: float, rounds: int) -> dict:
+    """(e): does a learned guess pay? ``HybridIK(None).solve`` against ``HybridIK(model).solve``
+    alone (no peers in between), on the cold in-workspace queries, in many interleaved rounds
+    (these calls take µs, so the min of many rounds is what the machine's load leaves of them);
+    -> name -> (min s, median s, mean refinement steps)."""
+    dt = torch.as_tensor(d)
+    Xl = list(torch.as_tensor(X).unbind(0))
+
+    def ours(hy):
+        def run():
+            t0 = time.perf_counter()
+            for x in Xl:
+                hy.solve(x, dt, steps=MAX_ITER)
+            t = (time.perf_counter() - t0) / len(Xl)
+            steps = []
+            for x in Xl:
+                hy.solve(x, dt, steps=MAX_ITER)
+                steps.append(int(hy.last_steps))
+            return t, float(np.mean(steps))
+        return run
+
+    for hy in hybrids.values():
+        hy.tol = tol
+    return _rounds({k: ours(hy) for k, hy in hybrids.items()}, lambda fn: fn(), rounds)
+
+
 def batched(rb, pm, pk, hy, X, d, tol):
     """(c): B queries in one call (ours) vs one call per query (peers), cold."""
     q_def = hy.controller.default_posture
@@ -458,6 +484,17 @@ def bench_robot(name: str, rounds: int, cache: Path, lines: list, queries: int =
     lines += ["### (d) small pieces at batch 1", "", "| piece | min / median µs |", "|---|---:|"]
     for k, (tmin, tmed, _) in res.items():
         lines.append(f"| {k} | {tmin * 1e6:.1f} / {tmed * 1e6:.1f} |")
+    # (e) the learned guess, alone
+    X = sets["in the workspace (training pattern)"]
+    res = guess_rounds(hybrids, X, d, 1e-4, max(5 * rounds, 15))
+    lines += ["", f"### (e) the learned guess alone: cold in-workspace queries ({len(X)}), to "
+              "0.1 mm, interleaved rounds of these solvers only", "",
+              "| solver | min / median µs per query | vs HybridIK(None) (min) | mean refinement steps |",
+              "|---|---:|---:|---:|"]
+    t_none = res["HybridIK(None).solve"][0]
+    for k, (tmin, tmed, steps) in res.items():
+        lines.append(f"| {k} | {tmin * 1e6:.0f} / {tmed * 1e6:.0f} | {t_none / tmin:.2f}× | "
+                     f"{steps:.2f} |")
     lines += ["", f"Load average at the end: {' / '.join(f'{v:.2f}' for v in os.getloadavg())}",
               ""]
     print("\n".join(lines[-len(res) - 6:]), flush=True)

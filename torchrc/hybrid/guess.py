@@ -52,6 +52,34 @@ def _act(s, code):
     return s
 
 
+#: layers with at most this many weights are multiplied in a loop (a BLAS call costs more)
+SMALL_LAYER = 1024
+
+
+@njit
+def _matvec(W, h):
+    """W (m, k) @ h (k,) for a small layer: four rows at a time, each row summed in order."""
+    m, k = W.shape
+    out = np.zeros(m, W.dtype)
+    i = 0
+    while i + 4 <= m:
+        a0 = a1 = a2 = a3 = out[i]          # zero in W's dtype
+        for j in range(k):
+            v = h[j]
+            a0 += W[i, j] * v
+            a1 += W[i + 1, j] * v
+            a2 += W[i + 2, j] * v
+            a3 += W[i + 3, j] * v
+        out[i], out[i + 1], out[i + 2], out[i + 3] = a0, a1, a2, a3
+        i += 4
+    for r in range(i, m):
+        a = out[r]
+        for j in range(k):
+            a += W[r, j] * h[j]
+        out[r] = a
+    return out
+
+
 @njit
 def mlp_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, q_out):
     """The forward pass above for targets x (2, 3), offsets d (2, 3) float64 -> q_out (n,)
@@ -70,7 +98,8 @@ def mlp_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, q_out):
         h[6 + i] = (x[i // 3, i % 3] - u_mean[6 + i]) / u_std[6 + i]
     L = len(Ws)
     for layer in range(L):
-        h = np.dot(Ws[layer], h)
+        W = Ws[layer]
+        h = _matvec(W, h) if W.size <= SMALL_LAYER else np.dot(W, h)
         bias = bs[layer]
         for j in range(h.shape[0]):
             s = h[j] + bias[j]
