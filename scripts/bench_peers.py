@@ -18,13 +18,16 @@ Both use the same URDF with the same locked joints and tool frames (FK agreement
 (b) streaming tracking of the training pattern and the 2× pattern (radius doubled about the
     circle centres), warm-started, to 0.1 mm: µs per sample, max error, max joint jump;
 (c) a batch of B = 1024 queries (the training pattern with the four training offsets' targets);
-(d) the small pieces: tool tips + Jacobian at batch 1, one controller step, HybridIK's fixed
-    overhead (a query already solved: validation + one native call).
+(d) the small pieces: tool tips + Jacobian at batch 1, one controller step (and the compiled
+    step alone), HybridIK's fixed overhead (a query already solved: validation + one native
+    call, and that native call alone), each model's guess;
+(e) the learned guess alone: ``HybridIK(None)`` against ``HybridIK(model)`` on the cold
+    in-workspace queries, many interleaved rounds of these calls only.
 
     python scripts/bench_peers.py [--robots asimo,talos] [--rounds 3] [--out docs/peers.md]
 
-Models for ``HybridIK(model)`` (the default reservoir and MLP presets) are trained once and cached
-in ``runs/bench_peers/``. Times are of this machine under its load: compare the ratios.
+Models for ``HybridIK(model)`` (``--models``, from ``KINDS``: the default reservoir and MLP
+presets, and small MLPs made for the guess) are trained once and cached in ``runs/bench_peers/``. Times are of this machine under its load: compare the ratios.
 """
 
 from __future__ import annotations
