@@ -266,8 +266,8 @@ class HybridIK:
         the closer of it and ``prev`` (n,) ((0,): none) in one native call where the guess
         offers it (``refine_one``), else the guess, then the lane."""
         fused = getattr(start, "refine_one", None)
-        if fused is None:
-            g = start(x, d)
+        if fused is None:           # any guess: (n,) float64 for the one-query kernel
+            g = np.ascontiguousarray(start(x, d), np.float64).reshape(-1)
             return self._one(native, g if prev.shape[0] == 0 else np.concatenate((g, prev)),
                              x, d, steps)
         n = self.robot.dof
