@@ -18,13 +18,16 @@ Both use the same URDF with the same locked joints and tool frames (FK agreement
 (b) streaming tracking of the training pattern and the 2× pattern (radius doubled about the
     circle centres), warm-started, to 0.1 mm: µs per sample, max error, max joint jump;
 (c) a batch of B = 1024 queries (the training pattern with the four training offsets' targets);
-(d) the small pieces: tool tips + Jacobian at batch 1, one controller step, HybridIK's fixed
-    overhead (a query already solved: validation + one native call).
+(d) the small pieces: tool tips + Jacobian at batch 1, one controller step (and the compiled
+    step alone), HybridIK's fixed overhead (a query already solved: validation + one native
+    call, and that native call alone), each model's guess;
+(e) the learned guess alone: ``HybridIK(None)`` against ``HybridIK(model)`` on the cold
+    in-workspace queries, many interleaved rounds of these calls only.
 
     python scripts/bench_peers.py [--robots asimo,talos] [--rounds 3] [--out docs/peers.md]
 
-Models for ``HybridIK(model)`` (the default reservoir and MLP presets) are trained once and cached
-in ``runs/bench_peers/``. Times are of this machine under its load: compare the ratios.
+Models for ``HybridIK(model)`` (``--models``, from ``KINDS``: the default reservoir and MLP
+presets, and small MLPs made for the guess) are trained once and cached in ``runs/bench_peers/``. Times are of this machine under its load: compare the ratios.
 """
 
 from __future__ import annotations
@@ -146,16 +149,25 @@ class Pink:
 
 
 # ---------------------------------------------------------------------------- models
+#: model kind -> (config, epochs, extra overrides): the default presets and small MLPs made for
+#: HybridIK's guess (the shipped ``mlp`` config with narrower hidden layers)
+KINDS = {"reservoir": ("reservoir", 15, []), "mlp": ("mlp", 100, []),
+         "mlp64": ("mlp", 100, ["--model.init_args.hidden", "[64, 64]"]),
+         "mlp32": ("mlp", 100, ["--model.init_args.hidden", "[32, 32]"]),
+         "mlp16": ("mlp", 100, ["--model.init_args.hidden", "[16, 16]"])}
+
+
 def trained(kind: str, robot: str, cache: Path):
-    """The default ``kind`` preset ("reservoir" or "mlp") trained for ``robot`` (cached)."""
+    """The ``kind`` model (``KINDS``) trained for ``robot`` (cached)."""
     path = cache / f"{robot}-{kind}.ckpt"
     if path.exists():
         return torchrc.load_model(path).eval()
     from torchrc.training import build
 
-    epochs = {"reservoir": 15, "mlp": 100}[kind]
-    cli = build(kind, ["--trainer.max_epochs", str(epochs), "--trainer.callbacks=[]",
-                       "--model.init_args.robot", robot, "--data.init_args.robot", robot],
+    config, epochs, extra = KINDS[kind]
+    cli = build(config, ["--trainer.max_epochs", str(epochs), "--trainer.callbacks=[]",
+                         "--model.init_args.robot", robot, "--data.init_args.robot", robot,
+                         *extra],
                 trainer_defaults={"logger": False, "enable_checkpointing": False,
                                   "enable_progress_bar": False, "callbacks": []})
     cli.trainer.fit(cli.model, cli.datamodule)
@@ -180,34 +192,45 @@ def _rounds(solvers: dict, run, rounds: int) -> dict:
 
 
 def cold_queries(rb, pm, pk, hybrids, ctrl, X, d, tol, rounds):
-    """(a): per solver µs/query (min, median over rounds), success, mean iterations."""
+    """(a): per solver µs/query (min, median over rounds), success, mean iterations.
+
+    Each solver is timed on its calls alone: the peers' loops return their iterations and
+    errors with the answer; torchrc's calls are timed without reading ``last_steps`` /
+    ``last_residual`` (a second, untimed pass over the same deterministic queries reads
+    them), as a control loop that only needs q would run."""
     q_def = ctrl.default_posture.numpy()
     qp0 = pm.to_pin(q_def)
     dt = torch.as_tensor(d)
-    Xt = torch.as_tensor(X)
+    Xl = list(torch.as_tensor(X).unbind(0))     # the queries as a caller holds them
 
     def peer(f):
         def run():
             it, ok = [], []
+            t0 = time.perf_counter()
             for x in X:
                 _, k, r = f(x, qp0.copy(), tol)
                 it.append(k)
                 ok.append(r <= tol)
-            return it, ok
+            return time.perf_counter() - t0, (it, ok)
         return run
 
     def ours(hy):
         def run():
+            t0 = time.perf_counter()
+            for x in Xl:
+                hy.solve(x, dt, steps=MAX_ITER)
+            t = time.perf_counter() - t0
             it, ok = [], []
-            for x in Xt:
+            for x in Xl:                      # untimed: the same queries, their statistics
                 hy.solve(x, dt, steps=MAX_ITER)
                 it.append(int(hy.last_steps))
                 ok.append(float(hy.last_residual.max()) <= tol)
-            return it, ok
+            return t, (it, ok)
         return run
 
     def controller():
-        q, res = ctrl.solve(Xt, dt, tol=tol, max_iter=MAX_ITER, return_residual=True)
+        q, res = ctrl.solve(torch.as_tensor(X), dt, tol=tol, max_iter=MAX_ITER,
+                            return_residual=True)
         ok = (res.amax(-1) <= tol).tolist()
         return [0] * len(ok), ok
 
@@ -218,9 +241,8 @@ def cold_queries(rb, pm, pk, hybrids, ctrl, X, d, tol, rounds):
         solvers[name] = ours(hy)
 
     def run(fn):
-        t0 = time.perf_counter()
-        out = fn()
-        return (time.perf_counter() - t0) / len(X), out
+        t, out = fn()
+        return t / len(X), out
 
     res = _rounds(solvers, run, rounds)
     # the torch controller once (slow): batch solve, per query
@@ -231,29 +253,42 @@ def cold_queries(rb, pm, pk, hybrids, ctrl, X, d, tol, rounds):
 
 
 def streaming(rb, pm, pk, streams, X, d, tol, rounds):
-    """(b): warm-started tracking; -> name -> (min s, median s, (max error m, max jump rad))."""
+    """(b): warm-started tracking; -> name -> (min s, median s, (max error m, max jump rad,
+    mean iterations per sample)). torchrc's cycles are timed as a control loop runs them (one
+    ``step`` per sample, q kept); the errors come from the returned postures' forward
+    kinematics afterwards, the steps per cycle from a second, untimed pass (the stream is
+    deterministic)."""
     q_def = streams["HybridIK(None).step"].controller.default_posture.numpy()
     dt = torch.as_tensor(d)
     Xt = torch.as_tensor(X)
+    Xl = list(Xt.unbind(0))
 
     def peer(f):
         def run():
-            qp, qs, errs = pm.to_pin(q_def), [], []
+            qp, qs, errs, its = pm.to_pin(q_def), [], [], []
+            t0 = time.perf_counter()
             for x in X:
-                qp, _, r = f(x, qp, tol)
+                qp, k, r = f(x, qp, tol)
                 qs.append(qp[pm.idx].copy())
                 errs.append(r)
-            return qs, errs
+                its.append(k)
+            return time.perf_counter() - t0, qs, max(errs), its
         return run
 
     def ours(hy):
         def run():
             hy.reset()
-            qs, errs = [], []
-            for x in Xt:
-                qs.append(hy.step(x, dt, steps=MAX_ITER).numpy().copy())
-                errs.append(float(hy.last_residual.max()))
-            return qs, errs
+            t0 = time.perf_counter()
+            qs = [hy.step(x, dt, steps=MAX_ITER) for x in Xl]
+            t = time.perf_counter() - t0
+            q = torch.stack(qs)
+            err = float(torch.linalg.vector_norm(rb.tool_tips(q, dt) - Xt, dim=-1).max())
+            hy.reset()
+            its = []
+            for x in Xl:                      # untimed: the steps per cycle
+                hy.step(x, dt, steps=MAX_ITER)
+                its.append(int(hy.last_steps))
+            return t, list(q.numpy()), err, its
         return run
 
     solvers = {"pink (warm start)": peer(pk.solve),
@@ -263,11 +298,9 @@ def streaming(rb, pm, pk, streams, X, d, tol, rounds):
         solvers[name] = ours(hy)
 
     def run(fn):
-        t0 = time.perf_counter()
-        qs, errs = fn()
-        t = (time.perf_counter() - t0) / len(X)
+        t, qs, err, its = fn()
         q = np.stack(qs)
-        return t, (max(errs), float(np.abs(np.diff(q, axis=0)).max()))
+        return t / len(X), (err, float(np.abs(np.diff(q, axis=0)).max()), float(np.mean(its)))
 
     return _rounds(solvers, run, rounds)
 
@@ -290,11 +323,21 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
     def kernel_only():     # the one native call of a solve (no validation, no conversions)
         hy.native.refine(q3, x3, d3, 3, hy.tol, hy.alpha, False, False, rs, hy.restart_every)
 
+    # the step kernel alone on prepared numpy arrays (the anchor of the tensor API's step)
+    from torchrc.robot.native_step import step_kernel
+
+    ns = nat.native
+    qa, xa, da = q1.numpy().copy(), x1s.numpy().copy(), d1.numpy().copy()
+    qo, eo, dqo = np.empty_like(qa), np.empty(1), np.empty_like(qa)
+    args = (ns.tree.arrays, ns.params(), qa, xa, da, nat.nullspace_step, True, qo, eo, dqo)
+    step_entry = step_kernel.entry(*args)
+
     fns = {
         "tool tips + Jacobian, torchrc robot.tool_tips_and_jacobian": lambda: rb.tool_tips_and_jacobian(q, dt),
         "tool tips + Jacobian, torchrc native tree (numpy in/out)": lambda: rb.tree.numpy_tips_and_jacobian(q1.numpy(), d1.numpy()),
         "tool tips + Jacobian, pinocchio from Python": lambda: pm.tips_and_jacobian(qp),
-        "controller step, native": lambda: nat.step(q1, x1s, d1),
+        "controller step, native (tensor API)": lambda: nat.step(q1, x1s, d1),
+        "controller step, the compiled step alone (prepared numpy arrays; anchor)": lambda: step_entry(*args),
         "controller step, torch": lambda: ctrl.step(q1, x1s, d1),
         "HybridIK(None).solve, already solved (fixed overhead)": lambda: hy.solve(x, dt, steps=3),
         "the native refinement call alone, already solved (anchor of the overhead)": kernel_only,
@@ -305,7 +348,10 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
         g = native_guess(m)
         if g is not None:
             xn, dn = x.numpy(), dt.numpy()
-            fns[f"{k} guess, native forward (HybridIK's)"] = lambda g=g, xn=xn, dn=dn: g(xn, dn)
+            fns[f"{k} guess, native forward alone"] = lambda g=g, xn=xn, dn=dn: g(xn, dn)
+            hm = torchrc.HybridIK(m, rb)
+            fns[f"HybridIK({k}).solve, same target (guess + its refinement, one native call)"] = \
+                lambda hm=hm: hm.solve(x, dt, steps=3)
 
     def run(fn):
         n = 300
@@ -318,6 +364,32 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
         return (time.perf_counter() - t0) / n, None
 
     return _rounds(fns, run, max(rounds, 7))
+
+
+def guess_rounds(hybrids: dict, X, d, tol: float, rounds: int) -> dict:
+    """(e): does a learned guess pay? ``HybridIK(None).solve`` against ``HybridIK(model).solve``
+    alone (no peers in between), on the cold in-workspace queries, in many interleaved rounds
+    (these calls take µs, so the min of many rounds is what the machine's load leaves of them);
+    -> name -> (min s, median s, mean refinement steps)."""
+    dt = torch.as_tensor(d)
+    Xl = list(torch.as_tensor(X).unbind(0))
+
+    def ours(hy):
+        def run():
+            t0 = time.perf_counter()
+            for x in Xl:
+                hy.solve(x, dt, steps=MAX_ITER)
+            t = (time.perf_counter() - t0) / len(Xl)
+            steps = []
+            for x in Xl:
+                hy.solve(x, dt, steps=MAX_ITER)
+                steps.append(int(hy.last_steps))
+            return t, float(np.mean(steps))
+        return run
+
+    for hy in hybrids.values():
+        hy.tol = tol
+    return _rounds({k: ours(hy) for k, hy in hybrids.items()}, lambda fn: fn(), rounds)
 
 
 def batched(rb, pm, pk, hy, X, d, tol):
@@ -394,11 +466,11 @@ def bench_robot(name: str, rounds: int, cache: Path, lines: list, queries: int =
         res = streaming(rb, pm, pk, streams, X, d, 1e-4, rounds)
         pink_t = res["pink (warm start)"][0]
         lines += [f"### (b) streaming, {label} ({len(X)} samples), to 0.1 mm", "",
-                  "| solver | min / median µs per sample | vs pink (min) | max error mm | max joint jump rad |",
-                  "|---|---:|---:|---:|---:|"]
-        for k, (tmin, tmed, (err, jump)) in res.items():
+                  "| solver | min / median µs per sample | vs pink (min) | max error mm | max joint jump rad | iterations per sample |",
+                  "|---|---:|---:|---:|---:|---:|"]
+        for k, (tmin, tmed, (err, jump, its)) in res.items():
             lines.append(f"| {k} | {tmin * 1e6:.0f} / {tmed * 1e6:.0f} | {pink_t / tmin:.1f}× | "
-                         f"{err * 1e3:.3f} | {jump:.3f} |")
+                         f"{err * 1e3:.3f} | {jump:.3f} | {its:.2f} |")
         lines.append("")
         print("\n".join(lines[-len(res) - 4:]), flush=True)
     # (c) batched
@@ -415,6 +487,17 @@ def bench_robot(name: str, rounds: int, cache: Path, lines: list, queries: int =
     lines += ["### (d) small pieces at batch 1", "", "| piece | min / median µs |", "|---|---:|"]
     for k, (tmin, tmed, _) in res.items():
         lines.append(f"| {k} | {tmin * 1e6:.1f} / {tmed * 1e6:.1f} |")
+    # (e) the learned guess, alone
+    X = sets["in the workspace (training pattern)"]
+    res = guess_rounds(hybrids, X, d, 1e-4, max(5 * rounds, 15))
+    lines += ["", f"### (e) the learned guess alone: cold in-workspace queries ({len(X)}), to "
+              "0.1 mm, interleaved rounds of these solvers only", "",
+              "| solver | min / median µs per query | vs HybridIK(None) (min) | mean refinement steps |",
+              "|---|---:|---:|---:|"]
+    t_none = res["HybridIK(None).solve"][0]
+    for k, (tmin, tmed, steps) in res.items():
+        lines.append(f"| {k} | {tmin * 1e6:.0f} / {tmed * 1e6:.0f} | {t_none / tmin:.2f}× | "
+                     f"{steps:.2f} |")
     lines += ["", f"Load average at the end: {' / '.join(f'{v:.2f}' for v in os.getloadavg())}",
               ""]
     print("\n".join(lines[-len(res) - 6:]), flush=True)
@@ -428,7 +511,7 @@ def main(argv=None) -> None:
     ap.add_argument("--cache", default="runs/bench_peers", help="trained models")
     ap.add_argument("--out", default=None, help="write the tables (markdown) here")
     ap.add_argument("--queries", type=int, default=200, help="cold queries per set")
-    ap.add_argument("--models", default="reservoir,mlp", help="HybridIK(model) kinds ('' none)")
+    ap.add_argument("--models", default="reservoir,mlp", help=f"HybridIK(model) kinds, of {sorted(KINDS)} ('': none)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     lines: list = []

@@ -12,8 +12,10 @@ model; the last layer linear)::
 
 computed in the model's dtype from its parameters, read live (numpy views of its tensors; a
 tensor moved to new storage, e.g. by ``model.double()``, is re-read). Equal to the torch forward
-to float rounding (``tests/test_hybrid_guess.py``). ``HybridIK.track`` keeps the torch
-forward (the evaluation sweeps' numbers stay those of the torch model).
+to float rounding (``tests/test_hybrid_guess.py``). ``HybridIK.solve`` / ``HybridIK.step``
+run the guess and its refinement in ONE native call (``guess_refine_kernel``,
+``MLPGuess.refine_one``). ``HybridIK.track`` keeps the torch forward (the evaluation sweeps'
+numbers stay those of the torch model).
 """
 
 from __future__ import annotations
@@ -26,11 +28,13 @@ import numpy as np
 import torch
 
 from torchrc.jit import njit
+from torchrc.robot.native_step import refine_one_kernel
 
 if TYPE_CHECKING:
     from torchrc.hybrid.reservoir_guess import ReservoirGuess
+    from torchrc.robot.native_step import NativeStep
 
-__all__ = ["MLPGuess", "mlp_kernel", "native_guess"]
+__all__ = ["MLPGuess", "guess_refine_kernel", "mlp_kernel", "native_guess"]
 
 #: activation module class name -> kernel code
 ACTIVATIONS = {"Identity": 0, "Tanh": 1, "ReLU": 2, "GELU": 3, "SiLU": 4}
@@ -47,6 +51,34 @@ def _act(s, code):
     if code == 4:
         return s / (1.0 + np.exp(-s))
     return s
+
+
+#: layers with at most this many weights are multiplied in a loop (a BLAS call costs more)
+SMALL_LAYER = 1024
+
+
+@njit
+def _matvec(W, h):
+    """W (m, k) @ h (k,) for a small layer: four rows at a time, each row summed in order."""
+    m, k = W.shape
+    out = np.zeros(m, W.dtype)
+    i = 0
+    while i + 4 <= m:
+        a0 = a1 = a2 = a3 = out[i]          # zero in W's dtype
+        for j in range(k):
+            v = h[j]
+            a0 += W[i, j] * v
+            a1 += W[i + 1, j] * v
+            a2 += W[i + 2, j] * v
+            a3 += W[i + 3, j] * v
+        out[i], out[i + 1], out[i + 2], out[i + 3] = a0, a1, a2, a3
+        i += 4
+    for r in range(i, m):
+        a = out[r]
+        for j in range(k):
+            a += W[r, j] * h[j]
+        out[r] = a
+    return out
 
 
 @njit
@@ -67,7 +99,8 @@ def mlp_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, q_out):
         h[6 + i] = (x[i // 3, i % 3] - u_mean[6 + i]) / u_std[6 + i]
     L = len(Ws)
     for layer in range(L):
-        h = np.dot(Ws[layer], h)
+        W = Ws[layer]
+        h = _matvec(W, h) if W.size <= SMALL_LAYER else np.dot(W, h)
         bias = bs[layer]
         for j in range(h.shape[0]):
             s = h[j] + bias[j]
@@ -77,6 +110,23 @@ def mlp_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, q_out):
         q_out[j] = q_mean[j] + q_std[j] * h[j]
         ok = ok and np.isfinite(q_out[j])
     return 0 if ok else 3
+
+
+@njit
+def guess_refine_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, prev, t, p, steps, tol,
+                        alpha, limit_speed, restarts, restart_every, q_out, info):
+    """The guess (``mlp_kernel``) and its refinement in one call: the refinement
+    (``torchrc.robot.native_step.refine_one_kernel``, tree ``t``, step parameters ``p``)
+    starts from the closer of the guess and ``prev`` (n,) (the last solution; (0,): none)
+    -> q_out (n,), info (n + 3,). Returns 0, 10 + the guess's code, or the refinement's."""
+    n = q_out.shape[0]
+    q0 = np.empty(n + prev.shape[0])
+    rc = mlp_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, q0[:n])
+    if rc:
+        return 10 + rc
+    q0[n:] = prev
+    return refine_one_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, restarts,
+                             restart_every, q_out, info)
 
 
 class MLPGuess:
@@ -103,12 +153,12 @@ class MLPGuess:
         self.n = linears[-1].out_features
         self._ptrs: tuple = ()
         self._args: tuple = ()
-        self._entry = None
+        self._entry = self._fused = None
 
     def _read(self) -> tuple:
         """The kernel's array arguments: numpy views of the model's tensors, re-made when a
         tensor moved to new storage."""
-        ptrs = tuple(t.data_ptr() for t in self.tensors)
+        ptrs = tuple(map(_DATA_PTR, self.tensors))
         if ptrs != self._ptrs:
             views = [t.detach().numpy() for t in self.tensors]
             if len({v.dtype for v in views}) != 1 or not all(v.flags.c_contiguous for v in views):
@@ -116,7 +166,7 @@ class MLPGuess:
             L = (len(views) - 4) // 2
             self._args = (tuple(views[0:2 * L:2]), tuple(views[1:2 * L:2]), self.act,
                           *views[2 * L:])
-            self._ptrs, self._entry = ptrs, None
+            self._ptrs, self._entry, self._fused = ptrs, None, None
         return self._args
 
     def __call__(self, x: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -140,6 +190,55 @@ class MLPGuess:
         if rc:
             raise ValueError(f"{('targets', 'offsets')[rc - 1]} contains NaN or inf")
         return q
+
+
+    def refine_one(self, native: NativeStep, prev: np.ndarray, x: np.ndarray, d: np.ndarray,
+                   steps: int, tol: float, alpha: float, limit_speed: bool,
+                   restarts: np.ndarray, restart_every: int, q: np.ndarray,
+                   info: np.ndarray) -> None:
+        """The guess and ``native.refine_one`` from it in ONE native call
+        (``guess_refine_kernel``).
+
+        Parameters
+        ----------
+        native : torchrc.robot.native_step.NativeStep
+            The controller's native route (its tree and live step parameters).
+        prev : numpy.ndarray, shape (n,) or (0,)
+            The last solution (a second candidate start), or none.
+        x, d : numpy.ndarray, shape (2, 3)
+            Targets and offsets, C-contiguous float64.
+        steps, tol, alpha, limit_speed, restarts, restart_every
+            As ``NativeStep.refine_one``.
+        q : numpy.ndarray, shape (n,)
+            Receives the refined joint angles.
+        info : numpy.ndarray, shape (n + 3,)
+            Receives [steps taken, per-hand residual (2,), the refined q].
+
+        Raises
+        ------
+        ValueError
+            x or d holds NaN or inf.
+        FloatingPointError
+            The network's answer is not finite.
+        """
+        Ws, bs, act, um, us, qm, qs = self._read()
+        args = (Ws, bs, act, x, d, um, us, qm, qs, prev, native.tree.arrays, native.params(),
+                steps, tol, alpha, limit_speed, restarts, restart_every, q, info)
+        fn = self._fused
+        if fn is None:     # typed once from canonical types (later calls convert the same way)
+            fn = self._fused = guess_refine_kernel.entry(
+                *args[:12], int(steps), float(tol), float(alpha), bool(limit_speed), restarts,
+                int(restart_every), q, info)
+        rc = fn(*args)
+        if rc == 13:
+            raise FloatingPointError("the model's answer is not finite")
+        if rc:
+            raise ValueError(f"{_FUSED_CODES[rc]} contains NaN or inf")
+
+
+_DATA_PTR = torch.Tensor.data_ptr
+#: ``guess_refine_kernel``'s return codes -> the input with NaN or inf
+_FUSED_CODES = {1: "q", 2: "targets", 3: "offsets", 11: "targets", 12: "offsets"}
 
 
 def native_guess(model: object) -> MLPGuess | ReservoirGuess | None:
