@@ -5,6 +5,7 @@ and the tuned config on that robot's test sweeps (which the search never saw).
     python scripts/tune_presets.py [--robots talos icub g1] [--configs reservoir mlp]
                                    [--trials reservoir=12 mlp=3] [--seeds 0 1]
                                    [--out runs/presets] [--write] [--compare mlp]
+                                   [--trial-seeds reservoir=5]
 
 For each robot and config: study ``preset-CONFIG-ROBOT`` in ``<out>/optuna.db`` over
 ``torchrc/configs/search/presets/CONFIG.yaml`` (a narrow space around the ASIMO defaults), trials
@@ -87,6 +88,25 @@ def _cached_holdout(path: Path, config: str, robot: str) -> float:
     return res["value"]
 
 
+def space_file(config: str, n_seeds: int | None, out: Path) -> Path:
+    """The preset search space of ``config``; with ``n_seeds`` a copy in ``<out>/spaces/`` whose
+    trials are scored with seeds 0..n_seeds-1 (same ranges, sampler and pruner)."""
+    import yaml
+
+    path = PRESET_SPACES / f"{config}.yaml"
+    if n_seeds is None:
+        return path
+    if n_seeds < 1:
+        raise SystemExit(f"--trial-seeds {config}={n_seeds}: need at least one seed")
+    space = yaml.safe_load(path.read_text())
+    space["seeds"] = list(range(n_seeds))
+    dest = out / "spaces" / f"{config}.yaml"
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    dest.write_text(f"# {path.name} with seeds 0..{n_seeds - 1} (scripts/tune_presets.py "
+                    f"--trial-seeds)\n" + yaml.safe_dump(space, sort_keys=False))
+    return dest
+
+
 def ship(best: Path, robot: str, config: str, command: str) -> Path:
     """Copy a study's best config to ``torchrc/configs/presets/<robot>/<config>.yaml`` with the
     command that rebuilds its study in the header."""
@@ -109,6 +129,9 @@ def main(argv=None) -> None:
     ap.add_argument("--configs", nargs="+", default=["reservoir", "mlp"])
     ap.add_argument("--trials", nargs="+", default=["reservoir=12", "mlp=3"],
                     help="CONFIG=N finished trials per study")
+    ap.add_argument("--trial-seeds", nargs="+", default=[],
+                    help="CONFIG=N: score each trial with seeds 0..N-1 instead of the space's own "
+                         "(the space is copied with that change to <out>/spaces/CONFIG.yaml)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--out", default="runs/presets")
     ap.add_argument("--write", action="store_true", help="ship the best configs as presets")
@@ -116,6 +139,7 @@ def main(argv=None) -> None:
                     "the robot (preset or packaged), not tuned: the MLP of the targets")
     args = ap.parse_args(argv)
     trials = {k: int(v) for k, v in (t.split("=") for t in args.trials)}
+    trial_seeds = {k: int(v) for k, v in (t.split("=") for t in args.trial_seeds)}
     warnings.filterwarnings("ignore")
     logging.getLogger("lightning.pytorch").setLevel(logging.ERROR)
     import optuna
@@ -138,8 +162,9 @@ def main(argv=None) -> None:
         stats: dict[str, list[float]] = {}
         for config in args.configs:
             study = f"preset-{config}-{robot}"
+            space = space_file(config, trial_seeds.get(config), out)
             res = tune(config, robot=robot, trials=trials[config], study=study,
-                       space=PRESET_SPACES / f"{config}.yaml", out=out, progress=False,
+                       space=space, out=out, progress=False,
                        executor=SerialExecutor(), enqueue_default=True, threads=1, preset=False)
             s = optuna.load_study(study_name=study, storage=default_storage(out))
             default = next(t for t in s.trials if t.user_attrs.get("torchrc_default"))
@@ -151,7 +176,9 @@ def main(argv=None) -> None:
                   flush=True)
             if args.write:
                 cmd = (f"python scripts/tune_presets.py --robots {robot} --configs {config} "
-                       f"--trials {config}={trials[config]} --out {args.out}")
+                       f"--trials {config}={trials[config]} --out {args.out}"
+                       + (f" --trial-seeds {config}={trial_seeds[config]}"
+                          if config in trial_seeds else ""))
                 print(f"  shipped {ship(res.best_config, robot, config, cmd)}", flush=True)
             variants = [("default", config, default.value)]
             if not best_is_default:
