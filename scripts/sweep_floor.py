@@ -16,6 +16,11 @@ same offsets and the same clamped error as every model's. Per sample it returns 
    limits (a box), started from that posture, the default posture and ``HybridIK``'s restart
    postures.
 
+Also measured: how far the floor's postures (the controller's: the ground truth the models are
+trained on) lie outside the joint ranges of the robot's training data — per sample the largest
+excess over the joints, in units of that joint's standard deviation in the training data — the
+joint-space extrapolation a model has to make on that point.
+
 By default the points of the preset targets: spatial r = 20 cm (2×), tool 15 cm (3×) and the
 Table II tests; ``--all`` every spatial radius and tool length. Errors in the rows are metres;
 the tables give cm, spatial and tool also divided by the robot's scale (as the targets are).
@@ -65,8 +70,10 @@ class FloorIK:
         self.starts = hyb.restart_postures.to(torch.float64)[:restarts]
         self.lower = robot.lower.to(torch.float64).cpu().numpy()
         self.upper = robot.upper.to(torch.float64).cpu().numpy()
-        #: per predict call: samples optimised, and how many improved on the controller
+        #: of the last predict call: samples optimised, the controller's and the floor's error
         self.last_stats: dict = {}
+        #: the last predict call's postures (T, n)
+        self.last_q: torch.Tensor | None = None
 
     def errors(self, q: torch.Tensor, x: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
         """The per-sample eq. (6) error (mean of both hands, q clamped), (T,)."""
@@ -137,6 +144,7 @@ class FloorIK:
             q[todo], err[todo] = best_q, best
         self.last_stats = {"optimised": int(todo.numel()), "controller": ctrl,
                            "floor": float(err.mean())}
+        self.last_q = q
         return q
 
 
@@ -160,19 +168,26 @@ def floor_rows(robot_name: str, full: bool = False, progress: bool = True) -> tu
     from tqdm import tqdm
 
     import torchrc
-    from torchrc.data import placement
+    from torchrc.data import placement, training_set
     from torchrc.eval.sweeps import evaluate
 
     robot = torchrc.load_robot(robot_name)
     ws = placement(robot)
     cases = target_cases(ws, full)
     floor = FloorIK(robot)
+    train_q = training_set(robot).d.to(torch.float64)           # (T, n): what the models learn
+    q_lo, q_hi, q_sd = train_q.amin(0), train_q.amax(0), train_q.std(0).clamp_min(1e-9)
     rows, ctrl, optimised = [], [], 0
     bar = tqdm(total=len(cases), desc=f"floor {robot_name}", disable=not progress)
     for case in cases:
         row = evaluate(floor, robot, [case], "floor")[0]
         rows.append(row)
         ctrl.append({**row, "model": "controller", "error": floor.last_stats["controller"]})
+        # how far outside the training data's joint ranges the floor's postures lie: per
+        # sample the largest excess over the joints, in units of that joint's training std
+        excess = torch.maximum(floor.last_q - q_hi, q_lo - floor.last_q).clamp_min(0.0)
+        rows.append({**row, "model": "excess-std", "error": float((excess / q_sd).amax(-1).mean())})
+        rows.append({**row, "model": "excess-rad", "error": float(excess.amax(-1).mean())})
         optimised += floor.last_stats["optimised"]
         bar.update(1)
     bar.close()
@@ -249,6 +264,7 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     warnings.filterwarnings("ignore")
     logging.getLogger("torchrc").setLevel(logging.ERROR)
+    from torchrc.eval import summaries
     from torchrc.threads import threads_scope
 
     cols = [name for name, _, _ in SUMMARIES]
@@ -270,6 +286,12 @@ def main(argv=None) -> None:
             entry["summary_cm"][label] = dict(zip(cols, vals))
             lines.append(f"| {robot} | {scale:.3f} | {label} | "       # µm: the floor is small
                          + " | ".join(f"{v * 1e4:.2f} µm" for v in vals) + " |")
+        ex = {unit: [getattr(summaries, key).stat(rows, f"excess-{unit}")[0]
+                     for _, key, _ in SUMMARIES] for unit in ("std", "rad")}
+        entry["joint_excess"] = {unit: dict(zip(cols, v)) for unit, v in ex.items()}
+        lines.append(f"| {robot} | {scale:.3f} | joint excess beyond the training data | "
+                     + " | ".join(f"{a:.2f} σ / {b:.3f} rad" for a, b in zip(ex["std"], ex["rad"]))
+                     + " |")
         for label, mrows in model_rows(args.rows, robot, args.every_model).items():
             vals = summarise(mrows, "m", scale)
             entry["summary_cm"][label] = dict(zip(cols, vals))
@@ -277,7 +299,7 @@ def main(argv=None) -> None:
                          + " | ".join(f"{v:.2f} ({v - f:.2f})" for v, f in zip(vals, floor))
                          + " |")
         record["robots"][robot] = entry
-        print("\n".join(lines[-(len(entry['summary_cm'])):]), flush=True)
+        print("\n".join(lines[-(len(entry['summary_cm']) + 1):]), flush=True)
         print(f"{robot}: {info['optimised_samples']} of {info['samples']} samples optimised "
               f"beyond the controller, {info['seconds']:.0f} s", flush=True)
     record["seconds"] = round(time.perf_counter() - t_all, 1)
