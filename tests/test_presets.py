@@ -141,3 +141,23 @@ def test_tune_with_a_robot_starts_from_its_preset():
     assert start_config("reservoir", "asimo") == "reservoir"
     assert _base_name(start_config("mlp", "g1")) == "presets/g1/mlp"
     assert _base_name("mlp") == "mlp"
+
+
+def test_tune_presets_trial_seeds_copies_the_space_with_only_its_seeds_changed(tmp_path):
+    import importlib.util
+
+    from torchrc.distributed.space import load_space
+
+    spec = importlib.util.spec_from_file_location("tune_presets",
+                                                  REPO / "scripts" / "tune_presets.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.space_file("reservoir", None, tmp_path) == SPACES / "reservoir.yaml"
+    path = mod.space_file("reservoir", 5, tmp_path)
+    assert path == tmp_path / "spaces" / "reservoir.yaml"
+    new, old = (yaml.safe_load(p.read_text()) for p in (path, SPACES / "reservoir.yaml"))
+    assert new.pop("seeds") == [0, 1, 2, 3, 4] and new == {k: v for k, v in old.items()
+                                                           if k != "seeds"}
+    assert tuple(load_space("reservoir", path).seeds) == (0, 1, 2, 3, 4)
+    with pytest.raises(SystemExit, match="at least one seed"):
+        mod.space_file("reservoir", 0, tmp_path)
