@@ -5,7 +5,7 @@ and the tuned config on that robot's test sweeps (which the search never saw).
     python scripts/tune_presets.py [--robots talos icub g1] [--configs reservoir mlp]
                                    [--trials reservoir=12 mlp=3] [--seeds 0 1]
                                    [--out runs/presets] [--write] [--compare mlp]
-                                   [--trial-seeds reservoir=5]
+                                   [--trial-seeds reservoir=5] [--no-prune]
 
 For each robot and config: study ``preset-CONFIG-ROBOT`` in ``<out>/optuna.db`` over
 ``torchrc/configs/search/presets/CONFIG.yaml`` (a narrow space around the ASIMO defaults), trials
@@ -37,6 +37,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PRESET_SPACES = ROOT / "torchrc" / "configs" / "search" / "presets"
 #: ASIMO's default reservoir (docs/results): spatial 2x and tool 3x errors (cm)
 ASIMO_SPATIAL_20, ASIMO_TOOL_15 = 2.67, 2.57
+#: the median pruner's warm-up of an unpruned study (``--no-prune``): beyond any epoch count
+NO_PRUNE = 1_000_000
 
 
 def train_and_sweep(config: str, robot_name: str, seeds: list[int]) -> list[dict]:
@@ -88,22 +90,30 @@ def _cached_holdout(path: Path, config: str, robot: str) -> float:
     return res["value"]
 
 
-def space_file(config: str, n_seeds: int | None, out: Path) -> Path:
-    """The preset search space of ``config``; with ``n_seeds`` a copy in ``<out>/spaces/`` whose
-    trials are scored with seeds 0..n_seeds-1 (same ranges, sampler and pruner)."""
+def space_file(config: str, n_seeds: int | None, out: Path, prune: bool = True) -> Path:
+    """The preset search space of ``config``; with ``n_seeds`` or ``prune=False`` a copy in
+    ``<out>/spaces/`` whose trials are scored with seeds 0..n_seeds-1 and/or never pruned (the
+    median pruner's warm-up beyond any epoch count); same ranges and sampler. Neither the pruner
+    nor the copy's place is part of the study's digest, so a study can continue unpruned."""
     import yaml
 
     path = PRESET_SPACES / f"{config}.yaml"
-    if n_seeds is None:
+    if n_seeds is None and prune:
         return path
-    if n_seeds < 1:
-        raise SystemExit(f"--trial-seeds {config}={n_seeds}: need at least one seed")
     space = yaml.safe_load(path.read_text())
-    space["seeds"] = list(range(n_seeds))
+    changes = []
+    if n_seeds is not None:
+        if n_seeds < 1:
+            raise SystemExit(f"--trial-seeds {config}={n_seeds}: need at least one seed")
+        space["seeds"] = list(range(n_seeds))
+        changes.append(f"seeds 0..{n_seeds - 1}")
+    if not prune:
+        space["pruner"] = {"n_warmup_steps": NO_PRUNE}
+        changes.append("no pruning")
     dest = out / "spaces" / f"{config}.yaml"
     dest.parent.mkdir(parents=True, exist_ok=True)
-    dest.write_text(f"# {path.name} with seeds 0..{n_seeds - 1} (scripts/tune_presets.py "
-                    f"--trial-seeds)\n" + yaml.safe_dump(space, sort_keys=False))
+    dest.write_text(f"# {path.name} with {', '.join(changes)} (scripts/tune_presets.py)\n"
+                    + yaml.safe_dump(space, sort_keys=False))
     return dest
 
 
@@ -132,6 +142,9 @@ def main(argv=None) -> None:
     ap.add_argument("--trial-seeds", nargs="+", default=[],
                     help="CONFIG=N: score each trial with seeds 0..N-1 instead of the space's own "
                          "(the space is copied with that change to <out>/spaces/CONFIG.yaml)")
+    ap.add_argument("--no-prune", action="store_true",
+                    help="never prune a trial (the space copied to <out>/spaces/; a study "
+                         "pruned before can continue unpruned)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--out", default="runs/presets")
     ap.add_argument("--write", action="store_true", help="ship the best configs as presets")
@@ -162,7 +175,7 @@ def main(argv=None) -> None:
         stats: dict[str, list[float]] = {}
         for config in args.configs:
             study = f"preset-{config}-{robot}"
-            space = space_file(config, trial_seeds.get(config), out)
+            space = space_file(config, trial_seeds.get(config), out, prune=not args.no_prune)
             res = tune(config, robot=robot, trials=trials[config], study=study,
                        space=space, out=out, progress=False,
                        executor=SerialExecutor(), enqueue_default=True, threads=1, preset=False)
@@ -178,7 +191,8 @@ def main(argv=None) -> None:
                 cmd = (f"python scripts/tune_presets.py --robots {robot} --configs {config} "
                        f"--trials {config}={trials[config]} --out {args.out}"
                        + (f" --trial-seeds {config}={trial_seeds[config]}"
-                          if config in trial_seeds else ""))
+                          if config in trial_seeds else "")
+                       + (" --no-prune" if args.no_prune else ""))
                 print(f"  shipped {ship(res.best_config, robot, config, cmd)}", flush=True)
             variants = [("default", config, default.value)]
             if not best_is_default:

@@ -143,7 +143,7 @@ def test_tune_with_a_robot_starts_from_its_preset():
     assert _base_name("mlp") == "mlp"
 
 
-def test_tune_presets_trial_seeds_copies_the_space_with_only_its_seeds_changed(tmp_path):
+def test_tune_presets_copies_the_space_with_only_its_seeds_or_pruner_changed(tmp_path):
     import importlib.util
 
     from torchrc.distributed.space import load_space
@@ -161,3 +161,9 @@ def test_tune_presets_trial_seeds_copies_the_space_with_only_its_seeds_changed(t
     assert tuple(load_space("reservoir", path).seeds) == (0, 1, 2, 3, 4)
     with pytest.raises(SystemExit, match="at least one seed"):
         mod.space_file("reservoir", 0, tmp_path)
+    path = mod.space_file("reservoir", None, tmp_path, prune=False)
+    new = yaml.safe_load(path.read_text())
+    assert new.pop("pruner") == {"n_warmup_steps": mod.NO_PRUNE}
+    assert new == {k: v for k, v in old.items() if k != "pruner"}
+    assert (load_space("reservoir", path).digest()
+            == load_space("reservoir", SPACES / "reservoir.yaml").digest())
