@@ -666,3 +666,28 @@ def test_reproduce_quick_through_ray_equals_the_serial_run(ray_cluster, tmp_path
         return [ln.rstrip("|").rsplit("|", 1)[0] if ln.startswith("|") else ln for ln in lines]
 
     assert report(a) == report(b)
+
+
+def test_a_trial_prunes_by_its_spaces_pruner_not_optunas_default():
+    """The worker's study carries the space's pruner: with a warm-up beyond the reported step a
+    trial far worse than every earlier one is not pruned (Optuna's default median rule, what a
+    plain ``load_study`` gives, prunes it), and with the default settings it is."""
+    from types import SimpleNamespace
+
+    from torchrc.distributed.objective import trial_study
+
+    storage = optuna.storages.InMemoryStorage()
+    study = optuna.create_study(study_name="s", storage=storage)
+    for _ in range(6):
+        t = study.ask()
+        t.report(1.0, 0)
+        study.tell(t, 1.0)
+    worse = study.ask()
+    worse.report(10.0, 0)
+    assert optuna.trial.Trial(optuna.load_study(study_name="s", storage=storage),
+                              worse._trial_id).should_prune()
+    for pruner, prunes in (({"n_warmup_steps": 1000}, False), ({}, True),
+                           ({"n_startup_trials": 10}, False)):
+        job = SimpleNamespace(study="s", space=SimpleNamespace(pruner=pruner))
+        assert bool(optuna.trial.Trial(trial_study(job, storage),
+                                       worse._trial_id).should_prune()) is prunes, pruner

@@ -25,7 +25,7 @@ import yaml
 from torchrc.distributed.holdout import HoldoutData, Objective, Split
 from torchrc.distributed.space import SearchSpace
 
-__all__ = ["TrialJob", "run_trial", "build_trial", "evaluate_config"]
+__all__ = ["TrialJob", "run_trial", "build_trial", "evaluate_config", "trial_study"]
 
 
 @dataclass
@@ -143,6 +143,31 @@ def evaluate_config(config: str | Path, robot: str, objective: str | Objective |
     return run_trial(TrialJob(space, {}, str(robot), threads=intra_op_threads(threads)))
 
 
+def trial_study(job: TrialJob, storage: object) -> object:
+    """The study a trial reports to, with the pruner of the job's space.
+
+    A study's pruner lives in the process, not in the storage: a worker that loaded the study
+    without it would prune by Optuna's default median rule (from the first epoch, after 5 trials)
+    instead of the space's ``pruner:`` settings.
+
+    Parameters
+    ----------
+    job : TrialJob
+        The trial (its ``study`` name and ``space``).
+    storage : optuna.storages.BaseStorage
+        The opened storage (``torchrc.distributed.storage.open_storage``).
+
+    Returns
+    -------
+    optuna.Study
+        The loaded study, its pruner ``MedianPruner(**job.space.pruner)``.
+    """
+    import optuna
+
+    return optuna.load_study(study_name=job.study, storage=storage,
+                             pruner=optuna.pruners.MedianPruner(**job.space.pruner))
+
+
 def run_trial(job: TrialJob) -> dict:
     """Train ``job.values`` for every seed and split of the space's objective and score it.
 
@@ -187,8 +212,7 @@ def _run_trial(job: TrialJob) -> dict:
         from torchrc.distributed.storage import open_storage
 
         storage = open_storage(job.storage)
-        study = optuna.load_study(study_name=job.study, storage=storage)
-        trial = optuna.trial.Trial(study, job.trial_id)
+        trial = optuna.trial.Trial(trial_study(job, storage), job.trial_id)
     t0 = time.perf_counter()
     splits = _splits(job.space, job.values, job.robot)
     names = [sp.name for sp in splits]
