@@ -26,6 +26,8 @@ nav:
       - Against pink and pinocchio: peers.md
       - Ablation: ablation.md
       - Hyper-parameters: hyperparameters.md
+      - The achievable floor: sweep_floor.md
+      - The achievable floor, whole sweeps: sweep_floor_all.md
       - Reservoir performance: reservoir-performance.md
   - Architecture: architecture.md
   - Development: development.md
