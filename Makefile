@@ -4,8 +4,8 @@
 setup:
 	@bash scripts/setup.sh
 
-test: setup
-	.venv/bin/python -m pytest
+test: setup   # one worker per core (at most 4); a file's tests stay on one worker
+	.venv/bin/python -m pytest -n auto --maxprocesses 4 --dist loadfile
 
 reproduce: setup
 	.venv/bin/torchrc reproduce $(ARGS)
