@@ -29,7 +29,7 @@ __all__ = ["bpdc_kernel", "cycle_kernel", "ensure_compiled_helpers", "ip_kernel"
 # imported only then), from the plain functions below.
 fma = libm_exp = vexp_wide = vexp_narrow = None
 _dense_dot = _forward1 = _reservoir_rows = _tiles = _steps = _all_finite = _clip = _sigmoid_of_negated = None
-_bpdc_coef = _bpdc_apply = _ip_units = None
+_bpdc_coef = _bpdc_apply = _ip_units = _table_arrays = None
 carray = _address = None
 
 
@@ -37,7 +37,7 @@ def ensure_compiled_helpers() -> None:
     """Make the ``fma`` intrinsic and the helper dispatchers (before the first kernel call)."""
     global fma, libm_exp, vexp_wide, vexp_narrow
     global _dense_dot, _forward1, _reservoir_rows, _tiles, _steps, _all_finite, _clip, _sigmoid_of_negated
-    global _bpdc_coef, _bpdc_apply, _ip_units, carray, _address
+    global _bpdc_coef, _bpdc_apply, _ip_units, _table_arrays, carray, _address
     if fma is not None:
         return
     carray, _address = numba().carray, _address_intrinsic()
@@ -54,6 +54,7 @@ def ensure_compiled_helpers() -> None:
     _bpdc_coef = njit(_bpdc_coef_py).compiled()
     _bpdc_apply = njit(_bpdc_apply_py).compiled()
     _ip_units = njit(_ip_units_py).compiled()
+    _table_arrays = njit(_table_arrays_py).compiled()
 
 
 def _address_intrinsic():
@@ -425,6 +426,26 @@ TABLE = ("w", "m_out", "pm", "row_ptr", "col", "val", "gain", "bias", "centre", 
 SCALARS = ("lr_b", "lr_i", "a_min", "a_max", "b_max", "use_b", "use_i", "use_prev")
 
 
+def _table_arrays_py(table, f0):
+    """The plan's arrays behind the address table (layout ``TABLE``) as arrays of f0's dtype
+    (``col`` and ``row_ptr`` int32): ``(K, N, P, R, O, M, w, m_out, pm, row_ptr, col, val, gain,
+    bias, centre, scale)``."""
+    i0 = np.int32(0)
+    K, N, P, R, O, M, nnz = table[10], table[11], table[12], table[13], table[14], table[15], \
+        table[16]
+    return (K, N, P, R, O, M,
+            carray(_address(table[0], f0), (K, N, P)),
+            carray(_address(table[1], f0), (K, O, P)),
+            carray(_address(table[2], f0), (K, P)),
+            carray(_address(table[3], i0), (K * M + 1,)),
+            carray(_address(table[4], i0), (nnz,)),
+            carray(_address(table[5], f0), (nnz,)),
+            carray(_address(table[6], f0), (K, M)),
+            carray(_address(table[7], f0), (K, M)),
+            carray(_address(table[8], f0), (R,)),
+            carray(_address(table[9], f0), (R,)))
+
+
 @njit(nogil=True)
 def online_kernel(table, u_addr, d_addr, x_out, y_src, y_off, e_prev, out, buf, err, hyper, sc,
                   lanes_like):  # fmt: skip
@@ -446,19 +467,8 @@ def online_kernel(table, u_addr, d_addr, x_out, y_src, y_off, e_prev, out, buf, 
     bias non-finite; sq the sum of the squared errors (0.0 without BPDC).
     """
     f0 = lanes_like.dtype.type(0.0)
-    i0 = np.int32(0)
-    K, N, P, R, O, M, nnz = table[10], table[11], table[12], table[13], table[14], table[15], \
-        table[16]
-    w = carray(_address(table[0], f0), (K, N, P))
-    m_out = carray(_address(table[1], f0), (K, O, P))
-    pm = carray(_address(table[2], f0), (K, P))
-    row_ptr = carray(_address(table[3], i0), (K * M + 1,))
-    col = carray(_address(table[4], i0), (nnz,))
-    val = carray(_address(table[5], f0), (nnz,))
-    gain = carray(_address(table[6], f0), (K, M))
-    bias = carray(_address(table[7], f0), (K, M))
-    centre = carray(_address(table[8], f0), (R,))
-    scale = carray(_address(table[9], f0), (R,))
+    K, N, P, R, O, M, w, m_out, pm, row_ptr, col, val, gain, bias, centre, scale = \
+        _table_arrays(table, f0)
     u = carray(_address(u_addr, f0), (1, 1, R))
     d = carray(_address(d_addr, f0), (1, 1, O))
     code = step_kernel(w, row_ptr, col, val, gain, bias, centre, scale, u, True, True, x_out,
@@ -493,20 +503,11 @@ def settle_kernel(table, out_ptr, out_col, x0, u, steps, out, lanes_like):
     Returns 0, 1 if u holds NaN or inf (nothing computed), 3 if an output is not finite.
     """
     f0 = lanes_like.dtype.type(0.0)
-    i0 = np.int32(0)
-    K, N, P, R, O, M, nnz = table[10], table[11], table[12], table[13], table[14], table[15], \
-        table[16]
+    K, N, P, R, O, M, w, m_out, pm, row_ptr, col, val, gain, bias, centre, scale = \
+        _table_arrays(table, f0)
     for r in range(R):
         if not np.isfinite(u[r]):
             return 1
-    w = carray(_address(table[0], f0), (K, N, P))
-    row_ptr = carray(_address(table[3], i0), (K * M + 1,))
-    col = carray(_address(table[4], i0), (nnz,))
-    val = carray(_address(table[5], f0), (nnz,))
-    gain = carray(_address(table[6], f0), (K, M))
-    bias = carray(_address(table[7], f0), (K, M))
-    centre = carray(_address(table[8], f0), (R,))
-    scale = carray(_address(table[9], f0), (R,))
     lanes = np.zeros_like(lanes_like)
     one = f0 + 1.0
     z = np.empty(P, dtype=lanes.dtype)
