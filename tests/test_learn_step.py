@@ -190,3 +190,10 @@ def test_one_call_follows_changed_hyper_parameters_and_reset():
         ti.step()
     for attr in ("weight", "gain", "bias"):
         assert getattr(one, attr).equal(getattr(three, attr))
+
+
+@pytest.mark.parametrize("learn", [5, "bpdc", (object(),)])
+def test_learn_that_is_not_a_sequence_of_optimizers_is_named(learn):
+    net = Reservoir(n_inputs=2, n_outputs=1, n_reservoir=20, seed=0)
+    with pytest.raises(TypeError, match="learn must"):
+        net.step(torch.zeros(2), target=torch.zeros(1), learn=learn)

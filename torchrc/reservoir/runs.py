@@ -72,11 +72,24 @@ class ReservoirRuns:
             ``(O,)``, ``(B, O)`` or, stacked, ``(K, O)`` / ``(K, B, O)``: output activations
             ``x_1..O(k+1)``. Starts from a random state (``reset_state``)
             if none exists.
+
+        Raises
+        ------
+        TypeError
+            ``learn`` is not a sequence of optimizers.
         """
         if learn:
-            learn = learn if type(learn) is tuple else tuple(learn)
+            if type(learn) is not tuple:
+                if isinstance(learn, (str, bytes)) or not hasattr(learn, "__iter__"):
+                    raise TypeError("learn must be a sequence of optimizers of this network, "
+                                    f"got {type(learn).__name__}")
+                learn = tuple(learn)
             out = self.learn_lane(learn).step(u, target)
             if out is None:  # the per-call route
+                bad = [type(o).__name__ for o in learn if not callable(getattr(o, "step", None))]
+                if bad:
+                    raise TypeError("learn must hold optimizers (with a step() method), got "
+                                    + ", ".join(bad))
                 out = self.step(u, target)
                 for opt in learn:
                     opt.step()
