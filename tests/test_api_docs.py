@@ -153,6 +153,7 @@ STRICT = [
     "torchrc.metrics.spectral",
     "torchrc.optim.bpdc",
     "torchrc.optim.ip",
+    "torchrc.optim.applied",
     "torchrc.optim.owm",
     "torchrc.optim.rls",
     "torchrc.optim.rows",

@@ -16,17 +16,16 @@ from torch.optim import Optimizer
 
 from torchrc.compat.torch import (
     has_step_hooks,
-    mark_step_called,
     run_own_step_hooks,
     tensor_version,
 )
 from torchrc.optim._hyper import all_finite, column, per_network, values
+from torchrc.optim.applied import AppliedSteps
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
     from torchrc.reservoir.network import Reservoir
-    from torchrc.reservoir.state import StepTrace
 
 __all__ = ["BPDC", "bpdc_update_"]
 
@@ -85,7 +84,7 @@ def bpdc_update_(w: torch.Tensor, z: torch.Tensor, e: torch.Tensor, e_prev: torc
         out_bias.sub_(coef.sum(1), alpha=lr / z.shape[1])
 
 
-class BPDC(Optimizer):
+class BPDC(AppliedSteps, Optimizer):
     r"""BPDC on the connections into the output neurons of a ``Reservoir``.
 
     Discrete time (``\Delta t = 1``). For output neurons ``i, s \in O`` and every
@@ -232,23 +231,6 @@ class BPDC(Optimizer):
                 f"{self.param_groups[0]['lr']:g}): the learning rate is too large or the network "
                 "diverged"
             )
-
-    def count_applied(self, trace: StepTrace, n_steps: int) -> None:
-        """Record ``n_steps`` updates applied elsewhere (the fused kernel).
-
-        The step count advances, and ``step()`` on ``trace`` is refused.
-
-        Parameters
-        ----------
-        trace : StepTrace
-            The reservoir step of the last of the updates.
-        n_steps : int
-            Number of updates applied.
-        """
-        state = self.state[self.param_groups[0]["params"][0]]
-        state["step"] = state.get("step", 0) + n_steps
-        self._applied = trace
-        mark_step_called(self)
 
     def native_terms(self) -> tuple[float, np.ndarray, np.ndarray] | None:
         """The terms of one update for a native kernel that applies it itself.

@@ -15,14 +15,14 @@ import numpy as np
 import torch
 from torch.optim import Optimizer
 
-from torchrc.compat.torch import has_step_hooks, mark_step_called, run_own_step_hooks
+from torchrc.compat.torch import has_step_hooks, run_own_step_hooks
 from torchrc.optim._hyper import all_finite, per_network, values
+from torchrc.optim.applied import AppliedSteps
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
     from torchrc.reservoir.network import Reservoir
-    from torchrc.reservoir.state import StepTrace
 
 __all__ = ["IntrinsicPlasticity", "ip_gaussian_update_", "ip_update_"]
 
@@ -126,7 +126,7 @@ def ip_gaussian_update_(a: torch.Tensor, b: torch.Tensor, x: torch.Tensor, y: to
     b.add_(q.mean(1), alpha=lr).clamp_(-b_max, b_max)
 
 
-class IntrinsicPlasticity(Optimizer):
+class IntrinsicPlasticity(AppliedSteps, Optimizer):
     r"""IP on the gain ``a`` and bias ``b`` of the reservoir neurons, eq. (4).
 
     For every reservoir neuron with activity ``y = f(x) = 1/(1 + \exp(-a x - b))``, where
@@ -325,23 +325,6 @@ class IntrinsicPlasticity(Optimizer):
                 f"IntrinsicPlasticity {where} made the gains or biases non-finite (lr="
                 f"{self.param_groups[0]['lr']:g}; non-finite reservoir activity?)"
             )
-
-    def count_applied(self, trace: StepTrace, n_steps: int) -> None:
-        """Record ``n_steps`` updates applied elsewhere (the fused kernel).
-
-        The step count advances, and ``step()`` on ``trace`` is refused.
-
-        Parameters
-        ----------
-        trace : StepTrace
-            The reservoir step of the last of the updates.
-        n_steps : int
-            Number of updates applied.
-        """
-        state = self.state[self.param_groups[0]["params"][0]]
-        state["step"] = state.get("step", 0) + n_steps
-        self._applied = trace
-        mark_step_called(self)
 
     def native_terms(self) -> tuple[float, np.ndarray, tuple[float, float, float]] | None:
         """The terms of one update for a native kernel that applies it itself.
