@@ -421,6 +421,38 @@ def test_a_signal_stops_a_serial_tune_cleanly(tmp_path, sig):
     assert 1 <= _finished(url, "reservoir-asimo") < 200
 
 
+def _open_at_barrier(url, barrier, results):
+    from torchrc.distributed.storage import open_storage
+
+    barrier.wait()
+    try:
+        open_storage(url)
+        results.put("ok")
+    except Exception as exc:   # noqa: BLE001 - reported to the parent
+        results.put(f"{type(exc).__name__}: {exc}")
+
+
+def test_processes_opening_one_new_storage_at_once_all_succeed(tmp_path):
+    """Six processes open the same new SQLite study file at the same instant (two `torchrc tune`
+    started together, or a dashboard opened while a study starts). Optuna creates the schema
+    without a lock, so all but one used to fail with "table ... already exists" or a unique
+    constraint error on its version row (45 of 60 opens in 10 rounds before the retry)."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    for r in range(3):
+        url = f"sqlite:///{tmp_path / f'race{r}.db'}"
+        barrier, results = ctx.Barrier(6), ctx.Queue()
+        procs = [ctx.Process(target=_open_at_barrier, args=(url, barrier, results))
+                 for _ in range(6)]
+        for p in procs:
+            p.start()
+        for p in procs:
+            p.join(120)
+        got = [results.get(timeout=5) for _ in procs]
+        assert got == ["ok"] * 6, got
+
+
 def test_bad_storage_and_address_are_one_clear_line(tmp_path, capsys):
     with pytest.raises(StorageError, match="cannot open the study storage"):
         tune("reservoir", storage="postgresql://nobody@127.0.0.1:1/none", trials=1,

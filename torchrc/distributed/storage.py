@@ -7,6 +7,7 @@ and is marked failed by the next ``torchrc tune`` on the study after ``GRACE_S``
 
 from __future__ import annotations
 
+import time
 import warnings
 from pathlib import Path
 from typing import Any
@@ -85,11 +86,30 @@ def open_storage(url: str) -> Any:
         url = "postgresql+psycopg://" + url.split("://", 1)[1]
     kw = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {
         "pool_pre_ping": True, "connect_args": {"connect_timeout": 10}}
-    try:
-        with warnings.catch_warnings():   # heartbeats are "experimental" in Optuna
-            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            return optuna.storages.RDBStorage(url, engine_kwargs=kw,
-                                              heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S)
-    except Exception as exc:  # sqlalchemy's OperationalError, ArgumentError, a missing driver ...
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise StorageError(f"cannot open the study storage {safe_url(url)}: {first}") from None
+    for attempt in range(CREATE_TRIES):
+        try:
+            with warnings.catch_warnings():   # heartbeats are "experimental" in Optuna
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                return optuna.storages.RDBStorage(url, engine_kwargs=kw,
+                                                  heartbeat_interval=HEARTBEAT_S,
+                                                  grace_period=GRACE_S)
+        except Exception as exc:  # sqlalchemy's OperationalError, ArgumentError, a driver ...
+            if _creation_race(exc) and attempt + 1 < CREATE_TRIES:
+                time.sleep(0.2 * (attempt + 1))   # the other process has written the schema
+                continue
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise StorageError(f"cannot open the study storage {safe_url(url)}: {first}") from None
+    raise AssertionError("unreachable")
+
+
+#: how often a new storage is opened again when another process created its schema meanwhile
+CREATE_TRIES = 5
+
+
+def _creation_race(exc: BaseException) -> bool:
+    """Whether opening failed only because another process created the same new storage at the
+    same moment (Optuna writes its schema version row once; the loser of the race gets a unique
+    constraint error, and a second open finds the schema complete)."""
+    text = str(exc)
+    return type(exc).__name__ == "IntegrityError" or "UNIQUE constraint failed" in text \
+        or "duplicate key value" in text or "already exists" in text
