@@ -31,7 +31,7 @@ from typing import Any
 
 from torchrc.errors import CacheError, TorchrcWarning
 
-__all__ = ["LazyJit", "kernel_digest", "njit", "numba"]
+__all__ = ["LazyJit", "address_intrinsic", "kernel_digest", "njit", "numba"]
 
 #: cache sub-folders of other kernel versions unused for this many days are removed
 STALE_DAYS = 14
@@ -54,6 +54,35 @@ def numba() -> ModuleType:
     # kernels can call each other (compiling the callee on demand)
     typeof_impl.register(LazyJit)(lambda val, c: types.Dispatcher(val.compiled()))
     return nb
+
+
+@functools.cache
+def address_intrinsic() -> Any:
+    """A numba intrinsic ``address(addr, like)``: the int64 address ``addr`` (``Tensor.data_ptr()``,
+    ``ndarray.ctypes.data``) as a typed pointer to ``like``'s scalar type, for ``numba.carray``.
+
+    Compiled code can then view a tensor's memory from its address alone, without building a
+    numpy array per call: ``carray(address(p, np.float64(0)), (n,))`` inside an ``@njit``
+    function. The caller keeps the memory alive (and contiguous, of that dtype) for the call.
+
+    Returns
+    -------
+    numba intrinsic
+        Callable only from compiled code.
+    """
+    nb = numba()
+    types = nb.core.types
+
+    @nb.extending.intrinsic
+    def address(typingctx, addr, like):
+        ptr_t = types.CPointer(like)
+
+        def codegen(context, builder, sig, args):
+            return builder.inttoptr(args[0], context.get_value_type(ptr_t))
+
+        return ptr_t(addr, like), codegen
+
+    return address
 
 
 def kernel_digest(package: Path | None = None) -> str:

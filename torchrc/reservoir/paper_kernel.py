@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from torchrc.jit import njit, numba
+from torchrc.jit import address_intrinsic, njit, numba
 from torchrc.reservoir import vecmath
 
 __all__ = ["bpdc_kernel", "cycle_kernel", "ensure_compiled_helpers", "ip_kernel", "online_kernel",
@@ -40,7 +40,7 @@ def ensure_compiled_helpers() -> None:
     global _bpdc_coef, _bpdc_apply, _ip_units, _table_arrays, carray, _address
     if fma is not None:
         return
-    carray, _address = numba().carray, _address_intrinsic()
+    carray, _address = numba().carray, address_intrinsic()
     v = vecmath.intrinsics()
     fma, libm_exp, vexp_wide, vexp_narrow = v.fma, v.exp, v.vexp_wide, v.vexp_narrow
     _dense_dot = njit(_dense_dot_py).compiled()
@@ -55,24 +55,6 @@ def ensure_compiled_helpers() -> None:
     _bpdc_apply = njit(_bpdc_apply_py).compiled()
     _ip_units = njit(_ip_units_py).compiled()
     _table_arrays = njit(_table_arrays_py).compiled()
-
-
-def _address_intrinsic():
-    """``_address(addr, like)``: the int64 address ``addr`` as a pointer to ``like``'s type (a
-    scalar), for ``carray``; the arrays behind the addresses are kept alive by their owner."""
-    nb = numba()
-    types = nb.core.types
-
-    @nb.extending.intrinsic
-    def _address(typingctx, addr, like):
-        ptr_t = types.CPointer(like)
-
-        def codegen(context, builder, sig, args):
-            return builder.inttoptr(args[0], context.get_value_type(ptr_t))
-
-        return ptr_t(addr, like), codegen
-
-    return _address
 
 
 U0, U1, U2, U3, U4, U5, U6, U7, U8 = (np.uint64(v) for v in range(9))
