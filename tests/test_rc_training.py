@@ -165,6 +165,59 @@ def test_online_trainer_step_takes_every_input_form_alike():
     assert np.array_equal(g.detach().numpy(), u[:, 0])
 
 
+@pytest.mark.parametrize("make, dtype, readout_inputs", [
+    (lambda: LMS(0.05), torch.float64, True), (lambda: BPDC(0.2, eps=0.01), torch.float64, False),
+    (lambda: RLS(forgetting=0.99, delta=1e-2), torch.float64, True),
+    (lambda: RLS(forgetting=1.0, delta=1e-2), torch.float32, False),
+    (lambda: LMS(0.05, bias=False), torch.float32, True)])  # fmt: skip
+def test_online_trainer_step_by_address_is_the_array_route(make, dtype, readout_inputs):
+    """step() passes the buffers by address (one table); run() passes them as arrays to the
+    same step: the weights, the state and the predictions agree bitwise."""
+    u, y = _series(80)
+    u, y = torch.as_tensor(u, dtype=dtype), torch.as_tensor(y, dtype=dtype)
+    tr = []
+    for _ in range(2):
+        net = torchrc.Reservoir(1, 1, M, seed=3, leak_rate=0.6, bias=0.3, dtype=dtype,
+                                readout_inputs=readout_inputs)  # fmt: skip
+        r = make()
+        r.dtype = dtype
+        tr.append(rc.OnlineTrainer(net, r))
+    preds = [tr[0].step(u[t], y[t]).clone() for t in range(40)]
+    for t in range(40, 80):  # also buffers reached through the copy route
+        preds.append(tr[0].step(u[t].numpy(), y[t].tolist()).clone())
+    tr[1].run(u, y, chunk=7)
+    assert torch.equal(tr[0].readout.w_aug, tr[1].readout.w_aug)
+    assert np.array_equal(tr[0].z, tr[1].z)
+    assert torch.equal(preds[-1], tr[1].prediction)
+    if isinstance(tr[0].readout, RLS):
+        assert torch.equal(tr[0].readout.P, tr[1].readout.P)
+
+
+def test_online_trainer_step_reads_odd_tensors_correctly():
+    """A negated view (a conjugate's imaginary part), a (1, 1) tensor, a sparse one and
+    wrong sizes: read right or refused, never misread."""
+    u, y = _series(10)
+    ref, tr = rc.OnlineTrainer(_net(), LMS(0.05)), rc.OnlineTrainer(_net(), LMS(0.05))
+    for t in range(10):
+        ref.step(u[t], y[t])
+        neg = torch.tensor(-1j * u[t, 0], dtype=torch.complex128).reshape(1).conj().imag
+        assert neg.is_neg() and neg.item() == u[t, 0]
+        tr.step(neg, torch.as_tensor(y[t]).reshape(1, 1))
+    assert torch.equal(ref.readout.w_aug, tr.readout.w_aug)
+    sparse = torch.tensor([0.5], dtype=torch.float64).to_sparse()
+    w = tr.readout.w_aug.clone()
+    with pytest.raises(DataError, match="u must have shape"):
+        tr.step(torch.zeros(2, dtype=torch.float64), torch.zeros(1, dtype=torch.float64))
+    with pytest.raises(DataError, match="d must have shape"):
+        tr.step(torch.zeros(1, dtype=torch.float64), torch.zeros(3, dtype=torch.float64))
+    with pytest.raises(DataError, match="d contains NaN"):
+        tr.step(torch.zeros(1, dtype=torch.float64), torch.full((1,), np.nan, dtype=torch.float64))
+    assert torch.equal(tr.readout.w_aug, w)
+    tr.step(sparse, torch.zeros(1, dtype=torch.float64))  # copied through its dense values
+    ref.step([0.5], [0.0])
+    assert torch.equal(ref.readout.w_aug, tr.readout.w_aug)
+
+
 @pytest.mark.parametrize("u, y, washout, match", [
     (np.full((50, 1), np.nan), np.zeros((50, 1)), 0, "u contains NaN or inf"),
     (np.zeros((50, 1)), np.r_[np.zeros((49, 1)), [[np.inf]]], 0, r"y contains NaN or inf \(first at step 49\)"),

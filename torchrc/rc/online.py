@@ -8,8 +8,11 @@
 
 Everything is checked once at construction (a single general-form reservoir with the readout
 of the new state and no output feedback, an online readout: RLS, LMS or BPDC) and every buffer
-is allocated then; ``OnlineTrainer.step`` copies ``u``/``d`` into them and makes one native
-call (``torchrc.rc.online_kernel.online_step``: reservoir step + readout update). The
+is allocated then; ``OnlineTrainer.step`` makes one native call
+(``torchrc.rc.online_kernel.online_step_at``: reservoir step + readout update) with four
+scalars: the address of a table of the buffers' addresses, made once, and those of ``u`` and
+``d`` (a CPU tensor of the network's dtype and shape is read in place; anything else is
+checked and copied into a buffer first). The
 readout reads what the network's outputs read (``[u_enc, x]`` with ``readout_inputs=True``).
 
 ``OnlineTrainer.run`` handles the washout once: the first ``washout`` steps only drive the
@@ -28,7 +31,7 @@ import torch
 
 from torchrc.errors import DataError, ReadoutError
 from torchrc.rc.checks import as_series, check_washout
-from torchrc.rc.online_kernel import online_run, online_step
+from torchrc.rc.online_kernel import FLOATS, TABLE, ensure_helpers, online_run, online_step_at
 from torchrc.rc.progress import Progress
 from torchrc.readouts.online import OnlineReadout
 from torchrc.types import TensorLike
@@ -87,29 +90,65 @@ class OnlineTrainer:
                      plan.gain[0], plan.bias[0], plan.leak, plan.act, self.n_in_feat, self.z,
                      self.xr, self.yn, self._pred)  # fmt: skip
         self._ro = (w, xa, db, e, *rule)
-        self._rest = self._res + self._ro
-        self._step = online_step.entry(self._u, self._d, *self._rest)
+        self._step, self._table = self._address_table(dt)
         self._tdtype = net.dtype
+        self._R, self._O = R, O
+        self._ubuf, self._dbuf = torch.from_numpy(self._u), torch.from_numpy(self._d)
+        self._uptr, self._dptr = self._u.ctypes.data, self._d.ctypes.data
         self.prediction = torch.from_numpy(self._pred)
         self.steps = 0
 
-    def _array(self, v, buf: np.ndarray, name: str) -> np.ndarray:
-        """``v`` as the kernel's array: a CPU tensor of the right dtype and shape is passed
-        as its numpy view (no copy); anything else is checked and copied into ``buf``."""
-        if type(v) is torch.Tensor and v.dtype is self._tdtype and v.shape == buf.shape \
-                and v.is_contiguous():
-            try:  # fails with grad or off CPU: then copied
-                return v.numpy()
-            except (RuntimeError, TypeError):
-                pass
-        self._fill(v, buf, name)
-        return buf
+    def _address_table(self, dt: np.dtype) -> tuple:
+        """The compiled ``online_step_at`` and the int64 table (layout ``TABLE``) of the
+        addresses of every array it reads (``self._res``, ``self._ro``; kept alive by
+        ``self``) and of its sizes and options."""
+        (centre, scale, row_ptr, col, val, order, gain, bias, leak, act, n_in, z, xr, yn,
+         pred) = self._res
+        w, xa, db, e, rule, lr, eps, forgetting, P, pi, kv = self._ro
+        self._floats = np.array([leak, lr, eps, forgetting], dtype=np.float64)
+        arrays = dict(centre=centre, scale=scale, row_ptr=row_ptr, col=col, val=val,
+                      order=order, gain=gain, bias=bias, z=z, xr=xr, yn=yn, pred=pred, w=w,
+                      xa=xa, db=db, e=e, P=P, pi=pi, kv=kv, floats=self._floats)  # fmt: skip
+        for name, a in arrays.items():  # the kernel views each as C-contiguous memory
+            want = np.float64 if name == "floats" else \
+                {"row_ptr": np.uint64, "col": np.uint32, "order": np.int64}.get(name, dt)
+            if (a.dtype != want and a.size) or not a.flags.c_contiguous:  # empty: never read
+                raise ReadoutError(f"internal: {name} is not a C-contiguous {np.dtype(want)} "
+                                   "array")  # pragma: no cover - built above
+        sizes = dict(R=centre.shape[0], O=pred.shape[0], M=yn.shape[0], nnz=col.shape[0],
+                     F1=xa.shape[0], nP=pi.shape[0], act=act, rule=rule, n_in_feat=n_in)
+        if order.shape[0] != yn.shape[0] or row_ptr.shape[0] != yn.shape[0] + 1 or \
+                P.shape != (pi.shape[0],) * 2:  # fmt: skip
+            raise ReadoutError("internal: plan sizes do not match")  # pragma: no cover
+        table = np.array([arrays[n].ctypes.data if n in arrays else int(sizes[n])
+                          for n in TABLE], dtype=np.int64)  # fmt: skip
+        assert tuple(FLOATS) == ("leak", "lr", "eps", "forgetting")
+        ensure_helpers()
+        f0 = dt.type(0.0)
+        self._f0 = f0
+        self._tab = int(table.ctypes.data)
+        return online_step_at.entry(self._tab, 0, 0, f0), table
+
+    def _address(self, v, buf: torch.Tensor, ptr: int, name: str) -> int:
+        """The address of ``v``'s memory for the kernel: a CPU tensor of the network's dtype
+        with ``buf``'s number of entries, C-contiguous, is read in place (grad or not: it is
+        only read); anything else is checked and copied into ``buf`` (at ``ptr``)."""
+        if type(v) is torch.Tensor and v.dtype is self._tdtype and v.is_cpu \
+                and v.numel() == buf.shape[0] and v.is_contiguous() and not v.is_neg():
+            return v.data_ptr()
+        self._fill(v, buf.numpy(), name)
+        return ptr
 
     def _fill(self, v, buf: np.ndarray, name: str) -> None:
-        if type(v) is torch.Tensor and v.is_cpu:
-            a = v.detach().numpy() if v.requires_grad else v.numpy()
+        if isinstance(v, torch.Tensor):
+            if v.is_complex():
+                raise DataError(f"{name} must be real, got {v.dtype}")
+            v = v.detach()
+            if v.layout is not torch.strided:
+                v = v.to_dense()
+            a = v.cpu().resolve_neg().numpy()
         else:
-            a = np.asarray(v.detach().cpu() if isinstance(v, torch.Tensor) else v, dtype=buf.dtype)
+            a = np.asarray(v, dtype=buf.dtype)
         if a.shape != buf.shape:
             a = a.reshape(-1) if a.size == buf.size else a
             if a.shape != buf.shape:
@@ -137,8 +176,15 @@ class OnlineTrainer:
         DataError
             NaN/inf or a wrong shape (nothing changed).
         """
-        code = self._step(self._array(u, self._u, "u"), self._array(d, self._d, "d"),
-                          *self._rest)  # fmt: skip
+        dt = self._tdtype
+        if type(u) is torch.Tensor and type(d) is torch.Tensor and u.dtype is dt \
+                and d.dtype is dt and u.is_cpu and d.is_cpu and u.numel() == self._R \
+                and d.numel() == self._O and u.is_contiguous() and d.is_contiguous() \
+                and not (u.is_neg() or d.is_neg()):  # fmt: skip
+            code = self._step(self._tab, u.data_ptr(), d.data_ptr(), self._f0)  # in place
+        else:
+            code = self._step(self._tab, self._address(u, self._ubuf, self._uptr, "u"),
+                              self._address(d, self._dbuf, self._dptr, "d"), self._f0)
         if code:
             raise DataError(f"{'u' if code == 1 else 'd'} contains NaN or inf")
         self.steps += 1
