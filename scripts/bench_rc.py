@@ -34,8 +34,10 @@ Timings (same process, interleaved, best of ``--repeats``): ``fit`` (state colle
 ridge on the training split), ``run`` (state collection, T = 10 000, N = 500), and per-sample
 online steps through each library's public per-sample API (reservoir step + readout update:
 torchrc ``rc.OnlineTrainer.step(u, d)``, reservoirpy ``model.partial_fit`` of one step): RLS and
-LMS on both, torchrc's BPDC + IP on the paper's network (``net.step(u, target=d); bpdc.step();
-ip.step()``) and on an echo-state network.
+LMS on both, torchrc's BPDC + IP on the paper's network (``net.step(u, target=d,
+learn=(bpdc, ip))`` and ``net.step(u, target=d); bpdc.step(); ip.step()``) and on an echo-state
+network. ``run`` also at float32 for both (reservoirpy's ``dtype=np.float32``: float32
+weights, its states still float64).
 
     python scripts/bench_rc.py                         # full run (a few minutes)
     python scripts/bench_rc.py --quick                 # small smoke run
@@ -286,14 +288,22 @@ def timings(args, libs):
     T, N = args.run_steps, args.units
     u = rng.uniform(-1, 1, (T, 1))
     runs = {}
+    u32 = u.astype(np.float32)
     net = torchrc.Reservoir(1, 1, N, seed=0, dtype=torch.float64)
     runs["run torchrc"] = lambda: net.run(u, reset=True)
+    net32 = torchrc.Reservoir(1, 1, N, seed=0, dtype=torch.float32)
+    runs["run torchrc float32"] = lambda: net32.run(u32, reset=True)
     if len(libs) > 1:
         from reservoirpy.nodes import Reservoir as RpReservoir
 
         rp = RpReservoir(N, sr=0.9, rc_connectivity=0.1, input_connectivity=1.0, seed=0)
         rp.run(u[:10])  # initialise
         runs["run reservoirpy"] = lambda: (rp.reset(), rp.run(u))
+        # reservoirpy's dtype=float32: float32 weights (its states still come out float64)
+        rp32 = RpReservoir(N, sr=0.9, rc_connectivity=0.1, input_connectivity=1.0, seed=0,
+                           dtype=np.float32)  # fmt: skip
+        rp32.run(u32[:10])
+        runs["run reservoirpy float32"] = lambda: (rp32.reset(), rp32.run(u32))
 
     n = args.online_steps
     x = rng.uniform(-1, 1, (n, 1))
@@ -315,7 +325,7 @@ def timings(args, libs):
     steps = {"online RLS torchrc": torchrc_online(RLS(forgetting=0.9999, delta=1e-3)),
              "online LMS torchrc": torchrc_online(LMS(lr=1e-3))}
 
-    def torchrc_bpdc_ip(paper: bool):
+    def torchrc_bpdc_ip(paper: bool, one_call: bool = False):
         if paper:
             net = torchrc.Reservoir.paper(12, 15, 500, seed=0)
             uu = list(torch.rand(n, 12, dtype=net.dtype) * 0.1)
@@ -327,13 +337,20 @@ def timings(args, libs):
         ip = torchrc.IntrinsicPlasticity(net, lr=1e-4)
         net.reset_state()
 
+        learn = (bpdc, ip)
+
         def loop():
             for t in range(n):
                 net.step(uu[t], target=dd[t])
                 bpdc.step()
                 ip.step()
-        return loop
 
+        def loop1():  # the same updates in one call
+            for t in range(n):
+                net.step(uu[t], target=dd[t], learn=learn)
+        return loop1 if one_call else loop
+
+    steps["online BPDC+IP torchrc (paper network, float32, learn=)"] = torchrc_bpdc_ip(True, True)
     steps["online BPDC+IP torchrc (paper network, float32)"] = torchrc_bpdc_ip(True)
     steps["online BPDC+IP torchrc (echo-state, float64)"] = torchrc_bpdc_ip(False)
     if len(libs) > 1:
@@ -491,6 +508,7 @@ def main(argv=None) -> dict:
             print(f"| {k} | {v * sc:.4g} {unit} | {tmed[k] * sc:.4g} {unit} | "
                   f"{tcpu[k] * sc:.4g} {unit} | {tcmed[k] * sc:.4g} {unit} |")
         for what, a, b in (("run", "run reservoirpy", "run torchrc"),
+                           ("run float32", "run reservoirpy float32", "run torchrc float32"),
                            ("online LMS", "online LMS reservoirpy", "online LMS torchrc"),
                            ("online RLS", "online RLS reservoirpy", "online RLS torchrc")):
             if a in tm:
