@@ -396,6 +396,39 @@ def _textbook_csr(n, indptr, indices, data, x, y):
             y[i] = acc
 
 
+def learn_floor(T: int) -> dict:
+    """Where a per-sample ``net.step(u, target=d, learn=(bpdc, ip))`` of the paper network
+    (float32, N = 500) goes: the whole public call, and its kernel call alone
+    (``Plan.learn_np``, the one native call the route makes, with its result arrays) with both
+    updates, BPDC only and no update. The kernel calls repeat one state (same work per call)."""
+    net = torchrc.Reservoir.paper(12, 15, 500, seed=0)
+    g = torch.Generator().manual_seed(0)
+    uu = list(torch.rand(T, 12, dtype=net.dtype, generator=g) * 0.1)
+    dd = list(torch.rand(T, 15, dtype=net.dtype, generator=g) * 0.1)
+    learn = (torchrc.BPDC(net, lr=0.01, eps=0.002), torchrc.IntrinsicPlasticity(net, lr=1e-4))
+    net.reset_state()
+    for t in range(T):
+        net.step(uu[t], target=dd[t], learn=learn)
+    lane, plan, prev = net.learn_lane(learn), net.fused_plan(), net.state.result
+    sc_b, sc_0 = lane.sc.copy(), lane.sc.copy()
+    sc_b[6] = sc_0[5] = sc_0[6] = 0.0  # [5], [6]: use BPDC, use IP
+
+    def whole():
+        for t in range(T):
+            net.step(uu[t], target=dd[t], learn=learn)
+
+    def kernel(sc):
+        def f():
+            for t in range(T):
+                plan.learn_np(uu[t].data_ptr(), dd[t].data_ptr(), prev, lane.hyper, sc)
+        return f
+
+    return {"torchrc paper net.step(u, target=d, learn=(bpdc, ip))": whole,
+            "  its kernel call (Plan.learn_np): step + BPDC + IP": kernel(lane.sc),
+            "  its kernel call: step + BPDC": kernel(sc_b),
+            "  its kernel call: step only": kernel(sc_0)}
+
+
 def floor(args, libs) -> dict:
     """Where the per-step time goes (``--floor``): short windows (``--floor-steps`` steps, the
     least-disturbed of ``--floor-rounds`` interleaved rounds, CPU time), us per step of
@@ -404,7 +437,8 @@ def floor(args, libs) -> dict:
       a fixed presynaptic vector, a compiled loop: no state record, no Python);
     * torchrc's ``net.run`` and reservoirpy's ``run`` (the whole public step);
     * with reservoirpy: the textbook CSR product on reservoirpy's own ``W`` in a compiled
-      loop, and scipy's ``W @ x`` called from Python as reservoirpy's step does."""
+      loop, and scipy's ``W @ x`` called from Python as reservoirpy's step does;
+    * the paper network's one-call BPDC + IP step and its kernel call (``learn_floor``)."""
     T, N, R = args.floor_steps, args.units, args.floor_rounds
     rng = np.random.default_rng(1)
     u = rng.uniform(-1, 1, (T, 1))
@@ -432,6 +466,7 @@ def floor(args, libs) -> dict:
         fns["textbook CSR W x, reservoirpy's W (compiled loop)"] = lambda: _textbook_csr(
             T, W.indptr, W.indices, W.data, x, y)
         fns["scipy W @ x from Python (as in reservoirpy's step)"] = matvec
+    fns.update(learn_floor(T))
     _, _, lo, med = interleaved(fns, R)
     return {"min_us": {k: v / T * 1e6 for k, v in lo.items()},
             "median_us": {k: v / T * 1e6 for k, v in med.items()},
