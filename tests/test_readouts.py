@@ -100,3 +100,47 @@ def test_online_fit_with_washout_learns():
 def test_rls_bad_parameters(bad):
     with pytest.raises(ReadoutError):
         RLS(**bad)
+
+
+@pytest.mark.parametrize("make", [lambda: LMS(0.05), lambda: BPDC(0.3, eps=0.01),
+                                  lambda: RLS(forgetting=0.98, delta=1e-2),
+                                  lambda: LMS(0.05, bias=False)])  # fmt: skip
+def test_single_rows_by_address_equal_the_array_route(make):
+    """partial_fit(x_t, d_t) with tensors goes by address; rows given as (n, F) go through
+    the array route: bitwise the same weights and errors, also after lr changes, a deepcopy
+    (its own buffers) and rows of other forms in between."""
+    import copy
+    import pickle
+
+    x, y = _data(60)
+    xt, yt = torch.as_tensor(x), torch.as_tensor(y)
+    a, b = make(), make()
+    for t in range(30):
+        a.partial_fit(xt[t], yt[t])
+    b.partial_fit(xt[:30], yt[:30])
+    assert torch.equal(a.w_aug, b.w_aug) and torch.equal(a.error, b.error)
+    if hasattr(a, "lr"):
+        a.lr = b.lr = a.lr / 2  # a changed constant is used at the next row
+    c = copy.deepcopy(a)
+    p = pickle.loads(pickle.dumps(a))
+    for t in range(30, 60):
+        a.partial_fit(xt[t], yt[t].reshape(1, -1))
+        c.partial_fit(xt[t], yt[t])
+        p.partial_fit(xt[t], yt[t])
+    b.partial_fit(xt[30:], yt[30:])
+    for other in (b, c, p):
+        assert torch.equal(a.w_aug, other.w_aug) and torch.equal(a.error, other.error)
+    if isinstance(a, RLS):
+        assert torch.equal(a.P, b.P) and torch.equal(c.P, b.P)
+    w = a.w_aug.clone()
+    with pytest.raises(ReadoutError, match="NaN or inf"):
+        a.partial_fit(torch.full((6,), np.nan, dtype=torch.float64), yt[0])
+    with pytest.raises(ReadoutError, match="NaN or inf"):
+        a.partial_fit(xt[0], torch.full((2,), np.inf, dtype=torch.float64))
+    with pytest.raises(ReadoutError, match="features"):
+        a.partial_fit(torch.zeros(7, dtype=torch.float64), yt[0])
+    assert torch.equal(a.w_aug, w)
+    neg = torch.tensor(-1j * x[0], dtype=torch.complex128).conj().imag  # negated view
+    a.partial_fit(neg, yt[0].to(torch.float32))
+    b.partial_fit(xt[0], yt[0].to(torch.float32))
+    assert torch.equal(a.w_aug, b.w_aug)

@@ -10,13 +10,38 @@ For ``W~ (O, F1)`` (``[W | b]``), the row ``x~ (F1,)`` and the target ``d (O,)``
 
 ``P`` is symmetric, so ``pi = P^T x~`` is computed row by row (contiguous, vectorisable without
 reassociating sums). Compiled by ``torchrc.jit.njit`` on first use.
+
+``readout_update_at(table_addr, x_addr, d_addr, f0)`` is one row of a readout with every
+argument given by address (an int64 table, layout ``TABLE``; the float options in a float64
+array, layout ``FLOATS``): it checks ``x (F,)`` and ``d (O,)`` for NaN/inf (code 1, nothing
+written), copies them into the row buffers and calls ``readout_update`` on views of the same
+memory (bitwise the array call). ``ensure_helpers()`` must run before its first compile.
 """
 
 from __future__ import annotations
 
-from torchrc.jit import njit
+import math
 
-__all__ = ["readout_update"]
+import numpy as np
+
+from torchrc.jit import address_intrinsic, njit, numba
+
+__all__ = ["FLOATS", "TABLE", "ensure_helpers", "readout_update", "readout_update_at"]
+
+#: layout of ``readout_update_at``'s int64 table: array addresses, then sizes and the rule
+TABLE = ("w", "xa", "db", "e", "P", "pi", "kv", "floats", "F", "O", "F1", "nP", "rule")
+#: layout of the float64 array at the table's ``floats`` address
+FLOATS = ("lr", "eps", "forgetting")
+_NT = len(TABLE)
+
+carray = _address = None  # set by ensure_helpers()
+
+
+def ensure_helpers() -> None:
+    """Make numba's ``carray`` and the address intrinsic available to ``readout_update_at``."""
+    global carray, _address
+    if carray is None:
+        carray, _address = numba().carray, address_intrinsic()
 
 
 @njit
@@ -79,3 +104,28 @@ def readout_update(w, x, d, e, rule, lr, eps, forgetting, P, pi, kv) -> None:
         eo = g * e[o]
         for j in range(F1):
             w[o, j] += eo * x[j]
+
+
+@njit
+def readout_update_at(table_addr, x_addr, d_addr, f0):
+    """One row by address (see the module docstring): ``x (F,)``, ``d (O,)`` of ``f0``'s dtype,
+    C-contiguous. Returns 0, or 1 (NaN/inf in x or d: nothing written)."""
+    t = carray(_address(table_addr, np.int64(0)), (_NT,))
+    F, O, F1, nP = t[8], t[9], t[10], t[11]
+    x = carray(_address(x_addr, f0), (F,))
+    d = carray(_address(d_addr, f0), (O,))
+    for j in range(F):
+        if not math.isfinite(x[j]):
+            return 1
+    for o in range(O):
+        if not math.isfinite(d[o]):
+            return 1
+    xa = carray(_address(t[1], f0), (F1,))
+    db = carray(_address(t[2], f0), (O,))
+    xa[:F] = x
+    db[:] = d
+    fl = carray(_address(t[7], np.float64(0.0)), (3,))
+    readout_update(carray(_address(t[0], f0), (O, F1)), xa, db, carray(_address(t[3], f0), (O,)),
+                   t[12], fl[0], fl[1], fl[2], carray(_address(t[4], f0), (nP, nP)),
+                   carray(_address(t[5], f0), (nP,)), carray(_address(t[6], f0), (nP,)))
+    return 0

@@ -46,6 +46,16 @@ class LMS(OnlineReadout):
     def constants(self) -> tuple:
         return (self.lr, self.eps) + super().constants()[2:]
 
+    def rule_floats(self) -> tuple[float, float, float]:
+        """``(lr, eps, 1.0)``.
+
+        Returns
+        -------
+        tuple[float, float, float]
+            The float constants of the update.
+        """
+        return (self.lr, self.eps, 1.0)
+
 
 class BPDC(LMS):
     """BPDC's normalised rule on states: ``W~ += lr * e x~^T / (||x~||^2 + eps)`` per row.

@@ -55,3 +55,23 @@ class RLS(OnlineReadout):
 
     def constants(self) -> tuple:
         return (0.0, 0.0, self.forgetting, self.P.numpy(), self._pi.numpy(), self._k.numpy())
+
+    def rule_floats(self) -> tuple[float, float, float]:
+        """``(0.0, 0.0, forgetting)``.
+
+        Returns
+        -------
+        tuple[float, float, float]
+            The float constants of the update.
+        """
+        return (0.0, 0.0, self.forgetting)
+
+    def rule_tensors(self) -> tuple:
+        """``(P, pi, k)``.
+
+        Returns
+        -------
+        tuple
+            RLS's matrix and its two row buffers.
+        """
+        return (self.P, self._pi, self._k)
