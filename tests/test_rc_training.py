@@ -265,3 +265,28 @@ def test_collect_in_chunks_is_one_run():
     a = rc.collect(_net(), u, reset=True, chunk=1000)
     b = rc.collect(_net(), u, reset=True, chunk=37)
     torch.testing.assert_close(a, b, rtol=0, atol=0)
+
+
+def test_online_trainer_copies_have_their_own_buffers():
+    """The kernel reads the trainer's buffers by address: a deepcopy or a pickled copy steps
+    on its own network, readout and state, exactly as the original does, and leaves the
+    original alone."""
+    import copy
+    import pickle
+
+    u, y = _series(40)
+    tr = rc.OnlineTrainer(_net(), RLS(forgetting=0.99, delta=1e-2))
+    for t in range(20):
+        tr.step(u[t], y[t])
+    copies = [copy.deepcopy(tr), pickle.loads(pickle.dumps(tr))]
+    w0, z0 = tr.readout.w_aug.clone(), tr.z.copy()
+    for c in copies:
+        assert c.readout is not tr.readout and c.steps == 20 and np.array_equal(c.z, z0)
+        for t in range(20, 40):
+            c.step(u[t], y[t])
+    assert torch.equal(tr.readout.w_aug, w0) and np.array_equal(tr.z, z0)
+    for t in range(20, 40):
+        tr.step(u[t], y[t])
+    for c in copies:
+        assert torch.equal(c.readout.w_aug, tr.readout.w_aug) and np.array_equal(c.z, tr.z)
+        assert torch.equal(c.prediction, tr.prediction) and torch.equal(c.readout.P, tr.readout.P)

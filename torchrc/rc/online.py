@@ -98,6 +98,11 @@ class OnlineTrainer:
         self.prediction = torch.from_numpy(self._pred)
         self.steps = 0
 
+    def __reduce__(self):
+        # the kernel reads this trainer's buffers by address: a copy (deepcopy, pickle) is a
+        # new trainer on copies of the network and the readout, with this one's state
+        return (_restore, (self.net, self.readout, self.z, self._pred, self.steps))
+
     def _address_table(self, dt: np.dtype) -> tuple:
         """The compiled ``online_step_at`` and the int64 table (layout ``TABLE``) of the
         addresses of every array it reads (``self._res``, ``self._ro``; kept alive by
@@ -270,3 +275,14 @@ class OnlineTrainer:
         self._sync_net()
         self.net.set_readout(self.readout)
         return self.readout
+
+
+def _restore(net: Reservoir, readout: OnlineReadout, z: np.ndarray, pred: np.ndarray,
+             steps: int) -> OnlineTrainer:  # fmt: skip
+    """A copy of a trainer (``OnlineTrainer.__reduce__``): new buffers, the same state."""
+    tr = OnlineTrainer(net, readout)
+    tr.z[:] = z
+    tr._pred[:] = pred
+    tr.steps = steps
+    return tr
+

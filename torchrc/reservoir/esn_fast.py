@@ -175,6 +175,9 @@ class GeneralPlanCache:
     def __getstate__(self):
         return None
 
+    def __reduce__(self):  # a pickled copy starts empty (None state would leave slots unset)
+        return (GeneralPlanCache, ())
+
     def __setstate__(self, state) -> None:
         self.__init__()
 

@@ -62,6 +62,9 @@ class PlanCache:
     def __getstate__(self):
         return None
 
+    def __reduce__(self):  # a pickled copy starts empty (None state would leave slots unset)
+        return (PlanCache, ())
+
     def __setstate__(self, state) -> None:
         self.__init__()
 
