@@ -126,6 +126,7 @@ def test_native_route_reads_the_tasks_live(robot):
     ref = torchrc.WholeBodyController(robot)
     nat = torchrc.WholeBodyController(robot, backend="native")
     q, x, d = case(ref, 3, "far", seed=5)
+    nat.step(q, x, d, 0.2)                 # the lane's address table is made before the changes
     for c in (ref, nat):
         c.tool_tips.damping, c.tool_tips.error_damping = 0.05, 2.0
         c.posture.default_posture = c.posture.default_posture + 0.1
@@ -254,6 +255,16 @@ def test_step_fast_lane():
     # wrong shapes: the documented error
     with pytest.raises(ValueError, match="step needs"):
         nat.step(q, x[:2], d)
+    # a real view with the negative bit (conj of a complex tensor): not the lane, same numbers
+    qneg = torch.complex(torch.zeros_like(q), -q).conj().imag
+    assert qneg.is_neg() and nat.native.step_tensors(qneg, x, d, 0.25, True, 8) is None
+    assert (nat.step(qneg, x, d).q - ref.step(q, x, d).q).abs().max() <= 1e-12
+    # another device (meta: shapes only) or dtype: not the lane
+    for args in ((q.to("meta"), x, d), (q, x.to("meta"), d), (q, x, d.float())):
+        assert nat.native.step_tensors(*args, 0.25, True, 8) is None
+    # the lane's inputs are the caller's memory: its outputs are new tensors
+    out = nat.step(q, x, d)
+    assert all(o.data_ptr() not in (q.data_ptr(), x.data_ptr(), d.data_ptr()) for o in out)
     # a tensor that requires grad is not taken by the lane; without grad mode it still runs
     # natively (through the general route), with the same numbers
     qg = q.clone().requires_grad_(True)

@@ -310,8 +310,8 @@ class WholeBodyController:
             raise ValueError(f"step needs q (B, {n}), targets and offsets (B, 2, 3); got "
                              f"{tuple(q.shape)}, {tuple(targets.shape)}, {tuple(offsets.shape)}")
         if self.uses_native(q, targets, offsets):
-            out = self.native(q.detach().numpy(), targets.detach().numpy(),
-                              offsets.detach().numpy(), alpha, limit_speed)
+            out = self.native(*(t.detach().resolve_neg().numpy() for t in (q, targets, offsets)),
+                              alpha, limit_speed)
             if q.dtype is torch.float64:
                 return Step(*map(torch.from_numpy, out))
             return Step(*(torch.from_numpy(a).to(q.dtype) for a in out))

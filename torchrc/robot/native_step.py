@@ -38,13 +38,14 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 import torch
 
-from torchrc.jit import njit
-from torchrc.robot.native import NativeTree, fk, jacobian, tips
+from torchrc.jit import address_intrinsic, njit, numba
+from torchrc.robot.native import NativeTree, TreeArrays, fk, jacobian, tips
 
 if TYPE_CHECKING:
     from torchrc.robot.control import WholeBodyController
 
-__all__ = ["NativeStep", "StepParams", "refine_kernel", "refine_one_kernel", "step_kernel"]
+__all__ = ["NativeStep", "StepParams", "TABLE", "refine_kernel", "refine_one_kernel",
+           "step_kernel", "step_ptr_kernel"]
 
 
 class StepParams(NamedTuple):
@@ -325,6 +326,57 @@ def refine_one_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, restarts, 
     return rc
 
 
+
+#: layout of the pointer lane's address table (``NativeStep.table``): int64 addresses of the
+#: tree's arrays (``TreeArrays``) and of the step parameters' arrays (``StepParams``), then the
+#: sizes M (tree nodes), N (moving nodes), n (joints)
+TABLE = ("src", "kc", "basis", "par", "axes", "rev", "pris", "colmap", "mask", "winv", "q_def",
+         "lo", "hi", "margin", "step_limit", "gaze_offset", "M", "N", "n")
+
+# numba's carray and torchrc.jit.address_intrinsic for the pointer kernels: set by _pointers()
+# before their first compile (numba is imported only then)
+_carray = _address = None
+
+
+def _pointers() -> None:
+    global _carray, _address
+    if _address is None:
+        _carray, _address = numba().carray, address_intrinsic()
+
+
+@njit
+def _table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step):
+    """The tree (``TreeArrays``) and the step parameters (``StepParams``) behind the address
+    table ``tab`` (layout ``TABLE``); the scalars as the tasks hold them (λ₀ squared here)."""
+    f0, i0 = np.float64(0.0), np.int64(0)
+    M, N, n = tab[16], tab[17], tab[18]
+    t = TreeArrays(_carray(_address(tab[0], i0), (M,)), _carray(_address(tab[1], f0), (M, 2)),
+                   _carray(_address(tab[2], f0), (M, 4, 16)), _carray(_address(tab[3], i0), (M,)),
+                   _carray(_address(tab[4], f0), (N, 3)), _carray(_address(tab[5], f0), (2, N)),
+                   _carray(_address(tab[6], f0), (2, N)), _carray(_address(tab[7], f0), (N, n)))
+    p = StepParams(_carray(_address(tab[8], f0), (n,)), _carray(_address(tab[9], f0), (n,)),
+                   _carray(_address(tab[10], f0), (n,)), _carray(_address(tab[11], f0), (n,)),
+                   _carray(_address(tab[12], f0), (n,)), _carray(_address(tab[13], f0), (n,)),
+                   _carray(_address(tab[14], f0), (n,)), _carray(_address(tab[15], f0), (3,)),
+                   damping ** 2, error_damping, eps, gain, gaze, gaze_node, gaze_step)
+    return t, p
+
+
+@njit
+def step_ptr_kernel(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step, B, q, x,
+                    d, alpha, limit_speed, q_out, err_out, dq_out):
+    """``step_kernel`` with its inputs given by address: the tree and parameters by the table
+    ``tab`` (layout ``TABLE``, the scalars as ``_table_views`` takes them), q (B, n), targets
+    x and offsets d (B, 2, 3) by the int64 addresses of C-contiguous float64 memory the caller
+    keeps alive; the outputs q_out (B, n), err_out (B,), dq_out (B, n) arrays. Returns
+    ``step_kernel``'s code."""
+    t, p = _table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step)
+    n, f0 = tab[18], np.float64(0.0)
+    return step_kernel(t, p, _carray(_address(q, f0), (B, n)), _carray(_address(x, f0), (B, 2, 3)),
+                       _carray(_address(d, f0), (B, 2, 3)), alpha, limit_speed, q_out, err_out,
+                       dq_out)
+
+
 class NativeStep:
     """The native route of a controller's step (and refinement loop).
 
@@ -342,8 +394,23 @@ class NativeStep:
         self._key: tuple = ()
         self._views: tuple = ()
         self._params: tuple | None = None
+        self._table: np.ndarray | None = None
         self._entries: dict = {}
         self._step_entry = self._one_entry = None
+
+    def _check(self) -> None:
+        """Re-make the views (and drop the address table) when a task's tensor was replaced."""
+        c = self.ctrl
+        g = c.gaze_task
+        lim = c.limits
+        ts = (c.task_mask, c.inverse_weights, c.posture.default_posture, lim.lower, lim.upper,
+              lim.margin, c.velocity.step_limit, None if g is None else g.offset)
+        if len(ts) != len(self._key) or not all(map(operator.is_, ts, self._key)):
+            views = [_view(v, 3) for v in ts]
+            self._views = tuple(v for v, _ in views)
+            # copies (another dtype) cannot follow in-place changes: read them again next time
+            self._key = ts if all(shared for _, shared in views) else ()
+            self._params = self._table = None
 
     def params(self) -> StepParams:
         """The step's parameters, read from the controller's tasks now.
@@ -357,16 +424,9 @@ class NativeStep:
         StepParams
             What the kernels read.
         """
+        self._check()
         c = self.ctrl
         lim, g = c.limits, c.gaze_task
-        ts = (c.task_mask, c.inverse_weights, c.posture.default_posture, lim.lower, lim.upper,
-              lim.margin, c.velocity.step_limit, None if g is None else g.offset)
-        if len(ts) != len(self._key) or not all(map(operator.is_, ts, self._key)):
-            views = [_view(v, 3) for v in ts]
-            self._views = tuple(v for v, _ in views)
-            # copies (another dtype) cannot follow in-place changes: read them again next time
-            self._key = ts if all(shared for _, shared in views) else ()
-            self._params = None
         tt = c.tool_tips
         scalars = (float(tt.damping) ** 2, float(tt.error_damping),
                    float(c.settings.nullspace_eps), float(lim.gain),
@@ -376,6 +436,34 @@ class NativeStep:
         if p is None or p[1] != scalars:            # the same views and numbers: reuse
             p = self._params = (StepParams(*self._views, *scalars), scalars)
         return p[0]
+
+    def table(self) -> tuple:
+        """The pointer kernels' view of the step's parameters, read from the tasks now.
+
+        The address table (layout ``TABLE``) of the tree's arrays and of the same views as
+        ``params`` (re-made when a task's tensor is replaced), and the scalars as the tasks
+        hold them, read at every call.
+
+        Returns
+        -------
+        tuple
+            ``(table (19,) int64, damping, error_damping, nullspace_eps, limit gain, gaze index
+            (-1: none), gaze node, gaze step limit)``: the leading arguments of
+            ``step_ptr_kernel``.
+        """
+        self._check()
+        tab = self._table
+        if tab is None:
+            tr = self.tree
+            tab = self._table = np.array([a.ctypes.data for a in (*tr.arrays, *self._views)]
+                                         + [tr.arrays.src.shape[0], tr.N, tr.n], np.int64)
+        c = self.ctrl
+        tt, g = c.tool_tips, c.gaze_task
+        if g is None:
+            return (tab, tt.damping, tt.error_damping, c.settings.nullspace_eps, c.limits.gain,
+                    -1, 0, 0.0)
+        return (tab, tt.damping, tt.error_damping, c.settings.nullspace_eps, c.limits.gain,
+                g.index, self.tree.N + 2, g.step_limit)
 
     def __call__(self, q: np.ndarray, targets: np.ndarray, offsets: np.ndarray, alpha: float,
                  limit_speed: bool = True) -> tuple:
@@ -392,10 +480,13 @@ class NativeStep:
 
     def step_tensors(self, q: torch.Tensor, targets: torch.Tensor, offsets: torch.Tensor,
                      alpha: float, limit_speed: bool, max_batch: int) -> tuple | None:
-        """The controller step's fast lane for float64 CPU tensors, or None (the caller's route).
+        """The controller step's pointer lane for float64 CPU tensors, or None (the caller's
+        route).
 
-        The tensors' memory is handed to the kernel as is (``Tensor.numpy()`` views, no copy);
-        the outputs are allocated in their final shape and wrapped once (``torch.from_numpy``).
+        The checks read tensor attributes only (dtype, device, gradient, contiguity, shape);
+        the tensors' memory goes to ``step_ptr_kernel`` by address (``Tensor.data_ptr``, no
+        numpy array made); the outputs are allocated in their final shape (numpy, the cheaper
+        allocation here), written by the kernel and wrapped once (``torch.from_numpy``).
         NaN/inf are checked inside the kernel.
 
         Parameters
@@ -424,23 +515,29 @@ class NativeStep:
             q, targets or offsets hold NaN or inf (named).
         """
         try:
-            qa, xa, da = q.numpy(), targets.numpy(), offsets.numpy()
-        except (AttributeError, TypeError, RuntimeError):   # not a CPU tensor without grad
-            return None
-        qs = qa.shape
-        if (qa.dtype is not _F64 or xa.dtype is not _F64 or da.dtype is not _F64
-                or len(qs) != 2 or qs[1] != self.tree.n or qs[0] > max_batch
-                or xa.shape != (qs[0], 2, 3) or da.shape != xa.shape
-                or not (qa.flags.c_contiguous and xa.flags.c_contiguous
-                        and da.flags.c_contiguous)):
+            if not (q.dtype is _T64 and targets.dtype is _T64 and offsets.dtype is _T64
+                    and q.is_cpu and targets.is_cpu and offsets.is_cpu
+                    and not (q.requires_grad or targets.requires_grad or offsets.requires_grad
+                             or q.is_neg() or targets.is_neg() or offsets.is_neg())
+                    and q.is_contiguous() and targets.is_contiguous()
+                    and offsets.is_contiguous()):
+                return None
+            qs = q.shape
+            if len(qs) != 2 or qs[1] != self.tree.n or qs[0] > max_batch \
+                    or targets.shape != (qs[0], 2, 3) or offsets.shape != targets.shape:
+                return None
+            qp, xp, dp = q.data_ptr(), targets.data_ptr(), offsets.data_ptr()
+        except (AttributeError, TypeError, RuntimeError):  # not a plain strided tensor
             return None
         qn, err, dq = np.empty(qs), np.empty(qs[0]), np.empty(qs)
+        head = self.table()
         fn = self._step_entry
-        if fn is None:
-            fn = self._step_entry = self._entry(step_kernel, (
-                self.tree.arrays, self.params(), qa, xa, da, 0.0, True, qn, err, dq))
-        # (the entry point converts alpha and limit_speed as float() and bool() do)
-        rc = fn(self.tree.arrays, self.params(), qa, xa, da, alpha, limit_speed, qn, err, dq)
+        if fn is None:   # typed once from canonical types (later calls convert the same way)
+            _pointers()
+            fn = self._step_entry = step_ptr_kernel.entry(
+                head[0], *map(float, head[1:5]), int(head[5]), int(head[6]), float(head[7]),
+                int(qs[0]), qp, xp, dp, float(alpha), bool(limit_speed), qn, err, dq)
+        rc = fn(*head, qs[0], qp, xp, dp, alpha, limit_speed, qn, err, dq)
         if rc:
             _raise(rc, _STEP_NAMES)
         return torch.from_numpy(qn), torch.from_numpy(err), torch.from_numpy(dq)
@@ -553,6 +650,7 @@ def _raise(rc: int, names: tuple) -> None:
 
 
 _F64 = np.dtype(np.float64)
+_T64 = torch.float64
 
 
 def _c(a: np.ndarray) -> np.ndarray:
