@@ -22,7 +22,11 @@ Both use the same URDF with the same locked joints and tool frames (FK agreement
     step alone), HybridIK's fixed overhead (a query already solved: validation + one native
     call, and that native call alone), each model's guess;
 (e) the learned guess alone: ``HybridIK(None)`` against ``HybridIK(model)`` on the cold
-    in-workspace queries, many interleaved rounds of these calls only.
+    in-workspace queries, many interleaved rounds of these calls only;
+(f) with ``--settle 30,10,5,3``: the reservoir's cold guess per settling steps (the guess
+    alone, and ``HybridIK(reservoir, guess_settle_steps=s).solve``: time, success, refinement
+    steps) on the in-workspace and the far queries. ``--only settle`` runs (f) alone,
+    ``--only pieces`` (d) alone.
 
     python scripts/bench_peers.py [--robots asimo,talos] [--rounds 3] [--out docs/peers.md]
 
@@ -324,13 +328,17 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
         hy.native.refine(q3, x3, d3, 3, hy.tol, hy.alpha, False, False, rs, hy.restart_every)
 
     # the step kernel alone on prepared numpy arrays (the anchor of the tensor API's step)
-    from torchrc.robot.native_step import step_kernel
+    from torchrc.robot.native_step import step_kernel, step_ptr_kernel
 
     ns = nat.native
     qa, xa, da = q1.numpy().copy(), x1s.numpy().copy(), d1.numpy().copy()
     qo, eo, dqo = np.empty_like(qa), np.empty(1), np.empty_like(qa)
     args = (ns.tree.arrays, ns.params(), qa, xa, da, nat.nullspace_step, True, qo, eo, dqo)
     step_entry = step_kernel.entry(*args)
+    nat.step(q1, x1s, d1)       # the pointer lane's entry, typed by its first call
+    pargs = (*ns.table(), 1, q1.data_ptr(), x1s.data_ptr(), d1.data_ptr(), nat.nullspace_step,
+             True, qo, eo, dqo)
+    ptr_entry = step_ptr_kernel.entry(*pargs)
 
     fns = {
         "tool tips + Jacobian, torchrc robot.tool_tips_and_jacobian": lambda: rb.tool_tips_and_jacobian(q, dt),
@@ -338,6 +346,7 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
         "tool tips + Jacobian, pinocchio from Python": lambda: pm.tips_and_jacobian(qp),
         "controller step, native (tensor API)": lambda: nat.step(q1, x1s, d1),
         "controller step, the compiled step alone (prepared numpy arrays; anchor)": lambda: step_entry(*args),
+        "controller step, the compiled pointer step alone (prepared addresses; anchor of the lane)": lambda: ptr_entry(*pargs),
         "controller step, torch": lambda: ctrl.step(q1, x1s, d1),
         "HybridIK(None).solve, already solved (fixed overhead)": lambda: hy.solve(x, dt, steps=3),
         "the native refinement call alone, already solved (anchor of the overhead)": kernel_only,
@@ -392,6 +401,67 @@ def guess_rounds(hybrids: dict, X, d, tol: float, rounds: int) -> dict:
     return _rounds({k: ours(hy) for k, hy in hybrids.items()}, lambda fn: fn(), rounds)
 
 
+def settle_rounds(rb, model, sets: dict, d, tol: float, settles: list, rounds: int) -> dict:
+    """(f): the reservoir's cold guess per settling steps s: the guess alone
+    (``ReservoirGuess(model, s)``, one native settle + query) and
+    ``HybridIK(model, guess_settle_steps=s).solve`` against ``HybridIK(None).solve`` on each
+    set of cold queries, interleaved rounds; -> set label -> name -> (min s, median s,
+    (success, mean refinement steps) or None)."""
+    from torchrc.hybrid.reservoir_guess import ReservoirGuess
+
+    dt = torch.as_tensor(d)
+    out = {}
+    for label, X in sets.items():
+        Xl = list(torch.as_tensor(X).unbind(0))
+        Xn = [x.numpy() for x in Xl]
+
+        def ours(hy):
+            def run():
+                t0 = time.perf_counter()
+                for x in Xl:
+                    hy.solve(x, dt, steps=MAX_ITER)
+                t = (time.perf_counter() - t0) / len(Xl)
+                steps, ok = [], []
+                for x in Xl:              # untimed: the same queries, their statistics
+                    hy.solve(x, dt, steps=MAX_ITER)
+                    steps.append(int(hy.last_steps))
+                    ok.append(float(hy.last_residual.max()) <= tol)
+                return t, (float(np.mean(ok)), float(np.mean(steps)))
+            return run
+
+        def guess(g):
+            def run():
+                t0 = time.perf_counter()
+                for x in Xn:
+                    g(x, d)
+                return (time.perf_counter() - t0) / len(Xn), None
+            return run
+
+        solvers = {"HybridIK(None).solve": ours(torchrc.HybridIK(None, rb, tol=tol))}
+        for st in settles:
+            solvers[f"HybridIK(reservoir, guess_settle_steps={st}).solve"] = ours(
+                torchrc.HybridIK(model, rb, tol=tol, guess_settle_steps=st))
+            solvers[f"reservoir guess alone, {st} settling steps"] = guess(
+                ReservoirGuess(model, st))
+        out[label] = _rounds(solvers, lambda fn: fn(), rounds)
+    return out
+
+
+def settle_lines(res: dict, tol: float, own: int) -> list:
+    """(f) as markdown tables."""
+    lines = []
+    for label, r in res.items():
+        lines += [f"### (f) cold reservoir guess per settling steps (the model's own: {own}), "
+                  f"{label}, to {tol * 1e3:g} mm", "",
+                  "| solver | min / median µs per query | success | mean refinement steps |",
+                  "|---|---:|---:|---:|"]
+        for k, (tmin, tmed, st) in r.items():
+            ok, steps = ("–", "–") if st is None else (f"{100 * st[0]:.1f} %", f"{st[1]:.2f}")
+            lines.append(f"| {k} | {tmin * 1e6:.0f} / {tmed * 1e6:.0f} | {ok} | {steps} |")
+        lines.append("")
+    return lines
+
+
 def batched(rb, pm, pk, hy, X, d, tol):
     """(c): B queries in one call (ours) vs one call per query (peers), cold."""
     q_def = hy.controller.default_posture
@@ -415,7 +485,8 @@ def batched(rb, pm, pk, hy, X, d, tol):
 
 # ---------------------------------------------------------------------------- main
 def bench_robot(name: str, rounds: int, cache: Path, lines: list, queries: int = 200,
-                kinds: tuple = ("reservoir", "mlp")) -> None:
+                kinds: tuple = ("reservoir", "mlp"), settles: tuple = (),
+                only: str = "") -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         rb = torchrc.load_robot(name)
@@ -435,15 +506,27 @@ def bench_robot(name: str, rounds: int, cache: Path, lines: list, queries: int =
               f"FK agreement with pinocchio (200 random postures, same locked joints and tool "
               f"frames): max |Δ| = {fk_err:.2e} m", ""]
     assert fk_err <= 1e-6, f"{name}: FK disagrees with pinocchio by {fk_err} m"
-    pk = Pink(pm, ctrl.default_posture.numpy())
-    models = {k: trained(k, name, cache) for k in kinds}
-    hybrids = {"HybridIK(None).solve": torchrc.HybridIK(None, rb)}
-    for k, m in models.items():
-        hybrids[f"HybridIK({k}).solve"] = torchrc.HybridIK(m, rb)
     pattern = ws.training_pattern().double().numpy()
     step = max(1, len(pattern) // queries)
     sets = {"in the workspace (training pattern)": pattern[::step][:queries],
             "far (tool tips of random postures)": ours.reshape(200, 2, 3)[:queries]}
+    if settles:          # (f) the reservoir's cold guess per settling steps
+        m = trained("reservoir", name, cache)
+        res = settle_rounds(rb, m, sets, d, 1e-4, list(settles), max(5 * rounds, 15))
+        lines += settle_lines(res, 1e-4, m.reservoir.settle_steps)
+        print("\n".join(lines[-(len(res) * (4 + 3 * len(settles) + 2)):]), flush=True)
+    models = {k: trained(k, name, cache) for k in kinds}
+    if only == "pieces":
+        _pieces_lines(rb, pm, ctrl, d, rounds, models, lines)
+    if only:
+        lines += [f"Load average at the end: "
+                  f"{' / '.join(f'{v:.2f}' for v in os.getloadavg())}", ""]
+        print("\n".join(lines[-2:]), flush=True)
+        return
+    pk = Pink(pm, ctrl.default_posture.numpy())
+    hybrids = {"HybridIK(None).solve": torchrc.HybridIK(None, rb)}
+    for k, m in models.items():
+        hybrids[f"HybridIK({k}).solve"] = torchrc.HybridIK(m, rb)
     for label, X in sets.items():
         for tol in TOLS:
             res = cold_queries(rb, pm, pk, hybrids, ctrl, X, d, tol, rounds)
@@ -482,11 +565,7 @@ def bench_robot(name: str, rounds: int, cache: Path, lines: list, queries: int =
     for k, (t, ok) in res.items():
         lines.append(f"| {k} | {t * 1e3:.0f} | {pt / t:.1f}× | {100 * ok:.1f} % |")
     lines.append("")
-    # (d) pieces
-    res = pieces(rb, pm, ctrl, torchrc.HybridIK(None, rb), d, rounds, models)
-    lines += ["### (d) small pieces at batch 1", "", "| piece | min / median µs |", "|---|---:|"]
-    for k, (tmin, tmed, _) in res.items():
-        lines.append(f"| {k} | {tmin * 1e6:.1f} / {tmed * 1e6:.1f} |")
+    _pieces_lines(rb, pm, ctrl, d, rounds, models, lines)
     # (e) the learned guess, alone
     X = sets["in the workspace (training pattern)"]
     res = guess_rounds(hybrids, X, d, 1e-4, max(5 * rounds, 15))
@@ -503,6 +582,15 @@ def bench_robot(name: str, rounds: int, cache: Path, lines: list, queries: int =
     print("\n".join(lines[-len(res) - 6:]), flush=True)
 
 
+def _pieces_lines(rb, pm, ctrl, d, rounds, models, lines) -> None:
+    """(d) pieces, as a markdown table into lines."""
+    res = pieces(rb, pm, ctrl, torchrc.HybridIK(None, rb), d, rounds, models)
+    lines += ["### (d) small pieces at batch 1", "", "| piece | min / median µs |", "|---|---:|"]
+    for k, (tmin, tmed, _) in res.items():
+        lines.append(f"| {k} | {tmin * 1e6:.1f} / {tmed * 1e6:.1f} |")
+    print("\n".join(lines[-len(res) - 4:]), flush=True)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -512,12 +600,17 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default=None, help="write the tables (markdown) here")
     ap.add_argument("--queries", type=int, default=200, help="cold queries per set")
     ap.add_argument("--models", default="reservoir,mlp", help=f"HybridIK(model) kinds, of {sorted(KINDS)} ('': none)")
+    ap.add_argument("--settle", default="", help="(f): the reservoir's cold guess with these "
+                    "settling steps, e.g. 30,10,5,3 ('': skip)")
+    ap.add_argument("--only", default="", choices=("", "settle", "pieces"),
+                    help="run (f) (with --settle) or (d) only")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     lines: list = []
     for name in a.robots.split(","):
         bench_robot(name, a.rounds, Path(a.cache), lines, a.queries,
-                    tuple(k for k in a.models.split(",") if k))
+                    tuple(k for k in a.models.split(",") if k),
+                    tuple(int(v) for v in a.settle.split(",") if v), a.only)
         if a.out:                        # after each robot: partial results survive
             Path(a.out).write_text("\n".join(lines) + "\n")
 

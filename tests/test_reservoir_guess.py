@@ -137,3 +137,29 @@ def test_hybrid_solve_with_the_native_reservoir_guess_equals_the_torch_guess(mon
     for x in xs:
         a, b = nat.step(x, d), ref.step(x, d)
         assert (a - b).abs().max() <= 1e-9 and torch.equal(nat.last_steps, ref.last_steps)
+
+
+@needs_native
+def test_guess_settle_steps_reach_the_native_guess(monkeypatch):
+    """``HybridIK(model, guess_settle_steps=s).solve`` = the torch guess of a reservoir that
+    settles s steps, refined the same way."""
+    rb = torchrc.load_robot("asimo")
+    m = model()
+    d = torch.tensor([[0.05, 0, 0], [0.05, 0, 0]], dtype=F64)
+    q_def = torchrc.WholeBodyController(rb).default_posture
+    x = rb.tool_tips(q_def + 0.1, d)
+    nat = HybridIK(m, rb, steps=10, tol=1e-6, guess_settle_steps=3)
+    a = nat.solve(x, d)
+    ref = HybridIK(m, rb, steps=10, tol=1e-6)
+    monkeypatch.setattr(ref, "_native_start", lambda: None)   # the torch guess
+    keep, m.reservoir.settle_steps = m.reservoir.settle_steps, 3
+    b = ref.solve(x, d)
+    m.reservoir.settle_steps = keep
+    assert (a - b).abs().max() <= 1e-9 and torch.equal(nat.last_steps, ref.last_steps)
+    nat.guess_settle_steps = None          # changed later: followed (the model's own again)
+    c, c_steps = nat.solve(x, d), nat.last_steps
+    d_ = ref.solve(x, d)
+    assert (c - d_).abs().max() <= 1e-9 and torch.equal(c_steps, ref.last_steps)
+    assert (a - c).abs().max() > 1e-9                      # the settling steps did matter
+    with pytest.raises(ValueError, match="guess_settle_steps must be an int >= 0"):
+        HybridIK(m, rb, guess_settle_steps=-1)

@@ -241,7 +241,7 @@ _DATA_PTR = torch.Tensor.data_ptr
 _FUSED_CODES = {1: "q", 2: "targets", 3: "offsets", 11: "targets", 12: "offsets"}
 
 
-def native_guess(model: object) -> MLPGuess | ReservoirGuess | None:
+def native_guess(model: object, settle_steps: int | None = None) -> MLPGuess | ReservoirGuess | None:
     """The native forward of ``model`` (an MLP baseline in eval mode on the CPU, or the
     reservoir model with a native route: ``torchrc.hybrid.reservoir_guess``), else None.
 
@@ -249,6 +249,9 @@ def native_guess(model: object) -> MLPGuess | ReservoirGuess | None:
     ----------
     model : object
         Any model of the protocol.
+    settle_steps : int, optional
+        The reservoir model's settling steps for the guess (``ReservoirGuess``; default the
+        model's own); ignored for feed-forward models.
 
     Returns
     -------
@@ -260,7 +263,8 @@ def native_guess(model: object) -> MLPGuess | ReservoirGuess | None:
     if rik is not None and type(model) is rik.ReservoirIK and not model.training:
         from torchrc.hybrid.reservoir_guess import ReservoirGuess
 
-        return ReservoirGuess(model) if model.reservoir.fused_plan() is not None else None
+        return ReservoirGuess(model, settle_steps) if model.reservoir.fused_plan() is not None \
+            else None
     mlp = sys.modules.get("torchrc.baselines.mlp")
     if mlp is None or not isinstance(model, mlp.MLPIK):
         return None

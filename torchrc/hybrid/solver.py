@@ -33,6 +33,7 @@ import torch
 from torchrc.data.inputs import as_inputs, split_inputs
 from torchrc.robot import ToolKinematics, WholeBodyController
 from torchrc.robot.inputs import robot_tensor
+from torchrc.robot.native_step import addresses
 from torchrc.robot.tasks import PostureTask
 from torchrc.types import TensorLike
 
@@ -72,9 +73,9 @@ _PAIR = (2, 3)
 _NO_PREV = np.zeros(0)
 
 
-def _check_steps(steps) -> int:
+def _check_steps(steps, name: str = "steps") -> int:
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
-        raise ValueError(f"steps must be an int >= 0, got {steps!r}")
+        raise ValueError(f"{name} must be an int >= 0, got {steps!r}")
     return int(steps)
 
 
@@ -112,11 +113,18 @@ class HybridIK:
     restarts : int, default 8
         Number of restart postures, drawn once (seed 0) halfway between the default posture and
         uniform postures within the limits: ``restart_postures`` (R, n).
+    guess_settle_steps : int, optional
+        Settling steps of a recurrent model's cold guess in ``solve`` (the reservoir model's
+        native settle + query, ``torchrc.hybrid.reservoir_guess``): fewer steps give a
+        rougher guess sooner, the refinement does the rest. Default: the model's own
+        (its ``predict`` protocol). Only where that native guess applies (the torch route
+        keeps the model's own); streams (``step``) and ``track`` are not affected.
 
     Raises
     ------
     ValueError
-        Negative ``steps``, a bad ``tol`` or ``alpha``, a controller or model of another robot.
+        Negative ``steps`` or ``guess_settle_steps``, a bad ``tol`` or ``alpha``, a controller
+        or model of another robot.
     TypeError
         A model without ``predict``.
     """
@@ -124,8 +132,12 @@ class HybridIK:
     def __init__(self, model: object | None, robot: ToolKinematics, steps: int = 3,
                  tol: float = 1e-4, *, controller: WholeBodyController | None = None,
                  speed_limit: bool = False, alpha: float | None = None,
-                 restart_every: int = 25, restarts: int = 8) -> None:
+                 restart_every: int = 25, restarts: int = 8,
+                 guess_settle_steps: int | None = None) -> None:
         steps = _check_steps(steps)
+        #: settling steps of a recurrent model's cold guess (None: the model's own)
+        self.guess_settle_steps = None if guess_settle_steps is None else \
+            _check_steps(guess_settle_steps, "guess_settle_steps")
         restart_every, restarts = _check_steps(restart_every), _check_steps(restarts)
         if not (tol > 0 and tol < float("inf")):
             raise ValueError(f"tol must be finite and > 0, got {tol}")
@@ -231,10 +243,12 @@ class HybridIK:
         if getattr(m, "training", False):
             return None
         key, fn = self._guess_fn
-        if key is not m:
+        settle = self.guess_settle_steps
+        if key is not m or (fn is not None and getattr(fn, "cold", False)
+                            and fn.settle_steps != settle):
             from torchrc.hybrid.guess import native_guess
 
-            fn = native_guess(m)
+            fn = native_guess(m, settle)
             self._guess_fn = (m, fn)
         return fn
 
@@ -246,16 +260,26 @@ class HybridIK:
                                   chain, self._np("restart_postures", self.restart_postures),
                                   self.restart_every)
 
-    def _one(self, native: NativeStep, q0: np.ndarray, x: np.ndarray, d: np.ndarray,
-             steps: int) -> torch.Tensor:
+    def _lane(self, native: NativeStep, q0: np.ndarray, targets, offsets,
+              steps: int) -> torch.Tensor:
+        """The one-query lane from q0 (K * n,): float64 CPU (2, 3) tensors go to the kernel by
+        address (only their attributes checked), anything else through ``_pair``."""
+        ptrs = addresses(targets, offsets)
+        if ptrs is None or targets.shape != _PAIR or offsets.shape != _PAIR:
+            return self._one(native, q0, *self._pair(targets, offsets), steps)
+        return self._one(native, q0, *ptrs, steps, native.refine_one_ptr)
+
+    def _one(self, native: NativeStep, q0: np.ndarray, x, d, steps: int,
+             kernel=None) -> torch.Tensor:
         """The one-query lane: q0 (K * n,) candidate starts, x, d (2, 3) C-contiguous float64
-        -> q (n,); ``last_residual``, ``last_steps`` (and the stream's last solution) kept in
-        the info buffer."""
+        (or their addresses, with ``kernel=native.refine_one_ptr``) -> q (n,);
+        ``last_residual``, ``last_steps`` (and the stream's last solution) kept in the info
+        buffer."""
         n = self.robot.dof
         q, info = np.empty(n), np.empty(n + 3)
-        native.refine_one(q0, x, d, steps, self.tol, self.alpha, self.speed_limit,
-                          self._np("restart_postures", self.restart_postures),
-                          self.restart_every, q, info)
+        (native.refine_one if kernel is None else kernel)(
+            q0, x, d, steps, self.tol, self.alpha, self.speed_limit,
+            self._np("restart_postures", self.restart_postures), self.restart_every, q, info)
         self._info = info
         qt = torch.from_numpy(q)
         return qt if self.robot.dtype is torch.float64 else qt.to(self.robot.dtype)
@@ -453,9 +477,9 @@ class HybridIK:
         native = self.controller.native
         if native is not None:          # cheap checks, the native guess, one native call
             if self.model is None:
-                x, d = self._pair(targets, offsets)
-                return self._one(native, self._np("default_posture",
-                                                  self.controller.default_posture), x, d, steps)
+                return self._lane(native, self._np("default_posture",
+                                                   self.controller.default_posture),
+                                  targets, offsets, steps)
             start = self._native_start()
             if start is not None:
                 x, d = self._pair(targets, offsets)
@@ -619,9 +643,9 @@ class HybridIK:
             # cheap checks, the native guess, one native call
             prev = self._q_prev
             if self.model is None:     # from the last solution (the default posture first)
-                xa, da = self._pair(targets, offsets)
-                q = self._one(native, self._np("default_posture", self.controller.default_posture)
-                              if prev is None else prev, xa, da, steps)
+                q = self._lane(native, self._np("default_posture",
+                                                self.controller.default_posture)
+                               if prev is None else prev, targets, offsets, steps)
                 self._q_prev = self._info[3:]
                 return q
             start = self._native_start()

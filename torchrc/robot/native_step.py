@@ -44,8 +44,8 @@ from torchrc.robot.native import NativeTree, TreeArrays, fk, jacobian, tips
 if TYPE_CHECKING:
     from torchrc.robot.control import WholeBodyController
 
-__all__ = ["NativeStep", "StepParams", "TABLE", "refine_kernel", "refine_one_kernel",
-           "step_kernel", "step_ptr_kernel"]
+__all__ = ["NativeStep", "StepParams", "TABLE", "addresses", "refine_kernel",
+           "refine_one_kernel", "refine_one_ptr_kernel", "step_kernel", "step_ptr_kernel"]
 
 
 class StepParams(NamedTuple):
@@ -326,7 +326,6 @@ def refine_one_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, restarts, 
     return rc
 
 
-
 #: layout of the pointer lane's address table (``NativeStep.table``): int64 addresses of the
 #: tree's arrays (``TreeArrays``) and of the step parameters' arrays (``StepParams``), then the
 #: sizes M (tree nodes), N (moving nodes), n (joints)
@@ -377,6 +376,47 @@ def step_ptr_kernel(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaz
                        dq_out)
 
 
+
+@njit
+def refine_one_ptr_kernel(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step,
+                          q0, x, d, steps, tol, alpha, limit_speed, restarts, restart_every,
+                          q_out, info):
+    """``refine_one_kernel`` with the tree and parameters by the table ``tab`` (as
+    ``step_ptr_kernel``) and the targets x, offsets d (2, 3) by address (C-contiguous float64
+    memory the caller keeps alive); q0, restarts, q_out, info arrays as there."""
+    t, p = _table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step)
+    f0 = np.float64(0.0)
+    return refine_one_kernel(t, p, q0, _carray(_address(x, f0), (2, 3)),
+                             _carray(_address(d, f0), (2, 3)), steps, tol, alpha, limit_speed,
+                             restarts, restart_every, q_out, info)
+
+
+def addresses(*ts: torch.Tensor) -> tuple | None:
+    """The memory addresses of float64 CPU tensors the pointer kernels may read, or None.
+
+    Only tensor attributes are read (no numpy array is made): each must be a float64, strided,
+    C-contiguous CPU tensor that does not require grad and has no negative bit; shapes are the
+    caller's to check.
+
+    Parameters
+    ----------
+    *ts : torch.Tensor
+        The tensors.
+
+    Returns
+    -------
+    tuple of int or None
+        ``Tensor.data_ptr()`` of each, or None if any does not qualify (or is not a tensor).
+    """
+    try:
+        for t in ts:
+            if not (t.dtype is _T64 and t.is_cpu and not (t.requires_grad or t.is_neg())
+                    and t.is_contiguous()):
+                return None
+        return tuple(map(_DATA_PTR, ts))
+    except (AttributeError, TypeError, RuntimeError):  # not a plain strided tensor
+        return None
+
 class NativeStep:
     """The native route of a controller's step (and refinement loop).
 
@@ -396,7 +436,7 @@ class NativeStep:
         self._params: tuple | None = None
         self._table: np.ndarray | None = None
         self._entries: dict = {}
-        self._step_entry = self._one_entry = None
+        self._step_entry = self._one_entry = self._one_ptr_entry = None
 
     def _check(self) -> None:
         """Re-make the views (and drop the address table) when a task's tensor was replaced."""
@@ -514,30 +554,24 @@ class NativeStep:
         ValueError
             q, targets or offsets hold NaN or inf (named).
         """
-        try:
-            if not (q.dtype is _T64 and targets.dtype is _T64 and offsets.dtype is _T64
-                    and q.is_cpu and targets.is_cpu and offsets.is_cpu
-                    and not (q.requires_grad or targets.requires_grad or offsets.requires_grad
-                             or q.is_neg() or targets.is_neg() or offsets.is_neg())
-                    and q.is_contiguous() and targets.is_contiguous()
-                    and offsets.is_contiguous()):
-                return None
-            qs = q.shape
-            if len(qs) != 2 or qs[1] != self.tree.n or qs[0] > max_batch \
-                    or targets.shape != (qs[0], 2, 3) or offsets.shape != targets.shape:
-                return None
-            qp, xp, dp = q.data_ptr(), targets.data_ptr(), offsets.data_ptr()
-        except (AttributeError, TypeError, RuntimeError):  # not a plain strided tensor
+        ptrs = addresses(q, targets, offsets)
+        if ptrs is None:
             return None
-        qn, err, dq = np.empty(qs), np.empty(qs[0]), np.empty(qs)
+        qs = q.shape
+        if len(qs) != 2 or qs[1] != self.tree.n or qs[0] > max_batch \
+                or targets.shape != (qs[0], 2, 3) or offsets.shape != targets.shape:
+            return None
+        qp, xp, dp = ptrs
+        B, n = qs
+        qn, err, dq = np.empty((B, n)), np.empty(B), np.empty((B, n))
         head = self.table()
         fn = self._step_entry
         if fn is None:   # typed once from canonical types (later calls convert the same way)
             _pointers()
             fn = self._step_entry = step_ptr_kernel.entry(
                 head[0], *map(float, head[1:5]), int(head[5]), int(head[6]), float(head[7]),
-                int(qs[0]), qp, xp, dp, float(alpha), bool(limit_speed), qn, err, dq)
-        rc = fn(*head, qs[0], qp, xp, dp, alpha, limit_speed, qn, err, dq)
+                int(B), qp, xp, dp, float(alpha), bool(limit_speed), qn, err, dq)
+        rc = fn(*head, B, qp, xp, dp, alpha, limit_speed, qn, err, dq)
         if rc:
             _raise(rc, _STEP_NAMES)
         return torch.from_numpy(qn), torch.from_numpy(err), torch.from_numpy(dq)
@@ -630,6 +664,38 @@ class NativeStep:
         if rc:
             _raise(rc, _STEP_NAMES)
 
+    def refine_one_ptr(self, q0: np.ndarray, x: int, d: int, steps: int, tol: float,
+                       alpha: float, limit_speed: bool, restarts: np.ndarray, restart_every: int,
+                       q: np.ndarray, info: np.ndarray) -> None:
+        """``refine_one`` with the targets and offsets by address (``refine_one_ptr_kernel``).
+
+        Parameters
+        ----------
+        q0 : numpy.ndarray, shape (K * n,)
+            The K candidate starts, flat, C-contiguous float64.
+        x, d : int
+            Addresses (``addresses``) of the (2, 3) targets and offsets, C-contiguous float64
+            memory kept alive by the caller for the call.
+        steps, tol, alpha, limit_speed, restarts, restart_every, q, info
+            As ``refine_one``.
+
+        Raises
+        ------
+        ValueError
+            q0, targets or offsets with NaN or inf (named; nothing written).
+        """
+        head = self.table()
+        fn = self._one_ptr_entry
+        if fn is None:    # typed once from canonical types (later calls convert the same way)
+            _pointers()
+            fn = self._one_ptr_entry = refine_one_ptr_kernel.entry(
+                head[0], *map(float, head[1:5]), int(head[5]), int(head[6]), float(head[7]),
+                q0, int(x), int(d), int(steps), float(tol), float(alpha), bool(limit_speed),
+                restarts, int(restart_every), q, info)
+        rc = fn(*head, q0, x, d, steps, tol, alpha, limit_speed, restarts, restart_every, q, info)
+        if rc:
+            _raise(rc, _STEP_NAMES)
+
     def _entry(self, kernel, args):
         """The kernel's entry point for these argument types (all prepared here: float64
         C-contiguous arrays, Python scalars, the fixed named tuples), looked up once."""
@@ -651,6 +717,7 @@ def _raise(rc: int, names: tuple) -> None:
 
 _F64 = np.dtype(np.float64)
 _T64 = torch.float64
+_DATA_PTR = torch.Tensor.data_ptr
 
 
 def _c(a: np.ndarray) -> np.ndarray:
