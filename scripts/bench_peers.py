@@ -340,15 +340,18 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
              True, qo, eo, dqo)
     ptr_entry = step_ptr_kernel.entry(*pargs)
 
+    xn0, dn0 = x.numpy(), dt.numpy()
     fns = {
         "tool tips + Jacobian, torchrc robot.tool_tips_and_jacobian": lambda: rb.tool_tips_and_jacobian(q, dt),
         "tool tips + Jacobian, torchrc native tree (numpy in/out)": lambda: rb.tree.numpy_tips_and_jacobian(q1.numpy(), d1.numpy()),
         "tool tips + Jacobian, pinocchio from Python": lambda: pm.tips_and_jacobian(qp),
         "controller step, native (tensor API)": lambda: nat.step(q1, x1s, d1),
+        "controller step, native through numpy views (the general native route)": lambda: ns(q1.numpy(), x1s.numpy(), d1.numpy(), nat.nullspace_step, True),
         "controller step, the compiled step alone (prepared numpy arrays; anchor)": lambda: step_entry(*args),
         "controller step, the compiled pointer step alone (prepared addresses; anchor of the lane)": lambda: ptr_entry(*pargs),
         "controller step, torch": lambda: ctrl.step(q1, x1s, d1),
         "HybridIK(None).solve, already solved (fixed overhead)": lambda: hy.solve(x, dt, steps=3),
+        "HybridIK(None).solve, already solved, numpy inputs (the numpy lane, no addresses)": lambda: hy.solve(xn0, dn0, steps=3),
         "the native refinement call alone, already solved (anchor of the overhead)": kernel_only,
     }
     for k, m in models.items():
