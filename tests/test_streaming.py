@@ -61,6 +61,46 @@ def test_one_query_lane_results_are_the_callers(rb):
     assert hy.last_residual is None and hy.last_steps is not None
 
 
+def test_pointer_lane_and_the_general_routes_agree(rb):
+    """``solve`` / ``step`` take float64 CPU (2, 3) tensors by address; every other input
+    (numpy, lists, strided, negative-bit or grad-requiring views, float32) goes through the
+    numpy lane with the same answer; bad input gets the same named errors on both."""
+    x = circle(0.12, RIGHT_CENTER, 4).double()
+    o = TRAIN_OFFSETS["default"].double().contiguous()
+    hy = HybridIK(None, rb, steps=6)
+    wide = torch.stack([x, x], -1)                     # x[..., 0] below: a strided view
+
+    def variants(t, v):
+        yield v
+        yield v.numpy()
+        yield v.tolist()
+        yield wide[t, ..., 0]
+        yield torch.complex(torch.zeros_like(v), -v).conj().imag      # negative bit
+        yield v.clone().requires_grad_(True)
+
+    for t in range(4):
+        ref = hy.solve(x[t], o)
+        ref_steps = hy.last_steps
+        for v in variants(t, x[t]):
+            assert (hy.solve(v, o) - ref).abs().max() == 0.0
+            assert torch.equal(hy.last_steps, ref_steps)
+        assert (hy.solve(x[t].float(), o) - ref).abs().max() < 1e-6
+    hy.reset()
+    a = [hy.step(v, o) for v in x]
+    hy.reset()
+    b = [hy.step(v.numpy(), o.numpy()) for v in x]
+    assert all(torch.equal(u, w) for u, w in zip(a, b))
+    for bad in (float("nan"), float("inf")):
+        for k, name in enumerate(("targets", "offsets")):
+            for cast in (lambda v: v, lambda v: v.numpy()):
+                args = [x[0].clone(), o.clone()]
+                args[k][1, 2] = bad
+                with pytest.raises(ValueError, match=f"{name} contains NaN or inf"):
+                    hy.solve(*map(cast, args))
+    with pytest.raises(ValueError, match=r"targets must have shape \(2, 3\)"):
+        hy.solve(x[:2], o)
+
+
 def test_step_starts_from_the_closer_of_guess_and_last_solution(rb, trained):  # noqa: F811
     model = copy.deepcopy(trained)
     twin = ReservoirAdapter(copy.deepcopy(trained), bpdc_lr=None)    # the same network, by hand

@@ -56,7 +56,7 @@ def _array(v, name: str) -> np.ndarray:
     kernel checks finiteness. ``ValueError`` naming ``name`` for non-real dtypes or GPU tensors."""
     if isinstance(v, torch.Tensor):
         if v.dtype is torch.float64 and v.is_cpu:
-            return v.detach().numpy() if v.requires_grad else v.numpy()
+            return v.detach().resolve_neg().numpy()
         if not (v.is_floating_point() or v.dtype in (torch.int32, torch.int64)):
             raise ValueError(f"{name} must be a float tensor, got dtype {v.dtype}")
         return v.detach().cpu().to(torch.float64).numpy()
@@ -229,7 +229,8 @@ class HybridIK:
         key, view = self._views.get(name, (None, None))
         if key is not t or view is None:
             view = _array(t, name)
-            shared = t.dtype is torch.float64 and t.is_cpu and view.flags.c_contiguous
+            shared = t.dtype is torch.float64 and t.is_cpu and not t.is_neg() \
+                and view.flags.c_contiguous
             self._views[name] = (t if shared else None, view)
         return view
 
