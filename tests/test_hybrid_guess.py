@@ -130,12 +130,17 @@ def test_fused_guess_and_refinement_equal_the_two_calls(monkeypatch):
         x = rb.tool_tips(fused.controller.default_posture + 0.05 * k, d) + 0.01 * x
         a, b = fused.solve(x, d), split.solve(x, d)
         assert torch.equal(a, b) and torch.equal(fused.last_steps, split.last_steps)
+        # float64 tensors go by address (refine_one_ptr), numpy inputs as arrays (refine_one)
+        assert torch.equal(fused.solve(x.numpy(), d.numpy()), a)
         a, b = fused.step(x, d), split.step(x, d)        # with the last solution as a candidate
         assert torch.equal(a, b) and torch.equal(fused.last_residual, split.last_residual)
     bad = d.clone()
     bad[1, 1] = float("inf")
-    with pytest.raises(ValueError, match="offsets contains NaN or inf"):
-        fused.solve(x, bad)
+    for cast in (lambda v: v, lambda v: v.numpy()):
+        with pytest.raises(ValueError, match="offsets contains NaN or inf"):
+            fused.solve(cast(x), cast(bad))
+        with pytest.raises(ValueError, match="targets contains NaN or inf"):
+            fused.solve(cast(bad), cast(d))
     with torch.no_grad():
         m.net[2].weight[0, 0] = float("nan")
     with pytest.raises(FloatingPointError):

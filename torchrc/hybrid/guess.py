@@ -28,13 +28,14 @@ import numpy as np
 import torch
 
 from torchrc.jit import njit
-from torchrc.robot.native_step import refine_one_kernel
+from torchrc.robot.native_step import ensure_pointers, pair_at, refine_one_kernel, table_views
 
 if TYPE_CHECKING:
     from torchrc.hybrid.reservoir_guess import ReservoirGuess
     from torchrc.robot.native_step import NativeStep
 
-__all__ = ["MLPGuess", "guess_refine_kernel", "mlp_kernel", "native_guess"]
+__all__ = ["MLPGuess", "guess_refine_kernel", "guess_refine_ptr_kernel", "mlp_kernel",
+           "native_guess"]
 
 #: activation module class name -> kernel code
 ACTIVATIONS = {"Identity": 0, "Tanh": 1, "ReLU": 2, "GELU": 3, "SiLU": 4}
@@ -129,6 +130,19 @@ def guess_refine_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, prev, t
                              restart_every, q_out, info)
 
 
+@njit
+def guess_refine_ptr_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, prev, tab, damping,
+                            error_damping, eps, gain, gaze, gaze_node, gaze_step, steps, tol,
+                            alpha, limit_speed, restarts, restart_every, q_out, info):
+    """``guess_refine_kernel`` with the targets x, offsets d (2, 3) by address and the tree and
+    step parameters by the controller's address table (``NativeStep.table``: ``tab`` and the
+    scalars after it)."""
+    t, p = table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step)
+    return guess_refine_kernel(Ws, bs, act, pair_at(x), pair_at(d), u_mean, u_std, q_mean,
+                               q_std, prev, t, p, steps, tol, alpha, limit_speed, restarts,
+                               restart_every, q_out, info)
+
+
 class MLPGuess:
     """The native forward of an MLP model (see the module docstring).
 
@@ -153,7 +167,7 @@ class MLPGuess:
         self.n = linears[-1].out_features
         self._ptrs: tuple = ()
         self._args: tuple = ()
-        self._entry = self._fused = None
+        self._entry = self._fused = self._fused_ptr = None
 
     def _read(self) -> tuple:
         """The kernel's array arguments: numpy views of the model's tensors, re-made when a
@@ -166,7 +180,7 @@ class MLPGuess:
             L = (len(views) - 4) // 2
             self._args = (tuple(views[0:2 * L:2]), tuple(views[1:2 * L:2]), self.act,
                           *views[2 * L:])
-            self._ptrs, self._entry, self._fused = ptrs, None, None
+            self._ptrs, self._entry, self._fused, self._fused_ptr = ptrs, None, None, None
         return self._args
 
     def __call__(self, x: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -230,6 +244,48 @@ class MLPGuess:
                 *args[:12], int(steps), float(tol), float(alpha), bool(limit_speed), restarts,
                 int(restart_every), q, info)
         rc = fn(*args)
+        if rc == 13:
+            raise FloatingPointError("the model's answer is not finite")
+        if rc:
+            raise ValueError(f"{_FUSED_CODES[rc]} contains NaN or inf")
+
+
+    def refine_one_ptr(self, native: NativeStep, prev: np.ndarray, x: int, d: int, steps: int,
+                       tol: float, alpha: float, limit_speed: bool, restarts: np.ndarray,
+                       restart_every: int, q: np.ndarray, info: np.ndarray) -> None:
+        """``refine_one`` with the targets and offsets by address (``guess_refine_ptr_kernel``).
+
+        Parameters
+        ----------
+        native : torchrc.robot.native_step.NativeStep
+            The controller's native route (its address table, read live).
+        prev : numpy.ndarray, shape (n,) or (0,)
+            The last solution (a second candidate start), or none.
+        x, d : int
+            Addresses (``torchrc.robot.native_step.addresses``) of the (2, 3) targets and
+            offsets, C-contiguous float64 memory kept alive by the caller for the call.
+        steps, tol, alpha, limit_speed, restarts, restart_every, q, info
+            As ``refine_one``.
+
+        Raises
+        ------
+        ValueError
+            The targets or offsets hold NaN or inf.
+        FloatingPointError
+            The network's answer is not finite.
+        """
+        Ws, bs, act, um, us, qm, qs = self._read()
+        head = native.table()
+        fn = self._fused_ptr
+        if fn is None:     # typed once from canonical types (later calls convert the same way)
+            ensure_pointers()
+            fn = self._fused_ptr = guess_refine_ptr_kernel.entry(
+                Ws, bs, act, int(x), int(d), um, us, qm, qs, prev, head[0],
+                *map(float, head[1:5]), int(head[5]), int(head[6]), float(head[7]), int(steps),
+                float(tol), float(alpha), bool(limit_speed), restarts, int(restart_every), q,
+                info)
+        rc = fn(Ws, bs, act, x, d, um, us, qm, qs, prev, *head, steps, tol, alpha, limit_speed,
+                restarts, restart_every, q, info)
         if rc == 13:
             raise FloatingPointError("the model's answer is not finite")
         if rc:

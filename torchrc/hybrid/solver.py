@@ -285,12 +285,18 @@ class HybridIK:
         qt = torch.from_numpy(q)
         return qt if self.robot.dtype is torch.float64 else qt.to(self.robot.dtype)
 
-    def _guessed(self, native: NativeStep, start, prev: np.ndarray, x: np.ndarray,
-                 d: np.ndarray, steps: int) -> torch.Tensor:
+    def _guessed(self, native: NativeStep, start, prev: np.ndarray, targets, offsets,
+                 steps: int) -> torch.Tensor:
         """The one-query lane with a native guess ``start``: the guess and the refinement from
         the closer of it and ``prev`` (n,) ((0,): none) in one native call where the guess
-        offers it (``refine_one``), else the guess, then the lane."""
+        offers it (``refine_one``; float64 CPU (2, 3) tensors by address, ``refine_one_ptr``),
+        else the guess, then the lane."""
         fused = getattr(start, "refine_one", None)
+        ptrs = None if fused is None else addresses(targets, offsets)
+        if ptrs is not None and targets.shape == _PAIR and offsets.shape == _PAIR:
+            fused, x, d = start.refine_one_ptr, *ptrs
+        else:
+            x, d = self._pair(targets, offsets)
         if fused is None:           # any guess: (n,) float64 for the one-query kernel
             g = np.ascontiguousarray(start(x, d), np.float64).reshape(-1)
             return self._one(native, g if prev.shape[0] == 0 else np.concatenate((g, prev)),
@@ -483,8 +489,7 @@ class HybridIK:
                                   targets, offsets, steps)
             start = self._native_start()
             if start is not None:
-                x, d = self._pair(targets, offsets)
-                return self._guessed(native, start, _NO_PREV, x, d, steps)
+                return self._guessed(native, start, _NO_PREV, targets, offsets, steps)
         x, d = self._point(targets, "targets"), self._point(offsets, "offsets")
         u, x, d = self._validated(x[None], d[None])
         out = self.refine(self._guess(u, x, d), x, d, steps=steps)
@@ -653,9 +658,8 @@ class HybridIK:
             if getattr(start, "cold", False):  # a recurrent model's cold guess: the stream steps it
                 start = None
             if start is not None:      # the guess and the last solution: the closer one
-                xa, da = self._pair(targets, offsets)
-                q = self._guessed(native, start, _NO_PREV if prev is None else prev, xa, da,
-                                  steps)
+                q = self._guessed(native, start, _NO_PREV if prev is None else prev, targets,
+                                  offsets, steps)
                 self._q_prev = self._info[3:]
                 return q
         x, d = self._point(targets, "targets")[None], self._point(offsets, "offsets")[None]

@@ -44,8 +44,9 @@ from torchrc.robot.native import NativeTree, TreeArrays, fk, jacobian, tips
 if TYPE_CHECKING:
     from torchrc.robot.control import WholeBodyController
 
-__all__ = ["NativeStep", "StepParams", "TABLE", "addresses", "refine_kernel",
-           "refine_one_kernel", "refine_one_ptr_kernel", "step_kernel", "step_ptr_kernel"]
+__all__ = ["NativeStep", "StepParams", "TABLE", "addresses", "ensure_pointers", "pair_at",
+           "refine_kernel", "refine_one_kernel", "refine_one_ptr_kernel", "step_kernel",
+           "step_ptr_kernel", "table_views"]
 
 
 class StepParams(NamedTuple):
@@ -332,19 +333,28 @@ def refine_one_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, restarts, 
 TABLE = ("src", "kc", "basis", "par", "axes", "rev", "pris", "colmap", "mask", "winv", "q_def",
          "lo", "hi", "margin", "step_limit", "gaze_offset", "M", "N", "n")
 
-# numba's carray and torchrc.jit.address_intrinsic for the pointer kernels: set by _pointers()
+# numba's carray and torchrc.jit.address_intrinsic for the pointer kernels: set by ensure_pointers()
 # before their first compile (numba is imported only then)
 _carray = _address = None
 
 
-def _pointers() -> None:
+def ensure_pointers() -> None:
+    """Make the pointer kernels' helpers (numba's ``carray``, ``torchrc.jit.address_intrinsic``)
+    before their first compile (imports numba)."""
     global _carray, _address
     if _address is None:
         _carray, _address = numba().carray, address_intrinsic()
 
 
 @njit
-def _table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step):
+def pair_at(addr):
+    """The (2, 3) float64 array at the address ``addr`` (C-contiguous memory the caller keeps
+    alive), for pointer kernels elsewhere."""
+    return _carray(_address(addr, np.float64(0.0)), (2, 3))
+
+
+@njit
+def table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step):
     """The tree (``TreeArrays``) and the step parameters (``StepParams``) behind the address
     table ``tab`` (layout ``TABLE``); the scalars as the tasks hold them (λ₀ squared here)."""
     f0, i0 = np.float64(0.0), np.int64(0)
@@ -365,11 +375,11 @@ def _table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_s
 def step_ptr_kernel(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step, B, q, x,
                     d, alpha, limit_speed, q_out, err_out, dq_out):
     """``step_kernel`` with its inputs given by address: the tree and parameters by the table
-    ``tab`` (layout ``TABLE``, the scalars as ``_table_views`` takes them), q (B, n), targets
+    ``tab`` (layout ``TABLE``, the scalars as ``table_views`` takes them), q (B, n), targets
     x and offsets d (B, 2, 3) by the int64 addresses of C-contiguous float64 memory the caller
     keeps alive; the outputs q_out (B, n), err_out (B,), dq_out (B, n) arrays. Returns
     ``step_kernel``'s code."""
-    t, p = _table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step)
+    t, p = table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step)
     n, f0 = tab[18], np.float64(0.0)
     return step_kernel(t, p, _carray(_address(q, f0), (B, n)), _carray(_address(x, f0), (B, 2, 3)),
                        _carray(_address(d, f0), (B, 2, 3)), alpha, limit_speed, q_out, err_out,
@@ -384,10 +394,8 @@ def refine_one_ptr_kernel(tab, damping, error_damping, eps, gain, gaze, gaze_nod
     """``refine_one_kernel`` with the tree and parameters by the table ``tab`` (as
     ``step_ptr_kernel``) and the targets x, offsets d (2, 3) by address (C-contiguous float64
     memory the caller keeps alive); q0, restarts, q_out, info arrays as there."""
-    t, p = _table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step)
-    f0 = np.float64(0.0)
-    return refine_one_kernel(t, p, q0, _carray(_address(x, f0), (2, 3)),
-                             _carray(_address(d, f0), (2, 3)), steps, tol, alpha, limit_speed,
+    t, p = table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step)
+    return refine_one_kernel(t, p, q0, pair_at(x), pair_at(d), steps, tol, alpha, limit_speed,
                              restarts, restart_every, q_out, info)
 
 
@@ -567,7 +575,7 @@ class NativeStep:
         head = self.table()
         fn = self._step_entry
         if fn is None:   # typed once from canonical types (later calls convert the same way)
-            _pointers()
+            ensure_pointers()
             fn = self._step_entry = step_ptr_kernel.entry(
                 head[0], *map(float, head[1:5]), int(head[5]), int(head[6]), float(head[7]),
                 int(B), qp, xp, dp, float(alpha), bool(limit_speed), qn, err, dq)
@@ -687,7 +695,7 @@ class NativeStep:
         head = self.table()
         fn = self._one_ptr_entry
         if fn is None:    # typed once from canonical types (later calls convert the same way)
-            _pointers()
+            ensure_pointers()
             fn = self._one_ptr_entry = refine_one_ptr_kernel.entry(
                 head[0], *map(float, head[1:5]), int(head[5]), int(head[6]), float(head[7]),
                 q0, int(x), int(d), int(steps), float(tol), float(alpha), bool(limit_speed),
