@@ -14,6 +14,18 @@ is split into a training part and held-out chunks by one of two schemes (``Objec
     directions the training tools still span, as the test tools are, not a guess about an input
     that never varied. For the paper's set (default, x-off, y-off, z-off) that is ``default`` alone:
     x-off, y-off and z-off are the only tools that vary x, y and z.
+``extrapolate`` (spatial and tool extrapolation, both inside the training data)
+    one split per outer cap (``caps``, ``cap``) plus the ``offset-out`` folds. A cap split holds
+    out, in every offset's segment, the samples where the right tool tip (the hand the spatial
+    sweep moves) lies beyond ``cap`` x the pattern's radius from its circle's centre along one
+    direction (``up`` +z, ``down`` -z, ``out`` away from the body axis, ``in`` towards it), and
+    trains on the rest, so each held-out chunk lies outside the training part's hull along that
+    direction, as the spatial sweep's larger circles lie outside the training circle. The cap
+    splits share one half of the value and the tool folds the other (``Split.weight``).
+
+Options in YAML: ``objective: {kind: extrapolate, caps: [up, down, out, in], cap: 0.8,
+folds: [default]}`` (every key but ``kind`` optional); on the command line
+``extrapolate[:FOLD,...][;caps=up,out][;cap=0.8]``.
 
 The score of a split is the mean eq. (6) tool-tip error (m) over its held-out chunks, each chunk
 predicted through ``model.predict`` on its own (reset, settle on its first sample, one step per
@@ -23,7 +35,7 @@ its splits (and seeds).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import lightning as L
 import torch
@@ -34,13 +46,18 @@ from torchrc.data.module import SequenceDataset
 from torchrc.errors import SearchSpaceError
 from torchrc.robot.metrics import tool_tip_distances
 
-__all__ = ["HOLD", "OBJECTIVES", "Objective", "Split", "HoldoutData", "extrapolating_folds",
+__all__ = ["CAP", "CAPS", "HOLD", "OBJECTIVES", "cap_mask", "Objective", "Split", "HoldoutData", "extrapolating_folds",
            "holdout_score", "split_score", "train_index"]
 
 #: held-out samples at the end of every offset's segment (12.5 % of 256)
 HOLD = 32
 #: the validation schemes (``Objective`` ``kind``)
-OBJECTIVES = ("holdout", "offset-out")
+OBJECTIVES = ("holdout", "offset-out", "extrapolate")
+#: the directions of the ``extrapolate`` caps, in the right tool tip's circle plane
+CAPS = ("up", "down", "out", "in")
+#: default cap threshold: held out beyond this fraction of the pattern's radius
+CAP = 0.8
+_OPTIONS = {"kind", "folds", "caps", "cap"}
 
 
 def train_index(total: int, n: int) -> torch.Tensor:
@@ -107,26 +124,105 @@ class Split:
         Indices of the training samples, in time order.
     chunks : tuple of (int, int)
         Held-out ``[start, stop)`` ranges, each predicted on its own.
+    weight : float
+        The split's weight in the objective's value (weighted mean over splits).
     """
 
     name: str
     train: torch.Tensor
     chunks: tuple[tuple[int, int], ...]
+    weight: float = 1.0
+
+
+def cap_mask(targets: torch.Tensor, n: int, direction: str, cap: float = CAP) -> torch.Tensor:
+    """The samples whose right tool-tip target lies in one outer cap of its segment's circle.
+
+    Per segment of ``n`` samples: centre ``c`` = the mean right target, radius ``r`` = its largest
+    distance from ``c``; a sample is in the cap when ``(p - c) . e >= cap * r`` for the
+    direction's unit vector ``e`` (``up`` +z, ``down`` -z, ``out`` = sign(c_y) y away from the body
+    axis y = 0, ``in`` the opposite).
+
+    Parameters
+    ----------
+    targets : torch.Tensor, shape (T, 2, 3)
+        The training set's [left, right] targets (m), T a multiple of ``n``.
+    n : int
+        Samples per offset segment.
+    direction : str
+        One of ``CAPS``.
+    cap : float
+        Threshold as a fraction of the radius, in (-1, 1).
+
+    Returns
+    -------
+    torch.Tensor, shape (T,)
+        bool, True in the cap.
+
+    Raises
+    ------
+    SearchSpaceError
+        An unknown direction, a cap outside (-1, 1), or a segment whose right targets do not move.
+    """
+    if direction not in CAPS:
+        raise SearchSpaceError(f"unknown cap direction '{direction}' (known: {list(CAPS)})")
+    if not -1.0 < float(cap) < 1.0:
+        raise SearchSpaceError(f"cap must be a fraction of the radius in (-1, 1), got {cap!r}")
+    p = torch.as_tensor(targets, dtype=torch.float64)[:, 1].reshape(-1, n, 3)
+    c = p.mean(1, keepdim=True)                                       # (K, 1, 3)
+    rel = p - c
+    r = torch.linalg.vector_norm(rel, dim=-1).max(1).values           # (K,)
+    if bool((r <= 1e-9).any()):
+        raise SearchSpaceError("the extrapolate objective needs a moving right target in every "
+                               "training segment")
+    e = torch.zeros(p.shape[0], 3, dtype=torch.float64)
+    axis = {"up": 2, "down": 2, "out": 1, "in": 1}[direction]
+    sign = -1.0 if direction in ("down", "in") else 1.0
+    if axis == 1:
+        sign = sign * torch.where(c[:, 0, 1] < 0, -1.0, 1.0)
+    e[:, axis] = sign
+    comp = (rel * e[:, None]).sum(-1) / r[:, None]                    # (K, n)
+    return (comp >= float(cap)).reshape(-1)
+
+
+def _runs(mask: torch.Tensor, n: int) -> tuple[tuple[int, int], ...]:
+    """Contiguous ``[start, stop)`` runs of True in mask, cut at every segment boundary."""
+    out, start = [], None
+    for i, v in enumerate(mask.tolist() + [False]):
+        if start is not None and (not v or i % n == 0):
+            out.append((start, i))
+            start = None
+        if v and start is None and i < len(mask):
+            start = i
+    return tuple(out)
 
 
 @dataclass(frozen=True)
 class Objective:
     """A validation scheme: ``kind`` in ``OBJECTIVES``; ``folds`` the held-out offsets of
-    ``offset-out`` (empty: ``extrapolating_folds``)."""
+    ``offset-out`` / ``extrapolate`` (empty: ``extrapolating_folds``); ``caps`` and ``cap`` the
+    outer caps of ``extrapolate`` (empty caps: all of ``CAPS``)."""
 
     kind: str = "holdout"
     folds: tuple[str, ...] = ()
+    caps: tuple[str, ...] = ()
+    cap: float = CAP
 
     def __post_init__(self) -> None:
         if self.kind not in OBJECTIVES:
             raise SearchSpaceError(f"unknown objective '{self.kind}' (known: {list(OBJECTIVES)})")
         if self.kind == "holdout" and self.folds:
             raise SearchSpaceError("the holdout objective takes no folds")
+        if self.kind != "extrapolate" and (self.caps or self.cap != CAP):
+            raise SearchSpaceError(f"the {self.kind} objective takes no caps (only extrapolate)")
+        bad = [c for c in self.caps if c not in CAPS]
+        if bad:
+            raise SearchSpaceError(f"unknown cap directions {bad} (known: {list(CAPS)})")
+        if len(set(self.caps)) != len(self.caps):
+            raise SearchSpaceError(f"cap directions repeat: {list(self.caps)}")
+        if isinstance(self.cap, bool) or not isinstance(self.cap, (int, float)) \
+                or not 0.0 < float(self.cap) < 1.0:
+            raise SearchSpaceError(f"cap must be a number in (0, 1) (a fraction of the training "
+                                   f"pattern's radius), got {self.cap!r}")
 
     @classmethod
     def parse(cls, spec: object, where: str = "objective") -> Objective:
@@ -135,8 +231,9 @@ class Objective:
         Parameters
         ----------
         spec : None, str, Objective or dict
-            ``None`` or ``"holdout"``; ``"offset-out"``, ``"offset-out:x-off,z-off"``; or a
-            mapping ``{kind: offset-out, folds: [x-off, z-off]}``.
+            ``None`` or ``"holdout"``; ``"offset-out"``, ``"offset-out:x-off,z-off"``;
+            ``"extrapolate[:FOLD,...][;caps=up,out][;cap=0.8]"``; or a mapping with ``kind`` and
+            optionally ``folds``, ``caps`` (lists of names), ``cap`` (a number).
         where : str
             Named in the error message.
 
@@ -147,37 +244,70 @@ class Objective:
         Raises
         ------
         SearchSpaceError
-            An unknown kind or option, or folds that are not a list of names.
+            An unknown kind or option (named), or option values of the wrong type.
         """
         if spec is None:
             return cls()
         if isinstance(spec, cls):
             return spec
         if isinstance(spec, str):
-            kind, _, folds = spec.partition(":")
+            head, *opts = [part.strip() for part in spec.split(";")]
+            kind, _, folds = head.partition(":")
             spec = {"kind": kind.strip(), "folds": [f.strip() for f in folds.split(",") if f.strip()]}
-        if not isinstance(spec, dict) or set(spec) - {"kind", "folds"} or "kind" not in spec:
-            raise SearchSpaceError(f"{where}: needs 'holdout', 'offset-out[:NAME,...]' or "
-                                   f"{{kind: ..., folds: [...]}}, got {spec!r}")
-        folds = spec.get("folds") or []
-        if not isinstance(folds, list) or not all(isinstance(f, str) and f for f in folds):
-            raise SearchSpaceError(f"{where}: folds must be a list of offset names, got {folds!r}")
+            for opt in opts:
+                key, eq, value = opt.partition("=")
+                key = key.strip()
+                if not eq or key not in ("caps", "cap"):
+                    raise SearchSpaceError(f"{where}: unknown option '{opt}' (options: caps=NAME,..."
+                                           f" and cap=FRACTION)")
+                if key == "caps":
+                    spec["caps"] = [c.strip() for c in value.split(",") if c.strip()]
+                else:
+                    try:
+                        spec["cap"] = float(value)
+                    except ValueError:
+                        raise SearchSpaceError(f"{where}: cap must be a number, got "
+                                               f"{value!r}") from None
+        needs = ("needs 'holdout', 'offset-out[:NAME,...]', 'extrapolate[:NAME,...]' or "
+                 "{kind: ..., folds: [...], caps: [...], cap: ...}")
+        if not isinstance(spec, dict) or "kind" not in spec:
+            raise SearchSpaceError(f"{where}: {needs}, got {spec!r}")
+        unknown = sorted(set(spec) - _OPTIONS)
+        if unknown:
+            raise SearchSpaceError(f"{where}: unknown option(s) {unknown} (options: "
+                                   f"{sorted(_OPTIONS)}); {needs}")
+        lists = {}
+        for key in ("folds", "caps"):
+            items = spec.get(key) or []
+            if not isinstance(items, list) or not all(isinstance(f, str) and f for f in items):
+                raise SearchSpaceError(f"{where}: {key} must be a list of names, got {items!r}")
+            lists[key] = tuple(items)
         try:
-            return cls(str(spec["kind"]), tuple(folds))
+            return cls(str(spec["kind"]), lists["folds"], lists["caps"], spec.get("cap", CAP))
         except SearchSpaceError as exc:
             raise SearchSpaceError(f"{where}: {exc}") from None
 
     def __str__(self) -> str:
-        return self.kind + (":" + ",".join(self.folds) if self.folds else "")
+        text = self.kind + (":" + ",".join(self.folds) if self.folds else "")
+        if self.caps:
+            text += ";caps=" + ",".join(self.caps)
+        if self.cap != CAP:
+            text += f";cap={self.cap:g}"
+        return text
 
     def describe(self) -> str:
         """One line for headers and reports."""
         if self.kind == "holdout":
             return f"hold-out (last {HOLD} samples of each training offset)"
-        return ("leave-one-offset-out (" + (", ".join(self.folds) or "the offsets whose removal "
-                "keeps every direction of variation") + ")")
+        tools = ("leave-one-offset-out (" + (", ".join(self.folds) or "the offsets whose removal "
+                 "keeps every direction of variation") + ")")
+        if self.kind == "offset-out":
+            return tools
+        return (f"extrapolation: the right target's outer caps beyond {self.cap:g} x radius ("
+                + ", ".join(self.caps or CAPS) + ") and " + tools)
 
-    def splits(self, names: list[str], n: int, offsets: torch.Tensor | None = None) -> list[Split]:
+    def splits(self, names: list[str], n: int, offsets: torch.Tensor | None = None,
+               targets: torch.Tensor | None = None) -> list[Split]:
         """The splits of a training set of ``len(names)`` segments of ``n`` samples.
 
         Parameters
@@ -187,25 +317,50 @@ class Objective:
         n : int
             Samples per segment.
         offsets : torch.Tensor, shape (K, 2, 3), optional
-            Each segment's tool offset; needed by ``offset-out`` without explicit folds.
+            Each segment's tool offset; needed by ``offset-out`` / ``extrapolate`` without
+            explicit folds.
+        targets : torch.Tensor, shape (K * n, 2, 3), optional
+            The training set's targets; needed by ``extrapolate``.
 
         Returns
         -------
         list of Split
-            One for ``holdout``; one per fold for ``offset-out``.
+            One for ``holdout``; one per fold for ``offset-out``; one per cap, then one per fold
+            for ``extrapolate``.
 
         Raises
         ------
         SearchSpaceError
-            A fold that is not an offset of the set, fewer than two offsets for ``offset-out``, or
-            no offset that can be left out without losing a direction (name folds then).
+            A fold that is not an offset of the set, fewer than two offsets, no offset that can
+            be left out without losing a direction of variation (name folds then), missing
+            targets, or a cap that holds out nothing or everything.
         """
         total = len(names) * n
         if self.kind == "holdout":
             return [Split("holdout", train_index(total, n),
                           tuple((k + n - HOLD, k + n) for k in range(0, total, n)))]
+        tools = self._tool_splits(names, n, offsets)
+        if self.kind == "offset-out":
+            return tools
+        if targets is None:
+            raise SearchSpaceError("the extrapolate objective needs the training set's targets")
+        caps = []
+        for direction in self.caps or CAPS:
+            held = cap_mask(targets, n, direction, self.cap)
+            if not bool(held.any()) or bool(held.all()):
+                raise SearchSpaceError(f"the {direction} cap beyond {self.cap:g} x radius holds "
+                                       f"out {int(held.sum())} of {total} samples; choose "
+                                       "another cap")
+            caps.append(Split(f"cap-{direction}", torch.nonzero(~held).reshape(-1),
+                              _runs(held, n)))
+        return ([replace(sp, weight=0.5 / len(caps)) for sp in caps]
+                + [replace(sp, weight=0.5 / len(tools)) for sp in tools])
+
+    def _tool_splits(self, names: list[str], n: int, offsets: torch.Tensor | None) -> list[Split]:
+        """The leave-one-offset-out splits (``folds`` or ``extrapolating_folds``)."""
         if len(names) < 2:
-            raise SearchSpaceError("the offset-out objective needs at least two training offsets")
+            raise SearchSpaceError(f"the {self.kind} objective needs at least two training "
+                                   "offsets")
         unknown = [f for f in self.folds if f not in names]
         if unknown:
             raise SearchSpaceError(f"objective folds {unknown} are not training offsets "
@@ -213,12 +368,12 @@ class Objective:
         folds = list(self.folds)
         if not folds:
             if offsets is None:
-                raise SearchSpaceError("offset-out without folds needs the segments' offsets")
+                raise SearchSpaceError(f"{self.kind} without folds needs the segments' offsets")
             folds = extrapolating_folds(list(names), offsets)
             if not folds:
                 raise SearchSpaceError(f"no training offset of {list(names)} can be left out "
                                        "without losing a direction of variation; name the folds "
-                                       "(offset-out:NAME,...)")
+                                       f"({self.kind}:NAME,...)")
         out = []
         for name in folds:
             j = list(names).index(name)

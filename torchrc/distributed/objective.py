@@ -1,7 +1,8 @@
 """One tuning trial, run wherever the executor puts it: for every seed and every split of the
 space's objective (``Objective``), train the trial's config on
 the split's training part and score its held-out chunks; the first (seed, split) reports its score
-every epoch (pruning); the trial's value is the mean over all of them.
+every epoch (pruning); the trial's value is the mean over all of them, weighted by the splits'
+``weight`` (``extrapolate``: the cap splits one half, the tool folds the other).
 
 The trial talks to the study's storage itself (``optuna.trial.Trial(study, trial_id)``): its
 per-epoch reports and the pruning decision go through the shared storage, so a worker on another
@@ -109,7 +110,7 @@ def _splits(space: SearchSpace, values: dict, robot: str) -> list[Split]:
     dm = getattr(importlib.import_module(mod), cls)(**(cfg.get("init_args") or {}))
     dm.setup("fit")
     data, n = dm.data, int(dm.data.segment_length)
-    return space.objective.splits(list(data.names), n, data.offsets[::n])
+    return space.objective.splits(list(data.names), n, data.offsets[::n], data.targets)
 
 
 def evaluate_config(config: str | Path, robot: str, objective: str | Objective | None = None,
@@ -181,8 +182,8 @@ def run_trial(job: TrialJob) -> dict:
     Returns
     -------
     dict
-        ``state`` ("complete" | "pruned" | "fail"), ``value`` (the mean score in m, or the
-        pruned trial's last reported score, or None), ``scores`` (per (seed, split), seeds
+        ``state`` ("complete" | "pruned" | "fail"), ``value`` (the mean score in m, weighted by
+        ``Split.weight``, or the pruned trial's last reported score, or None), ``scores`` (per (seed, split), seeds
         outer), ``splits`` (the split names), ``seconds``, ``message``.
 
     Raises
@@ -243,4 +244,5 @@ def _run_trial(job: TrialJob) -> dict:
             scores.append(data.score(model))
             if not math.isfinite(scores[-1]):
                 return result("fail", None, f"non-finite score on split {split.name}")
-    return result("complete", sum(scores) / len(scores))
+    weights = [sp.weight for _ in job.space.seeds for sp in splits]
+    return result("complete", sum(w * v for w, v in zip(weights, scores)) / sum(weights))

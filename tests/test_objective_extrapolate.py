@@ -1,0 +1,156 @@
+"""The ``extrapolate`` tuning objective: outer caps of the training pattern (spatial) next to the
+leave-one-offset-out fold (tool); inside the training data, never a test sweep."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+import yaml
+
+from torchrc.distributed.holdout import CAPS, Objective, cap_mask
+from torchrc.distributed.space import load_space
+from torchrc.errors import SearchSpaceError
+
+
+@pytest.fixture(scope="module")
+def paper_set():
+    from torchrc.data import training_set
+
+    ts = training_set()
+    return ts, list(ts.names), ts.segment_length
+
+
+def _splits(paper_set, spec):
+    ts, names, n = paper_set
+    return Objective.parse(spec).splits(names, n, ts.offsets[::n], ts.targets)
+
+
+def _rows(targets: torch.Tensor, offsets: torch.Tensor) -> set[tuple[int, ...]]:
+    """Samples as integer nanometres (12 numbers: targets and offsets of both hands)."""
+    x = torch.cat([targets.reshape(-1, 6), offsets.reshape(-1, 6)], dim=1)
+    return {tuple(r) for r in (x * 1e9).round().to(torch.int64).tolist()}
+
+
+def test_caps_hold_out_samples_beyond_the_training_part_along_their_direction(paper_set):
+    ts, names, n = paper_set
+    splits = _splits(paper_set, "extrapolate")
+    assert [s.name for s in splits] == [f"cap-{c}" for c in CAPS] + ["default"]
+    assert sum(s.weight for s in splits) == pytest.approx(1.0)
+    assert sum(s.weight for s in splits if s.name.startswith("cap-")) == pytest.approx(0.5)
+    right = ts.targets[:, 1]
+    for sp, direction in zip(splits, CAPS):
+        held = torch.zeros(len(ts), dtype=torch.bool)
+        for a, b in sp.chunks:
+            assert 0 <= a < b <= len(ts) and a // n == (b - 1) // n   # inside one segment
+            held[a:b] = True
+        assert torch.equal(held, cap_mask(ts.targets, n, direction))
+        assert sorted(sp.train.tolist() + torch.nonzero(held).reshape(-1).tolist()) \
+            == list(range(len(ts)))                                   # a partition
+        axis, sign = {"up": (2, 1), "down": (2, -1), "out": (1, -1), "in": (1, 1)}[direction]
+        for k in range(len(names)):                 # (right centre at y < 0: out is -y)
+            seg = torch.arange(k * n, (k + 1) * n)
+            coord = sign * right[seg, axis]
+            train = coord[~held[seg]]
+            out = coord[held[seg]]
+            # every held-out target lies beyond every training target of its segment
+            assert out.numel() > 0 and float(out.min()) > float(train.max())
+            r = float(torch.linalg.vector_norm(right[seg] - right[seg].mean(0), dim=-1).max())
+            assert float(out.max()) - float(train.max()) > 0.1 * r  # a real step outward
+    # the tool fold is offset-out's
+    [tool] = Objective.parse("offset-out").splits(names, n, ts.offsets[::n])
+    assert splits[-1].train.tolist() == tool.train.tolist() and splits[-1].chunks == tool.chunks
+
+
+def test_no_fold_contains_a_test_sweep_sample(paper_set):
+    from torchrc.data import Placement
+    from torchrc.eval.sweeps import all_cases, heldout_cases, test_cases
+
+    ts, _, _ = paper_set
+    ws = Placement()
+    sweeps = set()
+    for case in all_cases(ws=ws) + heldout_cases(ws=ws) + test_cases(ws=ws):
+        if case.sweep == "train":            # the training pattern itself
+            continue
+        t = case.targets
+        sweeps |= _rows(t, torch.as_tensor(case.offsets, dtype=torch.float64).expand_as(t))
+    training = _rows(ts.targets, ts.offsets)
+    assert len(training) > 0.9 * len(ts)
+    for sp in _splits(paper_set, "extrapolate;cap=0.6"):
+        held = torch.cat([torch.arange(a, b) for a, b in sp.chunks])
+        for idx in (sp.train, held):
+            rows = _rows(ts.targets[idx], ts.offsets[idx])
+            assert rows <= training and not rows & sweeps, sp.name
+
+
+@pytest.mark.parametrize("spec, message", [
+    ({"kind": "extrapolate", "capz": ["up"]}, "unknown option(s) ['capz']"),
+    ({"kind": "extrapolate", "caps": ["upward"]}, "unknown cap directions ['upward']"),
+    ({"kind": "extrapolate", "caps": "up"}, "caps must be a list"),
+    ({"kind": "extrapolate", "caps": ["up", "up"]}, "cap directions repeat"),
+    ({"kind": "extrapolate", "cap": 1.5}, "cap must be a number in (0, 1)"),
+    ({"kind": "extrapolate", "cap": "high"}, "cap must be a number in (0, 1)"),
+    ({"kind": "offset-out", "caps": ["up"]}, "takes no caps"),
+    ("extrapolate;capz=0.5", "unknown option 'capz=0.5'"),
+    ("extrapolate;cap=x", "cap must be a number"),
+])
+def test_a_bad_extrapolate_option_is_one_clear_error(tmp_path, spec, message):
+    space = {"seeds": [0], "objective": spec,
+             "params": {"model.init_args.input_gain": {"type": "float", "low": 0.05, "high": 0.2}}}
+    path = tmp_path / "space.yaml"
+    path.write_text(yaml.safe_dump(space))
+    with pytest.raises(SearchSpaceError) as err:
+        load_space("reservoir", path)
+    assert message in str(err.value), str(err.value)
+    assert "objective" in str(err.value)
+
+
+def test_a_cap_that_holds_out_nothing_is_refused(paper_set):
+    ts, names, n = paper_set
+    # a right target moving along y only: the up cap is empty
+    targets = torch.zeros(2 * 8, 2, 3, dtype=torch.float64)
+    targets[:, 1, 1] = torch.tensor([-0.3, -0.2] * 8)
+    with pytest.raises(SearchSpaceError, match="up cap beyond 0.8 x radius holds out 0 of 16"):
+        Objective.parse("extrapolate:a").splits(["a", "b"], 8, None, targets)
+    with pytest.raises(SearchSpaceError, match="needs the training set's targets"):
+        Objective.parse("extrapolate").splits(names, n, ts.offsets[::n])
+    with pytest.raises(SearchSpaceError, match="moving right target"):
+        Objective.parse("extrapolate:a").splits(["a", "b"], 8, None, torch.zeros(16, 2, 3))
+
+
+@pytest.mark.parametrize("spec", ["extrapolate", "extrapolate:x-off;caps=up,out;cap=0.7",
+                                  "offset-out:default", "holdout"])
+def test_an_objective_survives_its_text_form(spec):
+    obj = Objective.parse(spec)
+    assert str(obj) == spec and Objective.parse(str(obj)) == obj
+    assert Objective.parse({"kind": "extrapolate", "caps": ["up", "out"], "cap": 0.7,
+                            "folds": ["x-off"]}) == Objective.parse(
+        "extrapolate:x-off;caps=up,out;cap=0.7")
+
+
+def test_a_trial_value_weighs_the_caps_and_the_tool_folds_equally(monkeypatch, paper_set):
+    """run_trial's value with a stand-in model whose held-out score is known per split."""
+    from torchrc.distributed import objective
+    from torchrc.distributed.space import SearchSpace
+
+    scores = {"cap-up": 1.0, "cap-out": 3.0, "default": 10.0}
+
+    class Fake:
+        def __init__(self, split):
+            self.split = split
+
+        def score(self, model):
+            return scores[self.split.name]
+
+    class Trainer:
+        callbacks: list = []
+
+        def fit(self, model, datamodule):
+            pass
+
+    monkeypatch.setattr(objective, "build_trial",
+                        lambda space, values, robot, seed, split: (None, Fake(split), Trainer()))
+    space = SearchSpace(config="reservoir", params={}, seeds=(0, 1),
+                        objective=Objective.parse("extrapolate;caps=up,out"))
+    res = objective.run_trial(objective.TrialJob(space, {}, "asimo"))
+    assert res["state"] == "complete" and res["splits"] == ["cap-up", "cap-out", "default"]
+    assert res["value"] == pytest.approx(0.5 * (1.0 + 3.0) / 2 + 0.5 * 10.0)
