@@ -6,6 +6,7 @@ and the tuned config on that robot's test sweeps (which the search never saw).
                                    [--trials reservoir=12 mlp=3] [--seeds 0 1]
                                    [--out runs/presets] [--write] [--compare mlp]
                                    [--trial-seeds reservoir=5] [--no-prune]
+                                   [--objective 'extrapolate;caps=up,out']
 
 For each robot and config: study ``preset-CONFIG-ROBOT`` in ``<out>/optuna.db`` over
 ``torchrc/configs/search/presets/CONFIG.yaml`` (a narrow space around the ASIMO defaults), trials
@@ -90,18 +91,25 @@ def _cached_holdout(path: Path, config: str, robot: str) -> float:
     return res["value"]
 
 
-def space_file(config: str, n_seeds: int | None, out: Path, prune: bool = True) -> Path:
-    """The preset search space of ``config``; with ``n_seeds`` or ``prune=False`` a copy in
-    ``<out>/spaces/`` whose trials are scored with seeds 0..n_seeds-1 and/or never pruned (the
-    median pruner's warm-up beyond any epoch count); same ranges and sampler. Neither the pruner
-    nor the copy's place is part of the study's digest, so a study can continue unpruned."""
+def space_file(config: str, n_seeds: int | None, out: Path, prune: bool = True,
+               objective: str | None = None) -> Path:
+    """The preset search space of ``config``; with ``n_seeds``, ``prune=False`` or ``objective``
+    a copy in ``<out>/spaces/`` whose trials are scored with seeds 0..n_seeds-1, never pruned (the
+    median pruner's warm-up beyond any epoch count) and/or by another objective (an
+    ``Objective.parse`` spec, checked here); same ranges and sampler. Neither the pruner nor the
+    copy's place is part of the study's digest, so a study can continue unpruned."""
     import yaml
 
+    from torchrc.distributed.holdout import Objective
+
     path = PRESET_SPACES / f"{config}.yaml"
-    if n_seeds is None and prune:
+    if n_seeds is None and prune and objective is None:
         return path
     space = yaml.safe_load(path.read_text())
     changes = []
+    if objective is not None:
+        space["objective"] = str(Objective.parse(objective, "--objective"))
+        changes.append(f"objective {space['objective']}")
     if n_seeds is not None:
         if n_seeds < 1:
             raise SystemExit(f"--trial-seeds {config}={n_seeds}: need at least one seed")
@@ -145,6 +153,9 @@ def main(argv=None) -> None:
     ap.add_argument("--no-prune", action="store_true",
                     help="never prune a trial (the space copied to <out>/spaces/; a study "
                          "pruned before can continue unpruned)")
+    ap.add_argument("--objective", default=None, metavar="SPEC",
+                    help="score trials by this objective instead of the space's (e.g. "
+                         "'extrapolate;caps=up,out'; the space is copied to <out>/spaces/)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--out", default="runs/presets")
     ap.add_argument("--write", action="store_true", help="ship the best configs as presets")
@@ -175,7 +186,8 @@ def main(argv=None) -> None:
         stats: dict[str, list[float]] = {}
         for config in args.configs:
             study = f"preset-{config}-{robot}"
-            space = space_file(config, trial_seeds.get(config), out, prune=not args.no_prune)
+            space = space_file(config, trial_seeds.get(config), out, prune=not args.no_prune,
+                               objective=args.objective)
             res = tune(config, robot=robot, trials=trials[config], study=study,
                        space=space, out=out, progress=False,
                        executor=SerialExecutor(), enqueue_default=True, threads=1, preset=False)
@@ -192,7 +204,8 @@ def main(argv=None) -> None:
                        f"--trials {config}={trials[config]} --out {args.out}"
                        + (f" --trial-seeds {config}={trial_seeds[config]}"
                           if config in trial_seeds else "")
-                       + (" --no-prune" if args.no_prune else ""))
+                       + (" --no-prune" if args.no_prune else "")
+                       + (f" --objective '{args.objective}'" if args.objective else ""))
                 print(f"  shipped {ship(res.best_config, robot, config, cmd)}", flush=True)
             variants = [("default", config, default.value)]
             if not best_is_default:

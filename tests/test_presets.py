@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from torchrc.configs.presets import PRESET_DIR, preset_path, resolve
+from torchrc.errors import SearchSpaceError
 from torchrc.paper.reproduce import MODELS, _config_for
 from torchrc.robot.description import shipped_robots
 from torchrc.training import CONFIG_DIR, known_configs
@@ -167,3 +168,10 @@ def test_tune_presets_copies_the_space_with_only_its_seeds_or_pruner_changed(tmp
     assert new == {k: v for k, v in old.items() if k != "pruner"}
     assert (load_space("reservoir", path).digest()
             == load_space("reservoir", SPACES / "reservoir.yaml").digest())
+    path = mod.space_file("reservoir", None, tmp_path, objective="extrapolate;caps=up,out")
+    new = yaml.safe_load(path.read_text())
+    assert new.pop("objective") == "extrapolate;caps=up,out"
+    assert new == {k: v for k, v in old.items() if k != "objective"}
+    assert str(load_space("reservoir", path).objective) == "extrapolate;caps=up,out"
+    with pytest.raises(SearchSpaceError, match="--objective: unknown option 'capz=1'"):
+        mod.space_file("reservoir", None, tmp_path, objective="extrapolate;capz=1")

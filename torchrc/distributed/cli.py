@@ -52,7 +52,8 @@ def tune_main(argv: list[str], description: str, add_scale_out_args: Callable) -
     ap.add_argument("--objective", default=None, metavar="KIND", help="validation scheme: "
                     "holdout (the last 12.5 %% of each training offset) or offset-out[:NAME,...] "
                     "(leave a training tool out and predict it; without names the tools whose "
-                    "removal keeps every direction of variation); default: the search space's "
+                    "removal keeps every direction of variation) or extrapolate[:NAME,...][;caps=up,out]"
+                    "[;cap=0.8] (also hold out the right target's outer caps); default: the search space's "
                     "objective, else holdout")
     ap.add_argument("--no-preset", action="store_true", help="start from the packaged config "
                     "even where the robot has a preset (torchrc/configs/presets/ROBOT/)")

@@ -10,7 +10,7 @@
       model.init_args.bpdc_lr.1:  {type: float, low: 0.003, high: 0.1, log: true}   # list item 1
       model.init_args.n_reservoir: {type: int, low: 200, high: 800, step: 100}
       model.init_args.activation: {type: categorical, choices: [tanh, silu]}
-    objective: holdout              # or offset-out / {kind: offset-out, folds: [x-off]} (optional)
+    objective: holdout              # or offset-out / extrapolate / {kind: offset-out, folds: [x-off]}
     sampler: {n_startup_trials: 8}  # Optuna TPE options (optional)
     pruner: {n_startup_trials: 4, n_warmup_steps: 3}   # Optuna median pruner (optional)
 
@@ -20,7 +20,7 @@ key that is not in the config must be a parameter of the configured class (or of
 ``lightning.Trainer``): anything else is a ``SearchSpaceError`` naming it.
 ``objective`` is the validation scheme (``Objective``: the
 default ``holdout`` interpolates inside the training pattern, ``offset-out`` leaves each training
-tool out in turn and predicts it).
+tool out in turn and predicts it, ``extrapolate`` also holds out the training pattern's outer caps).
 """
 
 from __future__ import annotations
