@@ -92,6 +92,8 @@ def test_no_fold_contains_a_test_sweep_sample(paper_set):
     ({"kind": "offset-out", "caps": ["up"]}, "takes no caps"),
     ("extrapolate;capz=0.5", "unknown option 'capz=0.5'"),
     ("extrapolate;cap=x", "cap must be a number"),
+    ("extrapolate;tool_weight=1", "tool_weight must be a number in [0, 1)"),
+    ("extrapolate:default;tool_weight=0", "name no folds"),
 ])
 def test_a_bad_extrapolate_option_is_one_clear_error(tmp_path, spec, message):
     space = {"seeds": [0], "objective": spec,
@@ -118,6 +120,7 @@ def test_a_cap_that_holds_out_nothing_is_refused(paper_set):
 
 
 @pytest.mark.parametrize("spec", ["extrapolate", "extrapolate:x-off;caps=up,out;cap=0.7",
+                                  "extrapolate;caps=in;tool_weight=0.25",
                                   "offset-out:default", "holdout"])
 def test_an_objective_survives_its_text_form(spec):
     obj = Objective.parse(spec)
@@ -154,3 +157,9 @@ def test_a_trial_value_weighs_the_caps_and_the_tool_folds_equally(monkeypatch, p
     res = objective.run_trial(objective.TrialJob(space, {}, "asimo"))
     assert res["state"] == "complete" and res["splits"] == ["cap-up", "cap-out", "default"]
     assert res["value"] == pytest.approx(0.5 * (1.0 + 3.0) / 2 + 0.5 * 10.0)
+    space.objective = Objective.parse("extrapolate;caps=up,out;tool_weight=0.25")
+    res = objective.run_trial(objective.TrialJob(space, {}, "asimo"))
+    assert res["value"] == pytest.approx(0.75 * (1.0 + 3.0) / 2 + 0.25 * 10.0)
+    space.objective = Objective.parse("extrapolate;caps=up,out;tool_weight=0")
+    res = objective.run_trial(objective.TrialJob(space, {}, "asimo"))
+    assert res["splits"] == ["cap-up", "cap-out"] and res["value"] == pytest.approx(2.0)

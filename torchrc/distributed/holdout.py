@@ -15,17 +15,19 @@ is split into a training part and held-out chunks by one of two schemes (``Objec
     that never varied. For the paper's set (default, x-off, y-off, z-off) that is ``default`` alone:
     x-off, y-off and z-off are the only tools that vary x, y and z.
 ``extrapolate`` (spatial and tool extrapolation, both inside the training data)
-    one split per outer cap (``caps``, ``cap``) plus the ``offset-out`` folds. A cap split holds
+    one split per outer cap (``caps``, ``cap``) plus the ``offset-out`` folds (unless
+    ``tool_weight`` is 0). A cap split holds
     out, in every offset's segment, the samples where the right tool tip (the hand the spatial
     sweep moves) lies beyond ``cap`` x the pattern's radius from its circle's centre along one
     direction (``up`` +z, ``down`` -z, ``out`` away from the body axis, ``in`` towards it), and
     trains on the rest, so each held-out chunk lies outside the training part's hull along that
     direction, as the spatial sweep's larger circles lie outside the training circle. The cap
-    splits share one half of the value and the tool folds the other (``Split.weight``).
+    splits share ``1 - tool_weight`` of the value, the tool folds ``tool_weight`` (``Split.weight``).
 
 Options in YAML: ``objective: {kind: extrapolate, caps: [up, down, out, in], cap: 0.8,
 folds: [default]}`` (every key but ``kind`` optional); on the command line
-``extrapolate[:FOLD,...][;caps=up,out][;cap=0.8]``.
+``extrapolate[:FOLD,...][;caps=up,out][;cap=0.8][;tool_weight=0.5]``. ``tool_weight`` is the tool
+folds' share of the value (default one half; 0: caps only, the folds not even trained).
 
 The score of a split is the mean eq. (6) tool-tip error (m) over its held-out chunks, each chunk
 predicted through ``model.predict`` on its own (reset, settle on its first sample, one step per
@@ -46,7 +48,7 @@ from torchrc.data.module import SequenceDataset
 from torchrc.errors import SearchSpaceError
 from torchrc.robot.metrics import tool_tip_distances
 
-__all__ = ["CAP", "CAPS", "HOLD", "OBJECTIVES", "cap_mask", "Objective", "Split", "HoldoutData", "extrapolating_folds",
+__all__ = ["CAP", "CAPS", "HOLD", "TOOL_WEIGHT", "OBJECTIVES", "cap_mask", "Objective", "Split", "HoldoutData", "extrapolating_folds",
            "holdout_score", "split_score", "train_index"]
 
 #: held-out samples at the end of every offset's segment (12.5 % of 256)
@@ -57,7 +59,9 @@ OBJECTIVES = ("holdout", "offset-out", "extrapolate")
 CAPS = ("up", "down", "out", "in")
 #: default cap threshold: held out beyond this fraction of the pattern's radius
 CAP = 0.8
-_OPTIONS = {"kind", "folds", "caps", "cap"}
+#: default share of the tool folds in the ``extrapolate`` value
+TOOL_WEIGHT = 0.5
+_OPTIONS = {"kind", "folds", "caps", "cap", "tool_weight"}
 
 
 def train_index(total: int, n: int) -> torch.Tensor:
@@ -206,13 +210,15 @@ class Objective:
     folds: tuple[str, ...] = ()
     caps: tuple[str, ...] = ()
     cap: float = CAP
+    tool_weight: float = TOOL_WEIGHT
 
     def __post_init__(self) -> None:
         if self.kind not in OBJECTIVES:
             raise SearchSpaceError(f"unknown objective '{self.kind}' (known: {list(OBJECTIVES)})")
         if self.kind == "holdout" and self.folds:
             raise SearchSpaceError("the holdout objective takes no folds")
-        if self.kind != "extrapolate" and (self.caps or self.cap != CAP):
+        if self.kind != "extrapolate" and (self.caps or self.cap != CAP
+                                           or self.tool_weight != TOOL_WEIGHT):
             raise SearchSpaceError(f"the {self.kind} objective takes no caps (only extrapolate)")
         bad = [c for c in self.caps if c not in CAPS]
         if bad:
@@ -223,6 +229,12 @@ class Objective:
                 or not 0.0 < float(self.cap) < 1.0:
             raise SearchSpaceError(f"cap must be a number in (0, 1) (a fraction of the training "
                                    f"pattern's radius), got {self.cap!r}")
+        if isinstance(self.tool_weight, bool) or not isinstance(self.tool_weight, (int, float)) \
+                or not 0.0 <= float(self.tool_weight) < 1.0:
+            raise SearchSpaceError(f"tool_weight must be a number in [0, 1) (the tool folds' "
+                                   f"share of the value), got {self.tool_weight!r}")
+        if self.tool_weight == 0 and self.folds:
+            raise SearchSpaceError("tool_weight 0 drops the tool folds; name no folds")
 
     @classmethod
     def parse(cls, spec: object, where: str = "objective") -> Objective:
@@ -257,16 +269,16 @@ class Objective:
             for opt in opts:
                 key, eq, value = opt.partition("=")
                 key = key.strip()
-                if not eq or key not in ("caps", "cap"):
+                if not eq or key not in ("caps", "cap", "tool_weight"):
                     raise SearchSpaceError(f"{where}: unknown option '{opt}' (options: caps=NAME,..."
-                                           f" and cap=FRACTION)")
+                                           f", cap=FRACTION and tool_weight=SHARE)")
                 if key == "caps":
                     spec["caps"] = [c.strip() for c in value.split(",") if c.strip()]
                 else:
                     try:
-                        spec["cap"] = float(value)
+                        spec[key] = float(value)
                     except ValueError:
-                        raise SearchSpaceError(f"{where}: cap must be a number, got "
+                        raise SearchSpaceError(f"{where}: {key} must be a number, got "
                                                f"{value!r}") from None
         needs = ("needs 'holdout', 'offset-out[:NAME,...]', 'extrapolate[:NAME,...]' or "
                  "{kind: ..., folds: [...], caps: [...], cap: ...}")
@@ -283,7 +295,8 @@ class Objective:
                 raise SearchSpaceError(f"{where}: {key} must be a list of names, got {items!r}")
             lists[key] = tuple(items)
         try:
-            return cls(str(spec["kind"]), lists["folds"], lists["caps"], spec.get("cap", CAP))
+            return cls(str(spec["kind"]), lists["folds"], lists["caps"], spec.get("cap", CAP),
+                       spec.get("tool_weight", TOOL_WEIGHT))
         except SearchSpaceError as exc:
             raise SearchSpaceError(f"{where}: {exc}") from None
 
@@ -293,6 +306,8 @@ class Objective:
             text += ";caps=" + ",".join(self.caps)
         if self.cap != CAP:
             text += f";cap={self.cap:g}"
+        if self.tool_weight != TOOL_WEIGHT:
+            text += f";tool_weight={self.tool_weight:g}"
         return text
 
     def describe(self) -> str:
@@ -303,8 +318,11 @@ class Objective:
                  "keeps every direction of variation") + ")")
         if self.kind == "offset-out":
             return tools
-        return (f"extrapolation: the right target's outer caps beyond {self.cap:g} x radius ("
-                + ", ".join(self.caps or CAPS) + ") and " + tools)
+        caps = (f"extrapolation: the right target's outer caps beyond {self.cap:g} x radius ("
+                + ", ".join(self.caps or CAPS) + ")")
+        if self.tool_weight == 0:
+            return caps
+        return caps + f" and {tools}, weight {self.tool_weight:g}"
 
     def splits(self, names: list[str], n: int, offsets: torch.Tensor | None = None,
                targets: torch.Tensor | None = None) -> list[Split]:
@@ -339,7 +357,7 @@ class Objective:
         if self.kind == "holdout":
             return [Split("holdout", train_index(total, n),
                           tuple((k + n - HOLD, k + n) for k in range(0, total, n)))]
-        tools = self._tool_splits(names, n, offsets)
+        tools = [] if self.tool_weight == 0 else self._tool_splits(names, n, offsets)
         if self.kind == "offset-out":
             return tools
         if targets is None:
@@ -353,8 +371,9 @@ class Objective:
                                        "another cap")
             caps.append(Split(f"cap-{direction}", torch.nonzero(~held).reshape(-1),
                               _runs(held, n)))
-        return ([replace(sp, weight=0.5 / len(caps)) for sp in caps]
-                + [replace(sp, weight=0.5 / len(tools)) for sp in tools])
+        w = float(self.tool_weight)
+        return ([replace(sp, weight=(1 - w) / len(caps)) for sp in caps]
+                + [replace(sp, weight=w / len(tools)) for sp in tools])
 
     def _tool_splits(self, names: list[str], n: int, offsets: torch.Tensor | None) -> list[Split]:
         """The leave-one-offset-out splits (``folds`` or ``extrapolating_folds``)."""
