@@ -92,17 +92,18 @@ def _cached_holdout(path: Path, config: str, robot: str) -> float:
 
 
 def space_file(config: str, n_seeds: int | None, out: Path, prune: bool = True,
-               objective: str | None = None) -> Path:
+               objective: str | None = None, base: Path | None = None) -> Path:
     """The preset search space of ``config``; with ``n_seeds``, ``prune=False`` or ``objective``
     a copy in ``<out>/spaces/`` whose trials are scored with seeds 0..n_seeds-1, never pruned (the
     median pruner's warm-up beyond any epoch count) and/or by another objective (an
     ``Objective.parse`` spec, checked here); same ranges and sampler. Neither the pruner nor the
-    copy's place is part of the study's digest, so a study can continue unpruned."""
+    copy's place is part of the study's digest, so a study can continue unpruned. ``base``
+    replaces the packaged preset space (``--space``)."""
     import yaml
 
     from torchrc.distributed.holdout import Objective
 
-    path = PRESET_SPACES / f"{config}.yaml"
+    path = Path(base) if base is not None else PRESET_SPACES / f"{config}.yaml"
     if n_seeds is None and prune and objective is None:
         return path
     space = yaml.safe_load(path.read_text())
@@ -156,6 +157,8 @@ def main(argv=None) -> None:
     ap.add_argument("--objective", default=None, metavar="SPEC",
                     help="score trials by this objective instead of the space's (e.g. "
                          "'extrapolate;caps=up,out'; the space is copied to <out>/spaces/)")
+    ap.add_argument("--space", default=None, metavar="FILE",
+                    help="search space instead of the packaged preset space (one config)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--out", default="runs/presets")
     ap.add_argument("--write", action="store_true", help="ship the best configs as presets")
@@ -187,7 +190,7 @@ def main(argv=None) -> None:
         for config in args.configs:
             study = f"preset-{config}-{robot}"
             space = space_file(config, trial_seeds.get(config), out, prune=not args.no_prune,
-                               objective=args.objective)
+                               objective=args.objective, base=args.space)
             res = tune(config, robot=robot, trials=trials[config], study=study,
                        space=space, out=out, progress=False,
                        executor=SerialExecutor(), enqueue_default=True, threads=1, preset=False)
@@ -205,7 +208,8 @@ def main(argv=None) -> None:
                        + (f" --trial-seeds {config}={trial_seeds[config]}"
                           if config in trial_seeds else "")
                        + (" --no-prune" if args.no_prune else "")
-                       + (f" --objective '{args.objective}'" if args.objective else ""))
+                       + (f" --objective '{args.objective}'" if args.objective else "")
+                       + (f" --space {args.space}" if args.space else ""))
                 print(f"  shipped {ship(res.best_config, robot, config, cmd)}", flush=True)
             variants = [("default", config, default.value)]
             if not best_is_default:
