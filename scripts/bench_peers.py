@@ -378,6 +378,21 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
     return _rounds(fns, run, max(rounds, 7))
 
 
+def _timed_solves(hy, Xl: list, dt, tol: float) -> tuple:
+    """``hy.solve`` on every query, timed (no ``last_*`` read), then again untimed for the
+    statistics; -> (s per query, mean refinement steps, success rate at ``tol``)."""
+    t0 = time.perf_counter()
+    for x in Xl:
+        hy.solve(x, dt, steps=MAX_ITER)
+    t = (time.perf_counter() - t0) / len(Xl)
+    steps, ok = [], []
+    for x in Xl:
+        hy.solve(x, dt, steps=MAX_ITER)
+        steps.append(int(hy.last_steps))
+        ok.append(float(hy.last_residual.max()) <= tol)
+    return t, float(np.mean(steps)), float(np.mean(ok))
+
+
 def guess_rounds(hybrids: dict, X, d, tol: float, rounds: int) -> dict:
     """(e): does a learned guess pay? ``HybridIK(None).solve`` against ``HybridIK(model).solve``
     alone (no peers in between), on the cold in-workspace queries, in many interleaved rounds
@@ -388,15 +403,8 @@ def guess_rounds(hybrids: dict, X, d, tol: float, rounds: int) -> dict:
 
     def ours(hy):
         def run():
-            t0 = time.perf_counter()
-            for x in Xl:
-                hy.solve(x, dt, steps=MAX_ITER)
-            t = (time.perf_counter() - t0) / len(Xl)
-            steps = []
-            for x in Xl:
-                hy.solve(x, dt, steps=MAX_ITER)
-                steps.append(int(hy.last_steps))
-            return t, float(np.mean(steps))
+            t, steps, _ = _timed_solves(hy, Xl, dt, tol)
+            return t, steps
         return run
 
     for hy in hybrids.values():
@@ -420,16 +428,8 @@ def settle_rounds(rb, model, sets: dict, d, tol: float, settles: list, rounds: i
 
         def ours(hy):
             def run():
-                t0 = time.perf_counter()
-                for x in Xl:
-                    hy.solve(x, dt, steps=MAX_ITER)
-                t = (time.perf_counter() - t0) / len(Xl)
-                steps, ok = [], []
-                for x in Xl:              # untimed: the same queries, their statistics
-                    hy.solve(x, dt, steps=MAX_ITER)
-                    steps.append(int(hy.last_steps))
-                    ok.append(float(hy.last_residual.max()) <= tol)
-                return t, (float(np.mean(ok)), float(np.mean(steps)))
+                t, steps, ok = _timed_solves(hy, Xl, dt, tol)
+                return t, (ok, steps)
             return run
 
         def guess(g):
