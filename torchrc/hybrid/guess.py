@@ -244,10 +244,8 @@ class MLPGuess:
                 *args[:12], int(steps), float(tol), float(alpha), bool(limit_speed), restarts,
                 int(restart_every), q, info)
         rc = fn(*args)
-        if rc == 13:
-            raise FloatingPointError("the model's answer is not finite")
         if rc:
-            raise ValueError(f"{_FUSED_CODES[rc]} contains NaN or inf")
+            _raise_fused(rc)
 
 
     def refine_one_ptr(self, native: NativeStep, prev: np.ndarray, x: int, d: int, steps: int,
@@ -286,15 +284,20 @@ class MLPGuess:
                 info)
         rc = fn(Ws, bs, act, x, d, um, us, qm, qs, prev, *head, steps, tol, alpha, limit_speed,
                 restarts, restart_every, q, info)
-        if rc == 13:
-            raise FloatingPointError("the model's answer is not finite")
         if rc:
-            raise ValueError(f"{_FUSED_CODES[rc]} contains NaN or inf")
+            _raise_fused(rc)
 
 
 _DATA_PTR = torch.Tensor.data_ptr
 #: ``guess_refine_kernel``'s return codes -> the input with NaN or inf
 _FUSED_CODES = {1: "q", 2: "targets", 3: "offsets", 11: "targets", 12: "offsets"}
+
+
+def _raise_fused(rc: int) -> None:
+    """The error of a non-zero ``guess_refine_kernel`` / ``guess_refine_ptr_kernel`` code."""
+    if rc == 13:
+        raise FloatingPointError("the model's answer is not finite")
+    raise ValueError(f"{_FUSED_CODES[rc]} contains NaN or inf")
 
 
 def native_guess(model: object, settle_steps: int | None = None) -> MLPGuess | ReservoirGuess | None:
