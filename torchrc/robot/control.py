@@ -44,7 +44,7 @@ from torchrc.robot.inputs import per_joint, prepare_sequence, robot_tensor
 from torchrc.robot.kinematics import FAST_BATCH, ToolKinematics
 from torchrc.robot.native_step import NativeStep
 from torchrc.robot.settings import DEFAULT_POSTURE, DEFAULT_WEIGHTS, ControllerSettings
-from torchrc.robot.tasks import GazeTask, JointLimits, PostureTask, ToolTipTask, VelocityLimit
+from torchrc.robot.tasks import GazeTask, JointLimits, PostureTask, Task, ToolTipTask, VelocityLimit
 from torchrc.types import TensorLike
 
 __all__ = [
@@ -190,6 +190,20 @@ class WholeBodyController:
         self._alpha: tuple = (None, 0.0)
         self.last_residual: torch.Tensor | None = None
 
+    def __setattr__(self, name: str, value: Any) -> None:
+        """Assign, and count the assignment in ``Task.edits`` (the native route's cached
+        parameters, read from this controller and its tasks, are re-read after one).
+
+        Parameters
+        ----------
+        name : str
+            The attribute.
+        value : Any
+            Its new value.
+        """
+        object.__setattr__(self, name, value)
+        Task.edits += 1
+
     # -------------------------------------------------------------------- helpers
     @property
     def urdf_bytes(self) -> bytes:
@@ -257,7 +271,8 @@ class WholeBodyController:
 
     # -------------------------------------------------------------------- one step
     def step(self, q: torch.Tensor, targets: torch.Tensor, offsets: torch.Tensor,
-             alpha: float | None = None, *, limit_speed: bool = True) -> Step:
+             alpha: float | None = None, *, limit_speed: bool = True,
+             out: Step | Sequence[torch.Tensor] | None = None) -> Step:
         """One damped least-squares step of both tool tips (module docstring).
 
         With the null-space posture, joint-limit avoidance, position and velocity limits and the
@@ -280,30 +295,46 @@ class WholeBodyController:
             The null-space step (default ``nullspace_step``; ``solve`` uses 1/(1+κ)).
         limit_speed : bool, default True
             False skips the velocity limit (the position limits always hold).
+        out : Step or sequence of three torch.Tensor, optional
+            Tensors to write the result into, as torch's ``out=``: ``q`` (B, n), ``error``
+            (B,), ``dq`` (B, n), each of the result's dtype and device and exactly its shape;
+            not overlapping each other. ``out.q`` may be ``q`` itself: the step in place
+            (``ctrl.step(q, x, d, out=s)`` with ``q = s.q``, a control loop that allocates
+            nothing).
 
         Returns
         -------
         Step
-            ``q`` (B, n) after the step, ``error`` (B,) ``|x_d − x|`` before it, ``dq`` (B, n).
+            ``q`` (B, n) after the step, ``error`` (B,) ``|x_d − x|`` before it, ``dq`` (B, n);
+            with ``out``, those tensors (``out`` itself when it is a ``Step``).
 
         Raises
         ------
         ValueError
-            Wrong shapes; on the native route also NaN/inf in q, targets or offsets.
+            Wrong shapes; on the native route also NaN/inf in q, targets or offsets; ``out``
+            tensors of another shape, dtype or device, or overlapping each other.
+        TypeError
+            ``out`` not three tensors.
 
         Notes
         -----
         Float64 CPU tensors (C-contiguous, no gradient) of a float64 robot with a native route
         take a fast lane: their memory goes straight into the compiled step (no copies, no
-        torch operations), the three outputs are allocated once in their final shape.
+        torch operations), the three outputs are allocated once in their final shape, or, with
+        ``out`` (float64 CPU C-contiguous tensors as well), written in place.
         """
         if alpha is None:
             alpha = self._alpha[1] if self._alpha[0] is self.settings else self.nullspace_step
         if self._lane:    # float64 CPU tensors: straight into the kernel (checks NaN/inf)
-            out = self.native.step_tensors(q, targets, offsets, alpha, limit_speed,
-                                           self._lane_batch)
-            if out is not None:
-                return Step(*out)
+            r = self.native.step_tensors(q, targets, offsets, alpha, limit_speed,
+                                         self._lane_batch, out)
+            if r is not None:
+                return _STEP(Step, r) if out is None or type(out) is not Step else out
+        s = self._step(q, targets, offsets, alpha, limit_speed)
+        return s if out is None else _into(out, s)
+
+    def _step(self, q, targets, offsets, alpha, limit_speed) -> Step:
+        """``step`` off the fast lane: the general native route or the torch route."""
         n = self.robot.dof
         if q.ndim != 2 or q.shape[1] != n or targets.shape != (q.shape[0], 2, 3) \
                 or offsets.shape != targets.shape:
@@ -562,3 +593,25 @@ class WholeBodyController:
         if full:
             return SolveResult(q_out, res, converged.reshape(batch), iters)
         return (q_out, res) if return_residual else q_out
+
+
+_STEP = tuple.__new__       # Step from a tuple of three without NamedTuple's Python __new__
+
+
+def _into(out: Step | Sequence[torch.Tensor], s: Step) -> Step:
+    """Copy the step ``s`` into the tensors ``out`` (``step``'s ``out=``), checked first."""
+    try:
+        qo, eo, do = out
+    except (TypeError, ValueError):
+        raise TypeError(f"out must be a Step or three tensors (q, error, dq), got "
+                        f"{type(out).__name__}") from None
+    for name, o, v in zip(Step._fields, (qo, eo, do), s):
+        if not isinstance(o, torch.Tensor):
+            raise TypeError(f"out.{name} must be a tensor, got {type(o).__name__}")
+        if o.shape != v.shape or o.dtype != v.dtype or o.device != v.device:
+            raise ValueError(f"out.{name} must be a {v.dtype} tensor of shape "
+                             f"{tuple(v.shape)} on {v.device}, got {o.dtype} "
+                             f"{tuple(o.shape)} on {o.device}")
+    for o, v in zip((qo, eo, do), s):
+        o.copy_(v)
+    return out if type(out) is Step else Step(qo, eo, do)

@@ -40,13 +40,14 @@ import torch
 
 from torchrc.jit import address_intrinsic, njit, numba
 from torchrc.robot.native import NativeTree, TreeArrays, fk, jacobian, tips
+from torchrc.robot.tasks.base import Task
 
 if TYPE_CHECKING:
     from torchrc.robot.control import WholeBodyController
 
 __all__ = ["NativeStep", "StepParams", "TABLE", "addresses", "ensure_pointers", "pair_at",
            "refine_kernel", "refine_one_kernel", "refine_one_ptr_kernel", "step_kernel",
-           "step_ptr_kernel", "table_views"]
+           "step_out_kernel", "step_ptr_kernel", "table_views"]
 
 
 class StepParams(NamedTuple):
@@ -386,6 +387,32 @@ def step_ptr_kernel(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaz
                        dq_out)
 
 
+@njit
+def step_out_kernel(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step, B, q, x,
+                    d, alpha, limit_speed, q_out, err_out, dq_out):
+    """``step_ptr_kernel`` with the outputs by address too (the caller's tensors ``out``):
+    q_out (B, n), err_out (B,), dq_out (B, n) C-contiguous float64 memory. The inputs are
+    copied first, so an output may be an input (``q_out = q``: the step in place). Returns
+    ``step_kernel``'s code, or 4 when the outputs overlap each other (nothing written)."""
+    n, f0 = tab[18], np.float64(0.0)
+    size = 8 * B * n
+    if _overlap(q_out, size, err_out, 8 * B) or _overlap(q_out, size, dq_out, size) \
+            or _overlap(err_out, 8 * B, dq_out, size):
+        return 4
+    t, p = table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step)
+    return step_kernel(t, p, _carray(_address(q, f0), (B, n)).copy(),
+                       _carray(_address(x, f0), (B, 2, 3)).copy(),
+                       _carray(_address(d, f0), (B, 2, 3)).copy(), alpha, limit_speed,
+                       _carray(_address(q_out, f0), (B, n)), _carray(_address(err_out, f0), (B,)),
+                       _carray(_address(dq_out, f0), (B, n)))
+
+
+@njit
+def _overlap(a, na, b, nb):
+    """Whether the byte ranges [a, a + na) and [b, b + nb) overlap."""
+    return a < b + nb and b < a + na
+
+
 
 @njit
 def refine_one_ptr_kernel(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step,
@@ -418,12 +445,19 @@ def addresses(*ts: torch.Tensor) -> tuple | None:
     """
     try:
         for t in ts:
-            if not (t.dtype is _T64 and t.is_cpu and not (t.requires_grad or t.is_neg())
-                    and t.is_contiguous()):
+            if not _plain(t):
                 return None
         return tuple(map(_DATA_PTR, ts))
     except (AttributeError, TypeError, RuntimeError):  # not a plain strided tensor
         return None
+
+
+def _plain(t: torch.Tensor) -> bool:
+    """Whether the pointer kernels may use the tensor's memory: float64, CPU, no gradient, no
+    negative bit, C-contiguous (attributes only; AttributeError for a non-tensor)."""
+    return t.dtype is _T64 and t.is_cpu and not (t.requires_grad or t.is_neg()) \
+        and t.is_contiguous()
+
 
 class NativeStep:
     """The native route of a controller's step (and refinement loop).
@@ -432,22 +466,32 @@ class NativeStep:
     ----------
     ctrl : WholeBodyController
         Its tasks (``tool_tips``, ``posture``, ``limits``, ``velocity``, ``gaze_task``),
-        ``task_mask``, ``inverse_weights`` and ``settings.nullspace_eps`` are read at every call.
+        ``task_mask``, ``inverse_weights`` and ``settings.nullspace_eps`` are read at every call
+        (the pointer lanes: again after any attribute assignment on the controller or a task,
+        ``Task.edits``; the tensors' memory is read live).
     """
 
     def __init__(self, ctrl: WholeBodyController) -> None:
         self.ctrl = ctrl
         g = ctrl.gaze_task
         self.tree = NativeTree(ctrl.robot.tree, () if g is None else (g.parent,))
+        self._n = self.tree.n
         self._key: tuple = ()
         self._views: tuple = ()
         self._params: tuple | None = None
         self._table: np.ndarray | None = None
+        self._seen = -1                 # Task.edits when the views were read (-1: read again)
+        self._head: tuple | None = None    # table() while _seen == Task.edits
         self._entries: dict = {}
-        self._step_entry = self._one_entry = self._one_ptr_entry = None
+        self._step_entry = self._out_entry = self._one_entry = self._one_ptr_entry = None
 
     def _check(self) -> None:
-        """Re-make the views (and drop the address table) when a task's tensor was replaced."""
+        """Re-make the views (and drop the address table) when a task's tensor was replaced;
+        nothing to do while no attribute was assigned since (``Task.edits``)."""
+        if self._seen == Task.edits:
+            return
+        seen = Task.edits              # before reading: an assignment meanwhile reads again
+        self._head = None
         c = self.ctrl
         g = c.gaze_task
         lim = c.limits
@@ -459,6 +503,7 @@ class NativeStep:
             # copies (another dtype) cannot follow in-place changes: read them again next time
             self._key = ts if all(shared for _, shared in views) else ()
             self._params = self._table = None
+        self._seen = seen if self._key else -1
 
     def params(self) -> StepParams:
         """The step's parameters, read from the controller's tasks now.
@@ -486,11 +531,14 @@ class NativeStep:
         return p[0]
 
     def table(self) -> tuple:
-        """The pointer kernels' view of the step's parameters, read from the tasks now.
+        """The pointer kernels' view of the step's parameters, read from the tasks.
 
         The address table (layout ``TABLE``) of the tree's arrays and of the same views as
         ``params`` (re-made when a task's tensor is replaced), and the scalars as the tasks
-        hold them, read at every call.
+        hold them. Read again after any attribute assignment on the controller or a task
+        (``Task.edits``); in between the tuple is reused (the views share the tensors' memory,
+        so in-place changes are seen without it; tensors of another dtype are copied, and
+        then read again at every call).
 
         Returns
         -------
@@ -499,6 +547,9 @@ class NativeStep:
             (-1: none), gaze node, gaze step limit)``: the leading arguments of
             ``step_ptr_kernel``.
         """
+        head = self._head
+        if head is not None and self._seen == Task.edits:
+            return head
         self._check()
         tab = self._table
         if tab is None:
@@ -507,11 +558,12 @@ class NativeStep:
                                          + [tr.arrays.src.shape[0], tr.N, tr.n], np.int64)
         c = self.ctrl
         tt, g = c.tool_tips, c.gaze_task
-        if g is None:
-            return (tab, tt.damping, tt.error_damping, c.settings.nullspace_eps, c.limits.gain,
-                    -1, 0, 0.0)
-        return (tab, tt.damping, tt.error_damping, c.settings.nullspace_eps, c.limits.gain,
-                g.index, self.tree.N + 2, g.step_limit)
+        gz = (-1, 0, 0.0) if g is None else (int(g.index), self.tree.N + 2, float(g.step_limit))
+        head = (tab, float(tt.damping), float(tt.error_damping), float(c.settings.nullspace_eps),
+                float(c.limits.gain), *gz)
+        if self._seen >= 0:             # valid until the next assignment
+            self._head = head
+        return head
 
     def __call__(self, q: np.ndarray, targets: np.ndarray, offsets: np.ndarray, alpha: float,
                  limit_speed: bool = True) -> tuple:
@@ -527,15 +579,18 @@ class NativeStep:
         return qn, err, dq
 
     def step_tensors(self, q: torch.Tensor, targets: torch.Tensor, offsets: torch.Tensor,
-                     alpha: float, limit_speed: bool, max_batch: int) -> tuple | None:
+                     alpha: float, limit_speed: bool, max_batch: int,
+                     out: tuple | None = None) -> tuple | None:
         """The controller step's pointer lane for float64 CPU tensors, or None (the caller's
         route).
 
-        The checks read tensor attributes only (dtype, device, gradient, contiguity, shape);
-        the tensors' memory goes to ``step_ptr_kernel`` by address (``Tensor.data_ptr``, no
-        numpy array made); the outputs are allocated in their final shape (numpy, the cheaper
-        allocation here), written by the kernel and wrapped once (``torch.from_numpy``).
-        NaN/inf are checked inside the kernel.
+        The checks read tensor attributes only (dtype, device, gradient, negative bit,
+        contiguity, shape); the tensors' memory goes to the compiled step by address
+        (``Tensor.data_ptr``, no numpy array made). Without ``out`` the outputs are allocated
+        in their final shape (numpy, the cheaper allocation here), written by the kernel
+        (``step_ptr_kernel``) and wrapped once each (``torch.from_numpy``); with ``out`` the
+        kernel (``step_out_kernel``) writes into those tensors, nothing is allocated. NaN/inf
+        are checked inside the kernel.
 
         Parameters
         ----------
@@ -549,40 +604,64 @@ class NativeStep:
             Apply the velocity limit.
         max_batch : int
             Largest batch for this lane (larger batches: None).
+        out : tuple of torch.Tensor, optional
+            ``(q_new (B, n), error (B,), dq (B, n))`` to write into: float64 CPU tensors as
+            the inputs, not overlapping each other; ``out[0]`` may be ``q`` (the step in
+            place).
 
         Returns
         -------
         tuple of torch.Tensor or None
-            ``(q_new (B, n), |err| before (B,), dq (B, n))``, float64; None when the lane does
-            not apply (another dtype or device, a tensor that requires grad, other shapes, not
-            C-contiguous, a larger batch).
+            ``(q_new (B, n), |err| before (B,), dq (B, n))``, float64 (``out`` itself when
+            given); None when the lane does not apply (another dtype or device, a tensor that
+            requires grad, other shapes, not C-contiguous, a larger batch).
 
         Raises
         ------
         ValueError
-            q, targets or offsets hold NaN or inf (named).
+            q, targets or offsets hold NaN or inf (named), or the ``out`` tensors overlap.
         """
-        ptrs = addresses(q, targets, offsets)
-        if ptrs is None:
+        x, d = targets, offsets
+        try:
+            if not (_plain(q) and _plain(x) and _plain(d)):
+                return None
+            B, n = q.shape
+            if n != self._n or B > max_batch or x.shape != (B, 2, 3) or d.shape != (B, 2, 3):
+                return None
+            if out is not None:
+                qo, eo, do = out
+                if not ((qo is q or _plain(qo)) and _plain(eo) and _plain(do)
+                        and qo.shape == q.shape and eo.shape == (B,) and do.shape == q.shape):
+                    return None
+        except (AttributeError, TypeError, ValueError, RuntimeError):  # not plain tensors
             return None
-        qs = q.shape
-        if len(qs) != 2 or qs[1] != self.tree.n or qs[0] > max_batch \
-                or targets.shape != (qs[0], 2, 3) or offsets.shape != targets.shape:
-            return None
-        qp, xp, dp = ptrs
-        B, n = qs
-        qn, err, dq = np.empty((B, n)), np.empty(B), np.empty((B, n))
-        head = self.table()
-        fn = self._step_entry
-        if fn is None:   # typed once from canonical types (later calls convert the same way)
+        head = self._head
+        if head is None or self._seen != Task.edits:
+            head = self.table()
+        if out is None:
+            qn, err, dq = np.empty((B, n)), np.empty(B), np.empty((B, n))
+            fn = self._step_entry
+            if fn is None:   # typed once from canonical types (later calls convert the same way)
+                ensure_pointers()
+                fn = self._step_entry = step_ptr_kernel.entry(
+                    *head, int(B), q.data_ptr(), x.data_ptr(), d.data_ptr(), float(alpha),
+                    bool(limit_speed), qn, err, dq)
+            rc = fn(*head, B, q.data_ptr(), x.data_ptr(), d.data_ptr(), alpha, limit_speed, qn,
+                    err, dq)
+            if rc:
+                _raise(rc, _STEP_NAMES)
+            return _FROM_NUMPY(qn), _FROM_NUMPY(err), _FROM_NUMPY(dq)
+        fn = self._out_entry
+        args = (*head, B, q.data_ptr(), x.data_ptr(), d.data_ptr(), alpha, limit_speed,
+                qo.data_ptr(), eo.data_ptr(), do.data_ptr())
+        if fn is None:
             ensure_pointers()
-            fn = self._step_entry = step_ptr_kernel.entry(
-                head[0], *map(float, head[1:5]), int(head[5]), int(head[6]), float(head[7]),
-                int(B), qp, xp, dp, float(alpha), bool(limit_speed), qn, err, dq)
-        rc = fn(*head, B, qp, xp, dp, alpha, limit_speed, qn, err, dq)
+            fn = self._out_entry = step_out_kernel.entry(
+                *head, int(B), *args[9:12], float(alpha), bool(limit_speed), *args[14:])
+        rc = fn(*args)
         if rc:
             _raise(rc, _STEP_NAMES)
-        return torch.from_numpy(qn), torch.from_numpy(err), torch.from_numpy(dq)
+        return out
 
     def refine(self, q0: np.ndarray, targets: np.ndarray, offsets: np.ndarray, steps: int,
                tol: float, alpha: float, limit_speed: bool, chain: bool = False,
@@ -718,7 +797,10 @@ _STEP_NAMES = ("q", "targets", "offsets")
 
 
 def _raise(rc: int, names: tuple) -> None:
-    """A kernel's return code 1, 2, ... -> ``ValueError`` naming the input with NaN or inf."""
+    """A kernel's return code 1, 2, ... -> ``ValueError`` naming the input with NaN or inf
+    (``step_out_kernel``'s 4: the out tensors overlap)."""
+    if rc == 4:
+        raise ValueError("step's out tensors overlap each other")
     if rc:
         raise ValueError(f"{names[rc - 1]} contains NaN or inf")
 
@@ -726,6 +808,7 @@ def _raise(rc: int, names: tuple) -> None:
 _F64 = np.dtype(np.float64)
 _T64 = torch.float64
 _DATA_PTR = torch.Tensor.data_ptr
+_FROM_NUMPY = torch.from_numpy
 
 
 def _c(a: np.ndarray) -> np.ndarray:

@@ -10,9 +10,15 @@ posture task and the joint-limit avoidance the null-space motion ``z``; a *limit
 step afterwards (position limits lock and clamp joints, velocity limits scale the step). Tasks
 hold their constants in the robot's dtype/device, are built once per controller and are pure:
 a method maps tensors to tensors and changes no state.
+
+A user may still change a task's parameters by assigning its attributes
+(``ctrl.tool_tips.damping = 0.05``); every such assignment counts in ``Task.edits``, so the
+native route re-reads its parameters only after one (``torchrc.robot.native_step``).
 """
 
 from __future__ import annotations
+
+from typing import Any, ClassVar
 
 __all__ = ["Task"]
 
@@ -25,6 +31,22 @@ class Task:
     """
 
     name: str = "task"
+    #: attribute assignments on any task (and on a ``WholeBodyController``) so far: the native
+    #: route's cached parameters are valid while it is unchanged
+    edits: ClassVar[int] = 0
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        """Assign, and count the assignment in ``Task.edits``.
+
+        Parameters
+        ----------
+        name : str
+            The attribute.
+        value : Any
+            Its new value.
+        """
+        object.__setattr__(self, name, value)
+        Task.edits += 1
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
