@@ -54,6 +54,19 @@ def test_tensor_version_counts_in_place_writes():
     assert ct.tensor_version(t) == v0 + 2
 
 
+def test_mark_written_bumps_the_version_autograd_checks():
+    t, v = torch.zeros(3), torch.zeros(3)[1:]
+    v0, w0 = ct.tensor_version(t), ct.tensor_version(v)
+    ct.mark_written((t, v))
+    assert ct.tensor_version(t) == v0 + 1 and ct.tensor_version(v) == w0 + 1
+    # a tensor saved for backward and then marked written: backward refuses, as after add_
+    w = torch.ones(3, requires_grad=True)
+    y = (w * t).sum()
+    ct.mark_written((t,))
+    with pytest.raises(RuntimeError, match="modified by an inplace operation"):
+        y.backward()
+
+
 def test_has_step_hooks_sees_own_and_global_hooks():
     opt = torch.optim.SGD([nn.Parameter(torch.zeros(1))], lr=0.1)
     assert not ct.has_step_hooks(opt)

@@ -4,6 +4,8 @@ limit, batch sizes, dtypes, robots), in the style of torch's ``test_foreach_matc
 numba is a core dependency: this module fails (never skips) where it is missing.
 """
 
+import dataclasses
+
 import numba  # noqa: F401 - the native route must exist in CI
 import numpy as np
 import pytest
@@ -139,6 +141,67 @@ def test_native_route_reads_the_tasks_live(robot):
         assert (a.q - b.q).abs().max() < 1e-12
     plain = torchrc.WholeBodyController(robot, backend="native").step(q, x, d, 0.2)
     assert (plain.q - b.q).abs().max() > 1e-6           # the changes did matter
+    # after the cached table: a replaced settings object, and a task tensor of another dtype
+    # (a copy) changed in place, are seen at the next call
+    for c in (ref, nat):
+        c.settings = dataclasses.replace(c.settings, nullspace_eps=1e-3)
+    a, b = ref.step(q, x, d, 0.2), nat.step(q, x, d, 0.2)
+    assert (a.q - b.q).abs().max() < 1e-12 and (b.q - plain.q).abs().max() > 1e-6
+    for c in (ref, nat):
+        c.limits.margin = c.limits.margin.float()
+    nat.step(q, x, d, 0.2)
+    for c in (ref, nat):
+        c.limits.margin.mul_(0.25)
+    a, b = ref.step(q, x, d, 0.2), nat.step(q, x, d, 0.2)
+    assert (a.q - b.q).abs().max() < 1e-12
+
+
+def test_step_out_writes_the_callers_tensors():
+    """``step(..., out=)``: the same numbers as the allocating call, bitwise, on the lane, in
+    place (``out.q`` is ``q``) and off the lane (copied); versions bumped; bad ``out`` named."""
+    rb, ref, nat = robot_of("asimo", F64, None)
+    q, x, d = case(ref, 3, "on_limits", seed=12)
+    for c in (nat, ref):
+        for B in (1, 3):
+            want = c.step(q[:B], x[:B], d[:B])
+            out = torchrc.robot.Step(torch.empty(B, rb.dof, dtype=F64), torch.empty(B, dtype=F64),
+                                     torch.empty(B, rb.dof, dtype=F64))
+            v0 = [t._version for t in out]
+            got = c.step(q[:B], x[:B], d[:B], out=out)
+            assert got is out and all(torch.equal(u, v) for u, v in zip(want, got))
+            assert all(t._version > v for t, v in zip(out, v0))
+            lst = [torch.empty_like(t) for t in out]       # a list of three: a Step back
+            got = c.step(q[:B], x[:B], d[:B], out=lst)
+            assert type(got) is torchrc.robot.Step and got.q is lst[0]
+            assert all(torch.equal(u, v) for u, v in zip(want, got))
+            qi = q[:B].clone()                             # in place: q is out.q
+            s = torchrc.robot.Step(qi, torch.empty(B, dtype=F64), torch.empty(B, rb.dof, dtype=F64))
+            c.step(qi, x[:B], d[:B], out=s)
+            assert all(torch.equal(u, v) for u, v in zip(want, s))
+    # off the lane (strided out tensors): computed, then copied, the same numbers
+    want = nat.step(q, x, d)
+    wide = torch.empty(3, 2 * rb.dof, dtype=F64)
+    out = (wide[:, ::2], torch.empty(3, dtype=F64), torch.empty(3, rb.dof, dtype=F64))
+    assert nat.native.step_tensors(q, x, d, 0.25, True, 8, out) is None
+    got = nat.step(q, x, d, out=out)
+    assert all(torch.equal(u, v) for u, v in zip(want, got)) and got.q.data_ptr() == wide.data_ptr()
+    # bad out: named
+    e = torch.empty(3, dtype=F64)
+    with pytest.raises(ValueError, match="out.q must be a torch.float64 tensor of shape"):
+        nat.step(q, x, d, out=(torch.empty(2, rb.dof, dtype=F64), e, torch.empty_like(q)))
+    with pytest.raises(ValueError, match="out.dq must be a torch.float64"):
+        nat.step(q, x, d, out=(torch.empty_like(q), e, torch.empty_like(q, dtype=F32)))
+    with pytest.raises(TypeError, match="out must be a Step or three tensors"):
+        nat.step(q, x, d, out=torch.empty_like(q))
+    with pytest.raises(TypeError, match="out.error must be a tensor"):
+        nat.step(q, x, d, out=(torch.empty_like(q), None, torch.empty_like(q)))
+    buf = torch.empty(2 * 3 * rb.dof + 3, dtype=F64)
+    with pytest.raises(ValueError, match="out tensors overlap"):
+        nat.step(q, x, d, out=(buf[:3 * rb.dof].view(3, rb.dof), buf[3 * rb.dof - 1:3 * rb.dof + 2],
+                               buf[-3 * rb.dof:].view(3, rb.dof)))
+    with pytest.raises(ValueError, match="targets contains NaN or inf"):
+        nat.step(q, torch.full_like(x, float("nan")), d,
+                 out=(torch.empty_like(q), torch.empty(3, dtype=F64), torch.empty_like(q)))
 
 
 def test_track_and_solve_agree_across_backends(robot):

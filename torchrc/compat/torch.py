@@ -3,6 +3,9 @@
 * ``tensor_version`` -- a tensor's in-place version counter (``Tensor._version``), used to
   notice in-place writes to a reservoir's ``weight``/``mask`` (the compiled kernel's sparse layout
   and BPDC's float masks are rebuilt then).
+* ``mark_written`` -- bump the version counters of tensors whose memory compiled code wrote
+  by address (``torch._C._autograd._unsafe_set_version_counter``), as torch's own in-place and
+  ``out=`` ops do, so autograd still notices a saved tensor that changed.
 * ``has_step_hooks`` -- whether ``Optimizer.step`` hooks are registered (per optimizer or
   global); torch offers registration but no query. The online loop calls ``opt.step()`` (which runs
   the hooks) when there are any, and the hook-free ``update`` of the rule otherwise.
@@ -36,7 +39,7 @@ import torch.optim.optimizer as _optimizer_module
 from torch import nn
 
 __all__ = ["SUPPORTED", "StatefulModule", "fast_forward_scheduler", "has_step_hooks",
-           "mark_step_called", "run_own_step_hooks", "tensor_version"]
+           "mark_step_called", "mark_written", "run_own_step_hooks", "tensor_version"]
 
 #: The torch versions this module was checked against: ``(lowest, first unsupported)``, as the
 #: ``torch`` requirement of ``pyproject.toml``.
@@ -57,6 +60,18 @@ def tensor_version(t: torch.Tensor) -> int:
         A counter torch bumps on every in-place write to ``t`` (or to a view sharing its storage).
     """
     return t._version
+
+
+def mark_written(ts: tuple[torch.Tensor, ...]) -> None:
+    """Count an in-place write to each tensor (its version counter + 1), as torch's in-place ops
+    do, after compiled code wrote their memory by address.
+
+    Parameters
+    ----------
+    ts : tuple of torch.Tensor
+        The written tensors.
+    """
+    torch._C._autograd._unsafe_set_version_counter(ts, tuple(t._version + 1 for t in ts))
 
 
 def has_step_hooks(opt: torch.optim.Optimizer) -> bool:

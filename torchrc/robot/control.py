@@ -601,6 +601,8 @@ _STEP = tuple.__new__       # Step from a tuple of three without NamedTuple's Py
 def _into(out: Step | Sequence[torch.Tensor], s: Step) -> Step:
     """Copy the step ``s`` into the tensors ``out`` (``step``'s ``out=``), checked first."""
     try:
+        if isinstance(out, torch.Tensor):
+            raise TypeError
         qo, eo, do = out
     except (TypeError, ValueError):
         raise TypeError(f"out must be a Step or three tensors (q, error, dq), got "

@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 import torch
 
+from torchrc.compat.torch import mark_written
 from torchrc.jit import address_intrinsic, njit, numba
 from torchrc.robot.native import NativeTree, TreeArrays, fk, jacobian, tips
 from torchrc.robot.tasks.base import Task
@@ -661,6 +662,7 @@ class NativeStep:
         rc = fn(*args)
         if rc:
             _raise(rc, _STEP_NAMES)
+        mark_written((qo, eo, do))    # written in place, as torch's out= (autograd checks it)
         return out
 
     def refine(self, q0: np.ndarray, targets: np.ndarray, offsets: np.ndarray, steps: int,
