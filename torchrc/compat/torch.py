@@ -71,7 +71,7 @@ def mark_written(ts: tuple[torch.Tensor, ...]) -> None:
     ts : tuple of torch.Tensor
         The written tensors.
     """
-    torch._C._autograd._unsafe_set_version_counter(ts, tuple(t._version + 1 for t in ts))
+    torch._C._autograd._unsafe_set_version_counter(ts, [t._version + 1 for t in ts])
 
 
 def has_step_hooks(opt: torch.optim.Optimizer) -> bool:
