@@ -27,15 +27,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from torchrc.jit import njit
+from torchrc.jit import address_intrinsic, njit, numba
 from torchrc.robot.native_step import ensure_pointers, pair_at, refine_one_kernel, table_views
 
 if TYPE_CHECKING:
     from torchrc.hybrid.reservoir_guess import ReservoirGuess
     from torchrc.robot.native_step import NativeStep
 
-__all__ = ["MLPGuess", "guess_refine_kernel", "guess_refine_ptr_kernel", "mlp_kernel",
-           "native_guess"]
+__all__ = ["MLP_TABLE", "MLPGuess", "guess_refine_kernel", "guess_refine_ptr_kernel",
+           "mlp_kernel", "native_guess"]
 
 #: activation module class name -> kernel code
 ACTIVATIONS = {"Identity": 0, "Tanh": 1, "ReLU": 2, "GELU": 3, "SiLU": 4}
@@ -82,28 +82,57 @@ def _matvec(W, h):
     return out
 
 
+#: layout of the MLP's parameter table (``MLPGuess``): int64 [L layers, activation code, n,
+#: addresses of u_mean (12,), u_std (12,), q_mean (n,), q_std (n,), then per layer l the
+#: addresses of W_l (m, k) and b_l (m,) and m, k]; all arrays of one dtype, C-contiguous
+MLP_TABLE = ("L", "act", "n", "u_mean", "u_std", "q_mean", "q_std", "W_l, b_l, m_l, k_l ...")
+
+# numba's carray and torchrc.jit.address_intrinsic: set by ensure_pointers() before the first
+# compile of a kernel here
+_carray = _address = None
+
+
+def _pointers() -> None:
+    global _carray, _address
+    if _address is None:
+        ensure_pointers()
+        nb = numba()
+        _carray, _address = nb.carray, address_intrinsic()
+
+
 @njit
-def mlp_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, q_out):
+def _vec(mtab, k, like, size):
+    """The (size,) array of ``like``'s dtype at the address ``mtab[k]``."""
+    return _carray(_address(mtab[k], like), (size,))
+
+
+@njit
+def mlp_kernel(mtab, like, x, d, q_out):
     """The forward pass above for targets x (2, 3), offsets d (2, 3) float64 -> q_out (n,)
-    float64; Ws, bs: tuples of the layers' (out, in) weights and (out,) biases, computed in
-    their dtype (matrix-vector products by BLAS). Returns 1 / 2 if x / d holds NaN or inf
-    (nothing computed), 3 if q is not finite, else 0."""
+    float64; the model's parameters by the table ``mtab`` (layout ``MLP_TABLE``), of the dtype
+    of ``like`` (a scalar: float32 or float64), computed in that dtype (small layers in a loop,
+    larger ones by BLAS). Returns 1 / 2 if x / d holds NaN or inf (nothing computed), 3 if q is
+    not finite, else 0."""
     for i in range(6):
         if not np.isfinite(x[i // 3, i % 3]):
             return 1
     for i in range(6):
         if not np.isfinite(d[i // 3, i % 3]):
             return 2
-    h = np.empty(12, Ws[0].dtype)
+    L, act, n = mtab[0], mtab[1], mtab[2]
+    u_mean, u_std = _vec(mtab, 3, like, 12), _vec(mtab, 4, like, 12)
+    q_mean, q_std = _vec(mtab, 5, like, n), _vec(mtab, 6, like, n)
+    h = np.empty_like(u_mean)
     for i in range(6):
         h[i] = (d[i // 3, i % 3] - u_mean[i]) / u_std[i]
         h[6 + i] = (x[i // 3, i % 3] - u_mean[6 + i]) / u_std[6 + i]
-    L = len(Ws)
     for layer in range(L):
-        W = Ws[layer]
-        h = _matvec(W, h) if W.size <= SMALL_LAYER else np.dot(W, h)
-        bias = bs[layer]
-        for j in range(h.shape[0]):
+        o = 7 + 4 * layer
+        m, k = mtab[o + 2], mtab[o + 3]
+        W = _carray(_address(mtab[o], like), (m, k))
+        h = _matvec(W, h) if m * k <= SMALL_LAYER else np.dot(W, h)
+        bias = _vec(mtab, o + 1, like, m)
+        for j in range(m):
             s = h[j] + bias[j]
             h[j] = _act(s, act) if layer + 1 < L else s
     ok = True
@@ -114,15 +143,15 @@ def mlp_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, q_out):
 
 
 @njit
-def guess_refine_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, prev, t, p, steps, tol,
-                        alpha, limit_speed, restarts, restart_every, q_out, info):
+def guess_refine_kernel(mtab, like, x, d, prev, t, p, steps, tol, alpha, limit_speed, restarts,
+                        restart_every, q_out, info):
     """The guess (``mlp_kernel``) and its refinement in one call: the refinement
     (``torchrc.robot.native_step.refine_one_kernel``, tree ``t``, step parameters ``p``)
     starts from the closer of the guess and ``prev`` (n,) (the last solution; (0,): none)
     -> q_out (n,), info (n + 3,). Returns 0, 10 + the guess's code, or the refinement's."""
     n = q_out.shape[0]
     q0 = np.empty(n + prev.shape[0])
-    rc = mlp_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, q0[:n])
+    rc = mlp_kernel(mtab, like, x, d, q0[:n])
     if rc:
         return 10 + rc
     q0[n:] = prev
@@ -131,16 +160,15 @@ def guess_refine_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, prev, t
 
 
 @njit
-def guess_refine_ptr_kernel(Ws, bs, act, x, d, u_mean, u_std, q_mean, q_std, prev, tab, damping,
-                            error_damping, eps, gain, gaze, gaze_node, gaze_step, steps, tol,
-                            alpha, limit_speed, restarts, restart_every, q_out, info):
+def guess_refine_ptr_kernel(mtab, like, x, d, prev, tab, damping, error_damping, eps, gain, gaze,
+                            gaze_node, gaze_step, steps, tol, alpha, limit_speed, restarts,
+                            restart_every, q_out, info):
     """``guess_refine_kernel`` with the targets x, offsets d (2, 3) by address and the tree and
     step parameters by the controller's address table (``NativeStep.table``: ``tab`` and the
     scalars after it)."""
     t, p = table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step)
-    return guess_refine_kernel(Ws, bs, act, pair_at(x), pair_at(d), u_mean, u_std, q_mean,
-                               q_std, prev, t, p, steps, tol, alpha, limit_speed, restarts,
-                               restart_every, q_out, info)
+    return guess_refine_kernel(mtab, like, pair_at(x), pair_at(d), prev, t, p, steps, tol,
+                               alpha, limit_speed, restarts, restart_every, q_out, info)
 
 
 class MLPGuess:
@@ -162,25 +190,31 @@ class MLPGuess:
                 or len(net) != 2 * len(linears) - 1 or not isinstance(net[-1], torch.nn.Linear):
             raise ValueError("MLPGuess needs net = Sequential(Linear, activation, ..., Linear)")
         self.act = ACTIVATIONS[acts.pop()] if acts else 0
-        self.tensors = [t for lin in linears for t in (lin.weight, lin.bias)] + [
-            model.u_mean, model.u_std, model.q_mean, model.q_std]
+        self.tensors = [model.u_mean, model.u_std, model.q_mean, model.q_std] + [
+            t for lin in linears for t in (lin.weight, lin.bias)]
         self.n = linears[-1].out_features
         self._ptrs: tuple = ()
+        self._views: list = []
         self._args: tuple = ()
         self._entry = self._fused = self._fused_ptr = None
 
     def _read(self) -> tuple:
-        """The kernel's array arguments: numpy views of the model's tensors, re-made when a
-        tensor moved to new storage."""
+        """``(table, like)``, the kernels' view of the model: the parameter table (layout
+        ``MLP_TABLE``) of numpy views of the model's tensors (kept alive here) and a scalar of
+        their dtype; re-made when a tensor moved to new storage."""
         ptrs = tuple(map(_DATA_PTR, self.tensors))
         if ptrs != self._ptrs:
             views = [t.detach().numpy() for t in self.tensors]
             if len({v.dtype for v in views}) != 1 or not all(v.flags.c_contiguous for v in views):
                 views = [np.ascontiguousarray(v, np.float64) for v in views]
-            L = (len(views) - 4) // 2
-            self._args = (tuple(views[0:2 * L:2]), tuple(views[1:2 * L:2]), self.act,
-                          *views[2 * L:])
+            layers = [(views[k].ctypes.data, views[k + 1].ctypes.data, *views[k].shape)
+                      for k in range(4, len(views), 2)]
+            tab = np.array([len(layers), self.act, self.n, *(v.ctypes.data for v in views[:4]),
+                            *(a for layer in layers for a in layer)], np.int64)
+            self._views = views
+            self._args = (tab, views[0].dtype.type(0))
             self._ptrs, self._entry, self._fused, self._fused_ptr = ptrs, None, None, None
+            _pointers()
         return self._args
 
     def __call__(self, x: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -193,18 +227,16 @@ class MLPGuess:
         FloatingPointError
             The network's answer is not finite.
         """
-        Ws, bs, act, um, us, qm, qs = self._read()
+        mtab, like = self._read()
         q = np.empty(self.n)
-        args = (Ws, bs, act, x, d, um, us, qm, qs, q)
         if self._entry is None:
-            self._entry = mlp_kernel.entry(*args)
-        rc = self._entry(*args)
+            self._entry = mlp_kernel.entry(mtab, like, x, d, q)
+        rc = self._entry(mtab, like, x, d, q)
         if rc == 3:
             raise FloatingPointError("the model's answer is not finite")
         if rc:
             raise ValueError(f"{('targets', 'offsets')[rc - 1]} contains NaN or inf")
         return q
-
 
     def refine_one(self, native: NativeStep, prev: np.ndarray, x: np.ndarray, d: np.ndarray,
                    steps: int, tol: float, alpha: float, limit_speed: bool,
@@ -235,18 +267,17 @@ class MLPGuess:
         FloatingPointError
             The network's answer is not finite.
         """
-        Ws, bs, act, um, us, qm, qs = self._read()
-        args = (Ws, bs, act, x, d, um, us, qm, qs, prev, native.tree.arrays, native.params(),
-                steps, tol, alpha, limit_speed, restarts, restart_every, q, info)
+        mtab, like = self._read()
+        args = (mtab, like, x, d, prev, native.tree.arrays, native.params(), steps, tol, alpha,
+                limit_speed, restarts, restart_every, q, info)
         fn = self._fused
         if fn is None:     # typed once from canonical types (later calls convert the same way)
             fn = self._fused = guess_refine_kernel.entry(
-                *args[:12], int(steps), float(tol), float(alpha), bool(limit_speed), restarts,
+                *args[:7], int(steps), float(tol), float(alpha), bool(limit_speed), restarts,
                 int(restart_every), q, info)
         rc = fn(*args)
         if rc:
             _raise_fused(rc)
-
 
     def refine_one_ptr(self, native: NativeStep, prev: np.ndarray, x: int, d: int, steps: int,
                        tol: float, alpha: float, limit_speed: bool, restarts: np.ndarray,
@@ -272,18 +303,15 @@ class MLPGuess:
         FloatingPointError
             The network's answer is not finite.
         """
-        Ws, bs, act, um, us, qm, qs = self._read()
+        mtab, like = self._read()
         head = native.table()
         fn = self._fused_ptr
         if fn is None:     # typed once from canonical types (later calls convert the same way)
-            ensure_pointers()
             fn = self._fused_ptr = guess_refine_ptr_kernel.entry(
-                Ws, bs, act, int(x), int(d), um, us, qm, qs, prev, head[0],
-                *map(float, head[1:5]), int(head[5]), int(head[6]), float(head[7]), int(steps),
-                float(tol), float(alpha), bool(limit_speed), restarts, int(restart_every), q,
-                info)
-        rc = fn(Ws, bs, act, x, d, um, us, qm, qs, prev, *head, steps, tol, alpha, limit_speed,
-                restarts, restart_every, q, info)
+                mtab, like, int(x), int(d), prev, *head, int(steps), float(tol), float(alpha),
+                bool(limit_speed), restarts, int(restart_every), q, info)
+        rc = fn(mtab, like, x, d, prev, *head, steps, tol, alpha, limit_speed, restarts,
+                restart_every, q, info)
         if rc:
             _raise_fused(rc)
 
