@@ -26,7 +26,7 @@ Both use the same URDF with the same locked joints and tool frames (FK agreement
 (f) with ``--settle 30,10,5,3``: the reservoir's cold guess per settling steps (the guess
     alone, and ``HybridIK(reservoir, guess_settle_steps=s).solve``: time, success, refinement
     steps) on the in-workspace and the far queries. ``--only settle`` runs (f) alone,
-    ``--only pieces`` (d) alone.
+    ``--only pieces`` (d) alone, ``--only guess`` (e) alone.
 
     python scripts/bench_peers.py [--robots asimo,talos] [--rounds 3] [--out docs/peers.md]
 
@@ -341,11 +341,14 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
     ptr_entry = step_ptr_kernel.entry(*pargs)
 
     xn0, dn0 = x.numpy(), dt.numpy()
+    qi = q1.clone()             # the in-place step's state (moves on with each call)
+    si = nat.step(qi, x1s, d1)._replace(q=qi)
     fns = {
         "tool tips + Jacobian, torchrc robot.tool_tips_and_jacobian": lambda: rb.tool_tips_and_jacobian(q, dt),
         "tool tips + Jacobian, torchrc native tree (numpy in/out)": lambda: rb.tree.numpy_tips_and_jacobian(q1.numpy(), d1.numpy()),
         "tool tips + Jacobian, pinocchio from Python": lambda: pm.tips_and_jacobian(qp),
         "controller step, native (tensor API)": lambda: nat.step(q1, x1s, d1),
+        "controller step, native, out= in place (q = out.q, nothing allocated)": lambda: nat.step(qi, x1s, d1, out=si),
         "controller step, native through numpy views (the general native route)": lambda: ns(q1.numpy(), x1s.numpy(), d1.numpy(), nat.nullspace_step, True),
         "controller step, the compiled step alone (prepared numpy arrays; anchor)": lambda: step_entry(*args),
         "controller step, the compiled pointer step alone (prepared addresses; anchor of the lane)": lambda: ptr_entry(*pargs),
@@ -521,6 +524,10 @@ def bench_robot(name: str, rounds: int, cache: Path, lines: list, queries: int =
     models = {k: trained(k, name, cache) for k in kinds}
     if only == "pieces":
         _pieces_lines(rb, pm, ctrl, d, rounds, models, lines)
+    if only == "guess":
+        hybrids = {"HybridIK(None).solve": torchrc.HybridIK(None, rb)}
+        hybrids.update({f"HybridIK({k}).solve": torchrc.HybridIK(m, rb) for k, m in models.items()})
+        _guess_lines(hybrids, sets["in the workspace (training pattern)"], d, rounds, lines)
     if only:
         lines += [f"Load average at the end: "
                   f"{' / '.join(f'{v:.2f}' for v in os.getloadavg())}", ""]
@@ -569,8 +576,14 @@ def bench_robot(name: str, rounds: int, cache: Path, lines: list, queries: int =
         lines.append(f"| {k} | {t * 1e3:.0f} | {pt / t:.1f}× | {100 * ok:.1f} % |")
     lines.append("")
     _pieces_lines(rb, pm, ctrl, d, rounds, models, lines)
-    # (e) the learned guess, alone
-    X = sets["in the workspace (training pattern)"]
+    _guess_lines(hybrids, sets["in the workspace (training pattern)"], d, rounds, lines)
+    lines += ["", f"Load average at the end: {' / '.join(f'{v:.2f}' for v in os.getloadavg())}",
+              ""]
+    print("\n".join(lines[-3:]), flush=True)
+
+
+def _guess_lines(hybrids, X, d, rounds, lines) -> None:
+    """(e) the learned guess alone, as a markdown table into lines."""
     res = guess_rounds(hybrids, X, d, 1e-4, max(5 * rounds, 15))
     lines += ["", f"### (e) the learned guess alone: cold in-workspace queries ({len(X)}), to "
               "0.1 mm, interleaved rounds of these solvers only", "",
@@ -580,9 +593,7 @@ def bench_robot(name: str, rounds: int, cache: Path, lines: list, queries: int =
     for k, (tmin, tmed, steps) in res.items():
         lines.append(f"| {k} | {tmin * 1e6:.0f} / {tmed * 1e6:.0f} | {t_none / tmin:.2f}× | "
                      f"{steps:.2f} |")
-    lines += ["", f"Load average at the end: {' / '.join(f'{v:.2f}' for v in os.getloadavg())}",
-              ""]
-    print("\n".join(lines[-len(res) - 6:]), flush=True)
+    print("\n".join(lines[-len(res) - 5:]), flush=True)
 
 
 def _pieces_lines(rb, pm, ctrl, d, rounds, models, lines) -> None:
@@ -605,8 +616,8 @@ def main(argv=None) -> None:
     ap.add_argument("--models", default="reservoir,mlp", help=f"HybridIK(model) kinds, of {sorted(KINDS)} ('': none)")
     ap.add_argument("--settle", default="", help="(f): the reservoir's cold guess with these "
                     "settling steps, e.g. 30,10,5,3 ('': skip)")
-    ap.add_argument("--only", default="", choices=("", "settle", "pieces"),
-                    help="run (f) (with --settle) or (d) only")
+    ap.add_argument("--only", default="", choices=("", "settle", "pieces", "guess"),
+                    help="run (f) (with --settle), (d) or (e) only")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     lines: list = []

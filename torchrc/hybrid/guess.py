@@ -181,6 +181,9 @@ class MLPGuess:
         ``q_mean + q_std * net((u - u_mean) / u_std)``.
     """
 
+    #: a feed-forward answer, not a cold start (``torchrc.hybrid.reservoir_guess``)
+    cold = False
+
     def __init__(self, model: torch.nn.Module) -> None:
         self.model = model
         net = model.net
