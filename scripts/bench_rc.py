@@ -380,8 +380,7 @@ def timings(args, libs):
 def _bare_steps(n, z, row_ptr, col, val, order, gain, bias, xr, yn):
     """``n`` times torchrc's row sums + tanh of one state (the native kernel's own code)."""
     for _ in range(n):
-        esn_kernel.reservoir_update(z, 2, row_ptr, col, val, order, 0, gain, bias, 1.0, 1, xr,
-                                    yn)  # fmt: skip
+        esn_kernel.reservoir_update(z, 2, row_ptr, col, val, order, gain, bias, 1.0, 1, xr, yn)
 
 
 @njit

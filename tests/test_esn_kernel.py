@@ -62,8 +62,9 @@ def test_reservoir_update_row_sums_and_activation(dtype):
         for act, f in ((1, np.tanh), (0, lambda x: 1 / (1 + np.exp(-x))), (2, lambda x: x)):
             xr, yn = np.empty(M, dtype), np.empty(M, dtype)
             esn_kernel.ensure_helpers()
-            esn_kernel.reservoir_update(z, P - M, pr.row_ptr, pr.col, pr.val, pr.order, k * M,
-                                        gain, bias, 1.0, act, xr, yn)  # fmt: skip
+            esn_kernel.reservoir_update(z, P - M, pr.row_ptr[k * M:(k + 1) * M + 1], pr.col,
+                                        pr.val, pr.order[k * M:(k + 1) * M], gain, bias, 1.0,
+                                        act, xr, yn)  # fmt: skip
             x = w[k].astype(np.float64) @ z.astype(np.float64)
             np.testing.assert_allclose(xr, x, rtol=tol, atol=tol)
             np.testing.assert_allclose(yn, f(gain * x + bias), rtol=tol, atol=tol)
@@ -104,3 +105,35 @@ def test_huge_page_advice_leaves_the_states_unchanged(monkeypatch):
         thp = "[never]"
     assert esn_fast.advise_huge_pages(t) == ("[never]" not in thp)
     assert not esn_fast.advise_huge_pages(torch.empty(16, dtype=torch.uint8))  # too small
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_row_sums_are_the_same_with_16_and_32_bit_columns(dtype):
+    # the same padded rows with uint16 and uint32 column indices: bitwise the same sums; a
+    # network with more than 65536 columns gets uint32 indices
+    K, M, P = 1, 37, 300
+    w = _weights(K, M, P, 0.3, 5, torch.float64).to(getattr(torch, np.dtype(dtype).name))
+    pr = padded_rows(fixed_rows(w))
+    assert pr.col.dtype == np.uint16 and pr.order.dtype == np.uint64
+    z = np.random.default_rng(2).uniform(-1, 1, P).astype(dtype)
+    gain, bias = np.ones(M, dtype), np.zeros(M, dtype)
+    esn_kernel.ensure_helpers()
+    out = []
+    for col in (pr.col, pr.col.astype(np.uint32)):
+        xr, yn = np.empty(M, dtype), np.empty(M, dtype)
+        esn_kernel.reservoir_update(z, 0, pr.row_ptr, col, pr.val, pr.order, gain, bias, 1.0, 2,
+                                    xr, yn)  # fmt: skip
+        out.append(xr)
+    assert np.array_equal(out[0], out[1])
+    np.testing.assert_allclose(out[0], w[0].double().numpy() @ z.astype(np.float64),
+                               rtol=1e-5 if dtype == np.float32 else 1e-12, atol=1e-5)
+    wide = torch.zeros(1, 3, 70_000, dtype=torch.float64)
+    wide[0, 0, [5, 65_535, 65_536, 69_999]] = torch.tensor([1.0, 2.0, 3.0, 4.0]).double()
+    wide[0, 2, 66_000] = -1.0
+    pw = padded_rows(fixed_rows(wide))
+    assert pw.col.dtype == np.uint32
+    zw = np.random.default_rng(3).uniform(-1, 1, 70_000)
+    xr, yn = np.empty(3), np.empty(3)
+    esn_kernel.reservoir_update(zw, 0, pw.row_ptr, pw.col, pw.val, pw.order, np.ones(3),
+                                np.zeros(3), 1.0, 2, xr, yn)  # fmt: skip
+    np.testing.assert_allclose(xr, wide[0].numpy() @ zw, rtol=1e-12)

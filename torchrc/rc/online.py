@@ -9,9 +9,9 @@
 Everything is checked once at construction (a single general-form reservoir with the readout
 of the new state and no output feedback, an online readout: RLS, LMS or BPDC) and every buffer
 is allocated then; ``OnlineTrainer.step`` makes one native call
-(``torchrc.rc.online_kernel.online_step_at``: reservoir step + readout update) with four
-scalars: the address of a table of the buffers' addresses, made once, and those of ``u`` and
-``d`` (a CPU tensor of the network's dtype and shape is read in place; anything else is
+(``torchrc.rc.online_kernel.online_step_at``: reservoir step + readout update) with five
+scalars: the address of a table of the buffers' addresses, made once, those of ``u`` and
+``d`` and two zeros naming the float and index dtypes (a CPU tensor of the network's dtype and shape is read in place; anything else is
 checked and copied into a buffer first). The
 readout reads what the network's outputs read (``[u_enc, x]`` with ``readout_inputs=True``).
 
@@ -116,8 +116,9 @@ class OnlineTrainer:
                       xa=xa, db=db, e=e, P=P, pi=pi, kv=kv, floats=self._floats)  # fmt: skip
         for name, a in arrays.items():  # the kernel views each as C-contiguous memory
             want = np.float64 if name == "floats" else \
-                {"row_ptr": np.uint64, "col": np.uint32, "order": np.int64}.get(name, dt)
-            if (a.dtype != want and a.size) or not a.flags.c_contiguous:  # empty: never read
+                {"row_ptr": np.uint64, "col": col.dtype, "order": np.uint64}.get(name, dt)
+            if (a.dtype != want and a.size) or not a.flags.c_contiguous or \
+                    (name == "col" and a.dtype not in (np.uint16, np.uint32)):  # empty: never read
                 raise ReadoutError(f"internal: {name} is not a C-contiguous {np.dtype(want)} "
                                    "array")  # pragma: no cover - built above
         sizes = dict(R=centre.shape[0], O=pred.shape[0], M=yn.shape[0], nnz=col.shape[0],
@@ -130,9 +131,9 @@ class OnlineTrainer:
         assert tuple(FLOATS) == ("leak", "lr", "eps", "forgetting")
         ensure_helpers()
         f0 = dt.type(0.0)
-        self._f0 = f0
+        self._f0, self._c0 = f0, col.dtype.type(0)
         self._tab = int(table.ctypes.data)
-        return online_step_at.entry(self._tab, 0, 0, f0), table
+        return online_step_at.entry(self._tab, 0, 0, f0, self._c0), table
 
     def _address(self, v, buf: torch.Tensor, ptr: int, name: str) -> int:
         """The address of ``v``'s memory for the kernel: a CPU tensor of the network's dtype
@@ -186,10 +187,11 @@ class OnlineTrainer:
                 and d.dtype is dt and u.is_cpu and d.is_cpu and u.numel() == self._R \
                 and d.numel() == self._O and u.is_contiguous() and d.is_contiguous() \
                 and not (u.is_neg() or d.is_neg()):  # fmt: skip
-            code = self._step(self._tab, u.data_ptr(), d.data_ptr(), self._f0)  # in place
+            code = self._step(self._tab, u.data_ptr(), d.data_ptr(), self._f0, self._c0)
         else:
             code = self._step(self._tab, self._address(u, self._ubuf, self._uptr, "u"),
-                              self._address(d, self._dbuf, self._dptr, "d"), self._f0)
+                              self._address(d, self._dbuf, self._dptr, "d"), self._f0,
+                              self._c0)  # fmt: skip
         if code:
             raise DataError(f"{'u' if code == 1 else 'd'} contains NaN or inf")
         self.steps += 1

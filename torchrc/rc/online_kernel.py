@@ -12,11 +12,11 @@ One step of ``online_step`` (single network, batch 1, no output feedback)::
 feedback). Returns 0, or 1 / 2 when ``u`` / ``d`` hold NaN or inf (nothing is changed then).
 ``online_run`` runs ``T`` such steps and records each a-priori squared error.
 
-``online_step_at(table_addr, u_addr, d_addr, f0)`` is ``online_step`` with every argument
+``online_step_at(table_addr, u_addr, d_addr, f0, c0)`` is ``online_step`` with every argument
 given by address: ``table_addr`` the address of an int64 table (layout ``TABLE``: the
 addresses of the arrays, then the sizes and integer options; the float options in a float64
 array of layout ``FLOATS``), ``u_addr``/``d_addr`` those of C-contiguous ``u (R,)``, ``d (O,)``
-of ``f0``'s dtype. A call unboxes four scalars instead of 28 arguments (the caller keeps the
+of ``f0``'s dtype. A call unboxes five scalars instead of 28 arguments (the caller keeps the
 memory alive); it calls ``online_step`` on views of the same memory, so the results are
 bitwise those of ``online_step``.
 """
@@ -72,7 +72,7 @@ def online_step(u, d, centre, scale, row_ptr, col, val, order, gain, bias, leak,
             return 2
     for r in range(R):
         z[r] = (u[r] - centre[r]) / scale[r]
-    reservoir_update(z, R + O, row_ptr, col, val, order, 0, gain, bias, leak, act, xr, yn)
+    reservoir_update(z, R + O, row_ptr, col, val, order, gain, bias, leak, act, xr, yn)
     # views: plain contiguous copies (an offset index keeps numba's per-element wraparound,
     # which LLVM vectorises with gather/scatter instructions, slow on these CPUs)
     z[R + O:] = yn
@@ -107,18 +107,19 @@ def online_run(u, d, sq_err, centre, scale, row_ptr, col, val, order, gain, bias
 
 
 @njit
-def online_step_at(table_addr, u_addr, d_addr, f0):
+def online_step_at(table_addr, u_addr, d_addr, f0, c0):
     """``online_step`` with its arguments given by address (see the module docstring); ``f0``
-    a zero of the arrays' float dtype. Returns ``online_step``'s code."""
+    a zero of the arrays' float dtype, ``c0`` one of the column indices' dtype (uint16 or
+    uint32, ``torchrc.reservoir.sparse.padded_rows``). Returns ``online_step``'s code."""
     t = carray(_address(table_addr, np.int64(0)), (_NT,))
-    u64, u32, i64, d64 = np.uint64(0), np.uint32(0), np.int64(0), np.float64(0.0)
+    u64, d64 = np.uint64(0), np.float64(0.0)
     R, O, M, nnz, F1, nP = t[20], t[21], t[22], t[23], t[24], t[25]
     fl = carray(_address(t[19], d64), (4,))
     return online_step(
         carray(_address(u_addr, f0), (R,)), carray(_address(d_addr, f0), (O,)),
         carray(_address(t[0], f0), (R,)), carray(_address(t[1], f0), (R,)),
-        carray(_address(t[2], u64), (M + 1,)), carray(_address(t[3], u32), (nnz,)),
-        carray(_address(t[4], f0), (nnz,)), carray(_address(t[5], i64), (M,)),
+        carray(_address(t[2], u64), (M + 1,)), carray(_address(t[3], c0), (nnz,)),
+        carray(_address(t[4], f0), (nnz,)), carray(_address(t[5], u64), (M,)),
         carray(_address(t[6], f0), (M,)), carray(_address(t[7], f0), (M,)), fl[0], t[26],
         t[28], carray(_address(t[8], f0), (R + O + M,)), carray(_address(t[9], f0), (M,)),
         carray(_address(t[10], f0), (M,)), carray(_address(t[11], f0), (O,)),

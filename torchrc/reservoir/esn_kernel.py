@@ -76,20 +76,21 @@ def activate_(y, act) -> None:
 
 
 @njit
-def reservoir_update(z, zoff, row_ptr, col, val, order, base, gain, bias, leak, act, xr, yn):
+def reservoir_update(z, zoff, row_ptr, col, val, order, gain, bias, leak, act, xr, yn):
     """The new reservoir activities of one state: ``yn (M,)`` and net inputs ``xr (M,)``.
 
     z (P,) the presynaptic vector ``[u_enc, y_O, y]``; the old activities are ``z[zoff:]``;
-    rows in the layout of ``torchrc.reservoir.sparse.padded_rows``: slots ``base ... base + M -
-    1`` (``row_ptr`` uint64, ``col`` uint32), slot ``base + s`` holding row ``order[base + s]``;
-    gain, bias (M,) of this network. A row sums in ``vecmath.row_dot`` (two 4-lane vector
-    accumulators).
+    one network's rows in the layout of ``torchrc.reservoir.sparse.padded_rows``: ``row_ptr
+    (M + 1,)`` uint64 and ``order (M,)`` uint64 its slices (slot ``s`` holding row
+    ``order[s]``: unsigned, no negative-index checks), ``col`` uint16/uint32 and ``val`` the
+    whole arrays; gain, bias (M,) of this network. A row sums in ``vecmath.row_dot`` (two
+    4-lane vector accumulators).
     """
     M = yn.shape[0]
     a = z.dtype.type(leak)
     for s in range(M):
-        i = order[base + s]
-        x = row_dot(val, col, z, row_ptr[base + s], row_ptr[base + s + 1])
+        i = order[s]
+        x = row_dot(val, col, z, row_ptr[s], row_ptr[s + 1])
         xr[i] = x
         yn[i] = fma(gain[i], x, bias[i])
     activate_(yn, act)
@@ -145,6 +146,9 @@ def run_kernel(u, closed_from, centre, scale, row_ptr, col, val, order, w_out, o
     # into gather/scatter instructions: slow on these CPUs)
     zo, zy = z[R:R + O], z[R + O:]
     for k in range(K):
+        # this network's slices (a constant offset index would keep a sign check per access)
+        rp, od = row_ptr[k * M:k * M + M + 1], order[k * M:k * M + M]
+        gk, bk, wk, obk = gain[k], bias[k], w_out[k], out_bias[k]
         for b in range(B):
             zo[:] = x_out[k, b]
             zy[:] = y_res[k, b]
@@ -156,12 +160,11 @@ def run_kernel(u, closed_from, centre, scale, row_ptr, col, val, order, w_out, o
                 else:
                     for r in range(R):
                         z[r] = (u[t, bu, r] - centre[r]) / scale[r]
-                reservoir_update(z, R + O, row_ptr, col, val, order, k * M, gain[k], bias[k],
-                                 leak, act, xr, yn)
+                reservoir_update(z, R + O, rp, col, val, od, gk, bk, leak, act, xr, yn)
                 if readout_after:
                     zy[:] = yn
                 for i in range(O):
-                    o[i] = dot4(w_out[k, i], z) + out_bias[k, i]
+                    o[i] = dot4(wk[i], z) + obk[i]
                 if t == T - 1:
                     z_last[k, b] = z
                     x_last[k, b] = xr

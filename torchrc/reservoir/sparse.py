@@ -138,14 +138,14 @@ class PaddedRows:
     ----------
     row_ptr : (K*M + 1,) uint64
         Slot ``s`` holds entries ``row_ptr[s] : row_ptr[s + 1]`` (a multiple of ``multiple``).
-    col : (nnz_padded,) uint32
+    col : (nnz_padded,) uint16, or uint32 when ``P > 65536``
         Presynaptic index within the network's ``z``; a padding entry repeats the row's last
         column (its weight is 0, so it adds ``+0`` and no value the row does not read already).
     val : (nnz_padded,) weight dtype
         Connection weights, 0 on padding.
-    order : (K*M,) int64
+    order : (K*M,) uint64
         ``order[k * M + s]``: the row (within network k, in ``[0, M)``) stored in slot
-        ``k * M + s``.
+        ``k * M + s`` (unsigned: compiled indexing needs no negative-index check).
     """
 
     row_ptr: np.ndarray
@@ -185,7 +185,7 @@ def padded_rows(rows: FixedRows, multiple: int = 4) -> PaddedRows:
     flat = lens.reshape(-1)
     row_of = np.repeat(np.arange(K * M), flat)  # the row of every stored entry
     dest = row_ptr[slot[row_of]].astype(np.int64) + (np.arange(col.size) - rp[row_of])
-    pcol = np.zeros(total, dtype=np.uint32)
+    pcol = np.zeros(total, dtype=np.uint16 if rows.n_cols <= 1 << 16 else np.uint32)
     pval = np.zeros(total, dtype=val.dtype)
     pcol[dest] = col
     pval[dest] = val
@@ -195,4 +195,4 @@ def padded_rows(rows: FixedRows, multiple: int = 4) -> PaddedRows:
         start = row_ptr[pad_slot + 1].astype(np.int64) - np.repeat(pad, pad)
         pos = start + (np.arange(pad_slot.size) - np.repeat(np.cumsum(pad) - pad, pad))
         pcol[pos] = col[rp[src[pad_slot] + 1] - 1]
-    return PaddedRows(row_ptr, pcol, pval, order.reshape(-1).astype(np.int64))
+    return PaddedRows(row_ptr, pcol, pval, order.reshape(-1).astype(np.uint64))

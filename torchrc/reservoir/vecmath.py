@@ -15,7 +15,9 @@
   a multiple of 4 entries (``torchrc.reservoir.sparse.padded_rows``) in two 4-lane vector
   accumulators (each ``z`` entry loaded on its own, no gather instruction: gathers are slow on
   the CPUs measured); lane ``l`` of accumulator ``a`` sums the entries ``q = p + 8 j + 4 a + l``,
-  the result is ``((A + B)_0 + (A + B)_1) + ((A + B)_2 + (A + B)_3)``.
+  the result is ``((A + B)_0 + (A + B)_1) + ((A + B)_2 + (A + B)_3)``. ``col`` is uint16 (two
+  indices per 32-bit load: fewer loads, the limit of this loop) or uint32; the sums are the
+  same for both.
 
 Made on first use by ``intrinsics`` (numba is imported then); the same code generation for
 every kernel that uses them, so results do not depend on which kernel computed them.
@@ -163,13 +165,25 @@ def intrinsics() -> SimpleNamespace:
             def c64(k):
                 return ir.Constant(i64, k)
 
+            pairs = sig.args[1].dtype == nb.uint16
+
+            def columns(q):  # col[q : q + 4] as i64
+                if not pairs:  # uint32: one load per index
+                    return [builder.zext(builder.load(builder.gep(ca.data, [builder.add(q, c64(k))])),
+                                         i64) for k in range(4)]  # fmt: skip
+                cs = []  # uint16: two indices per 32-bit load (q is a multiple of 4: aligned)
+                for h in (0, 2):
+                    pp = builder.bitcast(builder.gep(ca.data, [builder.add(q, c64(h))]),
+                                         i32.as_pointer())
+                    w = builder.zext(builder.load(pp, align=4), i64)
+                    cs += [builder.and_(w, c64(0xFFFF)), builder.lshr(w, c64(16))]
+                return cs
+
             def group(q, acc):  # acc + val[q : q + 4] * z[col[q : q + 4]]
                 vv = builder.load(builder.bitcast(builder.gep(va.data, [q]), v4.as_pointer()),
                                   align=4)
                 zv = zero
-                for lane in range(4):
-                    c = builder.zext(builder.load(builder.gep(ca.data, [builder.add(q, c64(lane))])),
-                                     i64)
+                for lane, c in enumerate(columns(q)):
                     zv = builder.insert_element(zv, builder.load(builder.gep(za.data, [c])),
                                                 ir.Constant(i32, lane))
                 return builder.call(vfma, [vv, zv, acc])
