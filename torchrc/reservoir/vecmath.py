@@ -26,6 +26,7 @@ every kernel that uses them, so results do not depend on which kernel computed t
 from __future__ import annotations
 
 import functools
+import sys
 from types import SimpleNamespace
 
 from torchrc.jit import numba
@@ -171,12 +172,13 @@ def intrinsics() -> SimpleNamespace:
                 if not pairs:  # uint32: one load per index
                     return [builder.zext(builder.load(builder.gep(ca.data, [builder.add(q, c64(k))])),
                                          i64) for k in range(4)]  # fmt: skip
-                cs = []  # uint16: two indices per 32-bit load (q is a multiple of 4: aligned)
-                for h in (0, 2):
+                cs = []  # uint16: two indices per 32-bit load (the first in the low half on
+                for h in (0, 2):  # a little-endian CPU)
                     pp = builder.bitcast(builder.gep(ca.data, [builder.add(q, c64(h))]),
                                          i32.as_pointer())
-                    w = builder.zext(builder.load(pp, align=4), i64)
-                    cs += [builder.and_(w, c64(0xFFFF)), builder.lshr(w, c64(16))]
+                    w = builder.zext(builder.load(pp, align=2), i64)
+                    lo, hi = builder.and_(w, c64(0xFFFF)), builder.lshr(w, c64(16))
+                    cs += [lo, hi] if sys.byteorder == "little" else [hi, lo]
                 return cs
 
             def group(q, acc):  # acc + val[q : q + 4] * z[col[q : q + 4]]
