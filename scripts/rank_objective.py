@@ -10,7 +10,8 @@ compare its ranking with the sweeps' spatial 2x and tool 3x errors (divided by t
 
 Per entry the objective's per-split scores are cached in ``--out`` (a rerun only computes what is
 missing). Reported, for the objective's tool folds (= the ``offset-out`` objective), its cap
-splits (spatial) and its value: the pairs of configs of one robot that it orders as the sweep does
+splits (spatial), its free-run stability term where it has one (``;free_run=W``: the worst free
+run of a whole training segment over the entry's networks) and its value: the pairs of configs of one robot that it orders as the sweep does
 (concordant pairs), and Spearman's rank correlation of value / the robot's first entry's value
 against the same ratio of the sweep, pooled over robots.
 """
@@ -53,8 +54,10 @@ def objective_parts(entry: dict, objective: str, seeds: list[int], cache: Path) 
     k = len(res["splits"])
     for i, score in enumerate(res["scores"]):
         per.setdefault(res["splits"][i % k], []).append(score)
+    free = res.get("free_run") or []
     out = {"value": res["value"], "splits": {n: sum(v) / len(v) for n, v in per.items()},
-           "scores": res["scores"], "seconds": res["seconds"], **entry}
+           "scores": res["scores"], "free_run": free, "free": max(free) if free else float("nan"),
+           "seconds": res["seconds"], **entry}
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out))
     return out
@@ -93,19 +96,21 @@ def main(argv: list[str] | None = None) -> None:
         tools = [v for n, v in parts["splits"].items() if not n.startswith("cap-")]
         e.update(sweep_errors(Path(rows), robot), value=parts["value"],
                  tools=sum(tools) / len(tools), caps=sum(caps) / len(caps) if caps else float("nan"),
-                 seconds=parts["seconds"], split_scores=parts["splits"])
+                 free=parts.get("free", float("nan")), seconds=parts["seconds"],
+                 split_scores=parts["splits"])
         entries.append(e)
         print(f"{robot} {label}: value {e['value'] * 1e3:.3f} mm, tool folds "
               f"{e['tools'] * 1e3:.3f}, caps {e['caps'] * 1e3:.3f} ("
               + ", ".join(f"{n} {v * 1e3:.2f}" for n, v in parts["splits"].items())
-              + f"); sweeps spatial {e['spatial']:.2f} tool {e['tool']:.2f} cm "
+              + f"), worst free run {e['free'] * 1e3:.2f}; sweeps spatial {e['spatial']:.2f} tool {e['tool']:.2f} cm "
               f"({parts['seconds']:.0f} s)", flush=True)
     first = {}
     for e in entries:
         first.setdefault(e["robot"], e)
     lines = ["| objective part | sweep | concordant pairs (same robot) | Spearman of ratios to the "
              "robot's first entry |", "|---|---|---|---|"]
-    for okey in ("tools", "caps", "value"):
+    has_free = all(e["free"] == e["free"] for e in entries)
+    for okey in ("tools", "caps") + (("free",) if has_free else ()) + ("value",):
         for skey in ("spatial", "tool", "both"):
             a, n = concordance(entries, okey, skey)
             xs = [e[okey] / first[e["robot"]][okey] for e in entries if e is not first[e["robot"]]]

@@ -7,6 +7,7 @@ and the tuned config on that robot's test sweeps (which the search never saw).
                                    [--out runs/presets] [--write] [--compare mlp]
                                    [--trial-seeds reservoir=5] [--no-prune]
                                    [--objective 'extrapolate;caps=up,out']
+                                   [--space FILE] [--from-preset]
 
 For each robot and config: study ``preset-CONFIG-ROBOT`` in ``<out>/optuna.db`` over
 ``torchrc/configs/search/presets/CONFIG.yaml`` (a narrow space around the ASIMO defaults), trials
@@ -22,6 +23,10 @@ ships for the robot now (its preset, or the packaged config) without tuning it, 
 spatial r = 20 cm (2x) and tool 15 cm (3x) errors divided by the robot's scale (ASIMO's default
 reservoir: 2.67 and 2.57 cm) and the Table II tests (circle, line, static). Rows are cached in
 ``<out>/eval/`` so a rerun only computes what is missing.
+
+``--from-preset`` is a local search around what ships: each study starts from the robot's shipped
+preset instead of the packaged config (trial #0 = the preset's values, so ``--space`` must hold
+them), and the preset takes the place of the default in the table (row ``preset``).
 """
 
 from __future__ import annotations
@@ -159,6 +164,9 @@ def main(argv=None) -> None:
                          "'extrapolate;caps=up,out'; the space is copied to <out>/spaces/)")
     ap.add_argument("--space", default=None, metavar="FILE",
                     help="search space instead of the packaged preset space (one config)")
+    ap.add_argument("--from-preset", action="store_true",
+                    help="start each study from the robot's shipped preset (trial #0; the space "
+                         "must hold its values) instead of the packaged config")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--out", default="runs/presets")
     ap.add_argument("--write", action="store_true", help="ship the best configs as presets")
@@ -172,6 +180,7 @@ def main(argv=None) -> None:
     import optuna
 
     import torchrc
+    from torchrc.configs.presets import resolve
     from torchrc.data import placement
     from torchrc.distributed.executor import SerialExecutor
     from torchrc.distributed.storage import default_storage
@@ -193,7 +202,8 @@ def main(argv=None) -> None:
                                objective=args.objective, base=args.space)
             res = tune(config, robot=robot, trials=trials[config], study=study,
                        space=space, out=out, progress=False,
-                       executor=SerialExecutor(), enqueue_default=True, threads=1, preset=False)
+                       executor=SerialExecutor(), enqueue_default=True, threads=1,
+                       preset=args.from_preset)
             s = optuna.load_study(study_name=study, storage=default_storage(out))
             default = next(t for t in s.trials if t.user_attrs.get("torchrc_default"))
             best_is_default = s.best_trial.number == default.number
@@ -209,9 +219,11 @@ def main(argv=None) -> None:
                           if config in trial_seeds else "")
                        + (" --no-prune" if args.no_prune else "")
                        + (f" --objective '{args.objective}'" if args.objective else "")
-                       + (f" --space {args.space}" if args.space else ""))
+                       + (f" --space {args.space}" if args.space else "")
+                       + (" --from-preset" if args.from_preset else ""))
                 print(f"  shipped {ship(res.best_config, robot, config, cmd)}", flush=True)
-            variants = [("default", config, default.value)]
+            start = ("preset", resolve(config, robot)) if args.from_preset else ("default", config)
+            variants = [(*start, default.value)]
             if not best_is_default:
                 variants.append(("tuned", str(res.best_config), s.best_value))
             for label, cfg, hold in variants:
@@ -222,13 +234,12 @@ def main(argv=None) -> None:
                 sp, tl = (x.stat(rows, "m")[0] * 100 / scale for x in (SPATIAL_20, TOOL_15))
                 tests = [x.stat(rows, "m")[0] * 100 for x in (TEST_CIRCLE, TEST_LINE, TEST_STATIC)]
                 stats[f"{config} ({label})"] = [sp, tl, *tests]
-                lines.append(f"| {robot} | {config} ({label}{', = best' if label == 'default' and best_is_default else ''}) | "
+                first = label == start[0]
+                lines.append(f"| {robot} | {config} ({label}{', = best' if first and best_is_default else ''}) | "
                              f"{hold * 1e3:.3f} | {interp * 1e3:.3f} | {sp:.2f} | {tl:.2f} | "
                              + " | ".join(f"{t:.2f}" for t in tests)
                              + f" | {res.wall_s:.0f} | {sec:.0f} |")
                 print(lines[-1], flush=True)
-        from torchrc.configs.presets import resolve
-
         for config in args.compare:
             cfg = resolve(config, robot)
             rows, sec = _cached_rows(out / "eval" / f"{robot}-{config}-shipped.json", cfg, robot,
@@ -249,7 +260,8 @@ def _targets(robot: str, stats: dict, configs: list[str]) -> None:
     """The issue's targets for the shipped (best-on-hold-out) reservoir against the MLP."""
     if "reservoir" not in configs or "mlp" not in configs:
         return
-    res = stats.get("reservoir (tuned)") or stats["reservoir (default)"]
+    res = (stats.get("reservoir (tuned)") or stats.get("reservoir (preset)")
+           or stats["reservoir (default)"])
     mlp = stats.get("mlp (tuned)") or stats["mlp (default)"]
     ok = [res[0] <= ASIMO_SPATIAL_20, res[1] <= ASIMO_TOOL_15,
           *(r <= 1.1 * m for r, m in zip(res[2:], mlp[2:]))]

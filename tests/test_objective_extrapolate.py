@@ -7,7 +7,8 @@ import pytest
 import torch
 import yaml
 
-from torchrc.distributed.holdout import CAPS, Objective, cap_mask
+from torchrc.distributed import holdout
+from torchrc.distributed.holdout import CAPS, Objective, cap_mask, free_run_score
 from torchrc.distributed.space import load_space
 from torchrc.errors import SearchSpaceError
 
@@ -94,6 +95,11 @@ def test_no_fold_contains_a_test_sweep_sample(paper_set):
     ("extrapolate;cap=x", "cap must be a number"),
     ("extrapolate;tool_weight=1", "tool_weight must be a number in [0, 1)"),
     ("extrapolate:default;tool_weight=0", "name no folds"),
+    ("extrapolate;free_run=-0.1", "free_run must be a finite number >= 0"),
+    ("extrapolate;free_run=inf", "free_run must be a finite number >= 0"),
+    ("holdout;free_run=x", "free_run must be a number"),
+    ({"kind": "extrapolate", "free_run": "high"}, "free_run must be a finite number >= 0"),
+    ({"kind": "extrapolate", "free_run": True}, "free_run must be a finite number >= 0"),
 ])
 def test_a_bad_extrapolate_option_is_one_clear_error(tmp_path, spec, message):
     space = {"seeds": [0], "objective": spec,
@@ -121,6 +127,7 @@ def test_a_cap_that_holds_out_nothing_is_refused(paper_set):
 
 @pytest.mark.parametrize("spec", ["extrapolate", "extrapolate:x-off;caps=up,out;cap=0.7",
                                   "extrapolate;caps=in;tool_weight=0.25",
+                                  "extrapolate;free_run=0.1", "holdout;free_run=0.25",
                                   "offset-out:default", "holdout"])
 def test_an_objective_survives_its_text_form(spec):
     obj = Objective.parse(spec)
@@ -163,3 +170,96 @@ def test_a_trial_value_weighs_the_caps_and_the_tool_folds_equally(monkeypatch, p
     space.objective = Objective.parse("extrapolate;caps=up,out;tool_weight=0")
     res = objective.run_trial(objective.TrialJob(space, {}, "asimo"))
     assert res["splits"] == ["cap-up", "cap-out"] and res["value"] == pytest.approx(2.0)
+
+
+def test_free_run_is_checked_and_recorded():
+    obj = Objective.parse({"kind": "extrapolate", "free_run": 0.1})
+    assert obj.free_run == 0.1 and obj == Objective.parse("extrapolate;free_run=0.1")
+    assert "worst free run" in obj.describe()
+    assert Objective.parse("extrapolate").free_run == 0 and "free run" not in str(Objective())
+
+
+class _Replay:
+    """A stand-in network: ``predict`` returns the targets' x coordinates as "angles" and records
+    the length of every call."""
+
+    robot = None
+
+    def __init__(self):
+        self.training, self.calls = True, []
+
+    def eval(self):
+        self.training = False
+        return self
+
+    def train(self, mode=True):
+        self.training = mode
+        return self
+
+    def predict(self, targets, offsets):
+        self.calls.append(len(targets))
+        return targets[..., 0]                       # (T, 2)
+
+
+def test_free_run_score_is_the_worst_trained_segment_by_hand(monkeypatch):
+    # the stand-in distance of a sample is |q| per hand, q = the targets' x: a segment's mean
+    # error is the mean |x| of its targets (both hands)
+    monkeypatch.setattr(holdout, "tool_tip_distances", lambda robot, q, t, o: q.abs())
+    n = 4
+    x = torch.tensor([1.0, 1.0, 1.0, 1.0,          # segment 0: mean 1
+                      5.0, 5.0, 5.0, 5.0,          # segment 1: mean 5
+                      2.0, -4.0, 2.0, 4.0])        # segment 2: mean (2 + 4 + 2 + 4) / 4 = 3
+    u = torch.zeros(3 * n, 12, dtype=torch.float64)
+    u[:, 6] = x                                    # left target x
+    u[:, 9] = x                                    # right target x
+    model = _Replay()
+    assert free_run_score(model, u, n, torch.tensor([1, 2, 8])) == pytest.approx(3.0)
+    assert model.calls == [n, n] and model.training        # whole segments, mode restored
+    assert free_run_score(model, u, n, torch.tensor([0, 5])) == pytest.approx(5.0)
+    u[9, 9] = float("nan")
+    assert free_run_score(model, u, n, torch.tensor([8])) == float("inf")
+    with pytest.raises(ValueError, match="tiling u"):
+        free_run_score(model, u[:-1], n, torch.tensor([0]))
+
+
+def test_a_trial_value_adds_the_weighted_worst_free_run(monkeypatch):
+    """value = weighted mean of the held-out scores + free_run x the largest free run over every
+    (seed, split) network."""
+    from torchrc.distributed import objective
+    from torchrc.distributed.space import SearchSpace
+
+    scores = {"cap-up": 1.0, "cap-out": 3.0, "default": 10.0}
+    free = {(0, "cap-up"): 2.0, (0, "cap-out"): 4.0, (0, "default"): 3.0,
+            (1, "cap-up"): 40.0, (1, "cap-out"): 5.0, (1, "default"): 6.0}
+
+    class Fake:
+        def __init__(self, seed, split):
+            self.seed, self.split = seed, split
+
+        def score(self, model):
+            return scores[self.split.name]
+
+        def free_run_score(self, model):
+            return free[(self.seed, self.split.name)]
+
+    class Trainer:
+        callbacks: list = []
+
+        def fit(self, model, datamodule):
+            pass
+
+    monkeypatch.setattr(objective, "build_trial",
+                        lambda space, values, robot, seed, split: (None, Fake(seed, split),
+                                                                   Trainer()))
+    space = SearchSpace(config="reservoir", params={}, seeds=(0, 1),
+                        objective=Objective.parse("extrapolate;caps=up,out;free_run=0.1"))
+    res = objective.run_trial(objective.TrialJob(space, {}, "asimo"))
+    assert res["state"] == "complete"
+    assert res["free_run"] == [2.0, 4.0, 3.0, 40.0, 5.0, 6.0]
+    assert res["value"] == pytest.approx(0.5 * (1.0 + 3.0) / 2 + 0.5 * 10.0 + 0.1 * 40.0)
+    free[(1, "cap-up")] = float("nan")
+    res = objective.run_trial(objective.TrialJob(space, {}, "asimo"))
+    assert res["state"] == "fail" and "free run on split cap-up" in res["message"]
+    space.objective = Objective.parse("extrapolate;caps=up,out")   # off: never computed
+    res = objective.run_trial(objective.TrialJob(space, {}, "asimo"))
+    assert res["free_run"] == [] and res["value"] == pytest.approx(0.5 * 2.0 + 0.5 * 10.0)

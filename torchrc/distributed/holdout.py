@@ -25,9 +25,21 @@ is split into a training part and held-out chunks by one of two schemes (``Objec
     splits share ``1 - tool_weight`` of the value, the tool folds ``tool_weight`` (``Split.weight``).
 
 Options in YAML: ``objective: {kind: extrapolate, caps: [up, down, out, in], cap: 0.8,
-folds: [default]}`` (every key but ``kind`` optional); on the command line
-``extrapolate[:FOLD,...][;caps=up,out][;cap=0.8][;tool_weight=0.5]``. ``tool_weight`` is the tool
-folds' share of the value (default one half; 0: caps only, the folds not even trained).
+folds: [default], free_run: 0.1}`` (every key but ``kind`` optional); on the command line
+``extrapolate[:FOLD,...][;caps=up,out][;cap=0.8][;tool_weight=0.5][;free_run=0.1]``.
+``tool_weight`` is the tool folds' share of the value (default one half; 0: caps only, the folds
+not even trained).
+
+``free_run`` (any kind; default 0, off) adds a stability term: every trained network also runs
+freely through every whole training segment it trained on (``free_run_score``: reset, settle,
+one step per sample over the segment's n samples, as a sweep runs a case), and the worst
+segment's mean error over all the trial's networks, times ``free_run``, is added to the value:
+
+    value = sum_s w_s * score_s / sum_s w_s + free_run * max_{seed, split, segment} e_free
+
+A network that falls into a wrong attractor during a long run (errors of decimetres on the
+training pattern itself, seen on the sweeps but not on short held-out chunks) is flagged by it;
+for a stable network it is a small near-constant (the training error under the test protocol).
 
 The score of a split is the mean eq. (6) tool-tip error (m) over its held-out chunks, each chunk
 predicted through ``model.predict`` on its own (reset, settle on its first sample, one step per
@@ -49,7 +61,7 @@ from torchrc.errors import SearchSpaceError
 from torchrc.robot.metrics import tool_tip_distances
 
 __all__ = ["CAP", "CAPS", "HOLD", "TOOL_WEIGHT", "OBJECTIVES", "cap_mask", "Objective", "Split", "HoldoutData", "extrapolating_folds",
-           "holdout_score", "split_score", "train_index"]
+           "chunk_errors", "free_run_score", "holdout_score", "split_score", "train_index"]
 
 #: held-out samples at the end of every offset's segment (12.5 % of 256)
 HOLD = 32
@@ -61,7 +73,8 @@ CAPS = ("up", "down", "out", "in")
 CAP = 0.8
 #: default share of the tool folds in the ``extrapolate`` value
 TOOL_WEIGHT = 0.5
-_OPTIONS = {"kind", "folds", "caps", "cap", "tool_weight"}
+_OPTIONS = {"kind", "folds", "caps", "cap", "tool_weight", "free_run"}
+_NUMBERS = ("cap", "tool_weight", "free_run")
 
 
 def train_index(total: int, n: int) -> torch.Tensor:
@@ -204,13 +217,15 @@ def _runs(mask: torch.Tensor, n: int) -> tuple[tuple[int, int], ...]:
 class Objective:
     """A validation scheme: ``kind`` in ``OBJECTIVES``; ``folds`` the held-out offsets of
     ``offset-out`` / ``extrapolate`` (empty: ``extrapolating_folds``); ``caps`` and ``cap`` the
-    outer caps of ``extrapolate`` (empty caps: all of ``CAPS``)."""
+    outer caps of ``extrapolate`` (empty caps: all of ``CAPS``); ``free_run`` the weight of the
+    free-run stability term (any kind; 0: off)."""
 
     kind: str = "holdout"
     folds: tuple[str, ...] = ()
     caps: tuple[str, ...] = ()
     cap: float = CAP
     tool_weight: float = TOOL_WEIGHT
+    free_run: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in OBJECTIVES:
@@ -235,6 +250,10 @@ class Objective:
                                    f"share of the value), got {self.tool_weight!r}")
         if self.tool_weight == 0 and self.folds:
             raise SearchSpaceError("tool_weight 0 drops the tool folds; name no folds")
+        if isinstance(self.free_run, bool) or not isinstance(self.free_run, (int, float)) \
+                or not 0.0 <= float(self.free_run) < float("inf"):
+            raise SearchSpaceError(f"free_run must be a finite number >= 0 (the weight of the "
+                                   f"free-run stability term), got {self.free_run!r}")
 
     @classmethod
     def parse(cls, spec: object, where: str = "objective") -> Objective:
@@ -244,8 +263,10 @@ class Objective:
         ----------
         spec : None, str, Objective or dict
             ``None`` or ``"holdout"``; ``"offset-out"``, ``"offset-out:x-off,z-off"``;
-            ``"extrapolate[:FOLD,...][;caps=up,out][;cap=0.8]"``; or a mapping with ``kind`` and
-            optionally ``folds``, ``caps`` (lists of names), ``cap`` (a number).
+            ``"extrapolate[:FOLD,...][;caps=up,out][;cap=0.8][;tool_weight=0.5][;free_run=0.1]"``
+            (``;free_run=W`` after any kind); or a mapping with ``kind`` and optionally
+            ``folds``, ``caps`` (lists of names), ``cap``, ``tool_weight``, ``free_run``
+            (numbers).
         where : str
             Named in the error message.
 
@@ -269,9 +290,9 @@ class Objective:
             for opt in opts:
                 key, eq, value = opt.partition("=")
                 key = key.strip()
-                if not eq or key not in ("caps", "cap", "tool_weight"):
+                if not eq or key not in ("caps",) + _NUMBERS:
                     raise SearchSpaceError(f"{where}: unknown option '{opt}' (options: caps=NAME,..."
-                                           f", cap=FRACTION and tool_weight=SHARE)")
+                                           f", cap=FRACTION, tool_weight=SHARE and free_run=WEIGHT)")
                 if key == "caps":
                     spec["caps"] = [c.strip() for c in value.split(",") if c.strip()]
                 else:
@@ -281,7 +302,7 @@ class Objective:
                         raise SearchSpaceError(f"{where}: {key} must be a number, got "
                                                f"{value!r}") from None
         needs = ("needs 'holdout', 'offset-out[:NAME,...]', 'extrapolate[:NAME,...]' or "
-                 "{kind: ..., folds: [...], caps: [...], cap: ...}")
+                 "{kind: ..., folds: [...], caps: [...], cap: ..., free_run: ...}")
         if not isinstance(spec, dict) or "kind" not in spec:
             raise SearchSpaceError(f"{where}: {needs}, got {spec!r}")
         unknown = sorted(set(spec) - _OPTIONS)
@@ -296,7 +317,7 @@ class Objective:
             lists[key] = tuple(items)
         try:
             return cls(str(spec["kind"]), lists["folds"], lists["caps"], spec.get("cap", CAP),
-                       spec.get("tool_weight", TOOL_WEIGHT))
+                       spec.get("tool_weight", TOOL_WEIGHT), spec.get("free_run", 0.0))
         except SearchSpaceError as exc:
             raise SearchSpaceError(f"{where}: {exc}") from None
 
@@ -308,10 +329,19 @@ class Objective:
             text += f";cap={self.cap:g}"
         if self.tool_weight != TOOL_WEIGHT:
             text += f";tool_weight={self.tool_weight:g}"
+        if self.free_run:
+            text += f";free_run={self.free_run:g}"
         return text
 
     def describe(self) -> str:
         """One line for headers and reports."""
+        text = self._describe_splits()
+        if self.free_run:
+            text += (f", plus {self.free_run:g} x the worst free run of a whole training segment "
+                     "(stability)")
+        return text
+
+    def _describe_splits(self) -> str:
         if self.kind == "holdout":
             return f"hold-out (last {HOLD} samples of each training offset)"
         tools = ("leave-one-offset-out (" + (", ".join(self.folds) or "the offsets whose removal "
@@ -463,14 +493,61 @@ class HoldoutData(L.LightningDataModule):
         """
         return split_score(model, self.u_all, self.split.chunks)
 
+    def free_run_score(self, model: L.LightningModule) -> float:
+        """``free_run_score`` of a model on this split's trained segments.
+
+        Parameters
+        ----------
+        model : torchrc.models.base.IKModel
+            The trained model.
+
+        Returns
+        -------
+        float
+            The worst trained segment's mean free-run error (m).
+        """
+        return free_run_score(model, self.u_all, self.segment_length, self.split.train)
+
 
 @torch.no_grad()
-def split_score(model: L.LightningModule, u: torch.Tensor,
-                chunks: tuple[tuple[int, int], ...]) -> float:
-    """Mean eq. (6) tool-tip error (m) over held-out chunks of u, each predicted on its own.
+def chunk_errors(model: L.LightningModule, u: torch.Tensor,
+                 chunks: tuple[tuple[int, int], ...]) -> torch.Tensor:
+    """Each chunk's mean eq. (6) tool-tip error (m), each chunk predicted on its own.
 
     The global torch RNG and the model's train/eval mode are left as they were, so scoring during
     training does not change the training.
+
+    Parameters
+    ----------
+    model : torchrc.models.base.IKModel
+        Anything with ``predict(targets, offsets)`` and ``robot``.
+    u : torch.Tensor, shape (T, 12)
+        Raw inputs of the whole training set.
+    chunks : tuple of (int, int)
+        ``[start, stop)`` ranges of u (at least one).
+
+    Returns
+    -------
+    torch.Tensor, shape (len(chunks),)
+        The chunks' mean errors (NaN/inf where the model's output is).
+    """
+    was_training = model.training
+    model.eval()
+    try:
+        with torch.random.fork_rng(devices=[]):
+            errs = []
+            for a, b in chunks:
+                targets, offsets = split_inputs(u[a:b])
+                q = model.predict(targets, offsets)
+                errs.append(tool_tip_distances(model.robot, q, targets, offsets).mean())
+    finally:
+        model.train(was_training)
+    return torch.stack(errs)
+
+
+def split_score(model: L.LightningModule, u: torch.Tensor,
+                chunks: tuple[tuple[int, int], ...]) -> float:
+    """Mean eq. (6) tool-tip error (m) over held-out chunks of u, each predicted on its own.
 
     Parameters
     ----------
@@ -484,20 +561,46 @@ def split_score(model: L.LightningModule, u: torch.Tensor,
     Returns
     -------
     float
-        The mean over chunks of each chunk's mean error (NaN/inf if the model's output is).
+        The mean over chunks of each chunk's mean error (``chunk_errors``; NaN/inf if the
+        model's output is).
     """
-    was_training = model.training
-    model.eval()
-    try:
-        with torch.random.fork_rng(devices=[]):
-            errs = []
-            for a, b in chunks:
-                targets, offsets = split_inputs(u[a:b])
-                q = model.predict(targets, offsets)
-                errs.append(tool_tip_distances(model.robot, q, targets, offsets).mean())
-    finally:
-        model.train(was_training)
-    return float(torch.stack(errs).mean())
+    return float(chunk_errors(model, u, chunks).mean())
+
+
+def free_run_score(model: L.LightningModule, u: torch.Tensor, n: int, train: torch.Tensor) -> float:
+    """The worst free run of a whole training segment: the stability term of ``free_run``.
+
+    Every segment of ``n`` samples that holds at least one training sample of the split is
+    predicted whole, on its own (reset, settle, one step per sample: a long run, as a sweep runs
+    a case); the score is the largest segment mean error.
+
+    Parameters
+    ----------
+    model : torchrc.models.base.IKModel
+        Anything with ``predict(targets, offsets)`` and ``robot``.
+    u : torch.Tensor, shape (T, 12)
+        Raw inputs of the whole training set (T a multiple of n).
+    n : int
+        Samples per offset segment.
+    train : torch.Tensor, shape (T',)
+        The split's training indices (``Split.train``).
+
+    Returns
+    -------
+    float
+        ``max_k mean_t e(k, t)`` over the trained segments k (m; NaN/inf if the model's output is).
+
+    Raises
+    ------
+    ValueError
+        If the segments do not tile u or the split trains on nothing.
+    """
+    if n < 1 or len(u) % n or len(train) == 0:
+        raise ValueError(f"free_run_score needs segments of n samples tiling u ({len(u)} samples, "
+                         f"n={n}) and a non-empty training part")
+    segs = sorted({int(i) // n for i in torch.as_tensor(train).tolist()})
+    errs = chunk_errors(model, u, tuple((k * n, (k + 1) * n) for k in segs))
+    return float(errs.max()) if bool(torch.isfinite(errs).all()) else float("inf")
 
 
 def holdout_score(model: L.LightningModule, u: torch.Tensor, n: int) -> float:

@@ -2,7 +2,9 @@
 space's objective (``Objective``), train the trial's config on
 the split's training part and score its held-out chunks; the first (seed, split) reports its score
 every epoch (pruning); the trial's value is the mean over all of them, weighted by the splits'
-``weight`` (``extrapolate``: the cap splits one half, the tool folds the other).
+``weight`` (``extrapolate``: the cap splits one half, the tool folds the other), plus, with the
+objective's ``free_run`` weight, that weight times the worst free run of a whole training segment
+over all the trial's networks (``HoldoutData.free_run_score``: the stability term).
 
 The trial talks to the study's storage itself (``optuna.trial.Trial(study, trial_id)``): its
 per-epoch reports and the pruning decision go through the shared storage, so a worker on another
@@ -183,8 +185,11 @@ def run_trial(job: TrialJob) -> dict:
     -------
     dict
         ``state`` ("complete" | "pruned" | "fail"), ``value`` (the mean score in m, weighted by
-        ``Split.weight``, or the pruned trial's last reported score, or None), ``scores`` (per (seed, split), seeds
-        outer), ``splits`` (the split names), ``seconds``, ``message``.
+        ``Split.weight``, plus ``free_run`` x the worst free run when the objective has one; or the
+        pruned trial's last reported score, or None), ``scores`` (per (seed, split), seeds
+        outer), ``splits`` (the split names), ``free_run`` (each (seed, split)'s
+        ``free_run_score``, in the order of ``scores``; empty without the term), ``seconds``,
+        ``message``.
 
     Raises
     ------
@@ -218,10 +223,13 @@ def _run_trial(job: TrialJob) -> dict:
     splits = _splits(job.space, job.values, job.robot)
     names = [sp.name for sp in splits]
     scores: list[float] = []
+    free: list[float] = []
+    w_free = float(job.space.objective.free_run)
 
     def result(state: str, value, message: str = "", **extra) -> dict:
         return {"state": state, "value": value, "scores": scores, "splits": names,
-                "seconds": time.perf_counter() - t0, "message": message, **extra}
+                "free_run": free, "seconds": time.perf_counter() - t0, "message": message,
+                **extra}
 
     first = True
     for seed in job.space.seeds:
@@ -244,5 +252,10 @@ def _run_trial(job: TrialJob) -> dict:
             scores.append(data.score(model))
             if not math.isfinite(scores[-1]):
                 return result("fail", None, f"non-finite score on split {split.name}")
+            if w_free:
+                free.append(data.free_run_score(model))
+                if not math.isfinite(free[-1]):
+                    return result("fail", None, f"non-finite free run on split {split.name}")
     weights = [sp.weight for _ in job.space.seeds for sp in splits]
-    return result("complete", sum(w * v for w, v in zip(weights, scores)) / sum(weights))
+    value = sum(w * v for w, v in zip(weights, scores)) / sum(weights)
+    return result("complete", value + (w_free * max(free) if free else 0.0))
