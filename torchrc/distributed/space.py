@@ -20,7 +20,9 @@ key that is not in the config must be a parameter of the configured class (or of
 ``lightning.Trainer``): anything else is a ``SearchSpaceError`` naming it.
 ``objective`` is the validation scheme (``Objective``: the
 default ``holdout`` interpolates inside the training pattern, ``offset-out`` leaves each training
-tool out in turn and predicts it, ``extrapolate`` also holds out the training pattern's outer caps).
+tool out in turn and predicts it, ``extrapolate`` also holds out the training pattern's outer caps;
+``;free_run=W`` after any of them adds W x the worst free run of a whole training segment, a
+stability term).
 """
 
 from __future__ import annotations
