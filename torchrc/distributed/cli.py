@@ -53,7 +53,9 @@ def tune_main(argv: list[str], description: str, add_scale_out_args: Callable) -
                     "holdout (the last 12.5 %% of each training offset) or offset-out[:NAME,...] "
                     "(leave a training tool out and predict it; without names the tools whose "
                     "removal keeps every direction of variation) or extrapolate[:NAME,...][;caps=up,out]"
-                    "[;cap=0.8] (also hold out the right target's outer caps); default: the search space's "
+                    "[;cap=0.8][;free_run=W] (also hold out the right target's outer caps; free_run adds W "
+                    "times the worst free run of a whole training segment, a stability term); "
+                    "default: the search space's "
                     "objective, else holdout")
     ap.add_argument("--no-preset", action="store_true", help="start from the packaged config "
                     "even where the robot has a preset (torchrc/configs/presets/ROBOT/)")
