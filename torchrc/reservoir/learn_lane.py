@@ -21,6 +21,7 @@ optimizer's parameters next), so its work cannot wait for the next ``net.step``;
 
 from __future__ import annotations
 
+from sys import getrefcount
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -29,14 +30,20 @@ import torch
 from torchrc.compat.torch import has_step_hooks
 from torchrc.optim.bpdc import BPDC
 from torchrc.optim.ip import IntrinsicPlasticity
+from torchrc.reservoir import paper_kernel as pk
 from torchrc.reservoir.fast import record_kernel_step
+from torchrc.reservoir.native import Result
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
+    from torchrc.reservoir.native import Plan
     from torchrc.reservoir.network import Reservoir
 
 __all__ = ["LearnLane"]
+
+#: output tensors per block (a block stays alive while one of its rows is held)
+ROWS = 64
 
 
 class LearnLane:
@@ -51,8 +58,9 @@ class LearnLane:
         The optimizers, in the order they are stepped.
     """
 
-    __slots__ = ("b_seen", "bpdc", "dtype", "hyper", "i_seen", "ip", "learn", "ok", "reservoir",
-                 "sc", "shapes")
+    __slots__ = ("b_seen", "bpdc", "dtype", "entry", "f0", "feedback", "hyper", "i_seen", "ip",
+                 "lanes", "learn", "ok", "plan", "reservoir", "ret0", "ring", "row", "rows", "sc",
+                 "shapes", "stacked", "stride", "tab")
 
     def __init__(self, reservoir: Reservoir, learn: Sequence[Any]) -> None:
         self.reservoir, self.learn = reservoir, tuple(learn)
@@ -78,6 +86,16 @@ class LearnLane:
         self.b_seen = self.i_seen = ()
         self.dtype = reservoir.dtype
         self.shapes = ((reservoir.n_inputs,), (reservoir.n_outputs,))
+        #: the plan the kernel entry was made for (``_attach``)
+        self.plan = self.entry = self.f0 = self.lanes = None
+        self.feedback = self.stacked = False
+        #: the step buffers: ``Result`` s in slots 0 and 1 (the lane's own, used in turn), slot 2
+        #: a state this lane did not make (read once); ``tab`` their addresses (``pk.LANE``)
+        self.ring: list[Result | None] = [None] * pk.LANE_SLOTS
+        self.tab = np.zeros(3 * pk.LANE_SLOTS + len(pk.LANE), dtype=np.int64)
+        #: fresh output tensors, handed out in order (rows of one block); ``ret0`` its address
+        self.rows: tuple[torch.Tensor, ...] = ()
+        self.row = self.ret0 = self.stride = 0
 
     def serves(self, learn: Sequence[Any]) -> bool:
         """Whether this lane is the route of ``learn`` (the same optimizers in the same order).
@@ -103,6 +121,11 @@ class LearnLane:
     def step(self, u: Any, target: Any) -> torch.Tensor | None:
         """The step and the updates in one kernel call, or None where that does not apply
         (nothing done then: the caller takes the per-call route).
+
+        The state lives in two buffer sets used in turn; a set is written again only when
+        nothing outside the reservoir's state and trace refers to it (no tensor, view or
+        ``Result`` of it held elsewhere: checked by reference counts), else it is replaced by a
+        new one. The returned tensor is always new memory.
 
         Parameters
         ----------
@@ -130,21 +153,39 @@ class LearnLane:
         if u.dtype is not dt or target.dtype is not dt or u.requires_grad or target.requires_grad \
                 or not u.is_cpu or not target.is_cpu or u.shape != self.shapes[0] \
                 or target.shape != self.shapes[1] or not u.is_contiguous() \
-                or not target.is_contiguous():  # fmt: skip
+                or not target.is_contiguous() or u.is_neg() or target.is_neg():  # fmt: skip
             return None
         res = self.reservoir
         plan = res.fused_plan()
-        if plan is None:
-            return None
+        if plan is not self.plan:
+            if plan is None:
+                return None
+            self._attach(plan)
         st = res.state
         prev = st.result
-        if prev is None:  # a state of tensors (after a reset): batch 1 only
-            if st.x_out is None or st.x_out.shape[1] != 1:
+        ring = self.ring
+        if prev is ring[0]:
+            src, dst = 0, 1
+        elif prev is ring[1]:
+            src, dst = 1, 0
+        else:  # a state this lane did not make: read from slot 2
+            if prev is None:  # a state of tensors (after a reset): batch 1 only
+                if st.x_out is None or st.x_out.shape[1] != 1:
+                    return None
+                prev = plan.start(st.x_out, st.y_res, st.err)
+            elif not self._readable(prev):
                 return None
-            prev = plan.start(st.x_out, st.y_res, st.err)
-        elif prev.out_np.shape[1] != 1:
-            return None
+            self._point(2, prev)
+            src, dst = 2, 0
+        r = ring[dst]
+        tr = st.trace
+        if getrefcount(r) != 3 + (0 if tr is None else tr.refers_to(r)) \
+                or getrefcount(r.arr) != 2 or getrefcount(r.out_np) != 2 \
+                or getrefcount(r.err_np) != 2:  # fmt: skip
+            self._renew(dst)  # somebody holds it (or a view, a tensor of it): new buffers
+        del r
         sc, bpdc, ip = self.sc, self.bpdc, self.ip
+        has_err = prev.err_np is not None
         if bpdc is not None:
             groups = bpdc.param_groups
             g = groups[0]
@@ -158,7 +199,7 @@ class LearnLane:
             elif has_step_hooks(bpdc):
                 return None
             sc[0] = lr
-            sc[7] = prev.err_np is not None and res.has_output_feedback
+            sc[7] = has_err and self.feedback
         if ip is not None:
             groups = ip.param_groups
             g = groups[0]
@@ -173,10 +214,16 @@ class LearnLane:
             elif has_step_hooks(ip):
                 return None
             sc[1] = lr
-        code, result = plan.learn_np(u.data_ptr(), target.data_ptr(), prev, self.hyper, sc)
-        if result is None:
+        i = self.row
+        if i == len(self.rows):
+            self._new_rows()
+            i = 0
+        code = self.entry(plan.table, self.tab, u.data_ptr(), target.data_ptr(), src, dst,
+                          has_err, self.ret0 + i * self.stride, self.f0)  # fmt: skip
+        if code == 1 or code == 2:
             raise ValueError(f"{'u' if code == 1 else 'target'} contains NaN or inf")
-        record_kernel_step(st, result)
+        self.row = i + 1
+        record_kernel_step(st, ring[dst])
         tr = st.trace
         if bpdc is not None:
             bpdc.count_applied(tr, 1)
@@ -187,8 +234,58 @@ class LearnLane:
             ip.count_applied(tr, 1)
             if code == 4:
                 ip.check_finite(f"update {ip.state[res.gain]['step']} (reservoir step {tr.index})")
-        o = result.out_np
-        return torch.from_numpy(o[:, 0] if res.stacked else o[0, 0])
+        return self.rows[i]
+
+    def _attach(self, plan: Plan) -> None:
+        """Make the kernel entry for ``plan`` and, the first time, the buffers."""
+        res = self.reservoir
+        self.plan = plan
+        self.feedback, self.stacked = res.has_output_feedback, res.stacked
+        if self.entry is None:
+            dt = plan.w.dtype
+            self.f0 = dt.type(0.0)
+            self.lanes = np.zeros(32 // dt.itemsize, dtype=dt)
+            t = 3 * pk.LANE_SLOTS
+            self.tab[t: t + 3] = (self.hyper.ctypes.data, self.sc.ctypes.data,
+                                  self.lanes.ctypes.data)  # fmt: skip
+            self._renew(0)
+            self._renew(1)
+        self.entry = plan.lib.online_kernel_at.entry(plan.table, self.tab, 0, 0, 0, 1, True, 0,
+                                                     self.f0)  # fmt: skip
+
+    def _renew(self, s: int) -> None:
+        """New buffers in slot ``s`` (the old ones stay with whoever holds them)."""
+        plan = self.plan
+        dt, K, O = plan.w.dtype, plan.K, plan.O
+        arr = np.empty((K, 1, plan.P + 2 * plan.M), dtype=dt)
+        self._point(s, Result(arr, np.empty((K, 1, O), dtype=dt), np.empty((K, 1, O), dtype=dt),
+                              plan.P, plan.M))  # fmt: skip
+
+    def _point(self, s: int, r: Result) -> None:
+        """Slot ``s`` is ``r``: its addresses into the table (an absent ``err`` as 0)."""
+        self.ring[s] = r
+        e = r.err_np
+        self.tab[3 * s: 3 * s + 3] = (r.out_np.ctypes.data, r.arr.ctypes.data,
+                                      0 if e is None else e.ctypes.data)  # fmt: skip
+
+    def _readable(self, r: Result) -> bool:
+        """Whether the kernel can read the state ``r`` by address (batch 1, this plan's dtype,
+        C-contiguous)."""
+        plan, dt = self.plan, self.plan.w.dtype
+        K, O, W = plan.K, plan.O, plan.P + 2 * plan.M
+        parts = [(r.out_np, (K, 1, O)), (r.arr, (K, 1, W))]
+        if r.err_np is not None:
+            parts.append((r.err_np, (K, 1, O)))
+        return all(a.dtype == dt and a.shape == shape and a.flags.c_contiguous
+                   for a, shape in parts)  # fmt: skip
+
+    def _new_rows(self) -> None:
+        """A new block of output tensors (each call returns the next row: new memory)."""
+        plan = self.plan
+        shape = (ROWS, plan.K, plan.O) if self.stacked else (ROWS, plan.O)
+        block = torch.empty(shape, dtype=self.dtype)
+        self.rows = block.unbind(0)
+        self.ret0, self.stride, self.row = block.data_ptr(), plan.K * plan.O * block.element_size(), 0
 
     def _read_bpdc(self) -> bool:
         """Read BPDC's hyper-parameters into the kernel's table (``BPDC.native_terms``);

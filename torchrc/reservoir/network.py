@@ -547,7 +547,11 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
         LearnLane
             A ``torchrc.reservoir.learn_lane.LearnLane``.
         """
-        return self._fast.lane_for(self, learn)
+        cache = self._fast
+        lane = cache.lane
+        if lane is not None and lane.learn is learn:  # the same tuple as last call: its lane
+            return lane
+        return cache.lane_for(self, learn)
 
     def outputs_updated(self, version_before: int) -> None:
         """Note from a rule (BPDC) that wrote only rows ``:O`` of ``weight`` in place.

@@ -23,7 +23,8 @@ from torchrc.jit import address_intrinsic, njit, numba
 from torchrc.reservoir import vecmath
 
 __all__ = ["bpdc_kernel", "cycle_kernel", "ensure_compiled_helpers", "ip_kernel", "online_kernel",
-           "settle_kernel", "step_kernel", "SCALARS", "TABLE"]
+           "online_kernel_at", "settle_kernel", "step_kernel", "LANE", "LANE_SLOTS", "SCALARS",
+           "TABLE"]
 
 # Helpers called from the kernels: numba dispatchers made by ensure_compiled_helpers() (numba is
 # imported only then), from the plain functions below.
@@ -468,6 +469,53 @@ def online_kernel(table, u_addr, d_addr, x_out, y_src, y_off, e_prev, out, buf, 
                                       sc[4]):  # fmt: skip
         return 4, sq
     return 0, sq
+
+
+#: layout of a learn lane's int64 table (``online_kernel_at``): for each of the ``LANE_SLOTS``
+#: buffer slots the addresses of its ``out`` (K, 1, O), ``arr`` (K, 1, P + 2M) and ``err``
+#: (K, 1, O), then these addresses
+LANE = ("hyper", "sc", "lanes")
+LANE_SLOTS = 3
+
+
+@njit(nogil=True)
+def online_kernel_at(table, lane, u_addr, d_addr, src, dst, has_prev_err, ret_addr, f0):
+    """``online_kernel`` with every array by address: one int64 table of the plan (``TABLE``),
+    one of the caller's buffers (``LANE``), and ints.
+
+    The state is read from buffer slot ``src`` (its ``out`` and ``arr`` as the previous step's
+    ``Result``; its ``err`` as ``e(k)`` when ``has_prev_err``) and the step is written into slot
+    ``dst`` (``dst != src``); hyper (K, 6) and sc (8,) float64 and the lane-count array as in
+    ``online_kernel``. The new outputs are also copied to the (K, O) array at ``ret_addr``
+    (unless the code is 1 or 2: nothing written then). f0: a scalar of the plan's dtype.
+
+    Returns
+    -------
+    int
+        ``online_kernel``'s code.
+    """
+    K, P, O, M = table[10], table[12], table[14], table[15]
+    W = P + 2 * M
+    s3, d3 = 3 * src, 3 * dst
+    x_out = carray(_address(lane[s3], f0), (K, 1, O))
+    y_src = carray(_address(lane[s3 + 1], f0), (K, 1, W))
+    out = carray(_address(lane[d3], f0), (K, 1, O))
+    buf = carray(_address(lane[d3 + 1], f0), (K, 1, W))
+    err = carray(_address(lane[d3 + 2], f0), (K, 1, O))
+    e_prev = carray(_address(lane[s3 + 2], f0), (K, 1, O)) if has_prev_err else err
+    t = 3 * LANE_SLOTS
+    hyper = carray(_address(lane[t], 0.0), (K, 6))
+    sc = carray(_address(lane[t + 1], 0.0), (8,))
+    lanes_like = carray(_address(lane[t + 2], f0), (32 // out.itemsize,))
+    code, _ = online_kernel(table, u_addr, d_addr, x_out, y_src, P + M, e_prev, out, buf, err,
+                            hyper, sc, lanes_like)  # fmt: skip
+    if code == 1 or code == 2:
+        return code
+    ret = carray(_address(ret_addr, f0), (K, O))
+    for k in range(K):
+        for i in range(O):
+            ret[k, i] = out[k, 0, i]
+    return code
 
 
 @njit(nogil=True)

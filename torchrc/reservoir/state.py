@@ -204,6 +204,22 @@ class StepTrace:
         e = self._err_prev
         return e if e is None or isinstance(e, torch.Tensor) else e.err
 
+    def refers_to(self, obj: Any) -> int:
+        """How many references to ``obj`` this trace holds as its kernel ``Result`` or as the
+        source of ``err_prev`` (0, 1 or 2): what a caller that reuses result buffers discounts.
+
+        Parameters
+        ----------
+        obj : Any
+            Typically a ``torchrc.reservoir.native.Result``.
+
+        Returns
+        -------
+        int
+            The number of those references.
+        """
+        return (self._result is obj) + (self._err_prev is obj)
+
     def has_err(self) -> bool:
         """Whether the step has a target (``err`` is not None), without making a tensor."""
         return self._err is not None or (self._result is not None and
