@@ -31,7 +31,7 @@ __all__ = ["bpdc_kernel", "cycle_kernel", "ensure_compiled_helpers", "ip_kernel"
 fma = libm_exp = vexp_wide = vexp_narrow = None
 _dense_dot = _forward1 = _reservoir_rows = _tiles = _steps = _all_finite = _clip = _sigmoid_of_negated = None
 _bpdc_coef = _bpdc_apply = _ip_units = _table_arrays = None
-carray = _address = None
+carray = _address = _vdot_lanes = _vsqdot_lanes = None
 
 
 def ensure_compiled_helpers() -> None:
@@ -39,9 +39,11 @@ def ensure_compiled_helpers() -> None:
     global fma, libm_exp, vexp_wide, vexp_narrow
     global _dense_dot, _forward1, _reservoir_rows, _tiles, _steps, _all_finite, _clip, _sigmoid_of_negated
     global _bpdc_coef, _bpdc_apply, _ip_units, _table_arrays, carray, _address
+    global _vdot_lanes, _vsqdot_lanes
     if fma is not None:
         return
     carray, _address = numba().carray, address_intrinsic()
+    _vdot_lanes, _vsqdot_lanes = _lane_intrinsic(False), _lane_intrinsic(True)
     v = vecmath.intrinsics()
     fma, libm_exp, vexp_wide, vexp_narrow = v.fma, v.exp, v.vexp_wide, v.vexp_narrow
     _dense_dot = njit(_dense_dot_py).compiled()
@@ -58,44 +60,79 @@ def ensure_compiled_helpers() -> None:
     _table_arrays = njit(_table_arrays_py).compiled()
 
 
+def _lane_intrinsic(square: bool):
+    """A numba intrinsic ``f(a, b, nv, lanes)``: the per-lane sums of a dense dot product in
+    vector registers, ``lanes[l] = fma(a_j, b_j, lanes[l])`` (``fma(a_j * a_j, b_j, ...)`` with
+    ``square``) for ``j = l, l + L, ... < nv``, every lane from 0, ``L`` = ``lanes``' length
+    (8 float32, 4 float64; ``nv`` a multiple of it). One ``llvm.fma`` vector op per ``L`` terms:
+    lane ``l`` sees exactly the operations of the scalar chain ``s_l`` (same roundings), so the
+    sums are bitwise those of ``L`` scalar ``fma`` chains. 1-d C-contiguous arrays only."""
+    nb = numba()
+    from llvmlite import ir
+    from numba.core import cgutils
+
+    @nb.extending.intrinsic
+    def _lanes(typingctx, a, b, nv, lanes):
+        for t in (a, b, lanes):
+            if not (isinstance(t, nb.types.Array) and t.ndim == 1 and t.layout == "C"):
+                return None
+        if a.dtype != b.dtype or a.dtype != lanes.dtype or a.dtype not in (nb.float32,
+                                                                           nb.float64):
+            return None
+
+        def codegen(context, builder, sig, args):
+            f32 = sig.args[0].dtype == nb.float32
+            ft = ir.FloatType() if f32 else ir.DoubleType()
+            L, size = (8, 4) if f32 else (4, 8)
+            vt = ir.VectorType(ft, L)
+            pa = context.make_array(sig.args[0])(context, builder, args[0]).data
+            pb = context.make_array(sig.args[1])(context, builder, args[1]).data
+            pl = context.make_array(sig.args[3])(context, builder, args[3]).data
+            vfma = cgutils.get_or_insert_function(
+                builder.module, ir.FunctionType(vt, [vt, vt, vt]),
+                "llvm.fma.v%d%s" % (L, "f32" if f32 else "f64"))
+            acc = cgutils.alloca_once_value(builder, ir.Constant(vt, [0.0] * L))
+            n = builder.zext(args[2], ir.IntType(64)) if args[2].type.width < 64 else args[2]
+            count = builder.lshr(n, ir.Constant(n.type, 3 if f32 else 2))
+            with cgutils.for_range(builder, count) as loop:
+                j = builder.mul(loop.index, ir.Constant(loop.index.type, L))
+                va = builder.load(builder.bitcast(builder.gep(pa, [j]), vt.as_pointer()),
+                                  align=size)
+                vb = builder.load(builder.bitcast(builder.gep(pb, [j]), vt.as_pointer()),
+                                  align=size)
+                if square:
+                    va = builder.fmul(va, va)
+                builder.store(builder.call(vfma, [va, vb, builder.load(acc)]), acc)
+            builder.store(builder.load(acc), builder.bitcast(pl, vt.as_pointer()), align=size)
+            return context.get_dummy_value()
+
+        return nb.types.none(a, b, nv, lanes), codegen
+
+    return _lanes
+
+
 U0, U1, U2, U3, U4, U5, U6, U7, U8 = (np.uint64(v) for v in range(9))
 
 
 def _dense_dot_py(w, z, P, lanes):
     """sum_j w_j z_j in the lanes of the C compiler's vector loop (8 float32, 4 float64: the
-    lane count of ``lanes``), kept in registers; unsigned indices (no wraparound code)."""
+    lane count of ``lanes``, which is scratch here): lane ``l`` accumulates ``j = l, l + L, ...``
+    below ``L * (P // L)`` (in vector registers, ``_vdot_lanes``), the remaining ``j`` go into
+    lane 0, then the lanes are added in order."""
     zero = z.dtype.type(0.0)
-    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = zero
     n = np.uint64(P)
-    if lanes.shape[0] == 8:
-        nv = (n >> U3) << U3
-        j = U0
-        while j < nv:
-            s0 = fma(w[j], z[j], s0)
-            s1 = fma(w[j + U1], z[j + U1], s1)
-            s2 = fma(w[j + U2], z[j + U2], s2)
-            s3 = fma(w[j + U3], z[j + U3], s3)
-            s4 = fma(w[j + U4], z[j + U4], s4)
-            s5 = fma(w[j + U5], z[j + U5], s5)
-            s6 = fma(w[j + U6], z[j + U6], s6)
-            s7 = fma(w[j + U7], z[j + U7], s7)
-            j += U8
-        while j < n:
-            s0 = fma(w[j], z[j], s0)
-            j += U1
-        return ((((((((zero + s0) + s1) + s2) + s3) + s4) + s5) + s6) + s7)
-    nv = (n >> U2) << U2
-    j = U0
-    while j < nv:
-        s0 = fma(w[j], z[j], s0)
-        s1 = fma(w[j + U1], z[j + U1], s1)
-        s2 = fma(w[j + U2], z[j + U2], s2)
-        s3 = fma(w[j + U3], z[j + U3], s3)
-        j += U4
+    wide = lanes.shape[0] == 8
+    nv = ((n >> U3) << U3) if wide else ((n >> U2) << U2)
+    _vdot_lanes(w, z, nv, lanes)
+    s0 = lanes[0]
+    j = nv
     while j < n:
         s0 = fma(w[j], z[j], s0)
         j += U1
-    return (((zero + s0) + s1) + s2) + s3
+    if wide:
+        return ((((((((zero + s0) + lanes[1]) + lanes[2]) + lanes[3]) + lanes[4]) + lanes[5])
+                 + lanes[6]) + lanes[7])
+    return (((zero + s0) + lanes[1]) + lanes[2]) + lanes[3]
 
 
 def _forward1_py(w, k, z, out, xr, yr, row_ptr, col, val, gain, bias, O, M, P, lanes):
@@ -294,13 +331,8 @@ def _bpdc_coef_py(w, k, z, e, e_prev, use_prev, pm, R, O, P, alpha, eps, lanes, 
     loop), ``g = e - W_oo e_prev`` with the weights before the update when ``use_prev`` (its
     first ``n_fb`` terms multiplied, then subtracted, as that loop's vector part)."""
     L = lanes.shape[0]
-    for j in range(L):
-        lanes[j] = 0.0
     nv = (P // L) * L
-    for j0 in range(0, nv, L):
-        for q in range(L):
-            j = j0 + q
-            lanes[q] = fma(z[j] * z[j], pm[k, j], lanes[q])
+    _vsqdot_lanes(z, pm[k], np.uint64(nv), lanes)  # lanes[q] = fma(z_j * z_j, pm_j, lanes[q])
     for j in range(nv, P):
         lanes[0] = fma(z[j] * z[j], pm[k, j], lanes[0])
     norm = z.dtype.type(0.0)
