@@ -186,6 +186,8 @@ class LearnLane:
         del r
         sc, bpdc, ip = self.sc, self.bpdc, self.ip
         has_err = prev.err_np is not None
+        lr_b = lr_i = 0.0  # (the rate of a rule not applied: unread)
+        use_prev = False
         if bpdc is not None:
             groups = bpdc.param_groups
             g = groups[0]
@@ -198,8 +200,8 @@ class LearnLane:
                     return None
             elif has_step_hooks(bpdc):
                 return None
-            sc[0] = lr
-            sc[7] = has_err and self.feedback
+            lr_b = lr if type(lr) is float else float(lr)  # (a real number: native_terms)
+            use_prev = has_err and self.feedback
         if ip is not None:
             groups = ip.param_groups
             g = groups[0]
@@ -213,13 +215,14 @@ class LearnLane:
                     return None
             elif has_step_hooks(ip):
                 return None
-            sc[1] = lr
+            lr_i = lr if type(lr) is float else float(lr)
         i = self.row
         if i == len(self.rows):
             self._new_rows()
             i = 0
         code = self.entry(plan.table, self.tab, u.data_ptr(), target.data_ptr(), src, dst,
-                          has_err, self.ret0 + i * self.stride, self.f0)  # fmt: skip
+                          has_err, self.ret0 + i * self.stride, lr_b, lr_i, use_prev,
+                          self.f0)  # fmt: skip
         if code == 1 or code == 2:
             raise ValueError(f"{'u' if code == 1 else 'target'} contains NaN or inf")
         self.row = i + 1
@@ -251,7 +254,7 @@ class LearnLane:
             self._renew(0)
             self._renew(1)
         self.entry = plan.lib.online_kernel_at.entry(plan.table, self.tab, 0, 0, 0, 1, True, 0,
-                                                     self.f0)  # fmt: skip
+                                                     0.0, 0.0, True, self.f0)  # fmt: skip
 
     def _renew(self, s: int) -> None:
         """New buffers in slot ``s`` (the old ones stay with whoever holds them)."""

@@ -511,15 +511,18 @@ LANE_SLOTS = 3
 
 
 @njit(nogil=True)
-def online_kernel_at(table, lane, u_addr, d_addr, src, dst, has_prev_err, ret_addr, f0):
+def online_kernel_at(table, lane, u_addr, d_addr, src, dst, has_prev_err, ret_addr, lr_b, lr_i,
+                     use_prev, f0):  # fmt: skip
     """``online_kernel`` with every array by address: one int64 table of the plan (``TABLE``),
     one of the caller's buffers (``LANE``), and ints.
 
     The state is read from buffer slot ``src`` (its ``out`` and ``arr`` as the previous step's
     ``Result``; its ``err`` as ``e(k)`` when ``has_prev_err``) and the step is written into slot
     ``dst`` (``dst != src``); hyper (K, 6) and sc (8,) float64 and the lane-count array as in
-    ``online_kernel``. The new outputs are also copied to the (K, O) array at ``ret_addr``
-    (unless the code is 1 or 2: nothing written then). f0: a scalar of the plan's dtype.
+    ``online_kernel``; ``lr_b``, ``lr_i`` and ``use_prev`` are written into sc first (its
+    ``lr_b``, ``lr_i``, ``use_prev`` entries). The new outputs are also copied to the (K, O)
+    array at ``ret_addr`` (unless the code is 1 or 2: nothing written then). f0: a scalar of
+    the plan's dtype.
 
     Returns
     -------
@@ -539,6 +542,7 @@ def online_kernel_at(table, lane, u_addr, d_addr, src, dst, has_prev_err, ret_ad
     hyper = carray(_address(lane[t], 0.0), (K, 6))
     sc = carray(_address(lane[t + 1], 0.0), (8,))
     lanes_like = carray(_address(lane[t + 2], f0), (32 // out.itemsize,))
+    sc[0], sc[1], sc[7] = lr_b, lr_i, 1.0 if use_prev else 0.0
     code, _ = online_kernel(table, u_addr, d_addr, x_out, y_src, P + M, e_prev, out, buf, err,
                             hyper, sc, lanes_like)  # fmt: skip
     if code == 1 or code == 2:
