@@ -398,35 +398,58 @@ def _textbook_csr(n, indptr, indices, data, x, y):
 
 def learn_floor(T: int) -> dict:
     """Where a per-sample ``net.step(u, target=d, learn=(bpdc, ip))`` of the paper network
-    (float32, N = 500) goes: the whole public call, and its kernel call alone
-    (``Plan.learn_np``, the one native call the route makes, with its result arrays) with both
-    updates, BPDC only and no update. The kernel calls repeat one state (same work per call)."""
+    (float32, N = 500) goes: the whole public call; its one kernel call alone (the lane's
+    compiled ``online_kernel_at`` entry with the lane's own arguments, all ints and addresses)
+    with both updates / BPDC only / no update; and the same step + BPDC + IP inside the fused
+    training kernel (``Plan.cycle``, T steps per call: no call per step). The kernel calls
+    alternate the lane's two state buffers (so every call steps on from the last one)."""
     net = torchrc.Reservoir.paper(12, 15, 500, seed=0)
     g = torch.Generator().manual_seed(0)
     uu = list(torch.rand(T, 12, dtype=net.dtype, generator=g) * 0.1)
     dd = list(torch.rand(T, 15, dtype=net.dtype, generator=g) * 0.1)
-    learn = (torchrc.BPDC(net, lr=0.01, eps=0.002), torchrc.IntrinsicPlasticity(net, lr=1e-4))
+    bpdc, ip = torchrc.BPDC(net, lr=0.01, eps=0.002), torchrc.IntrinsicPlasticity(net, lr=1e-4)
+    learn = (bpdc, ip)
     net.reset_state()
     for t in range(T):
         net.step(uu[t], target=dd[t], learn=learn)
-    lane, plan, prev = net.learn_lane(learn), net.fused_plan(), net.state.result
-    sc_b, sc_0 = lane.sc.copy(), lane.sc.copy()
-    sc_b[6] = sc_0[5] = sc_0[6] = 0.0  # [5], [6]: use BPDC, use IP
+    lane, plan = net.learn_lane(learn), net.fused_plan()
+    ret = torch.empty(plan.K, plan.O, dtype=net.dtype)  # the kernel's copy of the outputs
+
+    def kernel(use_b, use_i):
+        def f():
+            sc = lane.sc
+            keep = sc[5], sc[6]
+            sc[5], sc[6] = use_b, use_i  # use BPDC, use IP
+            e, table, tab, r, f0 = lane.entry, plan.table, lane.tab, ret.data_ptr(), lane.f0
+            for t in range(T):
+                e(table, tab, uu[t].data_ptr(), dd[t].data_ptr(), t & 1, 1 - (t & 1), True, r,
+                  0.01, 1e-4, False, f0)  # fmt: skip
+            sc[5], sc[6] = keep
+        return f
 
     def whole():
         for t in range(T):
             net.step(uu[t], target=dd[t], learn=learn)
 
-    def kernel(sc):
-        def f():
-            for t in range(T):
-                plan.learn_np(uu[t].data_ptr(), dd[t].data_ptr(), prev, lane.hyper, sc)
-        return f
+    U, D = torch.stack(uu), torch.stack(dd)
+    K, O, M = plan.K, plan.O, plan.M
+    x_out, x_res, y_res = torch.zeros(K, O), torch.zeros(K, M), torch.full((K, M), 0.5)
+    e_prev, has_prev = torch.zeros(K, O), torch.zeros(K, dtype=torch.int32)
+    hyper = torch.tensor([[1.0, 1.0, 0.002, *torchrc.IntrinsicPlasticity.constants(0.2)]],
+                         dtype=torch.float64).expand(K, 6).contiguous()  # fmt: skip
+    lr_b = torch.full((T,), 0.01, dtype=torch.float64)
+    lr_i = torch.full((T,), 1e-4, dtype=torch.float64)
+    u_enc = net.encode(U).contiguous()
+
+    def fused():  # the same steps + updates in the training kernel, one call for all T
+        plan.cycle(u_enc, D, x_out, x_res, y_res, e_prev, has_prev, lr_b, lr_i, hyper,
+                   (0.01, 100.0, 100.0), True, 1)  # fmt: skip
 
     return {"torchrc paper net.step(u, target=d, learn=(bpdc, ip))": whole,
-            "  its kernel call (Plan.learn_np): step + BPDC + IP": kernel(lane.sc),
-            "  its kernel call: step + BPDC": kernel(sc_b),
-            "  its kernel call: step only": kernel(sc_0)}
+            "  its kernel call (online_kernel_at): step + BPDC + IP": kernel(1.0, 1.0),
+            "  its kernel call: step + BPDC": kernel(1.0, 0.0),
+            "  its kernel call: step only": kernel(0.0, 0.0),
+            "  step + BPDC + IP inside the fused epoch kernel (Plan.cycle)": fused}
 
 
 def floor(args, libs) -> dict:

@@ -31,7 +31,6 @@ from torchrc.compat.torch import has_step_hooks
 from torchrc.optim.bpdc import BPDC
 from torchrc.optim.ip import IntrinsicPlasticity
 from torchrc.reservoir import paper_kernel as pk
-from torchrc.reservoir.fast import record_kernel_step
 from torchrc.reservoir.native import Result
 
 if TYPE_CHECKING:
@@ -226,8 +225,7 @@ class LearnLane:
         if code == 1 or code == 2:
             raise ValueError(f"{'u' if code == 1 else 'target'} contains NaN or inf")
         self.row = i + 1
-        record_kernel_step(st, ring[dst])
-        tr = st.trace
+        tr = st.record_kernel(ring[dst])
         if bpdc is not None:
             bpdc.count_applied(tr, 1)
             if code == 3:

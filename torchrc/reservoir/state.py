@@ -129,6 +129,29 @@ class ReservoirState:
         self._x_out = self._x_res = self._y_res = self._err = None
 
 
+    def record_kernel(self, result: Any) -> StepTrace:
+        """Make the kernel step ``result`` the state and its trace (``index`` + 1; the trace's
+        ``err_prev`` is the previous step's error, as ``error_source``).
+
+        Parameters
+        ----------
+        result : torchrc.reservoir.native.Result
+            The step's result arrays; they hold the state from now on.
+
+        Returns
+        -------
+        StepTrace
+            The new trace (also ``self.trace``).
+        """
+        r = self.result
+        src = self._err if r is None else (r if r.err_np is not None else None)
+        self.index = i = self.index + 1
+        self.trace = tr = StepTrace(None, None, None, None, None, src, i, result)
+        self.result = result
+        self._x_out = self._x_res = self._y_res = self._err = None
+        return tr
+
+
 class StepTrace:
     """What one step of ``Reservoir`` recorded for the non-gradient
     optimizers (``Reservoir.last_step``).
