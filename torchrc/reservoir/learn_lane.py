@@ -183,7 +183,7 @@ class LearnLane:
                 or getrefcount(r.err_np) != 2:  # fmt: skip
             self._renew(dst)  # somebody holds it (or a view, a tensor of it): new buffers
         del r
-        sc, bpdc, ip = self.sc, self.bpdc, self.ip
+        bpdc, ip = self.bpdc, self.ip
         has_err = prev.err_np is not None
         lr_b = lr_i = 0.0  # (the rate of a rule not applied: unread)
         use_prev = False

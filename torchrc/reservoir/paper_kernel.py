@@ -90,7 +90,7 @@ def _lane_intrinsic(square: bool):
             pl = context.make_array(sig.args[3])(context, builder, args[3]).data
             vfma = cgutils.get_or_insert_function(
                 builder.module, ir.FunctionType(vt, [vt, vt, vt]),
-                "llvm.fma.v%d%s" % (L, "f32" if f32 else "f64"))
+                f"llvm.fma.v{L}{'f32' if f32 else 'f64'}")
             acc = cgutils.alloca_once_value(builder, ir.Constant(vt, [0.0] * L))
             n = builder.zext(args[2], ir.IntType(64)) if args[2].type.width < 64 else args[2]
             count = builder.lshr(n, ir.Constant(n.type, 3 if f32 else 2))
