@@ -197,3 +197,50 @@ def test_learn_that_is_not_a_sequence_of_optimizers_is_named(learn):
     net = Reservoir(n_inputs=2, n_outputs=1, n_reservoir=20, seed=0)
     with pytest.raises(TypeError, match="learn must"):
         net.step(torch.zeros(2), target=torch.zeros(1), learn=learn)
+
+
+@needs_native
+@pytest.mark.parametrize("dtype", [F64, torch.float32])
+def test_held_results_are_never_overwritten(dtype):
+    """The one-call route reuses its two state buffers only when nothing else refers to them:
+    outputs, traces (and the tensors read from them), state tensors and numpy views held
+    across later steps keep their values -- checked against clones taken on the three-call
+    route -- and the returned output shares memory with nothing else."""
+    u, d = task(T=40, R=12, O=15)
+    u, d = u.to(dtype), d.to(dtype)
+    nets = [Reservoir.paper(12, 15, 30, seed=2, dtype=dtype) for _ in range(2)]
+    learns = [(BPDC(n, lr=0.05), IntrinsicPlasticity(n, lr=0.002)) for n in nets]
+    for n in nets:
+        n.reset_state(generator=torch.Generator().manual_seed(3))
+    held, ref = [], []
+    for t in range(40):
+        q = nets[0].step(u[t], target=d[t], learn=learns[0])
+        q3 = nets[1].step(u[t], target=d[t])
+        for o in learns[1]:
+            o.step()
+        tr, tr3 = nets[0].last_step, nets[1].last_step
+        assert q.data_ptr() != nets[0].state.x_out.data_ptr()
+        item = [q]
+        want = [q3.clone()]
+        if t % 3 == 0:  # a held trace, read later
+            item.append(tr)
+            want.append(tr3.err.clone())
+        if t % 4 == 1:  # a tensor of the state, and a numpy view of the kernel buffer
+            item += [nets[0].state.y_res, tr.result.arr[0, 0, :5]]
+            want += [nets[1].state.y_res.clone(), tr3.result.arr[0, 0, :5].copy()]
+        if t == 20:  # a plain step in between: a state the lane did not make
+            nets[0].step(u[t]), nets[1].step(u[t])
+        held.append(item)
+        ref.append(want)
+    for item, want in zip(held, ref):
+        assert torch.equal(item[0], want[0])
+        rest = item[1:]
+        if rest and not isinstance(rest[0], torch.Tensor):
+            assert torch.equal(rest[0].err, want[1])
+            rest, want = rest[1:], want[2:]
+        else:
+            want = want[1:]
+        if rest:
+            assert torch.equal(rest[0], want[0]) and (rest[1] == want[1]).all()
+    same_state((nets[0], learns[0], torch.zeros(1)), (nets[1], learns[1], torch.zeros(1)),
+               exact=True)
