@@ -58,8 +58,8 @@ class LearnLane:
     """
 
     __slots__ = ("b_seen", "bpdc", "dtype", "entry", "f0", "feedback", "hyper", "i_seen", "ip",
-                 "lanes", "learn", "ok", "plan", "reservoir", "ret0", "ring", "row", "rows", "sc",
-                 "shapes", "stacked", "stride", "tab")
+                 "lanes", "learn", "ok", "plan", "plans", "reservoir", "ret0", "ring", "row", "rows",
+                 "sc", "shape_d", "shape_u", "stacked", "stride", "tab")
 
     def __init__(self, reservoir: Reservoir, learn: Sequence[Any]) -> None:
         self.reservoir, self.learn = reservoir, tuple(learn)
@@ -84,7 +84,10 @@ class LearnLane:
         #: per optimizer, the param_groups entries the hyper-parameters were read from
         self.b_seen = self.i_seen = ()
         self.dtype = reservoir.dtype
-        self.shapes = ((reservoir.n_inputs,), (reservoir.n_outputs,))
+        self.shape_u, self.shape_d = (reservoir.n_inputs,), (reservoir.n_outputs,)
+        #: the plan cache that holds this lane (``torchrc.reservoir.fast.PlanCache``; set by
+        #: ``Reservoir.learn_lane``)
+        self.plans = reservoir.plan_cache
         #: the plan the kernel entry was made for (``_attach``)
         self.plan = self.entry = self.f0 = self.lanes = None
         self.feedback = self.stacked = False
@@ -146,16 +149,16 @@ class LearnLane:
         FloatingPointError
             An update made its parameters non-finite (as that optimizer's ``step()`` raises).
         """
-        if not self.ok or type(u) is not torch.Tensor or type(target) is not torch.Tensor:
+        if type(u) is not torch.Tensor or type(target) is not torch.Tensor or not self.ok:
             return None
         dt = self.dtype
         if u.dtype is not dt or target.dtype is not dt or u.requires_grad or target.requires_grad \
-                or not u.is_cpu or not target.is_cpu or u.shape != self.shapes[0] \
-                or target.shape != self.shapes[1] or not u.is_contiguous() \
+                or not u.is_cpu or not target.is_cpu or u.shape != self.shape_u \
+                or target.shape != self.shape_d or not u.is_contiguous() \
                 or not target.is_contiguous() or u.is_neg() or target.is_neg():  # fmt: skip
             return None
         res = self.reservoir
-        plan = res.fused_plan()
+        plan = self.plans.get(res)  # (``res.fused_plan()`` without its frame)
         if plan is not self.plan:
             if plan is None:
                 return None

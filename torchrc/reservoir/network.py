@@ -534,6 +534,12 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
         """
         return self._fast.get(self)
 
+    @property
+    def plan_cache(self) -> fast.PlanCache:
+        """The cache of the compiled kernel's plan (``fast.PlanCache``; a new one whenever a
+        plan tensor is replaced)."""
+        return self._fast
+
     def learn_lane(self, learn: tuple) -> LearnLane:
         """The one-call route of ``step(u, target=d, learn=learn)`` (cached with the plan).
 
