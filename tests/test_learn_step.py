@@ -244,3 +244,43 @@ def test_held_results_are_never_overwritten(dtype):
             assert torch.equal(rest[0], want[0]) and (rest[1] == want[1]).all()
     same_state((nets[0], learns[0], torch.zeros(1)), (nets[1], learns[1], torch.zeros(1)),
                exact=True)
+
+
+@needs_native
+def test_one_call_after_the_plan_cache_is_replaced_or_rebuilt():
+    # `.to()` and `load_state_dict` give the module a new plan cache (so a new lane); an in-place
+    # write to a fixed row of `weight` rebuilds the plan in the same cache (the same lane): the
+    # one-call route goes on bitwise as the three calls, each lane reading the cache that holds it
+    def go(one):
+        net = Reservoir.paper(n_inputs=4, n_outputs=3, n_reservoir=20, seed=2)
+        learn = (BPDC(net, lr=0.05), IntrinsicPlasticity(net, lr=0.002))
+        u, d = task(T=30, R=4, O=3)
+        u, d = u.to(F64), d.to(F64)
+        net.reset_state(generator=torch.Generator().manual_seed(1))
+        outs, lanes = [], []
+        for t in range(30):
+            if t == 10:
+                net.to("cpu")
+            if t == 20:
+                sd = net.state_dict()
+                sd["gain"] = sd["gain"] * 1.1
+                net.load_state_dict(sd)
+            if t == 25:
+                with torch.no_grad():
+                    net.weight[:, 5] *= 1.01  # a reservoir row (rows :3 are the outputs)
+            if one:
+                outs.append(net.step(u[t], target=d[t], learn=learn))
+                lane = net.plan_cache.lane
+                assert lane.plans is net.plan_cache and net.last_step.result is not None
+                lanes.append(lane)
+            else:
+                outs.append(net.step(u[t], target=d[t]))
+                for o in learn:
+                    o.step()
+        return net, learn, torch.stack(outs), lanes
+
+    *a, lanes = go(True)
+    *b, _ = go(False)
+    assert lanes[9] is not lanes[10] and lanes[10] is lanes[19] and lanes[19] is not lanes[20]
+    assert lanes[20] is lanes[29]
+    same_state(a, b, exact=True)
