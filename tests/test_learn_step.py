@@ -197,3 +197,90 @@ def test_learn_that_is_not_a_sequence_of_optimizers_is_named(learn):
     net = Reservoir(n_inputs=2, n_outputs=1, n_reservoir=20, seed=0)
     with pytest.raises(TypeError, match="learn must"):
         net.step(torch.zeros(2), target=torch.zeros(1), learn=learn)
+
+
+@needs_native
+@pytest.mark.parametrize("dtype", [F64, torch.float32])
+def test_held_results_are_never_overwritten(dtype):
+    """The one-call route reuses its two state buffers only when nothing else refers to them:
+    outputs, traces (and the tensors read from them), state tensors and numpy views held
+    across later steps keep their values -- checked against clones taken on the three-call
+    route -- and the returned output shares memory with nothing else."""
+    u, d = task(T=40, R=12, O=15)
+    u, d = u.to(dtype), d.to(dtype)
+    nets = [Reservoir.paper(12, 15, 30, seed=2, dtype=dtype) for _ in range(2)]
+    learns = [(BPDC(n, lr=0.05), IntrinsicPlasticity(n, lr=0.002)) for n in nets]
+    for n in nets:
+        n.reset_state(generator=torch.Generator().manual_seed(3))
+    held, ref = [], []
+    for t in range(40):
+        q = nets[0].step(u[t], target=d[t], learn=learns[0])
+        q3 = nets[1].step(u[t], target=d[t])
+        for o in learns[1]:
+            o.step()
+        tr, tr3 = nets[0].last_step, nets[1].last_step
+        assert q.data_ptr() != nets[0].state.x_out.data_ptr()
+        item = [q]
+        want = [q3.clone()]
+        if t % 3 == 0:  # a held trace, read later
+            item.append(tr)
+            want.append(tr3.err.clone())
+        if t % 4 == 1:  # a tensor of the state, and a numpy view of the kernel buffer
+            item += [nets[0].state.y_res, tr.result.arr[0, 0, :5]]
+            want += [nets[1].state.y_res.clone(), tr3.result.arr[0, 0, :5].copy()]
+        if t == 20:  # a plain step in between: a state the lane did not make
+            nets[0].step(u[t]), nets[1].step(u[t])
+        held.append(item)
+        ref.append(want)
+    for item, want in zip(held, ref):
+        assert torch.equal(item[0], want[0])
+        rest = item[1:]
+        if rest and not isinstance(rest[0], torch.Tensor):
+            assert torch.equal(rest[0].err, want[1])
+            rest, want = rest[1:], want[2:]
+        else:
+            want = want[1:]
+        if rest:
+            assert torch.equal(rest[0], want[0]) and (rest[1] == want[1]).all()
+    same_state((nets[0], learns[0], torch.zeros(1)), (nets[1], learns[1], torch.zeros(1)),
+               exact=True)
+
+
+@needs_native
+def test_one_call_after_the_plan_cache_is_replaced_or_rebuilt():
+    # `.to()` and `load_state_dict` give the module a new plan cache (so a new lane); an in-place
+    # write to a fixed row of `weight` rebuilds the plan in the same cache (the same lane): the
+    # one-call route goes on bitwise as the three calls, each lane reading the cache that holds it
+    def go(one):
+        net = Reservoir.paper(n_inputs=4, n_outputs=3, n_reservoir=20, seed=2)
+        learn = (BPDC(net, lr=0.05), IntrinsicPlasticity(net, lr=0.002))
+        u, d = task(T=30, R=4, O=3)
+        u, d = u.to(F64), d.to(F64)
+        net.reset_state(generator=torch.Generator().manual_seed(1))
+        outs, lanes = [], []
+        for t in range(30):
+            if t == 10:
+                net.to("cpu")
+            if t == 20:
+                sd = net.state_dict()
+                sd["gain"] = sd["gain"] * 1.1
+                net.load_state_dict(sd)
+            if t == 25:
+                with torch.no_grad():
+                    net.weight[:, 5] *= 1.01  # a reservoir row (rows :3 are the outputs)
+            if one:
+                outs.append(net.step(u[t], target=d[t], learn=learn))
+                lane = net.plan_cache.lane
+                assert lane.plans is net.plan_cache and net.last_step.result is not None
+                lanes.append(lane)
+            else:
+                outs.append(net.step(u[t], target=d[t]))
+                for o in learn:
+                    o.step()
+        return net, learn, torch.stack(outs), lanes
+
+    *a, lanes = go(True)
+    *b, _ = go(False)
+    assert lanes[9] is not lanes[10] and lanes[10] is lanes[19] and lanes[19] is not lanes[20]
+    assert lanes[20] is lanes[29]
+    same_state(a, b, exact=True)

@@ -534,6 +534,12 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
         """
         return self._fast.get(self)
 
+    @property
+    def plan_cache(self) -> fast.PlanCache:
+        """The cache of the compiled kernel's plan (``fast.PlanCache``; a new one whenever a
+        plan tensor is replaced)."""
+        return self._fast
+
     def learn_lane(self, learn: tuple) -> LearnLane:
         """The one-call route of ``step(u, target=d, learn=learn)`` (cached with the plan).
 
@@ -547,7 +553,11 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
         LearnLane
             A ``torchrc.reservoir.learn_lane.LearnLane``.
         """
-        return self._fast.lane_for(self, learn)
+        cache = self._fast
+        lane = cache.lane
+        if lane is not None and lane.learn is learn:  # the same tuple as last call: its lane
+            return lane
+        return cache.lane_for(self, learn)
 
     def outputs_updated(self, version_before: int) -> None:
         """Note from a rule (BPDC) that wrote only rows ``:O`` of ``weight`` in place.

@@ -129,6 +129,29 @@ class ReservoirState:
         self._x_out = self._x_res = self._y_res = self._err = None
 
 
+    def record_kernel(self, result: Any) -> StepTrace:
+        """Make the kernel step ``result`` the state and its trace (``index`` + 1; the trace's
+        ``err_prev`` is the previous step's error, as ``error_source``).
+
+        Parameters
+        ----------
+        result : torchrc.reservoir.native.Result
+            The step's result arrays; they hold the state from now on.
+
+        Returns
+        -------
+        StepTrace
+            The new trace (also ``self.trace``).
+        """
+        r = self.result
+        src = self._err if r is None else (r if r.err_np is not None else None)
+        self.index = i = self.index + 1
+        self.trace = tr = StepTrace(None, None, None, None, None, src, i, result)
+        self.result = result
+        self._x_out = self._x_res = self._y_res = self._err = None
+        return tr
+
+
 class StepTrace:
     """What one step of ``Reservoir`` recorded for the non-gradient
     optimizers (``Reservoir.last_step``).
@@ -203,6 +226,22 @@ class StepTrace:
         """``e(k)`` (K, B, O) of the previous step, or None."""
         e = self._err_prev
         return e if e is None or isinstance(e, torch.Tensor) else e.err
+
+    def refers_to(self, obj: Any) -> int:
+        """How many references to ``obj`` this trace holds as its kernel ``Result`` or as the
+        source of ``err_prev`` (0, 1 or 2): what a caller that reuses result buffers discounts.
+
+        Parameters
+        ----------
+        obj : Any
+            Typically a ``torchrc.reservoir.native.Result``.
+
+        Returns
+        -------
+        int
+            The number of those references.
+        """
+        return (self._result is obj) + (self._err_prev is obj)
 
     def has_err(self) -> bool:
         """Whether the step has a target (``err`` is not None), without making a tensor."""
