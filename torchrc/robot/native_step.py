@@ -20,7 +20,8 @@ tool tips are within ``tol`` or ``steps`` steps are taken (per-query early stop)
 (flat inputs, results into the caller's buffers). NaN/inf inputs are found inside the kernels
 (a return code; ``ValueError`` naming the input), so the batch-1 wrappers
 (``NativeStep.step_tensors``, ``NativeStep.refine_one``) do no numpy work of their own. One
-step works in a scratch buffer allocated once per call (``scratch_size``).
+step works in a scratch buffer allocated once per call (``scratch_size``); the pointer
+lane's step in one kept per controller (``scratch_len``, by address in its table).
 
 The step's parameters (``StepParams``) are read from the controller's task objects at every
 call (``NativeStep.params``: numpy views of their tensors, refreshed when a tensor is
@@ -203,7 +204,17 @@ def step_core(p, q, x, W, e, J, alpha, limit_speed, qo, ws):
 def step_kernel(t, p, q, x, d, alpha, limit_speed, q_out, err_out, dq_out):
     """The controller step on a batch: q (B, n), targets x, offsets d (B, 2, 3) -> q_out (B, n),
     err_out (B,) |err| before the step, dq_out (B, n) = q_out - q. Returns 0, or 1, 2, 3 when
-    q, x, d hold NaN/inf (nothing computed)."""
+    q, x, d hold NaN/inf (nothing computed). Allocates its scratch (``step_rows``)."""
+    n = q.shape[1]
+    return step_rows(t, p, q, x, d, alpha, limit_speed, q_out, err_out, dq_out,
+                     np.empty((t.src.shape[0], 16)), np.empty((2, 3)), np.empty((6, n)),
+                     np.empty(scratch_size(n)))
+
+
+@njit
+def step_rows(t, p, q, x, d, alpha, limit_speed, q_out, err_out, dq_out, W, e, J, ws):
+    """``step_kernel`` in the caller's scratch: W (M, 16), e (2, 3), J (6, n), ws
+    (``scratch_size(n)``,), all overwritten."""
     if not _finite(q):
         return 1
     if not _finite(x):
@@ -211,9 +222,6 @@ def step_kernel(t, p, q, x, d, alpha, limit_speed, q_out, err_out, dq_out):
     if not _finite(d):
         return 3
     B, n = q.shape
-    W = np.empty((t.src.shape[0], 16))
-    e, J = np.empty((2, 3)), np.empty((6, n))
-    ws = np.empty(scratch_size(n))
     for b in range(B):
         fk(t, q[b], W)
         tips(t, W, d[b], e)
@@ -331,9 +339,16 @@ def refine_one_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, restarts, 
 
 #: layout of the pointer lane's address table (``NativeStep.table``): int64 addresses of the
 #: tree's arrays (``TreeArrays``) and of the step parameters' arrays (``StepParams``), then the
-#: sizes M (tree nodes), N (moving nodes), n (joints)
+#: sizes M (tree nodes), N (moving nodes), n (joints), then the address of the step's scratch
+#: (``scratch_len(M, n)`` float64, ``step_ptr_kernel``)
 TABLE = ("src", "kc", "basis", "par", "axes", "rev", "pris", "colmap", "mask", "winv", "q_def",
-         "lo", "hi", "margin", "step_limit", "gaze_offset", "M", "N", "n")
+         "lo", "hi", "margin", "step_limit", "gaze_offset", "M", "N", "n", "scratch")
+
+
+def scratch_len(M: int, n: int) -> int:
+    """Length of the pointer step's float64 scratch (``step_rows``' W, e, J, ws) for M tree
+    nodes and n joints."""
+    return 16 * M + 6 + 6 * n + (10 * n + 2 * 36 + 6 * 6 + 3)   # W, e, J, scratch_size(n)
 
 # numba's carray and torchrc.jit.address_intrinsic for the pointer kernels: set by ensure_pointers()
 # before their first compile (numba is imported only then)
@@ -382,10 +397,13 @@ def step_ptr_kernel(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaz
     keeps alive; the outputs q_out (B, n), err_out (B,), dq_out (B, n) arrays. Returns
     ``step_kernel``'s code."""
     t, p = table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step)
-    n, f0 = tab[18], np.float64(0.0)
-    return step_kernel(t, p, _carray(_address(q, f0), (B, n)), _carray(_address(x, f0), (B, 2, 3)),
-                       _carray(_address(d, f0), (B, 2, 3)), alpha, limit_speed, q_out, err_out,
-                       dq_out)
+    M, n, f0 = tab[16], tab[18], np.float64(0.0)
+    w = tab[19]
+    e, J, ws = w + 128 * M, w + 128 * M + 48, w + 128 * M + 48 + 48 * n
+    return step_rows(t, p, _carray(_address(q, f0), (B, n)), _carray(_address(x, f0), (B, 2, 3)),
+                     _carray(_address(d, f0), (B, 2, 3)), alpha, limit_speed, q_out, err_out,
+                     dq_out, _carray(_address(w, f0), (M, 16)), _carray(_address(e, f0), (2, 3)),
+                     _carray(_address(J, f0), (6, n)), _carray(_address(ws, f0), (scratch_size(n),)))
 
 
 @njit
@@ -485,6 +503,22 @@ class NativeStep:
         self._head: tuple | None = None    # table() while _seen == Task.edits
         self._entries: dict = {}
         self._step_entry = self._out_entry = self._one_entry = self._one_ptr_entry = None
+        # the pointer step's scratch: one per controller (the kernels hold the GIL, so two
+        # threads stepping one controller run one after the other, never in it at once)
+        self._scratch = np.empty(scratch_len(self.tree.arrays.src.shape[0], self._n))
+
+    def __getstate__(self) -> dict:
+        """A copy's or pickle's state: without the views of the tasks' memory and the address
+        table (they point at this controller's memory); a copy reads its own at its first call.
+
+        Returns
+        -------
+        dict
+            The attributes, the cached views and table dropped.
+        """
+        s = self.__dict__.copy()
+        s.update(_key=(), _views=(), _params=None, _table=None, _seen=-1, _head=None)
+        return s
 
     def _check(self) -> None:
         """Re-make the views (and drop the address table) when a task's tensor was replaced;
@@ -556,7 +590,8 @@ class NativeStep:
         if tab is None:
             tr = self.tree
             tab = self._table = np.array([a.ctypes.data for a in (*tr.arrays, *self._views)]
-                                         + [tr.arrays.src.shape[0], tr.N, tr.n], np.int64)
+                                         + [tr.arrays.src.shape[0], tr.N, tr.n,
+                                            self._scratch.ctypes.data], np.int64)
         c = self.ctrl
         tt, g = c.tool_tips, c.gaze_task
         gz = (-1, 0, 0.0) if g is None else (int(g.index), self.tree.N + 2, float(g.step_limit))
