@@ -156,6 +156,28 @@ def test_native_route_reads_the_tasks_live(robot):
     assert (a.q - b.q).abs().max() < 1e-12
 
 
+def test_a_copied_controller_reads_its_own_memory(robot):
+    # the fast lane's address table and views point at one controller's memory: a deep copy
+    # must read its own tasks, not the original's (changed or freed afterwards)
+    import copy
+    import gc
+
+    nat = torchrc.WholeBodyController(robot, backend="native")
+    q, x, d = case(nat, 1, "far", seed=7)
+    want = nat.step(q, x, d, 0.2)          # the lane's table is made before the copy
+    cp = copy.deepcopy(nat)
+    with torch.no_grad():
+        nat.posture.default_posture.add_(0.3)       # the original only
+        nat.limits.margin.mul_(3.0)
+    assert not torch.equal(nat.step(q, x, d, 0.2).q, want.q)    # the change matters
+    del nat
+    gc.collect()
+    assert torch.equal(cp.step(q, x, d, 0.2).q, want.q)
+    with torch.no_grad():
+        cp.posture.default_posture.add_(0.3)        # the copy's own tensors are read live
+    assert not torch.equal(cp.step(q, x, d, 0.2).q, want.q)
+
+
 def test_step_out_writes_the_callers_tensors():
     """``step(..., out=)``: the same numbers as the allocating call, bitwise, on the lane, in
     place (``out.q`` is ``q``) and off the lane (copied); versions bumped; bad ``out`` named."""
