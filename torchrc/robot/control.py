@@ -44,7 +44,8 @@ from torchrc.robot.inputs import per_joint, prepare_sequence, robot_tensor
 from torchrc.robot.kinematics import FAST_BATCH, ToolKinematics
 from torchrc.robot.native_step import NativeStep
 from torchrc.robot.settings import DEFAULT_POSTURE, DEFAULT_WEIGHTS, ControllerSettings
-from torchrc.robot.tasks import GazeTask, JointLimits, PostureTask, Task, ToolTipTask, VelocityLimit
+from torchrc.robot.tasks import GazeTask, JointLimits, PostureTask, ToolTipTask, VelocityLimit
+from torchrc.robot.tasks.base import CountsEdits
 from torchrc.types import TensorLike
 
 __all__ = [
@@ -96,7 +97,7 @@ class Step(NamedTuple):
     dq: torch.Tensor           # (B, n) the step taken (after limits)
 
 
-class WholeBodyController:
+class WholeBodyController(CountsEdits):
     """Jacobian-based whole-body controller of both tool tips (ground truth of the paper, sec. IV).
 
     Parameters
@@ -189,20 +190,6 @@ class WholeBodyController:
         self._lane_batch = sys.maxsize if backend == "native" else FAST_BATCH
         self._alpha: tuple = (None, 0.0)
         self.last_residual: torch.Tensor | None = None
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        """Assign, and count the assignment in ``Task.edits`` (the native route's cached
-        parameters, read from this controller and its tasks, are re-read after one).
-
-        Parameters
-        ----------
-        name : str
-            The attribute.
-        value : Any
-            Its new value.
-        """
-        object.__setattr__(self, name, value)
-        Task.edits += 1
 
     # -------------------------------------------------------------------- helpers
     @property

@@ -20,23 +20,19 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-__all__ = ["Task"]
+__all__ = ["CountsEdits", "Task"]
 
 
-class Task:
-    """A term of the controller's step (see the module docstring for the step's math).
+class CountsEdits:
+    """Counts every attribute assignment of its instances (tasks and ``WholeBodyController``)
+    in the class attribute ``edits``: the native route's cached parameters are valid while it
+    is unchanged (read as ``Task.edits``)."""
 
-    Subclasses document their own equation in their docstring and expose it as small methods
-    on batched tensors (B leading). ``name`` identifies the task in reports and errors.
-    """
-
-    name: str = "task"
-    #: attribute assignments on any task (and on a ``WholeBodyController``) so far: the native
-    #: route's cached parameters are valid while it is unchanged
+    #: attribute assignments on any task (and on a ``WholeBodyController``) so far
     edits: ClassVar[int] = 0
 
     def __setattr__(self, name: str, value: Any) -> None:
-        """Assign, and count the assignment in ``Task.edits``.
+        """Assign, and count the assignment in ``edits``.
 
         Parameters
         ----------
@@ -46,7 +42,17 @@ class Task:
             Its new value.
         """
         object.__setattr__(self, name, value)
-        Task.edits += 1
+        CountsEdits.edits += 1
+
+
+class Task(CountsEdits):
+    """A term of the controller's step (see the module docstring for the step's math).
+
+    Subclasses document their own equation in their docstring and expose it as small methods
+    on batched tensors (B leading). ``name`` identifies the task in reports and errors.
+    """
+
+    name: str = "task"
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
