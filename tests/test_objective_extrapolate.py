@@ -263,3 +263,78 @@ def test_a_trial_value_adds_the_weighted_worst_free_run(monkeypatch):
     space.objective = Objective.parse("extrapolate;caps=up,out")   # off: never computed
     res = objective.run_trial(objective.TrialJob(space, {}, "asimo"))
     assert res["free_run"] == [] and res["value"] == pytest.approx(0.5 * 2.0 + 0.5 * 10.0)
+
+
+def test_the_largest_tool_fold_by_hand():
+    """``tool_fold=largest`` leaves out the offset with the longest right tool (hand-computed
+    lengths: a 3 cm, b 5 cm = |(3, 4, 0)|, c 4 cm), and only that offset's whole segment."""
+    from torchrc.distributed.holdout import largest_fold
+
+    offsets = torch.zeros(3, 2, 3, dtype=torch.float64)
+    offsets[:, 0] = torch.tensor([0.09, 0.0, 0.0], dtype=torch.float64)  # left: not swept
+    offsets[0, 1] = torch.tensor([0.03, 0.0, 0.0], dtype=torch.float64)
+    offsets[1, 1] = torch.tensor([0.03, 0.04, 0.0], dtype=torch.float64)
+    offsets[2, 1] = torch.tensor([0.0, 0.0, -0.04], dtype=torch.float64)
+    assert largest_fold(["a", "b", "c"], offsets) == ["b"]
+    [split] = Objective.parse("offset-out;tool_fold=largest").splits(["a", "b", "c"], 4, offsets)
+    assert split.name == "b" and split.chunks == ((4, 8),)
+    assert split.train.tolist() == [0, 1, 2, 3, 8, 9, 10, 11]
+    offsets[2, 1] = torch.tensor([0.0, 0.0, 0.05], dtype=torch.float64)  # a tie
+    with pytest.raises(SearchSpaceError, match=r"\['b', 'c'\] share the longest right tool"):
+        largest_fold(["a", "b", "c"], offsets)
+
+
+def test_the_largest_tool_fold_of_the_paper_set_is_x_off(paper_set):
+    ts, names, n = paper_set
+    splits = _splits(paper_set, "extrapolate;tool_fold=largest")
+    assert [s.name for s in splits] == [f"cap-{c}" for c in CAPS] + ["x-off"]
+    assert [s.weight for s in splits] == pytest.approx([0.125] * 4 + [0.5])
+    j = names.index("x-off")
+    assert splits[-1].chunks == ((j * n, (j + 1) * n),)
+    assert splits[-1].train.tolist() == [i for i in range(len(ts)) if i // n != j]
+    # the caps are the default objective's, unchanged; the default fold is the spanning one
+    default = _splits(paper_set, "extrapolate")
+    assert [(s.name, s.train.tolist(), s.chunks) for s in splits[:4]] \
+        == [(s.name, s.train.tolist(), s.chunks) for s in default[:4]]
+    assert default[-1].name == "default" and Objective().tool_fold == "spanning"
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("extrapolate;tool_fold=biggest", "unknown tool_fold 'biggest' (known: ['spanning', 'largest'])"),
+    ({"kind": "extrapolate", "tool_fold": 3}, "unknown tool_fold 3"),
+    ("extrapolate:default;tool_fold=largest", "picks the fold itself; name no folds"),
+    ("extrapolate;tool_weight=0;tool_fold=largest", "tool_fold=largest needs tool folds"),
+    ("holdout;tool_fold=largest", "tool_fold=largest needs tool folds"),
+    ("extrapolate;tool_fold", "unknown option 'tool_fold'"),
+])
+def test_a_bad_tool_fold_is_one_clear_error(tmp_path, spec, message):
+    test_a_bad_extrapolate_option_is_one_clear_error(tmp_path, spec, message)
+
+
+@pytest.mark.parametrize("spec", ["extrapolate;tool_fold=largest;free_run=0.1",
+                                  "offset-out;tool_fold=largest"])
+def test_a_tool_fold_survives_its_text_form(spec):
+    obj = Objective.parse(spec)
+    assert str(obj) == spec and Objective.parse(str(obj)) == obj
+    assert obj == Objective.parse({"kind": spec.split(";")[0], "tool_fold": "largest",
+                                   "free_run": obj.free_run})
+    assert "longest training tool" in obj.describe()
+    assert "tool_fold" not in str(Objective.parse("extrapolate;tool_fold=spanning"))
+
+
+def test_the_default_tool_fold_keeps_every_study_digest():
+    from torchrc.distributed.space import SearchSpace
+
+    def digest(objective):
+        return SearchSpace(config="reservoir", params={}, seeds=(0, 1),
+                           objective=Objective.parse(objective)).digest()
+
+    assert digest("extrapolate") == digest("extrapolate;tool_fold=spanning")
+    assert digest("extrapolate") != digest("extrapolate;tool_fold=largest")
+    # the digest the shipped presets' headers record for the packaged preset space
+    from importlib.resources import files
+
+    space = files("torchrc") / "configs" / "search" / "presets" / "reservoir.yaml"
+    header = (files("torchrc") / "configs" / "presets" / "g1" / "reservoir.yaml").read_text()
+    recorded = header.split("(digest ")[1].split(")")[0]
+    assert load_space("reservoir", str(space)).digest() == recorded

@@ -26,9 +26,16 @@ is split into a training part and held-out chunks by one of two schemes (``Objec
 
 Options in YAML: ``objective: {kind: extrapolate, caps: [up, down, out, in], cap: 0.8,
 folds: [default], free_run: 0.1}`` (every key but ``kind`` optional); on the command line
-``extrapolate[:FOLD,...][;caps=up,out][;cap=0.8][;tool_weight=0.5][;free_run=0.1]``.
+``extrapolate[:FOLD,...][;caps=up,out][;cap=0.8][;tool_weight=0.5][;tool_fold=largest][;free_run=0.1]``.
 ``tool_weight`` is the tool folds' share of the value (default one half; 0: caps only, the folds
 not even trained).
+
+``tool_fold`` (``offset-out`` / ``extrapolate`` without named folds) picks the tool fold:
+``spanning`` (default) the ``extrapolating_folds``; ``largest`` the one training offset whose
+right tool is the longest (``largest_fold``: largest ``|o_right|``; ``x-off``, 10 cm, in the
+paper's set), so the held-out tool lies beyond every training tool in length, as the tool sweep's
+3x tools do. For the paper's set this fold leaves x-off out, and with it the only training tool
+that varies x: the held-out x change is an input the network never saw vary.
 
 ``free_run`` (any kind; default 0, off) adds a stability term: every trained network also runs
 freely through every whole training segment it trained on (``free_run_score``: reset, settle,
@@ -60,8 +67,9 @@ from torchrc.data.module import SequenceDataset
 from torchrc.errors import SearchSpaceError
 from torchrc.robot.metrics import tool_tip_distances
 
-__all__ = ["CAP", "CAPS", "HOLD", "TOOL_WEIGHT", "OBJECTIVES", "cap_mask", "Objective", "Split", "HoldoutData", "extrapolating_folds",
-           "chunk_errors", "free_run_score", "holdout_score", "split_score", "train_index"]
+__all__ = ["CAP", "CAPS", "HOLD", "TOOL_FOLDS", "TOOL_WEIGHT", "OBJECTIVES", "cap_mask", "Objective",
+           "Split", "HoldoutData", "extrapolating_folds", "largest_fold", "chunk_errors",
+           "free_run_score", "holdout_score", "split_score", "train_index"]
 
 #: held-out samples at the end of every offset's segment (12.5 % of 256)
 HOLD = 32
@@ -73,7 +81,9 @@ CAPS = ("up", "down", "out", "in")
 CAP = 0.8
 #: default share of the tool folds in the ``extrapolate`` value
 TOOL_WEIGHT = 0.5
-_OPTIONS = {"kind", "folds", "caps", "cap", "tool_weight", "free_run"}
+#: how the tool fold is picked when no folds are named (``Objective`` ``tool_fold``; first: default)
+TOOL_FOLDS = ("spanning", "largest")
+_OPTIONS = {"kind", "folds", "caps", "cap", "tool_weight", "tool_fold", "free_run"}
 _NUMBERS = ("cap", "tool_weight", "free_run")
 
 
@@ -127,6 +137,36 @@ def extrapolating_folds(names: list[str], offsets: torch.Tensor) -> list[str]:
     full = varying(flat)
     return [name for j, name in enumerate(names)
             if torch.equal(varying(torch.cat([flat[:j], flat[j + 1:]])), full)]
+
+
+def largest_fold(names: list[str], offsets: torch.Tensor) -> list[str]:
+    """The training offset with the longest right tool: the ``tool_fold=largest`` fold.
+
+    Parameters
+    ----------
+    names : list of str
+        The offsets' names (K).
+    offsets : torch.Tensor, shape (K, 2, 3)
+        Each segment's [left, right] tool offset (m).
+
+    Returns
+    -------
+    list of str
+        The one name ``argmax_j |offsets[j, 1]|``.
+
+    Raises
+    ------
+    SearchSpaceError
+        If two or more offsets share the longest right tool (within 1e-9 m): name the fold then.
+    """
+    length = torch.linalg.vector_norm(torch.as_tensor(offsets, dtype=torch.float64)
+                                      .reshape(len(names), 2, 3)[:, 1], dim=-1)
+    longest = [name for name, v in zip(names, length.tolist()) if v >= float(length.max()) - 1e-9]
+    if len(longest) > 1:
+        raise SearchSpaceError(f"tool_fold=largest: the training offsets {longest} share the "
+                               f"longest right tool ({float(length.max()):.4g} m); name the fold "
+                               "instead (KIND:NAME)")
+    return longest
 
 
 @dataclass(frozen=True)
@@ -217,8 +257,10 @@ def _runs(mask: torch.Tensor, n: int) -> tuple[tuple[int, int], ...]:
 class Objective:
     """A validation scheme: ``kind`` in ``OBJECTIVES``; ``folds`` the held-out offsets of
     ``offset-out`` / ``extrapolate`` (empty: ``extrapolating_folds``); ``caps`` and ``cap`` the
-    outer caps of ``extrapolate`` (empty caps: all of ``CAPS``); ``free_run`` the weight of the
-    free-run stability term (any kind; 0: off)."""
+    outer caps of ``extrapolate`` (empty caps: all of ``CAPS``); ``tool_fold`` how the tool fold
+    is picked without named folds (``TOOL_FOLDS``: ``spanning`` = ``extrapolating_folds``,
+    ``largest`` = ``largest_fold``); ``free_run`` the weight of the free-run stability term (any
+    kind; 0: off)."""
 
     kind: str = "holdout"
     folds: tuple[str, ...] = ()
@@ -226,6 +268,7 @@ class Objective:
     cap: float = CAP
     tool_weight: float = TOOL_WEIGHT
     free_run: float = 0.0
+    tool_fold: str = TOOL_FOLDS[0]
 
     def __post_init__(self) -> None:
         if self.kind not in OBJECTIVES:
@@ -254,6 +297,16 @@ class Objective:
                 or not 0.0 <= float(self.free_run) < float("inf"):
             raise SearchSpaceError(f"free_run must be a finite number >= 0 (the weight of the "
                                    f"free-run stability term), got {self.free_run!r}")
+        if self.tool_fold not in TOOL_FOLDS:
+            raise SearchSpaceError(f"unknown tool_fold {self.tool_fold!r} (known: "
+                                   f"{list(TOOL_FOLDS)})")
+        if self.tool_fold != TOOL_FOLDS[0]:
+            if self.kind == "holdout" or self.tool_weight == 0:
+                raise SearchSpaceError(f"tool_fold={self.tool_fold} needs tool folds (offset-out "
+                                       "or extrapolate with tool_weight > 0)")
+            if self.folds:
+                raise SearchSpaceError(f"tool_fold={self.tool_fold} picks the fold itself; name "
+                                       f"no folds (got {list(self.folds)})")
 
     @classmethod
     def parse(cls, spec: object, where: str = "objective") -> Objective:
@@ -263,10 +316,11 @@ class Objective:
         ----------
         spec : None, str, Objective or dict
             ``None`` or ``"holdout"``; ``"offset-out"``, ``"offset-out:x-off,z-off"``;
-            ``"extrapolate[:FOLD,...][;caps=up,out][;cap=0.8][;tool_weight=0.5][;free_run=0.1]"``
-            (``;free_run=W`` after any kind); or a mapping with ``kind`` and optionally
-            ``folds``, ``caps`` (lists of names), ``cap``, ``tool_weight``, ``free_run``
-            (numbers).
+            ``"extrapolate[:FOLD,...][;caps=up,out][;cap=0.8][;tool_weight=0.5]``
+            ``[;tool_fold=largest][;free_run=0.1]"`` (``;free_run=W`` after any kind,
+            ``;tool_fold=NAME`` after offset-out or extrapolate); or a mapping with ``kind`` and
+            optionally ``folds``, ``caps`` (lists of names), ``cap``, ``tool_weight``,
+            ``free_run`` (numbers), ``tool_fold`` (one of ``TOOL_FOLDS``).
         where : str
             Named in the error message.
 
@@ -290,11 +344,14 @@ class Objective:
             for opt in opts:
                 key, eq, value = opt.partition("=")
                 key = key.strip()
-                if not eq or key not in ("caps",) + _NUMBERS:
+                if not eq or key not in ("caps", "tool_fold") + _NUMBERS:
                     raise SearchSpaceError(f"{where}: unknown option '{opt}' (options: caps=NAME,..."
-                                           f", cap=FRACTION, tool_weight=SHARE and free_run=WEIGHT)")
+                                           f", cap=FRACTION, tool_weight=SHARE, tool_fold="
+                                           f"{'|'.join(TOOL_FOLDS)} and free_run=WEIGHT)")
                 if key == "caps":
                     spec["caps"] = [c.strip() for c in value.split(",") if c.strip()]
+                elif key == "tool_fold":
+                    spec["tool_fold"] = value.strip()
                 else:
                     try:
                         spec[key] = float(value)
@@ -317,7 +374,8 @@ class Objective:
             lists[key] = tuple(items)
         try:
             return cls(str(spec["kind"]), lists["folds"], lists["caps"], spec.get("cap", CAP),
-                       spec.get("tool_weight", TOOL_WEIGHT), spec.get("free_run", 0.0))
+                       spec.get("tool_weight", TOOL_WEIGHT), spec.get("free_run", 0.0),
+                       spec.get("tool_fold", TOOL_FOLDS[0]))
         except SearchSpaceError as exc:
             raise SearchSpaceError(f"{where}: {exc}") from None
 
@@ -329,6 +387,8 @@ class Objective:
             text += f";cap={self.cap:g}"
         if self.tool_weight != TOOL_WEIGHT:
             text += f";tool_weight={self.tool_weight:g}"
+        if self.tool_fold != TOOL_FOLDS[0]:
+            text += f";tool_fold={self.tool_fold}"
         if self.free_run:
             text += f";free_run={self.free_run:g}"
         return text
@@ -344,8 +404,9 @@ class Objective:
     def _describe_splits(self) -> str:
         if self.kind == "holdout":
             return f"hold-out (last {HOLD} samples of each training offset)"
-        tools = ("leave-one-offset-out (" + (", ".join(self.folds) or "the offsets whose removal "
-                 "keeps every direction of variation") + ")")
+        picked = "the longest training tool" if self.tool_fold == "largest" else \
+            "the offsets whose removal keeps every direction of variation"
+        tools = "leave-one-offset-out (" + (", ".join(self.folds) or picked) + ")"
         if self.kind == "offset-out":
             return tools
         caps = (f"extrapolation: the right target's outer caps beyond {self.cap:g} x radius ("
@@ -418,7 +479,8 @@ class Objective:
         if not folds:
             if offsets is None:
                 raise SearchSpaceError(f"{self.kind} without folds needs the segments' offsets")
-            folds = extrapolating_folds(list(names), offsets)
+            pick = largest_fold if self.tool_fold == "largest" else extrapolating_folds
+            folds = pick(list(names), offsets)
             if not folds:
                 raise SearchSpaceError(f"no training offset of {list(names)} can be left out "
                                        "without losing a direction of variation; name the folds "
