@@ -12,7 +12,7 @@ Per entry the objective's per-split scores are cached in ``--out`` (a rerun only
 missing). Reported, for the objective's tool folds (= the ``offset-out`` objective), its cap
 splits (spatial), its free-run stability term where it has one (``;free_run=W``: the worst free
 run of a whole training segment over the entry's networks) and its value: the pairs of configs of one robot that it orders as the sweep does
-(concordant pairs), and Spearman's rank correlation of value / the robot's first entry's value
+(concordant pairs, in all and per robot), and Spearman's rank correlation of value / the robot's first entry's value
 against the same ratio of the sweep, pooled over robots.
 """
 
@@ -63,15 +63,16 @@ def objective_parts(entry: dict, objective: str, seeds: list[int], cache: Path) 
     return out
 
 
-def concordance(entries: list[dict], obj_key: str, sweep_key: str) -> tuple[int, int]:
-    """(agreeing pairs, pairs) over the pairs of configs of the same robot."""
-    agree = total = 0
+def concordance(entries: list[dict], obj_key: str, sweep_key: str) -> dict[str, tuple[int, int]]:
+    """Per robot (agreeing pairs, pairs) over the pairs of configs of that robot."""
+    per: dict[str, tuple[int, int]] = {}
     for a, b in combinations(entries, 2):
         if a["robot"] != b["robot"]:
             continue
-        total += 1
-        agree += (a[obj_key] - b[obj_key]) * (a[sweep_key] - b[sweep_key]) > 0
-    return agree, total
+        agree, total = per.get(a["robot"], (0, 0))
+        ok = (a[obj_key] - b[obj_key]) * (a[sweep_key] - b[sweep_key]) > 0
+        per[a["robot"]] = (agree + ok, total + 1)
+    return per
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -112,11 +113,13 @@ def main(argv: list[str] | None = None) -> None:
     has_free = all(e["free"] == e["free"] for e in entries)
     for okey in ("tools", "caps") + (("free",) if has_free else ()) + ("value",):
         for skey in ("spatial", "tool", "both"):
-            a, n = concordance(entries, okey, skey)
+            per = concordance(entries, okey, skey)
+            a, n = (sum(v[i] for v in per.values()) for i in (0, 1))
+            robots = ", ".join(f"{r} {x}/{y}" for r, (x, y) in per.items())
             xs = [e[okey] / first[e["robot"]][okey] for e in entries if e is not first[e["robot"]]]
             ys = [e[skey] / first[e["robot"]][skey] for e in entries if e is not first[e["robot"]]]
             rho = spearmanr(xs, ys).statistic if len(xs) > 2 else float("nan")
-            lines.append(f"| {okey} | {skey} | {a}/{n} | {rho:.2f} (n={len(xs)}) |")
+            lines.append(f"| {okey} | {skey} | {a}/{n} ({robots}) | {rho:.2f} (n={len(xs)}) |")
     print("\n".join(lines))
     print(f"objective {args.objective}, seeds {args.seeds}; {time.perf_counter() - t0:.0f} s")
 

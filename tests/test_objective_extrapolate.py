@@ -338,3 +338,19 @@ def test_the_default_tool_fold_keeps_every_study_digest():
     header = (files("torchrc") / "configs" / "presets" / "g1" / "reservoir.yaml").read_text()
     recorded = header.split("(digest ")[1].split(")")[0]
     assert load_space("reservoir", str(space)).digest() == recorded
+
+
+def test_rank_objective_counts_concordant_pairs_per_robot_by_hand():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "rank_objective.py"
+    spec = importlib.util.spec_from_file_location("rank_objective", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    # robot a: values 1, 2, 3 against sweeps 1, 3, 2 -> pairs (1,2) yes, (1,3) yes, (2,3) no;
+    # robot b: 5, 4 against 1, 2 -> no; cross-robot pairs are not counted
+    entries = [{"robot": "a", "v": 1, "s": 1}, {"robot": "a", "v": 2, "s": 3},
+               {"robot": "b", "v": 5, "s": 1}, {"robot": "a", "v": 3, "s": 2},
+               {"robot": "b", "v": 4, "s": 2}]
+    assert mod.concordance(entries, "v", "s") == {"a": (2, 3), "b": (0, 1)}

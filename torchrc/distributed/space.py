@@ -22,7 +22,8 @@ key that is not in the config must be a parameter of the configured class (or of
 default ``holdout`` interpolates inside the training pattern, ``offset-out`` leaves each training
 tool out in turn and predicts it, ``extrapolate`` also holds out the training pattern's outer caps;
 ``;free_run=W`` after any of them adds W x the worst free run of a whole training segment, a
-stability term).
+stability term; ``;tool_fold=largest`` after offset-out or extrapolate leaves the longest training
+tool out instead of the direction-keeping one).
 """
 
 from __future__ import annotations
