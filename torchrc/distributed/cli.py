@@ -53,8 +53,9 @@ def tune_main(argv: list[str], description: str, add_scale_out_args: Callable) -
                     "holdout (the last 12.5 %% of each training offset) or offset-out[:NAME,...] "
                     "(leave a training tool out and predict it; without names the tools whose "
                     "removal keeps every direction of variation) or extrapolate[:NAME,...][;caps=up,out]"
-                    "[;cap=0.8][;free_run=W] (also hold out the right target's outer caps; free_run adds W "
-                    "times the worst free run of a whole training segment, a stability term); "
+                    "[;cap=0.8][;free_run=W][;tool_fold=largest] (also hold out the right target's outer "
+                    "caps; free_run adds W times the worst free run of a whole training segment, a "
+                    "stability term; tool_fold=largest leaves the longest training tool out); "
                     "default: the search space's "
                     "objective, else holdout")
     ap.add_argument("--no-preset", action="store_true", help="start from the packaged config "
