@@ -205,7 +205,7 @@ def test_held_results_are_never_overwritten(dtype):
     """The one-call route reuses its two state buffers only when nothing else refers to them:
     outputs, traces (and the tensors read from them), state tensors and numpy views held
     across later steps keep their values -- checked against clones taken on the three-call
-    route -- and the returned output shares memory with nothing else."""
+    route -- and the returned output shares memory with nothing else (its own allocation)."""
     u, d = task(T=40, R=12, O=15)
     u, d = u.to(dtype), d.to(dtype)
     nets = [Reservoir.paper(12, 15, 30, seed=2, dtype=dtype) for _ in range(2)]
@@ -220,6 +220,8 @@ def test_held_results_are_never_overwritten(dtype):
             o.step()
         tr, tr3 = nets[0].last_step, nets[1].last_step
         assert q.data_ptr() != nets[0].state.x_out.data_ptr()
+        # its own memory, no view of a shared block (a held output keeps only itself alive)
+        assert q._base is None and q.untyped_storage().nbytes() == q.numel() * q.element_size()
         item = [q]
         want = [q3.clone()]
         if t % 3 == 0:  # a held trace, read later

@@ -41,10 +41,6 @@ if TYPE_CHECKING:
 
 __all__ = ["LearnLane"]
 
-#: output tensors per block (a block stays alive while one of its rows is held)
-ROWS = 64
-
-
 class LearnLane:
     """The one-call route of ``Reservoir.step(u, target=d, learn=learn)`` (see the module
     docstring).
@@ -58,8 +54,8 @@ class LearnLane:
     """
 
     __slots__ = ("b_seen", "bpdc", "dtype", "entry", "f0", "feedback", "hyper", "i_seen", "ip",
-                 "lanes", "learn", "ok", "plan", "plans", "reservoir", "ret0", "ring", "row", "rows",
-                 "sc", "shape_d", "shape_u", "stacked", "stride", "tab")
+                 "lanes", "learn", "ok", "out_like", "plan", "plans", "reservoir", "ring", "sc",
+                 "shape_d", "shape_u", "stacked", "tab")
 
     def __init__(self, reservoir: Reservoir, learn: Sequence[Any]) -> None:
         self.reservoir, self.learn = reservoir, tuple(learn)
@@ -95,9 +91,8 @@ class LearnLane:
         #: a state this lane did not make (read once); ``tab`` their addresses (``pk.LANE``)
         self.ring: list[Result | None] = [None] * pk.LANE_SLOTS
         self.tab = np.zeros(3 * pk.LANE_SLOTS + len(pk.LANE), dtype=np.int64)
-        #: fresh output tensors, handed out in order (rows of one block); ``ret0`` its address
-        self.rows: tuple[torch.Tensor, ...] = ()
-        self.row = self.ret0 = self.stride = 0
+        #: the returned output's shape and dtype (each call returns a new ``empty_like`` of it)
+        self.out_like = torch.empty(0, dtype=self.dtype)
 
     def serves(self, learn: Sequence[Any]) -> bool:
         """Whether this lane is the route of ``learn`` (the same optimizers in the same order).
@@ -218,16 +213,11 @@ class LearnLane:
             elif has_step_hooks(ip):
                 return None
             lr_i = lr if type(lr) is float else float(lr)
-        i = self.row
-        if i == len(self.rows):
-            self._new_rows()
-            i = 0
+        out = torch.empty_like(self.out_like)  # new memory per call: the same work every call
         code = self.entry(plan.table, self.tab, u.data_ptr(), target.data_ptr(), src, dst,
-                          has_err, self.ret0 + i * self.stride, lr_b, lr_i, use_prev,
-                          self.f0)  # fmt: skip
+                          has_err, out.data_ptr(), lr_b, lr_i, use_prev, self.f0)  # fmt: skip
         if code == 1 or code == 2:
             raise ValueError(f"{'u' if code == 1 else 'target'} contains NaN or inf")
-        self.row = i + 1
         tr = st.record_kernel(ring[dst])
         if bpdc is not None:
             bpdc.count_applied(tr, 1)
@@ -238,13 +228,15 @@ class LearnLane:
             ip.count_applied(tr, 1)
             if code == 4:
                 ip.check_finite(f"update {ip.state[res.gain]['step']} (reservoir step {tr.index})")
-        return self.rows[i]
+        return out
 
     def _attach(self, plan: Plan) -> None:
         """Make the kernel entry for ``plan`` and, the first time, the buffers."""
         res = self.reservoir
         self.plan = plan
         self.feedback, self.stacked = res.has_output_feedback, res.stacked
+        self.out_like = torch.empty((plan.K, plan.O) if self.stacked else (plan.O,),
+                                    dtype=self.dtype)  # fmt: skip
         if self.entry is None:
             dt = plan.w.dtype
             self.f0 = dt.type(0.0)
@@ -282,14 +274,6 @@ class LearnLane:
             parts.append((r.err_np, (K, 1, O)))
         return all(a.dtype == dt and a.shape == shape and a.flags.c_contiguous
                    for a, shape in parts)  # fmt: skip
-
-    def _new_rows(self) -> None:
-        """A new block of output tensors (each call returns the next row: new memory)."""
-        plan = self.plan
-        shape = (ROWS, plan.K, plan.O) if self.stacked else (ROWS, plan.O)
-        block = torch.empty(shape, dtype=self.dtype)
-        self.rows = block.unbind(0)
-        self.ret0, self.stride, self.row = block.data_ptr(), plan.K * plan.O * block.element_size(), 0
 
     def _read_bpdc(self) -> bool:
         """Read BPDC's hyper-parameters into the kernel's table (``BPDC.native_terms``);
