@@ -7,6 +7,7 @@ gives the three calls' results and errors."""
 import pytest
 import torch
 from reservoir_task import needs_native, task  # tests/reservoir_task.py
+from torch.optim.optimizer import register_optimizer_step_pre_hook
 
 from torchrc.optim import BPDC, IntrinsicPlasticity
 from torchrc.reservoir.network import Reservoir
@@ -168,6 +169,46 @@ def test_outside_the_one_call_route_the_optimizers_step():
     net, bpdc, ip = pair()
     with pytest.raises(RuntimeError, match="twice"):  # the same optimizer twice
         net.step(U, target=D, learn=(bpdc, bpdc))
+
+
+@needs_native
+def test_odd_layouts_and_later_hooks_take_the_three_calls():
+    """Inputs the kernel cannot read by address (strided views, a stride-0 expansion) and hooks registered between calls -- on the second optimizer, or globally -- each
+    give the three calls' results (the hooks run)."""
+    wide = torch.zeros(8, dtype=F64)
+    wide[::2] = U
+    pairs = torch.zeros(3, 2, dtype=F64)
+    pairs[:, 0] = D
+    odd = [(wide[::2], D), (U, pairs[:, 0]), (U[:1].expand(4), D)]
+    one, ob, oi = pair()
+    three, tb, ti = pair()
+    calls = []
+
+    def both(u, d):
+        one.step(u, target=d, learn=(ob, oi))
+        three.step(u, target=d)
+        tb.step()
+        ti.step()
+
+    for u, d in [(U, D), *odd, (U, D)]:
+        both(u, d)
+    handles = [oi.register_step_post_hook(lambda opt, a, k: calls.append("ip"))]
+    both(U, D)
+    handles.append(register_optimizer_step_pre_hook(
+        lambda opt, a, k: calls.append("global")))
+    try:
+        both(U, D)
+    finally:
+        for h in handles:
+            h.remove()
+    both(U, D)
+    # the global hook: ob, oi (then oi's own), tb, ti; none after both are removed
+    assert calls == ["ip", "global", "global", "ip", "global", "global"]
+    assert one.last_step.result is not None  # the one-call route again
+    for attr in ("weight", "gain", "bias"):
+        assert getattr(one, attr).equal(getattr(three, attr))
+    assert one.state.x_out.equal(three.state.x_out)
+    assert ob.state[one.weight]["step"] == tb.state[three.weight]["step"] == 8
 
 
 @needs_native

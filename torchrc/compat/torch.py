@@ -74,25 +74,32 @@ def mark_written(ts: tuple[torch.Tensor, ...]) -> None:
     torch._C._autograd._unsafe_set_version_counter(ts, [t._version + 1 for t in ts])
 
 
-def has_step_hooks(opt: torch.optim.Optimizer) -> bool:
-    """Whether ``opt.step()`` would run step pre- or post-hooks.
+def has_step_hooks(opt: torch.optim.Optimizer, *more: torch.optim.Optimizer) -> bool:
+    """Whether ``opt.step()`` (or the ``step()`` of any of ``more``) would run step pre- or
+    post-hooks.
 
     Parameters
     ----------
     opt : torch.optim.Optimizer
         The optimizer.
+    *more : torch.optim.Optimizer
+        Further optimizers, checked in the same call (the global hooks are read once).
 
     Returns
     -------
     bool
-        True when a hook is registered on ``opt`` or globally (``register_optimizer_step_*_hook``).
+        True when a hook is registered on one of them or globally
+        (``register_optimizer_step_*_hook``).
     """
-    return bool(
-        opt._optimizer_step_pre_hooks
-        or opt._optimizer_step_post_hooks
-        or getattr(_optimizer_module, "_global_optimizer_pre_hooks", None)
-        or getattr(_optimizer_module, "_global_optimizer_post_hooks", None)
-    )
+    if getattr(_optimizer_module, "_global_optimizer_pre_hooks", None) \
+            or getattr(_optimizer_module, "_global_optimizer_post_hooks", None):  # fmt: skip
+        return True
+    if opt._optimizer_step_pre_hooks or opt._optimizer_step_post_hooks:
+        return True
+    for o in more:
+        if o._optimizer_step_pre_hooks or o._optimizer_step_post_hooks:
+            return True
+    return False
 
 
 def mark_step_called(opt: torch.optim.Optimizer) -> None:

@@ -15,7 +15,7 @@ from torchrc.compat.torch import mark_step_called
 if TYPE_CHECKING:
     from torchrc.reservoir.state import StepTrace
 
-__all__ = ["AppliedSteps"]
+__all__ = ["AppliedSteps", "count_steps"]
 
 
 class AppliedSteps:
@@ -37,7 +37,24 @@ class AppliedSteps:
         n_steps : int
             Number of updates applied.
         """
-        state = self.state[self.param_groups[0]["params"][0]]
+        count_steps((self,), trace, n_steps)
+
+
+def count_steps(opts: tuple[AppliedSteps, ...], trace: StepTrace, n_steps: int = 1) -> None:
+    """``opt.count_applied(trace, n_steps)`` for each optimizer in ``opts``, in order, in one
+    call (the per-sample ``learn=`` step counts both of its rules here).
+
+    Parameters
+    ----------
+    opts : tuple of AppliedSteps
+        The optimizers whose updates a kernel applied.
+    trace : StepTrace
+        The reservoir step of the last of the updates.
+    n_steps : int
+        Number of updates applied (each optimizer).
+    """
+    for opt in opts:
+        state = opt.state[opt.param_groups[0]["params"][0]]
         state["step"] = state.get("step", 0) + n_steps
-        self._applied = trace
-        mark_step_called(self)
+        opt._applied = trace
+        mark_step_called(opt)

@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from torchrc.compat.torch import has_step_hooks
+from torchrc.optim.applied import count_steps
 from torchrc.optim.bpdc import BPDC
 from torchrc.optim.ip import IntrinsicPlasticity
 from torchrc.reservoir import paper_kernel as pk
@@ -54,8 +55,8 @@ class LearnLane:
     """
 
     __slots__ = ("b_seen", "bpdc", "dtype", "entry", "f0", "feedback", "hyper", "i_seen", "ip",
-                 "lanes", "learn", "ok", "out_like", "plan", "plans", "reservoir", "ring", "sc",
-                 "shape_d", "shape_u", "stacked", "tab")
+                 "lanes", "learn", "n_d", "n_u", "ok", "out_like", "plan", "plans", "reservoir",
+                 "ring", "sc", "stacked", "tab")
 
     def __init__(self, reservoir: Reservoir, learn: Sequence[Any]) -> None:
         self.reservoir, self.learn = reservoir, tuple(learn)
@@ -80,7 +81,7 @@ class LearnLane:
         #: per optimizer, the param_groups entries the hyper-parameters were read from
         self.b_seen = self.i_seen = ()
         self.dtype = reservoir.dtype
-        self.shape_u, self.shape_d = (reservoir.n_inputs,), (reservoir.n_outputs,)
+        self.n_u, self.n_d = reservoir.n_inputs, reservoir.n_outputs
         #: the plan cache that holds this lane (``torchrc.reservoir.fast.PlanCache``; set by
         #: ``Reservoir.learn_lane``)
         self.plans = reservoir.plan_cache
@@ -147,10 +148,12 @@ class LearnLane:
         if type(u) is not torch.Tensor or type(target) is not torch.Tensor or not self.ok:
             return None
         dt = self.dtype
+        # ``stride() == (1,)``: one dimension, contiguous (``numel`` its length; a length-1
+        # tensor of another stride goes the other route)
         if u.dtype is not dt or target.dtype is not dt or u.requires_grad or target.requires_grad \
-                or not u.is_cpu or not target.is_cpu or u.shape != self.shape_u \
-                or target.shape != self.shape_d or not u.is_contiguous() \
-                or not target.is_contiguous() or u.is_neg() or target.is_neg():  # fmt: skip
+                or not u.is_cpu or not target.is_cpu or u.stride() != (1,) \
+                or target.stride() != (1,) or u.numel() != self.n_u \
+                or target.numel() != self.n_d or u.is_neg() or target.is_neg():  # fmt: skip
             return None
         res = self.reservoir
         plan = self.plans.get(res)  # (``res.fused_plan()`` without its frame)
@@ -181,7 +184,7 @@ class LearnLane:
                 or getrefcount(r.err_np) != 2:  # fmt: skip
             self._renew(dst)  # somebody holds it (or a view, a tensor of it): new buffers
         del r
-        bpdc, ip = self.bpdc, self.ip
+        bpdc, ip, learn = self.bpdc, self.ip, self.learn
         has_err = prev.err_np is not None
         lr_b = lr_i = 0.0  # (the rate of a rule not applied: unread)
         use_prev = False
@@ -195,8 +198,6 @@ class LearnLane:
                     or type(lr) is not float:  # fmt: skip
                 if not self._read_bpdc():
                     return None
-            elif has_step_hooks(bpdc):
-                return None
             lr_b = lr if type(lr) is float else float(lr)  # (a real number: native_terms)
             use_prev = has_err and self.feedback
         if ip is not None:
@@ -210,15 +211,18 @@ class LearnLane:
                     or g["b_max"] is not seen[6] or type(lr) is not float:  # fmt: skip
                 if not self._read_ip():
                     return None
-            elif has_step_hooks(ip):
-                return None
             lr_i = lr if type(lr) is float else float(lr)
+        if has_step_hooks(*learn):  # (a re-read above checked its own optimizer already)
+            return None
         out = torch.empty_like(self.out_like)  # new memory per call: the same work every call
         code = self.entry(plan.table, self.tab, u.data_ptr(), target.data_ptr(), src, dst,
                           has_err, out.data_ptr(), lr_b, lr_i, use_prev, self.f0)  # fmt: skip
         if code == 1 or code == 2:
             raise ValueError(f"{'u' if code == 1 else 'target'} contains NaN or inf")
         tr = st.record_kernel(ring[dst])
+        if code == 0:  # (3: BPDC's update not finite, IP not applied; 4: IP's not finite)
+            count_steps(learn, tr)
+            return out
         if bpdc is not None:
             bpdc.count_applied(tr, 1)
             if code == 3:
