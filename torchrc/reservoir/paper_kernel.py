@@ -30,7 +30,7 @@ __all__ = ["bpdc_kernel", "cycle_kernel", "ensure_compiled_helpers", "ip_kernel"
 # imported only then), from the plain functions below.
 fma = libm_exp = vexp_wide = vexp_narrow = None
 _dense_dot = _forward1 = _reservoir_rows = _tiles = _steps = _all_finite = _clip = _sigmoid_of_negated = None
-_bpdc_coef = _bpdc_apply = _ip_units = _table_arrays = None
+_bpdc_coef = _bpdc_apply = _bpdc_apply_finite = _ip_units = _table_arrays = None
 carray = _address = _vdot_lanes = _vsqdot_lanes = None
 
 
@@ -38,7 +38,7 @@ def ensure_compiled_helpers() -> None:
     """Make the ``fma`` intrinsic and the helper dispatchers (before the first kernel call)."""
     global fma, libm_exp, vexp_wide, vexp_narrow
     global _dense_dot, _forward1, _reservoir_rows, _tiles, _steps, _all_finite, _clip, _sigmoid_of_negated
-    global _bpdc_coef, _bpdc_apply, _ip_units, _table_arrays, carray, _address
+    global _bpdc_coef, _bpdc_apply, _bpdc_apply_finite, _ip_units, _table_arrays, carray, _address
     global _vdot_lanes, _vsqdot_lanes
     if fma is not None:
         return
@@ -56,6 +56,7 @@ def ensure_compiled_helpers() -> None:
     _sigmoid_of_negated = njit(_sigmoid_of_negated_py).compiled()
     _bpdc_coef = njit(_bpdc_coef_py).compiled()
     _bpdc_apply = njit(_bpdc_apply_py).compiled()
+    _bpdc_apply_finite = njit(_bpdc_apply_finite_py).compiled()
     _ip_units = njit(_ip_units_py).compiled()
     _table_arrays = njit(_table_arrays_py).compiled()
 
@@ -359,6 +360,21 @@ def _bpdc_apply_py(w, k, m_out, z, cf, O, P):
             wi[j] = fma(ci, z[j], wi[j]) * mi[j]
 
 
+def _bpdc_apply_finite_py(w, k, m_out, z, cf, O, P):
+    """``_bpdc_apply``, and whether every updated weight is finite (checked as it is written:
+    no second pass over the rows)."""
+    ok = True
+    for i in range(O):
+        ci = cf[i]
+        wi = w[k, i]
+        mi = m_out[k, i]
+        for j in range(P):
+            v = fma(ci, z[j], wi[j]) * mi[j]
+            wi[j] = v
+            ok &= v - v == 0  # False for inf and NaN
+    return ok
+
+
 def _ip_units_py(gain, bias, k, x, y, eta, h, c, inv_mu, amin, amax, bmax):
     """IP on gain and bias of network k from net inputs x and activities y (B, M), the mean over
     the batch: ``q = c + (y - h)^2 / mu``, ``a <- clip(a + eta mean(1/a + x q))``,
@@ -406,6 +422,10 @@ def bpdc_kernel(w, m_out, pm, buf, P, err, e_prev, use_prev, R, lr, eps, scale, 
         for b in range(B):
             _bpdc_coef(w, k, buf[k, b, :P], err[k, b], e_prev[k, b], use_prev, pm, R, O, P,
                        alpha, dt.type(eps[k]), lanes, n_fb, cf[b])  # fmt: skip
+        if B == 1:  # (every output row rewritten once: checked as it is written)
+            if not _bpdc_apply_finite(w, k, m_out, buf[k, 0, :P], cf[0], O, P):
+                finite = False
+            continue
         for b in range(B):
             _bpdc_apply(w, k, m_out, buf[k, b, :P], cf[b], O, P)
         for i in range(O):
