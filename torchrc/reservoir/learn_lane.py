@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from torchrc.compat.torch import has_step_hooks
+from torchrc.optim.applied import count_steps
 from torchrc.optim.bpdc import BPDC
 from torchrc.optim.ip import IntrinsicPlasticity
 from torchrc.reservoir import paper_kernel as pk
@@ -40,10 +41,6 @@ if TYPE_CHECKING:
     from torchrc.reservoir.network import Reservoir
 
 __all__ = ["LearnLane"]
-
-#: output tensors per block (a block stays alive while one of its rows is held)
-ROWS = 64
-
 
 class LearnLane:
     """The one-call route of ``Reservoir.step(u, target=d, learn=learn)`` (see the module
@@ -58,8 +55,8 @@ class LearnLane:
     """
 
     __slots__ = ("b_seen", "bpdc", "dtype", "entry", "f0", "feedback", "hyper", "i_seen", "ip",
-                 "lanes", "learn", "ok", "plan", "plans", "reservoir", "ret0", "ring", "row", "rows",
-                 "sc", "shape_d", "shape_u", "stacked", "stride", "tab")
+                 "lanes", "learn", "n_d", "n_u", "ok", "out_like", "plan", "plans", "reservoir",
+                 "ring", "sc", "stacked", "tab")
 
     def __init__(self, reservoir: Reservoir, learn: Sequence[Any]) -> None:
         self.reservoir, self.learn = reservoir, tuple(learn)
@@ -84,7 +81,7 @@ class LearnLane:
         #: per optimizer, the param_groups entries the hyper-parameters were read from
         self.b_seen = self.i_seen = ()
         self.dtype = reservoir.dtype
-        self.shape_u, self.shape_d = (reservoir.n_inputs,), (reservoir.n_outputs,)
+        self.n_u, self.n_d = reservoir.n_inputs, reservoir.n_outputs
         #: the plan cache that holds this lane (``torchrc.reservoir.fast.PlanCache``; set by
         #: ``Reservoir.learn_lane``)
         self.plans = reservoir.plan_cache
@@ -95,9 +92,8 @@ class LearnLane:
         #: a state this lane did not make (read once); ``tab`` their addresses (``pk.LANE``)
         self.ring: list[Result | None] = [None] * pk.LANE_SLOTS
         self.tab = np.zeros(3 * pk.LANE_SLOTS + len(pk.LANE), dtype=np.int64)
-        #: fresh output tensors, handed out in order (rows of one block); ``ret0`` its address
-        self.rows: tuple[torch.Tensor, ...] = ()
-        self.row = self.ret0 = self.stride = 0
+        #: the returned output's shape and dtype (each call returns a new ``empty_like`` of it)
+        self.out_like = torch.empty(0, dtype=self.dtype)
 
     def serves(self, learn: Sequence[Any]) -> bool:
         """Whether this lane is the route of ``learn`` (the same optimizers in the same order).
@@ -152,10 +148,12 @@ class LearnLane:
         if type(u) is not torch.Tensor or type(target) is not torch.Tensor or not self.ok:
             return None
         dt = self.dtype
+        # ``stride() == (1,)``: one dimension, contiguous (``numel`` its length; a length-1
+        # tensor of another stride goes the other route)
         if u.dtype is not dt or target.dtype is not dt or u.requires_grad or target.requires_grad \
-                or not u.is_cpu or not target.is_cpu or u.shape != self.shape_u \
-                or target.shape != self.shape_d or not u.is_contiguous() \
-                or not target.is_contiguous() or u.is_neg() or target.is_neg():  # fmt: skip
+                or not u.is_cpu or not target.is_cpu or u.stride() != (1,) \
+                or target.stride() != (1,) or u.numel() != self.n_u \
+                or target.numel() != self.n_d or u.is_neg() or target.is_neg():  # fmt: skip
             return None
         res = self.reservoir
         plan = self.plans.get(res)  # (``res.fused_plan()`` without its frame)
@@ -186,7 +184,7 @@ class LearnLane:
                 or getrefcount(r.err_np) != 2:  # fmt: skip
             self._renew(dst)  # somebody holds it (or a view, a tensor of it): new buffers
         del r
-        bpdc, ip = self.bpdc, self.ip
+        bpdc, ip, learn = self.bpdc, self.ip, self.learn
         has_err = prev.err_np is not None
         lr_b = lr_i = 0.0  # (the rate of a rule not applied: unread)
         use_prev = False
@@ -200,8 +198,6 @@ class LearnLane:
                     or type(lr) is not float:  # fmt: skip
                 if not self._read_bpdc():
                     return None
-            elif has_step_hooks(bpdc):
-                return None
             lr_b = lr if type(lr) is float else float(lr)  # (a real number: native_terms)
             use_prev = has_err and self.feedback
         if ip is not None:
@@ -215,20 +211,18 @@ class LearnLane:
                     or g["b_max"] is not seen[6] or type(lr) is not float:  # fmt: skip
                 if not self._read_ip():
                     return None
-            elif has_step_hooks(ip):
-                return None
             lr_i = lr if type(lr) is float else float(lr)
-        i = self.row
-        if i == len(self.rows):
-            self._new_rows()
-            i = 0
+        if has_step_hooks(*learn):  # (a re-read above checked its own optimizer already)
+            return None
+        out = torch.empty_like(self.out_like)  # new memory per call: the same work every call
         code = self.entry(plan.table, self.tab, u.data_ptr(), target.data_ptr(), src, dst,
-                          has_err, self.ret0 + i * self.stride, lr_b, lr_i, use_prev,
-                          self.f0)  # fmt: skip
+                          has_err, out.data_ptr(), lr_b, lr_i, use_prev, self.f0)  # fmt: skip
         if code == 1 or code == 2:
             raise ValueError(f"{'u' if code == 1 else 'target'} contains NaN or inf")
-        self.row = i + 1
         tr = st.record_kernel(ring[dst])
+        if code == 0:  # (3: BPDC's update not finite, IP not applied; 4: IP's not finite)
+            count_steps(learn, tr)
+            return out
         if bpdc is not None:
             bpdc.count_applied(tr, 1)
             if code == 3:
@@ -238,13 +232,15 @@ class LearnLane:
             ip.count_applied(tr, 1)
             if code == 4:
                 ip.check_finite(f"update {ip.state[res.gain]['step']} (reservoir step {tr.index})")
-        return self.rows[i]
+        return out
 
     def _attach(self, plan: Plan) -> None:
         """Make the kernel entry for ``plan`` and, the first time, the buffers."""
         res = self.reservoir
         self.plan = plan
         self.feedback, self.stacked = res.has_output_feedback, res.stacked
+        self.out_like = torch.empty((plan.K, plan.O) if self.stacked else (plan.O,),
+                                    dtype=self.dtype)  # fmt: skip
         if self.entry is None:
             dt = plan.w.dtype
             self.f0 = dt.type(0.0)
@@ -282,14 +278,6 @@ class LearnLane:
             parts.append((r.err_np, (K, 1, O)))
         return all(a.dtype == dt and a.shape == shape and a.flags.c_contiguous
                    for a, shape in parts)  # fmt: skip
-
-    def _new_rows(self) -> None:
-        """A new block of output tensors (each call returns the next row: new memory)."""
-        plan = self.plan
-        shape = (ROWS, plan.K, plan.O) if self.stacked else (ROWS, plan.O)
-        block = torch.empty(shape, dtype=self.dtype)
-        self.rows = block.unbind(0)
-        self.ret0, self.stride, self.row = block.data_ptr(), plan.K * plan.O * block.element_size(), 0
 
     def _read_bpdc(self) -> bool:
         """Read BPDC's hyper-parameters into the kernel's table (``BPDC.native_terms``);
