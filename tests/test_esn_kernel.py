@@ -88,6 +88,25 @@ def test_tanh_blocks_are_accurate_at_the_edges(dtype):
     assert (np.signbit(y[ok]) == np.signbit(ref[ok])).all()  # -0 stays -0
 
 
+def test_float64_tanh_is_within_three_ulp_of_the_exact_value():
+    # the float64 blocks compute tanh inline (vecmath: one expm1 polynomial, one division);
+    # checked against 40-digit mpmath over the whole range, the split at |x| = 0.55 included
+    mp = pytest.importorskip("mpmath")
+    rng = np.random.default_rng(7)
+    x = np.concatenate([rng.uniform(-1, 1, 600), rng.uniform(0.5, 0.6, 200), rng.normal(0, 4, 400),
+                        np.geomspace(1e-10, 20, 200), [0.55, np.nextafter(0.55, 0), 0.173, 0.52]])
+    x = x[: x.size // 16 * 16]  # all in 16-blocks (the 4-blocks run the same code, see above)
+    y = x.copy()
+    esn_kernel.ensure_helpers()
+    esn_kernel.activate_(y, 1)
+    with mp.workdps(40):
+        exact = [mp.tanh(mp.mpf(float(v))) for v in x]
+        err = np.array([float(abs(mp.mpf(float(a)) - e)) for a, e in zip(y, exact)])
+    ulp = np.spacing(np.abs(np.array([float(e) for e in exact])))
+    assert (err <= 3 * ulp).all(), (err / ulp).max()
+    assert (y == np.tanh(x)).mean() > 0.5  # most values are the correctly rounded ones
+
+
 def test_huge_page_advice_leaves_the_states_unchanged(monkeypatch):
     from torchrc.reservoir import esn_fast
 

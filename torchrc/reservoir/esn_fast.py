@@ -95,6 +95,8 @@ class GeneralPlan:
         # rows padded to 4-lane groups, sorted by length; unsigned indices (no wraparound)
         pr = padded_rows(rows)
         self.row_ptr, self.col, self.val, self.order = pr.row_ptr, pr.col, pr.val, pr.order
+        R = res.n_inputs  # do the rows read the outputs (columns R ... R + O - 1)?
+        self.feedback = bool(((pr.col >= R) & (pr.col < R + O)).any())
         self.w_out = w[:, :O].numpy()
         ob = res.out_bias
         self.out_bias = (ob.detach() if ob is not None
@@ -147,7 +149,7 @@ class GeneralPlan:
         states : numpy.ndarray
             ``(T, K, B, M)`` recorded states, or an empty placeholder (``empty``).
         outs : numpy.ndarray
-            ``(T, K, B, O)`` outputs of every step.
+            ``(T, K, B, O)`` outputs of every step, or an empty placeholder (``empty``).
         z_last : numpy.ndarray
             ``(K, B, P)`` the last step's presynaptic vector.
         x_last : numpy.ndarray
@@ -158,7 +160,8 @@ class GeneralPlan:
         c, s = (self.no_centre, self.no_scale) if encoded else (self.centre, self.scale)
         run_kernel(u, closed_from, c, s, self.row_ptr, self.col, self.val, self.order,
                    self.w_out, self.out_bias, self.gain, self.bias, self.leak, self.act,
-                   self.after, x_out, y_res, states, outs, z_last, x_last)  # fmt: skip
+                   self.after, self.feedback, x_out, y_res, states, outs, z_last,
+                   x_last)  # fmt: skip
 
 
 class GeneralPlanCache:
@@ -223,8 +226,8 @@ class GeneralPlanCache:
 
 def native_run(st: ReservoirState, plan: GeneralPlan, u: torch.Tensor,
                target: torch.Tensor | None = None, closed_from: int | None = None,
-               record_states: bool = False, encoded: bool = False
-               ) -> tuple[torch.Tensor, torch.Tensor | None]:  # fmt: skip
+               record_states: bool = False, encoded: bool = False,
+               record_outputs: bool = True) -> tuple[torch.Tensor, torch.Tensor | None]:
     """``T`` steps of the state ``st`` in one kernel call.
 
     Parameters
@@ -244,11 +247,14 @@ def native_run(st: ReservoirState, plan: GeneralPlan, u: torch.Tensor,
         Also return the reservoir states.
     encoded : bool
         ``u`` is already encoded.
+    record_outputs : bool
+        Return every step's outputs; False: only the last step's (the kernel then skips the
+        readout where nothing reads it: state collection).
 
     Returns
     -------
     outs : torch.Tensor
-        ``(T, K, B, O)``.
+        ``(T, K, B, O)``, or ``(1, K, B, O)`` (the last step) without ``record_outputs``.
     states : torch.Tensor or None
         ``(T, K, B, M)`` with ``record_states``, else None.
     """
@@ -258,7 +264,7 @@ def native_run(st: ReservoirState, plan: GeneralPlan, u: torch.Tensor,
     dt = st.x_out.dtype
     x_out = st.x_out.contiguous().clone()
     y_res = st.y_res.contiguous().clone()
-    outs = torch.empty(T, K, B, O, dtype=dt)
+    outs = torch.empty(T if record_outputs else 1, K, B, O, dtype=dt)
     states = torch.empty(T, K, B, M, dtype=dt) if record_states else None
     if states is not None:
         advise_huge_pages(states)
@@ -268,7 +274,10 @@ def native_run(st: ReservoirState, plan: GeneralPlan, u: torch.Tensor,
     plan.run(u.detach().contiguous().numpy(), T if closed_from is None else closed_from,
              x_out.numpy(), y_res.numpy(),
              states.numpy() if states is not None else plan.empty(npdt, 0, 1, 1, 1),
-             outs.numpy(), z_last.numpy(), x_last.numpy(), encoded)  # fmt: skip
+             outs.numpy() if record_outputs else plan.empty(npdt, 0, 1, 1, 1), z_last.numpy(),
+             x_last.numpy(), encoded)  # fmt: skip
+    if not record_outputs:
+        outs[0] = x_out
     err = None if target is None else outs[-1] - target
     err_prev = st.err if T == 1 else None
     st.index += T

@@ -23,34 +23,41 @@ import numpy as np
 from torchrc.jit import njit
 from torchrc.reservoir import vecmath
 
-__all__ = ["activate_", "dot4", "ensure_helpers", "reservoir_update", "run_kernel"]
+__all__ = ["activate_", "copy_", "dot4", "ensure_helpers", "reservoir_update", "run_kernel"]
 
+
+_T64 = 4 * vecmath.TANH_GROUPS  # float64 entries per vtanh_block4 call
 
 # Intrinsics (torchrc.reservoir.vecmath), set by ensure_helpers() before the first compile.
-fma = vtanh_block = vexp_wide = vexp_narrow = libm_tanh = libm_exp = row_dot = None
+fma = vtanh_block = vtanh_block4 = vexp_wide = vexp_narrow = libm_tanh = libm_exp = row_dot = None
 
 
 def ensure_helpers() -> None:
     """Make the math intrinsics the kernels call (before their first compile or cache load)."""
-    global fma, vtanh_block, vexp_wide, vexp_narrow, libm_tanh, libm_exp, row_dot
+    global fma, vtanh_block, vtanh_block4, vexp_wide, vexp_narrow, libm_tanh, libm_exp, row_dot
     if fma is None:
         v = vecmath.intrinsics()
-        vtanh_block, vexp_wide, vexp_narrow, row_dot = (
-            v.vtanh_block, v.vexp_wide, v.vexp_narrow, v.row_dot)  # fmt: skip
+        vtanh_block, vtanh_block4, vexp_wide, vexp_narrow, row_dot = (
+            v.vtanh_block, v.vtanh_block4, v.vexp_wide, v.vexp_narrow, v.row_dot)  # fmt: skip
         libm_tanh, libm_exp, fma = v.tanh, v.exp, v.fma
 
 
 @njit
 def activate_(y, act) -> None:
     """``y <- f(y)`` in place: 0 logistic ``1 / (1 + exp(-y))``, 1 ``tanh``, 2 identity; tanh
-    in blocks of ``vecmath.vtanh_block`` (the last ``< block`` entries through libm), the
-    exponentials in vector lanes (``torchrc.reservoir.vecmath``)."""
+    in blocks of ``vecmath.vtanh_block4`` / ``vtanh_block`` (float64: inline, within 3 ulp;
+    float32: libmvec's expm1; the last ``< block`` entries through libm), the exponentials in
+    vector lanes (``torchrc.reservoir.vecmath``)."""
     if act == 2:
         return
     M = y.shape[0]
     i = 0
     L = 32 // y.itemsize
     if act == 1:
+        if L == 4:  # float64: TANH_GROUPS vectors per call, then single ones
+            while i + _T64 <= M:
+                vtanh_block4(y, i)
+                i += _T64
         while i + L <= M:
             vtanh_block(y, i)
             i += L
@@ -121,15 +128,26 @@ def dot4(w, z):
 
 
 @njit
+def copy_(dst, src) -> None:
+    """``dst[:] = src`` as a plain loop (numba's slice assignment costs ~4x as much here)."""
+    for i in range(dst.shape[0]):
+        dst[i] = src[i]
+
+
+@njit
 def run_kernel(u, closed_from, centre, scale, row_ptr, col, val, order, w_out, out_bias, gain,
-               bias, leak, act, readout_after, x_out, y_res, states, outs, z_last, x_last):  # fmt: skip
+               bias, leak, act, readout_after, feedback, x_out, y_res, states, outs, z_last,
+               x_last):  # fmt: skip
     """T steps of K x B states in place.
 
     u (T, Bu, R) raw inputs (Bu = 1: shared by all states, or B); x_out (K, B, O), y_res
     (K, B, M): the state, updated; states (T, K, B, M) / outs (T, K, B, O): every step's
     reservoir activities and outputs (a leading size 0 records none); z_last (K, B, P), x_last
     (K, B, M): the last step's readout input z' and net input x. ``out_bias`` (K, O) (zeros
-    without a readout bias).
+    without a readout bias). ``feedback``: the rows read the outputs ``y_O``; without it and
+    without an output record the readout runs only where its value is used (the last two
+    steps: the last one's ``z_last`` holds the output before it; the step before each
+    closed-loop step).
     """
     T, Bu, R = u.shape
     K, B, O = x_out.shape
@@ -150,8 +168,8 @@ def run_kernel(u, closed_from, centre, scale, row_ptr, col, val, order, w_out, o
         rp, od = row_ptr[k * M:k * M + M + 1], order[k * M:k * M + M]
         gk, bk, wk, obk = gain[k], bias[k], w_out[k], out_bias[k]
         for b in range(B):
-            zo[:] = x_out[k, b]
-            zy[:] = y_res[k, b]
+            copy_(zo, x_out[k, b])
+            copy_(zy, y_res[k, b])
             bu = b if Bu > 1 else 0
             for t in range(T):
                 if t >= closed_from and t > 0:
@@ -161,19 +179,22 @@ def run_kernel(u, closed_from, centre, scale, row_ptr, col, val, order, w_out, o
                     for r in range(R):
                         z[r] = (u[t, bu, r] - centre[r]) / scale[r]
                 reservoir_update(z, R + O, rp, col, val, od, gk, bk, leak, act, xr, yn)
+                ro = rec_o or feedback or t + 2 >= T or t + 1 >= closed_from
                 if readout_after:
-                    zy[:] = yn
-                for i in range(O):
-                    o[i] = dot4(wk[i], z) + obk[i]
+                    copy_(zy, yn)
+                if ro:
+                    for i in range(O):
+                        o[i] = dot4(wk[i], z) + obk[i]
                 if t == T - 1:
-                    z_last[k, b] = z
-                    x_last[k, b] = xr
-                zo[:] = o
+                    copy_(z_last[k, b], z)
+                    copy_(x_last[k, b], xr)
+                if ro:
+                    copy_(zo, o)
                 if not readout_after:
-                    zy[:] = yn
+                    copy_(zy, yn)
                 if rec_s:
-                    states[t, k, b] = yn
+                    copy_(states[t, k, b], yn)
                 if rec_o:
-                    outs[t, k, b] = o
-            x_out[k, b] = zo
-            y_res[k, b] = zy
+                    copy_(outs[t, k, b], o)
+            copy_(x_out[k, b], zo)
+            copy_(y_res[k, b], zy)

@@ -627,8 +627,8 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
         return self._general.get(self)
 
     def native_run(self, u: torch.Tensor, target: torch.Tensor | None = None,
-                   closed_from: int | None = None, record_states: bool = False
-                   ) -> tuple[torch.Tensor, torch.Tensor | None]:  # fmt: skip
+                   closed_from: int | None = None, record_states: bool = False,
+                   record_outputs: bool = True) -> tuple[torch.Tensor, torch.Tensor | None]:
         """``T`` raw inputs in one native call (``esn_fast.native_run``); needs ``general_plan``.
 
         Parameters
@@ -641,16 +641,18 @@ class Reservoir(ReservoirViews, ReservoirRuns, StatefulModule):
             First step that feeds the outputs back as inputs (closed loop), or None.
         record_states : bool
             Also return the reservoir states.
+        record_outputs : bool
+            Return every step's outputs (False: the last step's only).
 
         Returns
         -------
         outs : torch.Tensor
-            ``(T, K, B, O)``.
+            ``(T, K, B, O)``, or ``(1, K, B, O)`` without ``record_outputs``.
         states : torch.Tensor or None
             ``(T, K, B, M)`` with ``record_states``, else None.
         """
         return native_run(self._st, self._general.get(self), u, target, closed_from,
-                          record_states)
+                          record_states, record_outputs=record_outputs)
 
     def _general_step(self, u_enc, target, encode: bool, check: bool) -> torch.Tensor:
         """``advance`` in the general (echo-state) form: native kernel or PyTorch ops."""

@@ -234,7 +234,7 @@ class ReservoirRuns:
         self._ensure_state(batch)
         plan = self.general_plan() if u.ndim == 3 else None
         if plan is not None:
-            _, states = self.native_run(u, record_states=True)
+            _, states = self.native_run(u, record_states=True, record_outputs=False)
         else:
             states = []
             for u_t in self.encode(u):
