@@ -30,7 +30,7 @@ import numpy as np
 from torchrc.jit import address_intrinsic, njit, numba
 from torchrc.readouts.kernels import readout_update
 from torchrc.reservoir import esn_kernel
-from torchrc.reservoir.esn_kernel import reservoir_update
+from torchrc.reservoir.esn_kernel import copy_, reservoir_update
 
 __all__ = ["FLOATS", "TABLE", "ensure_helpers", "online_run", "online_step", "online_step_at"]
 
@@ -73,13 +73,14 @@ def online_step(u, d, centre, scale, row_ptr, col, val, order, gain, bias, leak,
     for r in range(R):
         z[r] = (u[r] - centre[r]) / scale[r]
     reservoir_update(z, R + O, row_ptr, col, val, order, gain, bias, leak, act, xr, yn)
-    # views: plain contiguous copies (an offset index keeps numba's per-element wraparound,
-    # which LLVM vectorises with gather/scatter instructions, slow on these CPUs)
-    z[R + O:] = yn
+    # views copied by plain loops (an offset index keeps numba's per-element wraparound,
+    # which LLVM vectorises with gather/scatter instructions, slow on these CPUs; numba's
+    # slice assignment costs several times a loop)
+    copy_(z[R + O:], yn)
     for r in range(n_in_feat):
         xa[r] = z[r]
-    xa[n_in_feat:n_in_feat + M] = yn
-    db[:] = d
+    copy_(xa[n_in_feat:n_in_feat + M], yn)
+    copy_(db, d)
     readout_update(w, xa, db, e, rule, lr, eps, forgetting, P, pi, kv)
     for o in range(O):
         pred[o] = db[o] - e[o]
