@@ -457,6 +457,8 @@ def floor(args, libs) -> dict:
 
     * torchrc's bare recurrent product + tanh (``esn_kernel.reservoir_update`` of one state on
       a fixed presynaptic vector, a compiled loop: no state record, no Python);
+    * torchrc's ``net.run``'s kernel call alone (``esn_kernel.run_kernel`` with the plan's
+      arrays, a reused state record: the step with leak, input, readout and record, no Python);
     * torchrc's ``net.run`` and reservoirpy's ``run`` (the whole public step);
     * with reservoirpy: the textbook CSR product on reservoirpy's own ``W`` in a compiled
       loop, and scipy's ``W @ x`` called from Python as reservoirpy's step does;
@@ -469,9 +471,21 @@ def floor(args, libs) -> dict:
     plan = net.general_plan()
     z = rng.uniform(-1, 1, N + 2)
     xr, yn = np.empty(N), np.empty(N)
+    u3 = np.ascontiguousarray(u[:, None, :])
+    rec = np.empty((T, 1, 1, N))
+    none = np.empty((0, 1, 1, 1))
+
+    def kernel_only():  # net.run's kernel call with its own arguments, no Python around it
+        esn_kernel.run_kernel(u3, T, plan.centre, plan.scale, plan.row_ptr, plan.col, plan.val,
+                              plan.order, plan.w_out, plan.out_bias, plan.gain, plan.bias,
+                              plan.leak, plan.act, plan.after, plan.feedback, np.zeros((1, 1, 1)),
+                              np.zeros((1, 1, N)), rec, none, np.empty((1, 1, N + 2)),
+                              np.empty((1, 1, N)))  # fmt: skip
+
     fns = {"torchrc bare product + tanh (compiled loop)": lambda: _bare_steps(
                T, z, plan.row_ptr, plan.col, plan.val, plan.order, plan.gain[0], plan.bias[0],
                xr, yn),
+           "torchrc net.run's kernel call alone (run_kernel, states recorded)": kernel_only,
            "torchrc net.run": lambda: net.run(u, reset=True)}  # fmt: skip
     if len(libs) > 1:
         from reservoirpy.nodes import Reservoir as RpReservoir
