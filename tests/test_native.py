@@ -173,6 +173,7 @@ def test_a_copied_controller_reads_its_own_memory(robot):
     del nat
     gc.collect()
     assert torch.equal(cp.step(q, x, d, 0.2).q, want.q)
+    assert torch.equal(cp.step(q, x, d, 0.2).q, want.q)   # (its own kept outputs, not freed ones)
     with torch.no_grad():
         cp.posture.default_posture.add_(0.3)        # the copy's own tensors are read live
     assert not torch.equal(cp.step(q, x, d, 0.2).q, want.q)
@@ -224,6 +225,137 @@ def test_step_out_writes_the_callers_tensors():
     with pytest.raises(ValueError, match="targets contains NaN or inf"):
         nat.step(q, torch.full_like(x, float("nan")), d,
                  out=(torch.empty_like(q), torch.empty(3, dtype=F64), torch.empty_like(q)))
+
+
+def _general(c, q, x, d):
+    """The general native route's numbers (numpy in/out, nothing kept) for one step."""
+    return [torch.from_numpy(a) for a in c.native(q.numpy(), x.numpy(), d.numpy(),
+                                                   c.nullspace_step, True)]
+
+
+@pytest.mark.parametrize("B", [1, 3, 9])
+def test_kept_outputs_are_never_written_while_held(B):
+    """The lane hands out a kept output buffer only when nothing references it: a result held
+    in any form (the Step, one tensor, a view, a detach, ``.data``, a numpy array, its storage,
+    a DLPack capsule, an autograd graph) keeps its values across many later calls, bitwise the
+    general route's numbers of its own call; dropped results' buffers are reused (B <=
+    RING_BATCH: q | error | dq in one kept storage)."""
+    from torchrc.robot import native_step
+
+    rb, ref, nat = robot_of("asimo", F64, None)
+    c = torchrc.WholeBodyController(rb, backend="native")
+    n = rb.dof
+    q, x, d = case(ref, B, "on_limits", seed=40 + B)
+    w = torch.ones(B, n, dtype=F64, requires_grad=True)
+
+    def backward(g):
+        w.grad = None
+        g.backward()
+        return w.grad
+
+    def stored(s, k):      # a storage, and how to read field k from it later
+        off, shape = s[k].storage_offset(), s[k].shape
+        return s[k].untyped_storage(), k, lambda u: torch.empty(0, dtype=F64).set_(u, off, shape)
+
+    holds = [  # (what is held, which field, how to read that field from it later)
+        lambda s: (s, 0, lambda h: h.q), lambda s: (s.q, 0, lambda h: h),
+        lambda s: (s.q[:, 1:], lambda want: want[0][:, 1:], lambda h: h),
+        lambda s: (s.dq.detach(), 2, lambda h: h),
+        lambda s: (s.q.data, 0, lambda h: h), lambda s: (s.q.numpy(), 0, torch.from_numpy),
+        lambda s: stored(s, 1), lambda s: stored(s, 2),
+        lambda s: (torch.utils.dlpack.to_dlpack(s.dq), 2, torch.utils.dlpack.from_dlpack),
+        lambda s: ((w * s.q).sum(), 0, backward)]
+    for form in holds:      # one form at a time, on a fresh controller (all its buffers free)
+        c = torchrc.WholeBodyController(rb, backend="native")
+        s = c.step(q, x, d)
+        want = _general(c, q, x, d)
+        assert all(torch.equal(u, v) for u, v in zip(s, want))
+        assert all(t._version == 0 and not t.requires_grad and t._base is None for t in s)
+        h, k, read = form(s)
+        want = k(want) if callable(k) else want[k]
+        del s
+        ring_backed = 0
+        for i in range(1, 4 * native_step.RING_SLOTS):
+            qi = q + 0.01 * i
+            s = c.step(qi, x, d)
+            assert all(torch.equal(u, v) for u, v in zip(s, _general(c, qi, x, d)))
+            ring_backed += s.error.data_ptr() == s.q.data_ptr() + 8 * B * n
+            del s
+        assert torch.equal(read(h), want)
+        # dropped results' buffers were reused (B <= RING_BATCH), else all allocated
+        assert ring_backed == (4 * native_step.RING_SLOTS - 1 if B <= native_step.RING_BATCH
+                               else 0)
+
+
+def test_kept_outputs_loop_and_dropped_changes():
+    """``s = ctrl.step(s.q, x, d)``: the results alternate between kept buffers and equal the
+    general route bitwise; a result whose metadata or storage was changed before it was
+    dropped (transposed, ``.data`` swapped, a requires_grad flag, resized) changes no later
+    result; inference mode still returns inference tensors; a held result is intact."""
+    rb, ref, nat = robot_of("talos", F64, None)
+    c = torchrc.WholeBodyController(rb, backend="native")
+    q, x, d = case(ref, 1, "far", seed=3)
+    s = c.step(q, x, d)
+    first = s
+    seen = set()
+    qi = q
+    for _ in range(20):
+        want = _general(c, s.q, x, d)
+        s = c.step(s.q, x, d)
+        assert all(torch.equal(u, v) for u, v in zip(s, want))
+        seen.add(s.q.data_ptr())
+    assert len(seen) == 2                   # the loop alternates between two kept buffers
+    assert all(torch.equal(u, v) for u, v in zip(first, _general(c, qi, x, d)))
+    for change in (lambda t: t.t_(), lambda t: setattr(t, "data", t.view(torch.int64)),
+                   lambda t: t.requires_grad_(True), lambda t: t.resize_(1),
+                   lambda t: t.share_memory_(), lambda t: t.as_strided_((1, t.shape[1]), (0, 0))):
+        for _ in range(4):
+            r = c.step(q, x, d)
+            change(r.q)
+            change(r.dq)
+            del r
+            r = c.step(q + 0.01, x, d)
+            assert r.q.shape == (1, rb.dof) and r.q.dtype is F64 and r.q.is_contiguous()
+            assert not r.q.requires_grad and not r.dq.requires_grad
+            assert all(torch.equal(u, v) for u, v in zip(r, _general(c, q + 0.01, x, d)))
+    with torch.inference_mode():
+        r = c.step(q, x, d)
+        assert all(t.is_inference() for t in r)
+    r = c.step(q, x, d)
+    assert not any(t.is_inference() for t in r)
+    r.q.add_(1.0)                            # a result is an ordinary tensor: in place works
+    assert r.q._version == 1
+
+
+def test_kept_outputs_across_threads():
+    """Two threads stepping one controller: every result is the general route's numbers of
+    its own call, and stays so while held (the kept buffers are taken by one call only)."""
+    import threading
+
+    rb, ref, nat = robot_of("asimo", F64, None)
+    c = torchrc.WholeBodyController(rb, backend="native")
+    q, x, d = case(ref, 1, "tool_tips", seed=8)
+    bad = []
+
+    def run(k):
+        held = []
+        for i in range(300):
+            qi = q + 1e-3 * (i % 7) + 1e-2 * k
+            s = c.step(qi, x, d)
+            if i % 3 == 0:
+                held.append((s, qi))
+            if len(held) > 5:
+                held.pop(0)
+            for h, qh in held:
+                if not torch.equal(h.q, _general(c, qh, x, d)[0]):
+                    bad.append(i)
+
+    ts = [threading.Thread(target=run, args=(k,)) for k in range(2)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    assert not bad
 
 
 def test_track_and_solve_agree_across_backends(robot):

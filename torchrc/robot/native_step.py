@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 import operator
+import sys
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -339,10 +340,15 @@ def refine_one_kernel(t, p, q0, x, d, steps, tol, alpha, limit_speed, restarts, 
 
 #: layout of the pointer lane's address table (``NativeStep.table``): int64 addresses of the
 #: tree's arrays (``TreeArrays``) and of the step parameters' arrays (``StepParams``), then the
-#: sizes M (tree nodes), N (moving nodes), n (joints), then the address of the step's scratch
-#: (``scratch_len(M, n)`` float64, ``step_ptr_kernel``)
+#: sizes M (tree nodes), N (moving nodes), n (joints), the address of the step's scratch
+#: (``scratch_len(M, n)`` float64, ``step_ptr_kernel``), the address of the step's float64
+#: scalars (``SCALARS``), the gaze joint's index (-1: none) and its parent frame's node
 TABLE = ("src", "kc", "basis", "par", "axes", "rev", "pris", "colmap", "mask", "winv", "q_def",
-         "lo", "hi", "margin", "step_limit", "gaze_offset", "M", "N", "n", "scratch")
+         "lo", "hi", "margin", "step_limit", "gaze_offset", "M", "N", "n", "scratch", "scalars",
+         "gaze", "gaze_node")
+#: the float64 scalars at ``TABLE``'s "scalars" address, as the tasks hold them
+SCALARS = ("damping", "error_damping", "nullspace_eps", "limit_gain", "gaze_step")
+_N_TABLE, _N_SCALARS = len(TABLE), len(SCALARS)
 
 
 def scratch_len(M: int, n: int) -> int:
@@ -389,36 +395,45 @@ def table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_st
 
 
 @njit
-def step_ptr_kernel(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step, B, q, x,
-                    d, alpha, limit_speed, q_out, err_out, dq_out):
-    """``step_kernel`` with its inputs given by address: the tree and parameters by the table
-    ``tab`` (layout ``TABLE``, the scalars as ``table_views`` takes them), q (B, n), targets
-    x and offsets d (B, 2, 3) by the int64 addresses of C-contiguous float64 memory the caller
-    keeps alive; the outputs q_out (B, n), err_out (B,), dq_out (B, n) arrays. Returns
-    ``step_kernel``'s code."""
-    t, p = table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step)
-    M, n, f0 = tab[16], tab[18], np.float64(0.0)
-    w = tab[19]
-    e, J, ws = w + 128 * M, w + 128 * M + 48, w + 128 * M + 48 + 48 * n
-    return step_rows(t, p, _carray(_address(q, f0), (B, n)), _carray(_address(x, f0), (B, 2, 3)),
-                     _carray(_address(d, f0), (B, 2, 3)), alpha, limit_speed, q_out, err_out,
-                     dq_out, _carray(_address(w, f0), (M, 16)), _carray(_address(e, f0), (2, 3)),
-                     _carray(_address(J, f0), (6, n)), _carray(_address(ws, f0), (scratch_size(n),)))
+def table_at(tab):
+    """``table_views`` of the address table at the address ``tab`` (layout ``TABLE``, its
+    scalars at its "scalars" address): the tree and the step parameters."""
+    tb = _carray(_address(tab, np.int64(0)), (_N_TABLE,))
+    fs = _carray(_address(tb[20], np.float64(0.0)), (_N_SCALARS,))
+    t, p = table_views(tb, fs[0], fs[1], fs[2], fs[3], tb[21], tb[22], fs[4])
+    return tb, t, p
 
 
 @njit
-def step_out_kernel(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step, B, q, x,
-                    d, alpha, limit_speed, q_out, err_out, dq_out):
-    """``step_ptr_kernel`` with the outputs by address too (the caller's tensors ``out``):
-    q_out (B, n), err_out (B,), dq_out (B, n) C-contiguous float64 memory. The inputs are
-    copied first, so an output may be an input (``q_out = q``: the step in place). Returns
-    ``step_kernel``'s code, or 4 when the outputs overlap each other (nothing written)."""
-    n, f0 = tab[18], np.float64(0.0)
+def step_ptr_kernel(tab, B, q, x, d, q_out, err_out, dq_out, alpha, limit_speed):
+    """``step_kernel`` with everything given by address: the tree and parameters by the table
+    at ``tab`` (``table_at``), q (B, n), targets x and offsets d (B, 2, 3) and the outputs
+    q_out (B, n), err_out (B,), dq_out (B, n) by the int64 addresses of C-contiguous float64
+    memory the caller keeps alive (the outputs not overlapping the inputs); works in the
+    table's scratch. Returns ``step_kernel``'s code."""
+    tb, t, p = table_at(tab)
+    M, n, f0 = tb[16], tb[18], np.float64(0.0)
+    w = tb[19]
+    e, J, ws = w + 128 * M, w + 128 * M + 48, w + 128 * M + 48 + 48 * n
+    return step_rows(t, p, _carray(_address(q, f0), (B, n)), _carray(_address(x, f0), (B, 2, 3)),
+                     _carray(_address(d, f0), (B, 2, 3)), alpha, limit_speed,
+                     _carray(_address(q_out, f0), (B, n)), _carray(_address(err_out, f0), (B,)),
+                     _carray(_address(dq_out, f0), (B, n)), _carray(_address(w, f0), (M, 16)),
+                     _carray(_address(e, f0), (2, 3)), _carray(_address(J, f0), (6, n)),
+                     _carray(_address(ws, f0), (scratch_size(n),)))
+
+
+@njit
+def step_out_kernel(tab, B, q, x, d, q_out, err_out, dq_out, alpha, limit_speed):
+    """``step_ptr_kernel`` into the caller's tensors ``out``, which may be inputs: the inputs
+    are copied first (``q_out = q``: the step in place). Returns ``step_kernel``'s code, or 4
+    when the outputs overlap each other (nothing written)."""
+    tb, t, p = table_at(tab)
+    n, f0 = tb[18], np.float64(0.0)
     size = 8 * B * n
     if _overlap(q_out, size, err_out, 8 * B) or _overlap(q_out, size, dq_out, size) \
             or _overlap(err_out, 8 * B, dq_out, size):
         return 4
-    t, p = table_views(tab, damping, error_damping, eps, gain, gaze, gaze_node, gaze_step)
     return step_kernel(t, p, _carray(_address(q, f0), (B, n)).copy(),
                        _carray(_address(x, f0), (B, 2, 3)).copy(),
                        _carray(_address(d, f0), (B, 2, 3)).copy(), alpha, limit_speed,
@@ -506,6 +521,10 @@ class NativeStep:
         # the pointer step's scratch: one per controller (the kernels hold the GIL, so two
         # threads stepping one controller run one after the other, never in it at once)
         self._scratch = np.empty(scratch_len(self.tree.arrays.src.shape[0], self._n))
+        self._scalars = np.zeros(len(SCALARS))     # the table's scalars (written by table())
+        self._tab_at = 0                # the address of self._table (0: not made)
+        self._rings: dict = {}          # batch size -> its output slots (``_ring``)
+        self._last = 0                  # the slot the last call handed out
 
     def __getstate__(self) -> dict:
         """A copy's or pickle's state: without the views of the tasks' memory and the address
@@ -517,7 +536,8 @@ class NativeStep:
             The attributes, the cached views and table dropped.
         """
         s = self.__dict__.copy()
-        s.update(_key=(), _views=(), _params=None, _table=None, _seen=-1, _head=None)
+        s.update(_key=(), _views=(), _params=None, _table=None, _seen=-1, _head=None,
+                 _tab_at=0, _rings={})
         return s
 
     def _check(self) -> None:
@@ -538,6 +558,7 @@ class NativeStep:
             # copies (another dtype) cannot follow in-place changes: read them again next time
             self._key = ts if all(shared for _, shared in views) else ()
             self._params = self._table = None
+            self._tab_at = 0
         self._seen = seen if self._key else -1
 
     def params(self) -> StepParams:
@@ -578,9 +599,10 @@ class NativeStep:
         Returns
         -------
         tuple
-            ``(table (19,) int64, damping, error_damping, nullspace_eps, limit gain, gaze index
+            ``(table (23,) int64, damping, error_damping, nullspace_eps, limit gain, gaze index
             (-1: none), gaze node, gaze step limit)``: the leading arguments of
-            ``step_ptr_kernel``.
+            ``refine_one_ptr_kernel``. The step kernels read the same by the table's address
+            (its scalars written into ``SCALARS``' array here).
         """
         head = self._head
         if head is not None and self._seen == Task.edits:
@@ -591,12 +613,16 @@ class NativeStep:
             tr = self.tree
             tab = self._table = np.array([a.ctypes.data for a in (*tr.arrays, *self._views)]
                                          + [tr.arrays.src.shape[0], tr.N, tr.n,
-                                            self._scratch.ctypes.data], np.int64)
+                                            self._scratch.ctypes.data,
+                                            self._scalars.ctypes.data, -1, 0], np.int64)
+            self._tab_at = tab.ctypes.data
         c = self.ctrl
         tt, g = c.tool_tips, c.gaze_task
         gz = (-1, 0, 0.0) if g is None else (int(g.index), self.tree.N + 2, float(g.step_limit))
         head = (tab, float(tt.damping), float(tt.error_damping), float(c.settings.nullspace_eps),
                 float(c.limits.gain), *gz)
+        self._scalars[:] = (*head[1:5], gz[2])     # the same numbers by address (SCALARS)
+        tab[21], tab[22] = gz[0], gz[1]
         if self._seen >= 0:             # valid until the next assignment
             self._head = head
         return head
@@ -622,11 +648,12 @@ class NativeStep:
 
         The checks read tensor attributes only (dtype, device, gradient, negative bit,
         contiguity, shape); the tensors' memory goes to the compiled step by address
-        (``Tensor.data_ptr``, no numpy array made). Without ``out`` the outputs are allocated
-        in their final shape (numpy, the cheaper allocation here), written by the kernel
-        (``step_ptr_kernel``) and wrapped once each (``torch.from_numpy``); with ``out`` the
-        kernel (``step_out_kernel``) writes into those tensors, nothing is allocated. NaN/inf
-        are checked inside the kernel.
+        (``Tensor.data_ptr``, no numpy array made), the tree and parameters by the address
+        of the table (``table``). Without ``out`` the results are new tensor objects: for a
+        batch up to ``RING_BATCH`` (outside inference mode) aliases of one of ``RING_SLOTS``
+        kept output buffers that nobody references any more (``_take``), else newly allocated;
+        with ``out`` the kernel (``step_out_kernel``) writes into those tensors. NaN/inf are
+        checked inside the kernel.
 
         Parameters
         ----------
@@ -658,8 +685,12 @@ class NativeStep:
             q, targets or offsets hold NaN or inf (named), or the ``out`` tensors overlap.
         """
         x, d = targets, offsets
-        try:
-            if not (_plain(q) and _plain(x) and _plain(d)):
+        try:     # (``_plain`` of each, inlined)
+            if not (q.dtype is _T64 and x.dtype is _T64 and d.dtype is _T64 and q.is_cpu
+                    and x.is_cpu and d.is_cpu and not (q.requires_grad or x.requires_grad
+                                                       or d.requires_grad or q.is_neg()
+                                                       or x.is_neg() or d.is_neg())
+                    and q.is_contiguous() and x.is_contiguous() and d.is_contiguous()):
                 return None
             B, n = q.shape
             if n != self._n or B > max_batch or x.shape != (B, 2, 3) or d.shape != (B, 2, 3):
@@ -671,34 +702,62 @@ class NativeStep:
                     return None
         except (AttributeError, TypeError, ValueError, RuntimeError):  # not plain tensors
             return None
-        head = self._head
-        if head is None or self._seen != Task.edits:
-            head = self.table()
-        if out is None:
-            qn, err, dq = np.empty((B, n)), np.empty(B), np.empty((B, n))
-            fn = self._step_entry
-            if fn is None:   # typed once from canonical types (later calls convert the same way)
-                ensure_pointers()
-                fn = self._step_entry = step_ptr_kernel.entry(
-                    *head, int(B), q.data_ptr(), x.data_ptr(), d.data_ptr(), float(alpha),
-                    bool(limit_speed), qn, err, dq)
-            rc = fn(*head, B, q.data_ptr(), x.data_ptr(), d.data_ptr(), alpha, limit_speed, qn,
-                    err, dq)
+        if self._head is None or self._seen != Task.edits:
+            self.table()
+        fn = self._step_entry
+        if fn is None:   # typed once from canonical types (later calls convert the same way)
+            ensure_pointers()
+            fn = self._step_entry = step_ptr_kernel.entry(0, 1, 0, 0, 0, 0, 0, 0, 0.0, True)
+            self._out_entry = step_out_kernel.entry(0, 1, 0, 0, 0, 0, 0, 0, 0.0, True)
+        if out is not None:
+            rc = self._out_entry(self._tab_at, B, q.data_ptr(), x.data_ptr(), d.data_ptr(),
+                                 qo.data_ptr(), eo.data_ptr(), do.data_ptr(), alpha, limit_speed)
             if rc:
                 _raise(rc, _STEP_NAMES)
-            return _FROM_NUMPY(qn), _FROM_NUMPY(err), _FROM_NUMPY(dq)
-        fn = self._out_entry
-        args = (*head, B, q.data_ptr(), x.data_ptr(), d.data_ptr(), alpha, limit_speed,
-                qo.data_ptr(), eo.data_ptr(), do.data_ptr())
-        if fn is None:
-            ensure_pointers()
-            fn = self._out_entry = step_out_kernel.entry(
-                *head, int(B), *args[9:12], float(alpha), bool(limit_speed), *args[14:])
-        rc = fn(*args)
+            mark_written((qo, eo, do))    # written in place, as torch's out= (autograd checks it)
+            return out
+        r = self._take(B) if B <= RING_BATCH else None
+        if r is None:                 # newly allocated
+            r = (_FROM_NUMPY(np.empty((B, n))), _FROM_NUMPY(np.empty(B)),
+                 _FROM_NUMPY(np.empty((B, n))))
+            p, pe, pd = r[0].data_ptr(), r[1].data_ptr(), r[2].data_ptr()
+        else:                         # one buffer: q | error | dq
+            p = r[0].data_ptr()
+            pe = p + 8 * B * n
+            pd = pe + 8 * B
+        rc = fn(self._tab_at, B, q.data_ptr(), x.data_ptr(), d.data_ptr(), p, pe, pd, alpha,
+                limit_speed)
         if rc:
             _raise(rc, _STEP_NAMES)
-        mark_written((qo, eo, do))    # written in place, as torch's out= (autograd checks it)
-        return out
+        return r
+
+    def _take(self, B: int) -> tuple | None:
+        """New tensor objects ``(q (B, n), error (B,), dq (B, n))`` on a kept output buffer
+        that nobody references, or None (all held, or in inference mode).
+
+        Each batch size has ``RING_SLOTS`` buffers (``_ring``), tried from the one after the
+        last handed out. A buffer is free when its storage's use count is that of its kept
+        templates alone: every tensor a result was made into, a view, a ``detach``, a numpy
+        array (it holds the tensor), a DLPack capsule or an autograd graph holding one of them
+        counts, so a held result's memory is never written again. The aliases (``.data``: new
+        tensors, new version counters, no history, as a fresh allocation) are made before the
+        count is checked again: another thread or a callback taking the same buffer meanwhile
+        makes both checks fail (both allocate).
+        """
+        if _INFERENCE():              # (aliases would not be inference tensors)
+            return None
+        ring = self._rings.get(B)
+        if ring is None:
+            ring = self._rings[B] = _ring(B, self._n)
+        for k in _ORDER[self._last]:
+            ts, st, cd, free, refs = ring[k]
+            if _USE_COUNT(cd) == free and _REFS(st) == refs:
+                r = (ts[0].data, ts[1].data, ts[2].data)
+                if _USE_COUNT(cd) == free + 3 and _REFS(st) == refs:
+                    self._last = k
+                    return r
+                return None
+        return None
 
     def refine(self, q0: np.ndarray, targets: np.ndarray, offsets: np.ndarray, steps: int,
                tol: float, alpha: float, limit_speed: bool, chain: bool = False,
@@ -827,6 +886,35 @@ class NativeStep:
         if fn is None:
             fn = self._entries[kernel] = kernel.entry(*args)
         return fn
+
+
+#: output buffers kept per batch size, and the largest batch that keeps them
+RING_SLOTS, RING_BATCH = 3, 8
+_ORDER = tuple(tuple((k + 1 + i) % RING_SLOTS for i in range(RING_SLOTS))
+               for k in range(RING_SLOTS))    # slots to try after slot k was handed out
+_USE_COUNT = torch._C._storage_Use_Count
+_REFS = sys.getrefcount
+_INFERENCE = torch.is_inference_mode_enabled
+
+
+def _ring(B: int, n: int) -> tuple:
+    """``RING_SLOTS`` output buffers for batch B: each ``(templates (q (B, n), error (B,),
+    dq (B, n)) on one float64 storage, that storage's Python object, its C handle, its use
+    count and the object's refcount (in ``_take``) by this slot alone)``. The templates are never handed out
+    (their aliases are); the storage object is the one ``untyped_storage()`` of any alias
+    returns (torch keeps one per storage), so whoever asks for it shows in its refcount."""
+    slots = []
+    for _ in range(RING_SLOTS):
+        with torch.inference_mode(False):      # (numpy memory, as allocated results)
+            buf = _FROM_NUMPY(np.empty(B * (2 * n + 1)))
+            ts = (buf[:B * n].view(B, n).data, buf[B * n:B * (n + 1)].data,
+                  buf[B * (n + 1):].view(B, n).data)
+        del buf
+        st = ts[0].untyped_storage()
+        slot = (ts, st, st._cdata, _USE_COUNT(st._cdata))
+        refs = _REFS(st)           # held by: the slot, st, the argument (as in _take)
+        slots.append((*slot, refs))
+    return tuple(slots)
 
 
 _NO_RESTARTS = np.zeros((0, 0))
