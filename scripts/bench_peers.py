@@ -336,9 +336,17 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
     args = (ns.tree.arrays, ns.params(), qa, xa, da, nat.nullspace_step, True, qo, eo, dqo)
     step_entry = step_kernel.entry(*args)
     nat.step(q1, x1s, d1)       # the pointer lane's entry, typed by its first call
-    pargs = (*ns.table(), 1, q1.data_ptr(), x1s.data_ptr(), d1.data_ptr(), nat.nullspace_step,
-             True, qo, eo, dqo)
+    po = torch.empty(2 * rb.dof + 1, dtype=torch.float64)   # q | error | dq, as a kept buffer
+    p0 = po.data_ptr()
+    pargs = (ns.table_address(), 1, q1.data_ptr(), x1s.data_ptr(), d1.data_ptr(), p0, p0 + 8 * rb.dof,
+             p0 + 8 * (rb.dof + 1), nat.nullspace_step, True)
     ptr_entry = step_ptr_kernel.entry(*pargs)
+    held = []
+
+    def step_held():            # every result kept (a trajectory): the lane allocates
+        held.append(nat.step(q1, x1s, d1))
+        if len(held) > 64:
+            held.clear()
 
     xn0, dn0 = x.numpy(), dt.numpy()
     qi = q1.clone()             # the in-place step's state (moves on with each call)
@@ -348,10 +356,11 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
         "tool tips + Jacobian, torchrc native tree (numpy in/out)": lambda: rb.tree.numpy_tips_and_jacobian(q1.numpy(), d1.numpy()),
         "tool tips + Jacobian, pinocchio from Python": lambda: pm.tips_and_jacobian(qp),
         "controller step, native (tensor API)": lambda: nat.step(q1, x1s, d1),
+        "controller step, native, every result held (newly allocated outputs)": step_held,
         "controller step, native, out= in place (q = out.q, nothing allocated)": lambda: nat.step(qi, x1s, d1, out=si),
         "controller step, native through numpy views (the general native route)": lambda: ns(q1.numpy(), x1s.numpy(), d1.numpy(), nat.nullspace_step, True),
         "controller step, the compiled step alone (prepared numpy arrays; anchor)": lambda: step_entry(*args),
-        "controller step, the compiled pointer step alone (prepared addresses; anchor of the lane)": lambda: ptr_entry(*pargs),
+        "controller step, the compiled pointer step alone (table and tensors by address; anchor of the lane)": lambda: ptr_entry(*pargs),
         "controller step, torch": lambda: ctrl.step(q1, x1s, d1),
         "HybridIK(None).solve, already solved (fixed overhead)": lambda: hy.solve(x, dt, steps=3),
         "HybridIK(None).solve, already solved, numpy inputs (the numpy lane, no addresses)": lambda: hy.solve(xn0, dn0, steps=3),

@@ -225,3 +225,16 @@ def test_trainer_internals_on_a_real_fit(tmp_path):
     assert seen["trainer"] is trainer
     assert seen["step"] == (0, 1)
     assert trainer.global_step == 3
+
+
+def test_storage_use_count_counts_tensors_on_the_storage():
+    buf = torch.empty(6, dtype=torch.float64)
+    st, h = ct.storage_handle(buf)
+    assert st is buf.untyped_storage() and h == st._cdata
+    n0 = ct.storage_use_count(h)
+    alias, view = buf.data, buf[2:]
+    assert ct.storage_use_count(h) == n0 + 2
+    ref = alias                          # a Python reference adds nothing
+    assert ct.storage_use_count(h) == n0 + 2
+    del alias, view, ref
+    assert ct.storage_use_count(h) == n0

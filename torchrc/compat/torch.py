@@ -6,6 +6,10 @@
 * ``mark_written`` -- bump the version counters of tensors whose memory compiled code wrote
   by address (``torch._C._autograd._unsafe_set_version_counter``), as torch's own in-place and
   ``out=`` ops do, so autograd still notices a saved tensor that changed.
+* ``storage_handle`` / ``storage_use_count`` -- a storage's C handle (``UntypedStorage._cdata``)
+  and the number of strong references to it from C++ (``torch._C._storage_Use_Count``): every
+  tensor on it (views, detached aliases) counts, so a kept output buffer nobody references can
+  be told apart from one a result still lives on.
 * ``has_step_hooks`` -- whether ``Optimizer.step`` hooks are registered (per optimizer or
   global); torch offers registration but no query. The online loop calls ``opt.step()`` (which runs
   the hooks) when there are any, and the hook-free ``update`` of the rule otherwise.
@@ -39,7 +43,8 @@ import torch.optim.optimizer as _optimizer_module
 from torch import nn
 
 __all__ = ["SUPPORTED", "StatefulModule", "fast_forward_scheduler", "has_step_hooks",
-           "mark_step_called", "mark_written", "run_own_step_hooks", "tensor_version"]
+           "mark_step_called", "mark_written", "run_own_step_hooks", "storage_handle",
+           "storage_use_count", "tensor_version"]
 
 #: The torch versions this module was checked against: ``(lowest, first unsupported)``, as the
 #: ``torch`` requirement of ``pyproject.toml``.
@@ -72,6 +77,33 @@ def mark_written(ts: tuple[torch.Tensor, ...]) -> None:
         The written tensors.
     """
     torch._C._autograd._unsafe_set_version_counter(ts, [t._version + 1 for t in ts])
+
+
+def storage_handle(t: torch.Tensor) -> tuple[torch.UntypedStorage, int]:
+    """A tensor's storage object and its C handle, for ``storage_use_count``.
+
+    Parameters
+    ----------
+    t : torch.Tensor
+        A tensor.
+
+    Returns
+    -------
+    storage : torch.UntypedStorage
+        Its storage (torch keeps one Python object per storage: any later
+        ``untyped_storage()`` of a tensor on it returns this one); keep it alive while the
+        handle is used.
+    handle : int
+        The storage's C handle.
+    """
+    st = t.untyped_storage()
+    return st, st._cdata
+
+
+#: ``storage_use_count(handle) -> int``: the strong references to the storage ``handle``
+#: (``storage_handle``) from C++ (each tensor on it, a view or a detached alias too, counts one;
+#: a Python reference to a tensor counts nothing more). The builtin itself (a per-call check).
+storage_use_count = torch._C._storage_Use_Count
 
 
 def has_step_hooks(opt: torch.optim.Optimizer) -> bool:

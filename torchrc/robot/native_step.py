@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 import torch
 
-from torchrc.compat.torch import mark_written
+from torchrc.compat.torch import mark_written, storage_handle, storage_use_count
 from torchrc.jit import address_intrinsic, njit, numba
 from torchrc.robot.native import NativeTree, TreeArrays, fk, jacobian, tips
 from torchrc.robot.tasks.base import Task
@@ -627,6 +627,19 @@ class NativeStep:
             self._head = head
         return head
 
+    def table_address(self) -> int:
+        """The address of the table ``table`` makes (read from the tasks as there), as the
+        step kernels (``step_ptr_kernel``, ``step_out_kernel``) take it.
+
+        Returns
+        -------
+        int
+            The int64 address of the table (layout ``TABLE``), valid while this object lives
+            and no task tensor is replaced.
+        """
+        self.table()
+        return self._tab_at
+
     def __call__(self, q: np.ndarray, targets: np.ndarray, offsets: np.ndarray, alpha: float,
                  limit_speed: bool = True) -> tuple:
         """q (B, n), targets, offsets (B, 2, 3) float64 -> (q_new (B, n), |err| before (B,),
@@ -651,7 +664,7 @@ class NativeStep:
         (``Tensor.data_ptr``, no numpy array made), the tree and parameters by the address
         of the table (``table``). Without ``out`` the results are new tensor objects: for a
         batch up to ``RING_BATCH`` (outside inference mode) aliases of one of ``RING_SLOTS``
-        kept output buffers that nobody references any more (``_take``), else newly allocated;
+        kept output buffers that nothing references any more (``_ring``), else newly allocated;
         with ``out`` the kernel (``step_out_kernel``) writes into those tensors. NaN/inf are
         checked inside the kernel.
 
@@ -716,8 +729,20 @@ class NativeStep:
                 _raise(rc, _STEP_NAMES)
             mark_written((qo, eo, do))    # written in place, as torch's out= (autograd checks it)
             return out
-        r = self._take(B) if B <= RING_BATCH else None
-        if r is None:                 # newly allocated
+        # a kept output buffer that nothing references (``_ring``), else newly allocated
+        r = None
+        if B <= RING_BATCH and not _INFERENCE():     # (aliases would not be inference tensors)
+            ring = self._rings.get(B) or self._new_ring(B)
+            for k in _ORDER[self._last]:
+                ts, st, cd, free, refs = ring[k]
+                if _USE_COUNT(cd) == free and _REFS(st) == refs:
+                    r = (ts[0].data, ts[1].data, ts[2].data)
+                    if _USE_COUNT(cd) == free + 3 and _REFS(st) == refs:
+                        self._last = k
+                    else:             # taken meanwhile (another thread, a callback)
+                        r = None
+                    break
+        if r is None:
             r = (_FROM_NUMPY(np.empty((B, n))), _FROM_NUMPY(np.empty(B)),
                  _FROM_NUMPY(np.empty((B, n))))
             p, pe, pd = r[0].data_ptr(), r[1].data_ptr(), r[2].data_ptr()
@@ -731,33 +756,10 @@ class NativeStep:
             _raise(rc, _STEP_NAMES)
         return r
 
-    def _take(self, B: int) -> tuple | None:
-        """New tensor objects ``(q (B, n), error (B,), dq (B, n))`` on a kept output buffer
-        that nobody references, or None (all held, or in inference mode).
-
-        Each batch size has ``RING_SLOTS`` buffers (``_ring``), tried from the one after the
-        last handed out. A buffer is free when its storage's use count is that of its kept
-        templates alone: every tensor a result was made into, a view, a ``detach``, a numpy
-        array (it holds the tensor), a DLPack capsule or an autograd graph holding one of them
-        counts, so a held result's memory is never written again. The aliases (``.data``: new
-        tensors, new version counters, no history, as a fresh allocation) are made before the
-        count is checked again: another thread or a callback taking the same buffer meanwhile
-        makes both checks fail (both allocate).
-        """
-        if _INFERENCE():              # (aliases would not be inference tensors)
-            return None
-        ring = self._rings.get(B)
-        if ring is None:
-            ring = self._rings[B] = _ring(B, self._n)
-        for k in _ORDER[self._last]:
-            ts, st, cd, free, refs = ring[k]
-            if _USE_COUNT(cd) == free and _REFS(st) == refs:
-                r = (ts[0].data, ts[1].data, ts[2].data)
-                if _USE_COUNT(cd) == free + 3 and _REFS(st) == refs:
-                    self._last = k
-                    return r
-                return None
-        return None
+    def _new_ring(self, B: int) -> tuple:
+        """The kept output buffers of batch B (``_ring``), made at its first call."""
+        ring = self._rings[B] = _ring(B, self._n)
+        return ring
 
     def refine(self, q0: np.ndarray, targets: np.ndarray, offsets: np.ndarray, steps: int,
                tol: float, alpha: float, limit_speed: bool, chain: bool = False,
@@ -892,17 +894,26 @@ class NativeStep:
 RING_SLOTS, RING_BATCH = 3, 8
 _ORDER = tuple(tuple((k + 1 + i) % RING_SLOTS for i in range(RING_SLOTS))
                for k in range(RING_SLOTS))    # slots to try after slot k was handed out
-_USE_COUNT = torch._C._storage_Use_Count
+_USE_COUNT = storage_use_count
 _REFS = sys.getrefcount
 _INFERENCE = torch.is_inference_mode_enabled
 
 
 def _ring(B: int, n: int) -> tuple:
-    """``RING_SLOTS`` output buffers for batch B: each ``(templates (q (B, n), error (B,),
-    dq (B, n)) on one float64 storage, that storage's Python object, its C handle, its use
-    count and the object's refcount (in ``_take``) by this slot alone)``. The templates are never handed out
-    (their aliases are); the storage object is the one ``untyped_storage()`` of any alias
-    returns (torch keeps one per storage), so whoever asks for it shows in its refcount."""
+    """``RING_SLOTS`` kept output buffers for batch B, for ``NativeStep.step_tensors``.
+
+    Each slot is ``(templates (q (B, n), error (B,), dq (B, n)) on one float64 storage, that
+    storage's Python object, its C handle, its use count and the object's refcount by this
+    slot alone)``. The templates are never handed out: a call takes the first free slot
+    after the last one handed out and returns new tensor objects on it (``.data`` aliases:
+    new version counters, no history, as a fresh allocation). A slot is free when its
+    storage's use count and its storage object's refcount are those of the slot alone:
+    every tensor a result was made into, a view, a ``detach``, a numpy array (it holds the
+    tensor), a DLPack capsule or an autograd graph holding one of them counts in the first,
+    whoever holds the storage (``untyped_storage()`` returns torch's one object per storage)
+    in the second; so a held result's memory is never written again. The counts are checked
+    again after the aliases are made: another thread or a callback taking the same slot
+    meanwhile makes both calls see it taken (both allocate)."""
     slots = []
     for _ in range(RING_SLOTS):
         with torch.inference_mode(False):      # (numpy memory, as allocated results)
@@ -910,9 +921,9 @@ def _ring(B: int, n: int) -> tuple:
             ts = (buf[:B * n].view(B, n).data, buf[B * n:B * (n + 1)].data,
                   buf[B * (n + 1):].view(B, n).data)
         del buf
-        st = ts[0].untyped_storage()
-        slot = (ts, st, st._cdata, _USE_COUNT(st._cdata))
-        refs = _REFS(st)           # held by: the slot, st, the argument (as in _take)
+        st, cd = storage_handle(ts[0])
+        slot = (ts, st, cd, _USE_COUNT(cd))
+        refs = _REFS(st)      # held by: the slot, st, the argument (as in step_tensors)
         slots.append((*slot, refs))
     return tuple(slots)
 
