@@ -341,10 +341,10 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
     pargs = (ns.table_address(), 1, q1.data_ptr(), x1s.data_ptr(), d1.data_ptr(), p0, p0 + 8 * rb.dof,
              p0 + 8 * (rb.dof + 1), nat.nullspace_step, True)
     ptr_entry = step_ptr_kernel.entry(*pargs)
-    held = []
+    held, nat_held = [], torchrc.WholeBodyController(rb, backend="native")
 
     def step_held():            # every result kept (a trajectory): the lane allocates
-        held.append(nat.step(q1, x1s, d1))
+        held.append(nat_held.step(q1, x1s, d1))     # (its own controller: nat's buffers free)
         if len(held) > 64:
             held.clear()
 
