@@ -307,8 +307,11 @@ class WholeBodyController(CountsEdits):
         -----
         Float64 CPU tensors (C-contiguous, no gradient) of a float64 robot with a native route
         take a fast lane: their memory goes straight into the compiled step (no copies, no
-        torch operations), the three outputs are allocated once in their final shape, or, with
-        ``out`` (float64 CPU C-contiguous tensors as well), written in place.
+        torch operations). The three outputs are new tensors on one of a few kept buffers that
+        nothing references any more (a result kept in any form, a view, a numpy array, its
+        storage or an autograd graph, keeps its buffer to itself; batches up to 8), else
+        allocated; with ``out`` (float64 CPU C-contiguous tensors as well) they are written in
+        place.
         """
         if alpha is None:
             alpha = self._alpha[1] if self._alpha[0] is self.settings else self.nullspace_step
