@@ -63,7 +63,7 @@ def test_one_query_lane_results_are_the_callers(rb):
 
 def test_pointer_lane_and_the_general_routes_agree(rb):
     """``solve`` / ``step`` take float64 CPU (2, 3) tensors by address; every other input
-    (numpy, lists, strided, negative-bit or grad-requiring views, float32) goes through the
+    (numpy, lists, strided, transposed, negative-bit or grad-requiring views, float32) goes through the
     numpy lane with the same answer; bad input gets the same named errors on both."""
     x = circle(0.12, RIGHT_CENTER, 4).double()
     o = TRAIN_OFFSETS["default"].double().contiguous()
@@ -77,6 +77,8 @@ def test_pointer_lane_and_the_general_routes_agree(rb):
         yield wide[t, ..., 0]
         yield torch.complex(torch.zeros_like(v), -v).conj().imag      # negative bit
         yield v.clone().requires_grad_(True)
+        yield v.T.contiguous().T                                      # (2, 3), stride (1, 2)
+        yield v.reshape(6)[None].reshape(2, 3)[:, :3]                 # a view, stride (3, 1)
 
     for t in range(4):
         ref = hy.solve(x[t], o)

@@ -33,7 +33,7 @@ import torch
 from torchrc.data.inputs import as_inputs, split_inputs
 from torchrc.robot import ToolKinematics, WholeBodyController
 from torchrc.robot.inputs import robot_tensor
-from torchrc.robot.native_step import addresses
+from torchrc.robot.native_step import pair_addresses
 from torchrc.robot.tasks import PostureTask
 from torchrc.types import TensorLike
 
@@ -265,8 +265,8 @@ class HybridIK:
               steps: int) -> torch.Tensor:
         """The one-query lane from q0 (K * n,): float64 CPU (2, 3) tensors go to the kernel by
         address (only their attributes checked), anything else through ``_pair``."""
-        ptrs = addresses(targets, offsets)
-        if ptrs is None or targets.shape != _PAIR or offsets.shape != _PAIR:
+        ptrs = pair_addresses(targets, offsets)
+        if ptrs is None:
             return self._one(native, q0, *self._pair(targets, offsets), steps)
         return self._one(native, q0, *ptrs, steps, native.refine_one_ptr)
 
@@ -292,8 +292,8 @@ class HybridIK:
         offers it (``refine_one``; float64 CPU (2, 3) tensors by address, ``refine_one_ptr``),
         else the guess, then the lane."""
         fused = getattr(start, "refine_one", None)
-        ptrs = None if fused is None else addresses(targets, offsets)
-        if ptrs is not None and targets.shape == _PAIR and offsets.shape == _PAIR:
+        ptrs = None if fused is None else pair_addresses(targets, offsets)
+        if ptrs is not None:
             fused, x, d = start.refine_one_ptr, *ptrs
         else:
             x, d = self._pair(targets, offsets)

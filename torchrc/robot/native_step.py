@@ -48,7 +48,7 @@ from torchrc.robot.tasks.base import Task
 if TYPE_CHECKING:
     from torchrc.robot.control import WholeBodyController
 
-__all__ = ["NativeStep", "StepParams", "TABLE", "addresses", "ensure_pointers", "pair_at",
+__all__ = ["NativeStep", "StepParams", "TABLE", "ensure_pointers", "pair_addresses", "pair_at",
            "refine_kernel", "refine_one_kernel", "refine_one_ptr_kernel", "step_kernel",
            "step_out_kernel", "step_ptr_kernel", "table_views"]
 
@@ -460,30 +460,35 @@ def refine_one_ptr_kernel(tab, damping, error_damping, eps, gain, gaze, gaze_nod
                              restarts, restart_every, q_out, info)
 
 
-def addresses(*ts: torch.Tensor) -> tuple | None:
-    """The memory addresses of float64 CPU tensors the pointer kernels may read, or None.
+def pair_addresses(x: torch.Tensor, d: torch.Tensor) -> tuple[int, int] | None:
+    """The memory addresses of two (2, 3) float64 CPU tensors the pointer kernels may read
+    (targets and offsets of one query), or None.
 
-    Only tensor attributes are read (no numpy array is made): each must be a float64, strided,
-    C-contiguous CPU tensor that does not require grad and has no negative bit; shapes are the
-    caller's to check.
+    Only tensor attributes are read (no numpy array is made), both tensors' in one expression:
+    each must be a float64, C-contiguous CPU tensor of shape (2, 3) that does not require grad
+    and has no negative bit.
 
     Parameters
     ----------
-    *ts : torch.Tensor
+    x, d : torch.Tensor
         The tensors.
 
     Returns
     -------
     tuple of int or None
-        ``Tensor.data_ptr()`` of each, or None if any does not qualify (or is not a tensor).
+        ``(x.data_ptr(), d.data_ptr())``, or None if either does not qualify (or is not a
+        tensor).
     """
-    try:
-        for t in ts:
-            if not _plain(t):
-                return None
-        return tuple(map(_DATA_PTR, ts))
+    try:     # (``_plain`` of both, inlined; ``stride() == (3, 1)`` with 6 elements: a
+        # C-contiguous (2, 3))
+        if x.dtype is _T64 and d.dtype is _T64 and x.is_cpu and d.is_cpu \
+                and not (x.requires_grad or d.requires_grad or x.is_neg() or d.is_neg()) \
+                and x.stride() == _PAIR_STRIDE and d.stride() == _PAIR_STRIDE \
+                and x.numel() == 6 and d.numel() == 6:
+            return x.data_ptr(), d.data_ptr()
     except (AttributeError, TypeError, RuntimeError):  # not a plain strided tensor
-        return None
+        pass
+    return None
 
 
 def _plain(t: torch.Tensor) -> bool:
@@ -859,7 +864,7 @@ class NativeStep:
         q0 : numpy.ndarray, shape (K * n,)
             The K candidate starts, flat, C-contiguous float64.
         x, d : int
-            Addresses (``addresses``) of the (2, 3) targets and offsets, C-contiguous float64
+            Addresses (``pair_addresses``) of the (2, 3) targets and offsets, C-contiguous float64
             memory kept alive by the caller for the call.
         steps, tol, alpha, limit_speed, restarts, restart_every, q, info
             As ``refine_one``.
@@ -943,6 +948,7 @@ def _raise(rc: int, names: tuple) -> None:
 
 _F64 = np.dtype(np.float64)
 _T64 = torch.float64
+_PAIR_STRIDE = (3, 1)
 _DATA_PTR = torch.Tensor.data_ptr
 _FROM_NUMPY = torch.from_numpy
 
