@@ -391,6 +391,34 @@ def test_a_default_outside_its_range_cannot_be_enqueued(tmp_path):
         sp.default_values()
 
 
+@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(),
+                    reason="signal handlers are installed in the main thread only")
+def test_the_study_handler_only_records_a_signal_and_the_trial_stops_at_a_safe_point(tmp_path):
+    """A signal must not raise inside the running serial trial (it surfaced in SQLAlchemy's
+    session bookkeeping or in a finalizer and was wedged or dropped): the handler records it, and
+    the trial raises at its next safe point, here its first, before anything is built."""
+    from torchrc.distributed import trial_stop
+    from torchrc.distributed.objective import TrialJob, run_trial
+    from torchrc.distributed.study import _StopFlag
+    from torchrc.errors import RunInterrupted
+
+    before = signal.getsignal(signal.SIGTERM)
+    with _StopFlag() as stop:
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(100):          # the Python-level handler runs at the next bytecode
+            if stop.signum is not None:
+                break
+            time.sleep(0.01)
+        assert stop.signum == signal.SIGTERM and trial_stop.requested() == signal.SIGTERM
+        job = TrialJob(load_space("reservoir", _space(tmp_path)), {"model.init_args.input_gain":
+                       0.1, "model.init_args.bpdc_lr.1": 0.01}, "asimo")
+        with pytest.raises(RunInterrupted) as info:
+            run_trial(job)
+        assert info.value.signum == signal.SIGTERM
+    assert trial_stop.requested() is None and signal.getsignal(signal.SIGTERM) is before
+    trial_stop.check()   # no request left: passes
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_stops_a_serial_tune_cleanly(tmp_path, sig):
     out = tmp_path / "t"

@@ -306,8 +306,9 @@ class _Stop:
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
-    #: Commands that stop themselves (``tune`` acts on a flag within a second, then cancels its
-    #: Ray tasks and marks their trials failed): the watchdog only backs them up.
+    #: Commands that stop themselves (``tune`` acts on a flag within a second, or a serial trial
+    #: within one training batch, then cancels its Ray tasks and marks their trials failed): the
+    #: watchdog only backs them up.
     GRACE = {"tune": 60.0}
 
     def __init__(self, cmd: str = "", grace_s: float | None = None):

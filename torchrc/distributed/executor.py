@@ -98,7 +98,6 @@ class SerialExecutor:
     """Jobs run in this process, in submission order, when submitted."""
 
     workers = 1
-    in_process = True   # a job runs in the caller's thread (a signal handler may interrupt it)
 
     def submit(self, fn: Callable, *args: Any) -> _Done:
         """Run ``fn(*args)`` now.

@@ -25,6 +25,7 @@ from pathlib import Path
 import lightning as L
 import yaml
 
+from torchrc.distributed import trial_stop
 from torchrc.distributed.holdout import HoldoutData, Objective, Split
 from torchrc.distributed.space import SearchSpace
 
@@ -63,6 +64,16 @@ class _Report(L.Callback):
             self.storage.record_heartbeat(self.trial_id)
         if not math.isfinite(score) or self.trial.should_prune():
             raise optuna.TrialPruned(f"pruned at epoch {epoch}: hold-out {score:.4g} m")
+
+
+class _SafePoints(L.Callback):
+    """``trial_stop.check`` after every training batch and epoch (a serial trial's stop)."""
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        trial_stop.check()
+
+    def on_train_epoch_end(self, trainer, pl_module):
+        trial_stop.check()
 
 
 def build_trial(space: SearchSpace, values: dict, robot: str, seed: int,
@@ -234,7 +245,9 @@ def _run_trial(job: TrialJob) -> dict:
     first = True
     for seed in job.space.seeds:
         for split in splits:
+            trial_stop.check()   # safe points for a trial in the driver's process
             model, data, trainer = build_trial(job.space, job.values, job.robot, seed, split)
+            trainer.callbacks.append(_SafePoints())
             report = _Report(trial, job.trial_id, data, storage) if trial is not None and first \
                 else None
             first = False
@@ -249,6 +262,7 @@ def _run_trial(job: TrialJob) -> dict:
                     epoch, score = report.last
                     return result("pruned", score, str(exc), step=epoch)
                 raise
+            trial_stop.check()
             scores.append(data.score(model))
             if not math.isfinite(scores[-1]):
                 return result("fail", None, f"non-finite score on split {split.name}")

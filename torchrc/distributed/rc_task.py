@@ -35,6 +35,7 @@ import torch
 if TYPE_CHECKING:
     from torchrc.reservoir import Reservoir
 
+from torchrc.distributed import trial_stop
 from torchrc.errors import SearchSpaceError
 
 __all__ = ["RC_CONFIG_DIR", "is_rc_config", "load_series", "split_sizes", "build_esn",
@@ -224,6 +225,7 @@ def score_rc(cfg: dict, seeds: tuple[int, ...] = (0,)) -> dict[str, Any]:
     a = n_train - n_val
     scores: list[float] = []
     for seed in seeds:
+        trial_stop.check()   # a safe point for a trial in the driver's process
         try:
             net = fit_esn(cfg, u[:a], y[:a], seed)
             score = float(nrmse(predict(net, u[a:]), y[a:]))

@@ -28,6 +28,7 @@ from typing import Any
 
 import yaml
 
+from torchrc.distributed import trial_stop
 from torchrc.distributed.executor import RayExecutor, SerialExecutor
 from torchrc.distributed.extra import require
 from torchrc.distributed.holdout import Objective
@@ -328,9 +329,8 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
     asked = None   # a trial being submitted (a serial executor runs it inside submit)
     ran, errors, last_error = 0, 0, ""
     driver = f"{socket.gethostname()}:{os.getpid()}"   # which tune process ran a trial
-    # a signal sets a flag, checked between steps (so the study's bookkeeping is never cut);
-    # only a trial running in this process is interrupted at once
-    in_process = getattr(ex, "in_process", False)
+    # a signal sets a flag, checked between steps (so the study's bookkeeping is never cut); a
+    # trial running in this process checks it too, at its own safe points (``trial_stop``)
     stop = _StopFlag()
     beat = time.monotonic()
     try:
@@ -349,11 +349,7 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
                     asked.set_user_attr("driver", driver)
                     tid = st.get_trial_id_from_study_id_trial_number(study_id, asked.number)
                     job = TrialJob(sp, dict(asked.params), str(robot), name, url, tid, n_threads)
-                    stop.raise_now = in_process   # a serial trial runs inside submit
-                    try:
-                        handle = ex.submit(run_trial, job)
-                    finally:
-                        stop.raise_now = False
+                    handle = ex.submit(run_trial, job)   # serial: runs the trial now
                     inflight[handle] = asked
                     asked = None
                     counts["RUNNING"] += 1
@@ -427,24 +423,21 @@ def tune(config: str = "reservoir", robot: str = "asimo", trials: int = 20,
 class _StopFlag:
     """SIGINT / SIGTERM while the study runs -> ``signum`` set; the driver loop checks it
     (``check``) between one-second waits, so the signal never surfaces inside Ray's code,
-    which could swallow a ``KeyboardInterrupt``. While ``raise_now`` is set (a trial running in
-    this process) the handler raises ``RunInterrupted`` at once, so that
-    trial stops. Installed only in the main thread; the previous handlers come back on
-    exit."""
+    which could swallow a ``KeyboardInterrupt``, nor inside the study's bookkeeping. The request
+    also reaches a trial running in this process (``torchrc.distributed.trial_stop``), which
+    stops at its next safe point. Installed only in the main thread; the previous handlers come
+    back on exit."""
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    def __init__(self, raise_now: bool = False):
+    def __init__(self):
         self.signum: int | None = None
-        self.raise_now = raise_now
         self._old: dict = {}
 
     def _handler(self, signum, frame) -> None:
-        first = self.signum is None
-        if first:
+        if self.signum is None:
             self.signum = signum
-        if first and self.raise_now:
-            raise RunInterrupted(signum)
+            trial_stop.request(signum)
 
     def check(self) -> None:
         """Raise ``RunInterrupted`` once a signal has come."""
@@ -452,6 +445,7 @@ class _StopFlag:
             raise RunInterrupted(self.signum)
 
     def __enter__(self):
+        trial_stop.clear()
         if threading.current_thread() is threading.main_thread():
             for sig in self.SIGNALS:
                 self._old[sig] = signal.signal(sig, self._handler)
@@ -461,6 +455,7 @@ class _StopFlag:
         for sig, handler in self._old.items():
             signal.signal(sig, handler)
         self._old.clear()
+        trial_stop.clear()
         return False
 
 
