@@ -460,13 +460,22 @@ def run() -> None:
     freeing torch/Lightning/numba objects (9 s of wall time on a loaded 2-core machine) and, on
     Python 3.11, turns the exit code into a SIGINT death when the interrupt landed inside an
     ``exec``. The handler is registered before ``main`` imports anything heavy, so it runs
-    after theirs (atexit runs last-in, first-out). Every other exit is the normal one.
+    after theirs (atexit runs last-in, first-out). Every other exit is the normal one, with the
+    objects alive at the end frozen (``gc.freeze``): the interpreter's teardown still runs the
+    atexit handlers, flushes and frees everything by reference count, but its final cyclic
+    collections no longer traverse every torch/Lightning/numba object (they took most of the
+    time between a command's last line and the end of its process; only unreachable cycles
+    alive at the end are left to the operating system).
     """
     import atexit
+    import gc
 
     code: list = []
     atexit.register(_end_stopped, code)
-    rc = main()
+    try:
+        rc = main()
+    finally:   # (also when main raises SystemExit: tune's stop by a signal)
+        gc.freeze()
     if rc > 128 and rc - 128 in (signal.SIGINT, signal.SIGTERM):
         code.append(rc)
     sys.exit(rc)
