@@ -14,9 +14,8 @@ trial was executing, and several of those places do not survive it:
 So the driver's handler only records the request (``request``); the trial checks it at safe
 points and raises ``RunInterrupted`` there: after every training batch and epoch (a Lightning
 callback in ``torchrc.distributed.objective``), between builds, fits and scores, and between an
-echo-state task's seeds (``check``). A trial therefore stops
-within one training batch. Trials running in Ray workers never see a request (their process has
-none); Ray cancels them.
+echo-state task's seeds (``check``). A trial therefore stops within one training batch. Trials
+running in Ray workers never see a request (their process has none); Ray cancels them.
 """
 
 from __future__ import annotations
@@ -61,4 +60,3 @@ def check() -> None:
     """
     if _signum is not None:
         raise RunInterrupted(_signum)
-

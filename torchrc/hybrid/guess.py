@@ -294,7 +294,7 @@ class MLPGuess:
         prev : numpy.ndarray, shape (n,) or (0,)
             The last solution (a second candidate start), or none.
         x, d : int
-            Addresses (``torchrc.robot.native_step.addresses``) of the (2, 3) targets and
+            Addresses (``torchrc.robot.native_step.pair_addresses``) of the (2, 3) targets and
             offsets, C-contiguous float64 memory kept alive by the caller for the call.
         steps, tol, alpha, limit_speed, restarts, restart_every, q, info
             As ``refine_one``.
