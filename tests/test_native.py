@@ -201,6 +201,23 @@ def test_step_out_writes_the_callers_tensors():
             s = torchrc.robot.Step(qi, torch.empty(B, dtype=F64), torch.empty(B, rb.dof, dtype=F64))
             c.step(qi, x[:B], d[:B], out=s)
             assert all(torch.equal(u, v) for u, v in zip(want, s))
+    # an input sharing memory with an output is read as it was before the step
+    n = rb.dof
+    for B in (1, 3):
+        want = nat.step(q[:B], x[:B], d[:B])
+        qb = torch.cat([q[:B].reshape(-1), torch.zeros(B, dtype=F64)])  # q's last entry = error's first
+        q_in, err = qb[:B * n].view(B, n), qb[B * n - 1:B * n - 1 + B]
+        xb = x[:B].clone()                                 # the error over the targets
+        db = torch.zeros(B, n, dtype=F64)                  # dq over the offsets
+        db.view(-1)[:6 * B] = d[:B].reshape(-1)
+        cases = ((q_in, x[:B], d[:B], (torch.empty(B, n, dtype=F64), err, torch.empty(B, n, dtype=F64))),
+                 (q[:B], xb, d[:B], (torch.empty(B, n, dtype=F64), xb.view(-1)[:B],
+                                     torch.empty(B, n, dtype=F64))),
+                 (q[:B], x[:B], db.view(-1)[:6 * B].view(B, 2, 3),
+                  (torch.empty(B, n, dtype=F64), torch.empty(B, dtype=F64), db)))
+        for qq, xx, dd, out in cases:
+            got = nat.step(qq, xx, dd, out=out)
+            assert all(torch.equal(u, v) for u, v in zip(want, got))
     # off the lane (strided out tensors): computed, then copied, the same numbers
     want = nat.step(q, x, d)
     wide = torch.empty(3, 2 * rb.dof, dtype=F64)

@@ -4,8 +4,10 @@
   notice in-place writes to a reservoir's ``weight``/``mask`` (the compiled kernel's sparse layout
   and BPDC's float masks are rebuilt then).
 * ``mark_written`` -- bump the version counters of tensors whose memory compiled code wrote
-  by address (``torch._C._autograd._unsafe_set_version_counter``), as torch's own in-place and
-  ``out=`` ops do, so autograd still notices a saved tensor that changed.
+  by address (``torch._C._increment_version`` of a tuple, what the public
+  ``torch.autograd.graph.increment_version`` calls; before torch 2.3
+  ``torch._C._autograd._unsafe_set_version_counter``), as torch's own in-place and ``out=`` ops
+  do, so autograd still notices a saved tensor that changed.
 * ``storage_handle`` / ``storage_use_count`` -- a storage's C handle (``UntypedStorage._cdata``)
   and the number of strong references to it from C++ (``torch._C._storage_Use_Count``): every
   tensor on it (views, detached aliases) counts, so a kept output buffer nobody references can
@@ -76,7 +78,27 @@ def mark_written(ts: tuple[torch.Tensor, ...]) -> None:
     ts : tuple of torch.Tensor
         The written tensors.
     """
+    _INCREMENT(ts)
+
+
+def _increment_all(ts: tuple[torch.Tensor, ...]) -> None:
+    """Before torch 2.3 (``_increment_version`` of one tensor only): set every counter."""
     torch._C._autograd._unsafe_set_version_counter(ts, [t._version + 1 for t in ts])
+
+
+def _pick_increment() -> Callable[[tuple[torch.Tensor, ...]], None]:
+    """torch's own ``_increment_version`` where it takes a tuple (one C call, about 4x faster
+    than reading and setting each counter), else ``_increment_all``."""
+    f = getattr(torch._C, "_increment_version", None)
+    probe = torch.zeros(1)
+    try:
+        f((probe,))
+    except (TypeError, RuntimeError):
+        return _increment_all
+    return f if probe._version == 1 else _increment_all
+
+
+_INCREMENT = _pick_increment()
 
 
 def storage_handle(t: torch.Tensor) -> tuple[torch.UntypedStorage, int]:

@@ -412,33 +412,54 @@ def step_ptr_kernel(tab, B, q, x, d, q_out, err_out, dq_out, alpha, limit_speed)
     memory the caller keeps alive (the outputs not overlapping the inputs); works in the
     table's scratch. Returns ``step_kernel``'s code."""
     tb, t, p = table_at(tab)
-    M, n, f0 = tb[16], tb[18], np.float64(0.0)
-    w = tb[19]
-    e, J, ws = w + 128 * M, w + 128 * M + 48, w + 128 * M + 48 + 48 * n
+    n, f0 = tb[18], np.float64(0.0)
+    W, e, J, ws = _table_scratch(tb)
     return step_rows(t, p, _carray(_address(q, f0), (B, n)), _carray(_address(x, f0), (B, 2, 3)),
                      _carray(_address(d, f0), (B, 2, 3)), alpha, limit_speed,
                      _carray(_address(q_out, f0), (B, n)), _carray(_address(err_out, f0), (B,)),
-                     _carray(_address(dq_out, f0), (B, n)), _carray(_address(w, f0), (M, 16)),
-                     _carray(_address(e, f0), (2, 3)), _carray(_address(J, f0), (6, n)),
-                     _carray(_address(ws, f0), (scratch_size(n),)))
+                     _carray(_address(dq_out, f0), (B, n)), W, e, J, ws)
+
+
+@njit
+def _table_scratch(tb):
+    """The step's scratch in the table's work area: W (M, 16), e (2, 3), J (6, n), ws."""
+    M, n, w, f0 = tb[16], tb[18], tb[19], np.float64(0.0)
+    e, J, ws = w + 128 * M, w + 128 * M + 48, w + 128 * M + 48 + 48 * n
+    return (_carray(_address(w, f0), (M, 16)), _carray(_address(e, f0), (2, 3)),
+            _carray(_address(J, f0), (6, n)), _carray(_address(ws, f0), (scratch_size(n),)))
 
 
 @njit
 def step_out_kernel(tab, B, q, x, d, q_out, err_out, dq_out, alpha, limit_speed):
-    """``step_ptr_kernel`` into the caller's tensors ``out``, which may be inputs: the inputs
-    are copied first (``q_out = q``: the step in place). Returns ``step_kernel``'s code, or 4
-    when the outputs overlap each other (nothing written)."""
+    """``step_ptr_kernel`` into the caller's tensors ``out``, which may be inputs: an input
+    whose memory overlaps an output is copied first (``q_out = q``: the step in place), the
+    others are read in place; works in the table's scratch. Returns ``step_kernel``'s code,
+    or 4 when the outputs overlap each other (nothing written)."""
     tb, t, p = table_at(tab)
     n, f0 = tb[18], np.float64(0.0)
     size = 8 * B * n
     if _overlap(q_out, size, err_out, 8 * B) or _overlap(q_out, size, dq_out, size) \
             or _overlap(err_out, 8 * B, dq_out, size):
         return 4
-    return step_kernel(t, p, _carray(_address(q, f0), (B, n)).copy(),
-                       _carray(_address(x, f0), (B, 2, 3)).copy(),
-                       _carray(_address(d, f0), (B, 2, 3)).copy(), alpha, limit_speed,
-                       _carray(_address(q_out, f0), (B, n)), _carray(_address(err_out, f0), (B,)),
-                       _carray(_address(dq_out, f0), (B, n)))
+    qa = _carray(_address(q, f0), (B, n))
+    xa, da = _carray(_address(x, f0), (B, 2, 3)), _carray(_address(d, f0), (B, 2, 3))
+    if _hits_outputs(q, size, q_out, err_out, dq_out, B, n):
+        qa = qa.copy()
+    if _hits_outputs(x, 48 * B, q_out, err_out, dq_out, B, n):
+        xa = xa.copy()
+    if _hits_outputs(d, 48 * B, q_out, err_out, dq_out, B, n):
+        da = da.copy()
+    W, e, J, ws = _table_scratch(tb)
+    return step_rows(t, p, qa, xa, da, alpha, limit_speed, _carray(_address(q_out, f0), (B, n)),
+                     _carray(_address(err_out, f0), (B,)), _carray(_address(dq_out, f0), (B, n)),
+                     W, e, J, ws)
+
+
+@njit
+def _hits_outputs(a, na, q_out, err_out, dq_out, B, n):
+    """Whether the bytes [a, a + na) overlap one of the step's outputs."""
+    return _overlap(a, na, q_out, 8 * B * n) or _overlap(a, na, err_out, 8 * B) \
+        or _overlap(a, na, dq_out, 8 * B * n)
 
 
 @njit
