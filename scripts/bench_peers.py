@@ -351,6 +351,7 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
     xn0, dn0 = x.numpy(), dt.numpy()
     qi = q1.clone()             # the in-place step's state (moves on with each call)
     si = nat.step(qi, x1s, d1)._replace(q=qi)
+    loop = torchrc.robot.ControlLoop(nat, q1, d1)     # its own state (moves on with each call)
     fns = {
         "tool tips + Jacobian, torchrc robot.tool_tips_and_jacobian": lambda: rb.tool_tips_and_jacobian(q, dt),
         "tool tips + Jacobian, torchrc native tree (numpy in/out)": lambda: rb.tree.numpy_tips_and_jacobian(q1.numpy(), d1.numpy()),
@@ -358,6 +359,7 @@ def pieces(rb, pm, ctrl, hy, d, rounds, models):
         "controller step, native (tensor API)": lambda: nat.step(q1, x1s, d1),
         "controller step, native, every result held (newly allocated outputs)": step_held,
         "controller step, native, out= in place (q = out.q, nothing allocated)": lambda: nat.step(qi, x1s, d1, out=si),
+        "controller step, ControlLoop.step (state, offsets and outputs kept by the loop)": lambda: loop.step(x1s),
         "controller step, native through numpy views (the general native route)": lambda: ns(q1.numpy(), x1s.numpy(), d1.numpy(), nat.nullspace_step, True),
         "controller step, the compiled step alone (prepared numpy arrays; anchor)": lambda: step_entry(*args),
         "controller step, the compiled pointer step alone (table and tensors by address; anchor of the lane)": lambda: ptr_entry(*pargs),

@@ -39,6 +39,7 @@ STRICT = [
     "torchrc.models.registry",
     "torchrc.models.reservoir_ik",
     "torchrc.robot.control",
+    "torchrc.robot.control_loop",
     "torchrc.robot.load",
     "torchrc.robot.errors",
     "torchrc.robot.metrics",

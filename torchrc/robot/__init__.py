@@ -9,6 +9,7 @@
     kinematics.py  ToolKinematics: eq. (1), Jacobians, position and velocity limits
     tasks/         the controller's tasks and limits, one per file
     control.py     WholeBodyController: the tasks composed in one damped least-squares step
+    control_loop.py ControlLoop: that step in a control loop, on memory it keeps
     metrics.py     eq. (6), the tool-tip error
     errors.py      KinematicsError, URDFError, UnknownNameError, KinematicsWarning
 
@@ -16,12 +17,13 @@ The lowest layer: it knows nothing of data, networks or sweeps.
 """
 
 from torchrc.robot.control import ControllerSettings, SolveResult, Step, WholeBodyController
+from torchrc.robot.control_loop import ControlLoop
 from torchrc.robot.errors import KinematicsError, KinematicsWarning, UnknownNameError, URDFError
 from torchrc.robot.kinematics import ToolKinematics
 from torchrc.robot.load import load_robot
 from torchrc.robot.metrics import tool_tip_distances, tool_tip_error
 from torchrc.robot.tree import KinematicTree
 
-__all__ = ["ControllerSettings", "KinematicTree", "KinematicsError", "KinematicsWarning",
+__all__ = ["ControlLoop", "ControllerSettings", "KinematicTree", "KinematicsError", "KinematicsWarning",
            "SolveResult", "Step", "ToolKinematics", "URDFError", "UnknownNameError",
            "WholeBodyController", "load_robot", "tool_tip_distances", "tool_tip_error"]

@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 import operator
 import sys
+from collections.abc import Callable
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -653,6 +654,40 @@ class NativeStep:
             self._head = head
         return head
 
+    def _pointer_entries(self) -> tuple:
+        """``step_ptr_kernel``'s and ``step_out_kernel``'s entries, typed once from canonical
+        types (later calls convert the same way)."""
+        if self._step_entry is None:
+            ensure_pointers()
+            self._step_entry = step_ptr_kernel.entry(0, 1, 0, 0, 0, 0, 0, 0, 0.0, True)
+            self._out_entry = step_out_kernel.entry(0, 1, 0, 0, 0, 0, 0, 0, 0.0, True)
+        return self._step_entry, self._out_entry
+
+    def out_entry(self) -> Callable:
+        """The compiled ``step_out_kernel`` (the step into given memory, inputs that overlap
+        an output copied first), called with plain ints and floats.
+
+        Returns
+        -------
+        callable
+            ``f(table_address, B, q, targets, offsets, q_out, err_out, dq_out, alpha,
+            limit_speed) -> code``: the addresses of C-contiguous float64 memory the caller
+            keeps alive; code 0, else as ``raise_for`` reads it (nothing written then).
+        """
+        return self._pointer_entries()[1]
+
+    @staticmethod
+    def raise_for(code: int) -> None:
+        """Raise what a step kernel's return code means: ``ValueError`` naming the input with
+        NaN or inf (1 q, 2 targets, 3 offsets), or the outputs overlapping (4); 0: nothing.
+
+        Parameters
+        ----------
+        code : int
+            A step kernel's return code.
+        """
+        _raise(code, _STEP_NAMES)
+
     def table_address(self) -> int:
         """The address of the table ``table`` makes (read from the tasks as there), as the
         step kernels (``step_ptr_kernel``, ``step_out_kernel``) take it.
@@ -743,11 +778,7 @@ class NativeStep:
             return None
         if self._head is None or self._seen != Task.edits:
             self.table()
-        fn = self._step_entry
-        if fn is None:   # typed once from canonical types (later calls convert the same way)
-            ensure_pointers()
-            fn = self._step_entry = step_ptr_kernel.entry(0, 1, 0, 0, 0, 0, 0, 0, 0.0, True)
-            self._out_entry = step_out_kernel.entry(0, 1, 0, 0, 0, 0, 0, 0, 0.0, True)
+        fn = self._step_entry or self._pointer_entries()[0]
         if out is not None:
             rc = self._out_entry(self._tab_at, B, q.data_ptr(), x.data_ptr(), d.data_ptr(),
                                  qo.data_ptr(), eo.data_ptr(), do.data_ptr(), alpha, limit_speed)
