@@ -3,6 +3,9 @@ same route bitwise, the torch route to 1e-12), its inputs, its errors, autograd'
 
 from __future__ import annotations
 
+import copy
+import pickle
+
 import numpy as np
 import pytest
 import torch
@@ -175,6 +178,21 @@ def test_reset_and_float32():
     got = loop32.step(xs[0])                 # float64 targets: converted
     assert got.q.dtype is F32 and all(torch.equal(a, b) for a, b in zip(got, want))
     assert "native=False" in repr(loop32) and "native=True" in repr(loop)
+
+
+def test_a_copy_is_a_loop_of_its_own():
+    rb, _, nat = robot_of("talos")
+    q0, d, xs = stream(rb, nat, 2, 3, seed=8)
+    loop = ControlLoop(nat, q0, d, alpha=0.1)
+    loop.step(xs[0])
+    for twin in (copy.deepcopy(loop), pickle.loads(pickle.dumps(loop))):
+        assert all(torch.equal(a, b) for a, b in zip(twin.result, loop.result))
+        assert twin.q.data_ptr() != loop.q.data_ptr() and twin.alpha == 0.1
+        mine = [t.clone() for t in loop.result]
+        got = twin.step(xs[1])                  # the copy moves; the original does not
+        assert all(torch.equal(a, b) for a, b in zip(loop.result, mine))
+        want = nat.step(mine[0], xs[1], d, 0.1)
+        assert all(torch.equal(a, b) for a, b in zip(got, want))
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -145,3 +145,19 @@ def test_fused_guess_and_refinement_equal_the_two_calls(monkeypatch):
         m.net[2].weight[0, 0] = float("nan")
     with pytest.raises(FloatingPointError):
         fused.step(x, d)
+
+
+def test_a_pickled_hybrid_with_a_native_guess_answers_the_same():
+    """The guess's address table and compiled entries stay behind (they do not pickle); the
+    copy reads its own model."""
+    import pickle
+
+    rb = torchrc.load_robot("asimo")
+    hy = HybridIK(mlp("tanh"), rb, steps=10, tol=1e-6)
+    (x, d), (x2, d2) = queries(2)
+    want = hy.solve(x, d)
+    twin = pickle.loads(pickle.dumps(hy))
+    assert torch.equal(twin.solve(x, d), want)
+    with torch.no_grad():                      # the copy's own weights are read, live
+        twin.model.net[0].bias.add_(0.5)
+    assert not torch.equal(twin.solve(x2, d2), hy.solve(x2, d2))

@@ -177,6 +177,13 @@ def test_a_copied_controller_reads_its_own_memory(robot):
     with torch.no_grad():
         cp.posture.default_posture.add_(0.3)        # the copy's own tensors are read live
     assert not torch.equal(cp.step(q, x, d, 0.2).q, want.q)
+    # pickled after the lanes ran (a Ray task, a checkpoint): the same numbers from its copy
+    import pickle
+    hy = torchrc.HybridIK(None, robot)
+    hy.solve(x[0], d[0])
+    twin = pickle.loads(pickle.dumps((cp, hy)))
+    assert torch.equal(twin[0].step(q, x, d, 0.2).q, cp.step(q, x, d, 0.2).q)
+    assert torch.equal(twin[1].solve(x[0], d[0]), hy.solve(x[0], d[0]))
 
 
 def test_step_out_writes_the_callers_tensors():

@@ -201,6 +201,18 @@ class MLPGuess:
         self._args: tuple = ()
         self._entry = self._fused = self._fused_ptr = None
 
+    def __getstate__(self) -> dict:
+        """A copy's or pickle's state: the address table and compiled entries dropped (they
+        point at this guess's memory and do not pickle; a copy reads its own at its first call).
+
+        Returns
+        -------
+        dict
+            The attributes, without the cached table and entries.
+        """
+        return {**self.__dict__, "_ptrs": (), "_views": [], "_args": (), "_entry": None,
+                "_fused": None, "_fused_ptr": None}
+
     def _read(self) -> tuple:
         """``(table, like)``, the kernels' view of the model: the parameter table (layout
         ``MLP_TABLE``) of numpy views of the model's tensors (kept alive here) and a scalar of

@@ -228,7 +228,22 @@ class ControlLoop:
         buf.copy_(t)
         return buf
 
+    def __reduce__(self):
+        # the kernel writes this loop's tensors by address: a copy (deepcopy, pickle) is a new
+        # loop on copies of them (and of the controller), never on these addresses
+        return (_restore, (self._ctrl, self._q, self._error, self._dq, self._offsets,
+                           self._alpha, self._limit_speed))
+
     def __repr__(self) -> str:
         return (f"ControlLoop(batch={self._B}, dof={self._q.shape[1]}, alpha={self._alpha:.4g}, "
                 f"native={self._native is not None})")
 
+
+def _restore(ctrl: WholeBodyController, q: torch.Tensor, error: torch.Tensor, dq: torch.Tensor,
+             offsets: torch.Tensor, alpha: float, limit_speed: bool) -> ControlLoop:
+    """A ``ControlLoop`` in the given state (``ControlLoop.__reduce__``)."""
+    loop = ControlLoop(ctrl, q, offsets, alpha=alpha, limit_speed=limit_speed)
+    with torch.no_grad():
+        loop.error.copy_(error)
+        loop.dq.copy_(dq)
+    return loop

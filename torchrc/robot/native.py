@@ -212,6 +212,17 @@ class NativeTree:
         self._entry = None
         self._checked: dict = {}
 
+    def __getstate__(self) -> dict:
+        """A copy's or pickle's state: the compiled entry points dropped (they do not pickle;
+        a copy makes its own at its first call).
+
+        Returns
+        -------
+        dict
+            The attributes, without the compiled entries.
+        """
+        return {**self.__dict__, "_entry": None, "_checked": {}}
+
     def checked(self, q: np.ndarray, d: np.ndarray, e: np.ndarray, J: np.ndarray,
                 jacobian: bool) -> int:
         """``checked_kernel`` on C-contiguous float64 arrays (the caller allocates e, J).

@@ -560,11 +560,12 @@ class NativeStep:
         Returns
         -------
         dict
-            The attributes, the cached views and table dropped.
+            The attributes, the cached views, table and compiled entries dropped.
         """
         s = self.__dict__.copy()
         s.update(_key=(), _views=(), _params=None, _table=None, _seen=-1, _head=None,
-                 _tab_at=0, _rings={})
+                 _tab_at=0, _rings={}, _entries={}, _step_entry=None, _out_entry=None,
+                 _one_entry=None, _one_ptr_entry=None)   # (compiled entries do not pickle)
         return s
 
     def _check(self) -> None:
