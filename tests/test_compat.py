@@ -238,3 +238,15 @@ def test_storage_use_count_counts_tensors_on_the_storage():
     assert ct.storage_use_count(h) == n0 + 2
     del alias, view, ref
     assert ct.storage_use_count(h) == n0
+
+
+def test_mark_written_works_when_imported_in_inference_mode():
+    # the probe that picks the one-call route must not be an inference tensor (no counter)
+    import subprocess
+    import sys
+
+    code = ("import torch\nwith torch.inference_mode():\n    import torchrc.compat.torch as ct\n"
+            "t, v = torch.zeros(2), torch.zeros(3)[1:]\nct.mark_written((t, v))\n"
+            "print(t._version, v._version)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["1", "1"]

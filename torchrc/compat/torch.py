@@ -90,7 +90,8 @@ def _pick_increment() -> Callable[[tuple[torch.Tensor, ...]], None]:
     """torch's own ``_increment_version`` where it takes a tuple (one C call, about 4x faster
     than reading and setting each counter), else ``_increment_all``."""
     f = getattr(torch._C, "_increment_version", None)
-    probe = torch.zeros(1)
+    with torch.inference_mode(False):   # (imported inside inference mode: still a counter)
+        probe = torch.zeros(1)
     try:
         f((probe,))
     except (TypeError, RuntimeError):

@@ -24,6 +24,7 @@ from torchrc.robot.load import load_robot
 from torchrc.robot.metrics import tool_tip_distances, tool_tip_error
 from torchrc.robot.tree import KinematicTree
 
-__all__ = ["ControlLoop", "ControllerSettings", "KinematicTree", "KinematicsError", "KinematicsWarning",
-           "SolveResult", "Step", "ToolKinematics", "URDFError", "UnknownNameError",
-           "WholeBodyController", "load_robot", "tool_tip_distances", "tool_tip_error"]
+__all__ = ["ControlLoop", "ControllerSettings", "KinematicTree", "KinematicsError",
+           "KinematicsWarning", "SolveResult", "Step", "ToolKinematics", "URDFError",
+           "UnknownNameError", "WholeBodyController", "load_robot", "tool_tip_distances",
+           "tool_tip_error"]
