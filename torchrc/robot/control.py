@@ -311,7 +311,8 @@ class WholeBodyController(CountsEdits):
         nothing references any more (a result kept in any form, a view, a numpy array, its
         storage or an autograd graph, keeps its buffer to itself; batches up to 8), else
         allocated; with ``out`` (float64 CPU C-contiguous tensors as well) they are written in
-        place.
+        place. A loop of steps that feeds ``q`` back is cheaper still through
+        ``torchrc.robot.ControlLoop`` (its state and outputs checked once, not per step).
         """
         if alpha is None:
             alpha = self._alpha[1] if self._alpha[0] is self.settings else self.nullspace_step
