@@ -622,15 +622,16 @@ def test_a_killed_worker_does_not_lose_the_study(ray_cluster, tmp_path):
 
     killed: list[int] = []
 
-    def killer():   # kill the first trial worker seen, mid-training
-        deadline = time.monotonic() + 240
-        while not killed and time.monotonic() < deadline:
+    def killer():   # kill the first worker seen running a trial in two polls 0.2 s apart
+        deadline = time.monotonic() + 240     # (a trial here takes ~1.3 s when the machine is
+        last: set[int] = set()                # idle; a longer wait missed every trial once,
+        while not killed and time.monotonic() < deadline:   # in a loaded CI run)
             pids = _trial_workers()
-            if pids:
-                time.sleep(1.0)
-                if pids[0] in _trial_workers():
-                    os.kill(pids[0], signal.SIGKILL)
-                    killed.append(pids[0])
+            both = [p for p in pids if p in last]
+            if both:
+                os.kill(both[0], signal.SIGKILL)
+                killed.append(both[0])
+            last = set(pids)
             time.sleep(0.2)
 
     thread = threading.Thread(target=killer, daemon=True)
